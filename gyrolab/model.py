@@ -1,0 +1,251 @@
+"""The paper's gyro error model (eqs. 1-6) and the MPU-3050's datasheet constants.
+
+Per axis k in {x, y, z} the paper writes the measurement error as (eq. 1)
+
+    N_k = A_k + B_k * w_k
+
+with A the zero-rate (bias) drift, B the scale-factor error and w the true rate.
+The bias drift splits into a constant, a random and a temperature part (eq. 2),
+``A_k = A_k0 + i_k + dA_t``; the datasheet's temperature coefficient gives
+``dA_t = (t - 25) * 0.1`` (eq. 3), its 0.2 % non-linearity lets B be taken as 0,
+and its linear-acceleration sensitivity adds ``0.1 * a_k`` (eq. 4). Together
+(eq. 5), in deg/s:
+
+    N_k = A_k0 + (t - 25) * 0.1 + i_k + 0.1 * a_k
+
+A static record splits into its constant zero-offset J and a zero-mean random
+part S (eq. 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import as_samples, positive
+
+__all__ = [
+    "GyroSpec",
+    "MPU3050",
+    "ZeroOffset",
+    "counts_to_rate",
+    "rate_to_counts",
+    "drift_error",
+    "apply_drift",
+    "compensate",
+    "split_zero_offset",
+]
+
+
+@dataclass(frozen=True)
+class GyroSpec:
+    """A gyro's datasheet constants used by the drift model (eqs. 3-5).
+
+    Attributes
+    ----------
+    name : str
+        The part.
+    sensitivity : float
+        Scale factor. [LSB/(deg/s)]
+    full_scale : float
+        Measurement range, +-full_scale. [deg/s]
+    temp_coefficient : float
+        Zero-rate output drift with temperature (eq. 3). [(deg/s)/degC]
+    reference_temperature : float
+        Temperature at which the temperature term vanishes (eq. 3). [degC]
+    g_sensitivity : float
+        Zero-rate output change per g of linear acceleration (eq. 4). [(deg/s)/g]
+    nonlinearity : float
+        Static non-linearity as a fraction of full scale; small enough that the
+        paper takes the scale-factor error B of eq. 1 as 0. [1]
+    count_min, count_max : int
+        The output register's range (int16). [LSB]
+    """
+
+    name: str = "InvenSense MPU-3050"
+    sensitivity: float = 131.0
+    full_scale: float = 250.0
+    temp_coefficient: float = 0.1
+    reference_temperature: float = 25.0
+    g_sensitivity: float = 0.1
+    nonlinearity: float = 0.002
+    count_min: int = -32768
+    count_max: int = 32767
+
+    @property
+    def lsb(self):
+        """Rate resolution, one count. [deg/s]"""
+        return 1.0 / self.sensitivity
+
+
+#: The paper's gyro at its +-250 deg/s range (MPU-3000/3050 datasheet; the
+#: paper's section 1).
+MPU3050 = GyroSpec()
+
+
+@dataclass(frozen=True)
+class ZeroOffset:
+    """A static record split into constant and random parts (eq. 6).
+
+    Attributes
+    ----------
+    constant : float
+        J, the mean of the record: the constant zero-offset. [deg/s]
+    random : ndarray, shape (n,)
+        S = A - J, the zero-mean random error sequence. [deg/s]
+    """
+
+    constant: float
+    random: np.ndarray
+
+
+def counts_to_rate(counts, spec=MPU3050):
+    """Convert raw gyro counts to angular rate.
+
+    Parameters
+    ----------
+    counts : array_like
+        Raw output register values. [LSB]
+    spec : GyroSpec
+        The gyro's constants; the paper's MPU-3050 by default.
+
+    Returns
+    -------
+    rate : ndarray
+        Angular rate, ``counts / sensitivity``. [deg/s]
+    """
+    return np.asarray(counts, dtype=np.float64) / spec.sensitivity
+
+
+def rate_to_counts(rate, spec=MPU3050):
+    """Quantise angular rate to the gyro's int16 output register.
+
+    Rounds to the nearest count and saturates at the register's limits, as the
+    part does at the edge of its range.
+
+    Parameters
+    ----------
+    rate : array_like
+        Angular rate. [deg/s]
+    spec : GyroSpec
+        The gyro's constants; the paper's MPU-3050 by default.
+
+    Returns
+    -------
+    counts : ndarray of int16
+        ``clip(round(rate * sensitivity), count_min, count_max)``. [LSB]
+    """
+    scaled = np.rint(np.asarray(rate, dtype=np.float64) * spec.sensitivity)
+    return np.clip(scaled, spec.count_min, spec.count_max).astype(np.int16)
+
+
+def drift_error(bias, temperature, acceleration=0.0, random=0.0, spec=MPU3050):
+    """The measurement error the drift model predicts (eq. 5).
+
+    ``N = A0 + (t - t_ref) * temp_coefficient + i + g_sensitivity * a``, the
+    scale-factor term of eq. 1 being 0 (eq. 4: the 0.2 % non-linearity is
+    neglected, as in the paper). Arguments broadcast against each other.
+
+    Parameters
+    ----------
+    bias : float or array_like
+        A0, the constant zero-rate bias. [deg/s]
+    temperature : float or array_like
+        Die temperature t. [degC]
+    acceleration : float or array_like
+        Linear acceleration a along the axis (eq. 4). [g]
+    random : float or array_like
+        i, the random part of the bias drift (eq. 2). [deg/s]
+    spec : GyroSpec
+        Supplies the coefficients and t_ref = 25 degC.
+
+    Returns
+    -------
+    error : ndarray
+        N, the drift added to the true rate. [deg/s]
+    """
+    t = np.asarray(temperature, dtype=np.float64)
+    a = np.asarray(acceleration, dtype=np.float64)
+    return (
+        np.asarray(bias, dtype=np.float64)
+        + (t - spec.reference_temperature) * spec.temp_coefficient
+        + np.asarray(random, dtype=np.float64)
+        + spec.g_sensitivity * a
+    )
+
+
+def apply_drift(true_rate, bias, temperature, acceleration=0.0, random=0.0, spec=MPU3050):
+    """Forward model: the rate a gyro reads for a true rate (eqs. 1 and 5).
+
+    Parameters
+    ----------
+    true_rate : array_like
+        w, the true angular rate. [deg/s]
+    bias, temperature, acceleration, random, spec
+        As for :func:`drift_error`. [deg/s], [degC], [g], [deg/s]
+
+    Returns
+    -------
+    measured : ndarray
+        ``w + N`` (eq. 1 with B = 0). [deg/s]
+    """
+    return np.asarray(true_rate, dtype=np.float64) + drift_error(
+        bias, temperature, acceleration, random, spec
+    )
+
+
+def compensate(measured, bias, temperature, acceleration=0.0, spec=MPU3050):
+    """Inverse model: remove the deterministic drift terms of eq. 5.
+
+    Subtracts the constant bias, the temperature term and the acceleration
+    term. The random part i cannot be predicted; it is what the Kalman filter
+    (:mod:`gyrolab.kalman`) is for.
+
+    Parameters
+    ----------
+    measured : array_like
+        Measured angular rate. [deg/s]
+    bias : float or array_like
+        A0, e.g. the constant zero-offset J of a static record
+        (:func:`split_zero_offset`). [deg/s]
+    temperature : float or array_like
+        Die temperature at each sample. [degC]
+    acceleration : float or array_like
+        Linear acceleration along the axis at each sample. [g]
+    spec : GyroSpec
+        Supplies the coefficients.
+
+    Returns
+    -------
+    compensated : ndarray
+        ``measured - (A0 + (t - 25) * 0.1 + 0.1 * a)``. [deg/s]
+    """
+    return np.asarray(measured, dtype=np.float64) - drift_error(
+        bias, temperature, acceleration, 0.0, spec
+    )
+
+
+def split_zero_offset(static_rate):
+    """Split a static record into its constant zero-offset and random error (eq. 6).
+
+    Parameters
+    ----------
+    static_rate : array_like, shape (n,)
+        Rate read while the gyro is at rest. [deg/s]
+
+    Returns
+    -------
+    ZeroOffset
+        ``constant`` J = mean of the record, ``random`` S = record - J.
+        [deg/s]
+
+    Raises
+    ------
+    InputError
+        If the record is empty, not 1-D, or has NaN or inf samples.
+    """
+    x = as_samples(static_rate, "static_rate", min_len=2)
+    j = float(np.mean(x))
+    return ZeroOffset(constant=j, random=x - j)
+
