@@ -29,8 +29,51 @@ venv: $(STAMP) ## create the virtual environment (.venv) from constraints.txt
 test: $(STAMP) ## run the whole test suite (this is what CI runs)
 	$(PY) -m pytest
 
-bench: $(STAMP) ## benchmarks against filterpy and allantools, ratios measured in one run
+bench: $(STAMP) ## benchmarks against filterpy, allantools and papermill, ratios measured in one run
 	$(PY) -m bench
+
+# ---------------------------------------------------------------------------
+# The report: one papermill run per notebook, a file-based graph.
+# Each notebook's outputs (executed .ipynb, .html, figures, values file) land in
+# reports/<name>/ only when it succeeds; index.html is written from the values
+# files. A notebook re-runs when it, a raw log it reads, or the package changes.
+REPORT_DIR := reports
+PKG_SRC := $(wildcard gyrolab/*.py)
+RAW := data/raw
+LOG_static_short := $(RAW)/static_short.csv $(RAW)/static_short.meta.json
+LOG_static_long := $(RAW)/static_long.csv $(RAW)/static_long.meta.json
+LOG_ratetable := $(RAW)/ratetable.csv $(RAW)/ratetable.meta.json $(RAW)/ratetable.reference.csv
+
+# name, notebook file, raw logs it reads
+define notebook_rule
+$(REPORT_DIR)/$(1)/$(1).values.json: notebooks/$(2) $(3) $(PKG_SRC) $(STAMP)
+	@echo "==> $(1): executing notebooks/$(2)"
+	@$(PY) -m gyrolab.report run notebooks/$(2) $(REPORT_DIR)/$(1) --no-progress
+REPORT_VALUES += $(REPORT_DIR)/$(1)/$(1).values.json
+endef
+$(eval $(call notebook_rule,walkthrough,00-walkthrough.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable)))
+$(eval $(call notebook_rule,fig1,fig1_random_before.ipynb,$(LOG_static_short)))
+$(eval $(call notebook_rule,fig2,fig2_random_after.ipynb,$(LOG_static_short)))
+$(eval $(call notebook_rule,fig3,fig3_allan.ipynb,$(LOG_static_short) $(LOG_static_long)))
+$(eval $(call notebook_rule,fig4,fig4_ramp.ipynb,$(LOG_static_short) $(LOG_ratetable)))
+$(eval $(call notebook_rule,fig5,fig5_constant.ipynb,$(LOG_static_short) $(LOG_ratetable)))
+
+$(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py
+	@$(PY) -m gyrolab.report index $(REPORT_DIR)
+	@echo "==> report ready: $(REPORT_DIR)/index.html"
+
+report: $(STAMP) $(REPORT_DIR)/index.html ## execute the notebooks and build reports/index.html (only what changed)
+
+data: $(STAMP) ## regenerate the raw logs from data/params into build/data and check them byte for byte against data/SHA256SUMS
+	rm -rf build/data
+	$(PY) -m gyrolab.experiments regenerate build/data
+	$(PY) -m gyrolab.experiments verify build/data
+
+data-verify: $(STAMP) ## check data/raw against data/SHA256SUMS
+	$(PY) -m gyrolab.experiments verify
+
+lab: $(STAMP) ## open the notebooks in JupyterLab (the walkthrough first)
+	$(VENV)/bin/jupyter lab notebooks/
 
 lock: ## re-resolve dependencies and rewrite constraints.txt (needs the network)
 	rm -rf build/lockenv
@@ -41,7 +84,7 @@ lock: ## re-resolve dependencies and rewrite constraints.txt (needs the network)
 	  echo "# Regenerate with 'make lock' after changing dependencies in pyproject.toml."; \
 	  build/lockenv/bin/pip freeze --exclude-editable | grep -vE '^(pip|setuptools|wheel)=='; } > constraints.txt
 
-clean: ## remove build products (keeps .venv and data/)
-	rm -rf build reports
+clean: ## remove build products and the report (keeps .venv and data/)
+	rm -rf build $(REPORT_DIR)
 
-.PHONY: help venv test bench lock clean
+.PHONY: help venv test bench lock clean report data data-verify lab

@@ -1,0 +1,1 @@
+"""gyrolab's benchmarks: `make bench` runs every module's main() in one process."""

@@ -1,0 +1,186 @@
+"""Plotting helpers shared by the notebooks, the report and the command line.
+
+Every function takes ``ax=None`` (a new figure is made when it is None) and
+returns the axes; none calls ``plt.show()``. :func:`save_figure` writes PNG and
+SVG files that are byte-for-byte reproducible.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "STYLE",
+    "new_axes",
+    "plot_series",
+    "plot_allan",
+    "plot_noise_fit",
+    "save_figure",
+]
+
+#: rcParams applied by :func:`new_axes` and :func:`save_figure`: a fixed SVG
+#: hash salt (element ids would otherwise be random) and no font-embedding
+#: surprises, so two builds give identical files.
+STYLE = {
+    "svg.hashsalt": "gyrolab",
+    "svg.fonttype": "none",
+    "figure.dpi": 100,
+    "savefig.dpi": 120,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "font.size": 10,
+}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.rcParams.update(STYLE)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def new_axes(ax=None, figsize=(7.0, 3.6)):
+    """Return `ax`, or the axes of a new figure of `figsize` [in] when it is None."""
+    if ax is not None:
+        return ax
+    plt = _pyplot()
+    _, ax = plt.subplots(figsize=figsize, layout="constrained")
+    return ax
+
+
+def plot_series(t, values, ax=None, *, label=None, ylabel="rate [deg/s]", **style):
+    """Plot a time series.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Time. [s]
+    values : array_like, shape (n,)
+        The series, e.g. a rate. [deg/s]
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure when None.
+    label, ylabel : str
+        Legend label and y-axis label.
+    **style
+        Passed to ``ax.plot``.
+
+    Returns
+    -------
+    ax : matplotlib Axes
+    """
+    ax = new_axes(ax)
+    style.setdefault("lw", 0.8)
+    ax.plot(t, values, label=label, **style)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    return ax
+
+
+def plot_allan(result, ax=None, *, label=None, band=True, unit="deg/s", **style):
+    """Log-log Allan deviation with its confidence band.
+
+    Parameters
+    ----------
+    result : gyrolab.allan.AllanResult
+        From :func:`gyrolab.allan.allan_deviation`.
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure when None.
+    label : str, optional
+        Legend label.
+    band : bool
+        Shade the confidence interval (``result.ci_low`` to ``result.ci_high``).
+    unit : str
+        The rate unit, for the y label.
+    **style
+        Passed to ``ax.loglog``.
+
+    Returns
+    -------
+    ax : matplotlib Axes
+    """
+    ax = new_axes(ax)
+    (line,) = ax.loglog(result.tau, result.deviation, label=label, **style)
+    if band:
+        ax.fill_between(
+            result.tau, result.ci_low, result.ci_high, color=line.get_color(), alpha=0.2, lw=0
+        )
+    ax.set_xlabel(r"cluster time $\tau$ [s]")
+    ax.set_ylabel(rf"Allan deviation $\sigma(\tau)$ [{unit}]")
+    ax.grid(True, which="both", alpha=0.3)
+    return ax
+
+
+def plot_noise_fit(fit, tau, ax=None, *, terms=True, **style):
+    """Overlay a noise-term fit (eq. 14) on an Allan plot.
+
+    Parameters
+    ----------
+    fit : gyrolab.allan.NoiseFit
+        From :func:`gyrolab.allan.fit_noise_terms`.
+    tau : array_like
+        Cluster times to draw the fit at. [s]
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure when None.
+    terms : bool
+        Also draw each noise term's own line (dotted).
+    **style
+        Passed to ``ax.loglog`` for the total.
+
+    Returns
+    -------
+    ax : matplotlib Axes
+    """
+    ax = new_axes(ax)
+    tau = np.asarray(tau, dtype=float)
+    style.setdefault("color", "k")
+    style.setdefault("lw", 1.0)
+    style.setdefault("ls", "--")
+    ax.loglog(tau, fit.predict(tau), label=style.pop("label", f"fit ({fit.method})"), **style)
+    if terms:
+        for name, curve in fit.term_curves(tau).items():
+            if np.any(curve > 0):
+                ax.loglog(tau, curve, ls=":", lw=0.9, label=name)
+    return ax
+
+
+def save_figure(fig, out_dir, name, formats=("png", "svg")):
+    """Write `fig` as ``out_dir/name.png`` and ``.svg``, reproducibly.
+
+    The files carry no creation date, and the SVG's element ids come from a
+    fixed salt, so two runs with the same data give identical bytes.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure
+        The figure (``ax.figure`` for an axes).
+    out_dir : str or Path
+        Folder to write into; created if missing.
+    name : str
+        File name without suffix.
+    formats : tuple of str
+        Which formats to write.
+
+    Returns
+    -------
+    paths : list of Path
+        The files written.
+    """
+    plt = _pyplot()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    metadata = {
+        "png": {"Software": None},
+        "svg": {"Date": None, "Creator": None},
+        "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
+    }
+    paths = []
+    with plt.rc_context(STYLE):
+        for fmt in formats:
+            path = out / f"{name}.{fmt}"
+            fig.savefig(path, format=fmt, metadata=metadata.get(fmt))
+            paths.append(path)
+    return paths

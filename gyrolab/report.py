@@ -1,0 +1,435 @@
+"""Build the HTML report: execute the parameterised notebooks and index them.
+
+Each notebook is executed by papermill into a staging folder, its timing
+metadata removed, rendered to HTML, and only then swapped into place, so a
+notebook that fails leaves the previous good output where it was. The
+notebooks write their figures (PNG and SVG) and the numbers they quote (a
+``<name>.values.json`` file, see :func:`save_values`); :func:`build_index` reads
+those back into ``index.html``: nothing in the report is typed by hand.
+
+Command line (what ``make report`` calls)::
+
+    python -m gyrolab.report run notebooks/fig3_allan.ipynb reports/fig3 [-p name value ...]
+    python -m gyrolab.report index reports
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import paths
+from .errors import GyrolabError
+
+__all__ = [
+    "resolve",
+    "save_values",
+    "load_values",
+    "run_notebook",
+    "build_index",
+    "build",
+    "NotebookFailed",
+    "REPORT_NOTEBOOKS",
+]
+
+#: The notebooks of the report, in the order the index shows them, with the
+#: name of their output folder.
+REPORT_NOTEBOOKS = (
+    ("walkthrough", "00-walkthrough.ipynb"),
+    ("fig1", "fig1_random_before.ipynb"),
+    ("fig2", "fig2_random_after.ipynb"),
+    ("fig3", "fig3_allan.ipynb"),
+    ("fig4", "fig4_ramp.ipynb"),
+    ("fig5", "fig5_constant.ipynb"),
+)
+
+
+class NotebookFailed(GyrolabError):
+    """A notebook raised while papermill executed it."""
+
+
+def resolve(path):
+    """Resolve a path given relative to the project folder (as notebook parameters are).
+
+    Parameters
+    ----------
+    path : str or Path
+        Absolute, or relative to the project checkout (e.g. ``"data/raw/static_short.csv"``).
+
+    Returns
+    -------
+    Path
+        The absolute path; the working directory plays no part.
+    """
+    p = Path(path).expanduser()
+    return p if p.is_absolute() else paths.PROJECT_DIR / p
+
+
+def _plain(value):
+    """Convert numpy scalars and arrays, recursively, into JSON-serialisable values."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        if not math.isfinite(v):
+            raise GyrolabError(
+                f"a quoted value is {v}; a report must not quote NaN or inf: "
+                "quote None with a reason instead"
+            )
+        return v
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def save_values(out_dir, name, values):
+    """Write the numbers a notebook quotes to ``out_dir/<name>.values.json``.
+
+    The report reads this file back; a notebook never has its numbers typed
+    into the report by hand. Keys are sorted and floats written with full
+    precision, so identical results give identical bytes.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The notebook's output folder (its ``out_dir`` parameter); created if missing.
+    name : str
+        The notebook's short name, e.g. ``"fig3"``.
+    values : dict
+        JSON-like data: ``title`` and ``caption`` (str), ``figures`` (list of
+        file stems written with :func:`gyrolab.plotting.save_figure`),
+        ``quoted`` (dict of label -> number or string, shown as a list), and
+        ``tables`` (dict of title -> {"columns": [...], "rows": [[...], ...]}).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    out = resolve(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}.values.json"
+    text = json.dumps(_plain(values), indent=2, sort_keys=True, allow_nan=False) + "\n"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def load_values(path):
+    """Read a values file written by :func:`save_values`."""
+    return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+def _strip_volatile(nb):
+    """Remove what papermill and the kernel add that changes from run to run."""
+    nb.metadata.pop("papermill", None)
+    for cell in nb.cells:
+        cell.metadata.pop("papermill", None)
+        cell.metadata.pop("execution", None)
+    return nb
+
+
+def _failed_cell(executed):
+    """Say which cell of the source notebook raised, counted from 1 as Jupyter shows them."""
+    import nbformat
+
+    nb = nbformat.read(executed, as_version=4)
+    added = {"injected-parameters", "papermill-error-cell-tag"}
+    source_cells = [c for c in nb.cells if not added & set(c.metadata.get("tags", []))]
+    for number, cell in enumerate(source_cells, 1):
+        if any(o.get("output_type") == "error" for o in cell.get("outputs", [])):
+            first = next((line for line in cell.source.splitlines() if line.strip()), "")
+            return f"cell {number} (which starts `{first.strip()[:60]}`)"
+    return "an unknown cell"
+
+
+def _export_html(nb, path):
+    from nbconvert import HTMLExporter
+
+    exporter = HTMLExporter(template_name="lab")
+    body, _ = exporter.from_notebook_node(nb)
+    Path(path).write_text(body, encoding="utf-8")
+
+
+def _replace_dir(staging, target):
+    """Swap the finished `staging` folder into `target`, keeping the old one until then."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    old = None
+    if target.exists():
+        old = target.with_name(target.name + ".old")
+        if old.exists():
+            shutil.rmtree(old)
+        os.replace(target, old)
+    os.replace(staging, target)
+    if old is not None:
+        shutil.rmtree(old)
+
+
+def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True):
+    """Execute one notebook with papermill and publish its outputs atomically.
+
+    The notebook runs with its ``out_dir`` parameter pointing at a staging
+    folder beside `out_dir`. On success the staging folder, holding the
+    executed notebook (timing metadata removed), its HTML rendering, the
+    figures and the values file, replaces `out_dir`. On failure `out_dir` is
+    left untouched, the failed notebook is kept at ``<out_dir>.failed.ipynb``
+    and :class:`NotebookFailed` names the notebook and the cell.
+
+    Parameters
+    ----------
+    notebook : str or Path
+        The notebook to execute (relative to the project folder, or absolute).
+    out_dir : str or Path
+        Where its outputs go, e.g. ``reports/fig3``.
+    parameters : dict, optional
+        Overrides for the notebook's ``parameters`` cell (``out_dir`` is set here).
+    name : str, optional
+        Output file stem; defaults to `out_dir`'s name.
+    progress : bool
+        Show papermill's cell progress bar on stderr.
+
+    Returns
+    -------
+    Path
+        `out_dir`, now holding the new outputs.
+    """
+    import nbformat
+    import papermill as pm
+
+    notebook = resolve(notebook)
+    out_dir = resolve(out_dir)
+    name = name or out_dir.name
+    if not notebook.is_file():
+        raise GyrolabError(f"{notebook}: no such notebook; see REPORT_NOTEBOOKS in gyrolab/report.py")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    params = dict(parameters or {})
+    params["out_dir"] = str(staging)
+    executed = staging / f"{name}.ipynb"
+    failed = out_dir.with_name(out_dir.name + ".failed.ipynb")
+    try:
+        pm.execute_notebook(
+            str(notebook),
+            str(executed),
+            parameters=params,
+            cwd=str(notebook.parent),
+            progress_bar=progress,
+            kernel_name="python3",
+        )
+    except pm.PapermillExecutionError as exc:
+        shutil.move(str(executed), failed)
+        shutil.rmtree(staging, ignore_errors=True)
+        shown = notebook.relative_to(paths.PROJECT_DIR) if notebook.is_relative_to(paths.PROJECT_DIR) else notebook
+        raise NotebookFailed(
+            f"{shown} failed in {_failed_cell(failed)}: {exc.ename}: {exc.evalue}; "
+            f"the previous output in {out_dir} is left as it was, "
+            f"the failed notebook with its traceback is {failed}"
+        ) from None
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    nb = _strip_volatile(nbformat.read(executed, as_version=4))
+    nbformat.write(nb, executed)
+    _export_html(nb, staging / f"{name}.html")
+    if failed.exists():
+        failed.unlink()
+    _replace_dir(staging, out_dir)
+    return out_dir
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 980px; margin: 2em auto; padding: 0 1em;
+       color: #222; line-height: 1.45; }
+h1 { margin-bottom: 0.2em; } h2 { border-bottom: 1px solid #ddd; padding-bottom: 0.2em; margin-top: 2em; }
+figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
+figcaption { font-size: 0.92em; color: #444; }
+table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
+th { background: #f4f4f4; } td:first-child, th:first-child { text-align: left; }
+.quoted { font-size: 0.92em; } .nb { font-size: 0.9em; }
+nav a { margin-right: 1em; }
+"""
+
+
+def _fmt(value):
+    if value is None:
+        return "&ndash;"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return html.escape(str(value))
+
+
+def _table_html(title, table):
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in table["columns"])
+    rows = "".join(
+        "<tr>" + "".join(f"<td>{_fmt(v)}</td>" for v in row) + "</tr>" for row in table["rows"]
+    )
+    note = f"<p class='quoted'>{html.escape(table['note'])}</p>" if table.get("note") else ""
+    return f"<h3>{html.escape(title)}</h3><table><tr>{head}</tr>{rows}</table>{note}"
+
+
+def build_index(report_dir, names=None):
+    """Write ``report_dir/index.html`` from the notebooks' values files and figures.
+
+    Parameters
+    ----------
+    report_dir : str or Path
+        The report folder holding one sub-folder per notebook.
+    names : sequence of str, optional
+        Which sub-folders, in order; default: those of :data:`REPORT_NOTEBOOKS`
+        that exist.
+
+    Returns
+    -------
+    Path
+        The index written (atomically: a reader never sees half a page).
+    """
+    report_dir = resolve(report_dir)
+    if names is None:
+        names = [n for n, _ in REPORT_NOTEBOOKS if (report_dir / n / f"{n}.values.json").is_file()]
+    if not names:
+        raise GyrolabError(f"{report_dir}: no notebook outputs to index; run `make report` first")
+    sections, nav = [], []
+    for name in names:
+        values_path = report_dir / name / f"{name}.values.json"
+        if not values_path.is_file():
+            raise GyrolabError(f"{values_path}: missing; the notebook {name} has not been run")
+        v = load_values(values_path)
+        title = html.escape(v.get("title", name))
+        nav.append(f"<a href='#{name}'>{html.escape(v.get('short', name))}</a>")
+        parts = [f"<section id='{name}'><h2>{title}</h2>"]
+        if v.get("caption"):
+            parts.append(f"<p>{html.escape(v['caption'])}</p>")
+        for fig in v.get("figures", []):
+            parts.append(
+                f"<figure><a href='{name}/{name}.html'><img src='{name}/{fig}.png' alt='{html.escape(fig)}'></a>"
+                f"<figcaption>{html.escape(fig)} (<a href='{name}/{fig}.svg'>SVG</a>, "
+                f"<a href='{name}/{fig}.png'>PNG</a>)</figcaption></figure>"
+            )
+        for table_title, table in v.get("tables", {}).items():
+            parts.append(_table_html(table_title, table))
+        if v.get("quoted"):
+            items = "".join(
+                f"<li>{html.escape(k)}: {_fmt(val)}</li>" for k, val in v["quoted"].items()
+            )
+            parts.append(f"<ul class='quoted'>{items}</ul>")
+        parts.append(
+            f"<p class='nb'>Executed notebook: <a href='{name}/{name}.html'>{name}.html</a> "
+            f"(<a href='{name}/{name}.ipynb'>.ipynb</a>), numbers: "
+            f"<a href='{name}/{name}.values.json'>{name}.values.json</a></p></section>"
+        )
+        sections.append("".join(parts))
+    page = (
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        "<title>gyrolab report: Compensation of MEMS gyroscope error based on Kalman filter</title>"
+        f"<style>{_CSS}</style></head><body>"
+        "<h1>gyrolab report</h1>"
+        "<p>Reproduction of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
+        "(MPU-3050: drift model, zero-offset separation, scalar Kalman filter, Allan variance and the "
+        "noise-term fit, static and rate-table tests, Figs 1-5) from the raw logs in <code>data/raw</code>. "
+        "Every figure links to the executed notebook that drew it; every number comes from that "
+        "notebook's values file.</p>"
+        f"<nav>{''.join(nav)}</nav>{''.join(sections)}</body></html>\n"
+    )
+    index = report_dir / "index.html"
+    tmp = index.with_name(".index.html.tmp")
+    tmp.write_text(page, encoding="utf-8")
+    os.replace(tmp, index)
+    return index
+
+
+def build(report_dir, parameters=None, *, names=None, progress=True):
+    """Execute the report's notebooks in turn and write the index (what ``gyrolab report`` does).
+
+    Parameters
+    ----------
+    report_dir : str or Path
+        Output folder.
+    parameters : dict, optional
+        Either one dict of overrides applied to every notebook that declares the
+        parameter, or {name: {param: value}} per notebook. Papermill ignores
+        nothing silently: overrides for a parameter a notebook does not declare
+        are dropped for that notebook only.
+    names : sequence of str, optional
+        Subset of :data:`REPORT_NOTEBOOKS` names to run.
+    progress : bool
+        Show progress on stderr.
+
+    Returns
+    -------
+    Path
+        The index page.
+    """
+    import papermill as pm
+
+    report_dir = resolve(report_dir)
+    selected = [(n, nb) for n, nb in REPORT_NOTEBOOKS if names is None or n in names]
+    parameters = parameters or {}
+    per_notebook = all(isinstance(v, dict) for v in parameters.values()) and parameters
+    for i, (name, nb_file) in enumerate(selected, 1):
+        nb_path = paths.NOTEBOOK_DIR / nb_file
+        declared = {p for p in pm.inspect_notebook(str(nb_path))}
+        wanted = parameters.get(name, {}) if per_notebook else parameters
+        params = {k: v for k, v in wanted.items() if k in declared}
+        if progress:
+            print(f"[{i}/{len(selected)}] {nb_file} -> {report_dir / name}", file=sys.stderr, flush=True)
+        run_notebook(nb_path, report_dir / name, params, name=name, progress=progress)
+    return build_index(report_dir, [n for n, _ in selected])
+
+
+def _parse_param(text):
+    """Notebook parameter values from the command line: JSON literals, else strings."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def main(argv=None):
+    """``python -m gyrolab.report``: run one notebook, or write the index."""
+    parser = argparse.ArgumentParser(prog="python -m gyrolab.report", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="execute one notebook into an output folder")
+    run.add_argument("notebook")
+    run.add_argument("out_dir")
+    run.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"))
+    run.add_argument("--no-progress", action="store_true")
+    index = sub.add_parser("index", help="write index.html from the notebooks' outputs")
+    index.add_argument("report_dir")
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "run":
+            params = {k: _parse_param(v) for k, v in args.parameter}
+            out = run_notebook(args.notebook, args.out_dir, params, progress=not args.no_progress)
+            print(f"gyrolab report: {args.notebook} -> {out}", file=sys.stderr)
+        else:
+            print(f"gyrolab report: wrote {build_index(args.report_dir)}", file=sys.stderr)
+    except GyrolabError as exc:
+        print(f"gyrolab report: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
