@@ -1,4 +1,8 @@
-"""Compile gyrolab's numba kernels once into their on-disk cache (run by `make venv`)."""
+"""Compile gyrolab's numba kernels once into their on-disk cache (run by `make venv`).
+
+Without this the first call in every new process would pay the compilation
+(about a second); numba's cache makes later processes load the machine code.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +10,13 @@ import numpy as np
 
 
 def main():
-    from . import allan
+    from . import allan, kalman
 
     rng = np.random.default_rng(0)
-    allan.allan_deviation(rng.standard_normal(4096), 0.01, taus="octave")
+    y = rng.standard_normal(4096)
+    allan.allan_deviation(y, 0.01, taus="octave")
+    allan.allan_deviation(y, 0.01, taus="octave", overlapping=False)
+    kalman.rts_smoother(y, 1e-9, 1.0)
     print("gyrolab: numba kernels compiled and cached")
 
 

@@ -1,0 +1,662 @@
+"""The paper's scalar Kalman filter (eqs. 7-12) and its offline RTS smoother.
+
+The paper models one gyro axis's rate (after removing the constant zero-offset)
+as a random walk observed in white noise (eq. 7):
+
+    x_n = Phi * x_{n-1} + w_{n-1},    y_n = C * x_n + v_n,
+    Cov(w) = Q,  Cov(v) = R,
+
+with ``Phi = 1`` and ``C = 1``; this module fixes both to 1 (it is the paper's
+scalar filter, not a general one). For every measurement the filter predicts and
+then updates:
+
+- (8)  ``x_pred = x_hat_{n-1}``
+- (10) ``P_pred = P_{n-1} + Q``
+- (11) ``K_n = P_pred / (P_pred + R)``
+- (9)  ``x_hat_n = x_pred + K_n * (y_n - x_pred)``
+- (12) ``P_n = (1 - K_n) * P_pred``, evaluated as ``K_n * R`` (the same number
+  in exact arithmetic, without the cancellation of ``1 - K_n`` when K_n -> 1).
+
+Why it is fast: the variance/gain sequence (eqs. 10-12) does not depend on the
+data. It is a scalar Riccati recursion that converges to the algebraic Riccati
+solution (:func:`steady_state`) and, in floating point, reaches a fixed point
+after a transient of about ``15 / sqrt(Q/R)`` steps when Q << R (14 to 18
+measured for Q/R from 1e-8 to 1e-2; 15 200 steps at Q/R = 1e-6). The module runs
+that short recursion once, filters the transient samples with the time-varying
+gain, and the rest, where the gain is constant, as a first-order IIR filter
+(:func:`scipy.signal.lfilter` with an initial condition). The result is the
+per-step recursion's, to rounding (the tests compare with filterpy to 1e-12).
+The backward (RTS) pass is treated the same way. When ``Q/R`` is so small that
+the gain never settles within the record (about ``Q/R < (15 / n)**2`` for ``n``
+samples) the transient is the whole record and most of the speed-up is lost
+(Python loops over the data: about 1.4 s per million samples for the filter,
+2.4 s for the smoother, still some 40 times filterpy's speed), not the
+accuracy. Gyro noise identified from real data can land there: an MPU-6050
+log at 100 Hz with its published N and K (:func:`noise_to_qr`) gives
+Q/R = 6e-8, a gain settling after about 61 000 samples.
+
+Public functions: :func:`kalman_filter`, :func:`rts_smoother`,
+:func:`steady_state`, :func:`equivalent_lowpass`, :func:`noise_to_qr`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+from scipy.signal import lfilter
+
+from ._validate import as_samples, nonnegative, positive
+from .errors import GyrolabError
+
+__all__ = [
+    "KalmanResult",
+    "SmootherResult",
+    "SteadyState",
+    "LowPass",
+    "kalman_filter",
+    "rts_smoother",
+    "steady_state",
+    "equivalent_lowpass",
+    "noise_to_qr",
+]
+
+# Peak of the Allan deviation of a unit-variance first-order Gauss-Markov
+# process, max over u = tau/T_c of sqrt((2u - 3 + 4 exp(-u) - exp(-2u)) / u**2)
+# (the GM Allan variance of El-Sheimy, Hou & Niu 2008, Table 1), reached at
+# u = 1.8926; and the flicker floor sqrt(2 ln 2 / pi) of IEEE Std 952 Annex C.
+_GM_ADEV_PEAK = 0.6173642831444414
+_GM_PEAK_TAU = 1.8926178601723587
+_FLICKER_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
+
+
+# --------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True, eq=False)
+class KalmanResult:
+    """Output of :func:`kalman_filter`. Arrays are read-only; copy to modify.
+
+    Attributes
+    ----------
+    estimate : ndarray, shape (n,)
+        x_hat_n, the filtered rate after each measurement (eq. 9). [deg/s]
+    variance : ndarray, shape (n,)
+        P_n, the posterior variance (eq. 12). [(deg/s)^2]
+    gain : ndarray, shape (n,)
+        K_n, the Kalman gain (eq. 11). [1]
+    prior_variance : ndarray, shape (n,)
+        P_pred_n, the predicted variance (eq. 10). [(deg/s)^2]
+    q : float
+        Process noise variance Q per step. [(deg/s)^2]
+    r : float
+        Measurement noise variance R. [(deg/s)^2]
+    x0 : float
+        State before the first measurement. [deg/s]
+    p0 : float
+        Variance before the first measurement. [(deg/s)^2]
+    steady_gain : float
+        K of the algebraic Riccati equation (:func:`steady_state`), the limit of
+        ``gain``. [1]
+    steady_variance : float
+        Posterior P of the algebraic Riccati equation. [(deg/s)^2]
+    settle_index : int
+        First index from which ``gain`` no longer changes: the recursion has
+        reached its floating-point fixed point. That point is where one step's
+        contraction, ``(1 - K)^2``, no longer beats rounding, so it agrees
+        with `steady_gain` to about ``eps / (2 K)`` relative (measured:
+        1e-15 at Q/R = 1e-2, 1e-13 at 1e-6, 1e-12 at 1e-8). Equal to n when
+        the gain is still changing at the last sample.
+    """
+
+    estimate: np.ndarray
+    variance: np.ndarray
+    gain: np.ndarray
+    prior_variance: np.ndarray
+    q: float
+    r: float
+    x0: float
+    p0: float
+    steady_gain: float
+    steady_variance: float
+    settle_index: int
+
+
+@dataclass(frozen=True, eq=False)
+class SmootherResult:
+    """Output of :func:`rts_smoother`. Arrays are read-only; copy to modify.
+
+    Attributes
+    ----------
+    estimate : ndarray, shape (n,)
+        Smoothed rate, the estimate given every measurement. [deg/s]
+    variance : ndarray, shape (n,)
+        Smoothed variance. [(deg/s)^2]
+    gain : ndarray, shape (n,)
+        Smoother gain ``G_k = P_k / (P_k + Q)``; the last is 0 (no later
+        sample), as in filterpy's ``rts_smoother``. [1]
+    filtered : KalmanResult
+        The forward pass it was computed from.
+    """
+
+    estimate: np.ndarray
+    variance: np.ndarray
+    gain: np.ndarray
+    filtered: KalmanResult
+
+
+class SteadyState(NamedTuple):
+    """Solution of the scalar algebraic Riccati equation (see :func:`steady_state`)."""
+
+    gain: float
+    prior_variance: float
+    posterior_variance: float
+
+
+class LowPass(NamedTuple):
+    """The steady filter seen as a first-order low-pass (see :func:`equivalent_lowpass`)."""
+
+    gain: float
+    time_constant: float
+    cutoff: float
+    ramp_lag: float
+
+
+# ------------------------------------------------------------------ validation
+
+
+def _check_qr(q, r):
+    try:
+        q = positive(q, "q", "(deg/s)^2 per step")
+    except GyrolabError as err:
+        raise GyrolabError(
+            f"{err}; with q = 0 the gain decays to 0 and the filter freezes on its first "
+            "estimate, any q > 0 makes it converge to a positive steady gain "
+            "(gyrolab.kalman.noise_to_qr derives q from the Allan fit)"
+        ) from None
+    try:
+        r = positive(r, "r", "(deg/s)^2")
+    except GyrolabError as err:
+        raise GyrolabError(
+            f"{err}; r is the measurement-noise variance per sample, N^2 / dt "
+            "(gyrolab.kalman.noise_to_qr)"
+        ) from None
+    return q, r
+
+
+def _check_start(y, x0, p0):
+    p0 = nonnegative(p0, "p0", "(deg/s)^2")
+    if x0 is None:
+        return float(y[0]), p0
+    try:
+        x0f = float(x0)
+    except (TypeError, ValueError):
+        raise GyrolabError(
+            f"x0 must be a number [deg/s] or None, got {x0!r}; "
+            "pass None to start from the first measurement"
+        ) from None
+    if not math.isfinite(x0f):
+        raise GyrolabError(
+            f"x0 must be finite [deg/s], got {x0!r}; "
+            "pass None to start from the first measurement"
+        )
+    return x0f, p0
+
+
+def _readonly(*arrays):
+    for a in arrays:
+        a.flags.writeable = False
+
+
+# ------------------------------------------------------------------- recursion
+
+
+@njit(cache=True)
+def _riccati_kernel(q, r, p0, pp, k, p):  # pragma: no cover - compiled
+    n = k.size
+    pv = p0
+    p_prev = np.nan
+    p_prev2 = np.nan
+    for i in range(n):
+        ppi = pv + q
+        ki = ppi / (ppi + r)
+        pv = ki * r
+        pp[i] = ppi
+        k[i] = ki
+        p[i] = pv
+        if pv == p_prev or pv == p_prev2:
+            j = i
+            while j > 0 and k[j - 1] == ki:
+                j -= 1
+            return i + 1, j
+        p_prev2 = p_prev
+        p_prev = pv
+    return n, n
+
+
+@njit(cache=True)
+def _transient_kernel(y, k, x, out):  # pragma: no cover - compiled
+    for i in range(out.size):
+        x = x + k[i] * (y[i] - x)
+        out[i] = x
+    return x
+
+
+@njit(cache=True)
+def _backward_variance_kernel(p, g, q, ps, out):  # pragma: no cover - compiled
+    for j in range(out.size - 1, -1, -1):
+        ps = p[j] + g[j] * (ps - (p[j] + q)) * g[j]
+        out[j] = ps
+    return ps
+
+
+@njit(cache=True)
+def _backward_estimate_kernel(x, g, xs, out):  # pragma: no cover - compiled
+    for j in range(out.size - 1, -1, -1):
+        xs = x[j] + g[j] * (xs - x[j])
+        out[j] = xs
+    return xs
+
+
+def _riccati(q, r, p0, n):
+    """Run eqs. 10-12 until the gain stops changing or n steps are done.
+
+    Returns arrays ``pp, k, p`` (prior variance, gain, posterior variance) of
+    length n, filled by the recursion up to ``m`` steps and with the settled
+    values after, and ``settle``: the first index from which the gain is
+    constant, or ``n`` if it never settles. A floating-point 2-cycle (the gain
+    alternating between two neighbouring doubles) counts as settled; the
+    constant then differs from the per-step value by one unit in the last place
+    at every other sample. The loop is compiled (numba), so a gain that needs
+    10^5 steps to settle (small q/r) costs milliseconds, not seconds.
+    """
+    pp, k, p = np.empty(n), np.empty(n), np.empty(n)
+    m, settle = _riccati_kernel(q, r, p0, pp, k, p)
+    pp[m:], k[m:], p[m:] = pp[m - 1], k[m - 1], p[m - 1]
+    return pp, k, p, settle
+
+
+def _forward(y, q, r, x0, p0):
+    """Filter `y`; returns (estimate, variance, gain, prior_variance, settle)."""
+    n = y.size
+    prior, gain, variance, settle = _riccati(q, r, p0, n)
+    # Transient: the time-varying gain, one step at a time (eq. 9 as written).
+    t = min(settle, n)
+    est = np.empty(n)
+    x = _transient_kernel(y, gain, x0, est[:t]) if t > 0 else x0
+    if t < n:
+        _steady_iir(y[t:], gain[-1], x, out=est[t:])
+    return est, variance, gain, prior, settle
+
+
+def _steady_iir(y, k, x_prev, out):
+    """``x_n = x_{n-1} + k (y_n - x_{n-1})`` from ``x_prev``, as an IIR filter.
+
+    lfilter realises ``x_n = a x_{n-1} + b y_n`` with ``a = fl(1 - k)`` and
+    ``b = 1 - a`` (exact by Sterbenz's lemma for k <= 1/2), so its DC gain is
+    1. Its gain b differs from k by ``d = k - b`` (at most half an ulp of 1),
+    which shifts the output by about ``d / k`` times the innovation; for small
+    k and large innovations (a long ramp) that reaches 1e-12, so it is added
+    back by a second filter of the innovations,
+    ``e_n = a e_{n-1} + d (y_n - x_{n-1})``, exact to first order in d.
+    Both run on ``y - x_prev``, so the initial state is 0, rounding scales
+    with the deviation from x_prev rather than with the rate, and a constant
+    input stays exactly constant. The result is written into `out`.
+    """
+    a = 1.0 - k
+    b = 1.0 - a
+    d = k - b
+    u = np.subtract(y, x_prev, out=out)  # `out` serves as scratch first
+    x = lfilter([b], [1.0, -a], u)
+    if d != 0.0:
+        u[1:] -= x[:-1]  # u becomes the innovations y_n - x_{n-1} (offset cancels)
+        x += lfilter([d], [1.0, -a], u)
+    np.add(x, x_prev, out=out)
+
+
+# ---------------------------------------------------------------------- public
+
+
+def kalman_filter(measurements, q, r, x0=None, p0=1.0):
+    """The paper's scalar Kalman filter (eqs. 7-12), Phi = C = 1.
+
+    For each measurement it predicts (eqs. 8, 10), then updates (eqs. 11, 9,
+    12), starting from ``(x0, p0)``: the convention of filterpy's
+    ``KalmanFilter.batch_filter``. The result equals the per-step recursion to
+    rounding; it is computed without a Python loop over the settled part of
+    the record (see the module's docstring).
+
+    Parameters
+    ----------
+    measurements : array_like, shape (n,)
+        y_n, the measured rate, one axis. [deg/s]
+    q : float
+        Q, variance of the state's random-walk increment per sample (eq. 7).
+        Must be > 0: with Q = 0 the gain decays to 0 like 1/n and the filter
+        freezes on its early estimate; any Q > 0 makes the Riccati recursion
+        converge to a positive steady gain. :func:`noise_to_qr` derives it
+        from Allan-variance noise terms. [(deg/s)^2 per step]
+    r : float
+        R, variance of the measurement noise (eq. 7), > 0. [(deg/s)^2]
+    x0 : float or None
+        State before the first measurement. None (the default) takes the first
+        measurement: this is what the paper's ``K_0 = 1`` amounts to, the first
+        estimate equals the first measurement (``gain[0]`` is still
+        ``(p0 + q) / (p0 + q + r)``, but the first innovation is 0). [deg/s]
+    p0 : float
+        P_0, variance before the first measurement, >= 0; the paper's is 1.
+        [(deg/s)^2]
+
+    Returns
+    -------
+    KalmanResult
+        estimate, variance, gain and prior_variance per sample, plus q, r, x0,
+        p0, the steady gain and variance and the index where the gain settles.
+
+    Raises
+    ------
+    InputError
+        If `measurements` is empty, not 1-D or holds NaN/inf.
+    GyrolabError
+        If q <= 0, r <= 0, p0 < 0 or x0 is not finite.
+
+    See Also
+    --------
+    steady_state, equivalent_lowpass : the settled filter in closed form.
+    rts_smoother : the offline, lag-free counterpart.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> y = 5.0 + np.random.default_rng(0).normal(0.0, 0.1, 1000)
+    >>> res = kalman_filter(y, q=1e-4, r=1e-2)
+    >>> round(res.steady_gain, 4)
+    0.0951
+    """
+    y = as_samples(measurements, "measurements")
+    q, r = _check_qr(q, r)
+    x0, p0 = _check_start(y, x0, p0)
+    est, var, gain, prior, settle = _forward(y, q, r, x0, p0)
+    ss = steady_state(q, r)
+    _readonly(est, var, gain, prior)
+    return KalmanResult(
+        estimate=est,
+        variance=var,
+        gain=gain,
+        prior_variance=prior,
+        q=q,
+        r=r,
+        x0=x0,
+        p0=p0,
+        steady_gain=ss.gain,
+        steady_variance=ss.posterior_variance,
+        settle_index=int(settle),
+    )
+
+
+def rts_smoother(measurements, q, r, x0=None, p0=1.0):
+    """Offline Rauch-Tung-Striebel smoother for the paper's model (eq. 7).
+
+    Runs :func:`kalman_filter` forward, then the RTS backward pass (Rauch, Tung
+    & Striebel 1965; Simon, *Optimal State Estimation*, 2006, sec. 9.4.2), with
+    Phi = 1, exactly as filterpy's ``KalmanFilter.rts_smoother``: for
+    ``k = n-2 .. 0``
+
+        P_pred = P_k + Q,    G_k = P_k / P_pred,
+        xs_k = x_k + G_k (xs_{k+1} - x_k),
+        Ps_k = P_k + G_k^2 (Ps_{k+1} - P_pred),
+
+    from ``xs_{n-1} = x_{n-1}``, ``Ps_{n-1} = P_{n-1}``. Each estimate uses
+    the whole record, so the smoother has no lag (unlike the filter, see
+    :func:`equivalent_lowpass`) but cannot run in real time. The backward gain
+    is data-independent and constant wherever the forward gain has settled, so
+    the backward pass is an IIR filter run in reverse there.
+
+    It takes the measurements, not a :class:`KalmanResult`, so the forward
+    pass it relies on is always the matching one; that pass is returned as
+    ``filtered``.
+
+    Parameters
+    ----------
+    measurements : array_like, shape (n,)
+        y_n, the measured rate, one axis. [deg/s]
+    q : float
+        Q, state increment variance per sample, > 0. [(deg/s)^2 per step]
+    r : float
+        R, measurement noise variance, > 0. [(deg/s)^2]
+    x0 : float or None
+        State before the first measurement; None takes the first
+        measurement, as in :func:`kalman_filter`. [deg/s]
+    p0 : float
+        Variance before the first measurement, >= 0. [(deg/s)^2]
+
+    Returns
+    -------
+    SmootherResult
+        estimate, variance and gain per sample, and the forward KalmanResult.
+
+    Raises
+    ------
+    InputError, GyrolabError
+        As :func:`kalman_filter`.
+    """
+    filt = kalman_filter(measurements, q, r, x0=x0, p0=p0)
+    x, p = filt.estimate, filt.variance
+    n = x.size
+    s = min(filt.settle_index, n)
+
+    # Smoother gain: P_k / (P_k + Q) for k < n-1, constant where P is (k >= s).
+    gain = np.empty(n)
+    gain[n - 1] = 0.0
+    t = min(s, n - 1)
+    gain[:t] = p[:t] / (p[:t] + q)
+    if t < n - 1:
+        gain[t : n - 1] = p[t] / (p[t] + q)
+
+    # Smoothed variance, backward: data-independent. In the steady region
+    # (k >= s) iterate until the floating-point fixed point (or 2-cycle), then
+    # fill; below s, step by step.
+    var = np.empty(n)
+    var[n - 1] = p[n - 1]
+    ps = float(p[n - 1])
+    k = n - 2
+    if k >= s:
+        pk = float(p[s])
+        ppk = pk + q
+        g = float(gain[s])
+        prev = prev2 = math.nan
+        while k >= s:
+            ps = pk + g * (ps - ppk) * g
+            var[k] = ps
+            if ps == prev or ps == prev2:
+                var[s:k] = ps
+                k = s - 1
+                break
+            prev2, prev = prev, ps
+            k -= 1
+    if k >= 0:
+        _backward_variance_kernel(p, gain, q, ps, var[: k + 1])
+
+    # Smoothed estimate, backward: reversed IIR over the steady region
+    # xs_k = G xs_{k+1} + (1 - G) x_k, then step by step over the transient.
+    # The pole G is the stored gain and 1 - G is exact when G >= 1/2 (small
+    # Q/R), so no correction like the forward pass's is needed; for G < 1/2
+    # 1 - G is off by under an ulp of a number > 1/2, a relative 1e-16.
+    est = np.empty(n)
+    est[n - 1] = x[n - 1]
+    xs = float(x[n - 1])
+    if t < n - 1:
+        g = float(gain[t])
+        # Offset by xs_{n-1} (zero initial state, rounding relative to it).
+        rev = lfilter([1.0 - g], [1.0, -g], x[n - 2 : (t - 1 if t > 0 else None) : -1] - xs)
+        rev += xs
+        est[t : n - 1] = rev[::-1]
+        xs = float(rev[-1])
+    if t > 0:
+        _backward_estimate_kernel(x, gain, xs, est[:t])
+
+    _readonly(est, var, gain)
+    return SmootherResult(estimate=est, variance=var, gain=gain, filtered=filt)
+
+
+def steady_state(q, r):
+    """Steady gain and variances of the scalar filter: the algebraic Riccati equation.
+
+    With Phi = C = 1 the recursion of eqs. 10-12 converges, for any P_0 >= 0,
+    to the positive root of ``P_pred^2 - Q P_pred - Q R = 0``:
+
+        P_pred = (Q + sqrt(Q^2 + 4 Q R)) / 2,
+        K = P_pred / (P_pred + R),
+        P = (1 - K) P_pred = K R.
+
+    For Q << R, ``K ~ sqrt(Q/R)``.
+
+    Parameters
+    ----------
+    q : float
+        Q, state increment variance per sample, > 0. [(deg/s)^2 per step]
+    r : float
+        R, measurement noise variance, > 0. [(deg/s)^2]
+
+    Returns
+    -------
+    SteadyState
+        Named tuple ``(gain, prior_variance, posterior_variance)``:
+        K [1], P_pred [(deg/s)^2], P [(deg/s)^2].
+    """
+    q, r = _check_qr(q, r)
+    pp = 0.5 * (q + math.sqrt(q * q + 4.0 * q * r))
+    k = pp / (pp + r)
+    return SteadyState(gain=k, prior_variance=pp, posterior_variance=k * r)
+
+
+def equivalent_lowpass(q, r, dt):
+    """The settled filter as a first-order low-pass: time constant, cut-off, lag.
+
+    Once the gain has settled at K (:func:`steady_state`), eq. 9 is the
+    exponential smoother ``x_n = (1 - K) x_{n-1} + K y_n``, transfer function
+    ``H(z) = K / (1 - (1 - K) z^-1)``. Then
+
+    - time constant: its impulse response ``K (1 - K)^n`` decays as
+      ``exp(-n dt / tau)``, ``tau = -dt / ln(1 - K)`` (about ``dt / K`` for
+      small K);
+    - -3 dB cut-off: ``|H(e^{jw})|^2 = 1/2`` at
+      ``cos w = (1 + (1 - K)^2 - 2 K^2) / (2 (1 - K))``, ``f_c = w / (2 pi dt)``;
+      inf when the filter attenuates less than 3 dB up to Nyquist
+      (``K >= 2 (sqrt(2) - 1) = 0.83``);
+    - ramp lag: fed a ramp of slope s, its output settles to the ramp delayed
+      by ``(1 - K) / K`` samples (its group delay at DC), i.e. it reads
+      ``s * ramp_lag`` low with ``ramp_lag = dt (1 - K) / K``. On the paper's
+      rate table (0 to 60 deg/s in 100 s, s = 0.6 deg/s^2) that is the rate
+      error the filter adds during the acceleration.
+
+    Parameters
+    ----------
+    q : float
+        Q, state increment variance per sample, > 0. [(deg/s)^2 per step]
+    r : float
+        R, measurement noise variance, > 0. [(deg/s)^2]
+    dt : float
+        Sample period, > 0. [s]
+
+    Returns
+    -------
+    LowPass
+        Named tuple ``(gain, time_constant, cutoff, ramp_lag)``: K [1],
+        tau [s], f_c [Hz], ramp lag [s].
+    """
+    dt = positive(dt, "dt", "s")
+    k = steady_state(q, r).gain
+    a = 1.0 - k
+    tau = -dt / math.log1p(-k) if k < 1.0 else 0.0
+    cos_w = (1.0 + a * a - 2.0 * k * k) / (2.0 * a) if a > 0.0 else -math.inf
+    cutoff = math.acos(cos_w) / (2.0 * math.pi * dt) if cos_w >= -1.0 else math.inf
+    return LowPass(gain=k, time_constant=tau, cutoff=cutoff, ramp_lag=dt * a / k)
+
+
+def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.0,
+                correlation_time=None):
+    """Q and R of the paper's filter from identified gyro noise terms.
+
+    Derivation (units: rate in deg/s, dt in s; IEEE Std 952-1997 Annex C
+    definitions of N, K, B):
+
+    - R, angle random walk: white rate noise of two-sided PSD N^2 averaged over
+      one sample period dt has variance ``R = N^2 / dt``.
+    - Q, rate random walk: a rate random walk of intensity K (the integral of
+      white noise of PSD K^2) grows by ``K^2 dt`` in variance per sample, which
+      is exactly eq. 7's random-walk state with ``Q_K = K^2 dt``.
+    - Q, bias instability (optional): flicker noise has no exact
+      finite-dimensional model. It is approximated by a first-order
+      Gauss-Markov process of correlation time T_c (El-Sheimy, Hou & Niu,
+      "Analysis and modeling of inertial sensors using Allan variance", IEEE
+      Trans. Instrum. Meas. 57(1), 2008, whose Allan variance of a GM process
+      is used here). Its Allan deviation peaks at ``0.6174 sigma`` at
+      ``tau = 1.89 T_c``; matching that peak to the flicker floor
+      ``sqrt(2 ln 2 / pi) B = 0.6643 B`` gives ``sigma = 1.0760 B``. The GM's
+      exact discrete increment variance is
+      ``Q_B = sigma^2 (1 - exp(-2 dt / T_c))`` (about ``2 sigma^2 dt / T_c``).
+      The paper's state has Phi = 1, not ``exp(-dt / T_c)``, so this term
+      only matches the GM on time scales below T_c; it is a tuning aid, not an
+      exact model. A reasonable T_c is the cluster time of the Allan minimum
+      divided by 1.89.
+
+    ``Q = Q_K + Q_B``.
+
+    Parameters
+    ----------
+    angle_random_walk : float
+        N, > 0. [deg/s/sqrt(Hz)] = [deg/sqrt(s)]
+    dt : float
+        Sample period, > 0. [s]
+    rate_random_walk : float
+        K, >= 0. [deg/s/sqrt(s)]
+    bias_instability : float
+        B, >= 0; if > 0, `correlation_time` is required. [deg/s]
+    correlation_time : float or None
+        T_c of the Gauss-Markov stand-in for B, > 0. [s]
+
+    Returns
+    -------
+    q : float
+        Q, state increment variance per sample. [(deg/s)^2 per step]
+    r : float
+        R, measurement noise variance. [(deg/s)^2]
+
+    Raises
+    ------
+    GyrolabError
+        If an argument is out of range, if B > 0 without a correlation time,
+        or if Q comes out 0 (no rate random walk and no bias instability): the
+        filter needs Q > 0, otherwise its gain decays to 0 and it freezes on
+        its first estimate.
+    """
+    n_arw = positive(angle_random_walk, "angle_random_walk", "deg/s/sqrt(Hz)")
+    dt = positive(dt, "dt", "s")
+    k_rrw = nonnegative(rate_random_walk, "rate_random_walk", "deg/s/sqrt(s)")
+    b = nonnegative(bias_instability, "bias_instability", "deg/s")
+    r = n_arw * n_arw / dt
+    q = k_rrw * k_rrw * dt
+    if b > 0.0:
+        if correlation_time is None:
+            raise GyrolabError(
+                "bias_instability > 0 needs a correlation_time [s] for its Gauss-Markov stand-in; "
+                f"take the cluster time of the Allan minimum divided by {_GM_PEAK_TAU:.2f}, "
+                "or pass bias_instability=0"
+            )
+        tc = positive(correlation_time, "correlation_time", "s")
+        sigma = b * _FLICKER_FLOOR / _GM_ADEV_PEAK
+        q += sigma * sigma * -math.expm1(-2.0 * dt / tc)
+    elif correlation_time is not None:
+        positive(correlation_time, "correlation_time", "s")
+    if not q > 0.0:
+        raise GyrolabError(
+            "q comes out 0 (rate_random_walk = 0 and bias_instability = 0): a constant-rate model "
+            "makes the Kalman gain decay to 0 and the filter freeze on its first estimate; pass the "
+            "rate_random_walk, or the bias_instability with a correlation_time, of the Allan fit, "
+            "or choose a positive q by hand"
+        )
+    return q, r
