@@ -1,0 +1,916 @@
+"""The project's raw log format: what the logger writes to the SD card.
+
+A raw log is two (or three) files with the same stem in one folder:
+
+``<stem>.csv``
+    A header row, then integers only, one row per sample, columns
+    :data:`COLUMNS` = ``t_us,gx,gy,gz,ax,ay,az,temp``:
+
+    - ``t_us``: time since logging start [us]. The SD logger is timer-driven,
+      so time stamps are exact multiples of the sample period and Allan
+      analysis needs no resampling; the reader checks it.
+    - ``gx, gy, gz``: MPU-3050 gyro output per axis [LSB] (int16,
+      131 LSB/(deg/s) at +-250 deg/s).
+    - ``ax, ay, az``: accelerometer output per axis [LSB] (int16). The
+      MPU-3050 has no accelerometer of its own; it reads an external one on
+      its auxiliary I2C bus, here an Analog Devices ADXL345 in
+      full-resolution mode (256 LSB/g, 13 bits at +-16 g).
+    - ``temp``: the MPU-3050's die temperature sensor [LSB] (int16;
+      datasheet: ``T[degC] = 35 + (raw + 13200) / 280``).
+
+``<stem>.meta.json``
+    The format id (:data:`FORMAT_ID`), the sensor constants needed to
+    convert counts to physical units, the sample period, each column's unit
+    and description, and the provenance (for a simulated log: the generator,
+    its algorithm version, the seed and every parameter with its unit).
+    JSON with sorted keys and a trailing newline; no creation time stamps and
+    no absolute paths, so a log regenerates byte for byte.
+
+``<stem>.reference.csv`` (rate-table runs only)
+    ``t_us,commanded_rate_dps``: the table's commanded rate at each sample
+    [deg/s], the reference against which accuracy is judged. Present exactly
+    when the meta file's ``reference`` entry is not null.
+
+Raw data is immutable: :func:`write_raw_log` refuses to overwrite and, by
+default, leaves the files read-only; :func:`read_raw_log` only reads.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ._validate import choice
+from .errors import GyrolabError, InputError
+from .model import MPU3050
+
+__all__ = [
+    "FORMAT_ID",
+    "COLUMNS",
+    "REFERENCE_COLUMNS",
+    "AccelSpec",
+    "Thermometer",
+    "ADXL345",
+    "MPU3050_THERMOMETER",
+    "RawLog",
+    "make_meta",
+    "write_raw_log",
+    "read_raw_log",
+]
+
+#: The format id every ``.meta.json`` carries; bumped on incompatible changes.
+FORMAT_ID = "gyrolab-raw-log/1"
+#: The columns of a raw log's ``.csv``, in the order the logger writes them.
+COLUMNS = ("t_us", "gx", "gy", "gz", "ax", "ay", "az", "temp")
+#: The columns of a rate-table run's ``.reference.csv``.
+REFERENCE_COLUMNS = ("t_us", "commanded_rate_dps")
+
+_INT16 = (-32768, 32767)
+_AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class AccelSpec:
+    """An accelerometer's output constants.
+
+    Attributes
+    ----------
+    name : str
+        The part and its mode.
+    sensitivity : float
+        Scale factor. [LSB/g]
+    count_min, count_max : int
+        The output's range; readings beyond it saturate. [LSB]
+    """
+
+    name: str = "Analog Devices ADXL345, full resolution, +-16 g (on the MPU-3050 auxiliary I2C bus)"
+    sensitivity: float = 256.0
+    count_min: int = -4096
+    count_max: int = 4095
+
+    def to_counts(self, acceleration):
+        """Quantise specific force to output counts, with saturation.
+
+        Parameters
+        ----------
+        acceleration : array_like
+            Specific force along the axis. [g]
+
+        Returns
+        -------
+        counts : ndarray of int16
+            ``clip(round(a * sensitivity), count_min, count_max)``. [LSB]
+        """
+        scaled = np.rint(np.asarray(acceleration, dtype=np.float64) * self.sensitivity)
+        return np.clip(scaled, self.count_min, self.count_max).astype(np.int16)
+
+
+@dataclass(frozen=True)
+class Thermometer:
+    """A temperature sensor's conversion ``T = offset + (raw + count_offset) / sensitivity``.
+
+    Attributes
+    ----------
+    name : str
+        The sensor.
+    offset : float
+        Temperature at ``raw = -count_offset``. [degC]
+    count_offset : float
+        Count offset. [LSB]
+    sensitivity : float
+        Scale factor. [LSB/degC]
+    """
+
+    name: str = "InvenSense MPU-3050 die temperature sensor"
+    offset: float = 35.0
+    count_offset: float = 13200.0
+    sensitivity: float = 280.0
+
+    def to_celsius(self, counts):
+        """Convert sensor counts to temperature.
+
+        Parameters
+        ----------
+        counts : array_like
+            Raw sensor output. [LSB]
+
+        Returns
+        -------
+        temperature : ndarray
+            ``offset + (counts + count_offset) / sensitivity``. [degC]
+        """
+        return self.offset + (np.asarray(counts, dtype=np.float64) + self.count_offset) / self.sensitivity
+
+    def to_counts(self, temperature):
+        """Quantise temperature to sensor counts (int16, saturating).
+
+        Parameters
+        ----------
+        temperature : array_like
+            Die temperature. [degC]
+
+        Returns
+        -------
+        counts : ndarray of int16
+            ``round((T - offset) * sensitivity - count_offset)``. [LSB]
+        """
+        t = np.asarray(temperature, dtype=np.float64)
+        scaled = np.rint((t - self.offset) * self.sensitivity - self.count_offset)
+        return np.clip(scaled, *_INT16).astype(np.int16)
+
+
+#: The accelerometer assumed on the MPU-3050's auxiliary bus (ADXL345
+#: datasheet: 3.9 mg/LSB, i.e. 256 LSB/g, in full-resolution mode).
+ADXL345 = AccelSpec()
+#: The MPU-3050's temperature sensor (MPU-3000/3050 register map:
+#: ``T[degC] = 35 + (raw + 13200) / 280``).
+MPU3050_THERMOMETER = Thermometer()
+
+
+def _column_meta(spec, accel, thermometer):
+    gyro = f"{spec.name} {{}}-axis angular rate output, {spec.sensitivity:g} LSB/(deg/s), +-{spec.full_scale:g} deg/s"
+    acc = f"{accel.name}: {{}}-axis specific force, {accel.sensitivity:g} LSB/g"
+    columns = {
+        "t_us": {
+            "unit": "us",
+            "description": "time since logging start; exact multiples of the sample period (timer-driven logger)",
+        },
+        "temp": {
+            "unit": "LSB",
+            "description": (
+                f"{thermometer.name}; T[degC] = {thermometer.offset:g} + (raw + {thermometer.count_offset:g})"
+                f" / {thermometer.sensitivity:g}"
+            ),
+        },
+    }
+    for axis in _AXES:
+        columns[f"g{axis}"] = {"unit": "LSB", "description": gyro.format(axis)}
+        columns[f"a{axis}"] = {"unit": "LSB", "description": acc.format(axis)}
+    return columns
+
+
+def make_meta(dt, *, description, provenance, reference=False, spec=MPU3050, accel=ADXL345,
+              thermometer=MPU3050_THERMOMETER):
+    """Build the content of a raw log's ``.meta.json``.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period, a whole number of microseconds. [s]
+    description : str
+        What was recorded, under which conditions.
+    provenance : dict
+        Where the data come from. A simulated log gives ``generator``,
+        ``algorithm_version``, ``seed`` and ``parameters`` (every parameter
+        with its unit); a recorded one gives at least ``generator``.
+    reference : bool
+        Whether the log has a ``.reference.csv`` (rate-table runs).
+    spec : GyroSpec
+        The gyro's constants.
+    accel : AccelSpec
+        The accelerometer's constants.
+    thermometer : Thermometer
+        The temperature sensor's conversion.
+
+    Returns
+    -------
+    meta : dict
+        Plain JSON-ready data; :func:`write_raw_log` checks and writes it.
+    """
+    meta = {
+        "format": FORMAT_ID,
+        "description": str(description),
+        "sample_period_s": float(dt),
+        "sensors": {
+            "gyro": {
+                "part": spec.name,
+                "sensitivity_lsb_per_dps": float(spec.sensitivity),
+                "full_scale_dps": float(spec.full_scale),
+            },
+            "accelerometer": {
+                "part": accel.name,
+                "sensitivity_lsb_per_g": float(accel.sensitivity),
+                "count_min_lsb": int(accel.count_min),
+                "count_max_lsb": int(accel.count_max),
+            },
+            "temperature": {
+                "part": thermometer.name,
+                "conversion": "T[degC] = offset_degC + (raw + count_offset_lsb) / sensitivity_lsb_per_degC",
+                "offset_degC": float(thermometer.offset),
+                "count_offset_lsb": float(thermometer.count_offset),
+                "sensitivity_lsb_per_degC": float(thermometer.sensitivity),
+            },
+        },
+        "columns": _column_meta(spec, accel, thermometer),
+        "reference": None,
+        "provenance": provenance,
+    }
+    if reference:
+        meta["reference"] = {
+            "description": "the rate table's commanded rate about the sensor's x axis, the reference for accuracy",
+            "columns": {
+                "t_us": {"unit": "us", "description": "time since logging start, the same as the log's"},
+                "commanded_rate_dps": {"unit": "deg/s", "description": "commanded table rate"},
+            },
+        }
+    return meta
+
+
+# ---------------------------------------------------------------- meta checks
+
+
+def _get(meta, dotted, file, kind):
+    node = meta
+    for i, key in enumerate(dotted.split(".")):
+        if not isinstance(node, dict) or key not in node:
+            raise InputError(
+                f"the meta data has no '{dotted}'",
+                f"add it ({kind}); see gyrolab.logs.make_meta for the layout",
+                file=file,
+            )
+        node = node[key]
+    return node
+
+
+def _get_number(meta, dotted, file, unit, *, positive=True):
+    value = _get(meta, dotted, file, f"a number [{unit}]")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
+        positive and value <= 0
+    ):
+        want = "a positive finite number" if positive else "a finite number"
+        raise InputError(f"'{dotted}' is {value!r}, expected {want} [{unit}]", "correct the meta file", file=file)
+    return float(value)
+
+
+def _period_us(dt, file):
+    us = dt * 1e6
+    whole = round(us)
+    if whole < 1 or abs(us - whole) > 1e-6 * us:
+        raise InputError(
+            f"'sample_period_s' is {dt!r} s, not a whole number of microseconds",
+            "the logger stamps samples in whole microseconds; correct the meta file",
+            file=file,
+        )
+    return int(whole)
+
+
+@dataclass(frozen=True)
+class _Format:
+    """The checked numbers of a meta file (private)."""
+
+    dt: float
+    period_us: int
+    gyro_sensitivity: float
+    accel_sensitivity: float
+    thermometer: Thermometer
+    has_reference: bool
+
+
+def _check_meta(meta, file):
+    if not isinstance(meta, dict):
+        raise InputError(
+            f"the meta data is a {type(meta).__name__}, expected a JSON object",
+            "see gyrolab.logs.make_meta for the layout",
+            file=file,
+        )
+    fmt = meta.get("format")
+    if fmt is None:
+        raise InputError(
+            "the meta data has no 'format'",
+            f"a raw log's meta file starts with \"format\": \"{FORMAT_ID}\"",
+            file=file,
+        )
+    if fmt != FORMAT_ID:
+        raise InputError(
+            f"format is {fmt!r}, this reader reads {FORMAT_ID!r}",
+            "convert the log to this format or read it with the gyrolab version that wrote it",
+            file=file,
+        )
+    dt = _get_number(meta, "sample_period_s", file, "s")
+    period_us = _period_us(dt, file)
+    gyro = _get_number(meta, "sensors.gyro.sensitivity_lsb_per_dps", file, "LSB/(deg/s)")
+    acc = _get_number(meta, "sensors.accelerometer.sensitivity_lsb_per_g", file, "LSB/g")
+    therm = Thermometer(
+        name=str(_get(meta, "sensors.temperature.part", file, "the sensor's name")),
+        offset=_get_number(meta, "sensors.temperature.offset_degC", file, "degC", positive=False),
+        count_offset=_get_number(meta, "sensors.temperature.count_offset_lsb", file, "LSB", positive=False),
+        sensitivity=_get_number(meta, "sensors.temperature.sensitivity_lsb_per_degC", file, "LSB/degC"),
+    )
+    columns = _get(meta, "columns", file, "one entry per column")
+    for name in COLUMNS:
+        entry = columns.get(name) if isinstance(columns, dict) else None
+        if not isinstance(entry, dict) or "unit" not in entry or "description" not in entry:
+            raise InputError(
+                f"'columns.{name}' is missing or lacks 'unit' and 'description'",
+                "describe every column with its unit",
+                file=file,
+            )
+    provenance = _get(meta, "provenance", file, "where the data come from")
+    if not isinstance(provenance, dict) or "generator" not in provenance:
+        raise InputError(
+            "'provenance' must be an object with at least a 'generator'",
+            "say which logger or simulator wrote the data",
+            file=file,
+        )
+    reference = _get(meta, "reference", file, "null, or the reference file's description")
+    if reference is not None and not isinstance(reference, dict):
+        raise InputError(
+            f"'reference' is {reference!r}, expected null or an object",
+            "use null for logs without a commanded-rate reference",
+            file=file,
+        )
+    return _Format(dt, period_us, gyro, acc, therm, reference is not None)
+
+
+# ------------------------------------------------------------------ csv parsing
+
+
+def _decode(raw, file):
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise InputError(
+            f"byte {raw[exc.start]:#04x} is not ASCII",
+            "a raw log holds a header and integers only; was the file saved by a spreadsheet?",
+            file=file,
+            line=line,
+        ) from None
+    if "\r" in text:
+        text = text.replace("\r\n", "\n")
+        if "\r" in text:
+            line = text[: text.index("\r")].count("\n") + 1
+            raise InputError("stray carriage return", "use \\n (or \\r\\n) line ends", file=file, line=line)
+    return text
+
+
+def _split_lines(text, file):
+    if not text:
+        raise InputError("the file is empty", f"a raw log starts with the header row {','.join(COLUMNS)}", file=file)
+    lines = text.split("\n")
+    if lines[-1] == "":
+        lines.pop()
+    return lines
+
+
+def _parse_header(line, expected, file):
+    names = line.split(",")
+    seen = {}
+    for i, name in enumerate(names, start=1):
+        if name in seen:
+            raise InputError(
+                f"column name {name!r} appears twice (columns {seen[name]} and {i})",
+                "each column once",
+                file=file,
+                line=1,
+                column=i,
+            )
+        seen[name] = i
+        if name not in expected:
+            raise InputError(
+                f"unexpected column {name!r}",
+                f"the columns are {','.join(expected)}",
+                file=file,
+                line=1,
+                column=i,
+            )
+    for name in expected:
+        if name not in seen:
+            raise InputError(
+                f"missing column {name!r}",
+                f"the header must name {','.join(expected)}",
+                file=file,
+                line=1,
+            )
+    return names
+
+
+def _parse_body(lines, names, file, *, integer):
+    """Parse data rows into an (n, ncols) array, locating any bad cell (private)."""
+    ncol = len(names)
+    body = lines[1:]
+    if not body:
+        raise InputError("the file has a header but no data rows", "record at least one sample", file=file)
+    fields = np.fromiter((line.count(",") for line in body), dtype=np.int64, count=len(body))
+    bad = np.flatnonzero(fields != ncol - 1)
+    if bad.size:
+        row = int(bad[0])
+        if body[row] == "":
+            raise InputError("empty line", "remove blank lines inside the log", file=file, line=row + 2)
+        raise InputError(
+            f"{fields[row] + 1} fields, expected {ncol} ({','.join(names)})",
+            "every row has one value per column",
+            file=file,
+            line=row + 2,
+        )
+    text = "\n".join(body)
+    pattern = r"[^0-9,\n-]" if integer else r"[^0-9,\n.eE+-]"
+    match = re.search(pattern, text)
+    if match is None:
+        try:
+            values = np.loadtxt(
+                io.StringIO(text), delimiter=",", dtype=np.int64 if integer else np.float64, ndmin=2, comments=None
+            )
+        except (ValueError, OverflowError):
+            values = None
+        if values is not None and values.shape == (len(body), ncol):
+            return values
+    _raise_bad_cell(body, names, file, integer)
+    raise AssertionError("unreachable: _raise_bad_cell always raises")  # pragma: no cover
+
+
+_INT_CELL = re.compile(r"-?[0-9]+")
+_FLOAT_CELL = re.compile(r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?")
+
+
+def _raise_bad_cell(body, names, file, integer):
+    pattern = _INT_CELL if integer else _FLOAT_CELL
+    for row, line in enumerate(body):
+        for col, cell in enumerate(line.split(",")):
+            if pattern.fullmatch(cell):
+                if integer and not -(2**63) <= int(cell) < 2**63:
+                    raise InputError(
+                        f"{cell} is far outside the int16 range",
+                        "raw counts are int16 (-32768..32767)",
+                        file=file,
+                        line=row + 2,
+                        column=names[col],
+                    )
+                continue
+            what = "an empty cell" if cell == "" else f"{cell!r} is not {'an integer' if integer else 'a number'}"
+            hint = (
+                "a raw log holds integers only (counts and microseconds)"
+                if integer
+                else "the commanded rate is a decimal number [deg/s]"
+            )
+            raise InputError(what, hint, file=file, line=row + 2, column=names[col])
+    raise InputError(  # pragma: no cover - the fast path only fails on a bad cell
+        "the data rows could not be parsed", "check the file by hand", file=file
+    )
+
+
+def _where(file, row, column):
+    """InputError location of data row `row` (0-based): a file's line, or a frame's row (private)."""
+    if file is None:
+        return {"what_suffix": f" (row {row})", "where": {"column": column}}
+    return {"what_suffix": "", "where": {"file": file, "line": row + 2, "column": column}}
+
+
+def _check_time(t_us, period_us, file):
+    loc = _where(file, 0, "t_us")
+    if t_us[0] < 0:
+        raise InputError(
+            f"t_us is {t_us[0]}, negative" + loc["what_suffix"],
+            "time counts from the start of logging",
+            **loc["where"],
+        )
+    step = np.diff(t_us)
+    bad = np.flatnonzero(step != period_us)
+    if not bad.size:
+        return
+    i = int(bad[0])
+    loc = _where(file, i + 1, "t_us")
+    if step[i] <= 0:
+        raise InputError(
+            f"t_us goes from {t_us[i]} to {t_us[i + 1]}" + loc["what_suffix"] + ": time must increase from row to row",
+            "the log is out of order or has a repeated sample; it is not a valid raw log",
+            **loc["where"],
+        )
+    raise InputError(
+        f"t_us steps by {step[i]} us from {t_us[i]} to {t_us[i + 1]}" + loc["what_suffix"]
+        + f", but the sample period is {period_us} us",
+        "the logger is timer-driven, so a different step means dropped samples or a wrong "
+        "sample_period_s; split the log at the gap (gyrolab never resamples silently)",
+        **loc["where"],
+    )
+
+
+def _check_int16(values, names, file):
+    for col, name in enumerate(names):
+        if name == "t_us":
+            continue
+        column = values[:, col]
+        out = np.flatnonzero((column < _INT16[0]) | (column > _INT16[1]))
+        if out.size:
+            row = int(out[0])
+            loc = _where(file, row, name)
+            raise InputError(
+                f"{column[row]} is outside the int16 range -32768..32767" + loc["what_suffix"],
+                "raw counts are int16; a value beyond is a corrupt or converted file",
+                **loc["where"],
+            )
+
+
+def _read_table(path, expected, *, integer):
+    file = path
+    with open(path, "rb") as handle:
+        raw = handle.read()
+    lines = _split_lines(_decode(raw, file), file)
+    names = _parse_header(lines[0], expected, file)
+    values = _parse_body(lines, names, file, integer=integer)
+    return names, values
+
+
+# --------------------------------------------------------------------- reading
+
+
+def _stem_of(path):
+    path = Path(path)
+    name = path.name
+    for suffix in (".reference.csv", ".meta.json", ".csv"):
+        if name.endswith(suffix):
+            return path.with_name(name[: -len(suffix)])
+    return path
+
+
+@dataclass(frozen=True, eq=False)
+class RawLog:
+    """A raw log read from disk (:func:`read_raw_log`).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The ``.csv`` file.
+    counts : pandas.DataFrame
+        The samples as stored: ``t_us`` (int64) [us] and the int16 count
+        columns [LSB], in the file's column order.
+    meta : dict
+        The ``.meta.json`` content.
+    reference_frame : pandas.DataFrame or None
+        The ``.reference.csv`` content (``t_us`` [us],
+        ``commanded_rate_dps`` [deg/s]), or None.
+    """
+
+    path: Path
+    counts: pd.DataFrame
+    meta: dict
+    reference_frame: pd.DataFrame | None = None
+
+    def __len__(self):
+        return len(self.counts)
+
+    @property
+    def stem(self):
+        """The log's name without extension."""
+        return _stem_of(self.path).name
+
+    @property
+    def dt(self):
+        """Sample period, from the meta file. [s]"""
+        return float(self.meta["sample_period_s"])
+
+    @property
+    def time(self):
+        """Time since logging start of each sample, ``t_us / 1e6``. [s]"""
+        return self.counts["t_us"].to_numpy(dtype=np.float64) / 1e6
+
+    def rate(self, axis):
+        """Angular rate about one axis, ``counts / sensitivity``.
+
+        Parameters
+        ----------
+        axis : {"x", "y", "z"}
+
+        Returns
+        -------
+        rate : ndarray, shape (n,)
+            [deg/s]
+        """
+        choice(axis, _AXES, "axis")
+        sensitivity = float(self.meta["sensors"]["gyro"]["sensitivity_lsb_per_dps"])
+        return self.counts[f"g{axis}"].to_numpy(dtype=np.float64) / sensitivity
+
+    def acceleration(self, axis):
+        """Specific force along one axis, ``counts / sensitivity``.
+
+        Parameters
+        ----------
+        axis : {"x", "y", "z"}
+
+        Returns
+        -------
+        acceleration : ndarray, shape (n,)
+            [g]
+        """
+        choice(axis, _AXES, "axis")
+        sensitivity = float(self.meta["sensors"]["accelerometer"]["sensitivity_lsb_per_g"])
+        return self.counts[f"a{axis}"].to_numpy(dtype=np.float64) / sensitivity
+
+    @property
+    def temperature(self):
+        """Die temperature, by the meta file's conversion. [degC]"""
+        t = self.meta["sensors"]["temperature"]
+        therm = Thermometer(
+            name=t["part"],
+            offset=t["offset_degC"],
+            count_offset=t["count_offset_lsb"],
+            sensitivity=t["sensitivity_lsb_per_degC"],
+        )
+        return therm.to_celsius(self.counts["temp"].to_numpy())
+
+    @property
+    def reference(self):
+        """The rate table's commanded rate at each sample, or None. [deg/s]"""
+        if self.reference_frame is None:
+            return None
+        return self.reference_frame["commanded_rate_dps"].to_numpy(dtype=np.float64)
+
+
+def _read_meta(path):
+    if not path.is_file():
+        raise InputError(
+            "the meta file is missing",
+            "every raw log needs its <stem>.meta.json beside the <stem>.csv",
+            file=path,
+        )
+    with open(path, "rb") as handle:
+        raw = handle.read()
+    try:
+        meta = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 ({exc.reason})", "save the meta file as UTF-8 JSON", file=path) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"not valid JSON ({exc.msg})", "fix the JSON syntax", file=path, line=exc.lineno, column=exc.colno
+        ) from None
+    return meta
+
+
+def read_raw_log(path):
+    """Read a raw log (``.csv`` + ``.meta.json`` [+ ``.reference.csv``]).
+
+    Every check the format implies is made, and the first failure raised
+    with its file, line and column: missing, unexpected or repeated columns,
+    ragged rows, empty or non-integer cells, counts outside int16, time that
+    does not increase by exactly the sample period, a missing or malformed
+    meta file, a wrong format id, a missing or inconsistent reference file.
+    The files are opened for reading only.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The log's ``.csv`` file or its stem (the path without extension).
+
+    Returns
+    -------
+    RawLog
+
+    Raises
+    ------
+    InputError
+        On any malformed file, naming the file, line and column.
+    """
+    stem = _stem_of(path)
+    csv_path = stem.with_name(stem.name + ".csv")
+    meta_path = stem.with_name(stem.name + ".meta.json")
+    ref_path = stem.with_name(stem.name + ".reference.csv")
+    if not csv_path.is_file():
+        raise InputError(
+            "no such raw log",
+            f"give the path of an existing <stem>.csv or its stem (looked for {csv_path.name})",
+            file=csv_path,
+        )
+    meta = _read_meta(meta_path)
+    fmt = _check_meta(meta, meta_path)
+
+    names, values = _read_table(csv_path, COLUMNS, integer=True)
+    _check_int16(values, names, csv_path)
+    t_col = names.index("t_us")
+    _check_time(values[:, t_col], fmt.period_us, csv_path)
+    counts = pd.DataFrame(
+        {name: values[:, i].astype(np.int64 if name == "t_us" else np.int16) for i, name in enumerate(names)}
+    )
+
+    reference = None
+    if fmt.has_reference:
+        if not ref_path.is_file():
+            raise InputError(
+                "the reference file is missing",
+                f"the meta file announces a reference; put {ref_path.name} beside the log",
+                file=ref_path,
+            )
+        reference = _read_reference(ref_path, counts["t_us"].to_numpy())
+    elif ref_path.exists():
+        raise InputError(
+            "a reference file lies beside a log whose meta file has \"reference\": null",
+            "describe the reference in the meta file, or move the stray file away",
+            file=ref_path,
+        )
+    return RawLog(path=csv_path, counts=counts, meta=meta, reference_frame=reference)
+
+
+def _read_reference(path, t_us):
+    names, values = _read_table(path, REFERENCE_COLUMNS, integer=False)
+    ref_t = values[:, names.index("t_us")]
+    rate = values[:, names.index("commanded_rate_dps")]
+    if not np.isfinite(rate).all():
+        row = int(np.flatnonzero(~np.isfinite(rate))[0])
+        raise InputError(
+            "the commanded rate is not finite", "give a number [deg/s]", file=path, line=row + 2,
+            column="commanded_rate_dps",
+        )
+    if ref_t.size != t_us.size:
+        raise InputError(
+            f"{ref_t.size} rows but the log has {t_us.size} samples",
+            "the reference gives the commanded rate at every sample of the log",
+            file=path,
+        )
+    mismatch = np.flatnonzero(ref_t != t_us)
+    if mismatch.size:
+        row = int(mismatch[0])
+        raise InputError(
+            f"t_us is {ref_t[row]:g} where the log has {t_us[row]}",
+            "the reference's time stamps must be the log's",
+            file=path,
+            line=row + 2,
+            column="t_us",
+        )
+    return pd.DataFrame({"t_us": t_us.astype(np.int64), "commanded_rate_dps": rate})
+
+
+# --------------------------------------------------------------------- writing
+
+
+def _frame_values(frame):
+    if not isinstance(frame, pd.DataFrame):
+        raise GyrolabError(
+            f"frame must be a pandas DataFrame with columns {','.join(COLUMNS)}, got {type(frame).__name__}"
+        )
+    missing = [c for c in COLUMNS if c not in frame.columns]
+    extra = [c for c in frame.columns if c not in COLUMNS]
+    if missing or extra:
+        raise InputError(
+            f"frame has columns {list(frame.columns)}; missing {missing}, unexpected {extra}",
+            f"give exactly {','.join(COLUMNS)}",
+        )
+    cols = []
+    for name in COLUMNS:
+        column = frame[name]
+        if not pd.api.types.is_integer_dtype(column.dtype):
+            raise InputError(
+                f"frame column {name!r} has dtype {column.dtype}, expected integers",
+                "quantise to counts first (gyrolab.model.rate_to_counts)",
+                column=name,
+            )
+        cols.append(column.to_numpy(dtype=np.int64))
+    values = np.column_stack(cols)
+    if values.shape[0] < 1:
+        raise InputError("frame has no rows", "a raw log holds at least one sample")
+    return values
+
+
+def _format_table(header, rows_text):
+    return ",".join(header) + "\n" + rows_text
+
+
+def write_raw_log(stem_path, frame, meta, reference=None, *, read_only=True):
+    """Write a raw log: ``<stem>.csv``, ``<stem>.meta.json`` [, ``<stem>.reference.csv``].
+
+    The data are checked as :func:`read_raw_log` would check them, so every
+    written log reads back. Raw data are immutable: if any of the files
+    exists, nothing is written.
+
+    Parameters
+    ----------
+    stem_path : str or pathlib.Path
+        The log's path without extension (a trailing ``.csv`` is dropped). Its
+        folder must exist.
+    frame : pandas.DataFrame
+        Integer columns :data:`COLUMNS`: ``t_us`` [us], counts [LSB].
+    meta : dict
+        The meta data (:func:`make_meta`); written as JSON with sorted keys,
+        two-space indentation and a trailing newline.
+    reference : pandas.DataFrame, optional
+        ``t_us`` [us] (the log's) and ``commanded_rate_dps`` [deg/s], written
+        with 6 decimals (1e-6 deg/s, far below one gyro count). Required
+        exactly when ``meta["reference"]`` is not None.
+    read_only : bool
+        Leave the written files read-only (mode 0444).
+
+    Returns
+    -------
+    paths : tuple of pathlib.Path
+        The files written.
+
+    Raises
+    ------
+    InputError
+        If a file exists already, or the data or meta data are malformed.
+    """
+    stem = _stem_of(stem_path)
+    csv_path = stem.with_name(stem.name + ".csv")
+    meta_path = stem.with_name(stem.name + ".meta.json")
+    ref_path = stem.with_name(stem.name + ".reference.csv")
+    if not stem.parent.is_dir():
+        raise InputError("the folder does not exist", "create it first", file=stem.parent)
+
+    fmt = _check_meta(meta, None)
+    values = _frame_values(frame)
+    _check_int16(values, COLUMNS, None)
+    _check_time(values[:, 0], fmt.period_us, None)
+    try:
+        meta_text = json.dumps(meta, sort_keys=True, indent=2, allow_nan=False) + "\n"
+    except (TypeError, ValueError) as exc:
+        raise InputError(
+            f"the meta data cannot be written as JSON ({exc})", "use plain numbers, strings, lists and dicts"
+        ) from None
+
+    files = [(csv_path, _format_table(COLUMNS, _int_rows(values)))]
+    if fmt.has_reference != (reference is not None):
+        raise InputError(
+            "meta['reference'] and the reference argument disagree",
+            "give a reference frame exactly when the meta data describe one (make_meta(reference=True))",
+        )
+    if reference is not None:
+        files.append((ref_path, _reference_text(reference, values[:, 0])))
+    files.append((meta_path, meta_text))
+
+    for path, _ in files:
+        if path.exists():
+            raise InputError(
+                "exists already; raw data are immutable",
+                "write to a new stem, or remove the old log by hand if it really must go",
+                file=path,
+            )
+    written = []
+    try:
+        for path, text in files:
+            with open(path, "x", encoding="ascii", newline="\n") as handle:
+                written.append(path)
+                handle.write(text)
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
+    if read_only:
+        for path in written:
+            os.chmod(path, 0o444)
+    return tuple(written)
+
+
+def _int_rows(values):
+    return "".join(",".join(map(str, row)) + "\n" for row in values.tolist())
+
+
+def _reference_text(reference, t_us):
+    if not isinstance(reference, pd.DataFrame) or list(reference.columns) != list(REFERENCE_COLUMNS):
+        raise InputError(
+            "reference must be a DataFrame with columns t_us,commanded_rate_dps",
+            "give the commanded rate [deg/s] at each sample's t_us",
+        )
+    ref_t = reference["t_us"].to_numpy()
+    if ref_t.shape != t_us.shape or not np.array_equal(ref_t, t_us):
+        raise InputError("reference t_us differ from the log's", "give the commanded rate at every sample of the log")
+    rate = reference["commanded_rate_dps"].to_numpy(dtype=np.float64)
+    if not np.isfinite(rate).all():
+        raise InputError("reference commanded_rate_dps has non-finite values", "give finite rates [deg/s]")
+    rows = "".join(f"{t},{r + 0.0:.6f}\n" for t, r in zip(t_us.tolist(), rate.tolist()))
+    return _format_table(REFERENCE_COLUMNS, rows)

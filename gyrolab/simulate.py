@@ -1,0 +1,506 @@
+"""Seeded simulation of an MPU-3050 log from physical noise parameters.
+
+The stochastic rate error of a MEMS gyro is modelled as the sum of three
+independent processes (IEEE Std 952-1997, Annex C), each given by its
+coefficient in datasheet units:
+
+- angle random walk N: white rate noise, two-sided PSD ``N**2``;
+- bias instability B: flicker (1/f) rate noise, two-sided PSD
+  ``B**2 / (2 pi f)`` up to a cutoff f0, whose Allan variance plateau is
+  ``(2 ln 2 / pi) B**2`` (sigma = 0.664 B);
+- rate random walk K: integrated white noise, two-sided PSD
+  ``K**2 / (2 pi f)**2``.
+
+Each sample is the average of these continuous-time processes over its sample
+interval, so the Allan variance at every ``tau = m dt`` is the IEEE one exactly,
+``N**2 / tau + (2 ln 2 / pi) B**2 + K**2 tau / 3`` (:func:`simulate_noise`).
+
+A log (:func:`simulate_log`) adds the paper's deterministic drift (eq. 5:
+constant bias, temperature term, acceleration term, from
+:func:`gyrolab.model.drift_error`) to the true rate and the noise, and
+quantises to the MPU-3050's int16 output with saturation
+(:func:`gyrolab.model.rate_to_counts`); it also quantises the die temperature
+and the external accelerometer (an ADXL345, see :mod:`gyrolab.logs`) to counts.
+
+Reproducibility: a seed always gives the same log. The draws from the one
+Generator are made in a documented, fixed order, and every component's draws
+are made even when its coefficient is zero, so switching one term off leaves
+the others unchanged, sample for sample. :data:`ALGORITHM_VERSION` changes
+whenever the output for a given seed and parameters would change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from numbers import Integral
+
+import numpy as np
+import pandas as pd
+import scipy.fft
+
+from ._validate import as_samples, nonnegative, positive
+from .errors import GyrolabError, InputError
+from .logs import ADXL345, COLUMNS, MPU3050_THERMOMETER, AccelSpec, Thermometer
+from .model import MPU3050, GyroSpec, drift_error, rate_to_counts
+
+__all__ = [
+    "ALGORITHM_VERSION",
+    "DATASHEET_TO_BASE",
+    "GyroNoise",
+    "SimulatedLog",
+    "simulate_noise",
+    "simulate_log",
+]
+
+#: Version of the simulation algorithm: changes only when the output of
+#: :func:`simulate_noise` or :func:`simulate_log` for a given seed and given
+#: parameters would change. Recorded in every simulated log's provenance.
+ALGORITHM_VERSION = "gyrolab.simulate/1"
+
+#: Factor from datasheet units to the deg/s-based units the simulation works
+#: in: N [deg/sqrt(h)] -> [deg/sqrt(s)] = [(deg/s)/sqrt(Hz)], B [deg/h] ->
+#: [deg/s], K [deg/h/sqrt(h)] -> [deg/s/sqrt(s)].
+DATASHEET_TO_BASE = {
+    "angle_random_walk": 1.0 / 60.0,
+    "bias_instability": 1.0 / 3600.0,
+    "rate_random_walk": 1.0 / (3600.0 * 60.0),
+}
+
+
+@dataclass(frozen=True)
+class GyroNoise:
+    """A gyro's stochastic error coefficients, in datasheet units.
+
+    Attributes
+    ----------
+    angle_random_walk : float
+        N, the white rate noise: two-sided PSD ``N**2``, Allan variance
+        ``N**2 / tau`` (IEEE Std 952-1997, C.1.2). [deg/sqrt(h)]
+    bias_instability : float
+        B, the flicker rate noise: two-sided PSD ``B**2 / (2 pi f)`` for
+        f <= f0, Allan variance plateau ``(2 ln 2 / pi) B**2`` for tau >> 1/f0
+        (IEEE Std 952-1997, C.1.3). [deg/h]
+    rate_random_walk : float
+        K, the random walk of the rate: two-sided PSD ``K**2 / (2 pi f)**2``,
+        Allan variance ``K**2 tau / 3`` (IEEE Std 952-1997, C.1.4).
+        [deg/h/sqrt(h)]
+    bias_instability_cutoff : float or None
+        f0, the upper cutoff of the flicker PSD (IEEE Std 952-1997, C.1.3),
+        at most the Nyquist frequency 1/(2 dt) of the simulation. None (the
+        default) is the unlimited 1/f law, whose Allan variance is the
+        plateau at every tau. [Hz]
+
+    Notes
+    -----
+    The MPU-3000/3050 datasheet gives a rate noise spectral density of
+    0.01 (deg/s)/sqrt(Hz), i.e. ``N = 0.6 deg/sqrt(h)``; it states no bias
+    instability or rate random walk (see ``data/README.md`` for the values the
+    project assumes).
+    """
+
+    angle_random_walk: float = 0.0
+    bias_instability: float = 0.0
+    rate_random_walk: float = 0.0
+    bias_instability_cutoff: float | None = None
+
+    def __post_init__(self):
+        nonnegative(self.angle_random_walk, "angle_random_walk", "deg/sqrt(h)")
+        nonnegative(self.bias_instability, "bias_instability", "deg/h")
+        nonnegative(self.rate_random_walk, "rate_random_walk", "deg/h/sqrt(h)")
+        if self.bias_instability_cutoff is not None:
+            positive(self.bias_instability_cutoff, "bias_instability_cutoff", "Hz")
+
+    @classmethod
+    def from_base(cls, angle_random_walk=0.0, bias_instability=0.0, rate_random_walk=0.0,
+                  bias_instability_cutoff=None):
+        """Build from coefficients in deg/s-based units.
+
+        Parameters
+        ----------
+        angle_random_walk : float
+            N. [deg/sqrt(s)] = [(deg/s)/sqrt(Hz)]
+        bias_instability : float
+            B. [deg/s]
+        rate_random_walk : float
+            K. [deg/s/sqrt(s)]
+        bias_instability_cutoff : float or None
+            f0, see the class. [Hz]
+
+        Returns
+        -------
+        GyroNoise
+        """
+        return cls(
+            angle_random_walk=float(angle_random_walk) / DATASHEET_TO_BASE["angle_random_walk"],
+            bias_instability=float(bias_instability) / DATASHEET_TO_BASE["bias_instability"],
+            rate_random_walk=float(rate_random_walk) / DATASHEET_TO_BASE["rate_random_walk"],
+            bias_instability_cutoff=bias_instability_cutoff,
+        )
+
+    @property
+    def base(self):
+        """The coefficients in deg/s-based units.
+
+        Returns
+        -------
+        dict
+            ``angle_random_walk`` [deg/sqrt(s)], ``bias_instability`` [deg/s],
+            ``rate_random_walk`` [deg/s/sqrt(s)].
+        """
+        return {name: getattr(self, name) * factor for name, factor in DATASHEET_TO_BASE.items()}
+
+    def to_params(self):
+        """The coefficients as plain JSON-ready values with units in the keys.
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "angle_random_walk_deg_per_sqrt_h": float(self.angle_random_walk),
+            "bias_instability_deg_per_h": float(self.bias_instability),
+            "rate_random_walk_deg_per_h_per_sqrt_h": float(self.rate_random_walk),
+            "bias_instability_cutoff_hz": (
+                None if self.bias_instability_cutoff is None else float(self.bias_instability_cutoff)
+            ),
+        }
+
+
+@dataclass(frozen=True)
+class SimulatedLog:
+    """A simulated raw log and the truth behind it.
+
+    Attributes
+    ----------
+    frame : pandas.DataFrame
+        The log as the logger stores it (:data:`gyrolab.logs.COLUMNS`):
+        ``t_us`` [us], ``gx, gy, gz`` [LSB], ``ax, ay, az`` [LSB],
+        ``temp`` [LSB]; ready for :func:`gyrolab.logs.write_raw_log`.
+    noise : ndarray, shape (n, 3)
+        The stochastic rate error of each axis, before quantisation. [deg/s]
+    drift : ndarray, shape (n, 3)
+        The deterministic drift of eq. 5 (bias, temperature and acceleration
+        terms) of each axis. [deg/s]
+    """
+
+    frame: pd.DataFrame
+    noise: np.ndarray
+    drift: np.ndarray
+
+
+def _check_count(n):
+    if isinstance(n, bool) or not isinstance(n, Integral) or n < 1:
+        raise GyrolabError(f"n must be a positive whole number of samples, got {n!r}")
+    return int(n)
+
+
+def _check_noise(noise):
+    if not isinstance(noise, GyroNoise):
+        raise GyrolabError(
+            f"noise must be a GyroNoise, got {type(noise).__name__}",
+        )
+    return noise
+
+
+def _flicker_length(n):
+    # Generate on at least twice the record and keep the first n samples, so
+    # that the circular FFT construction does not tie the end of the record
+    # to its start.
+    return scipy.fft.next_fast_len(2 * n, real=True)
+
+
+def simulate_noise(n, dt, noise, rng=None):
+    """Simulate a gyro's stochastic rate error (IEEE Std 952-1997, Annex C).
+
+    Each sample is the average over its sample interval of the sum of three
+    independent continuous-time processes (as an integrating, low-pass
+    filtered sensor output is), with coefficients N, B, K taken from `noise`
+    and converted to deg/s-based units:
+
+    - angle random walk: white rate noise of two-sided PSD ``N**2``; its
+      interval averages are independent with standard deviation
+      ``N / sqrt(dt)``;
+    - bias instability: flicker rate noise of two-sided PSD
+      ``B**2 / (2 pi f)`` (up to f0 if `noise` gives a cutoff); generated by
+      shaping white noise in the frequency domain to the exact PSD of its
+      interval averages, ``sum_j S(f + j/dt) sinc^2((f + j/dt) dt)`` (a
+      Hurwitz-zeta sum, or ``S(f) sinc^2(f dt)`` with a cutoff f0 <= 1/(2 dt)),
+      on ``L >= 2 n`` samples of which the first n are kept (bins from
+      ``1/(L dt)`` up, DC excluded);
+    - rate random walk: ``K W(t)`` with W a standard Wiener process,
+      ``W(0) = 0``; the interval average is the mean of the end points plus
+      an independent Brownian-bridge term of variance ``K**2 dt / 12``.
+
+    Because the samples are interval averages, the Allan variance at every
+    cluster time ``tau = m dt`` is the continuous-time one exactly:
+    ``N**2 / tau + (2 ln 2 / pi) B**2 + K**2 tau / 3`` (for tau short against
+    the record, which bounds the flicker's lowest frequency; without a cutoff).
+
+    Draws from the generator, always all of them and in this order: n
+    standard normals (white), L standard normals (flicker), n standard normals
+    (random-walk increments), n standard normals (random-walk bridge terms).
+    So a seed always gives the same output, and setting one coefficient to
+    zero leaves the other two components unchanged, sample for sample.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dt : float
+        Sample period. [s]
+    noise : GyroNoise
+        The coefficients, in datasheet units.
+    rng : numpy.random.Generator, int or None
+        Source of randomness, passed to :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    rate_error : ndarray, shape (n,)
+        The stochastic rate error. [deg/s]
+
+    Raises
+    ------
+    GyrolabError
+        If n is not a positive integer, dt not positive, noise not a
+        GyroNoise, or its cutoff above the Nyquist frequency ``1/(2 dt)``.
+    """
+    n = _check_count(n)
+    dt = positive(dt, "dt", "s")
+    noise = _check_noise(noise)
+    cutoff = noise.bias_instability_cutoff
+    if cutoff is not None and cutoff > 0.5 / dt:
+        raise GyrolabError(
+            f"bias_instability_cutoff = {cutoff:g} Hz is above the Nyquist frequency {0.5 / dt:g} Hz "
+            "of dt; leave it None for an unlimited 1/f law, or give f0 <= 1/(2 dt)"
+        )
+    rng = np.random.default_rng(rng)
+    base = noise.base
+
+    white = rng.standard_normal(n)
+    length = _flicker_length(n)
+    flicker_seed = rng.standard_normal(length)
+    steps = rng.standard_normal(n)
+    bridge = rng.standard_normal(n)
+
+    out = base["angle_random_walk"] / math.sqrt(dt) * white
+    if base["bias_instability"] > 0:
+        out += _shape_flicker(flicker_seed, dt, base["bias_instability"], cutoff)[:n]
+    if base["rate_random_walk"] > 0:
+        k = base["rate_random_walk"]
+        walk = np.empty(n + 1)
+        walk[0] = 0.0
+        np.cumsum(math.sqrt(dt) * steps, out=walk[1:])
+        out += k * (0.5 * (walk[:-1] + walk[1:]) + math.sqrt(dt / 12.0) * bridge)
+    return out
+
+
+def _flicker_psd(freq, dt, b, cutoff):
+    """Two-sided PSD of the interval averages of flicker noise b**2/(2 pi f) (private).
+
+    Averaging over dt multiplies the continuous PSD by sinc^2(f dt); sampling
+    folds every alias f + j/dt onto f. With u = f dt in (0, 1/2]:
+    ``S_d = b**2 dt sin^2(pi u) / (2 pi^3) * (zeta(3, u) + zeta(3, 1 - u))``
+    (Hurwitz zeta), which tends to b**2/(2 pi f) as f -> 0. With a cutoff
+    f0 <= 1/(2 dt) only the j = 0 term exists: ``S(f) sinc^2(f dt)`` for
+    f <= f0, else 0.
+    """
+    u = freq * dt
+    if cutoff is None:
+        folded = _hurwitz_zeta3(u) + _hurwitz_zeta3(1.0 - u)
+        return b**2 * dt * np.sin(np.pi * u) ** 2 / (2.0 * np.pi**3) * folded
+    psd = b**2 / (2.0 * np.pi * freq) * np.sinc(u) ** 2
+    psd[freq > cutoff] = 0.0
+    return psd
+
+
+def _hurwitz_zeta3(q, terms=8):
+    """Hurwitz zeta(3, q) = sum_{j>=0} (q + j)**-3 for q > 0 (private).
+
+    The first `terms` terms summed, the rest from the Euler-Maclaurin
+    expansion of zeta(3, x) at x = q + terms >= 8:
+    ``x^-2/2 + x^-3/2 + x^-4/4 - x^-6/12 + x^-8/12``, whose first omitted
+    term is below 1e-10 of the sum; about 30 times faster than
+    scipy.special.zeta on large arrays (tests/test_simulate.py compares them).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    total = np.zeros_like(q)
+    for j in range(terms):
+        r = 1.0 / (q + j)
+        total += r * r * r
+    x = 1.0 / (q + terms)
+    x2 = x * x
+    total += x2 * (0.5 + x * 0.5 + x2 * (0.25 + x2 * (-1.0 / 12.0 + x2 / 12.0)))
+    return total
+
+
+def _shape_flicker(white, dt, b, cutoff):
+    """Shape unit white noise to the interval-averaged flicker PSD (private).
+
+    For unit white samples w (two-sided PSD dt), ``irfft(rfft(w) * g)`` has
+    PSD ``g**2 dt`` at each bin, so ``g = sqrt(S_d(f) / dt)``; the DC bin is
+    set to zero.
+    """
+    length = white.size
+    freq = scipy.fft.rfftfreq(length, dt)
+    gain = np.zeros_like(freq)
+    gain[1:] = np.sqrt(_flicker_psd(freq[1:], dt, b, cutoff) / dt)
+    return scipy.fft.irfft(scipy.fft.rfft(white) * gain, n=length)
+
+
+def _axis_noises(noise):
+    if isinstance(noise, GyroNoise):
+        return (noise, noise, noise)
+    try:
+        noises = tuple(noise)
+    except TypeError:
+        raise GyrolabError(
+            f"noise must be a GyroNoise or a sequence of three (x, y, z), got {type(noise).__name__}"
+        ) from None
+    if len(noises) != 3:
+        raise GyrolabError(f"noise must be one GyroNoise or three (x, y, z), got {len(noises)}")
+    return tuple(_check_noise(nz) for nz in noises)
+
+
+def _per_axis(values, name, n, unit):
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape == (3,):
+        arr = np.broadcast_to(arr, (n, 3))
+    if arr.shape != (n, 3):
+        raise InputError(
+            f"{name} must have shape ({n}, 3) or (3,), got {arr.shape}",
+            f"give one column per axis x, y, z in [{unit}]",
+        )
+    for k, axis in enumerate("xyz"):
+        as_samples(arr[:, k], f"{name}[:, {k}] ({axis} axis)")
+    return arr
+
+
+def _period_us(dt):
+    us = dt * 1e6
+    whole = round(us)
+    if whole < 1 or abs(us - whole) > 1e-6 * max(1.0, us):
+        raise GyrolabError(
+            f"dt = {dt!r} s is not a whole number of microseconds; the logger is timer-driven "
+            "and stamps samples in whole microseconds, choose e.g. 0.1 or 0.01"
+        )
+    return int(whole)
+
+
+def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel_noise=0.0,
+                 spec=MPU3050, accel=ADXL345, thermometer=MPU3050_THERMOMETER, rng=None):
+    """Simulate the raw log an MPU-3050 (plus an ADXL345) would write.
+
+    Per axis k the gyro reads (eqs. 1 and 5, scale-factor error B = 0)
+
+        w_k + A_k0 + (t - 25) * 0.1 + 0.1 * a_k + i_k
+
+    with w the true rate, A0 the constant bias, t the die temperature, a the
+    specific force along the axis [g] and i the stochastic error of
+    :func:`simulate_noise`; the result is rounded to counts and saturated at
+    the int16 limits (:func:`gyrolab.model.rate_to_counts`). The accelerometer
+    reads the specific force plus white noise, rounded and saturated to its
+    range; the temperature sensor reads the die temperature, rounded
+    (:meth:`gyrolab.logs.Thermometer.to_counts`). Time stamps are exact
+    multiples of the sample period (a timer-driven logger), starting at 0.
+
+    Draws from the generator in this order: the gyro noise of the x, y and z
+    axes (each as :func:`simulate_noise` documents), then n standard normals
+    for each of the accelerometer's x, y and z axes (always drawn, even when
+    `accel_noise` is zero).
+
+    Parameters
+    ----------
+    true_rate : array_like, shape (n, 3)
+        True angular rate about the sensor's x, y, z axes. [deg/s]
+    dt : float
+        Sample period, a whole number of microseconds. [s]
+    bias : array_like, shape (3,)
+        A0, the constant zero-rate bias of each axis (eq. 5). [deg/s]
+    temperature : array_like, shape (n,)
+        Die temperature. [degC]
+    acceleration : array_like, shape (n, 3) or (3,)
+        Specific force along the sensor axes (what an accelerometer reads:
+        +1 g along the axis that points up at rest). Feeds the gyro's
+        g-sensitivity term of eq. 5 and the accelerometer columns. [g]
+    noise : GyroNoise or sequence of three GyroNoise
+        The stochastic error coefficients, one for all axes or one per axis.
+    accel_noise : float or array_like, shape (3,)
+        Per-sample standard deviation of the accelerometer's white noise, one
+        for all axes or one per axis. [g]
+    spec : GyroSpec
+        The gyro's constants (sensitivity, temperature and g coefficients).
+    accel : AccelSpec
+        The accelerometer's constants.
+    thermometer : Thermometer
+        The temperature sensor's conversion.
+    rng : numpy.random.Generator, int or None
+        Source of randomness, passed to :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    SimulatedLog
+        The counts as a DataFrame in the raw-log layout, plus the noise and
+        the drift that went into the gyro columns. [deg/s]
+
+    Raises
+    ------
+    InputError
+        If an array has the wrong shape or non-finite values.
+    GyrolabError
+        If dt is not a positive whole number of microseconds, or an option is
+        of the wrong type.
+    """
+    if not isinstance(spec, GyroSpec):
+        raise GyrolabError(f"spec must be a GyroSpec, got {type(spec).__name__}")
+    if not isinstance(accel, AccelSpec):
+        raise GyrolabError(f"accel must be an AccelSpec, got {type(accel).__name__}")
+    if not isinstance(thermometer, Thermometer):
+        raise GyrolabError(f"thermometer must be a Thermometer, got {type(thermometer).__name__}")
+    dt = positive(dt, "dt", "s")
+    period_us = _period_us(dt)
+    rate = np.asarray(true_rate, dtype=np.float64)
+    if rate.ndim != 2 or rate.shape[1] != 3 or rate.shape[0] < 1:
+        raise InputError(
+            f"true_rate must have shape (n, 3), got {rate.shape}",
+            "give one column per axis x, y, z in [deg/s]",
+        )
+    n = rate.shape[0]
+    rate = _per_axis(rate, "true_rate", n, "deg/s")
+    bias = np.asarray(bias, dtype=np.float64)
+    if bias.shape != (3,) or not np.isfinite(bias).all():
+        raise InputError(f"bias must be three finite numbers (x, y, z), got {bias!r}", "give A0 per axis in [deg/s]")
+    temp = as_samples(temperature, "temperature")
+    if temp.size != n:
+        raise InputError(
+            f"temperature has {temp.size} samples but true_rate has {n}",
+            "give the die temperature at every sample in [degC]",
+        )
+    acc = _per_axis(acceleration, "acceleration", n, "g")
+    sigma_acc = np.asarray(accel_noise, dtype=np.float64)
+    sigma_acc = np.broadcast_to(sigma_acc, (3,)) if sigma_acc.ndim == 0 else sigma_acc
+    if sigma_acc.shape != (3,):
+        raise GyrolabError(f"accel_noise must be one number or three (x, y, z), got shape {sigma_acc.shape}")
+    for k, s in enumerate(sigma_acc):
+        nonnegative(s, f"accel_noise[{k}]", "g")
+    noises = _axis_noises(noise)
+    rng = np.random.default_rng(rng)
+
+    gyro_noise = np.column_stack([simulate_noise(n, dt, nz, rng) for nz in noises])
+    acc_noise = np.column_stack([s * rng.standard_normal(n) for s in sigma_acc])
+
+    drift = drift_error(bias[None, :], temp[:, None], acc, spec=spec)
+    gyro_counts = rate_to_counts(rate + drift + gyro_noise, spec)
+    acc_counts = accel.to_counts(acc + acc_noise)
+    temp_counts = thermometer.to_counts(temp)
+
+    t_us = np.arange(n, dtype=np.int64) * period_us
+    columns = {
+        "t_us": t_us,
+        "gx": gyro_counts[:, 0], "gy": gyro_counts[:, 1], "gz": gyro_counts[:, 2],
+        "ax": acc_counts[:, 0], "ay": acc_counts[:, 1], "az": acc_counts[:, 2],
+        "temp": temp_counts,
+    }
+    frame = pd.DataFrame({name: columns[name] for name in COLUMNS})
+    return SimulatedLog(frame=frame, noise=gyro_noise, drift=drift)
+
