@@ -33,16 +33,17 @@ class TrackingError:
         Mean error (estimate - reference): a residual bias, or a lag on a ramp. [deg/s]
     std : float
         Standard deviation of the error about its mean: the noise left. [deg/s]
-    lag : float
-        Delay of the estimate behind the reference that best explains it
-        (:func:`estimate_lag`); 0 for a constant reference. [s]
+    lag : float or None
+        Delay of a filter's output behind the filter's input
+        (:func:`estimate_lag`); None for a series that is not a filter's output,
+        or when the reference is constant (a delay is then unobservable). [s]
     """
 
     rmse: float
     max_abs: float
     mean: float
     std: float
-    lag: float
+    lag: float | None
 
     def as_dict(self):
         """The fields as a plain dict (for values files and tables)."""
@@ -75,7 +76,8 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
     dt : float
         Sample period. [s]
     max_lag : float, optional
-        Longest lag searched; default a quarter of the record. [s]
+        Longest lag searched; default three quarters of the record (the
+        comparison then still rests on the last quarter). [s]
 
     Returns
     -------
@@ -89,7 +91,7 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
     if np.ptp(ref) == 0:
         return 0.0
     t = np.arange(ref.size) * dt
-    max_lag = t[-1] / 4 if max_lag is None else positive(max_lag, "max_lag", "s")
+    max_lag = 0.75 * t[-1] if max_lag is None else positive(max_lag, "max_lag", "s")
 
     def cost(lag):
         shifted = np.interp(t - lag, t, ref)
@@ -106,8 +108,12 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
     return float(res.x)
 
 
-def tracking_error(estimate, reference, dt):
+def tracking_error(estimate, reference, dt, *, filter_input=None):
     """Error statistics of a rate estimate against the reference rate.
+
+    The lag is measured between a filter's output and its own input, not against
+    the reference: on a ramp a constant bias and a delay produce the same error,
+    so only the filter's delay can be told apart.
 
     Parameters
     ----------
@@ -116,20 +122,26 @@ def tracking_error(estimate, reference, dt):
         rate table's commanded rate. [deg/s]
     dt : float
         Sample period. [s]
+    filter_input : array_like, shape (n,), optional
+        What the filter that produced `estimate` was fed; give it to measure the
+        filter's lag.
 
     Returns
     -------
     TrackingError
-        RMSE, max, mean and std of the error [deg/s], and the lag [s].
+        RMSE, max, mean and std of the error [deg/s], and the lag [s] or None.
     """
     est, ref = _pair(estimate, reference)
     err = est - ref
+    lag = None
+    if filter_input is not None and np.ptp(ref) > 0:
+        lag = estimate_lag(est, _pair(filter_input, ref)[0], dt)
     return TrackingError(
         rmse=float(np.sqrt(np.mean(err**2))),
         max_abs=float(np.max(np.abs(err))),
         mean=float(np.mean(err)),
         std=float(np.std(err)),
-        lag=estimate_lag(est, ref, dt),
+        lag=lag,
     )
 
 
@@ -165,6 +177,6 @@ def q_tradeoff(measured, reference, dt, r, qs, x0=None, p0=1.0):
     for q in qs:
         res = kalman_filter(measured, q, r, x0=x0, p0=p0)
         row = {"q": float(q), "gain": float(res.gain[-1])}
-        row.update(tracking_error(res.estimate, reference, dt).as_dict())
+        row.update(tracking_error(res.estimate, reference, dt, filter_input=measured).as_dict())
         rows.append(row)
     return rows

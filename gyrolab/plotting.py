@@ -141,7 +141,7 @@ def plot_noise_fit(fit, tau, ax=None, *, terms=True, **style):
     style.setdefault("ls", "--")
     ax.loglog(tau, fit.predict(tau), label=style.pop("label", f"fit ({fit.method})"), **style)
     if terms:
-        for name, curve in fit.term_curves(tau).items():
+        for name, curve in fit.predict_terms(tau).items():
             if np.any(curve > 0):
                 ax.loglog(tau, curve, ls=":", lw=0.9, label=name)
     return ax

@@ -1,0 +1,272 @@
+"""The paper's pipeline, step by step, as the figure notebooks use it.
+
+Small functions that several notebooks need: read a raw log by its
+project-relative path, choose the filter's Q and R from identified noise terms
+(the paper gives neither), run the rate-table comparison (raw, eq. 5
+compensation, Kalman filter, RTS smoother), and turn results into the tables
+that the values files carry into the report.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import allan, kalman, model
+from ._validate import choice
+from .errors import InputError
+from .logs import read_raw_log
+from .report import resolve
+
+__all__ = [
+    "load_log",
+    "identify_noise",
+    "filter_tuning",
+    "rate_table_run",
+    "noise_table",
+    "error_table",
+    "tradeoff_table",
+    "readoff_values",
+    "show_table",
+]
+
+
+def load_log(path):
+    """Read one of the project's raw logs given relative to the project folder.
+
+    Parameters
+    ----------
+    path : str or Path
+        E.g. ``"data/raw/static_short.csv"``.
+
+    Returns
+    -------
+    gyrolab.logs.RawLog
+    """
+    return read_raw_log(resolve(path))
+
+
+def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
+    """Overlapping Allan deviation on a log grid and the weighted noise-term fit (eqs. 13-14).
+
+    Parameters
+    ----------
+    rate : array_like, shape (n,)
+        Static rate record. [deg/s]
+    dt : float
+        Sample period. [s]
+    terms : tuple of str
+        Noise terms to fit (IEEE Std 952 symbols).
+    per_decade : int
+        Density of the tau grid. [points per decade]
+
+    Returns
+    -------
+    result : gyrolab.allan.AllanResult
+    fit : gyrolab.allan.NoiseFit
+    """
+    result = allan.allan_deviation(rate, dt, taus="log", per_decade=per_decade)
+    return result, allan.fit_noise_terms(result, method="weighted", terms=terms)
+
+
+def filter_tuning(noise_log, axis="x", *, q=None, r=None):
+    """Q and R for the paper's filter, from the noise terms of a static log.
+
+    The paper states neither. R = N^2/dt and Q = K^2 dt
+    (:func:`gyrolab.kalman.noise_to_qr`) from the angle random walk N and rate
+    random walk K identified on `noise_log`; a value passed as `q` or `r`
+    overrides its derived counterpart.
+
+    Parameters
+    ----------
+    noise_log : str or Path
+        A long static raw log (project-relative or absolute).
+    axis : {"x", "y", "z"}
+        Gyro axis.
+    q, r : float, optional
+        Overrides. [(deg/s)^2]
+
+    Returns
+    -------
+    dict
+        ``q``, ``r`` [(deg/s)^2], ``N`` [deg/s/sqrt(Hz)], ``K`` [deg/s/sqrt(s)],
+        ``dt`` [s] and ``source``, a sentence saying where each came from.
+    """
+    raw = load_log(noise_log)
+    _, fit = identify_noise(raw.rate(axis), raw.dt)
+    n, k = fit.angle_random_walk, fit.rate_random_walk or 0.0
+    q_derived, r_derived = kalman.noise_to_qr(n, raw.dt, rate_random_walk=k)
+    source = (
+        f"Q = K^2 dt and R = N^2/dt from the noise terms of {noise_log} "
+        f"(N = {n * 60:.3g} deg/sqrt(h), K = {k * 216000:.3g} deg/h/sqrt(h), dt = {raw.dt:g} s)"
+    )
+    if q is not None or r is not None:
+        source += "; overridden: " + ", ".join(
+            f"{name} = {value:g}" for name, value in (("Q", q), ("R", r)) if value is not None
+        )
+    return {
+        "q": float(q_derived if q is None else q),
+        "r": float(r_derived if r is None else r),
+        "N": float(n),
+        "K": float(k),
+        "dt": float(raw.dt),
+        "source": source,
+    }
+
+
+def _phases(reference):
+    """Split a rate-table run into its ramp and constant-rate phases (index slices)."""
+    ref = np.asarray(reference, dtype=float)
+    top = ref.max()
+    reached = int(np.flatnonzero(ref >= top - 1e-9 * max(abs(top), 1.0))[0])
+    return {"ramp": slice(0, reached), "constant": slice(reached, ref.size)}
+
+
+def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
+    """The paper's rate-table comparison (Figs 4-5) on one phase of the run.
+
+    The paper records the ramp and the constant-rate phase as two records of
+    1000 samples each; each is compensated and filtered on its own here, the
+    filter starting from the phase's first sample.
+
+    Parameters
+    ----------
+    log : str or Path
+        Rate-table raw log with its commanded-rate reference.
+    static_log : str or Path
+        Static log whose constant zero-offset J (eq. 6) is the bias A0 of eq. 5.
+    noise_log : str or Path
+        Long static log whose noise terms give R and the static Q (:func:`filter_tuning`).
+    phase : {"ramp", "constant"}
+        Which phase: the uniform acceleration, or the constant rate.
+    axis : {"x", "y", "z"}
+        The axis along the table's rotation axis.
+    q_table : float
+        Q for a moving table. [(deg/s)^2]
+
+    Returns
+    -------
+    dict
+        ``time`` [s], ``dt`` [s], ``reference`` [deg/s], ``bias`` J [deg/s],
+        ``r``, ``q_static``, ``q_table`` [(deg/s)^2], ``series`` (name -> rate
+        [deg/s]: raw, eq. 5 compensation, the filter with each Q, the RTS
+        smoother), ``errors`` (name -> :class:`gyrolab.evaluate.TrackingError`,
+        the filters' lag measured against their input) and ``lowpass`` (name ->
+        the settled filter's :func:`gyrolab.kalman.equivalent_lowpass`, whose
+        ``ramp_lag`` is the closed-form lag to compare with the measured one).
+    """
+    from .evaluate import tracking_error
+
+    choice(phase, ("ramp", "constant"), "phase")
+    raw = load_log(log)
+    if raw.reference is None:
+        raise InputError(
+            "no commanded-rate reference beside the log",
+            "a rate-table log needs its <stem>.reference.csv",
+            file=resolve(log),
+        )
+    sel = _phases(raw.reference)[phase]
+    bias = model.split_zero_offset(load_log(static_log).rate(axis)).constant
+    tuning = filter_tuning(noise_log, axis)
+    r, q_static, q_table = tuning["r"], tuning["q"], float(q_table)
+    measured = raw.rate(axis)[sel]
+    compensated = model.compensate(
+        measured, bias, raw.temperature[sel], raw.acceleration(axis)[sel]
+    )
+    reference = raw.reference[sel]
+    filters = {
+        "+ Kalman, static Q": (kalman.kalman_filter, q_static),
+        "+ Kalman, table Q": (kalman.kalman_filter, q_table),
+        "+ RTS smoother, table Q": (kalman.rts_smoother, q_table),
+    }
+    series = {"raw": measured, "compensated (eq. 5)": compensated}
+    errors = {name: tracking_error(v, reference, raw.dt) for name, v in series.items()}
+    for name, (run, q) in filters.items():
+        series[name] = run(compensated, q, r).estimate
+        errors[name] = tracking_error(series[name], reference, raw.dt, filter_input=compensated)
+    return {
+        "time": raw.time[sel],
+        "dt": raw.dt,
+        "reference": reference,
+        "bias": bias,
+        "r": r,
+        "q_static": q_static,
+        "q_table": q_table,
+        "series": series,
+        "errors": errors,
+        "lowpass": {
+            "static Q": kalman.equivalent_lowpass(q_static, r, raw.dt),
+            "table Q": kalman.equivalent_lowpass(q_table, r, raw.dt),
+        },
+    }
+
+
+def noise_table(fits):
+    """The noise terms of several fits side by side, in datasheet units.
+
+    Parameters
+    ----------
+    fits : dict
+        Label -> :class:`gyrolab.allan.NoiseFit`; all fitted with the same terms.
+
+    Returns
+    -------
+    dict
+        ``{"columns": [...], "rows": [[...], ...], "note": str}`` for a values file;
+        a term left undefined by a negative coefficient shows as None.
+    """
+    labels = list(fits)
+    symbols = list(fits[labels[0]].terms)
+    columns = ["term", "unit"]
+    for label in labels:
+        columns += [label, "1σ"]
+    rows = []
+    for symbol in symbols:
+        first = fits[labels[0]].terms[symbol]
+        row = [f"{first.name} ({symbol})", first.in_units("datasheet")[2]]
+        for label in labels:
+            value, sigma, _ = fits[label].terms[symbol].in_units("datasheet")
+            row += [value, sigma]
+        rows.append(row)
+    return {
+        "columns": columns,
+        "rows": rows,
+        "note": ("A dash: the term is undefined because ordinary least squares gave its coefficient A_n < 0, "
+                 "or (1σ column) the non-negative fit put it at its bound 0. Uncertainties are 1σ from the "
+                 "fit's covariance and optimistic, since neighbouring Allan points are correlated."),
+    }
+
+
+def error_table(errors):
+    """Tracking errors (:class:`gyrolab.evaluate.TrackingError` by name) as a table."""
+    columns = ["series", "RMSE [deg/s]", "max |error| [deg/s]", "mean error [deg/s]", "std [deg/s]", "lag [s]"]
+    rows = [[name, e.rmse, e.max_abs, e.mean, e.std, e.lag] for name, e in errors.items()]
+    return {"columns": columns, "rows": rows}
+
+
+def tradeoff_table(rows):
+    """Rows of :func:`gyrolab.evaluate.q_tradeoff` as a table."""
+    columns = ["Q [(deg/s)^2]", "steady gain", "RMSE [deg/s]", "std [deg/s]", "lag [s]", "max |error| [deg/s]"]
+    return {
+        "columns": columns,
+        "rows": [[r["q"], r["gain"], r["rmse"], r["std"], r["lag"], r["max_abs"]] for r in rows],
+    }
+
+
+def readoff_values(readoff):
+    """The classic slope read-offs (:func:`gyrolab.allan.read_off_terms`) as quoted values, datasheet units."""
+    out = {}
+    for symbol, item in readoff.items():
+        if item.value is None:
+            out[f"slope read-off {symbol}"] = f"none ({item.reason})"
+        else:
+            value, unit = allan.convert_term(symbol, item.value, "datasheet")
+            out[f"slope read-off {symbol} [{unit}]"] = value
+    return out
+
+
+def show_table(table):
+    """Display a values-file table in a notebook (as a pandas DataFrame)."""
+    import pandas as pd
+    from IPython.display import display
+
+    display(pd.DataFrame(table["rows"], columns=table["columns"]))
