@@ -23,6 +23,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -421,8 +422,9 @@ def main(argv=None):
     try:
         if args.command == "run":
             params = {k: _parse_param(v) for k, v in args.parameter}
+            start = time.perf_counter()
             out = run_notebook(args.notebook, args.out_dir, params, progress=not args.no_progress)
-            print(f"gyrolab report: {args.notebook} -> {out}", file=sys.stderr)
+            print(f"gyrolab report: {args.notebook} -> {out} ({time.perf_counter() - start:.1f} s)", file=sys.stderr)
         else:
             print(f"gyrolab report: wrote {build_index(args.report_dir)}", file=sys.stderr)
     except GyrolabError as exc:
