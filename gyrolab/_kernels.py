@@ -1,0 +1,314 @@
+"""Compiled kernels behind :mod:`gyrolab.allan` (private).
+
+All kernels work on ``S``, the cumulative sum of the mean-removed rate
+(``S[0] = 0``, ``S[i] = sum_{k < i} (y_k - mean(y))``), so that a cluster sum of
+``m`` samples starting at ``i`` is ``S[i + m] - S[i]``: streaming passes over
+``S`` replace the per-tau copies a vectorised numpy version would make.
+
+Parallel work is split over blocks of the sample index, not over taus, so that
+both cores stay busy whatever the tau grid, and the blocks' partial sums are
+added at the end (which also keeps rounding errors small). Compiled by numba
+with ``cache=True``; ``python -m gyrolab._warmup`` fills the cache at install
+time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = []
+
+#: Samples per work block of the overlapping sum (8192 float64 = 64 KiB, cache-sized).
+BLOCK = 8192
+#: Cluster means per work block of the noise identification.
+ID_BLOCK = 65536
+#: Sums the noise identification collects per cluster size (see _id_block).
+_N_ID_SUMS = 10
+
+
+@njit(cache=True)
+def centred_cumsum(y, mean, out):
+    """Fill ``out`` (length n + 1) with the cumulative sum of ``y - mean``.
+
+    Plain sequential summation suffices: a second difference
+    ``S[i+2m] - 2 S[i+m] + S[i]`` only sees the rounding errors made over its own
+    span of 2m steps (about ``sqrt(2m)`` ulps of ``|S|``), and removing the mean
+    keeps ``|S|`` small. Against an extended-precision reference the Allan
+    variance of 10^7 white samples came out within 2e-14 relative.
+    """
+    n = y.shape[0]
+    out[0] = 0.0
+    s = 0.0
+    for i in range(n):
+        s += y[i] - mean
+        out[i + 1] = s
+
+
+# ---------------------------------------------------------------------------
+# Allan variance sums
+# ---------------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath={"reassoc"})
+def _overlapping_block(S, i0, length, m):
+    """sum_{i=i0}^{i0+length-1} (S[i+2m] - 2 S[i+m] + S[i])**2, on slices so that it vectorises."""
+    a = S[i0 : i0 + length]
+    b = S[i0 + m : i0 + m + length]
+    c = S[i0 + 2 * m : i0 + 2 * m + length]
+    acc = 0.0
+    for i in range(length):
+        d = c[i] - 2.0 * b[i] + a[i]
+        acc += d * d
+    return acc
+
+
+@njit(cache=True, parallel=True)
+def _overlapping_sums(S, ms):
+    n = S.shape[0] - 1
+    nt = ms.shape[0]
+    nblk = (n + BLOCK - 1) // BLOCK
+    part = np.zeros((nblk, nt))
+    for q in prange(nblk):
+        i0 = q * BLOCK
+        for k in range(nt):
+            m = ms[k]
+            length = min(BLOCK, n - 2 * m + 1 - i0)
+            if length > 0:
+                part[q, k] = _overlapping_block(S, i0, length, m)
+    out = np.zeros(nt)
+    for k in range(nt):
+        for q in range(nblk):
+            out[k] += part[q, k]
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _nonoverlapping_sums(S, ms):
+    n = S.shape[0] - 1
+    out = np.zeros(ms.shape[0])
+    for k in prange(ms.shape[0]):
+        m = ms[k]
+        acc = 0.0
+        for j in range(n // m - 1):
+            i = j * m
+            d = S[i + 2 * m] - 2.0 * S[i + m] + S[i]
+            acc += d * d
+        out[k] = acc
+    return out
+
+
+def second_difference_sums(S, ms, overlapping):
+    """Sums of squared second differences of cluster sums, per cluster size.
+
+    For each ``m = ms[k]`` returns ``sum_i (S[i + 2m] - 2 S[i + m] + S[i])**2``
+    over ``i = 0, 1, ..., n - 2m`` (overlapping, NIST SP 1065 eq. 11) or over
+    ``i = 0, m, 2m, ...`` while ``i + 2m <= n`` (non-overlapping, the paper's
+    eq. 13; n/m terms per m, so cheap). Requires ``2 m <= n``. The overlapping
+    sums run block by block over i, every tau per block while the block is in
+    cache; within a block the compiler may reassociate (vectorise) the
+    additions, which changes the result only by rounding.
+    """
+    ms = np.ascontiguousarray(ms, dtype=np.int64)
+    if overlapping:
+        return _overlapping_sums(S, ms)
+    return _nonoverlapping_sums(S, ms)
+
+
+# ---------------------------------------------------------------------------
+# Lag-1 autocorrelation noise identification
+# ---------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _id_block(S, m, j0, j1, tbar, out):
+    """Add to `out` the sums over cluster means j0 <= j < j1 (j0 >= 3) that the noise ID needs.
+
+    With e_j = (S[(j+1)m] - S[jm]) / m, w_j = e_j - e_{j-1}, v_j = w_j - w_{j-1},
+    t_j = j - tbar: out += [sum e, sum t e, sum e^2, sum e_{j-1} e_j, sum w,
+    sum w^2, sum w_{j-1} w_j, sum v, sum v^2, sum v_{j-1} v_j].
+    """
+    inv_m = 1.0 / m
+    e3 = (S[(j0 - 2) * m] - S[(j0 - 3) * m]) * inv_m
+    e2 = (S[(j0 - 1) * m] - S[(j0 - 2) * m]) * inv_m
+    e = (S[j0 * m] - S[(j0 - 1) * m]) * inv_m
+    w = e - e2
+    v = w - (e2 - e3)
+    sum_e = sum_te = sum_ee = sum_ep = 0.0
+    sum_w = sum_ww = sum_wp = 0.0
+    sum_v = sum_vv = sum_vp = 0.0
+    prev = S[j0 * m]
+    t = j0 - tbar
+    for j in range(j0, j1):
+        cur = S[(j + 1) * m]
+        e_new = (cur - prev) * inv_m
+        prev = cur
+        w_new = e_new - e
+        v_new = w_new - w
+        sum_e += e_new
+        sum_te += t * e_new
+        sum_ee += e_new * e_new
+        sum_ep += e * e_new
+        sum_w += w_new
+        sum_ww += w_new * w_new
+        sum_wp += w * w_new
+        sum_v += v_new
+        sum_vv += v_new * v_new
+        sum_vp += v * v_new
+        e, w, v = e_new, w_new, v_new
+        t += 1.0
+    out[0] += sum_e
+    out[1] += sum_te
+    out[2] += sum_ee
+    out[3] += sum_ep
+    out[4] += sum_w
+    out[5] += sum_ww
+    out[6] += sum_wp
+    out[7] += sum_v
+    out[8] += sum_vv
+    out[9] += sum_vp
+
+
+@njit(cache=True)
+def _lag1(sum_x, sum_xx, sum_xy, first, last, length):
+    """Lag-1 autocorrelation (Riley & Greenhall 2004, eq. 2) of a series x_0..x_{L-1} from its sums.
+
+    ``sum_xy = sum_{j<L-1} x_j x_{j+1}``; the mean is removed by expansion,
+    ``sum (x_j - mu)(x_{j+1} - mu) = sum_xy - mu (2 sum_x - first - last) + (L - 1) mu^2``.
+    NaN when the series is constant.
+    """
+    mu = sum_x / length
+    den = sum_xx - length * mu * mu
+    num = sum_xy - mu * (2.0 * sum_x - first - last) + (length - 1) * mu * mu
+    if not den > 0.0:
+        return np.nan
+    return num / den
+
+
+@njit(cache=True)
+def _rho(r1):
+    if np.isnan(r1):
+        return np.nan
+    if r1 <= -1.0:
+        return -np.inf  # perfectly alternating series: the bluest noise there is
+    return r1 / (1.0 + r1)
+
+
+@njit(cache=True)
+def _id_finish(S, m, sums, dmax):
+    """rho and d for one cluster size from its block sums; d = -1 where undefined.
+
+    d = 0 uses the linearly detrended means r_j = e_j - a - b t_j, whose sums
+    follow from those of e by expansion; d = 1 uses w = diff(e) (the ACF
+    ignores diff(r) - diff(e) = -b, a constant); d = 2 uses v = diff(w), where
+    the line cancels exactly.
+    """
+    n = S.shape[0] - 1
+    M = n // m
+    inv_m = 1.0 / m
+    tbar = 0.5 * (M - 1)
+    # the first three means (j = 0, 1, 2), which the blocks leave out
+    e0 = (S[m] - S[0]) * inv_m
+    e1 = (S[2 * m] - S[m]) * inv_m
+    e2 = (S[3 * m] - S[2 * m]) * inv_m
+    w1 = e1 - e0
+    w2 = e2 - e1
+    v2 = w2 - w1
+    sum_e = sums[0] + (e0 + e1 + e2)
+    sum_te = sums[1] + (-tbar * e0 + (1.0 - tbar) * e1 + (2.0 - tbar) * e2)
+    sum_ee = sums[2] + (e0 * e0 + e1 * e1 + e2 * e2)
+    sum_ep = sums[3] + (e0 * e1 + e1 * e2)
+    sum_w = sums[4] + (w1 + w2)
+    sum_ww = sums[5] + (w1 * w1 + w2 * w2)
+    sum_wp = sums[6] + w1 * w2
+    sum_v = sums[7] + v2
+    sum_vv = sums[8] + v2 * v2
+    sum_vp = sums[9]
+    # the last three
+    el = (S[M * m] - S[(M - 1) * m]) * inv_m
+    el2 = (S[(M - 1) * m] - S[(M - 2) * m]) * inv_m
+    el3 = (S[(M - 2) * m] - S[(M - 3) * m]) * inv_m
+    wl = el - el2
+    vl = wl - (el2 - el3)
+    # d = 0: residuals of the least-squares line a + b t_j, t_j = j - tbar
+    stt = M * (M * M - 1.0) / 12.0
+    b = sum_te / stt
+    a = sum_e / M
+    t_last = M - 1 - tbar
+    rr = sum_ee - M * a * a - b * b * stt
+    # sums over j = 0..M-2 of e_j, e_{j+1}, t_j e_j, t_j e_{j+1}, t_j, t_j^2
+    se0 = sum_e - el
+    se1 = sum_e - e0
+    ste0 = sum_te - t_last * el
+    ste1 = (sum_te + tbar * e0) - se1
+    st = -0.5 * (M - 1)
+    stt1 = stt - t_last * t_last
+    rp = (sum_ep - a * (se0 + se1) - b * (ste0 + se0 + ste1)
+          + (M - 1) * a * a + 2.0 * a * b * st + b * b * stt1 + a * b * (M - 1) + b * b * st)
+    r_first = e0 - a + b * tbar
+    r_last = el - a - b * t_last
+    sum_r = sum_e - M * a  # 0 up to rounding; the expansion removes what is left
+    rho = _rho(_lag1(sum_r, rr, rp, r_first, r_last, M))
+    if np.isnan(rho):
+        return np.nan, -1
+    if rho < 0.25 or dmax == 0:
+        return rho, 0
+    rho = _rho(_lag1(sum_w, sum_ww, sum_wp, w1, wl, M - 1))
+    if np.isnan(rho):
+        return np.nan, -1
+    if rho < 0.25 or dmax == 1:
+        return rho, 1
+    rho = _rho(_lag1(sum_v, sum_vv, sum_vp, v2, vl, M - 2))
+    if np.isnan(rho):
+        return np.nan, -1
+    return rho, 2
+
+
+@njit(cache=True, parallel=True)
+def _noise_id(S, ms, item_k, item_j0, item_j1, ok, dmax):
+    n = S.shape[0] - 1
+    nt = ms.shape[0]
+    part = np.zeros((item_k.shape[0], _N_ID_SUMS))
+    for q in prange(item_k.shape[0]):
+        m = ms[item_k[q]]
+        tbar = 0.5 * (n // m - 1)
+        _id_block(S, m, item_j0[q], item_j1[q], tbar, part[q])
+    sums = np.zeros((nt, _N_ID_SUMS))
+    for q in range(item_k.shape[0]):
+        sums[item_k[q]] += part[q]
+    rho = np.full(nt, np.nan)
+    dout = np.full(nt, -1, dtype=np.int64)
+    for k in prange(nt):
+        if ok[k]:
+            r, d = _id_finish(S, ms[k], sums[k], dmax)
+            rho[k] = r
+            dout[k] = d
+    return rho, dout
+
+
+def lag1_noise_id(S, ms, min_points, dmax):
+    """Lag-1 autocorrelation noise identification on non-overlapping cluster means.
+
+    The algorithm of allantools' ``autocorr_noise_id(data_type="freq", dmin=0)``
+    (Riley & Greenhall 2004): average the rate in clusters of m samples, remove a
+    least-squares straight line, then difference until ``rho = r1 / (1 + r1) <
+    0.25`` or ``d == dmax`` (at most 2). One pass over the M = n // m cluster
+    means per m, split into blocks of ID_BLOCK means. Returns ``rho`` and ``d``
+    per m; ``d = -1`` (and rho NaN) where fewer than `min_points` cluster means
+    exist or a series is exactly constant.
+    """
+    ms = np.ascontiguousarray(ms, dtype=np.int64)
+    n = S.shape[0] - 1
+    big_m = n // ms
+    ok = big_m >= max(int(min_points), 4)
+    ks, j0s, j1s = [], [], []
+    for k in np.flatnonzero(ok):
+        starts = np.arange(3, big_m[k], ID_BLOCK)
+        ks.append(np.full(starts.size, k))
+        j0s.append(starts)
+        j1s.append(np.minimum(starts + ID_BLOCK, big_m[k]))
+    if ks:
+        item_k, item_j0, item_j1 = (np.concatenate(x).astype(np.int64) for x in (ks, j0s, j1s))
+    else:
+        item_k = item_j0 = item_j1 = np.zeros(0, dtype=np.int64)
+    return _noise_id(S, ms, item_k, item_j0, item_j1, ok, int(dmax))

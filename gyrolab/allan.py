@@ -1,0 +1,1084 @@
+"""Allan deviation with confidence intervals, and the fit of its noise terms (eqs. 13-14).
+
+The paper evaluates its Kalman filter with the non-overlapping Allan variance of
+eq. 13 at eight cluster times and fits ``sigma^2(tau) = sum_{n=-2..2} A_n tau^n``
+(eq. 14) by least squares. This module computes both, plus what the paper leaves
+out: the overlapping estimator (the default), a confidence interval on every
+point, a weighted non-negative fit with uncertainties, and the noise terms in
+three unit systems.
+
+Public API
+----------
+allan_deviation(rate, dt, taus="octave", ...) -> AllanResult
+fit_noise_terms(result, method="weighted", ...) -> NoiseFit
+read_off_terms(result) -> dict of ReadOff (classic slope read-offs, a cross-check)
+log_taus(n_samples, dt, n_points) -> taus [s] (an n_points log grid)
+convert_term(symbol, value, system, rate_unit) -> (value, unit); UNITS, the table behind it
+PAPER_TAUS, GyrolabWarning
+
+Glossary (IEEE Std 952-1997, Annex C; rate in deg/s):
+``quantization`` Q [deg], ``angle_random_walk`` N [deg/sqrt(s)] = [deg/s/sqrt(Hz)],
+``bias_instability`` B [deg/s], ``rate_random_walk`` K [deg/s/sqrt(s)],
+``rate_ramp`` R [deg/s^2].
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _kernels
+from ._validate import as_samples, choice, positive
+from .errors import GyrolabError, InputError
+
+__all__ = [
+    "PAPER_TAUS",
+    "UNITS",
+    "AllanResult",
+    "GyrolabWarning",
+    "NoiseFit",
+    "NoiseTerm",
+    "ReadOff",
+    "allan_deviation",
+    "convert_term",
+    "fit_noise_terms",
+    "log_taus",
+    "read_off_terms",
+]
+
+#: The cluster times of the paper's static experiment (section 5). [s]
+PAPER_TAUS = (0.1, 0.2, 0.4, 1.0, 2.0, 4.0, 10.0, 50.0)
+
+#: Fewest cluster means the lag-1 autocorrelation noise identification uses
+#: (Riley & Greenhall 2004 recommend about 30).
+NOISE_ID_MIN_POINTS = 30
+
+_TAU_GRIDS = ("paper", "octave", "log")
+_REL_TAU_TOL = 1e-6
+_SQRT_2LN2_PI = math.sqrt(2.0 * math.log(2.0) / math.pi)  # 0.6643, B's flat-floor factor
+
+
+class GyrolabWarning(UserWarning):
+    """Something gyrolab changed or dropped on the caller's behalf (taus rounded or dropped, ...)."""
+
+
+def _readonly(a, dtype=np.float64):
+    arr = np.array(a, dtype=dtype)
+    arr.flags.writeable = False
+    return arr
+
+
+# ---------------------------------------------------------------------------
+# Allan deviation
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class AllanResult:
+    """Allan deviation of one rate record, with confidence intervals.
+
+    All arrays have one entry per cluster time kept, in increasing order.
+
+    Attributes
+    ----------
+    tau : ndarray
+        Cluster times ``m * dt``. [s]
+    m : ndarray of int
+        Cluster sizes. [samples]
+    deviation : ndarray
+        Allan deviation. [input rate unit, e.g. deg/s]
+    ci_low, ci_high : ndarray
+        Bounds of the two-sided confidence interval on the deviation at level
+        `confidence` (chi-square with `edf` degrees of freedom, NIST SP 1065
+        eq. 45). [input rate unit]
+    edf : ndarray
+        Equivalent degrees of freedom (Greenhall & Riley 2004).
+    alpha : ndarray of int
+        Power-law noise type used for the edf: rate PSD ~ f^alpha (2 white angle /
+        quantisation, 1 flicker angle, 0 white rate = ARW, -1 flicker rate = bias
+        instability, -2 random-walk rate = RRW).
+    alpha_source : tuple of str
+        How each alpha was found: ``"acf"`` (lag-1 autocorrelation at this tau),
+        ``"nearest"`` (copied from the nearest identified tau), ``"slope"`` (local
+        log-log slope of the curve) or ``"default"`` (0, nothing else possible).
+    n_terms : ndarray of int
+        Squared differences in each sum (overlapping: n - 2m + 1; non-overlapping: M - 1).
+    dt : float
+        Sample period. [s]
+    n_samples : int
+        Length of the rate record.
+    overlapping : bool
+        Whether the overlapping estimator was used.
+    confidence : float
+        Confidence level of ``ci_low``..``ci_high``.
+    """
+
+    tau: np.ndarray
+    m: np.ndarray
+    deviation: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    edf: np.ndarray
+    alpha: np.ndarray
+    alpha_source: tuple
+    n_terms: np.ndarray
+    dt: float
+    n_samples: int
+    overlapping: bool
+    confidence: float
+
+    @property
+    def variance(self):
+        """Allan variance ``deviation**2``. [input rate unit^2]"""
+        return self.deviation**2
+
+    def to_frame(self):
+        """One row per tau: tau_s, adev, adev_lo, adev_hi, avar, edf, alpha, n_terms.
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
+        import pandas as pd
+
+        return pd.DataFrame(
+            {
+                "tau_s": self.tau,
+                "adev": self.deviation,
+                "adev_lo": self.ci_low,
+                "adev_hi": self.ci_high,
+                "avar": self.variance,
+                "edf": self.edf,
+                "alpha": self.alpha,
+                "n_terms": self.n_terms,
+            }
+        )
+
+    def __len__(self):
+        return int(self.tau.size)
+
+
+def log_taus(n_samples, dt, n_points=100):
+    """Cluster times on a log grid with about `n_points` distinct cluster sizes.
+
+    The cluster sizes m are log-spaced integers from 1 to ``n_samples // 2``
+    (the longest cluster with two clusters in the record); because small m
+    collide after rounding, the grid is made denser until `n_points` distinct
+    sizes exist (or every m is used when there are fewer than `n_points`).
+
+    Parameters
+    ----------
+    n_samples : int
+        Length of the record the taus are for.
+    dt : float
+        Sample period. [s]
+    n_points : int, default 100
+        Number of distinct cluster sizes wanted.
+
+    Returns
+    -------
+    ndarray
+        Cluster times ``m * dt``, increasing. [s]
+    """
+    n_samples = _positive_int(n_samples, "n_samples")
+    dt = positive(dt, "dt", "s")
+    n_points = _positive_int(n_points, "n_points")
+    return _log_sizes_exact(n_samples // 2, n_points) * dt
+
+
+def _positive_int(value, name):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise GyrolabError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def _log_sizes(m_max, per_decade):
+    if m_max < 1:
+        return np.zeros(0, dtype=np.int64)
+    decades = math.log10(m_max)
+    num = max(2, int(math.ceil(per_decade * decades)) + 1)
+    return np.unique(np.round(np.logspace(0.0, decades, num)).astype(np.int64))
+
+
+def _log_sizes_exact(m_max, n_points):
+    if m_max < 1:
+        return np.zeros(0, dtype=np.int64)
+    if n_points >= m_max:
+        return np.arange(1, m_max + 1, dtype=np.int64)
+    decades = math.log10(m_max)
+    num = n_points
+    while True:  # terminates: a dense enough grid hits every integer 1..m_max >= n_points
+        ms = np.unique(np.round(np.logspace(0.0, decades, num)).astype(np.int64))
+        if ms.size >= n_points:
+            return ms
+        num += max(1, (n_points - ms.size) // 2)
+
+
+def _cluster_sizes(taus, n, dt, per_decade):
+    """Cluster sizes m for the requested taus; warns about rounding and drops."""
+    m_max = n // 2  # two clusters (one difference) at the least, for both estimators
+    if isinstance(taus, str):
+        choice(taus, _TAU_GRIDS, "taus")
+        if taus == "octave":
+            return 2 ** np.arange(m_max.bit_length(), dtype=np.int64)
+        if taus == "log":
+            return _log_sizes(m_max, _positive_int(per_decade, "per_decade"))
+        requested = np.asarray(PAPER_TAUS, dtype=np.float64)
+    else:
+        try:
+            requested = np.atleast_1d(np.asarray(taus, dtype=np.float64))
+        except (TypeError, ValueError):
+            raise GyrolabError(
+                f"taus must be one of {', '.join(map(repr, _TAU_GRIDS))} or an array of cluster times [s], "
+                f"got {taus!r}"
+            ) from None
+        if requested.ndim != 1 or requested.size == 0:
+            raise GyrolabError(f"taus must be a non-empty 1-D array of cluster times [s], got shape {requested.shape}")
+        bad = ~(np.isfinite(requested) & (requested > 0))
+        if bad.any():
+            raise GyrolabError(f"taus must be positive finite cluster times [s]; got {requested[bad][:5].tolist()}")
+    ms = np.maximum(np.round(requested / dt), 1.0).astype(np.int64)
+    changed = np.abs(ms * dt - requested) > _REL_TAU_TOL * requested
+    if changed.any():
+        pairs = ", ".join(
+            f"{t:g} s -> {m * dt:g} s (m = {m})" for t, m in zip(requested[changed][:8], ms[changed][:8])
+        )
+        more = "" if changed.sum() <= 8 else f" and {changed.sum() - 8} more"
+        warnings.warn(
+            f"taus rounded to whole multiples of dt = {dt:g} s: {pairs}{more}",
+            GyrolabWarning,
+            stacklevel=3,
+        )
+    too_long = ms > m_max
+    if too_long.any():
+        dropped = ", ".join(f"{t:g}" for t in requested[too_long][:8])
+        more = "" if too_long.sum() <= 8 else f" and {too_long.sum() - 8} more"
+        record = n * dt
+        if m_max >= 1:
+            limit = f"tau <= {m_max * dt:g} s (m <= n/2 = {m_max})"
+        else:
+            limit = "at least 2 samples"
+        warnings.warn(
+            f"dropped taus {dropped}{more} s: each needs at least 2 clusters, i.e. {limit}, "
+            f"and the record is only n*dt = {n} * {dt:g} s = {record:g} s long",
+            GyrolabWarning,
+            stacklevel=3,
+        )
+        ms = ms[~too_long]
+    if ms.size == 0:
+        raise InputError(
+            f"no tau is short enough for a record of n*dt = {n} * {dt:g} s = {n * dt:g} s "
+            f"(the longest usable tau is n/2 * dt = {m_max * dt:g} s)",
+            "ask for shorter taus or record a longer log",
+        )
+    return np.unique(ms)
+
+
+def _noise_types(S, ms, avar):
+    """Integer noise type alpha per tau and how it was found (see allan_deviation's Notes)."""
+    rho, d = _kernels.lag1_noise_id(S, ms, NOISE_ID_MIN_POINTS, 2)
+    ok = d >= 0
+    alpha = np.zeros(ms.size, dtype=np.int64)
+    source = np.array(["default"] * ms.size, dtype=object)
+    if ok.any():
+        # allantools: alpha_int = int(-round(2 rho) - 2 d) (numpy rounds half to even)
+        a = -np.round(2.0 * rho[ok]) - 2.0 * d[ok]
+        alpha[ok] = np.clip(a, -2, 2).astype(np.int64)
+        source[ok] = "acf"
+        good = np.flatnonzero(ok)
+        logm = np.log(ms.astype(np.float64))
+        for k in np.flatnonzero(~ok):
+            nearest = good[np.argmin(np.abs(logm[good] - logm[k]))]
+            alpha[k] = alpha[nearest]
+            source[k] = "nearest"
+        return alpha, tuple(source)
+    pos = np.flatnonzero(avar > 0)
+    if pos.size >= 2:
+        lt = np.log(ms[pos].astype(np.float64))
+        lv = np.log(avar[pos])
+        mu = np.gradient(lv, lt)
+        alpha[pos] = np.clip(np.round(-mu - 1.0), -2, 2).astype(np.int64)
+        source[pos] = "slope"
+    return alpha, tuple(source)
+
+
+def _fallback_edf(alpha, m, n, overlapping, n_terms):
+    """Simple edf where Greenhall's algorithm has no case (alpha = 2, fewer than ~3 clusters)."""
+    if overlapping:
+        big_n = n + 1.0  # phase points
+        return (big_n + 1.0) * (big_n - 2.0 * m) / (2.0 * (big_n - m))  # NIST SP 1065 Table 5, white PM
+    return float(n_terms)
+
+
+def _edfs(alpha, ms, n, overlapping, n_terms):
+    from allantools import edf_greenhall
+
+    edf = np.empty(ms.size)
+    for k, (a, m) in enumerate(zip(alpha, ms)):
+        a, m = int(a), int(m)
+        # Greenhall's case 4 (alpha = 2) needs ceil(M/S) > d = 2; allantools raises otherwise
+        stride = m if overlapping else 1
+        big_m = 1 + math.floor(stride * (n - 2 * m) / m)
+        if a == 2 and math.ceil(big_m / stride) <= 2:
+            edf[k] = _fallback_edf(a, m, n, overlapping, n_terms[k])
+            continue
+        try:
+            edf[k] = edf_greenhall(alpha=a, d=2, m=m, N=n + 1, overlapping=overlapping, modified=False)
+        except NotImplementedError:
+            edf[k] = _fallback_edf(a, m, n, overlapping, n_terms[k])
+    return edf
+
+
+def _chi2_bounds(dev, edf, confidence):
+    from scipy.stats import chi2
+
+    tail = 0.5 * (1.0 - confidence)
+    lo = dev * np.sqrt(edf / chi2.isf(tail, edf))  # NIST SP 1065 eq. 45
+    hi = dev * np.sqrt(edf / chi2.ppf(tail, edf))
+    return lo, hi
+
+
+def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10, confidence=0.683):
+    """Allan deviation of a rate record, with confidence intervals (eq. 13; NIST SP 1065 eq. 11).
+
+    Parameters
+    ----------
+    rate : array_like, shape (n,)
+        Angular rate samples, evenly spaced. [deg/s] (any unit works: the
+        deviation comes out in the input's unit)
+    dt : float
+        Sample period. [s]
+    taus : {"octave", "log", "paper"} or array_like, default "octave"
+        Cluster times. ``"octave"``: m = 1, 2, 4, ... samples; ``"log"``:
+        log-spaced distinct integers m with `per_decade` points per decade;
+        ``"paper"``: :data:`PAPER_TAUS` (0.1 ... 50 s); or explicit cluster times
+        [s]. Each tau is rounded to a whole number of samples m = round(tau/dt)
+        >= 1 (a :class:`GyrolabWarning` says so when that moves tau by more than
+        1e-6 relative) and duplicated m are merged. Taus that leave fewer than two
+        clusters (m > n/2) are dropped with a warning. For a fixed number of
+        points use :func:`log_taus`, e.g. ``taus=log_taus(n, dt, 100)``.
+    overlapping : bool, default True
+        True: the maximal-overlap estimator (NIST SP 1065 eq. 11), which uses
+        every cluster start and so has a lower variance (more equivalent degrees
+        of freedom) than the non-overlapping one from the same data; recommended.
+        False: the paper's eq. 13, non-overlapping clusters, ``sigma^2 = 1/(2(M-1))
+        sum_j (eta_{j+1} - eta_j)^2`` over M cluster means eta_j.
+    per_decade : int, default 10
+        Points per decade for ``taus="log"``.
+    confidence : float, default 0.683
+        Two-sided confidence level of ``ci_low``..``ci_high`` (0.683: 1 sigma).
+
+    Returns
+    -------
+    AllanResult
+        tau [s], deviation, ci_low, ci_high, edf, alpha, n_terms, ...
+
+    Raises
+    ------
+    InputError
+        Empty, too short, not 1-D, NaN or inf samples; no tau fits the record.
+    GyrolabError
+        dt <= 0, an unknown taus string, non-positive taus, confidence outside (0, 1).
+
+    Notes
+    -----
+    Computation: the cumulative sum ``S`` of the mean-removed rate is formed once
+    (removing the mean keeps ``S`` small, hence precise; the Allan variance does
+    not change with a constant), then compiled kernels (numba, both cores) sum
+    ``(S[i+2m] - 2 S[i+m] + S[i])**2`` with stride 1 (overlapping, ``n - 2m + 1``
+    terms, block by block over i with every tau per block) or m
+    (non-overlapping, ``M - 1`` terms, M = n // m); ``sigma^2 = sum / (2 m^2
+    n_terms)``. Memory: one float64 array of n + 1 values besides the input (a
+    float64 input is used in place; any other dtype is converted first).
+
+    Confidence intervals: the equivalent degrees of freedom come from
+    Greenhall & Riley's algorithm (``allantools.edf_greenhall``, d = 2, N = n + 1
+    phase points) for the noise type alpha at each tau, and the bounds from the
+    chi-square distribution (NIST SP 1065 eq. 45). alpha is found by lag-1
+    autocorrelation noise identification (Riley & Greenhall 2004; the algorithm
+    of ``allantools.autocorr_noise_id(data_type="freq")``, computed in one pass
+    from ``S``): the rate is averaged in non-overlapping clusters of m samples, a
+    least-squares line is removed, and the series is differenced (at most twice)
+    until ``rho = r1/(1 + r1) < 0.25``; ``alpha = -round(2 rho) - 2 d``, clipped
+    to [-2, 2]. Where fewer than 30 cluster means exist (m > n/30) alpha is taken
+    from the nearest tau that could be identified; if none could (n < 30 m for
+    every m), from the local log-log slope of the curve, ``sigma^2 ~ tau^mu``,
+    alpha = -mu - 1 rounded and clipped to [-2, 2]; failing that alpha = 0.
+    Where Greenhall's algorithm has no case (alpha = 2 with fewer than about
+    three clusters) the edf is NIST SP 1065 Table 5's white-PM formula
+    ``(N+1)(N-2m)/(2(N-m))`` (overlapping) or ``n_terms`` (non-overlapping).
+    ``alpha_source`` records which rule gave each alpha.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> res = allan_deviation(0.05 * rng.standard_normal(100_000), 0.01)
+    >>> round(float(res.deviation[0] * np.sqrt(res.tau[0] / 0.01)), 2)  # white: sigma * sqrt(dt / tau)
+    0.05
+    """
+    y = as_samples(rate, "rate", min_len=2)
+    dt = positive(dt, "dt", "s")
+    if not isinstance(overlapping, (bool, np.bool_)):
+        raise GyrolabError(f"overlapping must be True or False, got {overlapping!r}")
+    try:
+        confidence = float(confidence)
+    except (TypeError, ValueError):
+        raise GyrolabError(f"confidence must be a number in (0, 1), got {confidence!r}") from None
+    if not 0.0 < confidence < 1.0:
+        raise GyrolabError(f"confidence must be in (0, 1), e.g. 0.683 for 1 sigma or 0.95, got {confidence!r}")
+    n = y.size
+    ms = _cluster_sizes(taus, n, dt, per_decade)
+
+    S = np.empty(n + 1)
+    _kernels.centred_cumsum(y, float(np.mean(y)), S)
+    sums = _kernels.second_difference_sums(S, ms, bool(overlapping))
+    n_terms = (n - 2 * ms + 1) if overlapping else (n // ms - 1)
+    avar = sums / (2.0 * ms.astype(np.float64) ** 2 * n_terms)
+    dev = np.sqrt(avar)
+
+    alpha, source = _noise_types(S, ms, avar)
+    del S
+    edf = _edfs(alpha, ms, n, bool(overlapping), n_terms)
+    lo, hi = _chi2_bounds(dev, edf, confidence)
+    return AllanResult(
+        tau=_readonly(ms * dt),
+        m=_readonly(ms, np.int64),
+        deviation=_readonly(dev),
+        ci_low=_readonly(lo),
+        ci_high=_readonly(hi),
+        edf=_readonly(edf),
+        alpha=_readonly(alpha, np.int64),
+        alpha_source=source,
+        n_terms=_readonly(n_terms, np.int64),
+        dt=dt,
+        n_samples=int(n),
+        overlapping=bool(overlapping),
+        confidence=confidence,
+    )
+
+
+# ---------------------------------------------------------------------------
+# Units
+# ---------------------------------------------------------------------------
+
+_DEG = math.pi / 180.0
+
+#: Units of the noise terms for a rate in deg/s: the base unit, then
+#: (unit, factor) for the datasheet and SI systems; value_in_system = factor * base value.
+UNITS = {
+    "Q": {"base": "deg", "datasheet": ("arcsec", 3600.0), "si": ("rad", _DEG)},
+    "N": {"base": "deg/sqrt(s)", "datasheet": ("deg/sqrt(h)", 60.0), "si": ("rad/s/sqrt(Hz)", _DEG)},
+    "B": {"base": "deg/s", "datasheet": ("deg/h", 3600.0), "si": ("rad/s", _DEG)},
+    "K": {"base": "deg/s/sqrt(s)", "datasheet": ("deg/h/sqrt(h)", 3600.0**1.5), "si": ("rad/s^1.5", _DEG)},
+    "R": {"base": "deg/s^2", "datasheet": ("deg/h^2", 3600.0**2), "si": ("rad/s^2", _DEG)},
+}
+_SYSTEMS = ("base", "datasheet", "si")
+_RATE_UNITS = ("deg/s", "rad/s")
+
+
+def convert_term(symbol, value, system="datasheet", rate_unit="deg/s"):
+    """Express a noise term given in base units in another unit system.
+
+    Parameters
+    ----------
+    symbol : {"Q", "N", "B", "K", "R"}
+        The term (IEEE Std 952 symbols).
+    value : float
+        Its value in base units: those of the rate record, e.g. N [deg/sqrt(s)]
+        for a rate in deg/s (see :data:`UNITS`).
+    system : {"base", "datasheet", "si"}, default "datasheet"
+        Target system: datasheet units (Q [arcsec], N [deg/sqrt(h)], B [deg/h],
+        K [deg/h/sqrt(h)], R [deg/h^2]) or SI (rad, rad/s/sqrt(Hz), rad/s,
+        rad/s^1.5, rad/s^2).
+    rate_unit : {"deg/s", "rad/s"}, default "deg/s"
+        Unit of the rate record the term was fitted on.
+
+    Returns
+    -------
+    (float, str)
+        The value and its unit.
+
+    Examples
+    --------
+    >>> convert_term("N", 0.01)  # 0.01 deg/s/sqrt(Hz)
+    (0.6, 'deg/sqrt(h)')
+    """
+    choice(symbol, tuple(UNITS), "noise term symbol")
+    choice(system, _SYSTEMS, "unit system")
+    choice(rate_unit, _RATE_UNITS, "rate_unit")
+    factor, unit = _factor(symbol, system, rate_unit)
+    return factor * float(value), unit
+
+
+def _factor(symbol, system, rate_unit):
+    row = UNITS[symbol]
+    to_deg = 1.0 if rate_unit == "deg/s" else 1.0 / _DEG
+    if system == "base":
+        unit = row["base"] if rate_unit == "deg/s" else row["base"].replace("deg", "rad")
+        return 1.0, unit
+    unit, factor = row[system]
+    return factor * to_deg, unit
+
+
+# ---------------------------------------------------------------------------
+# Noise-term fit (eq. 14)
+# ---------------------------------------------------------------------------
+
+# symbol -> (name, power n of tau, c) with A_n = c * term^2 (IEEE Std 952-1997 Annex C)
+_TERMS = {
+    "Q": ("quantization", -2, 3.0),
+    "N": ("angle_random_walk", -1, 1.0),
+    "B": ("bias_instability", 0, 2.0 * math.log(2.0) / math.pi),
+    "K": ("rate_random_walk", 1, 1.0 / 3.0),
+    "R": ("rate_ramp", 2, 0.5),
+}
+_METHODS = ("weighted", "ols")
+
+
+@dataclass(frozen=True)
+class NoiseTerm:
+    """One fitted noise term.
+
+    Attributes
+    ----------
+    symbol : str
+        IEEE Std 952 symbol: Q, N, B, K or R.
+    name : str
+        API name: quantization, angle_random_walk, bias_instability,
+        rate_random_walk, rate_ramp.
+    power : int
+        n of the tau^n coefficient A_n it maps from (eq. 14).
+    coefficient, coefficient_error : float
+        A_n and its 1-sigma standard error. [rate unit^2 * s^-n]
+    value : float or None
+        The term in base units (see :data:`UNITS`); None when undefined (an OLS
+        fit gave A_n < 0: no real term has a negative variance).
+    uncertainty : float or None
+        Its 1-sigma uncertainty in base units (delta method); None when the term
+        is undefined or sits at the non-negativity bound (value 0).
+    defined : bool
+        False when A_n < 0.
+    note : str
+        Why a value or uncertainty is missing, else "".
+    rate_unit : str
+        Unit of the rate the fit was made on.
+    """
+
+    symbol: str
+    name: str
+    power: int
+    coefficient: float
+    coefficient_error: float | None
+    value: float | None
+    uncertainty: float | None
+    defined: bool
+    note: str
+    rate_unit: str = "deg/s"
+
+    def in_units(self, system="datasheet"):
+        """The term in another unit system (see :data:`UNITS`).
+
+        Parameters
+        ----------
+        system : {"base", "datasheet", "si"}, default "datasheet"
+
+        Returns
+        -------
+        (float or None, float or None, str)
+            Value, 1-sigma uncertainty (None stays None) and unit.
+        """
+        choice(system, _SYSTEMS, "unit system")
+        factor, unit = _factor(self.symbol, system, self.rate_unit)
+        scale = (lambda v: None if v is None else factor * v)
+        return scale(self.value), scale(self.uncertainty), unit
+
+
+@dataclass(frozen=True, eq=False)
+class NoiseFit:
+    """Result of :func:`fit_noise_terms`.
+
+    Attributes
+    ----------
+    method : str
+        "weighted" or "ols".
+    terms : dict of str -> NoiseTerm
+        The fitted terms by symbol, in the order Q, N, B, K, R.
+    coefficients : dict of int -> float
+        A_n of eq. 14 for the fitted powers n. [rate unit^2 * s^-n]
+    coefficient_errors : dict of int -> float or None
+        Their 1-sigma standard errors (None at the NNLS bound).
+    tau : ndarray
+        Cluster times used. [s]
+    chi2 : float
+        Sum of squared weighted residuals (weights 1/standard error of sigma^2).
+    dof : int
+        Points used minus coefficients fitted (free ones, for NNLS).
+    rate_unit : str
+        Unit of the rate the fit was made on.
+    """
+
+    method: str
+    terms: dict
+    coefficients: dict
+    coefficient_errors: dict
+    tau: np.ndarray
+    chi2: float
+    dof: int
+    rate_unit: str = "deg/s"
+
+    def _value(self, symbol):
+        term = self.terms.get(symbol)
+        return None if term is None else term.value
+
+    @property
+    def quantization(self):
+        """Q in base units [deg], or None if not fitted or undefined."""
+        return self._value("Q")
+
+    @property
+    def angle_random_walk(self):
+        """N in base units [deg/sqrt(s)] = [deg/s/sqrt(Hz)], or None if not fitted or undefined."""
+        return self._value("N")
+
+    @property
+    def bias_instability(self):
+        """B in base units [deg/s], or None if not fitted or undefined."""
+        return self._value("B")
+
+    @property
+    def rate_random_walk(self):
+        """K in base units [deg/s/sqrt(s)], or None if not fitted or undefined."""
+        return self._value("K")
+
+    @property
+    def rate_ramp(self):
+        """R in base units [deg/s^2], or None if not fitted or undefined."""
+        return self._value("R")
+
+    def predict_variance(self, tau):
+        """Fitted Allan variance ``sum_n A_n tau^n`` (eq. 14); may be < 0 for an OLS fit.
+
+        Parameters
+        ----------
+        tau : array_like
+            Cluster times. [s]
+
+        Returns
+        -------
+        ndarray
+            [rate unit^2]
+        """
+        t = _positive_taus(tau)
+        return sum(a * t**p for p, a in self.coefficients.items())
+
+    def predict(self, tau):
+        """Fitted Allan deviation at `tau`.
+
+        Where an OLS fit's variance is negative the deviation does not exist:
+        those entries are NaN and a :class:`GyrolabWarning` names the taus.
+
+        Parameters
+        ----------
+        tau : array_like
+            Cluster times. [s]
+
+        Returns
+        -------
+        ndarray
+            [rate unit]
+        """
+        var = np.atleast_1d(self.predict_variance(tau))
+        neg = var < 0
+        out = np.full(var.shape, np.nan)
+        out[~neg] = np.sqrt(var[~neg])
+        if neg.any():
+            t = np.atleast_1d(_positive_taus(tau))
+            warnings.warn(
+                f"the {self.method} fit's Allan variance is negative at {neg.sum()} taus "
+                f"({t[neg][0]:g} ... {t[neg][-1]:g} s): deviation set to NaN there; use method='weighted'",
+                GyrolabWarning,
+                stacklevel=2,
+            )
+        return out
+
+    def predict_terms(self, tau):
+        """Each term's own deviation curve ``sqrt(A_n tau^n)``, for plotting.
+
+        Terms with A_n < 0 (OLS) have no curve and are left out.
+
+        Parameters
+        ----------
+        tau : array_like
+            Cluster times. [s]
+
+        Returns
+        -------
+        dict of str -> ndarray
+            By symbol. [rate unit]
+        """
+        t = _positive_taus(tau)
+        return {
+            s: np.sqrt(term.coefficient * t**term.power)
+            for s, term in self.terms.items()
+            if term.coefficient >= 0
+        }
+
+    def to_frame(self):
+        """Tidy table: one row per fitted term and unit system.
+
+        Columns: term, symbol, system ("base", "datasheet", "si"), value,
+        uncertainty (1 sigma), unit, defined, note. Missing values (undefined
+        terms, uncertainties at the NNLS bound) are ``pd.NA`` with the reason
+        in ``note``.
+
+        Returns
+        -------
+        pandas.DataFrame
+        """
+        import pandas as pd
+
+        rows = []
+        for term in self.terms.values():
+            for system in _SYSTEMS:
+                value, unc, unit = term.in_units(system)
+                rows.append(
+                    {
+                        "term": term.name,
+                        "symbol": term.symbol,
+                        "system": system,
+                        "value": value,
+                        "uncertainty": unc,
+                        "unit": unit,
+                        "defined": term.defined,
+                        "note": term.note,
+                    }
+                )
+        frame = pd.DataFrame(rows)
+        for col in ("value", "uncertainty"):
+            frame[col] = pd.array(frame[col].tolist(), dtype="Float64")
+        return frame
+
+
+def _density_factor(tau):
+    """Points per octave of a tau grid, at least 1 (see fit_noise_terms' Notes)."""
+    if tau.size < 2:
+        return 1.0
+    octaves = math.log2(float(tau.max()) / float(tau.min())) + 1.0
+    return max(1.0, tau.size / octaves)
+
+
+def _positive_taus(tau):
+    t = np.asarray(tau, dtype=np.float64)
+    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+        raise GyrolabError("tau must be positive finite cluster times [s]")
+    return t
+
+
+_IRLS_MAX_ITER = 200
+_IRLS_RTOL = 1e-10
+_POOR_FIT_CHI2 = 10.0  # chi2/dof above which the weighted fit warns that the model does not describe the curve
+
+
+def _weighted_nnls(X, avar, edf):
+    """NNLS with weights 1/se(sigma^2), se^2 = 2 sigma^4 / edf, sigma^2 taken from the fit itself.
+
+    The first pass uses the measured sigma^2; later passes the fitted curve, until
+    the coefficients change by less than _IRLS_RTOL relative. Returns the
+    coefficients, the final weights and whether it converged.
+    """
+    from scipy.optimize import nnls
+
+    sigma2 = avar
+    coef = None
+    converged = False
+    for _ in range(_IRLS_MAX_ITER):
+        w = np.sqrt(edf / 2.0) / sigma2
+        Xw = X * w[:, None]
+        scale = np.linalg.norm(Xw, axis=0)
+        sol, _ = nnls(Xw / scale, avar * w, maxiter=50 * X.shape[1])
+        new = sol / scale
+        model = X @ new
+        if coef is not None and np.all(np.abs(new - coef) <= _IRLS_RTOL * np.abs(new)):
+            coef = new
+            converged = True
+            break
+        coef = new
+        if not np.all(model > 0):
+            break  # cannot weight by a curve that touches 0: keep this pass
+        sigma2 = model
+    return coef, np.sqrt(edf / 2.0) / sigma2, converged
+
+
+def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"), tau_range=None,
+                    rate_unit="deg/s"):
+    """Fit the noise terms Q, N, B, K, R to an Allan variance curve (eq. 14; IEEE Std 952-1997 Annex C).
+
+    The model is ``sigma^2(tau) = sum_{n=-2..2} A_n tau^n`` with
+    ``A_-2 = 3 Q^2``, ``A_-1 = N^2``, ``A_0 = (2 ln 2 / pi) B^2``, ``A_1 = K^2 / 3``,
+    ``A_2 = R^2 / 2``.
+
+    Parameters
+    ----------
+    result : AllanResult
+        From :func:`allan_deviation` (its tau, deviation and edf are used).
+    method : {"weighted", "ols"}, default "weighted"
+        ``"weighted"`` (recommended): non-negative least squares
+        (``scipy.optimize.nnls``) on the IEEE Std 952 basis ``3/tau^2, 1/tau,
+        2 ln2/pi, tau/3, tau^2/2`` for Q^2, N^2, B^2, K^2, R^2, each point
+        weighted by the inverse standard error of sigma^2,
+        ``sqrt(edf/2) / sigma^2`` (relative-error weighting, as
+        nmayorov/allan-variance does). The first pass uses the measured sigma^2;
+        the weights are then re-evaluated on the fitted curve until the
+        coefficients stop changing (this removes the pull towards points that
+        happen to fall low, which weighting by the measured value has).
+        ``"ols"``: the paper's ordinary least squares of sigma^2 on tau^n (numpy
+        lstsq), unweighted; it can give A_n < 0, and the term of a negative A_n is
+        then undefined (``value=None, defined=False``, with a note).
+    terms : sequence of {"Q", "N", "B", "K", "R"}
+        The terms in the model, e.g. ``("N", "B", "K")`` for a gyro log without
+        visible quantisation or ramp.
+    tau_range : (float or None, float or None), optional
+        Only fit points with tau in this closed range. [s]
+    rate_unit : {"deg/s", "rad/s"}, default "deg/s"
+        Unit of the rate the curve came from, for the unit conversions.
+
+    Returns
+    -------
+    NoiseFit
+        Coefficients A_n with standard errors, and each term with its value and
+        1-sigma uncertainty in base units (Q [deg], N [deg/sqrt(s)], B [deg/s],
+        K [deg/s/sqrt(s)], R [deg/s^2] for deg/s), convertible with
+        :meth:`NoiseTerm.in_units` / ``to_frame()``.
+
+    Notes
+    -----
+    Weights: per-point weights from the measured sigma^2 pull the fit towards
+    points that happen to fall low (a chi-square variable with few degrees of
+    freedom is often far below its mean); on synthetic N + B + K records the
+    spread of B was then 9 times its stated sigma. Re-evaluating the weights on
+    the fitted curve removes that. When the model cannot describe the curve
+    (e.g. a sensor's anti-alias filter flattens the shortest taus, as on the
+    ADIS16405) the re-weighted fit can drift towards overestimating the long-tau
+    points; such a fit has chi2/dof far above 1 and a :class:`GyrolabWarning`
+    says so (above 10): restrict `tau_range` to where the model holds.
+
+    Uncertainties: the covariance of the A_n follows from the per-point
+    variances ``2 sigma^4 / edf``: ``(X^T W X)^-1`` for the weighted fit (over
+    the free coefficients; a term at the bound A_n = 0 gets no uncertainty) and
+    the sandwich ``(X^T X)^-1 X^T V X (X^T X)^-1`` for OLS. A term's uncertainty
+    follows by the delta method, e.g. ``sigma_N = sigma_A / (2 N)``. They are
+    optimistic: Allan variances at neighbouring taus come from the same data
+    and are correlated, which the diagonal V ignores, so a denser tau grid looks
+    more informative than it is. On synthetic N + B + K records the rms of
+    (estimate - truth) / stated sigma was 1.4-1.6 on the octave grid and 2.3-2.6
+    on ``taus="log"`` (10 per decade); widen the stated sigmas accordingly.
+    """
+    if not isinstance(result, AllanResult):
+        raise GyrolabError(f"result must be an AllanResult from allan_deviation, got {type(result).__name__}")
+    choice(method, _METHODS, "fit method")
+    choice(rate_unit, _RATE_UNITS, "rate_unit")
+    if isinstance(terms, str):
+        terms = tuple(terms)
+    terms = tuple(terms)
+    for s in terms:
+        choice(s, tuple(_TERMS), "noise term")
+    if not terms:
+        raise GyrolabError("terms is empty; choose some of 'Q', 'N', 'B', 'K', 'R'")
+    symbols = [s for s in _TERMS if s in terms]  # canonical order, duplicates merged
+
+    tau = np.asarray(result.tau, dtype=np.float64)
+    keep = np.ones(tau.size, dtype=bool)
+    if tau_range is not None:
+        try:
+            lo, hi = tau_range
+        except (TypeError, ValueError):
+            raise GyrolabError(f"tau_range must be a pair (low, high) in s, got {tau_range!r}") from None
+        if lo is not None:
+            keep &= tau >= float(lo)
+        if hi is not None:
+            keep &= tau <= float(hi)
+    avar = np.asarray(result.variance, dtype=np.float64)[keep]
+    edf = np.asarray(result.edf, dtype=np.float64)[keep]
+    tau = tau[keep]
+    if tau.size < len(symbols):
+        raise InputError(
+            f"{tau.size} Allan points in tau_range={tau_range!r} for {len(symbols)} terms {tuple(symbols)}",
+            "widen tau_range, use a denser tau grid (taus='log') or fit fewer terms",
+        )
+    if np.any(avar <= 0):
+        raise InputError(
+            f"the Allan variance is 0 at tau = {tau[avar <= 0][:5].tolist()} s (a constant record?)",
+            "there is no noise to fit there; restrict tau_range",
+        )
+
+    powers = np.array([_TERMS[s][1] for s in symbols])
+    cs = np.array([_TERMS[s][2] for s in symbols])
+    if method == "weighted":
+        X = cs[None, :] * tau[:, None] ** powers[None, :]  # IEEE Std 952 basis for term^2
+        sq, w, converged = _weighted_nnls(X, avar, edf)
+        if not converged:
+            warnings.warn(
+                f"the re-weighted NNLS fit did not settle in {_IRLS_MAX_ITER} passes; "
+                "its coefficients are from the last pass",
+                GyrolabWarning,
+                stacklevel=2,
+            )
+        coef = cs * sq
+        free = sq > 0
+        cov_a = np.full((len(symbols), len(symbols)), np.nan)
+        if free.any():
+            J = (X * w[:, None])[:, free]
+            scale = np.linalg.norm(J, axis=0)
+            inv = np.linalg.inv((J / scale).T @ (J / scale)) / np.outer(scale, scale)
+            idx = np.flatnonzero(free)
+            cov_a[np.ix_(idx, idx)] = inv * np.outer(cs[free], cs[free])
+        resid = (avar - X @ sq) * w
+        dof = int(tau.size - free.sum())
+    else:
+        X = tau[:, None] ** powers[None, :]
+        scale = np.linalg.norm(X, axis=0)
+        sol, *_ = np.linalg.lstsq(X / scale, avar, rcond=None)
+        coef = sol / scale
+        Xs = X / scale
+        P = np.linalg.inv(Xs.T @ Xs)
+        V = 2.0 * avar**2 / edf
+        cov_a = (P @ (Xs.T * V) @ Xs @ P) / np.outer(scale, scale)
+        resid = (avar - X @ coef) / np.sqrt(V)
+        free = np.ones(len(symbols), dtype=bool)
+        dof = int(tau.size - len(symbols))
+
+    # Neighbouring Allan points share data: points closer than an octave are
+    # strongly correlated, so a grid carries about one independent point per
+    # octave. Count the grid's points as that many (scale the covariance by the
+    # points per octave), so a denser grid does not shrink the uncertainty.
+    cov_a = cov_a * _density_factor(tau)
+    chi2 = float(resid @ resid)
+    if method == "weighted" and dof > 0 and chi2 / dof > _POOR_FIT_CHI2:
+        warnings.warn(
+            f"the {'+'.join(symbols)} model fits the Allan curve poorly (chi2/dof = {chi2 / dof:.3g} over "
+            f"{tau.size} points, about 1 expected): the curve has features the model lacks (e.g. a sensor's "
+            "anti-alias filter at short tau, or a missing term); restrict tau_range or change terms",
+            GyrolabWarning,
+            stacklevel=2,
+        )
+    fitted = {}
+    coefficients = {}
+    coefficient_errors = {}
+    for k, s in enumerate(symbols):
+        name, p, c = _TERMS[s]
+        a = float(coef[k])
+        se = float(math.sqrt(cov_a[k, k])) if free[k] and cov_a[k, k] >= 0 else None
+        coefficients[int(p)] = a
+        coefficient_errors[int(p)] = se
+        if a < 0:
+            value = unc = None
+            defined = False
+            note = f"A_{p} = {a:.3g} < 0 (OLS): {name} undefined; use method='weighted'"
+        elif a == 0:
+            value, unc, defined = 0.0, None, True
+            note = "at the non-negativity bound A_n = 0: the data show no sign of this term"
+        else:
+            value = math.sqrt(a / c)
+            unc = None if se is None else se / (2.0 * c * value)
+            defined = True
+            note = ""
+        fitted[s] = NoiseTerm(s, name, int(p), a, se, value, unc, defined, note, rate_unit)
+    return NoiseFit(
+        method=method,
+        terms=fitted,
+        coefficients=coefficients,
+        coefficient_errors=coefficient_errors,
+        tau=_readonly(tau),
+        chi2=chi2,
+        dof=dof,
+        rate_unit=rate_unit,
+    )
+
+
+# ---------------------------------------------------------------------------
+# Slope read-offs (cross-check)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ReadOff:
+    """A noise term read off the Allan deviation curve by the classic slope method.
+
+    Attributes
+    ----------
+    symbol : str
+        "N", "B" or "K".
+    value : float or None
+        The term in base units (N [deg/sqrt(s)], B [deg/s], K [deg/s/sqrt(s)]
+        for a rate in deg/s); None when the curve has no such slope region.
+    taus : ndarray
+        Cluster times whose points were used. [s]
+    reason : str or None
+        Why value is None, else None.
+    """
+
+    symbol: str
+    value: float | None
+    taus: np.ndarray
+    reason: str | None
+
+
+def read_off_terms(result, *, tolerance=0.1):
+    """Classic slope read-offs of N, B and K from an Allan deviation curve (IEEE Std 952 Annex C).
+
+    A cross-check of :func:`fit_noise_terms`. The local log-log slope at each
+    point is the central difference over its neighbours (one-sided at the ends).
+
+    - N: the points whose slope is within `tolerance` of -1/2; a line of slope
+      -1/2 is fitted to them (log-space mean weighted by edf) and N is its value
+      at tau = 1 s.
+    - K: likewise with slope +1/2, read at tau = 3 s.
+    - B: ``min(sigma) / sqrt(2 ln 2 / pi)`` (= min / 0.664) over the points whose
+      slope is within `tolerance` of 0.
+
+    All three lean high: the points of a slope region still carry some of the
+    neighbouring terms (a few % for N and K on an ideal curve), and white and
+    random-walk noise add to the floor, so B read this way is an upper bound.
+
+    Parameters
+    ----------
+    result : AllanResult
+    tolerance : float, default 0.1
+        Largest distance of a local slope from the ideal one.
+
+    Returns
+    -------
+    dict of str -> ReadOff
+        Keys "N", "B", "K". A missing slope region gives ``value=None`` and a reason.
+    """
+    if not isinstance(result, AllanResult):
+        raise GyrolabError(f"result must be an AllanResult from allan_deviation, got {type(result).__name__}")
+    tolerance = positive(tolerance, "tolerance")
+    pos = np.asarray(result.deviation) > 0
+    tau = np.asarray(result.tau)[pos]
+    dev = np.asarray(result.deviation)[pos]
+    edf = np.asarray(result.edf)[pos]
+    empty = np.zeros(0)
+    if tau.size < 2:
+        why = "fewer than 2 points with a non-zero deviation: no slope to read"
+        return {s: ReadOff(s, None, empty, why) for s in ("N", "B", "K")}
+    lt, ld = np.log(tau), np.log(dev)
+    slope = np.gradient(ld, lt)
+    out = {}
+    for s, target, at in (("N", -0.5, 1.0), ("K", 0.5, 3.0)):
+        sel = np.abs(slope - target) <= tolerance
+        if not sel.any():
+            out[s] = ReadOff(s, None, empty, f"no point with local slope {target:+.1f} +- {tolerance:g}")
+            continue
+        intercept = np.average(ld[sel] - target * lt[sel], weights=edf[sel])
+        out[s] = ReadOff(s, float(np.exp(intercept) * at**target), _readonly(tau[sel]), None)
+    sel = np.abs(slope) <= tolerance
+    if sel.any():
+        out["B"] = ReadOff("B", float(dev[sel].min() / _SQRT_2LN2_PI), _readonly(tau[sel]), None)
+    else:
+        out["B"] = ReadOff("B", None, empty, f"no flat region (local slope 0 +- {tolerance:g})")
+    return {s: out[s] for s in ("N", "B", "K")}
