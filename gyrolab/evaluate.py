@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ._validate import as_samples, positive
-from .errors import InputError
+from .errors import GyrolabError, InputError
 
 __all__ = ["TrackingError", "tracking_error", "estimate_lag", "q_tradeoff"]
 
@@ -92,6 +92,11 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
         return 0.0
     t = np.arange(ref.size) * dt
     max_lag = 0.75 * t[-1] if max_lag is None else positive(max_lag, "max_lag", "s")
+    if max_lag > 0.75 * t[-1]:
+        raise GyrolabError(
+            f"max_lag = {max_lag:g} s leaves under a quarter of the {t[-1]:g} s record to compare; "
+            "pass at most three quarters of the record's duration"
+        )
 
     def cost(lag):
         shifted = np.interp(t - lag, t, ref)

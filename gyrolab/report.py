@@ -161,9 +161,16 @@ def _failed_cell(executed):
 
 
 def _export_html(nb, path):
+    """Render the executed notebook; exercise answers (cells tagged ``answer``) stay out of the page."""
     from nbconvert import HTMLExporter
+    from nbconvert.preprocessors import TagRemovePreprocessor
+    from traitlets.config import Config
 
-    exporter = HTMLExporter(template_name="lab")
+    config = Config()
+    config.TagRemovePreprocessor.remove_cell_tags = {"answer"}
+    config.TagRemovePreprocessor.enabled = True
+    exporter = HTMLExporter(template_name="lab", config=config)
+    exporter.register_preprocessor(TagRemovePreprocessor(config=config), enabled=True)
     body, _ = exporter.from_notebook_node(nb)
     Path(path).write_text(body, encoding="utf-8")
 

@@ -1,0 +1,391 @@
+"""gyrolab.explore: the cache really avoids recomputation, the views hold the package's numbers,
+the redraw updates the expected artists in place, and notebooks/explore.ipynb runs headless.
+
+The logs are simulated here (seeded) and written in the project's raw-log format into a temporary
+folder, so these tests do not depend on data/raw; only the notebook test reads the committed logs.
+Caching is checked by counting computations (Explorer.counts), never by timing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gyrolab import GyrolabError, allan, kalman, model, paths
+from gyrolab.evaluate import tracking_error
+from gyrolab.explore import Explorer, Panels, envelope, fast_log_ticks
+from gyrolab.logs import make_meta, read_raw_log, write_raw_log
+from gyrolab.simulate import GyroNoise, simulate_log
+
+DT = 0.1
+NOISE = GyroNoise(angle_random_walk=0.6, bias_instability=20.0, rate_random_walk=50.0)
+BIAS = [-3.34, 1.09, -0.5]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _write_static(folder, name, n, seed):
+    sim = simulate_log(np.zeros((n, 3)), DT, bias=BIAS, temperature=np.full(n, 25.0),
+                       acceleration=[0.0, 0.0, 1.0], noise=NOISE, rng=seed)
+    meta = make_meta(DT, description=name, provenance={"generator": "tests/test_explore.py", "seed": seed})
+    write_raw_log(folder / name, sim.frame, meta, read_only=False)
+    return folder / f"{name}.csv"
+
+
+def _write_table(folder, name, seed):
+    n = 1000
+    t = np.arange(n) * DT
+    command = np.minimum(0.6 * t, 30.0)  # 0.6 deg/s^2 ramp for 50 s, then constant
+    rate = np.zeros((n, 3))
+    rate[:, 0] = command
+    temperature = 25.0 + 1.5 * (1.0 - np.exp(-t / 120.0))
+    sim = simulate_log(rate, DT, bias=BIAS, temperature=temperature, acceleration=[1.0, 0.0, 0.0],
+                       noise=NOISE, rng=seed)
+    meta = make_meta(DT, description=name, provenance={"generator": "tests/test_explore.py", "seed": seed},
+                     reference=True)
+    reference = pd.DataFrame({"t_us": sim.frame["t_us"], "commanded_rate_dps": command})
+    write_raw_log(folder / name, sim.frame, meta, reference, read_only=False)
+    return folder / f"{name}.csv"
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("explore_logs")
+    return {
+        "static_short": _write_static(folder, "static_short", 1000, 11),
+        "static_long": _write_static(folder, "static_long", 6000, 12),
+        "ratetable": _write_table(folder, "ratetable", 13),
+    }
+
+
+@pytest.fixture
+def explorer(logs):
+    return Explorer(logs, log="static_long", q=1e-6, r=1e-3)
+
+
+def _delta(ex, before):
+    return {k: v - before.get(k, 0) for k, v in ex.counts.items() if v != before.get(k, 0)}
+
+
+# ------------------------------------------------------------------ caching
+
+
+def test_first_view_computes_each_stage_once(explorer):
+    explorer.view()
+    # load: the long log, then the static log (for the table's J) and the table log
+    assert explorer.counts == {"load": 3, "prepare": 3, "allan": 1, "fit": 1, "filter": 1,
+                               "allan_filtered": 1, "table": 1}
+    before = dict(explorer.counts)
+    explorer.view()
+    assert _delta(explorer, before) == {}
+
+
+def test_q_or_r_change_reruns_only_the_filter_stages(explorer):
+    explorer.view()
+    before = dict(explorer.counts)
+    explorer.update(q=3e-6)
+    assert _delta(explorer, before) == {"filter": 1, "allan_filtered": 1, "table": 1}
+    before = dict(explorer.counts)
+    explorer.update(r=2e-3)
+    assert _delta(explorer, before) == {"filter": 1, "allan_filtered": 1, "table": 1}
+    before = dict(explorer.counts)
+    explorer.update(q=1e-6, r=1e-3)  # back to the first pair: all cached
+    assert _delta(explorer, before) == {}
+
+
+def test_fit_method_change_only_refits(explorer):
+    explorer.view()
+    before = dict(explorer.counts)
+    explorer.update(fit_method="ols")
+    assert _delta(explorer, before) == {"fit": 1}
+    before = dict(explorer.counts)
+    explorer.update(terms=("N", "B", "K"))
+    assert _delta(explorer, before) == {"fit": 1}
+    before = dict(explorer.counts)
+    explorer.update(fit_method="weighted", terms=("Q", "N", "B", "K", "R"))
+    assert _delta(explorer, before) == {}
+    explorer.update(fit_method="none")
+    assert explorer.view().fit is None
+    assert _delta(explorer, before) == {}
+
+
+def test_tau_grid_change_reruns_the_allan_stages_only(explorer):
+    explorer.view()
+    before = dict(explorer.counts)
+    explorer.update(taus="octave")
+    assert _delta(explorer, before) == {"allan": 1, "fit": 1, "allan_filtered": 1}
+    before = dict(explorer.counts)
+    explorer.update(per_decade=5)  # ignored by the octave grid: same cache entry
+    assert _delta(explorer, before) == {}
+    explorer.update(taus="log", per_decade=10)  # the first grid again
+    assert _delta(explorer, before) == {}
+
+
+def test_log_and_axis_changes_read_each_log_once(explorer):
+    explorer.view()
+    loads = explorer.counts["load"]
+    for log in ("static_short", "ratetable", "static_long", "static_short"):
+        explorer.update(log=log)
+    explorer.update(axis="y")
+    assert explorer.counts["load"] == loads  # all three were read by the first view
+    before = dict(explorer.counts)
+    explorer.update(axis="x")
+    assert _delta(explorer, before) == {}
+
+
+# --------------------------------------------------------- the numbers shown
+
+
+def test_views_hold_the_package_results(explorer, logs):
+    view = explorer.view()
+    raw = read_raw_log(logs["static_long"])
+    S = model.split_zero_offset(raw.rate("x")).random  # eq. 6
+    np.testing.assert_array_equal(view.series.rate, S)
+    np.testing.assert_array_equal(view.series.reference, 0.0)
+    direct = allan.allan_deviation(S, DT, taus="log", per_decade=10)
+    np.testing.assert_array_equal(view.allan.deviation, direct.deviation)
+    np.testing.assert_array_equal(view.allan.ci_high, direct.ci_high)
+    fit = allan.fit_noise_terms(direct, method="weighted")
+    assert view.fit.angle_random_walk == fit.angle_random_walk
+    kf = kalman.kalman_filter(S, 1e-6, 1e-3)
+    np.testing.assert_array_equal(view.filtered.estimate, kf.estimate)
+    np.testing.assert_array_equal(view.allan_filtered.deviation,
+                                  allan.allan_deviation(kf.estimate, DT, taus="log").deviation)
+    assert view.lowpass == kalman.equivalent_lowpass(1e-6, 1e-3, DT)
+
+
+def test_rate_table_series_is_eq5_compensated_against_the_command(explorer, logs):
+    table = read_raw_log(logs["ratetable"])
+    J = model.split_zero_offset(read_raw_log(logs["static_short"]).rate("x")).constant
+    compensated = model.compensate(table.rate("x"), J, table.temperature, table.acceleration("x"))
+    run = explorer.view().table
+    np.testing.assert_array_equal(run.compensated, compensated)
+    np.testing.assert_array_equal(run.reference, table.reference)
+    np.testing.assert_array_equal(run.filtered, kalman.kalman_filter(compensated, 1e-6, 1e-3).estimate)
+    np.testing.assert_array_equal(run.smoothed, kalman.rts_smoother(compensated, 1e-6, 1e-3).estimate)
+    assert run.errors["filtered"] == tracking_error(run.filtered, table.reference, DT, filter_input=compensated)
+    # the command applies to the table axis only: on y the reference is 0
+    explorer.update(log="ratetable", axis="y")
+    series = explorer.view().series
+    assert not series.has_reference
+    np.testing.assert_array_equal(series.reference, 0.0)
+
+
+class _MemoryLog:
+    """A log held in memory, with the attributes Explorer reads from a RawLog."""
+
+    def __init__(self, rate, dt):
+        self._rate, self.dt = rate, dt
+        self.time = np.arange(rate.size) * dt
+        self.reference = None
+        self.temperature = np.full(rate.size, 25.0)
+
+    def rate(self, axis):
+        return self._rate
+
+    def acceleration(self, axis):
+        return np.zeros_like(self._rate)
+
+
+def _nbk_fit(rate, dt):
+    S = model.split_zero_offset(rate).random
+    result = allan.allan_deviation(S, dt, taus="log")
+    return result, allan.fit_noise_terms(result, method="weighted", terms=("N", "B", "K"))
+
+
+def test_identified_qr_from_angle_and_rate_random_walk():
+    # white noise plus a strong rate random walk: the fit must find K > 0
+    rate = simulate_noise_for_test(GyroNoise(angle_random_walk=0.6, rate_random_walk=2000.0), 20000, seed=3)
+    ex = Explorer({"memory": _MemoryLog(rate, DT)})  # q and r from the log's noise terms
+    _, fit = _nbk_fit(rate, DT)
+    assert fit.rate_random_walk > 0
+    q, r = kalman.noise_to_qr(fit.angle_random_walk, DT, rate_random_walk=fit.rate_random_walk)
+    assert (ex.settings.q, ex.settings.r) == (q, r)
+    assert ex.counts["load"] == 0  # an in-memory log is not read from disk
+
+
+def test_identified_qr_falls_back_on_bias_instability(logs):
+    ex = Explorer(logs, log="static_long")
+    result, fit = _nbk_fit(read_raw_log(logs["static_long"]).rate("x"), DT)
+    assert fit.rate_random_walk == 0 and fit.bias_instability > 0  # 10 min seeded log: K at the bound
+    tc = result.tau[np.argmin(result.deviation)] / 1.8926178601723587  # documented T_c rule
+    q, r = kalman.noise_to_qr(fit.angle_random_walk, DT, bias_instability=fit.bias_instability,
+                              correlation_time=tc)
+    assert ex.identified_qr() == (q, r) == (ex.settings.q, ex.settings.r)
+
+
+def test_identified_qr_needs_white_noise():
+    # a pure rate random walk: the fit finds N = 0, and R = N^2/dt would be 0
+    walk = simulate_noise_for_test(GyroNoise(rate_random_walk=2000.0), 20000, seed=1)
+    with pytest.raises(GyrolabError, match="finds no angle random walk, so R cannot be derived; pass q and r"):
+        Explorer({"walk": _MemoryLog(walk, DT)})
+    ex = Explorer({"walk": _MemoryLog(walk, DT)}, q=1e-6, r=1e-3)  # given by hand, it works
+    assert ex.view().fit.angle_random_walk == 0.0
+
+
+def simulate_noise_for_test(noise, n, seed):
+    from gyrolab.simulate import simulate_noise
+
+    return simulate_noise(n, DT, noise, rng=seed)
+
+
+# ------------------------------------------------------------------ drawing
+
+
+def test_draw_shows_the_view_and_updates_in_place(explorer):
+    panels = explorer.draw()
+    assert isinstance(panels, Panels)
+    series, allan_artists, table = panels.artists
+    view = explorer.view()
+    t_env, y_env = envelope(view.series.time, view.series.rate, 1600)
+    np.testing.assert_array_equal(series["raw"].get_ydata(), y_env)
+    np.testing.assert_array_equal(series["filtered"].get_ydata(),
+                                  envelope(view.series.time, view.filtered.estimate, 1600)[1])
+    assert not series["reference"].get_visible()  # static log: no commanded rate
+    np.testing.assert_array_equal(allan_artists["allan"].get_xdata(), view.allan.tau)
+    np.testing.assert_array_equal(allan_artists["allan"].get_ydata(), view.allan.deviation)
+    tau = np.asarray(allan_artists["fit"].get_xdata())
+    np.testing.assert_array_equal(allan_artists["fit"].get_ydata(), np.sqrt(view.fit.predict_variance(tau)))
+    labels = [t.get_text() for t in panels.axes[1].get_legend().get_texts()]
+    assert any(label.startswith("N = ") and "deg/sqrt(h)" in label for label in labels)
+    np.testing.assert_array_equal(table["filtered"].get_ydata(),
+                                  envelope(view.table.time, view.table.filtered - view.table.reference, 1600)[1])
+
+    n_lines = [len(ax.lines) for ax in panels.axes]
+    old_filtered = series["filtered"]
+    explorer.update(q=1e-4)
+    explorer.draw(panels)
+    assert panels.artists[0]["filtered"] is old_filtered  # the same artist, new data
+    new_view = explorer.view()
+    np.testing.assert_array_equal(old_filtered.get_ydata(),
+                                  envelope(new_view.series.time, new_view.filtered.estimate, 1600)[1])
+    for _ in range(3):
+        explorer.update(fit_method="ols")
+        explorer.draw(panels)
+        explorer.update(fit_method="weighted")
+        explorer.draw(panels)
+    assert [len(ax.lines) for ax in panels.axes] == n_lines  # nothing piles up
+    assert len(panels.axes[1].collections) == 1  # one confidence band
+
+
+def test_moving_table_log_shows_its_reference(explorer):
+    explorer.update(log="ratetable")
+    panels = explorer.draw()
+    ref = panels.artists[0]["reference"]
+    assert ref.get_visible()
+    np.testing.assert_array_equal(ref.get_ydata(), explorer.view().series.reference)
+
+
+def test_negative_ols_terms_are_labelled_and_not_drawn(logs):
+    ex = Explorer(logs, log="static_short", q=1e-6, r=1e-3, fit_method="ols")
+    fit = ex.view().fit
+    undefined = [s for s, t in fit.terms.items() if not t.defined]
+    assert undefined  # seeded 100 s record: OLS on all five terms gives some A_n < 0 (as on the paper's data)
+    panels = ex.draw()
+    artists = panels.artists[1]
+    for symbol in undefined:
+        line = artists[f"term {symbol}"]
+        assert line.get_label().startswith(f"{symbol}: undefined")
+        assert len(line.get_xdata()) == 0
+    tau = np.asarray(artists["fit"].get_xdata())
+    y = np.asarray(artists["fit"].get_ydata())
+    negative = fit.predict_variance(tau) <= 0
+    assert np.all(np.isnan(y[negative])) and np.all(np.isfinite(y[~negative]))
+
+
+def test_without_a_table_log_the_panel_says_so(logs):
+    ex = Explorer({"static_short": logs["static_short"]}, q=1e-6, r=1e-3)
+    view = ex.view()
+    assert view.table is None
+    panels = ex.draw()
+    assert panels.artists[2]["note"].get_text() == "no rate-table log offered"
+
+
+def test_apply_is_the_widget_callback(explorer):
+    panels = explorer.draw()
+    done = explorer.apply(panels, q=2e-5)
+    assert done.png.startswith(PNG_SIGNATURE)
+    assert done.recomputed == {"filter": 1, "allan_filtered": 1, "table": 1}
+    assert "recomputed: filter" in done.status
+    again = explorer.apply(panels, q=2e-5)
+    assert again.recomputed == {} and "all cached" in again.status
+    refused = explorer.apply(panels, q=0.0)
+    assert refused.png is None and "q must be a positive" in refused.error
+    assert refused.status.startswith("not changed:")
+    assert explorer.settings.q == 2e-5  # a refused change leaves the settings alone
+
+
+# ------------------------------------------------------------------ helpers
+
+
+def test_envelope_keeps_every_extreme_in_order():
+    rng = np.random.default_rng(5)
+    t = np.arange(100_003) * 0.01
+    y = rng.standard_normal(t.size)
+    y[777] = 50.0  # a single spike must survive
+    te, ye = envelope(t, y, 1000)
+    assert ye.size <= 1000
+    assert ye.max() == 50.0 and ye.min() == y.min()
+    assert np.all(np.diff(te) >= 0)
+    size = int(np.ceil(t.size / 500))  # the bucket size used for 1000 points
+    for b in (0, 1, 137):
+        chunk = y[b * size:(b + 1) * size]
+        assert set(ye[2 * b:2 * b + 2]) == {chunk.min(), chunk.max()}
+    short_t, short_y = envelope(t[:50], y[:50], 1000)
+    np.testing.assert_array_equal(short_y, y[:50])
+
+
+def test_bad_settings_are_refused_with_a_reason(logs):
+    with pytest.raises(GyrolabError, match="unknown log 'nope'; choose one of 'static_short'"):
+        Explorer(logs, log="nope", q=1e-6, r=1e-3)
+    ex = Explorer(logs, log="static_short", q=1e-6, r=1e-3)
+    before = ex.settings
+    with pytest.raises(GyrolabError, match=r"r must be a positive finite number \[\(deg/s\)\^2\]"):
+        ex.update(r=-1.0)
+    with pytest.raises(GyrolabError, match="unknown tau grid 'weekly'"):
+        ex.update(taus="weekly")
+    with pytest.raises(GyrolabError, match="unknown setting"):
+        ex.update(colour="red")
+    with pytest.raises(GyrolabError, match="terms is empty"):
+        ex.update(terms=())
+    with pytest.raises(GyrolabError, match="per_decade must be a whole number"):
+        ex.update(per_decade=2.5)
+    assert ex.settings == before
+    with pytest.raises(GyrolabError, match="max_points must be a whole number >= 4"):
+        envelope([0.0, 1.0], [0.0, 1.0], 2)
+    with pytest.raises(GyrolabError, match="logs must be a non-empty dict"):
+        Explorer({}, q=1e-6, r=1e-3)
+
+
+def test_fast_log_ticks_labels_in_plain_text():
+    import matplotlib.figure
+
+    ax = matplotlib.figure.Figure().add_subplot()
+    ax.plot([0.1, 1000.0], [1e-4, 1.0])
+    fast_log_ticks(ax)
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    assert ax.xaxis.get_major_formatter()(0.01, 0) == "0.01"
+    assert ax.xaxis.get_minor_formatter()(20.0, 0) == ""
+    with pytest.raises(GyrolabError, match="unknown which"):
+        fast_log_ticks(ax, "z")
+
+
+# ------------------------------------------------------------------ notebook
+
+
+@pytest.mark.notebook
+def test_explore_notebook_runs_headless(tmp_path):
+    import nbformat
+    import papermill as pm
+
+    source = paths.NOTEBOOK_DIR / "explore.ipynb"
+    out = tmp_path / "explore.ipynb"
+    # the short log keeps it quick; without a front end the widgets are inert and nothing waits for them
+    pm.execute_notebook(str(source), str(out), parameters={"log": "static_short"},
+                        cwd=str(paths.NOTEBOOK_DIR), progress_bar=False, kernel_name="python3")
+    nb = nbformat.read(out, as_version=4)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) == 1  # the static default view, shown once
+    assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in outputs)
