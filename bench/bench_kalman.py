@@ -6,8 +6,8 @@ p0. gyrolab's time is the best of a few repeats; filterpy's per-step loop is
 timed once, in chunks of 10^5 samples (its state carries over between
 ``batch_filter`` calls, so the result is that of one call), and if it passes
 60 s it stops and its time is scaled linearly to 10^6, which is printed. Two
-more filter cases (a gain that needs the IIR's correction pass, and a small
-q/r = 1e-6 with its long transient) time filterpy on 2*10^5 samples and scale
+more filter cases (a larger gain, and a small q/r = 1e-6 with its long
+transient) time filterpy on 2*10^5 samples and scale
 (its cost per step does not depend on q or r). Prints both times (wall and this process's CPU
 time), their ratios, the largest absolute differences of the estimates and
 variances, and os.cpu_count().
@@ -108,10 +108,8 @@ def main():
     scale = N_SAMPLES / done
     dx = np.max(np.abs(res.estimate[:done] - mu[:, 0, 0]))
     dp = np.max(np.abs(res.variance[:done] - cov[:, 0, 0]))
-    k = res.gain[-1]
-    corr = "runs" if k - (1.0 - (1.0 - k)) != 0.0 else "not needed: 1 - K is exact"
     print(f"  [filter, q = {q:g}, r = {r:g} (deg/s)^2, q/r = {q / r:g}: settles at sample "
-          f"{res.settle_index}, steady gain {res.steady_gain:.4f}, correction pass {corr}]")
+          f"{res.settle_index}, steady gain {res.steady_gain:.4f}]")
     _line("gyrolab.kalman_filter (best of 5)", t_g, c_g)
     note = (f"  (measured on {done:.0e} samples in {t_f:.1f} s, scaled linearly)" if scaled
             else "  (measured once on all samples)")
@@ -140,8 +138,8 @@ def main():
 
     # ---- two more filter cases, filterpy on 2*10^5 samples, scaled
     for q, r, why in (
-        (3e-4, 1e-2, "gain whose 1 - K is inexact: the IIR's innovation-correction pass runs"),
-        (1e-8, 1e-2, "small q/r: a long transient (a Python loop over it), then the IIR"),
+        (3e-4, 1e-2, "a larger gain"),
+        (1e-8, 1e-2, "small q/r: a long transient of the Riccati recursion before the gain settles"),
     ):
         _small_case(kalman_filter, q, r, p0, why)
 
@@ -153,10 +151,8 @@ def _small_case(kalman_filter, q, r, p0, why):
     t_f, c_f, done, mu, _, _ = _filterpy_filter(y, q, r, x0, p0, SMALL_N, budget=float("inf"))
     scale = N_SAMPLES / done
     dx = np.max(np.abs(res.estimate[:done] - mu[:, 0, 0]))
-    k = res.gain[-1]
-    corr = "runs" if k - (1.0 - (1.0 - k)) != 0.0 else "not needed"
     print(f"  [filter, q = {q:g}, r = {r:g} (deg/s)^2, q/r = {q / r:g}: settles at sample "
-          f"{res.settle_index}, steady gain {res.steady_gain:.3e}, correction pass {corr}]")
+          f"{res.settle_index}, steady gain {res.steady_gain:.3e}]")
     print(f"    ({why})")
     _line("gyrolab.kalman_filter (best of 5)", t_g, c_g)
     _line("filterpy batch_filter", t_f * scale, c_f * scale,

@@ -20,20 +20,15 @@ then updates:
 Why it is fast: the variance/gain sequence (eqs. 10-12) does not depend on the
 data. It is a scalar Riccati recursion that converges to the algebraic Riccati
 solution (:func:`steady_state`) and, in floating point, reaches a fixed point
-after a transient of about ``15 / sqrt(Q/R)`` steps when Q << R (14 to 18
-measured for Q/R from 1e-8 to 1e-2; 15 200 steps at Q/R = 1e-6). The module runs
-that short recursion once, filters the transient samples with the time-varying
-gain, and the rest, where the gain is constant, as a first-order IIR filter
-(:func:`scipy.signal.lfilter` with an initial condition). The result is the
-per-step recursion's, to rounding (the tests compare with filterpy to 1e-12).
-The backward (RTS) pass is treated the same way. When ``Q/R`` is so small that
-the gain never settles within the record (about ``Q/R < (15 / n)**2`` for ``n``
-samples) the transient is the whole record and most of the speed-up is lost
-(Python loops over the data: about 1.4 s per million samples for the filter,
-2.4 s for the smoother, still some 40 times filterpy's speed), not the
-accuracy. Gyro noise identified from real data can land there: an MPU-6050
-log at 100 Hz with its published N and K (:func:`noise_to_qr`) gives
-Q/R = 6e-8, a gain settling after about 61 000 samples.
+after a transient of about ``15 / sqrt(Q/R)`` steps when Q << R (15 200 steps
+at Q/R = 1e-6). The module runs that recursion once, only until it settles,
+fills the rest of the gain and variance arrays with the settled values, and then
+applies eq. 9 with the precomputed gains in one compiled loop (numba): no
+covariance update per sample, no Python loop, and the same floating-point
+operations as the per-step recursion, so the result equals it exactly (the
+tests compare with filterpy to 1e-12). The backward (RTS) pass is treated the
+same way. When ``Q/R`` is so small that the gain never settles within the
+record, the recursion simply runs to the end, still compiled.
 
 Public functions: :func:`kalman_filter`, :func:`rts_smoother`,
 :func:`steady_state`, :func:`equivalent_lowpass`, :func:`noise_to_qr`.
@@ -47,7 +42,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
-from scipy.signal import lfilter
 
 from ._validate import as_samples, nonnegative, positive
 from .errors import GyrolabError
@@ -238,7 +232,7 @@ def _riccati_kernel(q, r, p0, pp, k, p):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _transient_kernel(y, k, x, out):  # pragma: no cover - compiled
+def _update_kernel(y, k, x, out):  # pragma: no cover - compiled
     for i in range(out.size):
         x = x + k[i] * (y[i] - x)
         out[i] = x
@@ -283,38 +277,10 @@ def _forward(y, q, r, x0, p0):
     """Filter `y`; returns (estimate, variance, gain, prior_variance, settle)."""
     n = y.size
     prior, gain, variance, settle = _riccati(q, r, p0, n)
-    # Transient: the time-varying gain, one step at a time (eq. 9 as written).
-    t = min(settle, n)
+    # eq. 9 as written, one compiled step per sample with the precomputed gain
     est = np.empty(n)
-    x = _transient_kernel(y, gain, x0, est[:t]) if t > 0 else x0
-    if t < n:
-        _steady_iir(y[t:], gain[-1], x, out=est[t:])
+    _update_kernel(y, gain, x0, est)
     return est, variance, gain, prior, settle
-
-
-def _steady_iir(y, k, x_prev, out):
-    """``x_n = x_{n-1} + k (y_n - x_{n-1})`` from ``x_prev``, as an IIR filter.
-
-    lfilter realises ``x_n = a x_{n-1} + b y_n`` with ``a = fl(1 - k)`` and
-    ``b = 1 - a`` (exact by Sterbenz's lemma for k <= 1/2), so its DC gain is
-    1. Its gain b differs from k by ``d = k - b`` (at most half an ulp of 1),
-    which shifts the output by about ``d / k`` times the innovation; for small
-    k and large innovations (a long ramp) that reaches 1e-12, so it is added
-    back by a second filter of the innovations,
-    ``e_n = a e_{n-1} + d (y_n - x_{n-1})``, exact to first order in d.
-    Both run on ``y - x_prev``, so the initial state is 0, rounding scales
-    with the deviation from x_prev rather than with the rate, and a constant
-    input stays exactly constant. The result is written into `out`.
-    """
-    a = 1.0 - k
-    b = 1.0 - a
-    d = k - b
-    u = np.subtract(y, x_prev, out=out)  # `out` serves as scratch first
-    x = lfilter([b], [1.0, -a], u)
-    if d != 0.0:
-        u[1:] -= x[:-1]  # u becomes the innovations y_n - x_{n-1} (offset cancels)
-        x += lfilter([d], [1.0, -a], u)
-    np.add(x, x_prev, out=out)
 
 
 # ---------------------------------------------------------------------- public
@@ -480,23 +446,12 @@ def rts_smoother(measurements, q, r, x0=None, p0=1.0):
     if k >= 0:
         _backward_variance_kernel(p, gain, q, ps, var[: k + 1])
 
-    # Smoothed estimate, backward: reversed IIR over the steady region
-    # xs_k = G xs_{k+1} + (1 - G) x_k, then step by step over the transient.
-    # The pole G is the stored gain and 1 - G is exact when G >= 1/2 (small
-    # Q/R), so no correction like the forward pass's is needed; for G < 1/2
-    # 1 - G is off by under an ulp of a number > 1/2, a relative 1e-16.
+    # Smoothed estimate, backward: xs_k = x_k + G_k (xs_{k+1} - x_k), one
+    # compiled step per sample with the precomputed gains.
     est = np.empty(n)
     est[n - 1] = x[n - 1]
-    xs = float(x[n - 1])
-    if t < n - 1:
-        g = float(gain[t])
-        # Offset by xs_{n-1} (zero initial state, rounding relative to it).
-        rev = lfilter([1.0 - g], [1.0, -g], x[n - 2 : (t - 1 if t > 0 else None) : -1] - xs)
-        rev += xs
-        est[t : n - 1] = rev[::-1]
-        xs = float(rev[-1])
-    if t > 0:
-        _backward_estimate_kernel(x, gain, xs, est[:t])
+    if n > 1:
+        _backward_estimate_kernel(x, gain, float(x[n - 1]), est[: n - 1])
 
     _readonly(est, var, gain)
     return SmootherResult(estimate=est, variance=var, gain=gain, filtered=filt)

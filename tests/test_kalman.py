@@ -33,7 +33,7 @@ EPS = np.finfo(float).eps
 # name: (q/r, r [(deg/s)^2], n, signal, x0 [deg/s] or None, p0 [(deg/s)^2])
 CASES = {
     # small q/r: the gain settles after ~15 200 steps, so n > that exercises the
-    # IIR fast path; a static record at 30 deg/s and the paper's rate table.
+    # settled-gain fast path; a static record at 30 deg/s and the paper's rate table.
     "static-30-q/r=1e-6": (1e-6, 1e-2, 20_000, "static", None, 1.0),
     "table-q/r=1e-6": (1e-6, 1e-2, 20_000, "table", 0.0, 1.0),
     # the report's kind of values, on a ramp
@@ -116,7 +116,7 @@ def _maxabs(a, b):
 
 # 1e-12 [deg/s] is the project's bound for agreement. The implementations differ
 # only in rounding order (filterpy: Joseph-form covariance, K = P * inv(S); here:
-# P = K R, and an IIR filter once the gain settles); such differences random-walk
+# P = K R, and precomputed gains once they settle); such differences random-walk
 # under the filter's damping and were measured at <= 3e-13 deg/s on these cases.
 TOL = 1e-12
 
@@ -126,7 +126,7 @@ def test_filter_matches_filterpy(name):
     y, q, r, x0, p0 = _case(name)
     ref = _filterpy(name)
     res = kalman_filter(y, q, r, x0=x0, p0=p0)
-    assert res.settle_index < y.size  # the fast (IIR) path was really taken
+    assert res.settle_index < y.size  # the settled-gain fast path was really taken
     assert _maxabs(res.estimate, ref["x"]) <= TOL
     assert _maxabs(res.variance, ref["P"]) <= TOL
     assert _maxabs(res.prior_variance, ref["Pp"]) <= TOL
@@ -184,10 +184,10 @@ def test_filter_matches_per_step_equations(name):
 @pytest.mark.parametrize("q, step_at, n", [(1e-8, 16_000, 30_000), (1e-10, 142_000, 160_000)])
 def test_settled_part_equals_stepping_eq9_with_the_same_gains(q, step_at, n):
     # A 60 deg/s step after the gain has settled (at ~15 200 / ~141 700
-    # samples): the IIR must reproduce x_n = x_{n-1} + K_n (y_n - x_{n-1})
-    # stepped with its own gains. The step's large innovations are what the
-    # IIR's gain-correction pass is for: without it these are off by 1.2e-12
-    # and 7.9e-12; with it, rounding only (measured 3e-13), hence TOL.
+    # samples): the fast path must reproduce x_n = x_{n-1} + K_n (y_n - x_{n-1})
+    # stepped with its own gains. The step's large innovations are where a
+    # constant-coefficient IIR (scipy.signal.lfilter with fl(1 - K)) drifted off
+    # by 1.2e-12 and 7.9e-12; the fast path must stay within rounding, hence TOL.
     r = 1e-2
     rng = np.random.default_rng(n)
     y = np.where(np.arange(n) < step_at, 0.0, 60.0) + rng.normal(0.0, 0.5, n)
@@ -253,7 +253,7 @@ def test_first_step(q, r, p0):
 
 
 def test_constant_input_stays_constant():
-    # offsetting the IIR by the last transient estimate makes this exact
+    # x + K (c - x) with x = c is exactly c at every step
     for c in (42.0, 59.99, -3.3):
         y = np.full(40_000, c)
         for q in (1e-8, 1e-4, 1e-2):  # q/r = 1e-6 .. 1, fast path from ~15 000 / 15 / 2 steps
