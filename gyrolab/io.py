@@ -1,0 +1,1491 @@
+"""Read an IMU log from any common format into one structure, :class:`ImuLog`.
+
+Formats, chosen by the path (:func:`detect_format`):
+
+- text tables (``.csv``, ``.tsv``, ``.txt``, ``.dat``, optionally ``.gz``
+  compressed): a header line naming the columns, any delimiter (comma, tab,
+  semicolon, bar or whitespace, detected), optional preamble lines before the
+  header (detected: the header is the line just before the first all-numeric
+  row with the same number of fields; or say ``skip_rows``);
+- Parquet (``.parquet``, ``.pq``): only the needed columns are read;
+- the project's raw log (a ``.csv`` with a sibling ``<stem>.meta.json``,
+  format ``gyrolab-raw-log/1``): read by :func:`gyrolab.logs.read_raw_log`;
+- ROS 1 bags (``.bag``), ROS 2 bags (a folder holding ``metadata.yaml``, or a
+  single ``.db3``) and MCAP files (``.mcap``) carrying ``sensor_msgs/msg/Imu``,
+  read with the ``rosbags`` package (no ROS installation needed).
+
+Columns of a table are found by their usual names (``gx``, ``gyro_x``,
+``w_RS_S_x``, ``angular_velocity.x`` ...; time: ``t``, ``time``,
+``timestamp``, ``stamp``, optionally with a unit suffix ``_s``, ``_ms``, ``_us``,
+``_ns``) or named explicitly. A unit written in the header (``gx [deg/s]``,
+``#timestamp [ns]``) is used; otherwise the unit must be given: gyrolab never
+guesses whether numbers are deg/s or rad/s.
+
+Everything comes out in one set of units: time [s] from the first sample, gyro
+rates [deg/s], accelerations [m/s^2] (a ``g`` is 9.80665 m/s^2). Every problem
+raises :class:`gyrolab.errors.InputError` naming the file, the line or column,
+what was wrong and what to do. Input files are only ever opened for reading.
+"""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import math
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ._validate import choice, positive
+from .errors import GyrolabError, InputError
+from .timing import check_timing, uniform_timing
+
+__all__ = [
+    "ImuLog",
+    "read_imu_log",
+    "detect_format",
+    "file_sha256",
+    "GYRO_UNITS",
+    "ACCEL_UNITS",
+    "TIME_UNITS",
+    "STANDARD_GRAVITY",
+    "FORMATS",
+    "write_imu_bag",
+]
+
+#: Standard gravity, used to turn accelerations in g into m/s^2. [m/s^2]
+STANDARD_GRAVITY = 9.80665
+#: Gyro input units and their factor to deg/s (``counts`` needs a sensitivity).
+GYRO_UNITS = {"deg/s": 1.0, "rad/s": 180.0 / math.pi, "counts": None}
+#: Accelerometer input units and their factor to m/s^2 (``counts`` needs a sensitivity [LSB/g]).
+ACCEL_UNITS = {"m/s^2": 1.0, "g": STANDARD_GRAVITY, "counts": None}
+#: Time units and their factor to s.
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: The formats :func:`read_imu_log` reads.
+FORMATS = ("csv", "parquet", "gyrolab-raw-log", "ros1-bag", "ros2-bag", "mcap")
+
+_TEXT_SUFFIXES = {".csv", ".tsv", ".txt", ".dat"}
+_PARQUET_SUFFIXES = {".parquet", ".pq"}
+_IMU_MSGTYPE = "sensor_msgs/msg/Imu"
+_SNIFF_BYTES = 1 << 16  # small: a freed buffer above 128 kB would raise glibc's mmap threshold
+_SNIFF_LINES = 400
+_DELIMITERS = {",": ",", "\t": "tab", ";": ";", "|": "|", " ": "whitespace"}
+
+_UNIT_ALIASES = {
+    "deg/s": {"deg/s", "degs^-1", "deg/sec", "dps", "degree/s", "degrees/s", "degps", "deg.s^-1", "°/s"},
+    "rad/s": {"rad/s", "rads^-1", "rad/sec", "radps", "rad.s^-1"},
+    "counts": {"counts", "count", "lsb", "raw", "adc", "digits"},
+    "m/s^2": {"m/s^2", "m/s2", "ms^-2", "m/s/s", "mps2", "m.s^-2", "m/s²", "m/sec^2"},
+    "g": {"g", "gee", "g0"},
+    "s": {"s", "sec", "secs", "second", "seconds"},
+    "ms": {"ms", "msec", "millisecond", "milliseconds"},
+    "us": {"us", "µs", "μs", "usec", "microsecond", "microseconds"},
+    "ns": {"ns", "nsec", "nanosecond", "nanoseconds"},
+}
+_GYRO_WORDS = {"g", "gyr", "gyro", "gyros", "gyroscope", "w", "omega", "angular", "angvel", "rate"}
+_ACCEL_WORDS = {"a", "acc", "accel", "accelerometer", "acceleration", "linear", "lin"}
+_TIME_WORDS = {"t", "time", "timestamp", "stamp", "ts", "timestamps"}
+# Unit suffixes after the axis letter of a rate column's name ('gyro_x_dps', 'accel_x_g').
+_SUFFIX_UNITS = {
+    "dps": "deg/s", "degps": "deg/s", "degs": "deg/s", "rads": "rad/s", "radps": "rad/s",
+    "g": "g", "mps2": "m/s^2", "ms2": "m/s^2", "lsb": "counts", "raw": "counts", "counts": "counts",
+}
+
+
+def _canonical_unit(text, kinds):
+    """Map a unit spelling to its canonical name among `kinds`, or None."""
+    key = text.strip().lower().replace(" ", "").replace("°", "deg").replace("²", "^2").replace("**", "^")
+    for kind in kinds:
+        if key in _UNIT_ALIASES[kind] or key == kind:
+            return kind
+    return None
+
+
+@dataclass(frozen=True)
+class ImuLog:
+    """An IMU log in gyrolab's units, whatever format it came from.
+
+    Attributes
+    ----------
+    path : Path
+        The file (or ROS 2 bag folder) read.
+    format : str
+        One of :data:`FORMATS`.
+    sha256 : str
+        SHA-256 of the file's bytes (for a folder: of its manifest, see
+        :func:`file_sha256`).
+    gyro : dict of str to ndarray, shape (n,)
+        Angular rate per axis, in file order (keys ``"x"``, ``"y"``, ``"z"``
+        or the column names). [deg/s]
+    timing : gyrolab.timing.TimingReport
+        Sample rate, jitter and gaps (from the timestamps, or the stated rate).
+    time : ndarray, shape (n,), or None
+        Time since the first sample, None when the log has none. [s]
+    accel : dict of str to ndarray, shape (n,)
+        Specific force per axis, empty when the log has no accelerometer (or its
+        unit was not given). [m/s^2]
+    inferred : dict
+        What was found or assumed: columns, units, delimiter, header line,
+        time source, notes. JSON-ready.
+    files : dict of str to str
+        SHA-256 of each file read (the data file, and the meta file of a raw log).
+    topic : str or None
+        The ROS topic read.
+    """
+
+    path: Path
+    format: str
+    sha256: str
+    gyro: dict
+    timing: object
+    time: np.ndarray | None = None
+    accel: dict = field(default_factory=dict)
+    inferred: dict = field(default_factory=dict)
+    files: dict = field(default_factory=dict)
+    topic: str | None = None
+    line_of: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def n_samples(self):
+        """Number of samples."""
+        return int(next(iter(self.gyro.values())).size)
+
+    @property
+    def axes(self):
+        """The gyro axes' names, in order."""
+        return tuple(self.gyro)
+
+    @property
+    def dt(self):
+        """Sample period (median interval of the timestamps, or 1 / stated rate). [s]"""
+        return self.timing.dt
+
+    @property
+    def sample_rate(self):
+        """Sample rate. [Hz]"""
+        return self.timing.sample_rate
+
+    def gyro_array(self):
+        """The gyro rates as one array (a copy), columns in :attr:`axes` order.
+
+        Returns
+        -------
+        ndarray, shape (n, k)
+            Angular rate. [deg/s]
+        """
+        return np.column_stack(list(self.gyro.values()))
+
+    def segment(self, start, stop):
+        """The samples ``start:stop`` as a new ImuLog (arrays are views).
+
+        Its timing is re-measured on the segment when the log has timestamps.
+
+        Parameters
+        ----------
+        start, stop : int
+            Sample indices, stop exclusive.
+
+        Returns
+        -------
+        ImuLog
+        """
+        sl = slice(int(start), int(stop))
+        time = None if self.time is None else self.time[sl]
+        if time is None:
+            timing = uniform_timing(stop - start, self.timing.sample_rate)
+        else:
+            timing = check_timing(time, file=self.path)
+        return replace(
+            self,
+            gyro={k: v[sl] for k, v in self.gyro.items()},
+            accel={k: v[sl] for k, v in self.accel.items()},
+            time=time,
+            timing=timing,
+        )
+
+
+def file_sha256(path):
+    """SHA-256 of a file's bytes, or of a folder's manifest.
+
+    For a folder (a ROS 2 bag) the digest is that of the text
+    ``"<sha256>  <relative name>\\n"`` for each file, sorted by name: the
+    ``sha256sum`` listing of its contents.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
+    path = Path(path)
+    if path.is_dir():
+        lines = [
+            f"{file_sha256(p)}  {p.relative_to(path).as_posix()}\n"
+            for p in sorted(path.rglob("*"))
+            if p.is_file()
+        ]
+        return hashlib.sha256("".join(lines).encode()).hexdigest()
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 23):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def detect_format(path):
+    """The format of a log, from its path.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    str
+        One of :data:`FORMATS`.
+
+    Raises
+    ------
+    InputError
+        If the path does not exist or its suffix is not a known one.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError("no such file or folder", "check the path", file=path)
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return "ros2-bag"
+        raise InputError(
+            "is a folder but not a ROS 2 bag (it has no metadata.yaml)",
+            "give a log file, or the ROS 2 bag folder that holds metadata.yaml",
+            file=path,
+        )
+    suffixes = [s.lower() for s in path.suffixes]
+    last = suffixes[-1] if suffixes else ""
+    if last == ".gz" and len(suffixes) >= 2 and suffixes[-2] in _TEXT_SUFFIXES:
+        return "csv"
+    if last in _TEXT_SUFFIXES:
+        if last == ".csv" and _raw_meta_path(path).is_file():
+            return "gyrolab-raw-log"
+        return "csv"
+    if last in _PARQUET_SUFFIXES:
+        return "parquet"
+    if last == ".bag":
+        return "ros1-bag"
+    if last == ".db3":
+        return "ros2-bag"
+    if last == ".mcap":
+        return "mcap"
+    if path.name.endswith(".meta.json"):
+        return "gyrolab-raw-log"
+    raise InputError(
+        f"unsupported file type {last or '(no suffix)'!r}",
+        "gyrolab reads .csv/.tsv/.txt/.dat (optionally .gz), .parquet, .bag (ROS 1), "
+        ".db3 or a bag folder (ROS 2), .mcap, and gyrolab raw logs; convert the log or rename it",
+        file=path,
+    )
+
+
+def _raw_meta_path(path):
+    path = Path(path)
+    name = path.name
+    if name.endswith(".meta.json"):
+        return path
+    return path.with_name(path.stem + ".meta.json")
+
+
+def read_imu_log(
+    path,
+    *,
+    columns=None,
+    units=None,
+    sensitivity=None,
+    sample_rate=None,
+    time_column=None,
+    time_unit=None,
+    topic=None,
+    accel_columns=None,
+    accel_units=None,
+    accel_sensitivity=None,
+    skip_rows=None,
+    delimiter=None,
+):
+    """Read an IMU log into an :class:`ImuLog` (time [s], gyro [deg/s], accel [m/s^2]).
+
+    Parameters
+    ----------
+    path : str or Path
+        The log: a text table, Parquet file, gyrolab raw log, ROS 1 bag, ROS 2
+        bag (folder or ``.db3``) or MCAP file (see :func:`detect_format`).
+    columns : sequence of str or int, optional
+        The gyro rate columns (1 to 3), by header name or 1-based number. Found
+        by their usual names when omitted. Tables only.
+    units : {"deg/s", "rad/s", "counts"}, optional
+        Unit of the gyro columns; required unless the header states it
+        (``gx [deg/s]``). Tables only.
+    sensitivity : float, optional
+        Scale factor for ``units="counts"``. [LSB/(deg/s)]
+    sample_rate : float, optional
+        The sample rate. Required when the log has no time column; when it has
+        one, it must agree with the timestamps within 1 %. [Hz]
+    time_column : str or int, optional
+        The time column, by name or 1-based number; ``"none"`` ignores any time
+        column (then `sample_rate` is required). For ROS bags: ``"header"``
+        (header.stamp, the default) or ``"receive"`` (the bag's receive time).
+    time_unit : {"s", "ms", "us", "ns"}, optional
+        Unit of the time column; required unless its name or header states it
+        (``t_us``, ``timestamp [ns]``).
+    topic : str, optional
+        ROS topic of the sensor_msgs/msg/Imu messages; required when the bag
+        has several.
+    accel_columns : sequence of str or int, optional
+        The accelerometer columns; found by their usual names when omitted.
+        Use ``["none"]`` to skip the accelerometer.
+    accel_units : {"m/s^2", "g", "counts"}, optional
+        Unit of the accelerometer columns. Without it (and no unit in the
+        header) the accelerometer is skipped, and ``inferred["notes"]`` says so.
+    accel_sensitivity : float, optional
+        Scale factor for ``accel_units="counts"``. [LSB/g]
+    skip_rows : int, optional
+        Number of lines before the header line (text tables); detected when omitted.
+    delimiter : str, optional
+        Field delimiter of a text table (``","``, ``"tab"``, ``";"``, ``"|"``,
+        ``"whitespace"``); detected when omitted.
+
+    Returns
+    -------
+    ImuLog
+
+    Raises
+    ------
+    InputError
+        For anything unreadable or inconsistent, naming the file, line or
+        column, what was wrong and what to do.
+    """
+    path = Path(path)
+    fmt = detect_format(path)
+    if sample_rate is not None:
+        sample_rate = positive(sample_rate, "--sample-rate", "Hz")
+    if units is not None:
+        units = _unit_option(units, ("deg/s", "rad/s", "counts"), "--units")
+    if accel_units is not None:
+        accel_units = _unit_option(accel_units, ("m/s^2", "g", "counts"), "--accel-units")
+    if time_unit is not None:
+        time_unit = _unit_option(time_unit, ("s", "ms", "us", "ns"), "--time-unit")
+    if sensitivity is not None:
+        sensitivity = positive(sensitivity, "--sensitivity", "LSB/(deg/s)")
+    if accel_sensitivity is not None:
+        accel_sensitivity = positive(accel_sensitivity, "--accel-sensitivity", "LSB/g")
+    table_only = {
+        "columns": columns, "units": units, "sensitivity": sensitivity, "time_unit": time_unit,
+        "accel_columns": accel_columns, "accel_units": accel_units,
+        "accel_sensitivity": accel_sensitivity, "skip_rows": skip_rows, "delimiter": delimiter,
+    }
+    if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log"):
+        given = [k for k, v in table_only.items() if v is not None]
+        if given:
+            what = (
+                "sensor_msgs/Imu fixes the fields and units (rad/s, m/s^2)"
+                if fmt != "gyrolab-raw-log"
+                else "the raw log's meta file fixes the columns and units"
+            )
+            raise GyrolabError(
+                f"{path}: option {', '.join('--' + g.replace('_', '-') for g in given)} does not apply "
+                f"to a {fmt}: {what}; leave it out"
+            )
+    elif topic is not None:
+        raise GyrolabError(f"{path}: --topic applies to ROS bags and MCAP files only; leave it out")
+    if fmt == "csv":
+        return _read_table(path, "csv", **table_only, sample_rate=sample_rate, time_column=time_column)
+    if fmt == "parquet":
+        return _read_table(path, "parquet", **table_only, sample_rate=sample_rate, time_column=time_column)
+    if fmt == "gyrolab-raw-log":
+        return _read_raw(path, sample_rate=sample_rate, time_column=time_column)
+    return _read_ros(path, fmt, topic=topic, sample_rate=sample_rate, time_column=time_column)
+
+
+def _unit_option(value, allowed, option):
+    canon = _canonical_unit(str(value), allowed)
+    if canon is None:
+        raise GyrolabError(
+            f"unknown unit {value!r} for {option}; choose one of {', '.join(allowed)}"
+        )
+    return canon
+
+
+# ---------------------------------------------------------------------------
+# text tables and Parquet
+
+
+def _open_text(path):
+    if path.suffix.lower() == ".gz":
+        return gzip.open(path, "rb")
+    return open(path, "rb")
+
+
+def _sniff_lines(path):
+    """The first lines of a text file as (line number, text) pairs, and whether it ended."""
+    with _open_text(path) as f:
+        try:
+            raw = f.read(_SNIFF_BYTES)
+            more = bool(f.read(1))
+        except (OSError, EOFError) as exc:
+            raise InputError(f"cannot be read ({exc})", "check that it is an uncorrupted file", file=path) from None
+    if not raw:
+        raise InputError("is empty", "give a log with a header line and samples", file=path)
+    if b"\x00" in raw:
+        raise InputError(
+            "is not a text file (it contains NUL bytes)",
+            "give a CSV/text table, or use the right suffix for a binary format (.parquet, .bag, .mcap)",
+            file=path,
+        )
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        if more and exc.start >= len(raw) - 4:
+            text = raw[: exc.start].decode("utf-8-sig")
+        else:
+            try:
+                text = raw.decode("latin-1")
+            except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes any byte
+                raise InputError("is not UTF-8 text", "save it as UTF-8", file=path) from None
+    lines = text.splitlines()
+    if more and lines:
+        lines = lines[:-1]  # the last line may be cut in the middle
+    return [(i + 1, s) for i, s in enumerate(lines[:_SNIFF_LINES])], not more and len(lines) <= _SNIFF_LINES
+
+
+def _split(line, delim):
+    cells = line.split() if delim == " " else line.split(delim)
+    return [c.strip().strip('"').strip("'").strip() for c in cells]
+
+
+def _is_number(cell):
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _detect_delimiter(lines, path):
+    tail = [s for _, s in lines if s.strip()][-20:]
+    for delim in (",", "\t", ";", "|", " "):
+        counts = {len(_split(s, delim)) for s in tail}
+        if len(counts) == 1 and counts.pop() >= 2:
+            return delim
+    if all(len(_split(s, d)) == 1 for s in tail for d in (",", "\t", ";", "|", " ")):
+        return ","  # a single column
+    raise InputError(
+        "the delimiter could not be detected (its last lines read do not split into the same number of fields)",
+        "pass --delimiter (',', 'tab', ';', '|' or 'whitespace'), and check that every row has the same columns",
+        file=path,
+    )
+
+
+def _find_header(lines, delim, path, skip_rows):
+    """Locate the header: (header line number or None, first data line number, number of fields)."""
+    body = [(n, s) for n, s in lines if s.strip()]
+    if skip_rows is not None:
+        if isinstance(skip_rows, bool) or not isinstance(skip_rows, int) or skip_rows < 0:
+            raise GyrolabError(f"--skip-rows must be a whole number >= 0, got {skip_rows!r}")
+        body = [(n, s) for n, s in body if n > skip_rows]
+        if not body:
+            raise InputError(f"has no line after the {skip_rows} skipped", "lower --skip-rows", file=path)
+        n, s = body[0]
+        cells = _split(s, delim)
+        if all(_is_number(c) for c in cells if c != ""):
+            return None, n, len(cells)
+        nxt = body[1][0] if len(body) > 1 else n + 1
+        return n, nxt, len(cells)
+    nfields = len(_split(body[-1][1], delim))
+    first = None
+    for k, (n, s) in enumerate(body):
+        cells = _split(s, delim)
+        if len(cells) == nfields and any(cells) and all(_is_number(c) for c in cells if c != ""):
+            first = k
+            break
+    if first is None:
+        raise InputError(
+            "has no row of numbers in its first lines",
+            "give a table with a header line and numeric rows (or --skip-rows to skip a long preamble)",
+            file=path,
+        )
+    if first > 0:
+        n, s = body[first - 1]
+        cells = _split(s, delim)
+        if len(cells) == nfields and not all(_is_number(c) for c in cells if c != ""):
+            if first > 1 and any(_is_number(c) for c in cells):
+                # A row of numbers with a bad cell, right after the real header line?
+                hn, hs = body[first - 2]
+                names = _split(hs, delim)
+                if len(names) == nfields and not any(_is_number(c) for c in names):
+                    bad = next(k for k, c in enumerate(cells) if c == "" or not _is_number(c))
+                    raise InputError(
+                        "is empty" if cells[bad] == "" else f"is not a number: {cells[bad]!r}",
+                        "repair or remove that row (gyrolab never interpolates silently)",
+                        file=path, line=n, column=names[bad],
+                    )
+            return n, body[first][0], nfields
+    return None, body[first][0], nfields
+
+
+def _split_unit(name):
+    """'gx [deg/s]' -> ('gx', 'deg/s'); 'gx' -> ('gx', None)."""
+    m = re.match(r"^(.*?)\s*[\[(]([^\])]*)[\])]\s*$", name)
+    if m:
+        return m.group(1).strip(), m.group(2).strip()
+    return name.strip(), None
+
+
+def _tokens(name):
+    spaced = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", name)
+    return [t for t in re.split(r"[^0-9a-zA-Zµμ]+", spaced.lower()) if t]
+
+
+def _axis_of(name, words, exclude=frozenset()):
+    """The axis letter if `name` looks like a rate column of that kind, else None."""
+    toks = _tokens(name)
+    if not toks or any(t in exclude for t in toks[:-1]):
+        return None
+    last = toks[-1]
+    if last in ("x", "y", "z"):
+        return last if any(t in words for t in toks[:-1]) else None
+    if len(toks) == 1 and len(last) >= 2 and last[-1] in "xyz" and last[:-1] in words:
+        return last[-1]
+    if len(toks) >= 2 and last[-1] in "xyz" and last[:-1] in words:
+        return last[-1]
+    return None
+
+
+def _time_unit_of(name):
+    """(is a time column, unit or None) from a bare column name."""
+    toks = _tokens(name)
+    if not toks or toks[0] not in _TIME_WORDS:
+        return False, None
+    rest = toks[1:]
+    if not rest:
+        return True, None
+    if len(rest) == 1:
+        unit = _canonical_unit(rest[0], ("s", "ms", "us", "ns"))
+        if unit is not None:
+            return True, unit
+    return False, None
+
+
+class _Columns:
+    """Names of a table's columns and where they are (private)."""
+
+    def __init__(self, names, path, numbered):
+        self.raw = list(names)
+        self.path = path
+        self.numbered = numbered
+        self.bare = []
+        self.stem = []  # the name without a unit suffix, for recognising axes
+        self.unit = []
+        for raw in self.raw:
+            bare, unit = _split_unit(raw.lstrip("#").strip().strip('"').strip("'"))
+            stem = bare
+            toks = _tokens(bare)
+            if unit is None and len(toks) >= 3 and toks[-2] in ("x", "y", "z") and toks[-1] in _SUFFIX_UNITS:
+                unit = _SUFFIX_UNITS[toks[-1]]  # 'gyro_x_dps', 'accel_x_g'
+                stem = "_".join(toks[:-1])
+            self.bare.append(bare)
+            self.stem.append(stem)
+            self.unit.append(unit)
+        seen = {}
+        for i, b in enumerate(self.raw):
+            if b in seen and not numbered:
+                raise InputError(
+                    f"column name {b!r} appears twice (columns {seen[b] + 1} and {i + 1})",
+                    "rename one of them in the header",
+                    file=path,
+                )
+            seen[b] = i
+
+    def listing(self):
+        return ", ".join(repr(r) for r in self.raw) if not self.numbered else f"{len(self.raw)} unnamed columns"
+
+    def resolve(self, spec, what):
+        """Index of the column named or numbered `spec`."""
+        text = str(spec).strip()
+        if text.isdigit():
+            k = int(text)
+            if not 1 <= k <= len(self.raw):
+                raise InputError(
+                    f"{what} column number {k} is out of range (the table has {len(self.raw)} columns)",
+                    "columns are numbered from 1",
+                    file=self.path,
+                    column=k,
+                )
+            return k - 1
+        if self.numbered:
+            raise InputError(
+                f"{what} column {text!r} named, but the table has no header line",
+                "add a header line, or give the columns by number (1-based), e.g. --columns 4,5,6",
+                file=self.path,
+            )
+        for i, (raw, bare) in enumerate(zip(self.raw, self.bare)):
+            if text in (raw, bare, raw.lstrip("#").strip()):
+                return i
+        lowered = [i for i, b in enumerate(self.bare) if b.lower() == text.lower()]
+        if len(lowered) == 1:
+            return lowered[0]
+        raise InputError(
+            f"{what} column {text!r} is not among the columns",
+            f"the columns are {self.listing()}",
+            file=self.path,
+        )
+
+    def find_rates(self, words, kind, exclude):
+        """Auto-detected {axis: index} for gyro or accel columns."""
+        found = {}
+        for i, stem in enumerate(self.stem):
+            axis = _axis_of(stem, words, exclude)
+            if axis is not None:
+                found.setdefault(axis, []).append(i)
+        for axis, idx in found.items():
+            if len(idx) > 1:
+                names = ", ".join(repr(self.raw[i]) for i in idx)
+                option = "--columns" if kind == "gyro" else "--accel-columns"
+                raise InputError(
+                    f"several columns look like the {kind} {axis} axis: {names}",
+                    f"name the ones to use with {option}",
+                    file=self.path,
+                )
+        return {a: found[a][0] for a in sorted(found)}
+
+    def find_time(self):
+        hits = [i for i, b in enumerate(self.bare) if _time_unit_of(b)[0]]
+        if len(hits) > 1:
+            raise InputError(
+                f"several columns look like time: {', '.join(repr(self.raw[i]) for i in hits)}",
+                "name the one to use with --time-column (or 'none' to use --sample-rate)",
+                file=self.path,
+            )
+        return hits[0] if hits else None
+
+    def unit_of(self, i, kinds):
+        """Canonical unit from the header of column i (None when it states none)."""
+        unit = self.unit[i]
+        if unit is None:
+            if "s" in kinds:
+                return _time_unit_of(self.bare[i])[1]
+            return None
+        canon = _canonical_unit(unit, kinds)
+        if canon is None:
+            raise InputError(
+                f"unit {unit!r} in the header is not one gyrolab knows (expected one of {', '.join(kinds)})",
+                "fix the header, or rename the column and give the unit as an option",
+                file=self.path,
+                column=self.raw[i],
+            )
+        return canon
+
+
+def _axis_names(cols, indices, detected):
+    """Axis keys for explicitly named columns: the axis letter when recognisable."""
+    if detected:
+        return list(detected)
+    names = []
+    for i in indices:
+        axis = _axis_of(cols.stem[i], _GYRO_WORDS | _ACCEL_WORDS)
+        names.append(axis if axis is not None else (cols.raw[i] if not cols.numbered else f"col{i + 1}"))
+    if len(set(names)) != len(names):
+        names = [cols.raw[i] if not cols.numbered else f"col{i + 1}" for i in indices]
+    return names
+
+
+def _rate_factor(kind, unit, sensitivity, cols, idx, path):
+    """Factor turning the stored numbers into deg/s (gyro) or m/s^2 (accel)."""
+    if kind == "gyro":
+        table, base, opt, sopt = GYRO_UNITS, "LSB/(deg/s)", "--units", "--sensitivity"
+    else:
+        table, base, opt, sopt = ACCEL_UNITS, "LSB/g", "--accel-units", "--accel-sensitivity"
+    if unit == "counts":
+        if sensitivity is None:
+            raise GyrolabError(
+                f"{path}: the {kind} columns are raw counts but no sensitivity was given; "
+                f"pass {sopt} in [{base}] (from the datasheet, e.g. 131 for an MPU-6050 at +-250 deg/s"
+                + (")" if kind == "gyro" else "; 16384 for an MPU-6050 at +-2 g)")
+            )
+        # counts / sensitivity (as gyrolab.model.counts_to_rate), then * g0 for an accelerometer
+        return (1.0 if kind == "gyro" else STANDARD_GRAVITY, sensitivity)
+    if sensitivity is not None:
+        raise GyrolabError(f"{path}: {sopt} applies to raw counts only, but the {kind} unit is {unit}; leave it out")
+    return (table[unit], 1.0)
+
+
+def _read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_columns, accel_units,
+                accel_sensitivity, skip_rows, delimiter, sample_rate, time_column):
+    inferred = {"format": fmt, "notes": []}
+    if fmt == "csv":
+        lines, _ = _sniff_lines(path)
+        if not any(s.strip() for _, s in lines):
+            raise InputError("has no lines with content", "give a log with a header line and samples", file=path)
+        if delimiter is not None:
+            names = {"tab": "\t", "whitespace": " ", "space": " "}
+            delim = names.get(delimiter, delimiter)
+            if delim not in _DELIMITERS:
+                raise GyrolabError(
+                    f"unknown --delimiter {delimiter!r}; choose one of ',', 'tab', ';', '|', 'whitespace'"
+                )
+        else:
+            delim = _detect_delimiter(lines, path)
+        header_line, data_line, nfields = _find_header(lines, delim, path, skip_rows)
+        if header_line is None:
+            cols = _Columns([str(i + 1) for i in range(nfields)], path, numbered=True)
+            skip = data_line - 1
+        else:
+            header_text = dict(lines)[header_line]
+            cols = _Columns(_split(header_text, delim), path, numbered=False)
+            skip = header_line
+        inferred.update(
+            delimiter=_DELIMITERS[delim],
+            header_line=header_line,
+            preamble=[s for n, s in lines if (header_line or 0) > n and s.strip()][:20],
+        )
+        if header_line is not None and header_line > 1:
+            inferred["notes"].append(f"{header_line - 1} preamble line(s) before the header were skipped")
+    else:
+        pq = _parquet_file(path)
+        cols = _Columns(pq.schema_arrow.names, path, numbered=False)
+        skip = None
+        delim = None
+
+    # gyro columns
+    if columns is None and cols.numbered:
+        raise InputError(
+            "has no header line naming the columns",
+            "add one (e.g. 't [s],gx [deg/s],gy [deg/s],gz [deg/s]'), or give the gyro columns by number "
+            "(e.g. --columns 2,3,4) with --units and --sample-rate or --time-column",
+            file=path,
+        )
+    if columns is None:
+        detected = cols.find_rates(_GYRO_WORDS, "gyro", _ACCEL_WORDS - {"a"})
+        if not detected:
+            raise InputError(
+                "no gyro rate columns recognised" + ("" if cols.numbered else f" among {cols.listing()}"),
+                "name them with --columns (e.g. --columns gx,gy,gz, or by number)",
+                file=path,
+            )
+        g_idx = list(detected.values())
+        g_axes = list(detected)
+    else:
+        columns = _as_list(columns)
+        if not 1 <= len(columns) <= 3:
+            raise GyrolabError(f"--columns takes 1 to 3 gyro columns, got {len(columns)}: {columns}")
+        g_idx = [cols.resolve(c, "gyro") for c in columns]
+        if len(set(g_idx)) != len(g_idx):
+            raise GyrolabError(f"--columns names the same column twice: {columns}")
+        g_axes = _axis_names(cols, g_idx, None)
+    header_units = {cols.unit_of(i, ("deg/s", "rad/s", "counts")) for i in g_idx}
+    header_units.discard(None)
+    if len(header_units) > 1:
+        raise InputError(
+            f"the gyro columns state different units in the header: {sorted(header_units)}",
+            "convert them to one unit", file=path,
+        )
+    header_unit = header_units.pop() if header_units else None
+    if units is None and header_unit is None:
+        raise GyrolabError(
+            f"{path}: the unit of the gyro columns ({', '.join(cols.raw[i] for i in g_idx)}) is not stated; "
+            "pass --units deg/s, rad/s or counts (with --sensitivity in LSB/(deg/s))"
+        )
+    if units is not None and header_unit is not None and units != header_unit:
+        raise GyrolabError(
+            f"{path}: --units {units} contradicts the header, which says the gyro columns are in {header_unit}; "
+            "leave --units out or fix the header"
+        )
+    g_unit = units or header_unit
+    g_factor = _rate_factor("gyro", g_unit, sensitivity, cols, g_idx, path)
+
+    # time column
+    t_idx = None
+    t_unit = None
+    if time_column is not None and str(time_column).lower() == "none":
+        inferred["notes"].append("time column ignored (--time-column none)")
+    elif time_column is not None:
+        t_idx = cols.resolve(time_column, "time")
+    else:
+        t_idx = cols.find_time()
+    if t_idx is not None:
+        if t_idx in g_idx:
+            raise GyrolabError(f"{path}: column {cols.raw[t_idx]!r} is given both as time and as a gyro column")
+        header_t = cols.unit_of(t_idx, ("s", "ms", "us", "ns"))
+        if fmt == "parquet":
+            import pyarrow as pa
+
+            if pa.types.is_timestamp(pq.schema_arrow.field(cols.raw[t_idx]).type):
+                if time_unit is not None:
+                    raise GyrolabError(
+                        f"{path}: the time column {cols.raw[t_idx]!r} is a Parquet timestamp, which carries its "
+                        "unit; leave --time-unit out"
+                    )
+                header_t = "ns"  # _load_parquet turns timestamps into integer ns
+        if time_unit is not None and header_t is not None and time_unit != header_t:
+            raise GyrolabError(
+                f"{path}: --time-unit {time_unit} contradicts the time column's name, which says {header_t}; "
+                "leave --time-unit out"
+            )
+        t_unit = time_unit or header_t
+        if t_unit is None:
+            raise GyrolabError(
+                f"{path}: the unit of the time column {cols.raw[t_idx]!r} is not stated; "
+                "pass --time-unit s, ms, us or ns (or --time-column none and --sample-rate)"
+            )
+    elif sample_rate is None:
+        hint = _preamble_rate_hint(inferred.get("preamble", []))
+        raise GyrolabError(
+            f"{path}: the log has no time column"
+            + ("" if cols.numbered else f" (none of {cols.listing()} is named t, time, timestamp or stamp)")
+            + " and no sample rate was given; pass --sample-rate in Hz"
+            + hint
+            + ", or name the time column with --time-column"
+        )
+
+    # accelerometer columns
+    a_idx, a_axes, a_factor, a_unit = [], [], None, None
+    if accel_columns is not None and [str(c).lower() for c in _as_list(accel_columns)] == ["none"]:
+        pass
+    else:
+        if accel_columns is None:
+            detected = cols.find_rates(_ACCEL_WORDS, "accelerometer", _GYRO_WORDS - {"g", "rate"})
+            detected = {a: i for a, i in detected.items() if i not in g_idx and i != t_idx}
+            a_idx, a_axes = list(detected.values()), list(detected)
+        else:
+            accel_columns = _as_list(accel_columns)
+            a_idx = [cols.resolve(c, "accelerometer") for c in accel_columns]
+            a_axes = _axis_names(cols, a_idx, None)
+            clash = set(a_idx) & (set(g_idx) | {t_idx})
+            if clash:
+                raise GyrolabError(
+                    f"{path}: column {cols.raw[min(clash)]!r} is given both as accelerometer and as gyro or time"
+                )
+        if a_idx:
+            header_a = {cols.unit_of(i, ("m/s^2", "g", "counts")) for i in a_idx} - {None}
+            if len(header_a) > 1:
+                raise InputError(f"the accelerometer columns state different units: {sorted(header_a)}", file=path)
+            header_a = header_a.pop() if header_a else None
+            if accel_units is not None and header_a is not None and accel_units != header_a:
+                raise GyrolabError(
+                    f"{path}: --accel-units {accel_units} contradicts the header ({header_a}); leave it out"
+                )
+            a_unit = accel_units or header_a
+            if a_unit is None:
+                inferred["notes"].append(
+                    f"accelerometer columns {', '.join(cols.raw[i] for i in a_idx)} found but their unit is "
+                    "not stated: skipped (pass --accel-units m/s^2, g or counts with --accel-sensitivity)"
+                )
+                a_idx, a_axes = [], []
+            else:
+                a_factor = _rate_factor("accelerometer", a_unit, accel_sensitivity, cols, a_idx, path)
+        elif accel_units is not None or accel_sensitivity is not None:
+            raise GyrolabError(
+                f"{path}: --accel-units/--accel-sensitivity given but no accelerometer columns were found; "
+                "name them with --accel-columns"
+            )
+
+    used = g_idx + a_idx + ([t_idx] if t_idx is not None else [])
+    if fmt == "csv":
+        frame, line_of = _load_csv(path, delim, skip, used, cols, t_idx, t_unit)
+    else:
+        frame, line_of = _load_parquet(path, pq, used, cols, t_idx)
+
+    n = len(frame[g_idx[0]])
+    if n == 0:
+        raise InputError("has a header but no samples", "give a log with samples", file=path)
+    gyro = {axis: _scaled(frame, i, g_factor) for axis, i in zip(g_axes, g_idx)}
+    accel = {axis: _scaled(frame, i, a_factor) for axis, i in zip(a_axes, a_idx)}
+    time = None
+    if t_idx is not None:
+        raw_t = frame.pop(t_idx)
+        time = _relative_time(raw_t, TIME_UNITS[t_unit])
+        timing = check_timing(time, sample_rate, file=path, line_of=line_of)
+    else:
+        timing = uniform_timing(n, sample_rate)
+    inferred.update(
+        gyro_columns=[cols.raw[i] for i in g_idx],
+        gyro_unit=g_unit,
+        gyro_sensitivity_lsb_per_dps=sensitivity,
+        time_column=None if t_idx is None else cols.raw[t_idx],
+        time_unit=t_unit,
+        time_source="time column" if t_idx is not None else "stated sample rate (--sample-rate)",
+        accel_columns=[cols.raw[i] for i in a_idx],
+        accel_unit=a_unit,
+        accel_sensitivity_lsb_per_g=accel_sensitivity if a_idx else None,
+    )
+    sha = file_sha256(path)
+    return ImuLog(
+        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, time=time, timing=timing,
+        inferred=inferred, files={path.name: sha}, line_of=line_of,
+    )
+
+
+def _preamble_rate_hint(preamble):
+    for line in preamble:
+        m = re.match(r"^\s*(fs|sample[ _]?rate|rate|frequency|freq|odr)\s*[,;:=\t ]\s*([0-9.eE+-]+)", line, re.I)
+        if m and _is_number(m.group(2)):
+            return f" (the preamble says {line.strip()!r}: if that is the rate in Hz, pass --sample-rate {m.group(2)})"
+    return ""
+
+
+def _as_list(value):
+    if isinstance(value, str):
+        return [v.strip() for v in value.split(",") if v.strip()]
+    return list(value)
+
+
+def _owned(arr, dtype=np.float64):
+    """`arr` itself if it is a writeable contiguous float64 array, else such a copy."""
+    if arr.dtype == dtype and arr.flags.writeable and arr.flags.c_contiguous:
+        return arr
+    return np.array(arr, dtype=dtype, copy=True)
+
+
+def _scaled(frame, i, factor):
+    """Column i as float64 in gyrolab's unit, scaled in place: ``x / div * mul`` (no extra copies)."""
+    mul, div = factor
+    arr = _owned(frame.pop(i))
+    if div != 1.0:
+        arr /= div
+    if mul != 1.0:
+        arr *= mul
+    return arr
+
+
+def _relative_time(raw, factor):
+    """Time since the first stamp [s]; integer stamps are differenced exactly first."""
+    raw = np.asarray(raw)
+    if raw.dtype.kind in "iu":
+        rel = raw - raw[0]
+        del raw
+        t = rel.astype(np.float64)
+        del rel
+    else:
+        t = _owned(raw)
+        del raw
+        t -= t[0]
+    t *= factor
+    return t
+
+
+def _load_csv(path, delim, skip, used, cols, t_idx, t_unit):
+    """Read the used columns of a text table; {index: ndarray} and a line locator."""
+    import pandas as pd
+
+    line_of = _CsvLines(path, skip)
+    # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
+    # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
+    dtypes = {i: np.float64 for i in used}
+    if t_idx is not None and t_unit in ("ns", "us"):
+        dtypes[t_idx] = np.int64
+    try:
+        df = pd.read_csv(
+            path,
+            sep=r"\s+" if delim == " " else delim,
+            header=None,
+            skiprows=skip,
+            usecols=sorted(used),
+            dtype=dtypes,
+            engine="c",
+            skip_blank_lines=True,
+            compression="infer",
+        )
+    except (ValueError, pd.errors.ParserError) as exc:
+        _scan_for_bad_cell(path, delim, skip, used, cols)
+        if dtypes.get(t_idx) is np.int64:  # stamps with decimals: read them as float64 instead
+            return _load_csv(path, delim, skip, used, cols, t_idx, None)
+        raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
+    except pd.errors.EmptyDataError:
+        raise InputError("has a header but no samples", "give a log with samples", file=path) from None
+    # pandas drops surplus fields silently (with usecols, which keeps its memory to the columns
+    # read), so the rows' field counts are checked too. After reading, not before: freeing the
+    # scan's buffers first would raise glibc's mmap threshold and with it pandas' peak memory.
+    if _ragged(path, delim, skip, len(cols.raw)):
+        _scan_for_bad_cell(path, delim, skip, used, cols)
+    frame = {i: df[i].to_numpy() for i in sorted(used)}
+    del df
+    for i, arr in frame.items():
+        if arr.dtype.kind in "iuf" and not arr.flags.writeable:
+            # pandas hands out read-only views of its blocks; with the DataFrame gone these arrays are
+            # their blocks' only users, so they may be written (scaled in place) instead of copied.
+            try:
+                arr.flags.writeable = True
+            except ValueError:
+                frame[i] = np.array(arr, copy=True)
+    for i in sorted(used):
+        arr = frame[i]
+        if arr.dtype.kind not in "iuf":
+            _scan_for_bad_cell(path, delim, skip, [i], cols)
+            raise InputError("is not numeric", "check its cells", file=path, column=cols.raw[i])
+        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            _scan_for_bad_cell(path, delim, skip, used, cols)
+            row = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise InputError(
+                "has an empty, NaN or infinite cell",
+                "repair or remove that row (gyrolab never interpolates silently)",
+                file=path, line=line_of(row), column=cols.raw[i],
+            )
+    return frame, line_of
+
+
+def _ragged(path, delim, skip, nfields, chunk_bytes=1 << 22):
+    """Whether a non-blank line after the first `skip` has other than `nfields` fields.
+
+    pandas drops surplus fields silently when it is given ``usecols``, so the
+    rows are checked here: per 4 MB chunk of the file, the delimiter bytes and
+    the newlines are counted (numpy, about 0.5 s per GB); only a chunk whose
+    counts do not add up is checked line by line. A row short of fields is
+    caught here too, or, if a surplus row in the same chunk cancels it out,
+    by the empty cell pandas gives it (when that column is read).
+    Whitespace-delimited tables are not checked (pandas splits them itself).
+    Quoted fields holding the delimiter would be reported as ragged rows.
+    """
+    if delim == " ":
+        return False
+    code = delim.encode()[0]
+    expected = nfields - 1
+    buf = bytearray(chunk_bytes)
+    scratch = np.empty(chunk_bytes, dtype=bool)
+    have = 0  # bytes of an unfinished line carried to the front of buf
+    with _open_text(path) as f:
+        for _ in range(skip):
+            f.readline()
+        while True:
+            got = f.readinto(memoryview(buf)[have:])
+            total = have + got
+            if total == 0:
+                return False
+            end = total if got == 0 else buf.rfind(b"\n", 0, total) + 1
+            if end == 0:  # one line longer than the buffer: grow it
+                buf.extend(bytes(len(buf)))
+                scratch = np.empty(len(buf), dtype=bool)
+                have = total
+                continue
+            arr = np.frombuffer(buf, dtype=np.uint8, count=end)
+            eq = scratch[:end]
+            lines = int(np.count_nonzero(np.equal(arr, 10, out=eq)))
+            if buf[end - 1] != 10:
+                lines += 1  # the last line, without a newline
+            delims = int(np.count_nonzero(np.equal(arr, code, out=eq)))
+            if delims != expected * lines and _ragged_lines(bytes(buf[:end]), code, expected):
+                return True
+            del arr
+            if got == 0:
+                return False
+            buf[: total - end] = buf[end:total]
+            have = total - end
+
+
+def _ragged_lines(region, code, expected):
+    """Line-by-line check of one chunk of whole lines (vectorised)."""
+    arr = np.frombuffer(region, dtype=np.uint8)
+    nl = np.flatnonzero(arr == 10)
+    if nl.size == 0 or nl[-1] != arr.size - 1:
+        nl = np.append(nl, arr.size)
+    dl = np.flatnonzero(arr == code)
+    counts = np.diff(np.searchsorted(dl, nl), prepend=0)
+    starts = np.concatenate([[0], nl[:-1] + 1])
+    for k in np.flatnonzero(counts != expected):
+        if region[starts[k]: nl[k]].strip():
+            return True
+    return False
+
+
+class _CsvLines:
+    """Maps a data row index to its 1-based line in the file (scans only when asked)."""
+
+    def __init__(self, path, skip):
+        self.path = path
+        self.skip = skip
+
+    def __call__(self, row):
+        k = -1
+        with _open_text(self.path) as f:
+            for n, line in enumerate(f, 1):
+                if n <= self.skip or not line.strip():
+                    continue
+                k += 1
+                if k == row:
+                    return n
+        return None
+
+
+def _scan_for_bad_cell(path, delim, skip, used, cols):
+    """Find the first bad row/cell of the used columns and raise an InputError naming it."""
+    nfields = len(cols.raw)
+    with _open_text(path) as f:
+        for n, raw in enumerate(f, 1):
+            if n <= skip:
+                continue
+            line = raw.decode("utf-8", errors="replace").rstrip("\r\n")
+            if not line.strip():
+                continue
+            cells = _split(line, delim)
+            if len(cells) != nfields:
+                raise InputError(
+                    f"has {len(cells)} fields where the header has {nfields}",
+                    "every row needs one value per column; repair or remove that row",
+                    file=path, line=n,
+                )
+            for i in used:
+                cell = cells[i].strip().strip('"')
+                try:
+                    v = float(cell)
+                except ValueError:
+                    what = "is empty" if cell == "" else f"is not a number: {cell!r}"
+                    raise InputError(
+                        what,
+                        "repair or remove that row (gyrolab never interpolates silently)",
+                        file=path, line=n, column=cols.raw[i],
+                    ) from None
+                if not math.isfinite(v):
+                    raise InputError(
+                        f"is {cell!r}",
+                        "repair or remove that row (gyrolab never interpolates silently)",
+                        file=path, line=n, column=cols.raw[i],
+                    )
+
+
+def _parquet_file(path):
+    import pyarrow.parquet as pq
+
+    try:
+        return pq.ParquetFile(path)
+    except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ... on a bad file
+        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+            raise
+        raise InputError(
+            f"is not a readable Parquet file ({type(exc).__name__}: {exc})",
+            "check that it was written completely, or give it the suffix of its real format",
+            file=path,
+        ) from None
+
+
+def _load_parquet(path, pq, used, cols, t_idx):
+    import pyarrow as pa
+
+    frame = {}
+    for i in sorted(used):
+        name = cols.raw[i]
+        # One column at a time: the Arrow copy of a column is freed before the next is read.
+        col = pq.read(columns=[name]).column(name)
+        typ = col.type
+        if pa.types.is_timestamp(typ):
+            unit_ns = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}[typ.unit]
+            col = col.cast(pa.int64())
+            if i != t_idx:
+                raise InputError("is a timestamp, not a rate", "name the rate columns with --columns", file=path, column=name)
+            arr = col.to_numpy() * unit_ns
+        elif pa.types.is_integer(typ) or pa.types.is_floating(typ):
+            if col.null_count:
+                row = int(np.flatnonzero(col.is_null().to_numpy(zero_copy_only=False))[0])
+                raise InputError(
+                    f"has an empty (null) value at row {row} (0-based)",
+                    "repair or remove that row (gyrolab never interpolates silently)",
+                    file=path, column=name,
+                )
+            arr = col.to_numpy()
+            if len(col.chunks) <= 1 or not arr.flags.owndata:
+                arr = np.array(arr, copy=True)  # own the data, so the Arrow buffers can go
+            if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+                row = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise InputError(
+                    f"has a NaN or infinite value at row {row} (0-based)",
+                    "repair or remove that row (gyrolab never interpolates silently)",
+                    file=path, column=name,
+                )
+        else:
+            raise InputError(
+                f"is of type {typ}, not a number",
+                "store rates and times as numbers", file=path, column=name,
+            )
+        frame[i] = arr
+        del col
+        pa.default_memory_pool().release_unused()
+    return frame, (lambda row: None)
+
+
+# ---------------------------------------------------------------------------
+# gyrolab raw logs
+
+
+def _read_raw(path, *, sample_rate, time_column):
+    from . import logs
+
+    csv_path = path
+    if path.name.endswith(".meta.json"):
+        csv_path = path.with_name(path.name[: -len(".meta.json")] + ".csv")
+    raw = logs.read_raw_log(csv_path)
+    meta_path = _raw_meta_path(csv_path)
+    gyro = {axis: np.asarray(raw.rate(axis), dtype=np.float64) for axis in ("x", "y", "z")}
+    accel = {axis: np.asarray(raw.acceleration(axis), dtype=np.float64) * STANDARD_GRAVITY for axis in ("x", "y", "z")}
+    inferred = {
+        "format": "gyrolab-raw-log",
+        "notes": [],
+        "gyro_columns": ["gx", "gy", "gz"],
+        "gyro_unit": "counts (converted with the sensitivity in the meta file)",
+        "accel_columns": ["ax", "ay", "az"],
+        "accel_unit": "counts (converted with the sensitivity in the meta file)",
+    }
+    if time_column is not None and str(time_column).lower() == "none":
+        if sample_rate is None:
+            raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
+        time = None
+        timing = uniform_timing(len(gyro["x"]), sample_rate)
+        inferred.update(time_column=None, time_source="stated sample rate (--sample-rate)")
+    else:
+        if time_column is not None and str(time_column) not in ("t_us", "1"):
+            raise GyrolabError(f"{path}: a raw log's time column is t_us; leave --time-column out")
+        time = np.asarray(raw.time, dtype=np.float64)
+        time = time - time[0]
+        timing = check_timing(time, sample_rate, file=csv_path, line_of=lambda i: i + 2)
+        inferred.update(time_column="t_us", time_unit="us", time_source="time column")
+    files = {csv_path.name: file_sha256(csv_path), meta_path.name: file_sha256(meta_path)}
+    return ImuLog(
+        path=csv_path, format="gyrolab-raw-log", sha256=files[csv_path.name], gyro=gyro, accel=accel,
+        time=time, timing=timing, inferred=inferred, files=files, line_of=lambda i: i + 2,
+    )
+
+
+# ---------------------------------------------------------------------------
+# ROS bags and MCAP
+
+
+def _read_ros(path, fmt, *, topic, sample_rate, time_column):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    time_source = "header" if time_column is None else str(time_column).lower()
+    choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
+    if time_source == "none" and sample_rate is None:
+        raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
+        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+            raise
+        raise InputError(
+            f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
+            "check that the recording was closed properly (e.g. `ros2 bag reindex`), "
+            "or give it the suffix of its real format",
+            file=path,
+        ) from None
+    try:
+        topics = {}
+        for c in reader.connections:
+            topics.setdefault(c.topic, []).append(c)
+        imu = {t: cs for t, cs in topics.items() if any(c.msgtype == _IMU_MSGTYPE for c in cs)}
+        listing = ", ".join(f"{t} ({cs[0].msgtype})" for t, cs in sorted(topics.items())) or "none"
+        if topic is None:
+            if not imu:
+                raise InputError(
+                    f"has no {_IMU_MSGTYPE} topic (topics: {listing})",
+                    "record the IMU as sensor_msgs/Imu, or convert the log to CSV",
+                    file=path,
+                )
+            if len(imu) > 1:
+                raise InputError(
+                    f"has several {_IMU_MSGTYPE} topics: {', '.join(sorted(imu))}",
+                    "choose one with --topic",
+                    file=path,
+                )
+            topic = next(iter(imu))
+        elif topic not in topics:
+            raise InputError(
+                f"has no topic {topic!r} (topics: {listing})", "check the --topic name", file=path
+            )
+        elif topic not in imu:
+            raise InputError(
+                f"topic {topic!r} carries {topics[topic][0].msgtype}, not {_IMU_MSGTYPE}",
+                f"choose an Imu topic ({', '.join(sorted(imu)) or 'there is none'})",
+                file=path,
+            )
+        conns = [c for c in imu[topic] if c.msgtype == _IMU_MSGTYPE]
+        count = sum(getattr(c, "msgcount", 0) or 0 for c in conns)
+        header_ns, recv_ns, vals = [], [], []
+        for conn, stamp, rawdata in reader.messages(connections=conns):
+            try:
+                msg = reader.deserialize(rawdata, conn.msgtype)
+            except Exception as exc:  # rosbags' AnyReaderError on a corrupt message
+                if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+                    raise
+                raise InputError(
+                    f"message {len(vals)} on {topic} cannot be decoded ({exc})",
+                    "the bag is damaged; re-record or repair it",
+                    file=path,
+                ) from None
+            h = msg.header.stamp
+            header_ns.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
+            recv_ns.append(int(stamp))
+            w, a = msg.angular_velocity, msg.linear_acceleration
+            vals.append((w.x, w.y, w.z, a.x, a.y, a.z))
+    finally:
+        reader.close()
+    n = len(vals)
+    if n == 0:
+        raise InputError(f"topic {topic!r} has no messages", "record some IMU data", file=path)
+    v = np.asarray(vals, dtype=np.float64)
+    gyro = {axis: np.degrees(v[:, k]) for k, axis in enumerate("xyz")}
+    accel = {axis: np.ascontiguousarray(v[:, 3 + k]) for k, axis in enumerate("xyz")}
+    if not np.isfinite(v).all():
+        k = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
+        raise InputError(
+            f"message {k} on {topic} has a NaN or infinite rate or acceleration",
+            "remove that message (gyrolab never interpolates silently)",
+            file=path,
+        )
+    notes = []
+    hdr = np.asarray(header_ns, dtype=np.int64)
+    if time_source == "header" and not hdr.any():
+        notes.append("header.stamp is zero in every message: used the bag's receive time instead")
+        time_source = "receive"
+    time = None
+    if time_source == "header":
+        time = _relative_time(hdr, 1e-9)
+    elif time_source == "receive":
+        time = _relative_time(np.asarray(recv_ns, dtype=np.int64), 1e-9)
+    try:
+        if time is None:
+            timing = uniform_timing(n, sample_rate)
+        else:
+            timing = check_timing(time, sample_rate, file=path)
+    except InputError as exc:
+        if time_source == "header" and "must increase" in str(exc):
+            raise InputError(
+                exc.what.replace("timestamp of sample", f"header.stamp of message"),
+                "pass --time-column receive to use the bag's receive times instead",
+                file=path,
+            ) from None
+        raise
+    inferred = {
+        "format": fmt,
+        "notes": notes,
+        "topic": topic,
+        "messages": n,
+        "message_count_in_index": count,
+        "gyro_columns": ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
+        "gyro_unit": "rad/s",
+        "accel_columns": ["linear_acceleration.x", "linear_acceleration.y", "linear_acceleration.z"],
+        "accel_unit": "m/s^2",
+        "time_source": {"header": "header.stamp", "receive": "bag receive time",
+                        "none": "stated sample rate (--sample-rate)"}[time_source],
+    }
+    sha = file_sha256(path)
+    if path.is_dir():
+        files = {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
+    else:
+        files = {path.name: sha}
+    return ImuLog(
+        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, time=time, timing=timing,
+        inferred=inferred, files=files, topic=topic,
+    )
+
+
+# ---------------------------------------------------------------------------
+# writing ROS bags (for simulated logs and tests)
+
+
+def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu", storage="sqlite3"):
+    """Write sensor_msgs/msg/Imu messages to a ROS 1 bag, ROS 2 bag or MCAP file.
+
+    The kind follows the path: ``.bag`` a ROS 1 bag; ``.mcap`` a single MCAP
+    file; ``.db3`` a single ROS 2 SQLite file; anything else a ROS 2 bag
+    folder (with ``metadata.yaml``) in the given `storage`. Written with the
+    ``rosbags`` package; header.stamp and the receive time are both `time`
+    (offset by 1 s so that no stamp is 0). Orientation is unknown (its
+    covariance[0] = -1, as sensor_msgs/Imu specifies) and the covariances 0.
+
+    Parameters
+    ----------
+    path : str or Path
+        Where to write; must not exist.
+    time : array_like, shape (n,)
+        Time of each sample, >= 0. [s]
+    gyro : array_like, shape (n, 3)
+        Angular rate. [deg/s] (written as rad/s, the message's unit)
+    accel : array_like, shape (n, 3), optional
+        Specific force. [m/s^2] (zeros when None)
+    topic, frame_id : str
+        The topic and the header's frame id.
+    storage : {"sqlite3", "mcap"}
+        Storage of a ROS 2 bag folder.
+
+    Returns
+    -------
+    Path
+    """
+    import shutil
+    import tempfile
+
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    if path.exists():
+        raise GyrolabError(f"{path}: exists; gyrolab does not overwrite logs")
+    choice(storage, ("sqlite3", "mcap"), "storage")
+    t = np.asarray(time, dtype=np.float64)
+    w = np.radians(np.asarray(gyro, dtype=np.float64))
+    a = np.zeros_like(w) if accel is None else np.asarray(accel, dtype=np.float64)
+    if t.ndim != 1 or w.shape != (t.size, 3) or a.shape != (t.size, 3):
+        raise GyrolabError(f"write_imu_bag needs time (n,), gyro (n, 3), accel (n, 3); got {t.shape}, {w.shape}, {a.shape}")
+    stamps = (np.rint(t * 1e9).astype(np.int64) + 1_000_000_000).tolist()
+    suffix = path.suffix.lower()
+    ros1 = suffix == ".bag"
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    types = store.types
+    Imu, Header, Time = types[_IMU_MSGTYPE], types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    Vector3, Quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+    unknown = np.zeros(9)
+    unknown[0] = -1.0
+    zero = np.zeros(9)
+
+    def messages():
+        for i, ns in enumerate(stamps):
+            head = {"stamp": Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), "frame_id": frame_id}
+            if ros1:
+                head["seq"] = i
+            msg = Imu(
+                header=Header(**head),
+                orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=unknown,
+                angular_velocity=Vector3(x=w[i, 0], y=w[i, 1], z=w[i, 2]),
+                angular_velocity_covariance=zero,
+                linear_acceleration=Vector3(x=a[i, 0], y=a[i, 1], z=a[i, 2]),
+                linear_acceleration_covariance=zero,
+            )
+            yield ns, msg
+
+    if ros1:
+        from rosbags.rosbag1 import Writer
+
+        with Writer(path) as writer:
+            conn = writer.add_connection(topic, _IMU_MSGTYPE, typestore=store)
+            for ns, msg in messages():
+                writer.write(conn, ns, store.serialize_ros1(msg, _IMU_MSGTYPE))
+        return path
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    single = suffix in (".mcap", ".db3")
+    plugin = StoragePlugin.MCAP if (suffix == ".mcap" or (not single and storage == "mcap")) else StoragePlugin.SQLITE3
+    target = Path(tempfile.mkdtemp(prefix=".gyrolab-bag-", dir=path.parent)) / "bag" if single else path
+    try:
+        with Writer(target, version=9, storage_plugin=plugin) as writer:
+            conn = writer.add_connection(topic, _IMU_MSGTYPE, typestore=store)
+            for ns, msg in messages():
+                writer.write(conn, ns, store.serialize_cdr(msg, _IMU_MSGTYPE))
+        if single:
+            inner = next(p for p in target.iterdir() if p.suffix in (".mcap", ".db3"))
+            shutil.move(str(inner), path)
+    finally:
+        if single:
+            shutil.rmtree(target.parent, ignore_errors=True)
+    return path

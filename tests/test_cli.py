@@ -1,0 +1,629 @@
+"""The ``gyrolab`` command line: bad input, outputs checked against simulated truth, the entry point.
+
+Most runs call :func:`gyrolab.cli.main` in-process (fast); one runs the
+installed console script in a subprocess to prove the entry point works.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from gyrolab.cli import main
+from gyrolab.io import file_sha256, write_imu_bag
+
+SEED = 7
+
+
+def _run(argv, capsys):
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def _csv(path, header, rows):
+    lines = [",".join(header)] + [",".join(str(v) for v in row) for row in rows]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _good_rows(n=300, dt=0.01, seed=SEED):
+    rng = np.random.default_rng(seed)
+    g = rng.normal(0.0, 0.05, (n, 3))
+    return [[repr(i * dt)] + [repr(float(v)) for v in g[i]] for i in range(n)]
+
+
+HEADER = ["t [s]", "gx [deg/s]", "gy [deg/s]", "gz [deg/s]"]
+
+
+# ---------------------------------------------------------------------------
+# builders of bad inputs: each returns (path, extra argv)
+
+
+def _missing(tmp):
+    return tmp / "nope.csv", []
+
+
+def _empty(tmp):
+    p = tmp / "empty.csv"
+    p.write_bytes(b"")
+    return p, []
+
+
+def _blank_lines(tmp):
+    p = tmp / "blank.csv"
+    p.write_text("\n\n  \n", encoding="utf-8")
+    return p, []
+
+
+def _binary(tmp):
+    p = tmp / "bin.csv"
+    p.write_bytes(bytes(range(256)) * 4)
+    return p, []
+
+
+def _no_header(tmp):
+    rows = [r[1:] for r in _good_rows()]
+    p = tmp / "noheader.csv"
+    p.write_text("\n".join(",".join(r) for r in rows) + "\n", encoding="utf-8")
+    return p, ["--units", "deg/s", "--sample-rate", "100"]
+
+
+def _header_only(tmp):
+    return _csv(tmp / "headeronly.csv", HEADER, []), []
+
+
+def _unknown_column(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--columns", "gx [deg/s],gy [deg/s],gq"]
+
+
+def _no_gyro_columns(tmp):
+    return _csv(tmp / "log.csv", ["t [s]", "temp", "pressure"], [r[:3] for r in _good_rows()]), []
+
+
+def _ambiguous_columns(tmp):
+    rows = [r + [r[1]] for r in _good_rows()]
+    return _csv(tmp / "log.csv", HEADER + ["gyro_x [deg/s]"], rows), []
+
+
+def _non_numeric(tmp):
+    rows = _good_rows()
+    rows[5][2] = "abc"  # data row 5 is file line 7 (header on line 1)
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _non_numeric_first_row(tmp):
+    rows = _good_rows()
+    rows[0][2] = "abc"  # the first data row: it must not be taken for the header
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _nan_cell(tmp):
+    rows = _good_rows()
+    rows[10][1] = "nan"
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _empty_cell(tmp):
+    rows = _good_rows()
+    rows[3][3] = ""
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _ragged_row(tmp):
+    rows = _good_rows()
+    rows[20] = rows[20] + ["1.0"]
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _time_backwards(tmp):
+    rows = _good_rows()
+    rows[50][0] = repr(0.2)
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _time_duplicate(tmp):
+    rows = _good_rows()
+    rows[60][0] = rows[59][0]
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _gaps(tmp):
+    rows = _good_rows()
+    del rows[100:103]
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _unknown_unit(tmp):
+    return _csv(tmp / "log.csv", ["t [s]", "gx", "gy", "gz"], _good_rows()), ["--units", "furlongs/fortnight"]
+
+
+def _unknown_header_unit(tmp):
+    return _csv(tmp / "log.csv", ["t [s]", "gx [rpm]", "gy [rpm]", "gz [rpm]"], _good_rows()), []
+
+
+def _unit_not_stated(tmp):
+    return _csv(tmp / "log.csv", ["t [s]", "gx", "gy", "gz"], _good_rows()), []
+
+
+def _units_contradict_header(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--units", "rad/s"]
+
+
+def _counts_without_sensitivity(tmp):
+    rows = [[r[0], "12", "-3", "5"] for r in _good_rows()]
+    return _csv(tmp / "log.csv", ["t [s]", "gx", "gy", "gz"], rows), ["--units", "counts"]
+
+
+def _zero_rate(tmp):
+    return _csv(tmp / "log.csv", ["gx [deg/s]", "gy [deg/s]", "gz [deg/s]"], [r[1:] for r in _good_rows()]), [
+        "--sample-rate", "0"]
+
+
+def _negative_rate(tmp):
+    return _csv(tmp / "log.csv", ["gx [deg/s]", "gy [deg/s]", "gz [deg/s]"], [r[1:] for r in _good_rows()]), [
+        "--sample-rate", "-100"]
+
+
+def _no_time_no_rate(tmp):
+    return _csv(tmp / "log.csv", ["gx [deg/s]", "gy [deg/s]", "gz [deg/s]"], [r[1:] for r in _good_rows()]), []
+
+
+def _conflicting_rate(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--sample-rate", "200"]
+
+
+def _time_unit_unknown(tmp):
+    return _csv(tmp / "log.csv", ["time", "gx [deg/s]", "gy [deg/s]", "gz [deg/s]"], _good_rows()), []
+
+
+def _too_short(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows(50)), []
+
+
+def _constant_gyro(tmp):
+    rows = [[r[0], "0.5", "0.5", "0.5"] for r in _good_rows()]
+    return _csv(tmp / "log.csv", HEADER, rows), []
+
+
+def _unsupported_suffix(tmp):
+    p = tmp / "log.xlsx"
+    p.write_bytes(b"PK\x03\x04 not really")
+    return p, []
+
+
+def _folder_not_bag(tmp):
+    d = tmp / "folder"
+    d.mkdir()
+    (d / "readme.txt").write_text("hello", encoding="utf-8")
+    return d, []
+
+
+def _parquet_missing_column(tmp):
+    p = tmp / "log.parquet"
+    pq.write_table(pa.table({"t [s]": np.arange(300) * 0.01, "gx [deg/s]": np.zeros(300)}), p)
+    return p, ["--columns", "gx [deg/s],gy [deg/s]"]
+
+
+def _parquet_null(tmp):
+    p = tmp / "log.parquet"
+    gx = pa.array([0.1] * 150 + [None] + [0.2] * 149, type=pa.float64())
+    pq.write_table(pa.table({"t [s]": np.arange(300) * 0.01, "gx [deg/s]": gx}), p)
+    return p, []
+
+
+def _parquet_corrupt(tmp):
+    p = tmp / "log.parquet"
+    p.write_text("this is not parquet\n", encoding="utf-8")
+    return p, []
+
+
+def _bag_corrupt(tmp):
+    p = tmp / "log.bag"
+    p.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 64)
+    return p, []
+
+
+def _bag_no_imu(tmp):
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    String = store.types["std_msgs/msg/String"]
+    p = tmp / "noimu.bag"
+    with Writer(p) as w:
+        c = w.add_connection("/chatter", "std_msgs/msg/String", typestore=store)
+        for i in range(10):
+            w.write(c, 10**9 + i, store.serialize_ros1(String(data="hi"), "std_msgs/msg/String"))
+    return p, []
+
+
+def _two_imu_bag(tmp, name):
+    """A ROS 2 bag folder with two Imu topics, written with rosbags' writer."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    T = store.types
+    z9 = np.zeros(9)
+    p = tmp / name
+    with Writer(p, version=9) as w:
+        conns = [w.add_connection(t, "sensor_msgs/msg/Imu", typestore=store) for t in ("/imu_a", "/imu_b")]
+        for i in range(20):
+            ns = 10**9 + i * 10**7
+            msg = T["sensor_msgs/msg/Imu"](
+                header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=i * 10**7),
+                                                frame_id="imu"),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=z9,
+                angular_velocity=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                angular_velocity_covariance=z9,
+                linear_acceleration=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=9.8),
+                linear_acceleration_covariance=z9,
+            )
+            for c in conns:
+                w.write(c, ns, store.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+    return p
+
+
+def _bag_two_imu(tmp):
+    return _two_imu_bag(tmp, "two"), []
+
+
+def _bag_unknown_topic(tmp):
+    return _two_imu_bag(tmp, "two"), ["--topic", "/imu_c"]
+
+
+def _bag_with_units(tmp):
+    p = write_imu_bag(tmp / "imu.bag", np.arange(300) * 0.01, np.zeros((300, 3)))
+    return p, ["--units", "deg/s"]
+
+
+def _topic_for_csv(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--topic", "/imu"]
+
+
+def _raw_log_bad_meta(tmp):
+    p = _csv(tmp / "raw.csv", ["t_us", "gx", "gy", "gz", "ax", "ay", "az", "temp"],
+             [[i * 10000, 1, 2, 3, 4, 5, 6, 7] for i in range(300)])
+    (tmp / "raw.meta.json").write_text('{"format": "gyrolab-raw-log/1",\n  oops}\n', encoding="utf-8")
+    return p, []
+
+
+def _bad_option(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--frobnicate"]
+
+
+def _bad_gap_policy(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--gaps", "interpolate"]
+
+
+def _negative_sensitivity(tmp):
+    rows = [[r[0], "12", "-3", "5"] for r in _good_rows()]
+    return _csv(tmp / "log.csv", ["t [s]", "gx", "gy", "gz"], rows), ["--units", "counts", "--sensitivity", "-131"]
+
+
+def _bad_terms(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--terms", "N,X"]
+
+
+#: (id, builder, fragments the one-line message must contain)
+BAD_INPUTS = [
+    ("missing file", _missing, ["nope.csv", "no such file or folder", "check the path"]),
+    ("empty file", _empty, ["empty.csv", "is empty"]),
+    ("only blank lines", _blank_lines, ["has no lines with content"]),
+    ("binary file", _binary, ["is not a text file"]),
+    ("no header", _no_header, ["has no header line naming the columns", "--columns 2,3,4"]),
+    ("header only", _header_only, ["has no row of numbers"]),
+    ("unknown column", _unknown_column, ["gyro column 'gq' is not among the columns", "'gx [deg/s]'"]),
+    ("no gyro columns", _no_gyro_columns, ["no gyro rate columns recognised", "--columns"]),
+    ("ambiguous columns", _ambiguous_columns, ["several columns look like the gyro x axis", "--columns"]),
+    ("non-numeric cell", _non_numeric, ["log.csv, line 7, column gy [deg/s]: is not a number: 'abc'"]),
+    ("non-numeric first row", _non_numeric_first_row, ["log.csv, line 2, column gy [deg/s]: is not a number: 'abc'"]),
+    ("NaN cell", _nan_cell, ["line 12, column gx [deg/s]: is 'nan'", "never interpolates"]),
+    ("empty cell", _empty_cell, ["line 5, column gz [deg/s]: is empty"]),
+    ("ragged row", _ragged_row, ["line 22: has 5 fields where the header has 4"]),
+    ("time goes backwards", _time_backwards, ["line 52: timestamp of sample 50", "is earlier than the one before"]),
+    ("duplicate timestamps", _time_duplicate, ["line 62: timestamp of sample 60", "repeats the one before"]),
+    ("gaps, refused", _gaps, ["line 102: 1 gap(s) in the time stamps: 3 dropped sample(s)", "--gaps split"]),
+    ("unknown --units", _unknown_unit, ["unknown unit 'furlongs/fortnight' for --units", "deg/s, rad/s, counts"]),
+    ("unknown unit in header", _unknown_header_unit, ["unit 'rpm' in the header is not one gyrolab knows"]),
+    ("gyro unit not stated", _unit_not_stated, ["the unit of the gyro columns (gx, gy, gz) is not stated", "--units"]),
+    ("--units contradicts header", _units_contradict_header, ["--units rad/s contradicts the header"]),
+    ("counts without sensitivity", _counts_without_sensitivity, ["no sensitivity was given", "--sensitivity"]),
+    ("negative sensitivity", _negative_sensitivity, ["--sensitivity must be a positive finite number"]),
+    ("zero sample rate", _zero_rate, ["--sample-rate must be a positive finite number [Hz], got 0.0"]),
+    ("negative sample rate", _negative_rate, ["--sample-rate must be a positive finite number [Hz], got -100.0"]),
+    ("no time, no rate", _no_time_no_rate, ["has no time column", "pass --sample-rate in Hz"]),
+    ("time and rate conflict", _conflicting_rate, ["give a sample rate of 100 Hz but 200 Hz was stated"]),
+    ("time unit unknown", _time_unit_unknown, ["the unit of the time column 'time' is not stated", "--time-unit"]),
+    ("too short", _too_short, ["has 50 samples", "needs at least 100"]),
+    ("constant gyro", _constant_gyro, ["gyro x axis is constant"]),
+    ("unsupported suffix", _unsupported_suffix, ["unsupported file type '.xlsx'"]),
+    ("folder, not a bag", _folder_not_bag, ["is a folder but not a ROS 2 bag"]),
+    ("Parquet missing column", _parquet_missing_column, ["gyro column 'gy [deg/s]' is not among the columns"]),
+    ("Parquet null value", _parquet_null, ["column gx [deg/s]: has an empty (null) value at row 150"]),
+    ("Parquet corrupt", _parquet_corrupt, ["is not a readable Parquet file"]),
+    ("bag corrupt", _bag_corrupt, ["is not a readable ros1-bag"]),
+    ("bag without Imu", _bag_no_imu, ["has no sensor_msgs/msg/Imu topic", "/chatter (std_msgs/msg/String)"]),
+    ("bag, several Imu topics", _bag_two_imu, ["several sensor_msgs/msg/Imu topics: /imu_a, /imu_b", "--topic"]),
+    ("bag, unknown topic", _bag_unknown_topic, ["has no topic '/imu_c'"]),
+    ("--units for a bag", _bag_with_units, ["--units does not apply to a ros1-bag"]),
+    ("--topic for a CSV", _topic_for_csv, ["--topic applies to ROS bags and MCAP files only"]),
+    ("raw log, bad meta JSON", _raw_log_bad_meta, ["raw.meta.json", "not valid JSON"]),
+    ("unknown option", _bad_option, ["unrecognized arguments: --frobnicate", "--help"]),
+    ("bad --gaps", _bad_gap_policy, ["argument --gaps: invalid choice: 'interpolate'"]),
+    ("bad --terms", _bad_terms, ["unknown noise term in --terms 'X'"]),
+]
+
+
+def _fingerprint(path):
+    if not path.exists():
+        return None
+    return file_sha256(path) if path.is_file() else {p.name: file_sha256(p) for p in sorted(path.rglob("*"))
+                                                      if p.is_file()}
+
+
+@pytest.mark.parametrize("builder,fragments", [b[1:] for b in BAD_INPUTS], ids=[b[0] for b in BAD_INPUTS])
+def test_bad_input_gives_one_clear_line_and_status_2(tmp_path, capsys, builder, fragments):
+    path, extra = builder(tmp_path)
+    before = _fingerprint(path)
+    status, out, err = _run(["characterize", path, "--out", tmp_path / "out", "--no-plot", *extra], capsys)
+    assert status == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err  # exactly one line on stderr
+    assert lines[0].startswith("gyrolab: error: ")
+    assert "Traceback" not in err
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    assert _fingerprint(path) == before  # the input is never modified
+    assert not (tmp_path / "out" / "characterization.json").exists()  # nothing half-written
+
+
+def test_at_least_twenty_kinds_of_bad_input():
+    assert len(BAD_INPUTS) >= 20
+
+
+# ---------------------------------------------------------------------------
+# outputs against simulated truth
+
+TRUTH = {"arw": 0.6, "bias_instability": 20.0, "rrw": 100.0}  # deg/sqrt(h), deg/h, deg/h/sqrt(h)
+# The fit's stated 1-sigma uncertainties are somewhat optimistic: over 12 seeds of this very
+# simulation (10^6 samples at 100 Hz, Q,N,B,K fit) the rms of (fit - truth)/sigma was 1.60 (N),
+# 1.58 (B), 1.38 (K), the largest |z| 3.7, because neighbouring Allan points are correlated
+# (gyrolab.allan.fit_noise_terms says so). So "within the stated uncertainty" is checked at about
+# 3 inflated sigmas: 3 * 1.6 ~ 5 stated sigmas.
+Z_MAX = 5.0
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sim")
+    log = tmp / "sim.parquet"
+    status = main([
+        "simulate", str(log), "--samples", "1000000", "--sample-rate", "100", "--arw", str(TRUTH["arw"]),
+        "--bias-instability", str(TRUTH["bias_instability"]), "--rrw", str(TRUTH["rrw"]), "--bias", "0.5,-1,2",
+        "--accel-noise-density", "0.002", "--accel-random-walk", "1e-4", "--seed", str(SEED), "-q",
+    ])
+    assert status == 0
+    out = tmp / "out"
+    before = file_sha256(log)
+    assert main(["characterize", str(log), "--out", str(out), "--no-plot", "-q"]) == 0  # plot: see the bag test
+    assert file_sha256(log) == before
+    return log, out
+
+
+def test_characterization_json_recovers_the_simulated_terms(simulated):
+    log, out = simulated
+    doc = json.loads((out / "characterization.json").read_text())
+    truth = json.loads(log.with_name("sim.truth.json").read_text())
+    assert doc["input"]["sha256"] == file_sha256(log)
+    assert doc["sampling"]["samples"] == 1_000_000
+    assert doc["sampling"]["sample_rate_hz"] == pytest.approx(100.0, rel=1e-9)  # float stamps i * 0.01
+    assert doc["sampling"]["gaps"]["count"] == 0
+    for axis, bias in zip("xyz", (0.5, -1.0, 2.0)):
+        e = doc["gyro"][axis]
+        assert e["mean"] == pytest.approx(bias, abs=0.05)  # RRW wanders ~K*sqrt(T)/sqrt(3) ~ 0.02 deg/s
+        for name, key in (("angle_random_walk", "arw"), ("bias_instability", "bias_instability"),
+                          ("rate_random_walk", "rrw")):
+            term = e["terms"][name]
+            assert term["unit"] == {"arw": "deg/sqrt(h)", "bias_instability": "deg/h", "rrw": "deg/h/sqrt(h)"}[key]
+            assert term["uncertainty"] and term["uncertainty"] > 0
+            assert abs(term["value"] - TRUTH[key]) <= Z_MAX * term["uncertainty"], (axis, name, term)
+            assert "weighted non-negative least squares" in term["method"]
+        # SI values are the same numbers converted: N [rad/s/sqrt(Hz)] = N [deg/sqrt(h)] / 60 * pi/180
+        si = e["terms"]["angle_random_walk"]["si"]
+        assert si["unit"] == "rad/s/sqrt(Hz)"
+        assert si["value"] == pytest.approx(e["terms"]["angle_random_walk"]["value"] / 60 * math.pi / 180, rel=1e-12)
+    assert truth["angle_random_walk"]["rad_per_s_per_sqrt_hz"] == pytest.approx(0.6 / 60 * math.pi / 180, rel=1e-12)
+    acc = doc["accelerometer"]
+    for axis in "xyz":
+        nd = acc[axis]["terms"]["velocity_random_walk"]
+        assert nd["unit"] == "m/s^2/sqrt(Hz)"
+        assert abs(nd["value"] - 0.002) <= Z_MAX * nd["uncertainty"]
+
+
+def test_kalibr_yaml_has_the_noise_density_and_the_rate_random_walk(simulated):
+    _, out = simulated
+    text = (out / "kalibr_imu.yaml").read_text()
+    values = yaml.safe_load(text)
+    doc = json.loads((out / "characterization.json").read_text())
+    gyro = doc["gyro"]
+    n_si = max(gyro[a]["terms"]["angle_random_walk"]["si"]["value"] for a in "xyz")
+    k_si = max(gyro[a]["terms"]["rate_random_walk"]["si"]["value"] for a in "xyz")
+    b_si = max(gyro[a]["terms"]["bias_instability"]["si"]["value"] for a in "xyz")
+    assert values["gyroscope_noise_density"] == pytest.approx(n_si, rel=1e-12)  # the largest axis, unmodified
+    assert values["gyroscope_random_walk"] == pytest.approx(k_si, rel=1e-12)  # K, not B
+    assert values["gyroscope_random_walk"] != pytest.approx(b_si, rel=0.5)
+    # and close to the simulated truth in Kalibr's units: N to 1 % (its sigma is 0.1 %); K, known to
+    # about +-10 % per axis and here the largest of three axes, to 50 %
+    assert values["gyroscope_noise_density"] == pytest.approx(0.6 / 60 * math.pi / 180, rel=0.01)
+    assert values["gyroscope_random_walk"] == pytest.approx(100 / 3600**1.5 * math.pi / 180, rel=0.5)
+    assert values["accelerometer_noise_density"] == pytest.approx(0.002, rel=0.01)
+    assert values["accelerometer_random_walk"] == pytest.approx(1e-4, rel=0.5)
+    assert values["update_rate"] == 100.0
+    assert values["rostopic"] == "/imu0"
+    assert "unmodified" in text and "NOT the bias instability" in text
+
+
+def test_allan_csv(simulated):
+    import pandas as pd
+
+    _, out = simulated
+    frame = pd.read_csv(out / "allan.csv")
+    assert set(frame.columns) >= {"sensor", "axis", "tau_s", "adev", "adev_lo", "adev_hi", "edf", "fit", "unit"}
+    gx = frame[(frame.sensor == "gyro") & (frame.axis == "x")]
+    assert (gx.adev_lo < gx.adev).all() and (gx.adev < gx.adev_hi).all()
+    assert gx.tau_s.iloc[0] == pytest.approx(0.01, rel=1e-9)  # first cluster = one sample
+    assert set(frame.sensor) == {"gyro", "accel"}
+    assert not (out / "allan.png").exists()  # --no-plot
+
+
+def test_mpu6050_shaped_csv_agrees_with_allantools_by_hand(tmp_path, capsys):
+    """One command on a CSV shaped like the MPU-6050 logger's; N and B checked against allantools."""
+    import allantools
+
+    rng = np.random.default_rng(SEED)
+    n = 30_000  # 5 minutes at 100 Hz
+    rate = 0.6 / 60 / math.sqrt(0.01) * rng.standard_normal((n, 3)) + np.cumsum(
+        4e-5 * rng.standard_normal((n, 3)), axis=0) + np.array([-3.3, 1.1, -0.5])
+    counts = np.rint(rate * 131).astype(int)
+    acc = np.rint(rng.normal(0, 40, (n, 3)) + [2600, -600, 14700]).astype(int)
+    pre = "Fs,100\nLogging Type,1\nInitialization time,-1\nWaiting time,-1\nax,ay,az,gx,gy,gz\n"
+    body = "\n".join(",".join(map(str, r)) for r in np.column_stack([acc, counts]))
+    path = tmp_path / "example_data.csv"
+    path.write_text(pre + body + "\n", encoding="utf-8")
+    status, out, err = _run(["characterize", path, "--units", "counts", "--sensitivity", "131",
+                             "--sample-rate", "100", "--out", tmp_path / "out"], capsys)
+    assert status == 0, err
+    assert "gx" in out and "ARW N [deg/sqrt(h)]" in out  # the terminal table
+    doc = json.loads((tmp_path / "out" / "characterization.json").read_text())
+    table = __import__("pandas").read_csv(tmp_path / "out" / "allan.csv")
+    for k, axis in enumerate("xyz"):
+        y = counts[:, k] / 131.0
+        mine = table[(table.sensor == "gyro") & (table.axis == axis)]
+        taus, adev, _, _ = allantools.oadev(y, rate=100.0, data_type="freq", taus=mine.tau_s.to_numpy())
+        m = len(taus)  # allantools stops short of m = n/2
+        np.testing.assert_allclose(mine.adev.to_numpy()[:m], adev, rtol=1e-8)  # allan.csv has 10 digits
+        # by hand: B = min sigma / 0.664 over the taus with >= 10 clusters, in deg/h
+        ok = taus * 100 * 10 <= n
+        b_hand = adev[ok].min() / math.sqrt(2 * math.log(2) / math.pi) * 3600
+        assert doc["gyro"][axis]["allan_minimum"]["bias_instability"]["value"] == pytest.approx(b_hand, rel=1e-8)
+        # by hand: N = sigma(tau = 1 s) * 60 [deg/sqrt(h)]. That one point scatters by its own confidence
+        # interval (about +-5 % here, 300 clusters of 1 s), while the fit uses the whole -1/2 slope; the
+        # random walk's share at 1 s is 5e-4 relative. So they must agree within 3 of that point's
+        # 1-sigma half-widths.
+        n_hand = float(np.exp(np.interp(0.0, np.log(taus), np.log(adev)))) * 60
+        at1 = mine.iloc[int(np.argmin(np.abs(np.log(mine.tau_s.to_numpy()))))]
+        half = (at1.adev_hi - at1.adev_lo) / 2 * 60
+        n_fit = doc["gyro"][axis]["terms"]["angle_random_walk"]["value"]
+        assert abs(n_fit - n_hand) <= 3 * half, (axis, n_fit, n_hand, half)
+        assert n_fit == pytest.approx(0.6, rel=0.02)  # and the fit is on the simulated truth (2 % ~ 5 sigma)
+    assert doc["accelerometer"] is None  # no --accel-units: skipped, and said so
+    assert any("accelerometer columns ax, ay, az" in note for note in doc["notes"])
+
+
+# ---------------------------------------------------------------------------
+# policies
+
+
+def test_gaps_split_analyses_the_longest_segment_and_ignore_keeps_all(tmp_path, capsys):
+    rows = _good_rows(1000)
+    del rows[300:305]
+    path = _csv(tmp_path / "log.csv", HEADER, rows)
+    status, _, err = _run(["characterize", path, "--gaps", "split", "--out", tmp_path / "s", "--no-plot", "-q"], capsys)
+    assert status == 0, err
+    doc = json.loads((tmp_path / "s" / "characterization.json").read_text())
+    assert doc["sampling"]["gaps"]["count"] == 1 and doc["sampling"]["gaps"]["dropped_samples"] == 5
+    assert doc["sampling"]["gap_policy"]["segment"] == {"start": 300, "stop": 995, "samples": 695}
+    assert doc["sampling"]["analysed"]["samples"] == 695
+    status, _, err = _run(["characterize", path, "--gaps", "ignore", "--out", tmp_path / "i", "--no-plot", "-q"], capsys)
+    assert status == 0, err
+    doc = json.loads((tmp_path / "i" / "characterization.json").read_text())
+    assert doc["sampling"]["analysed"]["samples"] == 995
+    assert "treated as contiguous" in doc["sampling"]["gap_policy"]["action"]
+
+
+def test_outliers_are_reported_and_excluded_on_request(tmp_path, capsys):
+    rows = _good_rows(2000)
+    rows[700][1] = "5.0"  # a 100-sigma single-sample spike on gx
+    path = _csv(tmp_path / "log.csv", HEADER, rows)
+    _run(["characterize", path, "--out", tmp_path / "k", "--no-plot", "-q"], capsys)
+    kept = json.loads((tmp_path / "k" / "characterization.json").read_text())
+    assert kept["outliers"]["gyro"]["x"]["count"] == 1 and kept["outliers"]["gyro"]["x"]["indices"] == [700]
+    assert kept["outliers"]["gyro"]["x"]["times_s"] == [pytest.approx(7.0)]
+    assert kept["outliers"]["gyro"]["x"]["replaced"] is False
+    _run(["characterize", path, "--outliers", "exclude", "--out", tmp_path / "e", "--no-plot", "-q"], capsys)
+    excl = json.loads((tmp_path / "e" / "characterization.json").read_text())
+    assert excl["outliers"]["gyro"]["x"]["replaced"] is True
+    # the spike dominated the short-tau Allan deviation; replaced, the ARW falls back to the noise's
+    n_kept = kept["gyro"]["x"]["terms"]["angle_random_walk"]["value"]
+    n_excl = excl["gyro"]["x"]["terms"]["angle_random_walk"]["value"]
+    assert n_excl < 0.8 * n_kept
+    assert n_excl == pytest.approx(0.05 * math.sqrt(0.01) * 60, rel=0.1)  # sigma sqrt(dt) [deg/sqrt(h)]
+
+
+def test_a_ros_bag_characterises_with_its_topic(tmp_path, capsys):
+    from gyrolab.simulate import GyroNoise, simulate_noise
+
+    n, dt = 20_000, 0.005
+    g = np.column_stack([simulate_noise(n, dt, GyroNoise(0.5, 0.0, 0.0), SEED + k) for k in range(3)])
+    bag = write_imu_bag(tmp_path / "imu.mcap", np.arange(n) * dt, g, topic="/sensors/imu")
+    status, out, err = _run(["characterize", bag, "--out", tmp_path / "o"], capsys)
+    assert status == 0, err
+    assert (tmp_path / "o" / "allan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    values = yaml.safe_load((tmp_path / "o" / "kalibr_imu.yaml").read_text())
+    assert values["rostopic"] == "/sensors/imu" and values["update_rate"] == 200.0
+    assert values["gyroscope_noise_density"] == pytest.approx(0.5 / 60 * math.pi / 180, rel=0.02)  # 3 x 2e4 samples
+    assert "accelerometer_noise_density" not in values  # the bag's accelerometer is constant zero
+    doc = json.loads((tmp_path / "o" / "characterization.json").read_text())
+    assert any("accel x is constant" in note for note in doc["notes"])
+
+
+# ---------------------------------------------------------------------------
+# help, simulate, entry point
+
+
+@pytest.mark.parametrize("command,needles", [
+    ("characterize", ["[Hz]", "[LSB/(deg/s)]", "[LSB/g]", "--gaps", "--outliers", "--topic", "m/s^2"]),
+    ("simulate", ["[deg/sqrt(h)]", "[deg/h]", "[deg/h/sqrt(h)]", "[m/s^2/sqrt(Hz)]", "[Hz]"]),
+])
+def test_help_explains_every_option_with_its_unit(capsys, command, needles):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for needle in needles:
+        assert needle in text
+
+
+def test_simulate_refuses_to_overwrite(tmp_path, capsys):
+    path = tmp_path / "x.csv"
+    path.write_text("keep me\n", encoding="utf-8")
+    status, _, err = _run(["simulate", path, "--samples", "100"], capsys)
+    assert status == 2 and "exists; pass --force" in err
+    assert path.read_text() == "keep me\n"
+
+
+def test_installed_console_script(tmp_path):
+    exe = shutil.which("gyrolab") or str(Path(sys.executable).with_name("gyrolab"))
+    log = tmp_path / "s.csv"
+    assert main(["simulate", str(log), "--samples", "3000", "-q"]) == 0  # in-process: one process start less
+    ok = subprocess.run([exe, "characterize", str(log), "--out", str(tmp_path / "o"), "--no-plot"],
+                        capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert "ARW N [deg/sqrt(h)]" in ok.stdout
+    bad = subprocess.run([exe, "characterize", str(tmp_path / "missing.csv")], capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert bad.stderr.count("\n") == 1 and bad.stderr.startswith("gyrolab: error: ")
+    assert "Traceback" not in bad.stderr

@@ -1,0 +1,381 @@
+"""gyrolab.io and gyrolab.timing: every input format from files written here, timing and spike checks.
+
+Each format is checked by writing known numbers with an independent writer
+(numpy/pandas text, pyarrow Parquet, gyrolab.logs raw logs, rosbags' own ROS 1,
+ROS 2 and MCAP writers) and reading them back through ``read_imu_log``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from gyrolab.errors import GyrolabError, InputError
+from gyrolab.io import (
+    STANDARD_GRAVITY,
+    detect_format,
+    file_sha256,
+    read_imu_log,
+    write_imu_bag,
+)
+from gyrolab.timing import check_timing, find_outliers, replace_outliers, uniform_timing
+
+RNG_SEED = 20240611
+
+
+def _rates(n=500, seed=RNG_SEED):
+    rng = np.random.default_rng(seed)
+    return rng.normal(0.0, 0.05, (n, 3)) + np.array([-3.3, 1.1, -0.5])
+
+
+def _write_text(path, text):
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _table_text(header, rows, delim=","):
+    lines = [delim.join(header)]
+    lines += [delim.join(repr(float(v)) if not isinstance(v, str) else v for v in row) for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------
+# text tables
+
+
+def test_csv_with_units_in_header_round_trips_exactly(tmp_path):
+    g = _rates()
+    t = np.arange(len(g)) * 0.01
+    path = _write_text(
+        tmp_path / "log.csv",
+        _table_text(["t [s]", "gx [deg/s]", "gy [deg/s]", "gz [deg/s]"], np.column_stack([t, g])),
+    )
+    log = read_imu_log(path)
+    assert log.format == "csv"
+    assert log.axes == ("x", "y", "z")
+    # repr() round-trips float64 exactly, and deg/s needs no conversion: bit-identical
+    for k, axis in enumerate("xyz"):
+        np.testing.assert_array_equal(log.gyro[axis], g[:, k])
+    assert log.sample_rate == pytest.approx(100.0, rel=1e-9)  # float stamps i*0.01: rounding ~1e-15
+    assert log.inferred["gyro_unit"] == "deg/s" and log.inferred["time_unit"] == "s"
+    assert log.sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert log.accel == {}
+
+
+def test_rad_per_s_and_counts_are_converted(tmp_path):
+    g = _rates()
+    t = np.arange(len(g)) * 0.01
+    rad = _write_text(tmp_path / "rad.csv", _table_text(["t", "wx", "wy", "wz"], np.column_stack([t, np.radians(g)])))
+    log = read_imu_log(rad, units="rad/s", time_unit="s")
+    np.testing.assert_allclose(log.gyro["x"], g[:, 0], rtol=1e-14)  # radians/degrees round trip: 1 ulp-ish
+
+    counts = np.rint(g * 131.0).astype(int)
+    text = "gx,gy,gz\n" + "\n".join(",".join(str(v) for v in row) for row in counts) + "\n"
+    cpath = _write_text(tmp_path / "counts.csv", text)
+    log = read_imu_log(cpath, units="counts", sensitivity=131.0, sample_rate=100.0)
+    np.testing.assert_allclose(log.gyro["y"], counts[:, 1] / 131.0, rtol=0, atol=0)  # one division: exact
+    assert log.time is None and log.sample_rate == 100.0
+    assert log.inferred["time_source"].startswith("stated sample rate")
+
+
+@pytest.mark.parametrize("delim,name", [("\t", "tab"), (";", ";"), ("|", "|"), (" ", "whitespace")])
+def test_delimiters_are_detected(tmp_path, delim, name):
+    g = _rates(200)
+    t = np.arange(len(g)) * 0.005
+    path = _write_text(tmp_path / "log.txt", _table_text(["t_s", "gx", "gy", "gz"], np.column_stack([t, g]), delim))
+    log = read_imu_log(path, units="deg/s")
+    assert log.inferred["delimiter"] == name
+    np.testing.assert_array_equal(log.gyro["z"], g[:, 2])
+    assert log.sample_rate == pytest.approx(200.0, rel=1e-9)  # float stamps: rounding only
+
+
+def test_mpu6050_shaped_csv_preamble_is_skipped(tmp_path):
+    """The shape of a real MPU-6050 logger file: 4 preamble lines, then ax..gz int16 counts, no time."""
+    rng = np.random.default_rng(RNG_SEED)
+    acc = rng.integers(-800, 800, (300, 3)) + np.array([2600, -600, 14700])
+    gyr = rng.integers(-20, 20, (300, 3)) + np.array([-430, 140, -65])
+    pre = "Fs,100\nLogging Type,1\nInitialization time,-1\nWaiting time,-1\n"
+    body = "ax,ay,az,gx,gy,gz\n" + "\n".join(",".join(map(str, r)) for r in np.column_stack([acc, gyr])) + "\n"
+    path = _write_text(tmp_path / "mpu.csv", pre + body)
+    log = read_imu_log(path, units="counts", sensitivity=131, sample_rate=100,
+                       accel_units="counts", accel_sensitivity=16384)
+    assert log.inferred["header_line"] == 5
+    np.testing.assert_allclose(log.gyro["x"], gyr[:, 0] / 131.0, rtol=0, atol=0)  # one division: exact
+    np.testing.assert_allclose(log.accel["z"], acc[:, 2] * STANDARD_GRAVITY / 16384.0, rtol=1e-15)  # one mul+div
+    # without --sample-rate the error quotes the preamble's Fs line
+    with pytest.raises(GyrolabError, match=r"preamble says 'Fs,100'.*--sample-rate 100"):
+        read_imu_log(path, units="counts", sensitivity=131)
+    # without --accel-units the accelerometer is skipped, and a note says so
+    log = read_imu_log(path, units="counts", sensitivity=131, sample_rate=100)
+    assert log.accel == {} and any("accelerometer columns ax, ay, az" in n for n in log.inferred["notes"])
+
+
+def test_skip_rows_and_headerless_numbered_columns(tmp_path):
+    g = _rates(100)
+    pre = "logger v2\nsomething: 1, 2\n"
+    path = _write_text(tmp_path / "log.csv", pre + _table_text(["gx", "gy", "gz"], g))
+    log = read_imu_log(path, units="deg/s", sample_rate=50, skip_rows=2)
+    np.testing.assert_array_equal(log.gyro["y"], g[:, 1])
+    bare = _write_text(tmp_path / "bare.csv", "\n".join(",".join(repr(float(v)) for v in r) for r in g) + "\n")
+    log = read_imu_log(bare, columns="3", units="deg/s", sample_rate=50)
+    np.testing.assert_array_equal(next(iter(log.gyro.values())), g[:, 2])
+    with pytest.raises(InputError, match="has no header line"):
+        read_imu_log(bare, units="deg/s", sample_rate=50)
+
+
+def test_euroc_style_header_and_nanosecond_epoch_stamps(tmp_path):
+    """EuRoC's imu0/data.csv header; ns epoch stamps keep their integer precision (differenced first)."""
+    n = 400
+    g = np.radians(_rates(n))
+    a = np.tile([9.7, 0.1, -0.2], (n, 1))
+    t_ns = 1403636579758555392 + np.arange(n, dtype=np.int64) * 5_000_000
+    header = "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1]," \
+             "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
+    rows = [f"{t_ns[i]}," + ",".join(repr(float(v)) for v in np.r_[g[i], a[i]]) for i in range(n)]
+    path = _write_text(tmp_path / "data.csv", header + "\n" + "\n".join(rows) + "\n")
+    log = read_imu_log(path)
+    assert log.inferred["time_unit"] == "ns" and log.inferred["gyro_unit"] == "rad/s"
+    # integer ns stamps 5 ms apart: float64 of t_ns itself would carry 256 ns steps; differenced first, exact
+    assert log.timing.jitter_max < 1e-12  # only the float rounding of i * 5e-3 remains
+    assert log.sample_rate == pytest.approx(200.0, rel=1e-12)  # same rounding
+    np.testing.assert_allclose(log.accel["x"], a[:, 0], rtol=0)  # m/s^2 in, m/s^2 out
+    np.testing.assert_allclose(log.gyro["z"], np.degrees(g[:, 2]), rtol=1e-15)  # one multiplication
+
+
+def test_integer_microsecond_time_column_and_single_axis(tmp_path):
+    g = _rates(300)[:, 2]
+    t_us = np.arange(300) * 2500
+    text = "t_us,gyro_z [deg/s]\n" + "\n".join(f"{t},{float(v)!r}" for t, v in zip(t_us, g)) + "\n"
+    log = read_imu_log(_write_text(tmp_path / "z.csv", text))
+    assert log.axes == ("z",)
+    assert log.dt == pytest.approx(2.5e-3, rel=1e-12)  # 2500 us exactly, scaled once
+    np.testing.assert_array_equal(log.gyro["z"], g)
+
+
+def test_gzip_text_is_read(tmp_path):
+    import gzip
+
+    g = _rates(100)
+    text = _table_text(["t [s]", "gx [deg/s]", "gy [deg/s]", "gz [deg/s]"], np.column_stack([np.arange(100) * 0.01, g]))
+    path = tmp_path / "log.csv.gz"
+    with gzip.open(path, "wt") as f:
+        f.write(text)
+    log = read_imu_log(path)
+    np.testing.assert_array_equal(log.gyro["x"], g[:, 0])
+
+
+# ---------------------------------------------------------------------------
+# Parquet and raw logs
+
+
+def test_parquet_selects_columns_and_reads_timestamp_type(tmp_path):
+    g = _rates(1000)
+    stamps = pd.date_range("2024-01-01", periods=1000, freq="10ms").as_unit("ns")
+    table = pa.table({
+        "time": pa.array(stamps.to_numpy(), type=pa.timestamp("ns")),
+        "gx [deg/s]": g[:, 0], "gy [deg/s]": g[:, 1], "gz [deg/s]": g[:, 2],
+        "note": ["x"] * 1000,
+    })
+    path = tmp_path / "log.parquet"
+    pq.write_table(table, path, row_group_size=300)  # several row groups: chunked columns
+    log = read_imu_log(path, time_column="time")
+    assert log.format == "parquet"
+    np.testing.assert_array_equal(log.gyro["y"], g[:, 1])
+    assert log.sample_rate == pytest.approx(100.0, rel=1e-12)  # integer ns stamps, differenced exactly
+    with pytest.raises(InputError, match=r"column 'gq' is not among the columns"):
+        read_imu_log(path, columns="gx [deg/s],gy [deg/s],gq", time_column="time")
+
+
+def test_raw_log_is_delegated_to_gyrolab_logs(tmp_path):
+    from gyrolab import logs
+    from gyrolab.simulate import GyroNoise, simulate_log
+
+    n, dt = 400, 0.01
+    sim = simulate_log(
+        np.zeros((n, 3)), dt, bias=[-3.34, 1.09, -0.5], temperature=np.full(n, 25.0),
+        acceleration=[0.0, 0.0, 1.0], noise=GyroNoise(0.6, 0.0, 0.0), rng=RNG_SEED,
+    )
+    meta = logs.make_meta(dt, description="test", provenance={"generator": "test"})
+    logs.write_raw_log(tmp_path / "raw", sim.frame, meta, read_only=False)
+    log = read_imu_log(tmp_path / "raw.csv")
+    ref = logs.read_raw_log(tmp_path / "raw.csv")
+    assert log.format == "gyrolab-raw-log"
+    np.testing.assert_array_equal(log.gyro["x"], ref.rate("x"))
+    np.testing.assert_allclose(log.accel["z"], ref.acceleration("z") * STANDARD_GRAVITY, rtol=1e-15)  # g -> m/s^2
+    assert set(log.files) == {"raw.csv", "raw.meta.json"}
+    assert log.dt == pytest.approx(dt, rel=1e-12)  # integer microsecond stamps
+    with pytest.raises(GyrolabError, match="does not apply to a gyrolab-raw-log"):
+        read_imu_log(tmp_path / "raw.csv", units="deg/s")
+
+
+# ---------------------------------------------------------------------------
+# ROS bags and MCAP, written with rosbags' writers
+
+
+@pytest.mark.parametrize("name,fmt", [
+    ("imu.bag", "ros1-bag"), ("bag_sqlite", "ros2-bag"), ("bag_mcap", "ros2-bag"),
+    ("imu.mcap", "mcap"), ("imu.db3", "ros2-bag"),
+])
+def test_ros_formats_round_trip(tmp_path, name, fmt):
+    n = 250
+    t = np.arange(n) * 0.005
+    g = _rates(n)
+    a = np.tile([0.0, 0.0, STANDARD_GRAVITY], (n, 1))
+    path = write_imu_bag(tmp_path / name, t, g, a, storage="mcap" if "mcap" in name else "sqlite3")
+    assert detect_format(path) == fmt
+    log = read_imu_log(path)
+    assert log.topic == "/imu" and log.n_samples == n
+    np.testing.assert_allclose(log.gyro["y"], g[:, 1], rtol=1e-14)  # deg -> rad -> deg: 2 roundings
+    np.testing.assert_array_equal(log.accel["z"], a[:, 2])  # float64 carried as is
+    assert log.sample_rate == pytest.approx(200.0, rel=1e-9)  # ns stamps rounded from float s
+    assert log.inferred["time_source"] == "header.stamp"
+
+
+def _bag_with_topics(path, topics, *, zero_header=False):
+    """A ROS 1 bag written directly with rosbags: Imu messages on `topics`, plus a String topic."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    T = store.types
+    Imu, Header, Time = T["sensor_msgs/msg/Imu"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    V3, Quat, String = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"], T["std_msgs/msg/String"]
+    z9 = np.zeros(9)
+    with Writer(path) as w:
+        conns = {tp: w.add_connection(tp, "sensor_msgs/msg/Imu", typestore=store) for tp in topics}
+        other = w.add_connection("/status", "std_msgs/msg/String", typestore=store)
+        for i in range(200):
+            ns = 5_000_000_000 + i * 10_000_000
+            stamp = Time(sec=0, nanosec=0) if zero_header else Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            for k, (tp, c) in enumerate(conns.items()):
+                msg = Imu(
+                    header=Header(seq=i, stamp=stamp, frame_id="imu"), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0),
+                    orientation_covariance=z9, angular_velocity=V3(x=0.001 * i, y=float(k), z=0.0),
+                    angular_velocity_covariance=z9, linear_acceleration=V3(x=0.0, y=0.0, z=9.8),
+                    linear_acceleration_covariance=z9,
+                )
+                w.write(c, ns, store.serialize_ros1(msg, "sensor_msgs/msg/Imu"))
+            w.write(other, ns, store.serialize_ros1(String(data="ok"), "std_msgs/msg/String"))
+    return path
+
+
+def test_ros_topic_choice_and_receive_time_fallback(tmp_path):
+    two = _bag_with_topics(tmp_path / "two.bag", ["/imu0", "/imu1"])
+    with pytest.raises(InputError, match=r"several sensor_msgs/msg/Imu topics: /imu0, /imu1; choose one with --topic"):
+        read_imu_log(two)
+    log = read_imu_log(two, topic="/imu1")
+    np.testing.assert_array_equal(log.gyro["y"], np.degrees(np.ones(200)))  # y = topic number 1 rad/s
+    with pytest.raises(InputError, match=r"topic '/status' carries std_msgs/msg/String"):
+        read_imu_log(two, topic="/status")
+    zero = _bag_with_topics(tmp_path / "zero.bag", ["/imu"], zero_header=True)
+    log = read_imu_log(zero)
+    assert log.inferred["time_source"] == "bag receive time"
+    assert any("header.stamp is zero" in n for n in log.inferred["notes"])
+    assert log.sample_rate == pytest.approx(100.0, rel=1e-9)  # receive stamps 10 ms apart
+
+
+def test_reading_never_modifies_the_input(tmp_path):
+    n = 200
+    path = write_imu_bag(tmp_path / "bag", np.arange(n) * 0.01, _rates(n))
+    before = file_sha256(path)
+    read_imu_log(path)
+    assert file_sha256(path) == before
+    assert sorted(p.name for p in path.iterdir()) == ["bag.db3", "metadata.yaml"]  # no -wal/-shm files left
+
+
+def test_file_sha256_of_a_folder_is_its_manifest_hash(tmp_path):
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "a.txt").write_bytes(b"alpha")
+    (tmp_path / "d" / "b.txt").write_bytes(b"beta")
+    manifest = "".join(
+        f"{hashlib.sha256(data).hexdigest()}  {name}\n" for name, data in (("a.txt", b"alpha"), ("b.txt", b"beta"))
+    )
+    assert file_sha256(tmp_path / "d") == hashlib.sha256(manifest.encode()).hexdigest()
+
+
+# ---------------------------------------------------------------------------
+# timing
+
+
+def test_check_timing_measures_rate_jitter_and_gaps():
+    dt = 0.01
+    i = np.arange(10_000)
+    jitter = np.where(i % 4 == 0, 1e-5, 0.0)  # intervals: 1/4 are dt - 1e-5, 1/4 dt + 1e-5, 1/2 exact
+    t = i * dt + jitter
+    keep = np.ones(i.size, dtype=bool)
+    keep[[1000, 1001, 1002]] = False  # one gap of 3 dropped samples
+    keep[5000] = False  # one gap of 1
+    rep = check_timing(t[keep])
+    assert rep.sample_rate == pytest.approx(100.0, rel=1e-9)  # the median interval is an exact one
+    assert rep.n_gaps == 2 and rep.dropped_samples == 4 and rep.longest_gap_samples == 3
+    assert rep.longest_gap_seconds == pytest.approx(0.04, rel=1e-9)  # samples 999 -> 1003, both unjittered
+    # half the regular intervals deviate by 1e-5, half by 0: std 1e-5/sqrt(2); the 6 intervals the gaps
+    # removed shift the proportions by < 1e-3
+    assert rep.jitter_std == pytest.approx(1e-5 / math.sqrt(2), rel=1e-3)
+    assert rep.jitter_max == pytest.approx(1e-5, rel=1e-6)  # float rounding of i * dt only
+    assert [tuple(s) for s in rep.segments()] == [(0, 1000), (1000, 4997), (4997, 9996)]
+    assert rep.longest_segment() == (4997, 9996)
+
+
+def test_check_timing_rejects_backwards_and_duplicate_stamps_with_their_line():
+    t = np.arange(100) * 0.01
+    t[40] = t[38]
+    with pytest.raises(InputError, match=r"log.csv, line 42: timestamp of sample 40 .* is earlier"):
+        check_timing(t, file="log.csv", line_of=lambda k: k + 2)
+    t = np.arange(100) * 0.01
+    t[7] = t[6]
+    with pytest.raises(InputError, match=r"sample 7 .* repeats the one before"):
+        check_timing(t)
+    with pytest.raises(InputError, match=r"give a sample rate of 100 Hz but 120 Hz was stated"):
+        check_timing(np.arange(100) * 0.01, expected_rate=120.0)
+    rep = check_timing(np.arange(100) * 0.01, expected_rate=100.5)  # 0.5 % apart: within the 1 % tolerance
+    assert rep.expected_rate == 100.5
+
+
+def test_uniform_timing_has_no_jitter_or_gaps():
+    rep = uniform_timing(1000, 50.0)
+    assert rep.dt == 0.02 and rep.n_gaps == 0 and rep.duration == pytest.approx(19.98, rel=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# spikes
+
+
+def test_find_outliers_finds_spikes_not_steps_or_drift():
+    rng = np.random.default_rng(RNG_SEED)
+    n = 1_000_000
+    x = 0.05 * rng.standard_normal(n) + np.cumsum(2e-4 * rng.standard_normal(n))  # white + random walk
+    x[500_000:] += 2.0  # a step of 28 sigma of the difference: a real change of rate, not a glitch
+    spikes = [1234, 777_777, 999_000]
+    x[spikes] += np.array([1.0, -2.0, 0.8])  # 16, 32 and 13 sigma of the difference
+    rep = find_outliers(x)
+    assert rep.index.tolist() == spikes
+    assert rep.scale == pytest.approx(0.05 * math.sqrt(2), rel=0.01)  # MAD of the difference of white noise
+    clean = 0.05 * np.random.default_rng(RNG_SEED + 1).standard_normal(n)
+    assert find_outliers(clean).count == 0  # k = 8: false-alarm probability < 1e-14 per sample
+
+
+def test_find_outliers_on_quantised_data_falls_back_to_std():
+    x = np.zeros(1000)
+    x[::50] = 1.0 / 131  # one-count blips: the MAD of the difference is 0
+    rep = find_outliers(x)
+    assert rep.scale == pytest.approx(np.std(np.diff(x)), rel=1e-12)
+    # std(diff) = 1 LSB * sqrt(2/50) = 0.2 LSB, so a one-LSB blip stands 5 "sigma" out: kept at k = 8,
+    assert rep.count == 0
+    assert find_outliers(x, threshold=3).index.tolist() == list(range(0, 1000, 50))[1:]  # flagged at k = 3
+    assert find_outliers(np.full(100, 2.0)).count == 0  # constant: no scale, no spikes
+
+
+def test_replace_outliers_uses_the_median_of_good_neighbours():
+    x = np.array([1.0, 2.0, 3.0, 100.0, 5.0, 6.0, 7.0])
+    y = replace_outliers(x, [3])
+    assert y[3] == np.median([2.0, 3.0, 5.0, 6.0])
+    assert x[3] == 100.0  # input untouched
+    y = replace_outliers(x, [3, 4])
+    assert y[3] == np.median([2.0, 3.0, 6.0]) and y[4] == np.median([3.0, 6.0, 7.0])
