@@ -62,7 +62,10 @@ $(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py
 	@$(PY) -m gyrolab.report index $(REPORT_DIR)
 	@echo "==> report ready: $(REPORT_DIR)/index.html"
 
-report: $(STAMP) $(REPORT_DIR)/index.html ## execute the notebooks and build reports/index.html (only what changed)
+# Notebooks run in parallel, one per core, unless the caller chose -j itself.
+JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+report: $(STAMP) ## execute the notebooks and build reports/index.html (only what changed, one notebook per core)
+	@$(MAKE) --no-print-directory $(if $(filter -j% --jobserver%,$(MAKEFLAGS)),,-j$(JOBS)) $(REPORT_DIR)/index.html
 
 data: $(STAMP) ## regenerate the raw logs from data/params into build/data and check them byte for byte against data/SHA256SUMS
 	rm -rf build/data

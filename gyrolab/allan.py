@@ -727,6 +727,24 @@ class NoiseFit:
             if term.coefficient >= 0
         }
 
+    def table(self, system="datasheet"):
+        """The terms in one unit system: a DataFrame indexed by symbol.
+
+        Parameters
+        ----------
+        system : {"datasheet", "si", "base"}
+            Datasheet units (N [deg/sqrt(h)], B [deg/h], K [deg/h/sqrt(h)], ...),
+            SI, or the rate record's base units (see :data:`UNITS`).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns term, value, uncertainty (1 sigma), unit, note.
+        """
+        frame = self.to_frame()
+        frame = frame[frame["system"] == choice(system, _SYSTEMS, "unit system")]
+        return frame.set_index("symbol")[["term", "value", "uncertainty", "unit", "note"]]
+
     def to_frame(self):
         """Tidy table: one row per fitted term and unit system.
 

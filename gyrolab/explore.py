@@ -94,9 +94,6 @@ FIT_METHODS = ("weighted", "ols", "none")
 #: The noise terms of eq. 14 (IEEE Std 952 symbols).
 NOISE_TERMS = ("Q", "N", "B", "K", "R")
 _AXES = ("x", "y", "z")
-# Peak position of a first-order Gauss-Markov Allan deviation, tau_peak = 1.89 T_c
-# (El-Sheimy, Hou & Niu 2008); see gyrolab.kalman.noise_to_qr.
-_GM_PEAK_TAU = 1.8926178601723587
 _COLORS = {"raw": "0.55", "filtered": "C3", "smoothed": "C2", "reference": "k", "fit": "k"}
 
 
@@ -594,24 +591,11 @@ class Explorer:
             If the fit finds no angle random walk (the log has no white noise to
             set R by), or neither K nor B (nothing to set Q by).
         """
-        fit = self.fit("weighted", ("N", "B", "K"))
-        dt = self.prepared().dt
-        n, k, b = fit.angle_random_walk, fit.rate_random_walk, fit.bias_instability
-        if not n:
-            raise GyrolabError(
-                f"the fit of log {self._settings.log!r} finds no angle random walk, so R cannot be derived; "
-                "pass q and r by hand"
-            )
-        if k:
-            return kalman.noise_to_qr(n, dt, rate_random_walk=k)
-        if b:
-            result = self.allan()
-            tc = float(result.tau[int(np.argmin(result.deviation))]) / _GM_PEAK_TAU
-            return kalman.noise_to_qr(n, dt, bias_instability=b, correlation_time=tc)
-        raise GyrolabError(
-            f"the fit of log {self._settings.log!r} finds neither rate random walk nor bias instability, "
-            "so Q cannot be derived; pass q by hand"
-        )
+        try:
+            q, r, _ = kalman.qr_from_fit(self.fit("weighted", ("N", "B", "K")), self.allan())
+        except GyrolabError as exc:
+            raise GyrolabError(f"log {self._settings.log!r}: {exc}") from None
+        return q, r
 
     def filtered(self):
         """The Kalman filter (eqs. 7-12) of the current series with the current Q and R.

@@ -615,3 +615,51 @@ def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.
             "or choose a positive q by hand"
         )
     return q, r
+
+
+def qr_from_fit(fit, allan_result):
+    """Q and R from a noise-term fit: :func:`noise_to_qr` with the fit's terms.
+
+    ``R = N^2 / dt`` and ``Q = K^2 dt``; when the fit finds no rate random walk
+    (K = 0, common on logs shorter than an hour), Q comes from the bias
+    instability's Gauss-Markov stand-in with ``T_c = tau_min / 1.89``, tau_min
+    the cluster time of the Allan minimum (see :func:`noise_to_qr`).
+
+    Parameters
+    ----------
+    fit : gyrolab.allan.NoiseFit
+        Weighted fit with N, B and K (base units: rate in deg/s).
+    allan_result : gyrolab.allan.AllanResult
+        The Allan deviation the fit was made on (gives dt and tau_min).
+
+    Returns
+    -------
+    q : float
+        [(deg/s)^2 per step]
+    r : float
+        [(deg/s)^2]
+    source : str
+        Which terms set Q and R, for a report.
+
+    Raises
+    ------
+    GyrolabError
+        If the fit has no angle random walk (nothing to set R by), or neither K
+        nor B (nothing to set Q by).
+    """
+    dt = float(allan_result.dt)
+    n, k, b = fit.angle_random_walk, fit.rate_random_walk, fit.bias_instability
+    if not n:
+        raise GyrolabError("the fit finds no angle random walk, so R cannot be derived; pass q and r by hand")
+    if k:
+        q, r = noise_to_qr(n, dt, rate_random_walk=k)
+        return q, r, "R = N^2/dt, Q = K^2 dt"
+    if b:
+        tau_min = float(allan_result.tau[int(np.argmin(allan_result.deviation))])
+        tc = tau_min / _GM_PEAK_TAU
+        q, r = noise_to_qr(n, dt, bias_instability=b, correlation_time=tc)
+        return q, r, f"R = N^2/dt, Q from B (no rate random walk found; Gauss-Markov T_c = {tc:.3g} s)"
+    raise GyrolabError(
+        "the fit finds neither rate random walk nor bias instability, so Q cannot be derived; pass q by hand"
+    )
+

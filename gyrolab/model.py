@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import as_samples, positive
+from ._validate import as_samples
 
 __all__ = [
     "GyroSpec",

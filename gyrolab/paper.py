@@ -30,19 +30,64 @@ __all__ = [
 ]
 
 
-def load_log(path):
-    """Read one of the project's raw logs given relative to the project folder.
+class _ImuLogView:
+    """An :class:`gyrolab.io.ImuLog` seen through the RawLog attributes the notebooks use."""
+
+    def __init__(self, log):
+        self._log = log
+        self.dt = float(log.dt)
+        n = log.n_samples
+        self.time = log.time if log.time is not None else np.arange(n) * self.dt
+        self.temperature = None
+        self.reference = None
+
+    def _key(self, axis, table, what):
+        if axis in table:
+            return axis
+        if axis in ("x", "y", "z") and "xyz".index(axis) < len(table):
+            return list(table)[("x", "y", "z").index(axis)]
+        raise InputError(
+            f"no {what} axis {axis!r}; the log has {', '.join(table) or 'none'}",
+            "choose one of those as the axis parameter",
+            file=self._log.path,
+        )
+
+    def rate(self, axis):
+        """Angular rate of one axis. [deg/s]"""
+        return self._log.gyro[self._key(axis, self._log.gyro, "gyro")]
+
+    def acceleration(self, axis):
+        """Specific force along one axis. [g]"""
+        return self._log.accel[self._key(axis, self._log.accel, "accelerometer")] / 9.80665
+
+
+def load_log(path, **options):
+    """Read a log given relative to the project folder (or absolute).
+
+    The project's raw logs are read with :func:`gyrolab.logs.read_raw_log`;
+    any other log (CSV, Parquet, ROS bags, MCAP) with
+    :func:`gyrolab.io.read_imu_log` and `options`, and offered through the same
+    attributes (``rate(axis)``, ``time``, ``dt``; no temperature or reference).
 
     Parameters
     ----------
     path : str or Path
         E.g. ``"data/raw/static_short.csv"``.
+    **options
+        Keyword arguments of :func:`gyrolab.io.read_imu_log` (units,
+        sensitivity, sample_rate, ...) for logs in other formats.
 
     Returns
     -------
-    gyrolab.logs.RawLog
+    gyrolab.logs.RawLog or a view with the same attributes
     """
-    return read_raw_log(resolve(path))
+    p = resolve(path)
+    stem = p.with_suffix("") if p.suffix == ".csv" else p
+    if not options and stem.with_name(stem.name + ".meta.json").is_file():
+        return read_raw_log(p)
+    from .io import read_imu_log
+
+    return _ImuLogView(read_imu_log(p, **options))
 
 
 def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
@@ -68,7 +113,7 @@ def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
     return result, allan.fit_noise_terms(result, method="weighted", terms=terms)
 
 
-def filter_tuning(noise_log, axis="x", *, q=None, r=None):
+def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     """Q and R for the paper's filter, from the noise terms of a static log.
 
     The paper states neither. R = N^2/dt and Q = K^2 dt
@@ -84,6 +129,8 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None):
         Gyro axis.
     q, r : float, optional
         Overrides. [(deg/s)^2]
+    log_options : dict, optional
+        How to read a log in another format (:func:`load_log`).
 
     Returns
     -------
@@ -91,12 +138,12 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None):
         ``q``, ``r`` [(deg/s)^2], ``N`` [deg/s/sqrt(Hz)], ``K`` [deg/s/sqrt(s)],
         ``dt`` [s] and ``source``, a sentence saying where each came from.
     """
-    raw = load_log(noise_log)
-    _, fit = identify_noise(raw.rate(axis), raw.dt)
+    raw = load_log(noise_log, **(log_options or {}))
+    result, fit = identify_noise(raw.rate(axis), raw.dt)
     n, k = fit.angle_random_walk, fit.rate_random_walk or 0.0
-    q_derived, r_derived = kalman.noise_to_qr(n, raw.dt, rate_random_walk=k)
+    q_derived, r_derived, how = kalman.qr_from_fit(fit, result)
     source = (
-        f"Q = K^2 dt and R = N^2/dt from the noise terms of {noise_log} "
+        f"{how}, from the noise terms of {noise_log} "
         f"(N = {n * 60:.3g} deg/sqrt(h), K = {k * 216000:.3g} deg/h/sqrt(h), dt = {raw.dt:g} s)"
     )
     if q is not None or r is not None:
@@ -270,3 +317,12 @@ def show_table(table):
     from IPython.display import display
 
     display(pd.DataFrame(table["rows"], columns=table["columns"]))
+
+
+def duration_text(seconds):
+    """A record's length for labels: '100 s', '7.5 min', '3 h'."""
+    if seconds < 120:
+        return f"{seconds:.3g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.3g} min"
+    return f"{seconds / 3600:.3g} h"

@@ -297,7 +297,16 @@ def _table_html(title, table):
     return f"<h3>{html.escape(title)}</h3><table><tr>{head}</tr>{rows}</table>{note}"
 
 
-def build_index(report_dir, names=None):
+_PAPER_INTRO = (
+    "Reproduction of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
+    "(MPU-3050: drift model, zero-offset separation, scalar Kalman filter, Allan variance and the "
+    "noise-term fit, static and rate-table tests, Figs 1-5) from the raw logs in <code>data/raw</code>. "
+    "Every figure links to the executed notebook that drew it; every number comes from that "
+    "notebook's values file."
+)
+
+
+def build_index(report_dir, names=None, *, intro=None):
     """Write ``report_dir/index.html`` from the notebooks' values files and figures.
 
     Parameters
@@ -307,6 +316,8 @@ def build_index(report_dir, names=None):
     names : sequence of str, optional
         Which sub-folders, in order; default: those of :data:`REPORT_NOTEBOOKS`
         that exist.
+    intro : str, optional
+        The page's opening paragraph (HTML); default: the paper reproduction's.
 
     Returns
     -------
@@ -353,11 +364,7 @@ def build_index(report_dir, names=None):
         "<title>gyrolab report: Compensation of MEMS gyroscope error based on Kalman filter</title>"
         f"<style>{_CSS}</style></head><body>"
         "<h1>gyrolab report</h1>"
-        "<p>Reproduction of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
-        "(MPU-3050: drift model, zero-offset separation, scalar Kalman filter, Allan variance and the "
-        "noise-term fit, static and rate-table tests, Figs 1-5) from the raw logs in <code>data/raw</code>. "
-        "Every figure links to the executed notebook that drew it; every number comes from that "
-        "notebook's values file.</p>"
+        f"<p>{intro or _PAPER_INTRO}</p>"
         f"<nav>{''.join(nav)}</nav>{''.join(sections)}</body></html>\n"
     )
     index = report_dir / "index.html"
@@ -367,7 +374,7 @@ def build_index(report_dir, names=None):
     return index
 
 
-def build(report_dir, parameters=None, *, names=None, progress=True):
+def build(report_dir, parameters=None, *, names=None, progress=True, intro=None):
     """Execute the report's notebooks in turn and write the index (what ``gyrolab report`` does).
 
     Parameters
@@ -383,6 +390,8 @@ def build(report_dir, parameters=None, *, names=None, progress=True):
         Subset of :data:`REPORT_NOTEBOOKS` names to run.
     progress : bool
         Show progress on stderr.
+    intro : str, optional
+        The index page's opening paragraph (HTML).
 
     Returns
     -------
@@ -394,7 +403,7 @@ def build(report_dir, parameters=None, *, names=None, progress=True):
     report_dir = resolve(report_dir)
     selected = [(n, nb) for n, nb in REPORT_NOTEBOOKS if names is None or n in names]
     parameters = parameters or {}
-    per_notebook = all(isinstance(v, dict) for v in parameters.values()) and parameters
+    per_notebook = bool(parameters) and set(parameters) <= {n for n, _ in REPORT_NOTEBOOKS}
     for i, (name, nb_file) in enumerate(selected, 1):
         nb_path = paths.NOTEBOOK_DIR / nb_file
         declared = {p for p in pm.inspect_notebook(str(nb_path))}
@@ -403,7 +412,54 @@ def build(report_dir, parameters=None, *, names=None, progress=True):
         if progress:
             print(f"[{i}/{len(selected)}] {nb_file} -> {report_dir / name}", file=sys.stderr, flush=True)
         run_notebook(nb_path, report_dir / name, params, name=name, progress=progress)
-    return build_index(report_dir, [n for n, _ in selected])
+    return build_index(report_dir, [n for n, _ in selected], intro=intro)
+
+
+#: The notebooks that apply to any static log (``gyrolab report --log``).
+STATIC_NOTEBOOKS = ("fig1", "fig2", "fig3")
+
+
+def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
+    """The report of the paper's static test (Figs 1-3) on a user's own log.
+
+    What ``gyrolab report --log LOG --out DIR`` does: the log is read once here
+    (so a bad log fails with one clear message before any notebook starts),
+    then the static-test notebooks run on it with `read_options` passed as
+    their ``log_options`` parameter.
+
+    Parameters
+    ----------
+    log : str or Path
+        A static log in any format :func:`gyrolab.io.read_imu_log` reads,
+        relative to the working directory or absolute. Never modified.
+    out_dir : str or Path
+        Report folder (relative to the working directory or absolute).
+    axis : str
+        Gyro axis: "x", "y", "z" (by position) or a column name.
+    read_options : dict, optional
+        :func:`gyrolab.io.read_imu_log` keyword arguments (None values dropped).
+    progress : bool
+        Show progress on stderr.
+
+    Returns
+    -------
+    Path
+        The index page.
+    """
+    from .paper import load_log
+
+    log = Path(log).expanduser().absolute()
+    out_dir = Path(out_dir).expanduser().absolute()
+    options = {k: v for k, v in (read_options or {}).items() if v is not None}
+    load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
+    parameters = {"log": str(log), "noise_log": str(log), "long_log": str(log), "axis": axis,
+                  "log_options": options}
+    intro = (
+        f"The static-test analysis of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
+        f"(zero-offset separation, scalar Kalman filter, Allan deviation and noise terms; the paper's Figs 1-3) "
+        f"applied to <code>{html.escape(str(log))}</code>, axis {html.escape(axis)}."
+    )
+    return build(out_dir, parameters, names=STATIC_NOTEBOOKS, progress=progress, intro=intro)
 
 
 def _parse_param(text):
