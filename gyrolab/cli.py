@@ -6,7 +6,7 @@
     gyrolab simulate OUT [options]       # a log with known noise, to check the chain
     gyrolab report [options]             # the HTML report (as `make report`)
 
-Every option, output file and unit is documented in ``docs/cli.md`` and by
+Every option, output file and unit is documented in the README (Command line reference) and by
 ``gyrolab <command> --help``. Bad input ends with one line on stderr,
 ``gyrolab: error: <file>, line L, column C: what; what to do``, and exit
 status 2; input files are only read.
@@ -829,7 +829,7 @@ def build_parser():
     parser = _Parser(
         prog="gyrolab",
         description="Characterise and de-noise MEMS gyros: noise terms from a log, simulated logs, the report.",
-        epilog="Every option, output file and unit: docs/cli.md. Errors: one line on stderr, exit status 2.",
+        epilog="Every option, output file and unit: README.md, Command line reference. Errors: one line on stderr, exit status 2.",
     )
     parser.add_argument("--version", action="version", version=f"gyrolab {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

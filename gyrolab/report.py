@@ -22,7 +22,6 @@ import math
 import os
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -137,13 +136,29 @@ def load_values(path):
     return json.loads(Path(path).read_text(encoding="utf-8"))
 
 
-def _strip_volatile(nb):
-    """Remove what papermill and the kernel add that changes from run to run."""
+def _strip_volatile(nb, staging, out_dir):
+    """Remove what changes from run to run: timings, random cell ids, the staging path.
+
+    Papermill records start and end times; nbformat gives cells random ids;
+    the injected ``out_dir`` names the staging folder. Cell ids become their
+    position, and the staging path the final output folder (what a reader of
+    the executed notebook should see).
+    """
     nb.metadata.pop("papermill", None)
-    for cell in nb.cells:
+    shown = _shown(out_dir)
+    for i, cell in enumerate(nb.cells):
         cell.metadata.pop("papermill", None)
         cell.metadata.pop("execution", None)
+        cell["id"] = f"cell-{i}"
+        if "injected-parameters" in cell.metadata.get("tags", []):
+            cell.source = cell.source.replace(str(staging), str(shown))
     return nb
+
+
+def _shown(path):
+    """A path as the report shows it: relative to the project folder when inside it."""
+    path = Path(path)
+    return path.relative_to(paths.PROJECT_DIR) if path.is_relative_to(paths.PROJECT_DIR) else path
 
 
 def _failed_cell(executed):
@@ -227,7 +242,11 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     if not notebook.is_file():
         raise GyrolabError(f"{notebook}: no such notebook; see REPORT_NOTEBOOKS in gyrolab/report.py")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    # a fixed staging name (not mkdtemp's random one) keeps rebuilds identical
+    staging = out_dir.with_name(f".{out_dir.name}.staging")
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir()
     params = dict(parameters or {})
     params["out_dir"] = str(staging)
     executed = staging / f"{name}.ipynb"
@@ -244,16 +263,15 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     except pm.PapermillExecutionError as exc:
         shutil.move(str(executed), failed)
         shutil.rmtree(staging, ignore_errors=True)
-        shown = notebook.relative_to(paths.PROJECT_DIR) if notebook.is_relative_to(paths.PROJECT_DIR) else notebook
         raise NotebookFailed(
-            f"{shown} failed in {_failed_cell(failed)}: {exc.ename}: {exc.evalue}; "
+            f"{_shown(notebook)} failed in {_failed_cell(failed)}: {exc.ename}: {exc.evalue}; "
             f"the previous output in {out_dir} is left as it was, "
             f"the failed notebook with its traceback is {failed}"
         ) from None
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    nb = _strip_volatile(nbformat.read(executed, as_version=4))
+    nb = _strip_volatile(nbformat.read(executed, as_version=4), staging, out_dir)
     nbformat.write(nb, executed)
     _export_html(nb, staging / f"{name}.html")
     if failed.exists():

@@ -100,3 +100,25 @@ def test_index_links_figures_and_tables(tmp_path):
 def test_index_without_outputs_says_what_to_do(tmp_path):
     with pytest.raises(GyrolabError, match="make report"):
         build_index(tmp_path)
+
+
+def test_rebuild_is_byte_identical(tmp_path):
+    body = BODY + """
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from gyrolab.plotting import save_figure
+fig, ax = plt.subplots()
+ax.plot([0, 1, 2], [1, 0, 1])
+paths = save_figure(fig, out_dir, "tiny")
+"""
+    nb = _notebook(tmp_path / "tiny.ipynb", body)
+    out = tmp_path / "report" / "tiny"
+    run_notebook(nb, out, progress=False)
+    first = {p.name: p.read_bytes() for p in out.iterdir()}
+    run_notebook(nb, out, progress=False)
+    second = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(first) == ["tiny.html", "tiny.ipynb", "tiny.png", "tiny.svg", "tiny.values.json"]
+    assert first == second
+    # the executed notebook shows the final folder, not the staging one
+    assert ".staging" not in first["tiny.ipynb"].decode()
