@@ -22,6 +22,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	$(PY) -m gyrolab._warmup
+	chmod a-w $(RAW)/*  # raw logs are immutable (git does not keep the mode)
 	@touch $@
 
 venv: $(STAMP) ## create the virtual environment (.venv) from constraints.txt

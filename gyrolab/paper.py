@@ -262,23 +262,24 @@ def noise_table(fits):
         a term left undefined by a negative coefficient shows as None.
     """
     labels = list(fits)
-    symbols = list(fits[labels[0]].terms)
+    symbols = [s for s in allan.UNITS if any(s in f.terms for f in fits.values())]
     columns = ["term", "unit"]
     for label in labels:
         columns += [label, "1σ"]
     rows = []
     for symbol in symbols:
-        first = fits[labels[0]].terms[symbol]
+        first = next(f.terms[symbol] for f in fits.values() if symbol in f.terms)
         row = [f"{first.name} ({symbol})", first.in_units("datasheet")[2]]
         for label in labels:
-            value, sigma, _ = fits[label].terms[symbol].in_units("datasheet")
+            term = fits[label].terms.get(symbol)
+            value, sigma, _ = term.in_units("datasheet") if term is not None else (None, None, None)
             row += [value, sigma]
         rows.append(row)
     return {
         "columns": columns,
         "rows": rows,
         "note": ("A dash: the term is undefined because ordinary least squares gave its coefficient A_n < 0, "
-                 "or (1σ column) the non-negative fit put it at its bound 0. Uncertainties are 1σ from the "
+                 "or it was not fitted, or (1σ column) the non-negative fit put it at its bound 0. Uncertainties are 1σ from the "
                  "fit's covariance and optimistic, since neighbouring Allan points are correlated."),
     }
 
