@@ -45,7 +45,7 @@ LOG_static_short := $(RAW)/static_short.csv $(RAW)/static_short.meta.json
 LOG_static_long := $(RAW)/static_long.csv $(RAW)/static_long.meta.json
 LOG_ratetable := $(RAW)/ratetable.csv $(RAW)/ratetable.meta.json $(RAW)/ratetable.reference.csv
 
-# name, notebook file, raw logs it reads
+# name, notebook file, raw logs it reads (its parameters' defaults: log, noise_log, long_log, ...)
 define notebook_rule
 $(REPORT_DIR)/$(1)/$(1).values.json: notebooks/$(2) $(3) $(PKG_SRC) $(STAMP)
 	@echo "==> $(1): executing notebooks/$(2)"
@@ -54,10 +54,10 @@ REPORT_VALUES += $(REPORT_DIR)/$(1)/$(1).values.json
 endef
 $(eval $(call notebook_rule,walkthrough,00-walkthrough.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable)))
 $(eval $(call notebook_rule,fig1,fig1_random_before.ipynb,$(LOG_static_short)))
-$(eval $(call notebook_rule,fig2,fig2_random_after.ipynb,$(LOG_static_short)))
+$(eval $(call notebook_rule,fig2,fig2_random_after.ipynb,$(LOG_static_short) $(LOG_static_long)))
 $(eval $(call notebook_rule,fig3,fig3_allan.ipynb,$(LOG_static_short) $(LOG_static_long)))
-$(eval $(call notebook_rule,fig4,fig4_ramp.ipynb,$(LOG_static_short) $(LOG_ratetable)))
-$(eval $(call notebook_rule,fig5,fig5_constant.ipynb,$(LOG_static_short) $(LOG_ratetable)))
+$(eval $(call notebook_rule,fig4,fig4_ramp.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable)))
+$(eval $(call notebook_rule,fig5,fig5_constant.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable)))
 
 $(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py
 	@$(PY) -m gyrolab.report index $(REPORT_DIR)
