@@ -291,9 +291,9 @@ def kalman_filter(measurements, q, r, x0=None, p0=1.0):
 
     For each measurement it predicts (eqs. 8, 10), then updates (eqs. 11, 9,
     12), starting from ``(x0, p0)``: the convention of filterpy's
-    ``KalmanFilter.batch_filter``. The result equals the per-step recursion to
-    rounding; it is computed without a Python loop over the settled part of
-    the record (see the module's docstring).
+    ``KalmanFilter.batch_filter``. The result equals the per-step recursion;
+    the gains are computed once, only until they settle, and applied in one
+    compiled loop (see the module's docstring).
 
     Parameters
     ----------
@@ -378,8 +378,8 @@ def rts_smoother(measurements, q, r, x0=None, p0=1.0):
     from ``xs_{n-1} = x_{n-1}``, ``Ps_{n-1} = P_{n-1}``. Each estimate uses
     the whole record, so the smoother has no lag (unlike the filter, see
     :func:`equivalent_lowpass`) but cannot run in real time. The backward gain
-    is data-independent and constant wherever the forward gain has settled, so
-    the backward pass is an IIR filter run in reverse there.
+    is data-independent and constant wherever the forward gain has settled; the
+    backward pass applies the precomputed gains in one compiled loop.
 
     It takes the measurements, not a :class:`KalmanResult`, so the forward
     pass it relies on is always the matching one; that pass is returned as
