@@ -20,6 +20,7 @@ import html
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import time
@@ -54,7 +55,17 @@ REPORT_NOTEBOOKS = (
 
 
 class NotebookFailed(GyrolabError):
-    """A notebook raised while papermill executed it."""
+    """A notebook raised while papermill executed it.
+
+    Attributes
+    ----------
+    traceback : str
+        The failing cell's traceback, as the kernel printed it (colours removed).
+    """
+
+    def __init__(self, message, traceback=""):
+        super().__init__(message)
+        self.traceback = traceback
 
 
 def resolve(path):
@@ -266,7 +277,8 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
         raise NotebookFailed(
             f"{_shown(notebook)} failed in {_failed_cell(failed)}: {exc.ename}: {exc.evalue}; "
             f"the previous output in {out_dir} is left as it was, "
-            f"the failed notebook with its traceback is {failed}"
+            f"the failed notebook with its traceback is {failed}",
+            traceback=re.sub(r"\x1b\[[0-9;]*m", "", "\n".join(exc.traceback or [])),
         ) from None
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
@@ -509,6 +521,8 @@ def main(argv=None):
         else:
             print(f"gyrolab report: wrote {build_index(args.report_dir)}", file=sys.stderr)
     except GyrolabError as exc:
+        if getattr(exc, "traceback", ""):
+            print(exc.traceback, file=sys.stderr)
         print(f"gyrolab report: error: {exc}", file=sys.stderr)
         return 2
     return 0

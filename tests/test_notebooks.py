@@ -14,7 +14,7 @@ import nbformat
 import pytest
 
 from gyrolab import paths
-from gyrolab.report import REPORT_NOTEBOOKS, build, load_values
+from gyrolab.report import REPORT_NOTEBOOKS, NotebookFailed, build, load_values
 
 pytestmark = pytest.mark.notebook
 
@@ -26,7 +26,10 @@ SMALL = {"fig3": {"per_decade": 5}, "fig4": {"q_sweep_decades": [-7, -4, -1]},
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    build(out, SMALL, progress=False)
+    try:
+        build(out, SMALL, progress=False)
+    except NotebookFailed as exc:  # show the cell's traceback, not only its last line
+        pytest.fail(f"{exc}\n{exc.traceback}", pytrace=False)
     return out
 
 

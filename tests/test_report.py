@@ -61,8 +61,11 @@ def test_failed_notebook_keeps_previous_output(tmp_path):
     assert "Traceback" not in html.read_text()
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
-    with pytest.raises(NotebookFailed, match=r"failed in cell 3 \(which starts `from gyrolab.report import save_values`\): RuntimeError: asked to fail"):
+    with pytest.raises(NotebookFailed, match=r"failed in cell 3 \(which starts `from gyrolab.report import save_values`\): RuntimeError: asked to fail") as info:
         run_notebook(nb, out, {"fail": True}, progress=False)
+    # the cell's traceback comes along, without terminal colour codes
+    assert 'raise RuntimeError("asked to fail")' in info.value.traceback
+    assert "\x1b[" not in info.value.traceback
     # the previous good output is intact, file for file
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     failed = out.with_name("tiny.failed.ipynb")
