@@ -19,7 +19,8 @@ from gyrolab.report import REPORT_NOTEBOOKS, NotebookFailed, build, load_values
 pytestmark = pytest.mark.notebook
 
 # Small parameters where a notebook has a cost knob; the logs are the committed ones.
-SMALL = {"fig3": {"per_decade": 5}, "fig4": {"q_sweep_decades": [-7, -4, -1]},
+SMALL = {"walkthrough": {"replicates": 60, "q_sweep_decades": [-8, -5, -2]},
+         "fig3": {"per_decade": 5}, "fig4": {"q_sweep_decades": [-7, -4, -1]},
          "fig5": {"q_sweep_decades": [-7, -4, -1]}}
 
 
