@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels
+from .units import _RATE_UNITS, _SYSTEMS, UNITS, _factor, convert_term  # noqa: F401 (UNITS, convert_term re-exported)
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
 
@@ -464,65 +465,6 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
 # ---------------------------------------------------------------------------
 # Units
 # ---------------------------------------------------------------------------
-
-_DEG = math.pi / 180.0
-
-#: Units of the noise terms for a rate in deg/s: the base unit, then
-#: (unit, factor) for the datasheet and SI systems; value_in_system = factor * base value.
-UNITS = {
-    "Q": {"base": "deg", "datasheet": ("arcsec", 3600.0), "si": ("rad", _DEG)},
-    "N": {"base": "deg/sqrt(s)", "datasheet": ("deg/sqrt(h)", 60.0), "si": ("rad/s/sqrt(Hz)", _DEG)},
-    "B": {"base": "deg/s", "datasheet": ("deg/h", 3600.0), "si": ("rad/s", _DEG)},
-    "K": {"base": "deg/s/sqrt(s)", "datasheet": ("deg/h/sqrt(h)", 3600.0**1.5), "si": ("rad/s^1.5", _DEG)},
-    "R": {"base": "deg/s^2", "datasheet": ("deg/h^2", 3600.0**2), "si": ("rad/s^2", _DEG)},
-}
-_SYSTEMS = ("base", "datasheet", "si")
-_RATE_UNITS = ("deg/s", "rad/s")
-
-
-def convert_term(symbol, value, system="datasheet", rate_unit="deg/s"):
-    """Express a noise term given in base units in another unit system.
-
-    Parameters
-    ----------
-    symbol : {"Q", "N", "B", "K", "R"}
-        The term (IEEE Std 952 symbols).
-    value : float
-        Its value in base units: those of the rate record, e.g. N [deg/sqrt(s)]
-        for a rate in deg/s (see :data:`UNITS`).
-    system : {"base", "datasheet", "si"}, default "datasheet"
-        Target system: datasheet units (Q [arcsec], N [deg/sqrt(h)], B [deg/h],
-        K [deg/h/sqrt(h)], R [deg/h^2]) or SI (rad, rad/s/sqrt(Hz), rad/s,
-        rad/s^1.5, rad/s^2).
-    rate_unit : {"deg/s", "rad/s"}, default "deg/s"
-        Unit of the rate record the term was fitted on.
-
-    Returns
-    -------
-    (float, str)
-        The value and its unit.
-
-    Examples
-    --------
-    >>> convert_term("N", 0.01)  # 0.01 deg/s/sqrt(Hz)
-    (0.6, 'deg/sqrt(h)')
-    """
-    choice(symbol, tuple(UNITS), "noise term symbol")
-    choice(system, _SYSTEMS, "unit system")
-    choice(rate_unit, _RATE_UNITS, "rate_unit")
-    factor, unit = _factor(symbol, system, rate_unit)
-    return factor * float(value), unit
-
-
-def _factor(symbol, system, rate_unit):
-    row = UNITS[symbol]
-    to_deg = 1.0 if rate_unit == "deg/s" else 1.0 / _DEG
-    if system == "base":
-        unit = row["base"] if rate_unit == "deg/s" else row["base"].replace("deg", "rad")
-        return 1.0, unit
-    unit, factor = row[system]
-    return factor * to_deg, unit
-
 
 # ---------------------------------------------------------------------------
 # Noise-term fit (eq. 14)

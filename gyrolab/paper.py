@@ -16,6 +16,7 @@ from ._validate import choice
 from .errors import InputError
 from .logs import read_raw_log
 from .report import resolve
+from .units import UNITS, convert_term
 
 __all__ = [
     "load_log",
@@ -142,9 +143,10 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     result, fit = identify_noise(raw.rate(axis), raw.dt)
     n, k = fit.angle_random_walk, fit.rate_random_walk or 0.0
     q_derived, r_derived, how = kalman.qr_from_fit(fit, result)
+    (n_ds, n_unit), (k_ds, k_unit) = convert_term("N", n), convert_term("K", k)
     source = (
         f"{how}, from the noise terms of {noise_log} "
-        f"(N = {n * 60:.3g} deg/sqrt(h), K = {k * 216000:.3g} deg/h/sqrt(h), dt = {raw.dt:g} s)"
+        f"(N = {n_ds:.3g} {n_unit}, K = {k_ds:.3g} {k_unit}, dt = {raw.dt:g} s)"
     )
     if q is not None or r is not None:
         source += "; overridden: " + ", ".join(
@@ -262,7 +264,7 @@ def noise_table(fits):
         a term left undefined by a negative coefficient shows as None.
     """
     labels = list(fits)
-    symbols = [s for s in allan.UNITS if any(s in f.terms for f in fits.values())]
+    symbols = [s for s in UNITS if any(s in f.terms for f in fits.values())]
     columns = ["term", "unit"]
     for label in labels:
         columns += [label, "1σ"]
@@ -307,7 +309,7 @@ def readoff_values(readoff):
         if item.value is None:
             out[f"slope read-off {symbol}"] = f"none ({item.reason})"
         else:
-            value, unit = allan.convert_term(symbol, item.value, "datasheet")
+            value, unit = convert_term(symbol, item.value, "datasheet")
             out[f"slope read-off {symbol} [{unit}]"] = value
     return out
 

@@ -42,6 +42,7 @@ import scipy.fft
 from ._validate import as_samples, nonnegative, positive
 from .errors import GyrolabError, InputError
 from .logs import ADXL345, COLUMNS, MPU3050_THERMOMETER, AccelSpec, Thermometer
+from .units import NAMES, UNITS
 from .model import MPU3050, GyroSpec, drift_error, rate_to_counts
 
 __all__ = [
@@ -60,11 +61,9 @@ ALGORITHM_VERSION = "gyrolab.simulate/1"
 
 #: Factor from datasheet units to the deg/s-based units the simulation works
 #: in: N [deg/sqrt(h)] -> [deg/sqrt(s)] = [(deg/s)/sqrt(Hz)], B [deg/h] ->
-#: [deg/s], K [deg/h/sqrt(h)] -> [deg/s/sqrt(s)].
+#: [deg/s], K [deg/h/sqrt(h)] -> [deg/s/sqrt(s)]; from gyrolab.units.UNITS.
 DATASHEET_TO_BASE = {
-    "angle_random_walk": 1.0 / 60.0,
-    "bias_instability": 1.0 / 3600.0,
-    "rate_random_walk": 1.0 / (3600.0 * 60.0),
+    NAMES[symbol]: 1.0 / UNITS[symbol]["datasheet"][1] for symbol in ("N", "B", "K")
 }
 
 
