@@ -638,7 +638,7 @@ def write_outputs(char, out_dir, *, plot=True):
 def _plot(char, out):
     from matplotlib.figure import Figure
 
-    from .plotting import STYLE, plot_allan, save_figure
+    from .plotting import STYLE, plot_allan, plot_noise_fit, save_figure
 
     import matplotlib
 
@@ -659,16 +659,11 @@ def _plot(char, out):
                 unit = "deg/s" if sensor == "gyro" else "m/s^2"
                 plot_allan(res, ax, label=f"{sensor} {key[1]} ({res.confidence:.1%} CI)", unit=unit, color="C0")
                 tau = np.geomspace(res.tau[0], res.tau[-1], 200)
-                ax.loglog(tau, np.sqrt(np.maximum(fit.predict_variance(tau), 0)), "k--", lw=1.0, label="fit")
-                for i, (sym, curve) in enumerate(fit.predict_terms(tau).items()):
-                    term = fit.terms[sym]
-                    if not np.any(curve > 0):
-                        continue
-                    if sensor == "gyro":
-                        v, _, u = term.in_units("datasheet")
-                    else:
-                        v, u = term.value, _ACCEL_TERMS[sym][1]
-                    ax.loglog(tau, curve, ls=":", lw=1.0, color=f"C{i + 1}", label=f"{sym} = {v:.3g} {u}")
+                labels = None
+                if sensor != "gyro":  # accelerometer terms have their own (SI) units
+                    labels = {sym: f"{sym} = {t.value:.3g} {_ACCEL_TERMS[sym][1]}"
+                              for sym, t in fit.terms.items() if t.value is not None}
+                plot_noise_fit(fit, tau, ax, term_labels=labels, label="fit")
                 lo = float(np.min(res.ci_low[res.ci_low > 0])) if np.any(res.ci_low > 0) else float(np.min(res.deviation))
                 hi = float(np.max(res.ci_high))
                 ax.set_ylim(lo / 3.0, hi * 3.0)  # term lines far below the data would stretch the axis

@@ -114,8 +114,11 @@ def plot_allan(result, ax=None, *, label=None, band=True, unit="deg/s", **style)
     return ax
 
 
-def plot_noise_fit(fit, tau, ax=None, *, terms=True, **style):
+def plot_noise_fit(fit, tau, ax=None, *, terms=True, term_labels=None, **style):
     """Overlay a noise-term fit (eq. 14) on an Allan plot.
+
+    Where an ordinary-least-squares fit's variance is negative the curve has a
+    gap (the deviation does not exist there); no warning is raised for it.
 
     Parameters
     ----------
@@ -127,6 +130,9 @@ def plot_noise_fit(fit, tau, ax=None, *, terms=True, **style):
         Where to draw; a new figure when None.
     terms : bool
         Also draw each noise term's own line (dotted).
+    term_labels : dict of str -> str, optional
+        Legend label per term symbol; default the symbol with its value in
+        datasheet units, e.g. ``"N = 0.6 deg/sqrt(h)"``.
     **style
         Passed to ``ax.loglog`` for the total.
 
@@ -139,11 +145,19 @@ def plot_noise_fit(fit, tau, ax=None, *, terms=True, **style):
     style.setdefault("color", "k")
     style.setdefault("lw", 1.0)
     style.setdefault("ls", "--")
-    ax.loglog(tau, fit.predict(tau), label=style.pop("label", f"fit ({fit.method})"), **style)
+    var = np.asarray(fit.predict_variance(tau), dtype=float)
+    dev = np.sqrt(np.where(var > 0, var, np.nan))
+    ax.loglog(tau, dev, label=style.pop("label", f"fit ({fit.method})"), **style)
     if terms:
-        for name, curve in fit.predict_terms(tau).items():
-            if np.any(curve > 0):
-                ax.loglog(tau, curve, ls=":", lw=0.9, label=name)
+        for i, (symbol, curve) in enumerate(fit.predict_terms(tau).items()):
+            if not np.any(curve > 0):
+                continue
+            if term_labels is not None and symbol in term_labels:
+                label = term_labels[symbol]
+            else:
+                value, _, unit = fit.terms[symbol].in_units("datasheet")
+                label = f"{symbol} = {value:.3g} {unit}"
+            ax.loglog(tau, curve, ls=":", lw=1.0, color=f"C{i + 1}", label=label)
     return ax
 
 
