@@ -467,11 +467,10 @@ class Explorer:
         if name not in self._raw:
             source = self.logs[name]
             if isinstance(source, (str, Path)):
-                from .logs import read_raw_log
-                from .report import resolve
+                from .paper import load_log  # raw logs, or any format gyrolab.io reads
 
                 self.counts["load"] += 1
-                self._raw[name] = read_raw_log(resolve(source))
+                self._raw[name] = load_log(source)
             else:
                 for attr in ("dt", "time", "rate", "reference", "temperature", "acceleration"):
                     if not hasattr(source, attr):

@@ -82,12 +82,11 @@ def load_log(path, **options):
     -------
     gyrolab.logs.RawLog or a view with the same attributes
     """
-    p = resolve(path)
-    stem = p.with_suffix("") if p.suffix == ".csv" else p
-    if not options and stem.with_name(stem.name + ".meta.json").is_file():
-        return read_raw_log(p)
-    from .io import read_imu_log
+    from .io import detect_format, read_imu_log
 
+    p = resolve(path)
+    if not options and detect_format(p) == "gyrolab-raw-log":
+        return read_raw_log(p)
     return _ImuLogView(read_imu_log(p, **options))
 
 
