@@ -296,31 +296,23 @@ def _allan_minimum(result, sensor):
     }
 
 
-def _kalman_entry(fit, result, dt):
-    from .kalman import noise_to_qr
+def _kalman_entry(fit, result):
+    from .kalman import qr_from_fit
 
-    n = fit.angle_random_walk
-    k = fit.rate_random_walk or 0.0
-    b = fit.bias_instability or 0.0
-    tau_min = float(result.tau[int(np.argmin(result.deviation))])
-    tc = tau_min / 1.89
     entry = {
         "description": (
             "q, r of the paper's scalar Kalman filter (eqs. 7-12) from the fitted terms by "
-            "gyrolab.kalman.noise_to_qr: r = N^2/dt; q = K^2 dt plus a Gauss-Markov stand-in for B "
+            "gyrolab.kalman.qr_from_fit: r = N^2/dt; q = K^2 dt plus a Gauss-Markov stand-in for B "
             "with correlation time T_c = (tau at the Allan minimum)/1.89"
         ),
-        "correlation_time_s": tc,
     }
-    if not n:
-        entry.update(q=None, r=None, note="no angle random walk was fitted, so r is undefined")
-        return entry
     try:
-        q, r = noise_to_qr(n, dt, rate_random_walk=k, bias_instability=b, correlation_time=tc if b > 0 else None)
+        tuning = qr_from_fit(fit, result)
     except GyrolabError as exc:
-        entry.update(q=None, r=None, note=str(exc))
+        entry.update(q=None, r=None, correlation_time_s=None, note=str(exc))
         return entry
-    entry.update(q=q, r=r, q_unit="(deg/s)^2 per step", r_unit="(deg/s)^2", note=None)
+    entry.update(q=tuning.q, r=tuning.r, q_unit="(deg/s)^2 per step", r_unit="(deg/s)^2",
+                 correlation_time_s=tuning.correlation_time, note=tuning.source)
     return entry
 
 
@@ -492,7 +484,7 @@ def characterize(
                 kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote its upper bound instead")
             if sensor == "gyro":
                 kal_gyro[axis] = (math.radians(n_val), math.radians(k_val))
-                entry["kalman"] = _kalman_entry(fit, result, dt)
+                entry["kalman"] = _kalman_entry(fit, result)
             else:
                 kal_accel[axis] = (n_val, k_val)
             entry["kalibr"] = {

@@ -571,11 +571,9 @@ class Explorer:
     def identified_qr(self):
         """Q and R from the noise terms identified on the current log and axis.
 
-        Fits N, B and K (weighted, non-negative) to :meth:`allan` and applies
-        :func:`gyrolab.kalman.noise_to_qr`: ``R = N^2 / dt`` and ``Q = K^2 dt``;
-        when the fit finds no rate random walk (K = 0), Q comes from the bias
-        instability's Gauss-Markov stand-in with ``T_c = tau_min / 1.89``,
-        tau_min the cluster time of the Allan minimum.
+        The weighted N, B, K fit of :meth:`allan` through
+        :func:`gyrolab.kalman.qr_from_fit` (the same rule as the report and the
+        command line).
 
         Returns
         -------
@@ -583,15 +581,9 @@ class Explorer:
             [(deg/s)^2 per step]
         r : float
             [(deg/s)^2]
-
-        Raises
-        ------
-        GyrolabError
-            If the fit finds no angle random walk (the log has no white noise to
-            set R by), or neither K nor B (nothing to set Q by).
         """
         try:
-            q, r, _ = kalman.qr_from_fit(self.fit("weighted", ("N", "B", "K")), self.allan())
+            q, r, _, _ = kalman.qr_from_fit(self.fit("weighted", ("N", "B", "K")), self.allan())
         except GyrolabError as exc:
             raise GyrolabError(f"log {self._settings.log!r}: {exc}") from None
         return q, r

@@ -617,29 +617,36 @@ def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.
     return q, r
 
 
-def qr_from_fit(fit, allan_result):
-    """Q and R from a noise-term fit: :func:`noise_to_qr` with the fit's terms.
+class FitTuning(NamedTuple):
+    """Q and R of the paper's filter derived from a noise-term fit (see :func:`qr_from_fit`)."""
 
-    ``R = N^2 / dt`` and ``Q = K^2 dt``; when the fit finds no rate random walk
-    (K = 0, common on logs shorter than an hour), Q comes from the bias
-    instability's Gauss-Markov stand-in with ``T_c = tau_min / 1.89``, tau_min
-    the cluster time of the Allan minimum (see :func:`noise_to_qr`).
+    q: float
+    r: float
+    correlation_time: float | None
+    source: str
+
+
+def qr_from_fit(fit, allan_result):
+    """Q and R from a noise-term fit: :func:`noise_to_qr` with every term the fit found.
+
+    ``R = N^2 / dt``; ``Q = K^2 dt`` plus, when the fit found bias instability,
+    its Gauss-Markov stand-in with correlation time ``T_c = tau_min / 1.89``,
+    tau_min the cluster time of the Allan minimum (see :func:`noise_to_qr`).
+    This is the one place gyrolab turns identified noise into filter settings:
+    the report, the explorer and ``gyrolab characterize`` all call it.
 
     Parameters
     ----------
     fit : gyrolab.allan.NoiseFit
-        Weighted fit with N, B and K (base units: rate in deg/s).
+        Weighted fit with N and any of B, K (base units: rate in deg/s).
     allan_result : gyrolab.allan.AllanResult
         The Allan deviation the fit was made on (gives dt and tau_min).
 
     Returns
     -------
-    q : float
-        [(deg/s)^2 per step]
-    r : float
-        [(deg/s)^2]
-    source : str
-        Which terms set Q and R, for a report.
+    FitTuning
+        ``q`` [(deg/s)^2 per step], ``r`` [(deg/s)^2], ``correlation_time``
+        T_c [s] (None without B) and ``source``, a sentence for a report.
 
     Raises
     ------
@@ -648,18 +655,16 @@ def qr_from_fit(fit, allan_result):
         nor B (nothing to set Q by).
     """
     dt = float(allan_result.dt)
-    n, k, b = fit.angle_random_walk, fit.rate_random_walk, fit.bias_instability
+    n = fit.angle_random_walk
+    k = fit.rate_random_walk or 0.0
+    b = fit.bias_instability or 0.0
     if not n:
         raise GyrolabError("the fit finds no angle random walk, so R cannot be derived; pass q and r by hand")
-    if k:
-        q, r = noise_to_qr(n, dt, rate_random_walk=k)
-        return q, r, "R = N^2/dt, Q = K^2 dt"
-    if b:
-        tau_min = float(allan_result.tau[int(np.argmin(allan_result.deviation))])
-        tc = tau_min / _GM_PEAK_TAU
-        q, r = noise_to_qr(n, dt, bias_instability=b, correlation_time=tc)
-        return q, r, f"R = N^2/dt, Q from B (no rate random walk found; Gauss-Markov T_c = {tc:.3g} s)"
-    raise GyrolabError(
-        "the fit finds neither rate random walk nor bias instability, so Q cannot be derived; pass q by hand"
-    )
-
+    tc = None
+    if b > 0:
+        tc = float(allan_result.tau[int(np.argmin(allan_result.deviation))]) / _GM_PEAK_TAU
+    q, r = noise_to_qr(n, dt, rate_random_walk=k, bias_instability=b, correlation_time=tc)
+    parts = ["R = N^2/dt", "Q = " + " + ".join(
+        p for p, present in (("K^2 dt", k > 0), (f"a Gauss-Markov stand-in for B (T_c = {tc:.3g} s)" if tc else "", b > 0))
+        if present)]
+    return FitTuning(q=q, r=r, correlation_time=tc, source=", ".join(parts))

@@ -116,9 +116,9 @@ def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
 def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     """Q and R for the paper's filter, from the noise terms of a static log.
 
-    The paper states neither. R = N^2/dt and Q = K^2 dt
-    (:func:`gyrolab.kalman.noise_to_qr`) from the angle random walk N and rate
-    random walk K identified on `noise_log`; a value passed as `q` or `r`
+    The paper states neither. R = N^2/dt and Q = K^2 dt plus a Gauss-Markov
+    stand-in for the bias instability (:func:`gyrolab.kalman.qr_from_fit`),
+    from the N, B and K identified on `noise_log`; a value passed as `q` or `r`
     overrides its derived counterpart.
 
     Parameters
@@ -141,12 +141,12 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     raw = load_log(noise_log, **(log_options or {}))
     result, fit = identify_noise(raw.rate(axis), raw.dt)
     n, k = fit.angle_random_walk, fit.rate_random_walk or 0.0
-    q_derived, r_derived, how = kalman.qr_from_fit(fit, result)
-    (n_ds, n_unit), (k_ds, k_unit) = convert_term("N", n), convert_term("K", k)
-    source = (
-        f"{how}, from the noise terms of {noise_log} "
-        f"(N = {n_ds:.3g} {n_unit}, K = {k_ds:.3g} {k_unit}, dt = {raw.dt:g} s)"
+    q_derived, r_derived, _, how = kalman.qr_from_fit(fit, result)
+    quoted = ", ".join(
+        "{} = {:.3g} {}".format(s, *convert_term(s, getattr(fit, name) or 0.0))
+        for s, name in (("N", "angle_random_walk"), ("B", "bias_instability"), ("K", "rate_random_walk"))
     )
+    source = f"{how}, from the noise terms of {noise_log} ({quoted}, dt = {raw.dt:g} s)"
     if q is not None or r is not None:
         source += "; overridden: " + ", ".join(
             f"{name} = {value:g}" for name, value in (("Q", q), ("R", r)) if value is not None

@@ -198,13 +198,13 @@ def test_identified_qr_from_angle_and_rate_random_walk():
     rate = simulate_noise_for_test(GyroNoise(angle_random_walk=0.6, rate_random_walk=2000.0), 20000, seed=3)
     ex = Explorer({"memory": _MemoryLog(rate, DT)})  # q and r from the log's noise terms
     _, fit = _nbk_fit(rate, DT)
-    assert fit.rate_random_walk > 0
+    assert fit.rate_random_walk > 0 and fit.bias_instability == 0  # so Q is K^2 dt alone
     q, r = kalman.noise_to_qr(fit.angle_random_walk, DT, rate_random_walk=fit.rate_random_walk)
     assert (ex.settings.q, ex.settings.r) == (q, r)
     assert ex.counts["load"] == 0  # an in-memory log is not read from disk
 
 
-def test_identified_qr_falls_back_on_bias_instability(logs):
+def test_identified_qr_takes_q_from_bias_instability_without_k(logs):
     ex = Explorer(logs, log="static_long")
     result, fit = _nbk_fit(read_raw_log(logs["static_long"]).rate("x"), DT)
     assert fit.rate_random_walk == 0 and fit.bias_instability > 0  # 10 min seeded log: K at the bound

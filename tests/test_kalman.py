@@ -402,3 +402,26 @@ def test_bad_steady_state_arguments():
         steady_state(0.0, 1e-2)
     with pytest.raises(GyrolabError, match=r"dt must be a positive.*\[s\]"):
         equivalent_lowpass(1e-4, 1e-2, 0.0)
+
+
+def test_qr_from_fit_adds_every_term_the_fit_found():
+    from types import SimpleNamespace
+
+    from gyrolab.kalman import qr_from_fit
+
+    dt = 0.1
+    result = SimpleNamespace(dt=dt, tau=np.array([1.0, 10.0, 100.0, 1000.0]),
+                             deviation=np.array([0.01, 0.004, 0.003, 0.005]))
+    fit = SimpleNamespace(angle_random_walk=0.01, rate_random_walk=2e-4, bias_instability=5e-3)
+    tuning = qr_from_fit(fit, result)
+    # T_c = tau at the Allan minimum / 1.89 (El-Sheimy et al.'s Gauss-Markov peak position)
+    tc = 100.0 / 1.8926178601723587
+    assert tuning.correlation_time == pytest.approx(tc, rel=1e-12)
+    q, r = noise_to_qr(0.01, dt, rate_random_walk=2e-4, bias_instability=5e-3, correlation_time=tc)
+    assert (tuning.q, tuning.r) == (q, r)
+    assert "K^2 dt" in tuning.source and "Gauss-Markov" in tuning.source
+    # without B, Q is K^2 dt alone and there is no correlation time
+    only_k = qr_from_fit(SimpleNamespace(angle_random_walk=0.01, rate_random_walk=2e-4, bias_instability=0.0), result)
+    assert only_k.q == pytest.approx(2e-4**2 * dt, rel=1e-15) and only_k.correlation_time is None
+    with pytest.raises(GyrolabError, match="no angle random walk"):
+        qr_from_fit(SimpleNamespace(angle_random_walk=0.0, rate_random_walk=2e-4, bias_instability=0.0), result)
