@@ -830,12 +830,14 @@ def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"
     variances ``2 sigma^4 / edf``: ``(X^T W X)^-1`` for the weighted fit (over
     the free coefficients; a term at the bound A_n = 0 gets no uncertainty) and
     the sandwich ``(X^T X)^-1 X^T V X (X^T X)^-1`` for OLS. A term's uncertainty
-    follows by the delta method, e.g. ``sigma_N = sigma_A / (2 N)``. They are
-    optimistic: Allan variances at neighbouring taus come from the same data
-    and are correlated, which the diagonal V ignores, so a denser tau grid looks
-    more informative than it is. On synthetic N + B + K records the rms of
-    (estimate - truth) / stated sigma was 1.4-1.6 on the octave grid and 2.3-2.6
-    on ``taus="log"`` (10 per decade); widen the stated sigmas accordingly.
+    follows by the delta method, e.g. ``sigma_N = sigma_A / (2 N)``. Allan
+    variances at neighbouring taus come from the same data and are correlated,
+    which the diagonal V ignores; so that a denser grid does not look more
+    informative, the covariance is multiplied by the grid's points per octave
+    (about one independent point per octave). They remain somewhat optimistic:
+    on synthetic N + B + K records (2^20 samples, 40 seeds) the rms of
+    (estimate - truth) / stated sigma was 1.25 / 1.46 / 1.70 (N / B / K) on the
+    octave grid and 1.14 / 1.49 / 1.78 on ``taus="log"`` (10 per decade).
     """
     if not isinstance(result, AllanResult):
         raise GyrolabError(f"result must be an AllanResult from allan_deviation, got {type(result).__name__}")

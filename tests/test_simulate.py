@@ -179,11 +179,11 @@ def test_recovery_of_n_b_k_by_the_weighted_fit():
     for symbol, true in truth.items():
         term = fit.terms[symbol]
         assert term.uncertainty is not None and term.uncertainty > 0
-        # 10 stated sigma: the fit's stated 1-sigma ignores the correlation between Allan
-        # points, and over 120 seeds (this set-up, taus="log") the estimates scattered 2.0 (N),
-        # 2.8 (B) and 3.1 (K) times it, unbiased; 10 stated sigma is >= 3.2 actual sigma.
-        # That is still 0.3 % on N, 3 % on B and 33 % on K: a missing sqrt(3) or 0.664 fails.
-        assert abs(term.value - true) < 10 * term.uncertainty, (symbol, term.value, true, term.uncertainty)
+        # 5 stated sigma: the stated 1-sigma counts one independent Allan point per octave,
+        # and over 40 seeds (this set-up, taus="log") the estimates still scattered with an
+        # rms of 1.14 (N), 1.49 (B) and 1.78 (K) stated sigma, unbiased; 5 stated sigma is
+        # >= 2.8 actual sigma. A missing sqrt(3) or 0.664 is far outside it.
+        assert abs(term.value - true) < 5 * term.uncertainty, (symbol, term.value, true, term.uncertainty)
 
 
 # ------------------------------------------------------- seeds and draw order
