@@ -221,16 +221,17 @@ def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
         measured, bias, raw.temperature[sel], raw.acceleration(axis)[sel]
     )
     reference = raw.reference[sel]
-    filters = {
-        "+ Kalman, static Q": (kalman.kalman_filter, q_static),
-        "+ Kalman, table Q": (kalman.kalman_filter, q_table),
-        "+ RTS smoother, table Q": (kalman.rts_smoother, q_table),
-    }
+    smoothed = kalman.rts_smoother(compensated, q_table, r)  # its forward pass is the table-Q filter
     series = {"raw": measured, "compensated (eq. 5)": compensated}
     errors = {name: tracking_error(v, reference, raw.dt) for name, v in series.items()}
-    for name, (run, q) in filters.items():
-        series[name] = run(compensated, q, r).estimate
-        errors[name] = tracking_error(series[name], reference, raw.dt, filter_input=compensated)
+    filtered = {
+        "+ Kalman, static Q": kalman.kalman_filter(compensated, q_static, r).estimate,
+        "+ Kalman, table Q": smoothed.filtered.estimate,
+        "+ RTS smoother, table Q": smoothed.estimate,
+    }
+    for name, values in filtered.items():
+        series[name] = values
+        errors[name] = tracking_error(values, reference, raw.dt, filter_input=compensated)
     return {
         "time": raw.time[sel],
         "dt": raw.dt,
