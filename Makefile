@@ -39,7 +39,7 @@ bench: $(STAMP) ## benchmarks against filterpy, allantools and papermill, ratios
 # reports/<name>/ only when it succeeds; index.html is written from the values
 # files. A notebook re-runs when it, a raw log it reads, or the package changes.
 REPORT_DIR := reports
-PKG_SRC := $(wildcard gyrolab/*.py)
+PKG_SRC := $(wildcard gyrolab/*.py gyrolab/*/*.py)
 RAW := data/raw
 LOG_static_short := $(RAW)/static_short.csv $(RAW)/static_short.meta.json
 LOG_static_long := $(RAW)/static_long.csv $(RAW)/static_long.meta.json

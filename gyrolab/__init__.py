@@ -31,7 +31,7 @@ _LAZY = {
     "allan": None,
     "simulate": None,
     "plotting": None,
-    "logs": None,
+    "io": None,
     "evaluate": None,
     "explore": None,
     "experiments": None,
@@ -62,7 +62,8 @@ _LAZY = {
     "GyroNoise": "simulate",
     "simulate_noise": "simulate",
     "simulate_log": "simulate",
-    "read_raw_log": "logs",
+    "ImuLog": "io",
+    "read_imu_log": "io",
     "Explorer": "explore",
 }
 

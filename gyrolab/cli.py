@@ -981,14 +981,15 @@ def _cmd_characterize(args):
 def _cmd_simulate(args):
     import pyarrow as pa
 
-    from .io import STANDARD_GRAVITY, _TEXT_SUFFIXES
+    from .io import TEXT_SUFFIXES
+    from .units import STANDARD_GRAVITY
     from .model import GyroSpec, rate_to_counts
     from .simulate import GyroNoise, simulate_noise
 
     out = Path(args.out)
     suffix = out.suffix.lower()
     bag = suffix in (".bag", ".mcap", ".db3") or suffix == ""
-    if not bag and suffix not in _TEXT_SUFFIXES | {".parquet"}:
+    if not bag and suffix not in TEXT_SUFFIXES | {".parquet"}:
         raise GyrolabError(
             f"{out}: simulate writes .csv, .tsv, .txt, .dat, .parquet, .bag (ROS 1), .mcap, .db3 or a ROS 2 "
             f"bag folder (no suffix), not {suffix!r}"

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
 import math
 import sys
@@ -41,8 +40,9 @@ import pandas as pd
 from . import paths
 from ._validate import choice
 from .errors import GyrolabError, InputError
-from .logs import MPU3050_THERMOMETER, AccelSpec, make_meta, read_raw_log, write_raw_log
-from .model import MPU3050
+from .io import file_sha256
+from .io.rawlog import make_meta, read_raw_log, write_raw_log
+from .model import MPU3050, MPU3050_THERMOMETER, AccelSpec, sample_period_us
 from .simulate import ALGORITHM_VERSION, GyroNoise, SimulatedLog, simulate_log
 
 __all__ = [
@@ -56,7 +56,6 @@ __all__ = [
     "simulate_experiment",
     "load",
     "regenerate",
-    "sha256_file",
     "read_sums",
     "verify",
     "main",
@@ -234,10 +233,7 @@ def _time(params):
     n = _get(params, "n_samples", "a whole number of samples")
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise InputError(f"parameter 'n_samples' is {n!r}, expected a whole number >= 2", "correct the parameter file")
-    period_us = round(dt * 1e6)
-    if period_us < 1 or abs(dt * 1e6 - period_us) > 1e-6 * dt * 1e6:
-        raise InputError(f"parameter 'sample_period_s' = {dt!r} is not a whole number of microseconds",
-                         "the logger is timer-driven in whole microseconds")
+    period_us = sample_period_us(dt, "parameter 'sample_period_s'")
     return np.arange(n, dtype=np.int64) * period_us / 1e6, dt
 
 
@@ -345,7 +341,7 @@ def simulate_experiment(params):
     -------
     Experiment
         Conditions, counts, meta data and reference, ready for
-        :func:`gyrolab.logs.write_raw_log`.
+        :func:`gyrolab.io.rawlog.write_raw_log`.
     """
     if not isinstance(params, dict):
         params = load_params(params)
@@ -397,7 +393,8 @@ def load(stem):
 
     Returns
     -------
-    gyrolab.logs.RawLog
+    gyrolab.io.ImuLog
+        With its temperature, meta data and (``ratetable``) reference.
     """
     choice(stem, EXPERIMENTS, "experiment")
     return read_raw_log(paths.RAW_DIR / f"{stem}.csv")
@@ -451,24 +448,6 @@ def regenerate(outdir, stems=None):
         exp = simulate_experiment(load_params(stem))
         written.extend(write_raw_log(outdir / stem, exp.log.frame, exp.meta, exp.reference))
     return written
-
-
-def sha256_file(path):
-    """The sha256 of a file's bytes, as hex.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-
-    Returns
-    -------
-    str
-    """
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def read_sums(path=SUMS_PATH):
@@ -533,7 +512,7 @@ def verify(directory=None, stems=None, sums_path=SUMS_PATH):
         if not path.is_file():
             problems.append(f"{path}: missing (listed in {Path(sums_path).name})")
             continue
-        got = sha256_file(path)
+        got = file_sha256(path)
         if got != digest:
             problems.append(f"{path}: sha256 {got} differs from {Path(sums_path).name}'s {digest}")
     if stems is None and directory.is_dir():

@@ -300,9 +300,9 @@ class Explorer:
 
     Parameters
     ----------
-    logs : dict of str -> str, Path or RawLog, optional
+    logs : dict of str -> str, Path or ImuLog, optional
         The logs offered, by name: a raw log's path (absolute or relative to the
-        project folder) or an already read :class:`gyrolab.logs.RawLog`.
+        project folder) or an already read :class:`gyrolab.io.ImuLog`.
         Default :data:`DEFAULT_LOGS`, those of them that exist.
     log : str, optional
         The log shown first; default the first of `logs`.
@@ -354,7 +354,7 @@ class Explorer:
                  overlapping=True, fit_method="weighted", terms=NOISE_TERMS, static_log=None,
                  table_log=None, table_axis="x", filtered_allan=True, cache_size=8):
         if logs is None:
-            from .report import resolve
+            from .paths import resolve
 
             logs = {k: v for k, v in DEFAULT_LOGS.items() if resolve(v).is_file()}
             if not logs:
@@ -363,7 +363,7 @@ class Explorer:
                     "regenerate them with `make data`, or pass logs={name: path}"
                 )
         if not isinstance(logs, dict) or not logs:
-            raise GyrolabError("logs must be a non-empty dict of name -> raw log path or RawLog")
+            raise GyrolabError("logs must be a non-empty dict of name -> raw log path or ImuLog")
         if isinstance(cache_size, bool) or not isinstance(cache_size, Integral) or cache_size < 1:
             raise GyrolabError(f"cache_size must be a whole number >= 1, got {cache_size!r}")
         self.logs = dict(logs)
@@ -472,11 +472,11 @@ class Explorer:
                 self.counts["load"] += 1
                 self._raw[name] = load_log(source)
             else:
-                for attr in ("dt", "time", "rate", "reference", "temperature", "acceleration"):
+                for attr in ("dt", "time", "rate", "reference", "temperature", "accel_g"):
                     if not hasattr(source, attr):
                         raise GyrolabError(
                             f"log {name!r} is a {type(source).__name__}, which has no {attr!r}; "
-                            "pass a raw log's path or a gyrolab.logs.RawLog"
+                            "pass a raw log's path or a gyrolab.io.ImuLog"
                         )
                 self._raw[name] = source
         return self._raw[name]
@@ -508,7 +508,7 @@ class Explorer:
                         "add one to logs or pass static_log"
                     )
                 offset = self.prepared(self.static_log, axis).offset
-                values = model.compensate(rate, offset, raw.temperature, raw.acceleration(axis))
+                values = model.compensate(rate, offset, raw.temperature, raw.accel_g(axis))
                 reference = (np.asarray(raw.reference, dtype=np.float64) if axis == self.table_axis
                              else np.zeros_like(values))
                 text = (f"{log}, {axis} axis: rate compensated with eq. 5 "

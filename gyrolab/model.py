@@ -1,4 +1,4 @@
-"""The paper's gyro error model (eqs. 1-6) and the MPU-3050's datasheet constants.
+"""The paper's gyro error model (eqs. 1-6) and the sensors' datasheet constants.
 
 Per axis k in {x, y, z} the paper writes the measurement error as (eq. 1)
 
@@ -24,10 +24,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import as_samples
+from .errors import InputError
 
 __all__ = [
     "GyroSpec",
     "MPU3050",
+    "AccelSpec",
+    "ADXL345",
+    "Thermometer",
+    "MPU3050_THERMOMETER",
+    "sample_period_us",
     "ZeroOffset",
     "counts_to_rate",
     "rate_to_counts",
@@ -82,6 +88,145 @@ class GyroSpec:
 #: The paper's gyro at its +-250 deg/s range (MPU-3000/3050 datasheet; the
 #: paper's section 1).
 MPU3050 = GyroSpec()
+
+_INT16 = (-32768, 32767)
+
+
+@dataclass(frozen=True)
+class AccelSpec:
+    """An accelerometer's output constants.
+
+    Attributes
+    ----------
+    name : str
+        The part and its mode.
+    sensitivity : float
+        Scale factor. [LSB/g]
+    count_min, count_max : int
+        The output's range; readings beyond it saturate. [LSB]
+    """
+
+    name: str = "Analog Devices ADXL345, full resolution, +-16 g (on the MPU-3050 auxiliary I2C bus)"
+    sensitivity: float = 256.0
+    count_min: int = -4096
+    count_max: int = 4095
+
+    def to_counts(self, acceleration):
+        """Quantise specific force to output counts, with saturation.
+
+        Parameters
+        ----------
+        acceleration : array_like
+            Specific force along the axis. [g]
+
+        Returns
+        -------
+        counts : ndarray of int16
+            ``clip(round(a * sensitivity), count_min, count_max)``. [LSB]
+        """
+        scaled = np.rint(np.asarray(acceleration, dtype=np.float64) * self.sensitivity)
+        return np.clip(scaled, self.count_min, self.count_max).astype(np.int16)
+
+
+#: The accelerometer assumed on the MPU-3050's auxiliary bus (ADXL345
+#: datasheet: 3.9 mg/LSB, i.e. 256 LSB/g, in full-resolution mode).
+ADXL345 = AccelSpec()
+
+
+@dataclass(frozen=True)
+class Thermometer:
+    """A temperature sensor's conversion ``T = offset + (raw + count_offset) / sensitivity``.
+
+    Attributes
+    ----------
+    name : str
+        The sensor.
+    offset : float
+        Temperature at ``raw = -count_offset``. [degC]
+    count_offset : float
+        Count offset. [LSB]
+    sensitivity : float
+        Scale factor. [LSB/degC]
+    """
+
+    name: str = "InvenSense MPU-3050 die temperature sensor"
+    offset: float = 35.0
+    count_offset: float = 13200.0
+    sensitivity: float = 280.0
+
+    def to_celsius(self, counts):
+        """Convert sensor counts to temperature.
+
+        Parameters
+        ----------
+        counts : array_like
+            Raw sensor output. [LSB]
+
+        Returns
+        -------
+        temperature : ndarray
+            ``offset + (counts + count_offset) / sensitivity``. [degC]
+        """
+        return self.offset + (np.asarray(counts, dtype=np.float64) + self.count_offset) / self.sensitivity
+
+    def to_counts(self, temperature):
+        """Quantise temperature to sensor counts (int16, saturating).
+
+        Parameters
+        ----------
+        temperature : array_like
+            Die temperature. [degC]
+
+        Returns
+        -------
+        counts : ndarray of int16
+            ``round((T - offset) * sensitivity - count_offset)``. [LSB]
+        """
+        t = np.asarray(temperature, dtype=np.float64)
+        scaled = np.rint((t - self.offset) * self.sensitivity - self.count_offset)
+        return np.clip(scaled, *_INT16).astype(np.int16)
+
+
+#: The MPU-3050's temperature sensor (MPU-3000/3050 register map:
+#: ``T[degC] = 35 + (raw + 13200) / 280``).
+MPU3050_THERMOMETER = Thermometer()
+
+
+def sample_period_us(dt, what="dt", *, file=None):
+    """The logger's sample period in whole microseconds.
+
+    The SD logger is timer-driven and stamps samples in whole microseconds, so
+    a sample period that is not a whole number of them cannot be logged.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period. [s]
+    what : str
+        How the caller names `dt`, for the error message (e.g. a meta file's key).
+    file : str or Path, optional
+        The file `dt` came from, for the error message.
+
+    Returns
+    -------
+    int
+        ``round(dt * 1e6)``. [us]
+
+    Raises
+    ------
+    InputError
+        If `dt` is below 1 us or differs from a whole number of microseconds by
+        more than 1e-6 of itself (a relative tolerance for the float's rounding).
+    """
+    us = dt * 1e6
+    whole = round(us)
+    if whole < 1 or abs(us - whole) > 1e-6 * us:
+        raise InputError(
+            f"{what} is {dt!r} s, not a whole number of microseconds",
+            "the logger is timer-driven and stamps samples in whole microseconds; choose e.g. 0.1 or 0.01 s",
+            file=file,
+        )
+    return int(whole)
 
 
 @dataclass(frozen=True)

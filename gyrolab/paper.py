@@ -1,21 +1,26 @@
 """The paper's pipeline, step by step, as the figure notebooks use it.
 
-Small functions that several notebooks need: read a raw log by its
-project-relative path, choose the filter's Q and R from identified noise terms
-(the paper gives neither), run the rate-table comparison (raw, eq. 5
-compensation, Kalman filter, RTS smoother), and turn results into the tables
-that the values files carry into the report.
+Small functions that several notebooks need: read a log by its
+project-relative path (as a :class:`gyrolab.io.ImuLog`), choose the filter's
+Q and R from identified noise terms (the paper gives neither), run the
+rate-table comparison (raw, eq. 5 compensation, Kalman filter, RTS smoother),
+and turn results into the tables that the values files carry into the report.
+Eq. 4 wants the acceleration in g: :meth:`gyrolab.io.ImuLog.accel_g` gives it
+(the log holds m/s^2; the one factor between them is
+:data:`gyrolab.units.STANDARD_GRAVITY`).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
 from . import allan, kalman, model
 from ._validate import choice
 from .errors import InputError
-from .logs import read_raw_log
-from .report import resolve
+from .evaluate import tracking_error
+from .io import read_imu_log
+from .paths import resolve
 from .units import UNITS, convert_term
 
 __all__ = [
@@ -28,66 +33,33 @@ __all__ = [
     "tradeoff_table",
     "readoff_values",
     "show_table",
+    "duration_text",
 ]
-
-
-class _ImuLogView:
-    """An :class:`gyrolab.io.ImuLog` seen through the RawLog attributes the notebooks use."""
-
-    def __init__(self, log):
-        self._log = log
-        self.dt = float(log.dt)
-        n = log.n_samples
-        self.time = log.time if log.time is not None else np.arange(n) * self.dt
-        self.temperature = None
-        self.reference = None
-
-    def _key(self, axis, table, what):
-        if axis in table:
-            return axis
-        if axis in ("x", "y", "z") and "xyz".index(axis) < len(table):
-            return list(table)[("x", "y", "z").index(axis)]
-        raise InputError(
-            f"no {what} axis {axis!r}; the log has {', '.join(table) or 'none'}",
-            "choose one of those as the axis parameter",
-            file=self._log.path,
-        )
-
-    def rate(self, axis):
-        """Angular rate of one axis. [deg/s]"""
-        return self._log.gyro[self._key(axis, self._log.gyro, "gyro")]
-
-    def acceleration(self, axis):
-        """Specific force along one axis. [g]"""
-        return self._log.accel[self._key(axis, self._log.accel, "accelerometer")] / 9.80665
 
 
 def load_log(path, **options):
     """Read a log given relative to the project folder (or absolute).
 
-    The project's raw logs are read with :func:`gyrolab.logs.read_raw_log`;
-    any other log (CSV, Parquet, ROS bags, MCAP) with
-    :func:`gyrolab.io.read_imu_log` and `options`, and offered through the same
-    attributes (``rate(axis)``, ``time``, ``dt``; no temperature or reference).
+    :func:`gyrolab.io.read_imu_log` on :func:`gyrolab.paths.resolve` of `path`,
+    so that a notebook's parameters name logs the same way wherever it runs.
 
     Parameters
     ----------
     path : str or Path
-        E.g. ``"data/raw/static_short.csv"``.
+        E.g. ``"data/raw/static_short.csv"``: the project's raw logs, or a log
+        in any format :func:`gyrolab.io.read_imu_log` reads.
     **options
         Keyword arguments of :func:`gyrolab.io.read_imu_log` (units,
         sensitivity, sample_rate, ...) for logs in other formats.
 
     Returns
     -------
-    gyrolab.logs.RawLog or a view with the same attributes
+    gyrolab.io.ImuLog
+        ``rate(axis)`` [deg/s], ``time`` [s], ``dt`` [s]; for a raw log also
+        ``temperature`` [degC], ``accel_g(axis)`` [g], ``reference`` [deg/s]
+        (rate-table runs) and ``meta``.
     """
-    from .io import detect_format, read_imu_log
-
-    p = resolve(path)
-    if not options and detect_format(p) == "gyrolab-raw-log":
-        return read_raw_log(p)
-    return _ImuLogView(read_imu_log(p, **options))
+    return read_imu_log(resolve(path), **options)
 
 
 def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
@@ -124,7 +96,7 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     Parameters
     ----------
     noise_log : str or Path
-        A long static raw log (project-relative or absolute).
+        A long static log (project-relative or absolute).
     axis : {"x", "y", "z"}
         Gyro axis.
     q, r : float, optional
@@ -202,24 +174,21 @@ def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
         the settled filter's :func:`gyrolab.kalman.equivalent_lowpass`, whose
         ``ramp_lag`` is the closed-form lag to compare with the measured one).
     """
-    from .evaluate import tracking_error
-
     choice(phase, ("ramp", "constant"), "phase")
     raw = load_log(log)
-    if raw.reference is None:
+    if raw.reference is None or raw.temperature is None:
         raise InputError(
-            "no commanded-rate reference beside the log",
-            "a rate-table log needs its <stem>.reference.csv",
-            file=resolve(log),
+            "no commanded-rate reference" if raw.reference is None else "no die temperature",
+            "a rate-table run is a raw log with its temperature column and its <stem>.reference.csv "
+            "(eq. 5 needs the temperature, the comparison the commanded rate)",
+            file=raw.path,
         )
     sel = _phases(raw.reference)[phase]
     bias = model.split_zero_offset(load_log(static_log).rate(axis)).constant
     tuning = filter_tuning(noise_log, axis)
     r, q_static, q_table = tuning["r"], tuning["q"], float(q_table)
     measured = raw.rate(axis)[sel]
-    compensated = model.compensate(
-        measured, bias, raw.temperature[sel], raw.acceleration(axis)[sel]
-    )
+    compensated = model.compensate(measured, bias, raw.temperature[sel], raw.accel_g(axis)[sel])
     reference = raw.reference[sel]
     smoothed = kalman.rts_smoother(compensated, q_table, r)  # its forward pass is the table-Q filter
     series = {"raw": measured, "compensated (eq. 5)": compensated}
@@ -316,8 +285,7 @@ def readoff_values(readoff):
 
 def show_table(table):
     """Display a values-file table in a notebook (as a pandas DataFrame)."""
-    import pandas as pd
-    from IPython.display import display
+    from IPython.display import display  # notebooks only: IPython is not loaded for library use
 
     display(pd.DataFrame(table["rows"], columns=table["columns"]))
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+__all__ = ["PACKAGE_DIR", "PROJECT_DIR", "DATA_DIR", "RAW_DIR", "NOTEBOOK_DIR", "REPORT_DIR", "resolve"]
+
 #: The installed package's folder.
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: The project checkout (the folder holding pyproject.toml) when gyrolab is
@@ -20,3 +22,20 @@ RAW_DIR = DATA_DIR / "raw"
 NOTEBOOK_DIR = PROJECT_DIR / "notebooks"
 #: Where `make report` writes.
 REPORT_DIR = PROJECT_DIR / "reports"
+
+
+def resolve(path):
+    """Resolve a path given relative to the project folder (as notebook parameters are).
+
+    Parameters
+    ----------
+    path : str or Path
+        Absolute, or relative to the project checkout (e.g. ``"data/raw/static_short.csv"``).
+
+    Returns
+    -------
+    Path
+        The absolute path; the working directory plays no part.
+    """
+    p = Path(path).expanduser()
+    return p if p.is_absolute() else PROJECT_DIR / p

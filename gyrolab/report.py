@@ -30,9 +30,9 @@ import numpy as np
 
 from . import paths
 from .errors import GyrolabError
+from .paths import resolve
 
 __all__ = [
-    "resolve",
     "save_values",
     "load_values",
     "run_notebook",
@@ -66,23 +66,6 @@ class NotebookFailed(GyrolabError):
     def __init__(self, message, traceback=""):
         super().__init__(message)
         self.traceback = traceback
-
-
-def resolve(path):
-    """Resolve a path given relative to the project folder (as notebook parameters are).
-
-    Parameters
-    ----------
-    path : str or Path
-        Absolute, or relative to the project checkout (e.g. ``"data/raw/static_short.csv"``).
-
-    Returns
-    -------
-    Path
-        The absolute path; the working directory plays no part.
-    """
-    p = Path(path).expanduser()
-    return p if p.is_absolute() else paths.PROJECT_DIR / p
 
 
 def _plain(value):

@@ -20,7 +20,7 @@ constant bias, temperature term, acceleration term, from
 :func:`gyrolab.model.drift_error`) to the true rate and the noise, and
 quantises to the MPU-3050's int16 output with saturation
 (:func:`gyrolab.model.rate_to_counts`); it also quantises the die temperature
-and the external accelerometer (an ADXL345, see :mod:`gyrolab.logs`) to counts.
+and the external accelerometer (an ADXL345, :data:`gyrolab.model.ADXL345`) to counts.
 
 Reproducibility: a seed always gives the same log. The draws from the one
 Generator are made in a documented, fixed order, and every component's draws
@@ -41,9 +41,18 @@ import scipy.fft
 
 from ._validate import as_samples, nonnegative, positive
 from .errors import GyrolabError, InputError
-from .logs import ADXL345, COLUMNS, MPU3050_THERMOMETER, AccelSpec, Thermometer
+from .model import (
+    ADXL345,
+    MPU3050,
+    MPU3050_THERMOMETER,
+    AccelSpec,
+    GyroSpec,
+    Thermometer,
+    drift_error,
+    rate_to_counts,
+    sample_period_us,
+)
 from .units import NAMES, UNITS
-from .model import MPU3050, GyroSpec, drift_error, rate_to_counts
 
 __all__ = [
     "ALGORITHM_VERSION",
@@ -173,9 +182,9 @@ class SimulatedLog:
     Attributes
     ----------
     frame : pandas.DataFrame
-        The log as the logger stores it (:data:`gyrolab.logs.COLUMNS`):
+        The log as the logger stores it (the columns of :data:`gyrolab.io.rawlog.COLUMNS`):
         ``t_us`` [us], ``gx, gy, gz`` [LSB], ``ax, ay, az`` [LSB],
-        ``temp`` [LSB]; ready for :func:`gyrolab.logs.write_raw_log`.
+        ``temp`` [LSB]; ready for :func:`gyrolab.io.rawlog.write_raw_log`.
     noise : ndarray, shape (n, 3)
         The stochastic rate error of each axis, before quantisation. [deg/s]
     drift : ndarray, shape (n, 3)
@@ -375,17 +384,6 @@ def _per_axis(values, name, n, unit):
     return arr
 
 
-def _period_us(dt):
-    us = dt * 1e6
-    whole = round(us)
-    if whole < 1 or abs(us - whole) > 1e-6 * max(1.0, us):
-        raise GyrolabError(
-            f"dt = {dt!r} s is not a whole number of microseconds; the logger is timer-driven "
-            "and stamps samples in whole microseconds, choose e.g. 0.1 or 0.01"
-        )
-    return int(whole)
-
-
 def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel_noise=0.0,
                  spec=MPU3050, accel=ADXL345, thermometer=MPU3050_THERMOMETER, rng=None):
     """Simulate the raw log an MPU-3050 (plus an ADXL345) would write.
@@ -400,7 +398,7 @@ def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel
     the int16 limits (:func:`gyrolab.model.rate_to_counts`). The accelerometer
     reads the specific force plus white noise, rounded and saturated to its
     range; the temperature sensor reads the die temperature, rounded
-    (:meth:`gyrolab.logs.Thermometer.to_counts`). Time stamps are exact
+    (:meth:`gyrolab.model.Thermometer.to_counts`). Time stamps are exact
     multiples of the sample period (a timer-driven logger), starting at 0.
 
     Draws from the generator in this order: the gyro noise of the x, y and z
@@ -457,7 +455,7 @@ def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel
     if not isinstance(thermometer, Thermometer):
         raise GyrolabError(f"thermometer must be a Thermometer, got {type(thermometer).__name__}")
     dt = positive(dt, "dt", "s")
-    period_us = _period_us(dt)
+    period_us = sample_period_us(dt)
     rate = np.asarray(true_rate, dtype=np.float64)
     if rate.ndim != 2 or rate.shape[1] != 3 or rate.shape[0] < 1:
         raise InputError(
@@ -494,12 +492,11 @@ def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel
     temp_counts = thermometer.to_counts(temp)
 
     t_us = np.arange(n, dtype=np.int64) * period_us
-    columns = {
+    frame = pd.DataFrame({
         "t_us": t_us,
         "gx": gyro_counts[:, 0], "gy": gyro_counts[:, 1], "gz": gyro_counts[:, 2],
         "ax": acc_counts[:, 0], "ay": acc_counts[:, 1], "az": acc_counts[:, 2],
         "temp": temp_counts,
-    }
-    frame = pd.DataFrame({name: columns[name] for name in COLUMNS})
+    })
     return SimulatedLog(frame=frame, noise=gyro_noise, drift=drift)
 

@@ -11,7 +11,10 @@ import math
 
 from ._validate import choice
 
-__all__ = ["UNITS", "SYMBOLS", "NAMES", "convert_term"]
+__all__ = ["STANDARD_GRAVITY", "UNITS", "SYMBOLS", "NAMES", "convert_term"]
+
+#: Standard gravity g0 (CGPM 1901; ISO 80000-3): turns accelerations in g into m/s^2. [m/s^2]
+STANDARD_GRAVITY = 9.80665
 
 #: IEEE Std 952 symbol -> API name (the glossary of gyrolab/__init__.py).
 NAMES = {

@@ -15,7 +15,7 @@ import pytest
 from gyrolab import GyrolabError, allan, kalman, model, paths
 from gyrolab.evaluate import tracking_error
 from gyrolab.explore import Explorer, Panels, envelope, fast_log_ticks
-from gyrolab.logs import make_meta, read_raw_log, write_raw_log
+from gyrolab.io.rawlog import make_meta, read_raw_log, write_raw_log
 from gyrolab.simulate import GyroNoise, simulate_log
 
 DT = 0.1
@@ -157,7 +157,7 @@ def test_views_hold_the_package_results(explorer, logs):
 def test_rate_table_series_is_eq5_compensated_against_the_command(explorer, logs):
     table = read_raw_log(logs["ratetable"])
     J = model.split_zero_offset(read_raw_log(logs["static_short"]).rate("x")).constant
-    compensated = model.compensate(table.rate("x"), J, table.temperature, table.acceleration("x"))
+    compensated = model.compensate(table.rate("x"), J, table.temperature, table.accel_g("x"))
     run = explorer.view().table
     np.testing.assert_array_equal(run.compensated, compensated)
     np.testing.assert_array_equal(run.reference, table.reference)
@@ -172,7 +172,7 @@ def test_rate_table_series_is_eq5_compensated_against_the_command(explorer, logs
 
 
 class _MemoryLog:
-    """A log held in memory, with the attributes Explorer reads from a RawLog."""
+    """A log held in memory, with the attributes Explorer reads from an ImuLog."""
 
     def __init__(self, rate, dt):
         self._rate, self.dt = rate, dt
@@ -183,7 +183,7 @@ class _MemoryLog:
     def rate(self, axis):
         return self._rate
 
-    def acceleration(self, axis):
+    def accel_g(self, axis):
         return np.zeros_like(self._rate)
 
 

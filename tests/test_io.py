@@ -1,7 +1,7 @@
 """gyrolab.io and gyrolab.timing: every input format from files written here, timing and spike checks.
 
 Each format is checked by writing known numbers with an independent writer
-(numpy/pandas text, pyarrow Parquet, gyrolab.logs raw logs, rosbags' own ROS 1,
+(numpy/pandas text, pyarrow Parquet, gyrolab.io.rawlog raw logs, rosbags' own ROS 1,
 ROS 2 and MCAP writers) and reading them back through ``read_imu_log``.
 """
 
@@ -18,13 +18,15 @@ import pytest
 
 from gyrolab.errors import GyrolabError, InputError
 from gyrolab.io import (
-    STANDARD_GRAVITY,
+    ImuLog,
     detect_format,
     file_sha256,
     read_imu_log,
     write_imu_bag,
 )
+from gyrolab.io.rawlog import make_meta, write_raw_log
 from gyrolab.timing import check_timing, find_outliers, replace_outliers, uniform_timing
+from gyrolab.units import STANDARD_GRAVITY
 
 RNG_SEED = 20240611
 
@@ -80,8 +82,9 @@ def test_rad_per_s_and_counts_are_converted(tmp_path):
     cpath = _write_text(tmp_path / "counts.csv", text)
     log = read_imu_log(cpath, units="counts", sensitivity=131.0, sample_rate=100.0)
     np.testing.assert_allclose(log.gyro["y"], counts[:, 1] / 131.0, rtol=0, atol=0)  # one division: exact
-    assert log.time is None and log.sample_rate == 100.0
+    assert log.timestamps is None and log.sample_rate == 100.0
     assert log.inferred["time_source"].startswith("stated sample rate")
+    np.testing.assert_allclose(log.time, np.arange(len(g)) / 100.0, rtol=1e-15, atol=0)  # k / rate, within 1 ulp
 
 
 @pytest.mark.parametrize("delim,name", [("\t", "tab"), (";", ";"), ("|", "|"), (" ", "whitespace")])
@@ -192,26 +195,64 @@ def test_parquet_selects_columns_and_reads_timestamp_type(tmp_path):
         read_imu_log(path, columns="gx [deg/s],gy [deg/s],gq", time_column="time")
 
 
-def test_raw_log_is_delegated_to_gyrolab_logs(tmp_path):
-    from gyrolab import logs
+def _raw_log(folder, stem="raw", n=400, dt=0.01, rate_table=False):
+    """A simulated raw log written with gyrolab.io.rawlog: warming die, 1 g on z, and (rate_table) a ramp."""
     from gyrolab.simulate import GyroNoise, simulate_log
 
-    n, dt = 400, 0.01
+    t = np.arange(n) * dt
+    true = np.zeros((n, 3))
+    if rate_table:
+        true[:, 0] = 10.0 * t
     sim = simulate_log(
-        np.zeros((n, 3)), dt, bias=[-3.34, 1.09, -0.5], temperature=np.full(n, 25.0),
+        true, dt, bias=[-3.34, 1.09, -0.5], temperature=25.0 + 2.0 * t / t[-1],
         acceleration=[0.0, 0.0, 1.0], noise=GyroNoise(0.6, 0.0, 0.0), rng=RNG_SEED,
     )
-    meta = logs.make_meta(dt, description="test", provenance={"generator": "test"})
-    logs.write_raw_log(tmp_path / "raw", sim.frame, meta, read_only=False)
-    log = read_imu_log(tmp_path / "raw.csv")
-    ref = logs.read_raw_log(tmp_path / "raw.csv")
-    assert log.format == "gyrolab-raw-log"
-    np.testing.assert_array_equal(log.gyro["x"], ref.rate("x"))
-    np.testing.assert_allclose(log.accel["z"], ref.acceleration("z") * STANDARD_GRAVITY, rtol=1e-15)  # g -> m/s^2
+    meta = make_meta(dt, description="test", provenance={"generator": "test"}, reference=rate_table)
+    reference = None
+    if rate_table:
+        reference = pd.DataFrame({"t_us": sim.frame["t_us"], "commanded_rate_dps": true[:, 0]})
+    write_raw_log(folder / stem, sim.frame, meta, reference, read_only=False)
+    return folder / f"{stem}.csv"
+
+
+def test_raw_log_is_read_in_physical_units(tmp_path):
+    path = _raw_log(tmp_path)
+    counts = pd.read_csv(path)  # the file's integers, read independently of gyrolab
+    log = read_imu_log(path)
+    assert isinstance(log, ImuLog) and log.format == "gyrolab-raw-log"
+    np.testing.assert_array_equal(log.gyro["x"], counts["gx"].to_numpy() / 131.0)  # one division: exact
+    np.testing.assert_array_equal(log.rate("y"), counts["gy"].to_numpy() / 131.0)
+    # counts / 256 LSB/g, then * 9.80665 (CGPM 1901): the same two roundings
+    np.testing.assert_array_equal(log.accel["z"], counts["az"].to_numpy() / 256.0 * 9.80665)
+    np.testing.assert_allclose(log.accel_g("z"), counts["az"].to_numpy() / 256.0, rtol=2e-16)  # back: 1 rounding
     assert set(log.files) == {"raw.csv", "raw.meta.json"}
-    assert log.dt == pytest.approx(dt, rel=1e-12)  # integer microsecond stamps
+    assert log.dt == 0.01 and log.sample_rate == 100.0  # the meta file's period, exactly
+    assert log.meta["provenance"] == {"generator": "test"}
     with pytest.raises(GyrolabError, match="does not apply to a gyrolab-raw-log"):
-        read_imu_log(tmp_path / "raw.csv", units="deg/s")
+        read_imu_log(path, units="deg/s")
+
+
+def test_raw_log_carries_temperature_and_reference_equal_to_its_files(tmp_path):
+    path = _raw_log(tmp_path, stem="table", rate_table=True)
+    counts = pd.read_csv(path)
+    ref = np.loadtxt(tmp_path / "table.reference.csv", delimiter=",", skiprows=1)
+    log = read_imu_log(path)
+    # MPU-3000/3050 register map: T [degC] = 35 + (raw + 13200) / 280; the same three operations as the reader
+    np.testing.assert_array_equal(log.temperature, 35.0 + (counts["temp"].to_numpy() + 13200.0) / 280.0)
+    assert 24.9 < log.temperature[0] < 25.1 and 26.9 < log.temperature[-1] < 27.1  # 25 -> 27 degC, 1/280 degC steps
+    np.testing.assert_array_equal(log.reference, ref[:, 1])  # the file's decimals, parsed the same way
+    np.testing.assert_allclose(log.reference, 10.0 * np.arange(400) * 0.01, rtol=0, atol=5e-7)  # 6 decimals
+    assert set(log.files) == {"table.csv", "table.meta.json", "table.reference.csv"}
+    seg = log.segment(100, 200)  # every channel is cut alike
+    np.testing.assert_array_equal(seg.temperature, log.temperature[100:200])
+    np.testing.assert_array_equal(seg.reference, log.reference[100:200])
+    # logs of other formats have neither
+    csv = _write_text(tmp_path / "plain.csv", _table_text(["t [s]", "gx [deg/s]"], np.column_stack(
+        [np.arange(10) * 0.01, np.zeros(10)])))
+    plain = read_imu_log(csv)
+    assert plain.temperature is None and plain.reference is None and plain.meta == {}
+    with pytest.raises(InputError, match="no accelerometer axis 'x'; the log has none"):
+        plain.accel_g("x")
 
 
 # ---------------------------------------------------------------------------

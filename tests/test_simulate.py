@@ -17,7 +17,7 @@ import scipy.special
 
 from gyrolab import experiments
 from gyrolab.errors import GyrolabError, InputError
-from gyrolab.logs import ADXL345, MPU3050_THERMOMETER
+from gyrolab.model import ADXL345, MPU3050_THERMOMETER
 from gyrolab.model import MPU3050
 from gyrolab.simulate import (
     ALGORITHM_VERSION,

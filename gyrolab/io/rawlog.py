@@ -32,38 +32,41 @@ A raw log is two (or three) files with the same stem in one folder:
     when the meta file's ``reference`` entry is not null.
 
 Raw data is immutable: :func:`write_raw_log` refuses to overwrite and, by
-default, leaves the files read-only; :func:`read_raw_log` only reads.
+default, leaves the files read-only; :func:`read_raw_log` only reads, and
+returns the log as a :class:`gyrolab.io.ImuLog` in physical units with its
+temperature, meta data and reference (``gyrolab.io.read_imu_log`` calls it).
+The sensor constants the meta file records (:class:`gyrolab.model.GyroSpec`,
+:class:`gyrolab.model.AccelSpec`, :class:`gyrolab.model.Thermometer`) live in
+:mod:`gyrolab.model`.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from io import StringIO
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ._validate import choice
-from .errors import GyrolabError, InputError
-from .model import MPU3050
+from ..errors import GyrolabError, InputError
+from ..model import ADXL345, MPU3050, MPU3050_THERMOMETER, Thermometer, sample_period_us
+from ..timing import check_timing, uniform_timing
+from ..units import STANDARD_GRAVITY
+from .imulog import ImuLog, file_sha256
 
 __all__ = [
     "FORMAT_ID",
     "COLUMNS",
     "REFERENCE_COLUMNS",
-    "AccelSpec",
-    "Thermometer",
-    "ADXL345",
-    "MPU3050_THERMOMETER",
-    "RawLog",
     "make_meta",
     "write_raw_log",
     "read_raw_log",
+    "meta_path",
 ]
 
 #: The format id every ``.meta.json`` carries; bumped on incompatible changes.
@@ -75,104 +78,6 @@ REFERENCE_COLUMNS = ("t_us", "commanded_rate_dps")
 
 _INT16 = (-32768, 32767)
 _AXES = ("x", "y", "z")
-
-
-@dataclass(frozen=True)
-class AccelSpec:
-    """An accelerometer's output constants.
-
-    Attributes
-    ----------
-    name : str
-        The part and its mode.
-    sensitivity : float
-        Scale factor. [LSB/g]
-    count_min, count_max : int
-        The output's range; readings beyond it saturate. [LSB]
-    """
-
-    name: str = "Analog Devices ADXL345, full resolution, +-16 g (on the MPU-3050 auxiliary I2C bus)"
-    sensitivity: float = 256.0
-    count_min: int = -4096
-    count_max: int = 4095
-
-    def to_counts(self, acceleration):
-        """Quantise specific force to output counts, with saturation.
-
-        Parameters
-        ----------
-        acceleration : array_like
-            Specific force along the axis. [g]
-
-        Returns
-        -------
-        counts : ndarray of int16
-            ``clip(round(a * sensitivity), count_min, count_max)``. [LSB]
-        """
-        scaled = np.rint(np.asarray(acceleration, dtype=np.float64) * self.sensitivity)
-        return np.clip(scaled, self.count_min, self.count_max).astype(np.int16)
-
-
-@dataclass(frozen=True)
-class Thermometer:
-    """A temperature sensor's conversion ``T = offset + (raw + count_offset) / sensitivity``.
-
-    Attributes
-    ----------
-    name : str
-        The sensor.
-    offset : float
-        Temperature at ``raw = -count_offset``. [degC]
-    count_offset : float
-        Count offset. [LSB]
-    sensitivity : float
-        Scale factor. [LSB/degC]
-    """
-
-    name: str = "InvenSense MPU-3050 die temperature sensor"
-    offset: float = 35.0
-    count_offset: float = 13200.0
-    sensitivity: float = 280.0
-
-    def to_celsius(self, counts):
-        """Convert sensor counts to temperature.
-
-        Parameters
-        ----------
-        counts : array_like
-            Raw sensor output. [LSB]
-
-        Returns
-        -------
-        temperature : ndarray
-            ``offset + (counts + count_offset) / sensitivity``. [degC]
-        """
-        return self.offset + (np.asarray(counts, dtype=np.float64) + self.count_offset) / self.sensitivity
-
-    def to_counts(self, temperature):
-        """Quantise temperature to sensor counts (int16, saturating).
-
-        Parameters
-        ----------
-        temperature : array_like
-            Die temperature. [degC]
-
-        Returns
-        -------
-        counts : ndarray of int16
-            ``round((T - offset) * sensitivity - count_offset)``. [LSB]
-        """
-        t = np.asarray(temperature, dtype=np.float64)
-        scaled = np.rint((t - self.offset) * self.sensitivity - self.count_offset)
-        return np.clip(scaled, *_INT16).astype(np.int16)
-
-
-#: The accelerometer assumed on the MPU-3050's auxiliary bus (ADXL345
-#: datasheet: 3.9 mg/LSB, i.e. 256 LSB/g, in full-resolution mode).
-ADXL345 = AccelSpec()
-#: The MPU-3050's temperature sensor (MPU-3000/3050 register map:
-#: ``T[degC] = 35 + (raw + 13200) / 280``).
-MPU3050_THERMOMETER = Thermometer()
 
 
 def _column_meta(spec, accel, thermometer):
@@ -273,7 +178,7 @@ def _get(meta, dotted, file, kind):
         if not isinstance(node, dict) or key not in node:
             raise InputError(
                 f"the meta data has no '{dotted}'",
-                f"add it ({kind}); see gyrolab.logs.make_meta for the layout",
+                f"add it ({kind}); see gyrolab.io.rawlog.make_meta for the layout",
                 file=file,
             )
         node = node[key]
@@ -288,18 +193,6 @@ def _get_number(meta, dotted, file, unit, *, positive=True):
         want = "a positive finite number" if positive else "a finite number"
         raise InputError(f"'{dotted}' is {value!r}, expected {want} [{unit}]", "correct the meta file", file=file)
     return float(value)
-
-
-def _period_us(dt, file):
-    us = dt * 1e6
-    whole = round(us)
-    if whole < 1 or abs(us - whole) > 1e-6 * us:
-        raise InputError(
-            f"'sample_period_s' is {dt!r} s, not a whole number of microseconds",
-            "the logger stamps samples in whole microseconds; correct the meta file",
-            file=file,
-        )
-    return int(whole)
 
 
 @dataclass(frozen=True)
@@ -318,7 +211,7 @@ def _check_meta(meta, file):
     if not isinstance(meta, dict):
         raise InputError(
             f"the meta data is a {type(meta).__name__}, expected a JSON object",
-            "see gyrolab.logs.make_meta for the layout",
+            "see gyrolab.io.rawlog.make_meta for the layout",
             file=file,
         )
     fmt = meta.get("format")
@@ -335,7 +228,7 @@ def _check_meta(meta, file):
             file=file,
         )
     dt = _get_number(meta, "sample_period_s", file, "s")
-    period_us = _period_us(dt, file)
+    period_us = sample_period_us(dt, "'sample_period_s'", file=file)
     gyro = _get_number(meta, "sensors.gyro.sensitivity_lsb_per_dps", file, "LSB/(deg/s)")
     acc = _get_number(meta, "sensors.accelerometer.sensitivity_lsb_per_g", file, "LSB/g")
     therm = Thermometer(
@@ -457,7 +350,7 @@ def _parse_body(lines, names, file, *, integer):
     if match is None:
         try:
             values = np.loadtxt(
-                io.StringIO(text), delimiter=",", dtype=np.int64 if integer else np.float64, ndmin=2, comments=None
+                StringIO(text), delimiter=",", dtype=np.int64 if integer else np.float64, ndmin=2, comments=None
             )
         except (ValueError, OverflowError):
             values = None
@@ -571,99 +464,6 @@ def _stem_of(path):
     return path
 
 
-@dataclass(frozen=True, eq=False)
-class RawLog:
-    """A raw log read from disk (:func:`read_raw_log`).
-
-    Attributes
-    ----------
-    path : pathlib.Path
-        The ``.csv`` file.
-    counts : pandas.DataFrame
-        The samples as stored: ``t_us`` (int64) [us] and the int16 count
-        columns [LSB], in the file's column order.
-    meta : dict
-        The ``.meta.json`` content.
-    reference_frame : pandas.DataFrame or None
-        The ``.reference.csv`` content (``t_us`` [us],
-        ``commanded_rate_dps`` [deg/s]), or None.
-    """
-
-    path: Path
-    counts: pd.DataFrame
-    meta: dict
-    reference_frame: pd.DataFrame | None = None
-
-    def __len__(self):
-        return len(self.counts)
-
-    @property
-    def stem(self):
-        """The log's name without extension."""
-        return _stem_of(self.path).name
-
-    @property
-    def dt(self):
-        """Sample period, from the meta file. [s]"""
-        return float(self.meta["sample_period_s"])
-
-    @property
-    def time(self):
-        """Time since logging start of each sample, ``t_us / 1e6``. [s]"""
-        return self.counts["t_us"].to_numpy(dtype=np.float64) / 1e6
-
-    def rate(self, axis):
-        """Angular rate about one axis, ``counts / sensitivity``.
-
-        Parameters
-        ----------
-        axis : {"x", "y", "z"}
-
-        Returns
-        -------
-        rate : ndarray, shape (n,)
-            [deg/s]
-        """
-        choice(axis, _AXES, "axis")
-        sensitivity = float(self.meta["sensors"]["gyro"]["sensitivity_lsb_per_dps"])
-        return self.counts[f"g{axis}"].to_numpy(dtype=np.float64) / sensitivity
-
-    def acceleration(self, axis):
-        """Specific force along one axis, ``counts / sensitivity``.
-
-        Parameters
-        ----------
-        axis : {"x", "y", "z"}
-
-        Returns
-        -------
-        acceleration : ndarray, shape (n,)
-            [g]
-        """
-        choice(axis, _AXES, "axis")
-        sensitivity = float(self.meta["sensors"]["accelerometer"]["sensitivity_lsb_per_g"])
-        return self.counts[f"a{axis}"].to_numpy(dtype=np.float64) / sensitivity
-
-    @property
-    def temperature(self):
-        """Die temperature, by the meta file's conversion. [degC]"""
-        t = self.meta["sensors"]["temperature"]
-        therm = Thermometer(
-            name=t["part"],
-            offset=t["offset_degC"],
-            count_offset=t["count_offset_lsb"],
-            sensitivity=t["sensitivity_lsb_per_degC"],
-        )
-        return therm.to_celsius(self.counts["temp"].to_numpy())
-
-    @property
-    def reference(self):
-        """The rate table's commanded rate at each sample, or None. [deg/s]"""
-        if self.reference_frame is None:
-            return None
-        return self.reference_frame["commanded_rate_dps"].to_numpy(dtype=np.float64)
-
-
 def _read_meta(path):
     if not path.is_file():
         raise InputError(
@@ -684,8 +484,27 @@ def _read_meta(path):
     return meta
 
 
-def read_raw_log(path):
-    """Read a raw log (``.csv`` + ``.meta.json`` [+ ``.reference.csv``]).
+def meta_path(path):
+    """The meta file that makes `path` a raw log: ``<stem>.meta.json`` beside ``<stem>.csv``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A ``<stem>.csv`` or ``<stem>.meta.json``.
+
+    Returns
+    -------
+    pathlib.Path
+        The meta file's path (which may not exist: then `path` is no raw log).
+    """
+    path = Path(path)
+    if path.name.endswith(".meta.json"):
+        return path
+    return path.with_name(path.stem + ".meta.json")
+
+
+def read_raw_log(path, *, sample_rate=None, time_column=None):
+    """Read a raw log (``.csv`` + ``.meta.json`` [+ ``.reference.csv``]) into an ImuLog.
 
     Every check the format implies is made, and the first failure raised
     with its file, line and column: missing, unexpected or repeated columns,
@@ -694,14 +513,31 @@ def read_raw_log(path):
     meta file, a wrong format id, a missing or inconsistent reference file.
     The files are opened for reading only.
 
+    Counts become physical units with the meta file's constants: gyro
+    ``counts / sensitivity`` [deg/s], accelerometer ``counts / sensitivity``
+    [g] times :data:`gyrolab.units.STANDARD_GRAVITY` [m/s^2], temperature by
+    the meta file's conversion [degC]. The sample period is the meta file's
+    exactly: the time stamps are checked to step by exactly that many
+    microseconds, so there is no jitter to measure.
+
     Parameters
     ----------
     path : str or pathlib.Path
-        The log's ``.csv`` file or its stem (the path without extension).
+        The log's ``.csv`` file, its ``.meta.json`` or its stem (the path
+        without extension).
+    sample_rate : float, optional
+        A stated sample rate, checked against the meta file's (within
+        :data:`gyrolab.timing.RATE_TOLERANCE`), or used with
+        ``time_column="none"``. [Hz]
+    time_column : {"t_us", "none"}, optional
+        ``"none"`` ignores the time stamps (then `sample_rate` is required).
 
     Returns
     -------
-    RawLog
+    gyrolab.io.ImuLog
+        Format ``"gyrolab-raw-log"``, with :attr:`~gyrolab.io.ImuLog.temperature`,
+        :attr:`~gyrolab.io.ImuLog.meta` and, for a rate-table run,
+        :attr:`~gyrolab.io.ImuLog.reference` filled in.
 
     Raises
     ------
@@ -710,7 +546,7 @@ def read_raw_log(path):
     """
     stem = _stem_of(path)
     csv_path = stem.with_name(stem.name + ".csv")
-    meta_path = stem.with_name(stem.name + ".meta.json")
+    meta_file = stem.with_name(stem.name + ".meta.json")
     ref_path = stem.with_name(stem.name + ".reference.csv")
     if not csv_path.is_file():
         raise InputError(
@@ -718,18 +554,16 @@ def read_raw_log(path):
             f"give the path of an existing <stem>.csv or its stem (looked for {csv_path.name})",
             file=csv_path,
         )
-    meta = _read_meta(meta_path)
-    fmt = _check_meta(meta, meta_path)
+    meta = _read_meta(meta_file)
+    fmt = _check_meta(meta, meta_file)
 
     names, values = _read_table(csv_path, COLUMNS, integer=True)
     _check_int16(values, names, csv_path)
-    t_col = names.index("t_us")
-    _check_time(values[:, t_col], fmt.period_us, csv_path)
-    counts = pd.DataFrame(
-        {name: values[:, i].astype(np.int64 if name == "t_us" else np.int16) for i, name in enumerate(names)}
-    )
+    t_us = values[:, names.index("t_us")]
+    _check_time(t_us, fmt.period_us, csv_path)
 
     reference = None
+    read = [csv_path, meta_file]
     if fmt.has_reference:
         if not ref_path.is_file():
             raise InputError(
@@ -737,14 +571,57 @@ def read_raw_log(path):
                 f"the meta file announces a reference; put {ref_path.name} beside the log",
                 file=ref_path,
             )
-        reference = _read_reference(ref_path, counts["t_us"].to_numpy())
+        reference = _read_reference(ref_path, t_us)
+        read.append(ref_path)
     elif ref_path.exists():
         raise InputError(
             "a reference file lies beside a log whose meta file has \"reference\": null",
             "describe the reference in the meta file, or move the stray file away",
             file=ref_path,
         )
-    return RawLog(path=csv_path, counts=counts, meta=meta, reference_frame=reference)
+
+    def column(name):
+        return values[:, names.index(name)].astype(np.float64)
+
+    gyro = {axis: column(f"g{axis}") / fmt.gyro_sensitivity for axis in _AXES}
+    accel = {axis: column(f"a{axis}") / fmt.accel_sensitivity * STANDARD_GRAVITY for axis in _AXES}
+    inferred = {
+        "format": "gyrolab-raw-log",
+        "notes": [],
+        "gyro_columns": ["gx", "gy", "gz"],
+        "gyro_unit": "counts (converted with the sensitivity in the meta file)",
+        "accel_columns": ["ax", "ay", "az"],
+        "accel_unit": "counts (converted with the sensitivity in the meta file)",
+    }
+
+    def line_of(row):
+        return row + 2  # one header line and no blank lines (the format's rule)
+
+    if time_column is not None and str(time_column).lower() == "none":
+        if sample_rate is None:
+            raise GyrolabError(f"{csv_path}: --time-column none needs --sample-rate in Hz")
+        stamps = None
+        timing = uniform_timing(len(t_us), sample_rate)
+        inferred.update(time_column=None, time_source="stated sample rate (--sample-rate)")
+    else:
+        if time_column is not None and str(time_column) not in ("t_us", "1"):
+            raise GyrolabError(f"{csv_path}: a raw log's time column is t_us; leave --time-column out")
+        stamps = t_us.astype(np.float64) / 1e6
+        stamps = stamps - stamps[0]
+        # The stamps step by exactly the period (checked above): the period is the meta file's, not the
+        # median of differences of rounded floats, and there is no jitter. check_timing still compares
+        # a stated sample rate with the stamps.
+        timing = replace(
+            check_timing(stamps, sample_rate, file=csv_path, line_of=line_of),
+            dt=fmt.dt, sample_rate=1.0 / fmt.dt, jitter_std=0.0, jitter_max=0.0,
+        )
+        inferred.update(time_column="t_us", time_unit="us", time_source="time column")
+    files = {p.name: file_sha256(p) for p in read}
+    return ImuLog(
+        path=csv_path, format="gyrolab-raw-log", sha256=files[csv_path.name], gyro=gyro, accel=accel,
+        timestamps=stamps, timing=timing, temperature=fmt.thermometer.to_celsius(column("temp")),
+        reference=reference, meta=meta, inferred=inferred, files=files, line_of=line_of,
+    )
 
 
 def _read_reference(path, t_us):
@@ -773,7 +650,7 @@ def _read_reference(path, t_us):
             line=row + 2,
             column="t_us",
         )
-    return pd.DataFrame({"t_us": t_us.astype(np.int64), "commanded_rate_dps": rate})
+    return rate
 
 
 # --------------------------------------------------------------------- writing

@@ -1,74 +1,59 @@
-"""Read an IMU log from any common format into one structure, :class:`ImuLog`.
-
-Formats, chosen by the path (:func:`detect_format`):
+"""Text tables (CSV, TSV, ... optionally gzip-compressed) and Parquet files: the column-finding reader.
 
 - text tables (``.csv``, ``.tsv``, ``.txt``, ``.dat``, optionally ``.gz``
   compressed): a header line naming the columns, any delimiter (comma, tab,
   semicolon, bar or whitespace, detected), optional preamble lines before the
   header (detected: the header is the line just before the first all-numeric
   row with the same number of fields; or say ``skip_rows``);
-- Parquet (``.parquet``, ``.pq``): only the needed columns are read;
-- the project's raw log (a ``.csv`` with a sibling ``<stem>.meta.json``,
-  format ``gyrolab-raw-log/1``): read by :func:`gyrolab.logs.read_raw_log`;
-- ROS 1 bags (``.bag``), ROS 2 bags (a folder holding ``metadata.yaml``, or a
-  single ``.db3``) and MCAP files (``.mcap``) carrying ``sensor_msgs/msg/Imu``,
-  read with the ``rosbags`` package (no ROS installation needed).
+- Parquet (``.parquet``, ``.pq``): only the needed columns are read.
 
-Columns of a table are found by their usual names (``gx``, ``gyro_x``,
-``w_RS_S_x``, ``angular_velocity.x`` ...; time: ``t``, ``time``,
-``timestamp``, ``stamp``, optionally with a unit suffix ``_s``, ``_ms``, ``_us``,
-``_ns``) or named explicitly. A unit written in the header (``gx [deg/s]``,
-``#timestamp [ns]``) is used; otherwise the unit must be given: gyrolab never
-guesses whether numbers are deg/s or rad/s.
-
-Everything comes out in one set of units: time [s] from the first sample, gyro
-rates [deg/s], accelerations [m/s^2] (a ``g`` is 9.80665 m/s^2). Every problem
-raises :class:`gyrolab.errors.InputError` naming the file, the line or column,
-what was wrong and what to do. Input files are only ever opened for reading.
+Columns are found by their usual names (``gx``, ``gyro_x``, ``w_RS_S_x``,
+``angular_velocity.x`` ...; time: ``t``, ``time``, ``timestamp``, ``stamp``,
+optionally with a unit suffix ``_s``, ``_ms``, ``_us``, ``_ns``) or named
+explicitly. A unit written in the header (``gx [deg/s]``, ``#timestamp [ns]``)
+is used; otherwise the unit must be given: gyrolab never guesses whether
+numbers are deg/s or rad/s. Gyro rates come out in deg/s, accelerations in
+m/s^2 (a ``g`` is :data:`gyrolab.units.STANDARD_GRAVITY`), time in s from the
+first sample. Use :func:`gyrolab.io.read_imu_log`, which checks the options
+and dispatches here. ``pyarrow`` is imported by the Parquet code only: it costs
+start-up time that only a Parquet log needs.
 """
 
 from __future__ import annotations
 
 import gzip
-import hashlib
 import math
 import re
-from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from ._validate import choice, positive
-from .errors import GyrolabError, InputError
-from .timing import check_timing, uniform_timing
+from ..errors import GyrolabError, InputError
+from ..timing import check_timing, uniform_timing
+from ..units import STANDARD_GRAVITY
+from .imulog import ImuLog, file_sha256, owned_float64, relative_time
 
 __all__ = [
-    "ImuLog",
-    "read_imu_log",
-    "detect_format",
-    "file_sha256",
     "GYRO_UNITS",
     "ACCEL_UNITS",
     "TIME_UNITS",
-    "STANDARD_GRAVITY",
-    "FORMATS",
-    "write_imu_bag",
+    "TEXT_SUFFIXES",
+    "PARQUET_SUFFIXES",
+    "canonical_unit",
+    "unit_option",
+    "read_table",
 ]
 
-#: Standard gravity, used to turn accelerations in g into m/s^2. [m/s^2]
-STANDARD_GRAVITY = 9.80665
 #: Gyro input units and their factor to deg/s (``counts`` needs a sensitivity).
 GYRO_UNITS = {"deg/s": 1.0, "rad/s": 180.0 / math.pi, "counts": None}
 #: Accelerometer input units and their factor to m/s^2 (``counts`` needs a sensitivity [LSB/g]).
 ACCEL_UNITS = {"m/s^2": 1.0, "g": STANDARD_GRAVITY, "counts": None}
 #: Time units and their factor to s.
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
-#: The formats :func:`read_imu_log` reads.
-FORMATS = ("csv", "parquet", "gyrolab-raw-log", "ros1-bag", "ros2-bag", "mcap")
-
-_TEXT_SUFFIXES = {".csv", ".tsv", ".txt", ".dat"}
-_PARQUET_SUFFIXES = {".parquet", ".pq"}
-_IMU_MSGTYPE = "sensor_msgs/msg/Imu"
+#: Suffixes of text tables (each may be followed by ``.gz``).
+TEXT_SUFFIXES = frozenset({".csv", ".tsv", ".txt", ".dat"})
+#: Suffixes of Parquet files.
+PARQUET_SUFFIXES = frozenset({".parquet", ".pq"})
 _SNIFF_BYTES = 1 << 16  # small: a freed buffer above 128 kB would raise glibc's mmap threshold
 _SNIFF_LINES = 400
 _DELIMITERS = {",": ",", "\t": "tab", ";": ";", "|": "|", " ": "whitespace"}
@@ -94,8 +79,20 @@ _SUFFIX_UNITS = {
 }
 
 
-def _canonical_unit(text, kinds):
-    """Map a unit spelling to its canonical name among `kinds`, or None."""
+def canonical_unit(text, kinds):
+    """Map a unit spelling to its canonical name among `kinds`, or None.
+
+    Parameters
+    ----------
+    text : str
+        A unit as written in a header or an option (``"deg/s"``, ``"dps"``, ``"°/s"``, ...).
+    kinds : iterable of str
+        The canonical units to consider (keys of the alias table).
+
+    Returns
+    -------
+    str or None
+    """
     key = text.strip().lower().replace(" ", "").replace("°", "deg").replace("²", "^2").replace("**", "^")
     for kind in kinds:
         if key in _UNIT_ALIASES[kind] or key == kind:
@@ -103,323 +100,34 @@ def _canonical_unit(text, kinds):
     return None
 
 
-@dataclass(frozen=True)
-class ImuLog:
-    """An IMU log in gyrolab's units, whatever format it came from.
-
-    Attributes
-    ----------
-    path : Path
-        The file (or ROS 2 bag folder) read.
-    format : str
-        One of :data:`FORMATS`.
-    sha256 : str
-        SHA-256 of the file's bytes (for a folder: of its manifest, see
-        :func:`file_sha256`).
-    gyro : dict of str to ndarray, shape (n,)
-        Angular rate per axis, in file order (keys ``"x"``, ``"y"``, ``"z"``
-        or the column names). [deg/s]
-    timing : gyrolab.timing.TimingReport
-        Sample rate, jitter and gaps (from the timestamps, or the stated rate).
-    time : ndarray, shape (n,), or None
-        Time since the first sample, None when the log has none. [s]
-    accel : dict of str to ndarray, shape (n,)
-        Specific force per axis, empty when the log has no accelerometer (or its
-        unit was not given). [m/s^2]
-    inferred : dict
-        What was found or assumed: columns, units, delimiter, header line,
-        time source, notes. JSON-ready.
-    files : dict of str to str
-        SHA-256 of each file read (the data file, and the meta file of a raw log).
-    topic : str or None
-        The ROS topic read.
-    """
-
-    path: Path
-    format: str
-    sha256: str
-    gyro: dict
-    timing: object
-    time: np.ndarray | None = None
-    accel: dict = field(default_factory=dict)
-    inferred: dict = field(default_factory=dict)
-    files: dict = field(default_factory=dict)
-    topic: str | None = None
-    line_of: object = field(default=None, repr=False, compare=False)
-
-    @property
-    def n_samples(self):
-        """Number of samples."""
-        return int(next(iter(self.gyro.values())).size)
-
-    @property
-    def axes(self):
-        """The gyro axes' names, in order."""
-        return tuple(self.gyro)
-
-    @property
-    def dt(self):
-        """Sample period (median interval of the timestamps, or 1 / stated rate). [s]"""
-        return self.timing.dt
-
-    @property
-    def sample_rate(self):
-        """Sample rate. [Hz]"""
-        return self.timing.sample_rate
-
-    def gyro_array(self):
-        """The gyro rates as one array (a copy), columns in :attr:`axes` order.
-
-        Returns
-        -------
-        ndarray, shape (n, k)
-            Angular rate. [deg/s]
-        """
-        return np.column_stack(list(self.gyro.values()))
-
-    def segment(self, start, stop):
-        """The samples ``start:stop`` as a new ImuLog (arrays are views).
-
-        Its timing is re-measured on the segment when the log has timestamps.
-
-        Parameters
-        ----------
-        start, stop : int
-            Sample indices, stop exclusive.
-
-        Returns
-        -------
-        ImuLog
-        """
-        sl = slice(int(start), int(stop))
-        time = None if self.time is None else self.time[sl]
-        if time is None:
-            timing = uniform_timing(stop - start, self.timing.sample_rate)
-        else:
-            timing = check_timing(time, file=self.path)
-        return replace(
-            self,
-            gyro={k: v[sl] for k, v in self.gyro.items()},
-            accel={k: v[sl] for k, v in self.accel.items()},
-            time=time,
-            timing=timing,
-        )
-
-
-def file_sha256(path):
-    """SHA-256 of a file's bytes, or of a folder's manifest.
-
-    For a folder (a ROS 2 bag) the digest is that of the text
-    ``"<sha256>  <relative name>\\n"`` for each file, sorted by name: the
-    ``sha256sum`` listing of its contents.
+def unit_option(value, allowed, option):
+    """The canonical name of a unit given as an option.
 
     Parameters
     ----------
-    path : str or Path
+    value : str
+        The unit as the user spelt it (``"deg/s"``, ``"dps"``, ``"rad/s"``, ...).
+    allowed : tuple of str
+        The canonical units accepted.
+    option : str
+        The option's name, for the error message.
 
     Returns
     -------
     str
-        64 hexadecimal digits.
-    """
-    path = Path(path)
-    if path.is_dir():
-        lines = [
-            f"{file_sha256(p)}  {p.relative_to(path).as_posix()}\n"
-            for p in sorted(path.rglob("*"))
-            if p.is_file()
-        ]
-        return hashlib.sha256("".join(lines).encode()).hexdigest()
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 23):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def detect_format(path):
-    """The format of a log, from its path.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    str
-        One of :data:`FORMATS`.
+        One of `allowed`.
 
     Raises
     ------
-    InputError
-        If the path does not exist or its suffix is not a known one.
+    GyrolabError
+        If `value` is no spelling of an allowed unit.
     """
-    path = Path(path)
-    if not path.exists():
-        raise InputError("no such file or folder", "check the path", file=path)
-    if path.is_dir():
-        if (path / "metadata.yaml").is_file():
-            return "ros2-bag"
-        raise InputError(
-            "is a folder but not a ROS 2 bag (it has no metadata.yaml)",
-            "give a log file, or the ROS 2 bag folder that holds metadata.yaml",
-            file=path,
-        )
-    suffixes = [s.lower() for s in path.suffixes]
-    last = suffixes[-1] if suffixes else ""
-    if last == ".gz" and len(suffixes) >= 2 and suffixes[-2] in _TEXT_SUFFIXES:
-        return "csv"
-    if last in _TEXT_SUFFIXES:
-        if last == ".csv" and _raw_meta_path(path).is_file():
-            return "gyrolab-raw-log"
-        return "csv"
-    if last in _PARQUET_SUFFIXES:
-        return "parquet"
-    if last == ".bag":
-        return "ros1-bag"
-    if last == ".db3":
-        return "ros2-bag"
-    if last == ".mcap":
-        return "mcap"
-    if path.name.endswith(".meta.json"):
-        return "gyrolab-raw-log"
-    raise InputError(
-        f"unsupported file type {last or '(no suffix)'!r}",
-        "gyrolab reads .csv/.tsv/.txt/.dat (optionally .gz), .parquet, .bag (ROS 1), "
-        ".db3 or a bag folder (ROS 2), .mcap, and gyrolab raw logs; convert the log or rename it",
-        file=path,
-    )
-
-
-def _raw_meta_path(path):
-    path = Path(path)
-    name = path.name
-    if name.endswith(".meta.json"):
-        return path
-    return path.with_name(path.stem + ".meta.json")
-
-
-def read_imu_log(
-    path,
-    *,
-    columns=None,
-    units=None,
-    sensitivity=None,
-    sample_rate=None,
-    time_column=None,
-    time_unit=None,
-    topic=None,
-    accel_columns=None,
-    accel_units=None,
-    accel_sensitivity=None,
-    skip_rows=None,
-    delimiter=None,
-):
-    """Read an IMU log into an :class:`ImuLog` (time [s], gyro [deg/s], accel [m/s^2]).
-
-    Parameters
-    ----------
-    path : str or Path
-        The log: a text table, Parquet file, gyrolab raw log, ROS 1 bag, ROS 2
-        bag (folder or ``.db3``) or MCAP file (see :func:`detect_format`).
-    columns : sequence of str or int, optional
-        The gyro rate columns (1 to 3), by header name or 1-based number. Found
-        by their usual names when omitted. Tables only.
-    units : {"deg/s", "rad/s", "counts"}, optional
-        Unit of the gyro columns; required unless the header states it
-        (``gx [deg/s]``). Tables only.
-    sensitivity : float, optional
-        Scale factor for ``units="counts"``. [LSB/(deg/s)]
-    sample_rate : float, optional
-        The sample rate. Required when the log has no time column; when it has
-        one, it must agree with the timestamps within 1 %. [Hz]
-    time_column : str or int, optional
-        The time column, by name or 1-based number; ``"none"`` ignores any time
-        column (then `sample_rate` is required). For ROS bags: ``"header"``
-        (header.stamp, the default) or ``"receive"`` (the bag's receive time).
-    time_unit : {"s", "ms", "us", "ns"}, optional
-        Unit of the time column; required unless its name or header states it
-        (``t_us``, ``timestamp [ns]``).
-    topic : str, optional
-        ROS topic of the sensor_msgs/msg/Imu messages; required when the bag
-        has several.
-    accel_columns : sequence of str or int, optional
-        The accelerometer columns; found by their usual names when omitted.
-        Use ``["none"]`` to skip the accelerometer.
-    accel_units : {"m/s^2", "g", "counts"}, optional
-        Unit of the accelerometer columns. Without it (and no unit in the
-        header) the accelerometer is skipped, and ``inferred["notes"]`` says so.
-    accel_sensitivity : float, optional
-        Scale factor for ``accel_units="counts"``. [LSB/g]
-    skip_rows : int, optional
-        Number of lines before the header line (text tables); detected when omitted.
-    delimiter : str, optional
-        Field delimiter of a text table (``","``, ``"tab"``, ``";"``, ``"|"``,
-        ``"whitespace"``); detected when omitted.
-
-    Returns
-    -------
-    ImuLog
-
-    Raises
-    ------
-    InputError
-        For anything unreadable or inconsistent, naming the file, line or
-        column, what was wrong and what to do.
-    """
-    path = Path(path)
-    fmt = detect_format(path)
-    if sample_rate is not None:
-        sample_rate = positive(sample_rate, "--sample-rate", "Hz")
-    if units is not None:
-        units = _unit_option(units, ("deg/s", "rad/s", "counts"), "--units")
-    if accel_units is not None:
-        accel_units = _unit_option(accel_units, ("m/s^2", "g", "counts"), "--accel-units")
-    if time_unit is not None:
-        time_unit = _unit_option(time_unit, ("s", "ms", "us", "ns"), "--time-unit")
-    if sensitivity is not None:
-        sensitivity = positive(sensitivity, "--sensitivity", "LSB/(deg/s)")
-    if accel_sensitivity is not None:
-        accel_sensitivity = positive(accel_sensitivity, "--accel-sensitivity", "LSB/g")
-    table_only = {
-        "columns": columns, "units": units, "sensitivity": sensitivity, "time_unit": time_unit,
-        "accel_columns": accel_columns, "accel_units": accel_units,
-        "accel_sensitivity": accel_sensitivity, "skip_rows": skip_rows, "delimiter": delimiter,
-    }
-    if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log"):
-        given = [k for k, v in table_only.items() if v is not None]
-        if given:
-            what = (
-                "sensor_msgs/Imu fixes the fields and units (rad/s, m/s^2)"
-                if fmt != "gyrolab-raw-log"
-                else "the raw log's meta file fixes the columns and units"
-            )
-            raise GyrolabError(
-                f"{path}: option {', '.join('--' + g.replace('_', '-') for g in given)} does not apply "
-                f"to a {fmt}: {what}; leave it out"
-            )
-    elif topic is not None:
-        raise GyrolabError(f"{path}: --topic applies to ROS bags and MCAP files only; leave it out")
-    if fmt == "csv":
-        return _read_table(path, "csv", **table_only, sample_rate=sample_rate, time_column=time_column)
-    if fmt == "parquet":
-        return _read_table(path, "parquet", **table_only, sample_rate=sample_rate, time_column=time_column)
-    if fmt == "gyrolab-raw-log":
-        return _read_raw(path, sample_rate=sample_rate, time_column=time_column)
-    return _read_ros(path, fmt, topic=topic, sample_rate=sample_rate, time_column=time_column)
-
-
-def _unit_option(value, allowed, option):
-    canon = _canonical_unit(str(value), allowed)
+    canon = canonical_unit(str(value), allowed)
     if canon is None:
         raise GyrolabError(
             f"unknown unit {value!r} for {option}; choose one of {', '.join(allowed)}"
         )
     return canon
-
-
-# ---------------------------------------------------------------------------
-# text tables and Parquet
 
 
 def _open_text(path):
@@ -572,7 +280,7 @@ def _time_unit_of(name):
     if not rest:
         return True, None
     if len(rest) == 1:
-        unit = _canonical_unit(rest[0], ("s", "ms", "us", "ns"))
+        unit = canonical_unit(rest[0], ("s", "ms", "us", "ns"))
         if unit is not None:
             return True, unit
     return False, None
@@ -677,7 +385,7 @@ class _Columns:
             if "s" in kinds:
                 return _time_unit_of(self.bare[i])[1]
             return None
-        canon = _canonical_unit(unit, kinds)
+        canon = canonical_unit(unit, kinds)
         if canon is None:
             raise InputError(
                 f"unit {unit!r} in the header is not one gyrolab knows (expected one of {', '.join(kinds)})",
@@ -721,8 +429,26 @@ def _rate_factor(kind, unit, sensitivity, cols, idx, path):
     return (table[unit], 1.0)
 
 
-def _read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_columns, accel_units,
+def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_columns, accel_units,
                 accel_sensitivity, skip_rows, delimiter, sample_rate, time_column):
+    """Read a text table or Parquet file into an ImuLog.
+
+    The options are those of :func:`gyrolab.io.read_imu_log`, already checked
+    there (units canonical, sensitivities and rate positive).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    fmt : {"csv", "parquet"}
+        Its format (:func:`gyrolab.io.detect_format`).
+
+    Returns
+    -------
+    ImuLog
+        Gyro [deg/s], accelerometer [m/s^2] when its unit is known, timestamps
+        [s] when the table has a time column; no temperature or reference.
+    """
     inferred = {"format": fmt, "notes": []}
     if fmt == "csv":
         lines, _ = _sniff_lines(path)
@@ -905,7 +631,7 @@ def _read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colu
     time = None
     if t_idx is not None:
         raw_t = frame.pop(t_idx)
-        time = _relative_time(raw_t, TIME_UNITS[t_unit])
+        time = relative_time(raw_t, TIME_UNITS[t_unit])
         timing = check_timing(time, sample_rate, file=path, line_of=line_of)
     else:
         timing = uniform_timing(n, sample_rate)
@@ -922,7 +648,7 @@ def _read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colu
     )
     sha = file_sha256(path)
     return ImuLog(
-        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, time=time, timing=timing,
+        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
         inferred=inferred, files={path.name: sha}, line_of=line_of,
     )
 
@@ -941,17 +667,10 @@ def _as_list(value):
     return list(value)
 
 
-def _owned(arr, dtype=np.float64):
-    """`arr` itself if it is a writeable contiguous float64 array, else such a copy."""
-    if arr.dtype == dtype and arr.flags.writeable and arr.flags.c_contiguous:
-        return arr
-    return np.array(arr, dtype=dtype, copy=True)
-
-
 def _scaled(frame, i, factor):
     """Column i as float64 in gyrolab's unit, scaled in place: ``x / div * mul`` (no extra copies)."""
     mul, div = factor
-    arr = _owned(frame.pop(i))
+    arr = owned_float64(frame.pop(i))
     if div != 1.0:
         arr /= div
     if mul != 1.0:
@@ -959,26 +678,8 @@ def _scaled(frame, i, factor):
     return arr
 
 
-def _relative_time(raw, factor):
-    """Time since the first stamp [s]; integer stamps are differenced exactly first."""
-    raw = np.asarray(raw)
-    if raw.dtype.kind in "iu":
-        rel = raw - raw[0]
-        del raw
-        t = rel.astype(np.float64)
-        del rel
-    else:
-        t = _owned(raw)
-        del raw
-        t -= t[0]
-    t *= factor
-    return t
-
-
 def _load_csv(path, delim, skip, used, cols, t_idx, t_unit):
     """Read the used columns of a text table; {index: ndarray} and a line locator."""
-    import pandas as pd
-
     line_of = _CsvLines(path, skip)
     # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
     # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
@@ -1210,282 +911,3 @@ def _load_parquet(path, pq, used, cols, t_idx):
         del col
         pa.default_memory_pool().release_unused()
     return frame, (lambda row: None)
-
-
-# ---------------------------------------------------------------------------
-# gyrolab raw logs
-
-
-def _read_raw(path, *, sample_rate, time_column):
-    from . import logs
-
-    csv_path = path
-    if path.name.endswith(".meta.json"):
-        csv_path = path.with_name(path.name[: -len(".meta.json")] + ".csv")
-    raw = logs.read_raw_log(csv_path)
-    meta_path = _raw_meta_path(csv_path)
-    gyro = {axis: np.asarray(raw.rate(axis), dtype=np.float64) for axis in ("x", "y", "z")}
-    accel = {axis: np.asarray(raw.acceleration(axis), dtype=np.float64) * STANDARD_GRAVITY for axis in ("x", "y", "z")}
-    inferred = {
-        "format": "gyrolab-raw-log",
-        "notes": [],
-        "gyro_columns": ["gx", "gy", "gz"],
-        "gyro_unit": "counts (converted with the sensitivity in the meta file)",
-        "accel_columns": ["ax", "ay", "az"],
-        "accel_unit": "counts (converted with the sensitivity in the meta file)",
-    }
-    if time_column is not None and str(time_column).lower() == "none":
-        if sample_rate is None:
-            raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
-        time = None
-        timing = uniform_timing(len(gyro["x"]), sample_rate)
-        inferred.update(time_column=None, time_source="stated sample rate (--sample-rate)")
-    else:
-        if time_column is not None and str(time_column) not in ("t_us", "1"):
-            raise GyrolabError(f"{path}: a raw log's time column is t_us; leave --time-column out")
-        time = np.asarray(raw.time, dtype=np.float64)
-        time = time - time[0]
-        timing = check_timing(time, sample_rate, file=csv_path, line_of=lambda i: i + 2)
-        inferred.update(time_column="t_us", time_unit="us", time_source="time column")
-    files = {csv_path.name: file_sha256(csv_path), meta_path.name: file_sha256(meta_path)}
-    return ImuLog(
-        path=csv_path, format="gyrolab-raw-log", sha256=files[csv_path.name], gyro=gyro, accel=accel,
-        time=time, timing=timing, inferred=inferred, files=files, line_of=lambda i: i + 2,
-    )
-
-
-# ---------------------------------------------------------------------------
-# ROS bags and MCAP
-
-
-def _read_ros(path, fmt, *, topic, sample_rate, time_column):
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    time_source = "header" if time_column is None else str(time_column).lower()
-    choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
-    if time_source == "none" and sample_rate is None:
-        raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
-    try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
-        reader.open()
-    except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
-        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-            raise
-        raise InputError(
-            f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
-            "check that the recording was closed properly (e.g. `ros2 bag reindex`), "
-            "or give it the suffix of its real format",
-            file=path,
-        ) from None
-    try:
-        topics = {}
-        for c in reader.connections:
-            topics.setdefault(c.topic, []).append(c)
-        imu = {t: cs for t, cs in topics.items() if any(c.msgtype == _IMU_MSGTYPE for c in cs)}
-        listing = ", ".join(f"{t} ({cs[0].msgtype})" for t, cs in sorted(topics.items())) or "none"
-        if topic is None:
-            if not imu:
-                raise InputError(
-                    f"has no {_IMU_MSGTYPE} topic (topics: {listing})",
-                    "record the IMU as sensor_msgs/Imu, or convert the log to CSV",
-                    file=path,
-                )
-            if len(imu) > 1:
-                raise InputError(
-                    f"has several {_IMU_MSGTYPE} topics: {', '.join(sorted(imu))}",
-                    "choose one with --topic",
-                    file=path,
-                )
-            topic = next(iter(imu))
-        elif topic not in topics:
-            raise InputError(
-                f"has no topic {topic!r} (topics: {listing})", "check the --topic name", file=path
-            )
-        elif topic not in imu:
-            raise InputError(
-                f"topic {topic!r} carries {topics[topic][0].msgtype}, not {_IMU_MSGTYPE}",
-                f"choose an Imu topic ({', '.join(sorted(imu)) or 'there is none'})",
-                file=path,
-            )
-        conns = [c for c in imu[topic] if c.msgtype == _IMU_MSGTYPE]
-        count = sum(getattr(c, "msgcount", 0) or 0 for c in conns)
-        header_ns, recv_ns, vals = [], [], []
-        for conn, stamp, rawdata in reader.messages(connections=conns):
-            try:
-                msg = reader.deserialize(rawdata, conn.msgtype)
-            except Exception as exc:  # rosbags' AnyReaderError on a corrupt message
-                if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-                    raise
-                raise InputError(
-                    f"message {len(vals)} on {topic} cannot be decoded ({exc})",
-                    "the bag is damaged; re-record or repair it",
-                    file=path,
-                ) from None
-            h = msg.header.stamp
-            header_ns.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
-            recv_ns.append(int(stamp))
-            w, a = msg.angular_velocity, msg.linear_acceleration
-            vals.append((w.x, w.y, w.z, a.x, a.y, a.z))
-    finally:
-        reader.close()
-    n = len(vals)
-    if n == 0:
-        raise InputError(f"topic {topic!r} has no messages", "record some IMU data", file=path)
-    v = np.asarray(vals, dtype=np.float64)
-    gyro = {axis: np.degrees(v[:, k]) for k, axis in enumerate("xyz")}
-    accel = {axis: np.ascontiguousarray(v[:, 3 + k]) for k, axis in enumerate("xyz")}
-    if not np.isfinite(v).all():
-        k = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
-        raise InputError(
-            f"message {k} on {topic} has a NaN or infinite rate or acceleration",
-            "remove that message (gyrolab never interpolates silently)",
-            file=path,
-        )
-    notes = []
-    hdr = np.asarray(header_ns, dtype=np.int64)
-    if time_source == "header" and not hdr.any():
-        notes.append("header.stamp is zero in every message: used the bag's receive time instead")
-        time_source = "receive"
-    time = None
-    if time_source == "header":
-        time = _relative_time(hdr, 1e-9)
-    elif time_source == "receive":
-        time = _relative_time(np.asarray(recv_ns, dtype=np.int64), 1e-9)
-    try:
-        if time is None:
-            timing = uniform_timing(n, sample_rate)
-        else:
-            timing = check_timing(time, sample_rate, file=path)
-    except InputError as exc:
-        if time_source == "header" and "must increase" in str(exc):
-            raise InputError(
-                exc.what.replace("timestamp of sample", f"header.stamp of message"),
-                "pass --time-column receive to use the bag's receive times instead",
-                file=path,
-            ) from None
-        raise
-    inferred = {
-        "format": fmt,
-        "notes": notes,
-        "topic": topic,
-        "messages": n,
-        "message_count_in_index": count,
-        "gyro_columns": ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
-        "gyro_unit": "rad/s",
-        "accel_columns": ["linear_acceleration.x", "linear_acceleration.y", "linear_acceleration.z"],
-        "accel_unit": "m/s^2",
-        "time_source": {"header": "header.stamp", "receive": "bag receive time",
-                        "none": "stated sample rate (--sample-rate)"}[time_source],
-    }
-    sha = file_sha256(path)
-    if path.is_dir():
-        files = {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
-    else:
-        files = {path.name: sha}
-    return ImuLog(
-        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, time=time, timing=timing,
-        inferred=inferred, files=files, topic=topic,
-    )
-
-
-# ---------------------------------------------------------------------------
-# writing ROS bags (for simulated logs and tests)
-
-
-def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu", storage="sqlite3"):
-    """Write sensor_msgs/msg/Imu messages to a ROS 1 bag, ROS 2 bag or MCAP file.
-
-    The kind follows the path: ``.bag`` a ROS 1 bag; ``.mcap`` a single MCAP
-    file; ``.db3`` a single ROS 2 SQLite file; anything else a ROS 2 bag
-    folder (with ``metadata.yaml``) in the given `storage`. Written with the
-    ``rosbags`` package; header.stamp and the receive time are both `time`
-    (offset by 1 s so that no stamp is 0). Orientation is unknown (its
-    covariance[0] = -1, as sensor_msgs/Imu specifies) and the covariances 0.
-
-    Parameters
-    ----------
-    path : str or Path
-        Where to write; must not exist.
-    time : array_like, shape (n,)
-        Time of each sample, >= 0. [s]
-    gyro : array_like, shape (n, 3)
-        Angular rate. [deg/s] (written as rad/s, the message's unit)
-    accel : array_like, shape (n, 3), optional
-        Specific force. [m/s^2] (zeros when None)
-    topic, frame_id : str
-        The topic and the header's frame id.
-    storage : {"sqlite3", "mcap"}
-        Storage of a ROS 2 bag folder.
-
-    Returns
-    -------
-    Path
-    """
-    import shutil
-    import tempfile
-
-    from rosbags.typesys import Stores, get_typestore
-
-    path = Path(path)
-    if path.exists():
-        raise GyrolabError(f"{path}: exists; gyrolab does not overwrite logs")
-    choice(storage, ("sqlite3", "mcap"), "storage")
-    t = np.asarray(time, dtype=np.float64)
-    w = np.radians(np.asarray(gyro, dtype=np.float64))
-    a = np.zeros_like(w) if accel is None else np.asarray(accel, dtype=np.float64)
-    if t.ndim != 1 or w.shape != (t.size, 3) or a.shape != (t.size, 3):
-        raise GyrolabError(f"write_imu_bag needs time (n,), gyro (n, 3), accel (n, 3); got {t.shape}, {w.shape}, {a.shape}")
-    stamps = (np.rint(t * 1e9).astype(np.int64) + 1_000_000_000).tolist()
-    suffix = path.suffix.lower()
-    ros1 = suffix == ".bag"
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    types = store.types
-    Imu, Header, Time = types[_IMU_MSGTYPE], types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
-    Vector3, Quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
-    unknown = np.zeros(9)
-    unknown[0] = -1.0
-    zero = np.zeros(9)
-
-    def messages():
-        for i, ns in enumerate(stamps):
-            head = {"stamp": Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), "frame_id": frame_id}
-            if ros1:
-                head["seq"] = i
-            msg = Imu(
-                header=Header(**head),
-                orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
-                orientation_covariance=unknown,
-                angular_velocity=Vector3(x=w[i, 0], y=w[i, 1], z=w[i, 2]),
-                angular_velocity_covariance=zero,
-                linear_acceleration=Vector3(x=a[i, 0], y=a[i, 1], z=a[i, 2]),
-                linear_acceleration_covariance=zero,
-            )
-            yield ns, msg
-
-    if ros1:
-        from rosbags.rosbag1 import Writer
-
-        with Writer(path) as writer:
-            conn = writer.add_connection(topic, _IMU_MSGTYPE, typestore=store)
-            for ns, msg in messages():
-                writer.write(conn, ns, store.serialize_ros1(msg, _IMU_MSGTYPE))
-        return path
-
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    single = suffix in (".mcap", ".db3")
-    plugin = StoragePlugin.MCAP if (suffix == ".mcap" or (not single and storage == "mcap")) else StoragePlugin.SQLITE3
-    target = Path(tempfile.mkdtemp(prefix=".gyrolab-bag-", dir=path.parent)) / "bag" if single else path
-    try:
-        with Writer(target, version=9, storage_plugin=plugin) as writer:
-            conn = writer.add_connection(topic, _IMU_MSGTYPE, typestore=store)
-            for ns, msg in messages():
-                writer.write(conn, ns, store.serialize_cdr(msg, _IMU_MSGTYPE))
-        if single:
-            inner = next(p for p in target.iterdir() if p.suffix in (".mcap", ".db3"))
-            shutil.move(str(inner), path)
-    finally:
-        if single:
-            shutil.rmtree(target.parent, ignore_errors=True)
-    return path

@@ -1,4 +1,4 @@
-"""The raw log format (gyrolab.logs) and the committed logs (gyrolab.experiments, data/).
+"""The raw log format (gyrolab.io.rawlog) and the committed logs (gyrolab.experiments, data/).
 
 Round trip, the reader's error for every malformed case (file, line, column and
 message asserted), immutability, and byte-for-byte regeneration of data/raw.
@@ -18,7 +18,8 @@ import pytest
 
 from gyrolab import experiments, paths
 from gyrolab.errors import GyrolabError, InputError
-from gyrolab.logs import COLUMNS, FORMAT_ID, make_meta, read_raw_log, write_raw_log
+from gyrolab.io import file_sha256
+from gyrolab.io.rawlog import COLUMNS, FORMAT_ID, make_meta, read_raw_log, write_raw_log
 
 DT = 0.1
 
@@ -35,7 +36,7 @@ def _frame(n=6):
 
 def _meta(reference=False):
     return make_meta(DT, description="unit test", reference=reference,
-                     provenance={"generator": "tests/test_logs.py", "seed": 1})
+                     provenance={"generator": "tests/test_rawlog.py", "seed": 1})
 
 
 def _reference(frame):
@@ -58,19 +59,34 @@ def test_round_trip(tmp_path):
     written = write_raw_log(tmp_path / "run", frame, meta, _reference(frame))
     assert sorted(p.name for p in written) == ["run.csv", "run.meta.json", "run.reference.csv"]
     raw = read_raw_log(tmp_path / "run.csv")
-    assert raw.counts.equals(frame.astype({c: ("int64" if c == "t_us" else "int16") for c in COLUMNS}))
+    assert raw.format == "gyrolab-raw-log" and raw.path.name == "run.csv"
     assert raw.meta == meta
-    assert len(raw) == 6 and raw.stem == "run" and raw.dt == DT
-    np.testing.assert_allclose(raw.time, np.arange(6) * 0.1, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(raw.rate("x"), (-437 + np.arange(6)) / 131.0, rtol=1e-15)
-    np.testing.assert_allclose(raw.acceleration("z"), 1.0, rtol=0)  # 256 LSB/g
+    assert raw.n_samples == 6 and raw.dt == DT  # the meta file's period exactly, not a median of differences
+    assert raw.timing.jitter_std == 0.0 and raw.timing.n_gaps == 0
+    np.testing.assert_array_equal(raw.time, frame["t_us"].to_numpy() / 1e6)
+    for axis in "xyz":  # counts / sensitivity, one division each: exact
+        np.testing.assert_array_equal(raw.rate(axis), frame[f"g{axis}"].to_numpy() / 131.0)
+        np.testing.assert_array_equal(raw.accel[axis], frame[f"a{axis}"].to_numpy() / 256.0 * 9.80665)  # m/s^2
+    np.testing.assert_allclose(raw.accel_g("z"), 1.0, rtol=2e-16)  # 256 LSB/g; m/s^2 and back: one rounding
     # MPU-3050: T = 35 + (raw + 13200) / 280, so -16000 -> 25 degC and each 280 LSB is 1 degC
     np.testing.assert_allclose(raw.temperature, 25.0 + np.arange(6), rtol=0, atol=1e-12)
     np.testing.assert_allclose(raw.reference, 0.06 * np.arange(6), rtol=0, atol=1e-12)  # 6 decimals written
+    assert set(raw.files) == {"run.csv", "run.meta.json", "run.reference.csv"}
     # the stem works as well as the .csv path
-    assert read_raw_log(tmp_path / "run").counts.equals(raw.counts)
-    with pytest.raises(GyrolabError, match="unknown axis 'w'"):
+    np.testing.assert_array_equal(read_raw_log(tmp_path / "run").rate("x"), raw.rate("x"))
+    with pytest.raises(InputError, match="no gyro axis 'w'; the log has x, y, z"):
         raw.rate("w")
+
+
+def test_stated_sample_rate_is_checked_or_replaces_the_stamps(log):
+    assert read_raw_log(log, sample_rate=10.0).timing.expected_rate == 10.0
+    with pytest.raises(InputError, match="sample rate"):
+        read_raw_log(log, sample_rate=11.0)  # 10 % off the meta file's 10 Hz
+    unstamped = read_raw_log(log, sample_rate=20.0, time_column="none")
+    assert unstamped.timestamps is None and unstamped.dt == 0.05
+    np.testing.assert_array_equal(unstamped.time, np.arange(6) * 0.05)
+    with pytest.raises(GyrolabError, match="needs --sample-rate"):
+        read_raw_log(log, time_column="none")
 
 
 def test_files_are_exact_text(tmp_path):
@@ -182,7 +198,7 @@ def test_malformed_csv(log, name, edit, match):
 def test_crlf_line_ends_are_accepted(log):
     path = log.with_name("run.csv")
     path.write_bytes(path.read_bytes().replace(b"\n", b"\r\n"))
-    assert len(read_raw_log(log)) == 6
+    assert read_raw_log(log).n_samples == 6
 
 
 def _edit_meta(stem, change):
@@ -263,7 +279,7 @@ def test_committed_logs_read_and_match_their_params():
     for stem in experiments.EXPERIMENTS:
         raw = experiments.load(stem)
         params = experiments.load_params(stem)
-        assert len(raw) == params["n_samples"] and raw.dt == params["sample_period_s"]
+        assert raw.n_samples == params["n_samples"] and raw.dt == params["sample_period_s"]
         assert raw.meta["provenance"]["parameters"] == params
         assert (raw.reference is not None) == (stem == "ratetable")
         # (no check of mode 444 here: git stores 644, so a fresh clone has writable files)
@@ -276,7 +292,7 @@ def test_regeneration_is_byte_for_byte(tmp_path):
     assert sorted(p.name for p in written) == ["static_short.csv", "static_short.meta.json"]
     sums = experiments.read_sums()
     for p in written:
-        assert experiments.sha256_file(p) == sums[p.name], p.name
+        assert file_sha256(p) == sums[p.name], p.name
     assert experiments.verify(tmp_path, stems=["static_short"]) == []
 
 

@@ -1,0 +1,223 @@
+"""Read an IMU log from any common format into one structure, :class:`ImuLog`.
+
+Formats, chosen by the path (:func:`detect_format`), each read by one module:
+
+- :mod:`gyrolab.io.table`: text tables (``.csv``, ``.tsv``, ``.txt``,
+  ``.dat``, optionally ``.gz`` compressed; the header, delimiter and preamble
+  are detected) and Parquet (``.parquet``, ``.pq``; only the needed columns
+  are read);
+- :mod:`gyrolab.io.rawlog`: the project's raw log (a ``.csv`` with a sibling
+  ``<stem>.meta.json``, format ``gyrolab-raw-log/1``), its reader and writer;
+- :mod:`gyrolab.io.ros`: ROS 1 bags (``.bag``), ROS 2 bags (a folder holding
+  ``metadata.yaml``, or a single ``.db3``) and MCAP files (``.mcap``) carrying
+  ``sensor_msgs/msg/Imu``, read with the ``rosbags`` package (no ROS
+  installation needed), and :func:`write_imu_bag`, which writes them.
+
+Everything comes out in one set of units (:class:`ImuLog`): time [s] from the
+first sample, gyro rates [deg/s], accelerations [m/s^2] (a ``g`` is
+:data:`gyrolab.units.STANDARD_GRAVITY`), and where the source records them the
+die temperature [degC] and a rate table's commanded rate [deg/s]. Every problem
+raises :class:`gyrolab.errors.InputError` naming the file, the line or column,
+what was wrong and what to do. Input files are only ever opened for reading.
+
+To add a reader: a module here whose function returns an :class:`ImuLog`, a
+suffix test in :func:`detect_format`, a name in :data:`FORMATS` and a branch in
+:func:`read_imu_log`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .._validate import positive
+from ..errors import GyrolabError, InputError
+from . import rawlog
+from .imulog import ImuLog, file_sha256
+from .ros import ROS_SUFFIXES, read_ros, write_imu_bag
+from .table import (
+    ACCEL_UNITS,
+    GYRO_UNITS,
+    PARQUET_SUFFIXES,
+    TEXT_SUFFIXES,
+    TIME_UNITS,
+    read_table,
+    unit_option,
+)
+
+__all__ = [
+    "ImuLog",
+    "read_imu_log",
+    "detect_format",
+    "file_sha256",
+    "FORMATS",
+    "GYRO_UNITS",
+    "ACCEL_UNITS",
+    "TIME_UNITS",
+    "TEXT_SUFFIXES",
+    "write_imu_bag",
+]
+
+#: The formats :func:`read_imu_log` reads.
+FORMATS = ("csv", "parquet", "gyrolab-raw-log", "ros1-bag", "ros2-bag", "mcap")
+
+
+def detect_format(path):
+    """The format of a log, from its path.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    str
+        One of :data:`FORMATS`.
+
+    Raises
+    ------
+    InputError
+        If the path does not exist or its suffix is not a known one.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError("no such file or folder", "check the path", file=path)
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return "ros2-bag"
+        raise InputError(
+            "is a folder but not a ROS 2 bag (it has no metadata.yaml)",
+            "give a log file, or the ROS 2 bag folder that holds metadata.yaml",
+            file=path,
+        )
+    suffixes = [s.lower() for s in path.suffixes]
+    last = suffixes[-1] if suffixes else ""
+    if last == ".gz" and len(suffixes) >= 2 and suffixes[-2] in TEXT_SUFFIXES:
+        return "csv"
+    if last in TEXT_SUFFIXES:
+        if last == ".csv" and rawlog.meta_path(path).is_file():
+            return "gyrolab-raw-log"
+        return "csv"
+    if last in PARQUET_SUFFIXES:
+        return "parquet"
+    if last in ROS_SUFFIXES:
+        return ROS_SUFFIXES[last]
+    if path.name.endswith(".meta.json"):
+        return "gyrolab-raw-log"
+    raise InputError(
+        f"unsupported file type {last or '(no suffix)'!r}",
+        "gyrolab reads .csv/.tsv/.txt/.dat (optionally .gz), .parquet, .bag (ROS 1), "
+        ".db3 or a bag folder (ROS 2), .mcap, and gyrolab raw logs; convert the log or rename it",
+        file=path,
+    )
+
+
+def read_imu_log(
+    path,
+    *,
+    columns=None,
+    units=None,
+    sensitivity=None,
+    sample_rate=None,
+    time_column=None,
+    time_unit=None,
+    topic=None,
+    accel_columns=None,
+    accel_units=None,
+    accel_sensitivity=None,
+    skip_rows=None,
+    delimiter=None,
+):
+    """Read an IMU log into an :class:`ImuLog` (time [s], gyro [deg/s], accel [m/s^2]).
+
+    The one reading function for every format: a gyrolab raw log comes back
+    with its die temperature [degC], meta data and, for a rate-table run, the
+    commanded rate [deg/s] as well (:func:`gyrolab.io.rawlog.read_raw_log`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The log: a text table, Parquet file, gyrolab raw log, ROS 1 bag, ROS 2
+        bag (folder or ``.db3``) or MCAP file (see :func:`detect_format`).
+    columns : sequence of str or int, optional
+        The gyro rate columns (1 to 3), by header name or 1-based number. Found
+        by their usual names when omitted. Tables only.
+    units : {"deg/s", "rad/s", "counts"}, optional
+        Unit of the gyro columns; required unless the header states it
+        (``gx [deg/s]``). Tables only.
+    sensitivity : float, optional
+        Scale factor for ``units="counts"``. [LSB/(deg/s)]
+    sample_rate : float, optional
+        The sample rate. Required when the log has no time column; when it has
+        one, it must agree with the timestamps within 1 %. [Hz]
+    time_column : str or int, optional
+        The time column, by name or 1-based number; ``"none"`` ignores any time
+        column (then `sample_rate` is required). For ROS bags: ``"header"``
+        (header.stamp, the default) or ``"receive"`` (the bag's receive time).
+    time_unit : {"s", "ms", "us", "ns"}, optional
+        Unit of the time column; required unless its name or header states it
+        (``t_us``, ``timestamp [ns]``).
+    topic : str, optional
+        ROS topic of the sensor_msgs/msg/Imu messages; required when the bag
+        has several.
+    accel_columns : sequence of str or int, optional
+        The accelerometer columns; found by their usual names when omitted.
+        Use ``["none"]`` to skip the accelerometer.
+    accel_units : {"m/s^2", "g", "counts"}, optional
+        Unit of the accelerometer columns. Without it (and no unit in the
+        header) the accelerometer is skipped, and ``inferred["notes"]`` says so.
+    accel_sensitivity : float, optional
+        Scale factor for ``accel_units="counts"``. [LSB/g]
+    skip_rows : int, optional
+        Number of lines before the header line (text tables); detected when omitted.
+    delimiter : str, optional
+        Field delimiter of a text table (``","``, ``"tab"``, ``";"``, ``"|"``,
+        ``"whitespace"``); detected when omitted.
+
+    Returns
+    -------
+    ImuLog
+
+    Raises
+    ------
+    InputError
+        For anything unreadable or inconsistent, naming the file, line or
+        column, what was wrong and what to do.
+    """
+    path = Path(path)
+    fmt = detect_format(path)
+    if sample_rate is not None:
+        sample_rate = positive(sample_rate, "--sample-rate", "Hz")
+    if units is not None:
+        units = unit_option(units, ("deg/s", "rad/s", "counts"), "--units")
+    if accel_units is not None:
+        accel_units = unit_option(accel_units, ("m/s^2", "g", "counts"), "--accel-units")
+    if time_unit is not None:
+        time_unit = unit_option(time_unit, ("s", "ms", "us", "ns"), "--time-unit")
+    if sensitivity is not None:
+        sensitivity = positive(sensitivity, "--sensitivity", "LSB/(deg/s)")
+    if accel_sensitivity is not None:
+        accel_sensitivity = positive(accel_sensitivity, "--accel-sensitivity", "LSB/g")
+    table_only = {
+        "columns": columns, "units": units, "sensitivity": sensitivity, "time_unit": time_unit,
+        "accel_columns": accel_columns, "accel_units": accel_units,
+        "accel_sensitivity": accel_sensitivity, "skip_rows": skip_rows, "delimiter": delimiter,
+    }
+    if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log"):
+        given = [k for k, v in table_only.items() if v is not None]
+        if given:
+            what = (
+                "sensor_msgs/Imu fixes the fields and units (rad/s, m/s^2)"
+                if fmt != "gyrolab-raw-log"
+                else "the raw log's meta file fixes the columns and units"
+            )
+            raise GyrolabError(
+                f"{path}: option {', '.join('--' + g.replace('_', '-') for g in given)} does not apply "
+                f"to a {fmt}: {what}; leave it out"
+            )
+    elif topic is not None:
+        raise GyrolabError(f"{path}: --topic applies to ROS bags and MCAP files only; leave it out")
+    if fmt in ("csv", "parquet"):
+        return read_table(path, fmt, **table_only, sample_rate=sample_rate, time_column=time_column)
+    if fmt == "gyrolab-raw-log":
+        return rawlog.read_raw_log(path, sample_rate=sample_rate, time_column=time_column)
+    return read_ros(path, fmt, topic=topic, sample_rate=sample_rate, time_column=time_column)

@@ -1,0 +1,275 @@
+"""ROS 1 bags, ROS 2 bags (SQLite 3 or MCAP storage) and MCAP files carrying ``sensor_msgs/msg/Imu``.
+
+Read with the ``rosbags`` package (no ROS installation needed): the messages'
+angular velocity [rad/s] becomes gyro rates [deg/s], their linear acceleration
+stays [m/s^2], and time comes from ``header.stamp`` or the bag's receive time.
+:func:`write_imu_bag` writes such bags, for simulated logs and the tests.
+``rosbags`` is imported inside the functions: it costs start-up time that
+only a ROS log needs.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .._validate import choice
+from ..errors import GyrolabError, InputError
+from ..timing import check_timing, uniform_timing
+from .imulog import ImuLog, file_sha256, relative_time
+
+__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "read_ros", "write_imu_bag"]
+
+#: The message type read and written.
+IMU_MSGTYPE = "sensor_msgs/msg/Imu"
+#: Suffixes of single-file ROS logs, by format (a ROS 2 bag may also be a folder).
+ROS_SUFFIXES = {".bag": "ros1-bag", ".db3": "ros2-bag", ".mcap": "mcap"}
+
+
+def read_ros(path, fmt, *, topic, sample_rate, time_column):
+    """Read the sensor_msgs/msg/Imu messages of one topic of a ROS 1 bag, ROS 2 bag or MCAP file.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.bag``, ``.db3`` or ``.mcap`` file, or a ROS 2 bag folder.
+    fmt : {"ros1-bag", "ros2-bag", "mcap"}
+        Its format (:func:`gyrolab.io.detect_format`).
+    topic : str or None
+        The topic; None when the bag has exactly one Imu topic.
+    sample_rate : float or None
+        Stated sample rate, checked against the stamps (or used without them). [Hz]
+    time_column : {"header", "receive", "none"} or None
+        Time from header.stamp (default), the bag's receive time, or none.
+
+    Returns
+    -------
+    ImuLog
+        Gyro [deg/s] (the messages' rad/s converted), accelerometer [m/s^2].
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    time_source = "header" if time_column is None else str(time_column).lower()
+    choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
+    if time_source == "none" and sample_rate is None:
+        raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
+        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+            raise
+        raise InputError(
+            f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
+            "check that the recording was closed properly (e.g. `ros2 bag reindex`), "
+            "or give it the suffix of its real format",
+            file=path,
+        ) from None
+    try:
+        topics = {}
+        for c in reader.connections:
+            topics.setdefault(c.topic, []).append(c)
+        imu = {t: cs for t, cs in topics.items() if any(c.msgtype == IMU_MSGTYPE for c in cs)}
+        listing = ", ".join(f"{t} ({cs[0].msgtype})" for t, cs in sorted(topics.items())) or "none"
+        if topic is None:
+            if not imu:
+                raise InputError(
+                    f"has no {IMU_MSGTYPE} topic (topics: {listing})",
+                    "record the IMU as sensor_msgs/Imu, or convert the log to CSV",
+                    file=path,
+                )
+            if len(imu) > 1:
+                raise InputError(
+                    f"has several {IMU_MSGTYPE} topics: {', '.join(sorted(imu))}",
+                    "choose one with --topic",
+                    file=path,
+                )
+            topic = next(iter(imu))
+        elif topic not in topics:
+            raise InputError(
+                f"has no topic {topic!r} (topics: {listing})", "check the --topic name", file=path
+            )
+        elif topic not in imu:
+            raise InputError(
+                f"topic {topic!r} carries {topics[topic][0].msgtype}, not {IMU_MSGTYPE}",
+                f"choose an Imu topic ({', '.join(sorted(imu)) or 'there is none'})",
+                file=path,
+            )
+        conns = [c for c in imu[topic] if c.msgtype == IMU_MSGTYPE]
+        count = sum(getattr(c, "msgcount", 0) or 0 for c in conns)
+        header_ns, recv_ns, vals = [], [], []
+        for conn, stamp, rawdata in reader.messages(connections=conns):
+            try:
+                msg = reader.deserialize(rawdata, conn.msgtype)
+            except Exception as exc:  # rosbags' AnyReaderError on a corrupt message
+                if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+                    raise
+                raise InputError(
+                    f"message {len(vals)} on {topic} cannot be decoded ({exc})",
+                    "the bag is damaged; re-record or repair it",
+                    file=path,
+                ) from None
+            h = msg.header.stamp
+            header_ns.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
+            recv_ns.append(int(stamp))
+            w, a = msg.angular_velocity, msg.linear_acceleration
+            vals.append((w.x, w.y, w.z, a.x, a.y, a.z))
+    finally:
+        reader.close()
+    n = len(vals)
+    if n == 0:
+        raise InputError(f"topic {topic!r} has no messages", "record some IMU data", file=path)
+    v = np.asarray(vals, dtype=np.float64)
+    gyro = {axis: np.degrees(v[:, k]) for k, axis in enumerate("xyz")}
+    accel = {axis: np.ascontiguousarray(v[:, 3 + k]) for k, axis in enumerate("xyz")}
+    if not np.isfinite(v).all():
+        k = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
+        raise InputError(
+            f"message {k} on {topic} has a NaN or infinite rate or acceleration",
+            "remove that message (gyrolab never interpolates silently)",
+            file=path,
+        )
+    notes = []
+    hdr = np.asarray(header_ns, dtype=np.int64)
+    if time_source == "header" and not hdr.any():
+        notes.append("header.stamp is zero in every message: used the bag's receive time instead")
+        time_source = "receive"
+    time = None
+    if time_source == "header":
+        time = relative_time(hdr, 1e-9)
+    elif time_source == "receive":
+        time = relative_time(np.asarray(recv_ns, dtype=np.int64), 1e-9)
+    try:
+        if time is None:
+            timing = uniform_timing(n, sample_rate)
+        else:
+            timing = check_timing(time, sample_rate, file=path)
+    except InputError as exc:
+        if time_source == "header" and "must increase" in str(exc):
+            raise InputError(
+                exc.what.replace("timestamp of sample", f"header.stamp of message"),
+                "pass --time-column receive to use the bag's receive times instead",
+                file=path,
+            ) from None
+        raise
+    inferred = {
+        "format": fmt,
+        "notes": notes,
+        "topic": topic,
+        "messages": n,
+        "message_count_in_index": count,
+        "gyro_columns": ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z"],
+        "gyro_unit": "rad/s",
+        "accel_columns": ["linear_acceleration.x", "linear_acceleration.y", "linear_acceleration.z"],
+        "accel_unit": "m/s^2",
+        "time_source": {"header": "header.stamp", "receive": "bag receive time",
+                        "none": "stated sample rate (--sample-rate)"}[time_source],
+    }
+    sha = file_sha256(path)
+    if path.is_dir():
+        files = {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
+    else:
+        files = {path.name: sha}
+    return ImuLog(
+        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
+        inferred=inferred, files=files, topic=topic,
+    )
+
+
+def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu", storage="sqlite3"):
+    """Write sensor_msgs/msg/Imu messages to a ROS 1 bag, ROS 2 bag or MCAP file.
+
+    The kind follows the path: ``.bag`` a ROS 1 bag; ``.mcap`` a single MCAP
+    file; ``.db3`` a single ROS 2 SQLite file; anything else a ROS 2 bag
+    folder (with ``metadata.yaml``) in the given `storage`. Written with the
+    ``rosbags`` package; header.stamp and the receive time are both `time`
+    (offset by 1 s so that no stamp is 0). Orientation is unknown (its
+    covariance[0] = -1, as sensor_msgs/Imu specifies) and the covariances 0.
+
+    Parameters
+    ----------
+    path : str or Path
+        Where to write; must not exist.
+    time : array_like, shape (n,)
+        Time of each sample, >= 0. [s]
+    gyro : array_like, shape (n, 3)
+        Angular rate. [deg/s] (written as rad/s, the message's unit)
+    accel : array_like, shape (n, 3), optional
+        Specific force. [m/s^2] (zeros when None)
+    topic, frame_id : str
+        The topic and the header's frame id.
+    storage : {"sqlite3", "mcap"}
+        Storage of a ROS 2 bag folder.
+
+    Returns
+    -------
+    Path
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    if path.exists():
+        raise GyrolabError(f"{path}: exists; gyrolab does not overwrite logs")
+    choice(storage, ("sqlite3", "mcap"), "storage")
+    t = np.asarray(time, dtype=np.float64)
+    w = np.radians(np.asarray(gyro, dtype=np.float64))
+    a = np.zeros_like(w) if accel is None else np.asarray(accel, dtype=np.float64)
+    if t.ndim != 1 or w.shape != (t.size, 3) or a.shape != (t.size, 3):
+        raise GyrolabError(f"write_imu_bag needs time (n,), gyro (n, 3), accel (n, 3); got {t.shape}, {w.shape}, {a.shape}")
+    stamps = (np.rint(t * 1e9).astype(np.int64) + 1_000_000_000).tolist()
+    suffix = path.suffix.lower()
+    ros1 = suffix == ".bag"
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    types = store.types
+    Imu, Header, Time = types[IMU_MSGTYPE], types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    Vector3, Quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+    unknown = np.zeros(9)
+    unknown[0] = -1.0
+    zero = np.zeros(9)
+
+    def messages():
+        for i, ns in enumerate(stamps):
+            head = {"stamp": Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), "frame_id": frame_id}
+            if ros1:
+                head["seq"] = i
+            msg = Imu(
+                header=Header(**head),
+                orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=unknown,
+                angular_velocity=Vector3(x=w[i, 0], y=w[i, 1], z=w[i, 2]),
+                angular_velocity_covariance=zero,
+                linear_acceleration=Vector3(x=a[i, 0], y=a[i, 1], z=a[i, 2]),
+                linear_acceleration_covariance=zero,
+            )
+            yield ns, msg
+
+    if ros1:
+        from rosbags.rosbag1 import Writer
+
+        with Writer(path) as writer:
+            conn = writer.add_connection(topic, IMU_MSGTYPE, typestore=store)
+            for ns, msg in messages():
+                writer.write(conn, ns, store.serialize_ros1(msg, IMU_MSGTYPE))
+        return path
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    single = suffix in (".mcap", ".db3")
+    plugin = StoragePlugin.MCAP if (suffix == ".mcap" or (not single and storage == "mcap")) else StoragePlugin.SQLITE3
+    target = Path(tempfile.mkdtemp(prefix=".gyrolab-bag-", dir=path.parent)) / "bag" if single else path
+    try:
+        with Writer(target, version=9, storage_plugin=plugin) as writer:
+            conn = writer.add_connection(topic, IMU_MSGTYPE, typestore=store)
+            for ns, msg in messages():
+                writer.write(conn, ns, store.serialize_cdr(msg, IMU_MSGTYPE))
+        if single:
+            inner = next(p for p in target.iterdir() if p.suffix in (".mcap", ".db3"))
+            shutil.move(str(inner), path)
+    finally:
+        if single:
+            shutil.rmtree(target.parent, ignore_errors=True)
+    return path
