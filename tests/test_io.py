@@ -24,7 +24,7 @@ from gyrolab.io import (
     read_imu_log,
     write_imu_bag,
 )
-from gyrolab.io.rawlog import make_meta, write_raw_log
+from gyrolab.simulate import GyroNoise
 from gyrolab.timing import check_timing, find_outliers, replace_outliers, uniform_timing
 from gyrolab.units import STANDARD_GRAVITY
 
@@ -195,28 +195,19 @@ def test_parquet_selects_columns_and_reads_timestamp_type(tmp_path):
         read_imu_log(path, columns="gx [deg/s],gy [deg/s],gq", time_column="time")
 
 
-def _raw_log(folder, stem="raw", n=400, dt=0.01, rate_table=False):
-    """A simulated raw log written with gyrolab.io.rawlog: warming die, 1 g on z, and (rate_table) a ramp."""
-    from gyrolab.simulate import GyroNoise, simulate_log
-
+def _raw_log(write, folder, stem="raw", n=400, dt=0.01, rate_table=False):
+    """A simulated raw log: warming die, 1 g on z, and (rate_table) a 10 deg/s^2 ramp on x as the reference."""
     t = np.arange(n) * dt
     true = np.zeros((n, 3))
     if rate_table:
         true[:, 0] = 10.0 * t
-    sim = simulate_log(
-        true, dt, bias=[-3.34, 1.09, -0.5], temperature=25.0 + 2.0 * t / t[-1],
-        acceleration=[0.0, 0.0, 1.0], noise=GyroNoise(0.6, 0.0, 0.0), rng=RNG_SEED,
-    )
-    meta = make_meta(dt, description="test", provenance={"generator": "test"}, reference=rate_table)
-    reference = None
-    if rate_table:
-        reference = pd.DataFrame({"t_us": sim.frame["t_us"], "commanded_rate_dps": true[:, 0]})
-    write_raw_log(folder / stem, sim.frame, meta, reference, read_only=False)
-    return folder / f"{stem}.csv"
+    return write(folder, stem, true, dt, bias=[-3.34, 1.09, -0.5], temperature=25.0 + 2.0 * t / t[-1],
+                 acceleration=[0.0, 0.0, 1.0], noise=GyroNoise(0.6, 0.0, 0.0), seed=RNG_SEED,
+                 commanded=true[:, 0] if rate_table else None)
 
 
-def test_raw_log_is_read_in_physical_units(tmp_path):
-    path = _raw_log(tmp_path)
+def test_raw_log_is_read_in_physical_units(tmp_path, write_simulated_log):
+    path = _raw_log(write_simulated_log, tmp_path)
     counts = pd.read_csv(path)  # the file's integers, read independently of gyrolab
     log = read_imu_log(path)
     assert isinstance(log, ImuLog) and log.format == "gyrolab-raw-log"
@@ -227,13 +218,13 @@ def test_raw_log_is_read_in_physical_units(tmp_path):
     np.testing.assert_allclose(log.accel_g("z"), counts["az"].to_numpy() / 256.0, rtol=2e-16)  # back: 1 rounding
     assert set(log.files) == {"raw.csv", "raw.meta.json"}
     assert log.dt == 0.01 and log.sample_rate == 100.0  # the meta file's period, exactly
-    assert log.meta["provenance"] == {"generator": "test"}
+    assert log.meta["provenance"] == {"generator": "tests (simulated)", "seed": RNG_SEED}
     with pytest.raises(GyrolabError, match="does not apply to a gyrolab-raw-log"):
         read_imu_log(path, units="deg/s")
 
 
-def test_raw_log_carries_temperature_and_reference_equal_to_its_files(tmp_path):
-    path = _raw_log(tmp_path, stem="table", rate_table=True)
+def test_raw_log_carries_temperature_and_reference_equal_to_its_files(tmp_path, write_simulated_log):
+    path = _raw_log(write_simulated_log, tmp_path, stem="table", rate_table=True)
     counts = pd.read_csv(path)
     ref = np.loadtxt(tmp_path / "table.reference.csv", delimiter=",", skiprows=1)
     log = read_imu_log(path)

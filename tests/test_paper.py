@@ -16,8 +16,7 @@ import pytest
 from gyrolab import allan, evaluate, paper, paths
 from gyrolab.errors import GyrolabError, InputError
 from gyrolab.io import ImuLog, read_imu_log
-from gyrolab.io.rawlog import make_meta, write_raw_log
-from gyrolab.simulate import GyroNoise, simulate_log
+from gyrolab.simulate import GyroNoise
 
 DT = 0.1  # [s]
 BIAS = np.array([-3.34, 1.09, -0.5])  # A0 per axis [deg/s]
@@ -28,34 +27,24 @@ RAMP_S, HOLD_S, TOP_DPS = 50.0, 50.0, 20.0  # the rate table: 0 -> 20 deg/s in 5
 T_START, T_END = 25.0, 30.0  # the die warms linearly during the table run [degC]
 
 
-def _write(folder, name, true_rate, temperature, acceleration, noise, seed, commanded=None):
-    sim = simulate_log(true_rate, DT, bias=BIAS, temperature=temperature, acceleration=acceleration,
-                       noise=noise, rng=seed)
-    meta = make_meta(DT, description=name, provenance={"generator": "tests/test_paper.py", "seed": seed},
-                     reference=commanded is not None)
-    reference = None
-    if commanded is not None:
-        reference = pd.DataFrame({"t_us": sim.frame["t_us"], "commanded_rate_dps": commanded})
-    write_raw_log(folder / name, sim.frame, meta, reference, read_only=False)
-    return folder / f"{name}.csv"
-
-
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory):
+def logs(tmp_path_factory, write_simulated_log):
     folder = tmp_path_factory.mktemp("paper_logs")
     white = GyroNoise(angle_random_walk=ARW)
-    n = 1000
-    static = _write(folder, "static", np.zeros((n, 3)), np.full(n, 25.0), [0.0, 0.0, 1.0], white, seed=11)
+    n, long_n = 1000, 36_000
+    level = {"bias": BIAS, "acceleration": [0.0, 0.0, 1.0]}  # at rest, z up
+    static = write_simulated_log(folder, "static", np.zeros((n, 3)), DT, temperature=np.full(n, 25.0),
+                                 noise=white, seed=11, **level)
     # 1 h with bias instability, so that the fit finds N and B (qr_from_fit needs B or K for Q)
-    long_n = 36_000
-    noisy = GyroNoise(angle_random_walk=ARW, bias_instability=20.0)
-    noise = _write(folder, "noise", np.zeros((long_n, 3)), np.full(long_n, 25.0), [0.0, 0.0, 1.0], noisy, seed=12)
+    noise = write_simulated_log(folder, "noise", np.zeros((long_n, 3)), DT, temperature=np.full(long_n, 25.0),
+                                noise=GyroNoise(angle_random_walk=ARW, bias_instability=20.0), seed=12, **level)
     t = np.arange(n) * DT
     commanded = np.where(t < RAMP_S, TOP_DPS * t / RAMP_S, TOP_DPS)
     true = np.zeros((n, 3))
     true[:, 0] = commanded
     warming = T_START + (T_END - T_START) * t / t[-1]
-    table = _write(folder, "table", true, warming, [1.0, 0.0, 0.0], white, seed=13, commanded=commanded)
+    table = write_simulated_log(folder, "table", true, DT, bias=BIAS, temperature=warming,
+                                acceleration=[1.0, 0.0, 0.0], noise=white, seed=13, commanded=commanded)
     return {"static": static, "noise": noise, "table": table}
 
 
