@@ -1,4 +1,4 @@
-"""gyrolab.io and gyrolab.timing: every input format from files written here, timing and spike checks.
+"""gyrolab.io: every input format from files written here (timing and spike checks: test_timing.py).
 
 Each format is checked by writing known numbers with an independent writer
 (numpy/pandas text, pyarrow Parquet, gyrolab.logs raw logs, rosbags' own ROS 1,
@@ -8,7 +8,6 @@ ROS 2 and MCAP writers) and reading them back through ``read_imu_log``.
 from __future__ import annotations
 
 import hashlib
-import math
 
 import numpy as np
 import pandas as pd
@@ -24,7 +23,6 @@ from gyrolab.io import (
     read_imu_log,
     write_imu_bag,
 )
-from gyrolab.timing import check_timing, find_outliers, replace_outliers, uniform_timing
 
 RNG_SEED = 20240611
 
@@ -297,85 +295,3 @@ def test_file_sha256_of_a_folder_is_its_manifest_hash(tmp_path):
         f"{hashlib.sha256(data).hexdigest()}  {name}\n" for name, data in (("a.txt", b"alpha"), ("b.txt", b"beta"))
     )
     assert file_sha256(tmp_path / "d") == hashlib.sha256(manifest.encode()).hexdigest()
-
-
-# ---------------------------------------------------------------------------
-# timing
-
-
-def test_check_timing_measures_rate_jitter_and_gaps():
-    dt = 0.01
-    i = np.arange(10_000)
-    jitter = np.where(i % 4 == 0, 1e-5, 0.0)  # intervals: 1/4 are dt - 1e-5, 1/4 dt + 1e-5, 1/2 exact
-    t = i * dt + jitter
-    keep = np.ones(i.size, dtype=bool)
-    keep[[1000, 1001, 1002]] = False  # one gap of 3 dropped samples
-    keep[5000] = False  # one gap of 1
-    rep = check_timing(t[keep])
-    assert rep.sample_rate == pytest.approx(100.0, rel=1e-9)  # the median interval is an exact one
-    assert rep.n_gaps == 2 and rep.dropped_samples == 4 and rep.longest_gap_samples == 3
-    assert rep.longest_gap_seconds == pytest.approx(0.04, rel=1e-9)  # samples 999 -> 1003, both unjittered
-    # half the regular intervals deviate by 1e-5, half by 0: std 1e-5/sqrt(2); the 6 intervals the gaps
-    # removed shift the proportions by < 1e-3
-    assert rep.jitter_std == pytest.approx(1e-5 / math.sqrt(2), rel=1e-3)
-    assert rep.jitter_max == pytest.approx(1e-5, rel=1e-6)  # float rounding of i * dt only
-    assert [tuple(s) for s in rep.segments()] == [(0, 1000), (1000, 4997), (4997, 9996)]
-    assert rep.longest_segment() == (4997, 9996)
-
-
-def test_check_timing_rejects_backwards_and_duplicate_stamps_with_their_line():
-    t = np.arange(100) * 0.01
-    t[40] = t[38]
-    with pytest.raises(InputError, match=r"log.csv, line 42: timestamp of sample 40 .* is earlier"):
-        check_timing(t, file="log.csv", line_of=lambda k: k + 2)
-    t = np.arange(100) * 0.01
-    t[7] = t[6]
-    with pytest.raises(InputError, match=r"sample 7 .* repeats the one before"):
-        check_timing(t)
-    with pytest.raises(InputError, match=r"give a sample rate of 100 Hz but 120 Hz was stated"):
-        check_timing(np.arange(100) * 0.01, expected_rate=120.0)
-    rep = check_timing(np.arange(100) * 0.01, expected_rate=100.5)  # 0.5 % apart: within the 1 % tolerance
-    assert rep.expected_rate == 100.5
-
-
-def test_uniform_timing_has_no_jitter_or_gaps():
-    rep = uniform_timing(1000, 50.0)
-    assert rep.dt == 0.02 and rep.n_gaps == 0 and rep.duration == pytest.approx(19.98, rel=1e-12)
-
-
-# ---------------------------------------------------------------------------
-# spikes
-
-
-def test_find_outliers_finds_spikes_not_steps_or_drift():
-    rng = np.random.default_rng(RNG_SEED)
-    n = 1_000_000
-    x = 0.05 * rng.standard_normal(n) + np.cumsum(2e-4 * rng.standard_normal(n))  # white + random walk
-    x[500_000:] += 2.0  # a step of 28 sigma of the difference: a real change of rate, not a glitch
-    spikes = [1234, 777_777, 999_000]
-    x[spikes] += np.array([1.0, -2.0, 0.8])  # 16, 32 and 13 sigma of the difference
-    rep = find_outliers(x)
-    assert rep.index.tolist() == spikes
-    assert rep.scale == pytest.approx(0.05 * math.sqrt(2), rel=0.01)  # MAD of the difference of white noise
-    clean = 0.05 * np.random.default_rng(RNG_SEED + 1).standard_normal(n)
-    assert find_outliers(clean).count == 0  # k = 8: false-alarm probability < 1e-14 per sample
-
-
-def test_find_outliers_on_quantised_data_falls_back_to_std():
-    x = np.zeros(1000)
-    x[::50] = 1.0 / 131  # one-count blips: the MAD of the difference is 0
-    rep = find_outliers(x)
-    assert rep.scale == pytest.approx(np.std(np.diff(x)), rel=1e-12)
-    # std(diff) = 1 LSB * sqrt(2/50) = 0.2 LSB, so a one-LSB blip stands 5 "sigma" out: kept at k = 8,
-    assert rep.count == 0
-    assert find_outliers(x, threshold=3).index.tolist() == list(range(0, 1000, 50))[1:]  # flagged at k = 3
-    assert find_outliers(np.full(100, 2.0)).count == 0  # constant: no scale, no spikes
-
-
-def test_replace_outliers_uses_the_median_of_good_neighbours():
-    x = np.array([1.0, 2.0, 3.0, 100.0, 5.0, 6.0, 7.0])
-    y = replace_outliers(x, [3])
-    assert y[3] == np.median([2.0, 3.0, 5.0, 6.0])
-    assert x[3] == 100.0  # input untouched
-    y = replace_outliers(x, [3, 4])
-    assert y[3] == np.median([2.0, 3.0, 6.0]) and y[4] == np.median([3.0, 6.0, 7.0])
