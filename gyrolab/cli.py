@@ -386,7 +386,7 @@ def characterize(
     threshold = OUTLIER_THRESHOLD if outlier_threshold is None else positive(
         outlier_threshold, "--outlier-threshold", "robust standard deviations"
     )
-    notes = list(log.inferred.get("notes", []))
+    notes = list(log.inferred.get("notes", [])) + list(log.timing.notes)
     progress(
         f"timing: {log.timing.sample_rate:.6g} Hz, {log.timing.n_gaps} gap(s), "
         f"jitter {log.timing.jitter_std:.3g} s"
