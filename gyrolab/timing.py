@@ -410,11 +410,13 @@ def check_timing(time, expected_rate=None, *, file=None, line_of=None, tolerance
 
 def _refuse_not_increasing(t, d, span, file, line_of):
     """Raise InputError at the first stamp not later than the one before, with how many there are."""
+    bad = d <= 0
+    if not bad.any():
+        return
+    i = int(np.argmax(bad)) + 1
+    del bad
     back = int(np.count_nonzero(d < 0))
     same = int(np.count_nonzero(d == 0))
-    if not back and not same:
-        return
-    i = int(np.argmax(d <= 0)) + 1
     n_int = d.size
     kind = "repeats the one before" if d[i - 1] == 0 else "is earlier than the one before"
     median = float(np.median(d))  # a copy of the intervals: affordable on the way to a refusal
