@@ -31,7 +31,10 @@ same way. When ``Q/R`` is so small that the gain never settles within the
 record, the recursion simply runs to the end, still compiled.
 
 Public functions: :func:`kalman_filter`, :func:`rts_smoother`,
-:func:`steady_state`, :func:`equivalent_lowpass`, :func:`noise_to_qr`.
+:func:`steady_state`, :func:`equivalent_lowpass`, :func:`noise_to_qr`, and
+the single steps :func:`predict` and :func:`update` on floats (filterpy's
+``filterpy.kalman.predict`` / ``update`` in one dimension), for a filter
+written out by hand: a loop of them gives :func:`kalman_filter`'s numbers.
 """
 
 from __future__ import annotations
@@ -56,6 +59,8 @@ __all__ = [
     "steady_state",
     "equivalent_lowpass",
     "noise_to_qr",
+    "predict",
+    "update",
 ]
 
 # Peak of the Allan deviation of a unit-variance first-order Gauss-Markov
@@ -284,6 +289,105 @@ def _forward(y, q, r, x0, p0):
 
 
 # ---------------------------------------------------------------------- public
+
+
+def predict(x, P, F=1.0, Q=0.0):
+    """One prediction step (eqs. 8 and 10) on floats: the prior of the next sample.
+
+    The one-dimensional case of filterpy's ``filterpy.kalman.predict(x, P, F,
+    Q)`` (without its control input and fading memory)::
+
+        x_pred = F x,    P_pred = F P F + Q.
+
+    With the paper's ``F = Phi = 1`` this is eq. 8 (``x_pred = x_hat``) and eq.
+    10 (``P_pred = P + Q``), the same floating-point operations as
+    :func:`kalman_filter`.
+
+    Parameters
+    ----------
+    x : float
+        State estimate x_hat_{n-1}. [deg/s]
+    P : float
+        Its variance P_{n-1}, >= 0. [(deg/s)^2]
+    F : float
+        State transition Phi; the paper's is 1. [1]
+    Q : float
+        Process noise variance per step, >= 0. [(deg/s)^2 per step]
+
+    Returns
+    -------
+    x : float
+        Prior state x_pred. [deg/s]
+    P : float
+        Prior variance P_pred. [(deg/s)^2]
+
+    Examples
+    --------
+    >>> predict(2.0, 0.5, Q=0.1)
+    (2.0, 0.6)
+    """
+    x, P, F = _finite(x, "x", "deg/s"), nonnegative(P, "P", "(deg/s)^2"), _finite(F, "F", "1")
+    Q = nonnegative(Q, "Q", "(deg/s)^2 per step")
+    return F * x, F * P * F + Q
+
+
+def update(x, P, z, R, H=1.0):
+    """One measurement update (eqs. 11, 9 and 12) on floats: the posterior.
+
+    The one-dimensional case of filterpy's ``filterpy.kalman.update(x, P, z, R,
+    H)``, returning ``(x, P)``::
+
+        S = H P H + R,    K = P H / S,
+        x_hat = x + K (z - H x),    P_post = (1 - K H) P.
+
+    ``P_post`` is evaluated as ``K R / H`` (equal to ``(1 - K H) P`` in exact
+    arithmetic, without the cancellation of ``1 - K H`` when K H -> 1); with
+    the paper's ``H = C = 1`` that is ``K R``, the operation
+    :func:`kalman_filter` uses. filterpy evaluates the Joseph form
+    ``(1 - K H)^2 P + K^2 R``, the same number to rounding. With ``H = 0`` the
+    measurement carries no information and ``(x, P)`` come back unchanged.
+
+    Parameters
+    ----------
+    x : float
+        Prior state x_pred. [deg/s]
+    P : float
+        Prior variance P_pred, >= 0. [(deg/s)^2]
+    z : float
+        The measurement y_n. [deg/s]
+    R : float
+        Measurement noise variance, > 0. [(deg/s)^2]
+    H : float
+        Measurement matrix C; the paper's is 1. [1]
+
+    Returns
+    -------
+    x : float
+        Posterior state x_hat_n. [deg/s]
+    P : float
+        Posterior variance P_n. [(deg/s)^2]
+
+    Examples
+    --------
+    >>> update(0.0, 1.0, z=1.0, R=1.0)
+    (0.5, 0.5)
+    """
+    x, P = _finite(x, "x", "deg/s"), nonnegative(P, "P", "(deg/s)^2")
+    z, R, H = _finite(z, "z", "deg/s"), positive(R, "R", "(deg/s)^2"), _finite(H, "H", "1")
+    if H == 0.0:
+        return x, P
+    k = P * H / (H * P * H + R)  # eq. 11
+    return x + k * (z - H * x), k * R / H  # eqs. 9 and 12
+
+
+def _finite(value, name, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise GyrolabError(f"{name} must be a number [{unit}], got {value!r}") from None
+    if not math.isfinite(v):
+        raise GyrolabError(f"{name} must be finite [{unit}], got {value!r}")
+    return v
 
 
 def kalman_filter(measurements, q, r, x0=None, p0=1.0):

@@ -13,6 +13,8 @@ import math
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
+from filterpy.kalman import predict as fp_predict
+from filterpy.kalman import update as fp_update
 from scipy.linalg import solve_discrete_are
 from scipy.optimize import minimize_scalar
 from scipy.signal import freqz
@@ -22,8 +24,10 @@ from gyrolab.kalman import (
     equivalent_lowpass,
     kalman_filter,
     noise_to_qr,
+    predict,
     rts_smoother,
     steady_state,
+    update,
 )
 
 EPS = np.finfo(float).eps
@@ -179,6 +183,61 @@ def test_filter_matches_per_step_equations(name):
     res = kalman_filter(y, q, r, x0=x0, p0=p0)
     for field, key in (("estimate", "x"), ("variance", "P"), ("gain", "K"), ("prior_variance", "Pp")):
         assert _maxabs(getattr(res, field), slow[key]) <= TOL, field  # TOL: see above
+
+
+# ------------------------------------------------------- predict / update on floats
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_predict_update_loop_reproduces_the_batch_filter(name):
+    # A loop of the single steps is the filter written out by hand; it must give
+    # kalman_filter's estimates and variances. 1e-14: the steps do the batch
+    # path's operations in the same order (F = H = 1 multiply exactly), so only
+    # the settled-gain fast path's floating-point 2-cycle can differ, by one ulp
+    # of K R at every other sample (<= 1e-17 here) and, through eq. 9, by one
+    # ulp of the estimate (<= 7e-15 at 60 deg/s).
+    y, q, r, x0, p0 = _case(name)
+    res = kalman_filter(y, q, r, x0=x0, p0=p0)
+    x, p = (y[0] if x0 is None else x0), p0
+    est, var = np.empty(y.size), np.empty(y.size)
+    for i, z in enumerate(y.tolist()):
+        x, p = predict(x, p, Q=q)
+        x, p = update(x, p, z, r)
+        est[i], var[i] = x, p
+    assert _maxabs(est, res.estimate) <= 1e-14
+    assert _maxabs(var, res.variance) <= 1e-14
+
+
+@pytest.mark.parametrize("x, P, F, Q, z, R, H", [
+    (0.0, 1.0, 1.0, 1e-4, 0.3, 1e-2, 1.0),     # the paper's Phi = C = 1
+    (30.0, 0.25, 0.9, 0.5, 28.0, 2.0, 1.0),    # a decaying state
+    (-3.0, 4.0, 1.0, 0.0, 1.0, 0.5, 2.5),      # a scaled measurement, no process noise
+    (5.0, 1e-6, 1.1, 1e-3, 5.2, 1e3, -0.7),    # tiny prior variance, noisy measurement
+])
+def test_predict_and_update_agree_with_filterpy(x, P, F, Q, z, R, H):
+    # filterpy's predict/update are the 1-D reference (given np.float64, as it
+    # needs .ndim). Its update evaluates the Joseph form (1-KH)^2 P + K^2 R where
+    # gyrolab takes K R / H: equal in exact arithmetic, so 8 ulp of each value.
+    xp, pp = predict(x, P, F=F, Q=Q)
+    xr, pr = fp_predict(np.float64(x), np.float64(P), F=F, Q=Q)
+    assert xp == pytest.approx(float(np.squeeze(xr)), rel=8 * EPS, abs=0)
+    assert pp == pytest.approx(float(np.squeeze(pr)), rel=8 * EPS, abs=0)
+    xu, pu = update(xp, pp, z, R, H=H)
+    xr, pr = fp_update(np.float64(xp), np.float64(pp), z, R, H=H)
+    assert xu == pytest.approx(float(np.squeeze(xr)), rel=8 * EPS, abs=0)
+    assert pu == pytest.approx(float(np.squeeze(pr)), rel=8 * EPS, abs=0)
+    assert isinstance(xu, float) and isinstance(pu, float)
+
+
+def test_update_without_information_and_bad_steps():
+    # H = 0: the measurement says nothing about the state (K = 0)
+    assert update(2.0, 3.0, 100.0, 1.0, H=0.0) == (2.0, 3.0)
+    with pytest.raises(GyrolabError, match=r"R must be a positive.*\[\(deg/s\)\^2\]"):
+        update(0.0, 1.0, 1.0, 0.0)
+    with pytest.raises(GyrolabError, match=r"P must be a non-negative"):
+        predict(0.0, -1.0)
+    with pytest.raises(GyrolabError, match=r"z must be finite"):
+        update(0.0, 1.0, math.nan, 1.0)
 
 
 @pytest.mark.parametrize("q, step_at, n", [(1e-8, 16_000, 30_000), (1e-10, 142_000, 160_000)])
