@@ -31,7 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels
-from .units import _RATE_UNITS, _SYSTEMS, UNITS, _factor, convert_term  # noqa: F401 (UNITS, convert_term re-exported)
+from .units import FLICKER_FLOOR as _SQRT_2LN2_PI
+from .units import RATE_UNITS as _RATE_UNITS
+from .units import SYSTEMS as _SYSTEMS
+from .units import UNITS, convert_term  # noqa: F401 (UNITS, convert_term re-exported)
+from .units import term_factor as _factor
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
 
@@ -59,7 +63,6 @@ NOISE_ID_MIN_POINTS = 30
 
 _TAU_GRIDS = ("paper", "octave", "log")
 _REL_TAU_TOL = 1e-6
-_SQRT_2LN2_PI = math.sqrt(2.0 * math.log(2.0) / math.pi)  # 0.6643, B's flat-floor factor
 
 
 class GyrolabWarning(UserWarning):

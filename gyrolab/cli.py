@@ -11,8 +11,11 @@ Every option, output file and unit is documented in the README (Command line ref
 ``gyrolab: error: <file>, line L, column C: what; what to do``, and exit
 status 2; input files are only read.
 
-:func:`characterize` and :func:`write_outputs` are the library side of
-``gyrolab characterize``, usable from a notebook.
+This module parses, calls and prints; the analysis is
+:func:`gyrolab.characterize.characterize` and :func:`gyrolab.characterize.write_outputs`,
+usable from a notebook. The library is imported when a command runs, not when
+the module loads, so that ``gyrolab --help`` answers in a quarter of a second
+instead of about two (numba, pandas, matplotlib).
 """
 
 from __future__ import annotations
@@ -23,66 +26,29 @@ import math
 import os
 import sys
 import time as _time
-import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from ._validate import choice, positive
-from .errors import GyrolabError, InputError
+from ._validate import positive
+from .errors import GyrolabError
+from .units import DEFAULT_TERMS, convert_term
 
-__all__ = [
-    "DEFAULT_TERMS",
-    "MIN_SAMPLES",
-    "Characterization",
-    "characterize",
-    "write_outputs",
-    "build_parser",
-    "main",
-]
+__all__ = ["build_parser", "main"]
 
-#: Noise terms fitted by default (IEEE Std 952 symbols; the weighted fit is
-#: non-negative, so a term the data do not show comes out 0). The rate ramp R
-#: is left out: in a static log an upturn at long tau is what the rate random
-#: walk K describes (and what Kalibr needs), and R competes with K for it;
-#: ``terms=("Q", "N", "B", "K", "R")`` (``--terms Q,N,B,K,R``) puts it back.
-DEFAULT_TERMS = ("Q", "N", "B", "K")
-#: Fewest samples ``characterize`` accepts (an Allan curve needs a few decades of tau).
-MIN_SAMPLES = 100
-#: Output files of ``gyrolab characterize``.
-OUTPUT_FILES = ("characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml")
-
-_TERM_NAMES = {
-    "Q": "quantization",
-    "N": "angle_random_walk",
-    "B": "bias_instability",
-    "K": "rate_random_walk",
-    "R": "rate_ramp",
+#: Library parameter of :func:`gyrolab.characterize.characterize` -> the flag that sets it.
+CHARACTERIZE_FLAGS = {
+    "gaps": "--gaps",
+    "outliers": "--outliers",
+    "outlier_threshold": "--outlier-threshold",
+    "per_decade": "--per-decade",
+    "confidence": "--confidence",
+    "method": "--fit",
+    "terms": "--terms",
+    "fit_tau_range[0]": "--fit-tau-min",
+    "fit_tau_range[1]": "--fit-tau-max",
 }
-# Accelerometer terms in SI, from the fit's base values (input unit m/s^2):
-# symbol -> (name, unit).
-_ACCEL_TERMS = {
-    "Q": ("quantization", "m/s"),
-    "N": ("velocity_random_walk", "m/s^2/sqrt(Hz)"),
-    "B": ("bias_instability", "m/s^2"),
-    "K": ("acceleration_random_walk", "m/s^3/sqrt(Hz)"),
-    "R": ("acceleration_ramp", "m/s^3"),
-}
-_METHOD_TEXT = {
-    "weighted": (
-        "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "
-        "basis (eq. 14: sigma^2 = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2), "
-        "weights 1/standard error from the Greenhall edf; uncertainty 1 sigma from the fit covariance "
-        "(optimistic: neighbouring Allan points are correlated)"
-    ),
-    "ols": (
-        "ordinary least squares of the overlapping Allan variance on tau^n, n = -2..2 (the paper's eq. 14); "
-        "uncertainty 1 sigma from the sandwich covariance"
-    ),
-}
-
 
 # ---------------------------------------------------------------------------
 # progress
@@ -100,616 +66,45 @@ class _Progress:
             print(f"gyrolab: [{_time.perf_counter() - self.start:6.1f} s] {message}", file=sys.stderr, flush=True)
 
 
-def _no_progress(message):
-    return None
-
-
-# ---------------------------------------------------------------------------
-# the analysis
-
-
-@dataclass
-class Characterization:
-    """What ``gyrolab characterize`` found in a log.
-
-    Attributes
-    ----------
-    summary : dict
-        The content of ``characterization.json`` (JSON-ready, no NaN).
-    allan : dict
-        ``{(sensor, axis): AllanResult}``, sensor ``"gyro"`` [deg/s] or ``"accel"`` [m/s^2].
-    fits : dict
-        ``{(sensor, axis): NoiseFit}``, same keys.
-    kalibr : dict
-        The values of ``kalibr_imu.yaml``.
-    kalibr_comments : list of str
-        The comment lines of ``kalibr_imu.yaml``.
-    notes : list of str
-        Things the user should know (gaps split off, outliers, skipped parts).
-    """
-
-    summary: dict
-    allan: dict = field(default_factory=dict)
-    fits: dict = field(default_factory=dict)
-    kalibr: dict = field(default_factory=dict)
-    kalibr_comments: list = field(default_factory=list)
-    notes: list = field(default_factory=list)
-
-
-def _finite_or_none(v):
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def _apply_gap_policy(log, gaps, notes):
-    from .timing import GAP_POLICIES
-
-    choice(gaps, GAP_POLICIES, "gap policy (--gaps)")
-    t = log.timing
-    info = {"policy": gaps}
-    if t.n_gaps == 0:
-        info["action"] = "none needed (no gaps)"
-        return log, info
-    start, stop = t.longest_segment()
-    first = int(t.gap_index[0])
-    if gaps == "refuse":
-        where = {}
-        if log.line_of is not None:
-            line = log.line_of(first)
-            if line is not None:
-                where["line"] = line
-        raise InputError(
-            f"{t.n_gaps} gap(s) in the time stamps: {t.dropped_samples} dropped sample(s), the longest "
-            f"{t.longest_gap_samples} sample(s) = {t.longest_gap_seconds:.6g} s; the first ends at sample {first} "
-            f"(the interval after t = {float(t.gap_time[0]):.6g} s)",
-            f"pass --gaps split to analyse the longest gap-free segment ({stop - start} samples, "
-            f"{(stop - start) * t.dt:.6g} s), or --gaps ignore to treat the samples as contiguous",
-            file=log.path,
-            **where,
-        )
-    if gaps == "split":
-        seg = log.segment(start, stop)
-        info["action"] = (
-            f"split at {t.n_gaps} gap(s); analysed the longest gap-free segment, samples {start}..{stop - 1} "
-            f"({stop - start} of {t.n_samples})"
-        )
-        info["segment"] = {"start": start, "stop": stop, "samples": stop - start}
-        notes.append(info["action"])
-        return seg, info
-    info["action"] = (
-        f"ignored: the {t.n_gaps} gap(s) ({t.dropped_samples} dropped samples) were treated as contiguous "
-        "samples at the median interval; Allan values at long tau are slightly biased"
-    )
-    notes.append(info["action"])
-    return log, info
-
-
-def _outliers(log, sensor, arrays, policy, threshold, notes, offset=0):
-    """Find (and with policy "exclude" replace) spikes; indices reported in the whole log's numbering."""
-    from .timing import find_outliers, replace_outliers
-
-    report = {}
-    out = {}
-    for axis, x in arrays.items():
-        found = find_outliers(x, threshold)
-        idx = found.index
-        times = log.time[idx] if log.time is not None else idx * log.dt
-        entry = {
-            "count": found.count,
-            "robust_sigma_of_first_difference": found.scale,
-            "indices": (idx[:100] + offset).tolist(),
-            "times_s": [float(v) for v in times[:100]],
-            "listed_note": "all" if found.count <= 100 else f"the first 100 of {found.count}",
-            "replaced": False,
-        }
-        if found.count and policy == "exclude":
-            x = replace_outliers(x, idx)
-            entry["replaced"] = True
-            entry["replacement"] = "median of the nearest good neighbours (i-2, i-1, i+1, i+2)"
-            notes.append(f"{sensor} {axis}: {found.count} spike(s) replaced by the median of their neighbours")
-        elif found.count:
-            notes.append(
-                f"{sensor} {axis}: {found.count} spike(s) found and kept (they inflate the short-tau Allan "
-                "deviation; --outliers exclude replaces them)"
-            )
-        report[axis] = entry
-        out[axis] = x
-    return out, report
-
-
-def _allan_and_fit(x, dt, *, per_decade, confidence, method, terms, tau_range, rate_unit, label, notes):
-    from .allan import allan_deviation, fit_noise_terms, read_off_terms
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        result = allan_deviation(x, dt, taus="log", per_decade=per_decade, confidence=confidence)
-        fit = fit_noise_terms(result, method, terms=terms, tau_range=tau_range, rate_unit=rate_unit)
-        readoff = read_off_terms(result)
-    for w in caught:
-        notes.append(f"{label}: {w.message}")
-    return result, fit, readoff
-
-
-def _term_entry(term, system_units):
-    entry = {
-        "symbol": term.symbol,
-        "defined": bool(term.defined),
-        "note": term.note or None,
-    }
-    for system in ("datasheet", "si", "base"):
-        value, unc, unit = term.in_units(system)
-        entry[system] = {"value": _finite_or_none(value), "uncertainty": _finite_or_none(unc), "unit": unit}
-    entry["value"] = entry[system_units]["value"]
-    entry["uncertainty"] = entry[system_units]["uncertainty"]
-    entry["unit"] = entry[system_units]["unit"]
-    return entry
-
-
-def _accel_term_entry(term):
-    name, unit = _ACCEL_TERMS[term.symbol]
-    return {
-        "symbol": term.symbol,
-        "defined": bool(term.defined),
-        "note": term.note or None,
-        "value": _finite_or_none(term.value),
-        "uncertainty": _finite_or_none(term.uncertainty),
-        "unit": unit,
-    }, name
-
-
-#: The Allan minimum is searched over cluster times with at least this many
-#: non-overlapping clusters (m <= n / 10): beyond, a point has so few degrees
-#: of freedom that the lowest of them is mostly chance, and min/0.664 would
-#: understate B.
-MIN_CLUSTERS_AT_MINIMUM = 10
-
-
-def _allan_minimum(result, sensor):
-    """The Allan minimum and the datasheet-style bias instability min(sigma) / 0.664."""
-    from .allan import convert_term
-
-    ok = np.asarray(result.m) * MIN_CLUSTERS_AT_MINIMUM <= result.n_samples
-    if not ok.any():
-        ok[0] = True
-    cand = np.flatnonzero(ok)
-    k = int(cand[np.argmin(np.asarray(result.deviation)[cand])])
-    b = float(result.deviation[k]) / math.sqrt(2.0 * math.log(2.0) / math.pi)  # IEEE Std 952 C.1.3
-    if sensor == "gyro":
-        value, unit = convert_term("B", b, "datasheet")
-    else:
-        value, unit = b, "m/s^2"
-    return {
-        "tau_s": float(result.tau[k]),
-        "deviation": float(result.deviation[k]),
-        "deviation_ci": [float(result.ci_low[k]), float(result.ci_high[k])],
-        "bias_instability": {
-            "value": value,
-            "unit": unit,
-            "method": "min over tau of sigma(tau) / sqrt(2 ln 2 / pi) = min / 0.664 (the datasheet "
-                      "convention; an upper bound on B where other terms add at that tau), over the taus "
-                      f"with at least {MIN_CLUSTERS_AT_MINIMUM} non-overlapping clusters (tau <= "
-                      f"{float(result.tau[cand[-1]]):.6g} s)",
-        },
-        "clusters_at_minimum": int(result.n_samples // max(int(result.m[k]), 1)),
-    }
-
-
-def _kalman_entry(fit, result):
-    from .kalman import qr_from_fit
-
-    entry = {
-        "description": (
-            "q, r of the paper's scalar Kalman filter (eqs. 7-12) from the fitted terms by "
-            "gyrolab.kalman.qr_from_fit: r = N^2/dt; q = K^2 dt plus a Gauss-Markov stand-in for B "
-            "with correlation time T_c = (tau at the Allan minimum)/1.89"
-        ),
-    }
-    try:
-        tuning = qr_from_fit(fit, result)
-    except GyrolabError as exc:
-        entry.update(q=None, r=None, correlation_time_s=None, note=str(exc))
-        return entry
-    entry.update(q=tuning.q, r=tuning.r, q_unit="(deg/s)^2 per step", r_unit="(deg/s)^2",
-                 correlation_time_s=tuning.correlation_time, note=tuning.source)
-    return entry
-
-
-def characterize(
-    log,
-    *,
-    gaps="refuse",
-    outliers="keep",
-    outlier_threshold=None,
-    per_decade=10,
-    confidence=0.683,
-    method="weighted",
-    terms=DEFAULT_TERMS,
-    fit_tau_range=None,
-    progress=None,
-):
-    """Characterise the noise of an IMU log: Allan deviation, noise terms, Kalman and Kalibr values.
-
-    Per gyro (and accelerometer) axis: the overlapping Allan deviation on a
-    log grid of cluster times with confidence intervals
-    (:func:`gyrolab.allan.allan_deviation`), the noise-term fit of eq. 14
-    (:func:`gyrolab.allan.fit_noise_terms`), the slope read-offs as a
-    cross-check, and the Kalman filter's q, r (:func:`gyrolab.kalman.noise_to_qr`).
-
-    Parameters
-    ----------
-    log : gyrolab.io.ImuLog
-        From :func:`gyrolab.io.read_imu_log`.
-    gaps : {"refuse", "split", "ignore"}
-        What to do when the timestamps show dropped samples: raise an
-        InputError saying so (default), analyse the longest gap-free segment,
-        or treat the samples as contiguous. Never interpolated.
-    outliers : {"keep", "exclude"}
-        Single-sample spikes (:func:`gyrolab.timing.find_outliers`) are always
-        reported; ``"exclude"`` replaces each by the median of its nearest good
-        neighbours (:func:`gyrolab.timing.replace_outliers`) before the analysis.
-    outlier_threshold : float, optional
-        Spike threshold in robust standard deviations of the first difference
-        (default :data:`gyrolab.timing.OUTLIER_THRESHOLD`, 8). [1]
-    per_decade : int
-        Cluster times per decade of the log grid.
-    confidence : float
-        Two-sided confidence level of the Allan intervals (0.683 = 1 sigma). [1]
-    method : {"weighted", "ols"}
-        Noise-term fit (see :func:`gyrolab.allan.fit_noise_terms`).
-    terms : sequence of {"Q", "N", "B", "K", "R"}
-        The terms fitted.
-    fit_tau_range : (float or None, float or None), optional
-        Fit only the Allan points with tau in this range, e.g. ``(0.2, None)``
-        to leave out the shortest cluster times where a sensor's anti-alias
-        filter bends the curve. [s]
-    progress : callable, optional
-        Called with a short message at each stage.
-
-    Returns
-    -------
-    Characterization
-
-    Raises
-    ------
-    InputError
-        Gaps with ``gaps="refuse"``, a log too short (fewer than
-        :data:`MIN_SAMPLES` samples), or anything the Allan analysis rejects.
-    """
-    from .kalibr import kalibr_values, rrw_upper_bound
-    from .timing import OUTLIER_POLICIES, OUTLIER_THRESHOLD
-
-    progress = progress or _no_progress
-    choice(outliers, OUTLIER_POLICIES, "outlier policy (--outliers)")
-    choice(method, ("weighted", "ols"), "fit method (--fit)")
-    threshold = OUTLIER_THRESHOLD if outlier_threshold is None else positive(
-        outlier_threshold, "--outlier-threshold", "robust standard deviations"
-    )
-    notes = list(log.inferred.get("notes", []))
-    progress(
-        f"timing: {log.timing.sample_rate:.6g} Hz, {log.timing.n_gaps} gap(s), "
-        f"jitter {log.timing.jitter_std:.3g} s"
-    )
-    full_timing = log.timing
-    log, gap_info = _apply_gap_policy(log, gaps, notes)
-    n = log.n_samples
-    if n < MIN_SAMPLES:
-        raise InputError(
-            f"has {n} samples{' in its longest gap-free segment' if gap_info.get('segment') else ''}; "
-            f"an Allan analysis needs at least {MIN_SAMPLES}",
-            "record a longer log (hours, for bias instability and rate random walk)",
-            file=log.path,
-        )
-    dt = log.dt
-
-    sensors = [("gyro", log.gyro)]
-    if log.accel:
-        sensors.append(("accel", log.accel))
-    allan, fits, summary_sensors, outlier_report = {}, {}, {}, {}
-    kal_gyro, kal_accel = {}, {}
-    kalibr_notes = []
-    for sensor, arrays in sensors:
-        progress(f"outliers: {sensor}")
-        arrays, outlier_report[sensor] = _outliers(
-            log, sensor, arrays, outliers, threshold, notes, offset=gap_info.get("segment", {}).get("start", 0)
-        )
-        axes_out = {}
-        for axis, x in arrays.items():
-            label = f"{sensor} {axis}"
-            if x[0] == x[-1] and np.all(x == x[0]):
-                if sensor == "accel":
-                    notes.append(f"{label} is constant ({x[0]:g} m/s^2 in every sample): not analysed")
-                    continue
-                raise InputError(
-                    f"the gyro {axis} axis is constant ({x[0]:g} deg/s in every sample): there is no noise to analyse",
-                    "check the column and the units (a gyro at rest still shows noise)",
-                    file=log.path,
-                )
-            progress(f"Allan deviation and fit: {label} ({x.size} samples)")
-            result, fit, readoff = _allan_and_fit(
-                x, dt, per_decade=per_decade, confidence=confidence, method=method, terms=terms,
-                tau_range=fit_tau_range, rate_unit="deg/s", label=label, notes=notes,
-            )
-            allan[(sensor, axis)] = result
-            fits[(sensor, axis)] = fit
-            entry = {
-                "mean": float(np.mean(x)),
-                "std": float(np.std(x)),
-                "unit": "deg/s" if sensor == "gyro" else "m/s^2",
-                "fit": {
-                    "method": method,
-                    "terms": list(fit.terms),
-                    "tau_range_s": [float(fit.tau[0]), float(fit.tau[-1])],
-                    "points": int(fit.tau.size),
-                    "chi2": _finite_or_none(fit.chi2),
-                    "dof": int(fit.dof),
-                },
-                "allan_minimum": _allan_minimum(result, sensor),
-            }
-            terms_out = {}
-            for sym, term in fit.terms.items():
-                if sensor == "gyro":
-                    terms_out[_TERM_NAMES[sym]] = _term_entry(term, "datasheet")
-                else:
-                    e, name = _accel_term_entry(term)
-                    terms_out[name] = e
-            for name in terms_out:
-                terms_out[name]["method"] = _METHOD_TEXT[method]
-            entry["terms"] = terms_out
-            ro = {}
-            for sym, r in readoff.items():
-                name = _TERM_NAMES[sym] if sensor == "gyro" else _ACCEL_TERMS[sym][0]
-                if r.value is None:
-                    ro[name] = {"value": None, "reason": r.reason}
-                elif sensor == "gyro":
-                    from .allan import convert_term
-
-                    v, unit = convert_term(sym, r.value, "datasheet")
-                    ro[name] = {"value": v, "unit": unit, "taus_s": [float(t) for t in r.taus]}
-                else:
-                    ro[name] = {"value": r.value, "unit": _ACCEL_TERMS[sym][1], "taus_s": [float(t) for t in r.taus]}
-            entry["read_off"] = ro
-            entry["read_off"]["method"] = (
-                "classic slope read-offs (IEEE Std 952 Annex C): N at tau = 1 s on the -1/2 slope line, "
-                "K at tau = 3 s on the +1/2 line, B = min(sigma over the flat part)/0.664"
-            )
-            # Kalibr: N and K in SI; K replaced by an upper bound when the fit found none.
-            n_val = fit.angle_random_walk or 0.0
-            k_val = fit.rate_random_walk or 0.0
-            k_source = "fit"
-            if not k_val > 0:
-                k_val = rrw_upper_bound(result)
-                k_source = "upper bound sqrt(3 sigma_hi^2 / tau), minimum over tau (the fit found no random walk)"
-                kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote its upper bound instead")
-            if sensor == "gyro":
-                kal_gyro[axis] = (math.radians(n_val), math.radians(k_val))
-                entry["kalman"] = _kalman_entry(fit, result)
-            else:
-                kal_accel[axis] = (n_val, k_val)
-            entry["kalibr"] = {
-                "noise_density": kal_gyro[axis][0] if sensor == "gyro" else n_val,
-                "random_walk": kal_gyro[axis][1] if sensor == "gyro" else k_val,
-                "noise_density_unit": "rad/s/sqrt(Hz)" if sensor == "gyro" else "m/s^2/sqrt(Hz)",
-                "random_walk_unit": "rad/s^2/sqrt(Hz)" if sensor == "gyro" else "m/s^3/sqrt(Hz)",
-                "random_walk_source": k_source,
-            }
-            axes_out[axis] = entry
-        summary_sensors[sensor] = axes_out
-
-    progress("collecting results")
-    topic = log.topic or "/imu0"
-    kalibr = kalibr_values(kal_gyro, log.sample_rate, accel=kal_accel or None, rostopic=topic)
-    comments = [
-        f"Kalibr IMU noise parameters written by gyrolab {__version__} (gyrolab characterize).",
-        f"Log: {log.path.name}  sha256 {log.sha256}",
-        "Continuous-time values: noise densities are N (angle / velocity random walk), random walks are K",
-        "(rate / acceleration random walk: the bias as Brownian motion), NOT the bias instability B.",
-        "Each value is the largest over the axes (Kalibr takes one per sensor); per axis, "
-        "see characterization.json:",
-    ]
-    for axis, (nd, rw) in kal_gyro.items():
-        comments.append(f"  gyro {axis}: noise_density {nd:.6g} rad/s/sqrt(Hz), random_walk {rw:.6g} rad/s^2/sqrt(Hz)")
-    for axis, (nd, rw) in kal_accel.items():
-        comments.append(f"  accel {axis}: noise_density {nd:.6g} m/s^2/sqrt(Hz), random_walk {rw:.6g} m/s^3/sqrt(Hz)")
-    comments += [f"NOTE {c}" for c in kalibr_notes]
-    if not kal_accel:
-        comments.append("The log has no accelerometer (or its unit was not given): accelerometer keys left out.")
-    if log.topic is None:
-        comments.append("rostopic: the log is not a ROS bag; /imu0 is a placeholder, set your IMU topic.")
-    comments += [
-        "These are the values measured in this log, unmodified. Kalibr users often inflate them to cover",
-        "what the noise model leaves out (vibration, temperature, discretisation); do that yourself, and say so.",
-    ]
-
-    summary = {
-        "gyrolab_version": __version__,
-        "input": {
-            "path": str(log.path),
-            "name": log.path.name,
-            "sha256": log.sha256,
-            "files_sha256": dict(log.files),
-            "format": log.format,
-            "topic": log.topic,
-            "inferred": log.inferred,
-        },
-        "sampling": {
-            **full_timing.to_dict(),
-            "source": log.inferred.get("time_source"),
-            "gap_policy": gap_info,
-            "analysed": {"samples": n, "duration_s": n * dt, "dt_s": dt, "sample_rate_hz": 1.0 / dt},
-        },
-        "outliers": {
-            "policy": outliers,
-            "threshold_robust_sigma": threshold,
-            "method": (
-                "single-sample spikes: both differences to the neighbours exceed the threshold times "
-                "1.4826 MAD of the first difference, with opposite signs; indices are 0-based samples of the log as read"
-            ),
-            **outlier_report,
-        },
-        "allan": {
-            "estimator": "overlapping Allan deviation (NIST SP 1065 eq. 11) of the rate",
-            "tau_grid": f"log-spaced cluster sizes, {per_decade} per decade, up to n/2 samples",
-            "confidence": confidence,
-            "interval": "chi-square with Greenhall's equivalent degrees of freedom (NIST SP 1065 eq. 45)",
-            "csv": "allan.csv",
-        },
-        "gyro": summary_sensors["gyro"],
-        "accelerometer": summary_sensors.get("accel"),
-        "kalibr": {"file": "kalibr_imu.yaml", **kalibr},
-        "notes": notes,
-        "units": {
-            "gyro_terms": "datasheet units (value, uncertainty, unit); 'si' and 'base' give the same in SI and "
-                          "in deg/s-based units",
-            "accelerometer_terms": "SI, from the accelerometer in m/s^2",
-        },
-    }
-    return Characterization(summary, allan, fits, kalibr, comments, notes)
-
-
-def _atomic_write_text(path, text):
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def write_outputs(char, out_dir, *, plot=True):
-    """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`.
-
-    Parameters
-    ----------
-    char : Characterization
-        From :func:`characterize`.
-    out_dir : str or Path
-        Created if missing; existing output files are replaced.
-    plot : bool
-        Write allan.png.
-
-    Returns
-    -------
-    list of Path
-        The files written.
-    """
-    import pandas as pd
-
-    from .kalibr import kalibr_yaml_text
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    path = out / "characterization.json"
-    _atomic_write_text(path, json.dumps(char.summary, indent=2, allow_nan=False) + "\n")
-    written.append(path)
-
-    frames = []
-    for (sensor, axis), res in char.allan.items():
-        f = res.to_frame()
-        f.insert(0, "axis", axis)
-        f.insert(0, "sensor", sensor)
-        f["unit"] = "deg/s" if sensor == "gyro" else "m/s^2"
-        fit = char.fits[(sensor, axis)]
-        f["fit"] = fit.predict(res.tau)
-        frames.append(f)
-    path = out / "allan.csv"
-    table = pd.concat(frames, ignore_index=True)
-    tmp = path.with_name(".allan.csv.tmp")
-    table.to_csv(tmp, index=False, float_format="%.10g")
-    os.replace(tmp, path)
-    written.append(path)
-
-    if plot:
-        written.append(_plot(char, out))
-
-    path = out / "kalibr_imu.yaml"
-    _atomic_write_text(path, kalibr_yaml_text(char.kalibr, char.kalibr_comments))
-    written.append(path)
-    return written
-
-
-def _plot(char, out):
-    from matplotlib.figure import Figure
-
-    from .plotting import STYLE, plot_allan, plot_noise_fit, save_figure
-
-    import matplotlib
-
-    sensors = [s for s in ("gyro", "accel") if any(k[0] == s for k in char.allan)]
-    ncol = max(sum(1 for k in char.allan if k[0] == s) for s in sensors)
-    with matplotlib.rc_context(STYLE):
-        fig = Figure(figsize=(4.2 * ncol, 3.6 * len(sensors)), layout="constrained")
-        axs = fig.subplots(len(sensors), ncol, squeeze=False)
-        for r, sensor in enumerate(sensors):
-            keys = [k for k in char.allan if k[0] == sensor]
-            for c in range(ncol):
-                ax = axs[r][c]
-                if c >= len(keys):
-                    ax.set_visible(False)
-                    continue
-                key = keys[c]
-                res, fit = char.allan[key], char.fits[key]
-                unit = "deg/s" if sensor == "gyro" else "m/s^2"
-                plot_allan(res, ax, label=f"{sensor} {key[1]} ({res.confidence:.1%} CI)", unit=unit, color="C0")
-                tau = np.geomspace(res.tau[0], res.tau[-1], 200)
-                labels = None
-                if sensor != "gyro":  # accelerometer terms have their own (SI) units
-                    labels = {sym: f"{sym} = {t.value:.3g} {_ACCEL_TERMS[sym][1]}"
-                              for sym, t in fit.terms.items() if t.value is not None}
-                plot_noise_fit(fit, tau, ax, term_labels=labels, label="fit")
-                lo = float(np.min(res.ci_low[res.ci_low > 0])) if np.any(res.ci_low > 0) else float(np.min(res.deviation))
-                hi = float(np.max(res.ci_high))
-                ax.set_ylim(lo / 3.0, hi * 3.0)  # term lines far below the data would stretch the axis
-                ax.set_title(f"{sensor} {key[1]}", fontsize=10)
-                ax.legend(fontsize=7, loc="lower left")  # "best" is slow on long curves
-    return save_figure(fig, out, "allan", formats=("png",))[0]
-
-
 # ---------------------------------------------------------------------------
 # terminal table
 
 
-def _table(char, log_name):
-    s = char.summary
-    samp = s["sampling"]
+def _table(char):
+    """The terminal summary, from the typed result (not from its JSON)."""
+    from .characterize import GYRO
+
+    s = char.log.timing
     lines = [
-        f"{log_name}: {s['input']['format']}, {samp['analysed']['samples']} samples at "
-        f"{samp['analysed']['sample_rate_hz']:.6g} Hz ({samp['analysed']['duration_s']:.6g} s), "
-        f"gaps {samp['gaps']['count']}, jitter {samp['jitter']['std_s']:.3g} s",
+        f"{char.log.name}: {char.log.format}, {char.samples} samples at {1.0 / char.dt:.6g} Hz "
+        f"({char.samples * char.dt:.6g} s), gaps {s.n_gaps}, jitter {s.jitter_std:.3g} s",
     ]
-    head = (f"{'axis':<6}{'ARW N [deg/sqrt(h)]':>24}{'BI B [deg/h]':>24}{'min/0.664 [deg/h]':>19}"
-            f"{'RRW K [deg/h/sqrt(h)]':>24}{'spikes':>8}")
-    lines += [head, "-" * len(head)]
 
     def fmt(term):
         if term is None:
             return "not fitted"
-        if term["value"] is None:
+        value, unc, _ = term
+        if value is None:
             return "undefined"
-        if term["uncertainty"] is None:
-            return f"{term['value']:.4g}" + (" (none seen)" if term["value"] == 0 else "")
-        return f"{term['value']:.4g} +- {term['uncertainty']:.2g}"
+        if unc is None:
+            return f"{value:.4g}" + (" (none seen)" if value == 0 else "")
+        return f"{value:.4g} +- {unc:.2g}"
 
-    for axis, e in s["gyro"].items():
-        t = e["terms"]
-        spikes = s["outliers"]["gyro"][axis]["count"]
-        bmin = e["allan_minimum"]["bias_instability"]["value"]
-        lines.append(
-            f"{'g' + axis:<6}{fmt(t.get('angle_random_walk')):>24}{fmt(t.get('bias_instability')):>24}"
-            f"{bmin:>19.4g}{fmt(t.get('rate_random_walk')):>24}{spikes:>8}"
-        )
-    if s.get("accelerometer"):
-        head = (f"{'axis':<6}{'VRW [m/s^2/sqrt(Hz)]':>24}{'BI [m/s^2]':>24}{'min/0.664 [m/s^2]':>19}"
-                f"{'RW [m/s^3/sqrt(Hz)]':>24}{'spikes':>8}")
-        lines += ["", head, "-" * len(head)]
-        for axis, e in s["accelerometer"].items():
-            t = e["terms"]
-            spikes = s["outliers"]["accel"][axis]["count"]
-            bmin = e["allan_minimum"]["bias_instability"]["value"]
-            lines.append(
-                f"{'a' + axis:<6}{fmt(t.get('velocity_random_walk')):>24}{fmt(t.get('bias_instability')):>24}"
-                f"{bmin:>19.4g}{fmt(t.get('acceleration_random_walk')):>24}{spikes:>8}"
-            )
-    k = s["kalibr"]
+    for kind in char.sensors:
+        axes = char.sensor_axes(kind)
+        if not axes:
+            continue
+        unit = {sym: kind.term_unit(sym) for sym in ("N", "B", "K")}
+        head = (f"{'axis':<6}{kind.labels['N'] + ' [' + unit['N'] + ']':>24}"
+                f"{kind.labels['B'] + ' [' + unit['B'] + ']':>24}{'min/0.664 [' + unit['B'] + ']':>19}"
+                f"{kind.labels['K'] + ' [' + unit['K'] + ']':>24}{'spikes':>8}")
+        lines += ([] if kind is GYRO else [""]) + [head, "-" * len(head)]
+        for a in axes:
+            bmin = kind.in_system("B", a.minimum.bias_instability)[0]
+            spikes = char.outliers[(kind.key, a.axis)].count
+            lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a.term('N')):>24}{fmt(a.term('B')):>24}"
+                         f"{bmin:>19.4g}{fmt(a.term('K')):>24}{spikes:>8}")
+    k = char.kalibr
     lines.append("")
     lines.append(
         f"kalibr: gyroscope_noise_density {k['gyroscope_noise_density']:.4g} rad/s/sqrt(Hz), "
@@ -811,7 +206,7 @@ def _read_options(args):
 
 def build_parser():
     """The argument parser of the ``gyrolab`` command (with its subcommands)."""
-    from .timing import GAP_FACTOR, OUTLIER_THRESHOLD
+    from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 
     parser = _Parser(
         prog="gyrolab",
@@ -838,11 +233,11 @@ def build_parser():
                    help="output folder, created if missing; default: ./<log name>.gyrolab")
     _add_input_arguments(c)
     q = c.add_argument_group("checks")
-    q.add_argument("--gaps", choices=("refuse", "split", "ignore"), default="refuse",
+    q.add_argument("--gaps", choices=GAP_POLICIES, default="refuse",
                    help=f"what to do with dropped samples (an interval > {GAP_FACTOR} x the median): 'refuse' "
                         "(default: stop and report them), 'split' (analyse the longest gap-free segment), "
                         "'ignore' (treat the samples as contiguous); gyrolab never interpolates")
-    q.add_argument("--outliers", choices=("keep", "exclude"), default="keep",
+    q.add_argument("--outliers", choices=OUTLIER_POLICIES, default="keep",
                    help="single-sample spikes are always reported; 'exclude' replaces each by the median of "
                         "its nearest good neighbours (said so in the JSON); default 'keep'")
     q.add_argument("--outlier-threshold", metavar="K", type=_float_arg, default=None,
@@ -853,7 +248,7 @@ def build_parser():
                    help="cluster times per decade of the log tau grid (default 10)")
     a.add_argument("--confidence", metavar="P", type=_float_arg, default=0.683,
                    help="two-sided confidence level of the Allan intervals [1] (default 0.683 = 1 sigma)")
-    a.add_argument("--fit", choices=("weighted", "ols"), default="weighted",
+    a.add_argument("--fit", metavar="METHOD", default="weighted",
                    help="noise-term fit: 'weighted' non-negative least squares (default) or the paper's 'ols'")
     a.add_argument("--terms", metavar="Q,N,B,K", default=",".join(DEFAULT_TERMS),
                    help="noise terms fitted (IEEE Std 952 symbols): Q quantization [arcsec], N angle random walk "
@@ -929,26 +324,13 @@ def build_parser():
 
 
 def _cmd_characterize(args):
+    from .characterize import OUTPUT_FILES, characterize, write_outputs
     from .io import read_imu_log
 
     show = not args.quiet and sys.stderr.isatty()
     progress = _Progress(show)
     log_path = Path(args.log)
     out = Path(args.out) if args.out else Path.cwd() / f"{log_path.name}.gyrolab"
-    terms = tuple(t.strip().upper() for t in args.terms.split(",") if t.strip())
-    for t_ in terms:
-        choice(t_, tuple(_TERM_NAMES), "noise term in --terms")
-    if args.per_decade < 1:
-        raise GyrolabError(f"--per-decade must be >= 1, got {args.per_decade}")
-    if not 0.0 < args.confidence < 1.0:
-        raise GyrolabError(f"--confidence must be in (0, 1), e.g. 0.683 or 0.95, got {args.confidence}")
-    if args.outlier_threshold is not None:
-        positive(args.outlier_threshold, "--outlier-threshold", "robust standard deviations")
-    lo = None if args.fit_tau_min is None else positive(args.fit_tau_min, "--fit-tau-min", "s")
-    hi = None if args.fit_tau_max is None else positive(args.fit_tau_max, "--fit-tau-max", "s")
-    if lo is not None and hi is not None and lo >= hi:
-        raise GyrolabError(f"--fit-tau-min ({lo:g} s) must be below --fit-tau-max ({hi:g} s)")
-    fit_range = None if lo is None and hi is None else (lo, hi)
     if log_path.exists():
         resolved_in = log_path.resolve()
         for name in OUTPUT_FILES:
@@ -957,6 +339,7 @@ def _cmd_characterize(args):
     progress(f"reading {log_path}")
     log = read_imu_log(log_path, **_read_options(args))
     progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
+    fit_range = None if args.fit_tau_min is None and args.fit_tau_max is None else (args.fit_tau_min, args.fit_tau_max)
     char = characterize(
         log,
         gaps=args.gaps,
@@ -965,7 +348,7 @@ def _cmd_characterize(args):
         per_decade=args.per_decade,
         confidence=args.confidence,
         method=args.fit,
-        terms=terms,
+        terms=tuple(t.strip().upper() for t in args.terms.split(",") if t.strip()),
         fit_tau_range=fit_range,
         progress=progress,
     )
@@ -973,7 +356,7 @@ def _cmd_characterize(args):
     written = write_outputs(char, out, plot=not args.no_plot)
     progress("done")
     if not args.quiet:
-        print(_table(char, log_path.name))
+        print(_table(char))
         print(f"wrote {', '.join(p.name for p in written)} into {out}")
     return 0
 
@@ -983,7 +366,7 @@ def _cmd_simulate(args):
 
     from .io import STANDARD_GRAVITY, _TEXT_SUFFIXES
     from .model import GyroSpec, rate_to_counts
-    from .simulate import GyroNoise, simulate_noise
+    from .simulate import AccelNoise, GyroNoise, simulate_noise
 
     out = Path(args.out)
     suffix = out.suffix.lower()
@@ -1023,7 +406,8 @@ def _cmd_simulate(args):
         bias = bias * 3
     if len(bias) != 3 or not all(math.isfinite(b) for b in bias):
         raise GyrolabError(f"--bias takes one or three finite numbers (x, y, z) [deg/s], got {args.bias!r}")
-    noise = GyroNoise(args.arw, args.bias_instability, args.rrw)
+    noise = GyroNoise.from_datasheet(angle_random_walk=args.arw, bias_instability=args.bias_instability,
+                                     rate_random_walk=args.rrw)
     rng = np.random.default_rng(args.seed)
     columns = {}
     if not args.no_time:
@@ -1045,7 +429,7 @@ def _cmd_simulate(args):
         rw = args.accel_random_walk
         if not (math.isfinite(rw) and rw >= 0):
             raise GyrolabError(f"--accel-random-walk must be >= 0 [m/s^3/sqrt(Hz)], got {rw}")
-        acc_noise = GyroNoise.from_base(angle_random_walk=nd, rate_random_walk=rw)  # same maths, m/s^2 units
+        acc_noise = AccelNoise(velocity_random_walk=nd, acceleration_random_walk=rw)
         for axis, g0 in zip("xyz", (0.0, 0.0, STANDARD_GRAVITY)):
             columns[f"a{axis} [m/s^2]"] = g0 + simulate_noise(n, dt, acc_noise, rng)
         accel_truth = {
@@ -1087,7 +471,11 @@ def _write_table(out, suffix, table):
 
 
 def _write_truth(truth_path, args, noise, n, rate, spec, axes, bias, accel_truth):
-    base = noise.base
+    from .characterize import atomic_write_text
+
+    def si(symbol, value):
+        return convert_term(symbol, value, "si")[0]
+
     truth = {
         "generator": f"gyrolab simulate ({__version__})",
         "seed": args.seed,
@@ -1097,15 +485,15 @@ def _write_truth(truth_path, args, noise, n, rate, spec, axes, bias, accel_truth
         "gyro_sensitivity_lsb_per_dps": spec.sensitivity if args.units == "counts" else None,
         "axes": axes,
         "bias_deg_per_s": dict(zip("xyz", bias)),
-        "angle_random_walk": {"deg_per_sqrt_h": args.arw, "rad_per_s_per_sqrt_hz": math.radians(base["angle_random_walk"])},
-        "bias_instability": {"deg_per_h": args.bias_instability, "rad_per_s": math.radians(base["bias_instability"])},
+        "angle_random_walk": {"deg_per_sqrt_h": args.arw, "rad_per_s_per_sqrt_hz": si("N", noise.angle_random_walk)},
+        "bias_instability": {"deg_per_h": args.bias_instability, "rad_per_s": si("B", noise.bias_instability)},
         "rate_random_walk": {"deg_per_h_per_sqrt_h": args.rrw,
-                             "rad_per_s2_per_sqrt_hz": math.radians(base["rate_random_walk"])},
+                             "rad_per_s2_per_sqrt_hz": si("K", noise.rate_random_walk)},
         "accelerometer": accel_truth,
         "model": "IEEE Std 952-1997 Annex C: white rate noise (N), flicker (B), random-walk rate (K); "
                  "gyrolab.simulate.simulate_noise, one call per axis x, y, z in that order",
     }
-    _atomic_write_text(truth_path, json.dumps(truth, indent=2) + "\n")
+    atomic_write_text(truth_path, json.dumps(truth, indent=2) + "\n")
 
 
 def _cmd_report(args):
@@ -1136,7 +524,9 @@ def main(argv=None):
             return 2
         return args.func(args)
     except GyrolabError as exc:
-        _error(str(exc))
+        # a library error naming its parameters says them as this command's flags
+        named = getattr(exc, "named", None)
+        _error(named(CHARACTERIZE_FLAGS) if callable(named) else str(exc))
         return 2
     except OSError as exc:
         where = exc.filename if exc.filename is not None else ""

@@ -207,7 +207,7 @@ def _gyro_spec(params):
 
 def _noise(params):
     cutoff = _get(params, "gyro.noise.bias_instability_cutoff_hz", "null or a frequency [Hz]")
-    return GyroNoise(
+    return GyroNoise.from_datasheet(
         angle_random_walk=_number(params, "gyro.noise.angle_random_walk_deg_per_sqrt_h", "deg/sqrt(h)", minimum=0),
         bias_instability=_number(params, "gyro.noise.bias_instability_deg_per_h", "deg/h", minimum=0),
         rate_random_walk=_number(params, "gyro.noise.rate_random_walk_deg_per_h_per_sqrt_h", "deg/h/sqrt(h)",

@@ -57,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import allan, kalman, model
+from . import allan, kalman, model, tuning
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
 from .evaluate import tracking_error
@@ -572,7 +572,7 @@ class Explorer:
         """Q and R from the noise terms identified on the current log and axis.
 
         The weighted N, B, K fit of :meth:`allan` through
-        :func:`gyrolab.kalman.qr_from_fit` (the same rule as the report and the
+        :func:`gyrolab.tuning.qr_from_fit` (the same rule as the report and the
         command line).
 
         Returns
@@ -583,7 +583,7 @@ class Explorer:
             [(deg/s)^2]
         """
         try:
-            q, r, _, _ = kalman.qr_from_fit(self.fit("weighted", ("N", "B", "K")), self.allan())
+            q, r, _, _ = tuning.qr_from_fit(self.fit("weighted", ("N", "B", "K")), self.allan())
         except GyrolabError as exc:
             raise GyrolabError(f"log {self._settings.log!r}: {exc}") from None
         return q, r
@@ -772,18 +772,18 @@ class Panels:
     def __init__(self, figsize=(9.0, 8.0)):
         from matplotlib.figure import Figure
 
-        from .plotting import _pyplot
+        from .plotting import style_context
 
-        _pyplot()  # the package's rcParams (gyrolab.plotting.STYLE)
         # Not a pyplot figure: a notebook's inline backend would show it again at
         # the end of every cell, and pyplot would keep every one alive. Fixed
         # margins, not constrained layout: re-solving the layout at every redraw
         # tripled the Allan panel's drawing time.
-        fig = Figure(figsize=figsize)
-        grid = fig.add_gridspec(2, 2, height_ratios=[1.0, 1.25], left=0.08, right=0.98, bottom=0.07,
-                                top=0.95, wspace=0.22, hspace=0.32)
+        with style_context():  # the package's rcParams (gyrolab.plotting.STYLE), for this figure only
+            fig = Figure(figsize=figsize)
+            grid = fig.add_gridspec(2, 2, height_ratios=[1.0, 1.25], left=0.08, right=0.98, bottom=0.07,
+                                    top=0.95, wspace=0.22, hspace=0.32)
+            self.axes = (fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1]))
         self.figure = fig
-        self.axes = (fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1]))
         self.artists = [None, None, None]
 
     def update(self, view, *, max_points=1600):

@@ -31,7 +31,7 @@ same way. When ``Q/R`` is so small that the gain never settles within the
 record, the recursion simply runs to the end, still compiled.
 
 Public functions: :func:`kalman_filter`, :func:`rts_smoother`,
-:func:`steady_state`, :func:`equivalent_lowpass`, :func:`noise_to_qr`, and
+:func:`steady_state`, :func:`equivalent_lowpass`, and
 the single steps :func:`predict` and :func:`update` on floats (filterpy's
 ``filterpy.kalman.predict`` / ``update`` in one dimension), for a filter
 written out by hand: a loop of them gives :func:`kalman_filter`'s numbers.
@@ -58,19 +58,9 @@ __all__ = [
     "rts_smoother",
     "steady_state",
     "equivalent_lowpass",
-    "noise_to_qr",
     "predict",
     "update",
 ]
-
-# Peak of the Allan deviation of a unit-variance first-order Gauss-Markov
-# process, max over u = tau/T_c of sqrt((2u - 3 + 4 exp(-u) - exp(-2u)) / u**2)
-# (the GM Allan variance of El-Sheimy, Hou & Niu 2008, Table 1), reached at
-# u = 1.8926; and the flicker floor sqrt(2 ln 2 / pi) of IEEE Std 952 Annex C.
-_GM_ADEV_PEAK = 0.6173642831444414
-_GM_PEAK_TAU = 1.8926178601723587
-_FLICKER_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
-
 
 # --------------------------------------------------------------------- results
 
@@ -174,14 +164,14 @@ def _check_qr(q, r):
         raise GyrolabError(
             f"{err}; with q = 0 the gain decays to 0 and the filter freezes on its first "
             "estimate, any q > 0 makes it converge to a positive steady gain "
-            "(gyrolab.kalman.noise_to_qr derives q from the Allan fit)"
+            "(gyrolab.tuning.noise_to_qr derives q from the Allan fit)"
         ) from None
     try:
         r = positive(r, "r", "(deg/s)^2")
     except GyrolabError as err:
         raise GyrolabError(
             f"{err}; r is the measurement-noise variance per sample, N^2 / dt "
-            "(gyrolab.kalman.noise_to_qr)"
+            "(gyrolab.tuning.noise_to_qr)"
         ) from None
     return q, r
 
@@ -407,7 +397,7 @@ def kalman_filter(measurements, q, r, x0=None, p0=1.0):
         Q, variance of the state's random-walk increment per sample (eq. 7).
         Must be > 0: with Q = 0 the gain decays to 0 like 1/n and the filter
         freezes on its early estimate; any Q > 0 makes the Riccati recursion
-        converge to a positive steady gain. :func:`noise_to_qr` derives it
+        converge to a positive steady gain. :func:`gyrolab.tuning.noise_to_qr` derives it
         from Allan-variance noise terms. [(deg/s)^2 per step]
     r : float
         R, variance of the measurement noise (eq. 7), > 0. [(deg/s)^2]
@@ -634,141 +624,3 @@ def equivalent_lowpass(q, r, dt):
     cos_w = (1.0 + a * a - 2.0 * k * k) / (2.0 * a) if a > 0.0 else -math.inf
     cutoff = math.acos(cos_w) / (2.0 * math.pi * dt) if cos_w >= -1.0 else math.inf
     return LowPass(gain=k, time_constant=tau, cutoff=cutoff, ramp_lag=dt * a / k)
-
-
-def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.0,
-                correlation_time=None):
-    """Q and R of the paper's filter from identified gyro noise terms.
-
-    Derivation (units: rate in deg/s, dt in s; IEEE Std 952-1997 Annex C
-    definitions of N, K, B):
-
-    - R, angle random walk: white rate noise of two-sided PSD N^2 averaged over
-      one sample period dt has variance ``R = N^2 / dt``.
-    - Q, rate random walk: a rate random walk of intensity K (the integral of
-      white noise of PSD K^2) grows by ``K^2 dt`` in variance per sample, which
-      is exactly eq. 7's random-walk state with ``Q_K = K^2 dt``.
-    - Q, bias instability (optional): flicker noise has no exact
-      finite-dimensional model. It is approximated by a first-order
-      Gauss-Markov process of correlation time T_c (El-Sheimy, Hou & Niu,
-      "Analysis and modeling of inertial sensors using Allan variance", IEEE
-      Trans. Instrum. Meas. 57(1), 2008, whose Allan variance of a GM process
-      is used here). Its Allan deviation peaks at ``0.6174 sigma`` at
-      ``tau = 1.89 T_c``; matching that peak to the flicker floor
-      ``sqrt(2 ln 2 / pi) B = 0.6643 B`` gives ``sigma = 1.0760 B``. The GM's
-      exact discrete increment variance is
-      ``Q_B = sigma^2 (1 - exp(-2 dt / T_c))`` (about ``2 sigma^2 dt / T_c``).
-      The paper's state has Phi = 1, not ``exp(-dt / T_c)``, so this term
-      only matches the GM on time scales below T_c; it is a tuning aid, not an
-      exact model. A reasonable T_c is the cluster time of the Allan minimum
-      divided by 1.89.
-
-    ``Q = Q_K + Q_B``.
-
-    Parameters
-    ----------
-    angle_random_walk : float
-        N, > 0. [deg/s/sqrt(Hz)] = [deg/sqrt(s)]
-    dt : float
-        Sample period, > 0. [s]
-    rate_random_walk : float
-        K, >= 0. [deg/s/sqrt(s)]
-    bias_instability : float
-        B, >= 0; if > 0, `correlation_time` is required. [deg/s]
-    correlation_time : float or None
-        T_c of the Gauss-Markov stand-in for B, > 0. [s]
-
-    Returns
-    -------
-    q : float
-        Q, state increment variance per sample. [(deg/s)^2 per step]
-    r : float
-        R, measurement noise variance. [(deg/s)^2]
-
-    Raises
-    ------
-    GyrolabError
-        If an argument is out of range, if B > 0 without a correlation time,
-        or if Q comes out 0 (no rate random walk and no bias instability): the
-        filter needs Q > 0, otherwise its gain decays to 0 and it freezes on
-        its first estimate.
-    """
-    n_arw = positive(angle_random_walk, "angle_random_walk", "deg/s/sqrt(Hz)")
-    dt = positive(dt, "dt", "s")
-    k_rrw = nonnegative(rate_random_walk, "rate_random_walk", "deg/s/sqrt(s)")
-    b = nonnegative(bias_instability, "bias_instability", "deg/s")
-    r = n_arw * n_arw / dt
-    q = k_rrw * k_rrw * dt
-    if b > 0.0:
-        if correlation_time is None:
-            raise GyrolabError(
-                "bias_instability > 0 needs a correlation_time [s] for its Gauss-Markov stand-in; "
-                f"take the cluster time of the Allan minimum divided by {_GM_PEAK_TAU:.2f}, "
-                "or pass bias_instability=0"
-            )
-        tc = positive(correlation_time, "correlation_time", "s")
-        sigma = b * _FLICKER_FLOOR / _GM_ADEV_PEAK
-        q += sigma * sigma * -math.expm1(-2.0 * dt / tc)
-    elif correlation_time is not None:
-        positive(correlation_time, "correlation_time", "s")
-    if not q > 0.0:
-        raise GyrolabError(
-            "q comes out 0 (rate_random_walk = 0 and bias_instability = 0): a constant-rate model "
-            "makes the Kalman gain decay to 0 and the filter freeze on its first estimate; pass the "
-            "rate_random_walk, or the bias_instability with a correlation_time, of the Allan fit, "
-            "or choose a positive q by hand"
-        )
-    return q, r
-
-
-class FitTuning(NamedTuple):
-    """Q and R of the paper's filter derived from a noise-term fit (see :func:`qr_from_fit`)."""
-
-    q: float
-    r: float
-    correlation_time: float | None
-    source: str
-
-
-def qr_from_fit(fit, allan_result):
-    """Q and R from a noise-term fit: :func:`noise_to_qr` with every term the fit found.
-
-    ``R = N^2 / dt``; ``Q = K^2 dt`` plus, when the fit found bias instability,
-    its Gauss-Markov stand-in with correlation time ``T_c = tau_min / 1.89``,
-    tau_min the cluster time of the Allan minimum (see :func:`noise_to_qr`).
-    This is the one place gyrolab turns identified noise into filter settings:
-    the report, the explorer and ``gyrolab characterize`` all call it.
-
-    Parameters
-    ----------
-    fit : gyrolab.allan.NoiseFit
-        Weighted fit with N and any of B, K (base units: rate in deg/s).
-    allan_result : gyrolab.allan.AllanResult
-        The Allan deviation the fit was made on (gives dt and tau_min).
-
-    Returns
-    -------
-    FitTuning
-        ``q`` [(deg/s)^2 per step], ``r`` [(deg/s)^2], ``correlation_time``
-        T_c [s] (None without B) and ``source``, a sentence for a report.
-
-    Raises
-    ------
-    GyrolabError
-        If the fit has no angle random walk (nothing to set R by), or neither K
-        nor B (nothing to set Q by).
-    """
-    dt = float(allan_result.dt)
-    n = fit.angle_random_walk
-    k = fit.rate_random_walk or 0.0
-    b = fit.bias_instability or 0.0
-    if not n:
-        raise GyrolabError("the fit finds no angle random walk, so R cannot be derived; pass q and r by hand")
-    tc = None
-    if b > 0:
-        tc = float(allan_result.tau[int(np.argmin(allan_result.deviation))]) / _GM_PEAK_TAU
-    q, r = noise_to_qr(n, dt, rate_random_walk=k, bias_instability=b, correlation_time=tc)
-    parts = ["R = N^2/dt", "Q = " + " + ".join(
-        p for p, present in (("K^2 dt", k > 0), (f"a Gauss-Markov stand-in for B (T_c = {tc:.3g} s)" if tc else "", b > 0))
-        if present)]
-    return FitTuning(q=q, r=r, correlation_time=tc, source=", ".join(parts))

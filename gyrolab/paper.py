@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import allan, kalman, model
+from . import allan, kalman, model, tuning
 from ._validate import choice
 from .errors import InputError
 from .logs import read_raw_log
@@ -117,7 +117,7 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     """Q and R for the paper's filter, from the noise terms of a static log.
 
     The paper states neither. R = N^2/dt and Q = K^2 dt plus a Gauss-Markov
-    stand-in for the bias instability (:func:`gyrolab.kalman.qr_from_fit`),
+    stand-in for the bias instability (:func:`gyrolab.tuning.qr_from_fit`),
     from the N, B and K identified on `noise_log`; a value passed as `q` or `r`
     overrides its derived counterpart.
 
@@ -141,7 +141,7 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     raw = load_log(noise_log, **(log_options or {}))
     result, fit = identify_noise(raw.rate(axis), raw.dt)
     n, k = fit.angle_random_walk, fit.rate_random_walk or 0.0
-    q_derived, r_derived, _, how = kalman.qr_from_fit(fit, result)
+    q_derived, r_derived, _, how = tuning.qr_from_fit(fit, result)
     quoted = ", ".join(
         "{} = {:.3g} {}".format(s, *convert_term(s, getattr(fit, name) or 0.0))
         for s, name in (("N", "angle_random_walk"), ("B", "bias_instability"), ("K", "rate_random_walk"))

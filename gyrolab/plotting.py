@@ -3,16 +3,23 @@
 Every function takes ``ax=None`` (a new figure is made when it is None) and
 returns the axes; none calls ``plt.show()``. :func:`save_figure` writes PNG and
 SVG files that are byte-for-byte reproducible.
+
+The package's look (:data:`STYLE`) is applied per figure, never to the global
+``matplotlib.rcParams``: inside :func:`style_context` while a figure is made and saved,
+and explicitly (grids) by the drawing functions, so a notebook's own figures
+keep the user's settings.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 
 __all__ = [
     "STYLE",
+    "style_context",
     "new_axes",
     "plot_series",
     "plot_allan",
@@ -20,9 +27,9 @@ __all__ = [
     "save_figure",
 ]
 
-#: rcParams applied by :func:`new_axes` and :func:`save_figure`: a fixed SVG
-#: hash salt (element ids would otherwise be random) and no font-embedding
-#: surprises, so two builds give identical files.
+#: rcParams applied by :func:`style_context` (in :func:`new_axes` and
+#: :func:`save_figure`): a fixed SVG hash salt (element ids would otherwise be
+#: random) and no font-embedding surprises, so two builds give identical files.
 STYLE = {
     "svg.hashsalt": "gyrolab",
     "svg.fonttype": "none",
@@ -34,21 +41,30 @@ STYLE = {
 }
 
 
-def _pyplot():
-    import matplotlib
+def style_context():
+    """A context in which :data:`STYLE` holds, restoring the caller's rcParams on exit.
 
-    matplotlib.rcParams.update(STYLE)
-    import matplotlib.pyplot as plt
+    Make (and save) a figure inside it to give it the package's look without
+    touching ``matplotlib.rcParams`` outside: ``with style_context(): fig = Figure()``.
 
-    return plt
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        ``matplotlib.rc_context(STYLE)``.
+    """
+    return matplotlib.rc_context(STYLE)
 
 
 def new_axes(ax=None, figsize=(7.0, 3.6)):
     """Return `ax`, or the axes of a new figure of `figsize` [in] when it is None."""
     if ax is not None:
         return ax
-    plt = _pyplot()
-    _, ax = plt.subplots(figsize=figsize, layout="constrained")
+    # pyplot only when a new pyplot figure is asked for: importing it selects a
+    # GUI backend, which the command line (bare Figure objects) does not need.
+    import matplotlib.pyplot as plt
+
+    with style_context():
+        _, ax = plt.subplots(figsize=figsize, layout="constrained")
     return ax
 
 
@@ -75,6 +91,7 @@ def plot_series(t, values, ax=None, *, label=None, ylabel="rate [deg/s]", **styl
     ax = new_axes(ax)
     style.setdefault("lw", 0.8)
     ax.plot(t, values, label=label, **style)
+    ax.grid(True, alpha=STYLE["grid.alpha"])
     ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
     return ax
@@ -110,7 +127,7 @@ def plot_allan(result, ax=None, *, label=None, band=True, unit="deg/s", **style)
         )
     ax.set_xlabel(r"cluster time $\tau$ [s]")
     ax.set_ylabel(rf"Allan deviation $\sigma(\tau)$ [{unit}]")
-    ax.grid(True, which="both", alpha=0.3)
+    ax.grid(True, which="both", alpha=STYLE["grid.alpha"])
     return ax
 
 
@@ -183,7 +200,6 @@ def save_figure(fig, out_dir, name, formats=("png", "svg")):
     paths : list of Path
         The files written.
     """
-    plt = _pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     metadata = {
@@ -192,7 +208,7 @@ def save_figure(fig, out_dir, name, formats=("png", "svg")):
         "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
     }
     paths = []
-    with plt.rc_context(STYLE):
+    with style_context():
         for fmt in formats:
             path = out / f"{name}.{fmt}"
             fig.savefig(path, format=fmt, metadata=metadata.get(fmt))

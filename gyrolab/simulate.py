@@ -2,7 +2,8 @@
 
 The stochastic rate error of a MEMS gyro is modelled as the sum of three
 independent processes (IEEE Std 952-1997, Annex C), each given by its
-coefficient in datasheet units:
+coefficient in base units (:class:`GyroNoise`; from a datasheet with
+:meth:`GyroNoise.from_datasheet`; an accelerometer's in SI, :class:`AccelNoise`):
 
 - angle random walk N: white rate noise, two-sided PSD ``N**2``;
 - bias instability B: flicker (1/f) rate noise, two-sided PSD
@@ -42,12 +43,13 @@ import scipy.fft
 from ._validate import as_samples, nonnegative, positive
 from .errors import GyrolabError, InputError
 from .logs import ADXL345, COLUMNS, MPU3050_THERMOMETER, AccelSpec, Thermometer
-from .units import NAMES, UNITS
+from .units import ACCEL_UNITS, NAMES, SYMBOLS, UNITS, convert_term
 from .model import MPU3050, GyroSpec, drift_error, rate_to_counts
 
 __all__ = [
     "ALGORITHM_VERSION",
     "DATASHEET_TO_BASE",
+    "AccelNoise",
     "GyroNoise",
     "SimulatedLog",
     "simulate_noise",
@@ -67,23 +69,28 @@ DATASHEET_TO_BASE = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class GyroNoise:
-    """A gyro's stochastic error coefficients, in datasheet units.
+    """A gyro's stochastic error coefficients, in base units (rate in deg/s).
+
+    Base units, as every term-named attribute in gyrolab (the glossary of
+    :mod:`gyrolab`, and :class:`gyrolab.allan.NoiseFit`'s properties); a
+    datasheet's values go through :meth:`from_datasheet`. Keyword-only, so a
+    call says which coefficient each number is.
 
     Attributes
     ----------
     angle_random_walk : float
         N, the white rate noise: two-sided PSD ``N**2``, Allan variance
-        ``N**2 / tau`` (IEEE Std 952-1997, C.1.2). [deg/sqrt(h)]
+        ``N**2 / tau`` (IEEE Std 952-1997, C.1.2). [deg/sqrt(s)] = [(deg/s)/sqrt(Hz)]
     bias_instability : float
         B, the flicker rate noise: two-sided PSD ``B**2 / (2 pi f)`` for
         f <= f0, Allan variance plateau ``(2 ln 2 / pi) B**2`` for tau >> 1/f0
-        (IEEE Std 952-1997, C.1.3). [deg/h]
+        (IEEE Std 952-1997, C.1.3). [deg/s]
     rate_random_walk : float
         K, the random walk of the rate: two-sided PSD ``K**2 / (2 pi f)**2``,
         Allan variance ``K**2 tau / 3`` (IEEE Std 952-1997, C.1.4).
-        [deg/h/sqrt(h)]
+        [deg/s/sqrt(s)]
     bias_instability_cutoff : float or None
         f0, the upper cutoff of the flicker PSD (IEEE Std 952-1997, C.1.3),
         at most the Nyquist frequency 1/(2 dt) of the simulation. None (the
@@ -104,66 +111,97 @@ class GyroNoise:
     bias_instability_cutoff: float | None = None
 
     def __post_init__(self):
-        nonnegative(self.angle_random_walk, "angle_random_walk", "deg/sqrt(h)")
-        nonnegative(self.bias_instability, "bias_instability", "deg/h")
-        nonnegative(self.rate_random_walk, "rate_random_walk", "deg/h/sqrt(h)")
+        nonnegative(self.angle_random_walk, "angle_random_walk", "deg/sqrt(s)")
+        nonnegative(self.bias_instability, "bias_instability", "deg/s")
+        nonnegative(self.rate_random_walk, "rate_random_walk", "deg/s/sqrt(s)")
         if self.bias_instability_cutoff is not None:
             positive(self.bias_instability_cutoff, "bias_instability_cutoff", "Hz")
 
     @classmethod
-    def from_base(cls, angle_random_walk=0.0, bias_instability=0.0, rate_random_walk=0.0,
-                  bias_instability_cutoff=None):
-        """Build from coefficients in deg/s-based units.
+    def from_datasheet(cls, angle_random_walk=0.0, bias_instability=0.0, rate_random_walk=0.0,
+                       bias_instability_cutoff=None):
+        """Build from coefficients in datasheet units.
 
         Parameters
         ----------
         angle_random_walk : float
-            N. [deg/sqrt(s)] = [(deg/s)/sqrt(Hz)]
+            N, >= 0. [deg/sqrt(h)]
         bias_instability : float
-            B. [deg/s]
+            B, >= 0. [deg/h]
         rate_random_walk : float
-            K. [deg/s/sqrt(s)]
+            K, >= 0. [deg/h/sqrt(h)]
         bias_instability_cutoff : float or None
             f0, see the class. [Hz]
 
         Returns
         -------
         GyroNoise
+
+        Examples
+        --------
+        >>> GyroNoise.from_datasheet(angle_random_walk=0.6).angle_random_walk  # 0.01 (deg/s)/sqrt(Hz)
+        0.01
         """
-        return cls(
-            angle_random_walk=float(angle_random_walk) / DATASHEET_TO_BASE["angle_random_walk"],
-            bias_instability=float(bias_instability) / DATASHEET_TO_BASE["bias_instability"],
-            rate_random_walk=float(rate_random_walk) / DATASHEET_TO_BASE["rate_random_walk"],
-            bias_instability_cutoff=bias_instability_cutoff,
-        )
+        values = {"angle_random_walk": angle_random_walk, "bias_instability": bias_instability,
+                  "rate_random_walk": rate_random_walk}
+        for name, value in values.items():
+            nonnegative(value, name, UNITS[SYMBOLS[name]]["datasheet"][0])
+        return cls(**{name: float(value) * DATASHEET_TO_BASE[name] for name, value in values.items()},
+                   bias_instability_cutoff=bias_instability_cutoff)
 
     @property
-    def base(self):
-        """The coefficients in deg/s-based units.
+    def datasheet(self):
+        """The coefficients in datasheet units (:func:`gyrolab.units.convert_term`).
 
         Returns
         -------
         dict
-            ``angle_random_walk`` [deg/sqrt(s)], ``bias_instability`` [deg/s],
-            ``rate_random_walk`` [deg/s/sqrt(s)].
+            ``angle_random_walk`` [deg/sqrt(h)], ``bias_instability`` [deg/h],
+            ``rate_random_walk`` [deg/h/sqrt(h)].
         """
-        return {name: getattr(self, name) * factor for name, factor in DATASHEET_TO_BASE.items()}
+        return {name: convert_term(SYMBOLS[name], getattr(self, name), "datasheet")[0]
+                for name in DATASHEET_TO_BASE}
 
-    def to_params(self):
-        """The coefficients as plain JSON-ready values with units in the keys.
+    def _coefficients(self):
+        return self.angle_random_walk, self.bias_instability, self.rate_random_walk
 
-        Returns
-        -------
-        dict
-        """
-        return {
-            "angle_random_walk_deg_per_sqrt_h": float(self.angle_random_walk),
-            "bias_instability_deg_per_h": float(self.bias_instability),
-            "rate_random_walk_deg_per_h_per_sqrt_h": float(self.rate_random_walk),
-            "bias_instability_cutoff_hz": (
-                None if self.bias_instability_cutoff is None else float(self.bias_instability_cutoff)
-            ),
-        }
+
+@dataclass(frozen=True, kw_only=True)
+class AccelNoise:
+    """An accelerometer's stochastic error coefficients, in SI (specific force in m/s^2).
+
+    The same three processes as :class:`GyroNoise` (IEEE Std 952-1997 Annex C
+    models; the accelerometer's names of IEEE Std 1293), for a record in m/s^2;
+    :func:`simulate_noise` draws either.
+
+    Attributes
+    ----------
+    velocity_random_walk : float
+        N, the white noise density (Kalibr's ``accelerometer_noise_density``),
+        >= 0. [m/s^2/sqrt(Hz)]
+    bias_instability : float
+        B, flicker noise of Allan deviation plateau 0.664 B, >= 0. [m/s^2]
+    acceleration_random_walk : float
+        K, the bias's random walk (Kalibr's ``accelerometer_random_walk``),
+        >= 0. [m/s^3/sqrt(Hz)]
+    bias_instability_cutoff : float or None
+        f0 of the flicker PSD, as for :class:`GyroNoise`. [Hz]
+    """
+
+    velocity_random_walk: float = 0.0
+    bias_instability: float = 0.0
+    acceleration_random_walk: float = 0.0
+    bias_instability_cutoff: float | None = None
+
+    def __post_init__(self):
+        nonnegative(self.velocity_random_walk, "velocity_random_walk", ACCEL_UNITS["N"])
+        nonnegative(self.bias_instability, "bias_instability", ACCEL_UNITS["B"])
+        nonnegative(self.acceleration_random_walk, "acceleration_random_walk", ACCEL_UNITS["K"])
+        if self.bias_instability_cutoff is not None:
+            positive(self.bias_instability_cutoff, "bias_instability_cutoff", "Hz")
+
+    def _coefficients(self):
+        return self.velocity_random_walk, self.bias_instability, self.acceleration_random_walk
 
 
 @dataclass(frozen=True)
@@ -194,10 +232,11 @@ def _check_count(n):
     return int(n)
 
 
-def _check_noise(noise):
-    if not isinstance(noise, GyroNoise):
+def _check_noise(noise, kinds=None):
+    kinds = kinds or (GyroNoise,)
+    if not isinstance(noise, kinds):
         raise GyrolabError(
-            f"noise must be a GyroNoise, got {type(noise).__name__}",
+            f"noise must be a {' or an '.join(k.__name__ for k in kinds)}, got {type(noise).__name__}",
         )
     return noise
 
@@ -210,12 +249,12 @@ def _flicker_length(n):
 
 
 def simulate_noise(n, dt, noise, rng=None):
-    """Simulate a gyro's stochastic rate error (IEEE Std 952-1997, Annex C).
+    """Simulate a gyro's (or an accelerometer's) stochastic error (IEEE Std 952-1997, Annex C).
 
     Each sample is the average over its sample interval of the sum of three
     independent continuous-time processes (as an integrating, low-pass
     filtered sensor output is), with coefficients N, B, K taken from `noise`
-    and converted to deg/s-based units:
+    (base units):
 
     - angle random walk: white rate noise of two-sided PSD ``N**2``; its
       interval averages are independent with standard deviation
@@ -248,25 +287,28 @@ def simulate_noise(n, dt, noise, rng=None):
         Number of samples.
     dt : float
         Sample period. [s]
-    noise : GyroNoise
-        The coefficients, in datasheet units.
+    noise : GyroNoise or AccelNoise
+        The coefficients, in base units (deg/s-based for a gyro, SI for an
+        accelerometer).
     rng : numpy.random.Generator, int or None
         Source of randomness, passed to :func:`numpy.random.default_rng`.
 
     Returns
     -------
     rate_error : ndarray, shape (n,)
-        The stochastic rate error. [deg/s]
+        The stochastic rate error. [deg/s] for a GyroNoise, [m/s^2] for an
+        AccelNoise.
 
     Raises
     ------
     GyrolabError
         If n is not a positive integer, dt not positive, noise not a
-        GyroNoise, or its cutoff above the Nyquist frequency ``1/(2 dt)``.
+        GyroNoise or AccelNoise, or its cutoff above the Nyquist frequency
+        ``1/(2 dt)``.
     """
     n = _check_count(n)
     dt = positive(dt, "dt", "s")
-    noise = _check_noise(noise)
+    noise = _check_noise(noise, (GyroNoise, AccelNoise))
     cutoff = noise.bias_instability_cutoff
     if cutoff is not None and cutoff > 0.5 / dt:
         raise GyrolabError(
@@ -274,7 +316,7 @@ def simulate_noise(n, dt, noise, rng=None):
             "of dt; leave it None for an unlimited 1/f law, or give f0 <= 1/(2 dt)"
         )
     rng = np.random.default_rng(rng)
-    base = noise.base
+    n_white, b_flicker, k_walk = noise._coefficients()
 
     white = rng.standard_normal(n)
     length = _flicker_length(n)
@@ -282,11 +324,11 @@ def simulate_noise(n, dt, noise, rng=None):
     steps = rng.standard_normal(n)
     bridge = rng.standard_normal(n)
 
-    out = base["angle_random_walk"] / math.sqrt(dt) * white
-    if base["bias_instability"] > 0:
-        out += _shape_flicker(flicker_seed, dt, base["bias_instability"], cutoff)[:n]
-    if base["rate_random_walk"] > 0:
-        k = base["rate_random_walk"]
+    out = n_white / math.sqrt(dt) * white
+    if b_flicker > 0:
+        out += _shape_flicker(flicker_seed, dt, b_flicker, cutoff)[:n]
+    if k_walk > 0:
+        k = k_walk
         walk = np.empty(n + 1)
         walk[0] = 0.0
         np.cumsum(math.sqrt(dt) * steps, out=walk[1:])

@@ -577,7 +577,7 @@ def test_a_ros_bag_characterises_with_its_topic(tmp_path, capsys):
     from gyrolab.simulate import GyroNoise, simulate_noise
 
     n, dt = 20_000, 0.005
-    g = np.column_stack([simulate_noise(n, dt, GyroNoise(0.5, 0.0, 0.0), SEED + k) for k in range(3)])
+    g = np.column_stack([simulate_noise(n, dt, GyroNoise.from_datasheet(angle_random_walk=0.5), SEED + k) for k in range(3)])
     bag = write_imu_bag(tmp_path / "imu.mcap", np.arange(n) * dt, g, topic="/sensors/imu")
     status, out, err = _run(["characterize", bag, "--out", tmp_path / "o"], capsys)
     assert status == 0, err

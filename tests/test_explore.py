@@ -12,14 +12,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gyrolab import GyrolabError, allan, kalman, model, paths
+from gyrolab import GyrolabError, allan, kalman, model, paths, tuning
 from gyrolab.evaluate import tracking_error
 from gyrolab.explore import Explorer, Panels, envelope, fast_log_ticks
 from gyrolab.logs import make_meta, read_raw_log, write_raw_log
 from gyrolab.simulate import GyroNoise, simulate_log
 
 DT = 0.1
-NOISE = GyroNoise(angle_random_walk=0.6, bias_instability=20.0, rate_random_walk=50.0)
+NOISE = GyroNoise.from_datasheet(angle_random_walk=0.6, bias_instability=20.0, rate_random_walk=50.0)
 BIAS = [-3.34, 1.09, -0.5]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -195,11 +195,11 @@ def _nbk_fit(rate, dt):
 
 def test_identified_qr_from_angle_and_rate_random_walk():
     # white noise plus a strong rate random walk: the fit must find K > 0
-    rate = simulate_noise_for_test(GyroNoise(angle_random_walk=0.6, rate_random_walk=2000.0), 20000, seed=3)
+    rate = simulate_noise_for_test(GyroNoise.from_datasheet(angle_random_walk=0.6, rate_random_walk=2000.0), 20000, seed=3)
     ex = Explorer({"memory": _MemoryLog(rate, DT)})  # q and r from the log's noise terms
     _, fit = _nbk_fit(rate, DT)
     assert fit.rate_random_walk > 0 and fit.bias_instability == 0  # so Q is K^2 dt alone
-    q, r = kalman.noise_to_qr(fit.angle_random_walk, DT, rate_random_walk=fit.rate_random_walk)
+    q, r = tuning.noise_to_qr(fit.angle_random_walk, DT, rate_random_walk=fit.rate_random_walk)
     assert (ex.settings.q, ex.settings.r) == (q, r)
     assert ex.counts["load"] == 0  # an in-memory log is not read from disk
 
@@ -208,15 +208,15 @@ def test_identified_qr_takes_q_from_bias_instability_without_k(logs):
     ex = Explorer(logs, log="static_long")
     result, fit = _nbk_fit(read_raw_log(logs["static_long"]).rate("x"), DT)
     assert fit.rate_random_walk == 0 and fit.bias_instability > 0  # 10 min seeded log: K at the bound
-    tc = result.tau[np.argmin(result.deviation)] / 1.8926178601723587  # documented T_c rule
-    q, r = kalman.noise_to_qr(fit.angle_random_walk, DT, bias_instability=fit.bias_instability,
+    tc = tuning.allan_minimum(result).tau / 1.8926178601723587  # documented T_c rule
+    q, r = tuning.noise_to_qr(fit.angle_random_walk, DT, bias_instability=fit.bias_instability,
                               correlation_time=tc)
     assert ex.identified_qr() == (q, r) == (ex.settings.q, ex.settings.r)
 
 
 def test_identified_qr_needs_white_noise():
     # a pure rate random walk: the fit finds N = 0, and R = N^2/dt would be 0
-    walk = simulate_noise_for_test(GyroNoise(rate_random_walk=2000.0), 20000, seed=1)
+    walk = simulate_noise_for_test(GyroNoise.from_datasheet(rate_random_walk=2000.0), 20000, seed=1)
     with pytest.raises(GyrolabError, match="finds no angle random walk, so R cannot be derived; pass q and r"):
         Explorer({"walk": _MemoryLog(walk, DT)})
     ex = Explorer({"walk": _MemoryLog(walk, DT)}, q=1e-6, r=1e-3)  # given by hand, it works

@@ -199,7 +199,7 @@ def test_raw_log_is_delegated_to_gyrolab_logs(tmp_path):
     n, dt = 400, 0.01
     sim = simulate_log(
         np.zeros((n, 3)), dt, bias=[-3.34, 1.09, -0.5], temperature=np.full(n, 25.0),
-        acceleration=[0.0, 0.0, 1.0], noise=GyroNoise(0.6, 0.0, 0.0), rng=RNG_SEED,
+        acceleration=[0.0, 0.0, 1.0], noise=GyroNoise.from_datasheet(angle_random_walk=0.6), rng=RNG_SEED,
     )
     meta = logs.make_meta(dt, description="test", provenance={"generator": "test"})
     logs.write_raw_log(tmp_path / "raw", sim.frame, meta, read_only=False)

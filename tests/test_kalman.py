@@ -16,14 +16,12 @@ from filterpy.kalman import KalmanFilter
 from filterpy.kalman import predict as fp_predict
 from filterpy.kalman import update as fp_update
 from scipy.linalg import solve_discrete_are
-from scipy.optimize import minimize_scalar
 from scipy.signal import freqz
 
 from gyrolab import GyrolabError, InputError
 from gyrolab.kalman import (
     equivalent_lowpass,
     kalman_filter,
-    noise_to_qr,
     predict,
     rts_smoother,
     steady_state,
@@ -388,47 +386,6 @@ def test_equivalent_lowpass_without_cutoff():
     assert lp.ramp_lag > 0.0 and lp.time_constant > 0.0
 
 
-# --------------------------------------------------------------- noise_to_qr
-
-
-def test_noise_to_qr_closed_form():
-    # N = 0.01 deg/sqrt(s) at dt = 0.1 s: R = N^2 / dt; K = 1e-3 deg/s/sqrt(s): Q = K^2 dt
-    q, r = noise_to_qr(0.01, 0.1, rate_random_walk=1e-3)
-    assert r == pytest.approx(1e-3, rel=2 * EPS)
-    assert q == pytest.approx(1e-7, rel=2 * EPS)
-
-
-def test_noise_to_qr_bias_instability():
-    # Independent derivation of the Gauss-Markov stand-in: maximise the GM Allan
-    # deviation (El-Sheimy et al. 2008) numerically, match it to the flicker
-    # floor sqrt(2 ln 2 / pi) B (IEEE 952), use the exact GM increment variance.
-    def gm_adev(u):  # unit variance, u = tau / T_c
-        return math.sqrt((2 * u - 3 + 4 * math.exp(-u) - math.exp(-2 * u)) / u**2)
-
-    peak = -minimize_scalar(lambda u: -gm_adev(u), bounds=(0.5, 5), method="bounded",
-                            options={"xatol": 1e-10}).fun
-    b, tc, dt = 0.005, 30.0, 0.1
-    sigma = math.sqrt(2 * math.log(2) / math.pi) * b / peak
-    q, r = noise_to_qr(0.01, dt, bias_instability=b, correlation_time=tc)
-    # the optimiser finds the peak value to ~1e-12 (flat maximum, xatol 1e-10)
-    assert q == pytest.approx(sigma**2 * (1 - math.exp(-2 * dt / tc)), rel=1e-9)
-    q2, _ = noise_to_qr(0.01, dt, rate_random_walk=1e-3, bias_instability=b, correlation_time=tc)
-    assert q2 == pytest.approx(q + 1e-7, rel=1e-12)  # terms add
-
-
-def test_noise_to_qr_refuses_a_frozen_filter():
-    with pytest.raises(GyrolabError, match="q comes out 0.*freeze"):
-        noise_to_qr(0.01, 0.1)
-    with pytest.raises(GyrolabError, match="correlation_time"):
-        noise_to_qr(0.01, 0.1, bias_instability=0.005)
-    with pytest.raises(GyrolabError, match="angle_random_walk must be a positive"):
-        noise_to_qr(0.0, 0.1, rate_random_walk=1e-3)
-    with pytest.raises(GyrolabError, match=r"dt must be a positive.*\[s\]"):
-        noise_to_qr(0.01, -1.0, rate_random_walk=1e-3)
-    with pytest.raises(GyrolabError, match="rate_random_walk must be a non-negative"):
-        noise_to_qr(0.01, 0.1, rate_random_walk=-1.0)
-
-
 # ------------------------------------------------------------------ bad input
 
 
@@ -461,26 +418,3 @@ def test_bad_steady_state_arguments():
         steady_state(0.0, 1e-2)
     with pytest.raises(GyrolabError, match=r"dt must be a positive.*\[s\]"):
         equivalent_lowpass(1e-4, 1e-2, 0.0)
-
-
-def test_qr_from_fit_adds_every_term_the_fit_found():
-    from types import SimpleNamespace
-
-    from gyrolab.kalman import qr_from_fit
-
-    dt = 0.1
-    result = SimpleNamespace(dt=dt, tau=np.array([1.0, 10.0, 100.0, 1000.0]),
-                             deviation=np.array([0.01, 0.004, 0.003, 0.005]))
-    fit = SimpleNamespace(angle_random_walk=0.01, rate_random_walk=2e-4, bias_instability=5e-3)
-    tuning = qr_from_fit(fit, result)
-    # T_c = tau at the Allan minimum / 1.89 (El-Sheimy et al.'s Gauss-Markov peak position)
-    tc = 100.0 / 1.8926178601723587
-    assert tuning.correlation_time == pytest.approx(tc, rel=1e-12)
-    q, r = noise_to_qr(0.01, dt, rate_random_walk=2e-4, bias_instability=5e-3, correlation_time=tc)
-    assert (tuning.q, tuning.r) == (q, r)
-    assert "K^2 dt" in tuning.source and "Gauss-Markov" in tuning.source
-    # without B, Q is K^2 dt alone and there is no correlation time
-    only_k = qr_from_fit(SimpleNamespace(angle_random_walk=0.01, rate_random_walk=2e-4, bias_instability=0.0), result)
-    assert only_k.q == pytest.approx(2e-4**2 * dt, rel=1e-15) and only_k.correlation_time is None
-    with pytest.raises(GyrolabError, match="no angle random walk"):
-        qr_from_fit(SimpleNamespace(angle_random_walk=0.0, rate_random_walk=2e-4, bias_instability=0.0), result)

@@ -16,12 +16,14 @@ import pytest
 import scipy.special
 
 from gyrolab import experiments
+from gyrolab.allan import allan_deviation, fit_noise_terms
 from gyrolab.errors import GyrolabError, InputError
 from gyrolab.logs import ADXL345, MPU3050_THERMOMETER
 from gyrolab.model import MPU3050
 from gyrolab.simulate import (
     ALGORITHM_VERSION,
     DATASHEET_TO_BASE,
+    AccelNoise,
     GyroNoise,
     _flicker_psd,
     _hurwitz_zeta3,
@@ -64,23 +66,40 @@ def _expected_avar(psd, freq, dt, m, length):
 def test_datasheet_to_base_units_match_the_allan_module():
     from gyrolab.allan import convert_term
 
-    base = GyroNoise(N_DS, B_DS, K_DS).base
-    # independent conversions: 1 h = 3600 s; the allan module's UNITS table
-    assert base["angle_random_walk"] == pytest.approx(0.01, rel=1e-15)
-    assert base["bias_instability"] == pytest.approx(20.0 / 3600.0, rel=1e-15)
-    assert base["rate_random_walk"] == pytest.approx(50.0 / 3600.0**1.5, rel=1e-15)
+    noise = GyroNoise.from_datasheet(N_DS, B_DS, K_DS)
+    # independent conversions: 1 h = 3600 s
+    assert noise.angle_random_walk == pytest.approx(0.01, rel=1e-15)
+    assert noise.bias_instability == pytest.approx(20.0 / 3600.0, rel=1e-15)
+    assert noise.rate_random_walk == pytest.approx(50.0 / 3600.0**1.5, rel=1e-15)
     for symbol, name, ds in (("N", "angle_random_walk", N_DS), ("B", "bias_instability", B_DS),
                              ("K", "rate_random_walk", K_DS)):
-        back, _ = convert_term(symbol, base[name], "datasheet")
+        back, _ = convert_term(symbol, getattr(noise, name), "datasheet")
         assert back == pytest.approx(ds, rel=1e-12)  # float round trip only
-    again = GyroNoise.from_base(**base)
-    assert again.to_params()["bias_instability_deg_per_h"] == pytest.approx(B_DS, rel=1e-14)
+        assert noise.datasheet[name] == back
     assert set(DATASHEET_TO_BASE) == {"angle_random_walk", "bias_instability", "rate_random_walk"}
 
 
-def test_datasheet_noise_density_is_the_projects_arw():
-    # MPU-3000/3050 datasheet: 0.01 (deg/s)/sqrt(Hz) = 0.01 deg/sqrt(s) = 0.6 deg/sqrt(h)
-    assert GyroNoise.from_base(angle_random_walk=0.01).angle_random_walk == pytest.approx(0.6, rel=1e-14)
+def test_gyro_noise_speaks_base_units_like_the_fit():
+    # MPU-3000/3050 datasheet: 0.01 (deg/s)/sqrt(Hz) = 0.01 deg/sqrt(s) = 0.6 deg/sqrt(h);
+    # GyroNoise holds base units, as NoiseFit's properties do (the glossary of gyrolab)
+    assert GyroNoise(angle_random_walk=0.01).datasheet["angle_random_walk"] == pytest.approx(0.6, rel=1e-14)
+    assert GyroNoise.from_datasheet(angle_random_walk=0.6).angle_random_walk == pytest.approx(0.01, rel=1e-15)
+    with pytest.raises(TypeError):
+        GyroNoise(0.01)  # keyword-only: a call says which coefficient (and so which unit) each number is
+    x = simulate_noise(400_000, 0.01, GyroNoise(angle_random_walk=0.01), rng=21)
+    fit = fit_noise_terms(allan_deviation(x, 0.01, taus="octave"), terms=("N",))
+    # N from the fit in base units, against the GyroNoise's own field: 3 sigma of the fit
+    assert abs(fit.angle_random_walk - 0.01) <= 3 * fit.terms["N"].uncertainty
+
+
+def test_accel_noise_draws_the_same_processes_in_si():
+    # AccelNoise is the accelerometer's own type: same draws, m/s^2 out. With the same seed and the
+    # same numbers the series equal a GyroNoise's (the maths does not know the unit).
+    acc = AccelNoise(velocity_random_walk=0.002, bias_instability=1e-4, acceleration_random_walk=1e-4)
+    gyr = GyroNoise(angle_random_walk=0.002, bias_instability=1e-4, rate_random_walk=1e-4)
+    np.testing.assert_array_equal(simulate_noise(5000, 0.01, acc, rng=3), simulate_noise(5000, 0.01, gyr, rng=3))
+    with pytest.raises(GyrolabError, match=r"velocity_random_walk must be a non-negative.*\[m/s\^2/sqrt\(Hz\)\]"):
+        AccelNoise(velocity_random_walk=-1.0)
 
 
 # ------------------------------------------------------- exact normalisation
@@ -130,7 +149,7 @@ def test_flicker_cutoff_follows_ieee_952_closed_form():
 
 def test_white_part_has_per_sample_variance_n2_over_dt():
     dt, n = 0.01, 400_000
-    x = simulate_noise(n, dt, GyroNoise(angle_random_walk=N_DS), rng=11)
+    x = simulate_noise(n, dt, GyroNoise.from_datasheet(angle_random_walk=N_DS), rng=11)
     expected = N**2 / dt
     # sample variance of n Gaussian samples: relative std sqrt(2/n) = 0.22 %; 4 sigma
     assert x.var() == pytest.approx(expected, rel=4 * math.sqrt(2 / n))
@@ -145,7 +164,7 @@ def test_white_part_has_per_sample_variance_n2_over_dt():
 
 def test_flicker_part_has_the_allan_plateau():
     dt, n = 0.1, 2**20
-    x = simulate_noise(n, dt, GyroNoise(bias_instability=B_DS), rng=12)
+    x = simulate_noise(n, dt, GyroNoise.from_datasheet(bias_instability=B_DS), rng=12)
     taus = [0.1, 1.0, 10.0, 100.0]
     for tau, d in zip(taus, _oadev(x, dt, taus)):
         # sigma = 0.664 B at every tau; 4 sigma of the estimate (flicker FM, alpha = -1)
@@ -154,7 +173,7 @@ def test_flicker_part_has_the_allan_plateau():
 
 def test_rate_random_walk_part_has_slope_one_half():
     dt, n = 0.1, 2**20
-    x = simulate_noise(n, dt, GyroNoise(rate_random_walk=K_DS), rng=13)
+    x = simulate_noise(n, dt, GyroNoise.from_datasheet(rate_random_walk=K_DS), rng=13)
     taus = np.array([0.1, 1.0, 10.0, 100.0, 1000.0])
     dev = _oadev(x, dt, taus)
     rel = np.array([_rel_sigma(-2, round(t / dt), n) for t in taus])
@@ -173,7 +192,7 @@ def test_recovery_of_n_b_k_by_the_weighted_fit():
     # 2^20 samples at 0.1 s (29 h): ARW dominates tau < 7 s, B 7-760 s, K 760-52000 s,
     # about two decades each.
     dt, n = 0.1, 2**20
-    x = simulate_noise(n, dt, GyroNoise(N_DS, B_DS, K_DS), rng=2024)
+    x = simulate_noise(n, dt, GyroNoise.from_datasheet(N_DS, B_DS, K_DS), rng=2024)
     fit = fit_noise_terms(allan_deviation(x, dt, taus="log"), method="weighted", terms=("N", "B", "K"))
     truth = {"N": N, "B": B, "K": K}
     for symbol, true in truth.items():
@@ -190,7 +209,7 @@ def test_recovery_of_n_b_k_by_the_weighted_fit():
 
 
 def test_same_seed_same_output_and_generator_accepted():
-    noise = GyroNoise(N_DS, B_DS, K_DS)
+    noise = GyroNoise.from_datasheet(N_DS, B_DS, K_DS)
     a = simulate_noise(5000, 0.1, noise, rng=7)
     np.testing.assert_array_equal(a, simulate_noise(5000, 0.1, noise, rng=7))
     np.testing.assert_array_equal(a, simulate_noise(5000, 0.1, noise, rng=np.random.default_rng(7)))
@@ -201,9 +220,10 @@ def test_same_seed_same_output_and_generator_accepted():
 def test_components_are_independent_draws_that_add():
     # documented draw order: every component always draws, so switching terms off
     # leaves the others unchanged sample for sample
-    full = simulate_noise(3000, 0.1, GyroNoise(N_DS, B_DS, K_DS), rng=5)
+    full = simulate_noise(3000, 0.1, GyroNoise.from_datasheet(N_DS, B_DS, K_DS), rng=5)
     parts = [simulate_noise(3000, 0.1, nz, rng=5) for nz in
-             (GyroNoise(N_DS, 0, 0), GyroNoise(0, B_DS, 0), GyroNoise(0, 0, K_DS))]
+             (GyroNoise.from_datasheet(N_DS, 0, 0), GyroNoise.from_datasheet(0, B_DS, 0),
+              GyroNoise.from_datasheet(0, 0, K_DS))]
     # float summation order only
     np.testing.assert_allclose(full, sum(parts), rtol=0, atol=1e-14)
     assert all(np.std(p) > 0 for p in parts)
@@ -214,7 +234,7 @@ def test_simulate_log_draws_are_seeded():
     n = 500
     args = (np.zeros((n, 3)), 0.1)
     kw = dict(bias=[1, 2, 3], temperature=np.full(n, 25.0), acceleration=[0, 0, 1],
-              noise=GyroNoise(N_DS, B_DS, K_DS), accel_noise=0.003)
+              noise=GyroNoise.from_datasheet(N_DS, B_DS, K_DS), accel_noise=0.003)
     a = simulate_log(*args, **kw, rng=3).frame
     assert a.equals(simulate_log(*args, **kw, rng=3).frame)
     assert not a.equals(simulate_log(*args, **kw, rng=4).frame)
@@ -266,7 +286,8 @@ def test_counts_round_to_nearest_and_saturate():
 def test_per_axis_noise_and_accel_noise():
     n = 20_000
     sim = simulate_log(np.zeros((n, 3)), 0.1, bias=[0, 0, 0], temperature=np.full(n, 25.0),
-                       acceleration=[0, 0, 1], noise=[GyroNoise(0.6), GyroNoise(1.2), GyroNoise()],
+                       acceleration=[0, 0, 1], noise=[GyroNoise.from_datasheet(0.6), GyroNoise.from_datasheet(1.2),
+                              GyroNoise()],
                        accel_noise=[0.01, 0.0, 0.02], rng=1)
     std = sim.noise.std(axis=0)
     # per-sample std N / sqrt(dt); relative std of a sample std 1/sqrt(2n) = 0.5 %; 4 sigma
@@ -291,12 +312,13 @@ def test_per_axis_noise_and_accel_noise():
         ({"dt": -0.1}, GyrolabError, "dt must be a positive"),
         ({"noise": 0.6}, GyrolabError, "noise must be a GyroNoise"),
         ({"noise": [GyroNoise()] * 2}, GyrolabError, r"three \(x, y, z\), got 2"),
+        ({"noise": AccelNoise(velocity_random_walk=0.002)}, GyrolabError, "noise must be a GyroNoise"),
         ({"accel_noise": -1.0}, GyrolabError, "accel_noise"),
     ],
 )
 def test_simulate_log_rejects_bad_input(kwargs, error, match):
     args = dict(true_rate=np.zeros((10, 3)), dt=0.1, bias=[0, 0, 0], temperature=np.full(10, 25.0),
-                acceleration=[0, 0, 1], noise=GyroNoise(0.6))
+                acceleration=[0, 0, 1], noise=GyroNoise.from_datasheet(0.6))
     args.update(kwargs)
     with pytest.raises(error, match=match):
         simulate_log(args.pop("true_rate"), args.pop("dt"), **args)
@@ -304,9 +326,9 @@ def test_simulate_log_rejects_bad_input(kwargs, error, match):
 
 def test_noise_rejects_bad_parameters():
     with pytest.raises(GyrolabError, match="angle_random_walk must be a non-negative"):
-        GyroNoise(angle_random_walk=-1)
+        GyroNoise.from_datasheet(angle_random_walk=-1)
     with pytest.raises(GyrolabError, match="above the Nyquist frequency 5 Hz"):
-        simulate_noise(10, 0.1, GyroNoise(bias_instability=1, bias_instability_cutoff=6.0))
+        simulate_noise(10, 0.1, GyroNoise.from_datasheet(bias_instability=1, bias_instability_cutoff=6.0))
     with pytest.raises(GyrolabError, match="positive whole number of samples"):
         simulate_noise(0, 0.1, GyroNoise())
 

@@ -1,0 +1,1005 @@
+"""Characterise the noise of an IMU log: the library behind ``gyrolab characterize``.
+
+:func:`characterize` takes an :class:`gyrolab.io.ImuLog` and returns a typed
+:class:`Characterization`: per sensor and axis the Allan deviation
+(:class:`gyrolab.allan.AllanResult`), the noise-term fit of eq. 14
+(:class:`gyrolab.allan.NoiseFit`), the slope read-offs, the Allan minimum
+(:func:`gyrolab.tuning.allan_minimum`), the paper's filter settings
+(:func:`gyrolab.tuning.qr_from_fit`) and the Kalibr values; plus the log's
+timing, the gap and spike handling, and notes. :func:`write_outputs` writes
+``characterization.json`` (from :meth:`Characterization.to_dict`),
+``allan.csv``, ``allan.png`` and ``kalibr_imu.yaml``.
+
+What differs between a gyro and an accelerometer (names, units, which values
+go to Kalibr, whether the filter is tuned) is data: one :class:`SensorKind` per
+sensor (:data:`GYRO`, :data:`ACCEL`), not branches.
+
+Options are checked here, once; a bad one raises :class:`OptionError`, which
+names the parameter so that a caller (the command line) can say it in its own
+words (its flag).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import warnings
+from dataclasses import dataclass, field
+from numbers import Integral
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from .allan import allan_deviation, fit_noise_terms, read_off_terms
+from .errors import GyrolabError, InputError
+from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_upper_bound
+from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers
+from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
+from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, convert_term
+
+__all__ = [
+    "ACCEL",
+    "DEFAULT_TERMS",
+    "FIT_METHODS",
+    "GYRO",
+    "MIN_SAMPLES",
+    "LogInputError",
+    "NamesParameters",
+    "OUTPUT_FILES",
+    "AxisCharacterization",
+    "Characterization",
+    "GapHandling",
+    "LogSummary",
+    "OptionError",
+    "Outliers",
+    "SensorKind",
+    "Settings",
+    "atomic_write_text",
+    "characterize",
+    "write_outputs",
+]
+
+#: Fewest samples :func:`characterize` accepts (an Allan curve needs a few decades of tau).
+MIN_SAMPLES = 100
+#: Files :func:`write_outputs` writes.
+OUTPUT_FILES = ("characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml")
+#: Noise-term fits (see :func:`gyrolab.allan.fit_noise_terms`) with the sentence the JSON states for each.
+FIT_METHODS = {
+    "weighted": (
+        "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "
+        "basis (eq. 14: sigma^2 = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2), "
+        "weights 1/standard error from the Greenhall edf; uncertainty 1 sigma from the fit covariance "
+        "(optimistic: neighbouring Allan points are correlated)"
+    ),
+    "ols": (
+        "ordinary least squares of the overlapping Allan variance on tau^n, n = -2..2 (the paper's eq. 14); "
+        "uncertainty 1 sigma from the sandwich covariance"
+    ),
+}
+
+
+# ---------------------------------------------------------------------------
+# the sensors
+
+
+@dataclass(frozen=True)
+class SensorKind:
+    """What :func:`characterize` needs to know about one kind of sensor.
+
+    Attributes
+    ----------
+    key : str
+        Short name: the ``sensor`` column of allan.csv, the first half of the
+        keys of :attr:`Characterization.axes`.
+    section : str
+        Its section in characterization.json.
+    rate_unit : str
+        Unit of its samples, and of its Allan deviation.
+    names : dict of str to str
+        IEEE Std 952 symbol -> the term's name in the JSON.
+    system : str
+        Unit system of the values reported (JSON ``value``, the table, the
+        plot's labels), see :func:`gyrolab.units.convert_term`.
+    systems : tuple of str
+        Unit systems each term is also written in, in the JSON.
+    kalibr_keys : (str, str)
+        Kalibr's keys for its noise density N and random walk K.
+    labels : dict of str to str
+        Symbol -> short label of the terminal table's columns.
+    axis_prefix : str
+        Prefix of an axis name in the table (``gx``).
+    required : bool
+        A constant axis is an error (True) or is skipped with a note.
+    tunes_filter : bool
+        Whether the paper's Kalman filter (a rate in deg/s) is tuned from its terms.
+    """
+
+    key: str
+    section: str
+    rate_unit: str
+    names: dict
+    system: str
+    systems: tuple
+    kalibr_keys: tuple
+    labels: dict
+    axis_prefix: str
+    required: bool
+    tunes_filter: bool
+
+    def term_unit(self, symbol):
+        """The unit a term of this sensor is reported in (its :attr:`system`)."""
+        return convert_term(symbol, 0.0, self.system, self.rate_unit)[1]
+
+    def in_system(self, symbol, value, system=None):
+        """`value` (base units, None passes) in `system` (default :attr:`system`): (value, unit)."""
+        system = system or self.system
+        converted, unit = convert_term(symbol, 0.0 if value is None else value, system, self.rate_unit)
+        return (None if value is None else converted), unit
+
+
+#: A gyro: rate in deg/s, terms reported in datasheet units (and SI and base), tunes the filter.
+GYRO = SensorKind(
+    key="gyro",
+    section="gyro",
+    rate_unit="deg/s",
+    names=NAMES,
+    system="datasheet",
+    systems=("datasheet", "si", "base"),
+    kalibr_keys=("gyroscope_noise_density", "gyroscope_random_walk"),
+    labels={"N": "ARW N", "B": "BI B", "K": "RRW K"},
+    axis_prefix="g",
+    required=True,
+    tunes_filter=True,
+)
+#: An accelerometer: specific force in m/s^2, terms in SI; a constant axis is skipped.
+ACCEL = SensorKind(
+    key="accel",
+    section="accelerometer",
+    rate_unit=ACCEL_RATE_UNIT,
+    names=ACCEL_NAMES,
+    system="si",
+    systems=(),
+    kalibr_keys=("accelerometer_noise_density", "accelerometer_random_walk"),
+    labels={"N": "VRW", "B": "BI", "K": "RW"},
+    axis_prefix="a",
+    required=False,
+    tunes_filter=False,
+)
+
+
+# ---------------------------------------------------------------------------
+# options
+
+
+# A parameter is named in a message as "{@name}", or "{@name=value}" with the
+# value to give it; :func:`_render` writes it as a keyword (gaps='split'), or
+# with a caller's own names (the command line's "--gaps split").
+_PARAMETER = re.compile(r"\{@([A-Za-z_][A-Za-z_0-9]*(?:\[[0-9]\])?)(?:=([^{}]*))?\}")
+
+
+def _render(template, names=None):
+    def sub(match):
+        name, value = match.group(1), match.group(2)
+        if names and name in names:
+            return names[name] if value is None else f"{names[name]} {value}"
+        return name if value is None else f"{name}={value!r}"
+
+    return _PARAMETER.sub(sub, template)
+
+
+class NamesParameters:
+    """Mixin of the errors whose message names parameters of :func:`characterize`.
+
+    ``str(error)`` names them as the library's keywords; :meth:`named` says the
+    same with a caller's own names for them (e.g. the command line's flags).
+    """
+
+    def named(self, names):
+        """The message with `names` (parameter -> name, e.g. ``{"gaps": "--gaps"}``) for the parameters."""
+        raise NotImplementedError
+
+
+class OptionError(NamesParameters, GyrolabError):
+    """A bad option of :func:`characterize`.
+
+    Attributes
+    ----------
+    parameter : str
+        The parameter, e.g. ``"per_decade"`` (``"fit_tau_range[0]"`` for one
+        end of a range).
+    """
+
+    def __init__(self, parameter, template):
+        self.parameter = parameter
+        self.template = template
+        super().__init__(_render(template))
+
+    def named(self, names):
+        return _render(self.template, names)
+
+
+class LogInputError(NamesParameters, InputError):
+    """An :class:`gyrolab.errors.InputError` of the log whose hint names parameters (gaps refused, ...)."""
+
+    def __init__(self, what, hint=None, *, file=None, line=None, column=None):
+        self.templates = (what, hint)
+        super().__init__(_render(what), None if hint is None else _render(hint), file=file, line=line,
+                         column=column)
+
+    def named(self, names):
+        what, hint = (None if t is None else _render(t, names) for t in self.templates)
+        return str(InputError(what, hint, file=self.file, line=self.line, column=self.column))
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The checked options of one :func:`characterize` run (see its parameters)."""
+
+    gaps: str = "refuse"
+    outliers: str = "keep"
+    outlier_threshold: float = OUTLIER_THRESHOLD
+    per_decade: int = 10
+    confidence: float = 0.683
+    method: str = "weighted"
+    terms: tuple = DEFAULT_TERMS
+    fit_tau_range: tuple | None = None
+
+
+def _one_of(parameter, value, allowed, what):
+    if value not in allowed:
+        raise OptionError(parameter, f"unknown {what} {{@{parameter}}} {value!r}; choose one of "
+                                     f"{', '.join(repr(a) for a in allowed)}")
+    return value
+
+
+def _positive(parameter, value, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise OptionError(parameter, f"{{@{parameter}}} must be a positive finite number [{unit}], got {value!r}")
+    return v
+
+
+def _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range):
+    """Check every option once; raises OptionError naming the parameter."""
+    _one_of("gaps", gaps, GAP_POLICIES, "gap policy")
+    _one_of("outliers", outliers, OUTLIER_POLICIES, "outlier policy")
+    threshold = OUTLIER_THRESHOLD if outlier_threshold is None else _positive(
+        "outlier_threshold", outlier_threshold, "robust standard deviations")
+    if isinstance(per_decade, bool) or not isinstance(per_decade, Integral) or per_decade < 1:
+        raise OptionError("per_decade", f"{{@per_decade}} must be a whole number >= 1, got {per_decade!r}")
+    try:
+        conf = float(confidence)
+    except (TypeError, ValueError):
+        conf = math.nan
+    if not 0.0 < conf < 1.0:
+        raise OptionError("confidence", f"{{@confidence}} must be in (0, 1), e.g. 0.683 or 0.95, got {confidence!r}")
+    _one_of("method", method, tuple(FIT_METHODS), "fit method")
+    terms = tuple(terms)
+    if not terms:
+        raise OptionError("terms", "{@terms} is empty; give at least one noise term, e.g. N")
+    for t in terms:
+        _one_of("terms", t, tuple(NAMES), "noise term in")
+    tau_range = None
+    if fit_tau_range is not None:
+        lo, hi = fit_tau_range
+        lo = None if lo is None else _positive("fit_tau_range[0]", lo, "s")
+        hi = None if hi is None else _positive("fit_tau_range[1]", hi, "s")
+        if lo is not None and hi is not None and lo >= hi:
+            raise OptionError("fit_tau_range",
+                              f"{{@fit_tau_range[0]}} ({lo:g} s) must be below {{@fit_tau_range[1]}} ({hi:g} s)")
+        tau_range = None if lo is None and hi is None else (lo, hi)
+    return Settings(gaps=gaps, outliers=outliers, outlier_threshold=threshold, per_decade=int(per_decade),
+                    confidence=conf, method=method, terms=terms, fit_tau_range=tau_range)
+
+
+# ---------------------------------------------------------------------------
+# the typed result
+
+
+@dataclass(frozen=True, eq=False)
+class LogSummary:
+    """The log as read: where from, which format, its whole timing.
+
+    Attributes
+    ----------
+    path : Path
+    sha256 : str
+        Of the file (or of the bag's files, see `files`).
+    files : dict
+        File name -> SHA-256 of every file the log was read from.
+    format : str
+    topic : str or None
+        ROS topic, for bags.
+    inferred : dict
+        What the reader inferred (columns, units, notes).
+    timing : gyrolab.timing.TimingReport
+        Of the whole log, before the gap policy.
+    """
+
+    path: Path
+    sha256: str
+    files: dict
+    format: str
+    topic: str | None
+    inferred: dict
+    timing: object
+
+    @property
+    def name(self):
+        """The log's file name."""
+        return self.path.name
+
+
+@dataclass(frozen=True)
+class GapHandling:
+    """What the gap policy did (see :func:`characterize`'s `gaps`).
+
+    Attributes
+    ----------
+    policy : str
+    action : str
+        A sentence saying what was done.
+    segment : (int, int) or None
+        ``(start, stop)`` sample indices of the segment analysed, with "split".
+    """
+
+    policy: str
+    action: str
+    segment: tuple | None = None
+
+    def to_dict(self):
+        """JSON-ready."""
+        out = {"policy": self.policy, "action": self.action}
+        if self.segment is not None:
+            start, stop = self.segment
+            out["segment"] = {"start": start, "stop": stop, "samples": stop - start}
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Outliers:
+    """Single-sample spikes found on one axis (:func:`gyrolab.timing.find_outliers`).
+
+    Attributes
+    ----------
+    count : int
+    robust_sigma : float
+        1.4826 MAD of the first difference. [rate unit]
+    index : ndarray of int
+        0-based samples of the log as read.
+    time : ndarray
+        Their times. [s]
+    replaced : bool
+        Whether they were replaced by the median of their neighbours.
+    """
+
+    count: int
+    robust_sigma: float
+    index: np.ndarray
+    time: np.ndarray
+    replaced: bool
+
+    def to_dict(self, max_listed=100):
+        """JSON-ready, listing at most `max_listed` spikes."""
+        out = {
+            "count": self.count,
+            "robust_sigma_of_first_difference": self.robust_sigma,
+            "indices": self.index[:max_listed].tolist(),
+            "times_s": [float(v) for v in self.time[:max_listed]],
+            "listed_note": "all" if self.count <= max_listed else f"the first {max_listed} of {self.count}",
+            "replaced": self.replaced,
+        }
+        if self.replaced:
+            out["replacement"] = "median of the nearest good neighbours (i-2, i-1, i+1, i+2)"
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class AxisCharacterization:
+    """One axis of one sensor, characterised.
+
+    Attributes
+    ----------
+    sensor : SensorKind
+    axis : str
+    mean, std : float
+        Of the samples analysed. [sensor.rate_unit]
+    allan : gyrolab.allan.AllanResult
+    fit : gyrolab.allan.NoiseFit
+        Terms in base units of `sensor.rate_unit`.
+    read_off : dict of str to gyrolab.allan.ReadOff
+    minimum : gyrolab.tuning.AllanMinimum
+    tuning : gyrolab.tuning.FitTuning or None
+        The paper's filter settings (sensors that tune it; None when the fit
+        gives none, see `tuning_note`).
+    tuning_note : str or None
+        Why there is no tuning.
+    kalibr_noise_density, kalibr_random_walk : float
+        N and K in Kalibr's units (SI, see :data:`gyrolab.kalibr.KALIBR_KEYS`).
+    random_walk_source : str
+        ``"fit"``, or how the upper bound written instead was found.
+    """
+
+    sensor: SensorKind
+    axis: str
+    mean: float
+    std: float
+    allan: object
+    fit: object
+    read_off: dict
+    minimum: object
+    tuning: object
+    tuning_note: str | None
+    kalibr_noise_density: float
+    kalibr_random_walk: float
+    random_walk_source: str
+
+    @property
+    def label(self):
+        """``"gyro x"``."""
+        return f"{self.sensor.key} {self.axis}"
+
+    def term(self, symbol):
+        """A fitted term in the sensor's reporting system: (value, uncertainty, unit), None if not fitted.
+
+        Non-finite values come back as None.
+        """
+        term = self.fit.terms.get(symbol)
+        if term is None:
+            return None
+        entry = self._value_dict(symbol, term, self.sensor.system)
+        return entry["value"], entry["uncertainty"], entry["unit"]
+
+    def to_dict(self, settings):
+        """The axis's entry in characterization.json."""
+        kind, fit, res = self.sensor, self.fit, self.allan
+        entry = {
+            "mean": self.mean,
+            "std": self.std,
+            "unit": kind.rate_unit,
+            "fit": {
+                "method": settings.method,
+                "terms": list(fit.terms),
+                "tau_range_s": [float(fit.tau[0]), float(fit.tau[-1])],
+                "points": int(fit.tau.size),
+                "chi2": _finite_or_none(fit.chi2),
+                "dof": int(fit.dof),
+            },
+            "allan_minimum": self._minimum_dict(),
+        }
+        terms = {}
+        for sym, term in fit.terms.items():
+            e = {"symbol": term.symbol, "defined": bool(term.defined), "note": term.note or None}
+            for system in kind.systems:
+                e[system] = self._value_dict(sym, term, system)
+            e.update(self._value_dict(sym, term, kind.system))
+            e["method"] = FIT_METHODS[settings.method]
+            terms[kind.names[sym]] = e
+        entry["terms"] = terms
+        read_off = {}
+        for sym, r in self.read_off.items():
+            if r.value is None:
+                read_off[kind.names[sym]] = {"value": None, "reason": r.reason}
+            else:
+                v, unit = kind.in_system(sym, r.value)
+                read_off[kind.names[sym]] = {"value": v, "unit": unit, "taus_s": [float(t) for t in r.taus]}
+        read_off["method"] = (
+            "classic slope read-offs (IEEE Std 952 Annex C): N at tau = 1 s on the -1/2 slope line, "
+            "K at tau = 3 s on the +1/2 line, B = min(sigma over the flat part)/0.664"
+        )
+        entry["read_off"] = read_off
+        if kind.tunes_filter:
+            entry["kalman"] = self._tuning_dict()
+        nd_key, rw_key = kind.kalibr_keys
+        entry["kalibr"] = {
+            "noise_density": self.kalibr_noise_density,
+            "random_walk": self.kalibr_random_walk,
+            "noise_density_unit": KALIBR_KEYS[nd_key],
+            "random_walk_unit": KALIBR_KEYS[rw_key],
+            "random_walk_source": self.random_walk_source,
+        }
+        return entry
+
+    def _value_dict(self, sym, term, system):
+        value, unit = self.sensor.in_system(sym, term.value, system)
+        unc, _ = self.sensor.in_system(sym, term.uncertainty, system)
+        return {"value": _finite_or_none(value), "uncertainty": _finite_or_none(unc), "unit": unit}
+
+    def _minimum_dict(self):
+        mn = self.minimum
+        value, unit = self.sensor.in_system("B", mn.bias_instability)
+        return {
+            "tau_s": mn.tau,
+            "deviation": mn.deviation,
+            "deviation_ci": [mn.ci_low, mn.ci_high],
+            "bias_instability": {
+                "value": value,
+                "unit": unit,
+                "method": "min over tau of sigma(tau) / sqrt(2 ln 2 / pi) = min / 0.664 (the datasheet "
+                          "convention; an upper bound on B where other terms add at that tau), over the taus "
+                          f"with at least {MIN_CLUSTERS_AT_MINIMUM} non-overlapping clusters (tau <= "
+                          f"{mn.tau_searched:.6g} s)",
+            },
+            "clusters_at_minimum": mn.clusters,
+        }
+
+    def _tuning_dict(self):
+        entry = {
+            "description": (
+                "q, r of the paper's scalar Kalman filter (eqs. 7-12) from the fitted terms by "
+                "gyrolab.tuning.qr_from_fit: r = N^2/dt; q = K^2 dt plus a Gauss-Markov stand-in for B "
+                "with correlation time T_c = (tau at the Allan minimum)/1.89"
+            ),
+        }
+        if self.tuning is None:
+            entry.update(q=None, r=None, correlation_time_s=None, note=self.tuning_note)
+        else:
+            t = self.tuning
+            entry.update(q=t.q, r=t.r, q_unit="(deg/s)^2 per step", r_unit="(deg/s)^2",
+                         correlation_time_s=t.correlation_time, note=t.source)
+        return entry
+
+
+@dataclass(frozen=True, eq=False)
+class Characterization:
+    """What :func:`characterize` found in a log.
+
+    Attributes
+    ----------
+    log : LogSummary
+    gaps : GapHandling
+    samples : int
+        Samples analysed (after the gap policy).
+    dt : float
+        Sample period. [s]
+    settings : Settings
+        The options, checked.
+    sensors : tuple of SensorKind
+        The sensors the log has (an accelerometer whose every axis is constant
+        is listed, with no axes).
+    axes : dict
+        ``{(sensor.key, axis): AxisCharacterization}``, gyro axes first.
+    outliers : dict
+        ``{(sensor.key, axis): Outliers}``, every axis read (also one skipped).
+    kalibr : dict
+        The values of ``kalibr_imu.yaml`` (:func:`gyrolab.kalibr.kalibr_values`).
+    kalibr_comments : tuple of str
+        Its comment lines.
+    notes : tuple of str
+        Things the user should know (gaps split off, outliers, skipped parts).
+    """
+
+    log: LogSummary
+    gaps: GapHandling
+    samples: int
+    dt: float
+    settings: Settings
+    sensors: tuple
+    axes: dict
+    outliers: dict
+    kalibr: dict
+    kalibr_comments: tuple
+    notes: tuple = field(default=())
+
+    @property
+    def allan(self):
+        """``{(sensor, axis): AllanResult}``."""
+        return {key: a.allan for key, a in self.axes.items()}
+
+    @property
+    def fits(self):
+        """``{(sensor, axis): NoiseFit}``."""
+        return {key: a.fit for key, a in self.axes.items()}
+
+    def sensor_axes(self, sensor):
+        """The :class:`AxisCharacterization` of one sensor, in axis order."""
+        return [a for a in self.axes.values() if a.sensor is sensor]
+
+    def to_dict(self):
+        """The content of ``characterization.json`` (JSON-ready, no NaN)."""
+        s, log = self.settings, self.log
+        sections = {kind.section: None for kind in (GYRO, ACCEL)}
+        for kind in self.sensors:
+            sections[kind.section] = {a.axis: a.to_dict(s) for a in self.sensor_axes(kind)}
+        outliers = {}
+        for kind in self.sensors:
+            outliers[kind.key] = {axis: o.to_dict() for (key, axis), o in self.outliers.items() if key == kind.key}
+        return {
+            "gyrolab_version": __version__,
+            "input": {
+                "path": str(log.path),
+                "name": log.name,
+                "sha256": log.sha256,
+                "files_sha256": dict(log.files),
+                "format": log.format,
+                "topic": log.topic,
+                "inferred": log.inferred,
+            },
+            "sampling": {
+                **log.timing.to_dict(),
+                "source": log.inferred.get("time_source"),
+                "gap_policy": self.gaps.to_dict(),
+                "analysed": {"samples": self.samples, "duration_s": self.samples * self.dt, "dt_s": self.dt,
+                             "sample_rate_hz": 1.0 / self.dt},
+            },
+            "outliers": {
+                "policy": s.outliers,
+                "threshold_robust_sigma": s.outlier_threshold,
+                "method": (
+                    "single-sample spikes: both differences to the neighbours exceed the threshold times "
+                    "1.4826 MAD of the first difference, with opposite signs; indices are 0-based samples of "
+                    "the log as read"
+                ),
+                **outliers,
+            },
+            "allan": {
+                "estimator": "overlapping Allan deviation (NIST SP 1065 eq. 11) of the rate",
+                "tau_grid": f"log-spaced cluster sizes, {s.per_decade} per decade, up to n/2 samples",
+                "confidence": s.confidence,
+                "interval": "chi-square with Greenhall's equivalent degrees of freedom (NIST SP 1065 eq. 45)",
+                "csv": "allan.csv",
+            },
+            **sections,
+            "kalibr": {"file": "kalibr_imu.yaml", **self.kalibr},
+            "notes": list(self.notes),
+            "units": {
+                "gyro_terms": "datasheet units (value, uncertainty, unit); 'si' and 'base' give the same in SI and "
+                              "in deg/s-based units",
+                "accelerometer_terms": "SI, from the accelerometer in m/s^2",
+            },
+        }
+
+
+# ---------------------------------------------------------------------------
+# the analysis
+
+
+def _finite_or_none(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _no_progress(message):
+    return None
+
+
+def _apply_gap_policy(log, gaps, notes):
+    t = log.timing
+    if t.n_gaps == 0:
+        return log, GapHandling(gaps, "none needed (no gaps)")
+    start, stop = t.longest_segment()
+    first = int(t.gap_index[0])
+    if gaps == "refuse":
+        where = {}
+        if log.line_of is not None:
+            line = log.line_of(first)
+            if line is not None:
+                where["line"] = line
+        raise LogInputError(
+            f"{t.n_gaps} gap(s) in the time stamps: {t.dropped_samples} dropped sample(s), the longest "
+            f"{t.longest_gap_samples} sample(s) = {t.longest_gap_seconds:.6g} s; the first ends at sample {first} "
+            f"(the interval after t = {float(t.gap_time[0]):.6g} s)",
+            f"pass {{@gaps=split}} to analyse the longest gap-free segment ({stop - start} samples, "
+            f"{(stop - start) * t.dt:.6g} s), or {{@gaps=ignore}} to treat the samples as contiguous",
+            file=log.path,
+            **where,
+        )
+    if gaps == "split":
+        action = (
+            f"split at {t.n_gaps} gap(s); analysed the longest gap-free segment, samples {start}..{stop - 1} "
+            f"({stop - start} of {t.n_samples})"
+        )
+        notes.append(action)
+        return log.segment(start, stop), GapHandling(gaps, action, (start, stop))
+    action = (
+        f"ignored: the {t.n_gaps} gap(s) ({t.dropped_samples} dropped samples) were treated as contiguous "
+        "samples at the median interval; Allan values at long tau are slightly biased"
+    )
+    notes.append(action)
+    return log, GapHandling(gaps, action)
+
+
+def _outliers(log, kind, arrays, settings, notes, offset):
+    """Find (and with policy "exclude" replace) spikes; indices in the whole log's numbering."""
+    found_all, out = {}, {}
+    for axis, x in arrays.items():
+        found = find_outliers(x, settings.outlier_threshold)
+        idx = found.index
+        times = log.time[idx] if log.time is not None else idx * log.dt
+        replaced = bool(found.count and settings.outliers == "exclude")
+        if replaced:
+            x = replace_outliers(x, idx)
+            notes.append(f"{kind.key} {axis}: {found.count} spike(s) replaced by the median of their neighbours")
+        elif found.count:
+            notes.append(
+                f"{kind.key} {axis}: {found.count} spike(s) found and kept (they inflate the short-tau Allan "
+                "deviation; the outlier policy 'exclude' replaces them)"
+            )
+        found_all[(kind.key, axis)] = Outliers(found.count, found.scale, idx + offset, np.asarray(times), replaced)
+        out[axis] = x
+    return out, found_all
+
+
+def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
+    label = f"{kind.key} {axis}"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = allan_deviation(x, dt, taus="log", per_decade=settings.per_decade, confidence=settings.confidence)
+        # The fit's own conversions (NoiseTerm.in_units) know gyro rates only; every value reported
+        # is converted here, with the sensor's unit (SensorKind.in_system).
+        fit = fit_noise_terms(result, settings.method, terms=settings.terms, tau_range=settings.fit_tau_range,
+                              rate_unit="deg/s")
+        readoff = read_off_terms(result)
+    for w in caught:
+        notes.append(f"{label}: {w.message}")
+    tuning, tuning_note = None, None
+    if kind.tunes_filter:
+        try:
+            tuning = qr_from_fit(fit, result)
+        except GyrolabError as exc:
+            tuning_note = str(exc)
+    # Kalibr: N and K in SI; K replaced by an upper bound when the fit found none.
+    n_val = fit.angle_random_walk or 0.0
+    k_val = fit.rate_random_walk or 0.0
+    k_source = "fit"
+    if not k_val > 0:
+        k_val = rrw_upper_bound(result)
+        k_source = "upper bound sqrt(3 sigma_hi^2 / tau), minimum over tau (the fit found no random walk)"
+        kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote its upper bound instead")
+    return AxisCharacterization(
+        sensor=kind, axis=axis, mean=float(np.mean(x)), std=float(np.std(x)), allan=result, fit=fit,
+        read_off=readoff, minimum=allan_minimum(result), tuning=tuning, tuning_note=tuning_note,
+        kalibr_noise_density=kind.in_system("N", n_val, "si")[0],
+        kalibr_random_walk=kind.in_system("K", k_val, "si")[0],
+        random_walk_source=k_source,
+    )
+
+
+def _kalibr_comments(log, axes, kalibr_notes):
+    comments = [
+        f"Kalibr IMU noise parameters written by gyrolab {__version__} (gyrolab characterize).",
+        f"Log: {log.path.name}  sha256 {log.sha256}",
+        "Continuous-time values: noise densities are N (angle / velocity random walk), random walks are K",
+        "(rate / acceleration random walk: the bias as Brownian motion), NOT the bias instability B.",
+        "Each value is the largest over the axes (Kalibr takes one per sensor); per axis, "
+        "see characterization.json:",
+    ]
+    for a in axes:
+        nd_key, rw_key = a.sensor.kalibr_keys
+        comments.append(f"  {a.sensor.key} {a.axis}: noise_density {a.kalibr_noise_density:.6g} {KALIBR_KEYS[nd_key]}, "
+                        f"random_walk {a.kalibr_random_walk:.6g} {KALIBR_KEYS[rw_key]}")
+    comments += [f"NOTE {c}" for c in kalibr_notes]
+    if not any(a.sensor is ACCEL for a in axes):
+        comments.append("The log has no accelerometer (or its unit was not given): accelerometer keys left out.")
+    if log.topic is None:
+        comments.append("rostopic: the log is not a ROS bag; /imu0 is a placeholder, set your IMU topic.")
+    comments += [
+        "These are the values measured in this log, unmodified. Kalibr users often inflate them to cover",
+        "what the noise model leaves out (vibration, temperature, discretisation); do that yourself, and say so.",
+    ]
+    return comments
+
+
+def characterize(
+    log,
+    *,
+    gaps="refuse",
+    outliers="keep",
+    outlier_threshold=None,
+    per_decade=10,
+    confidence=0.683,
+    method="weighted",
+    terms=DEFAULT_TERMS,
+    fit_tau_range=None,
+    progress=None,
+):
+    """Characterise the noise of an IMU log: Allan deviation, noise terms, Kalman and Kalibr values.
+
+    Per gyro (and accelerometer) axis: the overlapping Allan deviation on a
+    log grid of cluster times with confidence intervals
+    (:func:`gyrolab.allan.allan_deviation`), the noise-term fit of eq. 14
+    (:func:`gyrolab.allan.fit_noise_terms`), the slope read-offs as a
+    cross-check, the Allan minimum (:func:`gyrolab.tuning.allan_minimum`) and,
+    for the gyro, the Kalman filter's q, r (:func:`gyrolab.tuning.qr_from_fit`).
+
+    Parameters
+    ----------
+    log : gyrolab.io.ImuLog
+        From :func:`gyrolab.io.read_imu_log`.
+    gaps : {"refuse", "split", "ignore"}
+        What to do when the timestamps show dropped samples: raise an
+        InputError saying so (default), analyse the longest gap-free segment,
+        or treat the samples as contiguous. Never interpolated.
+    outliers : {"keep", "exclude"}
+        Single-sample spikes (:func:`gyrolab.timing.find_outliers`) are always
+        reported; ``"exclude"`` replaces each by the median of its nearest good
+        neighbours (:func:`gyrolab.timing.replace_outliers`) before the analysis.
+    outlier_threshold : float, optional
+        Spike threshold in robust standard deviations of the first difference,
+        > 0 (default :data:`gyrolab.timing.OUTLIER_THRESHOLD`, 8). [1]
+    per_decade : int
+        Cluster times per decade of the log grid, >= 1.
+    confidence : float
+        Two-sided confidence level of the Allan intervals, in (0, 1) (0.683 = 1
+        sigma). [1]
+    method : {"weighted", "ols"}
+        Noise-term fit (see :func:`gyrolab.allan.fit_noise_terms`).
+    terms : sequence of {"Q", "N", "B", "K", "R"}
+        The terms fitted.
+    fit_tau_range : (float or None, float or None), optional
+        Fit only the Allan points with tau in this range, e.g. ``(0.2, None)``
+        to leave out the shortest cluster times where a sensor's anti-alias
+        filter bends the curve; each end > 0, the lower below the upper. [s]
+    progress : callable, optional
+        Called with a short message at each stage.
+
+    Returns
+    -------
+    Characterization
+
+    Raises
+    ------
+    OptionError
+        An option out of range; its ``parameter`` names it.
+    InputError
+        Gaps with ``gaps="refuse"``, a log too short (fewer than
+        :data:`MIN_SAMPLES` samples), a constant gyro axis, or anything the
+        Allan analysis rejects.
+    """
+    settings = _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
+    progress = progress or _no_progress
+    notes = list(log.inferred.get("notes", []))
+    progress(
+        f"timing: {log.timing.sample_rate:.6g} Hz, {log.timing.n_gaps} gap(s), "
+        f"jitter {log.timing.jitter_std:.3g} s"
+    )
+    summary = LogSummary(path=log.path, sha256=log.sha256, files=dict(log.files), format=log.format,
+                         topic=log.topic, inferred=log.inferred, timing=log.timing)
+    log, gap_handling = _apply_gap_policy(log, settings.gaps, notes)
+    n = log.n_samples
+    if n < MIN_SAMPLES:
+        raise InputError(
+            f"has {n} samples{' in its longest gap-free segment' if gap_handling.segment else ''}; "
+            f"an Allan analysis needs at least {MIN_SAMPLES}",
+            "record a longer log (hours, for bias instability and rate random walk)",
+            file=log.path,
+        )
+    dt = log.dt
+    offset = gap_handling.segment[0] if gap_handling.segment else 0
+
+    sensors = [(GYRO, log.gyro)] + ([(ACCEL, log.accel)] if log.accel else [])
+    axes, outlier_found, kalibr_notes = {}, {}, []
+    for kind, arrays in sensors:
+        progress(f"outliers: {kind.key}")
+        arrays, found = _outliers(log, kind, arrays, settings, notes, offset)
+        outlier_found.update(found)
+        for axis, x in arrays.items():
+            if x[0] == x[-1] and np.all(x == x[0]):
+                if not kind.required:
+                    notes.append(f"{kind.key} {axis} is constant ({x[0]:g} {kind.rate_unit} in every sample): "
+                                 "not analysed")
+                    continue
+                raise InputError(
+                    f"the {kind.key} {axis} axis is constant ({x[0]:g} {kind.rate_unit} in every sample): "
+                    "there is no noise to analyse",
+                    "check the column and the units (a gyro at rest still shows noise)",
+                    file=log.path,
+                )
+            progress(f"Allan deviation and fit: {kind.key} {axis} ({x.size} samples)")
+            axes[(kind.key, axis)] = _axis(kind, axis, x, dt, settings, notes, kalibr_notes)
+
+    progress("collecting results")
+    per_kind = {kind.key: {a.axis: (a.kalibr_noise_density, a.kalibr_random_walk)
+                           for a in axes.values() if a.sensor is kind} for kind, _ in sensors}
+    kalibr = kalibr_values(per_kind["gyro"], log.sample_rate, accel=per_kind.get("accel") or None,
+                           rostopic=log.topic or "/imu0")
+    return Characterization(
+        log=summary, gaps=gap_handling, samples=n, dt=dt, settings=settings,
+        sensors=tuple(kind for kind, _ in sensors), axes=axes, outliers=outlier_found, kalibr=kalibr,
+        kalibr_comments=tuple(_kalibr_comments(summary, list(axes.values()), kalibr_notes)), notes=tuple(notes),
+    )
+
+
+# ---------------------------------------------------------------------------
+# the files
+
+
+def atomic_write_text(path, text):
+    """Write `text` (UTF-8) to `path` through a temporary file, so no half-written file is ever seen."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def write_outputs(char, out_dir, *, plot=True):
+    """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`.
+
+    Parameters
+    ----------
+    char : Characterization
+        From :func:`characterize`.
+    out_dir : str or Path
+        Created if missing; existing output files are replaced.
+    plot : bool
+        Write allan.png.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    path = out / "characterization.json"
+    atomic_write_text(path, json.dumps(char.to_dict(), indent=2, allow_nan=False) + "\n")
+    written.append(path)
+
+    frames = []
+    for a in char.axes.values():
+        f = a.allan.to_frame()
+        f.insert(0, "axis", a.axis)
+        f.insert(0, "sensor", a.sensor.key)
+        f["unit"] = a.sensor.rate_unit
+        f["fit"] = a.fit.predict(a.allan.tau)
+        frames.append(f)
+    path = out / "allan.csv"
+    tmp = path.with_name(".allan.csv.tmp")
+    pd.concat(frames, ignore_index=True).to_csv(tmp, index=False, float_format="%.10g")
+    os.replace(tmp, path)
+    written.append(path)
+
+    if plot:
+        written.append(_plot(char, out))
+
+    path = out / "kalibr_imu.yaml"
+    atomic_write_text(path, kalibr_yaml_text(char.kalibr, char.kalibr_comments))
+    written.append(path)
+    return written
+
+
+def _plot(char, out):
+    # matplotlib only when a plot is asked for: importing it costs about a second,
+    # which plot=False (the command line's --no-plot, the tests) does not pay.
+    from matplotlib.figure import Figure
+
+    from .plotting import plot_allan, plot_noise_fit, save_figure, style_context
+
+    rows = [char.sensor_axes(kind) for kind in char.sensors]
+    rows = [r for r in rows if r]
+    ncol = max(len(r) for r in rows)
+    with style_context():
+        fig = Figure(figsize=(4.2 * ncol, 3.6 * len(rows)), layout="constrained")
+        axs = fig.subplots(len(rows), ncol, squeeze=False)
+        for r, row in enumerate(rows):
+            for c in range(ncol):
+                ax = axs[r][c]
+                if c >= len(row):
+                    ax.set_visible(False)
+                    continue
+                a = row[c]
+                res, fit = a.allan, a.fit
+                plot_allan(res, ax, label=f"{a.label} ({res.confidence:.1%} CI)", unit=a.sensor.rate_unit,
+                           color="C0")
+                tau = np.geomspace(res.tau[0], res.tau[-1], 200)
+                labels = {}
+                for sym in fit.terms:
+                    value, _, unit = a.term(sym)
+                    if value is not None:
+                        labels[sym] = f"{sym} = {value:.3g} {unit}"
+                plot_noise_fit(fit, tau, ax, term_labels=labels, label="fit")
+                lo = float(np.min(res.ci_low[res.ci_low > 0])) if np.any(res.ci_low > 0) else float(np.min(res.deviation))
+                hi = float(np.max(res.ci_high))
+                ax.set_ylim(lo / 3.0, hi * 3.0)  # term lines far below the data would stretch the axis
+                ax.set_title(a.label, fontsize=10)
+                ax.legend(fontsize=7, loc="lower left")  # "best" is slow on long curves
+    return save_figure(fig, out, "allan", formats=("png",))[0]
