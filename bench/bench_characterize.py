@@ -40,7 +40,7 @@ _CHILD = r"""
 import json, resource, sys, time
 import numpy, pandas, pyarrow, pyarrow.parquet, pyarrow.csv, matplotlib, yaml, scipy.optimize
 from matplotlib.figure import Figure
-import gyrolab.cli, gyrolab.io, gyrolab.allan, gyrolab.kalman, gyrolab.timing, gyrolab.kalibr, gyrolab.plotting
+import gyrolab.cli, gyrolab.characterize, gyrolab.io, gyrolab.allan, gyrolab.kalman, gyrolab.timing, gyrolab.kalibr, gyrolab.tuning, gyrolab.plotting
 
 def peak_kb():
     # VmHWM: this process's own peak RSS. ru_maxrss would also count the memory of the parent at

@@ -13,9 +13,10 @@ status 2; input files are only read.
 
 This module parses, calls and prints; the analysis is
 :func:`gyrolab.characterize.characterize` and :func:`gyrolab.characterize.write_outputs`,
-usable from a notebook. The library is imported when a command runs, not when
-the module loads, so that ``gyrolab --help`` answers in a quarter of a second
-instead of about two (numba, pandas, matplotlib).
+usable from a notebook. The library (characterize, io, simulate, report, pyarrow)
+is imported inside the command that needs it, not when the module loads: so
+``gyrolab --help`` answers in about 0.25 s instead of over 1 s (numba, pandas,
+pyarrow, matplotlib), and ``gyrolab simulate`` does not load the Allan kernels.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import numpy as np
 from . import __version__
 from ._validate import positive
 from .errors import GyrolabError
+from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from .units import DEFAULT_TERMS, convert_term
 
 __all__ = ["build_parser", "main"]
@@ -72,8 +74,6 @@ class _Progress:
 
 def _table(char):
     """The terminal summary, from the typed result (not from its JSON)."""
-    from .characterize import GYRO
-
     s = char.log.timing
     lines = [
         f"{char.log.name}: {char.log.format}, {char.samples} samples at {1.0 / char.dt:.6g} Hz "
@@ -94,11 +94,12 @@ def _table(char):
         axes = char.sensor_axes(kind)
         if not axes:
             continue
+        blank = [""] if len(lines) > 1 else []  # a blank line between the sensors' tables
         unit = {sym: kind.term_unit(sym) for sym in ("N", "B", "K")}
         head = (f"{'axis':<6}{kind.labels['N'] + ' [' + unit['N'] + ']':>24}"
                 f"{kind.labels['B'] + ' [' + unit['B'] + ']':>24}{'min/0.664 [' + unit['B'] + ']':>19}"
                 f"{kind.labels['K'] + ' [' + unit['K'] + ']':>24}{'spikes':>8}")
-        lines += ([] if kind is GYRO else [""]) + [head, "-" * len(head)]
+        lines += blank + [head, "-" * len(head)]
         for a in axes:
             bmin = kind.in_system("B", a.minimum.bias_instability)[0]
             spikes = char.outliers[(kind.key, a.axis)].count
@@ -206,8 +207,6 @@ def _read_options(args):
 
 def build_parser():
     """The argument parser of the ``gyrolab`` command (with its subcommands)."""
-    from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
-
     parser = _Parser(
         prog="gyrolab",
         description="Characterise and de-noise MEMS gyros: noise terms from a log, simulated logs, the report.",

@@ -32,6 +32,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+import yaml
+
 from .errors import GyrolabError
 
 __all__ = ["KALIBR_KEYS", "kalibr_values", "kalibr_yaml_text", "write_kalibr_yaml", "rrw_upper_bound"]
@@ -67,8 +70,6 @@ def rrw_upper_bound(result):
     float
         The bound, in the rate unit per sqrt(s) (e.g. deg/s/sqrt(s)).
     """
-    import numpy as np
-
     tau = np.asarray(result.tau, dtype=np.float64)
     hi = np.asarray(result.ci_high, dtype=np.float64)
     return float(np.min(np.sqrt(3.0 * hi * hi / tau)))
@@ -130,8 +131,6 @@ def kalibr_yaml_text(values, comments=()):
     -------
     str
     """
-    import yaml
-
     lines = [f"# {c}".rstrip() for c in comments]
     for key, value in values.items():
         text = yaml.safe_dump({key: value}, default_flow_style=False, sort_keys=False).strip()

@@ -317,6 +317,22 @@ def _bad_terms(tmp):
     return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--terms", "N,X"]
 
 
+def _bad_per_decade(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--per-decade", "0"]
+
+
+def _bad_fit(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--fit", "lsq"]
+
+
+def _bad_tau_range(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--fit-tau-min", "5", "--fit-tau-max", "2"]
+
+
+def _bad_threshold(tmp):
+    return _csv(tmp / "log.csv", HEADER, _good_rows()), ["--outlier-threshold", "-1"]
+
+
 #: (id, builder, fragments the one-line message must contain)
 BAD_INPUTS = [
     ("missing file", _missing, ["nope.csv", "no such file or folder", "check the path"]),
@@ -364,6 +380,11 @@ BAD_INPUTS = [
     ("unknown option", _bad_option, ["unrecognized arguments: --frobnicate", "--help"]),
     ("bad --gaps", _bad_gap_policy, ["argument --gaps: invalid choice: 'interpolate'"]),
     ("bad --terms", _bad_terms, ["unknown noise term in --terms 'X'"]),
+    # options the library checks (gyrolab.characterize.OptionError), said with this command's flags
+    ("bad --per-decade", _bad_per_decade, ["--per-decade must be a whole number >= 1, got 0"]),
+    ("bad --fit", _bad_fit, ["unknown fit method --fit 'lsq'; choose one of 'weighted', 'ols'"]),
+    ("--fit-tau-min above max", _bad_tau_range, ["--fit-tau-min (5 s) must be below --fit-tau-max (2 s)"]),
+    ("bad --outlier-threshold", _bad_threshold, ["--outlier-threshold must be a positive finite number"]),
 ]
 
 
@@ -395,199 +416,27 @@ def test_at_least_twenty_kinds_of_bad_input():
 
 
 # ---------------------------------------------------------------------------
-# outputs against simulated truth
-
-TRUTH = {"arw": 0.6, "bias_instability": 20.0, "rrw": 100.0}  # deg/sqrt(h), deg/h, deg/h/sqrt(h)
-# The fit's stated 1-sigma uncertainties are somewhat optimistic: over 12 seeds of this very
-# simulation (10^6 samples at 100 Hz, Q,N,B,K fit) the rms of (fit - truth)/sigma was 1.60 (N),
-# 1.58 (B), 1.38 (K), the largest |z| 3.7, because neighbouring Allan points are correlated
-# (gyrolab.allan.fit_noise_terms says so). So "within the stated uncertainty" is checked at about
-# 3 inflated sigmas: 3 * 1.6 ~ 5 stated sigmas.
-Z_MAX = 5.0
+# the terminal table
 
 
-@pytest.fixture(scope="module")
-def simulated(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("sim")
-    log = tmp / "sim.parquet"
-    status = main([
-        "simulate", str(log), "--samples", "1000000", "--sample-rate", "100", "--arw", str(TRUTH["arw"]),
-        "--bias-instability", str(TRUTH["bias_instability"]), "--rrw", str(TRUTH["rrw"]), "--bias", "0.5,-1,2",
-        "--accel-noise-density", "0.002", "--accel-random-walk", "1e-4", "--seed", str(SEED), "-q",
-    ])
-    assert status == 0
-    out = tmp / "out"
-    before = file_sha256(log)
-    assert main(["characterize", str(log), "--out", str(out), "--no-plot", "-q"]) == 0  # plot: see the bag test
-    assert file_sha256(log) == before
-    return log, out
+def test_the_table_prints_the_typed_result(tmp_path, capsys):
+    from gyrolab.characterize import characterize
+    from gyrolab.io import read_imu_log
 
-
-def test_characterization_json_recovers_the_simulated_terms(simulated):
-    log, out = simulated
-    doc = json.loads((out / "characterization.json").read_text())
-    truth = json.loads(log.with_name("sim.truth.json").read_text())
-    assert doc["input"]["sha256"] == file_sha256(log)
-    assert doc["sampling"]["samples"] == 1_000_000
-    assert doc["sampling"]["sample_rate_hz"] == pytest.approx(100.0, rel=1e-9)  # float stamps i * 0.01
-    assert doc["sampling"]["gaps"]["count"] == 0
-    for axis, bias in zip("xyz", (0.5, -1.0, 2.0)):
-        e = doc["gyro"][axis]
-        assert e["mean"] == pytest.approx(bias, abs=0.05)  # RRW wanders ~K*sqrt(T)/sqrt(3) ~ 0.02 deg/s
-        for name, key in (("angle_random_walk", "arw"), ("bias_instability", "bias_instability"),
-                          ("rate_random_walk", "rrw")):
-            term = e["terms"][name]
-            assert term["unit"] == {"arw": "deg/sqrt(h)", "bias_instability": "deg/h", "rrw": "deg/h/sqrt(h)"}[key]
-            assert term["uncertainty"] and term["uncertainty"] > 0
-            assert abs(term["value"] - TRUTH[key]) <= Z_MAX * term["uncertainty"], (axis, name, term)
-            assert "weighted non-negative least squares" in term["method"]
-        # SI values are the same numbers converted: N [rad/s/sqrt(Hz)] = N [deg/sqrt(h)] / 60 * pi/180
-        si = e["terms"]["angle_random_walk"]["si"]
-        assert si["unit"] == "rad/s/sqrt(Hz)"
-        assert si["value"] == pytest.approx(e["terms"]["angle_random_walk"]["value"] / 60 * math.pi / 180, rel=1e-12)
-    assert truth["angle_random_walk"]["rad_per_s_per_sqrt_hz"] == pytest.approx(0.6 / 60 * math.pi / 180, rel=1e-12)
-    acc = doc["accelerometer"]
-    for axis in "xyz":
-        nd = acc[axis]["terms"]["velocity_random_walk"]
-        assert nd["unit"] == "m/s^2/sqrt(Hz)"
-        assert abs(nd["value"] - 0.002) <= Z_MAX * nd["uncertainty"]
-
-
-def test_kalibr_yaml_has_the_noise_density_and_the_rate_random_walk(simulated):
-    _, out = simulated
-    text = (out / "kalibr_imu.yaml").read_text()
-    values = yaml.safe_load(text)
-    doc = json.loads((out / "characterization.json").read_text())
-    gyro = doc["gyro"]
-    n_si = max(gyro[a]["terms"]["angle_random_walk"]["si"]["value"] for a in "xyz")
-    k_si = max(gyro[a]["terms"]["rate_random_walk"]["si"]["value"] for a in "xyz")
-    b_si = max(gyro[a]["terms"]["bias_instability"]["si"]["value"] for a in "xyz")
-    assert values["gyroscope_noise_density"] == pytest.approx(n_si, rel=1e-12)  # the largest axis, unmodified
-    assert values["gyroscope_random_walk"] == pytest.approx(k_si, rel=1e-12)  # K, not B
-    assert values["gyroscope_random_walk"] != pytest.approx(b_si, rel=0.5)
-    # and close to the simulated truth in Kalibr's units: N to 1 % (its sigma is 0.1 %); K, known to
-    # about +-10 % per axis and here the largest of three axes, to 50 %
-    assert values["gyroscope_noise_density"] == pytest.approx(0.6 / 60 * math.pi / 180, rel=0.01)
-    assert values["gyroscope_random_walk"] == pytest.approx(100 / 3600**1.5 * math.pi / 180, rel=0.5)
-    assert values["accelerometer_noise_density"] == pytest.approx(0.002, rel=0.01)
-    assert values["accelerometer_random_walk"] == pytest.approx(1e-4, rel=0.5)
-    assert values["update_rate"] == 100.0
-    assert values["rostopic"] == "/imu0"
-    assert "unmodified" in text and "NOT the bias instability" in text
-
-
-def test_allan_csv(simulated):
-    import pandas as pd
-
-    _, out = simulated
-    frame = pd.read_csv(out / "allan.csv")
-    assert set(frame.columns) >= {"sensor", "axis", "tau_s", "adev", "adev_lo", "adev_hi", "edf", "fit", "unit"}
-    gx = frame[(frame.sensor == "gyro") & (frame.axis == "x")]
-    assert (gx.adev_lo < gx.adev).all() and (gx.adev < gx.adev_hi).all()
-    assert gx.tau_s.iloc[0] == pytest.approx(0.01, rel=1e-9)  # first cluster = one sample
-    assert set(frame.sensor) == {"gyro", "accel"}
-    assert not (out / "allan.png").exists()  # --no-plot
-
-
-def test_mpu6050_shaped_csv_agrees_with_allantools_by_hand(tmp_path, capsys):
-    """One command on a CSV shaped like the MPU-6050 logger's; N and B checked against allantools."""
-    import allantools
-
-    rng = np.random.default_rng(SEED)
-    n = 30_000  # 5 minutes at 100 Hz
-    rate = 0.6 / 60 / math.sqrt(0.01) * rng.standard_normal((n, 3)) + np.cumsum(
-        4e-5 * rng.standard_normal((n, 3)), axis=0) + np.array([-3.3, 1.1, -0.5])
-    counts = np.rint(rate * 131).astype(int)
-    acc = np.rint(rng.normal(0, 40, (n, 3)) + [2600, -600, 14700]).astype(int)
-    pre = "Fs,100\nLogging Type,1\nInitialization time,-1\nWaiting time,-1\nax,ay,az,gx,gy,gz\n"
-    body = "\n".join(",".join(map(str, r)) for r in np.column_stack([acc, counts]))
-    path = tmp_path / "example_data.csv"
-    path.write_text(pre + body + "\n", encoding="utf-8")
-    status, out, err = _run(["characterize", path, "--units", "counts", "--sensitivity", "131",
-                             "--sample-rate", "100", "--out", tmp_path / "out"], capsys)
+    log = tmp_path / "sim.csv"
+    assert main(["simulate", str(log), "--samples", "20000", "--accel-noise-density", "0.002", "-q"]) == 0
+    status, out, err = _run(["characterize", log, "--out", tmp_path / "o", "--no-plot"], capsys)
     assert status == 0, err
-    assert "gx" in out and "ARW N [deg/sqrt(h)]" in out  # the terminal table
-    doc = json.loads((tmp_path / "out" / "characterization.json").read_text())
-    table = __import__("pandas").read_csv(tmp_path / "out" / "allan.csv")
-    for k, axis in enumerate("xyz"):
-        y = counts[:, k] / 131.0
-        mine = table[(table.sensor == "gyro") & (table.axis == axis)]
-        taus, adev, _, _ = allantools.oadev(y, rate=100.0, data_type="freq", taus=mine.tau_s.to_numpy())
-        m = len(taus)  # allantools stops short of m = n/2
-        np.testing.assert_allclose(mine.adev.to_numpy()[:m], adev, rtol=1e-8)  # allan.csv has 10 digits
-        # by hand: B = min sigma / 0.664 over the taus with >= 10 clusters, in deg/h
-        ok = taus * 100 * 10 <= n
-        b_hand = adev[ok].min() / math.sqrt(2 * math.log(2) / math.pi) * 3600
-        assert doc["gyro"][axis]["allan_minimum"]["bias_instability"]["value"] == pytest.approx(b_hand, rel=1e-8)
-        # by hand: N = sigma(tau = 1 s) * 60 [deg/sqrt(h)]. That one point scatters by its own confidence
-        # interval (about +-5 % here, 300 clusters of 1 s), while the fit uses the whole -1/2 slope; the
-        # random walk's share at 1 s is 5e-4 relative. So they must agree within 3 of that point's
-        # 1-sigma half-widths.
-        n_hand = float(np.exp(np.interp(0.0, np.log(taus), np.log(adev)))) * 60
-        at1 = mine.iloc[int(np.argmin(np.abs(np.log(mine.tau_s.to_numpy()))))]
-        half = (at1.adev_hi - at1.adev_lo) / 2 * 60
-        n_fit = doc["gyro"][axis]["terms"]["angle_random_walk"]["value"]
-        assert abs(n_fit - n_hand) <= 3 * half, (axis, n_fit, n_hand, half)
-        assert n_fit == pytest.approx(0.6, rel=0.02)  # and the fit is on the simulated truth (2 % ~ 5 sigma)
-    assert doc["accelerometer"] is None  # no --accel-units: skipped, and said so
-    assert any("accelerometer columns ax, ay, az" in note for note in doc["notes"])
-
-
-# ---------------------------------------------------------------------------
-# policies
-
-
-def test_gaps_split_analyses_the_longest_segment_and_ignore_keeps_all(tmp_path, capsys):
-    rows = _good_rows(1000)
-    del rows[300:305]
-    path = _csv(tmp_path / "log.csv", HEADER, rows)
-    status, _, err = _run(["characterize", path, "--gaps", "split", "--out", tmp_path / "s", "--no-plot", "-q"], capsys)
-    assert status == 0, err
-    doc = json.loads((tmp_path / "s" / "characterization.json").read_text())
-    assert doc["sampling"]["gaps"]["count"] == 1 and doc["sampling"]["gaps"]["dropped_samples"] == 5
-    assert doc["sampling"]["gap_policy"]["segment"] == {"start": 300, "stop": 995, "samples": 695}
-    assert doc["sampling"]["analysed"]["samples"] == 695
-    status, _, err = _run(["characterize", path, "--gaps", "ignore", "--out", tmp_path / "i", "--no-plot", "-q"], capsys)
-    assert status == 0, err
-    doc = json.loads((tmp_path / "i" / "characterization.json").read_text())
-    assert doc["sampling"]["analysed"]["samples"] == 995
-    assert "treated as contiguous" in doc["sampling"]["gap_policy"]["action"]
-
-
-def test_outliers_are_reported_and_excluded_on_request(tmp_path, capsys):
-    rows = _good_rows(2000)
-    rows[700][1] = "5.0"  # a 100-sigma single-sample spike on gx
-    path = _csv(tmp_path / "log.csv", HEADER, rows)
-    _run(["characterize", path, "--out", tmp_path / "k", "--no-plot", "-q"], capsys)
-    kept = json.loads((tmp_path / "k" / "characterization.json").read_text())
-    assert kept["outliers"]["gyro"]["x"]["count"] == 1 and kept["outliers"]["gyro"]["x"]["indices"] == [700]
-    assert kept["outliers"]["gyro"]["x"]["times_s"] == [pytest.approx(7.0)]
-    assert kept["outliers"]["gyro"]["x"]["replaced"] is False
-    _run(["characterize", path, "--outliers", "exclude", "--out", tmp_path / "e", "--no-plot", "-q"], capsys)
-    excl = json.loads((tmp_path / "e" / "characterization.json").read_text())
-    assert excl["outliers"]["gyro"]["x"]["replaced"] is True
-    # the spike dominated the short-tau Allan deviation; replaced, the ARW falls back to the noise's
-    n_kept = kept["gyro"]["x"]["terms"]["angle_random_walk"]["value"]
-    n_excl = excl["gyro"]["x"]["terms"]["angle_random_walk"]["value"]
-    assert n_excl < 0.8 * n_kept
-    assert n_excl == pytest.approx(0.05 * math.sqrt(0.01) * 60, rel=0.1)  # sigma sqrt(dt) [deg/sqrt(h)]
-
-
-def test_a_ros_bag_characterises_with_its_topic(tmp_path, capsys):
-    from gyrolab.simulate import GyroNoise, simulate_noise
-
-    n, dt = 20_000, 0.005
-    g = np.column_stack([simulate_noise(n, dt, GyroNoise.from_datasheet(angle_random_walk=0.5), SEED + k) for k in range(3)])
-    bag = write_imu_bag(tmp_path / "imu.mcap", np.arange(n) * dt, g, topic="/sensors/imu")
-    status, out, err = _run(["characterize", bag, "--out", tmp_path / "o"], capsys)
-    assert status == 0, err
-    assert (tmp_path / "o" / "allan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    values = yaml.safe_load((tmp_path / "o" / "kalibr_imu.yaml").read_text())
-    assert values["rostopic"] == "/sensors/imu" and values["update_rate"] == 200.0
-    assert values["gyroscope_noise_density"] == pytest.approx(0.5 / 60 * math.pi / 180, rel=0.02)  # 3 x 2e4 samples
-    assert "accelerometer_noise_density" not in values  # the bag's accelerometer is constant zero
-    doc = json.loads((tmp_path / "o" / "characterization.json").read_text())
-    assert any("accel x is constant" in note for note in doc["notes"])
+    char = characterize(read_imu_log(log))
+    lines = out.splitlines()
+    assert "ARW N [deg/sqrt(h)]" in lines[1] and "min/0.664 [deg/h]" in lines[1]
+    assert any("VRW [m/s^2/sqrt(Hz)]" in line for line in lines)
+    for (sensor, axis), a in char.axes.items():
+        row = next(line for line in lines if line.startswith(("g" if sensor == "gyro" else "a") + axis + " "))
+        value, unc, _ = a.term("N")
+        assert f"{value:.4g} +- {unc:.2g}" in row
+        assert f"{a.sensor.in_system('B', a.minimum.bias_instability)[0]:.4g}" in row
+        assert row.split()[-1] == str(char.outliers[(sensor, axis)].count)
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,117 @@
+"""Tests of gyrolab.kalibr: Kalibr's imu.yaml from noise terms.
+
+Oracles: Kalibr's documented IMU noise model (Kalibr wiki, "IMU Noise Model"):
+a white noise of continuous-time density sigma [unit/sqrt(Hz)] is, sampled at
+rate 1/dt, a per-sample standard deviation ``sigma_d = sigma / sqrt(dt)``; a
+bias random walk of strength sigma_b [unit/s/sqrt(Hz)] steps by
+``sigma_bd = sigma_b * sqrt(dt)`` per sample. Records are drawn here with
+numpy from those discrete definitions (not with gyrolab.simulate), and the
+YAML is read back with PyYAML.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import yaml
+
+from gyrolab import GyrolabError
+from gyrolab.allan import allan_deviation, fit_noise_terms
+from gyrolab.kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_upper_bound, write_kalibr_yaml
+from gyrolab.units import convert_term
+
+DT = 0.005  # 200 Hz
+
+
+def _fit_si(rate_rad, terms, tau_range=None):
+    """N or K of a rate record in rad/s, in Kalibr's units, with its 1-sigma uncertainty."""
+    fit = fit_noise_terms(allan_deviation(rate_rad, DT, taus="log", per_decade=8), terms=terms,
+                          tau_range=tau_range, rate_unit="rad/s")
+    sym = terms[0]
+    value, unc, unit = fit.terms[sym].in_units("si")
+    return value, unc, unit
+
+
+def test_noise_density_follows_kalibrs_definition():
+    # white rate noise of per-sample sigma_d = 0.02 rad/s at 200 Hz: Kalibr's
+    # gyroscope_noise_density is sigma_d * sqrt(dt) [rad/s/sqrt(Hz)]
+    sigma_d = 0.02
+    rate = np.random.default_rng(11).normal(0.0, sigma_d, 400_000)
+    value, unc, unit = _fit_si(rate, ("N",))
+    assert unit == "rad/s/sqrt(Hz)" == KALIBR_KEYS["gyroscope_noise_density"]
+    values = kalibr_values({"x": (value, 0.0)}, 1.0 / DT)
+    # 5 stated sigmas: the fit's 1-sigma is optimistic by about 1.6x (correlated Allan points)
+    assert abs(values["gyroscope_noise_density"] - sigma_d * math.sqrt(DT)) <= 5 * unc
+
+
+def test_random_walk_follows_kalibrs_definition():
+    # a bias random walk stepping by sigma_bd = 1e-4 rad/s per sample: Kalibr's
+    # gyroscope_random_walk is sigma_bd / sqrt(dt) [rad/s^2/sqrt(Hz)] = [rad/(s s sqrt(Hz))]
+    sigma_bd = 1e-4
+    rate = np.cumsum(np.random.default_rng(12).normal(0.0, sigma_bd, 400_000))
+    # Point samples of a random walk have the Allan variance K^2 tau/3 + K^2 dt/(6 m): the second
+    # part, 1/(2 m^2) of the first, is the sampling's, not the walk's; from m = 20 on it is < 0.13 %.
+    value, unc, unit = _fit_si(rate, ("K",), tau_range=(20 * DT, None))
+    assert unit == "rad/s^1.5"  # = rad/s^2/sqrt(Hz): 1/sqrt(Hz) = sqrt(s)
+    assert KALIBR_KEYS["gyroscope_random_walk"] == "rad/s^2/sqrt(Hz)"
+    values = kalibr_values({"x": (0.0, value)}, 1.0 / DT)
+    assert abs(values["gyroscope_random_walk"] - sigma_bd / math.sqrt(DT)) <= 5 * unc  # 5 sigma, as above
+
+
+def test_gyro_values_are_the_base_terms_in_radians():
+    # N = 0.01 deg/sqrt(s) (the MPU-3050's 0.01 (deg/s)/sqrt(Hz)) is 0.01 * pi/180 rad/s/sqrt(Hz)
+    assert convert_term("N", 0.01, "si")[0] == pytest.approx(0.01 * math.pi / 180.0, rel=1e-15)
+    assert convert_term("K", 2e-4, "si")[0] == pytest.approx(2e-4 * math.pi / 180.0, rel=1e-15)
+
+
+def test_one_value_per_sensor_the_largest_axis():
+    gyro = {"x": (1e-4, 2e-5), "y": (3e-4, 1e-5), "z": (2e-4, 4e-5)}
+    accel = {"x": (2e-3, 1e-4), "y": (1e-3, 3e-4)}
+    values = kalibr_values(gyro, 99.99999999995, accel=accel, rostopic="/imu")
+    assert list(values) == ["accelerometer_noise_density", "accelerometer_random_walk",
+                            "gyroscope_noise_density", "gyroscope_random_walk", "rostopic", "update_rate"]
+    assert values["gyroscope_noise_density"] == 3e-4 and values["gyroscope_random_walk"] == 4e-5
+    assert values["accelerometer_noise_density"] == 2e-3 and values["accelerometer_random_walk"] == 3e-4
+    assert values["update_rate"] == 100.0  # float time stamps read as the rate they are
+    assert values["rostopic"] == "/imu"
+    without = kalibr_values(gyro, 200.0)
+    assert "accelerometer_noise_density" not in without and without["rostopic"] == "/imu0"
+
+
+def test_yaml_text_round_trips_with_units_and_comments(tmp_path):
+    values = kalibr_values({"x": (1.7453292519943295e-4, 3.2e-6)}, 200.0,
+                           accel={"x": (0.002, 1e-4)}, rostopic="/sensors/imu")
+    text = kalibr_yaml_text(values, ["written by a test", "second line"])
+    assert text.startswith("# written by a test\n# second line\n")
+    assert yaml.safe_load(text) == values  # every value read back exactly
+    for key, unit in KALIBR_KEYS.items():
+        line = next(line for line in text.splitlines() if line.startswith(key + ":"))
+        assert line.endswith(f"# [{unit}]") if unit else "#" not in line
+    path = write_kalibr_yaml(tmp_path / "imu.yaml", values, ["written by a test", "second line"])
+    assert path.read_text(encoding="utf-8") == text
+
+
+def test_rrw_upper_bound():
+    # Allan variance of a pure rate random walk is K^2 tau / 3 (IEEE Std 952 C.1.4): with that as the
+    # upper confidence bound the bound is K itself; any added noise only raises sigma_hi, so it stays an
+    # upper bound, taken at the tau where sqrt(3 sigma_hi^2 / tau) is least.
+    k = 2e-4
+    tau = np.array([1.0, 10.0, 100.0, 1000.0])
+    pure = SimpleNamespace(tau=tau, ci_high=np.sqrt(k * k * tau / 3.0))
+    assert rrw_upper_bound(pure) == pytest.approx(k, rel=1e-15)
+    white = 0.01 / np.sqrt(tau)  # N = 0.01 added in quadrature
+    mixed = SimpleNamespace(tau=tau, ci_high=np.sqrt(k * k * tau / 3.0 + white**2))
+    expected = min(math.sqrt(3.0 * (k * k * t / 3.0 + 1e-4 / t) / t) for t in tau)
+    assert rrw_upper_bound(mixed) == pytest.approx(expected, rel=1e-14) and expected > k
+
+
+def test_bad_values_are_refused():
+    with pytest.raises(GyrolabError, match="at least one axis"):
+        kalibr_values({}, 100.0)
+    with pytest.raises(GyrolabError, match="finite and >= 0, got nan"):
+        kalibr_values({"x": (math.nan, 1e-5)}, 100.0)
+    with pytest.raises(GyrolabError, match="finite and >= 0, got -1"):
+        kalibr_values({"x": (1e-4, 1e-5)}, 100.0, accel={"x": (-1.0, 0.0)})
