@@ -288,7 +288,11 @@ def _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method,
         _one_of("terms", t, tuple(NAMES), "noise term in")
     tau_range = None
     if fit_tau_range is not None:
-        lo, hi = fit_tau_range
+        try:
+            lo, hi = fit_tau_range
+        except (TypeError, ValueError):
+            raise OptionError("fit_tau_range", f"{{@fit_tau_range}} must be a pair (low, high) [s], "
+                                               f"either None, got {fit_tau_range!r}") from None
         lo = None if lo is None else _positive("fit_tau_range[0]", lo, "s")
         hi = None if hi is None else _positive("fit_tau_range[1]", hi, "s")
         if lo is not None and hi is not None and lo >= hi:

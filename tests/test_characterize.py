@@ -298,6 +298,7 @@ def test_a_ros_bag_characterises_with_its_topic_and_plots_without_touching_rcpar
     ({"terms": ("N", "X")}, "terms", "unknown noise term in terms 'X'"),
     ({"terms": ()}, "terms", "terms is empty"),
     ({"fit_tau_range": (0.0, None)}, "fit_tau_range[0]", "fit_tau_range[0] must be a positive finite number [s]"),
+    ({"fit_tau_range": 0.2}, "fit_tau_range", "fit_tau_range must be a pair (low, high) [s]"),
     ({"fit_tau_range": (5.0, 2.0)}, "fit_tau_range",
      "fit_tau_range[0] (5 s) must be below fit_tau_range[1] (2 s)"),
 ])
