@@ -200,7 +200,7 @@ def _raw_log(write, folder, stem="raw", n=400, dt=0.01, rate_table=False):
     if rate_table:
         true[:, 0] = 10.0 * t
     return write(folder, stem, true, dt, bias=[-3.34, 1.09, -0.5], temperature=25.0 + 2.0 * t / t[-1],
-                 acceleration=[0.0, 0.0, 1.0], noise=GyroNoise(0.6, 0.0, 0.0), seed=RNG_SEED,
+                 acceleration=[0.0, 0.0, 1.0], noise=GyroNoise.from_datasheet(angle_random_walk=0.6), seed=RNG_SEED,
                  commanded=true[:, 0] if rate_table else None)
 
 

@@ -13,17 +13,19 @@ import math
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
+from filterpy.kalman import predict as fp_predict
+from filterpy.kalman import update as fp_update
 from scipy.linalg import solve_discrete_are
-from scipy.optimize import minimize_scalar
 from scipy.signal import freqz
 
 from gyrolab import GyrolabError, InputError
 from gyrolab.kalman import (
     equivalent_lowpass,
     kalman_filter,
-    noise_to_qr,
+    predict,
     rts_smoother,
     steady_state,
+    update,
 )
 
 EPS = np.finfo(float).eps
@@ -181,6 +183,61 @@ def test_filter_matches_per_step_equations(name):
         assert _maxabs(getattr(res, field), slow[key]) <= TOL, field  # TOL: see above
 
 
+# ------------------------------------------------------- predict / update on floats
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_predict_update_loop_reproduces_the_batch_filter(name):
+    # A loop of the single steps is the filter written out by hand; it must give
+    # kalman_filter's estimates and variances. 1e-14: the steps do the batch
+    # path's operations in the same order (F = H = 1 multiply exactly), so only
+    # the settled-gain fast path's floating-point 2-cycle can differ, by one ulp
+    # of K R at every other sample (<= 1e-17 here) and, through eq. 9, by one
+    # ulp of the estimate (<= 7e-15 at 60 deg/s).
+    y, q, r, x0, p0 = _case(name)
+    res = kalman_filter(y, q, r, x0=x0, p0=p0)
+    x, p = (y[0] if x0 is None else x0), p0
+    est, var = np.empty(y.size), np.empty(y.size)
+    for i, z in enumerate(y.tolist()):
+        x, p = predict(x, p, Q=q)
+        x, p = update(x, p, z, r)
+        est[i], var[i] = x, p
+    assert _maxabs(est, res.estimate) <= 1e-14
+    assert _maxabs(var, res.variance) <= 1e-14
+
+
+@pytest.mark.parametrize("x, P, F, Q, z, R, H", [
+    (0.0, 1.0, 1.0, 1e-4, 0.3, 1e-2, 1.0),     # the paper's Phi = C = 1
+    (30.0, 0.25, 0.9, 0.5, 28.0, 2.0, 1.0),    # a decaying state
+    (-3.0, 4.0, 1.0, 0.0, 1.0, 0.5, 2.5),      # a scaled measurement, no process noise
+    (5.0, 1e-6, 1.1, 1e-3, 5.2, 1e3, -0.7),    # tiny prior variance, noisy measurement
+])
+def test_predict_and_update_agree_with_filterpy(x, P, F, Q, z, R, H):
+    # filterpy's predict/update are the 1-D reference (given np.float64, as it
+    # needs .ndim). Its update evaluates the Joseph form (1-KH)^2 P + K^2 R where
+    # gyrolab takes K R / H: equal in exact arithmetic, so 8 ulp of each value.
+    xp, pp = predict(x, P, F=F, Q=Q)
+    xr, pr = fp_predict(np.float64(x), np.float64(P), F=F, Q=Q)
+    assert xp == pytest.approx(float(np.squeeze(xr)), rel=8 * EPS, abs=0)
+    assert pp == pytest.approx(float(np.squeeze(pr)), rel=8 * EPS, abs=0)
+    xu, pu = update(xp, pp, z, R, H=H)
+    xr, pr = fp_update(np.float64(xp), np.float64(pp), z, R, H=H)
+    assert xu == pytest.approx(float(np.squeeze(xr)), rel=8 * EPS, abs=0)
+    assert pu == pytest.approx(float(np.squeeze(pr)), rel=8 * EPS, abs=0)
+    assert isinstance(xu, float) and isinstance(pu, float)
+
+
+def test_update_without_information_and_bad_steps():
+    # H = 0: the measurement says nothing about the state (K = 0)
+    assert update(2.0, 3.0, 100.0, 1.0, H=0.0) == (2.0, 3.0)
+    with pytest.raises(GyrolabError, match=r"R must be a positive.*\[\(deg/s\)\^2\]"):
+        update(0.0, 1.0, 1.0, 0.0)
+    with pytest.raises(GyrolabError, match=r"P must be a non-negative"):
+        predict(0.0, -1.0)
+    with pytest.raises(GyrolabError, match=r"z must be finite"):
+        update(0.0, 1.0, math.nan, 1.0)
+
+
 @pytest.mark.parametrize("q, step_at, n", [(1e-8, 16_000, 30_000), (1e-10, 142_000, 160_000)])
 def test_settled_part_equals_stepping_eq9_with_the_same_gains(q, step_at, n):
     # A 60 deg/s step after the gain has settled (at ~15 200 / ~141 700
@@ -329,47 +386,6 @@ def test_equivalent_lowpass_without_cutoff():
     assert lp.ramp_lag > 0.0 and lp.time_constant > 0.0
 
 
-# --------------------------------------------------------------- noise_to_qr
-
-
-def test_noise_to_qr_closed_form():
-    # N = 0.01 deg/sqrt(s) at dt = 0.1 s: R = N^2 / dt; K = 1e-3 deg/s/sqrt(s): Q = K^2 dt
-    q, r = noise_to_qr(0.01, 0.1, rate_random_walk=1e-3)
-    assert r == pytest.approx(1e-3, rel=2 * EPS)
-    assert q == pytest.approx(1e-7, rel=2 * EPS)
-
-
-def test_noise_to_qr_bias_instability():
-    # Independent derivation of the Gauss-Markov stand-in: maximise the GM Allan
-    # deviation (El-Sheimy et al. 2008) numerically, match it to the flicker
-    # floor sqrt(2 ln 2 / pi) B (IEEE 952), use the exact GM increment variance.
-    def gm_adev(u):  # unit variance, u = tau / T_c
-        return math.sqrt((2 * u - 3 + 4 * math.exp(-u) - math.exp(-2 * u)) / u**2)
-
-    peak = -minimize_scalar(lambda u: -gm_adev(u), bounds=(0.5, 5), method="bounded",
-                            options={"xatol": 1e-10}).fun
-    b, tc, dt = 0.005, 30.0, 0.1
-    sigma = math.sqrt(2 * math.log(2) / math.pi) * b / peak
-    q, r = noise_to_qr(0.01, dt, bias_instability=b, correlation_time=tc)
-    # the optimiser finds the peak value to ~1e-12 (flat maximum, xatol 1e-10)
-    assert q == pytest.approx(sigma**2 * (1 - math.exp(-2 * dt / tc)), rel=1e-9)
-    q2, _ = noise_to_qr(0.01, dt, rate_random_walk=1e-3, bias_instability=b, correlation_time=tc)
-    assert q2 == pytest.approx(q + 1e-7, rel=1e-12)  # terms add
-
-
-def test_noise_to_qr_refuses_a_frozen_filter():
-    with pytest.raises(GyrolabError, match="q comes out 0.*freeze"):
-        noise_to_qr(0.01, 0.1)
-    with pytest.raises(GyrolabError, match="correlation_time"):
-        noise_to_qr(0.01, 0.1, bias_instability=0.005)
-    with pytest.raises(GyrolabError, match="angle_random_walk must be a positive"):
-        noise_to_qr(0.0, 0.1, rate_random_walk=1e-3)
-    with pytest.raises(GyrolabError, match=r"dt must be a positive.*\[s\]"):
-        noise_to_qr(0.01, -1.0, rate_random_walk=1e-3)
-    with pytest.raises(GyrolabError, match="rate_random_walk must be a non-negative"):
-        noise_to_qr(0.01, 0.1, rate_random_walk=-1.0)
-
-
 # ------------------------------------------------------------------ bad input
 
 
@@ -402,26 +418,3 @@ def test_bad_steady_state_arguments():
         steady_state(0.0, 1e-2)
     with pytest.raises(GyrolabError, match=r"dt must be a positive.*\[s\]"):
         equivalent_lowpass(1e-4, 1e-2, 0.0)
-
-
-def test_qr_from_fit_adds_every_term_the_fit_found():
-    from types import SimpleNamespace
-
-    from gyrolab.kalman import qr_from_fit
-
-    dt = 0.1
-    result = SimpleNamespace(dt=dt, tau=np.array([1.0, 10.0, 100.0, 1000.0]),
-                             deviation=np.array([0.01, 0.004, 0.003, 0.005]))
-    fit = SimpleNamespace(angle_random_walk=0.01, rate_random_walk=2e-4, bias_instability=5e-3)
-    tuning = qr_from_fit(fit, result)
-    # T_c = tau at the Allan minimum / 1.89 (El-Sheimy et al.'s Gauss-Markov peak position)
-    tc = 100.0 / 1.8926178601723587
-    assert tuning.correlation_time == pytest.approx(tc, rel=1e-12)
-    q, r = noise_to_qr(0.01, dt, rate_random_walk=2e-4, bias_instability=5e-3, correlation_time=tc)
-    assert (tuning.q, tuning.r) == (q, r)
-    assert "K^2 dt" in tuning.source and "Gauss-Markov" in tuning.source
-    # without B, Q is K^2 dt alone and there is no correlation time
-    only_k = qr_from_fit(SimpleNamespace(angle_random_walk=0.01, rate_random_walk=2e-4, bias_instability=0.0), result)
-    assert only_k.q == pytest.approx(2e-4**2 * dt, rel=1e-15) and only_k.correlation_time is None
-    with pytest.raises(GyrolabError, match="no angle random walk"):
-        qr_from_fit(SimpleNamespace(angle_random_walk=0.0, rate_random_walk=2e-4, bias_instability=0.0), result)

@@ -30,14 +30,14 @@ T_START, T_END = 25.0, 30.0  # the die warms linearly during the table run [degC
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory, write_simulated_log):
     folder = tmp_path_factory.mktemp("paper_logs")
-    white = GyroNoise(angle_random_walk=ARW)
+    white = GyroNoise.from_datasheet(angle_random_walk=ARW)
     n, long_n = 1000, 36_000
     level = {"bias": BIAS, "acceleration": [0.0, 0.0, 1.0]}  # at rest, z up
     static = write_simulated_log(folder, "static", np.zeros((n, 3)), DT, temperature=np.full(n, 25.0),
                                  noise=white, seed=11, **level)
     # 1 h with bias instability, so that the fit finds N and B (qr_from_fit needs B or K for Q)
     noise = write_simulated_log(folder, "noise", np.zeros((long_n, 3)), DT, temperature=np.full(long_n, 25.0),
-                                noise=GyroNoise(angle_random_walk=ARW, bias_instability=20.0), seed=12, **level)
+                                noise=GyroNoise.from_datasheet(angle_random_walk=ARW, bias_instability=20.0), seed=12, **level)
     t = np.arange(n) * DT
     commanded = np.where(t < RAMP_S, TOP_DPS * t / RAMP_S, TOP_DPS)
     true = np.zeros((n, 3))
