@@ -37,6 +37,7 @@ from . import __version__
 from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
 from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_upper_bound
+from .outputs import OutputFolder, check_output_folder
 from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers
 from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
 from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, convert_term
@@ -918,57 +919,71 @@ def characterize(
 
 
 def atomic_write_text(path, text):
-    """Write `text` (UTF-8) to `path` through a temporary file, so no half-written file is ever seen."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    """Write `text` (UTF-8) as `path`: a new file renamed over the old one (never written through a link).
+
+    The temporary file has a name unique to the process, and is removed if the write fails.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
-def write_outputs(char, out_dir, *, plot=True):
-    """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`.
+def write_outputs(char, out_dir, *, plot=True, inputs=None):
+    """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`, as one set.
+
+    Through a :class:`gyrolab.outputs.OutputFolder`: the files are written into
+    a staging folder and swapped in together, so a failure or an interrupt
+    leaves the previous set complete; only files gyrolab wrote there before
+    (listed in its manifest, unchanged) are replaced, and a previous
+    allan.png is removed when `plot` is False.
 
     Parameters
     ----------
     char : Characterization
         From :func:`characterize`.
     out_dir : str or Path
-        Created if missing; existing output files are replaced.
+        Created if missing.
     plot : bool
         Write allan.png.
+    inputs : iterable of Path, optional
+        What the run read (default: the log's path); never overwritten.
 
     Returns
     -------
     list of Path
         The files written.
+
+    Raises
+    ------
+    gyrolab.outputs.OutputError
+        `out_dir` is a file, lies in the input, or holds a file under one of
+        these names that gyrolab did not write (or a link); or a write failed
+        (a full disk), naming the file.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    path = out / "characterization.json"
-    atomic_write_text(path, json.dumps(char.to_dict(), indent=2, allow_nan=False) + "\n")
-    written.append(path)
-
-    frames = []
-    for a in char.axes.values():
-        f = a.allan.to_frame()
-        f.insert(0, "axis", a.axis)
-        f.insert(0, "sensor", a.sensor.key)
-        f["unit"] = a.sensor.rate_unit
-        f["fit"] = a.fit.predict(a.allan.tau)
-        frames.append(f)
-    path = out / "allan.csv"
-    tmp = path.with_name(".allan.csv.tmp")
-    pd.concat(frames, ignore_index=True).to_csv(tmp, index=False, float_format="%.10g")
-    os.replace(tmp, path)
-    written.append(path)
-
-    if plot:
-        written.append(_plot(char, out))
-
-    path = out / "kalibr_imu.yaml"
-    atomic_write_text(path, kalibr_yaml_text(char.kalibr, char.kalibr_comments))
-    written.append(path)
-    return written
+    if inputs is None:
+        path = Path(char.log.path)
+        inputs = [path] + ([path.with_name(name) for name in char.log.files] if path.is_file() else [])
+    with OutputFolder(out_dir, writer=f"gyrolab characterize {__version__}", inputs=inputs) as tx:
+        check_output_folder(tx.folder, OUTPUT_FILES if plot else OUTPUT_FILES[:2] + OUTPUT_FILES[3:], inputs=inputs)
+        tx.write_text("characterization.json", json.dumps(char.to_dict(), indent=2, allow_nan=False) + "\n")
+        frames = []
+        for a in char.axes.values():
+            f = a.allan.to_frame()
+            f.insert(0, "axis", a.axis)
+            f.insert(0, "sensor", a.sensor.key)
+            f["unit"] = a.sensor.rate_unit
+            f["fit"] = a.fit.predict(a.allan.tau)
+            frames.append(f)
+        pd.concat(frames, ignore_index=True).to_csv(tx.path("allan.csv"), index=False, float_format="%.10g")
+        if plot:
+            _plot(char, tx.staging)
+        tx.write_text("kalibr_imu.yaml", kalibr_yaml_text(char.kalibr, char.kalibr_comments))
+    return [tx.folder / name for name in OUTPUT_FILES if tx.folder / name in tx.written]
 
 
 def _plot(char, out):

@@ -22,10 +22,13 @@ pyarrow, matplotlib), and ``gyrolab simulate`` does not load the Allan kernels.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time as _time
 from pathlib import Path
 
@@ -325,16 +328,14 @@ def build_parser():
 def _cmd_characterize(args):
     from .characterize import OUTPUT_FILES, characterize, write_outputs
     from .io import read_imu_log
+    from .outputs import check_output_folder
 
     show = not args.quiet and sys.stderr.isatty()
     progress = _Progress(show)
     log_path = Path(args.log)
     out = Path(args.out) if args.out else Path.cwd() / f"{log_path.name}.gyrolab"
-    if log_path.exists():
-        resolved_in = log_path.resolve()
-        for name in OUTPUT_FILES:
-            if (out / name).resolve() == resolved_in:
-                raise GyrolabError(f"{log_path}: the output {name} would overwrite the input; choose another --out")
+    # refused before the analysis, not after it; write_outputs checks again when it swaps the files in
+    check_output_folder(out, OUTPUT_FILES, inputs=[log_path])
     progress(f"reading {log_path}")
     log = read_imu_log(log_path, **_read_options(args))
     progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
@@ -517,21 +518,55 @@ def main(argv=None):
     int
     """
     parser = build_parser()
+    signals = _Signals()
     try:
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help()
             return 2
         return args.func(args)
-    except GyrolabError as exc:
-        # a library error naming its parameters says them as this command's flags
-        named = getattr(exc, "named", None)
-        _error(named(CHARACTERIZE_FLAGS) if callable(named) else str(exc))
-        return 2
-    except OSError as exc:
-        where = exc.filename if exc.filename is not None else ""
-        _error(f"{where}: {exc.strerror or exc}; check the path and its permissions" if where else str(exc))
-        return 2
+    except BaseException as exc:
+        if signals.received or isinstance(exc, KeyboardInterrupt):
+            # Every writer stages its files and swaps them in under deferred signals (gyrolab.outputs),
+            # so an interrupt anywhere leaves the previous outputs whole. An interrupt inside an import
+            # or a numba kernel can surface as another exception (SystemError, ImportError): the signal
+            # received decides, not the exception's type.
+            _error("interrupted; previous outputs kept")
+            return 128 + int(signals.received[0] if signals.received else signal.SIGINT)
+        if isinstance(exc, GyrolabError):
+            # a library error naming its parameters says them as this command's flags
+            named = getattr(exc, "named", None)
+            _error(named(CHARACTERIZE_FLAGS) if callable(named) else str(exc))
+            return 2
+        if isinstance(exc, OSError):
+            where = exc.filename if exc.filename is not None else ""
+            if exc.errno == errno.ENOSPC:
+                _error(f"{where or 'the output'}: no space left on the device; free some space and run again")
+            else:
+                _error(f"{where}: {exc.strerror or exc}; check the path and its permissions" if where else str(exc))
+            return 2
+        raise
+    finally:
+        signals.restore()
+
+
+class _Signals:
+    """SIGINT and SIGTERM raise KeyboardInterrupt and are remembered, while :func:`main` runs (main thread)."""
+
+    def __init__(self):
+        self.received = []
+        self.previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.previous[sig] = signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame):
+        self.received.append(signum)
+        raise KeyboardInterrupt
+
+    def restore(self):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
 
 
 def _error(message):

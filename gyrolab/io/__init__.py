@@ -27,6 +27,7 @@ suffix test in :func:`detect_format`, a name in :data:`FORMATS` and a branch in
 
 from __future__ import annotations
 
+import stat
 from pathlib import Path
 
 from .._validate import positive
@@ -89,6 +90,13 @@ def detect_format(path):
             "give a log file, or the ROS 2 bag folder that holds metadata.yaml",
             file=path,
         )
+    if not path.is_file():
+        # a FIFO would block the reader forever, a device never ends: refused before anything opens them
+        raise InputError(
+            f"is not a regular file ({_file_kind(path)})",
+            "give a log file saved on disk (copy a stream to a file first)",
+            file=path,
+        )
     suffixes = [s.lower() for s in path.suffixes]
     last = suffixes[-1] if suffixes else ""
     if last == ".gz" and len(suffixes) >= 2 and suffixes[-2] in TEXT_SUFFIXES:
@@ -109,6 +117,15 @@ def detect_format(path):
         ".db3 or a bag folder (ROS 2), .mcap, and gyrolab raw logs; convert the log or rename it",
         file=path,
     )
+
+
+def _file_kind(path):
+    mode = path.stat().st_mode
+    for test, kind in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return "not a file or folder"
 
 
 def read_imu_log(

@@ -1,0 +1,306 @@
+"""Faults a hostile user (or bad luck) brings: foreign files and links in --out, interrupts, a full disk, FIFOs.
+
+The promise tested (issue 10): gyrolab deletes or replaces only what it wrote
+(gyrolab.outputs' manifest); an interrupted or failed run leaves the previous
+set of outputs complete, never a mix, and no temporary file; every failure is
+one line on stderr naming the file, exit status 2 (130 for SIGINT).
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gyrolab import outputs
+from gyrolab.characterize import OUTPUT_FILES, characterize, write_outputs
+from gyrolab.cli import main
+from gyrolab.io import file_sha256, read_imu_log, write_imu_bag
+from gyrolab.outputs import MANIFEST, OutputError, OutputFolder
+
+SEED = 11
+HEADER = "t [s],gx [deg/s],gy [deg/s],gz [deg/s]"
+
+def _log(path, n=400, seed=SEED, scale=0.05):
+    rng = np.random.default_rng(seed)
+    g = rng.normal(0.0, scale, (n, 3))
+    rows = [",".join(repr(float(v)) for v in (i * 0.01, *g[i])) for i in range(n)]
+    path.write_text(HEADER + "\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    return path
+
+def _run(argv, capsys):
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+def _one_line(err):
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+def _snapshot(folder):
+    """{relative name: bytes} of every file under `folder` (links reported as such)."""
+    out = {}
+    for p in sorted(Path(folder).rglob("*")):
+        rel = p.relative_to(folder).as_posix()
+        if p.is_symlink():
+            out[rel] = ("link", os.readlink(p))
+        elif p.is_file():
+            out[rel] = p.read_bytes()
+    return out
+
+def _leftovers(folder):
+    """Staging folders and temporary files gyrolab might have left."""
+    return [p.name for p in Path(folder).rglob("*")
+            if p.name.startswith(".gyrolab-staging-") or p.name.endswith(".tmp")]
+
+@pytest.fixture()
+def char(tmp_path):
+    log = read_imu_log(_log(tmp_path / "log.csv"))
+    return characterize(log)
+
+# ---------------------------------------------------------------------------
+# the manifest: only what gyrolab wrote is replaced
+
+def test_rerun_replaces_own_files_and_lists_them(tmp_path, char):
+    out = tmp_path / "out"
+    write_outputs(char, out, plot=False)
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert sorted(manifest["files"]) == sorted(n for n in OUTPUT_FILES if n != "allan.png")
+    for name, entry in manifest["files"].items():
+        assert entry["sha256"] == file_sha256(out / name)
+    (out / "notes.txt").write_text("mine\n")  # a user's file beside the outputs is left alone
+    write_outputs(char, out, plot=False)
+    assert (out / "notes.txt").read_text() == "mine\n"
+    assert _leftovers(out) == []
+
+@pytest.mark.parametrize("name", ["allan.csv", "kalibr_imu.yaml"])
+def test_foreign_file_where_gyrolab_writes_is_refused(tmp_path, capsys, name):
+    log = _log(tmp_path / "log.csv")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / name).write_text("the user's own file\n")
+    before = _snapshot(out)
+    status, _, err = _run(["characterize", log, "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 2
+    line = _one_line(err)
+    assert str(out / name) in line and "manifest" in line
+    assert _snapshot(out) == before
+
+def test_changed_output_is_not_replaced(tmp_path, char):
+    out = tmp_path / "out"
+    write_outputs(char, out, plot=False)
+    (out / "allan.csv").write_text("edited by hand\n")
+    with pytest.raises(OutputError, match="allan.csv"):
+        write_outputs(char, out, plot=False)
+    assert (out / "allan.csv").read_text() == "edited by hand\n"
+
+def test_symlink_in_out_is_refused_and_its_target_untouched(tmp_path, capsys):
+    log = _log(tmp_path / "log.csv")
+    out = tmp_path / "out"
+    out.mkdir()
+    victim = tmp_path / "victim.png"
+    victim.write_bytes(b"precious")
+    (out / "allan.png").symlink_to(victim)
+    status, _, err = _run(["characterize", log, "--out", out, "-q"], capsys)
+    assert status == 2
+    assert "symbolic link" in _one_line(err)
+    assert victim.read_bytes() == b"precious"
+    assert (out / "allan.png").is_symlink()
+
+def test_hard_link_to_an_output_is_refused(tmp_path, char):
+    out = tmp_path / "out"
+    write_outputs(char, out, plot=False)
+    other = tmp_path / "kept.json"
+    os.link(out / "characterization.json", other)
+    before = other.read_bytes()
+    with pytest.raises(OutputError, match="hard links"):
+        write_outputs(char, out, plot=False)
+    assert other.read_bytes() == before
+
+def test_out_that_is_a_file_says_so(tmp_path, capsys):
+    log = _log(tmp_path / "log.csv")
+    target = tmp_path / "afile"
+    target.write_text("x")
+    status, _, err = _run(["characterize", log, "--out", target, "-q"], capsys)
+    assert status == 2
+    line = _one_line(err)
+    assert str(target) in line and "is a file" in line
+
+def test_out_inside_a_bag_folder_is_refused(tmp_path, capsys):
+    bag = tmp_path / "bag"
+    rng = np.random.default_rng(SEED)
+    n = 300
+    write_imu_bag(bag, np.arange(n) * 0.01, rng.normal(0, 0.05, (n, 3)), None, storage="sqlite3")
+    before = _snapshot(bag)
+    status, _, err = _run(["characterize", bag, "--out", bag / "results", "-q"], capsys)
+    assert status == 2
+    assert "inside the input" in _one_line(err)
+    assert _snapshot(bag) == before
+
+def test_output_named_like_the_input_is_refused(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    log = _log(out / "allan.csv")  # the input itself sits where an output would go
+    before = log.read_bytes()
+    status, _, err = _run(["characterize", log, "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 2
+    _one_line(err)
+    assert log.read_bytes() == before
+
+# ---------------------------------------------------------------------------
+# a set, not files: failures and interrupts leave the previous set whole
+
+def test_write_error_keeps_previous_set(tmp_path, char, monkeypatch):
+    out = tmp_path / "out"
+    write_outputs(char, out, plot=False)
+    before = _snapshot(out)
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(out / "x"))
+
+    import gyrolab.characterize as ch
+
+    monkeypatch.setattr(ch, "kalibr_yaml_text", full)  # the last file of the set fails
+    with pytest.raises(OutputError, match="no space left"):
+        write_outputs(char, out, plot=False)
+    assert _snapshot(out) == before
+    assert _leftovers(out) == []
+
+def test_interrupt_during_the_swap_is_held_until_the_set_is_complete(tmp_path, char, monkeypatch):
+    out = tmp_path / "out"
+    write_outputs(char, out, plot=False)
+    real_replace = os.replace
+    calls = []
+
+    def replace_and_interrupt(src, dst):
+        real_replace(src, dst)
+        if not calls:
+            calls.append(dst)
+            signal.raise_signal(signal.SIGINT)  # arrives between the first rename and the next
+
+    monkeypatch.setattr(outputs.os, "replace", replace_and_interrupt)
+    new = characterize(read_imu_log(_log(tmp_path / "log2.csv", seed=SEED + 1)))
+    with pytest.raises(KeyboardInterrupt):
+        write_outputs(new, out, plot=False, inputs=[])
+    monkeypatch.setattr(outputs.os, "replace", real_replace)
+    doc = json.loads((out / "characterization.json").read_text())
+    assert doc["input"]["name"] == "log2.csv"  # the new set, complete
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert "pending" not in manifest
+    for name, entry in manifest["files"].items():
+        assert entry["sha256"] == file_sha256(out / name)
+    assert _leftovers(out) == []
+
+def test_a_commit_killed_half_way_is_finished_by_the_next_run(tmp_path):
+    out = tmp_path / "out"
+    with OutputFolder(out, writer="test") as tx:
+        tx.write_text("a.txt", "old a\n")
+        tx.write_text("b.txt", "old b\n")
+    # what a SIGKILL after the journal and the first rename leaves:
+    tx = OutputFolder(out, writer="test").__enter__()
+    tx.write_text("a.txt", "new a\n")
+    tx.write_text("b.txt", "new b\n")
+    staged = tx.staging
+    files = {n: {"sha256": outputs._sha256(staged / n), "bytes": (staged / n).stat().st_size}
+             for n in ("a.txt", "b.txt")}
+    journal = {"format": "gyrolab-outputs/1", "writer": "test", "files": files,
+               "pending": {"staging": staged.name, "remove": []}}
+    (out / MANIFEST).write_text(json.dumps(journal))
+    os.replace(staged / "a.txt", out / "a.txt")
+    with OutputFolder(out, writer="test", replace_all=False) as tx2:  # the next run recovers first
+        tx2.write_text("c.txt", "c\n")
+    assert (out / "a.txt").read_text() == "new a\n"  # rolled forward: the new set, complete
+    assert (out / "b.txt").read_text() == "new b\n"
+    assert json.loads((out / MANIFEST).read_text())["files"].keys() == {"a.txt", "b.txt", "c.txt"}
+    assert _leftovers(out) == []
+
+def _cli(*args, **kwargs):
+    return subprocess.Popen([sys.executable, "-m", "gyrolab.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kwargs)
+
+@pytest.mark.parametrize("delay", [0.5, 1.5, 3.0])
+def test_sigint_at_several_moments(tmp_path, delay):
+    """SIGINT while starting, reading or analysing: exit 130 and one line, or a finished run; never a mix."""
+    log = _log(tmp_path / "log.csv", n=20000)
+    out = tmp_path / "out"
+    first = _cli("characterize", log, "--out", out, "--no-plot", "-q")
+    assert first.wait(timeout=120) == 0, first.stderr.read()
+    before = _snapshot(out)
+    log2 = _log(tmp_path / "log2.csv", n=20000, seed=SEED + 5)
+    proc = _cli("characterize", log2, "--out", out, "--no-plot", "-q")
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    after = _snapshot(out)
+    if proc.returncode == 130:
+        assert _one_line(err) == "gyrolab: error: interrupted; previous outputs kept"
+        assert after == before
+    else:
+        assert proc.returncode == 0, err  # it finished first: the new set, complete
+        doc = json.loads((out / "characterization.json").read_text())
+        assert doc["input"]["name"] == "log2.csv"
+        assert set(after) == set(before)
+    assert _leftovers(out) == []
+
+# ---------------------------------------------------------------------------
+# a full disk (a real one: a 1 MiB tmpfs)
+
+@pytest.fixture()
+def small_disk(tmp_path):
+    if os.geteuid() != 0:
+        pytest.skip("mounting a 1 MiB tmpfs needs root (the full-disk test runs as root, e.g. in CI)")
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True,
+                          text=True)
+    if done.returncode != 0:
+        pytest.skip(f"mount -t tmpfs failed ({done.stderr.strip()}): no full-disk test here")
+    yield mnt
+    subprocess.run(["umount", str(mnt)], check=True)
+
+def test_full_disk_names_the_file_and_keeps_the_previous_set(tmp_path, small_disk, capsys):
+    log = _log(tmp_path / "log.csv")
+    out = small_disk / "out"
+    status, _, err = _run(["characterize", log, "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 0, err
+    before = _snapshot(out)
+    filler = small_disk / "filler"
+    with open(filler, "wb", buffering=0) as f:  # fill the disk to its last block (unbuffered)
+        try:
+            while True:
+                f.write(b"\0" * 4096)
+
+        except OSError as exc:
+            assert exc.errno == errno.ENOSPC
+    status, _, err = _run(["characterize", log, "--out", out, "-q"], capsys)
+    assert status == 2
+    line = _one_line(err)
+    assert "no space left" in line and str(out) in line
+    assert _snapshot(out) == before
+    assert _leftovers(out) == []
+
+# ---------------------------------------------------------------------------
+# inputs that are not regular files
+
+def test_fifo_as_log_is_refused_up_front(tmp_path):
+    fifo = tmp_path / "log.csv"
+    os.mkfifo(fifo)
+    proc = _cli("characterize", fifo, "--out", tmp_path / "out", "-q")
+    try:
+        _, err = proc.communicate(timeout=60)  # hung forever before
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 2
+    line = _one_line(err)
+    assert str(fifo) in line and "not a regular file" in line
