@@ -436,12 +436,23 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
         raise GyrolabError(f"confidence must be in (0, 1), e.g. 0.683 for 1 sigma or 0.95, got {confidence!r}")
     n = y.size
     ms = _cluster_sizes(taus, n, dt, per_decade)
+    if not math.isfinite(float(ms[-1]) * n * dt):
+        raise GyrolabError(f"dt = {dt:g} s is too long: the cluster times (up to {float(ms[-1]):g} dt) and the log's "
+                           "length exceed the float64 range; check the sample rate [Hz] and the time unit")
 
     S = np.empty(n + 1)
     _kernels.centred_cumsum(y, float(np.mean(y)), S)
     sums = _kernels.second_difference_sums(S, ms, bool(overlapping))
     n_terms = (n - 2 * ms + 1) if overlapping else (n // ms - 1)
     avar = sums / (2.0 * ms.astype(np.float64) ** 2 * n_terms)
+    overflow = ~np.isfinite(avar)
+    if overflow.any():
+        # caught here, where it arises: the noise identification and the edf would fail on it obscurely
+        raise GyrolabError(
+            f"the Allan variance overflows the float64 range at tau = {float(ms[overflow][0]) * dt:g} s (the rate "
+            f"reaches {float(np.max(np.abs(y))):.3g}: sums of squared cluster differences exceed 1.8e308); check "
+            "the rate column and its unit, or remove the corrupt samples"
+        )
     dev = np.sqrt(avar)
 
     alpha, source = _noise_types(S, ms, avar)
@@ -882,8 +893,18 @@ def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"
 
     powers = np.array([_TERMS[s][1] for s in symbols])
     cs = np.array([_TERMS[s][2] for s in symbols])
+    with np.errstate(over="ignore", divide="ignore", under="ignore"):
+        basis = cs[None, :] * tau[:, None] ** powers[None, :]  # IEEE Std 952 basis for term^2
+        scaled = basis / avar[:, None]
+    if not (np.isfinite(basis).all() and np.isfinite(scaled).all()):
+        # caught here, where it arises (the solvers would fail with "array must not contain infs")
+        raise GyrolabError(
+            f"the fit's basis tau^n overflows the float64 range (tau from {tau[0]:.3g} to {tau[-1]:.3g} s, Allan "
+            f"variance from {float(np.min(avar)):.3g} to {float(np.max(avar)):.3g}); check the sample rate [Hz], "
+            "the time unit and the rate's unit"
+        )
     if method == "weighted":
-        X = cs[None, :] * tau[:, None] ** powers[None, :]  # IEEE Std 952 basis for term^2
+        X = basis
         sq, w, converged = _weighted_nnls(X, avar, edf)
         if not converged:
             warnings.warn(

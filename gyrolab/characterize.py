@@ -900,7 +900,12 @@ def characterize(
                     file=log.path,
                 )
             progress(f"Allan deviation and fit: {kind.key} {axis} ({x.size} samples)")
-            axes[(kind.key, axis)] = _axis(kind, axis, x, dt, settings, notes, kalibr_notes)
+            try:
+                axes[(kind.key, axis)] = _axis(kind, axis, x, dt, settings, notes, kalibr_notes)
+            except GyrolabError as exc:
+                if isinstance(exc, (InputError, OptionError)):
+                    raise
+                raise InputError(f"{kind.key} {axis}: {exc}", file=log.path) from None
 
     progress("collecting results")
     per_kind = {kind.key: {a.axis: (a.kalibr_noise_density, a.kalibr_random_walk)

@@ -26,6 +26,7 @@ import errno
 import json
 import math
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -37,6 +38,7 @@ import numpy as np
 from . import __version__
 from ._validate import positive
 from .errors import GyrolabError
+from .outputs import deferred_signals
 from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from .units import DEFAULT_TERMS, convert_term
 
@@ -393,9 +395,21 @@ def _cmd_simulate(args):
         n = args.samples
     else:
         duration = positive(3600.0 if args.duration is None else args.duration, "--duration", "s")
+        if not math.isfinite(duration * rate):
+            raise GyrolabError(f"--duration {duration:g} s at --sample-rate {rate:g} Hz is more samples than can "
+                               "be counted; ask for a shorter log")
         n = int(round(duration * rate))
     if n < 2:
         raise GyrolabError(f"the log would have {n} samples; ask for a longer --duration or more --samples")
+    limit = _max_simulated_samples()
+    if n > limit:
+        raise GyrolabError(f"the log would have {n} samples, more than fit in this machine's memory (at most about "
+                           f"{limit} at {_SIMULATE_BYTES_PER_SAMPLE} bytes each); ask for a shorter --duration or "
+                           "fewer --samples")
+    if args.seed < 0:
+        raise GyrolabError(f"--seed must be a whole number >= 0, got {args.seed}")
+    if not out.parent.is_dir():
+        raise GyrolabError(f"{out.parent}: the folder for {out.name} does not exist; create it first")
     axes = [a for a in args.axes.lower() if a in "xyz"]
     if not axes or len(set(axes)) != len(axes) or len(axes) != len(args.axes):
         raise GyrolabError(f"--axes must be letters from x, y, z without repeats, got {args.axes!r}")
@@ -438,42 +452,70 @@ def _cmd_simulate(args):
             "random_walk_m_per_s3_per_sqrt_hz": rw,
             "gravity_along": "z",
         }
-    if bag:
-        from .io import write_imu_bag
-
-        gyro = np.column_stack([columns.get(f"g{a} [deg/s]", np.zeros(n)) for a in "xyz"])
-        accel = None
-        if accel_truth is not None:
-            accel = np.column_stack([columns[f"a{a} [m/s^2]"] for a in "xyz"])
-        write_imu_bag(out, columns["t [s]"], gyro, accel, storage=args.storage)
-    else:
-        _write_table(out, suffix, pa.table(columns))
     truth_path = out.with_name(out.name.rsplit(".", 1)[0] + ".truth.json") if out.suffix else out.with_name(
         out.name + ".truth.json"
     )
-    _write_truth(truth_path, args, noise, n, rate, spec, axes, bias, accel_truth)
+    # The log and its truth file are written under names unique to this run and renamed into place
+    # together (with signals held back), so a failure or an interrupt leaves neither half-written.
+    staging = out.with_name(f".{out.name}.{os.getpid()}.staging")
+    stage, truth_stage = staging / out.name, staging / truth_path.name
+    try:
+        staging.mkdir()
+        if bag:
+            from .io import write_imu_bag
+
+            gyro = np.column_stack([columns.get(f"g{a} [deg/s]", np.zeros(n)) for a in "xyz"])
+            accel = None
+            if accel_truth is not None:
+                accel = np.column_stack([columns[f"a{a} [m/s^2]"] for a in "xyz"])
+            write_imu_bag(stage, columns["t [s]"], gyro, accel, storage=args.storage)
+        else:
+            _write_table(stage, suffix, pa.table(columns))
+        _write_truth(truth_stage, args, noise, n, rate, spec, axes, bias, accel_truth)
+        with deferred_signals():
+            os.replace(stage, out)
+            os.replace(truth_stage, truth_path)
+            staging.rmdir()
+    except BaseException as exc:
+        with deferred_signals():
+            shutil.rmtree(staging, ignore_errors=True)
+        if isinstance(exc, OSError):
+            where = str(exc.filename or out).replace(str(staging), str(out.parent))
+            reason = "no space left on the device" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+            raise GyrolabError(f"{where}: cannot write the simulated log ({reason}); nothing was written") from None
+        raise
     if not args.quiet:
         print(f"wrote {out} ({n} samples at {rate:g} Hz, axes {''.join(axes)}) and {truth_path.name}")
     return 0
 
 
+#: Peak memory of `gyrolab simulate` per sample: time, 3 gyro and 3 accelerometer columns, the noise
+#: generator's work arrays and the writer's copy (measured with /usr/bin/time -v: about 0.2 kB). [bytes]
+_SIMULATE_BYTES_PER_SAMPLE = 256
+
+
+def _max_simulated_samples():
+    """How many samples `gyrolab simulate` can hold in this machine's physical memory."""
+    try:
+        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        memory = 1 << 34
+    return max(2, memory // _SIMULATE_BYTES_PER_SAMPLE)
+
+
 def _write_table(out, suffix, table):
-    tmp = out.with_name(f".{out.name}.tmp")
     if suffix == ".parquet":
         import pyarrow.parquet as pq
 
-        pq.write_table(table, tmp)
+        pq.write_table(table, out)
     else:
         import pyarrow.csv as pacsv
 
         delim = "\t" if suffix == ".tsv" else ","
-        pacsv.write_csv(table, tmp, write_options=pacsv.WriteOptions(delimiter=delim, quoting_style="needed"))
-    os.replace(tmp, out)
+        pacsv.write_csv(table, out, write_options=pacsv.WriteOptions(delimiter=delim, quoting_style="needed"))
 
 
 def _write_truth(truth_path, args, noise, n, rate, spec, axes, bias, accel_truth):
-    from .characterize import atomic_write_text
-
     def si(symbol, value):
         return convert_term(symbol, value, "si")[0]
 
@@ -494,7 +536,7 @@ def _write_truth(truth_path, args, noise, n, rate, spec, axes, bias, accel_truth
         "model": "IEEE Std 952-1997 Annex C: white rate noise (N), flicker (B), random-walk rate (K); "
                  "gyrolab.simulate.simulate_noise, one call per axis x, y, z in that order",
     }
-    atomic_write_text(truth_path, json.dumps(truth, indent=2) + "\n")
+    truth_path.write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
 
 
 def _cmd_report(args):

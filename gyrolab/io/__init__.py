@@ -102,7 +102,7 @@ def detect_format(path):
     if last == ".gz" and len(suffixes) >= 2 and suffixes[-2] in TEXT_SUFFIXES:
         return "csv"
     if last in TEXT_SUFFIXES:
-        if last == ".csv" and rawlog.meta_path(path).is_file():
+        if last == ".csv" and rawlog.meta_path(path).is_file() and rawlog.is_raw_meta(rawlog.meta_path(path)):
             return "gyrolab-raw-log"
         return "csv"
     if last in PARQUET_SUFFIXES:
@@ -234,7 +234,14 @@ def read_imu_log(
     elif topic is not None:
         raise GyrolabError(f"{path}: --topic applies to ROS bags and MCAP files only; leave it out")
     if fmt in ("csv", "parquet"):
-        return read_table(path, fmt, **table_only, sample_rate=sample_rate, time_column=time_column)
+        log = read_table(path, fmt, **table_only, sample_rate=sample_rate, time_column=time_column)
+        meta = rawlog.meta_path(path)
+        if fmt == "csv" and path.suffix.lower() == ".csv" and meta.is_file():
+            log.inferred["notes"].append(
+                f"{meta.name} beside the log is not a gyrolab raw-log meta file (no \"format\": "
+                f"\"{rawlog.FORMAT_ID}\"): ignored, the log was read as a plain table"
+            )
+        return log
     if fmt == "gyrolab-raw-log":
         return rawlog.read_raw_log(path, sample_rate=sample_rate, time_column=time_column)
     return read_ros(path, fmt, topic=topic, sample_rate=sample_rate, time_column=time_column)

@@ -484,6 +484,30 @@ def _read_meta(path):
     return meta
 
 
+def is_raw_meta(path):
+    """Whether `path` is meant as a gyrolab raw-log meta file.
+
+    It is when it names the format (``gyrolab-raw-log``) anywhere in its first
+    MiB, so that a damaged meta file of a raw log is still reported as such; a
+    ``<stem>.meta.json`` of another program beside a ``<stem>.csv`` is not one,
+    and the CSV is then read as a plain table.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(1 << 20)
+    except OSError:
+        return True  # unreadable: the raw-log reader says why
+    return FORMAT_ID.split("/")[0].encode() in head
+
+
 def meta_path(path):
     """The meta file that makes `path` a raw log: ``<stem>.meta.json`` beside ``<stem>.csv``.
 

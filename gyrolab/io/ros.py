@@ -29,6 +29,15 @@ IMU_MSGTYPE = "sensor_msgs/msg/Imu"
 ROS_SUFFIXES = {".bag": "ros1-bag", ".db3": "ros2-bag", ".mcap": "mcap"}
 
 
+def _repair_hint(fmt):
+    """What to do with a bag that cannot be opened, in its own ROS version's words."""
+    if fmt == "ros1-bag":
+        return ("check that the recording was closed properly; a ROS 1 bag cut short can be repaired with "
+                "`rosbag reindex` (ROS 1), or give the file the suffix of its real format")
+    return ("check that the recording was closed properly (a ROS 2 bag: `ros2 bag reindex`), or give it the "
+            "suffix of its real format")
+
+
 def read_ros(path, fmt, *, topic, sample_rate, time_column):
     """Read the sensor_msgs/msg/Imu messages of one topic of a ROS 1 bag, ROS 2 bag or MCAP file.
 
@@ -65,8 +74,7 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
             raise
         raise InputError(
             f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
-            "check that the recording was closed properly (e.g. `ros2 bag reindex`), "
-            "or give it the suffix of its real format",
+            _repair_hint(fmt),
             file=path,
         ) from None
     try:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import gzip
 import math
 import re
+import zlib
 
 import numpy as np
 import pandas as pd
@@ -142,10 +143,19 @@ def _sniff_lines(path):
         try:
             raw = f.read(_SNIFF_BYTES)
             more = bool(f.read(1))
-        except (OSError, EOFError) as exc:
+        except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+            raise _damaged_gzip(path, exc) from None
+        except OSError as exc:
             raise InputError(f"cannot be read ({exc})", "check that it is an uncorrupted file", file=path) from None
     if not raw:
         raise InputError("is empty", "give a log with a header line and samples", file=path)
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or _looks_utf16(raw):
+        raise InputError(
+            "is UTF-16 text (every other byte is NUL), which gyrolab does not read",
+            "save it as UTF-8 (e.g. `iconv -f UTF-16 -t UTF-8 LOG > LOG.utf8.csv`, or 'CSV UTF-8' in a "
+            "spreadsheet program)",
+            file=path,
+        )
     if b"\x00" in raw:
         raise InputError(
             "is not a text file (it contains NUL bytes)",
@@ -166,6 +176,27 @@ def _sniff_lines(path):
     if more and lines:
         lines = lines[:-1]  # the last line may be cut in the middle
     return [(i + 1, s) for i, s in enumerate(lines[:_SNIFF_LINES])], not more and len(lines) <= _SNIFF_LINES
+
+
+def _looks_utf16(raw):
+    """UTF-16 without a byte-order mark: ASCII text with a NUL in every other byte."""
+    head = raw[:512]
+    if len(head) < 8:
+        return False
+    even, odd = head[0::2], head[1::2]
+    return (odd.count(0) > 0.9 * len(odd) and even.count(0) == 0) or (even.count(0) > 0.9 * len(even) and odd.count(0) == 0)
+
+
+_DECIMAL_COMMA = re.compile(r"^[-+]?\d+,\d+$")
+
+
+def _decimal_comma_hint(lines):
+    """A sentence if the table writes numbers with decimal commas (``0,01;1,5``), else ''."""
+    for _, line in lines[-20:]:
+        cells = [c.strip() for c in re.split(r"[;\t|]", line) if c.strip()]
+        if len(cells) >= 2 and all(_DECIMAL_COMMA.match(c) for c in cells):
+            return f": its numbers use decimal commas (e.g. {cells[0]!r}), and gyrolab reads decimal points"
+    return ""
 
 
 def _split(line, delim):
@@ -219,9 +250,11 @@ def _find_header(lines, delim, path, skip_rows):
             first = k
             break
     if first is None:
+        comma = _decimal_comma_hint(lines)
         raise InputError(
-            "has no row of numbers in its first lines",
-            "give a table with a header line and numeric rows (or --skip-rows to skip a long preamble)",
+            "has no row of numbers in its first lines" + comma,
+            "give a table with a header line and numeric rows (or --skip-rows to skip a long preamble)"
+            if not comma else "export the table with decimal points (e.g. `sed 's/,/./g'` on a ';'-delimited file)",
             file=path,
         )
     if first > 0:
@@ -619,7 +652,10 @@ def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
 
     used = g_idx + a_idx + ([t_idx] if t_idx is not None else [])
     if fmt == "csv":
-        frame, line_of = _load_csv(path, delim, skip, used, cols, t_idx, t_unit)
+        try:
+            frame, line_of = _load_csv(path, delim, skip, used, cols, t_idx, t_unit)
+        except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+            raise _damaged_gzip(path, exc) from None
     else:
         frame, line_of = _load_parquet(path, pq, used, cols, t_idx)
 
@@ -651,6 +687,13 @@ def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
         path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
         inferred=inferred, files={path.name: sha}, line_of=line_of,
     )
+
+
+def _damaged_gzip(path, exc):
+    """The InputError of a gzip file that ends early or fails its check (EOFError, BadGzipFile, zlib.error)."""
+    what = ("ends before its end-of-stream marker (cut short while copying or recording?)"
+            if isinstance(exc, EOFError) else f"is a damaged gzip file ({exc})")
+    return InputError(what, "copy it again, or test it with `gzip -t`", file=path)
 
 
 def _preamble_rate_hint(preamble):
