@@ -40,7 +40,7 @@ from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_upper_boun
 from .outputs import OutputFolder, check_output_folder
 from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers
 from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
-from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, convert_term
+from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, STANDARD_GRAVITY, convert_term
 
 __all__ = [
     "ACCEL",
@@ -53,6 +53,7 @@ __all__ = [
     "OUTPUT_FILES",
     "AxisCharacterization",
     "Characterization",
+    "DeadAxis",
     "GapHandling",
     "LogSummary",
     "OptionError",
@@ -114,7 +115,8 @@ class SensorKind:
     axis_prefix : str
         Prefix of an axis name in the table (``gx``).
     required : bool
-        A constant axis is an error (True) or is skipped with a note.
+        At least one axis must be live (True: every axis constant is an
+        error); dead (constant) axes are reported and skipped either way.
     tunes_filter : bool
         Whether the paper's Kalman filter (a rate in deg/s) is tuned from its terms.
     """
@@ -552,6 +554,28 @@ class AxisCharacterization:
         return entry
 
 
+@dataclass(frozen=True)
+class DeadAxis:
+    """An axis whose every sample is the same value: a dead sensor or an empty column, not analysed.
+
+    Attributes
+    ----------
+    sensor : SensorKind
+    axis : str
+    value : float
+        The value of every sample. [rate unit]
+    """
+
+    sensor: SensorKind
+    axis: str
+    value: float
+
+    def to_dict(self):
+        """JSON-ready."""
+        return {"dead": True, "constant_value": self.value, "unit": self.sensor.rate_unit,
+                "reason": "every sample has this value: no noise to analyse (a dead sensor or an empty column?)"}
+
+
 @dataclass(frozen=True, eq=False)
 class Characterization:
     """What :func:`characterize` found in a log.
@@ -579,6 +603,8 @@ class Characterization:
         Its comment lines.
     notes : tuple of str
         Things the user should know (gaps split off, outliers, skipped parts).
+    dead : dict
+        ``{(sensor.key, axis): DeadAxis}``: the constant axes, not analysed.
     """
 
     log: LogSummary
@@ -592,6 +618,7 @@ class Characterization:
     kalibr: dict
     kalibr_comments: tuple
     notes: tuple = field(default=())
+    dead: dict = field(default_factory=dict)
 
     @property
     def allan(self):
@@ -653,6 +680,8 @@ class Characterization:
             },
             **sections,
             "kalibr": {"file": "kalibr_imu.yaml", **self.kalibr},
+            "dead_axes": {kind.key: {axis: d.to_dict() for (key, axis), d in self.dead.items() if key == kind.key}
+                          for kind in self.sensors},
             "notes": list(self.notes),
             "units": {
                 "gyro_terms": "datasheet units (value, uncertainty, unit); 'si' and 'base' give the same in SI and "
@@ -711,6 +740,29 @@ def _apply_gap_policy(log, gaps, notes):
     )
     notes.append(action)
     return log, GapHandling(gaps, action)
+
+
+#: Full-scale limits of a 16-bit sensor: samples pinned there are clipped, not measured. [counts]
+INT16_LIMITS = (-32768, 32767)
+#: Fewest samples at a limit that are reported as saturation (one may be a genuine reading).
+SATURATION_MIN_SAMPLES = 2
+
+
+def _saturation_note(kind, axis, x, log, notes):
+    """A note when samples sit at the int16 full scale of a log read in counts (clipped readings)."""
+    key = "gyro_sensitivity_lsb_per_dps" if kind is GYRO else "accel_sensitivity_lsb_per_g"
+    sensitivity = log.inferred.get(key)
+    if not sensitivity:
+        return
+    counts = x * sensitivity / (1.0 if kind is GYRO else STANDARD_GRAVITY)
+    lo, hi = INT16_LIMITS
+    # the counts come back from the unit conversion within a rounding: 0.5 count is far above it
+    pinned = int(np.count_nonzero((counts >= hi - 0.5) | (counts <= lo + 0.5)))
+    if pinned >= SATURATION_MIN_SAMPLES:
+        notes.append(
+            f"{kind.key} {axis}: {pinned} sample(s) at the int16 full scale ({lo}/{hi} counts): the sensor "
+            "saturated there, and the Allan values include the clipping; use a wider range setting"
+        )
 
 
 def _outliers(log, kind, arrays, settings, notes, offset):
@@ -857,8 +909,9 @@ def characterize(
         An option out of range; its ``parameter`` names it.
     InputError
         Gaps with ``gaps="refuse"``, a log too short (fewer than
-        :data:`MIN_SAMPLES` samples), a constant gyro axis, or anything the
-        Allan analysis rejects.
+        :data:`MIN_SAMPLES` samples), every gyro axis constant (a constant
+        axis alone is reported in :attr:`Characterization.dead`), or anything
+        the Allan analysis rejects.
     """
     settings = _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
     progress = progress or _no_progress
@@ -882,23 +935,19 @@ def characterize(
     offset = gap_handling.segment[0] if gap_handling.segment else 0
 
     sensors = [(GYRO, log.gyro)] + ([(ACCEL, log.accel)] if log.accel else [])
-    axes, outlier_found, kalibr_notes = {}, {}, []
+    axes, outlier_found, kalibr_notes, dead = {}, {}, [], {}
     for kind, arrays in sensors:
         progress(f"outliers: {kind.key}")
         arrays, found = _outliers(log, kind, arrays, settings, notes, offset)
         outlier_found.update(found)
         for axis, x in arrays.items():
             if x[0] == x[-1] and np.all(x == x[0]):
-                if not kind.required:
-                    notes.append(f"{kind.key} {axis} is constant ({x[0]:g} {kind.rate_unit} in every sample): "
-                                 "not analysed")
-                    continue
-                raise InputError(
-                    f"the {kind.key} {axis} axis is constant ({x[0]:g} {kind.rate_unit} in every sample): "
-                    "there is no noise to analyse",
-                    "check the column and the units (a gyro at rest still shows noise)",
-                    file=log.path,
-                )
+                # a dead axis (a broken sensor, a column of zeros): reported as such, the live axes analysed
+                dead[(kind.key, axis)] = DeadAxis(kind, axis, float(x[0]))
+                notes.append(f"{kind.key} {axis} is constant ({x[0]:g} {kind.rate_unit} in every sample): a dead "
+                             "axis, not analysed")
+                continue
+            _saturation_note(kind, axis, x, log, notes)
             progress(f"Allan deviation and fit: {kind.key} {axis} ({x.size} samples)")
             try:
                 axes[(kind.key, axis)] = _axis(kind, axis, x, dt, settings, notes, kalibr_notes)
@@ -907,6 +956,15 @@ def characterize(
                     raise
                 raise InputError(f"{kind.key} {axis}: {exc}", file=log.path) from None
 
+    if kind_required := [k for k, _ in sensors if k.required and not any(a.sensor is k for a in axes.values())]:
+        kind = kind_required[0]
+        raise InputError(
+            f"every {kind.key} axis is constant ("
+            + ", ".join(f"{a} = {d.value:g}" for (k, a), d in dead.items() if k == kind.key)
+            + f" {kind.rate_unit} in every sample): there is no noise to analyse",
+            "check the columns and the units (a gyro at rest still shows noise)",
+            file=log.path,
+        )
     progress("collecting results")
     per_kind = {kind.key: {a.axis: (a.kalibr_noise_density, a.kalibr_random_walk)
                            for a in axes.values() if a.sensor is kind} for kind, _ in sensors}
@@ -916,6 +974,7 @@ def characterize(
         log=summary, gaps=gap_handling, samples=n, dt=dt, settings=settings,
         sensors=tuple(kind for kind, _ in sensors), axes=axes, outliers=outlier_found, kalibr=kalibr,
         kalibr_comments=tuple(_kalibr_comments(summary, list(axes.values()), kalibr_notes)), notes=tuple(notes),
+        dead=dead,
     )
 
 

@@ -97,7 +97,10 @@ def _table(char):
 
     for kind in char.sensors:
         axes = char.sensor_axes(kind)
+        dead = [d for (key, _), d in char.dead.items() if key == kind.key]
         if not axes:
+            lines += [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
+                      for d in dead]
             continue
         blank = [""] if len(lines) > 1 else []  # a blank line between the sensors' tables
         unit = {sym: kind.term_unit(sym) for sym in ("N", "B", "K")}
@@ -110,6 +113,8 @@ def _table(char):
             spikes = char.outliers[(kind.key, a.axis)].count
             lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a.term('N')):>24}{fmt(a.term('B')):>24}"
                          f"{bmin:>19.4g}{fmt(a.term('K')):>24}{spikes:>8}")
+        lines += [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
+                  for d in dead]
     k = char.kalibr
     lines.append("")
     lines.append(
@@ -264,6 +269,10 @@ def build_parser():
     a.add_argument("--fit-tau-max", metavar="S", type=_float_arg, default=None,
                    help="fit only Allan points with tau <= S [s]; default: all")
     a.add_argument("--no-plot", action="store_true", help="do not write allan.png")
+    a.add_argument("--axes", metavar="AXES", default=None,
+                   help="analyse only these gyro axes (and the accelerometer's of the same letters), for every "
+                        "format: letters by position (x, y, z = first, second, third axis), e.g. xz, or names "
+                        "separated by commas; default: every axis (a constant, dead axis is reported, not analysed)")
     c.add_argument("--quiet", "-q", action="store_true",
                    help="no progress lines on stderr (they are shown only when stderr is a terminal anyway) "
                         "and no table on stdout")
@@ -339,7 +348,7 @@ def _cmd_characterize(args):
     # refused before the analysis, not after it; write_outputs checks again when it swaps the files in
     check_output_folder(out, OUTPUT_FILES, inputs=[log_path])
     progress(f"reading {log_path}")
-    log = read_imu_log(log_path, **_read_options(args))
+    log = read_imu_log(log_path, **_read_options(args), axes=args.axes)
     progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
     fit_range = None if args.fit_tau_min is None and args.fit_tau_max is None else (args.fit_tau_min, args.fit_tau_max)
     char = characterize(

@@ -364,7 +364,7 @@ BAD_INPUTS = [
     ("time and rate conflict", _conflicting_rate, ["give a sample rate of 100 Hz but 200 Hz was stated"]),
     ("time unit unknown", _time_unit_unknown, ["the unit of the time column 'time' is not stated", "--time-unit"]),
     ("too short", _too_short, ["has 50 samples", "needs at least 100"]),
-    ("constant gyro", _constant_gyro, ["gyro x axis is constant"]),
+    ("constant gyro", _constant_gyro, ["every gyro axis is constant"]),
     ("unsupported suffix", _unsupported_suffix, ["unsupported file type '.xlsx'"]),
     ("folder, not a bag", _folder_not_bag, ["is a folder but not a ROS 2 bag"]),
     ("Parquet missing column", _parquet_missing_column, ["gyro column 'gy [deg/s]' is not among the columns"]),

@@ -143,6 +143,7 @@ def read_imu_log(
     accel_sensitivity=None,
     skip_rows=None,
     delimiter=None,
+    axes=None,
 ):
     """Read an IMU log into an :class:`ImuLog` (time [s], gyro [deg/s], accel [m/s^2]).
 
@@ -189,6 +190,10 @@ def read_imu_log(
     delimiter : str, optional
         Field delimiter of a text table (``","``, ``"tab"``, ``";"``, ``"|"``,
         ``"whitespace"``); detected when omitted.
+    axes : str or sequence of str, optional
+        Keep only these gyro axes (and the accelerometer's of the same
+        letters), for every format: ``"xz"``, ``"x,z"`` or names; see
+        :meth:`ImuLog.select`. Default: every axis.
 
     Returns
     -------
@@ -233,6 +238,11 @@ def read_imu_log(
             )
     elif topic is not None:
         raise GyrolabError(f"{path}: --topic applies to ROS bags and MCAP files only; leave it out")
+    log = _read(path, fmt, table_only, sample_rate, time_column, topic)
+    return log if axes is None else log.select(axes)
+
+
+def _read(path, fmt, table_only, sample_rate, time_column, topic):
     if fmt in ("csv", "parquet"):
         log = read_table(path, fmt, **table_only, sample_rate=sample_rate, time_column=time_column)
         meta = rawlog.meta_path(path)

@@ -173,6 +173,48 @@ class ImuLog:
         """
         return np.column_stack(list(self.gyro.values()))
 
+    def select(self, axes):
+        """The log with only some gyro axes (and the accelerometer's axes of the same letters).
+
+        Parameters
+        ----------
+        axes : str or sequence of str
+            ``"xz"``, ``"x,z"`` or ``["x", "z"]``: axis letters by position
+            (x, y, z = first, second, third axis in file order) or axis names
+            (keys of :attr:`gyro`).
+
+        Returns
+        -------
+        ImuLog
+            With ``inferred["axes_selected"]`` naming the gyro axes kept.
+
+        Raises
+        ------
+        InputError
+            An axis the log does not have, a repeat, or none given.
+        """
+        if isinstance(axes, str):
+            text = axes.strip()
+            wanted = ([a.strip() for a in text.split(",") if a.strip()] if "," in text
+                      else list(text) if text and set(text.lower()) <= set(_POSITIONAL_AXES) else [text])
+        else:
+            wanted = [str(a) for a in axes]
+        wanted = [a.lower() if a.lower() in _POSITIONAL_AXES else a for a in wanted]
+        if not wanted or len(set(wanted)) != len(wanted):
+            raise InputError(f"--axes {axes!r} names no axis or one twice",
+                             f"give axis letters (e.g. xz) or names from {', '.join(self.gyro)}", file=self.path)
+        gyro = {}
+        for a in wanted:
+            key = self._key(a, self.gyro, "gyro")
+            gyro[key] = self.gyro[key]
+        accel = {}
+        for a in wanted:
+            if a in self.accel or (a in _POSITIONAL_AXES and _POSITIONAL_AXES.index(a) < len(self.accel)):
+                key = self._key(a, self.accel, "accelerometer")
+                accel[key] = self.accel[key]
+        inferred = {**self.inferred, "axes_selected": list(gyro)}
+        return replace(self, gyro=gyro, accel=accel, inferred=inferred)
+
     def segment(self, start, stop):
         """The samples ``start:stop`` as a new ImuLog (arrays are views).
 
