@@ -62,6 +62,7 @@ __all__ = [
     "Settings",
     "atomic_write_text",
     "characterize",
+    "check_outputs",
     "write_outputs",
 ]
 
@@ -997,6 +998,38 @@ def atomic_write_text(path, text):
         raise
 
 
+def _written_before_manifests(folder):
+    """Whether `folder` holds a characterization.json of a gyrolab from before output manifests."""
+    path = Path(folder) / "characterization.json"
+    if path.is_symlink() or not path.is_file():
+        return False
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and "gyrolab_version" in doc and "input" in doc
+
+
+def check_outputs(out_dir, *, plot=True, inputs=()):
+    """Refuse (one line) an `out_dir` that :func:`write_outputs` may not write into; writes nothing.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+    plot : bool
+        Whether allan.png will be written.
+    inputs : iterable of Path
+        What the run reads.
+
+    Raises
+    ------
+    gyrolab.outputs.OutputError
+        See :func:`write_outputs`.
+    """
+    names = [n for n in OUTPUT_FILES if plot or n != "allan.png"]
+    check_output_folder(out_dir, names, inputs=inputs, adopt=_written_before_manifests)
+
+
 def write_outputs(char, out_dir, *, plot=True, inputs=None):
     """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`, as one set.
 
@@ -1032,8 +1065,9 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
     if inputs is None:
         path = Path(char.log.path)
         inputs = [path] + ([path.with_name(name) for name in char.log.files] if path.is_file() else [])
-    with OutputFolder(out_dir, writer=f"gyrolab characterize {__version__}", inputs=inputs) as tx:
-        check_output_folder(tx.folder, OUTPUT_FILES if plot else OUTPUT_FILES[:2] + OUTPUT_FILES[3:], inputs=inputs)
+    with OutputFolder(out_dir, writer=f"gyrolab characterize {__version__}", inputs=inputs,
+                      adopt=_written_before_manifests) as tx:
+        check_outputs(tx.folder, plot=plot, inputs=inputs)
         tx.write_text("characterization.json", json.dumps(char.to_dict(), indent=2, allow_nan=False) + "\n")
         frames = []
         for a in char.axes.values():

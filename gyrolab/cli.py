@@ -337,16 +337,15 @@ def build_parser():
 
 
 def _cmd_characterize(args):
-    from .characterize import OUTPUT_FILES, characterize, write_outputs
+    from .characterize import characterize, check_outputs, write_outputs
     from .io import read_imu_log
-    from .outputs import check_output_folder
 
     show = not args.quiet and sys.stderr.isatty()
     progress = _Progress(show)
     log_path = Path(args.log)
     out = Path(args.out) if args.out else Path.cwd() / f"{log_path.name}.gyrolab"
     # refused before the analysis, not after it; write_outputs checks again when it swaps the files in
-    check_output_folder(out, OUTPUT_FILES, inputs=[log_path])
+    check_outputs(out, plot=not args.no_plot, inputs=[log_path])
     progress(f"reading {log_path}")
     log = read_imu_log(log_path, **_read_options(args), axes=args.axes)
     progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")

@@ -41,10 +41,13 @@ from pathlib import Path
 
 from .errors import GyrolabError
 
-__all__ = ["MANIFEST", "OutputError", "OutputFolder", "check_output_folder", "deferred_signals"]
+__all__ = ["LOCK_FILE", "MANIFEST", "OutputError", "OutputFolder", "build_lock", "check_output_folder",
+           "deferred_signals"]
 
 #: The manifest of the files gyrolab wrote in an output folder.
 MANIFEST = ".gyrolab-manifest.json"
+#: The lock file of a build in a folder (:func:`build_lock`).
+LOCK_FILE = ".gyrolab-build.lock"
 _FORMAT = "gyrolab-outputs/1"
 _STAGING_PREFIX = ".gyrolab-staging-"
 _DEFERRED = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
@@ -76,6 +79,45 @@ def deferred_signals():
             signal.signal(sig, signal.SIG_DFL if handler is None else handler)
         if caught:
             signal.raise_signal(caught[0])
+
+
+@contextlib.contextmanager
+def build_lock(folder, *, wait=True, what="a build"):
+    """Hold the build lock of `folder` (``fcntl.flock`` on its :data:`LOCK_FILE`) for the duration.
+
+    A second build of the same folder waits for the first (`wait`), or is
+    refused with one line. The lock goes with the process: a build killed
+    outright releases it.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Created if missing.
+    wait : bool
+        Wait for the lock (default) or raise at once.
+    what : str
+        What holds the lock, for the message.
+
+    Raises
+    ------
+    OutputError
+        With ``wait=False``, when another process holds the lock.
+    """
+    import fcntl  # POSIX only: imported where it is used
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / LOCK_FILE
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise OutputError(f"{folder}: another gyrolab process is building it ({path} is locked); wait for it "
+                              f"to finish, then run {what} again") from None
+        yield path
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _sha256(path):
@@ -185,7 +227,7 @@ def _inside(path, folder):
     return True
 
 
-def check_output_folder(folder, names=(), *, inputs=()):
+def check_output_folder(folder, names=(), *, inputs=(), adopt=None):
     """Refuse, with one line, an output folder gyrolab may not write `names` into.
 
     Nothing is written. The same checks run again when an :class:`OutputFolder`
@@ -199,6 +241,10 @@ def check_output_folder(folder, names=(), *, inputs=()):
         File names (relative to `folder`) gyrolab means to write.
     inputs : iterable of str or Path
         The files or folders the run reads.
+    adopt : callable, optional
+        ``adopt(folder) -> bool``: whether a folder with no manifest is
+        recognisably one gyrolab wrote before manifests existed; its regular,
+        singly linked files under `names` may then be replaced.
 
     Raises
     ------
@@ -229,6 +275,7 @@ def check_output_folder(folder, names=(), *, inputs=()):
         return
     manifest = _read_manifest(folder)
     listed = manifest.get("files", {})
+    legacy = not manifest and adopt is not None and adopt(folder)
     for rel in names:
         target = folder / rel
         for item, r in resolved_inputs:
@@ -239,6 +286,8 @@ def check_output_folder(folder, names=(), *, inputs=()):
         if not os.path.lexists(target):
             continue
         if rel in listed and _is_own(target, listed[rel]):
+            continue
+        if legacy and _why_not_own(target).startswith("was not written"):
             continue
         raise OutputError(
             f"{target}: {_why_not_own(target)}; gyrolab replaces only the files its manifest ({MANIFEST}) lists "
@@ -279,6 +328,8 @@ class OutputFolder:
         Remove, on commit, the files of the previous set that the new set
         does not have (default True: the folder then holds exactly the new
         set, besides files gyrolab did not write, which are never touched).
+    adopt : callable, optional
+        See :func:`check_output_folder`.
 
     Attributes
     ----------
@@ -289,11 +340,12 @@ class OutputFolder:
         After the commit: the files, in `folder`.
     """
 
-    def __init__(self, folder, *, writer, inputs=(), replace_all=True):
+    def __init__(self, folder, *, writer, inputs=(), replace_all=True, adopt=None):
         self.folder = Path(folder)
         self.writer = writer
         self.inputs = tuple(inputs)
         self.replace_all = replace_all
+        self.adopt = adopt
         self.staging = None
         self.written = []
         self._created = []
@@ -361,7 +413,7 @@ class OutputFolder:
     def commit(self):
         """Swap the staged files in; refuses (OutputError) before any change if one may not be replaced."""
         names = self.staged()
-        check_output_folder(self.folder, names, inputs=self.inputs)
+        check_output_folder(self.folder, names, inputs=self.inputs, adopt=self.adopt)
         old = _read_manifest(self.folder).get("files", {})
         files = {}
         for rel in names:

@@ -304,3 +304,22 @@ def test_fifo_as_log_is_refused_up_front(tmp_path):
     assert proc.returncode == 2
     line = _one_line(err)
     assert str(fifo) in line and "not a regular file" in line
+
+
+def test_outputs_of_a_gyrolab_before_manifests_are_replaced(tmp_path, char):
+    """A folder written before manifests existed (characterization.json with gyrolab_version) is adopted."""
+    out = tmp_path / "out"
+    write_outputs(char, out, plot=False)
+    (out / MANIFEST).unlink()
+    (out / "mine.txt").write_text("kept\n")
+    write_outputs(char, out, plot=False)
+    assert MANIFEST in os.listdir(out) and (out / "mine.txt").read_text() == "kept\n"
+
+
+def test_a_second_build_waits_or_is_refused(tmp_path):
+    with outputs.build_lock(tmp_path / "r"):
+        with pytest.raises(OutputError, match="another gyrolab process"):
+            with outputs.build_lock(tmp_path / "r", wait=False):
+                pass
+    with outputs.build_lock(tmp_path / "r", wait=False):  # released with the first
+        pass
