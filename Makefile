@@ -37,27 +37,34 @@ bench: $(STAMP) ## benchmarks against filterpy, allantools and papermill, ratios
 # The report: one papermill run per notebook, a file-based graph.
 # Each notebook's outputs (executed .ipynb, .html, figures, values file) land in
 # reports/<name>/ only when it succeeds; index.html is written from the values
-# files. A notebook re-runs when it, a raw log it reads, or the package changes.
+# files. A notebook re-runs when it, a raw log it reads, the tuning it reads, or
+# the package changes. The tuning node (notebooks/tuning.ipynb) computes the long
+# static log's Allan deviation, noise terms and the filter's Q, R once; the
+# notebooks that filter read its values file (their `tuning` parameter). The
+# graph here and gyrolab.report.REPORT_NOTEBOOKS say the same (tests/test_makefile.py).
 REPORT_DIR := reports
 PKG_SRC := $(wildcard gyrolab/*.py)
 RAW := data/raw
 LOG_static_short := $(RAW)/static_short.csv $(RAW)/static_short.meta.json
 LOG_static_long := $(RAW)/static_long.csv $(RAW)/static_long.meta.json
 LOG_ratetable := $(RAW)/ratetable.csv $(RAW)/ratetable.meta.json $(RAW)/ratetable.reference.csv
+TUNING := $(REPORT_DIR)/tuning/tuning.values.json
+USES_TUNING := -p tuning $(TUNING)
 
-# name, notebook file, raw logs it reads (its parameters' defaults: log, noise_log, long_log, ...)
+# name, notebook file, what it reads (its parameters' defaults: raw logs, the tuning), fixed parameters
 define notebook_rule
 $(REPORT_DIR)/$(1)/$(1).values.json: notebooks/$(2) $(3) $(PKG_SRC) $(STAMP)
 	@echo "==> $(1): executing notebooks/$(2)"
-	@$(PY) -m gyrolab.report run notebooks/$(2) $(REPORT_DIR)/$(1) --no-progress
+	@$(PY) -m gyrolab.report run notebooks/$(2) $(REPORT_DIR)/$(1) --no-progress $(4)
 REPORT_VALUES += $(REPORT_DIR)/$(1)/$(1).values.json
 endef
-$(eval $(call notebook_rule,walkthrough,00-walkthrough.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable)))
+$(eval $(call notebook_rule,tuning,tuning.ipynb,$(LOG_static_long)))
+$(eval $(call notebook_rule,walkthrough,00-walkthrough.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable) $(TUNING),$(USES_TUNING)))
 $(eval $(call notebook_rule,fig1,fig1_random_before.ipynb,$(LOG_static_short)))
-$(eval $(call notebook_rule,fig2,fig2_random_after.ipynb,$(LOG_static_short) $(LOG_static_long)))
-$(eval $(call notebook_rule,fig3,fig3_allan.ipynb,$(LOG_static_short) $(LOG_static_long)))
-$(eval $(call notebook_rule,fig4,fig4_ramp.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable)))
-$(eval $(call notebook_rule,fig5,fig5_constant.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable)))
+$(eval $(call notebook_rule,fig2,fig2_random_after.ipynb,$(LOG_static_short) $(TUNING),$(USES_TUNING)))
+$(eval $(call notebook_rule,fig3,fig3_allan.ipynb,$(LOG_static_short) $(TUNING),$(USES_TUNING)))
+$(eval $(call notebook_rule,fig4,rate_table.ipynb,$(LOG_static_short) $(LOG_ratetable) $(TUNING),$(USES_TUNING) -p phase ramp))
+$(eval $(call notebook_rule,fig5,rate_table.ipynb,$(LOG_static_short) $(LOG_ratetable) $(TUNING),$(USES_TUNING) -p phase constant))
 
 $(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py
 	@$(PY) -m gyrolab.report index $(REPORT_DIR)
@@ -76,7 +83,7 @@ data: $(STAMP) ## regenerate the raw logs from data/params into build/data and c
 data-verify: $(STAMP) ## check data/raw against data/SHA256SUMS
 	$(PY) -m gyrolab.experiments verify
 
-lab: $(STAMP) ## open the notebooks in JupyterLab (the walkthrough first)
+lab: $(STAMP) $(TUNING) ## open the notebooks in JupyterLab (the walkthrough first; the tuning node is built first)
 	$(VENV)/bin/jupyter lab notebooks/
 
 lock: ## re-resolve dependencies and rewrite constraints.txt (needs the network)

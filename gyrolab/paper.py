@@ -169,7 +169,7 @@ def _phases(reference):
     return {"ramp": slice(0, reached), "constant": slice(reached, ref.size)}
 
 
-def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
+def rate_table_run(log, static_log, *, q_static, r, phase, axis="x", q_table):
     """The paper's rate-table comparison (Figs 4-5) on one phase of the run.
 
     The paper records the ramp and the constant-rate phase as two records of
@@ -182,8 +182,9 @@ def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
         Rate-table raw log with its commanded-rate reference.
     static_log : str or Path
         Static log whose constant zero-offset J (eq. 6) is the bias A0 of eq. 5.
-    noise_log : str or Path
-        Long static log whose noise terms give R and the static Q (:func:`filter_tuning`).
+    q_static, r : float
+        Q and R from the static noise terms (:func:`filter_tuning`, which the
+        report's tuning node runs once). [(deg/s)^2]
     phase : {"ramp", "constant"}
         Which phase: the uniform acceleration, or the constant rate.
     axis : {"x", "y", "z"}
@@ -214,8 +215,7 @@ def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
         )
     sel = _phases(raw.reference)[phase]
     bias = model.split_zero_offset(load_log(static_log).rate(axis)).constant
-    tuning = filter_tuning(noise_log, axis)
-    r, q_static, q_table = tuning["r"], tuning["q"], float(q_table)
+    r, q_static, q_table = float(r), float(q_static), float(q_table)
     measured = raw.rate(axis)[sel]
     compensated = model.compensate(
         measured, bias, raw.temperature[sel], raw.acceleration(axis)[sel]

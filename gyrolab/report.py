@@ -11,11 +11,17 @@ Command line (what ``make report`` calls)::
 
     python -m gyrolab.report run notebooks/fig3_allan.ipynb reports/fig3 [-p name value ...]
     python -m gyrolab.report index reports
+
+The report is a small graph: ``notebooks/tuning.ipynb`` identifies the long
+static log's noise terms and the filter's Q, R and T_c once
+(:func:`save_tuning`), and every notebook that filters reads them back with
+:func:`load_tuning` from the path in its ``tuning`` parameter.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import html
 import json
 import math
@@ -26,15 +32,22 @@ import sys
 import time
 from pathlib import Path
 
+from typing import NamedTuple
+
 import numpy as np
 
 from . import paths
-from .errors import GyrolabError
+from .allan import AllanResult
+from .errors import GyrolabError, InputError
 
 __all__ = [
     "resolve",
     "save_values",
     "load_values",
+    "save_tuning",
+    "load_tuning",
+    "Tuning",
+    "tuning_values_path",
     "run_notebook",
     "build_index",
     "build",
@@ -42,15 +55,26 @@ __all__ = [
     "REPORT_NOTEBOOKS",
 ]
 
-#: The notebooks of the report, in the order the index shows them, with the
-#: name of their output folder.
+class ReportNotebook(NamedTuple):
+    """One node of the report: its output folder's name, notebook file and fixed parameters."""
+
+    name: str
+    notebook: str
+    parameters: dict
+
+
+#: The notebooks of the report, in the order they run and the index shows
+#: them: the tuning first, since the others read its values file. Fig. 4 and
+#: Fig. 5 are one notebook run on the two phases of the rate-table log. The
+#: Makefile states the same graph (a test checks that they agree).
 REPORT_NOTEBOOKS = (
-    ("walkthrough", "00-walkthrough.ipynb"),
-    ("fig1", "fig1_random_before.ipynb"),
-    ("fig2", "fig2_random_after.ipynb"),
-    ("fig3", "fig3_allan.ipynb"),
-    ("fig4", "fig4_ramp.ipynb"),
-    ("fig5", "fig5_constant.ipynb"),
+    ReportNotebook("tuning", "tuning.ipynb", {}),
+    ReportNotebook("walkthrough", "00-walkthrough.ipynb", {}),
+    ReportNotebook("fig1", "fig1_random_before.ipynb", {}),
+    ReportNotebook("fig2", "fig2_random_after.ipynb", {}),
+    ReportNotebook("fig3", "fig3_allan.ipynb", {}),
+    ReportNotebook("fig4", "rate_table.ipynb", {"phase": "ramp"}),
+    ReportNotebook("fig5", "rate_table.ipynb", {"phase": "constant"}),
 )
 
 
@@ -145,6 +169,175 @@ def save_values(out_dir, name, values):
 def load_values(path):
     """Read a values file written by :func:`save_values`."""
     return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+def tuning_values_path(report_dir):
+    """Where the tuning node writes its values file in a report folder."""
+    return Path(report_dir) / "tuning" / "tuning.values.json"
+
+
+#: Columns of the tuning node's Allan-curve CSV, in order.
+_ALLAN_COLUMNS = ("tau", "adev", "lo", "hi", "edf", "m", "n_terms", "alpha", "alpha_source")
+
+
+class Tuning(NamedTuple):
+    """The filter tuning of the report, as :func:`load_tuning` reads it back.
+
+    What :func:`gyrolab.paper.filter_tuning` returned on the long static log,
+    plus the correlation time, the fitted terms and the Allan curve.
+
+    Attributes
+    ----------
+    q : float
+        Process noise of the scalar filter (eq. 7). [(deg/s)^2 per step]
+    r : float
+        Measurement noise. [(deg/s)^2]
+    t_c : float or None
+        Correlation time of the bias instability's Gauss-Markov stand-in. [s]
+    N, K : float
+        Angle random walk [deg/s/sqrt(Hz)] and rate random walk
+        [deg/s/sqrt(s)] of the fit (base units; K = 0 if not found).
+    dt : float
+        Sample period of the long log. [s]
+    source : str
+        A sentence saying where Q and R came from (overrides included).
+    terms : dict
+        Symbol -> fitted value in base units (eq. 14's terms the fit found).
+    log : str
+        The long static log, as the tuning notebook was given it.
+    axis : str
+        Its gyro axis.
+    allan : gyrolab.allan.AllanResult
+        The Allan deviation the terms were fitted to (eq. 13, overlapping, NIST
+        SP 1065 eq. 11), rebuilt from the node's CSV; bit for bit the one fitted.
+    """
+
+    q: float
+    r: float
+    t_c: float | None
+    N: float
+    K: float
+    dt: float
+    source: str
+    terms: dict
+    log: str
+    axis: str
+    allan: AllanResult
+
+
+def save_tuning(out_dir, tuning, result, fit, *, log, axis, t_c):
+    """Write the tuning node's values file and its Allan curve (``tuning_allan.csv``).
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The tuning notebook's output folder.
+    tuning : dict
+        What :func:`gyrolab.paper.filter_tuning` returned (q, r, N, K, dt, source).
+    result : gyrolab.allan.AllanResult
+        The Allan deviation of the long log the terms were fitted to.
+    fit : gyrolab.allan.NoiseFit
+        The weighted fit (N, B, K) that gave Q and R.
+    log : str
+        The long static log (as the notebook's parameter gave it).
+    axis : str
+        Gyro axis.
+    t_c : float or None
+        Correlation time of the Gauss-Markov stand-in for B. [s]
+
+    Returns
+    -------
+    Path
+        The values file.
+    """
+    out = resolve(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    columns = (result.tau, result.deviation, result.ci_low, result.ci_high, result.edf,
+               result.m, result.n_terms, result.alpha)
+    # repr: the shortest text that reads back to the same float, so a re-fit gives the same numbers
+    rows = [",".join([*(repr(float(v)) for v in row[:5]), *(str(int(v)) for v in row[5:]), source])
+            for *row, source in zip(*columns, result.alpha_source)]
+    (out / "tuning_allan.csv").write_text(",".join(_ALLAN_COLUMNS) + "\n" + "\n".join(rows) + "\n",
+                                          encoding="utf-8")
+    terms = {s: t.value for s, t in fit.terms.items() if t.defined}
+    values = {
+        "title": f"Filter tuning: noise terms of the {axis}-axis long static log and the Q, R they give",
+        "short": "Tuning",
+        "caption": ("The one place the report derives the scalar filter's Q and R: the overlapping Allan "
+                    "deviation of the long static log (eq. 13), the weighted non-negative fit of N, B and K "
+                    "(eq. 14), and Q, R and T_c from them. Figs 2-5 and the walkthrough read these values. "
+                    + tuning["source"]),
+        "figures": ["tuning"],
+        "quoted": {"Q [(deg/s)^2]": tuning["q"], "R [(deg/s)^2]": tuning["r"],
+                   "T_c of the bias-instability stand-in [s]": t_c if t_c is not None else "no B found",
+                   "dt [s]": tuning["dt"], "log": str(log), "axis": axis},
+        "tuning": {"q": tuning["q"], "r": tuning["r"], "t_c": t_c, "N": tuning["N"], "K": tuning["K"],
+                   "dt": tuning["dt"], "source": tuning["source"], "terms": terms, "log": str(log),
+                   "axis": axis, "allan_csv": "tuning_allan.csv",
+                   "allan": {"n_samples": result.n_samples, "overlapping": result.overlapping,
+                             "confidence": result.confidence}},
+    }
+    return save_values(out, "tuning", values)
+
+
+def load_tuning(path, axis=None):
+    """Read the tuning node's values file (what figs 2-5 and the walkthrough do).
+
+    Parameters
+    ----------
+    path : str or Path
+        ``reports/tuning/tuning.values.json`` or another report's; relative to
+        the project folder or absolute. (To override Q or R, run the tuning
+        notebook with its ``q_dps2`` / ``r_dps2`` parameters.)
+    axis : str, optional
+        The gyro axis the caller filters; refused if the tuning is of another.
+
+    Returns
+    -------
+    Tuning
+
+    Raises
+    ------
+    InputError
+        If the file is missing (with the command that writes it), is not a
+        tuning node's values file, or tunes another axis than `axis`.
+    """
+    path = resolve(path)
+    if not path.is_file():
+        raise InputError(
+            "no tuning values file",
+            f"run `make {_shown(path)}` (or `python -m gyrolab.report run notebooks/tuning.ipynb "
+            f"{_shown(path.parent)}`) first",
+            file=path,
+        )
+    stored = load_values(path).get("tuning")
+    if not isinstance(stored, dict):
+        raise InputError("not a tuning node's values file (no 'tuning' entry)",
+                         "pass the values file notebooks/tuning.ipynb wrote", file=path)
+    if axis is not None and axis != stored["axis"]:
+        raise InputError(
+            f"the tuning is of the {stored['axis']} axis, not {axis}",
+            f"run notebooks/tuning.ipynb with `-p axis {axis}` and pass its values file",
+            file=path,
+        )
+    with open(path.parent / stored["allan_csv"], newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    col = {name: [row[name] for row in rows] for name in _ALLAN_COLUMNS}
+    floats = {name: np.array(col[name], dtype=np.float64) for name in ("tau", "adev", "lo", "hi", "edf")}
+    ints = {name: np.array(col[name], dtype=np.int64) for name in ("m", "n_terms", "alpha")}
+    meta = stored["allan"]
+    allan = AllanResult(
+        tau=floats["tau"], m=ints["m"], deviation=floats["adev"], ci_low=floats["lo"],
+        ci_high=floats["hi"], edf=floats["edf"], alpha=ints["alpha"],
+        alpha_source=tuple(col["alpha_source"]), n_terms=ints["n_terms"],
+        dt=float(stored["dt"]), n_samples=int(meta["n_samples"]), overlapping=bool(meta["overlapping"]),
+        confidence=float(meta["confidence"]),
+    )
+    return Tuning(
+        q=float(stored["q"]), r=float(stored["r"]),
+        t_c=stored["t_c"], N=float(stored["N"]), K=float(stored["K"]), dt=float(stored["dt"]),
+        source=stored["source"], terms=dict(stored["terms"]), log=stored["log"], axis=stored["axis"], allan=allan,
+    )
 
 
 def _strip_volatile(nb, staging, out_dir):
@@ -356,7 +549,7 @@ def build_index(report_dir, names=None, *, intro=None):
     """
     report_dir = resolve(report_dir)
     if names is None:
-        names = [n for n, _ in REPORT_NOTEBOOKS if (report_dir / n / f"{n}.values.json").is_file()]
+        names = [e.name for e in REPORT_NOTEBOOKS if (report_dir / e.name / f"{e.name}.values.json").is_file()]
     if not names:
         raise GyrolabError(f"{report_dir}: no notebook outputs to index; run `make report` first")
     sections, nav = [], []
@@ -415,9 +608,12 @@ def build(report_dir, parameters=None, *, names=None, progress=True, intro=None)
         Either one dict of overrides applied to every notebook that declares the
         parameter, or {name: {param: value}} per notebook. Papermill ignores
         nothing silently: overrides for a parameter a notebook does not declare
-        are dropped for that notebook only.
+        are dropped for that notebook only. Each notebook's fixed parameters
+        (:data:`REPORT_NOTEBOOKS`) come first, and its ``tuning`` parameter
+        points at this report's tuning node.
     names : sequence of str, optional
-        Subset of :data:`REPORT_NOTEBOOKS` names to run.
+        Subset of :data:`REPORT_NOTEBOOKS` names to run; a notebook that reads
+        the tuning needs "tuning" among them, or its output already in `report_dir`.
     progress : bool
         Show progress on stderr.
     intro : str, optional
@@ -431,22 +627,24 @@ def build(report_dir, parameters=None, *, names=None, progress=True, intro=None)
     import papermill as pm
 
     report_dir = resolve(report_dir)
-    selected = [(n, nb) for n, nb in REPORT_NOTEBOOKS if names is None or n in names]
+    selected = [e for e in REPORT_NOTEBOOKS if names is None or e.name in names]
     parameters = parameters or {}
-    per_notebook = bool(parameters) and set(parameters) <= {n for n, _ in REPORT_NOTEBOOKS}
-    for i, (name, nb_file) in enumerate(selected, 1):
-        nb_path = paths.NOTEBOOK_DIR / nb_file
-        declared = {p for p in pm.inspect_notebook(str(nb_path))}
-        wanted = parameters.get(name, {}) if per_notebook else parameters
-        params = {k: v for k, v in wanted.items() if k in declared}
+    per_notebook = bool(parameters) and set(parameters) <= {e.name for e in REPORT_NOTEBOOKS}
+    for i, entry in enumerate(selected, 1):
+        nb_path = paths.NOTEBOOK_DIR / entry.notebook
+        declared = set(pm.inspect_notebook(str(nb_path)))
+        wanted = parameters.get(entry.name, {}) if per_notebook else parameters
+        given = {**entry.parameters, "tuning": str(tuning_values_path(report_dir)), **wanted}
+        params = {k: v for k, v in given.items() if k in declared}
         if progress:
-            print(f"[{i}/{len(selected)}] {nb_file} -> {report_dir / name}", file=sys.stderr, flush=True)
-        run_notebook(nb_path, report_dir / name, params, name=name, progress=progress)
-    return build_index(report_dir, [n for n, _ in selected], intro=intro)
+            print(f"[{i}/{len(selected)}] {entry.notebook} -> {report_dir / entry.name}", file=sys.stderr, flush=True)
+        run_notebook(nb_path, report_dir / entry.name, params, name=entry.name, progress=progress)
+    return build_index(report_dir, [e.name for e in selected], intro=intro)
 
 
-#: The notebooks that apply to any static log (``gyrolab report --log``).
-STATIC_NOTEBOOKS = ("fig1", "fig2", "fig3")
+#: The notebooks that apply to any static log (``gyrolab report --log``): the
+#: tuning node first, on the same log, since Figs 2 and 3 filter with its Q and R.
+STATIC_NOTEBOOKS = ("tuning", "fig1", "fig2", "fig3")
 
 
 def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
@@ -454,8 +652,9 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
 
     What ``gyrolab report --log LOG --out DIR`` does: the log is read once here
     (so a bad log fails with one clear message before any notebook starts),
-    then the static-test notebooks run on it with `read_options` passed as
-    their ``log_options`` parameter.
+    then the tuning node identifies its noise terms and Q, R, and the
+    static-test notebooks run on it with that tuning and `read_options` passed
+    as their ``log_options`` parameter.
 
     Parameters
     ----------
@@ -482,8 +681,7 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
     out_dir = Path(out_dir).expanduser().absolute()
     options = {k: v for k, v in (read_options or {}).items() if v is not None}
     load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
-    parameters = {"log": str(log), "noise_log": str(log), "long_log": str(log), "axis": axis,
-                  "log_options": options}
+    parameters = {"log": str(log), "long_log": str(log), "axis": axis, "log_options": options}
     intro = (
         f"The static-test analysis of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
         f"(zero-offset separation, scalar Kalman filter, Allan deviation and noise terms; the paper's Figs 1-3) "
