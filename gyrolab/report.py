@@ -415,8 +415,8 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     The notebook runs with its ``out_dir`` parameter pointing at a staging
     folder beside `out_dir`. On success the staging folder, holding the
     executed notebook (timing metadata removed), its HTML rendering, the
-    figures and the values file, replaces `out_dir`. On failure `out_dir` is
-    left untouched, the failed notebook is kept at ``<out_dir>.failed.ipynb``
+    figures and the values file, replaces `out_dir`. On failure (an error,
+    or no ``<name>.values.json`` written) `out_dir` is left untouched, the failed notebook is kept at ``<out_dir>.failed.ipynb``
     and :class:`NotebookFailed` names the notebook and the cell.
 
     Parameters
@@ -476,6 +476,13 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+    if not (staging / f"{name}.values.json").is_file():
+        shutil.move(str(executed), failed)
+        shutil.rmtree(staging, ignore_errors=True)
+        raise NotebookFailed(
+            f"{_shown(notebook)} ran but wrote no {name}.values.json (save_values(out_dir, {name!r}, ...)); "
+            f"the previous output in {out_dir} is left as it was, the executed notebook is {failed}"
+        )
     nb = _strip_volatile(nbformat.read(executed, as_version=4), staging, out_dir)
     nbformat.write(nb, executed)
     _export_html(nb, staging / f"{name}.html")
