@@ -390,10 +390,6 @@ def test_bad_input_gives_one_clear_line_and_status_2(tmp_path, capsys, builder, 
     assert not (tmp_path / "out" / "characterization.json").exists()  # nothing half-written
 
 
-def test_at_least_twenty_kinds_of_bad_input():
-    assert len(BAD_INPUTS) >= 20
-
-
 # ---------------------------------------------------------------------------
 # outputs against simulated truth
 

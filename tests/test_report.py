@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
-from gyrolab import GyrolabError
+from gyrolab import GyrolabError, InputError, paths
 from gyrolab.report import NotebookFailed, build_index, load_values, run_notebook, save_values
 
 
@@ -125,3 +125,81 @@ paths = save_figure(fig, out_dir, "tiny")
     assert first == second
     # the executed notebook shows the final folder, not the staging one
     assert ".staging" not in first["tiny.ipynb"].decode()
+
+
+# ---------------------------------------------------------------------------
+# the tuning node's values file and Allan curve
+
+
+def _tuning_inputs():
+    """A record, its Allan deviation and weighted fit, and filter_tuning's dict for it."""
+    from gyrolab import allan
+
+    rng = np.random.default_rng(8)
+    dt = 0.1
+    rate = 0.03 * rng.standard_normal(20_000) + np.cumsum(2e-5 * rng.standard_normal(20_000))
+    result = allan.allan_deviation(rate, dt, taus="log")
+    fit = allan.fit_noise_terms(result, method="weighted", terms=("N", "B", "K"))
+    tuning = {"q": 1e-7, "r": 1e-3, "N": fit.angle_random_walk, "K": fit.rate_random_walk or 0.0,
+              "dt": dt, "source": "R = N^2/dt, Q = K^2 dt, from a test record"}
+    return result, fit, tuning
+
+
+def test_tuning_round_trips_the_allan_curve_bit_for_bit(tmp_path):
+    from gyrolab import allan
+    from gyrolab.report import load_tuning, save_tuning
+
+    result, fit, tuning = _tuning_inputs()
+    path = save_tuning(tmp_path / "tuning", tuning, result, fit, log="data/raw/x.csv", axis="y", t_c=12.5)
+    back = load_tuning(path, axis="y")
+    assert (back.q, back.r, back.t_c, back.source, back.log, back.axis) == (
+        1e-7, 1e-3, 12.5, tuning["source"], "data/raw/x.csv", "y")
+    for field in ("tau", "m", "deviation", "ci_low", "ci_high", "edf", "alpha", "n_terms"):
+        np.testing.assert_array_equal(getattr(back.allan, field), getattr(result, field), err_msg=field)
+    assert back.allan.alpha_source == result.alpha_source
+    assert (back.allan.dt, back.allan.n_samples, back.allan.overlapping) == (0.1, 20_000, True)
+    # so a re-fit on the stored curve is the fit made on the computed one
+    refit = allan.fit_noise_terms(back.allan, method="weighted", terms=("N", "B", "K"))
+    assert refit.angle_random_walk == fit.angle_random_walk
+    assert back.terms["N"] == fit.angle_random_walk
+
+
+def test_tuning_of_another_axis_or_a_missing_file_is_refused(tmp_path):
+    from gyrolab.report import load_tuning, save_tuning
+
+    result, fit, tuning = _tuning_inputs()
+    path = save_tuning(tmp_path / "tuning", tuning, result, fit, log="x.csv", axis="x", t_c=None)
+    with pytest.raises(InputError, match=r"the tuning is of the x axis, not z.*-p axis z"):
+        load_tuning(path, axis="z")
+    with pytest.raises(InputError, match=r"no tuning values file.*make .*notebooks/tuning.ipynb"):
+        load_tuning(tmp_path / "elsewhere" / "tuning.values.json")
+    save_values(tmp_path / "fig1", "fig1", {"title": "not a tuning"})
+    with pytest.raises(InputError, match="not a tuning node's values file"):
+        load_tuning(tmp_path / "fig1" / "fig1.values.json")
+
+
+def test_a_notebook_that_writes_no_values_file_fails_and_keeps_the_old_output(tmp_path):
+    nb = _notebook(tmp_path / "tiny.ipynb", BODY)
+    out = tmp_path / "report" / "tiny"
+    run_notebook(nb, out, progress=False)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    silent = _notebook(tmp_path / "silent.ipynb", "x = 1")
+    with pytest.raises(NotebookFailed, match=r"wrote no tiny.values.json"):
+        run_notebook(silent, out, progress=False)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.notebook
+def test_report_on_a_users_log_tunes_on_that_log_first(tmp_path):
+    from gyrolab import paper
+    from gyrolab.report import build_for_log
+
+    log = paths.RAW_DIR / "static_short.csv"  # any static log will do; this one is 100 s
+    index = build_for_log(log, tmp_path / "out", progress=False)
+    page = index.read_text()
+    for name in ("tuning", "fig1", "fig2", "fig3"):
+        assert f"href='{name}/{name}.html'" in page
+    # fig2 filters with the Q and R identified on the user's log, not on the project's long log
+    expected = paper.filter_tuning(log)
+    fig2 = load_values(tmp_path / "out" / "fig2" / "fig2.values.json")["quoted"]
+    assert (fig2["Q [(deg/s)^2]"], fig2["R [(deg/s)^2]"]) == (expected["q"], expected["r"])
