@@ -27,10 +27,12 @@ stage (``Explorer.counts`` key)    depends on
 so a change of Q or R re-runs the filter (and the filtered curve and the rate-table
 error), never the unfiltered Allan deviation or the fit; a change of fit method only
 re-fits; a change of tau grid re-runs the Allan deviations and the fit but does not
-re-read or re-filter the log. ``Explorer.counts`` counts every computation, so the
+re-read or re-filter the log. A change of log or axis re-derives Q and R from the
+new series' noise terms (:meth:`Explorer.identified_qr`) unless the same change
+sets them, and :attr:`Explorer.note` says which it did. ``Explorer.counts`` counts every computation, so the
 tests can check that the cache really avoids them.
 
-What is analysed (the paper's pipeline, METHOD.md sections 2-6):
+What is analysed (the paper's pipeline, docs/method.md):
 
 - a static log (no commanded-rate reference): the random error S = rate - J of eq. 6,
   J the record's mean; the reference is 0;
@@ -58,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from . import allan, kalman, model
+from .units import NAMES
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
 from .evaluate import tracking_error
@@ -66,7 +69,7 @@ __all__ = [
     "DEFAULT_LOGS",
     "TAU_GRIDS",
     "FIT_METHODS",
-    "NOISE_TERMS",
+    "SLIDERS",
     "Settings",
     "Prepared",
     "TableRun",
@@ -74,6 +77,7 @@ __all__ = [
     "Redraw",
     "Explorer",
     "Panels",
+    "Controls",
     "envelope",
     "fast_log_ticks",
     "draw_series",
@@ -91,8 +95,11 @@ DEFAULT_LOGS = {
 TAU_GRIDS = ("log", "octave", "paper")
 #: Noise-term fits offered: :func:`gyrolab.allan.fit_noise_terms`'s methods, or none.
 FIT_METHODS = ("weighted", "ols", "none")
-#: The noise terms of eq. 14 (IEEE Std 952 symbols).
-NOISE_TERMS = ("Q", "N", "B", "K", "R")
+_TERMS = tuple(NAMES)  # eq. 14's terms, IEEE Std 952 symbols, in units.NAMES' order
+#: The Q and R sliders: (log10 of the lowest value, log10 of the highest, step in decades).
+#: Q spans the static logs' identified Q (1e-8 .. 1e-6) up to the rate table's (1e-3 .. 1e-2),
+#: R the white noise of MEMS gyros sampled at 1-1000 Hz; a 0.05-decade step is a 12 % change.
+SLIDERS = {"q": (-10.0, 0.0, 0.05), "r": (-6.0, 0.0, 0.05)}
 _AXES = ("x", "y", "z")
 _COLORS = {"raw": "0.55", "filtered": "C3", "smoothed": "C2", "reference": "k", "fit": "k"}
 
@@ -134,7 +141,7 @@ class Settings:
     per_decade: int = 10
     overlapping: bool = True
     fit_method: str = "weighted"
-    terms: tuple = NOISE_TERMS
+    terms: tuple = _TERMS
 
 
 @dataclass(frozen=True, eq=False)
@@ -261,6 +268,7 @@ class Redraw:
     recomputed: dict
     seconds: float
     error: str | None
+    note: str | None = None
 
     @property
     def status(self):
@@ -268,7 +276,8 @@ class Redraw:
         if self.error is not None:
             return f"not changed: {self.error}"
         ran = ", ".join(f"{k}" + (f" x{v}" if v > 1 else "") for k, v in self.recomputed.items())
-        return f"redrawn in {self.seconds:.2f} s; recomputed: {ran or 'nothing (all cached)'}"
+        note = f"{self.note}; " if self.note else ""
+        return f"{note}redrawn in {self.seconds:.2f} s; recomputed: {ran or 'nothing (all cached)'}"
 
 
 class _LRU:
@@ -333,7 +342,7 @@ class Explorer:
     filtered_allan : bool
         Also compute the Allan deviation of the filtered series (re-run at every
         Q or R change; on the 3-hour log, 1.08e5 samples, it took 0.05-0.2 s on
-        this project's 2-core machine, most of it the confidence intervals).
+        a 2-core machine, most of it the confidence intervals).
     cache_size : int
         How many results each of the Q/R-dependent caches keeps (>= 1).
 
@@ -343,6 +352,9 @@ class Explorer:
         How many times each stage was computed (keys in the module docstring).
     logs : dict
         The logs offered.
+    note : str or None
+        What the last :meth:`update` did to Q and R when it changed the log or
+        the axis (re-derived them, or kept them and why); None otherwise.
 
     Raises
     ------
@@ -351,7 +363,7 @@ class Explorer:
     """
 
     def __init__(self, logs=None, *, log=None, axis="x", q=None, r=None, taus="log", per_decade=10,
-                 overlapping=True, fit_method="weighted", terms=NOISE_TERMS, static_log=None,
+                 overlapping=True, fit_method="weighted", terms=_TERMS, static_log=None,
                  table_log=None, table_axis="x", filtered_allan=True, cache_size=8):
         if logs is None:
             from .report import resolve
@@ -367,6 +379,7 @@ class Explorer:
         if isinstance(cache_size, bool) or not isinstance(cache_size, Integral) or cache_size < 1:
             raise GyrolabError(f"cache_size must be a whole number >= 1, got {cache_size!r}")
         self.logs = dict(logs)
+        self.note = None
         self.counts = Counter()
         self._raw = {}
         self._prepared = {}
@@ -418,9 +431,9 @@ class Explorer:
         if not isinstance(s.overlapping, (bool, np.bool_)):
             raise GyrolabError(f"overlapping must be True or False, got {s.overlapping!r}")
         choice(s.fit_method, FIT_METHODS, "fit method")
-        terms = tuple(t for t in NOISE_TERMS if t in s.terms)  # canonical order
+        terms = tuple(t for t in _TERMS if t in s.terms)  # canonical order
         for t in s.terms:
-            choice(t, NOISE_TERMS, "noise term")
+            choice(t, _TERMS, "noise term")
         if not terms:
             raise GyrolabError("terms is empty; choose some of 'Q', 'N', 'B', 'K', 'R'")
         return replace(s, q=float(s.q), r=float(s.r), per_decade=int(s.per_decade),
@@ -433,7 +446,10 @@ class Explorer:
         ----------
         **changes
             Any fields of :class:`Settings` (log, axis, q, r, taus, per_decade,
-            overlapping, fit_method, terms).
+            overlapping, fit_method, terms). A change of log or axis without q
+            and r re-derives them from the new series' noise terms
+            (:meth:`identified_qr`); where those give none (no white noise, no
+            K or B found), Q and R are kept, and :attr:`note` says so.
 
         Returns
         -------
@@ -451,7 +467,23 @@ class Explorer:
                 f"unknown setting(s) {', '.join(sorted(unknown))}; "
                 f"choose from {', '.join(Settings.__dataclass_fields__)}"
             )
-        self._settings = self._check(replace(self._settings, **changes))
+        old = self._settings
+        new = self._check(replace(old, **changes))
+        note = None
+        moved = (new.log, new.axis) != (old.log, old.axis)
+        if moved and "q" not in changes and "r" not in changes:
+            self._settings = new
+            try:
+                q, r = self.identified_qr()
+            except GyrolabError as exc:
+                note = f"Q and R kept ({exc})"
+            else:
+                new = replace(new, q=q, r=r)
+                note = f"Q and R re-derived from the noise terms of {new.log!r}, axis {new.axis}"
+            finally:
+                self._settings = old
+        self._settings = new
+        self.note = note
         return self.view()
 
     def clear_cache(self):
@@ -741,7 +773,7 @@ class Explorer:
         except GyrolabError as exc:  # a refused setting: shown to the user, nothing changed
             return Redraw(None, {}, time.perf_counter() - start, str(exc))
         ran = {k: v - before.get(k, 0) for k, v in self.counts.items() if v - before.get(k, 0)}
-        return Redraw(png, ran, time.perf_counter() - start, None)
+        return Redraw(png, ran, time.perf_counter() - start, None, self.note)
 
 
 # ------------------------------------------------------------------ drawing
@@ -751,8 +783,8 @@ class Panels:
     """The explorer's three panels on one figure, redrawn in place.
 
     Drawing into existing artists (new data, new labels) instead of clearing
-    the axes keeps a redraw fast: clearing an axes re-creates its ticks, and on
-    this project's 2-core machine that alone cost more than drawing the data.
+    the axes keeps a redraw fast: clearing an axes re-creates its ticks, and
+    that alone cost more than drawing the data (measured on a 2-core machine).
 
     Parameters
     ----------
@@ -780,8 +812,9 @@ class Panels:
         # margins, not constrained layout: re-solving the layout at every redraw
         # tripled the Allan panel's drawing time.
         fig = Figure(figsize=figsize)
+        # top leaves room for the series panel's two-line title
         grid = fig.add_gridspec(2, 2, height_ratios=[1.0, 1.25], left=0.08, right=0.98, bottom=0.07,
-                                top=0.95, wspace=0.22, hspace=0.32)
+                                top=0.93, wspace=0.22, hspace=0.32)
         self.figure = fig
         self.axes = (fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1]))
         self.artists = [None, None, None]
@@ -822,6 +855,126 @@ class Panels:
         self.figure.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1},
                             metadata={"Software": None})
         return buf.getvalue()
+
+
+class Controls:
+    """The explorer's widgets wired to an :class:`Explorer`: what ``notebooks/explore.ipynb`` shows.
+
+    Each widget changes one setting through :meth:`Explorer.apply`. After every
+    change the widgets are set back to the explorer's settings (without a
+    second redraw), so they never disagree with the panels: a refused change
+    (an empty term selection, say) snaps its widget back and the status line
+    says why; a change of log re-derives Q and R and moves their sliders.
+    Q and R sliders are logarithmic (:data:`SLIDERS`).
+
+    Parameters
+    ----------
+    explorer : Explorer
+    panels : Panels
+        From :meth:`Explorer.draw`; redrawn in place.
+    dpi : float
+        Resolution of the panels. [dots per inch]
+    png : bytes, optional
+        The image shown first; default the panels as they are.
+
+    Attributes
+    ----------
+    widgets : dict of str -> ipywidgets widget
+        One per setting: log, axis, fit_method, q, r, taus, per_decade, terms.
+    from_fit : ipywidgets.Button
+        Sets Q and R to :meth:`Explorer.identified_qr`.
+    status : ipywidgets.Label
+        What the last change did.
+    image : ipywidgets.Image
+        The panels.
+    ui : ipywidgets.VBox
+        Everything, laid out, to ``display``.
+    """
+
+    def __init__(self, explorer, panels, *, dpi=80, png=None):
+        import ipywidgets as widgets  # here, not at the top: only the interactive notebook needs it
+
+        self.explorer, self.panels, self.dpi = explorer, panels, dpi
+        s = explorer.settings
+        wide = widgets.Layout(width="440px")
+        label = {"description_width": "80px"}
+
+        def log_slider(name, description):
+            low, high, step = SLIDERS[name]
+            return widgets.FloatLogSlider(value=getattr(s, name), base=10, min=low, max=high, step=step,
+                                          description=description, readout_format=".2e",
+                                          continuous_update=False, layout=wide, style=label)
+
+        self.widgets = {
+            "log": widgets.Dropdown(options=list(explorer.logs), value=s.log, description="log"),
+            "axis": widgets.Dropdown(options=list(_AXES), value=s.axis, description="axis"),
+            "fit_method": widgets.Dropdown(options=list(FIT_METHODS), value=s.fit_method, description="fit"),
+            "q": log_slider("q", "Q [(°/s)²]"),
+            "r": log_slider("r", "R [(°/s)²]"),
+            "taus": widgets.Dropdown(options=list(TAU_GRIDS), value=s.taus, description="tau grid"),
+            "per_decade": widgets.IntSlider(value=s.per_decade, min=3, max=30, description="per decade",
+                                            continuous_update=False),
+            "terms": widgets.SelectMultiple(options=list(_TERMS), value=s.terms, rows=len(_TERMS),
+                                            description="terms"),
+        }
+        self.from_fit = widgets.Button(description="Q, R from the fit")
+        self.status = widgets.Label()
+        self._holding = False  # True while the widgets are set from the settings: no redraw
+        self._show_settings()  # Q or R off the sliders' default scale widen it
+        self.image = widgets.Image(value=png if png is not None else panels.png(dpi=dpi), format="png")
+        for name, w in self.widgets.items():
+            w.observe(lambda change, name=name: self.change(**{name: change["new"]}), names="value")
+        self.from_fit.on_click(lambda _button: self.set_from_fit())
+        w = self.widgets
+        self.ui = widgets.VBox([
+            widgets.HBox([w["log"], w["axis"], w["fit_method"]]),
+            widgets.HBox([w["q"], self.from_fit]),
+            w["r"],
+            widgets.HBox([w["taus"], w["per_decade"], w["terms"]]),
+            self.status,
+            self.image,
+        ])
+
+    def change(self, **changes):
+        """Apply a change as a widget would: redraw, report, and show the settings in the widgets.
+
+        Returns
+        -------
+        Redraw
+            What :meth:`Explorer.apply` returned (None while the widgets are
+            being set from the settings).
+        """
+        if self._holding:
+            return None
+        done = self.explorer.apply(self.panels, dpi=self.dpi, **changes)
+        self._show_settings()
+        self.status.value = done.status
+        if done.png is not None:
+            self.image.value = done.png
+        return done
+
+    def set_from_fit(self):
+        """Set Q and R from the noise terms identified on the current log (the button)."""
+        try:
+            q, r = self.explorer.identified_qr()
+        except GyrolabError as exc:  # shown to the user; the sliders stay where they are
+            self.status.value = f"not changed: {exc}"
+            return None
+        return self.change(q=q, r=r)
+
+    def _show_settings(self):
+        s = self.explorer.settings
+        self._holding = True
+        try:
+            for name, w in self.widgets.items():
+                value = getattr(s, name)
+                if name in SLIDERS:  # a value off the slider's scale widens it rather than being clipped
+                    w.min = min(w.min, math.floor(math.log10(value)))
+                    w.max = max(w.max, math.ceil(math.log10(value)))
+                if w.value != value:
+                    w.value = value
+        finally:
+            self._holding = False
 
 
 def envelope(t, y, max_points=1600):
@@ -912,7 +1065,7 @@ def fast_log_ticks(ax, which="both"):
     Plain-text major labels (``0.01``, ``1``, ``100``) and unlabelled minor
     ticks at 2 and 5 of each decade. Matplotlib's default log ticks (mathtext
     labels, eight minor ticks per decade) made a log-log panel's redraw about
-    three times slower than its data on this project's 2-core machine.
+    three times slower than its data (measured on a 2-core machine).
 
     Parameters
     ----------
@@ -976,7 +1129,8 @@ def draw_series(ax, view, max_points=1600, artists=None):
     if first:
         ax.set_xlabel("time [s]")
         ax.set_ylabel("rate [deg/s]")
-    ax.set_title(f"{p.description}; Q = {view.settings.q:.3g}, R = {view.settings.r:.3g} (deg/s)^2, "
+    # two lines: the rate-table log's description alone fills the panel's width
+    ax.set_title(f"{p.description}\nQ = {view.settings.q:.3g}, R = {view.settings.r:.3g} (deg/s)^2, "
                  f"filter time constant {lp.time_constant:.3g} s", fontsize=9)
     _rescale(ax)
     _legend(ax, artists, ("raw", "filtered", "reference"), loc="upper right", fontsize=8)
@@ -1027,7 +1181,7 @@ def draw_allan(ax, view, artists=None):
     fit = view.fit
     fit_line = _line(ax, artists, "fit", lw=1.2, color=_COLORS["fit"])
     term_lines = {s: _line(ax, artists, f"term {s}", ls=":", lw=1.0, color=f"C{i + 4}")
-                  for i, s in enumerate(NOISE_TERMS)}
+                  for i, s in enumerate(_TERMS)}
     if fit is None:
         _hide(fit_line)
         for line in term_lines.values():
@@ -1059,7 +1213,7 @@ def draw_allan(ax, view, artists=None):
     high = max(float(np.max(a)) for a in highs)
     ax.set_ylim(low / 1.5, high * 1.5)
     # Upper centre: above the bottom of the usual U-shaped curve, where it covers least.
-    _legend(ax, artists, ("allan", "allan_filtered", "fit") + tuple(f"term {s}" for s in NOISE_TERMS),
+    _legend(ax, artists, ("allan", "allan_filtered", "fit") + tuple(f"term {s}" for s in _TERMS),
             loc="upper center", fontsize=7)
     return artists
 

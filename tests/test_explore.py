@@ -8,6 +8,8 @@ Caching is checked by counting computations (Explorer.counts), never by timing.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -389,3 +391,79 @@ def test_explore_notebook_runs_headless(tmp_path):
     images = [o for o in outputs if "image/png" in o.get("data", {})]
     assert len(images) == 1  # the static default view, shown once
     assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in outputs)
+
+
+# ------------------------------------------------------------------ log changes and the widgets
+
+
+def test_a_log_change_re_derives_q_and_r_and_says_so(explorer):
+    assert (explorer.settings.q, explorer.settings.r) == (1e-6, 1e-3)  # given by hand
+    explorer.update(log="static_short")
+    # the same rule as Explorer(q=None, r=None) on that log: kalman.qr_from_fit of its N, B, K fit
+    fresh = Explorer(explorer.logs, log="static_short")
+    assert (explorer.settings.q, explorer.settings.r) == (fresh.settings.q, fresh.settings.r)
+    assert "re-derived" in explorer.note and "'static_short'" in explorer.note
+    explorer.update(q=2e-6)  # not a log change: nothing re-derived
+    assert explorer.settings.q == 2e-6 and explorer.note is None
+    explorer.update(log="static_long", q=3e-6, r=4e-3)  # Q and R given with the change: kept
+    assert (explorer.settings.q, explorer.settings.r) == (3e-6, 4e-3)
+
+
+def test_a_log_without_noise_terms_keeps_q_and_r_and_says_why(logs, tmp_path):
+    # a pure rate random walk, far above the quantisation: the fit finds no white noise, so no R
+    n = 1000
+    sim = simulate_log(np.zeros((n, 3)), DT, bias=BIAS, temperature=np.full(n, 25.0), acceleration=[0.0, 0.0, 1.0],
+                       noise=GyroNoise(angle_random_walk=0.0, bias_instability=0.0, rate_random_walk=20000.0), rng=4)
+    write_raw_log(tmp_path / "walk", sim.frame, make_meta(DT, description="walk", provenance={"generator": "tests/test_explore.py", "seed": 4}),
+                  read_only=False)
+    ex = Explorer({"static_short": logs["static_short"], "walk": tmp_path / "walk.csv"},
+                  log="static_short", q=1e-6, r=1e-3)
+    ex.update(log="walk")
+    assert (ex.settings.q, ex.settings.r) == (1e-6, 1e-3)
+    assert ex.note.startswith("Q and R kept (log 'walk': the fit finds no angle random walk")
+    panels = ex.draw()
+    assert ex.apply(panels, axis="y").status.startswith("Q and R kept (log 'walk'")
+
+
+def test_controls_snap_back_a_refused_change_and_follow_a_re_derived_q(logs):
+    from gyrolab.explore import SLIDERS, Controls
+
+    ex = Explorer(logs, log="static_long", q=1e-6, r=1e-3)
+    controls = Controls(ex, ex.draw())
+    terms = controls.widgets["terms"]
+    before = terms.value
+    terms.value = ()  # deselect every term
+    assert terms.value == before == ex.settings.terms  # the selector agrees with the plot
+    assert controls.status.value.startswith("not changed: terms is empty")
+    controls.widgets["log"].value = "static_short"  # a log change moves the Q and R sliders
+    assert controls.widgets["q"].value == ex.settings.q != 1e-6
+    assert controls.widgets["r"].value == ex.settings.r
+    assert "re-derived" in controls.status.value
+    # every identified Q and R lies on the sliders' scales, so none is clipped
+    for name in logs:
+        fresh = Explorer(logs, log=name)
+        for key in ("q", "r"):
+            low, high, step = SLIDERS[key]
+            assert low <= math.log10(getattr(fresh.settings, key)) <= high, (name, key)
+            assert step <= 0.1 and (high - low) / step >= 100  # a step is at most a 26 % change
+
+
+def test_no_title_is_clipped_on_the_rate_table_log(explorer):
+    explorer.update(log="ratetable")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    panels = explorer.draw()
+    fig = panels.figure
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    box = fig.bbox
+    for ax in panels.axes:
+        title = ax.title.get_window_extent(renderer)
+        assert title.x0 >= box.x0 and title.x1 <= box.x1, ax.get_title()
+        assert title.y1 <= box.y1, ax.get_title()
+
+
+def test_the_term_table_is_units_names():
+    from gyrolab import explore, units
+
+    assert not hasattr(explore, "NOISE_TERMS")
+    assert explore.Settings(log="x").terms == tuple(units.NAMES)
