@@ -44,6 +44,7 @@ __all__ = [
     "resolve",
     "save_values",
     "load_values",
+    "show_figure",
     "save_tuning",
     "load_tuning",
     "Tuning",
@@ -338,6 +339,54 @@ def load_tuning(path, axis=None):
         t_c=stored["t_c"], N=float(stored["N"]), K=float(stored["K"]), dt=float(stored["dt"]),
         source=stored["source"], terms=dict(stored["terms"]), log=stored["log"], axis=stored["axis"], allan=allan,
     )
+
+
+def show_figure(fig, out_dir=None, name=None):
+    """Lay a notebook's figure out once, save it for the report, and show that PNG.
+
+    A figure with a constrained layout re-solves it at every draw, and a
+    notebook's inline backend draws the figure twice more to show it; on the
+    report's figures that was most of their cost. Here the layout is solved
+    once and frozen, the figure is written by
+    :func:`gyrolab.plotting.save_figure` (PNG and SVG, reproducible) and the
+    notebook shows the PNG just written, at the size the inline backend would
+    have shown (the figure's size at 100 dpi). The figure is then closed.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure
+    out_dir : str or Path, optional
+        The notebook's output folder; None shows the figure without saving it.
+    name : str, optional
+        File stem (with `out_dir`).
+
+    Returns
+    -------
+    list of Path
+        The files written (empty without `out_dir`).
+    """
+    import io
+
+    import matplotlib.pyplot as plt
+    from IPython.display import Image, display
+
+    from .plotting import save_figure
+
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        fig.set_layout_engine("none")  # keep the positions just solved
+    if out_dir is not None:
+        written = save_figure(fig, resolve(out_dir), name)
+        png = written[0].read_bytes()
+    else:
+        written, buf = [], io.BytesIO()
+        fig.savefig(buf, format="png", metadata={"Software": None})
+        png = buf.getvalue()
+    width = round(fig.get_figwidth() * 100)
+    plt.close(fig)
+    display(Image(png, width=width))
+    return written
 
 
 def _strip_volatile(nb, staging, out_dir):
