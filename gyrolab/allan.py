@@ -13,6 +13,7 @@ allan_deviation(rate, dt, taus="octave", ...) -> AllanResult
 fit_noise_terms(result, method="weighted", ...) -> NoiseFit
 read_off_terms(result) -> dict of ReadOff (classic slope read-offs, a cross-check)
 log_taus(n_samples, dt, n_points) -> taus [s] (an n_points log grid)
+greenhall_edf(alpha, m, n_phase, d=2, overlapping=True) -> edf (Greenhall & Riley 2004)
 convert_term(symbol, value, system, rate_unit) -> (value, unit); UNITS, the table behind it
 PAPER_TAUS, GyrolabWarning
 
@@ -46,6 +47,7 @@ __all__ = [
     "allan_deviation",
     "convert_term",
     "fit_noise_terms",
+    "greenhall_edf",
     "log_taus",
     "read_off_terms",
 ]
@@ -306,6 +308,141 @@ def _noise_types(S, ms, avar):
     return alpha, tuple(source)
 
 
+# Greenhall & Riley (2004), "Uncertainty of stability variances based on finite
+# differences", for the unmodified variances (filter factor F = m): the edf of a
+# d-th difference variance of N phase points at averaging factor m, for power-law
+# noise of type alpha (rate PSD ~ f^alpha), estimated with stride S (1, or m for
+# the overlapping estimator). Its tables 2 and 3 give the large-M asymptotes.
+_GREENHALL_JMAX = 100
+_GREENHALL_TABLE2 = {  # (alpha, d) -> (a0, a1), unmodified variances
+    (2, 1): (3.0 / 2.0, 1.0 / 2.0), (2, 2): (35.0 / 18.0, 1.0),
+    (1, 1): (78.6, 25.2), (1, 2): (790.0, 410.0),
+    (0, 1): (2.0 / 3.0, 1.0 / 6.0), (0, 2): (2.0 / 3.0, 1.0 / 3.0),
+    (-1, 2): (0.852, 0.375), (-2, 2): (1.079, 0.368),
+}
+_GREENHALL_TABLE3 = {1: (6.0, 4.0), 2: (15.23, 12.0)}  # alpha = 1, d -> (b0, b1)
+
+
+def _greenhall_sw(t, alpha):
+    """Greenhall's eq. 7: the generalised autocovariance kernel sw(t) of noise type alpha."""
+    t = np.asarray(t, dtype=np.float64)
+    if alpha == 2:
+        return -np.abs(t)
+    if alpha == 0:
+        return np.abs(t**3)
+    if alpha == -2:
+        return np.abs(t**5)
+    power = {1: 2, -1: 4}[alpha]  # t^2 ln|t| and t^4 ln|t|, 0 at t = 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = t**power * np.log(np.abs(t))
+    return np.where(t == 0.0, 0.0, out)
+
+
+def _greenhall_sx(t, F, alpha):
+    """Greenhall's eq. 8: sx(t), the kernel after the F-point averaging filter (F = inf: the limit)."""
+    if F == math.inf:
+        return _greenhall_sw(t, alpha + 2)
+    a = 2 * _greenhall_sw(t, alpha)
+    b = _greenhall_sw(t - 1.0 / F, alpha)
+    c = _greenhall_sw(t + 1.0 / F, alpha)
+    return F**2 * (a - b - c)
+
+
+def _greenhall_sz(t, F, alpha, d):
+    """Greenhall's eq. 9: sz(t), the kernel of the d-th difference (d = 1 or 2)."""
+    sx = lambda u: _greenhall_sx(u, F, alpha)  # noqa: E731
+    if d == 1:
+        return 2 * sx(t) - sx(t - 1.0) - sx(t + 1.0)
+    return 6 * sx(t) - 4 * sx(t - 1.0) - 4 * sx(t + 1.0) + sx(t - 2.0) + sx(t + 2.0)
+
+
+def _greenhall_basic_sum(J, M, S, F, alpha, d):
+    """Greenhall's eq. 10, the basic sum over lags j = 0 .. J of sz(j/S)^2."""
+    first = float(_greenhall_sz(0.0, F, alpha, d)) ** 2
+    second = (1 - float(J) / float(M)) * float(_greenhall_sz(float(J) / float(S), F, alpha, d)) ** 2
+    j = np.arange(1, int(J), dtype=np.float64)
+    third = float(np.sum(2 * (1.0 - j / float(M)) * _greenhall_sz(j / float(S), F, alpha, d) ** 2))
+    return first + second + third
+
+
+def greenhall_edf(alpha, m, n_phase, *, d=2, overlapping=True):
+    """Equivalent degrees of freedom of an Allan-type variance (Greenhall & Riley 2004).
+
+    The unmodified d-th difference variance (d = 2: the Allan variance of eq. 13,
+    d = 1: the first-difference variance) of `n_phase` phase points at averaging
+    factor `m`, for power-law noise of type `alpha`, overlapping (stride 1 sample)
+    or not (stride m). Greenhall's cases 2-4: the exact basic sum (his eq. 10)
+    for short records, his Table 2/3 asymptotes for long ones. NIST SP 1065
+    section 5.3 describes the same algorithm; ``allantools.edf_greenhall`` with
+    ``modified=False`` implements it too (the tests compare the two).
+
+    Parameters
+    ----------
+    alpha : int
+        Noise type, rate PSD ~ f^alpha: 2 white angle (or quantisation), 1
+        flicker angle, 0 white rate (ARW), -1 flicker rate (bias instability),
+        -2 random-walk rate (RRW). Needs ``alpha + 2 d > 1``.
+    m : int
+        Averaging factor (tau = m * dt). [samples]
+    n_phase : int
+        Phase points: one more than the rate samples. [samples]
+    d : {1, 2}
+        Difference order.
+    overlapping : bool
+        Overlapping estimator (NIST SP 1065 eq. 11) or non-overlapping (eq. 13).
+
+    Returns
+    -------
+    float or None
+        The edf; None where Greenhall's algorithm has no case (alpha = 2 with
+        ceil(M/S) <= d, i.e. fewer than about d + 1 clusters).
+
+    Raises
+    ------
+    GyrolabError
+        For alpha, d or m out of range.
+    """
+    alpha, m, d = int(alpha), int(m), int(d)
+    if d not in (1, 2) or alpha not in (-2, -1, 0, 1, 2) or alpha + 2 * d <= 1:
+        raise GyrolabError(f"Greenhall's edf needs d in (1, 2), alpha in -2..2 and alpha + 2 d > 1; "
+                           f"got alpha = {alpha}, d = {d}")
+    if m < 1:
+        raise GyrolabError(f"m must be a whole number >= 1 [samples], got {m}")
+    F, S = m, (m if overlapping else 1)
+    L = m / F + m * d  # length of the filter applied to the phase samples
+    M = 1 + math.floor(S * (n_phase - L) / m)
+    J = min(M, (d + 1) * S)
+    r = M / S
+    if alpha <= 0:  # case 2
+        if J <= _GREENHALL_JMAX:
+            f = m if m * (d + 1) <= _GREENHALL_JMAX else math.inf
+            inv = _greenhall_basic_sum(J, M, S, f, alpha, d) / (float(_greenhall_sz(0.0, f, alpha, d)) ** 2 * M)
+        elif r > d + 1:
+            a0, a1 = _GREENHALL_TABLE2[alpha, d]
+            inv = (1.0 / r) * (a0 - a1 / r)
+        else:
+            s_prime = _GREENHALL_JMAX / r
+            inv = (_greenhall_basic_sum(_GREENHALL_JMAX, _GREENHALL_JMAX, s_prime, math.inf, alpha, d)
+                   / (float(_greenhall_sz(0.0, math.inf, alpha, d)) ** 2 * _GREENHALL_JMAX))
+    elif alpha == 1:  # case 3
+        b0, b1 = _GREENHALL_TABLE3[d]
+        if J <= _GREENHALL_JMAX:
+            inv = _greenhall_basic_sum(J, M, S, m, 1, d) / (float(_greenhall_sz(0.0, m, 1, d)) ** 2 * M)
+        elif r > d + 1:
+            a0, a1 = _GREENHALL_TABLE2[1, d]
+            inv = (1.0 / ((b0 + b1 * np.log(m)) ** 2 * r)) * (a0 - a1 / r)
+        else:
+            s_prime = _GREENHALL_JMAX / r
+            inv = (_greenhall_basic_sum(_GREENHALL_JMAX, _GREENHALL_JMAX, s_prime, s_prime, 1, d)
+                   / ((b0 + b1 * np.log(m)) ** 2 * _GREENHALL_JMAX))
+    else:  # case 4, alpha = 2
+        if math.ceil(r) <= d:
+            return None
+        a0 = math.comb(4 * d, 2 * d) / math.comb(2 * d, d) ** 2
+        inv = (1.0 / M) * (a0 - (d / 2.0) / r)
+    return 1.0 / float(inv)
+
+
 def _fallback_edf(alpha, m, n, overlapping, n_terms):
     """Simple edf where Greenhall's algorithm has no case (alpha = 2, fewer than ~3 clusters)."""
     if overlapping:
@@ -315,30 +452,22 @@ def _fallback_edf(alpha, m, n, overlapping, n_terms):
 
 
 def _edfs(alpha, ms, n, overlapping, n_terms):
-    from allantools import edf_greenhall
-
     edf = np.empty(ms.size)
     for k, (a, m) in enumerate(zip(alpha, ms)):
-        a, m = int(a), int(m)
-        # Greenhall's case 4 (alpha = 2) needs ceil(M/S) > d = 2; allantools raises otherwise
-        stride = m if overlapping else 1
-        big_m = 1 + math.floor(stride * (n - 2 * m) / m)
-        if a == 2 and math.ceil(big_m / stride) <= 2:
-            edf[k] = _fallback_edf(a, m, n, overlapping, n_terms[k])
-            continue
-        try:
-            edf[k] = edf_greenhall(alpha=a, d=2, m=m, N=n + 1, overlapping=overlapping, modified=False)
-        except NotImplementedError:
-            edf[k] = _fallback_edf(a, m, n, overlapping, n_terms[k])
+        value = greenhall_edf(a, m, n + 1, d=2, overlapping=overlapping)
+        edf[k] = _fallback_edf(int(a), int(m), n, overlapping, n_terms[k]) if value is None else value
     return edf
 
 
 def _chi2_bounds(dev, edf, confidence):
-    from scipy.stats import chi2
+    # scipy.special, not scipy.stats: the same inverse of the regularised incomplete
+    # gamma function (chi2.ppf(p, k) = 2 gammaincinv(k/2, p)), without the ~1 s that
+    # importing scipy.stats costs every notebook process
+    from scipy.special import gammainccinv, gammaincinv
 
     tail = 0.5 * (1.0 - confidence)
-    lo = dev * np.sqrt(edf / chi2.isf(tail, edf))  # NIST SP 1065 eq. 45
-    hi = dev * np.sqrt(edf / chi2.ppf(tail, edf))
+    lo = dev * np.sqrt(edf / (2.0 * gammainccinv(0.5 * edf, tail)))  # NIST SP 1065 eq. 45
+    hi = dev * np.sqrt(edf / (2.0 * gammaincinv(0.5 * edf, tail)))
     return lo, hi
 
 
@@ -396,7 +525,7 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
     float64 input is used in place; any other dtype is converted first).
 
     Confidence intervals: the equivalent degrees of freedom come from
-    Greenhall & Riley's algorithm (``allantools.edf_greenhall``, d = 2, N = n + 1
+    Greenhall & Riley's algorithm (:func:`greenhall_edf`, d = 2, N = n + 1
     phase points) for the noise type alpha at each tau, and the bounds from the
     chi-square distribution (NIST SP 1065 eq. 45). alpha is found by lag-1
     autocorrelation noise identification (Riley & Greenhall 2004; the algorithm

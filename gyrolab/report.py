@@ -37,7 +37,6 @@ from typing import NamedTuple
 import numpy as np
 
 from . import paths
-from .allan import AllanResult
 from .errors import GyrolabError, InputError
 
 __all__ = [
@@ -223,7 +222,7 @@ class Tuning(NamedTuple):
     terms: dict
     log: str
     axis: str
-    allan: AllanResult
+    allan: object
 
 
 def save_tuning(out_dir, tuning, result, fit, *, log, axis, t_c):
@@ -303,6 +302,10 @@ def load_tuning(path, axis=None):
         If the file is missing (with the command that writes it), is not a
         tuning node's values file, or tunes another axis than `axis`.
     """
+    # here, not at the top: `python -m gyrolab.report run` starts once per notebook, and
+    # gyrolab.allan brings numba (~0.3 s) that the runner itself never needs
+    from .allan import AllanResult
+
     path = resolve(path)
     if not path.is_file():
         raise InputError(
