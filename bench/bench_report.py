@@ -53,7 +53,10 @@ def _floor_notebook(path):
 
 def _time(cmd, **kw):
     start = time.perf_counter()
-    done = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+    done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+    if done.returncode:
+        tail = "\n".join(done.stdout.splitlines()[-30:])
+        raise SystemExit(f"{' '.join(cmd)} failed (exit {done.returncode}); its last lines:\n{tail}")
     return time.perf_counter() - start, done.stdout
 
 
