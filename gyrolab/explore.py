@@ -896,7 +896,7 @@ class Controls:
 
         self.explorer, self.panels, self.dpi = explorer, panels, dpi
         s = explorer.settings
-        wide = widgets.Layout(width="440px")
+        wide = widgets.Layout(width="640px")  # a track of ~420 px: ~40 px per decade of Q
         label = {"description_width": "80px"}
 
         def log_slider(name, description):
