@@ -8,7 +8,8 @@ Every module under ``gyrolab/`` is parsed with :mod:`ast`, and four rules are he
 (c) no private name (``_x``) is taken from another gyrolab module (private *modules*
     such as ``_kernels`` and ``_validate`` may be imported, ``from .units import _factor``
     or ``units._factor(...)`` may not);
-(d) every project file that a notebook, a Markdown page or a docstring cites exists.
+(d) every project file that a notebook, a Markdown page or a docstring cites exists, and
+    every function a Markdown page names as ```gyrolab/model.py: compensate``` is defined there.
 
 Imports inside functions count like those at the top: a lazy import is still a
 dependency, and a cycle closed by one is still a cycle. The checkers take the folders
@@ -447,6 +448,64 @@ def missing_citations(root, package_dir):
     return problems
 
 
+# A Markdown page names what implements a step as `gyrolab/model.py: compensate, split_zero_offset`.
+_NAMED = re.compile(r"`(gyrolab/[\w/]+\.py): (\w[\w.]*(?:, \w[\w.]*)*)`")
+
+
+def defined_names(path):
+    """Names a module defines at its top level, and ``Class.member`` for its classes' members.
+
+    Imported names do not count: a page should name the module where a thing is defined.
+    """
+    tree = ast.parse(Path(path).read_text(encoding="utf-8"), filename=str(path))
+    names = set()
+
+    def targets(node):
+        items = node.targets if isinstance(node, ast.Assign) else [node.target]
+        return [t.id for t in items if isinstance(t, ast.Name)]
+
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names.add(node.name)
+            if isinstance(node, ast.ClassDef):
+                for item in node.body:
+                    if isinstance(item, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                        names.add(f"{node.name}.{item.name}")
+                    elif isinstance(item, (ast.Assign, ast.AnnAssign)):
+                        names.update(f"{node.name}.{t}" for t in targets(item))
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            names.update(targets(node))
+    return names
+
+
+def missing_names(root):
+    """Functions, classes and constants a Markdown page attributes to a module that lacks them.
+
+    A page citing a module that is not there is left to :func:`missing_citations`.
+
+    Returns
+    -------
+    list of str
+    """
+    root = Path(root)
+    pages = sorted(root.glob("*.md"))
+    for folder in ("docs", "data", "notebooks"):
+        pages += sorted((root / folder).rglob("*.md"))
+    problems = []
+    for page in pages:
+        for k, line in enumerate(page.read_text(encoding="utf-8").splitlines(), start=1):
+            for match in _NAMED.finditer(line):
+                module = root / match.group(1)
+                if not module.is_file():
+                    continue
+                have = defined_names(module)
+                for name in match.group(2).split(", "):
+                    if name not in have:
+                        problems.append(f"{page.relative_to(root)}, line {k}: {match.group(1)} defines no "
+                                        f"{name}; name the module that defines it")
+    return problems
+
+
 # ------------------------------------------------------------------------------- the real tree
 
 
@@ -473,6 +532,10 @@ def test_no_private_name_crosses_modules():
 
 def test_every_cited_file_exists():
     _fail_on(missing_citations(ROOT, ROOT / PACKAGE))
+
+
+def test_every_named_function_is_defined_where_the_page_says():
+    _fail_on(missing_names(ROOT))
 
 
 def test_the_layer_table_names_each_module_once():
@@ -630,4 +693,16 @@ def test_missing_citations_are_reported_where_they_are(tmp_path):
         "data/README.md, line 1: cites data/raw/x.csv, which is not in the tree",
         "gyrolab/allan.py, line 3 (docstring of module): cites gyrolab/gone.py, which is not in the tree",
         "notebooks/a.ipynb, cell 1: cites docs/cli.md, which is not in the tree",
+    ]
+
+
+def test_names_attributed_to_a_module_must_be_defined_in_it(tmp_path):
+    _package(tmp_path, {"model.py": "from .units import UNITS\nMPU = 1\n\nclass GyroSpec:\n    lsb: float = 1.0\n\n"
+                                    "    def counts(self):\n        pass\n\ndef compensate():\n    pass\n"})
+    (tmp_path / "README.md").write_text(
+        "`gyrolab/model.py: compensate, MPU, GyroSpec.lsb, GyroSpec.counts`\n"
+        "`gyrolab/model.py: UNITS, gone` and `gyrolab/absent.py: x`\n", encoding="utf-8")
+    assert missing_names(tmp_path) == [
+        "README.md, line 2: gyrolab/model.py defines no UNITS; name the module that defines it",
+        "README.md, line 2: gyrolab/model.py defines no gone; name the module that defines it",
     ]
