@@ -401,6 +401,14 @@ def cited_paths(text):
     return out
 
 
+def _pages(root):
+    """The project's Markdown pages: at the top, and under docs/, data/ and notebooks/."""
+    pages = sorted(root.glob("*.md"))
+    for folder in ("docs", "data", "notebooks"):
+        pages += sorted((root / folder).rglob("*.md"))
+    return pages
+
+
 def _texts(root, package_dir):
     """(where, text) for every notebook cell, Markdown page and docstring of the project."""
     root = Path(root)
@@ -409,10 +417,7 @@ def _texts(root, package_dir):
         for k, cell in enumerate(cells, start=1):
             src = cell["source"]
             yield nb_path, f"cell {k}", "".join(src) if isinstance(src, list) else src
-    pages = sorted(root.glob("*.md"))
-    for folder in ("docs", "data", "notebooks"):
-        pages += sorted((root / folder).rglob("*.md"))
-    for page in pages:
+    for page in _pages(root):
         for k, line in enumerate(page.read_text(encoding="utf-8").splitlines(), start=1):
             yield page, f"line {k}", line
     for path in find_modules(package_dir).values():
@@ -488,11 +493,8 @@ def missing_names(root):
     list of str
     """
     root = Path(root)
-    pages = sorted(root.glob("*.md"))
-    for folder in ("docs", "data", "notebooks"):
-        pages += sorted((root / folder).rglob("*.md"))
     problems = []
-    for page in pages:
+    for page in _pages(root):
         for k, line in enumerate(page.read_text(encoding="utf-8").splitlines(), start=1):
             for match in _NAMED.finditer(line):
                 module = root / match.group(1)
