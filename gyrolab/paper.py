@@ -27,6 +27,7 @@ __all__ = [
     "load_log",
     "identify_noise",
     "filter_tuning",
+    "tuning_from_fit",
     "rate_table_run",
     "noise_table",
     "error_table",
@@ -88,10 +89,8 @@ def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
 def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     """Q and R for the paper's filter, from the noise terms of a static log.
 
-    The paper states neither. R = N^2/dt and Q = K^2 dt plus a Gauss-Markov
-    stand-in for the bias instability (:func:`gyrolab.tuning.qr_from_fit`),
-    from the N, B and K identified on `noise_log`; a value passed as `q` or `r`
-    overrides its derived counterpart.
+    Reads `noise_log`, identifies its noise (:func:`identify_noise`) and derives
+    the tuning from it (:func:`tuning_from_fit`).
 
     Parameters
     ----------
@@ -107,28 +106,57 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
     Returns
     -------
     dict
-        ``q``, ``r`` [(deg/s)^2], ``N`` [deg/s/sqrt(Hz)], ``K`` [deg/s/sqrt(s)],
-        ``dt`` [s] and ``source``, a sentence saying where each came from.
+        What :func:`tuning_from_fit` returns.
     """
     raw = load_log(noise_log, **(log_options or {}))
     result, fit = identify_noise(raw.rate(axis), raw.dt)
+    return tuning_from_fit(result, fit, q=q, r=r, source_name=noise_log)
+
+
+def tuning_from_fit(result, fit, *, q=None, r=None, source_name="the static log"):
+    """Q and R for the paper's filter from an identified Allan curve and its noise fit.
+
+    The paper states neither. R = N^2/dt and Q = K^2 dt plus a Gauss-Markov
+    stand-in for the bias instability (:func:`gyrolab.tuning.qr_from_fit`),
+    from the fit's N, B and K; a value passed as `q` or `r` overrides its
+    derived counterpart.
+
+    Parameters
+    ----------
+    result : gyrolab.allan.AllanResult
+        The static log's Allan deviation (gives dt and the Allan minimum).
+    fit : gyrolab.allan.NoiseFit
+        The noise-term fit made on `result`.
+    q, r : float, optional
+        Overrides. [(deg/s)^2]
+    source_name : str
+        How the source sentence names the log.
+
+    Returns
+    -------
+    dict
+        ``q``, ``r`` [(deg/s)^2], ``N`` [deg/s/sqrt(Hz)], ``K`` [deg/s/sqrt(s)],
+        ``dt`` [s], ``t_c`` [s] (the Gauss-Markov stand-in's correlation time,
+        None without B) and ``source``, a sentence saying where each came from.
+    """
     n, k = fit.angle_random_walk, fit.rate_random_walk or 0.0
-    q_derived, r_derived, _, how = tuning.qr_from_fit(fit, result)
+    derived = tuning.qr_from_fit(fit, result)
     quoted = ", ".join(
         "{} = {:.3g} {}".format(s, *convert_term(s, getattr(fit, name) or 0.0))
         for s, name in (("N", "angle_random_walk"), ("B", "bias_instability"), ("K", "rate_random_walk"))
     )
-    source = f"{how}, from the noise terms of {noise_log} ({quoted}, dt = {raw.dt:g} s)"
+    source = f"{derived.source}, from the noise terms of {source_name} ({quoted}, dt = {result.dt:g} s)"
     if q is not None or r is not None:
         source += "; overridden: " + ", ".join(
             f"{name} = {value:g}" for name, value in (("Q", q), ("R", r)) if value is not None
         )
     return {
-        "q": float(q_derived if q is None else q),
-        "r": float(r_derived if r is None else r),
+        "q": float(derived.q if q is None else q),
+        "r": float(derived.r if r is None else r),
         "N": float(n),
         "K": float(k),
-        "dt": float(raw.dt),
+        "dt": float(result.dt),
+        "t_c": None if derived.correlation_time is None else float(derived.correlation_time),
         "source": source,
     }
 
@@ -141,7 +169,7 @@ def _phases(reference):
     return {"ramp": slice(0, reached), "constant": slice(reached, ref.size)}
 
 
-def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
+def rate_table_run(log, static_log, *, q_static, r, phase, axis="x", q_table):
     """The paper's rate-table comparison (Figs 4-5) on one phase of the run.
 
     The paper records the ramp and the constant-rate phase as two records of
@@ -154,8 +182,9 @@ def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
         Rate-table raw log with its commanded-rate reference.
     static_log : str or Path
         Static log whose constant zero-offset J (eq. 6) is the bias A0 of eq. 5.
-    noise_log : str or Path
-        Long static log whose noise terms give R and the static Q (:func:`filter_tuning`).
+    q_static, r : float
+        Q and R from the static noise terms (:func:`filter_tuning`, which the
+        report's tuning node runs once). [(deg/s)^2]
     phase : {"ramp", "constant"}
         Which phase: the uniform acceleration, or the constant rate.
     axis : {"x", "y", "z"}
@@ -185,8 +214,7 @@ def rate_table_run(log, static_log, noise_log, *, phase, axis="x", q_table):
         )
     sel = _phases(raw.reference)[phase]
     bias = model.split_zero_offset(load_log(static_log).rate(axis)).constant
-    tuning = filter_tuning(noise_log, axis)
-    r, q_static, q_table = tuning["r"], tuning["q"], float(q_table)
+    r, q_static, q_table = float(r), float(q_static), float(q_table)
     measured = raw.rate(axis)[sel]
     compensated = model.compensate(measured, bias, raw.temperature[sel], raw.accel_g(axis)[sel])
     reference = raw.reference[sel]
