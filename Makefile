@@ -72,8 +72,11 @@ $(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py
 
 # Notebooks run in parallel, one per core, unless the caller chose -j itself.
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+# A second `make report` in the same clone waits for the first (the report folder's build lock,
+# gyrolab.outputs.build_lock), then finds everything up to date.
 report: $(STAMP) ## execute the notebooks and build reports/index.html (only what changed, one notebook per core)
-	@$(MAKE) --no-print-directory $(if $(filter -j% --jobserver%,$(MAKEFLAGS)),,-j$(JOBS)) $(REPORT_DIR)/index.html
+	@$(PY) -m gyrolab.report locked $(REPORT_DIR) -- \
+	  $(MAKE) --no-print-directory $(if $(filter -j% --jobserver%,$(MAKEFLAGS)),,-j$(JOBS)) $(REPORT_DIR)/index.html
 
 data: $(STAMP) ## regenerate the raw logs from data/params into build/data and check them byte for byte against data/SHA256SUMS
 	rm -rf build/data

@@ -82,7 +82,7 @@ def deferred_signals():
 
 
 @contextlib.contextmanager
-def build_lock(folder, *, wait=True, what="a build"):
+def build_lock(folder, *, wait=True, what="a build", on_wait=None):
     """Hold the build lock of `folder` (``fcntl.flock`` on its :data:`LOCK_FILE`) for the duration.
 
     A second build of the same folder waits for the first (`wait`), or is
@@ -97,6 +97,8 @@ def build_lock(folder, *, wait=True, what="a build"):
         Wait for the lock (default) or raise at once.
     what : str
         What holds the lock, for the message.
+    on_wait : callable, optional
+        Called with a sentence when the lock is busy and this process waits.
 
     Raises
     ------
@@ -106,15 +108,24 @@ def build_lock(folder, *, wait=True, what="a build"):
     import fcntl  # POSIX only: imported where it is used
 
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / LOCK_FILE
-    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    check_output_folder(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / LOCK_FILE
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        raise OutputError(f"{exc.filename or folder}: cannot create the build lock ({exc.strerror or exc}); check "
+                          "the path and its permissions") from None
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise OutputError(f"{folder}: another gyrolab process is building it ({path} is locked); wait for it "
-                              f"to finish, then run {what} again") from None
+            if not wait:
+                raise OutputError(f"{folder}: another gyrolab process is building it ({path} is locked); wait for "
+                                  f"it to finish, then run {what} again") from None
+            if on_wait is not None:
+                on_wait(f"{folder}: another gyrolab process is building it; waiting for it to finish")
+            fcntl.flock(fd, fcntl.LOCK_EX)
         yield path
     finally:
         os.close(fd)  # releases the lock

@@ -27,7 +27,7 @@ import json
 import math
 import os
 import re
-import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -38,6 +38,7 @@ import numpy as np
 
 from . import paths
 from .errors import GyrolabError, InputError
+from .outputs import OutputFolder, build_lock, check_output_folder
 from .paths import resolve
 
 __all__ = [
@@ -428,30 +429,20 @@ def _export_html(nb, path):
     Path(path).write_text(body, encoding="utf-8")
 
 
-def _replace_dir(staging, target):
-    """Swap the finished `staging` folder into `target`, keeping the old one until then."""
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    old = None
-    if target.exists():
-        old = target.with_name(target.name + ".old")
-        if old.exists():
-            shutil.rmtree(old)
-        os.replace(target, old)
-    os.replace(staging, target)
-    if old is not None:
-        shutil.rmtree(old)
-
-
 def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True):
     """Execute one notebook with papermill and publish its outputs atomically.
 
     The notebook runs with its ``out_dir`` parameter pointing at a staging
-    folder beside `out_dir`. On success the staging folder, holding the
-    executed notebook (timing metadata removed), its HTML rendering, the
-    figures and the values file, replaces `out_dir`. On failure (an error,
-    or no ``<name>.values.json`` written) `out_dir` is left untouched, the failed notebook is kept at ``<out_dir>.failed.ipynb``
-    and :class:`NotebookFailed` names the notebook and the cell.
+    folder of a :class:`gyrolab.outputs.OutputFolder` in `out_dir`, unique to
+    the run. On success its files (the executed notebook, timing metadata
+    removed, its HTML rendering, the figures and the values file) are swapped
+    into `out_dir` as one set, replacing only what gyrolab wrote there before;
+    a file of the user's in `out_dir` (a log, notes) is never touched, and one
+    under a name gyrolab writes is refused. On failure (an error, an
+    interrupt, or no ``<name>.values.json`` written) `out_dir` is left
+    untouched, the failed notebook is kept at ``<out_dir>.failed.ipynb`` and
+    :class:`NotebookFailed` names the notebook and the cell. A second run on
+    the same `out_dir` waits for the first (:func:`gyrolab.outputs.build_lock`).
 
     Parameters
     ----------
@@ -479,51 +470,59 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     name = name or out_dir.name
     if not notebook.is_file():
         raise GyrolabError(f"{notebook}: no such notebook; see REPORT_NOTEBOOKS in gyrolab/report.py")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    # a fixed staging name (not mkdtemp's random one) keeps rebuilds identical
-    staging = out_dir.with_name(f".{out_dir.name}.staging")
-    if staging.exists():
-        shutil.rmtree(staging)
-    staging.mkdir()
-    params = dict(parameters or {})
-    params["out_dir"] = str(staging)
-    executed = staging / f"{name}.ipynb"
     failed = out_dir.with_name(out_dir.name + ".failed.ipynb")
-    try:
-        pm.execute_notebook(
-            str(notebook),
-            str(executed),
-            parameters=params,
-            cwd=str(notebook.parent),
-            progress_bar=progress,
-            kernel_name="python3",
-        )
-    except pm.PapermillExecutionError as exc:
-        shutil.move(str(executed), failed)
-        shutil.rmtree(staging, ignore_errors=True)
-        raise NotebookFailed(
-            f"{_shown(notebook)} failed in {_failed_cell(failed)}: {exc.ename}: {exc.evalue}; "
-            f"the previous output in {out_dir} is left as it was, "
-            f"the failed notebook with its traceback is {failed}",
-            traceback=re.sub(r"\x1b\[[0-9;]*m", "", "\n".join(exc.traceback or [])),
-        ) from None
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    if not (staging / f"{name}.values.json").is_file():
-        shutil.move(str(executed), failed)
-        shutil.rmtree(staging, ignore_errors=True)
-        raise NotebookFailed(
-            f"{_shown(notebook)} ran but wrote no {name}.values.json (save_values(out_dir, {name!r}, ...)); "
-            f"the previous output in {out_dir} is left as it was, the executed notebook is {failed}"
-        )
-    nb = _strip_volatile(nbformat.read(executed, as_version=4), staging, out_dir)
-    nbformat.write(nb, executed)
-    _export_html(nb, staging / f"{name}.html")
-    if failed.exists():
-        failed.unlink()
-    _replace_dir(staging, out_dir)
+    inputs = [notebook] + [Path(v) for v in (parameters or {}).values() if isinstance(v, str) and os.path.isabs(v)]
+    # One build of a folder at a time (a second waits); the outputs are staged in a folder unique to
+    # this run and swapped in as one set (gyrolab.outputs): only files gyrolab wrote there are replaced.
+    with build_lock(out_dir, what=f"the notebook {name}"), \
+            OutputFolder(out_dir, writer=f"gyrolab report {name}", inputs=inputs, adopt=_notebook_folder(name)) as tx:
+        staging = tx.staging
+        params = dict(parameters or {})
+        params["out_dir"] = str(staging)
+        executed = staging / f"{name}.ipynb"
+        try:
+            pm.execute_notebook(
+                str(notebook),
+                str(executed),
+                parameters=params,
+                cwd=str(notebook.parent),
+                progress_bar=progress,
+                kernel_name="python3",
+            )
+        except pm.PapermillExecutionError as exc:
+            _keep_failed(executed, failed)
+            raise NotebookFailed(
+                f"{_shown(notebook)} failed in {_failed_cell(failed)}: {exc.ename}: {exc.evalue}; "
+                f"the previous output in {out_dir} is left as it was, "
+                f"the failed notebook with its traceback is {failed}",
+                traceback=re.sub(r"\x1b\[[0-9;]*m", "", "\n".join(exc.traceback or [])),
+            ) from None
+        if not (staging / f"{name}.values.json").is_file():
+            _keep_failed(executed, failed)
+            raise NotebookFailed(
+                f"{_shown(notebook)} ran but wrote no {name}.values.json (save_values(out_dir, {name!r}, ...)); "
+                f"the previous output in {out_dir} is left as it was, the executed notebook is {failed}"
+            )
+        nb = _strip_volatile(nbformat.read(executed, as_version=4), staging, out_dir)
+        nbformat.write(nb, executed)
+        _export_html(nb, staging / f"{name}.html")
+        if failed.is_file() and not failed.is_symlink():
+            failed.unlink()
     return out_dir
+
+
+def _notebook_folder(name):
+    """The adopt test of :class:`gyrolab.outputs.OutputFolder` for a report folder from before manifests."""
+    def adopt(folder):
+        values = Path(folder) / f"{name}.values.json"
+        return values.is_file() and not values.is_symlink()
+    return adopt
+
+
+def _keep_failed(executed, failed):
+    """Keep the failed notebook beside its folder (a new file renamed over an old one, never through a link)."""
+    if executed.is_file() and not (failed.is_symlink() or failed.is_dir()):
+        os.replace(executed, failed)
 
 
 _CSS = """
@@ -578,8 +577,9 @@ def build_index(report_dir, names=None, *, intro=None):
     report_dir : str or Path
         The report folder holding one sub-folder per notebook.
     names : sequence of str, optional
-        Which sub-folders, in order; default: those of :data:`REPORT_NOTEBOOKS`
-        that exist.
+        Which sub-folders, in order; default: every one of
+        :data:`REPORT_NOTEBOOKS`. Each must hold its values file: a missing one
+        is refused, never left out of the page.
     intro : str, optional
         The page's opening paragraph (HTML); default: the paper reproduction's.
 
@@ -590,9 +590,16 @@ def build_index(report_dir, names=None, *, intro=None):
     """
     report_dir = resolve(report_dir)
     if names is None:
-        names = [e.name for e in REPORT_NOTEBOOKS if (report_dir / e.name / f"{e.name}.values.json").is_file()]
+        names = [e.name for e in REPORT_NOTEBOOKS]
+        if not any((report_dir / n / f"{n}.values.json").is_file() for n in names):
+            raise GyrolabError(f"{report_dir}: no notebook outputs to index; run `make report` first")
     if not names:
         raise GyrolabError(f"{report_dir}: no notebook outputs to index; run `make report` first")
+    missing = [n for n in names if not (report_dir / n / f"{n}.values.json").is_file()]
+    if missing:
+        # an index without a section would look complete: refused instead
+        raise GyrolabError(f"{report_dir / missing[0] / (missing[0] + '.values.json')}: missing, so index.html is "
+                           f"not built (notebooks not run: {', '.join(missing)}); run `make report`")
     sections, nav = [], []
     for name in names:
         values_path = report_dir / name / f"{name}.values.json"
@@ -631,11 +638,11 @@ def build_index(report_dir, names=None, *, intro=None):
         f"<p>{intro or _PAPER_INTRO}</p>"
         f"<nav>{''.join(nav)}</nav>{''.join(sections)}</body></html>\n"
     )
-    index = report_dir / "index.html"
-    tmp = index.with_name(".index.html.tmp")
-    tmp.write_text(page, encoding="utf-8")
-    os.replace(tmp, index)
-    return index
+    # only index.html is this transaction's: the notebooks' folders have their own manifests
+    with OutputFolder(report_dir, writer="gyrolab report index", replace_all=False,
+                      adopt=lambda folder: any((folder / n / f"{n}.values.json").is_file() for n in names)) as tx:
+        tx.write_text("index.html", page)
+    return report_dir / "index.html"
 
 
 def build(report_dir, parameters=None, *, names=None, progress=True, intro=None):
@@ -664,10 +671,26 @@ def build(report_dir, parameters=None, *, names=None, progress=True, intro=None)
     -------
     Path
         The index page.
+
+    Raises
+    ------
+    gyrolab.outputs.OutputError
+        `report_dir` holds files gyrolab did not write under the names it
+        writes, or is not a folder. A second build of the same `report_dir`
+        waits for the first (:func:`gyrolab.outputs.build_lock`).
     """
+    report_dir = resolve(report_dir)
+    with build_lock(report_dir, what="the report", on_wait=_say if progress else None):
+        return _build(report_dir, parameters, names, progress, intro)
+
+
+def _say(message):
+    print(f"gyrolab report: {message}", file=sys.stderr, flush=True)
+
+
+def _build(report_dir, parameters, names, progress, intro):
     import papermill as pm
 
-    report_dir = resolve(report_dir)
     selected = [e for e in REPORT_NOTEBOOKS if names is None or e.name in names]
     parameters = parameters or {}
     per_notebook = bool(parameters) and set(parameters) <= {e.name for e in REPORT_NOTEBOOKS}
@@ -721,6 +744,7 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
     log = Path(log).expanduser().absolute()
     out_dir = Path(out_dir).expanduser().absolute()
     options = {k: v for k, v in (read_options or {}).items() if v is not None}
+    check_output_folder(out_dir, inputs=[log])  # e.g. --out inside the bag folder read: refused before any write
     load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
     parameters = {"log": str(log), "long_log": str(log), "axis": axis, "log_options": options}
     intro = (
@@ -750,8 +774,18 @@ def main(argv=None):
     run.add_argument("--no-progress", action="store_true")
     index = sub.add_parser("index", help="write index.html from the notebooks' outputs")
     index.add_argument("report_dir")
+    locked = sub.add_parser("locked", help="run a command holding the report folder's build lock (make report)")
+    locked.add_argument("report_dir")
+    locked.add_argument("cmd", nargs=argparse.REMAINDER, help="the command, after --")
     args = parser.parse_args(argv)
     try:
+        if args.command == "locked":
+            cmd = args.cmd[1:] if args.cmd[:1] == ["--"] else args.cmd
+            if not cmd:
+                raise GyrolabError("locked: give the command to run after --")
+            # a second `make report` in the same clone waits here for the first, then finds it up to date
+            with build_lock(resolve(args.report_dir), what="make report", on_wait=_say):
+                return subprocess.run(cmd, check=False).returncode
         if args.command == "run":
             params = {k: _parse_param(v) for k, v in args.parameter}
             start = time.perf_counter()
@@ -764,6 +798,10 @@ def main(argv=None):
             print(exc.traceback, file=sys.stderr)
         print(f"gyrolab report: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # run_notebook stages its outputs (gyrolab.outputs): an interrupt leaves the previous ones whole
+        print("gyrolab report: error: interrupted; previous outputs kept", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from gyrolab import outputs
+from gyrolab import GyrolabError
 from gyrolab.characterize import OUTPUT_FILES, characterize, write_outputs
 from gyrolab.cli import main
 from gyrolab.io import file_sha256, read_imu_log, write_imu_bag
@@ -323,3 +324,89 @@ def test_a_second_build_waits_or_is_refused(tmp_path):
                 pass
     with outputs.build_lock(tmp_path / "r", wait=False):  # released with the first
         pass
+
+
+# ---------------------------------------------------------------------------
+# the report: a user's files in its folders, concurrent builds, a partial index
+
+SLOW_BODY = """
+import time
+from gyrolab.report import save_values
+time.sleep(pause)
+save_values(out_dir, "tiny", {"title": "Tiny", "quoted": {"answer": 42}, "figures": []})
+"""
+
+
+def _tiny_notebook(path, body=SLOW_BODY):
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    params = new_code_cell('out_dir = "unused"  # output folder\npause = 0.0  # [s]\nlog = ""  # a log it reads')
+    params.metadata["tags"] = ["parameters"]
+    nb = new_notebook(cells=[params, new_code_cell(body)])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, path)
+    return path
+
+
+def _report_is_complete(out):
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert "pending" not in manifest
+    assert sorted(manifest["files"]) == ["tiny.html", "tiny.ipynb", "tiny.values.json"]
+    for name, entry in manifest["files"].items():
+        assert entry["sha256"] == file_sha256(out / name)
+    assert json.loads((out / "tiny.values.json").read_text())["quoted"] == {"answer": 42}
+    assert _leftovers(out) == []
+
+
+@pytest.mark.notebook
+def test_a_users_log_inside_the_notebook_folder_survives(tmp_path):
+    """`report --log OUT/fig1/mylog.csv --out OUT` deleted the log: now only gyrolab's files are replaced."""
+    from gyrolab.report import run_notebook
+
+    nb = _tiny_notebook(tmp_path / "tiny.ipynb")
+    out = tmp_path / "report" / "tiny"
+    out.mkdir(parents=True)
+    log = _log(out / "mylog.csv")
+    sibling = out / "notes.txt"
+    sibling.write_text("mine\n")
+    before = log.read_bytes()
+    for _ in range(2):  # a first build and a rebuild
+        run_notebook(nb, out, {"log": str(log)}, progress=False)
+    assert log.read_bytes() == before and sibling.read_text() == "mine\n"
+    _report_is_complete(out)
+
+
+@pytest.mark.notebook
+def test_a_users_file_under_a_report_name_is_refused(tmp_path):
+    from gyrolab.report import run_notebook
+
+    nb = _tiny_notebook(tmp_path / "tiny.ipynb")
+    out = tmp_path / "report" / "tiny"
+    out.mkdir(parents=True)
+    (out / "tiny.html").write_text("my own page\n")
+    with pytest.raises(OutputError, match="tiny.html"):
+        run_notebook(nb, out, progress=False)
+    assert (out / "tiny.html").read_text() == "my own page\n"
+    assert _leftovers(out) == []
+
+
+@pytest.mark.notebook
+def test_two_concurrent_builds_end_with_a_complete_report(tmp_path):
+    nb = _tiny_notebook(tmp_path / "tiny.ipynb")
+    out = tmp_path / "report" / "tiny"
+    cmd = [sys.executable, "-m", "gyrolab.report", "run", str(nb), str(out), "--no-progress", "-p", "pause", "2"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [p.communicate(timeout=300) for p in procs]
+    for p, (_, err) in zip(procs, results):
+        assert p.returncode == 0, err  # the second waited for the first (the folder's build lock)
+    _report_is_complete(out)
+
+
+def test_the_index_refuses_while_a_values_file_is_missing(tmp_path):
+    from gyrolab.report import build_index, save_values
+
+    save_values(tmp_path / "fig1", "fig1", {"title": "Fig. 1", "figures": []})
+    with pytest.raises(GyrolabError, match=r"fig2\.values\.json: missing"):
+        build_index(tmp_path, ["fig1", "fig2"])
+    assert not (tmp_path / "index.html").exists()

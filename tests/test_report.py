@@ -121,10 +121,12 @@ paths = save_figure(fig, out_dir, "tiny")
     first = {p.name: p.read_bytes() for p in out.iterdir()}
     run_notebook(nb, out, progress=False)
     second = {p.name: p.read_bytes() for p in out.iterdir()}
-    assert sorted(first) == ["tiny.html", "tiny.ipynb", "tiny.png", "tiny.svg", "tiny.values.json"]
+    # besides the outputs: gyrolab's manifest of them and the folder's build lock (gyrolab.outputs)
+    assert sorted(first) == [".gyrolab-build.lock", ".gyrolab-manifest.json", "tiny.html", "tiny.ipynb", "tiny.png",
+                             "tiny.svg", "tiny.values.json"]
     assert first == second
     # the executed notebook shows the final folder, not the staging one
-    assert ".staging" not in first["tiny.ipynb"].decode()
+    assert "gyrolab-staging" not in first["tiny.ipynb"].decode()
 
 
 # ---------------------------------------------------------------------------
