@@ -22,6 +22,7 @@ start-up time that only a Parquet log needs.
 from __future__ import annotations
 
 import gzip
+import hashlib
 import math
 import re
 import zlib
@@ -651,6 +652,8 @@ def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
             )
 
     used = g_idx + a_idx + ([t_idx] if t_idx is not None else [])
+    before = path.stat()
+    mtime, size = before.st_mtime_ns, before.st_size  # the hash must be of the bytes parsed
     if fmt == "csv":
         try:
             frame, line_of = _load_csv(path, delim, skip, used, cols, t_idx, t_unit)
@@ -682,7 +685,10 @@ def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
         accel_unit=a_unit,
         accel_sensitivity_lsb_per_g=accel_sensitivity if a_idx else None,
     )
-    sha = file_sha256(path)
+    sha = getattr(line_of, "sha256", None) or file_sha256(path)
+    if path.stat().st_mtime_ns != mtime or path.stat().st_size != size:
+        raise InputError("changed while it was being read", "read it again once the program writing it is done "
+                         "(or copy it first)", file=path)
     return ImuLog(
         path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
         inferred=inferred, files={path.name: sha}, line_of=line_of,
@@ -751,8 +757,10 @@ def _load_csv(path, delim, skip, used, cols, t_idx, t_unit):
     # pandas drops surplus fields silently (with usecols, which keeps its memory to the columns
     # read), so the rows' field counts are checked too. After reading, not before: freeing the
     # scan's buffers first would raise glibc's mmap threshold and with it pandas' peak memory.
-    if _ragged(path, delim, skip, len(cols.raw)):
+    digest = hashlib.sha256()
+    if _ragged(path, delim, skip, len(cols.raw), digest=digest):
         _scan_for_bad_cell(path, delim, skip, used, cols)
+    line_of.sha256 = None if delim == " " else digest.hexdigest()  # read and hashed in one pass
     frame = {i: df[i].to_numpy() for i in sorted(used)}
     del df
     for i, arr in frame.items():
@@ -779,7 +787,37 @@ def _load_csv(path, delim, skip, used, cols, t_idx, t_unit):
     return frame, line_of
 
 
-def _ragged(path, delim, skip, nfields, chunk_bytes=1 << 22):
+class _Hashing:
+    """A binary file that feeds every byte read through it to a hashlib digest (read, readinto, readline)."""
+
+    def __init__(self, raw, digest):
+        self.raw = raw
+        self.digest = digest
+
+    def _seen(self, data):
+        if self.digest is not None:
+            self.digest.update(data)
+        return data
+
+    def read(self, n=-1):
+        return self._seen(self.raw.read(n))
+
+    def readline(self, limit=-1):
+        return self._seen(self.raw.readline(limit))
+
+    def readinto(self, b):
+        n = self.raw.readinto(b)
+        if n:
+            self._seen(memoryview(b)[:n])
+        return n
+
+    def drain(self):
+        """Read (and hash) what is left of the file."""
+        while self.read(1 << 22):
+            pass
+
+
+def _ragged(path, delim, skip, nfields, chunk_bytes=1 << 22, digest=None):
     """Whether a non-blank line after the first `skip` has other than `nfields` fields.
 
     pandas drops surplus fields silently when it is given ``usecols``, so the
@@ -790,6 +828,9 @@ def _ragged(path, delim, skip, nfields, chunk_bytes=1 << 22):
     by the empty cell pandas gives it (when that column is read).
     Whitespace-delimited tables are not checked (pandas splits them itself).
     Quoted fields holding the delimiter would be reported as ragged rows.
+    `digest` (a hashlib object), when given, is fed the file's bytes as they
+    are read (the compressed bytes of a ``.gz``), so that the file is read and
+    hashed in one pass; when the check returns False the whole file was fed.
     """
     if delim == " ":
         return False
@@ -797,34 +838,48 @@ def _ragged(path, delim, skip, nfields, chunk_bytes=1 << 22):
     expected = nfields - 1
     buf = bytearray(chunk_bytes)
     scratch = np.empty(chunk_bytes, dtype=bool)
+    with open(path, "rb") as raw:
+        hashing = _Hashing(raw, digest)
+        f = gzip.GzipFile(fileobj=hashing, mode="rb") if path.suffix.lower() == ".gz" else hashing
+        try:
+            ragged = _ragged_scan(f, skip, buf, scratch, code, expected)
+        finally:
+            if f is not hashing:
+                f.close()
+        if not ragged:
+            hashing.drain()  # a gzip member's trailer, or bytes after it
+        return ragged
+
+
+def _ragged_scan(f, skip, buf, scratch, code, expected):
+    """The chunk loop of :func:`_ragged` on an open stream."""
     have = 0  # bytes of an unfinished line carried to the front of buf
-    with _open_text(path) as f:
-        for _ in range(skip):
-            f.readline()
-        while True:
-            got = f.readinto(memoryview(buf)[have:])
-            total = have + got
-            if total == 0:
-                return False
-            end = total if got == 0 else buf.rfind(b"\n", 0, total) + 1
-            if end == 0:  # one line longer than the buffer: grow it
-                buf.extend(bytes(len(buf)))
-                scratch = np.empty(len(buf), dtype=bool)
-                have = total
-                continue
-            arr = np.frombuffer(buf, dtype=np.uint8, count=end)
-            eq = scratch[:end]
-            lines = int(np.count_nonzero(np.equal(arr, 10, out=eq)))
-            if buf[end - 1] != 10:
-                lines += 1  # the last line, without a newline
-            delims = int(np.count_nonzero(np.equal(arr, code, out=eq)))
-            if delims != expected * lines and _ragged_lines(bytes(buf[:end]), code, expected):
-                return True
-            del arr
-            if got == 0:
-                return False
-            buf[: total - end] = buf[end:total]
-            have = total - end
+    for _ in range(skip):
+        f.readline()
+    while True:
+        got = f.readinto(memoryview(buf)[have:])
+        total = have + got
+        if total == 0:
+            return False
+        end = total if got == 0 else buf.rfind(b"\n", 0, total) + 1
+        if end == 0:  # one line longer than the buffer: grow it
+            buf.extend(bytes(len(buf)))
+            scratch = np.empty(len(buf), dtype=bool)
+            have = total
+            continue
+        arr = np.frombuffer(buf, dtype=np.uint8, count=end)
+        eq = scratch[:end]
+        lines = int(np.count_nonzero(np.equal(arr, 10, out=eq)))
+        if buf[end - 1] != 10:
+            lines += 1  # the last line, without a newline
+        delims = int(np.count_nonzero(np.equal(arr, code, out=eq)))
+        if delims != expected * lines and _ragged_lines(bytes(buf[:end]), code, expected):
+            return True
+        del arr
+        if got == 0:
+            return False
+        buf[: total - end] = buf[end:total]
+        have = total - end
 
 
 def _ragged_lines(region, code, expected):
@@ -843,11 +898,15 @@ def _ragged_lines(region, code, expected):
 
 
 class _CsvLines:
-    """Maps a data row index to its 1-based line in the file (scans only when asked)."""
+    """Maps a data row index to its 1-based line in the file (scans only when asked).
+
+    ``sha256`` is the file's digest when the ragged-row check read it whole (else None).
+    """
 
     def __init__(self, path, skip):
         self.path = path
         self.skip = skip
+        self.sha256 = None
 
     def __call__(self, row):
         k = -1
