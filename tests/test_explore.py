@@ -413,7 +413,7 @@ def test_a_log_without_noise_terms_keeps_q_and_r_and_says_why(logs, tmp_path):
     # a pure rate random walk, far above the quantisation: the fit finds no white noise, so no R
     n = 1000
     sim = simulate_log(np.zeros((n, 3)), DT, bias=BIAS, temperature=np.full(n, 25.0), acceleration=[0.0, 0.0, 1.0],
-                       noise=GyroNoise(angle_random_walk=0.0, bias_instability=0.0, rate_random_walk=20000.0), rng=4)
+                       noise=GyroNoise.from_datasheet(rate_random_walk=20000.0), rng=4)
     write_raw_log(tmp_path / "walk", sim.frame, make_meta(DT, description="walk", provenance={"generator": "tests/test_explore.py", "seed": 4}),
                   read_only=False)
     ex = Explorer({"static_short": logs["static_short"], "walk": tmp_path / "walk.csv"},

@@ -99,7 +99,9 @@ def _columns(path):
 @pytest.mark.parametrize("phase, size", [("ramp", int(RAMP_S / DT)), ("constant", int(HOLD_S / DT))])
 def test_rate_table_run_compensates_with_eq5_and_recovers_the_truth(logs, phase, size):
     q_table = (TOP_DPS / RAMP_S * DT) ** 2  # (table acceleration x dt)^2 [(deg/s)^2]
-    run = paper.rate_table_run(logs["table"], logs["static"], logs["noise"], phase=phase, q_table=q_table)
+    tuning = paper.filter_tuning(logs["noise"])
+    run = paper.rate_table_run(logs["table"], logs["static"], q_static=tuning["q"], r=tuning["r"],
+                               phase=phase, q_table=q_table)
     static = _columns(logs["static"])
     table = _columns(logs["table"])
     sel = slice(0, size) if phase == "ramp" else slice(size, None)
@@ -125,7 +127,6 @@ def test_rate_table_run_compensates_with_eq5_and_recovers_the_truth(logs, phase,
     drift = BIAS[0] + 0.1 * np.mean(table["temperature"][sel] - 25.0) + 0.1 * 1.0
     assert run["errors"]["raw"].mean == pytest.approx(drift, abs=0.01)
 
-    tuning = paper.filter_tuning(logs["noise"])
     assert (run["r"], run["q_static"], run["q_table"]) == (tuning["r"], tuning["q"], q_table)
     # the offline smoother beats the causal filter with the same Q (it also uses later samples)
     assert run["errors"]["+ RTS smoother, table Q"].rmse < run["errors"]["+ Kalman, table Q"].rmse
@@ -134,9 +135,9 @@ def test_rate_table_run_compensates_with_eq5_and_recovers_the_truth(logs, phase,
 
 def test_rate_table_run_refuses_a_log_without_reference(logs):
     with pytest.raises(InputError, match="no commanded-rate reference"):
-        paper.rate_table_run(logs["static"], logs["static"], logs["noise"], phase="ramp", q_table=1e-3)
+        paper.rate_table_run(logs["static"], logs["static"], q_static=1e-7, r=1e-3, phase="ramp", q_table=1e-3)
     with pytest.raises(GyrolabError, match="phase"):
-        paper.rate_table_run(logs["table"], logs["static"], logs["noise"], phase="hold", q_table=1e-3)
+        paper.rate_table_run(logs["table"], logs["static"], q_static=1e-7, r=1e-3, phase="hold", q_table=1e-3)
 
 
 # ------------------------------------------------------------------ tables
