@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels
+from . import _kernels, gmm
 from .units import _RATE_UNITS, _SYSTEMS, UNITS, _factor, convert_term  # noqa: F401 (UNITS, convert_term re-exported)
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
@@ -478,7 +478,8 @@ _TERMS = {
     "K": ("rate_random_walk", 1, 1.0 / 3.0),
     "R": ("rate_ramp", 2, 0.5),
 }
-_METHODS = ("weighted", "ols")
+_METHODS = ("weighted", "ols", "gmm")
+_GMM_TERMS = ("Q", "N", "B", "K", "GM")  # gmm's default candidates: Q only where the slope shows it
 
 
 @dataclass(frozen=True)
@@ -508,6 +509,10 @@ class NoiseTerm:
         Why a value or uncertainty is missing, else "".
     rate_unit : str
         Unit of the rate the fit was made on.
+    upper_limit : float or None
+        One-sided 95 % upper limit in base units, given (method "gmm") instead
+        of an uncertainty when the term is absent from the selected model or at
+        its bound; None otherwise.
     """
 
     symbol: str
@@ -520,6 +525,7 @@ class NoiseTerm:
     defined: bool
     note: str
     rate_unit: str = "deg/s"
+    upper_limit: float | None = None
 
     def in_units(self, system="datasheet"):
         """The term in another unit system (see :data:`UNITS`).
@@ -537,6 +543,21 @@ class NoiseTerm:
         factor, unit = _factor(self.symbol, system, self.rate_unit)
         scale = (lambda v: None if v is None else factor * v)
         return scale(self.value), scale(self.uncertainty), unit
+
+    def upper_limit_in(self, system="datasheet"):
+        """The one-sided 95 % upper limit in a unit system, or None (see `upper_limit`).
+
+        Parameters
+        ----------
+        system : {"base", "datasheet", "si"}, default "datasheet"
+
+        Returns
+        -------
+        (float or None, str)
+        """
+        choice(system, _SYSTEMS, "unit system")
+        factor, unit = _factor(self.symbol, system, self.rate_unit)
+        return (None if self.upper_limit is None else factor * self.upper_limit), unit
 
 
 @dataclass(frozen=True, eq=False)
@@ -561,6 +582,32 @@ class NoiseFit:
         Points used minus coefficients fitted (free ones, for NNLS).
     rate_unit : str
         Unit of the rate the fit was made on.
+    model : str or None
+        Method "gmm": the selected model, e.g. "LP+N+B+K+GM" (see
+        :mod:`gyrolab.gmm`); None for the other methods.
+    candidates : tuple of gyrolab.gmm.Candidate
+        Method "gmm": every candidate model with its J, dof, p-value and
+        selection criterion, the selected one first.
+    gauss_markov : tuple of dict
+        Method "gmm": the first-order Gauss-Markov terms of the selected model,
+        each ``{"sigma", "sigma_uncertainty"}`` [rate unit] and
+        ``{"correlation_time", "correlation_time_uncertainty"}`` [s].
+    lowpass : dict or None
+        Method "gmm": the modelled short-tau roll-off, ``{"time_constant",
+        "time_constant_uncertainty"}`` [s] and ``{"white_after_filter"}``
+        [rate unit * sqrt(s)], or None when not modelled.
+    rolloff : str or None
+        Method "gmm": how the short-tau roll-off was handled (modelled,
+        excluded from tau_min on, or not needed).
+    tau_min : float or None
+        Method "gmm": the shortest cluster time fitted. [s]
+    p_value : float or None
+        Method "gmm": J test of the selected model (chi2 with dof degrees of freedom).
+    inflation : float
+        Factor the covariance was multiplied by (J/dof when the model is
+        rejected at 5 %, method "gmm"); 1 otherwise.
+    gmm : gyrolab.gmm.GmmFit or None
+        Method "gmm": the full estimator result.
     """
 
     method: str
@@ -571,6 +618,15 @@ class NoiseFit:
     chi2: float
     dof: int
     rate_unit: str = "deg/s"
+    model: str | None = None
+    candidates: tuple = ()
+    gauss_markov: tuple = ()
+    lowpass: dict | None = None
+    rolloff: str | None = None
+    tau_min: float | None = None
+    p_value: float | None = None
+    inflation: float = 1.0
+    gmm: object = None
 
     def _value(self, symbol):
         term = self.terms.get(symbol)
@@ -615,6 +671,8 @@ class NoiseFit:
             [rate unit^2]
         """
         t = _positive_taus(tau)
+        if self.gmm is not None:
+            return self.gmm.mean(t)
         return sum(a * t**p for p, a in self.coefficients.items())
 
     def predict(self, tau):
@@ -663,6 +721,11 @@ class NoiseFit:
             By symbol. [rate unit]
         """
         t = _positive_taus(tau)
+        if self.gmm is not None:  # per component; "N" includes the low-passed white noise
+            means = self.gmm.component_means(t)
+            if "LP" in means:
+                means["N"] = means.get("N", 0.0) + means.pop("LP")
+            return {s: np.sqrt(np.maximum(v, 0.0)) for s, v in means.items() if np.any(v > 0)}
         return {
             s: np.sqrt(term.coefficient * t**term.power)
             for s, term in self.terms.items()
@@ -691,9 +754,10 @@ class NoiseFit:
         """Tidy table: one row per fitted term and unit system.
 
         Columns: term, symbol, system ("base", "datasheet", "si"), value,
-        uncertainty (1 sigma), unit, defined, note. Missing values (undefined
-        terms, uncertainties at the NNLS bound) are ``pd.NA`` with the reason
-        in ``note``.
+        uncertainty (1 sigma), unit, defined, note, upper_limit (one-sided
+        95 %, method "gmm", where the term is absent or at its bound). Missing
+        values (undefined terms, uncertainties at the NNLS bound) are
+        ``pd.NA`` with the reason in ``note``.
 
         Returns
         -------
@@ -715,10 +779,11 @@ class NoiseFit:
                         "unit": unit,
                         "defined": term.defined,
                         "note": term.note,
+                        "upper_limit": term.upper_limit_in(system)[0],
                     }
                 )
         frame = pd.DataFrame(rows)
-        for col in ("value", "uncertainty"):
+        for col in ("value", "uncertainty", "upper_limit"):
             frame[col] = pd.array(frame[col].tolist(), dtype="Float64")
         return frame
 
@@ -773,8 +838,8 @@ def _weighted_nnls(X, avar, edf):
     return coef, np.sqrt(edf / 2.0) / sigma2, converged
 
 
-def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"), tau_range=None,
-                    rate_unit="deg/s"):
+def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, rate_unit="deg/s",
+                    n_samples=None, dt=None):
     """Fit the noise terms Q, N, B, K, R to an Allan variance curve (eq. 14; IEEE Std 952-1997 Annex C).
 
     The model is ``sigma^2(tau) = sum_{n=-2..2} A_n tau^n`` with
@@ -783,9 +848,17 @@ def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"
 
     Parameters
     ----------
-    result : AllanResult
-        From :func:`allan_deviation` (its tau, deviation and edf are used).
-    method : {"weighted", "ols"}, default "weighted"
+    result : AllanResult or (tau, avar)
+        From :func:`allan_deviation` (its tau, deviation and edf are used), or
+        for method "gmm" a published curve as two arrays: cluster times [s] and
+        overlapping Allan variances [rate unit^2] (then `n_samples` and `dt`
+        are required).
+    method : {"weighted", "ols", "gmm"}, default "weighted"
+        ``"gmm"``: the efficient generalized-method-of-moments estimator of
+        :mod:`gyrolab.gmm` (full covariance of the Allan variances computed for
+        the fitted model, iterated; model selection among roll-off and
+        Gauss-Markov structures; one-sided 95 % upper limits for terms it does
+        not see; see that module for the equations and README's coverage table).
         ``"weighted"`` (recommended): non-negative least squares
         (``scipy.optimize.nnls``) on the IEEE Std 952 basis ``3/tau^2, 1/tau,
         2 ln2/pi, tau/3, tau^2/2`` for Q^2, N^2, B^2, K^2, R^2, each point
@@ -798,13 +871,19 @@ def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"
         ``"ols"``: the paper's ordinary least squares of sigma^2 on tau^n (numpy
         lstsq), unweighted; it can give A_n < 0, and the term of a negative A_n is
         then undefined (``value=None, defined=False``, with a note).
-    terms : sequence of {"Q", "N", "B", "K", "R"}
+    terms : sequence of {"Q", "N", "B", "K", "R"} (and "GM" for "gmm"), optional
         The terms in the model, e.g. ``("N", "B", "K")`` for a gyro log without
-        visible quantisation or ramp.
+        visible quantisation or ramp. Default: all five for "weighted" and
+        "ols"; ``("Q", "N", "B", "K", "GM")`` for "gmm", which admits Q only
+        where the curve falls faster than white noise at the shortest taus.
     tau_range : (float or None, float or None), optional
         Only fit points with tau in this closed range. [s]
     rate_unit : {"deg/s", "rad/s"}, default "deg/s"
         Unit of the rate the curve came from, for the unit conversions.
+    n_samples : int, optional
+        Length of the record (method "gmm" with plain arrays).
+    dt : float, optional
+        Its sample period (method "gmm" with plain arrays). [s]
 
     Returns
     -------
@@ -839,10 +918,14 @@ def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"
     (estimate - truth) / stated sigma was 1.25 / 1.46 / 1.70 (N / B / K) on the
     octave grid and 1.14 / 1.49 / 1.78 on ``taus="log"`` (10 per decade).
     """
-    if not isinstance(result, AllanResult):
-        raise GyrolabError(f"result must be an AllanResult from allan_deviation, got {type(result).__name__}")
     choice(method, _METHODS, "fit method")
     choice(rate_unit, _RATE_UNITS, "rate_unit")
+    if method == "gmm":
+        return _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt)
+    if not isinstance(result, AllanResult):
+        raise GyrolabError(f"result must be an AllanResult from allan_deviation, got {type(result).__name__}")
+    if terms is None:
+        terms = tuple(_TERMS)
     if isinstance(terms, str):
         terms = tuple(terms)
     terms = tuple(terms)
@@ -958,6 +1041,89 @@ def fit_noise_terms(result, method="weighted", *, terms=("Q", "N", "B", "K", "R"
         chi2=chi2,
         dof=dof,
         rate_unit=rate_unit,
+    )
+
+
+def _tau_window(tau, tau_range):
+    keep = np.ones(tau.size, dtype=bool)
+    if tau_range is not None:
+        try:
+            lo, hi = tau_range
+        except (TypeError, ValueError):
+            raise GyrolabError(f"tau_range must be a pair (low, high) in s, got {tau_range!r}") from None
+        if lo is not None:
+            keep &= tau >= float(lo)
+        if hi is not None:
+            keep &= tau <= float(hi)
+    return keep
+
+
+def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
+    """fit_noise_terms(method="gmm"): gyrolab.gmm.fit_gmm, its result expressed as a NoiseFit."""
+    if isinstance(result, AllanResult):
+        if not result.overlapping:
+            raise GyrolabError("method 'gmm' needs the overlapping Allan variance (allan_deviation(overlapping=True))")
+        tau = np.asarray(result.tau, dtype=np.float64)
+        avar = np.asarray(result.variance, dtype=np.float64)
+        n_samples, dt = result.n_samples, result.dt
+    else:
+        try:
+            tau, avar = (np.asarray(x, dtype=np.float64) for x in result)
+        except (TypeError, ValueError):
+            raise GyrolabError(
+                f"result must be an AllanResult or a pair (tau [s], avar), got {type(result).__name__}"
+            ) from None
+        if n_samples is None or dt is None:
+            raise GyrolabError("a curve given as arrays needs n_samples (the record's length) and dt [s]")
+    terms = _GMM_TERMS if terms is None else (tuple(terms) if not isinstance(terms, str) else tuple(terms))
+    for s in terms:
+        choice(s, tuple(_TERMS) + ("GM",), "noise term")
+    if "N" not in terms:
+        raise GyrolabError("method 'gmm' always fits N (white noise, possibly low-passed); include 'N' in terms")
+    keep = _tau_window(tau, tau_range)
+    g = gmm.fit_gmm(tau[keep], avar[keep], n_samples, dt, terms=terms)
+    coefficients, errors, fitted = {}, {}, {}
+    kinds = {c.kind for c in g.components}
+    for s in [s for s in _TERMS if s in terms]:
+        name, p, c = _TERMS[s]
+        a, se = g.coefficient(s)
+        if s == "Q" and "Q" not in kinds and "Q" not in g.upper_limits:
+            continue  # Q was no candidate: the curve shows no -1 slope at short tau
+        if s == "R" and "R" not in kinds:
+            continue
+        ul = g.upper_limits.get(s)
+        if a > 0:
+            value = math.sqrt(a)
+            unc = None if se is None else se / (2.0 * value)
+            note = ""
+            if se is None:
+                note = "no uncertainty: the parameter is not identified by the curve"
+        else:
+            value, unc = 0.0, None
+            note = "not seen (at the bound 0 or absent from the selected model): see upper_limit (one-sided 95 %)"
+        coefficients[int(p)] = c * a
+        errors[int(p)] = None if se is None else c * se
+        fitted[s] = NoiseTerm(s, name, int(p), c * a, errors[int(p)], value, unc, True, note, rate_unit,
+                              None if ul is None else math.sqrt(ul))
+    gms = []
+    lowpass = None
+    for comp in g.components:
+        if comp.kind == "GM" and comp.coefficient > 0:
+            sig = math.sqrt(comp.coefficient)
+            gms.append({
+                "sigma": sig,
+                "sigma_uncertainty": None if comp.coefficient_error is None else comp.coefficient_error / (2 * sig),
+                "correlation_time": comp.tc,
+                "correlation_time_uncertainty": comp.tc_error,
+            })
+        if comp.kind == "LP" and comp.coefficient > 0:
+            lowpass = {"time_constant": comp.tc, "time_constant_uncertainty": comp.tc_error,
+                       "white_after_filter": math.sqrt(sum(c.coefficient for c in g.components if c.kind == "N"))}
+    return NoiseFit(
+        method="gmm", terms=fitted, coefficients=coefficients, coefficient_errors=errors, tau=_readonly(g.tau),
+        chi2=g.J, dof=g.dof, rate_unit=rate_unit, model=g.model, candidates=g.candidates,
+        gauss_markov=tuple(gms), lowpass=lowpass, rolloff=g.rolloff, tau_min=g.tau_min, p_value=g.p_value,
+        inflation=g.inflation, gmm=g,
     )
 
 

@@ -215,7 +215,8 @@ def test_fit_frame_uses_the_unit_table():
     avar = 0.01**2 / tau + (2 * LN2 / math.pi) * 0.001**2 + (1e-4) ** 2 * tau / 3
     fit = fit_noise_terms(curve_result(tau, avar), terms=("N", "B", "K"))
     frame = fit.to_frame()
-    assert list(frame.columns) == ["term", "symbol", "system", "value", "uncertainty", "unit", "defined", "note"]
+    assert list(frame.columns) == ["term", "symbol", "system", "value", "uncertainty", "unit", "defined", "note",
+                                   "upper_limit"]
     sheet = frame[frame.system == "datasheet"].set_index("symbol")
     assert sheet.loc["N", "value"] == pytest.approx(0.6, rel=1e-9)
     assert sheet.loc["B", "value"] == pytest.approx(3.6, rel=1e-9)

@@ -1,0 +1,669 @@
+"""Efficient generalized-method-of-moments fit of gyro noise models to Allan variances.
+
+The Allan variances at octave cluster times (twice the Haar wavelet variances)
+are the moments; a noise model predicts them (eq. 1 of
+:mod:`gyrolab.noise_models`) and predicts their covariance (eq. 2 there). The
+estimate minimises
+
+    J(theta) = (v - nu(theta))^T Sigma^-1 (v - nu(theta))                     (G1)
+
+with v the measured Allan variances, nu(theta) the model's and Sigma the
+covariance of v *computed for the model being fitted*, iterated: a fit with
+relative weights, Sigma from it, refit, Sigma again, ... (Hansen 1982's
+efficient GMM; for wavelet variances this is the GMWM of Guerrier, Skaloud,
+Stebler & Victoria-Feser, JASA 108, 2013, with the exact finite-sample Sigma of
+a Gaussian model in place of their bootstrap or asymptotic one). Fitting in
+variance space, not log space, avoids the bias of log-space fits (Vernotte &
+Lantz, IEEE TUFFC 59, 2012); using all cluster times with the efficient weights
+is what makes the estimate consistent and efficient, which plain least squares
+on the Allan variance is not (Guerrier, Molinari & Stebler, IEEE SPL 23(5), 2016).
+
+Coefficients enter nu linearly, so for given time constants (LP's filter, the
+Gauss-Markov correlation times) the minimum of (G1) over non-negative
+coefficients is a non-negative least-squares problem in the whitened space
+(``L^-1 v`` with ``Sigma = L L^T``); the time constants are found by a grid
+search on log T followed by Nelder-Mead.
+
+Uncertainties (G2): the sandwich of the efficient GMM, ``Cov(theta) = (D^T
+Sigma^-1 D)^-1`` with D the Jacobian of nu at the estimate (over the free
+parameters: coefficients above 0 and log time constants), multiplied by
+``J / dof`` when the J test rejects the model at 5 % (Hansen's J ~ chi2(dof)
+under a correct model, dof = points - free parameters). A term at its bound
+gets a one-sided 95 % upper limit instead (G3): the unconstrained
+generalized-least-squares estimate a_u of its coefficient, with the others held
+at the fit, and its standard error s, give ``a_UL = max(a_u, 0) + 1.645 s``.
+
+Model selection (G4): the candidates differ in structure (roll-off, Gauss-Markov
+terms, Q); B and K are in all of them, bounded at 0. The one with the lowest
+``J + 4.6 p`` (p free parameters: a Gauss-Markov term or the low-pass, 2
+parameters, must lower J by 9.2, the 1 % point of chi2(2)) is chosen. Candidates are ranked first under
+one common weight matrix (that of the richest model), the best few are then
+iterated with their own; every candidate's score is kept.
+
+Short-tau roll-off: modelled by ``LP`` (white noise through a first-order
+low-pass, which is what a DLPF does to the ARW; optionally plus white noise
+added after the filter, e.g. output rounding, LSB^2 dt / 12) and, when even the
+selected model is rejected (J test p < 1 %), the shortest cluster times are
+dropped one at a time (at most to tau = 64 dt) until it is not: the result
+records the tau_min used and why.
+
+Public API
+----------
+fit_gmm(tau, avar, n_samples, dt, ...) -> GmmFit
+octave_avar(rate, dt) -> (tau, avar)   (the moments, without confidence intervals)
+GmmFit, Candidate, Component
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, stats
+
+from . import _kernels
+from ._validate import as_samples, positive
+from .errors import GyrolabError, InputError
+from .noise_models import TIMED_KINDS, CovarianceGrid, mean_avar
+
+__all__ = ["Candidate", "Component", "GmmFit", "fit_gmm", "octave_avar", "DEFAULT_TERMS"]
+
+#: The IEEE Std 952 terms considered by default (Q only where the data show its slope, R on request).
+DEFAULT_TERMS = ("Q", "N", "B", "K")
+#: Penalty per free parameter in the selection criterion J + PENALTY * p (G4): a Gauss-Markov term or
+#: the low-pass (2 parameters each) must lower J by 9.2, the 1 % point of chi2(2); Q by 4.6.
+PENALTY = 0.5 * float(stats.chi2.isf(0.01, 2))
+#: Level of the J test below which the model is rejected and its covariance inflated (G2).
+REJECT_LEVEL = 0.05
+#: Level below which the roll-off rule drops the shortest cluster time.
+ROLLOFF_LEVEL = 0.01
+#: The roll-off rule never starts the fit above this many samples.
+ROLLOFF_MAX_M = 64
+#: GMM iterations (Sigma from the last fit, refit).
+ITERATIONS = 2
+#: Candidates iterated with their own weights after the common-weight ranking.
+FINALISTS = 2
+#: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
+MAX_M_FRACTION = 0.25
+_Z95 = stats.norm.ppf(0.95)  # one-sided 95 %: 1.645
+_LOG_LP = (-1.5, 1.7)  # LP time constant search range, log10(T/dt): 0.03 dt ... 50 dt (a DLPF, not a bump)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate model and its score.
+
+    Attributes
+    ----------
+    name : str
+        Components joined by "+", e.g. "LP+N+B+K".
+    J : float
+        GMM objective (G1) at the fit, with the model's own weights (or the
+        common ones, if it was not a finalist: see `own_weights`).
+    dof : int
+        Points minus free parameters.
+    p_value : float
+        chi2 survival function of J at dof.
+    criterion : float
+        ``J + ln(L) * free parameters`` (G4).
+    own_weights : bool
+        Whether J used the candidate's own iterated Sigma.
+    """
+
+    name: str
+    J: float
+    dof: int
+    p_value: float
+    criterion: float
+    own_weights: bool
+
+
+@dataclass(frozen=True)
+class Component:
+    """One fitted noise component.
+
+    Attributes
+    ----------
+    kind : str
+        "Q", "N", "B", "K", "R", "GM" or "LP" (see :mod:`gyrolab.noise_models`).
+    coefficient : float
+        Its coefficient a (Q^2, N^2, B^2, K^2, R^2, GM variance, LP white level
+        N_f^2). [rate unit^2 s^-n]
+    coefficient_error : float or None
+        1 sigma (G2); None at the bound.
+    tc : float or None
+        GM correlation time or LP time constant. [s]
+    tc_error : float or None
+        Its 1 sigma. [s]
+    """
+
+    kind: str
+    coefficient: float
+    coefficient_error: float | None
+    tc: float | None = None
+    tc_error: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class GmmFit:
+    """Result of :func:`fit_gmm`.
+
+    Attributes
+    ----------
+    model : str
+        The selected model, e.g. "LP+N+B+K+GM".
+    components : tuple of Component
+    covariance : ndarray
+        Covariance (G2) of the free parameters, in the order of `free`.
+    free : tuple of (int, str)
+        (component index, "a" or "logtc") of each free parameter.
+    J, dof, p_value : float, int, float
+        J test of the selected model (own weights).
+    inflation : float
+        Factor applied to the covariance (J/dof when rejected at 5 %, else 1).
+    tau, avar : ndarray
+        The points fitted. [s], [rate unit^2]
+    sigma : ndarray
+        Sigma (eq. 2) of those points under the fitted model. [rate unit^4]
+    tau_min : float
+        Shortest cluster time fitted. [s]
+    rolloff : str
+        How the short-tau roll-off was handled.
+    candidates : tuple of Candidate
+    upper_limits : dict of str -> float
+        One-sided 95 % upper limit (G3) of the coefficient of each term that is
+        absent or at its bound. [rate unit^2 s^-n]
+    dt : float
+    n_samples : int
+    """
+
+    model: str
+    components: tuple
+    covariance: np.ndarray
+    free: tuple
+    J: float
+    dof: int
+    p_value: float
+    inflation: float
+    tau: np.ndarray
+    avar: np.ndarray
+    sigma: np.ndarray
+    tau_min: float
+    rolloff: str
+    candidates: tuple
+    upper_limits: dict
+    dt: float
+    n_samples: int
+    notes: tuple = field(default=())
+
+    def mean(self, tau):
+        """Model Allan variance at `tau` (eq. 1 of :mod:`gyrolab.noise_models`). [rate unit^2]"""
+        return sum(self.component_means(tau).values())
+
+    def component_means(self, tau):
+        """Each component's Allan variance at `tau`, keyed "N", "B", ..., "GM1", "GM2". [rate unit^2]"""
+        tau = np.asarray(tau, dtype=np.float64)
+        out = {}
+        gm = 0
+        for c in self.components:
+            key = c.kind
+            if c.kind == "GM":
+                gm += 1
+                key = f"GM{gm}"
+            out[key] = mean_avar(c.kind, tau, self.dt, c.tc, c.coefficient)
+        return out
+
+    def coefficient(self, kind):
+        """Summed coefficient of a kind (N: the white level, LP's included), and its 1 sigma (or None)."""
+        idx = [i for i, c in enumerate(self.components) if c.kind == kind or (kind == "N" and c.kind == "LP")]
+        if not idx:
+            return 0.0, None
+        value = sum(self.components[i].coefficient for i in idx)
+        pos = [self.free.index((i, "a")) for i in idx if (i, "a") in self.free]
+        if not pos:
+            return value, None
+        var = float(np.sum(self.covariance[np.ix_(pos, pos)]))
+        return value, math.sqrt(max(var, 0.0))
+
+
+# ---------------------------------------------------------------------------
+# Moments
+# ---------------------------------------------------------------------------
+
+
+def octave_avar(rate, dt):
+    """Overlapping Allan variance at m = 1, 2, 4, ... <= n/4 (NIST SP 1065 eq. 11), the GMM's moments.
+
+    The same computation as :func:`gyrolab.allan.allan_deviation` (same
+    kernels), without the noise identification and confidence intervals the
+    GMM does not need (its weights come from the model).
+
+    Parameters
+    ----------
+    rate : array_like, shape (n,)
+        Rate samples. [u, e.g. deg/s]
+    dt : float
+        Sample period. [s]
+
+    Returns
+    -------
+    tau : ndarray
+        [s]
+    avar : ndarray
+        [u^2]
+    """
+    y = as_samples(rate, "rate", min_len=16)
+    dt = positive(dt, "dt", "s")
+    n = y.size
+    ms = 2 ** np.arange(int(math.floor(math.log2(MAX_M_FRACTION * n))) + 1, dtype=np.int64)
+    S = np.empty(n + 1)
+    _kernels.centred_cumsum(y, float(np.mean(y)), S)
+    sums = _kernels.second_difference_sums(S, ms, True)
+    return ms * dt, sums / (2.0 * ms.astype(np.float64) ** 2 * (n - 2 * ms + 1))
+
+
+def _octave_subset(ms, n):
+    """Indices of a subset of cluster sizes about an octave apart (ratio >= 1.9), m <= n/4."""
+    keep = []
+    last = 0
+    for i, m in enumerate(ms):
+        if m > MAX_M_FRACTION * n:
+            break
+        if not keep or m >= 1.9 * last:
+            keep.append(i)
+            last = m
+    return np.array(keep, dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------
+# One model
+# ---------------------------------------------------------------------------
+
+
+class _Problem:
+    """The data of one fit: points, grid (for Sigma) and the whitening of the current weights."""
+
+    def __init__(self, ms, avar, n, dt):
+        self.ms = ms
+        self.tau = ms * dt
+        self.v = avar
+        self.n = n
+        self.dt = dt
+        self.grid = CovarianceGrid(ms, n, dt)
+        self._design_cache = {}
+
+    def column(self, kind, tc):
+        key = (kind, tc)
+        col = self._design_cache.get(key)
+        if col is None:
+            col = mean_avar(kind, self.tau, self.dt, tc)
+            if len(self._design_cache) < 4096:
+                self._design_cache[key] = col
+        return col
+
+    def design(self, kinds, tcs):
+        return np.column_stack([self.column(k, t) for k, t in zip(kinds, tcs)])
+
+
+def _whitener(sigma):
+    """Inverse Cholesky factor Li with Li Sigma Li^T = I (scaled for conditioning)."""
+    d = np.sqrt(np.diag(sigma))
+    corr = sigma / np.outer(d, d)
+    L = np.linalg.cholesky(corr + 1e-12 * np.eye(d.size))
+    return np.linalg.solve(L, np.diag(1.0 / d))
+
+
+def _diag_whitener(prob):
+    """Relative weights for the first pass: var(v_m) ~ 2 v_m^2 * 1.5 m / T_m (white-noise edf)."""
+    terms = prob.n - 2 * prob.ms + 1
+    var = 2.0 * prob.v**2 * np.maximum(1.5 * prob.ms / terms, 1.0 / terms)
+    return np.diag(1.0 / np.sqrt(var))
+
+
+def _nnls(A, b):
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    sol, rnorm = optimize.nnls(A / scale, b, maxiter=50 * A.shape[1])
+    return sol / scale, rnorm * rnorm
+
+
+def _tc_bounds(kind, prob):
+    """log10 bounds of a time constant [s]."""
+    dt = prob.dt
+    if kind == "LP":
+        return math.log10(dt) + _LOG_LP[0], math.log10(dt) + _LOG_LP[1]
+    return math.log10(2.0 * prob.tau[0]), math.log10(prob.n * dt)
+
+
+def _solve(kinds, prob, Wh, start=None):
+    """Minimise (G1) under whitening Wh over non-negative coefficients and (log) time constants."""
+    timed = [i for i, k in enumerate(kinds) if k in TIMED_KINDS]
+    y = Wh @ prob.v
+
+    def inner(logtc):
+        tcs = [None] * len(kinds)
+        for j, i in enumerate(timed):
+            tcs[i] = 10.0 ** logtc[j]
+        a, J = _nnls(Wh @ prob.design(kinds, tcs), y)
+        return J, a, tcs
+
+    if not timed:
+        J, a, tcs = inner([])
+        return a, tcs, J
+    bounds = [_tc_bounds(kinds[i], prob) for i in timed]
+    if start is not None:
+        best = np.array([math.log10(start[i]) for i in timed])
+        bestJ = inner(best)[0]
+    else:
+        axes = [np.linspace(lo, hi, 13 if len(timed) == 1 else 9) for lo, hi in bounds]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        pts = np.column_stack([m.ravel() for m in mesh])
+        if len(timed) > 1:  # GM correlation times ordered: count each pair once
+            gms = [j for j, i in enumerate(timed) if kinds[i] == "GM"]
+            ok = np.ones(len(pts), dtype=bool)
+            for a_, b_ in zip(gms[:-1], gms[1:]):
+                ok &= pts[:, a_] < pts[:, b_]
+            pts = pts[ok]
+        Js = np.array([inner(p)[0] for p in pts])
+        best = pts[int(np.argmin(Js))]
+        bestJ = float(Js.min())
+    lo = np.array([b[0] for b in bounds])
+    hi = np.array([b[1] for b in bounds])
+
+    def f(x):
+        return inner(np.clip(x, lo, hi))[0]
+
+    res = optimize.minimize(f, best, method="Nelder-Mead",
+                            options={"xatol": 1e-4, "fatol": 1e-9 * max(1.0, bestJ), "maxiter": 400})
+    x = np.clip(res.x, lo, hi) if res.fun <= bestJ else best
+    J, a, tcs = inner(x)
+    return a, tcs, J
+
+
+def _components(kinds, a, tcs):
+    return [(k, float(ai), t) for k, ai, t in zip(kinds, a, tcs)]
+
+
+def _jacobian(kinds, a, tcs, prob):
+    """d nu / d theta for free parameters: coefficients a_j > 0 and log time constants of active timed ones."""
+    cols, free = [], []
+    for i, (k, ai, t) in enumerate(zip(kinds, a, tcs)):
+        if ai > 0:
+            cols.append(prob.column(k, t))
+            free.append((i, "a"))
+    for i, (k, ai, t) in enumerate(zip(kinds, a, tcs)):
+        if k in TIMED_KINDS and ai > 0:
+            h = 1e-4
+            up = mean_avar(k, prob.tau, prob.dt, t * math.exp(h), ai)
+            dn = mean_avar(k, prob.tau, prob.dt, t * math.exp(-h), ai)
+            cols.append((up - dn) / (2.0 * h))
+            free.append((i, "logtc"))
+    D = np.column_stack(cols) if cols else np.zeros((prob.tau.size, 0))
+    return D, free
+
+
+@dataclass
+class _ModelFit:
+    kinds: tuple
+    a: np.ndarray
+    tcs: list
+    J: float
+    sigma: np.ndarray | None
+    Wh: np.ndarray
+
+    @property
+    def n_free(self):
+        return int(np.sum(self.a > 0)) + sum(1 for k, ai in zip(self.kinds, self.a) if k in TIMED_KINDS and ai > 0)
+
+
+def _iterate(kinds, prob, Wh, start=None, iterations=ITERATIONS):
+    """Efficient GMM: fit, Sigma for that fit, refit, ...; returns the last fit with its own Sigma and J."""
+    a, tcs, J = _solve(kinds, prob, Wh, start)
+    sigma = None
+    for _ in range(iterations):
+        if not np.any(a > 0):
+            break
+        sigma = prob.grid.covariance(_components(kinds, a, tcs))
+        Wh = _whitener(sigma)
+        a, tcs, J = _solve(kinds, prob, Wh, tcs if any(k in TIMED_KINDS for k in kinds) else None)
+    if np.any(a > 0):  # J with the Sigma of the final estimate
+        sigma = prob.grid.covariance(_components(kinds, a, tcs))
+        Wh = _whitener(sigma)
+        r = Wh @ (prob.v - prob.design(kinds, tcs) @ a)
+        J = float(r @ r)
+    return _ModelFit(tuple(kinds), a, tcs, J, sigma, Wh)
+
+
+def _name(kinds):
+    return "+".join(kinds)
+
+
+def _candidates(terms, steep, lp, max_gm):
+    """The candidate models (G4): roll-off (none / LP / LP + white after it) x 0..max_gm Gauss-Markov terms,
+    each with and without Q where the slope shows it. B, K (and R) are in every candidate: their presence
+    is decided by the non-negativity bound and reported as an upper limit, not by selection (selecting
+    them would bias the terms that survive upwards)."""
+    out = []
+    rolls = [("N",), ("LP",), ("LP", "N")] if lp else [("N",)]
+    power = tuple(t for t in ("B", "K", "R") if t in terms)
+    for roll in rolls:
+        for g in range(max_gm + 1 if "GM" in terms else 1):
+            base = roll + power + ("GM",) * g
+            out.append(base)
+            if "Q" in terms and steep:
+                out.append(("Q",) + base)
+    return out
+
+
+def _score(J, n_free):
+    return J + PENALTY * n_free
+
+
+def _select(prob, terms, steep, lp, max_gm):
+    """Rank every candidate under the richest model's Sigma, iterate the best few with their own (G4)."""
+    cands = _candidates(terms, steep, lp, max_gm)
+    richest = max(cands, key=len)
+    pilot = _iterate(richest, prob, _diag_whitener(prob), iterations=1)
+    W_common = pilot.Wh if pilot.sigma is not None else _diag_whitener(prob)
+    L = prob.tau.size
+    first = []
+    for kinds in cands:
+        a, tcs, J = _solve(kinds, prob, W_common)
+        fit = _ModelFit(tuple(kinds), a, tcs, J, None, W_common)
+        first.append((_score(J, fit.n_free), kinds, fit))
+    first.sort(key=lambda t: t[0])
+    scores = {}
+    for crit, kinds, fit in first:
+        scores[_name(kinds)] = Candidate(_name(kinds), fit.J, L - fit.n_free,
+                                         float(stats.chi2.sf(fit.J, max(L - fit.n_free, 1))), crit, False)
+    finals = []
+    for crit, kinds, fit in first[:FINALISTS]:
+        own = _iterate(kinds, prob, W_common, start=fit.tcs if any(k in TIMED_KINDS for k in kinds) else None)
+        dof = L - own.n_free
+        c = _score(own.J, own.n_free)
+        scores[_name(kinds)] = Candidate(_name(kinds), own.J, dof, float(stats.chi2.sf(own.J, max(dof, 1))), c, True)
+        finals.append((c, own))
+    finals.sort(key=lambda t: t[0])
+    best = finals[0][1]
+    ranked = tuple(sorted(scores.values(), key=lambda c: (not c.own_weights, c.criterion)))
+    return best, ranked
+
+
+# ---------------------------------------------------------------------------
+# Public entry
+# ---------------------------------------------------------------------------
+
+
+def _steep_start(tau, v):
+    """Whether the Allan deviation falls faster than white noise at the shortest taus (slope < -0.75)."""
+    if tau.size < 2:
+        return False
+    slope = 0.5 * math.log(v[1] / v[0]) / math.log(tau[1] / tau[0])
+    return slope < -0.75
+
+
+def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rolloff="auto", max_gm=1):
+    """Fit the noise model to overlapping Allan variances by efficient GMM, with model selection.
+
+    Parameters
+    ----------
+    tau : array_like
+        Cluster times, whole multiples of dt. [s]
+    avar : array_like
+        Overlapping Allan variances at `tau` (NIST SP 1065 eq. 11). [u^2, e.g. (deg/s)^2]
+    n_samples : int
+        Length of the rate record they came from.
+    dt : float
+        Sample period. [s]
+    terms : sequence of {"Q", "N", "B", "K", "R", "GM"}
+        Terms the candidates may contain. N (white, or its low-passed form LP)
+        is always present; Q enters only where the Allan deviation falls with a
+        slope steeper than -3/4 at the shortest taus (angle quantisation's -1;
+        rounding of a *rate* adds white rate noise instead); R (rate ramp)
+        only when asked for.
+    rolloff : {"auto", "model", "exclude", "none"}
+        ``"auto"`` (default): candidates with and without LP, then the exclusion
+        rule when even the selected model is rejected; ``"model"``: LP
+        candidates, no exclusion; ``"exclude"``: no LP, exclusion rule;
+        ``"none"``: neither.
+
+    max_gm : int, default 1
+        Most Gauss-Markov terms in a candidate.
+
+    Returns
+    -------
+    GmmFit
+
+    Raises
+    ------
+    GyrolabError
+        Unknown terms or rolloff; n_samples or dt not positive.
+    InputError
+        Fewer than 4 usable points, or non-positive Allan variances.
+    """
+    dt = positive(dt, "dt", "s")
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 4:
+        raise GyrolabError(f"n_samples must be a whole number >= 4, got {n_samples!r}")
+    n = int(n_samples)
+    allowed = ("Q", "N", "B", "K", "R", "GM")
+    terms = tuple(terms)
+    for t in terms:
+        if t not in allowed:
+            raise GyrolabError(f"unknown noise term {t!r}; choose from {', '.join(map(repr, allowed))}")
+    if rolloff not in ("auto", "model", "exclude", "none"):
+        raise GyrolabError(f"unknown rolloff {rolloff!r}; choose 'auto', 'model', 'exclude' or 'none'")
+    tau = np.asarray(tau, dtype=np.float64)
+    v = np.asarray(avar, dtype=np.float64)
+    if tau.shape != v.shape or tau.ndim != 1:
+        raise InputError(f"tau and avar must be 1-D arrays of one length, got {tau.shape} and {v.shape}")
+    order = np.argsort(tau)
+    tau, v = tau[order], v[order]
+    ms_all = np.round(tau / dt).astype(np.int64)
+    if np.any(np.abs(ms_all * dt - tau) > 1e-6 * tau) or np.any(ms_all < 1):
+        raise InputError("tau must be whole multiples of dt", "pass the cluster times of the Allan result")
+    keep = _octave_subset(ms_all, n)
+    ms, v = ms_all[keep], v[keep]
+    if ms.size < 4:
+        raise InputError(f"only {ms.size} Allan points about an octave apart with m <= n/4 (need 4)",
+                         "use a longer record")
+    if np.any(~np.isfinite(v)) or np.any(v <= 0):
+        raise InputError("the Allan variance must be positive and finite at every tau", "check the record")
+    steep = "Q" in terms and _steep_start(ms * dt, v)
+    model_lp = rolloff in ("auto", "model")
+    exclude = rolloff in ("auto", "exclude")
+    notes = []
+    prob = _Problem(ms, v, n, dt)
+    fit, cands = _select(prob, terms, steep, model_lp, max_gm)
+    p = _p_value(fit, prob)
+    how = "modelled (LP)" if "LP" in fit.kinds else "none needed (white noise down to the shortest tau)"
+    if not model_lp and not exclude:
+        how = "not handled (rolloff='none')"
+    if exclude and p < ROLLOFF_LEVEL:
+        # the exclusion rule: drop the shortest octaves, one at a time, refitting the selected structure
+        tried = [(0, p)]
+        start = 0
+        while start + 1 < ms.size - 4 and ms[start + 1] <= ROLLOFF_MAX_M:
+            start += 1
+            trial = _Problem(ms[start:], v[start:], n, dt)
+            t_fit = _iterate(fit.kinds, trial, _diag_whitener(trial))
+            tried.append((start, _p_value(t_fit, trial)))
+            if tried[-1][1] >= ROLLOFF_LEVEL:
+                break
+        passed = [t for t in tried if t[1] >= ROLLOFF_LEVEL]
+        start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
+        if start > 0:
+            prob = _Problem(ms[start:], v[start:], n, dt)
+            fit, cands = _select(prob, terms, False, model_lp, max_gm)
+            p = _p_value(fit, prob)
+            how = (f"excluded: tau < {ms[start] * dt:g} s dropped, the selected model being rejected "
+                   f"(J test p < {ROLLOFF_LEVEL:g}) with them"
+                   + ("" if passed else f"; no start up to {ms[len(tried) - 1] * dt:g} s passes, the best kept")
+                   + ("; the low-pass (LP) is modelled above it" if "LP" in fit.kinds else ""))
+    return _finish(fit, cands, prob, p, how, tuple(notes))
+
+
+def _p_value(fit, prob):
+    return float(stats.chi2.sf(fit.J, max(prob.tau.size - fit.n_free, 1)))
+
+
+def _finish(fit, cands, prob, p, how, notes):
+    L = prob.tau.size
+    dof = L - fit.n_free
+    D, free = _jacobian(fit.kinds, fit.a, fit.tcs, prob)
+    Wd = fit.Wh @ D
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        info = Wd.T @ Wd
+    scale = np.sqrt(np.diag(info))
+    scale[scale == 0] = 1.0
+    cov = np.linalg.pinv(info / np.outer(scale, scale)) / np.outer(scale, scale)
+    inflation = 1.0
+    if dof > 0 and p < REJECT_LEVEL:
+        inflation = fit.J / dof
+    cov = cov * inflation
+    comps = []
+    for i, (k, ai, t) in enumerate(zip(fit.kinds, fit.a, fit.tcs)):
+        se = tc_se = None
+        if (i, "a") in free:
+            j = free.index((i, "a"))
+            se = math.sqrt(max(cov[j, j], 0.0))
+        if (i, "logtc") in free:
+            j = free.index((i, "logtc"))
+            tc_se = t * math.sqrt(max(cov[j, j], 0.0))
+        comps.append(_component(k, float(ai), se, t, tc_se))
+    upper = _upper_limits(fit, prob, D, free, inflation)
+    return GmmFit(
+        model=_name(fit.kinds), components=tuple(comps), covariance=cov, free=tuple(free), J=float(fit.J),
+        dof=int(dof), p_value=float(p), inflation=float(inflation), tau=prob.tau.copy(), avar=prob.v.copy(),
+        sigma=fit.sigma, tau_min=float(prob.tau[0]), rolloff=how, candidates=cands, upper_limits=upper,
+        dt=prob.dt, n_samples=prob.n, notes=notes,
+    )
+
+
+def _component(kind, a, se, tc, tc_se):
+    return Component(kind, a, se, tc, tc_se)
+
+
+def _upper_limits(fit, prob, D, free, inflation):
+    """One-sided 95 % upper limits (G3) for N, B, K (and Q, R if fitted) where absent or at the bound."""
+    out = {}
+    present = {k for k, ai in zip(fit.kinds, fit.a) if ai > 0}
+    if "LP" in present:
+        present.add("N")
+    r = prob.v - prob.design(fit.kinds, fit.tcs) @ fit.a
+    for kind in ("Q", "N", "B", "K", "R"):
+        if kind in present or (kind in ("Q", "R") and kind not in fit.kinds):
+            continue
+        col = prob.column(kind, None)
+        A = fit.Wh @ np.column_stack([D, col])
+        scale = np.linalg.norm(A, axis=0)
+        scale[scale == 0] = 1.0
+        As = A / scale
+        info_inv = np.linalg.pinv(As.T @ As)
+        delta = info_inv @ (As.T @ (fit.Wh @ r))
+        a_u = delta[-1] / scale[-1]
+        s = math.sqrt(max(info_inv[-1, -1] * inflation, 0.0)) / scale[-1]
+        out[kind] = float(max(a_u, 0.0) + _Z95 * s)
+    return out

@@ -1,0 +1,366 @@
+"""Gyro noise components, their exact Allan variances and the covariance of the estimated ones.
+
+Every component is described by one function: the generalised covariance
+``G(h)`` of the *angle* (the integrated rate, ``X(t) = int_0^t omega``), so that
+for any two contrasts ``sum_p alpha_p X(t_p)`` and ``sum_q beta_q X(s_q)`` whose
+weights annihilate constants and straight lines (as the second differences of the
+Allan variance do) ``Cov = sum_pq alpha_p beta_q G(t_p - s_q)`` (Matheron's
+intrinsic random functions; for white rate noise this is the familiar
+``G = -D/2`` with the structure function ``D(h) = E[(X(t+h) - X(t))^2]``). Two
+things follow from G alone:
+
+- the mean of the overlapping Allan variance at ``tau = m dt``,
+  ``E[sigma^2(tau)] = (6 G(0) - 8 G(tau) + 2 G(2 tau)) / (2 tau^2)`` (eq. 1 below);
+- the covariance of two estimated Allan variances (eq. 2 below), because each is
+  the mean of the squares of a Gaussian filtered sequence.
+
+Components (IEEE Std 952-1997 Annex C; coefficients ``a`` are the variances the
+fit estimates, rate in [u] = e.g. deg/s):
+
+====== ================================ ============================== ==========================
+kind   process                          G(h)                            E sigma^2(tau)
+====== ================================ ============================== ==========================
+``Q``  angle quantisation, white angle  ``a [h = 0]``, a = Q^2 [u^2 s^2] ``3 a / tau^2``
+``N``  white rate (ARW), PSD N^2        ``-a |h| / 2``, a = N^2           ``a / tau``
+``B``  flicker rate, PSD B^2/(2 pi f)   ``a h^2 ln|h| / (2 pi)``          ``(2 ln 2 / pi) a``
+``K``  random-walk rate, PSD K^2/(2pi f)^2 ``a |h|^3 / 12``               ``a tau / 3``
+``R``  rate ramp (deterministic)        (none: adds no variance)        ``a tau^2 / 2``
+``GM`` first-order Gauss-Markov, var a, (eq. 3)                         (from eq. 1)
+       correlation time T [s]
+``LP`` white noise N_f^2 through a      (eq. 4)                         -> a / tau for tau >> T
+       first-order low-pass of time
+       constant T [s]
+====== ================================ ============================== ==========================
+
+The flicker and random-walk forms are those of interval-averaged continuous
+processes, which gyrolab's simulator produces exactly; ``GM`` and ``LP`` are the
+discrete AR(1) sequence ``y_k = phi y_{k-1} + e_k``, ``phi = exp(-dt/T)``, exactly:
+its rate autocovariance ``a phi^|k|`` gives the variance of a sum of n samples
+``V(n) = a [n (1+phi)/(1-phi) - 2 phi (1 - phi^n)/(1-phi)^2]`` and
+``G(h) = -dt^2 V(|h|/dt) / 2`` (eq. 3), rewritten without its quadratic part
+(which every contrast annihilates) so that long correlation times lose no
+precision. ``LP`` is the same AR(1) with ``a = N_f^2 (1-phi) / ((1+phi) dt)``,
+i.e. white noise of level N_f through ``y_k = phi y_{k-1} + (1-phi) x_k``: the
+sensor's DLPF, whose Allan variance tends to ``N_f^2 / tau`` (eq. 4).
+
+Covariance (eq. 2). The overlapping estimate at cluster size m is
+``hat sigma^2(m) = (1/T_m) sum_{i<T_m} z_{m,i}^2`` with ``T_m = n - 2m + 1`` and
+``z_{m,i} = (X_{i+2m} - 2 X_{i+m} + X_i) / (sqrt 2 tau)``. For a Gaussian process
+``Cov(z^2, w^2) = 2 Cov(z, w)^2`` (Isserlis), so, exactly for the finite record,
+
+    Cov(hat sigma^2(m_a), hat sigma^2(m_b))
+        = 2 / (T_a T_b) sum_k n_ab(k) c_ab(k)^2,
+    c_ab(k) = Cov(z_{a,i}, z_{b,i+k}) = sum_pq alpha_p alpha_q G(k dt + q tau_b - p tau_a) / (2 tau_a tau_b),
+
+with ``alpha = (1, -2, 1)`` and ``n_ab(k)`` the number of index pairs (i, i + k)
+inside both sums. This is the time-domain (Parseval) form of Percival & Walden
+(2000, ch. 8)'s ``2/M int |H_a(f)|^2 |H_b(f)|^2 S(f)^2 df``, with the finite
+number of terms kept exactly. The sum over k is evaluated exactly term by term
+where the filters are short (``2 (m_a + m_b) <= EXACT_LAGS``) and otherwise by
+Gauss-Legendre quadrature of the piecewise-smooth summand on panels that break
+at every kink of c_ab (the lags ``p m_a - q m_b``) and at the kinks of n_ab, graded
+towards them; long-memory components (B, GM, LP) add their tails up to the ends of
+the record. Q's delta-shaped G only enters the exactly-summed pairs (beyond them
+its share of the variance is below (3 Q^2 / tau^2) / (N^2 / tau) ~ 1e-3 of N's
+for any real gyro) and R, deterministic, enters none. ``tests/test_gmm.py``
+checks eq. 2 against the empirical covariance of simulated records.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _gmm_kernels
+
+__all__ = [
+    "KINDS",
+    "LINEAR_KINDS",
+    "TIMED_KINDS",
+    "EXACT_LAGS",
+    "generalised_covariance",
+    "mean_avar",
+    "avar_covariance",
+    "CovarianceGrid",
+]
+
+#: Every component kind (see the module docstring).
+KINDS = ("Q", "N", "B", "K", "R", "GM", "LP")
+#: Kinds whose Allan variance is a power law with a fixed shape (one coefficient).
+LINEAR_KINDS = ("Q", "N", "B", "K", "R")
+#: Kinds with a time constant T [s] besides their coefficient.
+TIMED_KINDS = ("GM", "LP")
+#: Pairs whose two filters span at most this many lags are summed exactly.
+EXACT_LAGS = 512
+
+_ALPHA = np.array([1.0, -2.0, 1.0])
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
+_GRADE = 8.0  # panel widths grow by this factor away from each kink
+_TAIL_GROWTH = 4.0  # and by this factor along the long-memory tails
+_LONG_MEMORY = ("B", "GM", "LP")
+
+
+def _e3(z):
+    """exp(-z) - 1 + z - z^2/2 for z >= 0, without cancellation (Taylor series below 0.1)."""
+    z = np.asarray(z, dtype=np.float64)
+    out = np.empty_like(z)
+    small = z < 0.1
+    zs = z[small]
+    out[small] = zs**3 * (-1.0 / 6.0 + zs * (1.0 / 24.0 + zs * (-1.0 / 120.0 + zs * (1.0 / 720.0 + zs * (
+        -1.0 / 5040.0 + zs / 40320.0)))))
+    zl = z[~small]
+    out[~small] = np.expm1(-zl) + zl - 0.5 * zl * zl
+    return out
+
+
+def _ar1_parts(dt, tc):
+    """(phi, 1 - phi, c1 = 1 - phi^2 - 2 phi u) for u = dt/tc, all without cancellation."""
+    u = dt / tc
+    phi = math.exp(-u)
+    one_minus = -math.expm1(-u)
+    if u < 1e-3:
+        c1 = u**3 / 3.0 - u**4 / 3.0 + 11.0 * u**5 / 60.0 - 13.0 * u**6 / 180.0
+    else:
+        c1 = -math.expm1(-2.0 * u) - 2.0 * u * phi
+    return phi, one_minus, c1
+
+
+def generalised_covariance(kind, a, h, dt, tc=None):
+    """Generalised covariance G(h) of the angle for one noise component (module docstring's table).
+
+    Parameters
+    ----------
+    kind : {"Q", "N", "B", "K", "R", "GM", "LP"}
+    a : float
+        The component's coefficient: Q^2 [u^2 s^2], N^2 [u^2 s], B^2 [u^2],
+        K^2 [u^2 / s], R^2 [u^2 / s^2], GM variance [u^2], LP white level
+        N_f^2 [u^2 s] (u: the rate's unit).
+    h : array_like
+        Lags. [s]
+    dt : float
+        Sample period. [s]
+    tc : float, optional
+        Correlation time of GM, time constant of LP. [s]
+
+    Returns
+    -------
+    ndarray
+        G(h) up to a quadratic polynomial in h (which contrasts annihilate). [u^2 s^2]
+    """
+    h = np.abs(np.asarray(h, dtype=np.float64))
+    if kind == "N":
+        return -0.5 * a * h
+    if kind == "B":
+        out = np.zeros_like(h)
+        pos = h > 0
+        out[pos] = a / (2.0 * math.pi) * h[pos] ** 2 * np.log(h[pos])
+        return out
+    if kind == "K":
+        return a * h**3 / 12.0
+    if kind == "Q":
+        return np.where(h < 0.5 * dt, a, 0.0)
+    if kind == "R":
+        return np.zeros_like(h)
+    phi, one_minus, c1 = _ar1_parts(dt, tc)
+    x = h / dt
+    bracket = x * c1 + 2.0 * phi * _e3(h / tc)
+    if kind == "GM":  # eq. 3: V(n) with the quadratic term dropped
+        return -0.5 * dt * dt * a / one_minus**2 * bracket
+    if kind == "LP":  # eq. 4: a = N_f^2, AR(1) variance N_f^2 (1 - phi) / ((1 + phi) dt)
+        return -0.5 * dt * a / (one_minus * (1.0 + phi)) * bracket
+    raise ValueError(f"unknown noise component {kind!r}")
+
+
+def mean_avar(kind, tau, dt, tc=None, a=1.0):
+    """Expected overlapping Allan variance of one component (eq. 1), ``(6 G(0) - 8 G(tau) + 2 G(2 tau)) / (2 tau^2)``.
+
+    Parameters
+    ----------
+    kind : str
+        See :func:`generalised_covariance`.
+    tau : array_like
+        Cluster times, whole multiples of dt. [s]
+    dt : float
+        Sample period. [s]
+    tc : float, optional
+        Time constant of GM / LP. [s]
+    a : float, default 1
+        Coefficient (see :func:`generalised_covariance`).
+
+    Returns
+    -------
+    ndarray
+        [u^2]
+    """
+    tau = np.asarray(tau, dtype=np.float64)
+    if kind == "R":
+        return a * tau**2 / 2.0
+    if kind == "B":  # exact for the unlimited 1/f law; avoids log cancellation
+        return np.full(tau.shape, a * 2.0 * math.log(2.0) / math.pi)
+    if kind == "N":
+        return a / tau
+    if kind == "K":
+        return a * tau / 3.0
+    if kind == "Q":
+        return 3.0 * a / tau**2
+    g = lambda h: generalised_covariance(kind, a, h, dt, tc)  # noqa: E731
+    return (6.0 * g(np.zeros_like(tau)) - 8.0 * g(tau) + 2.0 * g(2.0 * tau)) / (2.0 * tau**2)
+
+
+def _graded_edges(breaks, lo, hi):
+    """Panel edges on [lo, hi]: the breakpoints inside, plus points graded (x8) towards each of them."""
+    b = np.unique(np.clip(np.asarray(breaks, dtype=np.float64), lo, hi))
+    b = np.unique(np.concatenate(([lo, hi], b)))
+    edges = [b]
+    for left, right in zip(b[:-1], b[1:]):
+        half = 0.5 * (right - left)
+        g = 1.0
+        while g < half:
+            edges.append(np.array([left + g, right - g]))
+            g *= _GRADE
+    return np.unique(np.concatenate(edges))
+
+
+def _geometric_edges(start, end, first):
+    """Edges from start to end (start < end) with widths first, 4 first, 16 first, ..."""
+    if end <= start:
+        return np.array([start])
+    widths = first * _TAIL_GROWTH ** np.arange(0, 40)
+    pts = start + np.cumsum(np.concatenate(([0.0], widths)))
+    pts = pts[pts < end]
+    return np.concatenate((pts, [end]))
+
+
+def _gauss(edges):
+    a, b = edges[:-1], edges[1:]
+    half = 0.5 * (b - a)
+    x = (0.5 * (a + b))[:, None] + half[:, None] * _GL_X[None, :]
+    w = half[:, None] * _GL_W[None, :]
+    return x.ravel(), w.ravel()
+
+
+def _pair_nodes(ma, mb, ta, tb, long_memory):
+    """Lags k (real) and weights w * n_ab(k) so that sum_nodes weight f(k) ~ sum_k n_ab(k) f(k).
+
+    ma <= mb, so ta >= tb; n_ab(k) = tb - k (k >= 0), tb (tb - ta <= k < 0),
+    ta + k (k < tb - ta), for -(ta - 1) <= k <= tb - 1.
+    """
+    k_lo, k_hi = -(ta - 1), tb - 1
+    c_lo, c_hi = max(-2 * mb, k_lo), min(2 * ma, k_hi)  # where the two filters overlap
+    if 2 * (ma + mb) <= EXACT_LAGS:
+        k = np.arange(c_lo, c_hi + 1, dtype=np.float64)
+        w = np.ones_like(k)
+        core_lo, core_hi = c_lo - 0.5, c_hi + 0.5
+    else:
+        knots = [p * ma - q * mb for p in range(3) for q in range(3)] + [0, tb - ta]
+        k, w = _gauss(_graded_edges(knots, c_lo - 0.5, c_hi + 0.5))
+        core_lo, core_hi = c_lo - 0.5, c_hi + 0.5
+    if long_memory:
+        parts_k, parts_w = [k], [w]
+        right = _geometric_edges(core_hi, k_hi + 0.5, max(1.0, float(ma)))
+        left = -_geometric_edges(-core_lo, -(k_lo - 0.5), max(1.0, float(mb)))[::-1]
+        for e in (right, left):
+            if e.size > 1:
+                kk, ww = _gauss(e)
+                parts_k.append(kk)
+                parts_w.append(ww)
+        k, w = np.concatenate(parts_k), np.concatenate(parts_w)
+    count = np.where(k >= 0, tb - k, np.where(k >= tb - ta, tb, ta + k))
+    return k, w * np.clip(count, 0.0, None)
+
+
+class CovarianceGrid:
+    """The quadrature nodes of eq. 2 for one tau grid and record length, built once and reused.
+
+    Parameters
+    ----------
+    ms : array_like of int
+        Cluster sizes, increasing. [samples]
+    n : int
+        Length of the rate record.
+    dt : float
+        Sample period. [s]
+    """
+
+    def __init__(self, ms, n, dt):
+        self.ms = np.asarray(ms, dtype=np.int64)
+        self.n = int(n)
+        self.dt = float(dt)
+        self.terms = self.n - 2 * self.ms + 1
+        self._nodes = {}
+
+    def nodes(self, long_memory):
+        """(k, weight, offsets, tau_a, tau_b, pairs) for the pairs a <= b, cached."""
+        if long_memory not in self._nodes:
+            L = self.ms.size
+            pairs, ks, ws = [], [], []
+            for i in range(L):
+                for j in range(i, L):
+                    k, w = _pair_nodes(int(self.ms[i]), int(self.ms[j]), int(self.terms[i]), int(self.terms[j]),
+                                       long_memory)
+                    pairs.append((i, j))
+                    ks.append(k)
+                    ws.append(w)
+            offsets = np.concatenate(([0], np.cumsum([k.size for k in ks]))).astype(np.int64)
+            pa = np.array([p[0] for p in pairs])
+            pb = np.array([p[1] for p in pairs])
+            self._nodes[long_memory] = (np.concatenate(ks), np.concatenate(ws), offsets,
+                                        self.ms[pa] * self.dt, self.ms[pb] * self.dt, (pa, pb))
+        return self._nodes[long_memory]
+
+    def covariance(self, components):
+        """Eq. 2 for a model: see :func:`avar_covariance`."""
+        active = [(kind, float(a), tc) for kind, a, tc in components if a > 0 and kind != "R"]
+        long_memory = any(kind in _LONG_MEMORY for kind, _, _ in active)
+        k, w, offsets, tau_a, tau_b, (pa, pb) = self.nodes(long_memory)
+        codes = np.array([_gmm_kernels.CODES[kind] for kind, _, _ in active], dtype=np.int64)
+        coefs = np.array([a for _, a, _ in active], dtype=np.float64)
+        tcs = np.ones(len(active))
+        prefs = np.zeros(len(active))
+        c1s = np.zeros(len(active))
+        phis = np.zeros(len(active))
+        for j, (kind, a, tc) in enumerate(active):
+            if kind in TIMED_KINDS:
+                phi, one_minus, c1 = _ar1_parts(self.dt, tc)
+                tcs[j], c1s[j], phis[j] = tc, c1, phi
+                if kind == "GM":
+                    prefs[j] = -0.5 * self.dt**2 * a / one_minus**2
+                else:
+                    prefs[j] = -0.5 * self.dt * a / (one_minus * (1.0 + phi))
+        sums = _gmm_kernels.pair_sums(k, w, offsets, tau_a, tau_b, self.dt, codes, coefs, tcs, prefs, c1s, phis)
+        L = self.ms.size
+        cov = np.empty((L, L))
+        vals = 2.0 * sums / (self.terms[pa] * self.terms[pb])
+        cov[pa, pb] = vals
+        cov[pb, pa] = vals
+        return cov
+
+
+def avar_covariance(components, ms, n, dt):
+    """Covariance matrix of the overlapping Allan variances of a Gaussian noise model (eq. 2).
+
+    Parameters
+    ----------
+    components : sequence of (kind, a, tc)
+        The model: kind (see :data:`KINDS`), coefficient a (see
+        :func:`generalised_covariance`) and time constant tc [s] (None for the
+        power-law kinds).
+    ms : array_like of int
+        Cluster sizes, increasing. [samples]
+    n : int
+        Length of the rate record.
+    dt : float
+        Sample period. [s]
+
+    Returns
+    -------
+    ndarray, shape (len(ms), len(ms))
+        ``Cov(hat sigma^2(m_a), hat sigma^2(m_b))``. [u^4]
+
+    Notes
+    -----
+    Repeated evaluations on one grid should use :class:`CovarianceGrid`, which
+    builds the quadrature nodes once.
+    """
+    return CovarianceGrid(ms, n, dt).covariance(components)
