@@ -33,6 +33,9 @@ test: $(STAMP) ## run the whole test suite (this is what CI runs)
 bench: $(STAMP) ## benchmarks against filterpy, allantools and papermill, ratios measured in one run
 	$(PY) -m bench
 
+validate: $(STAMP) ## noise-term estimator over many seeds: covariance vs Monte Carlo, coverage table (minutes)
+	$(PY) -m validate
+
 # ---------------------------------------------------------------------------
 # The report: one papermill run per notebook, a file-based graph.
 # Each notebook's outputs (executed .ipynb, .html, figures, values file) land in
@@ -91,4 +94,4 @@ lock: ## re-resolve dependencies and rewrite constraints.txt (needs the network)
 clean: ## remove build products and the report (keeps .venv and data/)
 	rm -rf build $(REPORT_DIR)
 
-.PHONY: help venv test bench lock clean report data data-verify lab
+.PHONY: help venv test bench validate lock clean report data data-verify lab

@@ -32,22 +32,67 @@ def _e3(z):
 
 
 @njit(cache=True)
-def _g(code, a, h, dt, tc, pref, c1, phi):
-    """Generalised covariance of one component at lag h (see gyrolab.noise_models)."""
-    h = abs(h)
-    if code == 1:
-        return -0.5 * a * h
-    if code == 2:
-        if h > 0.0:
-            return a * _INV_2PI * h * h * math.log(h)
+def _contrast(code, a, x, ta, tb, dt, tc, pref, c1, phi):
+    """sum_pq alpha_p alpha_q G(x + q tb - p ta) for one component, without catastrophic cancellation.
+
+    Outside the overlap of the two filters (x <= -2 tb or x >= 2 ta) the finite-memory kinds give 0
+    exactly, GM / LP give their exponential tail in closed form, and the flicker's h^2 ln|h| its
+    asymptotic ``-2 a ta^2 tb^2 / (2 pi x_c^2)`` beyond 64 spans (x_c = x + tb - ta; the next
+    term is (span / x_c)^2 ~ 2e-4 smaller there).
+    Inside, the nine terms are summed with the polynomial parts that contrasts annihilate removed
+    in whichever form keeps the summands small.
+    """
+    inside = x > -2.0 * tb and x < 2.0 * ta
+    span = 2.0 * (ta + tb)
+    if code == 2:  # flicker
+        xc = x + tb - ta
+        if abs(xc) > 64.0 * span:
+            return -a * _INV_2PI * 2.0 * ta * ta * tb * tb / (xc * xc)  # f''''(x_c) / 4! * sum alpha alpha delta^4
+        scale = max(abs(xc), span)
+        acc = 0.0
+        for p in range(3):
+            ap = 1.0 if p != 1 else -2.0
+            for r in range(3):
+                ar = 1.0 if r != 1 else -2.0
+                h = abs(x + r * tb - p * ta)
+                if h > 0.0:
+                    acc += ap * ar * h * h * math.log(h / scale)
+        return a * _INV_2PI * acc
+    if code == 4 or code == 5:  # Gauss-Markov / low-passed white: pref * (|h|/dt c1 + 2 phi E(|h|/tc))
+        if not inside:
+            d = (x - 2.0 * ta) if x >= 2.0 * ta else (-x - 2.0 * tb)
+            ea = -math.expm1(-ta / tc)
+            eb = -math.expm1(-tb / tc)
+            return pref * 2.0 * phi * math.exp(-d / tc) * ea * ea * eb * eb
+        zmax = (abs(x) + span) / tc
+        acc = 0.0
+        for p in range(3):
+            ap = 1.0 if p != 1 else -2.0
+            for r in range(3):
+                ar = 1.0 if r != 1 else -2.0
+                h = abs(x + r * tb - p * ta)
+                z = h / tc
+                if zmax < 1.0:
+                    e = _e3(z)  # exp(-z) - 1 + z - z^2/2: the series keeps the cubic part exact
+                else:
+                    e = math.exp(-z) + z  # the same up to -1 - z^2/2, which contrasts annihilate
+                acc += ap * ar * ((h / dt) * c1 + 2.0 * phi * e)
+        return pref * acc
+    if not inside:
         return 0.0
-    if code == 3:
-        return a * h * h * h / 12.0
-    if code == 0:
-        if h < 0.5 * dt:
-            return a
-        return 0.0
-    return pref * ((h / dt) * c1 + 2.0 * phi * _e3(h / tc))
+    acc = 0.0
+    for p in range(3):
+        ap = 1.0 if p != 1 else -2.0
+        for r in range(3):
+            ar = 1.0 if r != 1 else -2.0
+            h = abs(x + r * tb - p * ta)
+            if code == 1:
+                acc += ap * ar * (-0.5 * a * h)
+            elif code == 3:
+                acc += ap * ar * (a * h * h * h / 12.0)
+            elif h < 0.5 * dt:  # Q
+                acc += ap * ar * a
+    return acc
 
 
 @njit(cache=True, parallel=True)
@@ -64,12 +109,7 @@ def pair_sums(k, w, offsets, tau_a, tau_b, dt, codes, coefs, tcs, prefs, c1s, ph
             x = k[i] * dt
             c = 0.0
             for j in range(codes.shape[0]):
-                for p in range(3):
-                    ap = 1.0 if p != 1 else -2.0
-                    for r in range(3):
-                        ar = 1.0 if r != 1 else -2.0
-                        c += ap * ar * _g(codes[j], coefs[j], x + r * tb - p * ta, dt, tcs[j], prefs[j],
-                                          c1s[j], phis[j])
+                c += _contrast(codes[j], coefs[j], x, ta, tb, dt, tcs[j], prefs[j], c1s[j], phis[j])
             c *= norm
             acc += w[i] * c * c
         out[q] = acc

@@ -88,7 +88,11 @@ FINALISTS = 2
 #: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
 MAX_M_FRACTION = 0.25
 _Z95 = stats.norm.ppf(0.95)  # one-sided 95 %: 1.645
-_LOG_LP = (-1.5, 1.7)  # LP time constant search range, log10(T/dt): 0.03 dt ... 50 dt (a DLPF, not a bump)
+#: LP time constants searched, log10(T/dt): 0.03 dt ... 10 dt (a DLPF's; slower ones are Gauss-Markov terms).
+_LOG_LP = (-1.5, 1.0)
+#: Shortest Gauss-Markov correlation time, in samples: the LP range ends there, so that the two families
+#: (both AR(1) sequences) never describe the same thing under two names.
+_GM_MIN_SAMPLES = 10.0
 
 
 @dataclass(frozen=True)
@@ -307,12 +311,18 @@ class _Problem:
         return np.column_stack([self.column(k, t) for k, t in zip(kinds, tcs)])
 
 
+#: Eigenvalues of the correlation matrix below this fraction of the largest are raised to it before
+#: inverting: the quadrature of eq. 2 is accurate to ~1e-4 relative, so smaller eigenvalues are noise.
+_EIG_FLOOR = 1e-9
+
+
 def _whitener(sigma):
-    """Inverse Cholesky factor Li with Li Sigma Li^T = I (scaled for conditioning)."""
+    """Symmetric inverse square root Wh of Sigma (Wh Sigma Wh^T = I), via the correlation matrix's eigenvalues."""
     d = np.sqrt(np.diag(sigma))
     corr = sigma / np.outer(d, d)
-    L = np.linalg.cholesky(corr + 1e-12 * np.eye(d.size))
-    return np.linalg.solve(L, np.diag(1.0 / d))
+    lam, vec = np.linalg.eigh(0.5 * (corr + corr.T))
+    lam = np.maximum(lam, _EIG_FLOOR * lam.max())
+    return (vec / np.sqrt(lam)) @ vec.T / d[None, :]
 
 
 def _diag_whitener(prob):
@@ -334,7 +344,7 @@ def _tc_bounds(kind, prob):
     dt = prob.dt
     if kind == "LP":
         return math.log10(dt) + _LOG_LP[0], math.log10(dt) + _LOG_LP[1]
-    return math.log10(2.0 * prob.tau[0]), math.log10(prob.n * dt)
+    return math.log10(max(2.0 * prob.tau[0], _GM_MIN_SAMPLES * dt)), math.log10(prob.n * dt)
 
 
 def _solve(kinds, prob, Wh, start=None):

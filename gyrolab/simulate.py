@@ -503,3 +503,150 @@ def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel
     frame = pd.DataFrame({name: columns[name] for name in COLUMNS})
     return SimulatedLog(frame=frame, noise=gyro_noise, drift=drift)
 
+
+
+# ---------------------------------------------------------------------------
+# What real sensors add: a low-pass filter, output rounding, Gauss-Markov bumps
+# ---------------------------------------------------------------------------
+
+
+def first_order_lowpass(rate, dt, time_constant):
+    """Pass a rate record through a first-order low-pass, as a sensor's DLPF does.
+
+    ``y_k = phi y_{k-1} + (1 - phi) x_k`` with ``phi = exp(-dt / T)`` (the
+    discrete equivalent of ``T dy/dt + y = x``), started at ``y_{-1} = x_0``.
+    White noise of level N through it is exactly the ``LP`` component of
+    :mod:`gyrolab.noise_models` (an AR(1) sequence of variance
+    ``N^2 (1 - phi) / ((1 + phi) dt)``).
+
+    Parameters
+    ----------
+    rate : array_like, shape (n,)
+        Rate samples. [deg/s]
+    dt : float
+        Sample period. [s]
+    time_constant : float
+        T, the filter's time constant (cutoff ``1 / (2 pi T)``). [s]
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The filtered rate. [deg/s]
+    """
+    from scipy.signal import lfilter
+
+    x = as_samples(rate, "rate")
+    dt = positive(dt, "dt", "s")
+    phi = math.exp(-dt / positive(time_constant, "time_constant", "s"))
+    out, _ = lfilter([1.0 - phi], [1.0, -phi], x, zi=[phi * x[0]])
+    return out
+
+
+def round_to_lsb(rate, lsb):
+    """Round a rate record to whole multiples of an output LSB, as a sensor's digital output does.
+
+    Rounding a *rate* adds (for a signal that moves over many LSB) white rate
+    noise of variance ``lsb^2 / 12`` per sample, i.e. an angle random walk
+    ``lsb * sqrt(dt / 12)``; it is not angle quantisation (IEEE Std 952's Q).
+
+    Parameters
+    ----------
+    rate : array_like, shape (n,)
+        Rate samples. [deg/s]
+    lsb : float
+        The output resolution. [deg/s]
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        [deg/s]
+    """
+    x = as_samples(rate, "rate")
+    lsb = positive(lsb, "lsb", "deg/s")
+    return np.round(x / lsb) * lsb
+
+
+def gauss_markov(n, dt, sigma, correlation_time, rng=None):
+    """A stationary first-order Gauss-Markov rate process (a "bump" in the Allan deviation).
+
+    The AR(1) sequence ``b_k = phi b_{k-1} + sqrt(1 - phi^2) sigma w_k``,
+    ``phi = exp(-dt / T_c)``, started in its stationary distribution, so its
+    autocovariance is ``sigma^2 phi^|k|`` exactly (the ``GM`` component of
+    :mod:`gyrolab.noise_models`). Draws n + 1 standard normals from `rng`.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dt : float
+        Sample period. [s]
+    sigma : float
+        Standard deviation of the process. [deg/s]
+    correlation_time : float
+        T_c. [s]
+    rng : numpy.random.Generator, int or None
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        [deg/s]
+    """
+    from scipy.signal import lfilter
+
+    n = _check_count(n)
+    dt = positive(dt, "dt", "s")
+    sigma = nonnegative(sigma, "sigma", "deg/s")
+    phi = math.exp(-dt / positive(correlation_time, "correlation_time", "s"))
+    rng = np.random.default_rng(rng)
+    w = rng.standard_normal(n + 1)
+    drive = sigma * math.sqrt(-math.expm1(-2.0 * dt / correlation_time)) * w[1:]
+    out, _ = lfilter([1.0], [1.0, -phi], drive, zi=[phi * sigma * w[0]])
+    return out
+
+
+def simulate_sensor(n, dt, noise, *, lowpass=None, lsb=None, bumps=(), offset=0.0, rng=None):
+    """A sensor's rate error: IEEE noise, Gauss-Markov bumps, then its low-pass, then output rounding.
+
+    The order is the physical one: the MEMS element's noise (N, B, K from
+    :func:`simulate_noise`, plus the Gauss-Markov terms) goes through the
+    sensor's DLPF (:func:`first_order_lowpass`) and is then rounded to the
+    output LSB (:func:`round_to_lsb`) around a constant `offset` (a bias, so
+    that rounding acts on a signal that is not centred on a step).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dt : float
+        Sample period. [s]
+    noise : GyroNoise
+        N, B, K in datasheet units.
+    lowpass : float or None
+        First-order low-pass time constant; None for none. [s]
+    lsb : float or None
+        Output resolution; None for no rounding. [deg/s]
+    bumps : sequence of (sigma, correlation_time)
+        Gauss-Markov terms: standard deviation [deg/s] and T_c [s].
+    offset : float
+        Constant added before rounding. [deg/s]
+    rng : numpy.random.Generator, int or None
+        Draws: those of :func:`simulate_noise`, then those of each bump in order.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The rate the sensor outputs. [deg/s]
+    """
+    rng = np.random.default_rng(rng)
+    x = simulate_noise(n, dt, noise, rng)
+    for sigma, tc in bumps:
+        x += gauss_markov(n, dt, sigma, tc, rng)
+    if lowpass is not None:
+        x = first_order_lowpass(x, dt, lowpass)
+    x = x + float(offset)
+    if lsb is not None:
+        x = round_to_lsb(x, lsb)
+    return x
+
+
+__all__ += ["first_order_lowpass", "round_to_lsb", "gauss_markov", "simulate_sensor"]

@@ -1,0 +1,74 @@
+"""Benchmark: noise identification (Allan + GMM fit + model selection + covariance) on 10^7 samples x 3 axes.
+
+Run with ``python -m bench gmm`` (or ``make bench``). gyrolab's side is the whole identification of
+each axis: the octave overlapping Allan variances (:func:`gyrolab.gmm.octave_avar`) and
+``fit_noise_terms((tau, avar), method="gmm")`` (every candidate, the iterated exact covariance, the
+upper limits); the reference is allantools' ``oadev`` alone (the Allan deviation only, no fit) on the
+same octave taus. Issue 9's target is <= 2 s for the three axes on the project machine. Prints
+absolute times (best of REPEATS, the first call after a warm-up so that numba's cache is loaded),
+their ratio and os.cpu_count().
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+N_SAMPLES = 10_000_000
+DT = 0.01  # [s]
+REPEATS = 2
+SEED = 20261216
+
+
+def _axes():
+    """Three axes: ARW 0.6 deg/sqrt(h), B 20 deg/h, K 50 deg/h/sqrt(h), a 8 ms low-pass, 1/131 deg/s LSB."""
+    from gyrolab.simulate import GyroNoise, simulate_sensor
+
+    noise = GyroNoise(0.6, 20.0, 50.0)
+    return [simulate_sensor(N_SAMPLES, DT, noise, lowpass=0.008, lsb=1.0 / 131.0, offset=0.3, rng=SEED + k)
+            for k in range(3)]
+
+
+def _identify(axes):
+    from gyrolab.allan import fit_noise_terms
+    from gyrolab.gmm import octave_avar
+
+    fits = []
+    for y in axes:
+        tau, avar = octave_avar(y, DT)
+        fits.append(fit_noise_terms((tau, avar), method="gmm", n_samples=y.size, dt=DT))
+    return fits
+
+
+def main():
+    import allantools
+
+    print(f"bench_gmm: identification of 3 axes x {N_SAMPLES:.0e} samples, os.cpu_count() = {os.cpu_count()}, "
+          f"load average before = {os.getloadavg()[0]:.2f}")
+    axes = _axes()
+    small = [y[:100_000] for y in axes]
+    _identify(small)  # warm-up: numba cache, imports
+    best = float("inf")
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        fits = _identify(axes)
+        best = min(best, time.perf_counter() - t0)
+    taus = fits[0].gmm.tau
+    t0 = time.perf_counter()
+    for y in axes:
+        allantools.oadev(y, rate=1.0 / DT, data_type="freq", taus=np.asarray(taus))
+    t_at = time.perf_counter() - t0
+    for k, fit in enumerate(fits):
+        n = fit.terms["N"].in_units("datasheet")[0]
+        b = fit.terms["B"].in_units("datasheet")[0]
+        print(f"  axis {k}: model {fit.model}, N {n:.4f} deg/sqrt(h), B {b:.2f} deg/h, J {fit.chi2:.1f}/{fit.dof}")
+    print(f"  gyrolab identification (Allan + GMM + selection + covariance), 3 axes: {best:.2f} s "
+          f"(target <= 2 s)")
+    print(f"  allantools.oadev alone, 3 axes, same taus:                      {t_at:.2f} s")
+    print(f"  ratio allantools / gyrolab: {t_at / best:.1f}")
+
+
+if __name__ == "__main__":
+    main()

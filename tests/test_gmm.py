@@ -1,0 +1,294 @@
+"""Tests of the efficient-GMM noise-term estimator (gyrolab.gmm, gyrolab.noise_models) and its simulator parts.
+
+References are independent of the code under test: closed forms (IEEE Std 952 Annex C, the AR(1)
+autocovariance summed by brute force), Greenhall & Riley's edf (allantools.edf_greenhall) and Monte Carlo
+over explicit seeds, with tolerances from the Monte Carlo's own sampling error. The slow, many-seed
+coverage study is validate/coverage.py (make validate); the fast versions here use few seeds and
+thresholds justified by binomial arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from allantools import edf_greenhall
+from scipy.linalg import toeplitz
+
+from gyrolab import _kernels
+from gyrolab import noise_models as nm
+from gyrolab.allan import GyrolabWarning, NoiseFit, allan_deviation, fit_noise_terms
+from gyrolab.errors import GyrolabError, InputError
+from gyrolab.gmm import fit_gmm, octave_avar
+from gyrolab.simulate import (
+    GyroNoise,
+    first_order_lowpass,
+    gauss_markov,
+    round_to_lsb,
+    simulate_noise,
+    simulate_sensor,
+)
+
+DT = 0.01
+LN2_PI = 2.0 * math.log(2.0) / math.pi
+
+
+def oavar(y, ms):
+    """Overlapping Allan variance straight from its definition (NIST SP 1065 eq. 11), numpy only."""
+    out = []
+    for m in ms:
+        c = np.cumsum(np.concatenate(([0.0], y)))
+        d = c[2 * m:] - 2.0 * c[m:-m] + c[:-2 * m]
+        out.append(np.mean(d**2) / (2.0 * m * m))
+    return np.array(out)
+
+
+# ---------------------------------------------------------------- mean Allan variance (eq. 1)
+
+
+@pytest.mark.parametrize("kind,tc", [("GM", 0.37), ("GM", 40.0), ("LP", 0.013)])
+def test_mean_avar_of_ar1_equals_the_brute_force_quadratic_form(kind, tc):
+    # reference: E[avar(m)] = h^T R h / (2 m^2) with R the Toeplitz autocovariance a phi^|k| of 2m samples
+    # and h = (-1 x m, +1 x m): no closed form of ours involved
+    phi = math.exp(-DT / tc)
+    a = 0.7 if kind == "GM" else 0.7 * (1 - phi) / ((1 + phi) * DT)  # LP's coefficient is N_f^2
+    ms = np.array([1, 2, 3, 8, 50, 300])
+    got = nm.mean_avar(kind, ms * DT, DT, tc, 0.7)
+    for m, g in zip(ms, got):
+        R = a * toeplitz(phi ** np.arange(2 * m))
+        h = np.concatenate((-np.ones(m), np.ones(m)))
+        assert g == pytest.approx(h @ R @ h / (2.0 * m * m), rel=1e-9), m  # rounding only
+
+
+def test_mean_avar_power_laws_are_ieee_952():
+    tau = np.array([0.01, 0.3, 7.0])
+    assert nm.mean_avar("N", tau, DT, a=4.0) == pytest.approx(4.0 / tau)
+    assert nm.mean_avar("K", tau, DT, a=4.0) == pytest.approx(4.0 * tau / 3.0)
+    assert nm.mean_avar("B", tau, DT, a=4.0) == pytest.approx(np.full(3, 4.0 * LN2_PI))
+    assert nm.mean_avar("Q", tau, DT, a=4.0) == pytest.approx(12.0 / tau**2)
+    # the generalised covariances reproduce the same means through eq. 1 (h^2 ln h for flicker, |h|^3/12 for K)
+    for kind in ("N", "B", "K"):
+        g = lambda h: nm.generalised_covariance(kind, 4.0, h, DT)  # noqa: E731
+        via_g = (6 * g(0 * tau) - 8 * g(tau) + 2 * g(2 * tau)) / (2 * tau**2)
+        assert via_g == pytest.approx(nm.mean_avar(kind, tau, DT, a=4.0), rel=1e-10), kind
+
+
+def test_long_correlation_time_loses_no_precision():
+    # tc / dt = 1e7: the naive V(n) formula cancels catastrophically. For tau << tc an AR(1) is a random walk
+    # with step variance a (1 - phi^2) ~ 2 a dt / tc, whose discrete Allan variance is q^2 (2 m^2 + 1) / (6 m)
+    # (K^2 tau / 3 plus the sampling term); corrections are O(tau / tc) = 1e-5
+    ms = np.array([1, 10, 100])
+    tc = 1e5
+    got = nm.mean_avar("GM", ms * DT, DT, tc, 1.0)
+    ref = (2.0 * DT / tc) * (2.0 * ms**2 + 1.0) / (6.0 * ms)
+    np.testing.assert_allclose(got, ref, rtol=1e-4)
+
+
+# ---------------------------------------------------------------- covariance (eq. 2)
+
+
+def test_covariance_white_m1_closed_form():
+    # white noise, m = 1: z_i = (y_{i+1} - y_i)/sqrt2 has var s^2 and lag-1 correlation -1/2, so
+    # Var(mean of T z^2) = (2 T + 2 (T - 1) / 4 * 2) s^4 / T^2 = (3 T - 1) s^4 / T^2 exactly
+    n = 1000
+    s2 = 0.3
+    C = nm.avar_covariance([("N", s2 * DT, None)], np.array([1]), n, DT)
+    T = n - 1
+    assert C[0, 0] == pytest.approx((3 * T - 1) * s2**2 / T**2, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind,alpha", [("N", 0), ("B", -1), ("K", -2)])
+def test_covariance_diagonal_matches_greenhall_edf(kind, alpha):
+    # Greenhall & Riley's edf is built on continuous-time noise, so it is exact only once the cluster spans
+    # many samples: from m = 64 on the two agree to 0.5 % (white and RW: 0.05 %; flicker 0.5 %, the
+    # quadrature and Greenhall's own approximation of the flicker sw function)
+    n = 20000
+    ms = 2 ** np.arange(6, 13)
+    C = nm.avar_covariance([(kind, 1.0, None)], ms, n, DT)
+    edf = 2.0 * nm.mean_avar(kind, ms * DT, DT) ** 2 / np.diag(C)
+    ref = np.array([edf_greenhall(alpha=alpha, d=2, m=int(m), N=n + 1, overlapping=True, modified=False) for m in ms])
+    np.testing.assert_allclose(edf, ref, rtol=5e-3)
+
+
+def test_quadrature_agrees_with_the_exact_lag_sum(monkeypatch):
+    comps = [("N", 1e-4, None), ("B", 9e-6, None), ("K", 2.5e-7, None), ("GM", 1e-5, 3.0), ("LP", 1e-4, 0.02)]
+    ms = 2 ** np.arange(0, 12)
+    fast = nm.avar_covariance(comps, ms, 2**14, DT)
+    monkeypatch.setattr(nm, "EXACT_LAGS", 10**9)
+    exact = nm.avar_covariance(comps, ms, 2**14, DT)
+    scale = np.sqrt(np.outer(np.diag(exact), np.diag(exact)))
+    assert np.max(np.abs(fast - exact) / scale) < 1e-3  # measured 6e-5: sum-vs-integral error near the kinks
+
+
+def _mc_check(samples, comps, ms, n):
+    """Empirical mean, variances and lag-1 correlations of avar_hat vs eqs. 1-2, at 4.5 MC standard errors."""
+    R = samples.shape[0]
+    C = nm.avar_covariance(comps, ms, n, DT)
+    mu = sum(nm.mean_avar(k, ms * DT, DT, tc, a) for k, a, tc in comps)
+    sd = np.sqrt(np.diag(C))
+    # means: standard error sd / sqrt(R)
+    assert np.all(np.abs(samples.mean(0) - mu) < 4.5 * sd / math.sqrt(R)), (samples.mean(0) / mu)
+    # variances: se of a sample variance from the sample's own 4th central moment
+    dev = samples - samples.mean(0)
+    var = np.mean(dev**2, axis=0)
+    se_var = np.sqrt((np.mean(dev**4, axis=0) - var**2) / R)
+    assert np.all(np.abs(var - sd**2) < 4.5 * se_var), var / sd**2
+    # lag-1 correlations: se ~ (1 - rho^2) / sqrt(R) (Fisher), doubled for the skewed chi-square-like data
+    emp = np.corrcoef(samples.T)
+    rho = C / np.outer(sd, sd)
+    for i in range(ms.size - 1):
+        se = 2.0 * (1 - rho[i, i + 1] ** 2) / math.sqrt(R)
+        assert abs(emp[i, i + 1] - rho[i, i + 1]) < 4.5 * se, (i, emp[i, i + 1], rho[i, i + 1])
+
+
+def test_covariance_matches_monte_carlo_nbk():
+    n = 2**12
+    ms = 2 ** np.arange(0, 11)  # up to n/4
+    N, B, K = 0.01, 0.003, 0.0005
+    rng = np.random.default_rng(20261216)
+    samples = np.array([oavar(simulate_noise(n, DT, GyroNoise.from_base(N, B, K), rng), ms) for _ in range(800)])
+    _mc_check(samples, [("N", N**2, None), ("B", B**2, None), ("K", K**2, None)], ms, n)
+
+
+def test_covariance_matches_monte_carlo_lowpass_and_gauss_markov():
+    n = 2**12
+    ms = 2 ** np.arange(0, 11)
+    N, tf, sg, tc = 0.01, 0.02, 0.004, 0.5
+    rng = np.random.default_rng(7)
+    samples = []
+    for _ in range(800):
+        white = N / math.sqrt(DT) * rng.standard_normal(n + 400)
+        y = first_order_lowpass(white, DT, tf)[400:] + gauss_markov(n, DT, sg, tc, rng)
+        samples.append(oavar(y, ms))
+    _mc_check(np.array(samples), [("LP", N**2, tf), ("GM", sg**2, tc)], ms, n)
+
+
+# ---------------------------------------------------------------- simulator additions
+
+
+def test_simulator_parts_have_their_stated_statistics():
+    x = gauss_markov(400_000, DT, 0.5, 0.3, 1)
+    # sd of a sample sd of an AR(1) with n_eff ~ n (1 - phi) / (1 + phi) ~ 6.6e3: ~0.9 %; 4 % is > 4 sd
+    assert x.std() == pytest.approx(0.5, rel=0.04)
+    assert np.corrcoef(x[:-1], x[1:])[0, 1] == pytest.approx(math.exp(-DT / 0.3), abs=3e-3)
+    r = round_to_lsb(np.array([0.024, 0.026, -0.074]), 0.05)
+    np.testing.assert_allclose(r, [0.0, 0.05, -0.05])
+    step = first_order_lowpass(np.r_[np.zeros(5), np.ones(400)], DT, 0.1)
+    assert step[5 + 10] == pytest.approx(1 - math.exp(-11 * DT / 0.1), rel=1e-12)  # discrete step response
+    a = simulate_sensor(1000, DT, GyroNoise(1.0), lowpass=0.02, lsb=0.05, bumps=[(0.01, 5.0)], rng=3)
+    b = simulate_sensor(1000, DT, GyroNoise(1.0), lowpass=0.02, lsb=0.05, bumps=[(0.01, 5.0)], rng=3)
+    np.testing.assert_array_equal(a, b)
+    assert np.allclose(a / 0.05, np.round(a / 0.05))
+
+
+# ---------------------------------------------------------------- the estimator
+
+
+def _terms(fit):
+    return {s: fit.terms[s] for s in ("N", "B", "K")}
+
+
+def test_recovers_ideal_nbk_within_stated_sigma():
+    N, B, K = 0.6, 20.0, 50.0  # datasheet units
+    y = simulate_noise(2**19, DT, GyroNoise(N, B, K), 11)
+    fit = fit_noise_terms(allan_deviation(y, DT), method="gmm")
+    assert isinstance(fit, NoiseFit) and fit.method == "gmm" and fit.model is not None
+    for s, true in (("N", N), ("B", B), ("K", K)):
+        value, unc, _ = fit.terms[s].in_units("datasheet")
+        # 3.5 stated sigma: validate/coverage.py measures the sigmas as calibrated (2-sigma coverage >= 90 %)
+        assert unc is not None and abs(value - true) < 3.5 * unc, (s, value, unc)
+    assert fit.p_value > 0.001 and fit.inflation == 1.0
+    assert fit.candidates[0].name == fit.model and len(fit.candidates) >= 4
+    # the curve: the model's Allan variance reproduces the data's to a few % where they are precise
+    tau = np.asarray(fit.tau)
+    rel = fit.predict(tau[:8]) / np.sqrt(fit.gmm.avar[:8]) - 1
+    assert np.all(np.abs(rel) < 0.03)
+
+
+def test_lowpass_and_rounding_are_modelled_and_n_is_right():
+    # 1 deg/sqrt(h) through a 20 ms low-pass (2 samples), rounded to 0.05 deg/s: the truth of N is the white
+    # level sqrt(N^2 + lsb^2 dt / 12)
+    y = simulate_sensor(2**19, DT, GyroNoise(1.0, 10.0, 0.0), lowpass=0.02, lsb=0.05, offset=0.37, rng=5)
+    fit = fit_noise_terms(octave_avar(y, DT), method="gmm", n_samples=y.size, dt=DT)
+    n_true = math.sqrt(1.0 + 0.05**2 * DT / 12 * 3600)
+    value, unc, _ = fit.terms["N"].in_units("datasheet")
+    assert "LP" in fit.model and fit.lowpass["time_constant"] == pytest.approx(0.02, rel=0.3)
+    assert abs(value / n_true - 1) < 0.03  # issue 9's target; the stated sigma here is ~0.2 %
+    assert "Q" not in fit.terms or fit.terms["Q"].value == 0.0  # rounding a rate is not angle quantisation
+    # the plain weighted NNLS fit of the same curve misses N by far more (the motivation of issue 9)
+    with pytest.warns(GyrolabWarning, match="fits the Allan curve poorly"):
+        old = fit_noise_terms(allan_deviation(y, DT), method="weighted", terms=("N", "B", "K"))
+    assert abs(old.terms["N"].value * 60 / n_true - 1) > 0.03
+
+
+def test_upper_limits_lie_above_a_small_true_k():
+    # K = 2 deg/h/sqrt(h) on 1.5 h records is far below what they resolve; over 8 seeds each K is either
+    # estimated with a sigma or bounded: an upper limit (one-sided 95 %) below the truth happens with
+    # probability <= 5 % per seed, so 2 or more misses in 8 has probability < 6 %; we allow 1
+    misses = limits = 0
+    for seed in range(8):
+        y = simulate_noise(2**19, DT, GyroNoise(0.6, 20.0, 2.0), 300 + seed)
+        fit = fit_noise_terms(octave_avar(y, DT), method="gmm", n_samples=y.size, dt=DT)
+        k = fit.terms["K"]
+        if k.upper_limit is not None:
+            limits += 1
+            misses += k.upper_limit_in("datasheet")[0] < 2.0
+            assert k.value == 0.0 and "upper_limit" in k.note
+    assert limits >= 2 and misses <= 1
+
+
+def test_coverage_of_b_over_seeds_is_calibrated():
+    # 12 ideal records: the share with the truth inside 2 stated sigma; with a true 95 % coverage,
+    # P(<= 8 of 12) = 0.2 %, so >= 9 fails only if the sigmas are too small; the old fit's sigmas
+    # (2-sigma coverage 74-80 %, issue 9) would pass with probability ~35 %, mis-stated sigmas 2x too
+    # small (coverage ~68 %) with ~10 %
+    inside = 0
+    for seed in range(12):
+        y = simulate_noise(2**18, DT, GyroNoise(1.0, 10.0, 0.0), 500 + seed)
+        fit = fit_noise_terms(octave_avar(y, DT), method="gmm", n_samples=y.size, dt=DT)
+        value, unc, _ = fit.terms["B"].in_units("datasheet")
+        inside += unc is not None and abs(value - 10.0) <= 2 * unc
+    assert inside >= 9
+
+
+def test_quantised_angle_gets_q_and_rounded_rate_does_not():
+    rng = np.random.default_rng(9)
+    n = 2**17
+    # an angle quantised to q = 0.02 deg, differenced to a rate: white angle noise Q^2 = q^2/12 when the angle
+    # sweeps many steps (a constant 1.37 deg/s, 0.0137 deg a sample, incommensurate with q); 3 Q^2 / tau^2 is
+    # 4x the white rate's N^2 / tau at tau = dt, a slope of -0.87 between the first two points
+    q = 0.02
+    angle = np.cumsum(0.05 * math.sqrt(DT) * rng.standard_normal(n + 1) + 1.37 * DT)
+    rate = np.diff(np.round(angle / q) * q) / DT
+    fit = fit_noise_terms(octave_avar(rate, DT), method="gmm", n_samples=n, dt=DT)
+    assert "Q" in fit.model
+    # the quantisation error of this record is not exactly white (lag-1 correlation -0.07, which no candidate
+    # has; the fit absorbs it partly into LP): Q came out 10 % high; 15 % still fails a Q that is not there
+    assert fit.terms["Q"].value == pytest.approx(q / math.sqrt(12), rel=0.15)
+    rounded = round_to_lsb(0.3 + 0.05 / math.sqrt(DT) * rng.standard_normal(n), 0.05)
+    fit2 = fit_noise_terms(octave_avar(rounded, DT), method="gmm", n_samples=n, dt=DT)
+    assert "Q" not in fit2.model
+
+
+# ---------------------------------------------------------------- API and bad input
+
+
+def test_arrays_route_and_errors():
+    y = simulate_noise(2**14, DT, GyroNoise(1.0, 10.0), 1)
+    tau, avar = octave_avar(y, DT)
+    fit = fit_noise_terms((tau, avar), method="gmm", n_samples=y.size, dt=DT)
+    same = fit_noise_terms(allan_deviation(y, DT), method="gmm")
+    assert fit.terms["N"].value == pytest.approx(same.terms["N"].value, rel=1e-9)
+    frame = fit.to_frame()
+    assert "upper_limit" in frame.columns
+    with pytest.raises(GyrolabError, match="n_samples"):
+        fit_noise_terms((tau, avar), method="gmm")
+    with pytest.raises(GyrolabError, match="unknown noise term"):
+        fit_noise_terms((tau, avar), method="gmm", n_samples=y.size, dt=DT, terms=("N", "X"))
+    with pytest.raises(InputError, match="whole multiples of dt"):
+        fit_gmm(tau * 1.001, avar, y.size, DT)
+    with pytest.raises(InputError, match="positive and finite"):
+        fit_gmm(tau, -avar, y.size, DT)
+    with pytest.raises(GyrolabError, match="rolloff"):
+        fit_gmm(tau, avar, y.size, DT, rolloff="maybe")

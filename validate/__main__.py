@@ -1,0 +1,24 @@
+"""Run every validation in turn (``python -m validate`` or ``make validate``); ``python -m validate coverage`` runs one."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+
+MODULES = ("covariance", "coverage")
+
+
+def main(argv=None):
+    names = (argv if argv is not None else sys.argv[1:]) or MODULES
+    for name in names:
+        if name not in MODULES:
+            raise SystemExit(f"unknown validation {name!r}; choose from {', '.join(MODULES)}")
+        print(f"\n=== {name} ===", flush=True)
+        start = time.perf_counter()
+        importlib.import_module(f"validate.{name}").main()
+        print(f"({name}: {time.perf_counter() - start:.0f} s)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
