@@ -55,6 +55,14 @@ def main():
         t0 = time.perf_counter()
         fits = _identify(axes)
         best = min(best, time.perf_counter() - t0)
+    from gyrolab.gmm import octave_avar
+
+    t_avar = float("inf")
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        for y in axes:
+            octave_avar(y, DT)
+        t_avar = min(t_avar, time.perf_counter() - t0)
     taus = fits[0].gmm.tau
     t0 = time.perf_counter()
     for y in axes:
@@ -65,7 +73,8 @@ def main():
         b = fit.terms["B"].in_units("datasheet")[0]
         print(f"  axis {k}: model {fit.model}, N {n:.4f} deg/sqrt(h), B {b:.2f} deg/h, J {fit.chi2:.1f}/{fit.dof}")
     print(f"  gyrolab identification (Allan + GMM + selection + covariance), 3 axes: {best:.2f} s "
-          f"(target <= 2 s)")
+          f"(target <= 2 s; of which the Allan variances {t_avar:.2f} s), load average after = "
+          f"{os.getloadavg()[0]:.2f}")
     print(f"  allantools.oadev alone, 3 axes, same taus:                      {t_at:.2f} s")
     print(f"  ratio allantools / gyrolab: {t_at / best:.1f}")
 

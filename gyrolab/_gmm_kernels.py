@@ -114,3 +114,26 @@ def pair_sums(k, w, offsets, tau_a, tau_b, dt, codes, coefs, tcs, prefs, c1s, ph
             acc += w[i] * c * c
         out[q] = acc
     return out
+
+
+@njit(cache=True)
+def ar1_mean_avar(tau, dt, tc, code, a):
+    """Eq. 1 for GM (code 4) or LP (code 5) at each tau: (6 G(0) - 8 G(tau) + 2 G(2 tau)) / (2 tau^2)."""
+    u = dt / tc
+    phi = math.exp(-u)
+    one_minus = -math.expm1(-u)
+    if u < 1e-3:
+        c1 = u * u * u / 3.0 - u**4 / 3.0 + 11.0 * u**5 / 60.0 - 13.0 * u**6 / 180.0
+    else:
+        c1 = -math.expm1(-2.0 * u) - 2.0 * u * phi
+    if code == 4:
+        pref = -0.5 * dt * dt * a / (one_minus * one_minus)
+    else:
+        pref = -0.5 * dt * a / (one_minus * (1.0 + phi))
+    out = np.empty(tau.shape[0])
+    for i in range(tau.shape[0]):
+        t = tau[i]
+        g1 = pref * ((t / dt) * c1 + 2.0 * phi * _e3(t / tc))
+        g2 = pref * ((2.0 * t / dt) * c1 + 2.0 * phi * _e3(2.0 * t / tc))
+        out[i] = (-8.0 * g1 + 2.0 * g2) / (2.0 * t * t)
+    return out

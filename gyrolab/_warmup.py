@@ -17,6 +17,7 @@ def main():
     allan.allan_deviation(y, 0.01, taus="octave")
     allan.allan_deviation(y, 0.01, taus="octave", overlapping=False)
     kalman.rts_smoother(y, 1e-9, 1.0)
+    allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
     print("gyrolab: numba kernels compiled and cached")
 
 

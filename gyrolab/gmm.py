@@ -82,9 +82,10 @@ ROLLOFF_LEVEL = 0.01
 #: The roll-off rule never starts the fit above this many samples.
 ROLLOFF_MAX_M = 64
 #: GMM iterations (Sigma from the last fit, refit).
-ITERATIONS = 2
-#: Candidates iterated with their own weights after the common-weight ranking.
-FINALISTS = 2
+ITERATIONS = 3
+#: Most candidates iterated with their own weights after the common-weight ranking (the best two, and
+#: the third when its common-weight score is within PENALTY of the best).
+FINALISTS = 3
 #: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
 MAX_M_FRACTION = 0.25
 _Z95 = stats.norm.ppf(0.95)  # one-sided 95 %: 1.645
@@ -428,17 +429,37 @@ class _ModelFit:
         return int(np.sum(self.a > 0)) + sum(1 for k, ai in zip(self.kinds, self.a) if k in TIMED_KINDS and ai > 0)
 
 
+#: The iteration stops when no parameter moved by more than this (relative) in the last refit: Sigma,
+#: quadratic in the parameters, then moves by about twice that, far below its quadrature error.
+_SETTLED = 2e-3
+
+
+def _moved(a0, t0, a1, t1):
+    scale = np.maximum(np.abs(a0), np.abs(a1))
+    da = np.abs(a1 - a0) / np.where(scale > 0, scale, 1.0)
+    dt_ = [abs(x - y) / x for x, y in zip(t0, t1) if x is not None]
+    return max([float(da.max(initial=0.0))] + dt_)
+
+
 def _iterate(kinds, prob, Wh, start=None, iterations=ITERATIONS):
-    """Efficient GMM: fit, Sigma for that fit, refit, ...; returns the last fit with its own Sigma and J."""
+    """Efficient GMM: fit, Sigma for that fit, refit, ...; returns the last fit with its own Sigma and J.
+
+    Stops after `iterations` refits or once the parameters settle (_SETTLED); J is then evaluated with
+    the Sigma of the final estimate (recomputed unless the last refit moved nothing)."""
     a, tcs, J = _solve(kinds, prob, Wh, start)
     sigma = None
+    settled = False
     for _ in range(iterations):
         if not np.any(a > 0):
             break
         sigma = prob.grid.covariance(_components(kinds, a, tcs))
         Wh = _whitener(sigma)
-        a, tcs, J = _solve(kinds, prob, Wh, tcs if any(k in TIMED_KINDS for k in kinds) else None)
-    if np.any(a > 0):  # J with the Sigma of the final estimate
+        a_new, tcs_new, J = _solve(kinds, prob, Wh, tcs if any(k in TIMED_KINDS for k in kinds) else None)
+        settled = _moved(a, tcs, a_new, tcs_new) < _SETTLED
+        a, tcs = a_new, tcs_new
+        if settled:
+            break
+    if np.any(a > 0) and not settled:  # J with the Sigma of the final estimate
         sigma = prob.grid.covariance(_components(kinds, a, tcs))
         Wh = _whitener(sigma)
         r = Wh @ (prob.v - prob.design(kinds, tcs) @ a)
@@ -475,8 +496,11 @@ def _select(prob, terms, steep, lp, max_gm):
     """Rank every candidate under the richest model's Sigma, iterate the best few with their own (G4)."""
     cands = _candidates(terms, steep, lp, max_gm)
     richest = max(cands, key=len)
-    pilot = _iterate(richest, prob, _diag_whitener(prob), iterations=1)
-    W_common = pilot.Wh if pilot.sigma is not None else _diag_whitener(prob)
+    a0, tcs0, _ = _solve(richest, prob, _diag_whitener(prob))
+    if np.any(a0 > 0):
+        W_common = _whitener(prob.grid.covariance(_components(richest, a0, tcs0)))
+    else:
+        W_common = _diag_whitener(prob)
     L = prob.tau.size
     first = []
     for kinds in cands:
@@ -489,7 +513,9 @@ def _select(prob, terms, steep, lp, max_gm):
         scores[_name(kinds)] = Candidate(_name(kinds), fit.J, L - fit.n_free,
                                          float(stats.chi2.sf(fit.J, max(L - fit.n_free, 1))), crit, False)
     finals = []
-    for crit, kinds, fit in first[:FINALISTS]:
+    # finalists: the best two under the common weights, and a third if it is within one parameter's penalty
+    chosen = first[:2] + [f for f in first[2:FINALISTS] if f[0] <= first[0][0] + PENALTY]
+    for crit, kinds, fit in chosen:
         own = _iterate(kinds, prob, W_common, start=fit.tcs if any(k in TIMED_KINDS for k in kinds) else None)
         dof = L - own.n_free
         c = _score(own.J, own.n_free)

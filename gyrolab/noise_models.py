@@ -204,8 +204,11 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
         return a * tau / 3.0
     if kind == "Q":
         return 3.0 * a / tau**2
-    g = lambda h: generalised_covariance(kind, a, h, dt, tc)  # noqa: E731
-    return (6.0 * g(np.zeros_like(tau)) - 8.0 * g(tau) + 2.0 * g(2.0 * tau)) / (2.0 * tau**2)
+    if kind in TIMED_KINDS:  # compiled: called thousands of times by the time-constant search
+        flat = np.ascontiguousarray(tau, dtype=np.float64).ravel()
+        return _gmm_kernels.ar1_mean_avar(flat, float(dt), float(tc), _gmm_kernels.CODES[kind], float(a)).reshape(
+            tau.shape)
+    raise ValueError(f"unknown noise component {kind!r}")
 
 
 def _graded_edges(breaks, lo, hi):
@@ -270,6 +273,10 @@ def _pair_nodes(ma, mb, ta, tb, long_memory):
     return k, w * np.clip(count, 0.0, None)
 
 
+_NODE_CACHE = {}
+_NODE_CACHE_SIZE = 16  # node sets kept (a few MB each at 10^7 samples)
+
+
 class CovarianceGrid:
     """The quadrature nodes of eq. 2 for one tau grid and record length, built once and reused.
 
@@ -291,7 +298,11 @@ class CovarianceGrid:
         self._nodes = {}
 
     def nodes(self, long_memory):
-        """(k, weight, offsets, tau_a, tau_b, pairs) for the pairs a <= b, cached."""
+        """(k, weight, offsets, tau_a, tau_b, pairs) for the pairs a <= b, cached (also across grids: the
+        axes of one log share their record length)."""
+        key = (tuple(self.ms.tolist()), self.n, self.dt, bool(long_memory))
+        if long_memory not in self._nodes and key in _NODE_CACHE:
+            self._nodes[long_memory] = _NODE_CACHE[key]
         if long_memory not in self._nodes:
             L = self.ms.size
             pairs, ks, ws = [], [], []
@@ -307,6 +318,9 @@ class CovarianceGrid:
             pb = np.array([p[1] for p in pairs])
             self._nodes[long_memory] = (np.concatenate(ks), np.concatenate(ws), offsets,
                                         self.ms[pa] * self.dt, self.ms[pb] * self.dt, (pa, pb))
+            if len(_NODE_CACHE) >= _NODE_CACHE_SIZE:
+                _NODE_CACHE.pop(next(iter(_NODE_CACHE)))
+            _NODE_CACHE[key] = self._nodes[long_memory]
         return self._nodes[long_memory]
 
     def covariance(self, components):
