@@ -43,9 +43,10 @@ iterated with their own; every candidate's score is kept.
 Short-tau roll-off: modelled by ``LP`` (white noise through a first-order
 low-pass, which is what a DLPF does to the ARW; optionally plus white noise
 added after the filter, e.g. output rounding, LSB^2 dt / 12) and, when even the
-selected model is rejected (J test p < 1 %), the shortest cluster times are
-dropped one at a time (at most to tau = 64 dt) until it is not: the result
-records the tau_min used and why.
+selected model is rejected (J test p < 1 %) and its worst-fitting point is one
+of the two shortest, the shortest cluster times are dropped one at a time (at
+most to tau = 64 dt) until it is not: the result records the tau_min used and
+why.
 
 Public API
 ----------
@@ -57,7 +58,6 @@ GmmFit, Candidate, Component
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -616,8 +616,9 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     how = "modelled (LP)" if "LP" in fit.kinds else "none needed (white noise down to the shortest tau)"
     if not model_lp and not exclude:
         how = "not handled (rolloff='none')"
-    if exclude and p < ROLLOFF_LEVEL:
-        # the exclusion rule: drop the shortest octaves, one at a time, refitting the selected structure
+    if exclude and p < ROLLOFF_LEVEL and _worst_at_short_end(fit, prob):
+        # the exclusion rule: drop the shortest octaves, one at a time, refitting the selected structure,
+        # while the worst-fitting point is one of the two shortest (a misfit elsewhere is not a roll-off)
         tried = [(0, p)]
         start = 0
         while start + 1 < ms.size - 4 and ms[start + 1] <= ROLLOFF_MAX_M:
@@ -625,7 +626,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
             trial = _Problem(ms[start:], v[start:], n, dt)
             t_fit = _iterate(fit.kinds, trial, _diag_whitener(trial))
             tried.append((start, _p_value(t_fit, trial)))
-            if tried[-1][1] >= ROLLOFF_LEVEL:
+            if tried[-1][1] >= ROLLOFF_LEVEL or not _worst_at_short_end(t_fit, trial):
                 break
         passed = [t for t in tried if t[1] >= ROLLOFF_LEVEL]
         start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
@@ -640,6 +641,14 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     return _finish(fit, cands, prob, p, how, tuple(notes))
 
 
+def _worst_at_short_end(fit, prob):
+    """Whether the largest standardised residual (v - nu) / sqrt(Sigma_ii) is at one of the two shortest taus."""
+    if fit.sigma is None:
+        return False
+    z = (prob.v - prob.design(fit.kinds, fit.tcs) @ fit.a) / np.sqrt(np.diag(fit.sigma))
+    return int(np.argmax(np.abs(z))) < 2
+
+
 def _p_value(fit, prob):
     return float(stats.chi2.sf(fit.J, max(prob.tau.size - fit.n_free, 1)))
 
@@ -649,9 +658,7 @@ def _finish(fit, cands, prob, p, how, notes):
     dof = L - fit.n_free
     D, free = _jacobian(fit.kinds, fit.a, fit.tcs, prob)
     Wd = fit.Wh @ D
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", RuntimeWarning)
-        info = Wd.T @ Wd
+    info = Wd.T @ Wd
     scale = np.sqrt(np.diag(info))
     scale[scale == 0] = 1.0
     cov = np.linalg.pinv(info / np.outer(scale, scale)) / np.outer(scale, scale)
@@ -682,24 +689,48 @@ def _component(kind, a, se, tc, tc_se):
     return Component(kind, a, se, tc, tc_se)
 
 
+#: Passes of the upper-limit iteration: Sigma re-evaluated with the term at its current limit.
+_UL_PASSES = 3
+
+
 def _upper_limits(fit, prob, D, free, inflation):
-    """One-sided 95 % upper limits (G3) for N, B, K (and Q, R if fitted) where absent or at the bound."""
+    """One-sided 95 % upper limits (G3) for N, B, K (and Q, R if fitted) where absent or at the bound.
+
+    The unconstrained GLS estimate a_u of the term's coefficient (the other free parameters refitted
+    linearly) and its standard error s give ``a_UL = max(a_u, 0) + 1.645 s``. Weighting with the Sigma
+    of the fit itself, which has the term at 0, would make a_UL too small: Sigma then omits the
+    term's own variance at the taus where it would show, and weights those points as if they were
+    precise. So Sigma is re-evaluated with the term at its current limit and a_UL recomputed, a few
+    passes (the Wald limit with the variance taken at the limit, as a score test would).
+    """
     out = {}
     present = {k for k, ai in zip(fit.kinds, fit.a) if ai > 0}
     if "LP" in present:
         present.add("N")
+    base = _components(fit.kinds, fit.a, fit.tcs)
     r = prob.v - prob.design(fit.kinds, fit.tcs) @ fit.a
     for kind in ("Q", "N", "B", "K", "R"):
         if kind in present or (kind in ("Q", "R") and kind not in fit.kinds):
             continue
         col = prob.column(kind, None)
-        A = fit.Wh @ np.column_stack([D, col])
-        scale = np.linalg.norm(A, axis=0)
-        scale[scale == 0] = 1.0
-        As = A / scale
-        info_inv = np.linalg.pinv(As.T @ As)
-        delta = info_inv @ (As.T @ (fit.Wh @ r))
-        a_u = delta[-1] / scale[-1]
-        s = math.sqrt(max(info_inv[-1, -1] * inflation, 0.0)) / scale[-1]
-        out[kind] = float(max(a_u, 0.0) + _Z95 * s)
+        Wh = fit.Wh
+        limit = None
+        for _ in range(_UL_PASSES):
+            A = Wh @ np.column_stack([D, col])
+            scale = np.linalg.norm(A, axis=0)
+            scale[scale == 0] = 1.0
+            As = A / scale
+            info_inv = np.linalg.pinv(As.T @ As)
+            delta = info_inv @ (As.T @ (Wh @ r))
+            a_u = delta[-1] / scale[-1]
+            s = math.sqrt(max(info_inv[-1, -1] * inflation, 0.0)) / scale[-1]
+            new = float(max(a_u, 0.0) + _Z95 * s)
+            if limit is not None and abs(new - limit) <= 1e-3 * limit:
+                limit = new
+                break
+            limit = new
+            if kind == "R":
+                break  # R adds no variance: Sigma does not change
+            Wh = _whitener(prob.grid.covariance(base + [(kind, limit, None)]))
+        out[kind] = limit
     return out

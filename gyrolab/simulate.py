@@ -533,7 +533,7 @@ def first_order_lowpass(rate, dt, time_constant):
     ndarray, shape (n,)
         The filtered rate. [deg/s]
     """
-    from scipy.signal import lfilter
+    from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.2 s to import and only these helpers need it
 
     x = as_samples(rate, "rate")
     dt = positive(dt, "dt", "s")
@@ -591,7 +591,7 @@ def gauss_markov(n, dt, sigma, correlation_time, rng=None):
     ndarray, shape (n,)
         [deg/s]
     """
-    from scipy.signal import lfilter
+    from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.2 s to import and only these helpers need it
 
     n = _check_count(n)
     dt = positive(dt, "dt", "s")

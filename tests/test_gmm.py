@@ -16,7 +16,6 @@ import pytest
 from allantools import edf_greenhall
 from scipy.linalg import toeplitz
 
-from gyrolab import _kernels
 from gyrolab import noise_models as nm
 from gyrolab.allan import GyrolabWarning, NoiseFit, allan_deviation, fit_noise_terms
 from gyrolab.errors import GyrolabError, InputError
