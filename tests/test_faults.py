@@ -247,10 +247,15 @@ def test_sigint_at_several_moments(tmp_path, delay):
         assert _one_line(err) == "gyrolab: error: interrupted; previous outputs kept"
         assert after == before
     else:
-        assert proc.returncode == 0, err  # it finished first: the new set, complete
+        # it finished first: exit 0, or killed by the signal after main() returned (the interpreter's
+        # own SIGINT handling on the way out, no traceback); either way the new set, complete
+        assert proc.returncode in (0, -signal.SIGINT), err
+        assert "Traceback" not in err
         doc = json.loads((out / "characterization.json").read_text())
         assert doc["input"]["name"] == "log2.csv"
         assert set(after) == set(before)
+        manifest = json.loads((out / MANIFEST).read_text())
+        assert all(entry["sha256"] == file_sha256(out / name) for name, entry in manifest["files"].items())
     assert _leftovers(out) == []
 
 # ---------------------------------------------------------------------------
