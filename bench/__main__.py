@@ -13,7 +13,7 @@ import platform
 import sys
 import time
 
-MODULES = ("kalman", "allan", "characterize", "report", "gmm")
+MODULES = ("kalman", "allan", "characterize", "report", "gmm", "threads")
 
 
 def main(argv=None):

@@ -10,10 +10,23 @@ both cores stay busy whatever the tau grid, and the blocks' partial sums are
 added at the end (which also keeps rounding errors small). Compiled by numba
 with ``cache=True``; ``python -m gyrolab._warmup`` fills the cache at install
 time.
+
+Threads (:func:`parallel_threads`): a busy core must never make a call slower
+than one thread would be. numba splits a ``prange`` into one equal share per
+thread, so a thread that shares its core with another process finishes last
+and the call waits for it. The parallel calls therefore run with as many
+threads as there are idle cores in the process's CPU set (runnable tasks from
+``/proc/loadavg``), one thread below :data:`PARALLEL_MIN_SAMPLES`, and chunks
+of :data:`PARALLEL_CHUNK` iterations handed out as threads free up
+(``numba.set_parallel_chunksize``), so that a slowed thread takes fewer blocks.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -25,6 +38,50 @@ BLOCK = 8192
 ID_BLOCK = 65536
 #: Sums the noise identification collects per cluster size (see _id_block).
 _N_ID_SUMS = 10
+#: Fewest samples for which the parallel kernels use more than one thread (below, handing
+#: the work to the thread pool costs more than it saves; see ``make bench``, threads).
+PARALLEL_MIN_SAMPLES = 1 << 17
+#: prange iterations (work blocks) handed to a thread at a time.
+PARALLEL_CHUNK = 4
+
+
+def idle_cores():
+    """Cores of this process's CPU set not taken by other runnable tasks (at least 1).
+
+    From the instantaneous count of runnable tasks in ``/proc/loadavg`` (this
+    process's own running thread included, so it is not counted as a load);
+    where that is not available, every core of the CPU set.
+    """
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    try:
+        with open("/proc/loadavg", encoding="ascii") as f:
+            running = int(f.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return cpus
+    return max(1, min(cpus, cpus - (running - 1)))
+
+
+def choose_threads(n_samples):
+    """Threads for a parallel call on `n_samples` samples: 1 for small records, else the idle cores."""
+    if n_samples < PARALLEL_MIN_SAMPLES:
+        return 1
+    return max(1, min(numba.config.NUMBA_NUM_THREADS, idle_cores()))
+
+
+@contextlib.contextmanager
+def parallel_threads(n_samples):
+    """Run the enclosed numba calls with :func:`choose_threads` threads and dynamic chunks."""
+    previous = numba.get_num_threads()
+    numba.set_num_threads(choose_threads(n_samples))
+    chunk = numba.set_parallel_chunksize(PARALLEL_CHUNK)
+    try:
+        yield
+    finally:
+        numba.set_parallel_chunksize(chunk)
+        numba.set_num_threads(previous)
 
 
 @njit(cache=True)
@@ -110,9 +167,10 @@ def second_difference_sums(S, ms, overlapping):
     additions, which changes the result only by rounding.
     """
     ms = np.ascontiguousarray(ms, dtype=np.int64)
-    if overlapping:
-        return _overlapping_sums(S, ms)
-    return _nonoverlapping_sums(S, ms)
+    with parallel_threads(S.shape[0] - 1):
+        if overlapping:
+            return _overlapping_sums(S, ms)
+        return _nonoverlapping_sums(S, ms)
 
 
 # ---------------------------------------------------------------------------
@@ -311,4 +369,5 @@ def lag1_noise_id(S, ms, min_points, dmax):
         item_k, item_j0, item_j1 = (np.concatenate(x).astype(np.int64) for x in (ks, j0s, j1s))
     else:
         item_k = item_j0 = item_j1 = np.zeros(0, dtype=np.int64)
-    return _noise_id(S, ms, item_k, item_j0, item_j1, ok, int(dmax))
+    with parallel_threads(n):
+        return _noise_id(S, ms, item_k, item_j0, item_j1, ok, int(dmax))

@@ -415,3 +415,131 @@ def test_the_index_refuses_while_a_values_file_is_missing(tmp_path):
     with pytest.raises(GyrolabError, match=r"fig2\.values\.json: missing"):
         build_index(tmp_path, ["fig1", "fig2"])
     assert not (tmp_path / "index.html").exists()
+
+
+# ---------------------------------------------------------------------------
+# one line, naming the file, for every reachable failure
+
+
+def _messages_case(tmp, kind):
+    """(argv after 'characterize', the file the message must name, a fragment it must hold)."""
+    import gzip
+
+    log = _log(tmp / "log.csv", n=3000)
+    if kind == "utf16":
+        p = tmp / "u16.csv"
+        p.write_bytes(log.read_text().encode("utf-16"))
+        return [p], p, "UTF-16"
+    if kind == "decimal comma":
+        p = tmp / "comma.csv"
+        p.write_text(log.read_text().replace(",", ";").replace(".", ","))
+        return [p], p, "decimal commas"
+    if kind == "gzip cut short":
+        p = tmp / "cut.csv.gz"
+        p.write_bytes(gzip.compress(log.read_bytes() * 20, mtime=0)[:70_000])
+        return [p], p, "ends before its end-of-stream marker"
+    if kind == "gzip crc":
+        data = bytearray(gzip.compress(log.read_bytes(), mtime=0))
+        data[-6] ^= 0xFF  # a byte of the CRC-32 in the trailer
+        p = tmp / "crc.csv.gz"
+        p.write_bytes(bytes(data))
+        return [p], p, "CRC check failed"
+    if kind == "1e300 sample":
+        lines = log.read_text().splitlines()
+        cells = lines[100].split(",")
+        cells[1] = "1e300"
+        lines[100] = ",".join(cells)
+        p = tmp / "huge.csv"
+        p.write_text("\n".join(lines) + "\n")
+        return [p], p, "overflows"
+    if kind == "sample rate 1e-300":
+        return [log, "--time-column", "none", "--sample-rate", "1e-300"], log, "overflows"
+    if kind == "ROS 1 bag cut short":
+        bag = write_imu_bag(tmp / "imu.bag", np.arange(500) * 0.01, np.zeros((500, 3)) + 0.1, None)
+        data = Path(bag).read_bytes()
+        Path(bag).write_bytes(data[: len(data) // 2])
+        return [bag], Path(bag), "rosbag reindex"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["utf16", "decimal comma", "gzip cut short", "gzip crc", "1e300 sample",
+                                  "sample rate 1e-300", "ROS 1 bag cut short"])
+def test_one_line_naming_the_file(tmp_path, capsys, kind):
+    argv, named, fragment = _messages_case(tmp_path, kind)
+    before = named.read_bytes()
+    status, _, err = _run(["characterize", *argv, "--out", tmp_path / "out", "--no-plot", "-q"], capsys)
+    assert status == 2
+    line = _one_line(err)
+    assert str(named) in line and fragment in line, line
+    assert "ros2 bag reindex" not in line
+    assert named.read_bytes() == before
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--samples", "100000000000000"], "more than fit in this machine's memory"),
+    (["--samples", "1000", "--seed", "-1"], "--seed must be a whole number >= 0"),
+    (["--sample-rate", "1e300", "--duration", "1e300"], "more samples than can be counted"),
+])
+def test_simulate_refuses_absurd_requests_in_one_line(tmp_path, capsys, argv, fragment):
+    status, _, err = _run(["simulate", tmp_path / "x.csv", *argv], capsys)
+    assert status == 2
+    assert fragment in _one_line(err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_into_a_missing_folder_names_it(tmp_path, capsys):
+    status, _, err = _run(["simulate", tmp_path / "nowhere" / "x.csv", "--samples", "1000"], capsys)
+    assert status == 2
+    assert f"{tmp_path / 'nowhere'}: the folder for x.csv does not exist" in _one_line(err)
+
+
+def test_an_unrelated_meta_json_beside_a_csv_is_ignored_with_a_note(tmp_path):
+    log = _log(tmp_path / "log.csv")
+    (tmp_path / "log.meta.json").write_text('{"camera": "not gyrolab"}')
+    read = read_imu_log(log)
+    assert read.format == "csv"
+    assert any("log.meta.json" in n and "not a gyrolab raw-log meta" in n for n in read.inferred["notes"])
+
+
+def test_saturated_samples_get_a_note(tmp_path):
+    rng = np.random.default_rng(SEED)
+    counts = np.round(rng.normal(0.0, 20.0, (2000, 3)))
+    counts[::100, 0] = 32767  # pinned at the int16 limit, as a saturated MPU-6050 reports
+    rows = [",".join(repr(float(v)) for v in (i * 0.01, *counts[i])) for i in range(2000)]
+    p = tmp_path / "counts.csv"
+    p.write_text("t [s],gx [counts],gy [counts],gz [counts]\n" + "\n".join(rows) + "\n")
+    char = characterize(read_imu_log(p, sensitivity=131.0))
+    assert any("gyro x: 20 sample(s) at the int16 full scale" in n for n in char.notes)
+    assert not any(n.startswith("gyro y:") and "full scale" in n for n in char.notes)
+
+
+# ---------------------------------------------------------------------------
+# dead axes and --axes
+
+
+def test_a_dead_axis_is_reported_and_the_live_ones_analysed(tmp_path, capsys):
+    rng = np.random.default_rng(SEED)
+    g = rng.normal(0.0, 0.05, (3000, 3))
+    g[:, 0] = 0.0  # x is dead
+    p = tmp_path / "dead.csv"
+    p.write_text(HEADER + "\n" + "\n".join(",".join(repr(float(v)) for v in (i * 0.01, *g[i]))
+                                           for i in range(3000)) + "\n")
+    out = tmp_path / "out"
+    status, stdout, err = _run(["characterize", p, "--out", out, "--no-plot"], capsys)
+    assert status == 0, err
+    doc = json.loads((out / "characterization.json").read_text())
+    assert doc["dead_axes"]["gyro"]["x"]["constant_value"] == 0.0
+    assert sorted(doc["gyro"]) == ["y", "z"]
+    assert "gx    dead: constant 0 deg/s" in stdout
+
+
+def test_axes_chooses_axes_of_a_bag(tmp_path, capsys):
+    rng = np.random.default_rng(SEED)
+    bag = write_imu_bag(tmp_path / "imu.mcap", np.arange(3000) * 0.01, rng.normal(0, 0.05, (3000, 3)), None)
+    out = tmp_path / "out"
+    status, _, err = _run(["characterize", bag, "--axes", "xz", "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 0, err
+    assert sorted(json.loads((out / "characterization.json").read_text())["gyro"]) == ["x", "z"]
+    status, _, err = _run(["characterize", bag, "--axes", "w", "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 2 and "no gyro axis 'w'" in _one_line(err)
