@@ -785,7 +785,8 @@ def main(argv=None):
                 raise GyrolabError("locked: give the command to run after --")
             # a second `make report` in the same clone waits here for the first, then finds it up to date
             with build_lock(resolve(args.report_dir), what="make report", on_wait=_say):
-                return subprocess.run(cmd, check=False).returncode
+                # close_fds=False: a sub-make keeps the jobserver pipe of a `make -j` above it
+                return subprocess.run(cmd, check=False, close_fds=False).returncode
         if args.command == "run":
             params = {k: _parse_param(v) for k, v in args.parameter}
             start = time.perf_counter()

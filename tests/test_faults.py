@@ -543,3 +543,25 @@ def test_axes_chooses_axes_of_a_bag(tmp_path, capsys):
     assert sorted(json.loads((out / "characterization.json").read_text())["gyro"]) == ["x", "z"]
     status, _, err = _run(["characterize", bag, "--axes", "w", "--out", out, "--no-plot", "-q"], capsys)
     assert status == 2 and "no gyro axis 'w'" in _one_line(err)
+
+
+@pytest.mark.notebook
+def test_report_log_inside_its_own_output_folder_is_kept(tmp_path, capsys):
+    """The issue's data loss: `gyrolab report --log OUT/fig1/mylog.csv --out OUT` deleted the log and a sibling."""
+    import shutil
+
+    from gyrolab import paths
+
+    out = tmp_path / "OUT"
+    (out / "fig1").mkdir(parents=True)
+    log = out / "fig1" / "mylog.csv"
+    shutil.copyfile(paths.RAW_DIR / "static_short.csv", log)  # a static log, 100 s
+    shutil.copyfile(paths.RAW_DIR / "static_short.meta.json", out / "fig1" / "mylog.meta.json")
+    sibling = out / "fig1" / "notes.txt"
+    sibling.write_text("mine\n")
+    before = log.read_bytes()
+    status, stdout, err = _run(["report", "--log", log, "--out", out], capsys)
+    assert status == 0, err
+    assert log.read_bytes() == before and sibling.read_text() == "mine\n"
+    assert (out / "fig1" / "fig1.values.json").is_file() and (out / "index.html").is_file()
+    assert _leftovers(out) == []
