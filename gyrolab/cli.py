@@ -69,6 +69,7 @@ class _Progress:
         self.start = _time.perf_counter()
 
     def __call__(self, message):
+        _Signals.check()  # an interrupt that a callback swallowed is honoured at the next stage
         if self.enabled:
             print(f"gyrolab: [{_time.perf_counter() - self.start:6.1f} s] {message}", file=sys.stderr, flush=True)
 
@@ -601,22 +602,46 @@ def main(argv=None):
 
 
 class _Signals:
-    """SIGINT and SIGTERM raise KeyboardInterrupt and are remembered, while :func:`main` runs (main thread)."""
+    """SIGINT and SIGTERM raise KeyboardInterrupt and are remembered, while :func:`main` runs (main thread).
+
+    A KeyboardInterrupt raised inside a C callback (numba's compiler caching its objects) is
+    swallowed by Python as "unraisable": it is dropped silently here and raised again at the next
+    stage (:meth:`check`), so the run still ends with one line and exit 130.
+    """
+
+    active = None
 
     def __init__(self):
         self.received = []
         self.previous = {}
+        self.hook = sys.unraisablehook
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self.previous[sig] = signal.signal(sig, self._handle)
+            sys.unraisablehook = self._unraisable
+            _Signals.active = self
 
     def _handle(self, signum, frame):
         self.received.append(signum)
         raise KeyboardInterrupt
 
+    def _unraisable(self, unraisable):
+        if self.received and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            return
+        self.hook(unraisable)
+
+    @classmethod
+    def check(cls):
+        """Raise KeyboardInterrupt if a signal arrived (and was swallowed on the way)."""
+        if cls.active is not None and cls.active.received:
+            raise KeyboardInterrupt
+
     def restore(self):
         for sig, handler in self.previous.items():
             signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        if self.previous:
+            sys.unraisablehook = self.hook
+            _Signals.active = None
 
 
 def _error(message):
