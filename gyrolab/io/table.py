@@ -24,6 +24,7 @@ from __future__ import annotations
 import gzip
 import math
 import re
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -41,6 +42,8 @@ __all__ = [
     "PARQUET_SUFFIXES",
     "canonical_unit",
     "unit_option",
+    "TablePlan",
+    "plan_table",
     "read_table",
 ]
 
@@ -429,12 +432,107 @@ def _rate_factor(kind, unit, sensitivity, cols, idx, path):
     return (table[unit], 1.0)
 
 
-def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_columns, accel_units,
-                accel_sensitivity, skip_rows, delimiter, sample_rate, time_column):
-    """Read a text table or Parquet file into an ImuLog.
+@dataclass(frozen=True, eq=False)
+class TablePlan:
+    """What :func:`plan_table` found in a table's head: where the columns are and how to scale them.
+
+    The one column detection behind both :func:`read_table` (the whole table)
+    and :func:`gyrolab.io.chunks.iter_imu_chunks` (the table in blocks).
+
+    Attributes
+    ----------
+    path : Path
+    fmt : {"csv", "parquet"}
+    delimiter : str or None
+        The field delimiter of a text table (``" "`` for whitespace); None for Parquet.
+    skip : int or None
+        Lines before the first data line that the CSV reader skips; None for Parquet.
+    gyro_index, accel_index : list of int
+        0-based column indices of the gyro and accelerometer axes, in output order.
+    gyro_axes, accel_axes : list of str
+        Their keys in :attr:`gyrolab.io.ImuLog.gyro` and ``.accel``.
+    time_index : int or None
+        The time column, None without one.
+    time_unit : str or None
+        Its unit, a key of :data:`TIME_UNITS`.
+    inferred : dict
+        What was found or assumed (becomes :attr:`gyrolab.io.ImuLog.inferred`).
+    sample_rate : float or None
+        The stated sample rate. [Hz]
+    """
+
+    path: object
+    fmt: str
+    delimiter: str | None
+    skip: int | None
+    columns: object
+    parquet: object
+    gyro_index: list
+    gyro_axes: list
+    gyro_factor: tuple
+    accel_index: list
+    accel_axes: list
+    accel_factor: tuple | None
+    time_index: int | None
+    time_unit: str | None
+    inferred: dict
+    sample_rate: float | None
+
+    @property
+    def used(self):
+        """The column indices read: gyro, accelerometer, then time."""
+        return self.gyro_index + self.accel_index + ([self.time_index] if self.time_index is not None else [])
+
+    @property
+    def names(self):
+        """The header name of each column, by index (numbers as text for a table without header)."""
+        return self.columns.raw
+
+    def csv_dtypes(self):
+        """The dtype pandas reads each used column with: float64, int64 for ns/us stamps (keeps epoch ns exact)."""
+        dtypes = {i: np.float64 for i in self.used}
+        if self.time_index is not None and self.time_unit in ("ns", "us"):
+            dtypes[self.time_index] = np.int64
+        return dtypes
+
+    def line_locator(self):
+        """A callable giving the 1-based file line of a data row (text tables; None for Parquet rows)."""
+        if self.fmt == "csv":
+            return _CsvLines(self.path, self.skip)
+        return lambda row: None
+
+    def raise_bad_cell(self, used=None):
+        """Scan a text table for its first bad row or cell and raise the InputError naming it (if any)."""
+        _scan_for_bad_cell(self.path, self.delimiter, self.skip, self.used if used is None else used, self.columns)
+
+    def ragged(self):
+        """Whether a row of the text table has another number of fields than the header (see ``_ragged``)."""
+        return _ragged(self.path, self.delimiter, self.skip, len(self.columns.raw))
+
+    def convert(self, frame):
+        """Scale the columns of `frame` (popped from it) into gyro [deg/s] and accel [m/s^2] dicts.
+
+        Parameters
+        ----------
+        frame : dict of int to ndarray
+            Used column index -> the numbers read.
+
+        Returns
+        -------
+        gyro, accel : dict of str to ndarray of float64
+        """
+        gyro = {axis: _scaled(frame, i, self.gyro_factor) for axis, i in zip(self.gyro_axes, self.gyro_index)}
+        accel = {axis: _scaled(frame, i, self.accel_factor) for axis, i in zip(self.accel_axes, self.accel_index)}
+        return gyro, accel
+
+
+def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_columns, accel_units,
+               accel_sensitivity, skip_rows, delimiter, sample_rate, time_column):
+    """Find the columns, units and scale factors of a text table or Parquet file from its head.
 
     The options are those of :func:`gyrolab.io.read_imu_log`, already checked
-    there (units canonical, sensitivities and rate positive).
+    there (units canonical, sensitivities and rate positive). A text table's
+    first 64 kB are read; a Parquet file's schema.
 
     Parameters
     ----------
@@ -445,9 +543,7 @@ def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
 
     Returns
     -------
-    ImuLog
-        Gyro [deg/s], accelerometer [m/s^2] when its unit is known, timestamps
-        [s] when the table has a time column; no temperature or reference.
+    TablePlan
     """
     inferred = {"format": fmt, "notes": []}
     if fmt == "csv":
@@ -617,24 +713,6 @@ def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
                 "name them with --accel-columns"
             )
 
-    used = g_idx + a_idx + ([t_idx] if t_idx is not None else [])
-    if fmt == "csv":
-        frame, line_of = _load_csv(path, delim, skip, used, cols, t_idx, t_unit)
-    else:
-        frame, line_of = _load_parquet(path, pq, used, cols, t_idx)
-
-    n = len(frame[g_idx[0]])
-    if n == 0:
-        raise InputError("has a header but no samples", "give a log with samples", file=path)
-    gyro = {axis: _scaled(frame, i, g_factor) for axis, i in zip(g_axes, g_idx)}
-    accel = {axis: _scaled(frame, i, a_factor) for axis, i in zip(a_axes, a_idx)}
-    time = None
-    if t_idx is not None:
-        raw_t = frame.pop(t_idx)
-        time = relative_time(raw_t, TIME_UNITS[t_unit])
-        timing = check_timing(time, sample_rate, file=path, line_of=line_of)
-    else:
-        timing = uniform_timing(n, sample_rate)
     inferred.update(
         gyro_columns=[cols.raw[i] for i in g_idx],
         gyro_unit=g_unit,
@@ -646,10 +724,52 @@ def read_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
         accel_unit=a_unit,
         accel_sensitivity_lsb_per_g=accel_sensitivity if a_idx else None,
     )
+    return TablePlan(
+        path=path, fmt=fmt, delimiter=delim, skip=skip, columns=cols, parquet=pq if fmt == "parquet" else None,
+        gyro_index=g_idx, gyro_axes=g_axes, gyro_factor=g_factor, accel_index=a_idx, accel_axes=a_axes,
+        accel_factor=a_factor, time_index=t_idx, time_unit=t_unit, inferred=inferred, sample_rate=sample_rate,
+    )
+
+
+def read_table(path, fmt, **options):
+    """Read a text table or Parquet file into an ImuLog.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    fmt : {"csv", "parquet"}
+        Its format (:func:`gyrolab.io.detect_format`).
+    **options
+        Those of :func:`plan_table`.
+
+    Returns
+    -------
+    ImuLog
+        Gyro [deg/s], accelerometer [m/s^2] when its unit is known, timestamps
+        [s] when the table has a time column; no temperature or reference.
+    """
+    plan = plan_table(path, fmt, **options)
+    if fmt == "csv":
+        frame, line_of = _load_csv(plan, plan.csv_dtypes())
+    else:
+        frame, line_of = _load_parquet(path, plan.parquet, plan.used, plan.columns, plan.time_index)
+
+    n = len(frame[plan.gyro_index[0]])
+    if n == 0:
+        raise InputError("has a header but no samples", "give a log with samples", file=path)
+    gyro, accel = plan.convert(frame)
+    time = None
+    if plan.time_index is not None:
+        raw_t = frame.pop(plan.time_index)
+        time = relative_time(raw_t, TIME_UNITS[plan.time_unit])
+        timing = check_timing(time, plan.sample_rate, file=path, line_of=line_of)
+    else:
+        timing = uniform_timing(n, plan.sample_rate)
     sha = file_sha256(path)
     return ImuLog(
         path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
-        inferred=inferred, files={path.name: sha}, line_of=line_of,
+        inferred=plan.inferred, files={path.name: sha}, line_of=line_of,
     )
 
 
@@ -678,14 +798,12 @@ def _scaled(frame, i, factor):
     return arr
 
 
-def _load_csv(path, delim, skip, used, cols, t_idx, t_unit):
-    """Read the used columns of a text table; {index: ndarray} and a line locator."""
-    line_of = _CsvLines(path, skip)
+def _load_csv(plan, dtypes):
+    """Read the used columns of a text table with `dtypes`; {index: ndarray} and a line locator."""
+    path, delim, skip, used, cols, t_idx = plan.path, plan.delimiter, plan.skip, plan.used, plan.columns, plan.time_index
+    line_of = plan.line_locator()
     # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
     # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
-    dtypes = {i: np.float64 for i in used}
-    if t_idx is not None and t_unit in ("ns", "us"):
-        dtypes[t_idx] = np.int64
     try:
         df = pd.read_csv(
             path,
@@ -701,7 +819,7 @@ def _load_csv(path, delim, skip, used, cols, t_idx, t_unit):
     except (ValueError, pd.errors.ParserError) as exc:
         _scan_for_bad_cell(path, delim, skip, used, cols)
         if dtypes.get(t_idx) is np.int64:  # stamps with decimals: read them as float64 instead
-            return _load_csv(path, delim, skip, used, cols, t_idx, None)
+            return _load_csv(plan, {**dtypes, t_idx: np.float64})
         raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
     except pd.errors.EmptyDataError:
         raise InputError("has a header but no samples", "give a log with samples", file=path) from None
