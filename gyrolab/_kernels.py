@@ -196,21 +196,29 @@ def _rho(r1):
 
 @njit(cache=True)
 def _id_finish(S, m, sums, dmax):
-    """rho and d for one cluster size from its block sums; d = -1 where undefined.
+    """rho and d for one cluster size from its block sums; d = -1 where undefined (see lag1_finish)."""
+    M = (S.shape[0] - 1) // m
+    return lag1_finish(S[0], S[m], S[2 * m], S[3 * m], S[(M - 3) * m], S[(M - 2) * m], S[(M - 1) * m],
+                       S[M * m], m, M, sums, dmax)
 
-    d = 0 uses the linearly detrended means r_j = e_j - a - b t_j, whose sums
-    follow from those of e by expansion; d = 1 uses w = diff(e) (the ACF
-    ignores diff(r) - diff(e) = -b, a constant); d = 2 uses v = diff(w), where
-    the line cancels exactly.
+
+@njit(cache=True)
+def lag1_finish(s0, s1, s2, s3, sl3, sl2, sl1, sl0, m, M, sums, dmax):
+    """rho and d for one cluster size from its block sums and the S values at its first and last four cluster edges.
+
+    ``s0..s3 = S[0], S[m], S[2m], S[3m]`` and ``sl3..sl0 = S[(M-3)m] .. S[Mm]``
+    (M = n // m cluster means); `sums` as :func:`lag1_block_sums` adds them up
+    over j = 3 .. M-1. d = -1 where undefined. d = 0 uses the linearly
+    detrended means r_j = e_j - a - b t_j, whose sums follow from those of e by
+    expansion; d = 1 uses w = diff(e) (the ACF ignores diff(r) - diff(e) = -b,
+    a constant); d = 2 uses v = diff(w), where the line cancels exactly.
     """
-    n = S.shape[0] - 1
-    M = n // m
     inv_m = 1.0 / m
     tbar = 0.5 * (M - 1)
     # the first three means (j = 0, 1, 2), which the blocks leave out
-    e0 = (S[m] - S[0]) * inv_m
-    e1 = (S[2 * m] - S[m]) * inv_m
-    e2 = (S[3 * m] - S[2 * m]) * inv_m
+    e0 = (s1 - s0) * inv_m
+    e1 = (s2 - s1) * inv_m
+    e2 = (s3 - s2) * inv_m
     w1 = e1 - e0
     w2 = e2 - e1
     v2 = w2 - w1
@@ -225,9 +233,9 @@ def _id_finish(S, m, sums, dmax):
     sum_vv = sums[8] + v2 * v2
     sum_vp = sums[9]
     # the last three
-    el = (S[M * m] - S[(M - 1) * m]) * inv_m
-    el2 = (S[(M - 1) * m] - S[(M - 2) * m]) * inv_m
-    el3 = (S[(M - 2) * m] - S[(M - 3) * m]) * inv_m
+    el = (sl0 - sl1) * inv_m
+    el2 = (sl1 - sl2) * inv_m
+    el3 = (sl2 - sl3) * inv_m
     wl = el - el2
     vl = wl - (el2 - el3)
     # d = 0: residuals of the least-squares line a + b t_j, t_j = j - tbar
@@ -284,6 +292,17 @@ def _noise_id(S, ms, item_k, item_j0, item_j1, ok, dmax):
             rho[k] = r
             dout[k] = d
     return rho, dout
+
+
+def lag1_block_sums(S, m, j0, j1, tbar, out):
+    """Add to `out` (10 floats) the noise-ID sums over the cluster means j0 <= j < j1, j0 >= 3.
+
+    Reads ``S[(j0 - 3) m] .. S[j1 m]`` only, so `S` may be a window of the
+    cumulative sum: pass indices relative to the window's start and
+    `tbar` = (M - 1) / 2 minus the window's first cluster index (gyrolab.streaming
+    does). See :func:`lag1_finish` for what follows.
+    """
+    _id_block(S, m, j0, j1, tbar, out)
 
 
 def lag1_noise_id(S, ms, min_points, dmax):

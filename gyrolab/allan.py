@@ -278,9 +278,12 @@ def _cluster_sizes(taus, n, dt, per_decade):
     return np.unique(ms)
 
 
-def _noise_types(S, ms, avar):
+#: Public name of the cluster-size rule, for gyrolab.streaming (same taus, warnings and drops).
+cluster_sizes = _cluster_sizes
+
+
+def _noise_types(rho, d, ms, avar):
     """Integer noise type alpha per tau and how it was found (see allan_deviation's Notes)."""
-    rho, d = _kernels.lag1_noise_id(S, ms, NOISE_ID_MIN_POINTS, 2)
     ok = d >= 0
     alpha = np.zeros(ms.size, dtype=np.int64)
     source = np.array(["default"] * ms.size, dtype=object)
@@ -422,6 +425,30 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
     0.05
     """
     y = as_samples(rate, "rate", min_len=2)
+    dt, overlapping, confidence = allan_options(dt, overlapping, confidence)
+    n = y.size
+    ms = _cluster_sizes(taus, n, dt, per_decade)
+
+    S = np.empty(n + 1)
+    _kernels.centred_cumsum(y, float(np.mean(y)), S)
+    sums = _kernels.second_difference_sums(S, ms, overlapping)
+    rho, d = _kernels.lag1_noise_id(S, ms, NOISE_ID_MIN_POINTS, 2)
+    del S
+    return allan_result(ms, sums, rho, d, n, dt, overlapping, confidence)
+
+
+def allan_options(dt, overlapping, confidence):
+    """`dt`, `overlapping` and `confidence` of :func:`allan_deviation`, checked.
+
+    Returns
+    -------
+    (float, bool, float)
+
+    Raises
+    ------
+    GyrolabError
+        As :func:`allan_deviation` says.
+    """
     dt = positive(dt, "dt", "s")
     if not isinstance(overlapping, (bool, np.bool_)):
         raise GyrolabError(f"overlapping must be True or False, got {overlapping!r}")
@@ -431,18 +458,42 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
         raise GyrolabError(f"confidence must be a number in (0, 1), got {confidence!r}") from None
     if not 0.0 < confidence < 1.0:
         raise GyrolabError(f"confidence must be in (0, 1), e.g. 0.683 for 1 sigma or 0.95, got {confidence!r}")
-    n = y.size
-    ms = _cluster_sizes(taus, n, dt, per_decade)
+    return dt, bool(overlapping), confidence
 
-    S = np.empty(n + 1)
-    _kernels.centred_cumsum(y, float(np.mean(y)), S)
-    sums = _kernels.second_difference_sums(S, ms, bool(overlapping))
+
+def allan_result(ms, sums, rho, d, n, dt, overlapping, confidence):
+    """The :class:`AllanResult` from the sums of squared second differences and the noise identification.
+
+    The second half of :func:`allan_deviation`, shared with
+    :func:`gyrolab.streaming.streaming_allan`, which computes the same inputs
+    from blocks of a record.
+
+    Parameters
+    ----------
+    ms : ndarray of int
+        Cluster sizes, increasing. [samples]
+    sums : ndarray
+        ``sum (S[i+2m] - 2 S[i+m] + S[i])**2`` per m (NIST SP 1065 eq. 11 or
+        the paper's eq. 13 without the normalisation). [rate unit^2 samples^2]
+    rho, d : ndarray
+        Lag-1 noise identification per m (``_kernels.lag1_noise_id``; d = -1
+        where undefined).
+    n : int
+        Record length. [samples]
+    dt : float
+        Sample period. [s]
+    overlapping : bool
+    confidence : float
+
+    Returns
+    -------
+    AllanResult
+    """
     n_terms = (n - 2 * ms + 1) if overlapping else (n // ms - 1)
     avar = sums / (2.0 * ms.astype(np.float64) ** 2 * n_terms)
     dev = np.sqrt(avar)
 
-    alpha, source = _noise_types(S, ms, avar)
-    del S
+    alpha, source = _noise_types(rho, d, ms, avar)
     edf = _edfs(alpha, ms, n, bool(overlapping), n_terms)
     lo, hi = _chi2_bounds(dev, edf, confidence)
     return AllanResult(
