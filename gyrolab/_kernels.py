@@ -64,16 +64,15 @@ def _overlapping_block(S, i0, length, m):
 
 
 @njit(cache=True, parallel=True)
-def _overlapping_sums(S, ms):
-    n = S.shape[0] - 1
+def _overlapping_sums(S, ms, count):
     nt = ms.shape[0]
-    nblk = (n + BLOCK - 1) // BLOCK
+    nblk = (count.max() + BLOCK - 1) // BLOCK
     part = np.zeros((nblk, nt))
     for q in prange(nblk):
         i0 = q * BLOCK
         for k in range(nt):
             m = ms[k]
-            length = min(BLOCK, n - 2 * m + 1 - i0)
+            length = min(BLOCK, count[k] - i0)
             if length > 0:
                 part[q, k] = _overlapping_block(S, i0, length, m)
     out = np.zeros(nt)
@@ -98,11 +97,13 @@ def _nonoverlapping_sums(S, ms):
     return out
 
 
-def second_difference_sums(S, ms, overlapping):
+def second_difference_sums(S, ms, overlapping, count=None):
     """Sums of squared second differences of cluster sums, per cluster size.
 
     For each ``m = ms[k]`` returns ``sum_i (S[i + 2m] - 2 S[i + m] + S[i])**2``
-    over ``i = 0, 1, ..., n - 2m`` (overlapping, NIST SP 1065 eq. 11) or over
+    over ``i = 0, 1, ..., n - 2m`` (overlapping, NIST SP 1065 eq. 11; only
+    over ``i < count[k]`` when `count` is given, ``count[k] <= n - 2m + 1``:
+    the terms of one window of a longer S) or over
     ``i = 0, m, 2m, ...`` while ``i + 2m <= n`` (non-overlapping, the paper's
     eq. 13; n/m terms per m, so cheap). Requires ``2 m <= n``. The overlapping
     sums run block by block over i, every tau per block while the block is in
@@ -111,7 +112,9 @@ def second_difference_sums(S, ms, overlapping):
     """
     ms = np.ascontiguousarray(ms, dtype=np.int64)
     if overlapping:
-        return _overlapping_sums(S, ms)
+        if count is None:
+            count = S.shape[0] - 2 * ms
+        return _overlapping_sums(S, ms, np.ascontiguousarray(count, dtype=np.int64))
     return _nonoverlapping_sums(S, ms)
 
 

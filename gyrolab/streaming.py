@@ -35,7 +35,7 @@ from .errors import GyrolabError, InputError
 __all__ = ["streaming_allan", "BLOCK_SAMPLES"]
 
 #: Default samples per block of the passes over the temporary file (8 MiB of float64).
-BLOCK_SAMPLES = 1 << 20
+BLOCK_SAMPLES = 1 << 21
 _F8 = 8  # bytes per float64
 
 
@@ -196,7 +196,8 @@ def _sums(store, n, ms, overlapping, L):
     sums = np.zeros(nt)
     big_m = n // ms
     ident = big_m >= max(NOISE_ID_MIN_POINTS, 4)
-    small = ms <= L
+    m_small = L // 2  # largest m read from the window alone
+    small = ms <= m_small
     id_sums = np.zeros((nt, 10))
     edges = [dict() for _ in range(nt)]  # small m: S at the first and last four cluster edges
     edge_pos = [
@@ -204,12 +205,18 @@ def _sums(store, n, ms, overlapping, L):
         for m, M, ok in zip(ms.tolist(), big_m.tolist(), ident)
     ]
     decimated = {k: np.empty(int(big_m[k]) + 1) for k in np.flatnonzero(~small)}  # S[jm], j = 0..M
-    window = np.empty(5 * L)
+    span = L + 4 * m_small
+    window = np.empty(span)
     far = np.empty(3 * L)
     one = np.ones(1, dtype=np.int64)
+    small_k = np.flatnonzero(small)
     for i0 in range(0, n + 1, L):
-        w = window[: min(5 * L, n + 1 - i0)]
+        w = window[: min(span, n + 1 - i0)]
         store.read(i0, w)
+        if overlapping:  # every small m in one call, each over the block's start indices i0 <= i < i0 + L
+            count = np.clip(n - 2 * ms[small_k] + 1 - i0, 0, L)
+            if count.max() > 0:
+                sums[small_k] += _kernels.second_difference_sums(w, ms[small_k], True, count)
         for k in range(nt):
             m, M = int(ms[k]), int(big_m[k])
             if not small[k]:
@@ -226,11 +233,7 @@ def _sums(store, n, ms, overlapping, L):
                         sums[k] += _kernels.second_difference_sums(far[: 3 * cnt], one * cnt, True)[0]
                 continue
             m_arr = one * m
-            if overlapping:
-                cnt = min(L, n - 2 * m + 1 - i0)
-                if cnt > 0:
-                    sums[k] += _kernels.second_difference_sums(w[: cnt + 2 * m], m_arr, True)[0]
-            else:
+            if not overlapping:
                 a = -(-i0 // m) * m
                 cnt = min(M - 2, (i0 + L - 1) // m) - a // m + 1
                 if cnt > 0:
