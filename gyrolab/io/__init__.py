@@ -32,6 +32,7 @@ from pathlib import Path
 from .._validate import positive
 from ..errors import GyrolabError, InputError
 from . import rawlog
+from .chunks import CHUNK_SAMPLES, iter_chunks
 from .imulog import ImuLog, file_sha256
 from .ros import ROS_SUFFIXES, read_ros, write_imu_bag
 from .table import (
@@ -47,6 +48,7 @@ from .table import (
 __all__ = [
     "ImuLog",
     "read_imu_log",
+    "iter_imu_chunks",
     "detect_format",
     "file_sha256",
     "FORMATS",
@@ -183,6 +185,55 @@ def read_imu_log(
         For anything unreadable or inconsistent, naming the file, line or
         column, what was wrong and what to do.
     """
+    fmt, options = _reader_options(
+        path, columns=columns, units=units, sensitivity=sensitivity, sample_rate=sample_rate,
+        time_column=time_column, time_unit=time_unit, topic=topic, accel_columns=accel_columns,
+        accel_units=accel_units, accel_sensitivity=accel_sensitivity, skip_rows=skip_rows, delimiter=delimiter,
+    )
+    path = Path(path)
+    if fmt in ("csv", "parquet"):
+        return read_table(path, fmt, **options)
+    if fmt == "gyrolab-raw-log":
+        return rawlog.read_raw_log(path, **options)
+    return read_ros(path, fmt, **options)
+
+
+def iter_imu_chunks(path, chunk_samples=CHUNK_SAMPLES, **read_options):
+    """Read an IMU log in blocks of samples, for logs larger than memory.
+
+    Same formats (text tables, Parquet, ROS bags; not gyrolab raw logs), options,
+    columns, units and scaling as :func:`read_imu_log`, whose arrays the blocks
+    concatenated equal exactly; see :mod:`gyrolab.io.chunks`. The time stamps
+    are not checked here (that needs all of them): feed ``chunk.time`` to
+    :func:`gyrolab.streaming.streaming_timing`.
+
+    Parameters
+    ----------
+    path : str or Path
+    chunk_samples : int, default 2**20
+        Samples per block (the last may be shorter). Memory is a few times
+        ``8 * chunk_samples`` bytes per column.
+    **read_options
+        Those of :func:`read_imu_log`.
+
+    Yields
+    ------
+    gyrolab.io.chunks.ImuChunk
+        ``start`` (first sample index), ``time`` [s] (or None), ``gyro`` [deg/s], ``accel`` [m/s^2].
+
+    Raises
+    ------
+    InputError, GyrolabError
+        As :func:`read_imu_log`, when the block holding the problem is read.
+    """
+    fmt, options = _reader_options(path, **read_options)
+    return iter_chunks(Path(path), fmt, chunk_samples, options)
+
+
+def _reader_options(path, *, columns=None, units=None, sensitivity=None, sample_rate=None, time_column=None,
+                    time_unit=None, topic=None, accel_columns=None, accel_units=None, accel_sensitivity=None,
+                    skip_rows=None, delimiter=None):
+    """The format of `path` and the checked options its reader takes."""
     path = Path(path)
     fmt = detect_format(path)
     if sample_rate is not None:
@@ -217,7 +268,7 @@ def read_imu_log(
     elif topic is not None:
         raise GyrolabError(f"{path}: --topic applies to ROS bags and MCAP files only; leave it out")
     if fmt in ("csv", "parquet"):
-        return read_table(path, fmt, **table_only, sample_rate=sample_rate, time_column=time_column)
+        return fmt, {**table_only, "sample_rate": sample_rate, "time_column": time_column}
     if fmt == "gyrolab-raw-log":
-        return rawlog.read_raw_log(path, sample_rate=sample_rate, time_column=time_column)
-    return read_ros(path, fmt, topic=topic, sample_rate=sample_rate, time_column=time_column)
+        return fmt, {"sample_rate": sample_rate, "time_column": time_column}
+    return fmt, {"topic": topic, "sample_rate": sample_rate, "time_column": time_column}
