@@ -24,19 +24,36 @@ from __future__ import annotations
 
 import math
 import os
+import statistics
 import tempfile
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import _kernels
 from .allan import NOISE_ID_MIN_POINTS, allan_options, allan_result, cluster_sizes
+from ._validate import positive
 from .errors import GyrolabError, InputError
+from .timing import (
+    BURST_GAP_SHARE, BURST_GAP_TIME, BURST_MIN_GAPS, GAP_FACTOR, JITTER_LIMIT, JITTER_NOTE, OUTLIER_THRESHOLD,
+    RATE_TOLERANCE, OutlierReport, TimingReport,
+)
 
-__all__ = ["streaming_allan", "BLOCK_SAMPLES"]
+__all__ = [
+    "BLOCK_SAMPLES",
+    "MAX_GAPS",
+    "MEDIAN_BITS",
+    "OutlierAccumulator",
+    "TimingAccumulator",
+    "streaming_allan",
+    "streaming_outliers",
+    "streaming_timing",
+]
 
 #: Default samples per block of the passes over the temporary file (8 MiB of float64).
 BLOCK_SAMPLES = 1 << 21
 _F8 = 8  # bytes per float64
+_MAD_TO_SIGMA = 1.0 / statistics.NormalDist().inv_cdf(0.75)  # MAD -> Gaussian sigma, as gyrolab.timing's
 
 
 class _Store:
@@ -265,3 +282,450 @@ def _sums(store, n, ms, overlapping, L):
             e = [edges[k][p] for p in edge_pos[k]]
             rho[k], d[k] = _kernels.lag1_finish(*e, m, M, id_sums[k], 2)
     return sums, rho, d
+
+
+# ---------------------------------------------------------------------------
+# Medians from a histogram of exact counts
+# ---------------------------------------------------------------------------
+
+#: Mantissa bits that resolve a histogram bin: a bin spans a factor 1 + 2^-MEDIAN_BITS. [1]
+MEDIAN_BITS = 10
+_SHIFT = 52 - MEDIAN_BITS
+_N_BINS = 1 << (64 - _SHIFT)
+
+
+def _keys(x):
+    """Monotone bin keys of float64 values: the sign, exponent and top MEDIAN_BITS mantissa bits."""
+    u = np.ascontiguousarray(x, dtype=np.float64).view(np.uint64)
+    neg = u >> np.uint64(63) == 1
+    k = np.where(neg, ~u, u | np.uint64(1 << 63))
+    return (k >> np.uint64(_SHIFT)).astype(np.int64)
+
+
+def _bin_edges(key):
+    """The value range [lo, hi] of a bin (both edges inclusive, as floats)."""
+    k = np.uint64(key) << np.uint64(_SHIFT)
+    top = np.uint64((1 << _SHIFT) - 1)
+    vals = []
+    for raw in (k, k | top):
+        u = raw & np.uint64((1 << 63) - 1) if raw >> np.uint64(63) == 1 else ~raw
+        vals.append(float(np.array([u], dtype=np.uint64).view(np.float64)[0]))
+    return min(vals), max(vals)
+
+
+class _Histogram:
+    """Exact counts of float64 values per bin of relative width 2^-MEDIAN_BITS (32 MiB of counts)."""
+
+    def __init__(self):
+        self.counts = np.zeros(_N_BINS, dtype=np.int64)
+        self.n = 0
+
+    def add(self, x):
+        if x.size:
+            self.counts += np.bincount(_keys(x), minlength=_N_BINS)
+            self.n += x.size
+
+    def median(self):
+        """(estimate, bound): the median lies within ``bound`` of ``estimate``.
+
+        The median's rank(s) fall in known bins (the counts are exact); the
+        estimate is the middle of the range they span and the bound half its
+        width, at most ``2^-(MEDIAN_BITS + 1) * |median|`` when both ranks share
+        a bin (plus half the distance between two bins otherwise).
+        """
+        cum = np.cumsum(self.counts)
+        ranks = (self.n // 2,) if self.n % 2 else (self.n // 2 - 1, self.n // 2)
+        keys = [int(np.searchsorted(cum, r, side="right")) for r in ranks]
+        lo = _bin_edges(keys[0])[0]
+        hi = _bin_edges(keys[-1])[1]
+        return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+# ---------------------------------------------------------------------------
+# Time stamps
+# ---------------------------------------------------------------------------
+
+#: Intervals longer than this many times the first block's median are kept one by one (gap candidates). [1]
+_CANDIDATE_FACTOR = 1.25
+#: Most gap candidates kept (32 bytes each). A log with more gaps is refused.
+MAX_GAPS = 1 << 20
+
+
+class TimingAccumulator:
+    """The time-stamp check of :func:`gyrolab.timing.check_timing`, fed block by block.
+
+    :meth:`add` each block of stamps in order, then :meth:`report`. Exact (to
+    rounding) for everything but the median interval: the count of samples,
+    the span, the gaps (intervals longer than ``GAP_FACTOR`` times the median),
+    the rate from the gap-free segments, the jitter (RMS and largest) and the
+    refusals (stamps not increasing, bursts, jitter above ``JITTER_LIMIT``).
+    The median is bounded by a histogram of exact counts to ``2^-11``
+    relative (:data:`MEDIAN_BITS`); an interval within that of the gap
+    threshold could be classed otherwise than ``check_timing`` would, and the
+    report's notes say how many there are (none in a timer-driven log).
+
+    Memory: 64 MiB of histogram counts, plus 32 bytes per interval longer than
+    1.25 times the first block's median interval (at most :data:`MAX_GAPS`),
+    plus one block.
+
+    Parameters
+    ----------
+    expected_rate : float, optional
+        The stated sample rate, checked as :func:`gyrolab.timing.check_timing` checks it. [Hz]
+    file : str or Path, optional
+        The log's path, for messages.
+    tolerance : float
+        Relative tolerance on `expected_rate`. [1]
+    """
+
+    def __init__(self, expected_rate=None, *, file=None, tolerance=RATE_TOLERANCE):
+        self.expected_rate = expected_rate
+        self.file = file
+        self.tolerance = tolerance
+        self.hist = _Histogram()
+        self.n = 0
+        self.first = self.last = None
+        self.c = None  # provisional interval (median of the first block's), the centre of the sums
+        self.not_later = 0
+        self.backwards = 0
+        self.first_bad = None
+        self.cand_index, self.cand_d, self.cand_t = [], [], []
+        self.n_small = 0  # intervals <= 1.25 c: their count, sums about c, min and max
+        self.sum_small = self.sum2_small = 0.0
+        self.min_small, self.max_small = math.inf, -math.inf
+
+    def add(self, time):
+        """Add the next block of stamps. [s]"""
+        t = np.asarray(time, dtype=np.float64)
+        if t.ndim != 1:
+            raise GyrolabError(f"time blocks must be 1-D, got shape {t.shape}")
+        if not t.size:
+            return
+        if not np.isfinite(t).all():
+            i = int(np.flatnonzero(~np.isfinite(t))[0])
+            raise InputError(
+                f"timestamp of sample {self.n + i} is {float(t[i])}",
+                "every sample needs a finite time stamp; repair the log or drop the time column "
+                "and give the sample rate",
+                file=self.file,
+            )
+        prev = t[:-1] if self.last is None else np.concatenate([[self.last], t[:-1]])
+        base = self.n if self.last is None else self.n - 1  # index of the sample before each interval
+        if self.first is None:
+            self.first = float(t[0])
+        d = t[1:] - t[:-1] if self.last is None else np.diff(np.concatenate([[self.last], t]))
+        self.n += t.size
+        self.last = float(t[-1])
+        if not d.size:
+            return
+        bad = d <= 0
+        if bad.any():
+            if self.first_bad is None:
+                self.first_bad = base + int(np.argmax(bad)) + 1
+            self.not_later += int(np.count_nonzero(bad))
+            self.backwards += int(np.count_nonzero(d < 0))
+        self.hist.add(d)
+        if self.c is None:
+            self.c = float(np.median(d))
+        big = d > _CANDIDATE_FACTOR * self.c
+        if big.any():
+            idx = np.flatnonzero(big)
+            self.cand_index.append(base + idx)
+            self.cand_d.append(d[idx])
+            self.cand_t.append(prev[idx])
+            if sum(a.size for a in self.cand_index) > MAX_GAPS:
+                raise InputError(
+                    f"more than {MAX_GAPS} intervals are longer than {_CANDIDATE_FACTOR} times the first "
+                    f"block's median interval ({self.c:.6g} s)",
+                    "so many gaps cannot be listed in a streaming check: the log is too irregular for Allan "
+                    "analysis as uniform samples, or its first block is unrepresentative (check a segment "
+                    "with read_imu_log)",
+                    file=self.file,
+                )
+        small = d[~big] - self.c
+        if small.size:
+            self.n_small += small.size
+            self.sum_small += float(np.sum(small))
+            self.sum2_small += float(np.dot(small, small))
+            kept = d[~big]
+            self.min_small = min(self.min_small, float(kept.min()))
+            self.max_small = max(self.max_small, float(kept.max()))
+
+    def report(self):
+        """The :class:`gyrolab.timing.TimingReport` of all stamps added.
+
+        Raises
+        ------
+        InputError
+            As :func:`gyrolab.timing.check_timing`: fewer than 2 stamps, stamps
+            not increasing, bursts, jitter above ``JITTER_LIMIT``, a stated rate
+            that disagrees.
+        """
+        if self.n < 2:
+            raise InputError(
+                f"the time column has {self.n} stamps, at least 2 are needed to infer a sample rate",
+                "record a longer log", file=self.file,
+            )
+        n_int = self.n - 1
+        span = self.last - self.first
+        median, bound = self.hist.median()
+        if self.first_bad is not None:
+            same = self.not_later - self.backwards
+            raise InputError(
+                f"timestamp of sample {self.first_bad} is not later than the one before; time must increase "
+                f"({self.backwards} of the {n_int} stamps after the first go backwards, {same} repeat the one "
+                f"before; median interval {median:.6g} s)",
+                "sort the log by time or remove duplicated rows (gyrolab does not reorder or drop samples); "
+                "if the stamps are wrong and the sensor samples uniformly, pass --time-column none --sample-rate HZ",
+                file=self.file,
+            )
+        limit = GAP_FACTOR * median
+        if GAP_FACTOR * (median - bound) <= _CANDIDATE_FACTOR * self.c:
+            raise InputError(
+                f"the median interval ({median:.6g} s) is far below the first block's ({self.c:.6g} s)",
+                "the first block is unrepresentative for a streaming check; check the log with read_imu_log",
+                file=self.file,
+            )
+        ci = np.concatenate(self.cand_index) if self.cand_index else np.zeros(0, dtype=np.int64)
+        cd = np.concatenate(self.cand_d) if self.cand_d else np.zeros(0)
+        ct = np.concatenate(self.cand_t) if self.cand_t else np.zeros(0)
+        gap = cd > limit
+        ambiguous = int(np.count_nonzero(np.abs(cd - limit) <= GAP_FACTOR * bound))
+        gi, gap_seconds, gap_time = ci[gap], cd[gap], ct[gap]
+        reg = cd[~gap]
+        n_regular = n_int - gi.size
+        covered = span - math.fsum(gap_seconds.tolist())
+        dt = covered / n_regular
+        shift = dt - self.c  # sums about c moved to dt
+        ss = self.sum2_small - 2.0 * shift * self.sum_small + self.n_small * shift * shift
+        ss += float(np.dot(reg - dt, reg - dt))
+        jitter_std = math.sqrt(max(ss, 0.0) / n_regular)
+        lo = min([self.min_small] + ([float(reg.min())] if reg.size else []))
+        hi = max([self.max_small] + ([float(reg.max())] if reg.size else []))
+        jitter_max = max(hi - dt, dt - lo)
+        missing = np.maximum(np.rint(gap_seconds / dt).astype(np.int64) - 1, 1)
+        bursts = (
+            gi.size >= BURST_MIN_GAPS and gi.size >= BURST_GAP_SHARE * n_int and covered <= (1 - BURST_GAP_TIME) * span
+        )
+        if bursts or jitter_std > JITTER_LIMIT * dt:
+            what = (
+                "the time stamps come in bursts: short intervals separated by long gaps"
+                if bursts else f"the sample intervals scatter by more than {JITTER_LIMIT:.0%} of the interval"
+            )
+            raise InputError(
+                f"{what} (median interval {median:.6g} s, gap-free interval {dt:.6g} s, jitter "
+                f"{jitter_std / dt:.3g} of it (RMS), {gi.size} gap(s) in {n_int} intervals)",
+                "if the logger stamps samples in batches or late (USB, BLE) and the sensor samples uniformly, "
+                "pass --time-column none --sample-rate HZ",
+                file=self.file,
+            )
+        notes = []
+        if jitter_std > JITTER_NOTE * dt:
+            notes.append(f"time stamps jitter by {jitter_std / dt:.3g} of the sample interval (RMS); analysed as "
+                         f"uniform samples at {1.0 / dt:.6g} Hz")
+        if abs(median - dt) > JITTER_NOTE * dt + bound:
+            notes.append(f"the median interval ({median:.6g} s) is away from the mean interval of the gap-free "
+                         f"segments ({dt:.6g} s), e.g. coarsely quantised stamps; the rate is taken from the mean")
+        notes.append(f"streaming check: median interval {median:.9g} s within {bound:.3g} s (histogram of exact "
+                     f"counts); {ambiguous} interval(s) that close to the gap threshold")
+        rate = 1.0 / dt
+        expected = self.expected_rate
+        if expected is not None:
+            expected = positive(expected, "sample rate", "Hz")
+            if abs(rate - expected) > self.tolerance * expected:
+                raise InputError(
+                    f"the time stamps give a sample rate of {rate:.6g} Hz but {expected:.6g} Hz was stated "
+                    f"(they differ by more than {self.tolerance:.0%})",
+                    "drop --sample-rate to use the time stamps, or pass --time-column none to ignore them",
+                    file=self.file,
+                )
+        return TimingReport(
+            n_samples=int(self.n), sample_rate=rate, dt=dt, duration=span, jitter_std=jitter_std,
+            jitter_max=jitter_max, expected_rate=expected, gap_index=(gi + 1).astype(np.int64),
+            gap_missing=missing, gap_seconds=gap_seconds.astype(np.float64), gap_time=gap_time.astype(np.float64),
+            median_dt=median, notes=tuple(notes),
+        )
+
+
+def streaming_timing(blocks, expected_rate=None, *, file=None, tolerance=RATE_TOLERANCE):
+    """:class:`TimingAccumulator` over an iterable of stamp blocks: the streaming :func:`gyrolab.timing.check_timing`.
+
+    Parameters
+    ----------
+    blocks : iterable of array_like
+        Time stamps in order, in blocks. [s]
+    expected_rate, file, tolerance
+        As :class:`TimingAccumulator`.
+
+    Returns
+    -------
+    gyrolab.timing.TimingReport
+    """
+    acc = TimingAccumulator(expected_rate, file=file, tolerance=tolerance)
+    for block in blocks:
+        acc.add(block)
+    return acc.report()
+
+
+# ---------------------------------------------------------------------------
+# Spikes
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StreamingOutliers:
+    """What :func:`streaming_outliers` found, and how far its robust scale may be off.
+
+    Attributes
+    ----------
+    report : gyrolab.timing.OutlierReport
+        The spikes, as :func:`gyrolab.timing.find_outliers` reports them, with
+        the estimated scale.
+    scale_bound : float
+        The scale of :func:`gyrolab.timing.find_outliers` lies within this of
+        ``report.scale``. [unit of x]
+    ambiguous : int
+        First differences within ``threshold * scale_bound`` of the spike limit,
+        which the exact scale could class otherwise (0: the spikes are exactly
+        those ``find_outliers`` finds).
+    """
+
+    report: OutlierReport
+    scale_bound: float
+    ambiguous: int
+
+
+def _differences(blocks):
+    """The first differences of a series given in blocks, block by block (the carry across blocks included)."""
+    last = None
+    for block in blocks:
+        x = np.asarray(block, dtype=np.float64)
+        if x.ndim != 1:
+            raise GyrolabError(f"series blocks must be 1-D, got shape {x.shape}")
+        if not x.size:
+            continue
+        d = np.diff(x) if last is None else np.diff(np.concatenate([[last], x]))
+        last = float(x[-1])
+        yield d
+
+
+def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
+    """The spike rule of :func:`gyrolab.timing.find_outliers` in three passes over a series given in blocks.
+
+    Sample i is a spike when ``|x[i] - x[i-1]| > k s`` and ``|x[i+1] - x[i]| > k s``
+    with opposite signs, ``s = 1.4826 * median(|d - median(d)|)``, ``d = diff(x)``
+    (``std(d)`` when that is 0). Pass 1 counts d in a histogram of exact counts
+    (bins of relative width 2^-10, :data:`MEDIAN_BITS`), which bounds median(d)
+    to a bin; values in the median's bin are tracked in pass 2, so a median that
+    many samples share exactly (quantised data) comes out exact. Pass 2 counts
+    ``|d - median|`` the same way: the MAD is bounded by its bin plus the
+    median's bound (``|d - a|`` moves by at most ``|a - b|`` when a becomes b).
+    Pass 3 flags the spikes with the estimated ``s``. Relative error of ``s``:
+    about ``2^-11 (1 + |median(d)| / MAD)``; with it, the spikes are exactly
+    ``find_outliers``' unless a difference lies within ``k * scale_bound`` of the
+    limit (counted in ``ambiguous``).
+
+    Parameters
+    ----------
+    blocks : callable
+        ``blocks()`` returns a fresh iterable of the series' blocks, in order
+        (called three times), e.g. ``lambda: (c.gyro["x"] for c in iter_imu_chunks(path))``. [any unit]
+    threshold : float
+        k, in robust standard deviations. [1]
+
+    Returns
+    -------
+    StreamingOutliers
+
+    Notes
+    -----
+    Memory: two histograms of 32 MiB of counts, one block, and the spikes found.
+    """
+    k = positive(threshold, "outlier threshold", "robust standard deviations")
+    # pass 1: median of d, and sums about the first difference for the std fallback
+    h = _Histogram()
+    c = None
+    s1 = s2 = 0.0
+    for d in _differences(blocks()):
+        h.add(d)
+        if c is None and d.size:
+            c = float(d[0])
+        if d.size:
+            e = d - c
+            s1 += float(np.sum(e))
+            s2 += float(np.dot(e, e))
+    n_d = h.n
+    empty = OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0))
+    if n_d < 2:
+        return StreamingOutliers(empty, 0.0, 0)
+    med, med_b = h.median()
+    lo, hi = med - med_b, med + med_b
+    # pass 2: |d - med| counted; the values in the median's range tracked (exact when they are all one)
+    h2 = _Histogram()
+    zeros = 0
+    vmin, vmax = math.inf, -math.inf
+    for d in _differences(blocks()):
+        inside = d[(d >= lo) & (d <= hi)]
+        if inside.size:
+            vmin, vmax = min(vmin, float(inside.min())), max(vmax, float(inside.max()))
+        a = np.abs(d - med)
+        zeros += int(np.count_nonzero(a == 0.0))
+        h2.add(a)
+    if vmin == vmax:  # every value in the median's bins is the same: that is the median, exactly
+        if med != vmin:
+            return _outliers_exact_median(blocks, k, vmin, n_d, s1, s2)
+        med_b = 0.0
+    mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
+    mad_b += med_b
+    scale = _MAD_TO_SIGMA * mad
+    scale_b = _MAD_TO_SIGMA * mad_b
+    if scale == 0.0:
+        scale = math.sqrt(max(s2 / n_d - (s1 / n_d) ** 2, 0.0))
+        scale_b = 0.0
+    if scale == 0.0:
+        return StreamingOutliers(OutlierReport(empty.index, k, 0.0, empty.excess), 0.0, 0)
+    return _flag(blocks, k, scale, scale_b)
+
+
+def _outliers_exact_median(blocks, k, median, n_d, s1, s2):
+    """Pass 2 again with the median known exactly (all values in its bins equal)."""
+    h2 = _Histogram()
+    zeros = 0
+    for d in _differences(blocks()):
+        a = np.abs(d - median)
+        zeros += int(np.count_nonzero(a == 0.0))
+        h2.add(a)
+    mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
+    scale, scale_b = _MAD_TO_SIGMA * mad, _MAD_TO_SIGMA * mad_b
+    if scale == 0.0:
+        scale, scale_b = math.sqrt(max(s2 / n_d - (s1 / n_d) ** 2, 0.0)), 0.0
+    if scale == 0.0:
+        return StreamingOutliers(OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0)), 0.0, 0)
+    return _flag(blocks, k, scale, scale_b)
+
+
+def _flag(blocks, k, scale, scale_b):
+    """Pass 3: samples whose differences on both sides exceed k * scale, with opposite signs."""
+    limit = k * scale
+    found, excess = [], []
+    ambiguous = 0
+    prev = None  # the last difference of the previous block
+    start = 0  # index in d of this block's first difference
+    for d in _differences(blocks()):
+        if not d.size:
+            continue
+        a = np.abs(d)
+        ambiguous += int(np.count_nonzero(np.abs(a - limit) <= k * scale_b))
+        dd = d if prev is None else np.concatenate([[prev], d])
+        off = start if prev is None else start - 1
+        big = np.abs(dd) > limit
+        cand = np.flatnonzero(big[:-1] & big[1:])
+        left, right = dd[cand], dd[cand + 1]
+        keep = np.sign(left) != np.sign(right)
+        found.append(off + cand[keep] + 1)
+        excess.append(np.minimum(np.abs(left[keep]), np.abs(right[keep])) / scale)
+        prev = float(d[-1])
+        start += d.size
+    idx = np.concatenate(found).astype(np.int64) if found else np.zeros(0, dtype=np.int64)
+    exc = np.concatenate(excess) if excess else np.zeros(0)
+    return StreamingOutliers(OutlierReport(idx, k, scale, exc), scale_b, ambiguous)
