@@ -338,7 +338,8 @@ class _Histogram:
         keys = [int(np.searchsorted(cum, r, side="right")) for r in ranks]
         lo = _bin_edges(keys[0])[0]
         hi = _bin_edges(keys[-1])[1]
-        return 0.5 * (lo + hi), 0.5 * (hi - lo)
+        # plus a few ulp, so that the rounding of the estimate and of products with it stays inside
+        return 0.5 * (lo + hi), 0.5 * (hi - lo) + 4.0 * float(np.spacing(max(abs(lo), abs(hi))))
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,209 @@
+"""gyrolab.streaming: Allan deviation and log checks from blocks equal the in-memory ones.
+
+References: :func:`gyrolab.allan.allan_deviation` (itself checked against
+allantools in test_allan), :func:`gyrolab.timing.check_timing` and
+:func:`gyrolab.timing.find_outliers` (checked in test_timing), on the same
+records. Blocks are small and of odd sizes, so that many of them and the
+carry-over across them are exercised; ``block_samples`` of the Allan passes is
+small too, so that cluster sizes far beyond one window (the far reads and the
+kept cluster edges) are exercised as well as those inside one.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from gyrolab.allan import GyrolabWarning, allan_deviation
+from gyrolab.errors import InputError
+from gyrolab.io import iter_imu_chunks, read_imu_log
+from gyrolab.streaming import (
+    MEDIAN_BITS,
+    TimingAccumulator,
+    streaming_allan,
+    streaming_outliers,
+    streaming_timing,
+)
+from gyrolab.timing import check_timing, find_outliers
+
+SEED = 20261216
+N = 1_000_000
+DT = 0.01  # [s]
+
+
+def _blocks(x, size):
+    return (x[i : i + size] for i in range(0, x.size, size))
+
+
+def _noise(kind, n=N, seed=SEED):
+    rng = np.random.default_rng(seed)
+    if kind == "white":
+        return 3.0 + 0.05 * rng.standard_normal(n)  # with a bias: the mean is removed
+    if kind == "random-walk":
+        return np.cumsum(1e-3 * rng.standard_normal(n))
+    # flicker: white noise shaped to a 1/f power spectrum in the frequency domain
+    f = np.fft.rfftfreq(n)
+    spec = np.fft.rfft(rng.standard_normal(n))
+    spec[1:] /= np.sqrt(f[1:])
+    spec[0] = 0.0
+    return np.fft.irfft(spec, n)
+
+
+def _assert_same_result(a, b):
+    # 1e-9 relative (the issue's target): the blocks change only the order of additions in the
+    # mean and the sums; measured agreement is 1e-14 (white, flicker) to 1e-11 (random walk).
+    np.testing.assert_array_equal(a.m, b.m)
+    np.testing.assert_array_equal(a.n_terms, b.n_terms)
+    np.testing.assert_array_equal(a.alpha, b.alpha)
+    assert a.alpha_source == b.alpha_source
+    for name in ("deviation", "ci_low", "ci_high", "edf"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-9, atol=0, err_msg=name)
+    assert (a.n_samples, a.dt, a.overlapping, a.confidence) == (b.n_samples, b.dt, b.overlapping, b.confidence)
+
+
+@pytest.mark.parametrize("kind", ["white", "flicker", "random-walk"])
+@pytest.mark.parametrize("taus,overlapping", [
+    ("octave", True), ("log", True), (np.array([0.01, 0.37, 10.0, 999.0, 4999.0]), False),
+])
+def test_streaming_allan_equals_allan_deviation(kind, taus, overlapping):
+    y = _noise(kind)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GyrolabWarning)  # 0.37 s is rounded to 37 samples in both
+        ref = allan_deviation(y, DT, taus, overlapping=overlapping)
+        got = streaming_allan(_blocks(y, 77_777), DT, taus, overlapping=overlapping, block_samples=8192)
+    assert (ref.alpha_source.count("acf"), got.m.max()) > (0, 8192)  # identified taus, and m beyond a window
+    _assert_same_result(ref, got)
+
+
+def test_streaming_allan_from_a_parquet_log_read_in_chunks(tmp_path):
+    n = 200_000
+    rate = _noise("white", n).astype(np.float32)
+    path = tmp_path / "log.parquet"
+    pq.write_table(pa.table({"t_us": np.arange(n, dtype=np.int64) * 10_000, "gyro_x [deg/s]": rate}), path,
+                   row_group_size=30_000)
+    whole = read_imu_log(path)
+    ref = allan_deviation(whole.rate("x"), whole.dt, "log")
+    chunks = iter_imu_chunks(path, chunk_samples=12_345)
+    got = streaming_allan((c.gyro["x"] for c in chunks), whole.dt, "log", block_samples=4096)
+    _assert_same_result(ref, got)
+
+
+def test_temporary_file_is_gone_after_an_error_or_interrupt(tmp_path):
+    y = _noise("white", 50_000)
+    y[31_234] = np.nan
+    with pytest.raises(InputError, match=r"rate sample 31234 is nan"):
+        streaming_allan(_blocks(y, 1000), DT, tmp_dir=tmp_path)
+    assert os.listdir(tmp_path) == []
+
+    def interrupted():
+        yield y[:1000]
+        assert os.listdir(tmp_path) == []  # unnamed while in use: nothing to leave behind
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        streaming_allan(interrupted(), DT, tmp_dir=tmp_path)
+    assert os.listdir(tmp_path) == []
+
+
+def test_too_short_record_is_refused():
+    with pytest.raises(InputError, match="at least 2 are needed"):
+        streaming_allan([np.ones(1)], DT)
+
+
+# ---------------------------------------------------------------------------
+# time stamps
+
+
+def _stamps(n=200_000, jitter=0.003, n_gaps=40, seed=SEED):
+    rng = np.random.default_rng(seed)
+    d = DT * (1.0 + jitter * rng.standard_normal(n - 1))
+    d[rng.choice(n - 1, n_gaps, replace=False)] *= rng.integers(2, 9, n_gaps)  # dropped samples
+    return 1.7e9 + np.concatenate([[0.0], np.cumsum(d)])
+
+
+def test_streaming_timing_equals_check_timing_but_for_a_bounded_median():
+    t = _stamps()
+    ref = check_timing(t - t[0])
+    got = streaming_timing(_blocks(t - t[0], 999))
+    assert got.n_samples == ref.n_samples
+    np.testing.assert_array_equal(got.gap_index, ref.gap_index)
+    np.testing.assert_array_equal(got.gap_missing, ref.gap_missing)
+    np.testing.assert_array_equal(got.gap_seconds, ref.gap_seconds)
+    np.testing.assert_array_equal(got.gap_time, ref.gap_time)
+    # dt = covered / intervals: the covered time is span minus the gaps here, summed per segment
+    # there, which differ by rounding (a few ulp of the span over n intervals).
+    assert got.dt == pytest.approx(ref.dt, rel=1e-12)
+    assert got.duration == ref.duration
+    # jitter from sums about a provisional interval, moved to dt: cancellation of ~(dt - c)^2 terms only
+    assert got.jitter_std == pytest.approx(ref.jitter_std, rel=1e-9)
+    assert got.jitter_max == pytest.approx(ref.jitter_max, rel=1e-9)
+    # the median is a bin of relative width 2^-MEDIAN_BITS; the stated bound holds
+    assert abs(got.median_dt - ref.median_dt) <= 2.0 ** -(MEDIAN_BITS + 1) * ref.median_dt * (1 + 2.0 ** -MEDIAN_BITS)
+    assert "0 interval(s) that close to the gap threshold" in got.notes[-1]
+
+
+def test_streaming_timing_refuses_what_check_timing_refuses():
+    bursty = np.concatenate([k * 0.1 + np.arange(10) * 1e-3 for k in range(2000)])  # 10 stamps per 100 ms
+    with pytest.raises(InputError, match="bursts"):
+        check_timing(bursty)
+    with pytest.raises(InputError, match="bursts"):
+        streaming_timing(_blocks(bursty, 333))
+    t = _stamps(n=10_000, n_gaps=0)
+    t[5_001] = t[5_000]
+    with pytest.raises(InputError, match="sample 5001 .*repeats"):
+        check_timing(t)
+    with pytest.raises(InputError, match="sample 5001 is not later than the one before.*0 of the 9999 stamps "
+                                          "after the first go backwards, 1 repeat"):
+        streaming_timing(_blocks(t, 777))
+    acc = TimingAccumulator(expected_rate=50.0)
+    acc.add(_stamps(n=1000, n_gaps=0))
+    with pytest.raises(InputError, match=r"sample rate of 99\.99\d* Hz but 50 Hz was stated"):
+        acc.report()
+
+
+# ---------------------------------------------------------------------------
+# spikes
+
+
+def _spiky(n=300_000, seed=SEED):
+    rng = np.random.default_rng(seed)
+    x = 0.05 * rng.standard_normal(n) + np.cumsum(1e-4 * rng.standard_normal(n))
+    at = rng.choice(np.arange(2, n - 2), 30, replace=False)
+    x[at] += rng.choice([-1.0, 1.0], 30) * rng.uniform(1.0, 3.0, 30)  # 20-60 sigma glitches
+    return x
+
+
+@pytest.mark.parametrize("quantum", [0.0, 0.05])  # raw doubles; and coarse steps, a median many share
+def test_streaming_outliers_equal_find_outliers(quantum):
+    x = _spiky()
+    if quantum:
+        x = np.round(x / quantum) * quantum
+    ref = find_outliers(x)
+    got = streaming_outliers(lambda: _blocks(x, 4097))
+    assert got.ambiguous == 0  # no difference near the limit: the flags must be find_outliers' own
+    np.testing.assert_array_equal(got.report.index, ref.index)
+    assert abs(got.report.scale - ref.scale) <= got.scale_bound
+    # the stated relative bound: 2^-11 of the MAD and of the median of d (here ~0) together
+    assert got.scale_bound <= 2.0 ** -(MEDIAN_BITS + 1) * 1.01 * (ref.scale + 1.4826 * abs(np.median(np.diff(x))))
+    np.testing.assert_allclose(got.report.excess, ref.excess, rtol=2.0 ** -MEDIAN_BITS)
+
+
+def test_streaming_outliers_on_integer_steps_and_the_std_fallback():
+    x = np.zeros(10_000)
+    x[::3] = 1.0  # differences -1, 0, 1: median 0 (exact: every value in its bin is 0), MAD 1
+    x[5000] = 40.0
+    ref = find_outliers(x)
+    got = streaming_outliers(lambda: _blocks(x, 999))
+    np.testing.assert_array_equal(got.report.index, ref.index)
+    assert abs(got.report.scale - ref.scale) <= got.scale_bound <= 2.0 ** -(MEDIAN_BITS + 1) * ref.scale * 1.01
+    y = np.zeros(10_000)
+    y[[100, 7000]] = 9.0  # MAD 0: most differences are 0, so both fall back to std(diff(y))
+    ref = find_outliers(y)
+    got = streaming_outliers(lambda: _blocks(y, 999))
+    np.testing.assert_array_equal(got.report.index, ref.index)
+    assert (got.scale_bound, got.report.scale) == (0.0, pytest.approx(ref.scale, rel=1e-12))  # sums about d[0]
