@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 #: Default samples per block of the passes over the temporary file (8 MiB of float64).
-BLOCK_SAMPLES = 1 << 21
+BLOCK_SAMPLES = 1 << 20
 _F8 = 8  # bytes per float64
 _MAD_TO_SIGMA = 1.0 / statistics.NormalDist().inv_cdf(0.75)  # MAD -> Gaussian sigma, as gyrolab.timing's
 
@@ -147,18 +147,20 @@ def streaming_allan(blocks, dt, taus="octave", *, overlapping=True, per_decade=1
     (2) The file is turned in place into the centred cumulative sum
     ``S[i] = sum_{k<i} (y_k - mean)`` (``S[0] = 0``; sample k sits at slot
     k + 1, which S[k + 1] overwrites). (3) S is read in windows
-    ``S[i0 : i0 + 5L]``, i0 = 0, L, 2L, ...: for every m <= L the window holds
+    ``S[i0 : i0 + 3L]``, i0 = 0, L, 2L, ...: for every m <= L/2 the window holds
     S[i], S[i+m], S[i+2m] for the L start indices i of its block, and the
-    cluster edges the noise identification needs; for m > L the two far
+    cluster edges the noise identification needs; for m > L/2 the two far
     windows ``S[i0+m : i0+m+L]`` and ``S[i0+2m : i0+2m+L]`` are read too, and
     the M + 1 edges ``S[jm]`` (M = n // m < n / L) are kept. Each read is an
     explicit positioned read into a reused buffer, so the file's pages stay in
     the page cache and out of this process's resident memory.
 
-    Memory: about ``8 * (8 L + 2 n / L * n_taus_over_L)`` bytes besides the
-    caller's block, i.e. 64 MiB for the default L = 2^20 whatever n (plus
-    pass 1's copy of one block as float64, and the numba kernels' partial sums,
-    ``8 * L / 8192`` bytes per call). Disk: ``8 (n + 1)`` bytes, freed at the
+    Memory: ``8 * 6 L`` bytes of buffers (a window of 3L values and the far
+    reads' 3L) plus the kept edges, ``8 (n / m + 1)`` bytes per m > L/2
+    (under ``8 * 2 n / L * n_taus`` in all): 48 MiB for the default
+    L = 2^20 and a few kB of edges at n = 10^8, whatever n (plus pass 1's
+    float64 copy of one block, and the numba kernels' partial sums, ``8 * L /
+    8192`` bytes per tau and call). Disk: ``8 (n + 1)`` bytes, freed at the
     end (also on error, interrupt or kill: the file has no name).
     """
     dt, overlapping, confidence = allan_options(dt, overlapping, confidence)
@@ -314,7 +316,13 @@ def _bin_edges(key):
 
 
 class _Histogram:
-    """Exact counts of float64 values per bin of relative width 2^-MEDIAN_BITS (32 MiB of counts)."""
+    """Exact counts of float64 values per bin of relative width 2^-MEDIAN_BITS.
+
+    The 2^22 counts (32 MiB of address space) are allocated zeroed by the
+    system and only the pages of bins that occur are ever written, so the
+    resident memory is that of the bins in use (a few pages for a rate or an
+    interval series), plus a block's ``bincount`` over its own range of bins.
+    """
 
     def __init__(self):
         self.counts = np.zeros(_N_BINS, dtype=np.int64)
@@ -322,7 +330,11 @@ class _Histogram:
 
     def add(self, x):
         if x.size:
-            self.counts += np.bincount(_keys(x), minlength=_N_BINS)
+            keys = _keys(x)
+            low = int(keys.min())
+            counts = np.bincount(keys - low)
+            used = np.flatnonzero(counts)
+            self.counts[low + used] += counts[used]
             self.n += x.size
 
     def median(self):
@@ -333,9 +345,10 @@ class _Histogram:
         width, at most ``2^-(MEDIAN_BITS + 1) * |median|`` when both ranks share
         a bin (plus half the distance between two bins otherwise).
         """
-        cum = np.cumsum(self.counts)
+        used = np.flatnonzero(self.counts)
+        cum = np.cumsum(self.counts[used])
         ranks = (self.n // 2,) if self.n % 2 else (self.n // 2 - 1, self.n // 2)
-        keys = [int(np.searchsorted(cum, r, side="right")) for r in ranks]
+        keys = [int(used[np.searchsorted(cum, r, side="right")]) for r in ranks]
         lo = _bin_edges(keys[0])[0]
         hi = _bin_edges(keys[-1])[1]
         # plus a few ulp, so that the rounding of the estimate and of products with it stays inside

@@ -210,7 +210,7 @@ def iter_imu_chunks(path, chunk_samples=CHUNK_SAMPLES, **read_options):
     Parameters
     ----------
     path : str or Path
-    chunk_samples : int, default 2**20
+    chunk_samples : int, default 2**18
         Samples per block (the last may be shorter). Memory is a few times
         ``8 * chunk_samples`` bytes per column.
     **read_options

@@ -25,7 +25,7 @@ from .table import TIME_UNITS, plan_table
 __all__ = ["ImuChunk", "iter_chunks", "CHUNK_SAMPLES"]
 
 #: Default samples per block.
-CHUNK_SAMPLES = 1 << 20
+CHUNK_SAMPLES = 1 << 18
 
 
 @dataclass(frozen=True)
@@ -156,12 +156,15 @@ def _csv_chunks(plan, chunk_samples):
 
 def _parquet_chunks(plan, chunk_samples):
     import pyarrow as pa  # only a Parquet log needs it (start-up cost, as in io.table)
+    import pyarrow.parquet as pq
 
     path, names = plan.path, plan.columns.raw
     used = sorted(plan.used)
     clock = _Clock(None if plan.time_index is None else TIME_UNITS[plan.time_unit])
     start = 0
-    for batch in plan.parquet.iter_batches(batch_size=chunk_samples, columns=[names[i] for i in used]):
+    # Reopened without pre-buffering: pre-buffered column chunks stay allocated (100 MB at 10^7 rows).
+    source = pq.ParquetFile(path, pre_buffer=False)
+    for batch in source.iter_batches(batch_size=chunk_samples, columns=[names[i] for i in used], use_threads=False):
         frame = {}
         for k, i in enumerate(used):
             col = batch.column(k)
