@@ -16,10 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .._validate import choice
 from ..errors import GyrolabError, InputError
 from .imulog import relative_time
-from .ros import IMU_MSGTYPE
+from .ros import imu_messages, open_imu_topic
 from .table import TIME_UNITS, plan_table
 
 __all__ = ["ImuChunk", "iter_chunks", "CHUNK_SAMPLES"]
@@ -211,52 +210,15 @@ def _ros_chunks(path, fmt, chunk_samples, *, topic=None, time_column=None, sampl
     there select the receive time, and a non-zero stamp later raises (the
     whole-log reader would then refuse the stamps as not increasing).
     """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    time_source = "header" if time_column is None else str(time_column).lower()
-    choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
-    if time_source == "none" and sample_rate is None:
-        raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
-    try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
-        reader.open()
-    except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
-        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-            raise
-        raise InputError(f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
-                         "check that the recording was closed properly", file=path) from None
+    reader, topic, conns, source = open_imu_topic(path, fmt, topic, time_column, sample_rate)
     clock = _Clock(1e-9)
     try:
-        topics = {}
-        for c in reader.connections:
-            if c.msgtype == IMU_MSGTYPE:
-                topics.setdefault(c.topic, []).append(c)
-        if topic is None:
-            if len(topics) != 1:
-                raise InputError(
-                    f"has {len(topics)} {IMU_MSGTYPE} topics ({', '.join(sorted(topics)) or 'none'})",
-                    "choose one with --topic (read_imu_log says more)", file=path,
-                )
-            topic = next(iter(topics))
-        elif topic not in topics:
-            raise InputError(f"has no {IMU_MSGTYPE} topic {topic!r}", "check the --topic name", file=path)
         start = 0
         rows, hdr, recv = [], [], []
-        source = time_source
-        for conn, stamp, rawdata in reader.messages(connections=topics[topic]):
-            try:
-                msg = reader.deserialize(rawdata, conn.msgtype)
-            except Exception as exc:  # rosbags' AnyReaderError on a corrupt message
-                if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-                    raise
-                raise InputError(f"message {start + len(rows)} on {topic} cannot be decoded ({exc})",
-                                 "the bag is damaged; re-record or repair it", file=path) from None
-            h = msg.header.stamp
-            hdr.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
-            recv.append(int(stamp))
-            w, a = msg.angular_velocity, msg.linear_acceleration
-            rows.append((w.x, w.y, w.z, a.x, a.y, a.z))
+        for h, r, v in imu_messages(reader, conns, topic, path):
+            hdr.append(h)
+            recv.append(r)
+            rows.append(v)
             if len(rows) == chunk_samples:
                 chunk, source = _ros_chunk(rows, hdr, recv, start, source, clock, path, topic)
                 start += len(rows)

@@ -21,7 +21,7 @@ from ..errors import GyrolabError, InputError
 from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, file_sha256, relative_time
 
-__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "read_ros", "write_imu_bag"]
+__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "imu_messages", "open_imu_topic", "read_ros", "write_imu_bag"]
 
 #: The message type read and written.
 IMU_MSGTYPE = "sensor_msgs/msg/Imu"
@@ -50,74 +50,14 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
     ImuLog
         Gyro [deg/s] (the messages' rad/s converted), accelerometer [m/s^2].
     """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    time_source = "header" if time_column is None else str(time_column).lower()
-    choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
-    if time_source == "none" and sample_rate is None:
-        raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
+    reader, topic, conns, time_source = open_imu_topic(path, fmt, topic, time_column, sample_rate)
     try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
-        reader.open()
-    except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
-        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-            raise
-        raise InputError(
-            f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
-            "check that the recording was closed properly (e.g. `ros2 bag reindex`), "
-            "or give it the suffix of its real format",
-            file=path,
-        ) from None
-    try:
-        topics = {}
-        for c in reader.connections:
-            topics.setdefault(c.topic, []).append(c)
-        imu = {t: cs for t, cs in topics.items() if any(c.msgtype == IMU_MSGTYPE for c in cs)}
-        listing = ", ".join(f"{t} ({cs[0].msgtype})" for t, cs in sorted(topics.items())) or "none"
-        if topic is None:
-            if not imu:
-                raise InputError(
-                    f"has no {IMU_MSGTYPE} topic (topics: {listing})",
-                    "record the IMU as sensor_msgs/Imu, or convert the log to CSV",
-                    file=path,
-                )
-            if len(imu) > 1:
-                raise InputError(
-                    f"has several {IMU_MSGTYPE} topics: {', '.join(sorted(imu))}",
-                    "choose one with --topic",
-                    file=path,
-                )
-            topic = next(iter(imu))
-        elif topic not in topics:
-            raise InputError(
-                f"has no topic {topic!r} (topics: {listing})", "check the --topic name", file=path
-            )
-        elif topic not in imu:
-            raise InputError(
-                f"topic {topic!r} carries {topics[topic][0].msgtype}, not {IMU_MSGTYPE}",
-                f"choose an Imu topic ({', '.join(sorted(imu)) or 'there is none'})",
-                file=path,
-            )
-        conns = [c for c in imu[topic] if c.msgtype == IMU_MSGTYPE]
         count = sum(getattr(c, "msgcount", 0) or 0 for c in conns)
         header_ns, recv_ns, vals = [], [], []
-        for conn, stamp, rawdata in reader.messages(connections=conns):
-            try:
-                msg = reader.deserialize(rawdata, conn.msgtype)
-            except Exception as exc:  # rosbags' AnyReaderError on a corrupt message
-                if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-                    raise
-                raise InputError(
-                    f"message {len(vals)} on {topic} cannot be decoded ({exc})",
-                    "the bag is damaged; re-record or repair it",
-                    file=path,
-                ) from None
-            h = msg.header.stamp
-            header_ns.append(int(h.sec) * 1_000_000_000 + int(h.nanosec))
-            recv_ns.append(int(stamp))
-            w, a = msg.angular_velocity, msg.linear_acceleration
-            vals.append((w.x, w.y, w.z, a.x, a.y, a.z))
+        for h, r, v in imu_messages(reader, conns, topic, path):
+            header_ns.append(h)
+            recv_ns.append(r)
+            vals.append(v)
     finally:
         reader.close()
     n = len(vals)
@@ -178,6 +118,93 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
         path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
         inferred=inferred, files=files, topic=topic,
     )
+
+
+def open_imu_topic(path, fmt, topic, time_column, sample_rate):
+    """Open a bag and find its sensor_msgs/msg/Imu topic; the reader (open: close it), topic, connections and time source.
+
+    Parameters are those of :func:`read_ros`. Raises InputError for an
+    unreadable bag, no or several Imu topics, or a topic that is missing or
+    carries another type; GyrolabError for bad time options.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    time_source = "header" if time_column is None else str(time_column).lower()
+    choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
+    if time_source == "none" and sample_rate is None:
+        raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
+        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+            raise
+        raise InputError(
+            f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
+            "check that the recording was closed properly (e.g. `ros2 bag reindex`), "
+            "or give it the suffix of its real format",
+            file=path,
+        ) from None
+    try:
+        topics = {}
+        for c in reader.connections:
+            topics.setdefault(c.topic, []).append(c)
+        imu = {t: cs for t, cs in topics.items() if any(c.msgtype == IMU_MSGTYPE for c in cs)}
+        listing = ", ".join(f"{t} ({cs[0].msgtype})" for t, cs in sorted(topics.items())) or "none"
+        if topic is None:
+            if not imu:
+                raise InputError(
+                    f"has no {IMU_MSGTYPE} topic (topics: {listing})",
+                    "record the IMU as sensor_msgs/Imu, or convert the log to CSV",
+                    file=path,
+                )
+            if len(imu) > 1:
+                raise InputError(
+                    f"has several {IMU_MSGTYPE} topics: {', '.join(sorted(imu))}",
+                    "choose one with --topic",
+                    file=path,
+                )
+            topic = next(iter(imu))
+        elif topic not in topics:
+            raise InputError(
+                f"has no topic {topic!r} (topics: {listing})", "check the --topic name", file=path
+            )
+        elif topic not in imu:
+            raise InputError(
+                f"topic {topic!r} carries {topics[topic][0].msgtype}, not {IMU_MSGTYPE}",
+                f"choose an Imu topic ({', '.join(sorted(imu)) or 'there is none'})",
+                file=path,
+            )
+        conns = [c for c in imu[topic] if c.msgtype == IMU_MSGTYPE]
+    except BaseException:
+        reader.close()
+        raise
+    return reader, topic, conns, time_source
+
+
+def imu_messages(reader, conns, topic, path):
+    """The Imu messages of `conns`, in order: (header.stamp [ns], receive time [ns], (wx, wy, wz, ax, ay, az)).
+
+    Rates [rad/s] and accelerations [m/s^2] as the messages carry them; a
+    message that cannot be decoded raises InputError naming its number.
+    """
+    k = 0
+    for conn, stamp, rawdata in reader.messages(connections=conns):
+        try:
+            msg = reader.deserialize(rawdata, conn.msgtype)
+        except Exception as exc:  # rosbags' AnyReaderError on a corrupt message
+            if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+                raise
+            raise InputError(
+                f"message {k} on {topic} cannot be decoded ({exc})",
+                "the bag is damaged; re-record or repair it",
+                file=path,
+            ) from None
+        h = msg.header.stamp
+        w, a = msg.angular_velocity, msg.linear_acceleration
+        yield int(h.sec) * 1_000_000_000 + int(h.nanosec), int(stamp), (w.x, w.y, w.z, a.x, a.y, a.z)
+        k += 1
 
 
 def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu", storage="sqlite3"):
