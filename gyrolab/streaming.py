@@ -7,10 +7,10 @@ size, not by the record's length:
 - :func:`streaming_allan`: the overlapping (or non-overlapping) Allan
   deviation with the same taus, confidence intervals, edf and noise
   identification as :func:`gyrolab.allan.allan_deviation`, equal to it to
-  rounding (1e-9 relative is tested; 1e-12 is typical).
+  rounding (1e-9 relative is tested; 1e-14 to 1e-11 is measured).
 - :class:`TimingAccumulator` / :func:`streaming_timing`: the time-stamp check
   of :func:`gyrolab.timing.check_timing`, exact except for its median
-  interval, which a histogram of exact counts bounds to 2^-10 relative.
+  interval, which a histogram of exact counts bounds to 2^-11 relative.
 - :class:`OutlierAccumulator` / :func:`streaming_outliers`: the spike rule of
   :func:`gyrolab.timing.find_outliers`, with its median and MAD bounded the
   same way, in two passes over the record.
@@ -378,9 +378,10 @@ class TimingAccumulator:
     threshold could be classed otherwise than ``check_timing`` would, and the
     report's notes say how many there are (none in a timer-driven log).
 
-    Memory: 64 MiB of histogram counts, plus 32 bytes per interval longer than
-    1.25 times the first block's median interval (at most :data:`MAX_GAPS`),
-    plus one block.
+    Memory: the histogram's pages in use (32 MiB of address space, a few
+    pages resident for stamps), 32 bytes per interval longer than 1.25 times
+    the first block's median interval (at most :data:`MAX_GAPS`), and a few
+    copies of one block.
 
     Parameters
     ----------
@@ -653,7 +654,8 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
 
     Notes
     -----
-    Memory: two histograms of 32 MiB of counts, one block, and the spikes found.
+    Memory: two histograms (32 MiB of address space each, only the pages of
+    bins in use resident), a few copies of one block, and the spikes found.
     """
     k = positive(threshold, "outlier threshold", "robust standard deviations")
     # pass 1: median of d, and sums about the first difference for the std fallback
