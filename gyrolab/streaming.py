@@ -118,8 +118,10 @@ def streaming_allan(blocks, dt, taus="octave", *, overlapping=True, per_decade=1
     blocks : iterable of array_like, each shape (k,)
         The rate record in order, in blocks of any sizes (read once). [deg/s]
         (any unit: the deviation comes out in the input's unit)
-    dt : float
-        Sample period. [s]
+    dt : float or callable
+        Sample period [s], or a function of no arguments returning it, called
+        once the blocks are read (e.g. ``lambda: timing.report().dt`` with a
+        :class:`TimingAccumulator` fed from the same blocks).
     taus, overlapping, per_decade, confidence
         As :func:`gyrolab.allan.allan_deviation`.
     block_samples : int, default 2**20
@@ -163,13 +165,16 @@ def streaming_allan(blocks, dt, taus="octave", *, overlapping=True, per_decade=1
     8192`` bytes per tau and call). Disk: ``8 (n + 1)`` bytes, freed at the
     end (also on error, interrupt or kill: the file has no name).
     """
-    dt, overlapping, confidence = allan_options(dt, overlapping, confidence)
+    later = dt if callable(dt) else None
+    dt, overlapping, confidence = allan_options(1.0 if later else dt, overlapping, confidence)
     L = int(block_samples)
     if L < 16:
         raise GyrolabError(f"block_samples must be an integer >= 16, got {block_samples!r}")
     store = _Store(tmp_dir)
     try:
         n, mean = _spool(blocks, store)
+        if later:
+            dt = positive(later(), "dt", "s")
         ms = cluster_sizes(taus, n, dt, per_decade)
         _cumsum_in_place(store, n, mean, L)
         sums, rho, d = _sums(store, n, ms, overlapping, L)

@@ -63,7 +63,8 @@ def _assert_same_result(a, b):
     assert a.alpha_source == b.alpha_source
     for name in ("deviation", "ci_low", "ci_high", "edf"):
         np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-9, atol=0, err_msg=name)
-    assert (a.n_samples, a.dt, a.overlapping, a.confidence) == (b.n_samples, b.dt, b.overlapping, b.confidence)
+    assert (a.n_samples, a.overlapping, a.confidence) == (b.n_samples, b.overlapping, b.confidence)
+    assert b.dt == pytest.approx(a.dt, rel=1e-12)  # equal, or from a streaming time-stamp check (rounding)
 
 
 @pytest.mark.parametrize("kind", ["white", "flicker", "random-walk"])
@@ -88,8 +89,15 @@ def test_streaming_allan_from_a_parquet_log_read_in_chunks(tmp_path):
                    row_group_size=30_000)
     whole = read_imu_log(path)
     ref = allan_deviation(whole.rate("x"), whole.dt, "log")
-    chunks = iter_imu_chunks(path, chunk_samples=12_345)
-    got = streaming_allan((c.gyro["x"] for c in chunks), whole.dt, "log", block_samples=4096)
+    timing = TimingAccumulator(file=path)
+
+    def rates():  # one read of the file feeds the time-stamp check and the Allan pass
+        for c in iter_imu_chunks(path, chunk_samples=12_345):
+            timing.add(c.time)
+            yield c.gyro["x"]
+
+    got = streaming_allan(rates(), lambda: timing.report().dt, "log", block_samples=4096)
+    assert timing.report().dt == pytest.approx(whole.dt, rel=1e-12)  # same covered time, other summation order
     _assert_same_result(ref, got)
 
 
