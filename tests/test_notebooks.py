@@ -238,6 +238,14 @@ def test_walkthrough_numbers_against_allantools_and_closed_forms(report):
     tuning = values(report, "tuning")["tuning"]
     assert (q["identified Q [(deg/s)^2]"], q["identified R [(deg/s)^2]"]) == (tuning["q"], tuning["r"])
     assert q["table Q [(deg/s)^2]"] == pytest.approx(3.6e-3, rel=1e-12)  # (0.6 deg/s^2 x 0.1 s)^2
+    # the truth it quotes is the long log's recorded simulation parameters, in the datasheet units it says
+    recorded = json.loads((paths.RAW_DIR / "static_long.meta.json").read_text())["provenance"]["parameters"]
+    noise = recorded["gyro"]["noise"]
+    assert q["simulation truth N [deg/sqrt(h)]"] == noise["angle_random_walk_deg_per_sqrt_h"]
+    assert q["simulation truth B [deg/h]"] == noise["bias_instability_deg_per_h"]
+    assert q["simulation truth K [deg/h/sqrt(h)]"] == noise["rate_random_walk_deg_per_h_per_sqrt_h"]
+    # and the fit it compares with that truth recovers N: 3 h at 10 Hz, N's scatter is ~0.3 % (1-sigma 0.0014 of 0.6)
+    assert q["weighted fit N [deg/sqrt(h)]"] == pytest.approx(noise["angle_random_walk_deg_per_sqrt_h"], rel=0.03)
 
 
 def test_walkthrough_answers_are_hidden_and_left_out_of_the_page(report):
