@@ -148,7 +148,7 @@ class AllanResult:
         -------
         pandas.DataFrame
         """
-        import pandas as pd
+        import pandas as pd  # lazy: only tables need pandas (~0.3 s to import)
 
         return pd.DataFrame(
             {
@@ -946,7 +946,7 @@ class NoiseFit:
         -------
         pandas.DataFrame
         """
-        import pandas as pd
+        import pandas as pd  # lazy: only tables need pandas (~0.3 s to import)
 
         rows = []
         for term in self.terms.values():
@@ -998,7 +998,7 @@ def _weighted_nnls(X, avar, edf):
     the coefficients change by less than _IRLS_RTOL relative. Returns the
     coefficients, the final weights and whether it converged.
     """
-    from scipy.optimize import nnls
+    from scipy.optimize import nnls  # lazy: ~0.5 s of imports that an Allan deviation alone never needs
 
     sigma2 = avar
     coef = None

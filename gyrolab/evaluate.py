@@ -15,6 +15,7 @@ import numpy as np
 
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
+from .kalman import kalman_filter
 
 __all__ = ["TrackingError", "tracking_error", "estimate_lag", "q_tradeoff"]
 
@@ -84,7 +85,7 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
     lag : float
         [s]
     """
-    from scipy.optimize import minimize_scalar
+    from scipy.optimize import minimize_scalar  # lazy: scipy.optimize costs ~0.5 s to import, and only a lag needs it
 
     est, ref = _pair(estimate, reference)
     dt = positive(dt, "dt", "s")
@@ -176,8 +177,6 @@ def q_tradeoff(measured, reference, dt, r, qs, x0=None, p0=1.0):
     rows : list of dict
         One per Q: ``q``, the steady ``gain``, and the :class:`TrackingError` fields.
     """
-    from .kalman import kalman_filter
-
     rows = []
     for q in qs:
         res = kalman_filter(measured, q, r, x0=x0, p0=p0)

@@ -52,18 +52,24 @@ fast on a 3-hour log without hiding a single spike.
 from __future__ import annotations
 
 import math
+import io
+import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, replace
 from numbers import Integral
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from . import allan, kalman, model, tuning
-from .units import NAMES
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
 from .evaluate import tracking_error
+from .paths import resolve
+from .plotting import style_context
+from .units import NAMES
 
 __all__ = [
     "DEFAULT_LOGS",
@@ -366,8 +372,6 @@ class Explorer:
                  overlapping=True, fit_method="weighted", terms=_TERMS, static_log=None,
                  table_log=None, table_axis="x", filtered_allan=True, cache_size=8):
         if logs is None:
-            from .paths import resolve
-
             logs = {k: v for k, v in DEFAULT_LOGS.items() if resolve(v).is_file()}
             if not logs:
                 raise GyrolabError(
@@ -763,8 +767,6 @@ class Explorer:
             time taken and, for a refused change, the error message; the
             settings are then left as they were.
         """
-        import time
-
         before = Counter(self.counts)
         start = time.perf_counter()
         try:
@@ -802,10 +804,6 @@ class Panels:
     """
 
     def __init__(self, figsize=(9.0, 8.0)):
-        from matplotlib.figure import Figure
-
-        from .plotting import style_context
-
         # Not a pyplot figure: a notebook's inline backend would show it again at
         # the end of every cell, and pyplot would keep every one alive. Fixed
         # margins, not constrained layout: re-solving the layout at every redraw
@@ -849,8 +847,6 @@ class Panels:
         -------
         bytes
         """
-        import io
-
         buf = io.BytesIO()
         self.figure.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1},
                             metadata={"Software": None})
@@ -1077,8 +1073,6 @@ def fast_log_ticks(ax, which="both"):
     -------
     ax : matplotlib Axes
     """
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
     choice(which, ("both", "x", "y"), "which")
     axes = {"both": (ax.xaxis, ax.yaxis), "x": (ax.xaxis,), "y": (ax.yaxis,)}[which]
     for axis in axes:

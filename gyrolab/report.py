@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import csv
 import html
+import io
 import json
 import math
 import os
@@ -39,6 +40,10 @@ import numpy as np
 from . import paths
 from .errors import GyrolabError, InputError
 from .paths import resolve
+
+# papermill, nbformat and nbconvert are imported inside the functions that execute or render
+# notebooks: every notebook kernel imports this module (save_values, load_tuning, show_figure),
+# and should not pay ~1 s for machinery only the runner uses.
 
 __all__ = [
     "save_values",
@@ -350,8 +355,8 @@ def show_figure(fig, out_dir=None, name=None):
     list of Path
         The files written (empty without `out_dir`).
     """
-    import io
-
+    # lazy, like every heavy import here: `python -m gyrolab.report run` starts once per notebook
+    # and needs none of matplotlib, IPython or the plotting module (only the kernels do)
     import matplotlib.pyplot as plt
     from IPython.display import Image, display
 
@@ -716,7 +721,7 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
     Path
         The index page.
     """
-    from .paper import load_log
+    from .paper import load_log  # lazy: paper loads the numba kernels, which the report runner never needs
 
     log = Path(log).expanduser().absolute()
     out_dir = Path(out_dir).expanduser().absolute()
