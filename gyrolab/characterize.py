@@ -60,6 +60,7 @@ __all__ = [
     "Settings",
     "atomic_write_text",
     "characterize",
+    "check_options",
     "write_outputs",
 ]
 
@@ -301,6 +302,25 @@ def _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method,
         tau_range = None if lo is None and hi is None else (lo, hi)
     return Settings(gaps=gaps, outliers=outliers, outlier_threshold=threshold, per_decade=int(per_decade),
                     confidence=conf, method=method, terms=terms, fit_tau_range=tau_range)
+
+
+def check_options(*, gaps="refuse", outliers="keep", outlier_threshold=None, per_decade=10, confidence=0.683,
+                  method="weighted", terms=DEFAULT_TERMS, fit_tau_range=None):
+    """Check :func:`characterize`'s options without a log (the same checks, the same errors).
+
+    For a caller that runs many logs with one set of options (:mod:`gyrolab.fleet`): a bad option is
+    said once, before any log is read.
+
+    Returns
+    -------
+    Settings
+
+    Raises
+    ------
+    OptionError
+        As :func:`characterize` would.
+    """
+    return _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
 
 
 # ---------------------------------------------------------------------------
