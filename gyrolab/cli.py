@@ -50,6 +50,11 @@ CHARACTERIZE_FLAGS = {
     "terms": "--terms",
     "fit_tau_range[0]": "--fit-tau-min",
     "fit_tau_range[1]": "--fit-tau-max",
+    "workers": "--workers",
+    "group_by": "--group-by",
+    "manifest": "--manifest",
+    "spec": "--spec",
+    "scheduler": "--scheduler",
 }
 
 # ---------------------------------------------------------------------------
@@ -227,9 +232,12 @@ def build_parser():
             "kalibr_imu.yaml into --out."
         ),
     )
-    c.add_argument("log", metavar="LOG", help="the log file (or ROS 2 bag folder); never modified")
+    c.add_argument("logs", metavar="LOG", nargs="+",
+                   help="the log file (or ROS 2 bag folder); never modified. Several logs, a folder of logs or a "
+                        "glob pattern make a fleet: OUT/<log name>/ per log, and fleet.csv, fleet.parquet, "
+                        "fleet.html (README, Fleets)")
     c.add_argument("--out", "-o", metavar="DIR", default=None,
-                   help="output folder, created if missing; default: ./<log name>.gyrolab")
+                   help="output folder, created if missing; default: ./<log name>.gyrolab (a fleet: ./fleet.gyrolab)")
     _add_input_arguments(c)
     q = c.add_argument_group("checks")
     q.add_argument("--gaps", choices=GAP_POLICIES, default="refuse",
@@ -259,6 +267,25 @@ def build_parser():
     a.add_argument("--fit-tau-max", metavar="S", type=_float_arg, default=None,
                    help="fit only Allan points with tau <= S [s]; default: all")
     a.add_argument("--no-plot", action="store_true", help="do not write allan.png")
+    f = c.add_argument_group("fleets (several logs, README: Fleets)")
+    f.add_argument("--workers", metavar="N", type=_int_arg, default=None,
+                   help="worker processes of the embedded Dask cluster on 127.0.0.1 (default: one per core)")
+    f.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="use an existing Dask cluster: its scheduler's tcp://HOST:PORT (or tls://, with Dask's "
+                        "security configuration); its workers must have gyrolab and see the logs' paths")
+    f.add_argument("--force", action="store_true",
+                   help="recompute every log (by default a log whose outputs exist and whose input SHA-256 and "
+                        "options are unchanged is skipped)")
+    f.add_argument("--spec", metavar="FILE.yaml", default=None,
+                   help="limits per sensor and term (e.g. 'gyro: {N: 0.3, B: {max: 10}}', fleet.csv's units); "
+                        "units outside them are flagged")
+    f.add_argument("--group-by", metavar="REGEX", default=None,
+                   help="pool replicate runs of one unit: the regular expression's first group (or match) in each "
+                        "log's path is its unit")
+    f.add_argument("--manifest", metavar="CSV", default=None,
+                   help="pool replicate runs of one unit: a CSV with the header 'log,unit'")
+    c.add_argument("--no-progress", action="store_true",
+                   help="no progress lines or fleet progress bar on stderr (shown only when it is a terminal)")
     c.add_argument("--quiet", "-q", action="store_true",
                    help="no progress lines on stderr (they are shown only when stderr is a terminal anyway) "
                         "and no table on stdout")
@@ -322,13 +349,37 @@ def build_parser():
     return parser
 
 
+#: The options that make a fleet even of one log.
+_FLEET_ONLY = ("workers", "scheduler", "force", "spec", "group_by", "manifest")
+
+
+def _characterize_options(args):
+    """characterize() keyword arguments from the parsed options."""
+    fit_range = None if args.fit_tau_min is None and args.fit_tau_max is None else (args.fit_tau_min, args.fit_tau_max)
+    return {
+        "gaps": args.gaps,
+        "outliers": args.outliers,
+        "outlier_threshold": args.outlier_threshold,
+        "per_decade": args.per_decade,
+        "confidence": args.confidence,
+        "method": args.fit,
+        "terms": tuple(t.strip().upper() for t in args.terms.split(",") if t.strip()),
+        "fit_tau_range": fit_range,
+    }
+
+
 def _cmd_characterize(args):
+    from .fleet import is_single_log
+
+    fleet_flags = [n for n in _FLEET_ONLY if getattr(args, n) not in (None, False)]
+    if not is_single_log(args.logs) or fleet_flags:
+        return _cmd_fleet(args)
     from .characterize import OUTPUT_FILES, characterize, write_outputs
     from .io import read_imu_log
 
-    show = not args.quiet and sys.stderr.isatty()
+    show = not args.quiet and not args.no_progress and sys.stderr.isatty()
     progress = _Progress(show)
-    log_path = Path(args.log)
+    log_path = Path(args.logs[0])
     out = Path(args.out) if args.out else Path.cwd() / f"{log_path.name}.gyrolab"
     if log_path.exists():
         resolved_in = log_path.resolve()
@@ -338,19 +389,7 @@ def _cmd_characterize(args):
     progress(f"reading {log_path}")
     log = read_imu_log(log_path, **_read_options(args))
     progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
-    fit_range = None if args.fit_tau_min is None and args.fit_tau_max is None else (args.fit_tau_min, args.fit_tau_max)
-    char = characterize(
-        log,
-        gaps=args.gaps,
-        outliers=args.outliers,
-        outlier_threshold=args.outlier_threshold,
-        per_decade=args.per_decade,
-        confidence=args.confidence,
-        method=args.fit,
-        terms=tuple(t.strip().upper() for t in args.terms.split(",") if t.strip()),
-        fit_tau_range=fit_range,
-        progress=progress,
-    )
+    char = characterize(log, **_characterize_options(args), progress=progress)
     progress(f"writing {out}")
     written = write_outputs(char, out, plot=not args.no_plot)
     progress("done")
@@ -358,6 +397,31 @@ def _cmd_characterize(args):
         print(_table(char))
         print(f"wrote {', '.join(p.name for p in written)} into {out}")
     return 0
+
+
+def _cmd_fleet(args):
+    """Several logs (or a folder, a pattern, a fleet option): gyrolab.fleet.run_fleet; exit 1 if some failed."""
+    from .fleet import FleetProgress, run_fleet
+
+    out = Path(args.out) if args.out else Path.cwd() / "fleet.gyrolab"
+    bar = FleetProgress(enabled=not args.quiet and not args.no_progress and sys.stderr.isatty())
+    result = run_fleet(
+        args.logs, out, read_options=_read_options(args), options=_characterize_options(args),
+        plot=not args.no_plot, force=args.force, workers=args.workers, scheduler=args.scheduler,
+        group_by=args.group_by, manifest=args.manifest, spec=args.spec, progress=bar,
+        parameter_names=CHARACTERIZE_FLAGS,
+    )
+    for r in result.failed:
+        print(f"gyrolab: error: {r.name}: {r.message}", file=sys.stderr)
+    if not args.quiet:
+        n = len(result.results)
+        flagged = int((result.table["flags"] != "").sum())
+        print(f"fleet: {n} log(s), {n - len(result.failed)} ok ({len(result.skipped)} up to date, skipped), "
+              f"{len(result.failed)} failed; {flagged} value(s) flagged; {result.seconds:.1f} s")
+        for note in result.notes:
+            print(f"note: {note}")
+        print(f"wrote {', '.join(p.name for p in result.written)} and one folder per log into {out}")
+    return 1 if result.failed else 0
 
 
 def _cmd_simulate(args):
