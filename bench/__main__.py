@@ -13,7 +13,7 @@ import platform
 import sys
 import time
 
-MODULES = ("kalman", "allan", "characterize", "report")
+MODULES = ("kalman", "allan", "characterize", "report", "fleet")
 
 
 def main(argv=None):

@@ -3,6 +3,7 @@
 ::
 
     gyrolab characterize LOG [options]   # noise terms, Allan plot, Kalibr file
+    gyrolab characterize LOG LOG ...     # a fleet on Dask: fleet.csv/.parquet/.html; exit 1 if some logs failed
     gyrolab simulate OUT [options]       # a log with known noise, to check the chain
     gyrolab report [options]             # the HTML report (as `make report`)
 

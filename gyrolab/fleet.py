@@ -33,7 +33,6 @@ import os
 import re
 import sys
 import time
-import traceback
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -426,7 +425,7 @@ def run_log(task):
         log = read_imu_log(task.path, **task.read_options)
         sha, files = log.sha256, dict(log.files)
         char = characterize(log, **task.options)
-        del log
+        del log  # the rate arrays are not needed for writing: free them before the plot
         write_outputs(char, out, plot=task.plot)
     except (GyrolabError, OSError) as exc:
         message = _message(exc, task.parameter_names)
@@ -626,24 +625,25 @@ def _run_on(client, tasks, on_result, task_function):
         futures[f] = t
         return f
 
-    def free_threads():
-        return max(1, sum(client.nthreads().values())) - (len(futures) - done[0])
+    def threads():
+        return max(1, sum(client.nthreads().values()))  # asked each time: workers may come and go
 
-    done = [0]
-    running = as_completed([submit() for _ in range(min(len(pending), max(1, sum(client.nthreads().values()))))])
+    first = [submit() for _ in range(min(len(pending), threads()))]
+    running, in_flight = as_completed(first), len(first)
     results = {}
     for future in running:
-        task = futures[future]
+        task = futures.pop(future)
+        in_flight -= 1
         if future.status == "finished":
             result = future.result()
         else:
             result = _failure(task, future.exception())
         results[task.name] = result
         future.release()
-        done[0] += 1
         on_result(result)
-        while pending and free_threads() > 0:
+        while pending and in_flight < threads():
             running.add(submit())
+            in_flight += 1
     return results
 
 
@@ -1062,18 +1062,19 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         raise OptionError("scheduler", "give {@scheduler} or a client, not both")
     paths = find_logs(logs, exclude=out)
     for p in paths:
-        if _inside(out, p) and p.is_dir() or out.resolve() == p.resolve():
+        if out.resolve() == p.resolve() or (p.is_dir() and _inside(out, p)):
             raise GyrolabError(f"{out}: the output folder is (inside) the log {p}; choose another --out")
     names = log_names(paths)
     groups, notes = assign_groups(names, [str(p) for p in paths], group_by=group_by, manifest=manifest)
     out.mkdir(parents=True, exist_ok=True)
 
-    fingerprint = {
+    # as run.json will hold it (JSON: tuples become lists), so that a rerun compares like with like
+    fingerprint = json.loads(json.dumps({
         "gyrolab_version": __version__,
-        "characterize": json.loads(json.dumps(asdict(settings))),
-        "read": {k: v for k, v in sorted(read_options.items())},
+        "characterize": asdict(settings),
+        "read": dict(sorted(read_options.items())),
         "plot": bool(plot),
-    }
+    }))
     embedded = client is None and scheduler is None
     n_workers = workers or os.cpu_count() or 1
     threads = max(1, (os.cpu_count() or 1) // n_workers) if embedded else None
@@ -1240,51 +1241,63 @@ def _html(result, limits, fingerprint):
         for r in failed:
             out.append(f"<tr><td class='l'>{e(r.name)}</td><td class='l err'>{e(r.message)}</td></tr>")
         out.append("</table>")
-    ok = t[t["status"] == "ok"]
-    flagged = ok[ok["flags"] != ""]
+    # plain records from here: filtering a DataFrame per unit would make the page quadratic in the fleet
+    ok = [r for r in t.to_dict("records") if r["status"] == "ok"]
+    flagged = [r for r in ok if r["flags"]]
     out.append(f"<h2>Flagged</h2><p>{len(flagged)} value(s) outside the spec or far from the fleet"
                + (" (no spec given)" if not limits else "") + ".</p>")
-    if len(flagged):
+    if flagged:
         out.append("<table><tr><th class='l'>log / unit</th><th class='l'>sensor</th><th class='l'>axis</th>"
                    "<th class='l'>term</th><th>value</th><th class='l'>unit</th><th class='l'>flags</th></tr>")
-        for _, r in flagged.iterrows():
+        for r in flagged:
             out.append(f"<tr class='flag'><td class='l'>{e(r['log'])}</td><td class='l'>{e(r['sensor'])}</td>"
                        f"<td class='l'>{e(r['axis'])}</td><td class='l'>{e(r['term'])}</td><td>{_fmt(r['value'])}</td>"
                        f"<td class='l'>{e(r['unit'])}</td><td class='l'>{e(r['flags'])}</td></tr>")
         out.append("</table>")
-    grouped = {n for n, g in result.groups.items() if g is not None}
-    for (sensor, term), block in ok.groupby(["sensor", "term"], sort=False):
-        first = block.iloc[0]
+    blocks = {}
+    for r in ok:
+        blocks.setdefault((r["sensor"], r["term"]), {}).setdefault(r["axis"], []).append(r)
+    links = {}
+    for (sensor, term), axes in blocks.items():
+        first = next(iter(axes.values()))[0]
         out.append(f"<h2>{e(sensor)} {e(term)}: {e(first['term_name'].replace('_', ' '))} [{e(first['unit'])}]</h2>")
         limit = limits.get((sensor, term))
         if limit:
             out.append(f"<p class='note'>spec: min {_fmt(limit[0]) or '-'}, max {_fmt(limit[1]) or '-'}</p>")
-        for axis, rows in block.groupby("axis", sort=False):
-            level = rows[(rows["kind"] == "unit") | ~rows["log"].isin(grouped)]
-            median = rows["fleet_median"].dropna()
-            if len(median):
+        for axis, rows in axes.items():
+            level = [r for r in rows if r["kind"] == "unit" or not r["group"]]
+            median = [r["fleet_median"] for r in rows if math.isfinite(r["fleet_median"])]
+            if median:
                 out.append(f"<p>axis {e(axis)}</p>" + _strip_svg(
-                    level["value"].tolist(), float(median.iloc[0]), limit, (level["flags"] != "").tolist(),
-                    level["log"].tolist(), first["unit"]))
+                    [r["value"] for r in level], median[0], limit, [bool(r["flags"]) for r in level],
+                    [r["log"] for r in level], first["unit"]))
         out.append("<table><tr><th class='l'>log / unit</th><th class='l'>axis</th><th>value</th><th>&plusmn; 1&sigma;</th>"
                    "<th>upper limit</th><th>deviation</th><th>deviation [%]</th><th>robust z</th>"
                    "<th class='l'>flags</th><th class='l'>outputs / runs</th></tr>")
-        order = []
-        for name in [n for n in dict.fromkeys(block["log"])]:
-            order.append(name)
-        for name in order:
-            for _, r in block[block["log"] == name].iterrows():
-                cls = "unit" if r["kind"] == "unit" else ("run" if r["group"] else "")
-                cls += " flag" if r["flags"] else ""
-                dev_pct = (100.0 * r["deviation"] / r["fleet_median"]
-                           if math.isfinite(r["deviation"]) and r["fleet_median"] else math.nan)
-                what = (e(r["message"]) if r["kind"] == "unit" else
-                        _links(result.out, r["log"]) + (f" <span class='note'>(unit {e(r['group'])})</span>" if r["group"] else ""))
-                out.append(
-                    f"<tr class='{cls.strip()}'><td class='l'>{e(r['log'])}</td><td class='l'>{e(r['axis'])}</td>"
-                    f"<td>{_fmt(r['value'])}</td><td>{_fmt(r['uncertainty'], 2)}</td><td>{_fmt(r['upper_limit'])}</td>"
-                    f"<td>{_fmt(r['deviation'], 3)}</td><td>{_fmt(dev_pct, 3)}</td><td>{_fmt(r['robust_z'], 2)}</td>"
-                    f"<td class='l'>{e(r['flags'])}</td><td class='l'>{what}</td></tr>")
+        for axis, rows in axes.items():
+            # unit by unit: a log in no group, or a unit's pooled row followed by its runs
+            by_unit = {}
+            for r in rows:
+                by_unit.setdefault(r["group"] or r["log"], []).append(r)
+            for members in by_unit.values():
+                members.sort(key=lambda r: r["kind"] != "unit")
+                for r in members:
+                    cls = ("unit" if r["kind"] == "unit" else ("run" if r["group"] else "")) + (
+                        " flag" if r["flags"] else "")
+                    dev_pct = (100.0 * r["deviation"] / r["fleet_median"]
+                               if math.isfinite(r["deviation"]) and r["fleet_median"] else math.nan)
+                    if r["kind"] == "unit":
+                        what = e(r["message"])
+                    else:
+                        if r["log"] not in links:
+                            links[r["log"]] = _links(result.out, r["log"])
+                        what = links[r["log"]] + (f" <span class='note'>(unit {e(r['group'])})</span>"
+                                                  if r["group"] else "")
+                    out.append(
+                        f"<tr class='{cls.strip()}'><td class='l'>{e(r['log'])}</td><td class='l'>{e(r['axis'])}</td>"
+                        f"<td>{_fmt(r['value'])}</td><td>{_fmt(r['uncertainty'], 2)}</td>"
+                        f"<td>{_fmt(r['upper_limit'])}</td><td>{_fmt(r['deviation'], 3)}</td><td>{_fmt(dev_pct, 3)}</td>"
+                        f"<td>{_fmt(r['robust_z'], 2)}</td><td class='l'>{e(r['flags'])}</td><td class='l'>{what}</td></tr>")
         out.append("</table>")
     out.append("<p class='note'>Tables: <a href='fleet.csv'>fleet.csv</a>, <a href='fleet.parquet'>fleet.parquet</a> "
                "(one row per log, sensor, axis and term).</p></body></html>")

@@ -202,13 +202,6 @@ def _unsupported_suffix(tmp):
     return p, []
 
 
-def _folder_not_bag(tmp):
-    d = tmp / "folder"
-    d.mkdir()
-    (d / "readme.txt").write_text("hello", encoding="utf-8")
-    return d, []
-
-
 def _parquet_missing_column(tmp):
     p = tmp / "log.parquet"
     pq.write_table(pa.table({"t [s]": np.arange(300) * 0.01, "gx [deg/s]": np.zeros(300)}), p)
@@ -366,7 +359,6 @@ BAD_INPUTS = [
     ("too short", _too_short, ["has 50 samples", "needs at least 100"]),
     ("constant gyro", _constant_gyro, ["gyro x axis is constant"]),
     ("unsupported suffix", _unsupported_suffix, ["unsupported file type '.xlsx'"]),
-    ("folder, not a bag", _folder_not_bag, ["is a folder but not a ROS 2 bag"]),
     ("Parquet missing column", _parquet_missing_column, ["gyro column 'gy [deg/s]' is not among the columns"]),
     ("Parquet null value", _parquet_null, ["column gx [deg/s]: has an empty (null) value at row 150"]),
     ("Parquet corrupt", _parquet_corrupt, ["is not a readable Parquet file"]),

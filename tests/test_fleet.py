@@ -322,6 +322,12 @@ def test_cli_exit_status_and_a_single_log_stays_a_single_run(tmp_path, logs, cli
     assert "matches no file" in capsys.readouterr().err
     assert cli_main(["characterize", *logs, *opts, "--group-by", "("]) == 2
     assert "--group-by" in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "notes.json").write_text("{}")  # a folder is a fleet of the logs it holds: here none
+    assert cli_main(["characterize", str(empty), *opts]) == 2
+    err = capsys.readouterr().err
+    assert "holds no log" in err and len(err.strip().splitlines()) == 1
 
     # One log: exactly today's outputs, straight into --out, nothing of a fleet.
     single = tmp_path / "single"
@@ -341,10 +347,11 @@ def test_embedded_cluster_survives_a_worker_that_dies(tmp_path, logs):
             os._exit(13)
         return run_log(task)
 
-    result = run_fleet([*logs, die], tmp_path / "out", options=OPTS, plot=False, workers=2, task=killer)
+    # die.csv first: its two deaths overlap with the other logs' runs instead of following them
+    result = run_fleet([die, *logs], tmp_path / "out", options=OPTS, plot=False, workers=2, task=killer)
     status = {r.name: r.status for r in result.results}
     assert status == {"unit0.csv": "ok", "unit1.csv": "ok", "unit2.csv": "ok", "die.csv": "error"}
-    assert "worker died" in result.results[-1].message
+    assert "worker died" in result.results[0].message
 
 
 def _wait_for_file(path, proc, timeout):
@@ -371,7 +378,7 @@ def test_fleet_on_a_dask_scheduler_and_worker_started_as_subprocesses(tmp_path, 
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
         procs.append(subprocess.Popen([dask, "worker", address, "--host", "127.0.0.1", "--nworkers", "1",
-                                       "--nthreads", "1", "--no-dashboard"],
+                                       "--nthreads", "1", "--no-dashboard", "--no-nanny"],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(address, timeout=60) as c:
             c.wait_for_workers(1, timeout=60)
