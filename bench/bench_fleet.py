@@ -104,7 +104,8 @@ def main(argv=()):
         run_log(_tasks(paths[:1], tmp / "warm", options)[0])  # numba's cache, imports: not part of either side
 
         serial = _serial(paths, tmp / "serial", options)
-        print(f"serial loop (run_log in this process): {serial:7.1f} s = {serial / args.logs:.2f} s per log")
+        print(f"serial loop (run_log in this process): {serial:7.1f} s = {serial / args.logs:.2f} s per log "
+              f"{_load()}")
 
         t0 = time.perf_counter()
         first = run_fleet(paths, tmp / "fleet", options=options, plot=False, workers=args.workers)
@@ -112,7 +113,7 @@ def main(argv=()):
         if first.failed:
             raise RuntimeError(f"{len(first.failed)} logs failed: {first.failed[0].message}")
         print(f"fleet, embedded cluster, {args.workers} workers (start-up included): {fleet:7.1f} s; "
-              f"speed-up {serial / fleet:.2f}x over the serial loop (goal >= 1.7x on 2 cores)")
+              f"speed-up {serial / fleet:.2f}x over the serial loop (goal >= 1.7x on 2 cores) {_load()}")
 
         t0 = time.perf_counter()
         again = run_fleet(paths, tmp / "fleet", options=options, plot=False, workers=args.workers)
@@ -150,6 +151,11 @@ def main(argv=()):
               + " (the workers' cores wholly given to the fleet, logs on a shared file system)")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _load():
+    """The 1-minute load average: on a shared machine, more than the cores means the sides competed."""
+    return f"[load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores]"
 
 
 def _clock(seconds):

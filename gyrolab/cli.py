@@ -372,7 +372,7 @@ def _characterize_options(args):
 def _cmd_characterize(args):
     from .fleet import is_single_log
 
-    fleet_flags = [n for n in _FLEET_ONLY if getattr(args, n) not in (None, False)]
+    fleet_flags = [n for n in _FLEET_ONLY if getattr(args, n) is not None and getattr(args, n) is not False]
     if not is_single_log(args.logs) or fleet_flags:
         return _cmd_fleet(args)
     from .characterize import OUTPUT_FILES, characterize, write_outputs

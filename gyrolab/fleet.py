@@ -33,6 +33,7 @@ import os
 import re
 import sys
 import time
+import uuid
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -618,10 +619,11 @@ def _run_on(client, tasks, on_result, task_function):
 
     pending = list(reversed(list(enumerate(tasks))))
     futures = {}
+    run = uuid.uuid4().hex[:12]  # keys unique to this run: a shared scheduler may hold another fleet's
 
     def submit():
         i, t = pending.pop()
-        f = client.submit(task_function, t, key=f"gyrolab-log-{i}-{t.name}", pure=False, retries=1)
+        f = client.submit(task_function, t, key=f"gyrolab-log-{run}-{i}", pure=False, retries=1)
         futures[f] = t
         return f
 
@@ -1097,9 +1099,9 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
                 results[t.name] = r
                 progress.update(r)
     progress.draw()
-    if todo:
-        cluster = None
-        try:
+    cluster = None
+    try:
+        if todo:
             if client is not None:
                 results.update(_run_on(client, todo, progress.update, task))
             else:
@@ -1113,10 +1115,10 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
                     results.update(_run_on(own, todo, progress.update, task))
                 finally:
                     own.close()
-        finally:
-            if cluster is not None:
-                cluster.close()
-    progress.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+        progress.close()  # the bar's line ends before anything else is said, also on an interrupt
     ordered = [results[t.name] for t in tasks]
     rows = [dict(r, group=groups[res.name] or "") for res in ordered for r in res.rows]
     rows += _pooled_rows(rows, groups)
