@@ -43,7 +43,6 @@ import numba
 import numpy as np
 import pandas as pd
 import yaml
-from scipy import stats
 
 from . import __version__
 from .characterize import (
@@ -718,7 +717,11 @@ def pool_runs(values, uncertainties):
     chi2 = float(np.sum(w * (x - mean) ** 2))
     dof = n - 1
     spread = float(np.std(x, ddof=1)) if n > 1 else math.nan
-    p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else math.nan
+    # scipy.special only when replicates are pooled: the command line imports this module for every run
+    # (is_single_log), and a single log should not pay for a hundred more modules.
+    from scipy.special import chdtrc
+
+    p = float(chdtrc(dof, chi2)) if dof > 0 else math.nan  # P(chi-square_dof >= chi2)
     return PooledEstimate(mean, unc, n, spread, chi2, dof, p)
 
 
