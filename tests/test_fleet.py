@@ -382,12 +382,12 @@ def test_fleet_on_a_dask_scheduler_and_worker_started_as_subprocesses(tmp_path, 
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(address, timeout=60) as c:
             c.wait_for_workers(1, timeout=60)
-        result = run_fleet(logs[:2], tmp_path / "out", options=OPTS, plot=False, scheduler=address)
+        result = run_fleet(logs[:2], tmp_path / "out", options=OPTS, scheduler=address)  # with plots
         assert [r.status for r in result.results] == ["ok", "ok"]
         single = tmp_path / "single"
-        assert cli_main(["characterize", str(logs[0].resolve()), "--out", str(single), "--no-plot",
+        assert cli_main(["characterize", str(logs[0].resolve()), "--out", str(single),
                          "--per-decade", "5", "--quiet"]) == 0
-        for name in ("characterization.json", "allan.csv", "kalibr_imu.yaml"):
+        for name in OUTPUT_FILES:  # another process, another machine's worth of state: the same bytes
             assert (tmp_path / "out" / logs[0].name / name).read_bytes() == (single / name).read_bytes()
     finally:
         for p in reversed(procs):
