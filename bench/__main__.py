@@ -13,7 +13,7 @@ import platform
 import sys
 import time
 
-MODULES = ("kalman", "allan", "characterize", "report", "gmm", "threads")
+MODULES = ("kalman", "allan", "characterize", "report", "gmm", "streaming", "fleet", "threads")
 
 
 def main(argv=None):
