@@ -388,7 +388,10 @@ def _cmd_characterize(args):
     from .fleet import is_single_log
 
     fleet_flags = [n for n in _FLEET_ONLY if getattr(args, n) is not None and getattr(args, n) is not False]
-    if not is_single_log(args.logs) or fleet_flags:
+    # a FIFO or a device is one (refused) log, not a fleet: the reader says why in one line
+    special = len(args.logs) == 1 and os.path.exists(args.logs[0]) and not os.path.isdir(args.logs[0]) \
+        and not os.path.isfile(args.logs[0])
+    if (not is_single_log(args.logs) and not special) or fleet_flags:
         return _cmd_fleet(args)
     from .characterize import characterize, check_outputs, write_outputs
     from .io import read_imu_log

@@ -250,6 +250,10 @@ def test_sigint_at_several_moments(tmp_path, delay):
     if proc.returncode == 130:
         assert _one_line(err) == "gyrolab: error: interrupted; previous outputs kept"
         assert after == before
+    elif after == before:
+        # on a loaded machine the signal can land before the interpreter has set up its handlers:
+        # the process dies at once, with no output, and the previous set is whole
+        assert proc.returncode == -signal.SIGINT and err == "", err
     else:
         # it finished first: exit 0, or killed by the signal after main() returned (the interpreter's
         # own SIGINT handling on the way out, no traceback); either way the new set, complete

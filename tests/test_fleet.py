@@ -332,7 +332,8 @@ def test_cli_exit_status_and_a_single_log_stays_a_single_run(tmp_path, logs, cli
     # One log: exactly today's outputs, straight into --out, nothing of a fleet.
     single = tmp_path / "single"
     assert cli_main(["characterize", logs[0], "--out", str(single), "--quiet"]) == 0
-    assert sorted(p.name for p in single.iterdir()) == sorted(OUTPUT_FILES)
+    # (besides gyrolab.outputs' manifest of them)
+    assert sorted(p.name for p in single.iterdir() if p.name != ".gyrolab-manifest.json") == sorted(OUTPUT_FILES)
 
 
 # ---------------------------------------------------------------------------
