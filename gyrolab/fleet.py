@@ -58,6 +58,7 @@ from .characterize import (
 from .errors import GyrolabError, InputError
 from .io import PARQUET_SUFFIXES, ROS_SUFFIXES, TEXT_SUFFIXES, file_sha256, read_imu_log
 from .io.rawlog import meta_path
+from .outputs import OutputFolder
 from .units import NAMES
 
 __all__ = [
@@ -391,9 +392,15 @@ def _error_row(name, path, message, sha):
             "input_sha256": sha}
 
 
-def _remove_outputs(out):
-    for f in OUTPUT_FILES + (RUN_FILE,):
-        (out / f).unlink(missing_ok=True)
+def _write_run_record(out, record, *, replace_all):
+    """Write ``run.json`` through the folder's transaction (:class:`gyrolab.outputs.OutputFolder`).
+
+    With `replace_all` (a failed log) the commit also removes the outputs of an
+    earlier run, so that no stale file is taken for this run's, but only those
+    the manifest lists as gyrolab's and unchanged: a user's file is never touched.
+    """
+    with OutputFolder(out, writer="gyrolab characterize (fleet)", replace_all=replace_all) as tx:
+        tx.write_text(RUN_FILE, json.dumps(record, indent=2, allow_nan=False) + "\n")
 
 
 def run_log(task):
@@ -402,7 +409,7 @@ def run_log(task):
     A :class:`gyrolab.errors.GyrolabError` (bad input, an option that does not
     fit this log) or an :class:`OSError` is this log's failure: it comes back as
     a result with status ``"error"`` and its one-line message, and the folder
-    keeps only ``run.json`` saying so (earlier outputs are removed, so that no
+    keeps only ``run.json`` saying so (earlier outputs gyrolab wrote are removed, so that no
     stale file is taken for this run's). Anything else is a bug or a crash and
     propagates, so that Dask retries the task once and then reports it.
 
@@ -417,7 +424,6 @@ def run_log(task):
     start = time.perf_counter()
     out = Path(task.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / RUN_FILE).unlink(missing_ok=True)  # until this run is complete, the folder is not up to date
     if task.numba_threads:
         numba.set_num_threads(max(1, min(task.numba_threads, numba.config.NUMBA_NUM_THREADS)))
     sha, files = None, {}
@@ -429,10 +435,9 @@ def run_log(task):
         write_outputs(char, out, plot=task.plot)
     except (GyrolabError, OSError) as exc:
         message = _message(exc, task.parameter_names)
-        _remove_outputs(out)
         record = {"status": "error", "message": message, "input": {"sha256": sha, "files": files},
                   "options": task.fingerprint}
-        atomic_write_text(out / RUN_FILE, json.dumps(record, indent=2) + "\n")
+        _write_run_record(out, record, replace_all=True)
         return LogResult(task.name, task.path, "error", message, sha, [_error_row(task.name, task.path, message, sha)],
                          time.perf_counter() - start)
     rows = rows_of(char, task.name, task.path)
@@ -443,7 +448,7 @@ def run_log(task):
         "options": task.fingerprint, "outputs": [f for f in OUTPUT_FILES if (out / f).exists()],
         "seconds": seconds, "rows": rows,
     }
-    atomic_write_text(out / RUN_FILE, json.dumps(record, indent=2, allow_nan=False) + "\n")
+    _write_run_record(out, record, replace_all=False)
     return LogResult(task.name, task.path, "ok", "", sha, rows, seconds)
 
 

@@ -24,6 +24,7 @@ from distributed import Client, LocalCluster
 from gyrolab.characterize import OUTPUT_FILES
 from gyrolab.cli import main as cli_main
 from gyrolab.errors import GyrolabError, InputError
+from gyrolab.outputs import MANIFEST
 from gyrolab.fleet import (
     AGREEMENT_P,
     COLUMNS,
@@ -183,7 +184,8 @@ def test_fleet_rows_equal_single_runs_and_a_failed_log_is_one_row(tmp_path, logs
     assert len(failed) == 1 and failed["status"].item() == "error"
     assert "at least 100" in failed["message"].item() and "\n" not in failed["message"].item()
     assert (out / "fleet.html").is_file()
-    assert sorted(p.name for p in (out / "short.csv").iterdir()) == [RUN_FILE]
+    # only the record of the failure (and the manifest saying gyrolab wrote it)
+    assert sorted(p.name for p in (out / "short.csv").iterdir()) == [MANIFEST, RUN_FILE]
 
     # Each log as a single run of the command (the same absolute path and options): the same bytes.
     for log in logs:
