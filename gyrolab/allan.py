@@ -4,13 +4,14 @@ The paper evaluates its Kalman filter with the non-overlapping Allan variance of
 eq. 13 at eight cluster times and fits ``sigma^2(tau) = sum_{n=-2..2} A_n tau^n``
 (eq. 14) by least squares. This module computes both, plus what the paper leaves
 out: the overlapping estimator (the default), a confidence interval on every
-point, a weighted non-negative fit with uncertainties, and the noise terms in
-three unit systems.
+point, the efficient-GMM fit of the noise model with calibrated uncertainties
+(the default, :mod:`gyrolab.gmm`), a weighted non-negative least-squares fit,
+and the noise terms in three unit systems.
 
 Public API
 ----------
 allan_deviation(rate, dt, taus="octave", ...) -> AllanResult
-fit_noise_terms(result, method="weighted", ...) -> NoiseFit
+fit_noise_terms(result, method="gmm", ...) -> NoiseFit
 read_off_terms(result) -> dict of ReadOff (classic slope read-offs, a cross-check)
 log_taus(n_samples, dt, n_points) -> taus [s] (an n_points log grid)
 greenhall_edf(alpha, m, n_phase, d=2, overlapping=True) -> edf (Greenhall & Riley 2004)
@@ -610,7 +611,7 @@ _TERMS = {
     "K": ("rate_random_walk", 1, 1.0 / 3.0),
     "R": ("rate_ramp", 2, 0.5),
 }
-_METHODS = ("weighted", "ols", "gmm")
+_METHODS = ("gmm", "nnls", "ols")
 _GMM_TERMS = ("Q", "N", "B", "K", "GM")  # gmm's default candidates: Q only where the slope shows it
 
 
@@ -699,7 +700,7 @@ class NoiseFit:
     Attributes
     ----------
     method : str
-        "weighted" or "ols".
+        "gmm", "nnls" or "ols".
     terms : dict of str -> NoiseTerm
         The fitted terms by symbol, in the order Q, N, B, K, R.
     coefficients : dict of int -> float
@@ -831,7 +832,7 @@ class NoiseFit:
             t = np.atleast_1d(_positive_taus(tau))
             warnings.warn(
                 f"the {self.method} fit's Allan variance is negative at {neg.sum()} taus "
-                f"({t[neg][0]:g} ... {t[neg][-1]:g} s): deviation set to NaN there; use method='weighted'",
+                f"({t[neg][0]:g} ... {t[neg][-1]:g} s): deviation set to NaN there; use method='gmm' or 'nnls'",
                 GyrolabWarning,
                 stacklevel=2,
             )
@@ -937,7 +938,7 @@ def _positive_taus(tau):
 
 _IRLS_MAX_ITER = 200
 _IRLS_RTOL = 1e-10
-_POOR_FIT_CHI2 = 10.0  # chi2/dof above which the weighted fit warns that the model does not describe the curve
+_POOR_FIT_CHI2 = 10.0  # chi2/dof above which the NNLS fit warns that the model does not describe the curve
 
 
 def _weighted_nnls(X, avar, edf):
@@ -970,7 +971,7 @@ def _weighted_nnls(X, avar, edf):
     return coef, np.sqrt(edf / 2.0) / sigma2, converged
 
 
-def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, rate_unit="deg/s",
+def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_unit="deg/s",
                     n_samples=None, dt=None):
     """Fit the noise terms Q, N, B, K, R to an Allan variance curve (eq. 14; IEEE Std 952-1997 Annex C).
 
@@ -985,13 +986,13 @@ def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, ra
         for method "gmm" a published curve as two arrays: cluster times [s] and
         overlapping Allan variances [rate unit^2] (then `n_samples` and `dt`
         are required).
-    method : {"weighted", "ols", "gmm"}, default "weighted"
-        ``"gmm"``: the efficient generalized-method-of-moments estimator of
+    method : {"gmm", "nnls", "ols"}, default "gmm"
+        ``"gmm"`` (the default): the efficient generalized-method-of-moments estimator of
         :mod:`gyrolab.gmm` (full covariance of the Allan variances computed for
         the fitted model, iterated; model selection among roll-off and
         Gauss-Markov structures; one-sided 95 % upper limits for terms it does
         not see; see that module for the equations and README's coverage table).
-        ``"weighted"`` (recommended): non-negative least squares
+        ``"nnls"``: non-negative least squares
         (``scipy.optimize.nnls``) on the IEEE Std 952 basis ``3/tau^2, 1/tau,
         2 ln2/pi, tau/3, tau^2/2`` for Q^2, N^2, B^2, K^2, R^2, each point
         weighted by the inverse standard error of sigma^2,
@@ -1005,7 +1006,7 @@ def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, ra
         then undefined (``value=None, defined=False``, with a note).
     terms : sequence of {"Q", "N", "B", "K", "R"} (and "GM" for "gmm"), optional
         The terms in the model, e.g. ``("N", "B", "K")`` for a gyro log without
-        visible quantisation or ramp. Default: all five for "weighted" and
+        visible quantisation or ramp. Default: all five for "nnls" and
         "ols"; ``("Q", "N", "B", "K", "GM")`` for "gmm", which admits Q only
         where the curve falls faster than white noise at the shortest taus.
     tau_range : (float or None, float or None), optional
@@ -1027,6 +1028,10 @@ def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, ra
 
     Notes
     -----
+    The rest of these notes is about "nnls" and "ols"; "gmm" replaces their
+    points-per-octave approximation with the exact covariance of the Allan
+    variances (:mod:`gyrolab.gmm`, :mod:`gyrolab.noise_models`).
+
     Weights: per-point weights from the measured sigma^2 pull the fit towards
     points that happen to fall low (a chi-square variable with few degrees of
     freedom is often far below its mean); on synthetic N + B + K records the
@@ -1038,7 +1043,7 @@ def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, ra
     says so (above 10): restrict `tau_range` to where the model holds.
 
     Uncertainties: the covariance of the A_n follows from the per-point
-    variances ``2 sigma^4 / edf``: ``(X^T W X)^-1`` for the weighted fit (over
+    variances ``2 sigma^4 / edf``: ``(X^T W X)^-1`` for the NNLS fit (over
     the free coefficients; a term at the bound A_n = 0 gets no uncertainty) and
     the sandwich ``(X^T X)^-1 X^T V X (X^T X)^-1`` for OLS. A term's uncertainty
     follows by the delta method, e.g. ``sigma_N = sigma_A / (2 N)``. Allan
@@ -1094,7 +1099,7 @@ def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, ra
 
     powers = np.array([_TERMS[s][1] for s in symbols])
     cs = np.array([_TERMS[s][2] for s in symbols])
-    if method == "weighted":
+    if method == "nnls":
         X = cs[None, :] * tau[:, None] ** powers[None, :]  # IEEE Std 952 basis for term^2
         sq, w, converged = _weighted_nnls(X, avar, edf)
         if not converged:
@@ -1134,7 +1139,7 @@ def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, ra
     # points per octave), so a denser grid does not shrink the uncertainty.
     cov_a = cov_a * _density_factor(tau)
     chi2 = float(resid @ resid)
-    if method == "weighted" and dof > 0 and chi2 / dof > _POOR_FIT_CHI2:
+    if method == "nnls" and dof > 0 and chi2 / dof > _POOR_FIT_CHI2:
         warnings.warn(
             f"the {'+'.join(symbols)} model fits the Allan curve poorly (chi2/dof = {chi2 / dof:.3g} over "
             f"{tau.size} points, about 1 expected): the curve has features the model lacks (e.g. a sensor's "
@@ -1154,7 +1159,7 @@ def fit_noise_terms(result, method="weighted", *, terms=None, tau_range=None, ra
         if a < 0:
             value = unc = None
             defined = False
-            note = f"A_{p} = {a:.3g} < 0 (OLS): {name} undefined; use method='weighted'"
+            note = f"A_{p} = {a:.3g} < 0 (OLS): {name} undefined; use method='gmm' or 'nnls'"
         elif a == 0:
             value, unc, defined = 0.0, None, True
             note = "at the non-negativity bound A_n = 0: the data show no sign of this term"
@@ -1210,6 +1215,8 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
     terms = _GMM_TERMS if terms is None else (tuple(terms) if not isinstance(terms, str) else tuple(terms))
     for s in terms:
         choice(s, tuple(_TERMS) + ("GM",), "noise term")
+    if not terms:
+        raise GyrolabError("terms is empty; choose some of 'Q', 'N', 'B', 'K', 'R', 'GM' (with 'N')")
     if "N" not in terms:
         raise GyrolabError("method 'gmm' always fits N (white noise, possibly low-passed); include 'N' in terms")
     keep = _tau_window(tau, tau_range)
@@ -1300,9 +1307,13 @@ def read_off_terms(result, *, tolerance=0.1):
     - B: ``min(sigma) / sqrt(2 ln 2 / pi)`` (= min / 0.664) over the points whose
       slope is within `tolerance` of 0.
 
-    All three lean high: the points of a slope region still carry some of the
-    neighbouring terms (a few % for N and K on an ideal curve), and white and
-    random-walk noise add to the floor, so B read this way is an upper bound.
+    These are read-offs, not bounds at any stated confidence. On an ideal
+    curve all three lean high (the points of a slope region still carry some
+    of the neighbouring terms, a few % for N and K; white and random-walk
+    noise add to the floor), but the minimum of a noisy floor is the lowest of
+    several chance values and often falls below the truth: B read this way can
+    lie on either side of B. The uncertainties of :func:`fit_noise_terms`
+    (method "gmm") are the calibrated statement.
 
     Parameters
     ----------

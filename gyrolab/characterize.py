@@ -36,7 +36,7 @@ import pandas as pd
 from . import __version__
 from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
-from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_upper_bound
+from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff
 from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers
 from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
 from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, convert_term
@@ -69,7 +69,15 @@ MIN_SAMPLES = 100
 OUTPUT_FILES = ("characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml")
 #: Noise-term fits (see :func:`gyrolab.allan.fit_noise_terms`) with the sentence the JSON states for each.
 FIT_METHODS = {
-    "weighted": (
+    "gmm": (
+        "efficient generalized method of moments on the overlapping Allan variances (gyrolab.gmm; Hansen "
+        "1982, Guerrier et al. JASA 2013): the model's Allan variances (IEEE Std 952 terms Q, N, B, K, R, "
+        "first-order Gauss-Markov terms, white noise through a low-pass) fitted with the inverse of their "
+        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x free "
+        "parameters; uncertainty 1 sigma from the efficient covariance, inflated by J/dof when the J test "
+        "rejects the model at 5 %; a term not seen gets a one-sided 95 % upper limit instead"
+    ),
+    "nnls": (
         "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "
         "basis (eq. 14: sigma^2 = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2), "
         "weights 1/standard error from the Greenhall edf; uncertainty 1 sigma from the fit covariance "
@@ -244,7 +252,7 @@ class Settings:
     outlier_threshold: float = OUTLIER_THRESHOLD
     per_decade: int = 10
     confidence: float = 0.683
-    method: str = "weighted"
+    method: str = "gmm"
     terms: tuple = DEFAULT_TERMS
     fit_tau_range: tuple | None = None
 
@@ -428,7 +436,8 @@ class AxisCharacterization:
     kalibr_noise_density, kalibr_random_walk : float
         N and K in Kalibr's units (SI, see :data:`gyrolab.kalibr.KALIBR_KEYS`).
     random_walk_source : str
-        ``"fit"``, or how the upper bound written instead was found.
+        ``"fit"``, or what was written instead where the fit sees no random
+        walk (its upper limit, or a long-tau read-off).
     """
 
     sensor: SensorKind
@@ -458,8 +467,15 @@ class AxisCharacterization:
         term = self.fit.terms.get(symbol)
         if term is None:
             return None
-        entry = self._value_dict(symbol, term, self.sensor.system)
+        entry = _term_values(self.sensor, symbol, term, self.sensor.system)
         return entry["value"], entry["uncertainty"], entry["unit"]
+
+    def term_upper_limit(self, symbol):
+        """The one-sided 95 % upper limit of a term not seen, in the sensor's reporting system, else None."""
+        term = self.fit.terms.get(symbol)
+        if term is None:
+            return None
+        return _term_values(self.sensor, symbol, term, self.sensor.system)["upper_limit"]
 
     def to_dict(self, settings):
         """The axis's entry in characterization.json."""
@@ -468,25 +484,10 @@ class AxisCharacterization:
             "mean": self.mean,
             "std": self.std,
             "unit": kind.rate_unit,
-            "fit": {
-                "method": settings.method,
-                "terms": list(fit.terms),
-                "tau_range_s": [float(fit.tau[0]), float(fit.tau[-1])],
-                "points": int(fit.tau.size),
-                "chi2": _finite_or_none(fit.chi2),
-                "dof": int(fit.dof),
-            },
+            "fit": _fit_dict(fit, settings.method, kind),
             "allan_minimum": self._minimum_dict(),
         }
-        terms = {}
-        for sym, term in fit.terms.items():
-            e = {"symbol": term.symbol, "defined": bool(term.defined), "note": term.note or None}
-            for system in kind.systems:
-                e[system] = self._value_dict(sym, term, system)
-            e.update(self._value_dict(sym, term, kind.system))
-            e["method"] = FIT_METHODS[settings.method]
-            terms[kind.names[sym]] = e
-        entry["terms"] = terms
+        entry["terms"] = _term_entries(fit, settings.method, kind)
         read_off = {}
         for sym, r in self.read_off.items():
             if r.value is None:
@@ -496,7 +497,8 @@ class AxisCharacterization:
                 read_off[kind.names[sym]] = {"value": v, "unit": unit, "taus_s": [float(t) for t in r.taus]}
         read_off["method"] = (
             "classic slope read-offs (IEEE Std 952 Annex C): N at tau = 1 s on the -1/2 slope line, "
-            "K at tau = 3 s on the +1/2 line, B = min(sigma over the flat part)/0.664"
+            "K at tau = 3 s on the +1/2 line, B = min(sigma over the flat part)/0.664; read-offs, not bounds "
+            "(the minimum of a noisy floor often falls below B), a cross-check of the fit"
         )
         entry["read_off"] = read_off
         if kind.tunes_filter:
@@ -508,13 +510,9 @@ class AxisCharacterization:
             "noise_density_unit": KALIBR_KEYS[nd_key],
             "random_walk_unit": KALIBR_KEYS[rw_key],
             "random_walk_source": self.random_walk_source,
+            "random_walk_is_upper_limit": self.random_walk_source.startswith("upper limit"),
         }
         return entry
-
-    def _value_dict(self, sym, term, system):
-        value, unit = self.sensor.in_system(sym, term.value, system)
-        unc, _ = self.sensor.in_system(sym, term.uncertainty, system)
-        return {"value": _finite_or_none(value), "uncertainty": _finite_or_none(unc), "unit": unit}
 
     def _minimum_dict(self):
         mn = self.minimum
@@ -526,8 +524,9 @@ class AxisCharacterization:
             "bias_instability": {
                 "value": value,
                 "unit": unit,
-                "method": "min over tau of sigma(tau) / sqrt(2 ln 2 / pi) = min / 0.664 (the datasheet "
-                          "convention; an upper bound on B where other terms add at that tau), over the taus "
+                "method": "read-off min over tau of sigma(tau) / sqrt(2 ln 2 / pi) = min / 0.664 (the datasheet "
+                          "convention; not a bound: other terms adding at that tau push it above B, the "
+                          "minimum of a noisy floor pulls it below), over the taus "
                           f"with at least {MIN_CLUSTERS_AT_MINIMUM} non-overlapping clusters (tau <= "
                           f"{mn.tau_searched:.6g} s)",
             },
@@ -538,8 +537,11 @@ class AxisCharacterization:
         entry = {
             "description": (
                 "q, r of the paper's scalar Kalman filter (eqs. 7-12) from the fitted terms by "
-                "gyrolab.tuning.qr_from_fit: r = N^2/dt; q = K^2 dt plus a Gauss-Markov stand-in for B "
-                "with correlation time T_c = (tau at the Allan minimum)/1.89"
+                "gyrolab.tuning.qr_from_fit: r = N^2/dt (N the low-frequency white level, a modelled "
+                "low-pass included); q = K^2 dt plus the increment variance sigma^2 (1 - exp(-2 dt/T_c)) of "
+                "each fitted Gauss-Markov term plus a Gauss-Markov stand-in for B with T_c = tau*/1.89, "
+                "tau* = sqrt(3) N/K the minimum of the fitted white and random-walk parts "
+                "(gyrolab.tuning.flicker_correlation_time)"
             ),
         }
         if self.tuning is None:
@@ -549,6 +551,83 @@ class AxisCharacterization:
             entry.update(q=t.q, r=t.r, q_unit="(deg/s)^2 per step", r_unit="(deg/s)^2",
                          correlation_time_s=t.correlation_time, note=t.source)
         return entry
+
+
+def _term_values(kind, sym, term, system):
+    """One unit block of a term's JSON entry: value, 1-sigma uncertainty, upper limit (one-sided 95 %), unit."""
+    value, unit = kind.in_system(sym, term.value, system)
+    unc, _ = kind.in_system(sym, term.uncertainty, system)
+    limit, _ = kind.in_system(sym, term.upper_limit, system)
+    return {"value": _finite_or_none(value), "uncertainty": _finite_or_none(unc),
+            "upper_limit": _finite_or_none(limit), "unit": unit}
+
+
+def _term_entries(fit, method, kind):
+    """The ``terms`` block of a fit's JSON: per term its value in the reporting system and in `kind.systems`."""
+    terms = {}
+    for sym, term in fit.terms.items():
+        e = {"symbol": term.symbol, "defined": bool(term.defined), "note": term.note or None}
+        for system in kind.systems:
+            e[system] = _term_values(kind, sym, term, system)
+        e.update(_term_values(kind, sym, term, kind.system))
+        e["method"] = FIT_METHODS[method]
+        terms[kind.names[sym]] = e
+    return terms
+
+
+def _fit_dict(fit, method, kind):
+    """The ``fit`` block of a fit's JSON: method, points, J or chi2, and for "gmm" the model selected and why."""
+    out = {
+        "method": method,
+        "terms": list(fit.terms),
+        "tau_range_s": [float(fit.tau[0]), float(fit.tau[-1])],
+        "points": int(fit.tau.size),
+        "chi2": _finite_or_none(fit.chi2),
+        "dof": int(fit.dof),
+    }
+    if method != "gmm":
+        out["chi2_meaning"] = ("sum of squared residuals in units of each point's standard error "
+                               "(neighbouring points' correlation ignored)")
+        return out
+    out["chi2_meaning"] = "Hansen's J: the GMM objective (G1) at the fit, chi-square with dof degrees of freedom"
+    b_factor = kind.in_system("B", 1.0)  # Gauss-Markov sigma is a rate, reported in B's unit
+    out.update({
+        "model": fit.model,
+        "selection": "lowest J + 4.6 x free parameters (gyrolab.gmm.PENALTY) over the candidates",
+        "candidates": [
+            {"model": c.name, "J": _finite_or_none(c.J), "dof": int(c.dof), "p_value": _finite_or_none(c.p_value),
+             "criterion": _finite_or_none(c.criterion), "own_weights": bool(c.own_weights)}
+            for c in fit.candidates
+        ],
+        "rolloff": {
+            "handling": ("modelled" if fit.lowpass is not None else
+                         "excluded" if fit.rolloff and fit.rolloff.startswith("excluded") else "not needed"),
+            "detail": fit.rolloff,
+            "tau_min_s": _finite_or_none(fit.tau_min),
+            "lowpass": None if fit.lowpass is None else {
+                "time_constant_s": _finite_or_none(fit.lowpass["time_constant"]),
+                "time_constant_uncertainty_s": _finite_or_none(fit.lowpass["time_constant_uncertainty"]),
+                "white_after_filter": _finite_or_none(kind.in_system("N", fit.lowpass["white_after_filter"])[0]),
+                "white_after_filter_unit": kind.term_unit("N"),
+            },
+        },
+        "j_test_p_value": _finite_or_none(fit.p_value),
+        "inflation": _finite_or_none(fit.inflation),
+        "inflation_meaning": "factor the covariance was multiplied by: J/dof when the J test rejects the "
+                             "model at 5 %, else 1",
+        "gauss_markov": [
+            {
+                "sigma": _finite_or_none(b_factor[0] * g["sigma"]),
+                "sigma_uncertainty": _finite_or_none(None if g["sigma_uncertainty"] is None
+                                                     else b_factor[0] * g["sigma_uncertainty"]),
+                "sigma_unit": b_factor[1],
+                "correlation_time_s": _finite_or_none(g["correlation_time"]),
+                "correlation_time_uncertainty_s": _finite_or_none(g["correlation_time_uncertainty"]),
+            }
+            for g in fit.gauss_markov
+        ],
+    })
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -740,7 +819,8 @@ def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
         result = allan_deviation(x, dt, taus="log", per_decade=settings.per_decade, confidence=settings.confidence)
         # The fit's own conversions (NoiseTerm.in_units) know gyro rates only; every value reported
         # is converted here, with the sensor's unit (SensorKind.in_system).
-        fit = fit_noise_terms(result, settings.method, terms=settings.terms, tau_range=settings.fit_tau_range,
+        terms = settings.terms + (("GM",) if settings.method == "gmm" else ())
+        fit = fit_noise_terms(result, settings.method, terms=terms, tau_range=settings.fit_tau_range,
                               rate_unit="deg/s")
         readoff = read_off_terms(result)
     for w in caught:
@@ -751,14 +831,22 @@ def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
             tuning = qr_from_fit(fit, result)
         except GyrolabError as exc:
             tuning_note = str(exc)
-    # Kalibr: N and K in SI; K replaced by an upper bound when the fit found none.
+    # Kalibr: N and K in SI; where the fit sees no K, its upper limit (gmm) or a long-tau read-off.
     n_val = fit.angle_random_walk or 0.0
     k_val = fit.rate_random_walk or 0.0
     k_source = "fit"
-    if not k_val > 0:
-        k_val = rrw_upper_bound(result)
-        k_source = "upper bound sqrt(3 sigma_hi^2 / tau), minimum over tau (the fit found no random walk)"
-        kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote its upper bound instead")
+    k_term = fit.terms.get("K")
+    if not k_val > 0 and k_term is not None and k_term.upper_limit is not None:
+        k_val = k_term.upper_limit
+        k_source = "upper limit (one-sided 95 %) of the fit: no rate random walk seen"
+        kalibr_notes.append(f"{label}: no rate random walk seen; wrote its one-sided 95 % upper limit, "
+                            "an upper limit, not a measured value")
+    elif not k_val > 0:
+        k_val = rrw_long_tau_readoff(result)
+        k_source = ("long-tau read-off min over tau of sqrt(3 sigma_hi^2 / tau) (the fit found no random walk; "
+                    "not a bound at a stated confidence)")
+        kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote a long-tau read-off instead "
+                            "(method 'gmm' gives an upper limit)")
     return AxisCharacterization(
         sensor=kind, axis=axis, mean=float(np.mean(x)), std=float(np.std(x)), allan=result, fit=fit,
         read_off=readoff, minimum=allan_minimum(result), tuning=tuning, tuning_note=tuning_note,
@@ -801,7 +889,7 @@ def characterize(
     outlier_threshold=None,
     per_decade=10,
     confidence=0.683,
-    method="weighted",
+    method="gmm",
     terms=DEFAULT_TERMS,
     fit_tau_range=None,
     progress=None,
@@ -835,10 +923,14 @@ def characterize(
     confidence : float
         Two-sided confidence level of the Allan intervals, in (0, 1) (0.683 = 1
         sigma). [1]
-    method : {"weighted", "ols"}
-        Noise-term fit (see :func:`gyrolab.allan.fit_noise_terms`).
+    method : {"gmm", "nnls", "ols"}
+        Noise-term fit (see :func:`gyrolab.allan.fit_noise_terms`): the
+        efficient-GMM estimator with model selection (default), weighted
+        non-negative least squares, or the paper's ordinary least squares.
     terms : sequence of {"Q", "N", "B", "K", "R"}
-        The terms fitted.
+        The IEEE Std 952 terms fitted. Method "gmm" also considers one
+        first-order Gauss-Markov term, a low-pass roll-off at short tau, and
+        admits Q only where the curve falls faster than white noise.
     fit_tau_range : (float or None, float or None), optional
         Fit only the Allan points with tau in this range, e.g. ``(0.2, None)``
         to leave out the shortest cluster times where a sensor's anti-alias

@@ -72,6 +72,15 @@ class _Progress:
 # terminal table
 
 
+def _model_line(name, fit, kind):
+    """One line on the model the GMM fit selected: its name, J test, inflation, roll-off, Gauss-Markov terms."""
+    gm = "".join(
+        "{}, GM sigma {:.3g} {} T_c {:.3g} s".format("", *kind.in_system("B", g["sigma"]), g["correlation_time"])
+        for g in fit.gauss_markov)
+    return (f"{name}: model {fit.model}, J test p = {fit.p_value:.2g}, inflation {fit.inflation:.3g}, "
+            f"fit from tau {fit.tau_min:.3g} s{gm}")
+
+
 def _table(char):
     """The terminal summary, from the typed result (not from its JSON)."""
     s = char.log.timing
@@ -80,12 +89,16 @@ def _table(char):
         f"({char.samples * char.dt:.6g} s), gaps {s.n_gaps}, jitter {s.jitter_std:.3g} s",
     ]
 
-    def fmt(term):
+    def fmt(a, symbol):
+        term = a.term(symbol)
         if term is None:
             return "not fitted"
         value, unc, _ = term
+        limit = a.term_upper_limit(symbol)
         if value is None:
             return "undefined"
+        if limit is not None and not value > 0:
+            return f"< {limit:.4g}"  # one-sided 95 % upper limit of a term not seen
         if unc is None:
             return f"{value:.4g}" + (" (none seen)" if value == 0 else "")
         return f"{value:.4g} +- {unc:.2g}"
@@ -103,8 +116,11 @@ def _table(char):
         for a in axes:
             bmin = kind.in_system("B", a.minimum.bias_instability)[0]
             spikes = char.outliers[(kind.key, a.axis)].count
-            lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a.term('N')):>24}{fmt(a.term('B')):>24}"
-                         f"{bmin:>19.4g}{fmt(a.term('K')):>24}{spikes:>8}")
+            lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a, 'N'):>24}{fmt(a, 'B'):>24}"
+                         f"{bmin:>19.4g}{fmt(a, 'K'):>24}{spikes:>8}")
+        lines += [_model_line(kind.axis_prefix + a.axis, a.fit, kind) for a in axes if a.fit.model is not None]
+        if any(a.term_upper_limit(s) is not None for a in axes for s in ("N", "B", "K")):
+            lines.append("< X: not seen in this log; X is the one-sided 95 % upper limit")
     k = char.kalibr
     lines.append("")
     lines.append(
@@ -247,8 +263,10 @@ def build_parser():
                    help="cluster times per decade of the log tau grid (default 10)")
     a.add_argument("--confidence", metavar="P", type=_float_arg, default=0.683,
                    help="two-sided confidence level of the Allan intervals [1] (default 0.683 = 1 sigma)")
-    a.add_argument("--fit", metavar="METHOD", default="weighted",
-                   help="noise-term fit: 'weighted' non-negative least squares (default) or the paper's 'ols'")
+    a.add_argument("--fit", metavar="METHOD", default="gmm",
+                   help="noise-term fit: 'gmm' efficient generalized method of moments with model selection "
+                        "and calibrated uncertainties (default), 'nnls' weighted non-negative least squares, or "
+                        "the paper's 'ols'")
     a.add_argument("--terms", metavar="Q,N,B,K", default=",".join(DEFAULT_TERMS),
                    help="noise terms fitted (IEEE Std 952 symbols): Q quantization [arcsec], N angle random walk "
                         "[deg/sqrt(h)], B bias instability [deg/h], K rate random walk [deg/h/sqrt(h)], R rate "

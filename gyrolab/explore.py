@@ -94,7 +94,7 @@ DEFAULT_LOGS = {
 #: Tau grids offered (see :func:`gyrolab.allan.allan_deviation`).
 TAU_GRIDS = ("log", "octave", "paper")
 #: Noise-term fits offered: :func:`gyrolab.allan.fit_noise_terms`'s methods, or none.
-FIT_METHODS = ("weighted", "ols", "none")
+FIT_METHODS = ("gmm", "nnls", "ols", "none")
 _TERMS = tuple(NAMES)  # eq. 14's terms, IEEE Std 952 symbols, in units.NAMES' order
 #: The Q and R sliders: (log10 of the lowest value, log10 of the highest, step in decades).
 #: Q spans the static logs' identified Q (1e-8 .. 1e-6) up to the rate table's (1e-3 .. 1e-2),
@@ -127,8 +127,8 @@ class Settings:
         Points per decade of the ``"log"`` grid.
     overlapping : bool
         Overlapping estimator (True) or the paper's non-overlapping eq. 13.
-    fit_method : {"weighted", "ols", "none"}
-        Noise-term fit (eq. 14), or no fit.
+    fit_method : {"gmm", "nnls", "ols", "none"}
+        Noise-term fit (eq. 14; see :func:`gyrolab.allan.fit_noise_terms`), or no fit.
     terms : tuple of str
         Noise terms in the fit, a subset of ``("Q", "N", "B", "K", "R")``.
     """
@@ -140,7 +140,7 @@ class Settings:
     taus: str = "log"
     per_decade: int = 10
     overlapping: bool = True
-    fit_method: str = "weighted"
+    fit_method: str = "gmm"
     terms: tuple = _TERMS
 
 
@@ -326,7 +326,7 @@ class Explorer:
         Points per decade of the ``"log"`` grid.
     overlapping : bool
         Overlapping Allan estimator (recommended) or the paper's eq. 13.
-    fit_method : {"weighted", "ols", "none"}
+    fit_method : {"gmm", "nnls", "ols", "none"}
         Noise-term fit.
     terms : sequence of str
         Terms of the fit (IEEE Std 952 symbols).
@@ -363,7 +363,7 @@ class Explorer:
     """
 
     def __init__(self, logs=None, *, log=None, axis="x", q=None, r=None, taus="log", per_decade=10,
-                 overlapping=True, fit_method="weighted", terms=_TERMS, static_log=None,
+                 overlapping=True, fit_method="gmm", terms=_TERMS, static_log=None,
                  table_log=None, table_axis="x", filtered_allan=True, cache_size=8):
         if logs is None:
             from .paths import resolve
@@ -565,7 +565,9 @@ class Explorer:
         -------
         gyrolab.allan.AllanResult
         """
-        s = self._settings
+        return self._allan_for(self._settings)
+
+    def _allan_for(self, s):
         key = self._allan_key(s)
         if key not in self._allan:
             p = self.prepared()
@@ -578,8 +580,12 @@ class Explorer:
 
         Parameters
         ----------
-        method : {"weighted", "ols", "none"}, optional
-            Default: the current setting.
+        method : {"gmm", "nnls", "ols", "none"}, optional
+            Default: the current setting. The GMM's moments are overlapping
+            Allan variances (their covariance is what it computes): with the
+            paper's non-overlapping curve shown, "gmm" fits the overlapping
+            curve of the same series and grid. It also considers a
+            Gauss-Markov term (``"GM"``) beside `terms`.
         terms : sequence of str, optional
             Default: the current setting.
 
@@ -595,15 +601,16 @@ class Explorer:
             return None
         key = self._allan_key(s) + (method, terms)
         if key not in self._fit:
-            result = self.allan()
+            gmm = method == "gmm"
+            result = self._allan_for(replace(s, overlapping=True) if gmm else s)
             self.counts["fit"] += 1
-            self._fit[key] = allan.fit_noise_terms(result, method=method, terms=terms)
+            self._fit[key] = allan.fit_noise_terms(result, method=method, terms=terms + (("GM",) if gmm else ()))
         return self._fit[key]
 
     def identified_qr(self):
         """Q and R from the noise terms identified on the current log and axis.
 
-        The weighted N, B, K fit of :meth:`allan` through
+        The GMM fit (N, B, K and the Gauss-Markov candidates) of :meth:`allan` through
         :func:`gyrolab.tuning.qr_from_fit` (the same rule as the report and the
         command line).
 
@@ -615,7 +622,7 @@ class Explorer:
             [(deg/s)^2]
         """
         try:
-            q, r, _, _ = tuning.qr_from_fit(self.fit("weighted", ("N", "B", "K")), self.allan())
+            q, r, _, _ = tuning.qr_from_fit(self.fit("gmm", ("N", "B", "K")), self.allan())
         except GyrolabError as exc:
             raise GyrolabError(f"log {self._settings.log!r}: {exc}") from None
         return q, r

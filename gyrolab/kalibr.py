@@ -24,7 +24,10 @@ Kalibr's file holds one value per sensor, not per axis: gyrolab writes the
 largest of the axes (the conservative choice) and lists all of them in a
 comment. Users of Kalibr often inflate these values to cover what the model
 leaves out (vibration, temperature, discretisation); gyrolab writes the values
-measured in the log, unmodified, and says so in the file.
+measured in the log, unmodified, and says so in the file. Where the fit sees
+no random walk (a log too short to show one), gyrolab writes the fit's
+one-sided 95 % upper limit for it and says in the file that it is an upper
+limit, not a measurement.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ import yaml
 
 from .errors import GyrolabError
 
-__all__ = ["KALIBR_KEYS", "kalibr_values", "kalibr_yaml_text", "write_kalibr_yaml", "rrw_upper_bound"]
+__all__ = ["KALIBR_KEYS", "kalibr_values", "kalibr_yaml_text", "write_kalibr_yaml", "rrw_long_tau_readoff"]
 
 #: The keys of Kalibr's imu.yaml with their units.
 KALIBR_KEYS = {
@@ -50,15 +53,19 @@ KALIBR_KEYS = {
 }
 
 
-def rrw_upper_bound(result):
-    """Upper bound on the rate random walk K from the longest cluster times.
+def rrw_long_tau_readoff(result):
+    """A read-off of the largest rate random walk K the longest cluster times allow.
 
-    The Allan variance of a sum of independent noises is at least that of its
-    rate random walk, ``K**2 tau / 3`` (IEEE Std 952-1997, C.1.4), at every tau.
-    So ``K <= min over tau of sqrt(3 sigma_hi(tau)**2 / tau)``, using the upper
-    confidence bound ``sigma_hi``. Used when the fit finds no rate random walk
-    (the log is too short to show one) and a consumer such as Kalibr needs a
-    positive number.
+    The Allan variance of a sum of independent noises is, in expectation, at
+    least that of its rate random walk, ``K**2 tau / 3`` (IEEE Std 952-1997,
+    C.1.4), at every tau; this returns ``min over tau of sqrt(3 sigma_hi(tau)**2
+    / tau)`` with the upper end ``sigma_hi`` of each point's confidence
+    interval. It is a read-off, NOT a bound at a stated confidence: the
+    minimum over many noisy points falls below the truth often (4 of 10 seeds
+    in issue 9's check). Used only where a fit without upper limits (methods
+    "nnls", "ols") finds no rate random walk and a consumer such as Kalibr
+    needs a positive number; method "gmm" gives a one-sided 95 % upper limit
+    instead (:attr:`gyrolab.allan.NoiseTerm.upper_limit`).
 
     Parameters
     ----------
@@ -68,7 +75,7 @@ def rrw_upper_bound(result):
     Returns
     -------
     float
-        The bound, in the rate unit per sqrt(s) (e.g. deg/s/sqrt(s)).
+        The read-off, in the rate unit per sqrt(s) (e.g. deg/s/sqrt(s)).
     """
     tau = np.asarray(result.tau, dtype=np.float64)
     hi = np.asarray(result.ci_high, dtype=np.float64)

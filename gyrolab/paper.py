@@ -63,8 +63,12 @@ def load_log(path, **options):
     return read_imu_log(resolve(path), **options)
 
 
-def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
-    """Overlapping Allan deviation on a log grid and the weighted noise-term fit (eqs. 13-14).
+def identify_noise(rate, dt, *, terms=("N", "B", "K", "GM"), per_decade=10):
+    """Overlapping Allan deviation on a log grid and the noise-term fit (eqs. 13-14), efficient GMM.
+
+    The fit is :func:`gyrolab.allan.fit_noise_terms`'s default, method "gmm"
+    (model selection among roll-off and Gauss-Markov structures, calibrated
+    uncertainties), the same as ``gyrolab characterize``.
 
     Parameters
     ----------
@@ -73,7 +77,8 @@ def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
     dt : float
         Sample period. [s]
     terms : tuple of str
-        Noise terms to fit (IEEE Std 952 symbols).
+        Noise terms to fit (IEEE Std 952 symbols, and "GM" for the
+        Gauss-Markov candidates of method "gmm").
     per_decade : int
         Density of the tau grid. [points per decade]
 
@@ -83,7 +88,7 @@ def identify_noise(rate, dt, *, terms=("N", "B", "K"), per_decade=10):
     fit : gyrolab.allan.NoiseFit
     """
     result = allan.allan_deviation(rate, dt, taus="log", per_decade=per_decade)
-    return result, allan.fit_noise_terms(result, method="weighted", terms=terms)
+    return result, allan.fit_noise_terms(result, method="gmm", terms=terms)
 
 
 def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):

@@ -220,7 +220,7 @@ def save_tuning(out_dir, tuning, result, fit, *, log, axis):
     result : gyrolab.allan.AllanResult
         The Allan deviation of the long log the terms were fitted to.
     fit : gyrolab.allan.NoiseFit
-        The weighted fit (N, B, K) that gave Q and R.
+        The noise-term fit (N, B, K, method "gmm") that gave Q and R.
     log : str
         The long static log (as the notebook's parameter gave it).
     axis : str
@@ -246,8 +246,8 @@ def save_tuning(out_dir, tuning, result, fit, *, log, axis):
         "title": f"Filter tuning: noise terms of the {axis}-axis long static log and the Q, R they give",
         "short": "Tuning",
         "caption": ("The one place the report derives the scalar filter's Q and R: the overlapping Allan "
-                    "deviation of the long static log (eq. 13), the weighted non-negative fit of N, B and K "
-                    "(eq. 14), and Q, R and T_c from them. Figs 2-5 and the walkthrough read these values. "
+                    "deviation of the long static log (eq. 13), the efficient-GMM fit of N, B, K and the "
+                    "Gauss-Markov candidates (eq. 14, gyrolab.gmm), and Q, R and T_c from them. Figs 2-5 and the walkthrough read these values. "
                     + tuning["source"]),
         "figures": ["tuning"],
         "quoted": {"Q [(deg/s)^2]": tuning["q"], "R [(deg/s)^2]": tuning["r"],

@@ -1,18 +1,20 @@
 """Noise terms -> the settings of the paper's filter: Q, R, the correlation time T_c.
 
-The one place gyrolab turns an identified noise model (the Allan fit of eq. 14)
-into the inputs of the scalar Kalman filter of :mod:`gyrolab.kalman` (eqs.
-7-12): the report, the explorer and ``gyrolab characterize`` all call
-:func:`qr_from_fit`, and all read the Allan minimum with
-:func:`allan_minimum`, one rule.
+The one place gyrolab turns an identified noise model (the Allan fit of eq. 14,
+by default the efficient-GMM fit of :mod:`gyrolab.gmm`) into the inputs of the
+scalar Kalman filter of :mod:`gyrolab.kalman` (eqs. 7-12): the report, the
+explorer and ``gyrolab characterize`` all call :func:`qr_from_fit`, and all
+read the Allan minimum with :func:`allan_minimum`, one rule.
 
-- :func:`noise_to_qr`: R = N^2/dt, Q = K^2 dt (+ a Gauss-Markov stand-in for
-  B), from terms in base units (rate in deg/s);
+- :func:`noise_to_qr`: R = N^2/dt, Q = K^2 dt + the increments of fitted
+  Gauss-Markov terms + a Gauss-Markov stand-in for B, from terms in base
+  units (rate in deg/s);
 - :func:`allan_minimum`: the lowest Allan deviation over the cluster times with
   at least :data:`MIN_CLUSTERS_AT_MINIMUM` non-overlapping clusters, and the
-  datasheet-style bias instability min / 0.664 (IEEE Std 952-1997, C.1.3);
-- :func:`qr_from_fit`: Q and R from a :class:`gyrolab.allan.NoiseFit`, with
-  ``T_c = tau_min / 1.89`` at that minimum.
+  datasheet-style read-off min / 0.664 (IEEE Std 952-1997, C.1.3);
+- :func:`qr_from_fit`: Q and R from a :class:`gyrolab.allan.NoiseFit`, every
+  time constant taken from the fitted terms (:func:`flicker_correlation_time`),
+  none from the noisy points of the curve.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ __all__ = [
     "AllanMinimum",
     "FitTuning",
     "allan_minimum",
+    "flicker_correlation_time",
     "noise_to_qr",
     "qr_from_fit",
 ]
@@ -51,7 +54,7 @@ MIN_CLUSTERS_AT_MINIMUM = 10
 
 
 def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.0,
-                correlation_time=None):
+                correlation_time=None, gauss_markov=()):
     """Q and R of the paper's filter from identified gyro noise terms.
 
     Derivation (units: rate in deg/s, dt in s; IEEE Std 952-1997 Annex C
@@ -74,10 +77,13 @@ def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.
       ``Q_B = sigma^2 (1 - exp(-2 dt / T_c))`` (about ``2 sigma^2 dt / T_c``).
       The paper's state has Phi = 1, not ``exp(-dt / T_c)``, so this term
       only matches the GM on time scales below T_c; it is a tuning aid, not an
-      exact model. A reasonable T_c is the cluster time of the Allan minimum
-      divided by 1.89.
+      exact model. :func:`flicker_correlation_time` gives T_c from the
+      fitted terms.
+    - Q, fitted first-order Gauss-Markov terms (``gauss_markov``, e.g. from
+      the GMM fit): each adds its exact increment variance
+      ``sigma^2 (1 - exp(-2 dt / T_c))``, with the same Phi = 1 caveat.
 
-    ``Q = Q_K + Q_B``.
+    ``Q = Q_K + Q_B + sum Q_GM``.
 
     Parameters
     ----------
@@ -91,6 +97,9 @@ def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.
         B, >= 0; if > 0, `correlation_time` is required. [deg/s]
     correlation_time : float or None
         T_c of the Gauss-Markov stand-in for B, > 0. [s]
+    gauss_markov : sequence of (float, float)
+        Fitted first-order Gauss-Markov terms as (sigma [deg/s], T_c [s]),
+        each > 0.
 
     Returns
     -------
@@ -125,9 +134,13 @@ def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.
         q += sigma * sigma * -math.expm1(-2.0 * dt / tc)
     elif correlation_time is not None:
         positive(correlation_time, "correlation_time", "s")
+    for sigma, tc in gauss_markov:
+        sigma = positive(sigma, "Gauss-Markov sigma", "deg/s")
+        tc = positive(tc, "Gauss-Markov correlation time", "s")
+        q += sigma * sigma * -math.expm1(-2.0 * dt / tc)
     if not q > 0.0:
         raise GyrolabError(
-            "q comes out 0 (rate_random_walk = 0 and bias_instability = 0): a constant-rate model "
+            "q comes out 0 (rate_random_walk = 0, bias_instability = 0, no Gauss-Markov term): a constant-rate model "
             "makes the Kalman gain decay to 0 and the filter freeze on its first estimate; pass the "
             "rate_random_walk, or the bias_instability with a correlation_time, of the Allan fit, "
             "or choose a positive q by hand"
@@ -166,10 +179,11 @@ class AllanMinimum:
 
     @property
     def bias_instability(self):
-        """min(sigma) / sqrt(2 ln 2 / pi) = min / 0.664, the datasheet-style B (IEEE Std 952 C.1.3).
+        """min(sigma) / sqrt(2 ln 2 / pi) = min / 0.664, the datasheet-style read-off of B (IEEE Std 952 C.1.3).
 
-        An upper bound on B where other terms add at that tau. [rate unit,
-        e.g. deg/s: base units]
+        A read-off, not a bound: other terms adding at that tau push it above
+        B, the minimum of a noisy floor (the lowest of several chance values)
+        pulls it below. [rate unit, e.g. deg/s: base units]
         """
         return self.deviation / FLICKER_FLOOR
 
@@ -232,34 +246,75 @@ class FitTuning(NamedTuple):
     source: str
 
 
-def qr_from_fit(fit, allan_result):
-    """Q and R from a noise-term fit: :func:`noise_to_qr` with every term the fit found.
+def flicker_correlation_time(fit):
+    """T_c of the Gauss-Markov stand-in for a fitted bias instability B, from the fitted terms.
 
-    ``R = N^2 / dt``; ``Q = K^2 dt`` plus, when the fit found bias instability,
-    its Gauss-Markov stand-in with correlation time ``T_c = tau_min / 1.89``,
-    tau_min the cluster time of the Allan minimum (:func:`allan_minimum`; see
-    :func:`noise_to_qr`). This is the one place gyrolab turns identified noise
-    into filter settings: the report, the explorer and ``gyrolab
-    characterize`` all call it.
+    A first-order Gauss-Markov process can stand in for flicker noise only
+    over about a decade of tau; it is placed where the fitted flicker floor
+    shows most, the minimum of the fitted white and random-walk parts
+    ``N^2/tau + K^2 tau/3``, at ``tau* = sqrt(3) N / K``, clipped to the
+    cluster times fitted (the longest one when K = 0). Its Allan peak is at
+    ``1.89 T_c`` (:func:`noise_to_qr`), so ``T_c = tau* / 1.89``. Unlike the
+    cluster time of the lowest Allan point, this moves smoothly with the
+    fitted N and K, not with the chance scatter of the longest points.
 
     Parameters
     ----------
     fit : gyrolab.allan.NoiseFit
-        Weighted fit with N and any of B, K (base units: rate in deg/s).
+        With N (and K, if any) in base units; its ``tau`` [s] is the range fitted.
+
+    Returns
+    -------
+    float
+        T_c. [s]
+    """
+    n = fit.angle_random_walk or 0.0
+    k = fit.rate_random_walk or 0.0
+    lo, hi = float(fit.tau[0]), float(fit.tau[-1])
+    tau_star = hi if not (k > 0 and n > 0) else min(max(math.sqrt(3.0) * n / k, lo), hi)
+    return tau_star / _GM_PEAK_TAU
+
+
+def qr_from_fit(fit, allan_result):
+    """Q and R from a noise-term fit: :func:`noise_to_qr` with every term the fit found.
+
+    - ``R = N^2 / dt``, N the fit's white level. When the fit models the
+      sensor's low-pass (method "gmm", ``fit.lowpass``), N is the white level
+      before the filter plus any added after it (e.g. rounding), the
+      low-frequency level. The paper's filter has a bandwidth far below the
+      low-pass's cutoff (its gain ~ sqrt(Q/R) << 1), so it sees the measurement
+      noise's low-frequency spectral density, which a unity-gain low-pass
+      leaves at N^2: ``N^2/dt`` is the variance of the white sequence with
+      that density. The per-sample variance of low-passed noise
+      (``N_f^2 / (2 T)`` for a time constant T > dt) is smaller and would make
+      the filter trust each of its correlated samples too much.
+    - ``Q = K^2 dt`` plus each fitted Gauss-Markov term's increment variance
+      (sigma and T_c as fitted, ``fit.gauss_markov``) plus, when the fit found
+      bias instability, its Gauss-Markov stand-in with T_c from
+      :func:`flicker_correlation_time` (see :func:`noise_to_qr`).
+
+    This is the one place gyrolab turns identified noise into filter
+    settings: the report, the explorer and ``gyrolab characterize`` all call it.
+
+    Parameters
+    ----------
+    fit : gyrolab.allan.NoiseFit
+        A fit with N and any of B, K, Gauss-Markov terms (base units: rate in deg/s).
     allan_result : gyrolab.allan.AllanResult
-        The Allan deviation the fit was made on (gives dt and tau_min).
+        The Allan deviation the fit was made on (gives dt).
 
     Returns
     -------
     FitTuning
         ``q`` [(deg/s)^2 per step], ``r`` [(deg/s)^2], ``correlation_time``
-        T_c [s] (None without B) and ``source``, a sentence for a report.
+        T_c of B's stand-in [s] (None without B) and ``source``, a sentence
+        for a report.
 
     Raises
     ------
     GyrolabError
-        If the fit has no angle random walk (nothing to set R by), or neither K
-        nor B (nothing to set Q by).
+        If the fit has no angle random walk (nothing to set R by), or none of
+        K, B and a Gauss-Markov term (nothing to set Q by).
     """
     dt = float(allan_result.dt)
     n = fit.angle_random_walk
@@ -267,9 +322,12 @@ def qr_from_fit(fit, allan_result):
     b = fit.bias_instability or 0.0
     if not n:
         raise GyrolabError("the fit finds no angle random walk, so R cannot be derived; pass q and r by hand")
-    tc = allan_minimum(allan_result).tau / _GM_PEAK_TAU if b > 0 else None
-    q, r = noise_to_qr(n, dt, rate_random_walk=k, bias_instability=b, correlation_time=tc)
+    gms = tuple((g["sigma"], g["correlation_time"]) for g in fit.gauss_markov)
+    tc = flicker_correlation_time(fit) if b > 0 else None
+    q, r = noise_to_qr(n, dt, rate_random_walk=k, bias_instability=b, correlation_time=tc, gauss_markov=gms)
     parts = ["K^2 dt"] if k > 0 else []
+    parts += [f"a fitted Gauss-Markov term (sigma = {sig:.3g} deg/s, T_c = {t:.3g} s)" for sig, t in gms]
     if tc is not None:
-        parts.append(f"a Gauss-Markov stand-in for B (T_c = {tc:.3g} s)")
-    return FitTuning(q=q, r=r, correlation_time=tc, source="R = N^2/dt, Q = " + " + ".join(parts))
+        parts.append(f"a Gauss-Markov stand-in for B (T_c = {tc:.3g} s from the fitted N and K)")
+    r_part = "R = N^2/dt" + (" (N the low-frequency white level; the low-pass is modelled)" if fit.lowpass else "")
+    return FitTuning(q=q, r=r, correlation_time=tc, source=f"{r_part}, Q = " + " + ".join(parts))

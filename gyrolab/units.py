@@ -45,8 +45,9 @@ NAMES = {
     "K": "rate_random_walk",
     "R": "rate_ramp",
 }
-#: Noise terms fitted by default (by ``gyrolab characterize``; the weighted fit
-#: is non-negative, so a term the data do not show comes out 0). The rate ramp
+#: Noise terms fitted by default (by ``gyrolab characterize``; the fits are
+#: non-negative, so a term the data do not show comes out 0, with an upper
+#: limit from method "gmm"). The rate ramp
 #: R is left out: in a static log an upturn at long tau is what the rate random
 #: walk K describes (and what Kalibr needs), and R competes with K for it.
 DEFAULT_TERMS = ("Q", "N", "B", "K")

@@ -50,12 +50,11 @@ def _white_log(tmp_path, n=1000, sigma=0.05, dt=0.01, name="log.csv"):
 # outputs against simulated truth
 
 TRUTH = {"arw": 0.6, "bias_instability": 20.0, "rrw": 100.0}  # deg/sqrt(h), deg/h, deg/h/sqrt(h)
-# The fit's stated 1-sigma uncertainties are somewhat optimistic: over 12 seeds of this very
-# simulation (10^6 samples at 100 Hz, Q,N,B,K fit) the rms of (fit - truth)/sigma was 1.60 (N),
-# 1.58 (B), 1.38 (K), the largest |z| 3.7, because neighbouring Allan points are correlated
-# (gyrolab.allan.fit_noise_terms says so). So "within the stated uncertainty" is checked at about
-# 3 inflated sigmas: 3 * 1.6 ~ 5 stated sigmas.
-Z_MAX = 5.0
+# The default fit (efficient GMM) states calibrated 1-sigma uncertainties: `make validate` finds the
+# truth inside 2 stated sigma in >= 92 % of seeds for N and B on sets like this one (README, coverage
+# table). 18 checks (3 terms x 3 axes x 2 sensors) at 4 sigma miss with probability ~1e-3 if the sigmas
+# are right; a sigma 2x too small (the old NNLS's) would miss at 4 sigma ~5 % of the time per check.
+Z_MAX = 4.0
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +92,8 @@ def test_characterization_json_recovers_the_simulated_terms(simulated):
             assert term["unit"] == {"arw": "deg/sqrt(h)", "bias_instability": "deg/h", "rrw": "deg/h/sqrt(h)"}[key]
             assert term["uncertainty"] and term["uncertainty"] > 0
             assert abs(term["value"] - TRUTH[key]) <= Z_MAX * term["uncertainty"], (axis, name, term)
-            assert "weighted non-negative least squares" in term["method"]
+            assert "efficient generalized method of moments" in term["method"]
+            assert term["upper_limit"] is None  # seen: a value with its uncertainty, no limit
         # SI values are the same numbers converted: N [rad/s/sqrt(Hz)] = N [deg/sqrt(h)] / 60 * pi/180
         si = e["terms"]["angle_random_walk"]["si"]
         assert si["unit"] == "rad/s/sqrt(Hz)"
@@ -123,8 +123,11 @@ def test_the_json_is_the_typed_result(simulated):
         if sensor == "gyro":
             assert a.term("N")[0] == pytest.approx(60.0 * a.fit.angle_random_walk, rel=1e-15)
             assert entry["kalman"]["q"] == a.tuning.q and entry["kalman"]["r"] == a.tuning.r
-            assert entry["kalman"]["correlation_time_s"] == pytest.approx(a.minimum.tau / 1.8926178601723587,
-                                                                          rel=1e-15)
+            # T_c from the fitted terms: tau* = sqrt(3) N/K, clipped to the fitted taus, over 1.89
+            n, k = a.fit.angle_random_walk, a.fit.rate_random_walk
+            tau_star = min(max(math.sqrt(3.0) * n / k, a.fit.tau[0]), a.fit.tau[-1])
+            assert entry["kalman"]["correlation_time_s"] == pytest.approx(tau_star / 1.8926178601723587,
+                                                                          rel=1e-12)
         else:  # the accelerometer's in SI, the fit's base units unchanged
             assert a.term("N")[0] == a.fit.angle_random_walk and "kalman" not in entry
         assert entry["allan_minimum"]["tau_s"] == a.minimum.tau
@@ -294,7 +297,7 @@ def test_a_ros_bag_characterises_with_its_topic_and_plots_without_touching_rcpar
     ({"per_decade": 0}, "per_decade", "per_decade must be a whole number >= 1, got 0"),
     ({"per_decade": 2.5}, "per_decade", "per_decade must be a whole number >= 1, got 2.5"),
     ({"confidence": 1.0}, "confidence", "confidence must be in (0, 1)"),
-    ({"method": "lsq"}, "method", "unknown fit method method 'lsq'; choose one of 'weighted', 'ols'"),
+    ({"method": "lsq"}, "method", "unknown fit method method 'lsq'; choose one of 'gmm', 'nnls', 'ols'"),
     ({"terms": ("N", "X")}, "terms", "unknown noise term in terms 'X'"),
     ({"terms": ()}, "terms", "terms is empty"),
     ({"fit_tau_range": (0.0, None)}, "fit_tau_range[0]", "fit_tau_range[0] must be a positive finite number [s]"),
@@ -341,3 +344,36 @@ def test_plotting_styles_its_figures_without_changing_global_rcparams(tmp_path):
         assert not any(line.get_visible() for line in own.get_xgridlines())
     plt.close("all")
     assert new_axes(own) is own
+
+
+def test_a_term_not_seen_gets_an_upper_limit_in_every_unit_block_and_in_kalibr(tmp_path, capsys):
+    # 10^4 samples of white noise: no B and no K to see, so the GMM gives each a one-sided 95 % upper
+    # limit instead of a value (value 0, no uncertainty), in datasheet, SI and base units alike.
+    path, _ = _white_log(tmp_path, n=10_000)
+    out = tmp_path / "out"
+    assert main(["characterize", str(path), "--out", str(out), "--no-plot"]) == 0
+    table = capsys.readouterr().out
+    doc = json.loads((out / "characterization.json").read_text())
+    for axis in "xyz":
+        e = doc["gyro"][axis]
+        fit = e["fit"]
+        assert fit["method"] == "gmm" and fit["model"] == fit["candidates"][0]["model"]
+        assert 0.0 <= fit["j_test_p_value"] <= 1.0 and fit["inflation"] >= 1.0
+        assert fit["rolloff"]["handling"] in ("modelled", "excluded", "not needed")
+        for c in fit["candidates"]:
+            assert set(c) == {"model", "J", "dof", "p_value", "criterion", "own_weights"}
+        k = e["terms"]["rate_random_walk"]
+        for block in (k, k["datasheet"], k["si"], k["base"]):
+            assert block["value"] == 0.0 and block["uncertainty"] is None and block["upper_limit"] > 0
+        # the same limit in three units: datasheet [deg/h/sqrt(h)] = 60 * 60 base [deg/s/sqrt(s)] ...
+        assert k["datasheet"]["upper_limit"] == pytest.approx(3600.0 * 60.0 * k["base"]["upper_limit"], rel=1e-12)
+        assert k["si"]["upper_limit"] == pytest.approx(DEG * k["base"]["upper_limit"], rel=1e-12)
+        # ... and Kalibr gets the limit, saying that it is one
+        assert e["kalibr"]["random_walk"] == pytest.approx(k["si"]["upper_limit"], rel=1e-12)
+        assert e["kalibr"]["random_walk_is_upper_limit"] is True
+        n = e["terms"]["angle_random_walk"]
+        assert n["value"] > 0 and n["uncertainty"] > 0 and n["upper_limit"] is None
+    assert f"< {doc['gyro']['x']['terms']['rate_random_walk']['upper_limit']:.4g}" in table
+    assert "one-sided 95 % upper limit" in table
+    yaml_text = (out / "kalibr_imu.yaml").read_text()
+    assert "one-sided 95 % upper limit, an upper limit, not a measured value" in yaml_text

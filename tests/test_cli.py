@@ -382,7 +382,7 @@ BAD_INPUTS = [
     ("bad --terms", _bad_terms, ["unknown noise term in --terms 'X'"]),
     # options the library checks (gyrolab.characterize.OptionError), said with this command's flags
     ("bad --per-decade", _bad_per_decade, ["--per-decade must be a whole number >= 1, got 0"]),
-    ("bad --fit", _bad_fit, ["unknown fit method --fit 'lsq'; choose one of 'weighted', 'ols'"]),
+    ("bad --fit", _bad_fit, ["unknown fit method --fit 'lsq'; choose one of 'gmm', 'nnls', 'ols'"]),
     ("--fit-tau-min above max", _bad_tau_range, ["--fit-tau-min (5 s) must be below --fit-tau-max (2 s)"]),
     ("bad --outlier-threshold", _bad_threshold, ["--outlier-threshold must be a positive finite number"]),
 ]

@@ -104,7 +104,7 @@ def test_fit_method_change_only_refits(explorer):
     explorer.update(terms=("N", "B", "K"))
     assert _delta(explorer, before) == {"fit": 1}
     before = dict(explorer.counts)
-    explorer.update(fit_method="weighted", terms=("Q", "N", "B", "K", "R"))
+    explorer.update(fit_method="nnls", terms=("Q", "N", "B", "K", "R"))
     assert _delta(explorer, before) == {}
     explorer.update(fit_method="none")
     assert explorer.view().fit is None
@@ -147,7 +147,7 @@ def test_views_hold_the_package_results(explorer, logs):
     direct = allan.allan_deviation(S, DT, taus="log", per_decade=10)
     np.testing.assert_array_equal(view.allan.deviation, direct.deviation)
     np.testing.assert_array_equal(view.allan.ci_high, direct.ci_high)
-    fit = allan.fit_noise_terms(direct, method="weighted")
+    fit = allan.fit_noise_terms(direct, method="nnls")
     assert view.fit.angle_random_walk == fit.angle_random_walk
     kf = kalman.kalman_filter(S, 1e-6, 1e-3)
     np.testing.assert_array_equal(view.filtered.estimate, kf.estimate)
@@ -192,7 +192,7 @@ class _MemoryLog:
 def _nbk_fit(rate, dt):
     S = model.split_zero_offset(rate).random
     result = allan.allan_deviation(S, dt, taus="log")
-    return result, allan.fit_noise_terms(result, method="weighted", terms=("N", "B", "K"))
+    return result, allan.fit_noise_terms(result, method="nnls", terms=("N", "B", "K"))
 
 
 def test_identified_qr_from_angle_and_rate_random_walk():
@@ -264,7 +264,7 @@ def test_draw_shows_the_view_and_updates_in_place(explorer):
     for _ in range(3):
         explorer.update(fit_method="ols")
         explorer.draw(panels)
-        explorer.update(fit_method="weighted")
+        explorer.update(fit_method="nnls")
         explorer.draw(panels)
     assert [len(ax.lines) for ax in panels.axes] == n_lines  # nothing piles up
     assert len(panels.axes[1].collections) == 1  # one confidence band

@@ -61,8 +61,8 @@ TRUTH = {"N": 0.005, "B": 0.002, "K": 3e-4}  # [deg/sqrt(s)], [deg/s], [deg/s/sq
 def test_seeded_recovery_of_n_b_k():
     rng = np.random.default_rng(2024)
     y = synth(2**18, 0.01, TRUTH["N"], TRUTH["B"], TRUTH["K"], rng)
-    fit = fit_noise_terms(allan_deviation(y, 0.01), terms=("N", "B", "K"))
-    assert isinstance(fit, NoiseFit) and fit.method == "weighted"
+    fit = fit_noise_terms(allan_deviation(y, 0.01), "nnls", terms=("N", "B", "K"))
+    assert isinstance(fit, NoiseFit) and fit.method == "nnls"
     for s, true in TRUTH.items():
         term = fit.terms[s]
         assert term.defined and term.uncertainty is not None and term.uncertainty > 0
@@ -84,7 +84,7 @@ def test_uncertainty_calibration():
     for seed in range(10):
         rng = np.random.default_rng(100 + seed)
         y = synth(2**17, 0.01, TRUTH["N"], TRUTH["B"], TRUTH["K"] * 2, rng)
-        fit = fit_noise_terms(allan_deviation(y, 0.01), terms=("N", "B", "K"))
+        fit = fit_noise_terms(allan_deviation(y, 0.01), "nnls", terms=("N", "B", "K"))
         for s, true in (("N", TRUTH["N"]), ("B", TRUTH["B"]), ("K", TRUTH["K"] * 2)):
             t = fit.terms[s]
             if t.uncertainty is not None:
@@ -104,7 +104,7 @@ def test_uncertainty_calibration():
 A_TRUE = {-2: 3 * 0.02**2, -1: 0.01**2, 0: (2 * LN2 / math.pi) * 0.003**2, 1: (4e-4) ** 2 / 3, 2: (2e-6) ** 2 / 2}
 
 
-@pytest.mark.parametrize("method", ["weighted", "ols"])
+@pytest.mark.parametrize("method", ["nnls", "ols"])
 def test_exact_curve_recovers_coefficients(method):
     tau = 0.01 * 2.0 ** np.arange(20)
     avar = sum(a * tau**p for p, a in A_TRUE.items())
@@ -162,11 +162,11 @@ def test_ols_can_go_negative_and_says_so():
     assert set(fit.predict_terms(tau)) == {s for s, t in fit.terms.items() if t.coefficient >= 0}
 
 
-def test_weighted_fit_is_never_negative():
+def test_nnls_fit_is_never_negative():
     tau, avar = bump_curve()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", GyrolabWarning)  # the bump is outside the model: poor-fit warning
-        fit = fit_noise_terms(curve_result(tau, avar), "weighted")
+        fit = fit_noise_terms(curve_result(tau, avar), "nnls")
     assert all(t.coefficient >= 0 and t.defined for t in fit.terms.values())
     at_bound = [t for t in fit.terms.values() if t.coefficient == 0]
     for t in at_bound:
@@ -177,7 +177,7 @@ def test_weighted_fit_is_never_negative():
 def test_poor_fit_warns():
     tau, avar = bump_curve()
     with pytest.warns(GyrolabWarning, match=r"fits the Allan curve poorly \(chi2/dof = .* restrict tau_range"):
-        fit_noise_terms(curve_result(tau, avar, np.full(tau.size, 1e5)), "weighted", terms=("N", "K"))
+        fit_noise_terms(curve_result(tau, avar, np.full(tau.size, 1e5)), "nnls", terms=("N", "K"))
 
 
 def test_predict_warns_where_ols_variance_is_negative():
@@ -256,7 +256,8 @@ def test_read_off_on_exact_curve():
     assert ro["N"].value == pytest.approx(N, rel=0.05)
     assert ro["K"].value == pytest.approx(K, rel=0.05)
     assert ro["N"].value > N and ro["K"].value > K  # leakage only ever adds
-    # min / 0.664 over the flat part is an upper bound on B: white and RRW add at the minimum
+    # on an exact curve min / 0.664 over the flat part lies above B (white and RRW add at the minimum);
+    # on a noisy one it can fall below (a read-off, not a bound)
     assert B <= ro["B"].value <= 1.5 * B
 
 
@@ -281,8 +282,12 @@ def test_fit_rejects_bad_input():
         fit_noise_terms(res, terms=("N", "X"))
     with pytest.raises(GyrolabError, match="terms is empty"):
         fit_noise_terms(res, terms=())
+    with pytest.raises(GyrolabError, match="always fits N"):
+        fit_noise_terms(res, terms=("B", "K"))  # gmm: the white level is in every model
     with pytest.raises(InputError, match=r"2 Allan points in tau_range=\(0.1, 0.4\) for 3 terms"):
-        fit_noise_terms(res, terms=("N", "B", "K"), tau_range=(0.1, 0.4))  # tau = 0.16, 0.32 s
+        fit_noise_terms(res, "nnls", terms=("N", "B", "K"), tau_range=(0.1, 0.4))  # tau = 0.16, 0.32 s
+    with pytest.raises(InputError, match=r"only 2 Allan points about an octave apart .*need 4"):
+        fit_noise_terms(res, terms=("N", "B", "K"), tau_range=(0.1, 0.4))
     with pytest.raises(GyrolabError, match="tau_range must be a pair"):
         fit_noise_terms(res, tau_range=5.0)
     with pytest.raises(GyrolabError, match="result must be an AllanResult"):
@@ -290,6 +295,8 @@ def test_fit_rejects_bad_input():
     with pytest.raises(GyrolabError, match="unknown rate_unit"):
         fit_noise_terms(res, rate_unit="rpm")
     with pytest.raises(InputError, match="Allan variance is 0"):
+        fit_noise_terms(curve_result(tau, np.zeros(6)), "nnls", terms=("N",))
+    with pytest.raises(InputError, match="Allan variance must be positive and finite"):
         fit_noise_terms(curve_result(tau, np.zeros(6)), terms=("N",))
     with pytest.raises(GyrolabError, match="unknown unit system"):
         convert_term("N", 1.0, "imperial")

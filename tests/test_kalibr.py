@@ -20,15 +20,18 @@ import yaml
 
 from gyrolab import GyrolabError
 from gyrolab.allan import allan_deviation, fit_noise_terms
-from gyrolab.kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_upper_bound, write_kalibr_yaml
+from gyrolab.kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff, write_kalibr_yaml
 from gyrolab.units import convert_term
 
 DT = 0.005  # 200 Hz
 
 
 def _fit_si(rate_rad, terms, tau_range=None):
-    """N or K of a rate record in rad/s, in Kalibr's units, with its 1-sigma uncertainty."""
-    fit = fit_noise_terms(allan_deviation(rate_rad, DT, taus="log", per_decade=8), terms=terms,
+    """N or K of a rate record in rad/s, in Kalibr's units, with its 1-sigma uncertainty.
+
+    NNLS, which fits a single term alone (the GMM always fits N): these tests are about Kalibr's units.
+    """
+    fit = fit_noise_terms(allan_deviation(rate_rad, DT, taus="log", per_decade=8), "nnls", terms=terms,
                           tau_range=tau_range, rate_unit="rad/s")
     sym = terms[0]
     value, unc, unit = fit.terms[sym].in_units("si")
@@ -94,18 +97,18 @@ def test_yaml_text_round_trips_with_units_and_comments(tmp_path):
     assert path.read_text(encoding="utf-8") == text
 
 
-def test_rrw_upper_bound():
+def test_rrw_long_tau_readoff():
     # Allan variance of a pure rate random walk is K^2 tau / 3 (IEEE Std 952 C.1.4): with that as the
-    # upper confidence bound the bound is K itself; any added noise only raises sigma_hi, so it stays an
-    # upper bound, taken at the tau where sqrt(3 sigma_hi^2 / tau) is least.
+    # upper confidence end the read-off is K itself; added noise raises sigma_hi, and the read-off is
+    # taken at the tau where sqrt(3 sigma_hi^2 / tau) is least (a read-off: noisy points can fall below).
     k = 2e-4
     tau = np.array([1.0, 10.0, 100.0, 1000.0])
     pure = SimpleNamespace(tau=tau, ci_high=np.sqrt(k * k * tau / 3.0))
-    assert rrw_upper_bound(pure) == pytest.approx(k, rel=1e-15)
+    assert rrw_long_tau_readoff(pure) == pytest.approx(k, rel=1e-15)
     white = 0.01 / np.sqrt(tau)  # N = 0.01 added in quadrature
     mixed = SimpleNamespace(tau=tau, ci_high=np.sqrt(k * k * tau / 3.0 + white**2))
     expected = min(math.sqrt(3.0 * (k * k * t / 3.0 + 1e-4 / t) / t) for t in tau)
-    assert rrw_upper_bound(mixed) == pytest.approx(expected, rel=1e-14) and expected > k
+    assert rrw_long_tau_readoff(mixed) == pytest.approx(expected, rel=1e-14) and expected > k
 
 
 def test_bad_values_are_refused():

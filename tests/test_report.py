@@ -132,14 +132,14 @@ paths = save_figure(fig, out_dir, "tiny")
 
 
 def _tuning_inputs():
-    """A record, its Allan deviation and weighted fit, and a tuning_from_fit-shaped dict for it."""
+    """A record, its Allan deviation and NNLS fit, and a tuning_from_fit-shaped dict for it."""
     from gyrolab import allan
 
     rng = np.random.default_rng(8)
     dt = 0.1
     rate = 0.03 * rng.standard_normal(20_000) + np.cumsum(2e-5 * rng.standard_normal(20_000))
     result = allan.allan_deviation(rate, dt, taus="log")
-    fit = allan.fit_noise_terms(result, method="weighted", terms=("N", "B", "K"))
+    fit = allan.fit_noise_terms(result, method="nnls", terms=("N", "B", "K"))
     tuning = {"q": 1e-7, "r": 1e-3, "N": fit.angle_random_walk, "K": fit.rate_random_walk or 0.0,
               "dt": dt, "t_c": 12.5, "source": "R = N^2/dt, Q = K^2 dt, from a test record"}
     return result, fit, tuning
@@ -159,7 +159,7 @@ def test_tuning_round_trips_the_allan_curve_bit_for_bit(tmp_path):
     assert back.allan.alpha_source == result.alpha_source
     assert (back.allan.dt, back.allan.n_samples, back.allan.overlapping) == (0.1, 20_000, True)
     # so a re-fit on the stored curve is the fit made on the computed one
-    refit = allan.fit_noise_terms(back.allan, method="weighted", terms=("N", "B", "K"))
+    refit = allan.fit_noise_terms(back.allan, method="nnls", terms=("N", "B", "K"))
     assert refit.angle_random_walk == fit.angle_random_walk
     assert back.terms["N"] == fit.angle_random_walk
 

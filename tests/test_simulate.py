@@ -3,7 +3,7 @@
 The noise model's normalisation is checked three ways: the exact expected Allan
 variance of the generator's spectrum (no randomness), simulated records against
 the IEEE Std 952 closed forms with allantools as the Allan estimator, and the
-recovery of N, B, K by gyrolab.allan's weighted fit.
+recovery of N, B, K by gyrolab.allan's NNLS fit.
 """
 
 from __future__ import annotations
@@ -193,7 +193,7 @@ def test_recovery_of_n_b_k_by_the_weighted_fit():
     # about two decades each.
     dt, n = 0.1, 2**20
     x = simulate_noise(n, dt, GyroNoise.from_datasheet(N_DS, B_DS, K_DS), rng=2024)
-    fit = fit_noise_terms(allan_deviation(x, dt, taus="log"), method="weighted", terms=("N", "B", "K"))
+    fit = fit_noise_terms(allan_deviation(x, dt, taus="log"), method="nnls", terms=("N", "B", "K"))
     truth = {"N": N, "B": B, "K": K}
     for symbol, true in truth.items():
         term = fit.terms[symbol]

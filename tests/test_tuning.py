@@ -17,7 +17,14 @@ from scipy.optimize import minimize_scalar
 from gyrolab import GyrolabError
 from gyrolab.allan import AllanResult, allan_deviation, fit_noise_terms
 from gyrolab.simulate import GyroNoise, simulate_noise
-from gyrolab.tuning import MIN_CLUSTERS_AT_MINIMUM, FitTuning, allan_minimum, noise_to_qr, qr_from_fit
+from gyrolab.tuning import (
+    MIN_CLUSTERS_AT_MINIMUM,
+    FitTuning,
+    allan_minimum,
+    flicker_correlation_time,
+    noise_to_qr,
+    qr_from_fit,
+)
 
 EPS = np.finfo(float).eps
 GM_PEAK_TAU = 1.8926178601723587  # argmax of the GM Allan deviation in tau/T_c, checked below
@@ -57,13 +64,51 @@ def test_allan_minimum_of_a_record_too_short_for_ten_clusters_takes_the_first_ta
     assert (mn.index, mn.tau, mn.clusters) == (0, 2.0, 7)
 
 
-def test_qr_from_fit_takes_its_correlation_time_at_the_same_minimum():
-    # The one rule: T_c = tau at allan_minimum / 1.89, not at the global argmin (m = 400 here).
-    res = _result([1, 10, 50, 100, 200, 400], [1.0, 0.3, 0.2, 0.25, 0.1, 0.05], n_samples=1000, dt=0.5)
-    fit = SimpleNamespace(angle_random_walk=0.01, rate_random_walk=0.0, bias_instability=5e-3)
-    tuning = qr_from_fit(fit, res)
-    assert tuning.correlation_time == pytest.approx(25.0 / GM_PEAK_TAU, rel=1e-15)
-    assert tuning.source == f"R = N^2/dt, Q = a Gauss-Markov stand-in for B (T_c = {25.0 / GM_PEAK_TAU:.3g} s)"
+def _fit(n, k, b, tau=(0.5, 200.0), gauss_markov=(), lowpass=None):
+    """A NoiseFit-shaped namespace: the attributes qr_from_fit reads."""
+    return SimpleNamespace(angle_random_walk=n, rate_random_walk=k, bias_instability=b, tau=np.array(tau),
+                           gauss_markov=gauss_markov, lowpass=lowpass)
+
+
+def test_flicker_correlation_time_comes_from_the_fitted_terms():
+    # tau* minimises N^2/tau + K^2 tau/3: d/dtau = 0 at tau* = sqrt(3) N / K (closed form), T_c = tau*/1.89
+    n, k = 0.01, 2e-4
+    tau_star = math.sqrt(3.0) * n / k  # 86.6 s, inside the fitted range
+    found = minimize_scalar(lambda t: n * n / t + k * k * t / 3.0, bounds=(1.0, 1e4), method="bounded",
+                            options={"xatol": 1e-9}).x
+    assert found == pytest.approx(tau_star, rel=1e-6)  # independent check of the closed form
+    assert flicker_correlation_time(_fit(n, k, 5e-3)) == pytest.approx(tau_star / GM_PEAK_TAU, rel=1e-12)
+    # clipped to the fitted taus; without K the flicker floor runs to the longest one
+    assert flicker_correlation_time(_fit(n, k, 5e-3, tau=(0.5, 50.0))) == pytest.approx(50.0 / GM_PEAK_TAU)
+    assert flicker_correlation_time(_fit(n, 1e-9, 5e-3, tau=(0.5, 50.0))) == pytest.approx(50.0 / GM_PEAK_TAU)
+    assert flicker_correlation_time(_fit(n, 0.0, 5e-3)) == pytest.approx(200.0 / GM_PEAK_TAU)
+    assert flicker_correlation_time(_fit(n, 10.0, 5e-3)) == pytest.approx(0.5 / GM_PEAK_TAU)
+
+
+def test_qr_from_fit_ignores_the_noisy_allan_minimum():
+    # T_c no longer depends on where the scattered points bottom out (m = 50 or 400 here): the same fit on two
+    # curves gives the same tuning.
+    res1 = _result([1, 10, 50, 100, 200, 400], [1.0, 0.3, 0.2, 0.25, 0.1, 0.05], n_samples=1000, dt=0.5)
+    res2 = _result([1, 10, 50, 100, 200, 400], [1.0, 0.3, 0.25, 0.2, 0.3, 0.4], n_samples=1000, dt=0.5)
+    fit = _fit(0.01, 0.0, 5e-3)
+    assert qr_from_fit(fit, res1) == qr_from_fit(fit, res2)
+    tc = 200.0 / GM_PEAK_TAU
+    assert qr_from_fit(fit, res1).correlation_time == pytest.approx(tc, rel=1e-15)
+    assert qr_from_fit(fit, res1).source == (
+        f"R = N^2/dt, Q = a Gauss-Markov stand-in for B (T_c = {tc:.3g} s from the fitted N and K)")
+
+
+def test_qr_from_fit_adds_fitted_gauss_markov_terms_as_fitted():
+    # Each GM term adds its exact increment variance sigma^2 (1 - exp(-2 dt / T_c)) (first-order GM, discrete)
+    dt = 0.01
+    gm = ({"sigma": 3e-3, "correlation_time": 40.0},)
+    tuning = qr_from_fit(_fit(0.005, 1e-4, 0.0, gauss_markov=gm), _result([1, 2], [1.0, 0.5], 1000, dt))
+    assert tuning.q == pytest.approx(1e-4**2 * dt + 3e-3**2 * (1.0 - math.exp(-2.0 * dt / 40.0)), rel=1e-12)
+    assert tuning.r == pytest.approx(0.005**2 / dt, rel=2 * EPS)
+    assert tuning.correlation_time is None and "T_c = 40 s" in tuning.source
+    # a GM term alone gives a Q > 0 (no K, no B)
+    alone = qr_from_fit(_fit(0.005, 0.0, 0.0, gauss_markov=gm), _result([1, 2], [1.0, 0.5], 1000, dt))
+    assert alone.q == pytest.approx(3e-3**2 * -math.expm1(-2.0 * dt / 40.0), rel=1e-12)
 
 
 # ------------------------------------------------------------------ qr_from_fit
@@ -76,7 +121,7 @@ def test_qr_from_a_fit_without_b_is_the_closed_form_exactly():
     noise = GyroNoise(angle_random_walk=0.01, rate_random_walk=2e-4)
     x = simulate_noise(200_000, dt, noise, rng=8)
     res = allan_deviation(x, dt, taus="log", per_decade=8)
-    fit = fit_noise_terms(res, "weighted", terms=("N", "K"))
+    fit = fit_noise_terms(res, "nnls", terms=("N", "K"))
     assert fit.bias_instability is None and fit.angle_random_walk > 0 and fit.rate_random_walk > 0
     tuning = qr_from_fit(fit, res)
     assert isinstance(tuning, FitTuning)
@@ -89,16 +134,16 @@ def test_qr_from_a_fit_without_b_is_the_closed_form_exactly():
 def test_qr_from_fit_adds_every_term_the_fit_found():
     dt = 0.1
     result = _result([10, 100, 1000, 10000], [0.01, 0.004, 0.003, 0.005], n_samples=100_000, dt=dt)
-    fit = SimpleNamespace(angle_random_walk=0.01, rate_random_walk=2e-4, bias_instability=5e-3)
+    fit = _fit(0.01, 2e-4, 5e-3, tau=(1.0, 1000.0))
     tuning = qr_from_fit(fit, result)
-    # T_c = tau at the Allan minimum / 1.89 (El-Sheimy et al.'s Gauss-Markov peak position)
-    tc = 100.0 / GM_PEAK_TAU
+    # T_c = tau*/1.89, tau* = sqrt(3) N/K the minimum of the fitted N and K parts (El-Sheimy et al.'s GM peak)
+    tc = math.sqrt(3.0) * 0.01 / 2e-4 / GM_PEAK_TAU
     assert tuning.correlation_time == pytest.approx(tc, rel=1e-12)
     q, r = noise_to_qr(0.01, dt, rate_random_walk=2e-4, bias_instability=5e-3, correlation_time=tc)
     assert (tuning.q, tuning.r) == (q, r)
     assert "K^2 dt" in tuning.source and "Gauss-Markov" in tuning.source
     with pytest.raises(GyrolabError, match="no angle random walk"):
-        qr_from_fit(SimpleNamespace(angle_random_walk=0.0, rate_random_walk=2e-4, bias_instability=0.0), result)
+        qr_from_fit(_fit(0.0, 2e-4, 0.0), result)
 
 
 # ------------------------------------------------------------------ noise_to_qr
