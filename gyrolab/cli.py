@@ -5,6 +5,7 @@
     gyrolab characterize LOG [options]   # noise terms, Allan plot, Kalibr file
     gyrolab simulate OUT [options]       # a log with known noise, to check the chain
     gyrolab report [options]             # the HTML report (as `make report`)
+    gyrolab fit CURVE.csv [options]      # noise terms of a published Allan deviation curve
 
 Every option, output file and unit is documented in the README (Command line reference) and by
 ``gyrolab <command> --help``. Bad input ends with one line on stderr,
@@ -50,6 +51,10 @@ CHARACTERIZE_FLAGS = {
     "terms": "--terms",
     "fit_tau_range[0]": "--fit-tau-min",
     "fit_tau_range[1]": "--fit-tau-max",
+    # gyrolab fit (gyrolab.characterize.fit_curve)
+    "unit": "--units",
+    "n_samples": "--samples",
+    "sample_rate": "--sample-rate",
 }
 
 # ---------------------------------------------------------------------------
@@ -337,7 +342,57 @@ def build_parser():
                    help="gyro axis to analyse: x, y, z (by position) or a column name (default x)")
     _add_input_arguments(r)
     r.set_defaults(func=_cmd_report)
+
+    # fit --------------------------------------------------------------------
+    f = sub.add_parser(
+        "fit",
+        help="noise terms of a published Allan deviation curve (imu_utils, Stable32, allantools, a datasheet)",
+        description=(
+            "Fit the noise model (efficient GMM, as characterize) to an overlapping Allan deviation curve "
+            "given as a table of tau [s] and deviation; the record's length and rate, which the points' "
+            "covariance follows from, are options. Writes terms.json and allan.png into --out."
+        ),
+    )
+    f.add_argument("curve", metavar="CURVE", help="the curve: a table with a header row (comma, tab or spaces)")
+    f.add_argument("--units", required=True, choices=("deg/s", "rad/s"), help="unit of the deviation column")
+    f.add_argument("--samples", metavar="N", type=_int_arg, required=True,
+                   help="length of the record the curve was computed from [samples]")
+    f.add_argument("--sample-rate", metavar="HZ", type=_float_arg, required=True,
+                   help="sample rate of that record [Hz]")
+    f.add_argument("--tau-column", metavar="C", default=None,
+                   help="column of tau [s], by name or 0-based position; default the first named *tau*, else 0")
+    f.add_argument("--adev-column", metavar="C", default=None,
+                   help="column of the deviation, by name or 0-based position; default the first named "
+                        "*dev*/*sigma*, else the next")
+    f.add_argument("--out", "-o", metavar="DIR", default=None, help="output folder; default ./<curve name>.gyrolab")
+    f.add_argument("--no-plot", action="store_true", help="do not write allan.png")
+    f.add_argument("--quiet", "-q", action="store_true", help="no table on stdout")
+    f.set_defaults(func=_cmd_fit)
     return parser
+
+
+def _cmd_fit(args):
+    from .characterize import GYRO, fit_curve, read_curve, write_curve_outputs
+
+    path = Path(args.curve)
+    out = Path(args.out) if args.out else Path.cwd() / f"{path.name}.gyrolab"
+    tau, adev = read_curve(path, tau_column=args.tau_column, adev_column=args.adev_column)
+    curve = fit_curve(tau, adev, unit=args.units, n_samples=args.samples, sample_rate=args.sample_rate,
+                      source=path.name)
+    written = write_curve_outputs(curve, out, plot=not args.no_plot)
+    if not args.quiet:
+        entries = curve.to_dict()["terms"]
+        for name, e in entries.items():
+            if e["upper_limit"] is not None and not e["value"]:
+                text = f"< {e['upper_limit']:.4g} (one-sided 95 % upper limit: not seen)"
+            elif e["uncertainty"] is None:
+                text = f"{e['value']:.4g}"
+            else:
+                text = f"{e['value']:.4g} +- {e['uncertainty']:.2g}"
+            print(f"{e['symbol']} {name:<20} {text} {e['unit']}")
+        print(_model_line(path.name, curve.fit, GYRO))
+        print(f"wrote {', '.join(p.name for p in written)} into {out}")
+    return 0
 
 
 def _cmd_characterize(args):

@@ -291,3 +291,82 @@ def test_arrays_route_and_errors():
         fit_gmm(tau, -avar, y.size, DT)
     with pytest.raises(GyrolabError, match="rolloff"):
         fit_gmm(tau, avar, y.size, DT, rolloff="maybe")
+
+
+# ---------------------------------------------------------------------------
+# gyrolab fit: a published curve, made here by allantools from a simulated record (truth known)
+
+
+def _allantools_curve(path, x, dt, unit_factor=1.0, digits=17):
+    """allantools' overlapping ADEV at octave taus, written as a published curve would be (tau, adev)."""
+    import allantools
+    import pandas as pd
+
+    taus, adev, _, _ = allantools.oadev(x, rate=1.0 / dt, data_type="freq", taus="octave")
+    pd.DataFrame({"tau [s]": taus, "adev": adev * unit_factor}).to_csv(path, index=False,
+                                                                      float_format=f"%.{digits}g")
+    return taus, adev
+
+
+def test_fit_command_recovers_the_truth_from_an_allantools_curve(tmp_path):
+    import json
+
+    from gyrolab.cli import main
+
+    noise = GyroNoise(angle_random_walk=0.01, bias_instability=0.004, rate_random_walk=2e-4)
+    n = 2**20
+    x = simulate_noise(n, DT, noise, 31)
+    _allantools_curve(tmp_path / "curve.csv", x, DT, digits=6)  # 6 digits, as tools print them
+    out = tmp_path / "out"
+    assert main(["fit", str(tmp_path / "curve.csv"), "--units", "deg/s", "--samples", str(n),
+                 "--sample-rate", "100", "--out", str(out), "-q"]) == 0
+    doc = json.loads((out / "terms.json").read_text())
+    assert (out / "allan.png").stat().st_size > 0
+    assert doc["fit"]["method"] == "gmm" and doc["input"]["samples"] == n
+    truth = {"angle_random_walk": 60.0 * 0.01, "bias_instability": 3600.0 * 0.004,
+             "rate_random_walk": 60.0 * 3600.0 * 2e-4}  # datasheet units (deg/sqrt(h), deg/h, deg/h/sqrt(h))
+    for name, true in truth.items():
+        e = doc["terms"][name]
+        assert set(e) >= {"value", "uncertainty", "upper_limit", "unit", "datasheet", "si", "base"}
+        # calibrated sigmas (make validate: >= 92 % inside 2 sigma); 3 terms at 4 sigma miss with p ~ 2e-4
+        assert abs(e["value"] - true) <= 4.0 * e["uncertainty"], (name, e)
+
+
+def test_a_curve_fits_as_the_record_it_came_from(tmp_path):
+    # allantools' curve (printed to 17 digits) and gyrolab's own Allan result of the same record give the
+    # same fit: the octave points agree to ~1e-15 (allantools' ADEV, checked in test_allan), so the terms
+    # agree far below their uncertainty; and rad/s is the same curve times pi/180.
+    from gyrolab.characterize import fit_curve, read_curve
+
+    noise = GyroNoise(angle_random_walk=0.01, bias_instability=0.004, rate_random_walk=2e-4)
+    n = 2**18
+    x = simulate_noise(n, DT, noise, 32)
+    _allantools_curve(tmp_path / "deg.csv", x, DT)
+    _allantools_curve(tmp_path / "rad.csv", x, DT, unit_factor=math.pi / 180.0)
+    direct = fit_noise_terms(allan_deviation(x, DT, taus="octave"), terms=("Q", "N", "B", "K", "GM"))
+    for name, unit in (("deg.csv", "deg/s"), ("rad.csv", "rad/s")):
+        curve = fit_curve(*read_curve(tmp_path / name), unit=unit, n_samples=n, sample_rate=100.0)
+        assert curve.fit.model == direct.model
+        for s in ("N", "B", "K"):
+            a, b = curve.fit.terms[s], direct.terms[s]
+            assert a.value == pytest.approx(b.value, rel=1e-6, abs=1e-12), s
+
+
+def test_fit_command_refuses_what_it_cannot_fit(tmp_path, capsys):
+    from gyrolab.cli import main
+
+    x = simulate_noise(2**14, DT, GyroNoise(angle_random_walk=0.01), 33)
+    _allantools_curve(tmp_path / "curve.csv", x, DT)
+    # the wrong sample rate: tau = 0.01 s is 0.7 samples at 70 Hz
+    assert main(["fit", str(tmp_path / "curve.csv"), "--units", "deg/s", "--samples", "16384",
+                 "--sample-rate", "70", "--out", str(tmp_path / "o")]) == 2
+    assert "is not a whole number of samples at 70 Hz" in capsys.readouterr().err
+    assert main(["fit", str(tmp_path / "curve.csv"), "--units", "deg/s", "--samples", "16384",
+                 "--sample-rate", "100", "--adev-column", "sigma", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "has no column 'sigma' for the adev" in err and "columns: tau [s], adev" in err
+    (tmp_path / "bad.csv").write_text("tau,adev\n0.01,0.1\n0.02,x\n0.04,0.05\n0.08,0.03\n")
+    assert main(["fit", str(tmp_path / "bad.csv"), "--units", "deg/s", "--samples", "16384",
+                 "--sample-rate", "100", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err and "column adev" in err and "data row 2 (after the header): 'x'" in err
