@@ -277,6 +277,9 @@ def noise_table(fits):
         for label in labels:
             term = fits[label].terms.get(symbol)
             value, sigma, _ = term.in_units("datasheet") if term is not None else (None, None, None)
+            limit = None if term is None else term.upper_limit_in("datasheet")[0]
+            if limit is not None and not value:  # not seen (method "gmm"): its one-sided 95 % upper limit
+                value, sigma = f"< {limit:.3g}", "95 % upper limit"
             row += [value, sigma]
         rows.append(row)
     return {
