@@ -133,6 +133,9 @@ def test_tuning_q_and_r_are_the_closed_forms_of_its_terms(report):
     assert t["r"] == pytest.approx(t["N"] ** 2 / t["dt"], rel=1e-12)  # R = N^2 / dt
     # Q = K^2 dt plus a Gauss-Markov term for B, which is positive
     assert t["q"] > t["K"] ** 2 * t["dt"]
+    # its T_c from the fitted terms: tau* = sqrt(3) N / K, the minimum of N^2/tau + K^2 tau/3 (closed form),
+    # over the GM peak position 1.8926 (El-Sheimy et al. 2008; tests/test_tuning.py checks it numerically)
+    assert t["t_c"] == pytest.approx(math.sqrt(3.0) * t["N"] / t["K"] / 1.8926178601723587, rel=1e-12)
     # the simulation's N is 0.6 deg/sqrt(h) (data/params): a 3 h record pins N to ~1 %;
     # 5 % is far outside that and still catches a unit slip (a factor 60 or sqrt(3600))
     assert t["N"] * 60.0 == pytest.approx(0.6, rel=0.05)
@@ -238,6 +241,17 @@ def test_walkthrough_numbers_against_allantools_and_closed_forms(report):
     tuning = values(report, "tuning")["tuning"]
     assert (q["identified Q [(deg/s)^2]"], q["identified R [(deg/s)^2]"]) == (tuning["q"], tuning["r"])
     assert q["table Q [(deg/s)^2]"] == pytest.approx(3.6e-3, rel=1e-12)  # (0.6 deg/s^2 x 0.1 s)^2
+    # the fits of a sensor with a low-pass and rounding: the truth of N is the white level
+    # sqrt(N^2 + LSB^2 dt / 12) (rounding adds white rate noise of variance LSB^2/12 per sample)
+    white = math.sqrt((0.6 / 60.0) ** 2 + 0.05**2 * 0.01 / 12.0) * 60.0  # [deg/sqrt(h)]
+    assert q["low-pass + rounding: truth N [deg/sqrt(h)]"] == pytest.approx(white, rel=1e-12)
+    assert q["low-pass + rounding: truth B [deg/h]"] == pytest.approx(20.0, rel=1e-12)
+    # issue 9's target for N (within 3 %) holds for the GMM, which models the roll-off; NNLS, which cannot,
+    # misses N by more (a 20 ms low-pass at 10 ms samples bends the whole -1/2 region)
+    gmm_n = q["low-pass + rounding: gmm (the default) N [deg/sqrt(h)]"]
+    nnls_n = q["low-pass + rounding: nnls N [deg/sqrt(h)]"]
+    assert abs(gmm_n / white - 1) <= 0.03
+    assert abs(nnls_n / white - 1) > abs(gmm_n / white - 1)
 
 
 def test_walkthrough_answers_are_hidden_and_left_out_of_the_page(report):
