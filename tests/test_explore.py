@@ -104,7 +104,7 @@ def test_fit_method_change_only_refits(explorer):
     explorer.update(terms=("N", "B", "K"))
     assert _delta(explorer, before) == {"fit": 1}
     before = dict(explorer.counts)
-    explorer.update(fit_method="nnls", terms=("Q", "N", "B", "K", "R"))
+    explorer.update(fit_method="gmm", terms=("Q", "N", "B", "K", "R"))  # the defaults: cached
     assert _delta(explorer, before) == {}
     explorer.update(fit_method="none")
     assert explorer.view().fit is None
@@ -147,7 +147,7 @@ def test_views_hold_the_package_results(explorer, logs):
     direct = allan.allan_deviation(S, DT, taus="log", per_decade=10)
     np.testing.assert_array_equal(view.allan.deviation, direct.deviation)
     np.testing.assert_array_equal(view.allan.ci_high, direct.ci_high)
-    fit = allan.fit_noise_terms(direct, method="nnls")
+    fit = allan.fit_noise_terms(direct, terms=("Q", "N", "B", "K", "R", "GM"))  # the default: gmm, all terms
     assert view.fit.angle_random_walk == fit.angle_random_walk
     kf = kalman.kalman_filter(S, 1e-6, 1e-3)
     np.testing.assert_array_equal(view.filtered.estimate, kf.estimate)
@@ -192,16 +192,16 @@ class _MemoryLog:
 def _nbk_fit(rate, dt):
     S = model.split_zero_offset(rate).random
     result = allan.allan_deviation(S, dt, taus="log")
-    return result, allan.fit_noise_terms(result, method="nnls", terms=("N", "B", "K"))
+    return result, allan.fit_noise_terms(result, terms=("N", "B", "K", "GM"))  # the explorer's: gmm
 
 
 def test_identified_qr_from_angle_and_rate_random_walk():
     # white noise plus a strong rate random walk: the fit must find K > 0
     rate = simulate_noise_for_test(GyroNoise.from_datasheet(angle_random_walk=0.6, rate_random_walk=2000.0), 20000, seed=3)
     ex = Explorer({"memory": _MemoryLog(rate, DT)})  # q and r from the log's noise terms
-    _, fit = _nbk_fit(rate, DT)
-    assert fit.rate_random_walk > 0 and fit.bias_instability == 0  # so Q is K^2 dt alone
-    q, r = tuning.noise_to_qr(fit.angle_random_walk, DT, rate_random_walk=fit.rate_random_walk)
+    result, fit = _nbk_fit(rate, DT)
+    assert fit.rate_random_walk > 0
+    q, r, _, _ = tuning.qr_from_fit(fit, result)  # the one rule (tests/test_tuning.py checks its closed forms)
     assert (ex.settings.q, ex.settings.r) == (q, r)
     assert ex.counts["load"] == 0  # an in-memory log is not read from disk
 
@@ -210,19 +210,20 @@ def test_identified_qr_takes_q_from_bias_instability_without_k(logs):
     ex = Explorer(logs, log="static_long")
     result, fit = _nbk_fit(read_raw_log(logs["static_long"]).rate("x"), DT)
     assert fit.rate_random_walk == 0 and fit.bias_instability > 0  # 10 min seeded log: K at the bound
-    tc = tuning.allan_minimum(result).tau / 1.8926178601723587  # documented T_c rule
+    tc = tuning.flicker_correlation_time(fit)  # documented T_c rule (from the fitted terms)
     q, r = tuning.noise_to_qr(fit.angle_random_walk, DT, bias_instability=fit.bias_instability,
-                              correlation_time=tc)
+                              correlation_time=tc, gauss_markov=[(g["sigma"], g["correlation_time"])
+                                                                 for g in fit.gauss_markov])
     assert ex.identified_qr() == (q, r) == (ex.settings.q, ex.settings.r)
 
 
-def test_identified_qr_needs_white_noise():
-    # a pure rate random walk: the fit finds N = 0, and R = N^2/dt would be 0
-    walk = simulate_noise_for_test(GyroNoise.from_datasheet(rate_random_walk=2000.0), 20000, seed=1)
-    with pytest.raises(GyrolabError, match="finds no angle random walk, so R cannot be derived; pass q and r"):
-        Explorer({"walk": _MemoryLog(walk, DT)})
-    ex = Explorer({"walk": _MemoryLog(walk, DT)}, q=1e-6, r=1e-3)  # given by hand, it works
-    assert ex.view().fit.angle_random_walk == 0.0
+def test_identified_qr_needs_a_fit():
+    # 30 samples: 3 octave points, too few for the GMM fit (it needs 4), so no Q and R are derived
+    short = simulate_noise_for_test(GyroNoise.from_datasheet(angle_random_walk=0.6), 30, seed=1)
+    with pytest.raises(GyrolabError, match="only 3 Allan points about an octave apart"):
+        Explorer({"short": _MemoryLog(short, DT)})
+    ex = Explorer({"short": _MemoryLog(short, DT)}, q=1e-6, r=1e-3, fit_method="ols")  # given by hand
+    assert ex.view().fit is not None
 
 
 def simulate_noise_for_test(noise, n, seed):
@@ -410,17 +411,17 @@ def test_a_log_change_re_derives_q_and_r_and_says_so(explorer):
 
 
 def test_a_log_without_noise_terms_keeps_q_and_r_and_says_why(logs, tmp_path):
-    # a pure rate random walk, far above the quantisation: the fit finds no white noise, so no R
-    n = 1000
+    # 30 samples: too few octave points for the GMM fit, so no Q and R to derive
+    n = 30
     sim = simulate_log(np.zeros((n, 3)), DT, bias=BIAS, temperature=np.full(n, 25.0), acceleration=[0.0, 0.0, 1.0],
                        noise=GyroNoise.from_datasheet(rate_random_walk=20000.0), rng=4)
     write_raw_log(tmp_path / "walk", sim.frame, make_meta(DT, description="walk", provenance={"generator": "tests/test_explore.py", "seed": 4}),
                   read_only=False)
     ex = Explorer({"static_short": logs["static_short"], "walk": tmp_path / "walk.csv"},
-                  log="static_short", q=1e-6, r=1e-3)
+                  log="static_short", q=1e-6, r=1e-3, fit_method="none")  # no fit of 30 samples drawn
     ex.update(log="walk")
     assert (ex.settings.q, ex.settings.r) == (1e-6, 1e-3)
-    assert ex.note.startswith("Q and R kept (log 'walk': the fit finds no angle random walk")
+    assert ex.note.startswith("Q and R kept (log 'walk': only 3 Allan points about an octave apart")
     panels = ex.draw()
     assert ex.apply(panels, axis="y").status.startswith("Q and R kept (log 'walk'")
 

@@ -215,9 +215,9 @@ def test_lowpass_and_rounding_are_modelled_and_n_is_right():
     assert "LP" in fit.model and fit.lowpass["time_constant"] == pytest.approx(0.02, rel=0.3)
     assert abs(value / n_true - 1) < 0.03  # issue 9's target; the stated sigma here is ~0.2 %
     assert "Q" not in fit.terms or fit.terms["Q"].value == 0.0  # rounding a rate is not angle quantisation
-    # the plain weighted NNLS fit of the same curve misses N by far more (the motivation of issue 9)
+    # the NNLS fit of the same curve misses N by far more (the motivation of issue 9)
     with pytest.warns(GyrolabWarning, match="fits the Allan curve poorly"):
-        old = fit_noise_terms(allan_deviation(y, DT), method="weighted", terms=("N", "B", "K"))
+        old = fit_noise_terms(allan_deviation(y, DT), method="nnls", terms=("N", "B", "K"))
     assert abs(old.terms["N"].value * 60 / n_true - 1) > 0.03
 
 

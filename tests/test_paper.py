@@ -161,6 +161,9 @@ def test_noise_table_in_datasheet_units_with_gaps_for_unfitted_terms():
         row = next(r for r in table["rows"] if r[0].endswith(f"({symbol})"))
         assert row[1] == unit
         term = fits["all"].terms[symbol]
+        if term.upper_limit is not None and not term.value:  # not seen (gmm): "< X", X the 95 % upper limit
+            assert row[2:4] == [f"< {term.upper_limit * factor:.3g}", "95 % upper limit"]
+            continue
         assert row[2] == pytest.approx(term.value * factor, rel=1e-12)
         assert row[3] == (None if term.uncertainty is None else pytest.approx(term.uncertainty * factor, rel=1e-12))
     assert rows["bias_instability (B)"][4:] == [None, None]  # not fitted in "no B"
