@@ -1278,7 +1278,12 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
         name, p, c = _TERMS[s]
         a, se = g.coefficient(s)
         if s == "Q" and "Q" not in kinds and "Q" not in g.upper_limits:
-            continue  # Q was no candidate: the curve shows no -1 slope at short tau
+            # Q was no candidate: asked for, so reported (every term asked for is in the result), as 0
+            fitted[s] = NoiseTerm(s, name, int(p), 0.0, None, 0.0, None, True,
+                                  "not a candidate: the curve shows no -1 slope at the shortest taus (rounding "
+                                  "a rate adds white rate noise, not angle quantisation)", rate_unit)
+            coefficients[int(p)], errors[int(p)] = 0.0, None
+            continue
         if s == "R" and "R" not in kinds:
             continue
         ul = g.upper_limits.get(s)
