@@ -6,6 +6,7 @@
     gyrolab characterize LOG LOG ...     # a fleet on Dask: fleet.csv/.parquet/.html; exit 1 if some logs failed
     gyrolab simulate OUT [options]       # a log with known noise, to check the chain
     gyrolab report [options]             # the HTML report (as `make report`)
+    gyrolab fit CURVE.csv [options]      # noise terms of a published Allan deviation curve
 
 Every option, output file and unit is documented in the README (Command line reference) and by
 ``gyrolab <command> --help``. Bad input ends with one line on stderr,
@@ -56,6 +57,10 @@ CHARACTERIZE_FLAGS = {
     "terms": "--terms",
     "fit_tau_range[0]": "--fit-tau-min",
     "fit_tau_range[1]": "--fit-tau-max",
+    # gyrolab fit (gyrolab.characterize.fit_curve)
+    "unit": "--units",
+    "n_samples": "--samples",
+    "sample_rate": "--sample-rate",
     "workers": "--workers",
     "group_by": "--group-by",
     "manifest": "--manifest",
@@ -84,6 +89,15 @@ class _Progress:
 # terminal table
 
 
+def _model_line(name, fit, kind):
+    """One line on the model the GMM fit selected: its name, J test, inflation, roll-off, Gauss-Markov terms."""
+    gm = "".join(
+        "{}, GM sigma {:.3g} {} T_c {:.3g} s".format("", *kind.in_system("B", g["sigma"]), g["correlation_time"])
+        for g in fit.gauss_markov)
+    return (f"{name}: model {fit.model}, J test p = {fit.p_value:.2g}, inflation {fit.inflation:.3g}, "
+            f"fit from tau {fit.tau_min:.3g} s{gm}")
+
+
 def _table(char):
     """The terminal summary, from the typed result (not from its JSON)."""
     s = char.log.timing
@@ -92,12 +106,16 @@ def _table(char):
         f"({char.samples * char.dt:.6g} s), gaps {s.n_gaps}, jitter {s.jitter_std:.3g} s",
     ]
 
-    def fmt(term):
+    def fmt(a, symbol):
+        term = a.term(symbol)
         if term is None:
             return "not fitted"
         value, unc, _ = term
+        limit = a.term_upper_limit(symbol)
         if value is None:
             return "undefined"
+        if limit is not None and not value > 0:
+            return f"< {limit:.4g}"  # one-sided 95 % upper limit of a term not seen
         if unc is None:
             return f"{value:.4g}" + (" (none seen)" if value == 0 else "")
         return f"{value:.4g} +- {unc:.2g}"
@@ -118,10 +136,13 @@ def _table(char):
         for a in axes:
             bmin = kind.in_system("B", a.minimum.bias_instability)[0]
             spikes = char.outliers[(kind.key, a.axis)].count
-            lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a.term('N')):>24}{fmt(a.term('B')):>24}"
-                         f"{bmin:>19.4g}{fmt(a.term('K')):>24}{spikes:>8}")
+            lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a, 'N'):>24}{fmt(a, 'B'):>24}"
+                         f"{bmin:>19.4g}{fmt(a, 'K'):>24}{spikes:>8}")
         lines += [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
                   for d in dead]
+        lines += [_model_line(kind.axis_prefix + a.axis, a.fit, kind) for a in axes if a.fit.model is not None]
+        if any(a.term_upper_limit(s) is not None for a in axes for s in ("N", "B", "K")):
+            lines.append("< X: not seen in this log; X is the one-sided 95 % upper limit")
     k = char.kalibr
     lines.append("")
     lines.append(
@@ -267,8 +288,10 @@ def build_parser():
                    help="cluster times per decade of the log tau grid (default 10)")
     a.add_argument("--confidence", metavar="P", type=_float_arg, default=0.683,
                    help="two-sided confidence level of the Allan intervals [1] (default 0.683 = 1 sigma)")
-    a.add_argument("--fit", metavar="METHOD", default="weighted",
-                   help="noise-term fit: 'weighted' non-negative least squares (default) or the paper's 'ols'")
+    a.add_argument("--fit", metavar="METHOD", default="gmm",
+                   help="noise-term fit: 'gmm' efficient generalized method of moments with model selection "
+                        "and calibrated uncertainties (default), 'nnls' weighted non-negative least squares, or "
+                        "the paper's 'ols'")
     a.add_argument("--terms", metavar="Q,N,B,K", default=",".join(DEFAULT_TERMS),
                    help="noise terms fitted (IEEE Std 952 symbols): Q quantization [arcsec], N angle random walk "
                         "[deg/sqrt(h)], B bias instability [deg/h], K rate random walk [deg/h/sqrt(h)], R rate "
@@ -362,6 +385,32 @@ def build_parser():
                    help="gyro axis to analyse: x, y, z (by position) or a column name (default x)")
     _add_input_arguments(r)
     r.set_defaults(func=_cmd_report)
+
+    # fit --------------------------------------------------------------------
+    f = sub.add_parser(
+        "fit",
+        help="noise terms of a published Allan deviation curve (imu_utils, Stable32, allantools, a datasheet)",
+        description=(
+            "Fit the noise model (efficient GMM, as characterize) to an overlapping Allan deviation curve "
+            "given as a table of tau [s] and deviation; the record's length and rate, which the points' "
+            "covariance follows from, are options. Writes terms.json and allan.png into --out."
+        ),
+    )
+    f.add_argument("curve", metavar="CURVE", help="the curve: a table with a header row (comma, tab or spaces)")
+    f.add_argument("--units", required=True, choices=("deg/s", "rad/s"), help="unit of the deviation column")
+    f.add_argument("--samples", metavar="N", type=_int_arg, required=True,
+                   help="length of the record the curve was computed from [samples]")
+    f.add_argument("--sample-rate", metavar="HZ", type=_float_arg, required=True,
+                   help="sample rate of that record [Hz]")
+    f.add_argument("--tau-column", metavar="C", default=None,
+                   help="column of tau [s], by name or 0-based position; default the first named *tau*, else 0")
+    f.add_argument("--adev-column", metavar="C", default=None,
+                   help="column of the deviation, by name or 0-based position; default the first named "
+                        "*dev*/*sigma*, else the next")
+    f.add_argument("--out", "-o", metavar="DIR", default=None, help="output folder; default ./<curve name>.gyrolab")
+    f.add_argument("--no-plot", action="store_true", help="do not write allan.png")
+    f.add_argument("--quiet", "-q", action="store_true", help="no table on stdout")
+    f.set_defaults(func=_cmd_fit)
     return parser
 
 
@@ -382,6 +431,30 @@ def _characterize_options(args):
         "terms": tuple(t.strip().upper() for t in args.terms.split(",") if t.strip()),
         "fit_tau_range": fit_range,
     }
+
+
+def _cmd_fit(args):
+    from .characterize import GYRO, fit_curve, read_curve, write_curve_outputs
+
+    path = Path(args.curve)
+    out = Path(args.out) if args.out else Path.cwd() / f"{path.name}.gyrolab"
+    tau, adev = read_curve(path, tau_column=args.tau_column, adev_column=args.adev_column)
+    curve = fit_curve(tau, adev, unit=args.units, n_samples=args.samples, sample_rate=args.sample_rate,
+                      source=path.name)
+    written = write_curve_outputs(curve, out, plot=not args.no_plot)
+    if not args.quiet:
+        entries = curve.to_dict()["terms"]
+        for name, e in entries.items():
+            if e["upper_limit"] is not None and not e["value"]:
+                text = f"< {e['upper_limit']:.4g} (one-sided 95 % upper limit: not seen)"
+            elif e["uncertainty"] is None:
+                text = f"{e['value']:.4g}"
+            else:
+                text = f"{e['value']:.4g} +- {e['uncertainty']:.2g}"
+            print(f"{e['symbol']} {name:<20} {text} {e['unit']}")
+        print(_model_line(path.name, curve.fit, GYRO))
+        print(f"wrote {', '.join(p.name for p in written)} into {out}")
+    return 0
 
 
 def _cmd_characterize(args):
