@@ -1161,16 +1161,7 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
 
     powers = np.array([_TERMS[s][1] for s in symbols])
     cs = np.array([_TERMS[s][2] for s in symbols])
-    with np.errstate(over="ignore", divide="ignore", under="ignore"):
-        basis = cs[None, :] * tau[:, None] ** powers[None, :]  # IEEE Std 952 basis for term^2
-        scaled = basis / avar[:, None]
-    if not (np.isfinite(basis).all() and np.isfinite(scaled).all()):
-        # caught here, where it arises (the solvers would fail with "array must not contain infs")
-        raise GyrolabError(
-            f"the fit's basis tau^n overflows the float64 range (tau from {tau[0]:.3g} to {tau[-1]:.3g} s, Allan "
-            f"variance from {float(np.min(avar)):.3g} to {float(np.max(avar)):.3g}); check the sample rate [Hz], "
-            "the time unit and the rate's unit"
-        )
+    basis = _finite_basis(tau, avar, symbols)
     if method == "nnls":
         X = basis
         sq, w, converged = _weighted_nnls(X, avar, edf)
@@ -1267,6 +1258,28 @@ def _tau_window(tau, tau_range):
     return keep
 
 
+def _finite_basis(tau, avar, symbols):
+    """The IEEE Std 952 basis c_n tau^n of `symbols` (eq. 14), refused where it overflows float64.
+
+    Caught here, where it arises (the solvers would fail with "array must not
+    contain infs"): an absurd sample rate or time unit makes tau^n overflow.
+    """
+    powers = np.array([_TERMS[s][1] for s in symbols])
+    cs = np.array([_TERMS[s][2] for s in symbols])
+    with np.errstate(over="ignore", divide="ignore", under="ignore"):
+        basis = cs[None, :] * tau[:, None] ** powers[None, :]  # IEEE Std 952 basis for term^2
+        scaled = basis if avar is None else basis / avar[:, None]
+    if not (np.isfinite(basis).all() and np.isfinite(scaled).all()):
+        avar_text = "" if avar is None else (
+            f", Allan variance from {float(np.min(avar)):.3g} to {float(np.max(avar)):.3g}")
+        raise GyrolabError(
+            f"the fit's basis tau^n overflows the float64 range (tau from {tau[0]:.3g} to {tau[-1]:.3g} s"
+            f"{avar_text}); check the sample rate [Hz], "
+            "the time unit and the rate's unit"
+        )
+    return basis
+
+
 def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
     """fit_noise_terms(method="gmm"): gyrolab.gmm.fit_gmm, its result expressed as a NoiseFit."""
     if isinstance(result, AllanResult):
@@ -1292,6 +1305,9 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
     if "N" not in terms:
         raise GyrolabError("method 'gmm' always fits N (white noise, possibly low-passed); include 'N' in terms")
     keep = _tau_window(tau, tau_range)
+    pos = keep & (avar > 0)  # a zero variance gets gmm's own message
+    if pos.any():
+        _finite_basis(tau[pos], avar[pos], [s for s in _TERMS if s in terms])
     g = gmm.fit_gmm(tau[keep], avar[keep], n_samples, dt, terms=terms)
     coefficients, errors, fitted = {}, {}, {}
     kinds = {c.kind for c in g.components}
