@@ -1135,16 +1135,7 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
     symbols = [s for s in _TERMS if s in terms]  # canonical order, duplicates merged
 
     tau = np.asarray(result.tau, dtype=np.float64)
-    keep = np.ones(tau.size, dtype=bool)
-    if tau_range is not None:
-        try:
-            lo, hi = tau_range
-        except (TypeError, ValueError):
-            raise GyrolabError(f"tau_range must be a pair (low, high) in s, got {tau_range!r}") from None
-        if lo is not None:
-            keep &= tau >= float(lo)
-        if hi is not None:
-            keep &= tau <= float(hi)
+    keep = _tau_window(tau, tau_range)
     avar = np.asarray(result.variance, dtype=np.float64)[keep]
     edf = np.asarray(result.edf, dtype=np.float64)[keep]
     tau = tau[keep]
@@ -1245,6 +1236,7 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
 
 
 def _tau_window(tau, tau_range):
+    """The cluster times a fit uses: ``tau_range`` = (low, high) [s], either end None for open."""
     keep = np.ones(tau.size, dtype=bool)
     if tau_range is not None:
         try:
