@@ -41,7 +41,7 @@ from pathlib import Path
 
 from .errors import GyrolabError
 
-__all__ = ["LOCK_FILE", "MANIFEST", "OutputError", "OutputFolder", "build_lock", "check_output_folder",
+__all__ = ["LOCK_FILE", "MANIFEST", "OutputError", "OutputFolder", "build_lock", "check_output_folder", "sha256_file",
            "deferred_signals"]
 
 #: The manifest of the files gyrolab wrote in an output folder.
@@ -131,10 +131,15 @@ def build_lock(folder, *, wait=True, what="a build", on_wait=None):
         os.close(fd)  # releases the lock
 
 
-def _sha256(path):
+def sha256_file(path):
+    """SHA-256 of a regular file's bytes, read in 8 MiB blocks (64 hexadecimal digits).
+
+    The one file hash of gyrolab: manifests record it, and
+    :func:`gyrolab.io.file_sha256` builds a log's (or a bag folder's) on it.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as f:
-        while chunk := f.read(1 << 20):
+        while chunk := f.read(1 << 23):
             h.update(chunk)
     return h.hexdigest()
 
@@ -167,7 +172,7 @@ def _is_own(path, entry):
         return False
     if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1 or st.st_size != entry.get("bytes"):
         return False
-    return _sha256(path) == entry.get("sha256")
+    return sha256_file(path) == entry.get("sha256")
 
 
 def _why_not_own(path):
@@ -429,7 +434,7 @@ class OutputFolder:
         files = {}
         for rel in names:
             p = self.staging / rel
-            files[rel] = {"sha256": _sha256(p), "bytes": p.stat().st_size}
+            files[rel] = {"sha256": sha256_file(p), "bytes": p.stat().st_size}
         remove = []
         if self.replace_all:
             remove = [rel for rel, entry in old.items()

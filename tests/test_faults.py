@@ -8,6 +8,7 @@ one line on stderr naming the file, exit status 2 (130 for SIGINT).
 
 from __future__ import annotations
 
+import hashlib
 import errno
 import json
 import os
@@ -212,7 +213,7 @@ def test_a_commit_killed_half_way_is_finished_by_the_next_run(tmp_path):
     tx.write_text("a.txt", "new a\n")
     tx.write_text("b.txt", "new b\n")
     staged = tx.staging
-    files = {n: {"sha256": outputs._sha256(staged / n), "bytes": (staged / n).stat().st_size}
+    files = {n: {"sha256": hashlib.sha256((staged / n).read_bytes()).hexdigest(), "bytes": (staged / n).stat().st_size}
              for n in ("a.txt", "b.txt")}
     journal = {"format": "gyrolab-outputs/1", "writer": "test", "files": files,
                "pending": {"staging": staged.name, "remove": []}}

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..outputs import sha256_file
 from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
 
@@ -270,11 +271,7 @@ def file_sha256(path):
             if p.is_file()
         ]
         return hashlib.sha256("".join(lines).encode()).hexdigest()
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 23):
-            h.update(chunk)
-    return h.hexdigest()
+    return sha256_file(path)
 
 
 def owned_float64(arr):
