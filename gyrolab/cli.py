@@ -35,8 +35,6 @@ import threading
 import time as _time
 from pathlib import Path
 
-import numpy as np
-
 from . import __version__
 from ._validate import positive
 from .errors import GyrolabError
@@ -514,6 +512,7 @@ def _cmd_fleet(args):
 
 
 def _cmd_simulate(args):
+    import numpy as np
     import pyarrow as pa
 
     from .io import TEXT_SUFFIXES
@@ -758,7 +757,8 @@ class _Signals:
         self.hook = sys.unraisablehook
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                self.previous[sig] = signal.signal(sig, self._handle)
+                if signal.getsignal(sig) is not signal.SIG_IGN:  # ignored by the parent (nohup, `&`): stays so
+                    self.previous[sig] = signal.signal(sig, self._handle)
             sys.unraisablehook = self._unraisable
             _Signals.active = self
 

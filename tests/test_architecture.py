@@ -55,6 +55,7 @@ LAYERS = (
     )),
     ("top", (
         "cli",
+        "__main__",  # the console script's entry: the interrupt handler before any heavy import
         "_warmup",  # run by `make venv` to compile the numba kernels; an entry point, nothing imports it
     )),
 )

@@ -1,0 +1,75 @@
+"""The ``gyrolab`` command's entry point: the interrupt handler first, then the command line.
+
+The console script (``pyproject.toml`` ``[project.scripts]``) and ``python -m
+gyrolab`` start here. Its first statements install a SIGINT/SIGTERM handler,
+before :mod:`gyrolab.cli` and what it needs (numpy, and in a command pandas,
+numba, matplotlib) are imported, which takes a second or more: an interrupt
+in that time ends the process at once with the one line ``gyrolab: error:
+interrupted; previous outputs kept`` and exit status 128 + signal number (130
+for SIGINT), not with a Python traceback. Nothing has been written by then, so
+leaving at once (``os._exit``) keeps the previous outputs by construction.
+Once :func:`gyrolab.cli.main` runs, its own handler takes over (an interrupt
+raises ``KeyboardInterrupt``, the output folder's transaction is rolled back,
+the same line, the same status); after it returned, the run is complete and a
+late interrupt is ignored, so the exit status is the run's.
+
+What comes before this module is the interpreter's: a signal that lands while
+Python itself starts (its ``site`` import, about 0.1 s on a loaded machine
+with an editable install) kills the process silently (status -2, which a
+shell shows as 130) or, inside ``site``, with the interpreter's traceback.
+
+Importing this module installs the handler: it is the program's entry, for
+the console script and ``-m`` only (a notebook or a test calls
+:func:`gyrolab.cli.main`). It imports only ``os``, ``signal`` and ``sys`` (and ``gyrolab``, whose
+``__init__`` imports :mod:`gyrolab.errors` only).
+"""
+
+import os
+import signal
+import sys
+
+__all__ = ["main"]
+
+_LINE = b"gyrolab: error: interrupted; previous outputs kept\n"
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _interrupted(signum, frame):
+    os.write(2, _LINE)
+    os._exit(128 + signum)
+
+
+def _install():
+    """Catch SIGINT and SIGTERM with :func:`_interrupted` (a signal the parent set to be ignored stays so)."""
+    for sig in _SIGNALS:
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, _interrupted)
+
+
+_install()
+
+
+def main(argv=None):
+    """Run the ``gyrolab`` command (:func:`gyrolab.cli.main`) and return its exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0; 1 when some logs of a fleet failed; 2 on bad input; 128 + signal number when interrupted.
+    """
+    from gyrolab.cli import main as cli_main
+
+    status = cli_main(argv)
+    for sig in _SIGNALS:  # the run is over: an interrupt now must not turn its status into 130
+        if signal.getsignal(sig) is _interrupted:
+            signal.signal(sig, signal.SIG_IGN)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
