@@ -21,9 +21,11 @@ start-up time that only a Parquet log needs.
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import hashlib
 import math
+import os
 import re
 import zlib
 from dataclasses import dataclass
@@ -34,7 +36,7 @@ import pandas as pd
 from ..errors import GyrolabError, InputError
 from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
-from .imulog import ImuLog, file_sha256, owned_float64, relative_time
+from .imulog import ImuLog, owned_float64, relative_time
 
 __all__ = [
     "GYRO_UNITS",
@@ -141,12 +143,19 @@ def _open_text(path):
     return open(path, "rb")
 
 
-def _sniff_lines(path):
-    """The first lines of a text file as (line number, text) pairs, and whether it ended."""
-    with _open_text(path) as f:
+def _sniff_lines(path, source=None):
+    """The first lines of a text file as (line number, text) pairs, and whether it ended.
+
+    Read from `source` (a :class:`_TextSource` of the file, which keeps the
+    bytes for the parse that follows) when given, else from a new open of `path`.
+    """
+    with contextlib.nullcontext(source) if source is not None else _open_text(path) as f:
         try:
-            raw = f.read(_SNIFF_BYTES)
-            more = bool(f.read(1))
+            if source is not None:
+                raw, more = source.read_head(_SNIFF_BYTES)
+            else:
+                raw = f.read(_SNIFF_BYTES)
+                more = bool(f.read(1))
         except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
             raise _damaged_gzip(path, exc) from None
         except OSError as exc:
@@ -561,7 +570,7 @@ class TablePlan:
 
 
 def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_columns, accel_units,
-               accel_sensitivity, skip_rows, delimiter, sample_rate, time_column):
+               accel_sensitivity, skip_rows, delimiter, sample_rate, time_column, source=None):
     """Find the columns, units and scale factors of a text table or Parquet file from its head.
 
     The options are those of :func:`gyrolab.io.read_imu_log`, already checked
@@ -575,13 +584,17 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     fmt : {"csv", "parquet"}
         Its format (:func:`gyrolab.io.detect_format`).
 
+    source : optional
+        The file, already open (:func:`read_table` passes its one open of
+        the file); opened here when omitted.
+
     Returns
     -------
     TablePlan
     """
     inferred = {"format": fmt, "notes": []}
     if fmt == "csv":
-        lines, _ = _sniff_lines(path)
+        lines, _ = _sniff_lines(path, source)
         if not any(s.strip() for _, s in lines):
             raise InputError("has no lines with content", "give a log with a header line and samples", file=path)
         if delimiter is not None:
@@ -609,7 +622,7 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
         if header_line is not None and header_line > 1:
             inferred["notes"].append(f"{header_line - 1} preamble line(s) before the header were skipped")
     else:
-        pq = _parquet_file(path)
+        pq = _parquet_file(path, source)
         cols = _Columns(pq.schema_arrow.names, path, numbered=False)
         skip = None
         delim = None
@@ -768,6 +781,13 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
 def read_table(path, fmt, **options):
     """Read a text table or Parquet file into an ImuLog.
 
+    The file is opened once (:class:`_TextSource`, :class:`_BinarySource`):
+    a text table's head is sniffed, its rows parsed by pandas, their field
+    counts checked (the ragged-row check) and its SHA-256 computed from the
+    same bytes in one pass (a ``.gz``'s hash is of its compressed bytes, as
+    ``sha256sum`` gives it); a Parquet file is hashed and parsed through the
+    same descriptor.
+
     Parameters
     ----------
     path : Path
@@ -783,17 +803,17 @@ def read_table(path, fmt, **options):
         Gyro [deg/s], accelerometer [m/s^2] when its unit is known, timestamps
         [s] when the table has a time column; no temperature or reference.
     """
-    plan = plan_table(path, fmt, **options)
-    before = path.stat()
-    mtime, size = before.st_mtime_ns, before.st_size  # the hash must be of the bytes parsed
-    if fmt == "csv":
-        try:
-            frame, line_of = _load_csv(plan, plan.csv_dtypes())
-        except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
-            raise _damaged_gzip(path, exc) from None
-    else:
-        frame, line_of = _load_parquet(path, plan.parquet, plan.used, plan.columns, plan.time_index)
-
+    with _open_source(path, fmt) as source:
+        plan = plan_table(path, fmt, **options, source=source)
+        if fmt == "csv":
+            try:
+                frame, line_of = _load_csv(plan, plan.csv_dtypes(), source)
+            except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+                raise _damaged_gzip(path, exc) from None
+        else:
+            frame, line_of = _load_parquet(path, plan.parquet, plan.used, plan.columns, plan.time_index)
+        sha = source.sha256()
+        source.check_unchanged()
     n = len(frame[plan.gyro_index[0]])
     if n == 0:
         raise InputError("has a header but no samples", "give a log with samples", file=path)
@@ -805,14 +825,444 @@ def read_table(path, fmt, **options):
         timing = check_timing(time, plan.sample_rate, file=path, line_of=line_of)
     else:
         timing = uniform_timing(n, plan.sample_rate)
-    sha = getattr(line_of, "sha256", None) or file_sha256(path)
-    if path.stat().st_mtime_ns != mtime or path.stat().st_size != size:
-        raise InputError("changed while it was being read", "read it again once the program writing it is done "
-                         "(or copy it first)", file=path)
     return ImuLog(
         path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
         inferred=plan.inferred, files={path.name: sha}, line_of=line_of,
     )
+
+
+# ------------------------------------------------------------------ the one open of an input file
+
+#: Bytes per read from the file (and per block the row check counts).
+_READ_BYTES = 1 << 20
+
+
+def _open_source(path, fmt):
+    """The one open of a table: a :class:`_TextSource` (text tables) or a :class:`_BinarySource` (Parquet)."""
+    return _TextSource(path) if fmt == "csv" else _BinarySource(path)
+
+
+class _Hashing:
+    """A binary file that feeds every byte read through it to a hashlib digest (read, readinto, readline)."""
+
+    def __init__(self, raw, digest):
+        self.raw = raw
+        self.digest = digest
+
+    def _seen(self, data):
+        if self.digest is not None:
+            self.digest.update(data)
+        return data
+
+    def read(self, n=-1):
+        return self._seen(self.raw.read(n))
+
+    def readline(self, limit=-1):
+        return self._seen(self.raw.readline(limit))
+
+    def readinto(self, b):
+        n = self.raw.readinto(b)
+        if n:
+            self._seen(memoryview(b)[:n])
+        return n
+
+    def drain(self):
+        """Read (and hash) what is left of the file."""
+        while self.read(_READ_BYTES):
+            pass
+
+
+class _BinarySource:
+    """An input file opened once, for reading only: its descriptor, its state when opened, its hash.
+
+    Used as a context manager (closes the file). :meth:`check_unchanged`
+    refuses a file that another program changed while it was read.
+    """
+
+    def __init__(self, path):
+        self.path = path
+        try:
+            self.raw = open(path, "rb")  # the one open of the file
+        except OSError as exc:
+            raise InputError(f"cannot be opened ({exc.strerror or exc})", "check the path and its permissions",
+                             file=path) from None
+        self.opened = os.fstat(self.raw.fileno())
+        self.digest = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.raw.close()
+
+    def sha256(self):
+        """SHA-256 of the file's bytes [64 hex digits] (read through the same descriptor)."""
+        if self.digest is None:
+            self.digest = hashlib.sha256()
+            self.raw.seek(0)
+            while chunk := self.raw.read(_READ_BYTES):
+                self.digest.update(chunk)
+        return self.digest.hexdigest()
+
+    def check_unchanged(self):
+        """Raise an InputError if the file was written to since it was opened (size or mtime)."""
+        now = os.fstat(self.raw.fileno())
+        if (now.st_mtime_ns, now.st_size) != (self.opened.st_mtime_ns, self.opened.st_size):
+            raise InputError("changed while it was being read", "read it again once the program writing it is "
+                             "done (or copy it first)", file=self.path)
+
+
+class _TextSource(_BinarySource):
+    """A text table (optionally ``.gz``) opened once: sniffed, parsed, row-checked and hashed in one pass.
+
+    The head that :func:`plan_table` sniffs is kept and handed to pandas
+    again (:meth:`stream`), the rest read once from the file; every byte read
+    from the disk goes through the SHA-256 (the compressed bytes of a
+    ``.gz``). A second parse (pandas retrying with other dtypes) or the scan
+    for a bad cell rewinds the same descriptor (:meth:`restart`, :meth:`lines`).
+    """
+
+    def __init__(self, path):
+        super().__init__(path)
+        self.gz = path.suffix.lower() == ".gz"
+        self.complete = False  # whether the digest has seen the whole file
+        self.restart()
+
+    def restart(self):
+        """Rewind to the file's first byte, with a new digest."""
+        self.raw.seek(0)
+        self.digest = hashlib.sha256()
+        self.complete = False
+        self.hashing = _Hashing(self.raw, self.digest)
+        self.text = gzip.GzipFile(fileobj=self.hashing, mode="rb") if self.gz else self.hashing
+        self.head = b""
+
+    def read_head(self, nbytes):
+        """The first `nbytes` of the text (decompressed), kept for :meth:`stream`, and whether more follow."""
+        raw = self.text.read(nbytes)
+        extra = self.text.read(1)
+        self.head = raw + extra
+        return raw, bool(extra)
+
+    def stream(self, check=None):
+        """A binary stream of the whole text for pandas: the kept head, then the rest of the file.
+
+        Parameters
+        ----------
+        check : _RowCheck, optional
+            Fed every byte handed out (the ragged-row check in the same pass).
+        """
+        if self.head is None:  # a second parse: from the start again
+            self.restart()
+        head, self.head = self.head, None
+        return _Replay(head, self.text, check)
+
+    def sha256(self):
+        """SHA-256 of the file's bytes as on disk [64 hex digits] (what the parse read, and a ``.gz`` trailer)."""
+        if not self.complete:
+            self.hashing.drain()
+            self.complete = True
+        return self.digest.hexdigest()
+
+    @contextlib.contextmanager
+    def lines(self):
+        """The text from its first line (decompressed, binary, iterable by lines) on the same descriptor."""
+        self.head = None  # what :meth:`stream` kept is no longer where the file is
+        self.raw.seek(0)
+        if self.gz:
+            with gzip.GzipFile(fileobj=self.raw, mode="rb") as f:
+                yield f
+        else:
+            yield self.raw
+
+
+class _Replay:
+    """The head already read, then the rest of a stream: what pandas reads (``read``), fed to a row check."""
+
+    def __init__(self, head, rest, check):
+        self.head = head
+        self.rest = rest
+        self.check = check
+        self.closed = False
+
+    def readable(self):
+        return True
+
+    def read(self, n=-1):
+        if self.head:
+            if n is None or n < 0 or n >= len(self.head):
+                data, self.head = self.head, b""
+            else:
+                data, self.head = self.head[:n], self.head[n:]
+        else:
+            data = self.rest.read(_READ_BYTES if n is None or n < 0 else n)
+        if self.check is not None:
+            self.check.feed(data)
+        return data
+
+    def close(self):
+        self.closed = True
+
+
+class _RowCheck:
+    """The field counts of a text table's rows, checked as its bytes go past (the ragged-row check).
+
+    pandas drops surplus fields silently when it is given ``usecols``, so the
+    rows are checked here: per block of whole lines the delimiter bytes and
+    the newlines are counted (``bytes.count``); only a block whose counts do
+    not add up is looked at line by line (vectorised). The first `skip` lines
+    (preamble and header) are not checked. A row short of fields is caught
+    here too, or, if a surplus row in the same block cancels it out, by the
+    empty cell pandas gives it (when that column is read). Whitespace-delimited
+    tables are not checked (pandas splits them itself). Quoted fields holding
+    the delimiter would be reported as ragged rows.
+
+    Attributes
+    ----------
+    bad : int or None
+        The line of the first ragged row, counted from the first line after the skipped ones (1).
+    blanks : list of int or None
+        The lines of blank lines, counted so too (None where the counts
+        cannot tell: whitespace delimiter, a single column).
+    """
+
+    def __init__(self, delim, skip, nfields):
+        self.code = None if delim == " " else delim.encode()
+        self.expected = nfields - 1
+        self.skip_lines = skip
+        self.skip = skip  # lines still to skip
+        self.carry = b""
+        self.done = 0  # lines (after the skipped ones) counted so far
+        self.bad = None
+        self.blanks = [] if self.code is not None and self.expected > 0 else None
+
+    def feed(self, data):
+        """Count the lines of `data` (bytes), continuing those of the previous call."""
+        if self.code is None or self.bad is not None:
+            return
+        if not data:  # end of file: the last line, without its newline
+            tail, self.carry = self.carry, b""
+            if tail:
+                self._block(tail)
+            return
+        buf = self.carry + data if self.carry else data
+        start = 0
+        while self.skip:
+            nl = buf.find(b"\n", start)
+            if nl < 0:
+                self.carry = buf[start:]
+                return
+            start = nl + 1
+            self.skip -= 1
+        end = buf.rfind(b"\n", start) + 1
+        if end == 0 or end <= start:
+            self.carry = buf[start:]
+            return
+        self.carry = buf[end:]
+        self._block(buf[start:end] if start or end != len(buf) else buf)
+
+    def _block(self, region):
+        lines = region.count(b"\n") + (not region.endswith(b"\n"))
+        if region.count(self.code) != self.expected * lines:
+            self._lines(region)
+        self.done += lines
+
+    def _lines(self, region):
+        """Line-by-line look at one block of whole lines: blank lines noted, the first ragged one kept."""
+        arr = np.frombuffer(region, dtype=np.uint8)
+        nl = np.flatnonzero(arr == 10)
+        if nl.size == 0 or nl[-1] != arr.size - 1:
+            nl = np.append(nl, arr.size)
+        dl = np.flatnonzero(arr == self.code[0])
+        counts = np.diff(np.searchsorted(dl, nl), prepend=0)
+        starts = np.concatenate([[0], nl[:-1] + 1])
+        for k in np.flatnonzero(counts != self.expected):
+            line = self.done + int(k) + 1
+            if region[starts[k]: nl[k]].strip():
+                self.bad = line
+                return
+            if self.blanks is not None:
+                self.blanks.append(line)
+
+    def line_locator(self, path):
+        """A callable giving the 1-based file line of a data row, from the blank lines seen (or a scan of `path`)."""
+        if self.blanks is None:
+            return _CsvLines(path, self.skip_lines)
+        return _KnownLines(self.skip_lines, tuple(self.blanks))
+
+
+class _KnownLines:
+    """Data row index -> 1-based file line, from the blank lines the row check saw (no second read)."""
+
+    def __init__(self, skip, blanks):
+        self.skip = skip
+        self.blanks = blanks  # counted from the first line after the skipped ones, ascending
+
+    def __call__(self, row):
+        line = row + 1
+        for b in self.blanks:
+            if b <= line:
+                line += 1
+            else:
+                break
+        return self.skip + line
+
+
+def _load_csv(plan, dtypes, source):
+    """Read the used columns of a text table with `dtypes` from its open `source`; {index: ndarray}, a line locator."""
+    path, delim, skip, used, cols, t_idx = plan.path, plan.delimiter, plan.skip, plan.used, plan.columns, plan.time_index
+    check = _RowCheck(delim, skip, len(cols.raw))
+    stream = source.stream(check)
+    # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
+    # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
+    try:
+        df = pd.read_csv(
+            stream,
+            sep=r"\s+" if delim == " " else delim,
+            header=None,
+            skiprows=skip,
+            usecols=sorted(used),
+            dtype=dtypes,
+            engine="c",
+            skip_blank_lines=True,
+            compression=None,
+        )
+    except (ValueError, pd.errors.ParserError) as exc:
+        with source.lines() as f:
+            _scan_for_bad_cell(path, delim, skip, used, cols, f)
+        if dtypes.get(t_idx) is np.int64:  # stamps with decimals: read them as float64 instead
+            return _load_csv(plan, {**dtypes, t_idx: np.float64}, source)
+        raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
+    except pd.errors.EmptyDataError:
+        raise InputError("has a header but no samples", "give a log with samples", file=path) from None
+    check.feed(b"")  # the last line, if it has no newline
+    if check.bad is not None:
+        with source.lines() as f:  # the first problem in file order (a bad cell may come before)
+            _scan_for_bad_cell(path, delim, skip, used, cols, f)
+        raise InputError(f"has another number of fields than the header ({len(cols.raw)})",
+                         "every row needs one value per column; repair or remove that row", file=path,
+                         line=check.bad + skip)
+    line_of = check.line_locator(path)
+    frame = {i: df[i].to_numpy() for i in sorted(used)}
+    del df
+    for i, arr in frame.items():
+        if arr.dtype.kind in "iuf" and not arr.flags.writeable:
+            # pandas hands out read-only views of its blocks; with the DataFrame gone these arrays are
+            # their blocks' only users, so they may be written (scaled in place) instead of copied.
+            try:
+                arr.flags.writeable = True
+            except ValueError:
+                frame[i] = np.array(arr, copy=True)
+    for i in sorted(used):
+        arr = frame[i]
+        if arr.dtype.kind not in "iuf":
+            with source.lines() as f:
+                _scan_for_bad_cell(path, delim, skip, [i], cols, f)
+            raise InputError("is not numeric", "check its cells", file=path, column=cols.raw[i])
+        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            with source.lines() as f:
+                _scan_for_bad_cell(path, delim, skip, used, cols, f)
+            row = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise InputError(
+                "has an empty, NaN or infinite cell",
+                "repair or remove that row (gyrolab never interpolates silently)",
+                file=path, line=line_of(row), column=cols.raw[i],
+            )
+    return frame, line_of
+
+
+def _ragged(path, delim, skip, nfields):
+    """Whether a non-blank line after the first `skip` has other than `nfields` fields (see :class:`_RowCheck`).
+
+    For :func:`gyrolab.io.chunks.iter_imu_chunks`, which reads the table in
+    blocks with its own reader; :func:`read_table` checks in its one pass.
+    """
+    check = _RowCheck(delim, skip, nfields)
+    if check.code is None:
+        return False
+    with _open_text(path) as f:
+        while (data := f.read(_READ_BYTES)) and check.bad is None:
+            check.feed(data)
+        check.feed(b"")
+    return check.bad is not None
+
+
+class _CsvLines:
+    """Maps a data row index to its 1-based line in the file (scans the file when asked)."""
+
+    def __init__(self, path, skip):
+        self.path = path
+        self.skip = skip
+
+    def __call__(self, row):
+        k = -1
+        with _open_text(self.path) as f:
+            for n, line in enumerate(f, 1):
+                if n <= self.skip or not line.strip():
+                    continue
+                k += 1
+                if k == row:
+                    return n
+        return None
+
+
+def _scan_for_bad_cell(path, delim, skip, used, cols, f=None):
+    """Find the first bad row/cell of the used columns and raise an InputError naming it.
+
+    Reads `f` (the text, binary, from its first line) when given, else opens `path`.
+    """
+    with contextlib.nullcontext(f) if f is not None else _open_text(path) as f:
+        _scan_lines(f, path, delim, skip, used, cols)
+
+
+def _scan_lines(f, path, delim, skip, used, cols):
+    nfields = len(cols.raw)
+    for n, raw in enumerate(f, 1):
+        if n <= skip:
+            continue
+        line = raw.decode("utf-8", errors="replace").rstrip("\r\n")
+        if not line.strip():
+            continue
+        cells = _split(line, delim)
+        if len(cells) != nfields:
+            raise InputError(
+                f"has {len(cells)} fields where the header has {nfields}",
+                "every row needs one value per column; repair or remove that row",
+                file=path, line=n,
+            )
+        for i in used:
+            cell = cells[i].strip().strip('"')
+            try:
+                v = float(cell)
+            except ValueError:
+                what = "is empty" if cell == "" else f"is not a number: {cell!r}"
+                raise InputError(
+                    what,
+                    "repair or remove that row (gyrolab never interpolates silently)",
+                    file=path, line=n, column=cols.raw[i],
+                ) from None
+            if not math.isfinite(v):
+                raise InputError(
+                    f"is {cell!r}",
+                    "repair or remove that row (gyrolab never interpolates silently)",
+                    file=path, line=n, column=cols.raw[i],
+                )
+
+
+def _parquet_file(path, source=None):
+    """The pyarrow ParquetFile of `path`, read through `source` (its one open) when given."""
+    import pyarrow.parquet as pq
+
+    try:
+        return pq.ParquetFile(source.raw if source is not None else path)
+    except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ... on a bad file
+        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+            raise
+        raise InputError(
+            f"is not a readable Parquet file ({type(exc).__name__}: {exc})",
+            "check that it was written completely, or give it the suffix of its real format",
+            file=path,
+        ) from None
 
 
 def _damaged_gzip(path, exc):
@@ -845,248 +1295,6 @@ def _scaled(frame, i, factor):
     if mul != 1.0:
         arr *= mul
     return arr
-
-
-def _load_csv(plan, dtypes):
-    """Read the used columns of a text table with `dtypes`; {index: ndarray} and a line locator."""
-    path, delim, skip, used, cols, t_idx = plan.path, plan.delimiter, plan.skip, plan.used, plan.columns, plan.time_index
-    line_of = plan.line_locator()
-    # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
-    # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
-    try:
-        df = pd.read_csv(
-            path,
-            sep=r"\s+" if delim == " " else delim,
-            header=None,
-            skiprows=skip,
-            usecols=sorted(used),
-            dtype=dtypes,
-            engine="c",
-            skip_blank_lines=True,
-            compression="infer",
-        )
-    except (ValueError, pd.errors.ParserError) as exc:
-        _scan_for_bad_cell(path, delim, skip, used, cols)
-        if dtypes.get(t_idx) is np.int64:  # stamps with decimals: read them as float64 instead
-            return _load_csv(plan, {**dtypes, t_idx: np.float64})
-        raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
-    except pd.errors.EmptyDataError:
-        raise InputError("has a header but no samples", "give a log with samples", file=path) from None
-    # pandas drops surplus fields silently (with usecols, which keeps its memory to the columns
-    # read), so the rows' field counts are checked too. After reading, not before: freeing the
-    # scan's buffers first would raise glibc's mmap threshold and with it pandas' peak memory.
-    digest = hashlib.sha256()
-    if _ragged(path, delim, skip, len(cols.raw), digest=digest):
-        _scan_for_bad_cell(path, delim, skip, used, cols)
-    line_of.sha256 = None if delim == " " else digest.hexdigest()  # read and hashed in one pass
-    frame = {i: df[i].to_numpy() for i in sorted(used)}
-    del df
-    for i, arr in frame.items():
-        if arr.dtype.kind in "iuf" and not arr.flags.writeable:
-            # pandas hands out read-only views of its blocks; with the DataFrame gone these arrays are
-            # their blocks' only users, so they may be written (scaled in place) instead of copied.
-            try:
-                arr.flags.writeable = True
-            except ValueError:
-                frame[i] = np.array(arr, copy=True)
-    for i in sorted(used):
-        arr = frame[i]
-        if arr.dtype.kind not in "iuf":
-            _scan_for_bad_cell(path, delim, skip, [i], cols)
-            raise InputError("is not numeric", "check its cells", file=path, column=cols.raw[i])
-        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-            _scan_for_bad_cell(path, delim, skip, used, cols)
-            row = int(np.flatnonzero(~np.isfinite(arr))[0])
-            raise InputError(
-                "has an empty, NaN or infinite cell",
-                "repair or remove that row (gyrolab never interpolates silently)",
-                file=path, line=line_of(row), column=cols.raw[i],
-            )
-    return frame, line_of
-
-
-class _Hashing:
-    """A binary file that feeds every byte read through it to a hashlib digest (read, readinto, readline)."""
-
-    def __init__(self, raw, digest):
-        self.raw = raw
-        self.digest = digest
-
-    def _seen(self, data):
-        if self.digest is not None:
-            self.digest.update(data)
-        return data
-
-    def read(self, n=-1):
-        return self._seen(self.raw.read(n))
-
-    def readline(self, limit=-1):
-        return self._seen(self.raw.readline(limit))
-
-    def readinto(self, b):
-        n = self.raw.readinto(b)
-        if n:
-            self._seen(memoryview(b)[:n])
-        return n
-
-    def drain(self):
-        """Read (and hash) what is left of the file."""
-        while self.read(1 << 22):
-            pass
-
-
-def _ragged(path, delim, skip, nfields, chunk_bytes=1 << 22, digest=None):
-    """Whether a non-blank line after the first `skip` has other than `nfields` fields.
-
-    pandas drops surplus fields silently when it is given ``usecols``, so the
-    rows are checked here: per 4 MB chunk of the file, the delimiter bytes and
-    the newlines are counted (numpy, about 0.5 s per GB); only a chunk whose
-    counts do not add up is checked line by line. A row short of fields is
-    caught here too, or, if a surplus row in the same chunk cancels it out,
-    by the empty cell pandas gives it (when that column is read).
-    Whitespace-delimited tables are not checked (pandas splits them itself).
-    Quoted fields holding the delimiter would be reported as ragged rows.
-    `digest` (a hashlib object), when given, is fed the file's bytes as they
-    are read (the compressed bytes of a ``.gz``), so that the file is read and
-    hashed in one pass; when the check returns False the whole file was fed.
-    """
-    if delim == " ":
-        return False
-    code = delim.encode()[0]
-    expected = nfields - 1
-    buf = bytearray(chunk_bytes)
-    scratch = np.empty(chunk_bytes, dtype=bool)
-    with open(path, "rb") as raw:
-        hashing = _Hashing(raw, digest)
-        f = gzip.GzipFile(fileobj=hashing, mode="rb") if path.suffix.lower() == ".gz" else hashing
-        try:
-            ragged = _ragged_scan(f, skip, buf, scratch, code, expected)
-        finally:
-            if f is not hashing:
-                f.close()
-        if not ragged:
-            hashing.drain()  # a gzip member's trailer, or bytes after it
-        return ragged
-
-
-def _ragged_scan(f, skip, buf, scratch, code, expected):
-    """The chunk loop of :func:`_ragged` on an open stream."""
-    have = 0  # bytes of an unfinished line carried to the front of buf
-    for _ in range(skip):
-        f.readline()
-    while True:
-        got = f.readinto(memoryview(buf)[have:])
-        total = have + got
-        if total == 0:
-            return False
-        end = total if got == 0 else buf.rfind(b"\n", 0, total) + 1
-        if end == 0:  # one line longer than the buffer: grow it
-            buf.extend(bytes(len(buf)))
-            scratch = np.empty(len(buf), dtype=bool)
-            have = total
-            continue
-        arr = np.frombuffer(buf, dtype=np.uint8, count=end)
-        eq = scratch[:end]
-        lines = int(np.count_nonzero(np.equal(arr, 10, out=eq)))
-        if buf[end - 1] != 10:
-            lines += 1  # the last line, without a newline
-        delims = int(np.count_nonzero(np.equal(arr, code, out=eq)))
-        if delims != expected * lines and _ragged_lines(bytes(buf[:end]), code, expected):
-            return True
-        del arr
-        if got == 0:
-            return False
-        buf[: total - end] = buf[end:total]
-        have = total - end
-
-
-def _ragged_lines(region, code, expected):
-    """Line-by-line check of one chunk of whole lines (vectorised)."""
-    arr = np.frombuffer(region, dtype=np.uint8)
-    nl = np.flatnonzero(arr == 10)
-    if nl.size == 0 or nl[-1] != arr.size - 1:
-        nl = np.append(nl, arr.size)
-    dl = np.flatnonzero(arr == code)
-    counts = np.diff(np.searchsorted(dl, nl), prepend=0)
-    starts = np.concatenate([[0], nl[:-1] + 1])
-    for k in np.flatnonzero(counts != expected):
-        if region[starts[k]: nl[k]].strip():
-            return True
-    return False
-
-
-class _CsvLines:
-    """Maps a data row index to its 1-based line in the file (scans only when asked).
-
-    ``sha256`` is the file's digest when the ragged-row check read it whole (else None).
-    """
-
-    def __init__(self, path, skip):
-        self.path = path
-        self.skip = skip
-        self.sha256 = None
-
-    def __call__(self, row):
-        k = -1
-        with _open_text(self.path) as f:
-            for n, line in enumerate(f, 1):
-                if n <= self.skip or not line.strip():
-                    continue
-                k += 1
-                if k == row:
-                    return n
-        return None
-
-
-def _scan_for_bad_cell(path, delim, skip, used, cols):
-    """Find the first bad row/cell of the used columns and raise an InputError naming it."""
-    nfields = len(cols.raw)
-    with _open_text(path) as f:
-        for n, raw in enumerate(f, 1):
-            if n <= skip:
-                continue
-            line = raw.decode("utf-8", errors="replace").rstrip("\r\n")
-            if not line.strip():
-                continue
-            cells = _split(line, delim)
-            if len(cells) != nfields:
-                raise InputError(
-                    f"has {len(cells)} fields where the header has {nfields}",
-                    "every row needs one value per column; repair or remove that row",
-                    file=path, line=n,
-                )
-            for i in used:
-                cell = cells[i].strip().strip('"')
-                try:
-                    v = float(cell)
-                except ValueError:
-                    what = "is empty" if cell == "" else f"is not a number: {cell!r}"
-                    raise InputError(
-                        what,
-                        "repair or remove that row (gyrolab never interpolates silently)",
-                        file=path, line=n, column=cols.raw[i],
-                    ) from None
-                if not math.isfinite(v):
-                    raise InputError(
-                        f"is {cell!r}",
-                        "repair or remove that row (gyrolab never interpolates silently)",
-                        file=path, line=n, column=cols.raw[i],
-                    )
-
-
-def _parquet_file(path):
-    import pyarrow.parquet as pq
-
-    try:
-        return pq.ParquetFile(path)
-    except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ... on a bad file
-        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
-            raise
-        raise InputError(
-            f"is not a readable Parquet file ({type(exc).__name__}: {exc})",
-            "check that it was written completely, or give it the suffix of its real format",
-            file=path,
-        ) from None
 
 
 def _load_parquet(path, pq, used, cols, t_idx):
