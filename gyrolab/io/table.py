@@ -1035,36 +1035,54 @@ class _RowCheck:
         self.done = 0  # lines (after the skipped ones) counted so far
         self.bad = None
         self.blanks = [] if self.code is not None and self.expected > 0 else None
+        self.scratch = np.empty(0, dtype=bool)
 
     def feed(self, data):
-        """Count the lines of `data` (bytes), continuing those of the previous call."""
+        """Count the lines of `data` (bytes; empty at the end of the file), continuing those of the previous call."""
         if self.code is None or self.bad is not None:
             return
         if not data:  # end of file: the last line, without its newline
             tail, self.carry = self.carry, b""
             if tail:
-                self._block(tail)
+                self._block(tail, 0, len(tail))
             return
-        buf = self.carry + data if self.carry else data
         start = 0
-        while self.skip:
+        if self.skip or self.carry:
+            # the skipped lines, then the line begun in the previous call: short, joined to their ends
+            buf = self.carry + data
+            while self.skip:
+                nl = buf.find(b"\n", start)
+                if nl < 0:
+                    self.carry = buf[start:]
+                    return
+                start = nl + 1
+                self.skip -= 1
             nl = buf.find(b"\n", start)
             if nl < 0:
                 self.carry = buf[start:]
                 return
-            start = nl + 1
-            self.skip -= 1
-        end = buf.rfind(b"\n", start) + 1
-        if end == 0 or end <= start:
-            self.carry = buf[start:]
+            if start < len(self.carry):
+                self._block(buf, start, nl + 1)
+                start = nl + 1
+            start -= len(self.carry)  # back to an offset in data
+            self.carry = b""
+        end = data.rfind(b"\n", start) + 1
+        if end <= start:
+            self.carry = data[start:]
             return
-        self.carry = buf[end:]
-        self._block(buf[start:end] if start or end != len(buf) else buf)
+        self.carry = data[end:]
+        self._block(data, start, end)
 
-    def _block(self, region):
-        lines = region.count(b"\n") + (not region.endswith(b"\n"))
-        if region.count(self.code) != self.expected * lines:
-            self._lines(region)
+    def _block(self, buf, start, end):
+        """Check the whole lines ``buf[start:end]`` (the last may lack its newline only at the end of the file)."""
+        # numpy, into one reused scratch array: ten times bytes.count's speed, no copy of the block
+        if self.scratch.size < end - start:
+            self.scratch = np.empty(end - start, dtype=bool)
+        arr = np.frombuffer(buf, dtype=np.uint8, count=end - start, offset=start)
+        eq = self.scratch[: arr.size]
+        lines = int(np.count_nonzero(np.equal(arr, 10, out=eq))) + (buf[end - 1] != 10)
+        if int(np.count_nonzero(np.equal(arr, self.code[0], out=eq))) != self.expected * lines:
+            self._lines(bytes(buf[start:end]))
         self.done += lines
 
     def _lines(self, region):
