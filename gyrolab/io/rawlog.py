@@ -42,6 +42,7 @@ The sensor constants the meta file records (:class:`gyrolab.model.GyroSpec`,
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -57,7 +58,7 @@ from ..errors import GyrolabError, InputError
 from ..model import ADXL345, MPU3050, MPU3050_THERMOMETER, Thermometer, sample_period_us
 from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
-from .imulog import ImuLog, file_sha256
+from .imulog import ImuLog
 
 __all__ = [
     "FORMAT_ID",
@@ -443,13 +444,14 @@ def _check_int16(values, names, file):
 
 
 def _read_table(path, expected, *, integer):
+    """(names, values, SHA-256 of the bytes parsed): the file opened and read once."""
     file = path
     with open(path, "rb") as handle:
         raw = handle.read()
     lines = _split_lines(_decode(raw, file), file)
     names = _parse_header(lines[0], expected, file)
     values = _parse_body(lines, names, file, integer=integer)
-    return names, values
+    return names, values, hashlib.sha256(raw).hexdigest()
 
 
 # --------------------------------------------------------------------- reading
@@ -464,15 +466,34 @@ def _stem_of(path):
     return path
 
 
+#: The last meta file :func:`is_raw_meta` read whole, {str(path): (its stat signature, its bytes)}, so that
+#: detecting a raw log and reading it open the meta file once.
+_META_READ = {}
+_META_CACHED_BYTES = 1 << 20
+
+
+def _signature(st):
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _meta_bytes(path):
+    """The bytes of the meta file: those :func:`is_raw_meta` read, if the file is unchanged since, else read now."""
+    hit = _META_READ.pop(str(path), None)
+    if hit is not None and hit[0] == _signature(os.stat(path)):
+        return hit[1]
+    with open(path, "rb") as handle:
+        return handle.read()
+
+
 def _read_meta(path):
+    """(the meta file's JSON, SHA-256 of its bytes)."""
     if not path.is_file():
         raise InputError(
             "the meta file is missing",
             "every raw log needs its <stem>.meta.json beside the <stem>.csv",
             file=path,
         )
-    with open(path, "rb") as handle:
-        raw = handle.read()
+    raw = _meta_bytes(path)
     try:
         meta = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
@@ -481,7 +502,7 @@ def _read_meta(path):
         raise InputError(
             f"not valid JSON ({exc.msg})", "fix the JSON syntax", file=path, line=exc.lineno, column=exc.colno
         ) from None
-    return meta
+    return meta, hashlib.sha256(raw).hexdigest()
 
 
 def is_raw_meta(path):
@@ -502,10 +523,14 @@ def is_raw_meta(path):
     """
     try:
         with open(path, "rb") as f:
-            head = f.read(1 << 20)
+            st = os.fstat(f.fileno())
+            head = f.read(_META_CACHED_BYTES + 1)
     except OSError:
         return True  # unreadable: the raw-log reader says why
-    return FORMAT_ID.split("/")[0].encode() in head
+    _META_READ.clear()
+    if len(head) <= _META_CACHED_BYTES:  # the whole file: kept for read_raw_log, which then need not open it again
+        _META_READ[str(path)] = (_signature(st), head)
+    return FORMAT_ID.split("/")[0].encode() in head[:_META_CACHED_BYTES]
 
 
 def meta_path(path):
@@ -578,16 +603,16 @@ def read_raw_log(path, *, sample_rate=None, time_column=None):
             f"give the path of an existing <stem>.csv or its stem (looked for {csv_path.name})",
             file=csv_path,
         )
-    meta = _read_meta(meta_file)
+    meta, meta_sha = _read_meta(meta_file)
     fmt = _check_meta(meta, meta_file)
 
-    names, values = _read_table(csv_path, COLUMNS, integer=True)
+    names, values, csv_sha = _read_table(csv_path, COLUMNS, integer=True)
     _check_int16(values, names, csv_path)
     t_us = values[:, names.index("t_us")]
     _check_time(t_us, fmt.period_us, csv_path)
 
     reference = None
-    read = [csv_path, meta_file]
+    files = {csv_path.name: csv_sha, meta_file.name: meta_sha}  # each file's hash from the bytes parsed
     if fmt.has_reference:
         if not ref_path.is_file():
             raise InputError(
@@ -595,8 +620,7 @@ def read_raw_log(path, *, sample_rate=None, time_column=None):
                 f"the meta file announces a reference; put {ref_path.name} beside the log",
                 file=ref_path,
             )
-        reference = _read_reference(ref_path, t_us)
-        read.append(ref_path)
+        reference, files[ref_path.name] = _read_reference(ref_path, t_us)
     elif ref_path.exists():
         raise InputError(
             "a reference file lies beside a log whose meta file has \"reference\": null",
@@ -640,7 +664,6 @@ def read_raw_log(path, *, sample_rate=None, time_column=None):
             dt=fmt.dt, sample_rate=1.0 / fmt.dt, jitter_std=0.0, jitter_max=0.0,
         )
         inferred.update(time_column="t_us", time_unit="us", time_source="time column")
-    files = {p.name: file_sha256(p) for p in read}
     return ImuLog(
         path=csv_path, format="gyrolab-raw-log", sha256=files[csv_path.name], gyro=gyro, accel=accel,
         timestamps=stamps, timing=timing, temperature=fmt.thermometer.to_celsius(column("temp")),
@@ -649,7 +672,7 @@ def read_raw_log(path, *, sample_rate=None, time_column=None):
 
 
 def _read_reference(path, t_us):
-    names, values = _read_table(path, REFERENCE_COLUMNS, integer=False)
+    names, values, sha = _read_table(path, REFERENCE_COLUMNS, integer=False)
     ref_t = values[:, names.index("t_us")]
     rate = values[:, names.index("commanded_rate_dps")]
     if not np.isfinite(rate).all():
@@ -674,7 +697,7 @@ def _read_reference(path, t_us):
             line=row + 2,
             column="t_us",
         )
-    return rate
+    return rate, sha
 
 
 # --------------------------------------------------------------------- writing
