@@ -39,7 +39,7 @@ import numpy as np
 
 from . import paths
 from .errors import GyrolabError, InputError
-from .outputs import OutputFolder, build_lock, check_output_folder
+from .outputs import MANIFEST, OutputFolder, build_lock, check_output_folder
 from .paths import resolve
 
 # papermill, nbformat and nbconvert are imported inside the functions that execute or render
@@ -55,6 +55,7 @@ __all__ = [
     "Tuning",
     "tuning_values_path",
     "run_notebook",
+    "old_report_folder",
     "build_index",
     "build",
     "NotebookFailed",
@@ -481,6 +482,10 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     # this run and swapped in as one set (gyrolab.outputs): only files gyrolab wrote there are replaced.
     with build_lock(out_dir, what=f"the notebook {name}"), \
             OutputFolder(out_dir, writer=f"gyrolab report {name}", inputs=inputs, adopt=_notebook_folder(name)) as tx:
+        if not (out_dir / MANIFEST).exists() and not (out_dir / f"{name}.values.json").exists() \
+                and old_report_folder(out_dir, name):
+            _say(f"note: {_shown(out_dir)}: a report folder from before manifests, without {name}.values.json, "
+                 "recognised as gyrolab's by its files: rebuilt")
         staging = tx.staging
         params = dict(parameters or {})
         params["out_dir"] = str(staging)
@@ -517,11 +522,84 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
 
 
 def _notebook_folder(name):
-    """The adopt test of :class:`gyrolab.outputs.OutputFolder` for a report folder from before manifests."""
+    """The adopt test of :class:`gyrolab.outputs.OutputFolder` for a report folder from before manifests.
+
+    A folder with no manifest is gyrolab's when it holds the notebook's
+    values file, or (a run that stopped before writing it, or an older
+    gyrolab) when :func:`old_report_folder` recognises every file in it.
+    """
     def adopt(folder):
         values = Path(folder) / f"{name}.values.json"
-        return values.is_file() and not values.is_symlink()
+        return (values.is_file() and not values.is_symlink()) or old_report_folder(folder, name)
     return adopt
+
+
+def old_report_folder(folder, name):
+    """Whether `folder` is demonstrably a report folder of notebook `name` that gyrolab wrote before manifests.
+
+    It is when it holds the executed notebook ``<name>.ipynb`` (a cell tagged
+    ``injected-parameters`` setting ``out_dir``: papermill ran it for
+    gyrolab) and every other file is one the report writes, recognised by its
+    content: each ``.png`` is embedded in that notebook's outputs (the figures
+    are displayed from the bytes saved), each ``.svg`` is a figure's vector
+    twin (an SVG beside such a PNG), ``<name>.html`` is the notebook's
+    rendering (it embeds the same figures, or is a JupyterLab page when there
+    are none), ``<name>.values.json`` is JSON and ``tuning_allan.csv`` has the
+    tuning node's header. Any other file, a link, a hard-linked file or a
+    sub-folder (gyrolab's own staging folders and lock aside) makes the folder
+    not demonstrably gyrolab's: then nothing in it is replaced
+    (:func:`gyrolab.outputs.check_output_folder` refuses, in one line).
+
+    Parameters
+    ----------
+    folder : str or Path
+    name : str
+        The notebook's output name (``fig3``, ``tuning``, ...).
+
+    Returns
+    -------
+    bool
+    """
+    import base64
+
+    folder = Path(folder)
+    try:
+        entries = [e for e in os.scandir(folder) if not e.name.startswith(".gyrolab-")]
+        if not all(e.is_file(follow_symlinks=False) and e.stat(follow_symlinks=False).st_nlink == 1 for e in entries):
+            return False
+        files = {e.name for e in entries}
+        if f"{name}.ipynb" not in files:
+            return False
+        nb = json.loads((folder / f"{name}.ipynb").read_text(encoding="utf-8"))
+        cells = nb.get("cells", []) if isinstance(nb, dict) else []
+        if not any("injected-parameters" in (c.get("metadata", {}).get("tags") or [])
+                   and "out_dir" in "".join(c.get("source", "")) for c in cells if isinstance(c, dict)):
+            return False
+        images = {"".join(data).replace("\n", "") for c in cells if isinstance(c, dict)
+                  for o in c.get("outputs", []) or [] if isinstance(o, dict)
+                  for data in [(o.get("data") or {}).get("image/png")] if data}
+        pngs = {f for f in files if f.endswith(".png")}
+        for f in pngs:
+            if base64.b64encode((folder / f).read_bytes()).decode() not in images:
+                return False
+        for f in files - pngs - {f"{name}.ipynb"}:
+            head = (folder / f).read_bytes()[: 1 << 16]
+            if f.endswith(".svg"):
+                ok = f[:-4] + ".png" in pngs and b"<svg" in head
+            elif f == f"{name}.html":
+                ok = head.lstrip().lower().startswith(b"<!doctype html") and (
+                    any(i[:200].encode() in (folder / f).read_bytes() for i in images) or b"jp-Notebook" in head)
+            elif f == f"{name}.values.json":
+                ok = isinstance(json.loads((folder / f).read_text(encoding="utf-8")), dict)
+            elif f == "tuning_allan.csv":
+                ok = head.split(b"\n", 1)[0].decode("ascii", "replace").strip() == ",".join(_ALLAN_COLUMNS)
+            else:
+                ok = False
+            if not ok:
+                return False
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return True
 
 
 def _keep_failed(executed, failed):

@@ -417,6 +417,63 @@ def test_two_concurrent_builds_end_with_a_complete_report(tmp_path):
     _report_is_complete(out)
 
 
+FIGURE_BODY = """
+from matplotlib.figure import Figure
+from gyrolab.report import save_values, show_figure
+fig = Figure(figsize=(2, 1.5))
+fig.add_subplot().plot([0, 1], [1, 0])
+show_figure(fig, out_dir, "tiny_curve")
+save_values(out_dir, "tiny", {"title": "Tiny", "quoted": {"answer": 42}, "figures": ["tiny_curve"]})
+"""
+
+
+def _old_report_folder(tmp_path):
+    """A notebook folder as a gyrolab before manifests left it: no manifest, and (a run stopped short) no values file."""
+    from gyrolab.report import run_notebook
+
+    nb = _tiny_notebook(tmp_path / "tiny.ipynb", body=FIGURE_BODY)
+    out = tmp_path / "report" / "tiny"
+    run_notebook(nb, out, progress=False)
+    (out / MANIFEST).unlink()
+    (out / "tiny.values.json").unlink()
+    assert sorted(os.listdir(out)) == [".gyrolab-build.lock", "tiny.html", "tiny.ipynb", "tiny_curve.png",
+                                       "tiny_curve.svg"]
+    return nb, out
+
+
+@pytest.mark.notebook
+def test_an_old_report_folder_without_its_values_file_is_rebuilt_with_a_note(tmp_path, capsys):
+    """Before, refused until `make clean`; its files are all recognisably gyrolab's, so it is rebuilt."""
+    from gyrolab.report import old_report_folder, run_notebook
+
+    nb, out = _old_report_folder(tmp_path)
+    assert old_report_folder(out, "tiny")
+    run_notebook(nb, out, progress=False)
+    line = _one_line(capsys.readouterr().err)
+    assert "note:" in line and "before manifests" in line and "rebuilt" in line
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert sorted(manifest["files"]) == ["tiny.html", "tiny.ipynb", "tiny.values.json", "tiny_curve.png",
+                                         "tiny_curve.svg"]
+    assert _leftovers(out) == []
+
+
+@pytest.mark.notebook
+@pytest.mark.parametrize("foreign", ["notes.txt", "tiny_mine.png", "tiny.html"])
+def test_an_old_report_folder_with_a_foreign_file_is_not_adopted(tmp_path, foreign):
+    """A file gyrolab does not recognise as its own (a user's note, a hand-made figure, a page of the user's
+    under the report's name) makes the old folder not demonstrably gyrolab's: refused, nothing deleted."""
+    from gyrolab.report import old_report_folder, run_notebook
+
+    nb, out = _old_report_folder(tmp_path)
+    (out / foreign).write_bytes(b"\x89PNG\r\n\x1a\nmine" if foreign.endswith(".png") else b"<p>mine</p>\n")
+    before = _snapshot(out)
+    assert not old_report_folder(out, "tiny")
+    with pytest.raises(OutputError, match=r"tiny\.(html|ipynb)"):
+        run_notebook(nb, out, progress=False)
+    assert _snapshot(out) == before
+    assert _leftovers(out) == []
+
+
 def test_the_index_refuses_while_a_values_file_is_missing(tmp_path):
     from gyrolab.report import build_index, save_values
 
