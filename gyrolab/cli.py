@@ -38,7 +38,7 @@ from pathlib import Path
 from . import __version__
 from ._validate import positive
 from .errors import GyrolabError
-from .outputs import deferred_signals
+from .outputs import committed_folders, deferred_signals
 from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from .units import DEFAULT_TERMS, convert_term
 
@@ -710,6 +710,7 @@ def main(argv=None):
     """
     parser = build_parser()
     signals = _Signals()
+    committed_before = len(committed_folders())
     try:
         args = parser.parse_args(argv)
         if args.command is None:
@@ -722,7 +723,10 @@ def main(argv=None):
             # so an interrupt anywhere leaves the previous outputs whole. An interrupt inside an import
             # or a numba kernel can surface as another exception (SystemError, ImportError): the signal
             # received decides, not the exception's type.
-            _error("interrupted; previous outputs kept")
+            done = committed_folders()[committed_before:]
+            # an interrupt held back while a set was swapped in lands after it: that set is the new one
+            _error("interrupted; previous outputs kept" + (
+                f", except in {', '.join(map(str, done))}, whose new set was complete already" if done else ""))
             return 128 + int(signals.received[0] if signals.received else signal.SIGINT)
         if isinstance(exc, GyrolabError):
             # a library error naming its parameters says them as this command's flags

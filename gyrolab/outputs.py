@@ -42,7 +42,7 @@ from pathlib import Path
 from .errors import GyrolabError
 
 __all__ = ["LOCK_FILE", "MANIFEST", "OutputError", "OutputFolder", "build_lock", "check_output_folder", "sha256_file",
-           "deferred_signals"]
+           "deferred_signals", "committed_folders"]
 
 #: The manifest of the files gyrolab wrote in an output folder.
 MANIFEST = ".gyrolab-manifest.json"
@@ -50,6 +50,7 @@ MANIFEST = ".gyrolab-manifest.json"
 LOCK_FILE = ".gyrolab-build.lock"
 _FORMAT = "gyrolab-outputs/1"
 _STAGING_PREFIX = ".gyrolab-staging-"
+_COMMITTED = []  # the folders whose set this process swapped in, in order (committed_folders)
 _DEFERRED = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
 
 
@@ -79,6 +80,20 @@ def deferred_signals():
             signal.signal(sig, signal.SIG_DFL if handler is None else handler)
         if caught:
             signal.raise_signal(caught[0])
+
+
+def committed_folders():
+    """The output folders whose new set this process has swapped in so far, in order (a copy).
+
+    An interrupt held back during a swap (:func:`deferred_signals`) is
+    delivered after it: then the folder holds the new set, complete, and a
+    command that says what an interrupt left can tell so from this list.
+
+    Returns
+    -------
+    list of Path
+    """
+    return list(_COMMITTED)
 
 
 @contextlib.contextmanager
@@ -460,6 +475,7 @@ class OutputFolder:
                 _prune_empty(self.folder, Path(rel).parent)
             os.replace(final_tmp, self.folder / MANIFEST)
             shutil.rmtree(self.staging, ignore_errors=True)
+            _COMMITTED.append(self.folder)  # before a signal held back is delivered: the new set is complete
         self.staging = None
         self.written = [self.folder / rel for rel in names]
         return self.written

@@ -230,42 +230,147 @@ def _cli(*args, **kwargs):
     return subprocess.Popen([sys.executable, "-m", "gyrolab.cli", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kwargs)
 
-@pytest.mark.parametrize("delay", [1.0, 2.0, 3.5])
-def test_sigint_at_several_moments(tmp_path, delay):
-    """SIGINT while reading, analysing or writing: exit 130 and one line, or a finished run; never a mix.
+def _gyrolab(*args):
+    """The ``gyrolab`` command as a user runs it: the console script (make venv), else ``python -m gyrolab``."""
+    script = Path(sys.executable).with_name("gyrolab")
+    cmd = [str(script)] if script.is_file() else [sys.executable, "-m", "gyrolab"]
+    return subprocess.Popen([*cmd, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
-    Not earlier than 1 s: before cli.main runs (the interpreter importing numpy) Python's own
-    KeyboardInterrupt, with its traceback, is all there is.
+
+# Moments in the run of `gyrolab characterize`, each told by what the kernel shows of the process
+# (/proc), not by a time since it started: on a loaded machine the interpreter alone can take a
+# second to start, and a fixed sleep then hit another moment than the one meant (the former test,
+# with sleeps of 1-3.5 s, once saw the signal land before any handler of gyrolab's: see below).
+def _handler_installed(pid, seen):
+    # gyrolab.__main__ catches SIGTERM as well as SIGINT; the interpreter alone catches only SIGINT
+    status = Path(f"/proc/{pid}/status").read_text()
+    caught = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), 16)
+    return bool(caught & (1 << (signal.SIGTERM - 1)))
+
+
+def _importing_numpy(pid, seen):
+    return "_multiarray_umath" in Path(f"/proc/{pid}/maps").read_text()
+
+
+def _log_open(pid, seen):
+    names = {os.path.basename(os.readlink(f"/proc/{pid}/fd/{fd}")) for fd in _fds(pid)}
+    return "log2.csv" in names
+
+
+def _analysing(pid, seen):
+    # the log was open (read) and is closed again: the analysis runs, nothing is written yet
+    seen["read"] = seen.get("read", False) or _log_open(pid, seen)
+    return seen["read"] and not _log_open(pid, seen)
+
+
+def _fds(pid):
+    out = []
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            os.readlink(f"/proc/{pid}/fd/{fd}")
+            out.append(fd)
+        except OSError:
+            pass
+    return out
+
+
+MOMENTS = {
+    # (what must have happened, then how long to wait [s])
+    "start-up +0.05 s": (_handler_installed, 0.05),
+    "start-up +0.3 s": (_handler_installed, 0.3),
+    "start-up +1 s": (_handler_installed, 1.0),
+    "importing numpy": (_importing_numpy, 0.0),
+    "reading the log": (_log_open, 0.0),
+    "mid-computation": (_analysing, 0.0),
+}
+
+
+def _wait_for(proc, moment, timeout=120.0):
+    """Poll /proc until `moment` (a MOMENTS test) holds; False if the process ended first."""
+    seen = {}
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            return False
+        try:
+            if moment(proc.pid, seen):
+                return True
+        except (OSError, StopIteration):  # the process is ending, or /proc not yet filled in
+            pass
+        time.sleep(0.001)
+    raise AssertionError(f"{moment.__name__} not seen in {timeout} s")
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="the moments are read from Linux's /proc")
+@pytest.mark.parametrize("moment", list(MOMENTS))
+def test_sigint_at_any_moment_ends_with_one_line_and_130(tmp_path, capsys, moment):
+    """SIGINT from the first statement of gyrolab on: exit 130, one line, the previous outputs intact.
+
+    The moments are told by /proc, so that a loaded machine cannot shift them. Before gyrolab's
+    first statement the interpreter itself is starting (its `site` import, ~0.1 s here), which no
+    program can change: there a signal kills the process silently (a shell shows status 130) or
+    with the interpreter's traceback. From the handler on (gyrolab.__main__, before numpy, pandas
+    and numba are imported) every moment is gyrolab's. The run can finish before the signal lands
+    (a fast machine, a late moment): then it exits 0 with the new set complete, never a mix.
     """
+    test, delay = MOMENTS[moment]
     log = _log(tmp_path / "log.csv", n=20000)
     out = tmp_path / "out"
-    first = _cli("characterize", log, "--out", out, "--no-plot", "-q")
-    assert first.wait(timeout=120) == 0, first.stderr.read()
+    status, _, err = _run(["characterize", log, "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 0, err
     before = _snapshot(out)
-    log2 = _log(tmp_path / "log2.csv", n=20000, seed=SEED + 5)
-    proc = _cli("characterize", log2, "--out", out, "--no-plot", "-q")
-    time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    after = _snapshot(out)
+    log2 = _log(tmp_path / "log2.csv", n=200000, seed=SEED + 5)
+    proc = _gyrolab("characterize", log2, "--out", out, "--no-plot", "-q")
+    try:
+        reached = _wait_for(proc, test)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "Traceback" not in err
     if proc.returncode == 130:
         assert _one_line(err) == "gyrolab: error: interrupted; previous outputs kept"
-        assert after == before
-    elif after == before:
-        # on a loaded machine the signal can land before the interpreter has set up its handlers:
-        # the process dies at once, with no output, and the previous set is whole
-        assert proc.returncode == -signal.SIGINT and err == "", err
+        assert _snapshot(out) == before
     else:
-        # it finished first: exit 0, or killed by the signal after main() returned (the interpreter's
-        # own SIGINT handling on the way out, no traceback); either way the new set, complete
-        assert proc.returncode in (0, -signal.SIGINT), err
-        assert "Traceback" not in err
+        # finished before the signal landed (only a late moment on a fast machine can): the new set,
+        # complete, and the interrupt ignored after it
+        assert reached and delay >= 1.0, f"{moment}: exit {proc.returncode}, {err!r}"
+        assert proc.returncode == 0 and err == "", err
         doc = json.loads((out / "characterization.json").read_text())
         assert doc["input"]["name"] == "log2.csv"
-        assert set(after) == set(before)
         manifest = json.loads((out / MANIFEST).read_text())
-        assert all(entry["sha256"] == file_sha256(out / name) for name, entry in manifest["files"].items())
+        assert all(entry["sha256"] == hashlib.sha256((out / name).read_bytes()).hexdigest()
+                   for name, entry in manifest["files"].items())
     assert _leftovers(out) == []
+
+
+def test_an_interrupt_held_back_during_the_swap_says_the_new_set_is_complete(tmp_path, capsys, monkeypatch):
+    """A SIGINT that lands while the set is swapped in is delivered after the swap: exit 130, and the line
+    does not claim the previous outputs were kept (the folder holds the new set, complete)."""
+    log = _log(tmp_path / "log.csv")
+    out = tmp_path / "out"
+    status, _, err = _run(["characterize", log, "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 0, err
+    real_replace = os.replace
+    sent = []
+
+    def replace(src, dst):
+        real_replace(src, dst)
+        if not sent and Path(dst).name == MANIFEST:  # the journal: the first rename of the swap
+            sent.append(dst)
+            signal.raise_signal(signal.SIGINT)  # held back by deferred_signals until the swap is done
+
+    monkeypatch.setattr(outputs.os, "replace", replace)
+    log2 = _log(tmp_path / "log2.csv", seed=SEED + 1)
+    status, _, err = _run(["characterize", log2, "--out", out, "--no-plot", "-q"], capsys)
+    assert status == 130 and sent
+    line = _one_line(err)
+    assert line.startswith("gyrolab: error: interrupted; previous outputs kept, except in ") and str(out) in line
+    assert json.loads((out / "characterization.json").read_text())["input"]["name"] == "log2.csv"
+    assert _leftovers(out) == []
+
 
 # ---------------------------------------------------------------------------
 # a full disk (a real one: a 1 MiB tmpfs)
