@@ -7,7 +7,11 @@ ROS 2 and MCAP writers) and reading them back through ``read_imu_log``.
 
 from __future__ import annotations
 
+import collections
+import gzip
 import hashlib
+import os
+import sys
 
 import numpy as np
 import pandas as pd
@@ -327,3 +331,126 @@ def test_file_sha256_of_a_folder_is_its_manifest_hash(tmp_path):
         f"{hashlib.sha256(data).hexdigest()}  {name}\n" for name, data in (("a.txt", b"alpha"), ("b.txt", b"beta"))
     )
     assert file_sha256(tmp_path / "d") == hashlib.sha256(manifest.encode()).hexdigest()
+
+
+# ---------------------------------------------------------------------------
+# each input opened once: read, row-checked and hashed in one pass (issue 10)
+
+_OPENS = None  # while a test counts: the paths opened (audit events "open": open(), io.open, os.open)
+
+
+def _audit(event, args):
+    if event == "open" and _OPENS is not None and isinstance(args[0], (str, bytes, os.PathLike)):
+        _OPENS.append(os.path.realpath(os.fsdecode(args[0])))
+
+
+sys.addaudithook(_audit)  # a hook cannot be removed: it counts only while _OPENS is a list
+
+
+def _opens_while(fn):
+    """(fn()'s result, {real path: number of opens}) of the opens Python made while fn ran."""
+    global _OPENS
+    _OPENS = []
+    try:
+        value = fn()
+        return value, collections.Counter(_OPENS)
+    finally:
+        _OPENS = None
+
+
+def _rows_text(n=30000, seed=RNG_SEED):
+    """Rows 't,gx,gy,gz' as text (repr: the floats read back exactly)."""
+    rates = _rates(n, seed)
+    return [",".join(repr(float(v)) for v in (i * 0.01, *rates[i])) for i in range(n)]
+
+
+def _sha(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()  # hashlib on the bytes: what `sha256sum FILE` prints
+
+
+@pytest.mark.parametrize("kind", ["csv", "csv.gz", "whitespace", "parquet"])
+def test_a_table_is_opened_once_and_its_hash_is_of_its_bytes(tmp_path, kind):
+    """One open per input, and log.sha256 = SHA-256 of the file's bytes (a .gz's compressed ones)."""
+    rows = _rows_text()
+    if kind == "whitespace":
+        path = _write_text(tmp_path / "log.txt", "t_s gx gy gz\n" + "\n".join(r.replace(",", "  ") for r in rows) + "\n")
+        options = {"units": "deg/s"}
+    elif kind == "parquet":
+        path = tmp_path / "log.parquet"
+        values = np.array([[float(c) for c in r.split(",")] for r in rows])
+        pq.write_table(pa.table({name: values[:, k] for k, name in enumerate(["t [s]", "gx [deg/s]", "gy [deg/s]",
+                                                                             "gz [deg/s]"])}), path)
+        options = {}
+    else:
+        text = "t [s],gx [deg/s],gy [deg/s],gz [deg/s]\n" + "\n".join(rows) + "\n"
+        path = tmp_path / f"log.{kind}"
+        if kind == "csv.gz":
+            with gzip.open(path, "wt", encoding="utf-8") as f:
+                f.write(text)
+        else:
+            _write_text(path, text)
+        options = {}
+    log, opens = _opens_while(lambda: read_imu_log(path, **options))
+    assert opens[os.path.realpath(path)] == 1, opens
+    assert log.sha256 == _sha(path) and log.files == {path.name: log.sha256}
+    np.testing.assert_array_equal(log.gyro["x"], np.array([float(r.split(",")[1]) for r in rows]))
+
+
+def test_a_raw_log_opens_each_of_its_files_once(tmp_path, write_simulated_log):
+    path = _raw_log(write_simulated_log, tmp_path, stem="table", rate_table=True)
+    log, opens = _opens_while(lambda: read_imu_log(path))
+    files = ["table.csv", "table.meta.json", "table.reference.csv"]
+    assert {name: opens[os.path.realpath(tmp_path / name)] for name in files} == dict.fromkeys(files, 1), opens
+    assert log.files == {name: _sha(tmp_path / name) for name in files}
+
+
+@pytest.mark.parametrize("row", [2, 3700, 17001, 29998, 29999])
+@pytest.mark.parametrize("gz", [False, True])
+def test_a_ragged_row_anywhere_is_named_by_its_line(tmp_path, row, gz):
+    """The row check runs on the blocks pandas reads (256 KiB): a row with a field too many or too few is
+    found wherever it falls (in the head sniffed, in later blocks, the last row without its newline)."""
+    rows = _rows_text()
+    rows[row] = rows[row] + ",0.5" if row % 2 == 0 else rows[row].rsplit(",", 1)[0]
+    text = "# a preamble line\nt [s],gx [deg/s],gy [deg/s],gz [deg/s]\n" + "\n".join(rows)
+    text += "" if row == len(rows) - 1 else "\n"
+    path = tmp_path / ("log.csv.gz" if gz else "log.csv")
+    if gz:
+        with gzip.open(path, "wt", encoding="utf-8") as f:
+            f.write(text)
+    else:
+        _write_text(path, text)
+    fields = 5 if row % 2 == 0 else 3
+    with pytest.raises(InputError, match=rf"line {row + 3}: has {fields} fields where the header has 4"):
+        read_imu_log(path)
+
+
+def test_error_lines_count_blank_lines_without_reading_the_file_again(tmp_path):
+    """Blank lines noted in the one pass: a bad time stamp after them is named by its true line."""
+    rows = _rows_text(3000)
+    rows[2000] = repr(float(rows[2000].split(",")[0]) - 5.0) + "," + rows[2000].split(",", 1)[1]
+    lines = ["t [s],gx [deg/s],gy [deg/s],gz [deg/s]", *rows[:10], "", *rows[10:500], "   ", *rows[500:]]
+    path = _write_text(tmp_path / "log.csv", "\n".join(lines) + "\n")
+    truth = lines.index(rows[2000]) + 1  # the 1-based line of the stamp that goes back
+    assert truth == 1 + 2000 + 1 + 2  # by hand: the header, 2000 rows before it, itself, two blank lines
+    global _OPENS
+    _OPENS = []
+    try:
+        with pytest.raises(InputError, match=rf"line {truth}: timestamp of sample 2000 "):
+            read_imu_log(path)
+        assert collections.Counter(_OPENS)[os.path.realpath(path)] == 1
+    finally:
+        _OPENS = None
+
+
+def test_a_bad_cell_is_named_by_line_and_column_on_the_same_open(tmp_path):
+    rows = _rows_text(5000)
+    rows[4321] = rows[4321].rsplit(",", 1)[0] + ",oops"
+    path = _write_text(tmp_path / "log.csv", "t [s],gx [deg/s],gy [deg/s],gz [deg/s]\n" + "\n".join(rows) + "\n")
+    global _OPENS
+    _OPENS = []
+    try:
+        with pytest.raises(InputError, match=r"line 4323, column gz \[deg/s\]: is not a number: 'oops'"):
+            read_imu_log(path)
+        assert collections.Counter(_OPENS)[os.path.realpath(path)] == 1
+    finally:
+        _OPENS = None
