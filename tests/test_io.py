@@ -454,3 +454,15 @@ def test_a_bad_cell_is_named_by_line_and_column_on_the_same_open(tmp_path):
         assert collections.Counter(_OPENS)[os.path.realpath(path)] == 1
     finally:
         _OPENS = None
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".mcap"])
+def test_a_ros1_bag_or_mcap_file_is_opened_once(tmp_path, suffix):
+    """rosbags opens the file; its hash is read through that descriptor (no second open), = hashlib's."""
+    path = tmp_path / f"imu{suffix}"
+    n = 300
+    rng = np.random.default_rng(RNG_SEED)
+    write_imu_bag(path, np.arange(n) * 0.01, rng.normal(0, 0.01, (n, 3)), rng.normal(0, 0.1, (n, 3)))
+    log, opens = _opens_while(lambda: read_imu_log(path))
+    assert opens[os.path.realpath(path)] == 1, opens
+    assert log.sha256 == _sha(path)

@@ -67,6 +67,7 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
             header_ns.append(h)
             recv_ns.append(r)
             vals.append(v)
+        sha = None if path.is_dir() else _sha256_through(reader, path)
     finally:
         reader.close()
     n = len(vals)
@@ -118,7 +119,7 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
         "time_source": {"header": "header.stamp", "receive": "bag receive time",
                         "none": "stated sample rate (--sample-rate)"}[time_source],
     }
-    sha = file_sha256(path)
+    sha = sha or file_sha256(path)  # a ROS 2 bag (SQLite opens it) and folders: hashed on their own
     if path.is_dir():
         files = {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
     else:
@@ -127,6 +128,43 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
         path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
         inferred=inferred, files=files, topic=topic,
     )
+
+
+def _sha256_through(reader, path):
+    """SHA-256 of the bag file `path` read through the descriptor its reader holds open, or None.
+
+    rosbags opens a ROS 1 bag or an MCAP file itself and reads it by its
+    index, not from start to end, so the hash cannot come from the bytes it
+    parses; it is read here with ``os.pread`` on rosbags' own descriptor
+    (found by device and inode among the readers' ``bio`` files), so the file
+    is opened once. None when no such descriptor is found (a ROS 2 bag read
+    through SQLite, another rosbags version): the caller hashes the file itself.
+    """
+    import hashlib
+    import os
+
+    target = os.stat(path)
+    stack, seen = [reader], set()
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen or len(seen) > 50:
+            continue
+        seen.add(id(obj))
+        bio = getattr(obj, "bio", None)
+        try:
+            st = os.fstat(bio.fileno()) if bio is not None and not bio.closed else None
+        except (AttributeError, OSError, ValueError):
+            st = None
+        if st is not None and (st.st_dev, st.st_ino) == (target.st_dev, target.st_ino):
+            digest, offset, fd = hashlib.sha256(), 0, bio.fileno()
+            while chunk := os.pread(fd, 1 << 23, offset):
+                digest.update(chunk)
+                offset += len(chunk)
+            return digest.hexdigest()
+        for name in ("readers", "storage", "reader"):
+            child = getattr(obj, name, None)
+            stack.extend(child if isinstance(child, (list, tuple)) else [child] if child is not None else [])
+    return None
 
 
 def open_imu_topic(path, fmt, topic, time_column, sample_rate):
