@@ -18,7 +18,12 @@ first sample, gyro rates [deg/s], accelerations [m/s^2] (a ``g`` is
 :data:`gyrolab.units.STANDARD_GRAVITY`), and where the source records them the
 die temperature [degC] and a rate table's commanded rate [deg/s]. Every problem
 raises :class:`gyrolab.errors.InputError` naming the file, the line or column,
-what was wrong and what to do. Input files are only ever opened for reading.
+what was wrong and what to do. Input files are only ever opened for reading,
+and each once (a FIFO or a device is refused before that): a text table is
+sniffed, parsed, row-checked and hashed in one pass, so :attr:`ImuLog.sha256`
+is the SHA-256 of the very bytes parsed (``sha256sum``'s; a ``.gz``'s
+compressed bytes); Parquet files, raw logs, ROS 1 bags and MCAP files are
+hashed through the descriptor they are read with.
 
 To add a reader: a module here whose function returns an :class:`ImuLog`, a
 suffix test in :func:`detect_format`, a name in :data:`FORMATS` and a branch in
