@@ -13,6 +13,13 @@ raises ``KeyboardInterrupt``, the output folder's transaction is rolled back,
 the same line, the same status); after it returned, the run is complete and a
 late interrupt is ignored, so the exit status is the run's.
 
+Run as ``python -m gyrolab`` (or ``-m gyrolab.cli``) an interrupted run can
+end killed by SIGINT (status -2, a shell shows 130) after the one line: CPython
+marks a KeyboardInterrupt that ends code run from a string (``exec`` of the
+code that dataclasses, namedtuple or numba generate) as unhandled even when it
+is caught, and under ``-m`` then re-raises SIGINT at exit; the console script
+runs as a script file, where the mark is not consulted, and ends with 130.
+
 What comes before this module is the interpreter's: a signal that lands while
 Python itself starts (its ``site`` import, about 0.1 s on a loaded machine
 with an editable install) kills the process silently (status -2, which a

@@ -240,7 +240,10 @@ def _gyrolab(*args):
 # Moments in the run of `gyrolab characterize`, each told by what the kernel shows of the process
 # (/proc), not by a time since it started: on a loaded machine the interpreter alone can take a
 # second to start, and a fixed sleep then hit another moment than the one meant (the former test,
-# with sleeps of 1-3.5 s, once saw the signal land before any handler of gyrolab's: see below).
+# with sleeps of 1-3.5 s, once saw the signal land before any handler of gyrolab's: see below). And
+# through the console script, not `python -m gyrolab.cli` as before: under -m, CPython ends a run whose
+# interrupt landed in code run by exec (dataclasses, numba) with SIGINT (-2) even after the one line
+# and exit(130) (see gyrolab/__main__.py), the other way the former test failed under load.
 def _handler_installed(pid, seen):
     # gyrolab.__main__ catches SIGTERM as well as SIGINT; the interpreter alone catches only SIGINT
     status = Path(f"/proc/{pid}/status").read_text()
