@@ -831,6 +831,38 @@ def read_table(path, fmt, **options):
     )
 
 
+def _damaged_gzip(path, exc):
+    """The InputError of a gzip file that ends early or fails its check (EOFError, BadGzipFile, zlib.error)."""
+    what = ("ends before its end-of-stream marker (cut short while copying or recording?)"
+            if isinstance(exc, EOFError) else f"is a damaged gzip file ({exc})")
+    return InputError(what, "copy it again, or test it with `gzip -t`", file=path)
+
+
+def _preamble_rate_hint(preamble):
+    for line in preamble:
+        m = re.match(r"^\s*(fs|sample[ _]?rate|rate|frequency|freq|odr)\s*[,;:=\t ]\s*([0-9.eE+-]+)", line, re.I)
+        if m and _is_number(m.group(2)):
+            return f" (the preamble says {line.strip()!r}: if that is the rate in Hz, pass --sample-rate {m.group(2)})"
+    return ""
+
+
+def _as_list(value):
+    if isinstance(value, str):
+        return [v.strip() for v in value.split(",") if v.strip()]
+    return list(value)
+
+
+def _scaled(frame, i, factor):
+    """Column i as float64 in gyrolab's unit, scaled in place: ``x / div * mul`` (no extra copies)."""
+    mul, div = factor
+    arr = owned_float64(frame.pop(i))
+    if div != 1.0:
+        arr /= div
+    if mul != 1.0:
+        arr *= mul
+    return arr
+
+
 # ------------------------------------------------------------------ the one open of an input file
 
 #: Bytes per read from the file (and per block the row check counts).
@@ -1281,38 +1313,6 @@ def _parquet_file(path, source=None):
             "check that it was written completely, or give it the suffix of its real format",
             file=path,
         ) from None
-
-
-def _damaged_gzip(path, exc):
-    """The InputError of a gzip file that ends early or fails its check (EOFError, BadGzipFile, zlib.error)."""
-    what = ("ends before its end-of-stream marker (cut short while copying or recording?)"
-            if isinstance(exc, EOFError) else f"is a damaged gzip file ({exc})")
-    return InputError(what, "copy it again, or test it with `gzip -t`", file=path)
-
-
-def _preamble_rate_hint(preamble):
-    for line in preamble:
-        m = re.match(r"^\s*(fs|sample[ _]?rate|rate|frequency|freq|odr)\s*[,;:=\t ]\s*([0-9.eE+-]+)", line, re.I)
-        if m and _is_number(m.group(2)):
-            return f" (the preamble says {line.strip()!r}: if that is the rate in Hz, pass --sample-rate {m.group(2)})"
-    return ""
-
-
-def _as_list(value):
-    if isinstance(value, str):
-        return [v.strip() for v in value.split(",") if v.strip()]
-    return list(value)
-
-
-def _scaled(frame, i, factor):
-    """Column i as float64 in gyrolab's unit, scaled in place: ``x / div * mul`` (no extra copies)."""
-    mul, div = factor
-    arr = owned_float64(frame.pop(i))
-    if div != 1.0:
-        arr /= div
-    if mul != 1.0:
-        arr *= mul
-    return arr
 
 
 def _load_parquet(path, pq, used, cols, t_idx):
