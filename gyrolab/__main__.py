@@ -42,7 +42,18 @@ _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _interrupted(signum, frame):
-    os.write(2, _LINE)
+    # before gyrolab.cli.main runs nothing is written; after it returned (the instant before main() below
+    # ignores signals) its folders hold their new sets, complete: the line says so
+    outputs = sys.modules.get("gyrolab.outputs")
+    done = outputs.committed_folders() if outputs is not None else []
+    line = _LINE if not done else (
+        _LINE.decode().rstrip("\n") + f", except in {', '.join(map(str, done))}, whose new set was complete "
+        "already\n").encode()
+    try:
+        sys.stdout.flush()  # what the command printed (its table) is not lost
+    except (OSError, RuntimeError, ValueError):  # a write the signal interrupted: cannot be completed here
+        pass
+    os.write(2, line)
     os._exit(128 + signum)
 
 
