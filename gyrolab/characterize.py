@@ -710,6 +710,10 @@ class Characterization:
         Things the user should know (gaps split off, outliers, skipped parts).
     dead : dict
         ``{(sensor.key, axis): DeadAxis}``: the constant axes, not analysed.
+    processing : dict
+        How the log was analysed (JSON-ready): ``mode`` ``"in-memory"`` (read
+        whole) or ``"out-of-core"`` (:func:`characterize_path`: in blocks,
+        bounded memory), why, and the memory figures behind the choice.
     """
 
     log: LogSummary
@@ -724,6 +728,7 @@ class Characterization:
     kalibr_comments: tuple
     notes: tuple = field(default=())
     dead: dict = field(default_factory=dict)
+    processing: dict = field(default_factory=lambda: {"mode": "in-memory"})
 
     @property
     def allan(self):
@@ -787,6 +792,7 @@ class Characterization:
             "kalibr": {"file": "kalibr_imu.yaml", **self.kalibr},
             "dead_axes": {kind.key: {axis: d.to_dict() for (key, axis), d in self.dead.items() if key == kind.key}
                           for kind in self.sensors},
+            "processing": dict(self.processing),
             "notes": list(self.notes),
             "units": {
                 "gyro_terms": "datasheet units (value, uncertainty, unit); 'si' and 'base' give the same in SI and "
@@ -811,16 +817,16 @@ def _no_progress(message):
     return None
 
 
-def _apply_gap_policy(log, gaps, notes):
-    t = log.timing
+def _gap_handling(t, gaps, notes, path, line_of):
+    """What the gap policy `gaps` does with the log whose timing is `t`: a GapHandling (raises for "refuse")."""
     if t.n_gaps == 0:
-        return log, GapHandling(gaps, "none needed (no gaps)")
+        return GapHandling(gaps, "none needed (no gaps)")
     start, stop = t.longest_segment()
     first = int(t.gap_index[0])
     if gaps == "refuse":
         where = {}
-        if log.line_of is not None:
-            line = log.line_of(first)
+        if line_of is not None:
+            line = line_of(first)
             if line is not None:
                 where["line"] = line
         raise LogInputError(
@@ -829,7 +835,7 @@ def _apply_gap_policy(log, gaps, notes):
             f"(the interval after t = {float(t.gap_time[0]):.6g} s)",
             f"pass {{@gaps=split}} to analyse the longest gap-free segment ({stop - start} samples, "
             f"{(stop - start) * t.dt:.6g} s), or {{@gaps=ignore}} to treat the samples as contiguous",
-            file=log.path,
+            file=path,
             **where,
         )
     if gaps == "split":
@@ -838,13 +844,23 @@ def _apply_gap_policy(log, gaps, notes):
             f"({stop - start} of {t.n_samples})"
         )
         notes.append(action)
-        return log.segment(start, stop), GapHandling(gaps, action, (start, stop))
+        return GapHandling(gaps, action, (start, stop))
     action = (
         f"ignored: the {t.n_gaps} gap(s) ({t.dropped_samples} dropped samples) were treated as contiguous "
         "samples at the median interval; Allan values at long tau are slightly biased"
     )
     notes.append(action)
-    return log, GapHandling(gaps, action)
+    return GapHandling(gaps, action)
+
+
+def _too_short(n, gap_handling, path):
+    if n < MIN_SAMPLES:
+        raise InputError(
+            f"has {n} samples{' in its longest gap-free segment' if gap_handling.segment else ''}; "
+            f"an Allan analysis needs at least {MIN_SAMPLES}",
+            "record a longer log (hours, for bias instability and rate random walk)",
+            file=path,
+        )
 
 
 #: Full-scale limits of a 16-bit sensor: samples pinned there are clipped, not measured. [counts]
@@ -853,20 +869,42 @@ INT16_LIMITS = (-32768, 32767)
 SATURATION_MIN_SAMPLES = 2
 
 
-def _saturation_note(kind, axis, x, log, notes):
-    """A note when samples sit at the int16 full scale of a log read in counts (clipped readings)."""
+def _pinned(kind, x, inferred):
+    """How many samples of `x` sit at the int16 full scale of a log read in counts; None for other logs."""
     key = "gyro_sensitivity_lsb_per_dps" if kind is GYRO else "accel_sensitivity_lsb_per_g"
-    sensitivity = log.inferred.get(key)
+    sensitivity = inferred.get(key)
     if not sensitivity:
-        return
+        return None
     counts = x * sensitivity / (1.0 if kind is GYRO else STANDARD_GRAVITY)
     lo, hi = INT16_LIMITS
     # the counts come back from the unit conversion within a rounding: 0.5 count is far above it
-    pinned = int(np.count_nonzero((counts >= hi - 0.5) | (counts <= lo + 0.5)))
-    if pinned >= SATURATION_MIN_SAMPLES:
+    return int(np.count_nonzero((counts >= hi - 0.5) | (counts <= lo + 0.5)))
+
+
+def _saturation_note(kind, axis, pinned, notes):
+    """A note when `pinned` samples sat at the int16 full scale (clipped readings)."""
+    if pinned is not None and pinned >= SATURATION_MIN_SAMPLES:
+        lo, hi = INT16_LIMITS
         notes.append(
             f"{kind.key} {axis}: {pinned} sample(s) at the int16 full scale ({lo}/{hi} counts): the sensor "
             "saturated there, and the Allan values include the clipping; use a wider range setting"
+        )
+
+
+def _dead_note(kind, axis, value, dead, notes):
+    # a dead axis (a broken sensor, a column of zeros): reported as such, the live axes analysed
+    dead[(kind.key, axis)] = DeadAxis(kind, axis, float(value))
+    notes.append(f"{kind.key} {axis} is constant ({value:g} {kind.rate_unit} in every sample): a dead "
+                 "axis, not analysed")
+
+
+def _outlier_note(kind, axis, count, replaced, notes):
+    if replaced:
+        notes.append(f"{kind.key} {axis}: {count} spike(s) replaced by the median of their neighbours")
+    elif count:
+        notes.append(
+            f"{kind.key} {axis}: {count} spike(s) found and kept (they inflate the short-tau Allan "
+            "deviation; the outlier policy 'exclude' replaces them)"
         )
 
 
@@ -880,30 +918,56 @@ def _outliers(log, kind, arrays, settings, notes, offset):
         replaced = bool(found.count and settings.outliers == "exclude")
         if replaced:
             x = replace_outliers(x, idx)
-            notes.append(f"{kind.key} {axis}: {found.count} spike(s) replaced by the median of their neighbours")
-        elif found.count:
-            notes.append(
-                f"{kind.key} {axis}: {found.count} spike(s) found and kept (they inflate the short-tau Allan "
-                "deviation; the outlier policy 'exclude' replaces them)"
-            )
+        _outlier_note(kind, axis, found.count, replaced, notes)
         found_all[(kind.key, axis)] = Outliers(found.count, found.scale, idx + offset, np.asarray(times), replaced)
         out[axis] = x
     return out, found_all
 
 
-def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
-    label = f"{kind.key} {axis}"
+def _noting_warnings(label, notes, compute):
+    """``compute()``, its warnings appended to `notes` as ``label: message``."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = allan_deviation(x, dt, taus="log", per_decade=settings.per_decade, confidence=settings.confidence)
+        result = compute()
+    for w in caught:
+        notes.append(f"{label}: {w.message}")
+    return result
+
+
+def _guarded(kind, axis, path, compute):
+    """``compute()``, a GyrolabError of the analysis said as the log's InputError naming the axis."""
+    try:
+        return compute()
+    except GyrolabError as exc:
+        if isinstance(exc, (InputError, OptionError)):
+            raise
+        raise InputError(f"{kind.key} {axis}: {exc}", file=path) from None
+
+
+def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
+    """One axis in memory: its Allan deviation, then :func:`_axis_from_allan`."""
+    result = _noting_warnings(f"{kind.key} {axis}", notes, lambda: allan_deviation(
+        x, dt, taus="log", per_decade=settings.per_decade, confidence=settings.confidence))
+    return _axis_from_allan(kind, axis, result, float(np.mean(x)), float(np.std(x)), settings, notes, kalibr_notes)
+
+
+def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes):
+    """One axis from its Allan deviation: the fit, read-offs, minimum, filter tuning and Kalibr values.
+
+    What both paths share (:func:`characterize` in memory, :func:`characterize_path`
+    out of core): only the Allan deviation and the moments are computed differently.
+    """
+    label = f"{kind.key} {axis}"
+
+    def fit_and_read_off():
         # The fit's own conversions (NoiseTerm.in_units) know gyro rates only; every value reported
         # is converted here, with the sensor's unit (SensorKind.in_system).
         terms = settings.terms + (("GM",) if settings.method == "gmm" else ())
         fit = fit_noise_terms(result, settings.method, terms=terms, tau_range=settings.fit_tau_range,
                               rate_unit="deg/s")
-        readoff = read_off_terms(result)
-    for w in caught:
-        notes.append(f"{label}: {w.message}")
+        return fit, read_off_terms(result)
+
+    fit, readoff = _noting_warnings(label, notes, fit_and_read_off)
     tuning, tuning_note = None, None
     if kind.tunes_filter:
         try:
@@ -927,7 +991,7 @@ def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
         kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote a long-tau read-off instead "
                             "(method 'gmm' gives an upper limit)")
     return AxisCharacterization(
-        sensor=kind, axis=axis, mean=float(np.mean(x)), std=float(np.std(x)), allan=result, fit=fit,
+        sensor=kind, axis=axis, mean=mean, std=std, allan=result, fit=fit,
         read_off=readoff, minimum=allan_minimum(result), tuning=tuning, tuning_note=tuning_note,
         kalibr_noise_density=kind.in_system("N", n_val, "si")[0],
         kalibr_random_walk=kind.in_system("K", k_val, "si")[0],
@@ -1034,21 +1098,14 @@ def characterize(
     settings = _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
     progress = progress or _no_progress
     notes = list(log.inferred.get("notes", [])) + list(log.timing.notes)
-    progress(
-        f"timing: {log.timing.sample_rate:.6g} Hz, {log.timing.n_gaps} gap(s), "
-        f"jitter {log.timing.jitter_std:.3g} s"
-    )
+    _progress_timing(progress, log.timing)
     summary = LogSummary(path=log.path, sha256=log.sha256, files=dict(log.files), format=log.format,
                          topic=log.topic, inferred=log.inferred, timing=log.timing)
-    log, gap_handling = _apply_gap_policy(log, settings.gaps, notes)
+    gap_handling = _gap_handling(log.timing, settings.gaps, notes, log.path, log.line_of)
+    if gap_handling.segment:
+        log = log.segment(*gap_handling.segment)
     n = log.n_samples
-    if n < MIN_SAMPLES:
-        raise InputError(
-            f"has {n} samples{' in its longest gap-free segment' if gap_handling.segment else ''}; "
-            f"an Allan analysis needs at least {MIN_SAMPLES}",
-            "record a longer log (hours, for bias instability and rate random walk)",
-            file=log.path,
-        )
+    _too_short(n, gap_handling, log.path)
     dt = log.dt
     offset = gap_handling.segment[0] if gap_handling.segment else 0
 
@@ -1060,39 +1117,42 @@ def characterize(
         outlier_found.update(found)
         for axis, x in arrays.items():
             if x[0] == x[-1] and np.all(x == x[0]):
-                # a dead axis (a broken sensor, a column of zeros): reported as such, the live axes analysed
-                dead[(kind.key, axis)] = DeadAxis(kind, axis, float(x[0]))
-                notes.append(f"{kind.key} {axis} is constant ({x[0]:g} {kind.rate_unit} in every sample): a dead "
-                             "axis, not analysed")
+                _dead_note(kind, axis, x[0], dead, notes)
                 continue
-            _saturation_note(kind, axis, x, log, notes)
+            _saturation_note(kind, axis, _pinned(kind, x, log.inferred), notes)
             progress(f"Allan deviation and fit: {kind.key} {axis} ({x.size} samples)")
-            try:
-                axes[(kind.key, axis)] = _axis(kind, axis, x, dt, settings, notes, kalibr_notes)
-            except GyrolabError as exc:
-                if isinstance(exc, (InputError, OptionError)):
-                    raise
-                raise InputError(f"{kind.key} {axis}: {exc}", file=log.path) from None
+            axes[(kind.key, axis)] = _guarded(kind, axis, log.path, lambda: _axis(
+                kind, axis, x, dt, settings, notes, kalibr_notes))
+    return _characterization(summary, gap_handling, n, dt, log.sample_rate, settings, [k for k, _ in sensors], axes,
+                             outlier_found, kalibr_notes, dead, notes, progress, {"mode": "in-memory"})
 
-    if kind_required := [k for k, _ in sensors if k.required and not any(a.sensor is k for a in axes.values())]:
+
+def _progress_timing(progress, t):
+    progress(f"timing: {t.sample_rate:.6g} Hz, {t.n_gaps} gap(s), jitter {t.jitter_std:.3g} s")
+
+
+def _characterization(summary, gap_handling, n, dt, sample_rate, settings, kinds, axes, outlier_found, kalibr_notes, dead, notes,
+                      progress, processing):
+    """The Characterization from the axes analysed (both paths): the required-sensor check, Kalibr values."""
+    if kind_required := [k for k in kinds if k.required and not any(a.sensor is k for a in axes.values())]:
         kind = kind_required[0]
         raise InputError(
             f"every {kind.key} axis is constant ("
             + ", ".join(f"{a} = {d.value:g}" for (k, a), d in dead.items() if k == kind.key)
             + f" {kind.rate_unit} in every sample): there is no noise to analyse",
             "check the columns and the units (a gyro at rest still shows noise)",
-            file=log.path,
+            file=summary.path,
         )
     progress("collecting results")
     per_kind = {kind.key: {a.axis: (a.kalibr_noise_density, a.kalibr_random_walk)
-                           for a in axes.values() if a.sensor is kind} for kind, _ in sensors}
-    kalibr = kalibr_values(per_kind["gyro"], log.sample_rate, accel=per_kind.get("accel") or None,
-                           rostopic=log.topic or "/imu0")
+                           for a in axes.values() if a.sensor is kind} for kind in kinds}
+    kalibr = kalibr_values(per_kind["gyro"], sample_rate, accel=per_kind.get("accel") or None,
+                           rostopic=summary.topic or "/imu0")
     return Characterization(
         log=summary, gaps=gap_handling, samples=n, dt=dt, settings=settings,
-        sensors=tuple(kind for kind, _ in sensors), axes=axes, outliers=outlier_found, kalibr=kalibr,
+        sensors=tuple(kinds), axes=axes, outliers=outlier_found, kalibr=kalibr,
         kalibr_comments=tuple(_kalibr_comments(summary, list(axes.values()), kalibr_notes)), notes=tuple(notes),
-        dead=dead,
+        dead=dead, processing=processing,
     )
 
 

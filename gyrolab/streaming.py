@@ -11,9 +11,14 @@ size, not by the record's length:
 - :class:`TimingAccumulator` / :func:`streaming_timing`: the time-stamp check
   of :func:`gyrolab.timing.check_timing`, exact except for its median
   interval, which a histogram of exact counts bounds to 2^-11 relative.
-- :class:`OutlierAccumulator` / :func:`streaming_outliers`: the spike rule of
+- :func:`streaming_outliers`: the spike rule of
   :func:`gyrolab.timing.find_outliers`, with its median and MAD bounded the
-  same way, in two passes over the record.
+  same way, in three passes over the record.
+- :class:`AllanSpool`: a record spooled to a temporary file, read back for
+  the passes above and the Allan deviation of a segment of it; what
+  :func:`gyrolab.characterize.characterize_path` feeds, one per axis, in one
+  pass over a log.
+- :func:`streaming_moments`: mean, standard deviation, minimum, maximum.
 
 The temporary file of :func:`streaming_allan` is an unnamed file
 (:func:`tempfile.TemporaryFile`, ``O_TMPFILE`` on Linux): the system frees it
@@ -43,9 +48,11 @@ __all__ = [
     "BLOCK_SAMPLES",
     "MAX_GAPS",
     "MEDIAN_BITS",
-    "OutlierAccumulator",
+    "AllanSpool",
+    "StreamingOutliers",
     "TimingAccumulator",
     "streaming_allan",
+    "streaming_moments",
     "streaming_outliers",
     "streaming_timing",
 ]
@@ -144,9 +151,10 @@ def streaming_allan(blocks, dt, taus="octave", *, overlapping=True, per_decade=1
 
     Notes
     -----
-    Three passes. (1) The blocks are written as float64 to an unnamed
-    temporary file and summed (the mean: ``math.fsum`` of the blocks' sums).
-    (2) The file is turned in place into the centred cumulative sum
+    Three passes, the last two those of :meth:`AllanSpool.allan`. (1) The
+    blocks are written as float64 to an unnamed temporary file
+    (:class:`AllanSpool`) and summed (the mean: ``math.fsum`` of the blocks'
+    sums). (2) The file is turned in place into the centred cumulative sum
     ``S[i] = sum_{k<i} (y_k - mean)`` (``S[0] = 0``; sample k sits at slot
     k + 1, which S[k + 1] overwrites). (3) S is read in windows
     ``S[i0 : i0 + 3L]``, i0 = 0, L, 2L, ...: for every m <= L/2 the window holds
@@ -166,38 +174,190 @@ def streaming_allan(blocks, dt, taus="octave", *, overlapping=True, per_decade=1
     end (also on error, interrupt or kill: the file has no name).
     """
     later = dt if callable(dt) else None
-    dt, overlapping, confidence = allan_options(1.0 if later else dt, overlapping, confidence)
-    L = int(block_samples)
-    if L < 16:
+    allan_options(1.0 if later else dt, overlapping, confidence)  # bad options before the blocks are read
+    if int(block_samples) < 16:
         raise GyrolabError(f"block_samples must be an integer >= 16, got {block_samples!r}")
-    store = _Store(tmp_dir)
-    try:
-        n, mean = _spool(blocks, store)
+    with AllanSpool(tmp_dir) as spool:
+        for block in blocks:
+            spool.add(block)
+        if spool.n < 2:
+            raise InputError(f"rate has {spool.n} samples; at least 2 are needed", "give a longer record")
         if later:
             dt = positive(later(), "dt", "s")
+        return spool.allan(dt, taus, overlapping=overlapping, per_decade=per_decade, confidence=confidence,
+                           block_samples=block_samples)
+
+
+class AllanSpool:
+    """A rate record spooled to an unnamed temporary file, for the passes of a streaming analysis.
+
+    :meth:`add` the blocks in order (one pass over a log can feed one spool
+    per axis); then read the samples back (:meth:`blocks`, e.g. for
+    :func:`streaming_outliers` or :func:`streaming_moments`), replace some
+    (:meth:`replace`, the ``--outliers exclude`` policy), and finally compute
+    the Allan deviation of the whole record or of a segment of it
+    (:meth:`allan`, which turns the file into its cumulative sum: the
+    samples are gone after it). :func:`streaming_allan` is ``add`` + ``allan``.
+
+    Sample k sits at slot k + 1 of the file (8 bytes each, float64), slot 0
+    holds 0; the file has no name (``O_TMPFILE``), so the system frees it on
+    :meth:`close`, on an error, interrupt or kill.
+
+    Parameters
+    ----------
+    tmp_dir : str or Path, optional
+        Folder of the temporary file (default: the system's); it needs
+        ``8 (n + 1)`` bytes of disk.
+    """
+
+    def __init__(self, tmp_dir=None):
+        self._store = _Store(tmp_dir)
+        self._store.write(0, np.zeros(1))
+        self.n = 0
+        self._partial = []  # the blocks' sums, while the samples are those added
+        self._consumed = False
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        """Free the temporary file."""
+        self._store.close()
+
+    def add(self, block):
+        """Append the next block of samples (1-D, finite). [any unit]"""
+        y = _as_block(block, self.n, "rate")
+        if y.size:
+            self._store.write(self.n + 1, y)
+            if self._partial is not None:
+                self._partial.append(float(np.sum(y)))
+            self.n += y.size
+
+    def _range(self, start, stop):
+        stop = self.n if stop is None else int(stop)
+        start = int(start)
+        if not 0 <= start <= stop <= self.n:
+            raise GyrolabError(f"sample range {start}..{stop} is not within the {self.n} samples spooled")
+        if self._consumed:
+            raise GyrolabError("the spooled samples were turned into their cumulative sum by allan(); spool again")
+        return start, stop
+
+    def blocks(self, start=0, stop=None, size=BLOCK_SAMPLES):
+        """The samples ``start:stop`` (default all), in new float64 blocks of `size`."""
+        start, stop = self._range(start, stop)
+        for a in range(start, stop, size):
+            yield self._store.read(a + 1, np.empty(min(size, stop - a)))
+
+    def read(self, start, stop):
+        """The samples ``start:stop`` as one array (for a few: a spike's neighbours)."""
+        start, stop = self._range(start, stop)
+        return self._store.read(start + 1, np.empty(stop - start))
+
+    def replace(self, index, values):
+        """Overwrite the samples at `index` (sample numbers) with `values`."""
+        self._range(0, None)
+        index = np.asarray(index, dtype=np.int64)
+        values = np.asarray(values, dtype=np.float64)
+        if index.size and (index.min() < 0 or index.max() >= self.n):
+            raise GyrolabError(f"sample indices must lie in [0, {self.n}), got {index.min()}..{index.max()}")
+        for i, v in zip(index.tolist(), values.tolist()):
+            self._store.write(i + 1, np.array([v]))
+        if index.size:
+            self._partial = None
+
+    def allan(self, dt, taus="octave", *, start=0, stop=None, overlapping=True, per_decade=10, confidence=0.683,
+              block_samples=BLOCK_SAMPLES):
+        """The Allan deviation of the samples ``start:stop`` (default all), as :func:`streaming_allan`'s.
+
+        Consumes the spool: the samples of the file are overwritten by their
+        cumulative sum (nothing can be read back afterwards).
+
+        Parameters
+        ----------
+        dt : float
+            Sample period. [s]
+        taus, overlapping, per_decade, confidence, block_samples
+            As :func:`streaming_allan`.
+        start, stop : int
+            The segment, in sample numbers (stop exclusive).
+
+        Returns
+        -------
+        AllanResult
+        """
+        dt, overlapping, confidence = allan_options(dt, overlapping, confidence)
+        L = int(block_samples)
+        if L < 16:
+            raise GyrolabError(f"block_samples must be an integer >= 16, got {block_samples!r}")
+        start, stop = self._range(start, stop)
+        n = stop - start
+        if n < 2:
+            raise InputError(f"rate has {n} samples; at least 2 are needed", "give a longer record")
+        if start == 0 and stop == self.n and self._partial is not None:
+            mean = math.fsum(self._partial) / n
+        else:
+            mean = math.fsum(float(np.sum(b)) for b in self.blocks(start, stop, L)) / n
         ms = cluster_sizes(taus, n, dt, per_decade)
+        store = _Offset(self._store, start)  # slot `start` holds S[0] = 0: sample start - 1 is not needed
+        self._consumed = True
+        store.write(0, np.zeros(1))
         _cumsum_in_place(store, n, mean, L)
         sums, rho, d = _sums(store, n, ms, overlapping, L)
-    finally:
-        store.close()
-    return allan_result(ms, sums, rho, d, n, dt, overlapping, confidence)
+        return allan_result(ms, sums, rho, d, n, dt, overlapping, confidence)
 
 
-def _spool(blocks, store):
-    """Pass 1: write the samples at slots 1..n and return n and their mean."""
-    n = 0
-    partial = []
-    store.write(0, np.zeros(1))
+class _Offset:
+    """A :class:`_Store` seen from slot `base` on (a segment's cumulative sum, in place)."""
+
+    def __init__(self, store, base):
+        self._store, self._base = store, base
+
+    def write(self, start, values):
+        self._store.write(self._base + start, values)
+
+    def read(self, start, out):
+        return self._store.read(self._base + start, out)
+
+
+def streaming_moments(blocks):
+    """Count, mean, standard deviation (ddof 0), minimum and maximum of a series given in blocks.
+
+    The mean is ``math.fsum`` of the blocks' sums / n; the variance sums the
+    squares about the first sample (shifted sums: exact to rounding unless
+    the spread is far below the distance of the mean from the first value).
+
+    Parameters
+    ----------
+    blocks : iterable of array_like
+        [any unit]
+
+    Returns
+    -------
+    (int, float, float, float, float)
+        n, mean, std, min, max (NaN without samples).
+    """
+    n, c = 0, None
+    s1, s2 = [], []
+    lo, hi = math.inf, -math.inf
     for block in blocks:
-        y = _as_block(block, n, "rate")
-        if not y.size:
+        x = np.asarray(block, dtype=np.float64)
+        if not x.size:
             continue
-        store.write(n + 1, y)
-        partial.append(float(np.sum(y)))
-        n += y.size
-    if n < 2:
-        raise InputError(f"rate has {n} samples; at least 2 are needed", "give a longer record")
-    return n, math.fsum(partial) / n
+        if c is None:
+            c = float(x[0])
+        e = x - c
+        s1.append(float(np.sum(e)))
+        s2.append(float(np.dot(e, e)))
+        lo, hi = min(lo, float(x.min())), max(hi, float(x.max()))
+        n += x.size
+    if n == 0:
+        return 0, math.nan, math.nan, math.nan, math.nan
+    m1 = math.fsum(s1) / n
+    var = max(math.fsum(s2) / n - m1 * m1, 0.0)
+    return n, c + m1, math.sqrt(var), lo, hi
 
 
 def _cumsum_in_place(store, n, mean, L):
@@ -409,7 +569,8 @@ class TimingAccumulator:
         self.not_later = 0
         self.backwards = 0
         self.first_bad = None
-        self.cand_index, self.cand_d, self.cand_t = [], [], []
+        self.cand_index, self.cand_d, self.cand_t, self.cand_after = [], [], [], []
+        self._edges = {}  # sample -> its stamp, at the ends of the gap-free segments (set by report)
         self.n_small = 0  # intervals <= 1.25 c: their count, sums about c, min and max
         self.sum_small = self.sum2_small = 0.0
         self.min_small, self.max_small = math.inf, -math.inf
@@ -429,6 +590,7 @@ class TimingAccumulator:
                 "and give the sample rate",
                 file=self.file,
             )
+        carried = self.last is not None
         prev = t[:-1] if self.last is None else np.concatenate([[self.last], t[:-1]])
         base = self.n if self.last is None else self.n - 1  # index of the sample before each interval
         if self.first is None:
@@ -453,6 +615,7 @@ class TimingAccumulator:
             self.cand_index.append(base + idx)
             self.cand_d.append(d[idx])
             self.cand_t.append(prev[idx])
+            self.cand_after.append(t[idx + (0 if carried else 1)])
             if sum(a.size for a in self.cand_index) > MAX_GAPS:
                 raise InputError(
                     f"more than {MAX_GAPS} intervals are longer than {_CANDIDATE_FACTOR} times the first "
@@ -512,6 +675,10 @@ class TimingAccumulator:
         gap = cd > limit
         ambiguous = int(np.count_nonzero(np.abs(cd - limit) <= GAP_FACTOR * bound))
         gi, gap_seconds, gap_time = ci[gap], cd[gap], ct[gap]
+        after = np.concatenate(self.cand_after)[gap] if self.cand_after else np.zeros(0)
+        self._edges = {0: self.first, self.n - 1: self.last}
+        self._edges.update(zip((gi + 1).tolist(), after.tolist()))
+        self._edges.update(zip(gi.tolist(), gap_time.tolist()))
         reg = cd[~gap]
         n_regular = n_int - gi.size
         covered = span - math.fsum(gap_seconds.tolist())
@@ -565,6 +732,31 @@ class TimingAccumulator:
             gap_missing=missing, gap_seconds=gap_seconds.astype(np.float64), gap_time=gap_time.astype(np.float64),
             median_dt=median, notes=tuple(notes),
         )
+
+
+    def segment_dt(self, start, stop):
+        """The sample period of the gap-free segment ``start:stop``, as ``check_timing`` finds it there.
+
+        ``(t[stop - 1] - t[start]) / (stop - start - 1)``, from the stamps kept
+        at the ends of the gap-free segments (the same floats, so the same
+        result as :func:`gyrolab.timing.check_timing` on the segment's stamps).
+        Call :meth:`report` first.
+
+        Parameters
+        ----------
+        start, stop : int
+            A segment between gaps (``start`` 0 or a sample after a gap,
+            ``stop`` a sample after a gap or n).
+
+        Returns
+        -------
+        float
+            [s]
+        """
+        first, last = self._edges.get(int(start)), self._edges.get(int(stop) - 1)
+        if first is None or last is None or stop - start < 2:
+            raise GyrolabError(f"samples {start}..{stop - 1} are not the ends of a gap-free segment")
+        return float(last - first) / (stop - start - 1)
 
 
 def streaming_timing(blocks, expected_rate=None, *, file=None, tolerance=RATE_TOLERANCE):

@@ -12,16 +12,17 @@ is left to the caller (:mod:`gyrolab.streaming`), since it needs every stamp.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from ..errors import GyrolabError, InputError
-from .imulog import relative_time
-from .ros import imu_messages, open_imu_topic
+from .imulog import file_sha256, relative_time
+from .ros import bag_files, imu_inferred, imu_messages, open_imu_topic
 from .table import TIME_UNITS, plan_table
 
-__all__ = ["ImuChunk", "iter_chunks", "CHUNK_SAMPLES"]
+__all__ = ["CHUNK_SAMPLES", "ROS_FORMATS", "ChunkedLog", "ImuChunk", "estimated_samples", "iter_chunks"]
 
 #: Default samples per block.
 CHUNK_SAMPLES = 1 << 18
@@ -66,22 +67,147 @@ class _Clock:
         return relative_time(np.concatenate([self.first, raw]), self.factor)[1:]
 
 
+class ChunkedLog:
+    """A log's blocks of samples (an iterator of :class:`ImuChunk`), with what its reader found.
+
+    What :func:`gyrolab.io.iter_imu_chunks` returns. Iterate it once; the
+    attributes describe the log as :class:`gyrolab.io.ImuLog`'s do, and are
+    complete once the blocks are read (a bag's message count, a time-stamp
+    fallback are known only then).
+
+    Attributes
+    ----------
+    path : Path
+    format : str
+    inferred : dict
+        As :attr:`gyrolab.io.ImuLog.inferred`.
+    topic : str or None
+        The ROS topic read (known once the first block is read).
+    line_of : callable or None
+        The 1-based line of a data row of a text table, else None.
+    """
+
+    def __init__(self, path, fmt, blocks, inferred, line_of=None):
+        self.path, self.format, self.inferred, self.line_of = Path(path), fmt, inferred, line_of
+        self.topic = None
+        self._blocks = blocks
+        self._stat = _stat(self.path)
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        return next(self._blocks)
+
+    def close(self):
+        """Stop reading (closes the file or bag)."""
+        self._blocks.close()
+
+    def files(self):
+        """SHA-256 of the log, and of each file it was read from: ``(sha256, {name: sha256})``.
+
+        Call after the blocks are read: the log must not have changed meanwhile.
+
+        Raises
+        ------
+        InputError
+            The file changed while it was being read.
+        """
+        sha, files = bag_files(self.path) if self.format in ROS_FORMATS else (None, None)
+        if sha is None:
+            sha = file_sha256(self.path)
+            files = {self.path.name: sha}
+        if _stat(self.path) != self._stat:
+            raise InputError("changed while it was being read", "read it again once the program writing it is "
+                             "done (or copy it first)", file=self.path)
+        return sha, files
+
+
+#: The formats read message by message.
+ROS_FORMATS = ("ros1-bag", "ros2-bag", "mcap")
+
+
+def _stat(path):
+    st = path.stat()
+    return st.st_mtime_ns, st.st_size
+
+
 def iter_chunks(path, fmt, chunk_samples, options):
-    """The blocks of a log already checked by :func:`gyrolab.io.iter_imu_chunks` (see there)."""
+    """The blocks of a log already checked by :func:`gyrolab.io.iter_imu_chunks` (see there): a :class:`ChunkedLog`."""
     if isinstance(chunk_samples, bool) or not isinstance(chunk_samples, (int, np.integer)) or chunk_samples < 2:
         raise GyrolabError(f"chunk_samples must be an integer >= 2, got {chunk_samples!r}")
     chunk_samples = int(chunk_samples)
     if fmt in ("csv", "parquet"):
         plan = plan_table(path, fmt, **options)
-        if fmt == "csv":
-            return _csv_chunks(plan, chunk_samples)
-        return _parquet_chunks(plan, chunk_samples)
-    if fmt in ("ros1-bag", "ros2-bag", "mcap"):
-        return _ros_chunks(path, fmt, chunk_samples, **options)
+        blocks = _csv_chunks(plan, chunk_samples) if fmt == "csv" else _parquet_chunks(plan, chunk_samples)
+        return ChunkedLog(path, fmt, blocks, plan.inferred, plan.line_locator() if fmt == "csv" else None)
+    if fmt in ROS_FORMATS:
+        log = ChunkedLog(path, fmt, iter(()), {})
+        log._blocks = _ros_chunks(log, path, fmt, chunk_samples, **options)
+        return log
     raise GyrolabError(
         f"{path}: a {fmt} is not read in chunks; read it whole with read_imu_log "
         "(chunked reading serves text tables, Parquet files and ROS bags)"
     )
+
+
+def estimated_samples(path, fmt):
+    """About how many samples a log holds, from its size or metadata, without reading it.
+
+    Parquet: the row count of its footer (exact). Text tables: the file's
+    size over the mean length of the first 64 kB's lines (``.gz``: the
+    uncompressed size from the gzip trailer, taken modulo 2^32 as gzip
+    stores it, raised by 2^32 until it is at least the compressed size).
+    ROS bags: the message counts of the bag's index.
+    Other formats: None.
+
+    Parameters
+    ----------
+    path : Path
+    fmt : str
+        Its format (:func:`gyrolab.io.detect_format`).
+
+    Returns
+    -------
+    int or None
+    """
+    path = Path(path)
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        try:
+            return int(pq.ParquetFile(path).metadata.num_rows)
+        except Exception:  # a damaged file: the reader says why, later
+            return None
+    if fmt == "csv":
+        size = path.stat().st_size
+        opener = open
+        if path.suffix.lower() == ".gz":
+            import gzip
+
+            with open(path, "rb") as f:
+                f.seek(-4, 2)
+                raw = int.from_bytes(f.read(4), "little")
+            while raw < size:
+                raw += 1 << 32
+            size, opener = raw, gzip.open
+        try:
+            with opener(path, "rb") as f:
+                head = f.read(1 << 16)
+        except OSError:
+            return None
+        lines = max(head.count(b"\n"), 1)
+        return max(1, int(size * lines / max(len(head), 1)))
+    if fmt in ROS_FORMATS:
+        try:
+            reader, _, conns, _ = open_imu_topic(path, fmt, None, None, None)
+        except GyrolabError:
+            return None
+        try:
+            return int(sum(getattr(c, "msgcount", 0) or 0 for c in conns)) or None
+        finally:
+            reader.close()
+    return None
 
 
 def _table_chunk(plan, frame, start, clock):
@@ -202,17 +328,20 @@ def _parquet_chunks(plan, chunk_samples):
         raise InputError("has a header but no samples", "give a log with samples", file=path)
 
 
-def _ros_chunks(path, fmt, chunk_samples, *, topic=None, time_column=None, sample_rate=None):
+def _ros_chunks(log, path, fmt, chunk_samples, *, topic=None, time_column=None, sample_rate=None):
     """Message by message, gathered into blocks; time from header.stamp or the receive time.
 
     ``read_imu_log`` falls back to the receive time when header.stamp is zero
     in every message; here that is decided on the first block: zero stamps
     there select the receive time, and a non-zero stamp later raises (the
     whole-log reader would then refuse the stamps as not increasing).
+    `log` (the :class:`ChunkedLog`) gets the topic and ``inferred``.
     """
     reader, topic, conns, source = open_imu_topic(path, fmt, topic, time_column, sample_rate)
+    log.topic = topic
     clock = _Clock(1e-9)
     try:
+        count = sum(getattr(c, "msgcount", 0) or 0 for c in conns)
         start = 0
         rows, hdr, recv = [], [], []
         for h, r, v in imu_messages(reader, conns, topic, path):
@@ -230,6 +359,11 @@ def _ros_chunks(path, fmt, chunk_samples, *, topic=None, time_column=None, sampl
             yield chunk
         if start == 0:
             raise InputError(f"topic {topic!r} has no messages", "record some IMU data", file=path)
+        notes = []
+        if source == "receive-fallback":
+            notes.append("header.stamp is zero in every message: used the bag's receive time instead")
+            source = "receive"
+        log.inferred.update(imu_inferred(fmt, topic, start, count, source, notes))
     finally:
         reader.close()
 

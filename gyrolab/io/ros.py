@@ -21,7 +21,8 @@ from ..errors import GyrolabError, InputError
 from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, file_sha256, relative_time
 
-__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "imu_messages", "open_imu_topic", "read_ros", "write_imu_bag"]
+__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "bag_files", "imu_inferred", "imu_messages", "open_imu_topic", "read_ros",
+           "write_imu_bag"]
 
 #: The message type read and written.
 IMU_MSGTYPE = "sensor_msgs/msg/Imu"
@@ -105,7 +106,21 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
                 file=path,
             ) from None
         raise
-    inferred = {
+    inferred = imu_inferred(fmt, topic, n, count, time_source, notes)
+    sha, files = bag_files(path)
+    return ImuLog(
+        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
+        inferred=inferred, files=files, topic=topic,
+    )
+
+
+def imu_inferred(fmt, topic, n, count, time_source, notes):
+    """What a bag's reader records in :attr:`gyrolab.io.ImuLog.inferred` (JSON-ready).
+
+    `n` messages read, `count` in the bag's index, `time_source` one of
+    ``"header"``, ``"receive"``, ``"none"``.
+    """
+    return {
         "format": fmt,
         "notes": notes,
         "topic": topic,
@@ -118,15 +133,15 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
         "time_source": {"header": "header.stamp", "receive": "bag receive time",
                         "none": "stated sample rate (--sample-rate)"}[time_source],
     }
+
+
+def bag_files(path):
+    """SHA-256 of a bag (file, or folder manifest) and of each of its files: (sha256, {name: sha256})."""
+    path = Path(path)
     sha = file_sha256(path)
     if path.is_dir():
-        files = {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
-    else:
-        files = {path.name: sha}
-    return ImuLog(
-        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
-        inferred=inferred, files=files, topic=topic,
-    )
+        return sha, {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
+    return sha, {path.name: sha}
 
 
 def open_imu_topic(path, fmt, topic, time_column, sample_rate):
