@@ -26,7 +26,8 @@ import math
 import os
 import re
 import warnings
-from dataclasses import dataclass, field
+from contextlib import ExitStack
+from dataclasses import dataclass, field, replace
 from numbers import Integral
 from pathlib import Path
 
@@ -36,9 +37,12 @@ import pandas as pd
 from . import __version__
 from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
+from .io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
+from .io.chunks import CHUNK_SAMPLES, ROS_FORMATS, estimated_samples
 from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff
 from .outputs import OutputFolder, check_output_folder
-from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers
+from .streaming import AllanSpool, TimingAccumulator, streaming_moments, streaming_outliers
+from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers, uniform_timing
 from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
 from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, STANDARD_GRAVITY, convert_term
 
@@ -62,11 +66,16 @@ __all__ = [
     "Outliers",
     "SensorKind",
     "Settings",
+    "IN_MEMORY_BYTES_PER_SAMPLE",
+    "MEMORY_FRACTION",
     "atomic_write_text",
+    "available_memory",
     "characterize",
+    "characterize_path",
     "check_options",
     "check_outputs",
     "fit_curve",
+    "memory_plan",
     "read_curve",
     "write_curve_outputs",
     "write_outputs",
@@ -1154,6 +1163,312 @@ def _characterization(summary, gap_handling, n, dt, sample_rate, settings, kinds
         kalibr_comments=tuple(_kalibr_comments(summary, list(axes.values()), kalibr_notes)), notes=tuple(notes),
         dead=dead, processing=processing,
     )
+
+
+# ---------------------------------------------------------------------------
+# out of core: a log larger than memory
+
+#: Share of the memory available that the automatic choice gives one in-memory run.
+MEMORY_FRACTION = 0.5
+#: Peak resident memory of an in-memory run per sample of the log (time, 3 gyro and 3 accelerometer
+#: axes read; the reader's copies, the Allan work arrays), by format, measured with
+#: resource.getrusage on logs of 10^6 and 4 x 10^6 samples (the slope; bench/bench_streaming.py).
+#: ROS bags keep each message's values as Python objects while they are read. [bytes]
+IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 160, "parquet": 120, "ros": 600, "gyrolab-raw-log": 200}
+#: Resident memory of the interpreter and libraries, to which the per-sample cost adds. [bytes]
+BASE_BYTES = 300 << 20
+
+
+def available_memory():
+    """Memory this process may still use: MemAvailable of /proc/meminfo, within a cgroup's limit. [bytes]
+
+    Falls back on the physical memory (``os.sysconf``) where /proc is not there.
+    """
+    avail = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            avail = 1 << 33
+    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            limit = Path(limit_file).read_text().strip()
+            used = int(Path(usage_file).read_text().strip())
+        except (OSError, ValueError):
+            continue
+        if limit.isdigit() and int(limit) < 1 << 60:
+            avail = min(avail, max(int(limit) - used, 0))
+        break
+    return avail
+
+
+def memory_plan(path, *, out_of_core=None, memory_limit=None):
+    """Whether :func:`characterize_path` reads `path` whole or out of core, and why.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log.
+    out_of_core : bool or None
+        True: out of core (refused for a gyrolab raw log, which is read
+        whole); False: in memory; None (default): out of core when the
+        estimated peak memory of an in-memory run exceeds `memory_limit`.
+    memory_limit : float, optional
+        The memory one run may take [bytes]; default :data:`MEMORY_FRACTION`
+        of :func:`available_memory`.
+
+    Returns
+    -------
+    dict
+        ``mode`` ("in-memory" or "out-of-core"), ``reason`` (a sentence),
+        ``estimated_samples``, ``estimated_in_memory_mib``, ``memory_limit_mib``.
+
+    Raises
+    ------
+    OptionError
+        A bad `memory_limit` or `out_of_core`; out of core asked for a raw log.
+    InputError
+        The log does not exist or has an unknown format.
+    """
+    if out_of_core not in (None, True, False):
+        raise OptionError("out_of_core", f"{{@out_of_core}} must be True, False or None (automatic), got {out_of_core!r}")
+    limit = MEMORY_FRACTION * available_memory() if memory_limit is None else _positive(
+        "memory_limit", memory_limit, "bytes")
+    fmt = detect_format(path)
+    n = estimated_samples(path, fmt)
+    group = "ros" if fmt in ROS_FORMATS else fmt
+    estimate = None if n is None else BASE_BYTES + n * IN_MEMORY_BYTES_PER_SAMPLE[group]
+    mib = 1 << 20
+    plan = {"estimated_samples": n, "estimated_in_memory_mib": None if estimate is None else round(estimate / mib),
+            "memory_limit_mib": round(limit / mib)}
+    over = estimate is not None and estimate > limit
+    if fmt == "gyrolab-raw-log":
+        if out_of_core:
+            raise OptionError("out_of_core", "a gyrolab raw log is read whole (its checks need every row): leave "
+                                             "out {@out_of_core} to characterise it in memory, or convert it to "
+                                             "Parquet for a log larger than memory")
+        reason = "a gyrolab raw log is read whole" + (
+            f" (its estimated {plan['estimated_in_memory_mib']} MiB exceed the budget of "
+            f"{plan['memory_limit_mib']} MiB)" if over else "")
+        return {"mode": "in-memory", "reason": reason, **plan}
+    if out_of_core is not None:
+        return {"mode": "out-of-core" if out_of_core else "in-memory", "reason": "asked for", **plan}
+    if over:
+        return {"mode": "out-of-core", "reason": f"the estimated peak memory of an in-memory run "
+                f"({plan['estimated_in_memory_mib']} MiB) exceeds the budget ({plan['memory_limit_mib']} MiB)",
+                **plan}
+    why = "the log's size is unknown" if estimate is None else (
+        f"the estimated peak memory ({plan['estimated_in_memory_mib']} MiB) fits the budget "
+        f"({plan['memory_limit_mib']} MiB)")
+    return {"mode": "in-memory", "reason": why, **plan}
+
+
+def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, memory_limit=None,
+                      chunk_samples=CHUNK_SAMPLES, tmp_dir=None, progress=None, **options):
+    """Characterise the log at `path`: in memory, or out of core when it would not fit the memory budget.
+
+    The same :class:`Characterization` as ``characterize(read_imu_log(path, ...))``
+    either way (the JSON's ``processing`` says which path ran and why, see
+    :func:`memory_plan`); out of core, the log is read once, in blocks
+    (:func:`gyrolab.io.iter_imu_chunks`: Parquet by record batches, text tables
+    in chunks, bags message by message), checked for gaps and jitter
+    (:class:`gyrolab.streaming.TimingAccumulator`) and each axis spooled to an
+    unnamed temporary file (:class:`gyrolab.streaming.AllanSpool`); then per
+    axis, from its spool: spikes (:func:`gyrolab.streaming.streaming_outliers`,
+    replaced in place with ``outliers="exclude"``), mean, deviation, dead axis
+    and saturation, and the Allan deviation of the samples analysed (the
+    longest gap-free segment with ``gaps="split"``); the fit and everything
+    after it is the in-memory path's code.
+
+    Out of core equals in memory to rounding (Allan deviation 1e-9
+    relative, tested), except two medians taken from histograms of exact
+    counts: the timing report's median interval and the spikes' robust
+    sigma, each within 2^-11 relative (the notes say so, and how many values
+    that close to a threshold could have been classed otherwise).
+
+    Parameters
+    ----------
+    path : str or Path
+        The log (any format of :func:`gyrolab.io.read_imu_log`; a gyrolab raw
+        log is always read whole).
+    read_options : dict, optional
+        Keyword arguments of :func:`gyrolab.io.read_imu_log` (columns, units, ...).
+    axes : str or sequence of str, optional
+        As :func:`gyrolab.io.read_imu_log`'s `axes`.
+    out_of_core : bool or None
+        True / False to choose; None (default) chooses by `memory_limit`.
+    memory_limit : float, optional
+        Memory one run may take [bytes] (default half the memory available).
+    chunk_samples : int
+        Samples per block read (out of core).
+    tmp_dir : str or Path, optional
+        Folder of the temporary files (default the system's, TMPDIR): they
+        take 8 bytes per sample per axis analysed, plus the time stamps, and
+        are freed when the run ends (also on an error, interrupt or kill).
+    progress : callable, optional
+        Called with a short message at each stage.
+    **options
+        Those of :func:`characterize` (gaps, outliers, ...).
+
+    Returns
+    -------
+    Characterization
+
+    Raises
+    ------
+    OptionError, InputError
+        As :func:`characterize` and :func:`gyrolab.io.read_imu_log`.
+    """
+    check_options(**options)  # a bad option before anything is read
+    progress = progress or _no_progress
+    read_options = dict(read_options or {})
+    processing = memory_plan(path, out_of_core=out_of_core, memory_limit=memory_limit)
+    if processing["mode"] == "in-memory":
+        progress(f"reading {path} (in memory: {processing['reason']})")
+        log = read_imu_log(path, **read_options, axes=axes)
+        progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
+        char = characterize(log, progress=progress, **options)
+        return replace(char, processing=processing)
+    progress(f"reading {path} out of core ({processing['reason']})")
+    with ExitStack() as stack:
+        return _out_of_core(Path(path), read_options, axes, check_options(**options), chunk_samples, tmp_dir,
+                            progress, processing, stack)
+
+
+def _chunk_axes(path, fmt, chunk, axes):
+    """The gyro and accelerometer keys `axes` selects, as :meth:`gyrolab.io.ImuLog.select` selects them."""
+    if axes is None:
+        return list(chunk.gyro), list(chunk.accel), None
+    probe = ImuLog(path=path, format=fmt, sha256="", gyro=chunk.gyro, timing=None, accel=chunk.accel).select(axes)
+    return list(probe.gyro), list(probe.accel), probe.inferred["axes_selected"]
+
+
+def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, progress, processing, stack):
+    chunks = iter_imu_chunks(path, chunk_samples=chunk_samples, **read_options)
+    stack.callback(chunks.close)
+    stated = read_options.get("sample_rate")
+    timing_acc = time_spool = None
+    spools, keys, selected = {}, None, None
+    n = 0
+    for chunk in chunks:
+        if keys is None:
+            g, a, selected = _chunk_axes(path, chunks.format, chunk, axes)
+            keys = {GYRO.key: g, ACCEL.key: a}
+            for key, names in keys.items():
+                for axis in names:
+                    spools[(key, axis)] = stack.enter_context(AllanSpool(tmp_dir))
+            if chunk.time is not None:
+                timing_acc = TimingAccumulator(stated, file=path)
+                time_spool = stack.enter_context(AllanSpool(tmp_dir))
+        if chunk.time is not None:
+            timing_acc.add(chunk.time)
+            time_spool.add(chunk.time)
+        for kind, arrays in ((GYRO, chunk.gyro), (ACCEL, chunk.accel)):
+            for axis in keys[kind.key]:
+                spools[(kind.key, axis)].add(arrays[axis])
+        n += len(chunk)
+        if n % (1 << 24) < len(chunk):
+            progress(f"read {n} samples")
+    sha, files = chunks.files()
+    inferred = chunks.inferred if selected is None else {**chunks.inferred, "axes_selected": selected}
+    timing = timing_acc.report() if timing_acc is not None else uniform_timing(n, _positive(
+        "sample_rate", stated, "Hz"))
+    progress(f"read {n} samples, {len(keys[GYRO.key])} gyro axes, {len(keys[ACCEL.key])} accelerometer axes")
+    notes = list(inferred.get("notes", [])) + list(timing.notes)
+    _progress_timing(progress, timing)
+    summary = LogSummary(path=path, sha256=sha, files=files, format=chunks.format, topic=chunks.topic,
+                         inferred=inferred, timing=timing)
+    gap_handling = _gap_handling(timing, settings.gaps, notes, path, chunks.line_of)
+    start, stop = gap_handling.segment or (0, n)
+    _too_short(stop - start, gap_handling, path)
+    dt, rate = timing.dt, timing.sample_rate
+    if gap_handling.segment:  # as ImuLog.segment: the timing measured on the segment's stamps
+        dt = timing_acc.segment_dt(start, stop)
+        rate = 1.0 / dt
+
+    def stamps(index):
+        if time_spool is None:
+            return index * dt  # ImuLog.time without stamps: arange(n) * dt
+        return np.array([time_spool.read(i, i + 1)[0] for i in (index + start).tolist()])
+
+    kinds = [GYRO] + ([ACCEL] if keys[ACCEL.key] else [])
+    axes_done, outlier_found, kalibr_notes, dead = {}, {}, [], {}
+    scale_bounds = {}
+    for kind in kinds:
+        progress(f"outliers: {kind.key}")
+        for axis in keys[kind.key]:
+            spool = spools[(kind.key, axis)]
+            found = streaming_outliers(lambda: spool.blocks(start, stop), settings.outlier_threshold)
+            rep = found.report
+            replaced = bool(rep.count and settings.outliers == "exclude")
+            if replaced:
+                spool.replace(rep.index + start, _replacements(spool, start, stop, rep.index))
+            _outlier_note(kind, axis, rep.count, replaced, notes)
+            if found.ambiguous:
+                notes.append(f"{kind.key} {axis}: {found.ambiguous} first difference(s) lie within the streaming "
+                             "check's bound of the spike threshold: the in-memory check could class them otherwise")
+            scale_bounds[f"{kind.key} {axis}"] = found.scale_bound
+            outlier_found[(kind.key, axis)] = Outliers(rep.count, rep.scale, rep.index + start, stamps(rep.index),
+                                                       replaced)
+        for axis in keys[kind.key]:
+            spool = spools[(kind.key, axis)]
+            pinned = [0, False]
+
+            def counted(blocks):
+                for b in blocks:
+                    p = _pinned(kind, b, inferred)
+                    if p is not None:
+                        pinned[0] += p
+                        pinned[1] = True
+                    yield b
+
+            _, mean, std, lo, hi = streaming_moments(counted(spool.blocks(start, stop)))
+            if lo == hi:
+                _dead_note(kind, axis, lo, dead, notes)
+                spool.close()
+                continue
+            _saturation_note(kind, axis, pinned[0] if pinned[1] else None, notes)
+            progress(f"Allan deviation and fit: {kind.key} {axis} ({stop - start} samples, out of core)")
+
+            def analyse():
+                result = _noting_warnings(f"{kind.key} {axis}", notes, lambda: spool.allan(
+                    dt, "log", start=start, stop=stop, per_decade=settings.per_decade,
+                    confidence=settings.confidence))
+                spool.close()  # its disk back before the next axis
+                return _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes)
+
+            axes_done[(kind.key, axis)] = _guarded(kind, axis, path, analyse)
+    processing = {**processing, "passes": (
+        "the log read once, in blocks of samples; each axis spooled to a temporary file, from which its spikes "
+        "(3 passes), moments (1) and Allan deviation (3) were computed"),
+        "timing_median_bound_s": timing_acc.hist.median()[1] if timing_acc is not None else 0.0,
+        "spike_robust_sigma_bound": scale_bounds,
+        "bounds_meaning": "the median interval and each axis's robust sigma of spikes come from histograms of exact "
+                          "counts: the in-memory values lie within these bounds of those reported"}
+    return _characterization(summary, gap_handling, stop - start, dt, rate, settings, kinds, axes_done,
+                             outlier_found, kalibr_notes, dead, notes, progress, processing)
+
+
+def _replacements(spool, start, stop, index):
+    """The ``outliers="exclude"`` values of the spikes `index` (sorted, in the segment's numbering), from their
+    neighbours in the spool: :func:`gyrolab.timing.replace_outliers` on a window of each."""
+    values = np.empty(index.size)
+    n = stop - start
+    for k, i in enumerate(index.tolist()):
+        lo, hi = max(0, i - 2), min(n, i + 3)
+        near = index[np.searchsorted(index, lo):np.searchsorted(index, hi)] - lo
+        values[k] = replace_outliers(spool.read(start + lo, start + hi), near)[i - lo]
+    return values
 
 
 # ---------------------------------------------------------------------------
