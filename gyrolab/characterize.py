@@ -1230,8 +1230,9 @@ def memory_plan(path, *, out_of_core=None, memory_limit=None):
     Returns
     -------
     dict
-        ``mode`` ("in-memory" or "out-of-core"), ``reason`` (a sentence),
-        ``estimated_samples``, ``estimated_in_memory_mib``, ``memory_limit_mib``.
+        ``mode`` ("in-memory" or "out-of-core"), ``reason`` (a sentence naming
+        no figure of this machine), ``estimated_samples``,
+        ``estimated_in_memory_mib`` and ``memory_limit_mib`` (the budget).
 
     Raises
     ------
@@ -1252,24 +1253,22 @@ def memory_plan(path, *, out_of_core=None, memory_limit=None):
     plan = {"estimated_samples": n, "estimated_in_memory_mib": None if estimate is None else round(estimate / mib),
             "memory_limit_mib": round(limit / mib)}
     over = estimate is not None and estimate > limit
+    # the reasons name no figure of this machine: a fleet's worker and a single run write the same JSON
     if fmt == "gyrolab-raw-log":
         if out_of_core:
             raise OptionError("out_of_core", "a gyrolab raw log is read whole (its checks need every row): leave "
                                              "out {@out_of_core} to characterise it in memory, or convert it to "
                                              "Parquet for a log larger than memory")
         reason = "a gyrolab raw log is read whole" + (
-            f" (its estimated {plan['estimated_in_memory_mib']} MiB exceed the budget of "
-            f"{plan['memory_limit_mib']} MiB)" if over else "")
+            " (though its estimated in-memory peak exceeds the memory budget)" if over else "")
         return {"mode": "in-memory", "reason": reason, **plan}
     if out_of_core is not None:
         return {"mode": "out-of-core" if out_of_core else "in-memory", "reason": "asked for", **plan}
     if over:
-        return {"mode": "out-of-core", "reason": f"the estimated peak memory of an in-memory run "
-                f"({plan['estimated_in_memory_mib']} MiB) exceeds the budget ({plan['memory_limit_mib']} MiB)",
-                **plan}
+        return {"mode": "out-of-core", "reason": "the estimated peak memory of an in-memory run exceeds the memory "
+                "budget", **plan}
     why = "the log's size is unknown" if estimate is None else (
-        f"the estimated peak memory ({plan['estimated_in_memory_mib']} MiB) fits the budget "
-        f"({plan['memory_limit_mib']} MiB)")
+        "the estimated peak memory of an in-memory run fits the memory budget")
     return {"mode": "in-memory", "reason": why, **plan}
 
 
@@ -1333,6 +1332,8 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
     progress = progress or _no_progress
     read_options = dict(read_options or {})
     processing = memory_plan(path, out_of_core=out_of_core, memory_limit=memory_limit)
+    budget = processing.pop("memory_limit_mib")  # this machine's: not in the JSON (see memory_plan)
+    progress(f"memory: in-memory run estimated at {processing['estimated_in_memory_mib']} MiB, budget {budget} MiB")
     if processing["mode"] == "in-memory":
         progress(f"reading {path} (in memory: {processing['reason']})")
         log = read_imu_log(path, **read_options, axes=axes)

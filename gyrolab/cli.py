@@ -66,6 +66,8 @@ CHARACTERIZE_FLAGS = {
     "manifest": "--manifest",
     "spec": "--spec",
     "scheduler": "--scheduler",
+    "out_of_core": "--out-of-core",
+    "memory_limit": "--max-memory",
 }
 
 # ---------------------------------------------------------------------------
@@ -306,6 +308,14 @@ def build_parser():
                    help="analyse only these gyro axes (and the accelerometer's of the same letters), for every "
                         "format: letters by position (x, y, z = first, second, third axis), e.g. xz, or names "
                         "separated by commas; default: every axis (a constant, dead axis is reported, not analysed)")
+    m = c.add_argument_group("memory (README: Logs larger than memory)")
+    m.add_argument("--out-of-core", action="store_true", default=None,
+                   help="read the log in blocks, in bounded memory (default: only when an in-memory run would "
+                        "exceed --max-memory)")
+    m.add_argument("--max-memory", metavar="MIB", type=_float_arg, default=None,
+                   help="memory budget of one run (per log in a fleet) [MiB]; a log whose in-memory run is "
+                        "estimated above it is read out of core (default: half the memory available; in a fleet, "
+                        "half each Dask worker's memory limit)")
     f = c.add_argument_group("fleets (several logs, README: Fleets)")
     f.add_argument("--workers", metavar="N", type=_int_arg, default=None,
                    help="worker processes of the embedded Dask cluster on 127.0.0.1 (default: one per core)")
@@ -433,6 +443,12 @@ def _characterize_options(args):
     }
 
 
+def _memory_options(args):
+    """characterize_path()'s out_of_core and memory_limit [bytes] from --out-of-core and --max-memory [MiB]."""
+    limit = None if args.max_memory is None else positive(args.max_memory, "--max-memory", "MiB") * (1 << 20)
+    return {"out_of_core": args.out_of_core, "memory_limit": limit}
+
+
 def _cmd_fit(args):
     from .characterize import GYRO, fit_curve, read_curve, write_curve_outputs
 
@@ -466,8 +482,7 @@ def _cmd_characterize(args):
         and not os.path.isfile(args.logs[0])
     if (not is_single_log(args.logs) and not special) or fleet_flags:
         return _cmd_fleet(args)
-    from .characterize import characterize, check_outputs, write_outputs
-    from .io import read_imu_log
+    from .characterize import characterize_path, check_outputs, write_outputs
 
     show = not args.quiet and not args.no_progress and sys.stderr.isatty()
     progress = _Progress(show)
@@ -475,10 +490,8 @@ def _cmd_characterize(args):
     out = Path(args.out) if args.out else Path.cwd() / f"{log_path.name}.gyrolab"
     # refused before the analysis, not after it; write_outputs checks again when it swaps the files in
     check_outputs(out, plot=not args.no_plot, inputs=[log_path])
-    progress(f"reading {log_path}")
-    log = read_imu_log(log_path, **_read_options(args), axes=args.axes)
-    progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
-    char = characterize(log, **_characterize_options(args), progress=progress)
+    char = characterize_path(log_path, read_options=_read_options(args), axes=args.axes, progress=progress,
+                             **_memory_options(args), **_characterize_options(args))
     progress(f"writing {out}")
     written = write_outputs(char, out, plot=not args.no_plot)
     progress("done")
@@ -498,7 +511,7 @@ def _cmd_fleet(args):
         args.logs, out, read_options=_read_options(args), options=_characterize_options(args),
         plot=not args.no_plot, force=args.force, workers=args.workers, scheduler=args.scheduler,
         group_by=args.group_by, manifest=args.manifest, spec=args.spec, progress=bar,
-        parameter_names=CHARACTERIZE_FLAGS,
+        parameter_names=CHARACTERIZE_FLAGS, **_memory_options(args),
     )
     for r in result.failed:
         print(f"gyrolab: error: {r.name}: {r.message}", file=sys.stderr)

@@ -3,7 +3,8 @@
 ``gyrolab characterize LOG LOG ...`` (or a folder, or a glob) runs :func:`run_fleet`:
 
 - every log is characterised by the library, as a single run would be
-  (:func:`gyrolab.io.read_imu_log`, :func:`gyrolab.characterize.characterize`,
+  (:func:`gyrolab.characterize.characterize_path`: in memory, or out of core
+  when the log would not fit its worker's share of memory;
   :func:`gyrolab.characterize.write_outputs`), one Dask task per log
   (:func:`run_log`), into ``OUT/<log name>/``, with ``run.json`` recording the
   input's SHA-256 and the options; a rerun with the same options skips the logs
@@ -48,15 +49,18 @@ from . import __version__
 from .characterize import (
     ACCEL,
     GYRO,
+    MEMORY_FRACTION,
     OUTPUT_FILES,
     OptionError,
     atomic_write_text,
-    characterize,
+    characterize_path,
     check_options,
     write_outputs,
 )
 from .errors import GyrolabError, InputError
-from .io import PARQUET_SUFFIXES, ROS_SUFFIXES, TEXT_SUFFIXES, file_sha256, read_imu_log
+from ._validate import positive
+from .io import ACCEL_UNITS, GYRO_UNITS, PARQUET_SUFFIXES, ROS_SUFFIXES, TEXT_SUFFIXES, TIME_UNITS, file_sha256
+from .io.table import unit_option
 from .io.rawlog import meta_path
 from .outputs import OutputFolder
 from .units import NAMES
@@ -73,6 +77,7 @@ __all__ = [
     "LogTask",
     "PooledEstimate",
     "assign_groups",
+    "check_read_options",
     "find_logs",
     "is_single_log",
     "log_names",
@@ -304,6 +309,11 @@ class LogTask:
     numba_threads : int, optional
         Threads of the compiled Allan kernels in this task (one per core of the
         worker's share); None leaves numba's default.
+    out_of_core : bool or None
+        As :func:`gyrolab.characterize.characterize_path` (None: chosen by the memory budget).
+    memory_limit : float, optional
+        Memory budget of the log [bytes]; None: :data:`gyrolab.characterize.MEMORY_FRACTION` of
+        the worker's memory limit (Dask's), else of the memory available.
     """
 
     name: str
@@ -315,6 +325,8 @@ class LogTask:
     fingerprint: dict
     parameter_names: dict | None = None
     numba_threads: int | None = None
+    out_of_core: bool | None = None
+    memory_limit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -428,13 +440,16 @@ def run_log(task):
         numba.set_num_threads(max(1, min(task.numba_threads, numba.config.NUMBA_NUM_THREADS)))
     sha, files = None, {}
     try:
-        log = read_imu_log(task.path, **task.read_options)
-        sha, files = log.sha256, dict(log.files)
-        char = characterize(log, **task.options)
-        del log  # the rate arrays are not needed for writing: free them before the plot
+        # in memory, or out of core when the log would not fit this worker's share of memory
+        limit = task.memory_limit if task.memory_limit is not None else _worker_memory_budget()
+        char = characterize_path(task.path, read_options=task.read_options, out_of_core=task.out_of_core,
+                                 memory_limit=limit, **task.options)
+        sha, files = char.log.sha256, dict(char.log.files)
         write_outputs(char, out, plot=task.plot)
     except (GyrolabError, OSError) as exc:
         message = _message(exc, task.parameter_names)
+        if sha is None:
+            sha = _sha_or_none(task.path)
         record = {"status": "error", "message": message, "input": {"sha256": sha, "files": files},
                   "options": task.fingerprint}
         _write_run_record(out, record, replace_all=True)
@@ -450,6 +465,87 @@ def run_log(task):
     }
     _write_run_record(out, record, replace_all=False)
     return LogResult(task.name, task.path, "ok", "", sha, rows, seconds)
+
+
+def _sha_or_none(path):
+    """SHA-256 of a log that failed (for its row), None if it cannot be read."""
+    try:
+        return file_sha256(path) if Path(path).exists() else None
+    except OSError:
+        return None
+
+
+def _worker_memory_budget():
+    """Memory one log may take on this Dask worker [bytes]: MEMORY_FRACTION of its memory limit, else None.
+
+    None (not on a worker, or a worker without a limit) leaves the default of
+    :func:`gyrolab.characterize.memory_plan`: a share of the memory available.
+    """
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+    manager = getattr(worker, "memory_manager", None)
+    limit = getattr(manager, "memory_limit", None) or getattr(worker, "memory_limit", None)
+    if not limit:
+        return None
+    return MEMORY_FRACTION * limit / max(1, int(getattr(worker, "nthreads", 1) or 1))
+
+
+#: Field delimiters a text table may be given (``--delimiter``), as gyrolab.io.table names them.
+_DELIMITER_NAMES = (",", "tab", "\t", ";", "|", "whitespace", "space", " ")
+
+
+def check_read_options(read_options):
+    """Refuse the reading options that are wrong whatever the log (GyrolabError, one line), before any log runs.
+
+    A value no log could take (an unknown unit, a rate or sensitivity that is
+    not a positive number, a ``--columns`` list of no or more than three
+    columns or naming one twice, a negative ``--skip-rows``, an unknown
+    delimiter) is a usage error of the whole fleet, said once; what depends on
+    the log (a column it does not have, an option that does not apply to its
+    format) stays that log's failure.
+
+    Parameters
+    ----------
+    read_options : dict
+        Keyword arguments of :func:`gyrolab.io.read_imu_log`.
+
+    Raises
+    ------
+    GyrolabError
+        Naming the option by its command-line flag.
+    """
+    o = read_options
+    for name, unit in (("sample_rate", "Hz"), ("sensitivity", "LSB/(deg/s)"), ("accel_sensitivity", "LSB/g")):
+        if o.get(name) is not None:
+            positive(o[name], _flag(name), unit)
+    for name, units in (("units", GYRO_UNITS), ("accel_units", ACCEL_UNITS), ("time_unit", TIME_UNITS)):
+        if o.get(name) is not None:
+            unit_option(o[name], tuple(units), _flag(name))
+    for name, most in (("columns", 3), ("accel_columns", 3)):
+        value = o.get(name)
+        if value is None:
+            continue
+        cols = [c.strip() for c in value.split(",") if c.strip()] if isinstance(value, str) else list(value)
+        if name == "accel_columns" and [str(c).lower() for c in cols] == ["none"]:
+            continue
+        if not 1 <= len(cols) <= most:
+            raise GyrolabError(f"{_flag(name)} takes 1 to {most} columns separated by commas, got {value!r}")
+        if len(set(map(str, cols))) != len(cols):
+            raise GyrolabError(f"{_flag(name)} names the same column twice: {value!r}")
+    skip = o.get("skip_rows")
+    if skip is not None and (isinstance(skip, bool) or not isinstance(skip, int) or skip < 0):
+        raise GyrolabError(f"--skip-rows must be a whole number >= 0, got {skip!r}")
+    delimiter = o.get("delimiter")
+    if delimiter is not None and delimiter not in _DELIMITER_NAMES:
+        raise GyrolabError(f"unknown --delimiter {delimiter!r}; choose one of ',', 'tab', ';', '|', 'whitespace'")
+
+
+def _flag(name):
+    return "--" + name.replace("_", "-")
 
 
 def _current_sha(path, files):
@@ -1011,7 +1107,7 @@ class FleetResult:
 
 def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=False, workers=None,
               scheduler=None, client=None, group_by=None, manifest=None, spec=None, progress=None,
-              parameter_names=None, task=run_log):
+              parameter_names=None, task=run_log, out_of_core=None, memory_limit=None):
     """Characterise many logs with the same options, on Dask, and compare them.
 
     Parameters
@@ -1050,6 +1146,15 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         What runs per log on a worker, given a :class:`LogTask` and returning a
         :class:`LogResult`: :func:`run_log` (a wrapper may add to it; the tests
         pass one that kills its worker).
+    out_of_core : bool or None
+        Read every log out of core (True), none (False), or each by its size
+        against `memory_limit` (None, default): see
+        :func:`gyrolab.characterize.characterize_path`. Not part of the
+        options a rerun must match: both paths give the same results.
+    memory_limit : float, optional
+        Memory budget of one log [bytes]; default
+        :data:`gyrolab.characterize.MEMORY_FRACTION` of its worker's memory
+        limit (Dask's), so that a fleet of big logs stays in bounded memory per worker.
 
     Returns
     -------
@@ -1065,6 +1170,11 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     options = dict(options or {})
     read_options = dict(read_options or {})
     settings = check_options(**options)  # a bad option is said once, not once per log
+    check_read_options(read_options)  # so is a reading option no log could take
+    if out_of_core not in (None, True, False):
+        raise OptionError("out_of_core", f"{{@out_of_core}} must be True, False or None, got {out_of_core!r}")
+    if memory_limit is not None:
+        positive(memory_limit, "memory_limit", "bytes")
     limits = read_spec(spec) if spec is not None else {}
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise OptionError("workers", f"{{@workers}} must be a whole number >= 1, got {workers!r}")
@@ -1090,7 +1200,8 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     threads = max(1, (os.cpu_count() or 1) // n_workers) if embedded else None
     tasks = [LogTask(name=n, path=os.path.abspath(p), out_dir=os.path.abspath(out / n),
                      read_options=read_options, options=options, plot=plot, fingerprint=fingerprint,
-                     parameter_names=parameter_names, numba_threads=threads) for n, p in zip(names, paths)]
+                     parameter_names=parameter_names, numba_threads=threads, out_of_core=out_of_core,
+                     memory_limit=memory_limit) for n, p in zip(names, paths)]
     progress = progress or FleetProgress(enabled=False)
     progress.begin(len(tasks))
     results = {}

@@ -158,8 +158,8 @@ def estimated_samples(path, fmt):
     size over the mean length of the first 64 kB's lines (``.gz``: the
     uncompressed size from the gzip trailer, taken modulo 2^32 as gzip
     stores it, raised by 2^32 until it is at least the compressed size).
-    ROS bags: the message counts of the bag's index.
-    Other formats: None.
+    ROS bags: the message counts of the bag's index. A gyrolab raw log: its
+    ``.csv`` as a text table. Otherwise (a raw log given by its meta file): None.
 
     Parameters
     ----------
@@ -179,6 +179,8 @@ def estimated_samples(path, fmt):
             return int(pq.ParquetFile(path).metadata.num_rows)
         except Exception:  # a damaged file: the reader says why, later
             return None
+    if fmt == "gyrolab-raw-log" and path.suffix.lower() == ".csv":
+        fmt = "csv"  # its .csv, a text table
     if fmt == "csv":
         size = path.stat().st_size
         opener = open

@@ -1,0 +1,222 @@
+"""gyrolab.characterize.characterize_path: the out-of-core path gives the in-memory path's result.
+
+Reference: ``characterize(read_imu_log(path))``, the in-memory path (itself
+checked against allantools, closed forms and simulated truths in
+test_characterize, test_allan and test_gmm), on the same log. The logs have
+what the paths must treat alike: a gap (``gaps="split"``: the longest
+gap-free segment, which here does not start at sample 0), spikes
+(``outliers="exclude"``: replaced from their neighbours), a dead (constant)
+gyro axis and accelerometer axes; they are read in small, odd-sized blocks
+so that many blocks and the carry-over across them are exercised.
+
+Tolerances: the Allan deviation to 1e-9 relative (the issue's figure; the
+streaming sums add in another order, measured 1e-13 here), and every other
+number of characterization.json too (the fit, read-offs, tuning and Kalibr
+values are smooth functions of the Allan points and the moments; measured
+1e-13); except two values that come from histograms of exact counts
+(gyrolab.streaming): the median interval of the timing report and each
+axis's robust sigma of the spike check, which must lie within the bounds the
+JSON's ``processing`` states (2^-11 relative).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from gyrolab.characterize import (
+    OptionError,
+    characterize,
+    characterize_path,
+    memory_plan,
+    write_outputs,
+)
+from gyrolab.cli import main
+from gyrolab.io import read_imu_log, write_imu_bag
+from gyrolab.simulate import GyroNoise, simulate_noise
+
+SEED = 20261216
+DT = 0.01  # [s]
+REL = 1e-9  # see the module's docstring
+OPTIONS = {"gaps": "split", "outliers": "exclude"}
+SPIKES = {0: (21_000, 27_123), 1: (25_500,)}  # gyro axis -> samples (of the whole log) given a spike
+
+
+def _signals(n, seed=SEED):
+    """Time [s] with a gap, gyro (n, 3) [deg/s] with spikes and a dead z axis, accelerometer (n, 3) [m/s^2]."""
+    rng = np.random.default_rng(seed)
+    noise = GyroNoise.from_datasheet(angle_random_walk=0.6, bias_instability=20.0, rate_random_walk=50.0)
+    gyro = np.column_stack([simulate_noise(n + 10, DT, noise, rng) for _ in range(3)])
+    gyro[:, 2] = 0.25  # dead: every sample the same
+    for axis, samples in SPIKES.items():
+        for i in samples:
+            gyro[i, axis] += 6.0  # about 40 robust sigma of the first difference
+    t = np.arange(n + 10) * DT
+    keep = np.ones(n + 10, dtype=bool)
+    keep[10_000:10_010] = False  # 10 dropped samples: the longest gap-free segment is the second one
+    accel = np.array([0.0, 0.0, 9.81]) + 0.02 * rng.standard_normal((n + 10, 3))
+    return t[keep], gyro[keep], accel[keep]
+
+
+def _frame(n):
+    t, g, a = _signals(n)
+    return pd.DataFrame({"t [s]": t, "gx [deg/s]": g[:, 0], "gy [deg/s]": g[:, 1], "gz [deg/s]": g[:, 2],
+                         "ax [m/s^2]": a[:, 0], "ay [m/s^2]": a[:, 1], "az [m/s^2]": a[:, 2]})
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    """The same signals as a CSV, a Parquet file (float32 rates) and a ROS 1 bag."""
+    root = tmp_path_factory.mktemp("ooc")
+    frame = _frame(60_000)
+    csv = root / "log.csv"
+    frame.to_csv(csv, index=False, float_format="%.17g")
+    parquet = root / "log.parquet"
+    table = pa.table({c: (frame[c].to_numpy().astype(np.float32) if c != "t [s]" else frame[c].to_numpy())
+                      for c in frame.columns})
+    pq.write_table(table, parquet, row_group_size=7_000)
+    small = _frame(40_000)
+    bag = write_imu_bag(root / "log.bag", small["t [s]"].to_numpy(),
+                        small[["gx [deg/s]", "gy [deg/s]", "gz [deg/s]"]].to_numpy(),
+                        small[["ax [m/s^2]", "ay [m/s^2]", "az [m/s^2]"]].to_numpy())
+    return {"csv": csv, "parquet": parquet, "bag": bag}
+
+
+def _compare(mem, ooc, bounds, path=""):
+    """Every value of the in-memory JSON equals the out-of-core one (see the module's docstring)."""
+    if isinstance(mem, dict):
+        assert set(mem) == set(ooc), path
+        for k in mem:
+            _compare(mem[k], ooc[k], bounds, f"{path}/{k}")
+    elif isinstance(mem, list):
+        assert len(mem) == len(ooc), path
+        for i, (a, b) in enumerate(zip(mem, ooc)):
+            _compare(a, b, bounds, f"{path}[{i}]")
+    elif isinstance(mem, float) and isinstance(ooc, float):
+        bound = bounds(path)
+        if bound is None:
+            assert math.isclose(mem, ooc, rel_tol=REL, abs_tol=1e-300), (path, mem, ooc)
+        else:
+            assert abs(mem - ooc) <= bound, (path, mem, ooc, bound)
+    else:
+        assert mem == ooc, (path, mem, ooc)
+
+
+def _assert_same(mem, ooc, stamps=True):
+    a, b = mem.to_dict(), ooc.to_dict()
+    assert a["processing"]["mode"] == "in-memory" and b["processing"]["mode"] == "out-of-core"
+    proc = b["processing"]
+    # the streaming timing check says its median's bound in one more note; nothing else differs
+    streaming = [n for n in b["notes"] if n.startswith("streaming check")]
+    assert len(streaming) == int(stamps) and [n for n in b["notes"] if n not in streaming] == a["notes"]
+    assert b["sampling"]["notes"] == a["sampling"]["notes"] + streaming
+    for doc in (a, b):
+        del doc["processing"], doc["notes"], doc["sampling"]["notes"]
+
+    def bounds(path):
+        if path == "/sampling/median_dt_s":
+            return proc["timing_median_bound_s"]
+        if path.endswith("robust_sigma_of_first_difference"):
+            _, _, sensor, axis, _ = path.split("/")
+            return proc["spike_robust_sigma_bound"][f"{sensor} {axis}"]
+        return None
+
+    _compare(a, b, bounds)
+
+
+@pytest.mark.parametrize("kind", ["csv", "parquet", "bag"])
+def test_out_of_core_equals_in_memory(logs, kind):
+    path = logs[kind]
+    mem = characterize(read_imu_log(path), **OPTIONS)
+    ooc = characterize_path(path, out_of_core=True, chunk_samples=4_099, **OPTIONS)
+    # what the log must exercise: a split that does not start at 0, spikes replaced, a dead axis, accelerometer
+    assert ooc.gaps.segment[0] > 0 and ooc.samples == ooc.gaps.segment[1] - ooc.gaps.segment[0]
+    assert ooc.outliers[("gyro", "x")].count >= 1 and ooc.outliers[("gyro", "x")].replaced
+    np.testing.assert_array_equal(ooc.outliers[("gyro", "x")].index, mem.outliers[("gyro", "x")].index)
+    np.testing.assert_array_equal(ooc.outliers[("gyro", "x")].time, mem.outliers[("gyro", "x")].time)
+    assert set(ooc.dead) == {("gyro", "z")} == set(mem.dead)
+    assert set(ooc.axes) == set(mem.axes) and ("accel", "y") in ooc.axes
+    for key, a in mem.axes.items():
+        b = ooc.axes[key]
+        np.testing.assert_array_equal(a.allan.m, b.allan.m)
+        np.testing.assert_allclose(b.allan.deviation, a.allan.deviation, rtol=REL, atol=0)
+        np.testing.assert_allclose(b.allan.ci_low, a.allan.ci_low, rtol=REL, atol=0)
+        assert a.fit.model == b.fit.model
+    t_mem, t_ooc = mem.log.timing, ooc.log.timing
+    np.testing.assert_array_equal(t_mem.gap_index, t_ooc.gap_index)
+    assert t_mem.n_samples == t_ooc.n_samples and mem.dt == ooc.dt
+    assert mem.log.sha256 == ooc.log.sha256 and mem.log.files == ooc.log.files
+    assert mem.log.inferred == ooc.log.inferred
+    _assert_same(mem, ooc)
+
+
+def test_the_outputs_of_both_paths_agree(logs, tmp_path):
+    path = logs["csv"]
+    mem = characterize_path(path, out_of_core=False, **OPTIONS)
+    ooc = characterize_path(path, out_of_core=True, chunk_samples=10_007, **OPTIONS)
+    write_outputs(mem, tmp_path / "mem", plot=False)
+    written = write_outputs(ooc, tmp_path / "ooc", plot=True)
+    assert {p.name for p in written} == {"characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml"}
+    a = pd.read_csv(tmp_path / "mem" / "allan.csv")
+    b = pd.read_csv(tmp_path / "ooc" / "allan.csv")
+    pd.testing.assert_frame_equal(a, b, rtol=1e-8)  # written with 10 significant digits
+    doc = json.loads((tmp_path / "ooc" / "characterization.json").read_text())
+    assert doc["processing"]["mode"] == "out-of-core" and doc["processing"]["reason"] == "asked for"
+    assert (tmp_path / "ooc" / "allan.png").stat().st_size > 10_000
+
+
+def test_axes_and_a_stated_rate_without_stamps(tmp_path):
+    frame = _frame(30_000).drop(columns=["t [s]"])
+    path = tmp_path / "notime.csv"
+    frame.to_csv(path, index=False, float_format="%.17g")
+    read = {"sample_rate": 100.0}
+    mem = characterize(read_imu_log(path, **read, axes="xz"), outliers="exclude")
+    ooc = characterize_path(path, read_options=read, axes="xz", out_of_core=True, chunk_samples=999,
+                            outliers="exclude")
+    assert ooc.log.inferred["axes_selected"] == ["x", "z"] == mem.log.inferred["axes_selected"]
+    assert set(ooc.axes) == {("gyro", "x"), ("accel", "x"), ("accel", "z")}
+    _assert_same(mem, ooc, stamps=False)
+
+
+def test_the_automatic_choice_follows_the_memory_budget(logs):
+    path = logs["parquet"]
+    small = characterize_path(path, memory_limit=1 << 20, **OPTIONS)  # 1 MiB: nothing fits
+    big = characterize_path(path, memory_limit=1 << 40, **OPTIONS)
+    assert small.processing["mode"] == "out-of-core" and "exceeds the memory budget" in small.processing["reason"]
+    assert big.processing["mode"] == "in-memory" and "fits the memory budget" in big.processing["reason"]
+    # the Parquet footer's row count is exact
+    assert small.processing["estimated_samples"] == pq.ParquetFile(path).metadata.num_rows
+    plan = memory_plan(logs["csv"], memory_limit=1 << 40)
+    # a CSV's row count from the size of its lines: within a few per cent of the truth here
+    assert abs(plan["estimated_samples"] / 60_000 - 1) < 0.05
+    with pytest.raises(OptionError, match="memory_limit"):
+        memory_plan(path, memory_limit=-5)
+
+
+def test_raw_logs_are_read_whole(tmp_path, write_simulated_log):
+    n = 3_000
+    path = write_simulated_log(tmp_path, "raw", np.zeros((n, 3)), DT, bias=[0.1, -0.2, 0.3],
+                               temperature=np.full(n, 25.0), acceleration=[0.0, 0.0, 1.0],
+                               noise=GyroNoise.from_datasheet(angle_random_walk=0.6), seed=3)
+    with pytest.raises(OptionError, match="raw log is read whole"):
+        characterize_path(path, out_of_core=True)
+    char = characterize_path(path, memory_limit=1 << 20)  # over the budget, but read whole: said so
+    assert char.processing["mode"] == "in-memory" and "raw log is read whole" in char.processing["reason"]
+    assert "exceeds the memory budget" in char.processing["reason"]
+
+
+def test_command_line_out_of_core_and_max_memory(logs, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["characterize", str(logs["parquet"]), "--out", str(out), "--gaps", "split", "--no-plot",
+                 "--max-memory", "1", "--quiet"]) == 0
+    doc = json.loads((out / "characterization.json").read_text())
+    assert doc["processing"]["mode"] == "out-of-core" and "exceeds the memory budget" in doc["processing"]["reason"]
+    assert main(["characterize", str(logs["parquet"]), "--out", str(tmp_path / "b"), "--max-memory", "-3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--max-memory" in err[0]
