@@ -1175,6 +1175,9 @@ MEMORY_FRACTION = 0.5
 #: resource.getrusage on logs of 10^6 and 4 x 10^6 samples (the slope; bench/bench_streaming.py).
 #: ROS bags keep each message's values as Python objects while they are read. [bytes]
 IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 160, "parquet": 120, "ros": 600, "gyrolab-raw-log": 200}
+#: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
+#: 2^18 samples keep them near 25 MiB; 2^20 took 100 MiB). [samples]
+READ_BACK_SAMPLES = 1 << 18
 #: Resident memory of the interpreter and libraries, to which the per-sample cost adds. [bytes]
 BASE_BYTES = 300 << 20
 
@@ -1409,7 +1412,8 @@ def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, pro
         progress(f"outliers: {kind.key}")
         for axis in keys[kind.key]:
             spool = spools[(kind.key, axis)]
-            found = streaming_outliers(lambda: spool.blocks(start, stop), settings.outlier_threshold)
+            found = streaming_outliers(lambda: spool.blocks(start, stop, READ_BACK_SAMPLES),
+                                       settings.outlier_threshold)
             rep = found.report
             replaced = bool(rep.count and settings.outliers == "exclude")
             if replaced:
@@ -1433,7 +1437,7 @@ def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, pro
                         pinned[1] = True
                     yield b
 
-            _, mean, std, lo, hi = streaming_moments(counted(spool.blocks(start, stop)))
+            _, mean, std, lo, hi = streaming_moments(counted(spool.blocks(start, stop, READ_BACK_SAMPLES)))
             if lo == hi:
                 _dead_note(kind, axis, lo, dead, notes)
                 spool.close()

@@ -338,6 +338,58 @@ def test_cli_exit_status_and_a_single_log_stays_a_single_run(tmp_path, logs, cli
     assert sorted(p.name for p in single.iterdir() if p.name != ".gyrolab-manifest.json") == sorted(OUTPUT_FILES)
 
 
+@pytest.mark.parametrize("flags, named", [
+    (["--columns", ","], "--columns"),  # a spec naming no column
+    (["--columns", "gx,gy,gz,gw"], "--columns"),
+    (["--columns", "gx,gx"], "--columns"),
+    (["--units", "furlongs"], "--units"),
+    (["--accel-units", "lbf"], "--accel-units"),
+    (["--time-unit", "fortnight"], "--time-unit"),
+    (["--sample-rate", "-100"], "--sample-rate"),
+    (["--sensitivity", "0"], "--sensitivity"),
+    (["--skip-rows", "-1"], "--skip-rows"),
+    (["--delimiter", "#"], "--delimiter"),
+    (["--max-memory", "-1"], "--max-memory"),
+])
+def test_reading_options_no_log_could_take_are_one_usage_error_before_any_log(tmp_path, logs, flags, named,
+                                                                              capsys):
+    out = tmp_path / "out"
+    assert cli_main(["characterize", *map(str, logs), "--out", str(out), "--no-plot", "--workers", "1",
+                     *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0], err
+    assert not out.exists() or not any(out.iterdir())  # no log ran
+
+
+def test_a_column_one_log_lacks_fails_that_log_only(tmp_path, logs, client):
+    other = tmp_path / "logs" / "other.csv"
+    pd.read_csv(logs[0]).rename(columns={"gx [deg/s]": "wx [deg/s]"}).to_csv(other, index=False)
+    result = run_fleet([*logs[:1], other], tmp_path / "out", read_options={"columns": "gx [deg/s]"},
+                       options=OPTS, plot=False, client=client)
+    assert [r.status for r in result.results] == ["ok", "error"]
+    assert "gx [deg/s]" in result.results[1].message
+
+
+def test_run_log_goes_out_of_core_when_the_log_exceeds_its_budget(tmp_path, logs):
+    # outside a worker, with a budget of 1 MiB: out of core; the rows are those of the in-memory run
+    from gyrolab.fleet import LogTask
+
+    def task(name, **kw):
+        return LogTask(name=name, path=str(logs[0]), out_dir=str(tmp_path / name), read_options={}, options=OPTS,
+                       plot=False, fingerprint={}, **kw)
+
+    small = run_log(task("small", memory_limit=1 << 20))
+    big = run_log(task("big", memory_limit=1 << 40))
+    modes = [json.loads((tmp_path / n / "characterization.json").read_text())["processing"]["mode"]
+             for n in ("small", "big")]
+    assert modes == ["out-of-core", "in-memory"]
+    assert small.status == big.status == "ok" and len(small.rows) == len(big.rows) == 12
+    for a, b in zip(small.rows, big.rows):
+        assert (a["axis"], a["term"]) == (b["axis"], b["term"])
+        # values to 1e-9 relative (tests/test_outofcore.py: out of core equals in memory)
+        assert (a["value"] is None and b["value"] is None) or math.isclose(a["value"], b["value"], rel_tol=1e-9)
+
+
 # ---------------------------------------------------------------------------
 # real processes
 
