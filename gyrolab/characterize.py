@@ -1170,16 +1170,19 @@ def _characterization(summary, gap_handling, n, dt, sample_rate, settings, kinds
 
 #: Share of the memory available that the automatic choice gives one in-memory run.
 MEMORY_FRACTION = 0.5
-#: Peak resident memory of an in-memory run per sample of the log (time, 3 gyro and 3 accelerometer
-#: axes read; the reader's copies, the Allan work arrays), by format, measured with
-#: resource.getrusage on logs of 10^6 and 4 x 10^6 samples (the slope; bench/bench_streaming.py).
-#: ROS bags keep each message's values as Python objects while they are read. [bytes]
-IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 160, "parquet": 120, "ros": 600, "gyrolab-raw-log": 200}
+#: Peak resident memory of an in-memory run per sample of the log, by format: the slope of
+#: ``gyrolab characterize`` runs on logs of 10^6 and 4 x 10^6 samples (10^5 and 4 x 10^5 messages for a
+#: ROS 1 bag) with a time column, 3 gyro and 3 accelerometer axes, measured as the child's ru_maxrss
+#: (2026-12-16: Parquet 88, CSV 79, bag 469; rounded up). A log with fewer columns needs less. A bag's
+#: messages are Python objects while they are read; a raw log is assumed to cost what a text table does.
+#: [bytes]
+IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 80, "parquet": 90, "ros": 470, "gyrolab-raw-log": 80}
+#: Resident memory of the interpreter, the libraries and the plot, to which the per-sample cost adds
+#: (the same runs' intercept: 280-306 MB). [bytes]
+BASE_BYTES = 300 << 20
 #: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
 #: 2^18 samples keep them near 25 MiB; 2^20 took 100 MiB). [samples]
 READ_BACK_SAMPLES = 1 << 18
-#: Resident memory of the interpreter and libraries, to which the per-sample cost adds. [bytes]
-BASE_BYTES = 300 << 20
 
 
 def available_memory():
@@ -1383,6 +1386,8 @@ def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, pro
         n += len(chunk)
         if n % (1 << 24) < len(chunk):
             progress(f"read {n} samples")
+    if keys is None:  # the readers refuse an empty log; a reader that does not is refused here
+        raise InputError("has no samples", "give a log with samples", file=path)
     sha, files = chunks.files()
     inferred = chunks.inferred if selected is None else {**chunks.inferred, "axes_selected": selected}
     timing = timing_acc.report() if timing_acc is not None else uniform_timing(n, _positive(

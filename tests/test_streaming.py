@@ -20,12 +20,14 @@ import pyarrow.parquet as pq
 import pytest
 
 from gyrolab.allan import GyrolabWarning, allan_deviation
-from gyrolab.errors import InputError
+from gyrolab.errors import GyrolabError, InputError
 from gyrolab.io import iter_imu_chunks, read_imu_log
 from gyrolab.streaming import (
     MEDIAN_BITS,
+    AllanSpool,
     TimingAccumulator,
     streaming_allan,
+    streaming_moments,
     streaming_outliers,
     streaming_timing,
 )
@@ -116,6 +118,46 @@ def test_temporary_file_is_gone_after_an_error_or_interrupt(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         streaming_allan(interrupted(), DT, tmp_dir=tmp_path)
     assert os.listdir(tmp_path) == []
+
+
+def test_spool_segment_allan_replacement_and_moments_equal_the_in_memory_ones():
+    # The record is spooled once; a segment's Allan deviation (cumulative sum in place from the
+    # segment's first slot), replaced samples and the moments equal numpy's on the same slice.
+    y = _noise("flicker", 300_000)
+    start, stop = 12_345, 250_001
+    spikes = np.array([20_000, 20_002, 100_000]) - start  # in the segment's numbering, two close together
+    with AllanSpool() as spool:
+        for b in _blocks(y, 9_999):
+            spool.add(b)
+        np.testing.assert_array_equal(spool.read(start, start + 10), y[start:start + 10])
+        seg = y[start:stop].copy()
+        values = np.array([1.0, 2.0, 3.0])
+        spool.replace(spikes + start, values)
+        seg[spikes] = values
+        n, mean, std, lo, hi = streaming_moments(spool.blocks(start, stop, 7_001))
+        assert (n, lo, hi) == (seg.size, seg.min(), seg.max())
+        # shifted sums in another order: rounding only (1e-12, the flicker record's mean is near 0)
+        assert mean == pytest.approx(np.mean(seg), rel=1e-9, abs=1e-12 * np.std(seg))
+        assert std == pytest.approx(np.std(seg), rel=1e-12)
+        got = spool.allan(DT, "log", start=start, stop=stop, block_samples=4096)
+        with pytest.raises(GyrolabError, match="cumulative sum"):
+            spool.read(0, 1)  # consumed
+    _assert_same_result(allan_deviation(seg, DT, "log"), got)
+
+
+def test_segment_dt_is_check_timing_on_the_segment():
+    t = _stamps(jitter=0.001)
+    acc = TimingAccumulator()
+    for b in _blocks(t, 5_555):
+        acc.add(b)
+    report = acc.report()
+    edges = [0, *report.gap_index.tolist(), t.size]
+    assert len(edges) > 10
+    for start, stop in zip(edges[:-1], edges[1:]):  # every gap-free segment, the first and the last too
+        if stop - start > 2:
+            assert acc.segment_dt(start, stop) == check_timing(t[start:stop]).dt  # the same floats: equal
+    with pytest.raises(GyrolabError, match="not the ends"):
+        acc.segment_dt(edges[1] + 1, edges[2])
 
 
 def test_too_short_record_is_refused():
