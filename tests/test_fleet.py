@@ -370,6 +370,18 @@ def test_a_column_one_log_lacks_fails_that_log_only(tmp_path, logs, client):
     assert "gx [deg/s]" in result.results[1].message
 
 
+def test_a_worker_gives_each_log_a_share_of_its_memory_limit(client):
+    # On a Dask worker the budget is MEMORY_FRACTION of the worker's memory limit (per thread);
+    # outside one, None (characterize_path then takes a share of the memory available).
+    from gyrolab import fleet
+    from gyrolab.characterize import MEMORY_FRACTION
+
+    limits = {w["id"]: w["memory_limit"] for w in client.scheduler_info()["workers"].values()}
+    budget = client.submit(fleet._worker_memory_budget, pure=False).result()
+    assert budget in {MEMORY_FRACTION * limit for limit in limits.values()} and budget > 0
+    assert fleet._worker_memory_budget() is None
+
+
 def test_run_log_goes_out_of_core_when_the_log_exceeds_its_budget(tmp_path, logs):
     # outside a worker, with a budget of 1 MiB: out of core; the rows are those of the in-memory run
     from gyrolab.fleet import LogTask
