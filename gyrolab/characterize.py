@@ -1140,8 +1140,8 @@ def _progress_timing(progress, t):
     progress(f"timing: {t.sample_rate:.6g} Hz, {t.n_gaps} gap(s), jitter {t.jitter_std:.3g} s")
 
 
-def _characterization(summary, gap_handling, n, dt, sample_rate, settings, kinds, axes, outlier_found, kalibr_notes, dead, notes,
-                      progress, processing):
+def _characterization(summary, gap_handling, n, dt, sample_rate, settings, kinds, axes, outlier_found,
+                      kalibr_notes, dead, notes, progress, processing):
     """The Characterization from the axes analysed (both paths): the required-sensor check, Kalibr values."""
     if kind_required := [k for k in kinds if k.required and not any(a.sensor is k for a in axes.values())]:
         kind = kind_required[0]
@@ -1248,7 +1248,8 @@ def memory_plan(path, *, out_of_core=None, memory_limit=None):
         The log does not exist or has an unknown format.
     """
     if out_of_core not in (None, True, False):
-        raise OptionError("out_of_core", f"{{@out_of_core}} must be True, False or None (automatic), got {out_of_core!r}")
+        raise OptionError("out_of_core",
+                          f"{{@out_of_core}} must be True, False or None (automatic), got {out_of_core!r}")
     limit = MEMORY_FRACTION * available_memory() if memory_limit is None else _positive(
         "memory_limit", memory_limit, "bytes")
     fmt = detect_format(path)

@@ -38,6 +38,7 @@ from gyrolab.characterize import (
     write_outputs,
 )
 from gyrolab.cli import main
+from gyrolab.errors import InputError
 from gyrolab.io import read_imu_log, write_imu_bag
 from gyrolab.simulate import GyroNoise, simulate_noise
 
@@ -220,3 +221,14 @@ def test_command_line_out_of_core_and_max_memory(logs, tmp_path, capsys):
     assert main(["characterize", str(logs["parquet"]), "--out", str(tmp_path / "b"), "--max-memory", "-3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--max-memory" in err[0]
+
+
+def test_gaps_refused_alike(logs):
+    # the default policy: the same one-line refusal (count, dropped samples, the line of the first gap)
+    messages = []
+    for ooc in (False, True):
+        with pytest.raises(InputError) as err:
+            characterize_path(logs["csv"], out_of_core=ooc)
+        messages.append(str(err.value))
+    # the first gap ends at sample 10000: line 10002 (the header is line 1)
+    assert messages[0] == messages[1] and "line 10002" in messages[0] and "gap(s)" in messages[0]

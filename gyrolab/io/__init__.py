@@ -246,10 +246,13 @@ def iter_imu_chunks(path, chunk_samples=CHUNK_SAMPLES, **read_options):
     **read_options
         Those of :func:`read_imu_log`.
 
-    Yields
-    ------
-    gyrolab.io.chunks.ImuChunk
-        ``start`` (first sample index), ``time`` [s] (or None), ``gyro`` [deg/s], ``accel`` [m/s^2].
+    Returns
+    -------
+    gyrolab.io.chunks.ChunkedLog
+        An iterator of :class:`gyrolab.io.chunks.ImuChunk` (``start``, the first
+        sample's index; ``time`` [s] or None; ``gyro`` [deg/s]; ``accel``
+        [m/s^2]), which also carries what the reader found (``inferred``,
+        ``topic``, ``line_of``) and the log's SHA-256 (``files()``).
 
     Raises
     ------

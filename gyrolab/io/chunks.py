@@ -11,6 +11,8 @@ is left to the caller (:mod:`gyrolab.streaming`), since it needs every stamp.
 
 from __future__ import annotations
 
+import gzip
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -127,6 +129,23 @@ class ChunkedLog:
 ROS_FORMATS = ("ros1-bag", "ros2-bag", "mcap")
 
 
+def _text_rows(path):
+    """A text table's row count from its size over the mean line length of its first 64 kB."""
+    size = path.stat().st_size
+    opener = open
+    if path.suffix.lower() == ".gz":
+        with open(path, "rb") as f:
+            f.seek(-4, 2)  # the gzip trailer's uncompressed size, modulo 2^32
+            raw = int.from_bytes(f.read(4), "little")
+        while raw < size:
+            raw += 1 << 32
+        size, opener = raw, gzip.open
+    with opener(path, "rb") as f:
+        head = f.read(1 << 16)
+    lines = max(head.count(b"\n"), 1)
+    return max(1, int(size * lines / max(len(head), 1)))
+
+
 def _stat(path):
     st = path.stat()
     return st.st_mtime_ns, st.st_size
@@ -182,24 +201,10 @@ def estimated_samples(path, fmt):
     if fmt == "gyrolab-raw-log" and path.suffix.lower() == ".csv":
         fmt = "csv"  # its .csv, a text table
     if fmt == "csv":
-        size = path.stat().st_size
-        opener = open
-        if path.suffix.lower() == ".gz":
-            import gzip
-
-            with open(path, "rb") as f:
-                f.seek(-4, 2)
-                raw = int.from_bytes(f.read(4), "little")
-            while raw < size:
-                raw += 1 << 32
-            size, opener = raw, gzip.open
         try:
-            with opener(path, "rb") as f:
-                head = f.read(1 << 16)
-        except OSError:
+            return _text_rows(path)
+        except (OSError, EOFError, ValueError, zlib.error):  # a damaged file: its reader says why, later
             return None
-        lines = max(head.count(b"\n"), 1)
-        return max(1, int(size * lines / max(len(head), 1)))
     if fmt in ROS_FORMATS:
         try:
             reader, _, conns, _ = open_imu_topic(path, fmt, None, None, None)
