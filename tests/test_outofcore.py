@@ -73,7 +73,7 @@ def _frame(n):
 
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory):
-    """The same signals as a CSV, a Parquet file (float32 rates) and a ROS 1 bag."""
+    """The same signals as a CSV, a Parquet file (float32 rates), a ROS 1 bag and an MCAP file (ROS 2)."""
     root = tmp_path_factory.mktemp("ooc")
     frame = _frame(60_000)
     csv = root / "log.csv"
@@ -86,7 +86,10 @@ def logs(tmp_path_factory):
     bag = write_imu_bag(root / "log.bag", small["t [s]"].to_numpy(),
                         small[["gx [deg/s]", "gy [deg/s]", "gz [deg/s]"]].to_numpy(),
                         small[["ax [m/s^2]", "ay [m/s^2]", "az [m/s^2]"]].to_numpy())
-    return {"csv": csv, "parquet": parquet, "bag": bag}
+    mcap = write_imu_bag(root / "log.mcap", small["t [s]"].to_numpy(),
+                         small[["gx [deg/s]", "gy [deg/s]", "gz [deg/s]"]].to_numpy(),
+                         small[["ax [m/s^2]", "ay [m/s^2]", "az [m/s^2]"]].to_numpy())
+    return {"csv": csv, "parquet": parquet, "bag": bag, "mcap": mcap}
 
 
 def _compare(mem, ooc, bounds, path=""):
@@ -131,7 +134,7 @@ def _assert_same(mem, ooc, stamps=True):
     _compare(a, b, bounds)
 
 
-@pytest.mark.parametrize("kind", ["csv", "parquet", "bag"])
+@pytest.mark.parametrize("kind", ["csv", "parquet", "bag", "mcap"])
 def test_out_of_core_equals_in_memory(logs, kind):
     path = logs[kind]
     mem = characterize(read_imu_log(path), **OPTIONS)
@@ -232,3 +235,19 @@ def test_gaps_refused_alike(logs):
         messages.append(str(err.value))
     # the first gap ends at sample 10000: line 10002 (the header is line 1)
     assert messages[0] == messages[1] and "line 10002" in messages[0] and "gap(s)" in messages[0]
+
+
+def test_gaps_ignored_and_saturated_counts_alike(tmp_path):
+    # a log in counts (int16, 131 LSB/(deg/s)) whose x axis sits at full scale for a while, and a gap
+    # treated as contiguous: the same saturation note and the same result on both paths
+    t, g, _ = _signals(30_000)
+    counts = np.clip(np.rint(g * 131.0), -32768, 32767)
+    counts[5_000:5_050, 0] = 32767  # pinned: clipped readings
+    path = tmp_path / "counts.csv"
+    pd.DataFrame({"t [s]": t, "gx": counts[:, 0], "gy": counts[:, 1]}).to_csv(path, index=False)
+    read = {"units": "counts", "sensitivity": 131.0}
+    mem = characterize(read_imu_log(path, **read), gaps="ignore")
+    ooc = characterize_path(path, read_options=read, out_of_core=True, chunk_samples=3_001, gaps="ignore")
+    assert any("50 sample(s) at the int16 full scale" in n for n in ooc.notes)
+    assert ooc.gaps.policy == "ignore" and ooc.samples == t.size
+    _assert_same(mem, ooc)
