@@ -26,7 +26,8 @@ import math
 import os
 import re
 import warnings
-from dataclasses import dataclass, field
+from contextlib import ExitStack
+from dataclasses import dataclass, field, replace
 from numbers import Integral
 from pathlib import Path
 
@@ -36,9 +37,12 @@ import pandas as pd
 from . import __version__
 from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
+from .io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
+from .io.chunks import CHUNK_SAMPLES, ROS_FORMATS, estimated_samples
 from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff
 from .outputs import OutputFolder, check_output_folder
-from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers
+from .streaming import AllanSpool, TimingAccumulator, streaming_moments, streaming_outliers
+from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers, uniform_timing
 from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
 from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, STANDARD_GRAVITY, convert_term
 
@@ -62,11 +66,16 @@ __all__ = [
     "Outliers",
     "SensorKind",
     "Settings",
+    "IN_MEMORY_BYTES_PER_SAMPLE",
+    "MEMORY_FRACTION",
     "atomic_write_text",
+    "available_memory",
     "characterize",
+    "characterize_path",
     "check_options",
     "check_outputs",
     "fit_curve",
+    "memory_plan",
     "read_curve",
     "write_curve_outputs",
     "write_outputs",
@@ -710,6 +719,10 @@ class Characterization:
         Things the user should know (gaps split off, outliers, skipped parts).
     dead : dict
         ``{(sensor.key, axis): DeadAxis}``: the constant axes, not analysed.
+    processing : dict
+        How the log was analysed (JSON-ready): ``mode`` ``"in-memory"`` (read
+        whole) or ``"out-of-core"`` (:func:`characterize_path`: in blocks,
+        bounded memory), why, and the memory figures behind the choice.
     """
 
     log: LogSummary
@@ -724,6 +737,7 @@ class Characterization:
     kalibr_comments: tuple
     notes: tuple = field(default=())
     dead: dict = field(default_factory=dict)
+    processing: dict = field(default_factory=lambda: {"mode": "in-memory"})
 
     @property
     def allan(self):
@@ -787,6 +801,7 @@ class Characterization:
             "kalibr": {"file": "kalibr_imu.yaml", **self.kalibr},
             "dead_axes": {kind.key: {axis: d.to_dict() for (key, axis), d in self.dead.items() if key == kind.key}
                           for kind in self.sensors},
+            "processing": dict(self.processing),
             "notes": list(self.notes),
             "units": {
                 "gyro_terms": "datasheet units (value, uncertainty, unit); 'si' and 'base' give the same in SI and "
@@ -811,16 +826,16 @@ def _no_progress(message):
     return None
 
 
-def _apply_gap_policy(log, gaps, notes):
-    t = log.timing
+def _gap_handling(t, gaps, notes, path, line_of):
+    """What the gap policy `gaps` does with the log whose timing is `t`: a GapHandling (raises for "refuse")."""
     if t.n_gaps == 0:
-        return log, GapHandling(gaps, "none needed (no gaps)")
+        return GapHandling(gaps, "none needed (no gaps)")
     start, stop = t.longest_segment()
     first = int(t.gap_index[0])
     if gaps == "refuse":
         where = {}
-        if log.line_of is not None:
-            line = log.line_of(first)
+        if line_of is not None:
+            line = line_of(first)
             if line is not None:
                 where["line"] = line
         raise LogInputError(
@@ -829,7 +844,7 @@ def _apply_gap_policy(log, gaps, notes):
             f"(the interval after t = {float(t.gap_time[0]):.6g} s)",
             f"pass {{@gaps=split}} to analyse the longest gap-free segment ({stop - start} samples, "
             f"{(stop - start) * t.dt:.6g} s), or {{@gaps=ignore}} to treat the samples as contiguous",
-            file=log.path,
+            file=path,
             **where,
         )
     if gaps == "split":
@@ -838,13 +853,23 @@ def _apply_gap_policy(log, gaps, notes):
             f"({stop - start} of {t.n_samples})"
         )
         notes.append(action)
-        return log.segment(start, stop), GapHandling(gaps, action, (start, stop))
+        return GapHandling(gaps, action, (start, stop))
     action = (
         f"ignored: the {t.n_gaps} gap(s) ({t.dropped_samples} dropped samples) were treated as contiguous "
         "samples at the median interval; Allan values at long tau are slightly biased"
     )
     notes.append(action)
-    return log, GapHandling(gaps, action)
+    return GapHandling(gaps, action)
+
+
+def _too_short(n, gap_handling, path):
+    if n < MIN_SAMPLES:
+        raise InputError(
+            f"has {n} samples{' in its longest gap-free segment' if gap_handling.segment else ''}; "
+            f"an Allan analysis needs at least {MIN_SAMPLES}",
+            "record a longer log (hours, for bias instability and rate random walk)",
+            file=path,
+        )
 
 
 #: Full-scale limits of a 16-bit sensor: samples pinned there are clipped, not measured. [counts]
@@ -853,20 +878,42 @@ INT16_LIMITS = (-32768, 32767)
 SATURATION_MIN_SAMPLES = 2
 
 
-def _saturation_note(kind, axis, x, log, notes):
-    """A note when samples sit at the int16 full scale of a log read in counts (clipped readings)."""
+def _pinned(kind, x, inferred):
+    """How many samples of `x` sit at the int16 full scale of a log read in counts; None for other logs."""
     key = "gyro_sensitivity_lsb_per_dps" if kind is GYRO else "accel_sensitivity_lsb_per_g"
-    sensitivity = log.inferred.get(key)
+    sensitivity = inferred.get(key)
     if not sensitivity:
-        return
+        return None
     counts = x * sensitivity / (1.0 if kind is GYRO else STANDARD_GRAVITY)
     lo, hi = INT16_LIMITS
     # the counts come back from the unit conversion within a rounding: 0.5 count is far above it
-    pinned = int(np.count_nonzero((counts >= hi - 0.5) | (counts <= lo + 0.5)))
-    if pinned >= SATURATION_MIN_SAMPLES:
+    return int(np.count_nonzero((counts >= hi - 0.5) | (counts <= lo + 0.5)))
+
+
+def _saturation_note(kind, axis, pinned, notes):
+    """A note when `pinned` samples sat at the int16 full scale (clipped readings)."""
+    if pinned is not None and pinned >= SATURATION_MIN_SAMPLES:
+        lo, hi = INT16_LIMITS
         notes.append(
             f"{kind.key} {axis}: {pinned} sample(s) at the int16 full scale ({lo}/{hi} counts): the sensor "
             "saturated there, and the Allan values include the clipping; use a wider range setting"
+        )
+
+
+def _dead_note(kind, axis, value, dead, notes):
+    # a dead axis (a broken sensor, a column of zeros): reported as such, the live axes analysed
+    dead[(kind.key, axis)] = DeadAxis(kind, axis, float(value))
+    notes.append(f"{kind.key} {axis} is constant ({value:g} {kind.rate_unit} in every sample): a dead "
+                 "axis, not analysed")
+
+
+def _outlier_note(kind, axis, count, replaced, notes):
+    if replaced:
+        notes.append(f"{kind.key} {axis}: {count} spike(s) replaced by the median of their neighbours")
+    elif count:
+        notes.append(
+            f"{kind.key} {axis}: {count} spike(s) found and kept (they inflate the short-tau Allan "
+            "deviation; the outlier policy 'exclude' replaces them)"
         )
 
 
@@ -880,30 +927,56 @@ def _outliers(log, kind, arrays, settings, notes, offset):
         replaced = bool(found.count and settings.outliers == "exclude")
         if replaced:
             x = replace_outliers(x, idx)
-            notes.append(f"{kind.key} {axis}: {found.count} spike(s) replaced by the median of their neighbours")
-        elif found.count:
-            notes.append(
-                f"{kind.key} {axis}: {found.count} spike(s) found and kept (they inflate the short-tau Allan "
-                "deviation; the outlier policy 'exclude' replaces them)"
-            )
+        _outlier_note(kind, axis, found.count, replaced, notes)
         found_all[(kind.key, axis)] = Outliers(found.count, found.scale, idx + offset, np.asarray(times), replaced)
         out[axis] = x
     return out, found_all
 
 
-def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
-    label = f"{kind.key} {axis}"
+def _noting_warnings(label, notes, compute):
+    """``compute()``, its warnings appended to `notes` as ``label: message``."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = allan_deviation(x, dt, taus="log", per_decade=settings.per_decade, confidence=settings.confidence)
+        result = compute()
+    for w in caught:
+        notes.append(f"{label}: {w.message}")
+    return result
+
+
+def _guarded(kind, axis, path, compute):
+    """``compute()``, a GyrolabError of the analysis said as the log's InputError naming the axis."""
+    try:
+        return compute()
+    except GyrolabError as exc:
+        if isinstance(exc, (InputError, OptionError)):
+            raise
+        raise InputError(f"{kind.key} {axis}: {exc}", file=path) from None
+
+
+def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
+    """One axis in memory: its Allan deviation, then :func:`_axis_from_allan`."""
+    result = _noting_warnings(f"{kind.key} {axis}", notes, lambda: allan_deviation(
+        x, dt, taus="log", per_decade=settings.per_decade, confidence=settings.confidence))
+    return _axis_from_allan(kind, axis, result, float(np.mean(x)), float(np.std(x)), settings, notes, kalibr_notes)
+
+
+def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes):
+    """One axis from its Allan deviation: the fit, read-offs, minimum, filter tuning and Kalibr values.
+
+    What both paths share (:func:`characterize` in memory, :func:`characterize_path`
+    out of core): only the Allan deviation and the moments are computed differently.
+    """
+    label = f"{kind.key} {axis}"
+
+    def fit_and_read_off():
         # The fit's own conversions (NoiseTerm.in_units) know gyro rates only; every value reported
         # is converted here, with the sensor's unit (SensorKind.in_system).
         terms = settings.terms + (("GM",) if settings.method == "gmm" else ())
         fit = fit_noise_terms(result, settings.method, terms=terms, tau_range=settings.fit_tau_range,
                               rate_unit="deg/s")
-        readoff = read_off_terms(result)
-    for w in caught:
-        notes.append(f"{label}: {w.message}")
+        return fit, read_off_terms(result)
+
+    fit, readoff = _noting_warnings(label, notes, fit_and_read_off)
     tuning, tuning_note = None, None
     if kind.tunes_filter:
         try:
@@ -927,7 +1000,7 @@ def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
         kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote a long-tau read-off instead "
                             "(method 'gmm' gives an upper limit)")
     return AxisCharacterization(
-        sensor=kind, axis=axis, mean=float(np.mean(x)), std=float(np.std(x)), allan=result, fit=fit,
+        sensor=kind, axis=axis, mean=mean, std=std, allan=result, fit=fit,
         read_off=readoff, minimum=allan_minimum(result), tuning=tuning, tuning_note=tuning_note,
         kalibr_noise_density=kind.in_system("N", n_val, "si")[0],
         kalibr_random_walk=kind.in_system("K", k_val, "si")[0],
@@ -1034,21 +1107,14 @@ def characterize(
     settings = _settings(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
     progress = progress or _no_progress
     notes = list(log.inferred.get("notes", [])) + list(log.timing.notes)
-    progress(
-        f"timing: {log.timing.sample_rate:.6g} Hz, {log.timing.n_gaps} gap(s), "
-        f"jitter {log.timing.jitter_std:.3g} s"
-    )
+    _progress_timing(progress, log.timing)
     summary = LogSummary(path=log.path, sha256=log.sha256, files=dict(log.files), format=log.format,
                          topic=log.topic, inferred=log.inferred, timing=log.timing)
-    log, gap_handling = _apply_gap_policy(log, settings.gaps, notes)
+    gap_handling = _gap_handling(log.timing, settings.gaps, notes, log.path, log.line_of)
+    if gap_handling.segment:
+        log = log.segment(*gap_handling.segment)
     n = log.n_samples
-    if n < MIN_SAMPLES:
-        raise InputError(
-            f"has {n} samples{' in its longest gap-free segment' if gap_handling.segment else ''}; "
-            f"an Allan analysis needs at least {MIN_SAMPLES}",
-            "record a longer log (hours, for bias instability and rate random walk)",
-            file=log.path,
-        )
+    _too_short(n, gap_handling, log.path)
     dt = log.dt
     offset = gap_handling.segment[0] if gap_handling.segment else 0
 
@@ -1060,40 +1126,360 @@ def characterize(
         outlier_found.update(found)
         for axis, x in arrays.items():
             if x[0] == x[-1] and np.all(x == x[0]):
-                # a dead axis (a broken sensor, a column of zeros): reported as such, the live axes analysed
-                dead[(kind.key, axis)] = DeadAxis(kind, axis, float(x[0]))
-                notes.append(f"{kind.key} {axis} is constant ({x[0]:g} {kind.rate_unit} in every sample): a dead "
-                             "axis, not analysed")
+                _dead_note(kind, axis, x[0], dead, notes)
                 continue
-            _saturation_note(kind, axis, x, log, notes)
+            _saturation_note(kind, axis, _pinned(kind, x, log.inferred), notes)
             progress(f"Allan deviation and fit: {kind.key} {axis} ({x.size} samples)")
-            try:
-                axes[(kind.key, axis)] = _axis(kind, axis, x, dt, settings, notes, kalibr_notes)
-            except GyrolabError as exc:
-                if isinstance(exc, (InputError, OptionError)):
-                    raise
-                raise InputError(f"{kind.key} {axis}: {exc}", file=log.path) from None
+            axes[(kind.key, axis)] = _guarded(kind, axis, log.path, lambda: _axis(
+                kind, axis, x, dt, settings, notes, kalibr_notes))
+    return _characterization(summary, gap_handling, n, dt, log.sample_rate, settings, [k for k, _ in sensors], axes,
+                             outlier_found, kalibr_notes, dead, notes, progress, {"mode": "in-memory"})
 
-    if kind_required := [k for k, _ in sensors if k.required and not any(a.sensor is k for a in axes.values())]:
+
+def _progress_timing(progress, t):
+    progress(f"timing: {t.sample_rate:.6g} Hz, {t.n_gaps} gap(s), jitter {t.jitter_std:.3g} s")
+
+
+def _characterization(summary, gap_handling, n, dt, sample_rate, settings, kinds, axes, outlier_found,
+                      kalibr_notes, dead, notes, progress, processing):
+    """The Characterization from the axes analysed (both paths): the required-sensor check, Kalibr values."""
+    if kind_required := [k for k in kinds if k.required and not any(a.sensor is k for a in axes.values())]:
         kind = kind_required[0]
         raise InputError(
             f"every {kind.key} axis is constant ("
             + ", ".join(f"{a} = {d.value:g}" for (k, a), d in dead.items() if k == kind.key)
             + f" {kind.rate_unit} in every sample): there is no noise to analyse",
             "check the columns and the units (a gyro at rest still shows noise)",
-            file=log.path,
+            file=summary.path,
         )
     progress("collecting results")
     per_kind = {kind.key: {a.axis: (a.kalibr_noise_density, a.kalibr_random_walk)
-                           for a in axes.values() if a.sensor is kind} for kind, _ in sensors}
-    kalibr = kalibr_values(per_kind["gyro"], log.sample_rate, accel=per_kind.get("accel") or None,
-                           rostopic=log.topic or "/imu0")
+                           for a in axes.values() if a.sensor is kind} for kind in kinds}
+    kalibr = kalibr_values(per_kind["gyro"], sample_rate, accel=per_kind.get("accel") or None,
+                           rostopic=summary.topic or "/imu0")
     return Characterization(
         log=summary, gaps=gap_handling, samples=n, dt=dt, settings=settings,
-        sensors=tuple(kind for kind, _ in sensors), axes=axes, outliers=outlier_found, kalibr=kalibr,
+        sensors=tuple(kinds), axes=axes, outliers=outlier_found, kalibr=kalibr,
         kalibr_comments=tuple(_kalibr_comments(summary, list(axes.values()), kalibr_notes)), notes=tuple(notes),
-        dead=dead,
+        dead=dead, processing=processing,
     )
+
+
+# ---------------------------------------------------------------------------
+# out of core: a log larger than memory
+
+#: Share of the memory available that the automatic choice gives one in-memory run.
+MEMORY_FRACTION = 0.5
+#: Peak resident memory of an in-memory run per sample of the log, by format: the slope of
+#: ``gyrolab characterize`` runs on logs of 10^6 and 4 x 10^6 samples (10^5 and 4 x 10^5 messages for a
+#: ROS 1 bag) with a time column, 3 gyro and 3 accelerometer axes, measured as the child's ru_maxrss
+#: (2026-12-16: Parquet 88, CSV 79, bag 469; rounded up). A log with fewer columns needs less. A bag's
+#: messages are Python objects while they are read; a raw log is assumed to cost what a text table does.
+#: [bytes]
+IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 80, "parquet": 90, "ros": 470, "gyrolab-raw-log": 80}
+#: Resident memory of the interpreter, the libraries and the plot, to which the per-sample cost adds
+#: (the same runs' intercept: 280-306 MB). [bytes]
+BASE_BYTES = 300 << 20
+#: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
+#: 2^18 samples keep them near 25 MiB; 2^20 took 100 MiB). [samples]
+READ_BACK_SAMPLES = 1 << 18
+
+
+def available_memory():
+    """Memory this process may still use: MemAvailable of /proc/meminfo, within a cgroup's limit. [bytes]
+
+    Falls back on the physical memory (``os.sysconf``) where /proc is not there.
+    """
+    avail = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            avail = 1 << 33
+    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            limit = Path(limit_file).read_text().strip()
+            used = int(Path(usage_file).read_text().strip())
+        except (OSError, ValueError):
+            continue
+        if limit.isdigit() and int(limit) < 1 << 60:
+            avail = min(avail, max(int(limit) - used, 0))
+        break
+    return avail
+
+
+def memory_plan(path, *, out_of_core=None, memory_limit=None):
+    """Whether :func:`characterize_path` reads `path` whole or out of core, and why.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log.
+    out_of_core : bool or None
+        True: out of core (refused for a gyrolab raw log, which is read
+        whole); False: in memory; None (default): out of core when the
+        estimated peak memory of an in-memory run exceeds `memory_limit`.
+    memory_limit : float, optional
+        The memory one run may take [bytes]; default :data:`MEMORY_FRACTION`
+        of :func:`available_memory`.
+
+    Returns
+    -------
+    dict
+        ``mode`` ("in-memory" or "out-of-core"), ``reason`` (a sentence naming
+        no figure of this machine), ``estimated_samples``,
+        ``estimated_in_memory_mib`` and ``memory_limit_mib`` (the budget).
+
+    Raises
+    ------
+    OptionError
+        A bad `memory_limit` or `out_of_core`; out of core asked for a raw log.
+    InputError
+        The log does not exist or has an unknown format.
+    """
+    if out_of_core not in (None, True, False):
+        raise OptionError("out_of_core",
+                          f"{{@out_of_core}} must be True, False or None (automatic), got {out_of_core!r}")
+    limit = MEMORY_FRACTION * available_memory() if memory_limit is None else _positive(
+        "memory_limit", memory_limit, "bytes")
+    fmt = detect_format(path)
+    n = estimated_samples(path, fmt)
+    group = "ros" if fmt in ROS_FORMATS else fmt
+    estimate = None if n is None else BASE_BYTES + n * IN_MEMORY_BYTES_PER_SAMPLE[group]
+    mib = 1 << 20
+    plan = {"estimated_samples": n, "estimated_in_memory_mib": None if estimate is None else round(estimate / mib),
+            "memory_limit_mib": round(limit / mib)}
+    over = estimate is not None and estimate > limit
+    # the reasons name no figure of this machine: a fleet's worker and a single run write the same JSON
+    if fmt == "gyrolab-raw-log":
+        if out_of_core:
+            raise OptionError("out_of_core", "a gyrolab raw log is read whole (its checks need every row): leave "
+                                             "out {@out_of_core} to characterise it in memory, or convert it to "
+                                             "Parquet for a log larger than memory")
+        reason = "a gyrolab raw log is read whole" + (
+            " (though its estimated in-memory peak exceeds the memory budget)" if over else "")
+        return {"mode": "in-memory", "reason": reason, **plan}
+    if out_of_core is not None:
+        return {"mode": "out-of-core" if out_of_core else "in-memory", "reason": "asked for", **plan}
+    if over:
+        return {"mode": "out-of-core", "reason": "the estimated peak memory of an in-memory run exceeds the memory "
+                "budget", **plan}
+    why = "the log's size is unknown" if estimate is None else (
+        "the estimated peak memory of an in-memory run fits the memory budget")
+    return {"mode": "in-memory", "reason": why, **plan}
+
+
+def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, memory_limit=None,
+                      chunk_samples=CHUNK_SAMPLES, tmp_dir=None, progress=None, **options):
+    """Characterise the log at `path`: in memory, or out of core when it would not fit the memory budget.
+
+    The same :class:`Characterization` as ``characterize(read_imu_log(path, ...))``
+    either way (the JSON's ``processing`` says which path ran and why, see
+    :func:`memory_plan`); out of core, the log is read once, in blocks
+    (:func:`gyrolab.io.iter_imu_chunks`: Parquet by record batches, text tables
+    in chunks, bags message by message), checked for gaps and jitter
+    (:class:`gyrolab.streaming.TimingAccumulator`) and each axis spooled to an
+    unnamed temporary file (:class:`gyrolab.streaming.AllanSpool`); then per
+    axis, from its spool: spikes (:func:`gyrolab.streaming.streaming_outliers`,
+    replaced in place with ``outliers="exclude"``), mean, deviation, dead axis
+    and saturation, and the Allan deviation of the samples analysed (the
+    longest gap-free segment with ``gaps="split"``); the fit and everything
+    after it is the in-memory path's code.
+
+    Out of core equals in memory to rounding (Allan deviation 1e-9
+    relative, tested), except two medians taken from histograms of exact
+    counts: the timing report's median interval and the spikes' robust
+    sigma, each within 2^-11 relative (the notes say so, and how many values
+    that close to a threshold could have been classed otherwise).
+
+    Parameters
+    ----------
+    path : str or Path
+        The log (any format of :func:`gyrolab.io.read_imu_log`; a gyrolab raw
+        log is always read whole).
+    read_options : dict, optional
+        Keyword arguments of :func:`gyrolab.io.read_imu_log` (columns, units, ...).
+    axes : str or sequence of str, optional
+        As :func:`gyrolab.io.read_imu_log`'s `axes`.
+    out_of_core : bool or None
+        True / False to choose; None (default) chooses by `memory_limit`.
+    memory_limit : float, optional
+        Memory one run may take [bytes] (default half the memory available).
+    chunk_samples : int
+        Samples per block read (out of core).
+    tmp_dir : str or Path, optional
+        Folder of the temporary files (default the system's, TMPDIR): they
+        take 8 bytes per sample per axis analysed, plus the time stamps, and
+        are freed when the run ends (also on an error, interrupt or kill).
+    progress : callable, optional
+        Called with a short message at each stage.
+    **options
+        Those of :func:`characterize` (gaps, outliers, ...).
+
+    Returns
+    -------
+    Characterization
+
+    Raises
+    ------
+    OptionError, InputError
+        As :func:`characterize` and :func:`gyrolab.io.read_imu_log`.
+    """
+    check_options(**options)  # a bad option before anything is read
+    progress = progress or _no_progress
+    read_options = dict(read_options or {})
+    processing = memory_plan(path, out_of_core=out_of_core, memory_limit=memory_limit)
+    budget = processing.pop("memory_limit_mib")  # this machine's: not in the JSON (see memory_plan)
+    progress(f"memory: in-memory run estimated at {processing['estimated_in_memory_mib']} MiB, budget {budget} MiB")
+    if processing["mode"] == "in-memory":
+        progress(f"reading {path} (in memory: {processing['reason']})")
+        log = read_imu_log(path, **read_options, axes=axes)
+        progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
+        char = characterize(log, progress=progress, **options)
+        return replace(char, processing=processing)
+    progress(f"reading {path} out of core ({processing['reason']})")
+    with ExitStack() as stack:
+        return _out_of_core(Path(path), read_options, axes, check_options(**options), chunk_samples, tmp_dir,
+                            progress, processing, stack)
+
+
+def _chunk_axes(path, fmt, chunk, axes):
+    """The gyro and accelerometer keys `axes` selects, as :meth:`gyrolab.io.ImuLog.select` selects them."""
+    if axes is None:
+        return list(chunk.gyro), list(chunk.accel), None
+    probe = ImuLog(path=path, format=fmt, sha256="", gyro=chunk.gyro, timing=None, accel=chunk.accel).select(axes)
+    return list(probe.gyro), list(probe.accel), probe.inferred["axes_selected"]
+
+
+def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, progress, processing, stack):
+    chunks = iter_imu_chunks(path, chunk_samples=chunk_samples, **read_options)
+    stack.callback(chunks.close)
+    stated = read_options.get("sample_rate")
+    timing_acc = time_spool = None
+    spools, keys, selected = {}, None, None
+    n = 0
+    for chunk in chunks:
+        if keys is None:
+            g, a, selected = _chunk_axes(path, chunks.format, chunk, axes)
+            keys = {GYRO.key: g, ACCEL.key: a}
+            for key, names in keys.items():
+                for axis in names:
+                    spools[(key, axis)] = stack.enter_context(AllanSpool(tmp_dir))
+            if chunk.time is not None:
+                timing_acc = TimingAccumulator(stated, file=path)
+                time_spool = stack.enter_context(AllanSpool(tmp_dir))
+        if chunk.time is not None:
+            timing_acc.add(chunk.time)
+            time_spool.add(chunk.time)
+        for kind, arrays in ((GYRO, chunk.gyro), (ACCEL, chunk.accel)):
+            for axis in keys[kind.key]:
+                spools[(kind.key, axis)].add(arrays[axis])
+        n += len(chunk)
+        if n % (1 << 24) < len(chunk):
+            progress(f"read {n} samples")
+    if keys is None:  # the readers refuse an empty log; a reader that does not is refused here
+        raise InputError("has no samples", "give a log with samples", file=path)
+    sha, files = chunks.files()
+    inferred = chunks.inferred if selected is None else {**chunks.inferred, "axes_selected": selected}
+    timing = timing_acc.report() if timing_acc is not None else uniform_timing(n, _positive(
+        "sample_rate", stated, "Hz"))
+    progress(f"read {n} samples, {len(keys[GYRO.key])} gyro axes, {len(keys[ACCEL.key])} accelerometer axes")
+    notes = list(inferred.get("notes", [])) + list(timing.notes)
+    _progress_timing(progress, timing)
+    summary = LogSummary(path=path, sha256=sha, files=files, format=chunks.format, topic=chunks.topic,
+                         inferred=inferred, timing=timing)
+    gap_handling = _gap_handling(timing, settings.gaps, notes, path, chunks.line_of)
+    start, stop = gap_handling.segment or (0, n)
+    _too_short(stop - start, gap_handling, path)
+    dt, rate = timing.dt, timing.sample_rate
+    if gap_handling.segment:  # as ImuLog.segment: the timing measured on the segment's stamps
+        dt = timing_acc.segment_dt(start, stop)
+        rate = 1.0 / dt
+
+    def stamps(index):
+        if time_spool is None:
+            return index * dt  # ImuLog.time without stamps: arange(n) * dt
+        return np.array([time_spool.read(i, i + 1)[0] for i in (index + start).tolist()])
+
+    kinds = [GYRO] + ([ACCEL] if keys[ACCEL.key] else [])
+    axes_done, outlier_found, kalibr_notes, dead = {}, {}, [], {}
+    scale_bounds = {}
+    for kind in kinds:
+        progress(f"outliers: {kind.key}")
+        for axis in keys[kind.key]:
+            spool = spools[(kind.key, axis)]
+            found = streaming_outliers(lambda: spool.blocks(start, stop, READ_BACK_SAMPLES),
+                                       settings.outlier_threshold)
+            rep = found.report
+            replaced = bool(rep.count and settings.outliers == "exclude")
+            if replaced:
+                spool.replace(rep.index + start, _replacements(spool, start, stop, rep.index))
+            _outlier_note(kind, axis, rep.count, replaced, notes)
+            if found.ambiguous:
+                notes.append(f"{kind.key} {axis}: {found.ambiguous} first difference(s) lie within the streaming "
+                             "check's bound of the spike threshold: the in-memory check could class them otherwise")
+            scale_bounds[f"{kind.key} {axis}"] = found.scale_bound
+            outlier_found[(kind.key, axis)] = Outliers(rep.count, rep.scale, rep.index + start, stamps(rep.index),
+                                                       replaced)
+        for axis in keys[kind.key]:
+            spool = spools[(kind.key, axis)]
+            pinned = [0, False]
+
+            def counted(blocks):
+                for b in blocks:
+                    p = _pinned(kind, b, inferred)
+                    if p is not None:
+                        pinned[0] += p
+                        pinned[1] = True
+                    yield b
+
+            _, mean, std, lo, hi = streaming_moments(counted(spool.blocks(start, stop, READ_BACK_SAMPLES)))
+            if lo == hi:
+                _dead_note(kind, axis, lo, dead, notes)
+                spool.close()
+                continue
+            _saturation_note(kind, axis, pinned[0] if pinned[1] else None, notes)
+            progress(f"Allan deviation and fit: {kind.key} {axis} ({stop - start} samples, out of core)")
+
+            def analyse():
+                result = _noting_warnings(f"{kind.key} {axis}", notes, lambda: spool.allan(
+                    dt, "log", start=start, stop=stop, per_decade=settings.per_decade,
+                    confidence=settings.confidence))
+                spool.close()  # its disk back before the next axis
+                return _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes)
+
+            axes_done[(kind.key, axis)] = _guarded(kind, axis, path, analyse)
+    processing = {**processing, "passes": (
+        "the log read once, in blocks of samples; each axis spooled to a temporary file, from which its spikes "
+        "(3 passes), moments (1) and Allan deviation (3) were computed"),
+        "timing_median_bound_s": timing_acc.hist.median()[1] if timing_acc is not None else 0.0,
+        "spike_robust_sigma_bound": scale_bounds,
+        "bounds_meaning": "the median interval and each axis's robust sigma of spikes come from histograms of exact "
+                          "counts: the in-memory values lie within these bounds of those reported"}
+    return _characterization(summary, gap_handling, stop - start, dt, rate, settings, kinds, axes_done,
+                             outlier_found, kalibr_notes, dead, notes, progress, processing)
+
+
+def _replacements(spool, start, stop, index):
+    """The ``outliers="exclude"`` values of the spikes `index` (sorted, in the segment's numbering), from their
+    neighbours in the spool: :func:`gyrolab.timing.replace_outliers` on a window of each."""
+    values = np.empty(index.size)
+    n = stop - start
+    for k, i in enumerate(index.tolist()):
+        lo, hi = max(0, i - 2), min(n, i + 3)
+        near = index[np.searchsorted(index, lo):np.searchsorted(index, hi)] - lo
+        values[k] = replace_outliers(spool.read(start + lo, start + hi), near)[i - lo]
+    return values
 
 
 # ---------------------------------------------------------------------------

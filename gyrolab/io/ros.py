@@ -10,6 +10,8 @@ only a ROS log needs.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -21,7 +23,8 @@ from ..errors import GyrolabError, InputError
 from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, file_sha256, relative_time
 
-__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "imu_messages", "open_imu_topic", "read_ros", "write_imu_bag"]
+__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "bag_files", "imu_inferred", "imu_messages", "open_imu_topic", "read_ros",
+           "write_imu_bag"]
 
 #: The message type read and written.
 IMU_MSGTYPE = "sensor_msgs/msg/Imu"
@@ -106,7 +109,21 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
                 file=path,
             ) from None
         raise
-    inferred = {
+    inferred = imu_inferred(fmt, topic, n, count, time_source, notes)
+    sha, files = bag_files(path, sha)
+    return ImuLog(
+        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
+        inferred=inferred, files=files, topic=topic,
+    )
+
+
+def imu_inferred(fmt, topic, n, count, time_source, notes):
+    """What a bag's reader records in :attr:`gyrolab.io.ImuLog.inferred` (JSON-ready).
+
+    `n` messages read, `count` in the bag's index, `time_source` one of
+    ``"header"``, ``"receive"``, ``"none"``.
+    """
+    return {
         "format": fmt,
         "notes": notes,
         "topic": topic,
@@ -119,15 +136,19 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
         "time_source": {"header": "header.stamp", "receive": "bag receive time",
                         "none": "stated sample rate (--sample-rate)"}[time_source],
     }
+
+
+def bag_files(path, sha=None):
+    """SHA-256 of a bag (file, or folder manifest) and of each of its files: (sha256, {name: sha256}).
+
+    `sha`, when the caller already hashed the file through its reader's descriptor
+    (:func:`_sha256_through`), is used instead of reading the file again.
+    """
+    path = Path(path)
     sha = sha or file_sha256(path)  # a ROS 2 bag (SQLite opens it) and folders: hashed on their own
     if path.is_dir():
-        files = {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
-    else:
-        files = {path.name: sha}
-    return ImuLog(
-        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
-        inferred=inferred, files=files, topic=topic,
-    )
+        return sha, {p.relative_to(path).as_posix(): file_sha256(p) for p in sorted(path.rglob("*")) if p.is_file()}
+    return sha, {path.name: sha}
 
 
 def _sha256_through(reader, path):
@@ -140,9 +161,6 @@ def _sha256_through(reader, path):
     is opened once. None when no such descriptor is found (a ROS 2 bag read
     through SQLite, another rosbags version): the caller hashes the file itself.
     """
-    import hashlib
-    import os
-
     target = os.stat(path)
     stack, seen = [reader], set()
     while stack:
