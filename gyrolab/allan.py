@@ -707,7 +707,8 @@ class NoiseTerm:
     upper_limit : float or None
         One-sided 95 % upper limit in base units, given (method "gmm") instead
         of an uncertainty when the term is absent from the selected model or at
-        its bound; None otherwise.
+        its bound, and beside value and uncertainty when the term is present
+        but not significant (coefficient below 2 sigma); None otherwise.
     """
 
     symbol: str
@@ -1322,6 +1323,9 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
             note = ""
             if se is None:
                 note = "no uncertainty: the parameter is not identified by the curve"
+            elif ul is not None:
+                note = ("not significant (coefficient below 2 sigma): consistent with 0; see upper_limit "
+                        "(one-sided 95 %)")
         else:
             value, unc = 0.0, None
             note = "not seen (at the bound 0 or absent from the selected model): see upper_limit (one-sided 95 %)"

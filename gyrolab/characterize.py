@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
+from . import gmm
 from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
 from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff
@@ -644,10 +645,11 @@ def _fit_dict(fit, method, kind):
     b_factor = kind.in_system("B", 1.0)  # Gauss-Markov sigma is a rate, reported in B's unit
     out.update({
         "model": fit.model,
-        "selection": "lowest J + 4.6 x free parameters (gyrolab.gmm.PENALTY) over the candidates",
+        "selection": gmm.SELECTION,
         "candidates": [
             {"model": c.name, "J": _finite_or_none(c.J), "dof": int(c.dof), "p_value": _finite_or_none(c.p_value),
-             "criterion": _finite_or_none(c.criterion), "own_weights": bool(c.own_weights)}
+             "criterion": _finite_or_none(c.criterion), "own_weights": bool(c.own_weights),
+             "weight": _finite_or_none(c.weight)}
             for c in fit.candidates
         ],
         "rolloff": {
@@ -665,7 +667,7 @@ def _fit_dict(fit, method, kind):
         "j_test_p_value": _finite_or_none(fit.p_value),
         "inflation": _finite_or_none(fit.inflation),
         "inflation_meaning": "factor the covariance was multiplied by: J/dof when the J test rejects the "
-                             "model at 5 %, else 1",
+                             f"model at {100 * gmm.REJECT_LEVEL:g} %, else 1",
         "gauss_markov": [
             {
                 "sigma": _finite_or_none(b_factor[0] * g["sigma"]),

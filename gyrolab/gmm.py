@@ -31,14 +31,29 @@ parameters: coefficients above 0 and log time constants), multiplied by
 under a correct model, dof = points - free parameters). A term at its bound
 gets a one-sided 95 % upper limit instead (G3): the unconstrained
 generalized-least-squares estimate a_u of its coefficient, with the others held
-at the fit, and its standard error s, give ``a_UL = max(a_u, 0) + 1.645 s``.
+at the fit, and its standard error s, give ``a_UL = max(a_u, 0) + 1.645 s``. An
+N, B or K that is present but below 2 sigma (not significantly above 0) keeps
+its value and sigma and gets ``a + 1.645 sigma`` as its limit too.
 
 Model selection (G4): the candidates differ in structure (roll-off, Gauss-Markov
 terms, Q); B and K are in all of them, bounded at 0. The one with the lowest
-``J + 4.6 p`` (p free parameters: a Gauss-Markov term or the low-pass, 2
-parameters, must lower J by 9.2, the 1 % point of chi2(2)) is chosen. Candidates are ranked first under
-one common weight matrix (that of the richest model), the best few are then
-iterated with their own; every candidate's score is kept.
+``J + 4.6 p`` (p its parameters by structure: a Gauss-Markov term or the
+low-pass 2, so it must lower J by 9.2) is chosen; the penalty is checked by
+simulation under the null (``validate/selection.py``: a spurious Gauss-Markov
+term in ~3 % of N+B+K records), since the chi-square theory does not hold for a
+term whose correlation time is undefined when it is absent (Davies 1987).
+Candidates are ranked first under one common weight matrix (that of the richest
+model), the best few (and the best with each number of Gauss-Markov terms) are
+then iterated with their own; every candidate's score is kept. A finalist
+whose Gauss-Markov term ends at 0 is the smaller model and named so.
+
+Model uncertainty (G5): the selection is not certain when two finalists score
+alike, and B and a Gauss-Markov sigma trade off. Each finalist i gets the weight
+``w_i = exp(-(C_i - C_min) / 2)``, normalised (C its criterion; Buckland,
+Burnham & Augustin, Biometrics 53, 1997, with this criterion in place of AIC),
+and the variance of N, B, K becomes ``sum_i w_i (var_i + (a_i - a_sel)^2)``
+(a the coefficient, a_sel the selected model's): the selected value, with the
+spread of the alternatives added to its uncertainty.
 
 Short-tau roll-off: modelled by ``LP`` (white noise through a first-order
 low-pass, which is what a DLPF does to the ARW; optionally plus white noise
@@ -78,11 +93,25 @@ def _chi2_sf(x, dof):
 
 #: The IEEE Std 952 terms considered by default (Q only where the data show its slope, R on request).
 DEFAULT_TERMS = ("Q", "N", "B", "K")
-#: Penalty per free parameter in the selection criterion J + PENALTY * p (G4): a Gauss-Markov term or
-#: the low-pass (2 parameters each) must lower J by 9.2, the 1 % point of chi2(2); Q by 4.6.
+#: Penalty per parameter in the selection criterion J + PENALTY * p (G4), p counted by structure (a
+#: Gauss-Markov term or the low-pass 2, white noise after the low-pass 1, Q 1): a Gauss-Markov term
+#: must lower J by 9.2. Nominally the 1 % point of chi2(2); because the GM's correlation time does
+#: not exist under the null (Davies' problem) and J's tail is heavier than chi2's, the level was
+#: checked by simulation under the null instead: on N+B+K records without a Gauss-Markov term (2.9 h
+#: and 2.8 h at 100 Hz, 70 seeds, README's terms section) a GM term lowered J by more than 9.2 in
+#: 3 %.
 PENALTY = -math.log(0.01)  # = chi2.isf(0.01, 2) / 2, the 2-dof closed form
-#: Level of the J test below which the model is rejected and its covariance inflated (G2).
-REJECT_LEVEL = 0.05
+#: Parameters each component adds to a candidate (B, K, R: 1 each, in every candidate alike).
+N_PARAMS = {"Q": 1, "N": 1, "B": 1, "K": 1, "R": 1, "GM": 2, "LP": 2}
+#: Level of the J test below which the model is rejected and its covariance inflated (G2): 1 %, not
+#: 5 %, because J's tail under a correct model is heavier than chi2(dof) (the longest cluster times,
+#: from a handful of clusters, are far from Gaussian): at 5 % the test rejected 15 % of simulated
+#: N+B+K records fitted with the true structure (README's terms section).
+REJECT_LEVEL = 0.01
+#: The selection rule, as the JSON states it.
+SELECTION = ("lowest J + 4.6 x parameters (gyrolab.gmm.PENALTY; a Gauss-Markov term or the low-pass 2, Q or "
+             "white noise after the low-pass 1) over the candidates; the finalists' weights exp(-(criterion - "
+             "best) / 2) widen N's, B's and K's uncertainty by their spread across the finalists (model averaging)")
 #: Level below which the roll-off rule drops the shortest cluster time.
 ROLLOFF_LEVEL = 0.01
 #: The roll-off rule never starts the fit above this many samples.
@@ -95,6 +124,8 @@ FINALISTS = 3
 #: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
 MAX_M_FRACTION = 0.25
 _Z95 = float(ndtri(0.95))  # one-sided 95 %: 1.645
+#: A present N, B or K whose coefficient is below this many sigma gets an upper limit too (G3).
+SIGNIFICANT = 2.0
 #: LP time constants searched, log10(T/dt): 0.03 dt ... 10 dt (a DLPF's; slower ones are Gauss-Markov terms).
 _LOG_LP = (-1.5, 1.0)
 #: Shortest Gauss-Markov correlation time, in samples: the LP range ends there, so that the two families
@@ -121,6 +152,9 @@ class Candidate:
         ``J + ln(L) * free parameters`` (G4).
     own_weights : bool
         Whether J used the candidate's own iterated Sigma.
+    weight : float
+        Its selection weight, ``exp(-(criterion - best) / 2)`` normalised over
+        the finalists (own weights); 0 for the others (G5).
     """
 
     name: str
@@ -129,6 +163,7 @@ class Candidate:
     p_value: float
     criterion: float
     own_weights: bool
+    weight: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -188,6 +223,11 @@ class GmmFit:
         absent or at its bound. [rate unit^2 s^-n]
     dt : float
     n_samples : int
+    notes : tuple of str
+    model_variance : dict of str -> float
+        Variance added to the coefficient of N, B, K by the model uncertainty
+        (G5): the spread of the finalists' estimates around the selected one,
+        weighted by their selection weights. [rate unit^4 s^-2n]
     """
 
     model: str
@@ -208,6 +248,7 @@ class GmmFit:
     dt: float
     n_samples: int
     notes: tuple = field(default=())
+    model_variance: dict = field(default_factory=dict)
 
     def mean(self, tau):
         """Model Allan variance at `tau` (eq. 1 of :mod:`gyrolab.noise_models`). [rate unit^2]"""
@@ -227,7 +268,9 @@ class GmmFit:
         return out
 
     def coefficient(self, kind):
-        """Summed coefficient of a kind (N: the white level, LP's included), and its 1 sigma (or None)."""
+        """Summed coefficient of a kind (N: the white level, LP's included), and its 1 sigma (or None).
+
+        The 1 sigma includes the model uncertainty of the selection (G5, `model_variance`)."""
         idx = [i for i, c in enumerate(self.components) if c.kind == kind or (kind == "N" and c.kind == "LP")]
         if not idx:
             return 0.0, None
@@ -235,7 +278,7 @@ class GmmFit:
         pos = [self.free.index((i, "a")) for i in idx if (i, "a") in self.free]
         if not pos:
             return value, None
-        var = float(np.sum(self.covariance[np.ix_(pos, pos)]))
+        var = float(np.sum(self.covariance[np.ix_(pos, pos)])) + self.model_variance.get(kind, 0.0)
         return value, math.sqrt(max(var, 0.0))
 
 
@@ -481,7 +524,7 @@ def _name(kinds):
     return "+".join(kinds)
 
 
-def _candidates(terms, steep, lp, max_gm):
+def _candidates(terms, steep, lp, max_gm, min_gm=0):
     """The candidate models (G4): roll-off (none / LP / LP + white after it) x 0..max_gm Gauss-Markov terms,
     each with and without Q where the slope shows it. B, K (and R) are in every candidate: their presence
     is decided by the non-negativity bound and reported as an upper limit, not by selection (selecting
@@ -490,7 +533,7 @@ def _candidates(terms, steep, lp, max_gm):
     rolls = [("N",), ("LP",), ("LP", "N")] if lp else [("N",)]
     power = tuple(t for t in ("B", "K", "R") if t in terms)
     for roll in rolls:
-        for g in range(max_gm + 1 if "GM" in terms else 1):
+        for g in range(min_gm, max_gm + 1) if "GM" in terms else (0,):
             base = roll + power + ("GM",) * g
             out.append(base)
             if "Q" in terms and steep:
@@ -498,13 +541,27 @@ def _candidates(terms, steep, lp, max_gm):
     return out
 
 
-def _score(J, n_free):
-    return J + PENALTY * n_free
+def _n_params(kinds):
+    """Parameters of a candidate by structure (N_PARAMS), whether or not a coefficient ends at its bound."""
+    return sum(N_PARAMS[k] for k in kinds)
 
 
-def _select(prob, terms, steep, lp, max_gm):
+def _score(J, kinds):
+    return J + PENALTY * _n_params(kinds)
+
+
+def _reduced(fit):
+    """The fit with Gauss-Markov terms at 0 dropped: the structure it really has (its J and dof unchanged)."""
+    keep = [i for i, (k, ai) in enumerate(zip(fit.kinds, fit.a)) if not (k == "GM" and ai <= 0)]
+    if len(keep) == len(fit.kinds):
+        return fit
+    return _ModelFit(tuple(fit.kinds[i] for i in keep), fit.a[keep], [fit.tcs[i] for i in keep], fit.J,
+                     fit.sigma, fit.Wh)
+
+
+def _select(prob, terms, steep, lp, max_gm, min_gm=0):
     """Rank every candidate under the richest model's Sigma, iterate the best few with their own (G4)."""
-    cands = _candidates(terms, steep, lp, max_gm)
+    cands = _candidates(terms, steep, lp, max_gm, min_gm)
     richest = max(cands, key=len)
     a0, tcs0, _ = _solve(richest, prob, _diag_whitener(prob))
     if np.any(a0 > 0):
@@ -516,25 +573,37 @@ def _select(prob, terms, steep, lp, max_gm):
     for kinds in cands:
         a, tcs, J = _solve(kinds, prob, W_common)
         fit = _ModelFit(tuple(kinds), a, tcs, J, None, W_common)
-        first.append((_score(J, fit.n_free), kinds, fit))
+        first.append((_score(J, kinds), kinds, fit))
     first.sort(key=lambda t: t[0])
     scores = {}
     for crit, kinds, fit in first:
         scores[_name(kinds)] = Candidate(_name(kinds), fit.J, L - fit.n_free,
                                          float(_chi2_sf(fit.J, max(L - fit.n_free, 1))), crit, False)
-    finals = []
-    # finalists: the best two under the common weights, and a third if it is within one parameter's penalty
+    finals = {}
+    # finalists: the best two under the common weights, a third if it is within one parameter's penalty,
+    # and the best with each other number of Gauss-Markov terms (the alternative whose closeness G5 weighs)
     chosen = first[:2] + [f for f in first[2:FINALISTS] if f[0] <= first[0][0] + PENALTY]
+    for g in sorted({kinds.count("GM") for _, kinds, _ in first}):
+        if all(kinds.count("GM") != g for _, kinds, _ in chosen):
+            chosen.append(next(f for f in first if f[1].count("GM") == g))
     for crit, kinds, fit in chosen:
         own = _iterate(kinds, prob, W_common, start=fit.tcs if any(k in TIMED_KINDS for k in kinds) else None)
+        del scores[_name(kinds)]
+        own = _reduced(own)  # a Gauss-Markov term at 0 is the smaller candidate, scored as such
+        c = _score(own.J, own.kinds)
+        name = _name(own.kinds)
+        if name not in finals or c < finals[name][0]:
+            finals[name] = (c, own)
+    best_c = min(c for c, _ in finals.values())
+    total = sum(math.exp(-0.5 * (c - best_c)) for c, _ in finals.values())
+    for name, (c, own) in finals.items():
         dof = L - own.n_free
-        c = _score(own.J, own.n_free)
-        scores[_name(kinds)] = Candidate(_name(kinds), own.J, dof, float(_chi2_sf(own.J, max(dof, 1))), c, True)
-        finals.append((c, own))
-    finals.sort(key=lambda t: t[0])
-    best = finals[0][1]
+        scores[name] = Candidate(name, own.J, dof, float(_chi2_sf(own.J, max(dof, 1))), c, True,
+                                 math.exp(-0.5 * (c - best_c)) / total)
+    ordered = sorted(finals.values(), key=lambda t: t[0])
+    best = ordered[0][1]
     ranked = tuple(sorted(scores.values(), key=lambda c: (not c.own_weights, c.criterion)))
-    return best, ranked
+    return best, ranked, [(scores[_name(f.kinds)].weight, f) for _, f in ordered]
 
 
 # ---------------------------------------------------------------------------
@@ -550,7 +619,7 @@ def _steep_start(tau, v):
     return slope < -0.75
 
 
-def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rolloff="auto", max_gm=1):
+def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rolloff="auto", max_gm=1, min_gm=0):
     """Fit the noise model to overlapping Allan variances by efficient GMM, with model selection.
 
     Parameters
@@ -577,6 +646,9 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
 
     max_gm : int, default 1
         Most Gauss-Markov terms in a candidate.
+    min_gm : int, default 0
+        Fewest Gauss-Markov terms in a candidate (e.g. 1 for a sensor known to
+        have one; ``validate/selection.py`` uses it to fit the true structure).
 
     Returns
     -------
@@ -598,6 +670,11 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     for t in terms:
         if t not in allowed:
             raise GyrolabError(f"unknown noise term {t!r}; choose from {', '.join(map(repr, allowed))}")
+    if not (isinstance(min_gm, (int, np.integer)) and isinstance(max_gm, (int, np.integer))
+            and 0 <= min_gm <= max_gm):
+        raise GyrolabError(f"need whole numbers 0 <= min_gm <= max_gm, got min_gm={min_gm!r}, max_gm={max_gm!r}")
+    if min_gm > 0 and "GM" not in terms:
+        raise GyrolabError("min_gm > 0 needs 'GM' in terms")
     if rolloff not in ("auto", "model", "exclude", "none"):
         raise GyrolabError(f"unknown rolloff {rolloff!r}; choose 'auto', 'model', 'exclude' or 'none'")
     tau = np.asarray(tau, dtype=np.float64)
@@ -621,7 +698,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     exclude = rolloff in ("auto", "exclude")
     notes = []
     prob = _Problem(ms, v, n, dt)
-    fit, cands = _select(prob, terms, steep, model_lp, max_gm)
+    fit, cands, finals = _select(prob, terms, steep, model_lp, max_gm, min_gm)
     p = _p_value(fit, prob)
     how = "modelled (LP)" if "LP" in fit.kinds else "none needed (white noise down to the shortest tau)"
     if not model_lp and not exclude:
@@ -642,13 +719,13 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
         if start > 0:
             prob = _Problem(ms[start:], v[start:], n, dt)
-            fit, cands = _select(prob, terms, False, model_lp, max_gm)
+            fit, cands, finals = _select(prob, terms, False, model_lp, max_gm, min_gm)
             p = _p_value(fit, prob)
             how = (f"excluded: tau < {ms[start] * dt:g} s dropped, the selected model being rejected "
                    f"(J test p < {ROLLOFF_LEVEL:g}) with them"
                    + ("" if passed else f"; no start up to {ms[len(tried) - 1] * dt:g} s passes, the best kept")
                    + ("; the low-pass (LP) is modelled above it" if "LP" in fit.kinds else ""))
-    return _finish(fit, cands, prob, p, how, tuple(notes))
+    return _finish(fit, cands, prob, p, how, tuple(notes), finals)
 
 
 def _worst_at_short_end(fit, prob):
@@ -663,9 +740,9 @@ def _p_value(fit, prob):
     return float(_chi2_sf(fit.J, max(prob.tau.size - fit.n_free, 1)))
 
 
-def _finish(fit, cands, prob, p, how, notes):
-    L = prob.tau.size
-    dof = L - fit.n_free
+def _covariance(fit, prob, p):
+    """(G2) for one fit: (covariance of the free parameters, their list, the Jacobian D, the inflation)."""
+    dof = prob.tau.size - fit.n_free
     D, free = _jacobian(fit.kinds, fit.a, fit.tcs, prob)
     Wd = fit.Wh @ D
     info = Wd.T @ Wd
@@ -675,23 +752,71 @@ def _finish(fit, cands, prob, p, how, notes):
     inflation = 1.0
     if dof > 0 and p < REJECT_LEVEL:
         inflation = fit.J / dof
-    cov = cov * inflation
+    return cov * inflation, free, D, inflation
+
+
+#: Terms whose uncertainty carries the model uncertainty of the selection (G5).
+AVERAGED = ("N", "B", "K")
+
+
+def _kind_moment(fit, free, cov, kind):
+    """Summed coefficient of a kind in one fit (N: LP's white level included) and its variance."""
+    idx = [i for i, k in enumerate(fit.kinds) if k == kind or (kind == "N" and k == "LP")]
+    value = float(sum(fit.a[i] for i in idx))
+    pos = [free.index((i, "a")) for i in idx if (i, "a") in free]
+    return value, (float(np.sum(cov[np.ix_(pos, pos)])) if pos else 0.0)
+
+
+def _model_variance(fit, free, cov, finals, prob):
+    """(G5) Variance the selection adds to N, B, K: ``sum_i w_i (var_i + (a_i - a_sel)^2) - var_sel`` over the
+    finalists i (weights w_i from the criterion, Buckland, Burnham & Augustin, Biometrics 53, 1997), floored
+    at 0; none for a term at its bound in the selected model (it gets an upper limit)."""
+    own = {kind: _kind_moment(fit, free, cov, kind) for kind in AVERAGED}
+    moments = []
+    for w, f in finals:
+        if f is fit:
+            moments.append((w, own))
+            continue
+        p_f = float(_chi2_sf(f.J, max(prob.tau.size - f.n_free, 1)))
+        c_f, free_f, _, _ = _covariance(f, prob, p_f)
+        moments.append((w, {kind: _kind_moment(f, free_f, c_f, kind) for kind in AVERAGED}))
+    out = {}
+    for kind in AVERAGED:
+        a_sel, v_sel = own[kind]
+        if a_sel <= 0:
+            continue
+        total = sum(w * (m[kind][1] + (m[kind][0] - a_sel) ** 2) for w, m in moments)
+        out[kind] = max(0.0, total - v_sel)
+    return out
+
+
+def _finish(fit, cands, prob, p, how, notes, finals=()):
+    L = prob.tau.size
+    dof = L - fit.n_free
+    cov, free, D, inflation = _covariance(fit, prob, p)
+    model_variance = _model_variance(fit, free, cov, finals, prob) if len(finals) > 1 else {}
     comps = []
     for i, (k, ai, t) in enumerate(zip(fit.kinds, fit.a, fit.tcs)):
         se = tc_se = None
         if (i, "a") in free:
             j = free.index((i, "a"))
-            se = math.sqrt(max(cov[j, j], 0.0))
+            extra = model_variance.get(k, 0.0) if k != "LP" else 0.0
+            se = math.sqrt(max(cov[j, j] + extra, 0.0))
         if (i, "logtc") in free:
             j = free.index((i, "logtc"))
             tc_se = t * math.sqrt(max(cov[j, j], 0.0))
         comps.append(_component(k, float(ai), se, t, tc_se))
     upper = _upper_limits(fit, prob, D, free, inflation)
+    for kind in AVERAGED:  # present but not significant (below 2 sigma): its limit too (G3)
+        value, var = _kind_moment(fit, free, cov, kind)
+        var += model_variance.get(kind, 0.0)
+        if value > 0 and var > 0 and value < SIGNIFICANT * math.sqrt(var):
+            upper[kind] = value + _Z95 * math.sqrt(var)
     return GmmFit(
         model=_name(fit.kinds), components=tuple(comps), covariance=cov, free=tuple(free), J=float(fit.J),
         dof=int(dof), p_value=float(p), inflation=float(inflation), tau=prob.tau.copy(), avar=prob.v.copy(),
         sigma=fit.sigma, tau_min=float(prob.tau[0]), rolloff=how, candidates=cands, upper_limits=upper,
-        dt=prob.dt, n_samples=prob.n, notes=notes,
+        dt=prob.dt, n_samples=prob.n, notes=notes, model_variance=model_variance,
     )
 
 

@@ -233,7 +233,8 @@ def test_upper_limits_lie_above_a_small_true_k():
         if k.upper_limit is not None:
             limits += 1
             misses += k.upper_limit_in("datasheet")[0] < 2.0
-            assert k.value == 0.0 and "upper_limit" in k.note
+            # at the bound (value 0), or present but below 2 sigma (value and sigma kept beside the limit)
+            assert (k.value == 0.0 or k.uncertainty is not None) and "upper_limit" in k.note
     assert limits >= 2 and misses <= 1
 
 

@@ -6,7 +6,7 @@ import importlib
 import sys
 import time
 
-MODULES = ("covariance", "coverage")
+MODULES = ("covariance", "selection", "coverage")
 
 
 def main(argv=None):

@@ -13,7 +13,18 @@ the truth. Targets (issue 9): worst |error| N <= 3 %, B <= 20 %; inside 1 sigma
 The truth of N with rounding is the white level the record really has,
 ``sqrt(N^2 + lsb^2 dt / 12)`` (rounding a rate adds white rate noise).
 
-``python -m validate.coverage [seeds]``.
+With a Gauss-Markov bump, B (flicker) and the bump's sigma trade off, and a
+record may not show the bump at all (``validate/selection.py`` measures how
+often). Where the selected model has no Gauss-Markov term its B estimates the
+B of that structure, not the flicker truth: the *pseudo-true* B, that of the
+no-GM model fitted to the exact expected Allan variance of the truth (the value
+the estimate converges to when the bump is missed). Row ``B|sel`` compares each
+seed with the truth of the structure selected (the flicker B when a GM term is
+selected, the pseudo-true B otherwise), so that the calibration of the stated
+sigma given the selection is seen apart from the selection's misses; row ``B``
+always compares with the flicker truth.
+
+``python -m validate.coverage [seeds [set number ...]]`` (set numbers: positions in SETS, from 0).
 """
 
 from __future__ import annotations
@@ -25,7 +36,8 @@ import time
 import numpy as np
 
 from gyrolab.allan import fit_noise_terms
-from gyrolab.gmm import octave_avar
+from gyrolab.gmm import fit_gmm, octave_avar
+from gyrolab.noise_models import mean_avar
 from gyrolab.simulate import GyroNoise, simulate_sensor
 
 SEEDS = 40
@@ -43,12 +55,30 @@ SETS = {
 SCALE = {"N": 60.0, "B": 3600.0, "K": 3600.0**1.5}  # base (deg/s units) -> datasheet
 
 
+def pseudo_true_b(name):
+    """B [deg/h] of the no-GM model fitted to the exact expected octave Allan variance of a set's truth, and
+    the J of that fit (the noncentrality of the bump: the mean drop of J a GM term buys is about it + 2)."""
+    N, B, K, n, lp, lsb, bumps = SETS[name]
+    comps = [("LP" if lp else "N", (N / 60.0) ** 2, lp), ("B", (B / 3600.0) ** 2, None),
+             ("K", (K / 3600.0**1.5) ** 2, None)] + [("GM", s**2, tc) for s, tc in bumps]
+    if lsb is not None:
+        comps.append(("N", lsb**2 * DT / 12.0, None))
+    ms = 2 ** np.arange(int(math.log2(n / 4)) + 1)
+    tau = ms * DT
+    avar = sum(mean_avar(k, tau, DT, tc, a) for k, a, tc in comps)
+    g = fit_gmm(tau, avar, n, DT, terms=("N", "B", "K"), max_gm=0)
+    return math.sqrt(g.coefficient("B")[0]) * 3600.0, g.J
+
+
 def run_set(name, seeds):
     N, B, K, n, lp, lsb, bumps = SETS[name]
     noise = GyroNoise.from_datasheet(angle_random_walk=N, bias_instability=B, rate_random_walk=K)
     n_true = math.sqrt(N**2 + (0.0 if lsb is None else (lsb**2 * DT / 12.0) * 3600.0))
     truth = {"N": n_true, "B": B, "K": K}
+    b_pseudo = pseudo_true_b(name)[0] if bumps else None
     est = {s: [] for s in truth}
+    if bumps:
+        est["B|sel"] = []
     models = {}
     for seed in range(seeds):
         y = simulate_sensor(n, DT, noise, lowpass=lp, lsb=lsb, bumps=bumps, offset=0.37, rng=10_000 + seed)
@@ -60,6 +90,16 @@ def run_set(name, seeds):
             value, unc, _ = t.in_units("datasheet")
             ul = t.upper_limit_in("datasheet")[0]
             est[s].append((value, unc, ul if value == 0 else None))
+        if bumps:
+            value, unc, _ = fit.terms["B"].in_units("datasheet")
+            ref = B if "GM" in fit.model else b_pseudo
+            ul = fit.terms["B"].upper_limit_in("datasheet")[0]
+            est["B|sel"].append((value / ref * B, None if unc is None else unc / ref * B,
+                                 ul / ref * B if value == 0 else None))
+    if bumps:
+        truth["B|sel"] = B
+        print(f"  ({name}: pseudo-true B of the no-GM structure {b_pseudo:.3g} deg/h; B|sel below is scaled "
+              "so that its truth reads as the flicker B)", flush=True)
     return truth, est, models
 
 
@@ -86,12 +126,13 @@ def summarise(truth, est):
 def main(argv=None):
     args = sys.argv[1:] if argv is None else argv
     seeds = int(args[0]) if args else SEEDS
+    names = [list(SETS)[int(i)] for i in args[1:]] or list(SETS)
     print(f"GMM coverage, {seeds} seeds per set, dt = {DT} s; errors relative to the truth, "
           "in1/in2: truth inside 1/2 stated sigma; UL: seeds with an upper limit instead, share above the truth")
     header = f"{'set':24s} {'term':4s} {'truth':>8s} {'n_sig':>5s} {'worst':>7s} {'rms':>7s} {'in1':>5s} {'in2':>5s} " \
              f"{'pull':>5s} {'n_UL':>4s} {'UL>t':>5s}"
     print(header)
-    for name in SETS:
+    for name in names:
         t0 = time.perf_counter()
         truth, est, models = run_set(name, seeds)
         rows = summarise(truth, est)
