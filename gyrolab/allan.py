@@ -708,7 +708,7 @@ class NoiseTerm:
         One-sided 95 % upper limit in base units, given (method "gmm") instead
         of an uncertainty when the term is absent from the selected model or at
         its bound, and beside value and uncertainty when the term is present
-        but not significant (coefficient below 2 sigma); None otherwise.
+        but not significant (value below 2 sigma); None otherwise.
     """
 
     symbol: str
@@ -801,7 +801,7 @@ class NoiseFit:
         Method "gmm": J test of the selected model (chi2 with dof degrees of freedom).
     inflation : float
         Factor the covariance was multiplied by (J/dof when the model is
-        rejected at 5 %, method "gmm"); 1 otherwise.
+        rejected at 1 %, method "gmm"; gyrolab.gmm.REJECT_LEVEL); 1 otherwise.
     gmm : gyrolab.gmm.GmmFit or None
         Method "gmm": the full estimator result.
     """
@@ -1324,7 +1324,7 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
             if se is None:
                 note = "no uncertainty: the parameter is not identified by the curve"
             elif ul is not None:
-                note = ("not significant (coefficient below 2 sigma): consistent with 0; see upper_limit "
+                note = ("not significant (below 2 sigma): consistent with 0; see upper_limit "
                         "(one-sided 95 %)")
         else:
             value, unc = 0.0, None

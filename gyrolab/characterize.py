@@ -83,9 +83,10 @@ FIT_METHODS = {
         "efficient generalized method of moments on the overlapping Allan variances (gyrolab.gmm; Hansen "
         "1982, Guerrier et al. JASA 2013): the model's Allan variances (IEEE Std 952 terms Q, N, B, K, R, "
         "first-order Gauss-Markov terms, white noise through a low-pass) fitted with the inverse of their "
-        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x free "
-        "parameters; uncertainty 1 sigma from the efficient covariance, inflated by J/dof when the J test "
-        "rejects the model at 5 %; a term not seen gets a one-sided 95 % upper limit instead"
+        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x "
+        "parameters; uncertainty 1 sigma from the efficient covariance, widened by the spread of the close "
+        "candidates (their selection weights) and inflated by J/dof when the J test rejects the model at 1 %; "
+        "a term not seen, or below 2 sigma, gets a one-sided 95 % upper limit"
     ),
     "nnls": (
         "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "

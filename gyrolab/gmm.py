@@ -27,13 +27,16 @@ search on log T followed by Nelder-Mead.
 Uncertainties (G2): the sandwich of the efficient GMM, ``Cov(theta) = (D^T
 Sigma^-1 D)^-1`` with D the Jacobian of nu at the estimate (over the free
 parameters: coefficients above 0 and log time constants), multiplied by
-``J / dof`` when the J test rejects the model at 5 % (Hansen's J ~ chi2(dof)
-under a correct model, dof = points - free parameters). A term at its bound
+``J / dof`` when the J test rejects the model at 1 % (Hansen's J ~ chi2(dof)
+under a correct model, dof = points - free parameters; 1 %, not 5 %, because
+J's tail is heavier than chi2's on correct models, see REJECT_LEVEL), and
+widened by the model uncertainty of the selection (G5, below). A term at its bound
 gets a one-sided 95 % upper limit instead (G3): the unconstrained
 generalized-least-squares estimate a_u of its coefficient, with the others held
 at the fit, and its standard error s, give ``a_UL = max(a_u, 0) + 1.645 s``. An
-N, B or K that is present but below 2 sigma (not significantly above 0) keeps
-its value and sigma and gets ``a + 1.645 sigma`` as its limit too.
+N, B or K that is present but below 2 of its sigmas (not significantly above
+0; on the coefficient a = value^2 that is a < sigma_a) keeps its value and sigma
+and gets ``a + 1.645 sigma_a`` as its limit too.
 
 Model selection (G4): the candidates differ in structure (roll-off, Gauss-Markov
 terms, Q); B and K are in all of them, bounded at 0. The one with the lowest
@@ -124,7 +127,9 @@ FINALISTS = 3
 #: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
 MAX_M_FRACTION = 0.25
 _Z95 = float(ndtri(0.95))  # one-sided 95 %: 1.645
-#: A present N, B or K whose coefficient is below this many sigma gets an upper limit too (G3).
+#: A present N, B or K whose value (N, B, K themselves, not their squares) is below this many of its
+#: stated sigmas gets an upper limit too (G3); by the delta method that is a coefficient a = value^2
+#: below SIGNIFICANT / 2 of its sigma.
 SIGNIFICANT = 2.0
 #: LP time constants searched, log10(T/dt): 0.03 dt ... 10 dt (a DLPF's; slower ones are Gauss-Markov terms).
 _LOG_LP = (-1.5, 1.0)
@@ -810,7 +815,7 @@ def _finish(fit, cands, prob, p, how, notes, finals=()):
     for kind in AVERAGED:  # present but not significant (below 2 sigma): its limit too (G3)
         value, var = _kind_moment(fit, free, cov, kind)
         var += model_variance.get(kind, 0.0)
-        if value > 0 and var > 0 and value < SIGNIFICANT * math.sqrt(var):
+        if value > 0 and var > 0 and value < 0.5 * SIGNIFICANT * math.sqrt(var):
             upper[kind] = value + _Z95 * math.sqrt(var)
     return GmmFit(
         model=_name(fit.kinds), components=tuple(comps), covariance=cov, free=tuple(free), J=float(fit.J),

@@ -93,7 +93,8 @@ def test_characterization_json_recovers_the_simulated_terms(simulated):
             assert term["uncertainty"] and term["uncertainty"] > 0
             assert abs(term["value"] - TRUTH[key]) <= Z_MAX * term["uncertainty"], (axis, name, term)
             assert "efficient generalized method of moments" in term["method"]
-            assert term["upper_limit"] is None  # seen: a value with its uncertainty, no limit
+            # seen: a value with its uncertainty, and a limit only where it is below 2 sigma (not significant)
+            assert term["upper_limit"] is None or term["value"] < 2 * term["uncertainty"]
         # SI values are the same numbers converted: N [rad/s/sqrt(Hz)] = N [deg/sqrt(h)] / 60 * pi/180
         si = e["terms"]["angle_random_walk"]["si"]
         assert si["unit"] == "rad/s/sqrt(Hz)"
@@ -361,7 +362,7 @@ def test_a_term_not_seen_gets_an_upper_limit_in_every_unit_block_and_in_kalibr(t
         assert 0.0 <= fit["j_test_p_value"] <= 1.0 and fit["inflation"] >= 1.0
         assert fit["rolloff"]["handling"] in ("modelled", "excluded", "not needed")
         for c in fit["candidates"]:
-            assert set(c) == {"model", "J", "dof", "p_value", "criterion", "own_weights"}
+            assert set(c) == {"model", "J", "dof", "p_value", "criterion", "own_weights", "weight"}
         k = e["terms"]["rate_random_walk"]
         for block in (k, k["datasheet"], k["si"], k["base"]):
             assert block["value"] == 0.0 and block["uncertainty"] is None and block["upper_limit"] > 0

@@ -252,6 +252,78 @@ def test_coverage_of_b_over_seeds_is_calibrated():
     assert inside >= 9
 
 
+def test_a_clear_bump_is_selected_and_the_selection_weights_are_a_distribution():
+    # a Gauss-Markov bump of 0.01 deg/s (36 deg/h), T_c 20 s, over B = 10 deg/h on 2^19 samples (1.5 h): its
+    # noncentrality is far above the 9.2 a GM term must buy, so it is selected; T_c within 50 % (its stated
+    # sigma here is ~15-25 %)
+    noise = GyroNoise.from_datasheet(angle_random_walk=1.0, bias_instability=10.0, rate_random_walk=0.0)
+    y = simulate_sensor(2**19, DT, noise, bumps=((0.01, 20.0),), rng=41)
+    tau, avar = octave_avar(y, DT)
+    g = fit_gmm(tau, avar, y.size, DT)
+    assert "GM" in g.model
+    gm = [c for c in g.components if c.kind == "GM"][0]
+    assert gm.tc == pytest.approx(20.0, rel=0.5) and math.sqrt(gm.coefficient) == pytest.approx(0.01, rel=0.3)
+    # the finalists' weights (G5) are a distribution with the selected model on top
+    finals = [c for c in g.candidates if c.own_weights]
+    assert sum(c.weight for c in finals) == pytest.approx(1.0, rel=1e-12)
+    assert finals[0].name == g.model and finals[0].weight == max(c.weight for c in finals)
+    assert all(c.weight == 0.0 for c in g.candidates if not c.own_weights)
+    # each present term's sigma is the covariance's plus the model variance, which is >= 0
+    checked = 0
+    for kind in ("N", "B", "K"):
+        idx = [k for k, c in enumerate(g.components) if c.kind == kind and (k, "a") in g.free]
+        if len(idx) == 1 and not (kind == "N" and "LP" in g.model):
+            j = g.free.index((idx[0], "a"))
+            a, se = g.coefficient(kind)
+            assert se**2 == pytest.approx(g.covariance[j, j] + g.model_variance.get(kind, 0.0), rel=1e-12)
+            assert g.model_variance.get(kind, 0.0) >= 0.0
+            checked += 1
+    assert checked >= 1
+
+
+def test_when_the_data_cannot_tell_a_bump_from_flicker_b_carries_the_model_uncertainty():
+    # the exact expected octave Allan variance (no noise) of validate/coverage.py's bump set: N 1 deg/sqrt(h),
+    # B 10 deg/h, K 20 deg/h/sqrt(h), GM 0.004 deg/s with T_c 20 s, 2^20 samples. Without the GM term the
+    # curve is fitted with J ~ 8 (the bump's noncentrality), less than the 9.2 a GM term costs, so the no-GM
+    # model is selected with B ~ 15 deg/h; the GM structure (B = 10 exactly) keeps a weight
+    # w = 1 / (1 + exp((C_gm - C_sel) / 2)), and B's variance must grow by at least w (a_gm - a_sel)^2
+    n = 2**20
+    tau = 2.0 ** np.arange(19) * DT
+    comps = [("N", (1.0 / 60) ** 2, None), ("B", (10.0 / 3600) ** 2, None), ("K", (20.0 / 3600**1.5) ** 2, None),
+             ("GM", 0.004**2, 20.0)]
+    avar = sum(nm.mean_avar(k, tau, DT, tc, a) for k, a, tc in comps)
+    g = fit_gmm(tau, avar, n, DT, terms=("N", "B", "K", "GM"))
+    truth = fit_gmm(tau, avar, n, DT, terms=("N", "B", "K", "GM"), min_gm=1)
+    assert "GM" not in g.model and "GM" in truth.model
+    assert truth.coefficient("B")[0] == pytest.approx((10.0 / 3600) ** 2, rel=0.02)  # exact data: the truth back
+    a_sel, se = g.coefficient("B")
+    assert math.sqrt(a_sel) * 3600 == pytest.approx(15.0, rel=0.05)
+    w = {c.name: c.weight for c in g.candidates if c.own_weights}
+    w_gm = max(v for k, v in w.items() if "GM" in k)
+    assert 0.1 < w_gm < 0.5
+    assert g.model_variance["B"] >= 0.9 * w_gm * (truth.coefficient("B")[0] - a_sel) ** 2
+    # so the stated B, 1.5x the flicker truth, is within ~2 of its (widened) sigmas of it
+    assert abs(a_sel - (10.0 / 3600) ** 2) < 2.5 * se
+
+
+def test_min_gm_fits_the_known_structure_and_is_checked():
+    # with min_gm=1 every candidate has the GM term: on a record without one, the GM fit's J can only be lower
+    # than or equal to that of the no-GM structure's own fit plus the iteration's tolerance, and the model
+    # says which structure was fitted (a GM term that ends at 0 is named as the smaller model)
+    y = simulate_noise(2**17, DT, GyroNoise.from_datasheet(angle_random_walk=1.0, bias_instability=10.0,
+                                                            rate_random_walk=0.0), 43)
+    tau, avar = octave_avar(y, DT)
+    g0 = fit_gmm(tau, avar, y.size, DT, terms=("N", "B", "K"), max_gm=0)
+    g1 = fit_gmm(tau, avar, y.size, DT, terms=("N", "B", "K", "GM"), min_gm=1)
+    assert "GM" not in g0.model
+    assert g1.J <= g0.J + 0.5  # nested: the GM fit reaches at least the smaller model's J (weights differ a little)
+    assert all("GM" in c.name or c.own_weights for c in g1.candidates)
+    with pytest.raises(GyrolabError, match="min_gm"):
+        fit_gmm(tau, avar, y.size, DT, min_gm=2, max_gm=1)
+    with pytest.raises(GyrolabError, match="needs 'GM'"):
+        fit_gmm(tau, avar, y.size, DT, terms=("N", "B"), min_gm=1)
+
+
 def test_quantised_angle_gets_q_and_rounded_rate_does_not():
     rng = np.random.default_rng(9)
     n = 2**17
