@@ -43,7 +43,7 @@ terms, Q); B and K are in all of them, bounded at 0. The one with the lowest
 ``J + 4.6 p`` (p its parameters by structure: a Gauss-Markov term or the
 low-pass 2, so it must lower J by 9.2) is chosen; the penalty is checked by
 simulation under the null (``validate/selection.py``: a spurious Gauss-Markov
-term in ~3 % of N+B+K records), since the chi-square theory does not hold for a
+term in 5 % of N+B+K records), since the chi-square theory does not hold for a
 term whose correlation time is undefined when it is absent (Davies 1987).
 Candidates are ranked first under one common weight matrix (that of the richest
 model), the best few (and the best with each number of Gauss-Markov terms) are
@@ -100,9 +100,9 @@ DEFAULT_TERMS = ("Q", "N", "B", "K")
 #: Gauss-Markov term or the low-pass 2, white noise after the low-pass 1, Q 1): a Gauss-Markov term
 #: must lower J by 9.2. Nominally the 1 % point of chi2(2); because the GM's correlation time does
 #: not exist under the null (Davies' problem) and J's tail is heavier than chi2's, the level was
-#: checked by simulation under the null instead: on N+B+K records without a Gauss-Markov term (2.9 h
-#: and 2.8 h at 100 Hz, 70 seeds, README's terms section) a GM term lowered J by more than 9.2 in
-#: 3 %.
+#: calibrated by simulation under the null instead (validate/selection.py): on N+B+K records without a
+#: Gauss-Markov term (40 seeds each of 2.9 h and 2.8 h at 100 Hz) a GM term lowered J by more than 9.2
+#: in 5 % of both (95 % points 8.2 and 7.7): a 5 % false-alarm rate.
 PENALTY = -math.log(0.01)  # = chi2.isf(0.01, 2) / 2, the 2-dof closed form
 #: Parameters each component adds to a candidate (B, K, R: 1 each, in every candidate alike).
 N_PARAMS = {"Q": 1, "N": 1, "B": 1, "K": 1, "R": 1, "GM": 2, "LP": 2}
