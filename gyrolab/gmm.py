@@ -113,8 +113,10 @@ N_PARAMS = {"Q": 1, "N": 1, "B": 1, "K": 1, "R": 1, "GM": 2, "LP": 2}
 REJECT_LEVEL = 0.01
 #: The selection rule, as the JSON states it.
 SELECTION = ("lowest J + 4.6 x parameters (gyrolab.gmm.PENALTY; a Gauss-Markov term or the low-pass 2, Q or "
-             "white noise after the low-pass 1) over the candidates; the finalists' weights exp(-(criterion - "
-             "best) / 2) widen N's, B's and K's uncertainty by their spread across the finalists (model averaging)")
+             "white noise after the low-pass 1) over the candidates, the penalty calibrated by simulation under "
+             "the null (a Gauss-Markov term is selected in 5 % of simulated records without one; chi-square "
+             "theory does not hold for it); the finalists' weights exp(-(criterion - best) / 2) widen N's, B's "
+             "and K's uncertainty by their spread across the finalists (model averaging, Buckland et al. 1997)")
 #: Level below which the roll-off rule drops the shortest cluster time.
 ROLLOFF_LEVEL = 0.01
 #: The roll-off rule never starts the fit above this many samples.
