@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
+from . import gmm
 from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
 from .io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
@@ -91,9 +92,10 @@ FIT_METHODS = {
         "efficient generalized method of moments on the overlapping Allan variances (gyrolab.gmm; Hansen "
         "1982, Guerrier et al. JASA 2013): the model's Allan variances (IEEE Std 952 terms Q, N, B, K, R, "
         "first-order Gauss-Markov terms, white noise through a low-pass) fitted with the inverse of their "
-        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x free "
-        "parameters; uncertainty 1 sigma from the efficient covariance, inflated by J/dof when the J test "
-        "rejects the model at 5 %; a term not seen gets a one-sided 95 % upper limit instead"
+        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x "
+        "parameters; uncertainty 1 sigma from the efficient covariance, widened by the spread of the close "
+        "candidates (their selection weights) and inflated by J/dof when the J test rejects the model at 1 %; "
+        "a term not seen, or below 2 sigma, gets a one-sided 95 % upper limit"
     ),
     "nnls": (
         "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "
@@ -653,10 +655,11 @@ def _fit_dict(fit, method, kind):
     b_factor = kind.in_system("B", 1.0)  # Gauss-Markov sigma is a rate, reported in B's unit
     out.update({
         "model": fit.model,
-        "selection": "lowest J + 4.6 x free parameters (gyrolab.gmm.PENALTY) over the candidates",
+        "selection": gmm.SELECTION,
         "candidates": [
             {"model": c.name, "J": _finite_or_none(c.J), "dof": int(c.dof), "p_value": _finite_or_none(c.p_value),
-             "criterion": _finite_or_none(c.criterion), "own_weights": bool(c.own_weights)}
+             "criterion": _finite_or_none(c.criterion), "own_weights": bool(c.own_weights),
+             "weight": _finite_or_none(c.weight)}
             for c in fit.candidates
         ],
         "rolloff": {
@@ -674,7 +677,7 @@ def _fit_dict(fit, method, kind):
         "j_test_p_value": _finite_or_none(fit.p_value),
         "inflation": _finite_or_none(fit.inflation),
         "inflation_meaning": "factor the covariance was multiplied by: J/dof when the J test rejects the "
-                             "model at 5 %, else 1",
+                             f"model at {100 * gmm.REJECT_LEVEL:g} %, else 1",
         "gauss_markov": [
             {
                 "sigma": _finite_or_none(b_factor[0] * g["sigma"]),
