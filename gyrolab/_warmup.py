@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import allan, kalman
+
 
 def main():
-    from . import allan, kalman
-
     rng = np.random.default_rng(0)
     y = rng.standard_normal(4096)
     allan.allan_deviation(y, 0.01, taus="octave")

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels, gmm
+from ._lazy import lazy_import
 from .units import FLICKER_FLOOR as _SQRT_2LN2_PI
 from .units import RATE_UNITS as _RATE_UNITS
 from .units import SYSTEMS as _SYSTEMS
@@ -40,6 +40,10 @@ from .units import UNITS, convert_term  # noqa: F401 (UNITS, convert_term re-exp
 from .units import term_factor as _factor
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
+
+_kernels = lazy_import("gyrolab._kernels")  # numba (0.3 s, 0.5 s more at the first call): only computing needs it
+gmm = lazy_import("gyrolab.gmm")  # scipy.special: only fit_noise_terms(method="gmm") needs it
+pd = lazy_import("pandas")  # only the to_frame tables need it (0.4 s)
 
 __all__ = [
     "PAPER_TAUS",
@@ -149,8 +153,6 @@ class AllanResult:
         -------
         pandas.DataFrame
         """
-        import pandas as pd  # lazy: only tables need pandas (~0.3 s to import)
-
         return pd.DataFrame(
             {
                 "tau_s": self.tau,
@@ -958,8 +960,6 @@ class NoiseFit:
         -------
         pandas.DataFrame
         """
-        import pandas as pd  # lazy: only tables need pandas (~0.3 s to import)
-
         rows = []
         for term in self.terms.values():
             for system in _SYSTEMS:

@@ -61,15 +61,17 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from . import allan, kalman, model, tuning
+from ._lazy import lazy_import
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
 from .evaluate import tracking_error
 from .paths import resolve
-from .plotting import style_context
+from .plotting import fast_log_ticks, style_context  # noqa: F401 (fast_log_ticks re-exported)
 from .units import NAMES
+
+widgets = lazy_import("ipywidgets")  # only the interactive notebook's Controls need it
 
 __all__ = [
     "DEFAULT_LOGS",
@@ -895,8 +897,6 @@ class Controls:
     """
 
     def __init__(self, explorer, panels, *, dpi=80, png=None):
-        import ipywidgets as widgets  # here, not at the top: only the interactive notebook needs it
-
         self.explorer, self.panels, self.dpi = explorer, panels, dpi
         s = explorer.settings
         wide = widgets.Layout(width="640px")  # a track of ~420 px: ~40 px per decade of Q
@@ -1060,35 +1060,6 @@ def _term_label(term):
     if unc is None:
         return f"{term.symbol} = {value:.3g} {unit}"
     return f"{term.symbol} = {value:.3g} ± {unc:.2g} {unit}"
-
-
-def fast_log_ticks(ax, which="both"):
-    """Make an axes log-scaled, with ticks that render quickly.
-
-    Plain-text major labels (``0.01``, ``1``, ``100``) and unlabelled minor
-    ticks at 2 and 5 of each decade. Matplotlib's default log ticks (mathtext
-    labels, eight minor ticks per decade) made a log-log panel's redraw about
-    three times slower than its data (measured on a 2-core machine).
-
-    Parameters
-    ----------
-    ax : matplotlib Axes
-    which : {"both", "x", "y"}
-        The axis or axes to make logarithmic.
-
-    Returns
-    -------
-    ax : matplotlib Axes
-    """
-    choice(which, ("both", "x", "y"), "which")
-    axes = {"both": (ax.xaxis, ax.yaxis), "x": (ax.xaxis,), "y": (ax.yaxis,)}[which]
-    for axis in axes:
-        (ax.set_xscale if axis is ax.xaxis else ax.set_yscale)("log")
-        axis.set_major_locator(LogLocator(base=10.0))
-        axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
-        axis.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
-        axis.set_minor_formatter(NullFormatter())
-    return ax
 
 
 def _rescale(ax):

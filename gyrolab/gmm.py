@@ -64,9 +64,12 @@ import numpy as np
 from scipy.special import gammaincc, ndtri
 
 from . import _kernels
+from ._lazy import lazy_import
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
 from .noise_models import TIMED_KINDS, CovarianceGrid, mean_avar
+
+optimize = lazy_import("scipy.optimize")  # 0.5 s of imports that only the non-negative and J-test steps need
 
 __all__ = ["Candidate", "Component", "GmmFit", "fit_gmm", "octave_avar", "DEFAULT_TERMS"]
 
@@ -342,8 +345,6 @@ def _diag_whitener(prob):
 def _nnls(A, b):
     scale = np.linalg.norm(A, axis=0)
     scale[scale == 0] = 1.0
-    from scipy import optimize  # lazy: 0.5 s of imports that a plain Allan deviation never needs
-
     sol, rnorm = optimize.nnls(A / scale, b, maxiter=50 * A.shape[1])
     return sol / scale, rnorm * rnorm
 
@@ -393,8 +394,6 @@ def _solve(kinds, prob, Wh, start=None):
 
     def f(x):
         return inner(np.clip(x, lo, hi))[0]
-
-    from scipy import optimize  # lazy, as above
 
     res = optimize.minimize(f, best, method="Nelder-Mead",
                             options={"xatol": 1e-4, "fatol": 1e-9 * max(1.0, bestJ), "maxiter": 400})

@@ -13,15 +13,20 @@ Eq. 4 wants the acceleration in g: :meth:`gyrolab.io.ImuLog.accel_g` gives it
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 
-from . import allan, kalman, model, tuning
+from . import allan, model, tuning
+from ._lazy import lazy_import
 from ._validate import choice
 from .errors import InputError
-from .evaluate import tracking_error
 from .io import read_imu_log
 from .paths import resolve
 from .units import UNITS, convert_term
+
+# Loaded when first used (gyrolab._lazy): Fig. 1's notebook needs none of them.
+kalman = lazy_import("gyrolab.kalman")  # numba: only the filtering functions need it
+evaluate = lazy_import("gyrolab.evaluate")  # tracking errors (imports kalman)
+pd = lazy_import("pandas")  # only show_table
+ipython_display = lazy_import("IPython.display")  # notebooks only: IPython is not loaded for library use
 
 __all__ = [
     "load_log",
@@ -225,7 +230,7 @@ def rate_table_run(log, static_log, *, q_static, r, phase, axis="x", q_table):
     reference = raw.reference[sel]
     smoothed = kalman.rts_smoother(compensated, q_table, r)  # its forward pass is the table-Q filter
     series = {"raw": measured, "compensated (eq. 5)": compensated}
-    errors = {name: tracking_error(v, reference, raw.dt) for name, v in series.items()}
+    errors = {name: evaluate.tracking_error(v, reference, raw.dt) for name, v in series.items()}
     filtered = {
         "+ Kalman, static Q": kalman.kalman_filter(compensated, q_static, r).estimate,
         "+ Kalman, table Q": smoothed.filtered.estimate,
@@ -233,7 +238,7 @@ def rate_table_run(log, static_log, *, q_static, r, phase, axis="x", q_table):
     }
     for name, values in filtered.items():
         series[name] = values
-        errors[name] = tracking_error(values, reference, raw.dt, filter_input=compensated)
+        errors[name] = evaluate.tracking_error(values, reference, raw.dt, filter_input=compensated)
     return {
         "time": raw.time[sel],
         "dt": raw.dt,
@@ -321,9 +326,7 @@ def readoff_values(readoff):
 
 def show_table(table):
     """Display a values-file table in a notebook (as a pandas DataFrame)."""
-    from IPython.display import display  # notebooks only: IPython is not loaded for library use
-
-    display(pd.DataFrame(table["rows"], columns=table["columns"]))
+    ipython_display.display(pd.DataFrame(table["rows"], columns=table["columns"]))
 
 
 def duration_text(seconds):

@@ -16,6 +16,14 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+from ._lazy import lazy_import
+from ._validate import choice
+
+# pyplot only when a new pyplot figure is asked for (gyrolab._lazy): importing it selects a
+# GUI backend, which the command line (bare Figure objects) does not need.
+plt = lazy_import("matplotlib.pyplot")
 
 __all__ = [
     "STYLE",
@@ -24,6 +32,7 @@ __all__ = [
     "plot_series",
     "plot_allan",
     "plot_noise_fit",
+    "fast_log_ticks",
     "save_figure",
 ]
 
@@ -59,10 +68,6 @@ def new_axes(ax=None, figsize=(7.0, 3.6)):
     """Return `ax`, or the axes of a new figure of `figsize` [in] when it is None."""
     if ax is not None:
         return ax
-    # pyplot only when a new pyplot figure is asked for: importing it selects a
-    # GUI backend, which the command line (bare Figure objects) does not need.
-    import matplotlib.pyplot as plt
-
     with style_context():
         _, ax = plt.subplots(figsize=figsize, layout="constrained")
     return ax
@@ -175,6 +180,35 @@ def plot_noise_fit(fit, tau, ax=None, *, terms=True, term_labels=None, **style):
                 value, _, unit = fit.terms[symbol].in_units("datasheet")
                 label = f"{symbol} = {value:.3g} {unit}"
             ax.loglog(tau, curve, ls=":", lw=1.0, color=f"C{i + 1}", label=label)
+    return ax
+
+
+def fast_log_ticks(ax, which="both"):
+    """Make an axes log-scaled, with ticks that render quickly.
+
+    Plain-text major labels (``0.01``, ``1``, ``100``) and unlabelled minor
+    ticks at 2 and 5 of each decade. Matplotlib's default log ticks (mathtext
+    labels, eight minor ticks per decade) made a log-log panel's redraw about
+    three times slower than its data (measured on a 2-core machine).
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    which : {"both", "x", "y"}
+        The axis or axes to make logarithmic.
+
+    Returns
+    -------
+    ax : matplotlib Axes
+    """
+    choice(which, ("both", "x", "y"), "which")
+    axes = {"both": (ax.xaxis, ax.yaxis), "x": (ax.xaxis,), "y": (ax.yaxis,)}[which]
+    for axis in axes:
+        (ax.set_xscale if axis is ax.xaxis else ax.set_yscale)("log")
+        axis.set_major_locator(LogLocator(base=10.0))
+        axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+        axis.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
+        axis.set_minor_formatter(NullFormatter())
     return ax
 
 

@@ -12,7 +12,9 @@ Every module under ``gyrolab/`` is parsed with :mod:`ast`, and four rules are he
     every function a Markdown page names as ```gyrolab/model.py: compensate``` is defined there.
 
 Imports inside functions count like those at the top: a lazy import is still a
-dependency, and a cycle closed by one is still a cycle. The checkers take the folders
+dependency, and a cycle closed by one is still a cycle. So does a deferred import,
+``kalman = lazy_import("gyrolab.kalman")`` (:mod:`gyrolab._lazy`): it binds ``kalman``
+to that module as ``from . import kalman`` would. The checkers take the folders
 they read as arguments, so the second half of this file tests them on small fake
 packages written into ``tmp_path``.
 """
@@ -39,7 +41,7 @@ LAYERS = (
         # the package's front door is ground floor: it imports ``errors`` and loads every
         # other name lazily, by name, so ``import gyrolab.errors`` never loads the floors above
         "__init__",
-        "errors", "_validate", "paths", "units", "_kernels",
+        "errors", "_validate", "_lazy", "paths", "units", "_kernels",
         "model", "kalman", "allan", "simulate", "timing",
         "gmm", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
@@ -198,7 +200,27 @@ def read_imports(package_dir):
                         names.append(alias.name)
                 if names or not node.names:
                     imports.append(Import(module, target, tuple(names), node.lineno))
+            elif isinstance(node, ast.Call) and _lazy_target(node) is not None:
+                target = _short(_lazy_target(node))
+                if target is not None:
+                    imports.append(Import(module, target, (), node.lineno))
+        for node in ast.walk(tree):  # `x = lazy_import("gyrolab.y")` binds x to y
+            if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Call)
+                    and _lazy_target(node.value) is not None and _short(_lazy_target(node.value))):
+                for t in node.targets:
+                    if isinstance(t, ast.Name):
+                        bound[t.id] = _short(_lazy_target(node.value))
     return imports, bindings, trees
+
+
+def _lazy_target(call):
+    """The module a ``lazy_import("name")`` call names (gyrolab._lazy), or None for any other call."""
+    func = call.func
+    name = func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
+    if name != "lazy_import" or len(call.args) != 1:
+        return None
+    arg = call.args[0]
+    return arg.value if isinstance(arg, ast.Constant) and isinstance(arg.value, str) else None
 
 
 def _floors(layers):
@@ -635,6 +657,25 @@ def test_a_cycle_closed_by_a_lazy_import_is_found(tmp_path):
     assert len(problems) == 1
     assert problems[0].startswith("import cycle cli -> tuning -> cli:")
     assert "cli -> tuning (line 5 of cli)" in problems[0]
+
+
+def test_a_deferred_import_counts_as_an_import_and_binds_its_name(tmp_path):
+    # gyrolab._lazy: `x = lazy_import("gyrolab.y")` is a dependency on y (layers, cycles) and
+    # binds x to y (private attributes); a third-party name ("pandas") is no gyrolab module
+    files = dict(GOOD)
+    files["units.py"] += 'from ._lazy import lazy_import\ntable = lazy_import("gyrolab.io.table")\npd = lazy_import("pandas")\n'
+    files["allan.py"] += 'k = lazy_import("gyrolab._kernels")\n\ndef f():\n    return k._secret\n'
+    files["_lazy.py"] = "def lazy_import(name):\n    return name\n"
+    pkg = _package(tmp_path, files)
+    layers = (("ground", FAKE_LAYERS[0][1] + ("_lazy",)),) + FAKE_LAYERS[1:]
+    imports, bindings, _ = read_imports(pkg)
+    assert ("units", "io.table") in {(i.source, i.target) for i in imports}
+    assert bindings["units"]["table"] == "io.table" and "pd" not in bindings["units"]
+    assert bindings["allan"]["k"] == "_kernels"
+    problems = upward_imports(pkg, layers)
+    assert len(problems) == 1 and "gyrolab.units (ground floor), line 5: imports gyrolab.io.table" in problems[0]
+    assert any("units -> io.table" in p or "io.table -> units" in p for p in import_cycles(pkg))
+    assert any("k._secret" in p for p in private_imports(pkg))
 
 
 def test_a_diamond_is_not_a_cycle(tmp_path):

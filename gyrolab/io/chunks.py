@@ -14,12 +14,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
+from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError
 from .imulog import relative_time
 from .ros import imu_messages, open_imu_topic
 from .table import TIME_UNITS, plan_table
+
+pd = lazy_import("pandas")  # only a text table's chunks need it
+pa = lazy_import("pyarrow")  # only a Parquet log's chunks need pyarrow
+pq = lazy_import("pyarrow.parquet")
 
 __all__ = ["ImuChunk", "iter_chunks", "CHUNK_SAMPLES"]
 
@@ -154,9 +158,6 @@ def _csv_chunks(plan, chunk_samples):
 
 
 def _parquet_chunks(plan, chunk_samples):
-    import pyarrow as pa  # only a Parquet log needs it (start-up cost, as in io.table)
-    import pyarrow.parquet as pq
-
     path, names = plan.path, plan.columns.raw
     used = sorted(plan.used)
     clock = _Clock(None if plan.time_index is None else TIME_UNITS[plan.time_unit])

@@ -51,13 +51,15 @@ from io import StringIO
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
+from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError
 from ..model import ADXL345, MPU3050, MPU3050_THERMOMETER, Thermometer, sample_period_us
 from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
 from .imulog import ImuLog, file_sha256
+
+pd = lazy_import("pandas")  # only the writer (write_raw_log takes DataFrames) needs it; reading uses numpy
 
 __all__ = [
     "FORMAT_ID",

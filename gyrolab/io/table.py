@@ -29,12 +29,16 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
+from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError
 from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
 from .imulog import ImuLog, file_sha256, owned_float64, relative_time
+
+pd = lazy_import("pandas")  # 0.4 s: only a text table's reader needs it (raw logs are read with numpy)
+pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
+pq = lazy_import("pyarrow.parquet")
 
 __all__ = [
     "GYRO_UNITS",
@@ -675,8 +679,6 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
             raise GyrolabError(f"{path}: column {cols.raw[t_idx]!r} is given both as time and as a gyro column")
         header_t = cols.unit_of(t_idx, ("s", "ms", "us", "ns"))
         if fmt == "parquet":
-            import pyarrow as pa
-
             if pa.types.is_timestamp(pq.schema_arrow.field(cols.raw[t_idx]).type):
                 if time_unit is not None:
                     raise GyrolabError(
@@ -1075,8 +1077,6 @@ def _scan_for_bad_cell(path, delim, skip, used, cols):
 
 
 def _parquet_file(path):
-    import pyarrow.parquet as pq
-
     try:
         return pq.ParquetFile(path)
     except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ... on a bad file
@@ -1090,8 +1090,6 @@ def _parquet_file(path):
 
 
 def _load_parquet(path, pq, used, cols, t_idx):
-    import pyarrow as pa
-
     frame = {}
     for i in sorted(used):
         name = cols.raw[i]
