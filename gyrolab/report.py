@@ -38,13 +38,25 @@ from typing import NamedTuple
 import numpy as np
 
 from . import paths
+from ._lazy import lazy_import
+from .allan import AllanResult
 from .errors import GyrolabError, InputError
 from .outputs import OutputFolder, build_lock, check_output_folder
 from .paths import resolve
 
-# papermill, nbformat and nbconvert are imported inside the functions that execute or render
-# notebooks: every notebook kernel imports this module (save_values, load_tuning, show_figure),
-# and should not pay ~1 s for machinery only the runner uses.
+# Loaded when first used (gyrolab._lazy). Every notebook kernel imports this module (save_values,
+# load_tuning, show_figure) and should not pay ~1 s for papermill and nbconvert, which only the
+# runner uses; the runner (`python -m gyrolab.report run`, one process per notebook) needs none of
+# matplotlib, IPython or the paper's pipeline.
+nbformat = lazy_import("nbformat")
+pm = lazy_import("papermill")
+nbconvert = lazy_import("nbconvert")
+nbconvert_preprocessors = lazy_import("nbconvert.preprocessors")
+traitlets_config = lazy_import("traitlets.config")
+plt = lazy_import("matplotlib.pyplot")
+ipython_display = lazy_import("IPython.display")
+plotting = lazy_import("gyrolab.plotting")
+paper = lazy_import("gyrolab.paper")
 
 __all__ = [
     "save_values",
@@ -290,10 +302,6 @@ def load_tuning(path, axis=None):
         If the file is missing (with the command that writes it), is not a
         tuning node's values file, or tunes another axis than `axis`.
     """
-    # here, not at the top: `python -m gyrolab.report run` starts once per notebook, and
-    # gyrolab.allan brings numba (~0.3 s) that the runner itself never needs
-    from .allan import AllanResult
-
     path = resolve(path)
     if not path.is_file():
         raise InputError(
@@ -356,19 +364,12 @@ def show_figure(fig, out_dir=None, name=None):
     list of Path
         The files written (empty without `out_dir`).
     """
-    # lazy, like every heavy import here: `python -m gyrolab.report run` starts once per notebook
-    # and needs none of matplotlib, IPython or the plotting module (only the kernels do)
-    import matplotlib.pyplot as plt
-    from IPython.display import Image, display
-
-    from .plotting import save_figure
-
     engine = fig.get_layout_engine()
     if engine is not None:
         engine.execute(fig)
         fig.set_layout_engine("none")  # keep the positions just solved
     if out_dir is not None:
-        written = save_figure(fig, resolve(out_dir), name)
+        written = plotting.save_figure(fig, resolve(out_dir), name)
         png = written[0].read_bytes()
     else:
         written, buf = [], io.BytesIO()
@@ -376,7 +377,7 @@ def show_figure(fig, out_dir=None, name=None):
         png = buf.getvalue()
     width = round(fig.get_figwidth() * 100)
     plt.close(fig)
-    display(Image(png, width=width))
+    ipython_display.display(ipython_display.Image(png, width=width))
     return written
 
 
@@ -384,9 +385,12 @@ def _strip_volatile(nb, staging, out_dir):
     """Remove what changes from run to run: timings, random cell ids, the staging path.
 
     Papermill records start and end times; nbformat gives cells random ids;
-    the injected ``out_dir`` names the staging folder. Cell ids become their
+    the injected ``out_dir`` names the staging folder, whose name is unique to
+    the run, and so do the outputs that show a path in it (the files
+    :func:`show_figure` and :func:`save_values` return). Cell ids become their
     position, and the staging path the final output folder (what a reader of
-    the executed notebook should see).
+    the executed notebook should see): as project-relative as the parameter
+    was given in the injected cell, absolute in the outputs.
     """
     nb.metadata.pop("papermill", None)
     shown = _shown(out_dir)
@@ -396,6 +400,12 @@ def _strip_volatile(nb, staging, out_dir):
         cell["id"] = f"cell-{i}"
         if "injected-parameters" in cell.metadata.get("tags", []):
             cell.source = cell.source.replace(str(staging), str(shown))
+        for output in cell.get("outputs", []):
+            if isinstance(output.get("text"), str):
+                output["text"] = output["text"].replace(str(staging), str(out_dir))
+            for mime, value in output.get("data", {}).items():
+                if mime.startswith("text/") and isinstance(value, str):
+                    output["data"][mime] = value.replace(str(staging), str(out_dir))
     return nb
 
 
@@ -407,8 +417,6 @@ def _shown(path):
 
 def _failed_cell(executed):
     """Say which cell of the source notebook raised, counted from 1 as Jupyter shows them."""
-    import nbformat
-
     nb = nbformat.read(executed, as_version=4)
     added = {"injected-parameters", "papermill-error-cell-tag"}
     source_cells = [c for c in nb.cells if not added & set(c.metadata.get("tags", []))]
@@ -421,15 +429,11 @@ def _failed_cell(executed):
 
 def _export_html(nb, path):
     """Render the executed notebook; exercise answers (cells tagged ``answer``) stay out of the page."""
-    from nbconvert import HTMLExporter
-    from nbconvert.preprocessors import TagRemovePreprocessor
-    from traitlets.config import Config
-
-    config = Config()
+    config = traitlets_config.Config()
     config.TagRemovePreprocessor.remove_cell_tags = {"answer"}
     config.TagRemovePreprocessor.enabled = True
-    exporter = HTMLExporter(template_name="lab", config=config)
-    exporter.register_preprocessor(TagRemovePreprocessor(config=config), enabled=True)
+    exporter = nbconvert.HTMLExporter(template_name="lab", config=config)
+    exporter.register_preprocessor(nbconvert_preprocessors.TagRemovePreprocessor(config=config), enabled=True)
     body, _ = exporter.from_notebook_node(nb)
     Path(path).write_text(body, encoding="utf-8")
 
@@ -467,9 +471,6 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     Path
         `out_dir`, now holding the new outputs.
     """
-    import nbformat
-    import papermill as pm
-
     notebook = resolve(notebook)
     out_dir = resolve(out_dir)
     name = name or out_dir.name
@@ -486,13 +487,17 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
         params["out_dir"] = str(staging)
         executed = staging / f"{name}.ipynb"
         try:
-            pm.execute_notebook(
+            # One write, at the end (or of the failed notebook, at the error), instead of papermill's
+            # default of writing the whole notebook before and after every cell: on the walkthrough
+            # (46 cells, 1.2 MB of figures) those writes were a second of its build.
+            executed_nb = pm.execute_notebook(
                 str(notebook),
                 str(executed),
                 parameters=params,
                 cwd=str(notebook.parent),
                 progress_bar=progress,
                 kernel_name="python3",
+                request_save_on_cell_execute=False,
             )
         except pm.PapermillExecutionError as exc:
             _keep_failed(executed, failed)
@@ -508,7 +513,7 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
                 f"{_shown(notebook)} ran but wrote no {name}.values.json (save_values(out_dir, {name!r}, ...)); "
                 f"the previous output in {out_dir} is left as it was, the executed notebook is {failed}"
             )
-        nb = _strip_volatile(nbformat.read(executed, as_version=4), staging, out_dir)
+        nb = _strip_volatile(executed_nb, staging, out_dir)
         nbformat.write(nb, executed)
         _export_html(nb, staging / f"{name}.html")
         if failed.is_file() and not failed.is_symlink():
@@ -694,8 +699,6 @@ def _say(message):
 
 
 def _build(report_dir, parameters, names, progress, intro):
-    import papermill as pm
-
     selected = [e for e in REPORT_NOTEBOOKS if names is None or e.name in names]
     parameters = parameters or {}
     per_notebook = bool(parameters) and set(parameters) <= {e.name for e in REPORT_NOTEBOOKS}
@@ -744,13 +747,11 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
     Path
         The index page.
     """
-    from .paper import load_log  # lazy: paper loads the numba kernels, which the report runner never needs
-
     log = Path(log).expanduser().absolute()
     out_dir = Path(out_dir).expanduser().absolute()
     options = {k: v for k, v in (read_options or {}).items() if v is not None}
     check_output_folder(out_dir, inputs=[log])  # e.g. --out inside the bag folder read: refused before any write
-    load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
+    paper.load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
     parameters = {"log": str(log), "long_log": str(log), "axis": axis, "log_options": options}
     intro = (
         f"The static-test analysis of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "

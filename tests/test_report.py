@@ -114,6 +114,7 @@ from gyrolab.plotting import save_figure
 fig, ax = plt.subplots()
 ax.plot([0, 1, 2], [1, 0, 1])
 paths = save_figure(fig, out_dir, "tiny")
+paths  # shown as the cell's result: paths in the run's staging folder, whose name is unique per run
 """
     nb = _notebook(tmp_path / "tiny.ipynb", body)
     out = tmp_path / "report" / "tiny"
@@ -125,8 +126,9 @@ paths = save_figure(fig, out_dir, "tiny")
     assert sorted(first) == [".gyrolab-build.lock", ".gyrolab-manifest.json", "tiny.html", "tiny.ipynb", "tiny.png",
                              "tiny.svg", "tiny.values.json"]
     assert first == second
-    # the executed notebook shows the final folder, not the staging one
+    # the executed notebook shows the final folder, not the staging one, in its parameters and outputs
     assert "gyrolab-staging" not in first["tiny.ipynb"].decode()
+    assert str(out / "tiny.png") in first["tiny.ipynb"].decode()
 
 
 # ---------------------------------------------------------------------------
