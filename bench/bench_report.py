@@ -1,18 +1,24 @@
-"""Cold `make report` against its floor, and where the time goes.
+"""Cold `make report` against its floor, in one run, and where the time goes.
 
 The floor: as many notebooks as the report has, each of which only imports
 numpy and matplotlib and saves one figure, each executed by papermill and
 rendered to HTML by nbconvert in a process of its own (what
 ``python -m gyrolab.report run`` does for a real notebook). The report: a cold
-`make report` into a temporary report folder (REPORT_DIR=...), serially (-j1,
-the ratio the project aims to keep <= 1.5x) and with -j2. Then each notebook's
-own time, from make's log of the serial run, so a slow one shows.
+`make -j1 report` into a temporary report folder (REPORT_DIR=...), the ratio the
+project aims to keep <= 1.5x. The floor and the serial build run back to back,
+REPEATS times (``GYROLAB_BENCH_REPEATS``, default 3), so that each ratio compares
+two measurements taken under the same load; the ratio is given as min and
+median over the repeats, with the load average at each. Then one cold
+`make -j2 report`, a second `make report` that finds nothing to do, and each
+notebook's own time from make's log of the serial runs (median), so a slow one
+shows.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -60,31 +66,55 @@ def _time(cmd, **kw):
     return time.perf_counter() - start, done.stdout
 
 
+def _floor(nb, tmp, n):
+    return sum(_time([sys.executable, "-c", _FLOOR_RUN, str(nb), str(tmp / f"out{i}"), str(tmp)])[0]
+               for i in range(n))
+
+
+def _load():
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def _per_notebook(log):
+    """(folder name, notebook, seconds) per notebook, from gyrolab.report's own timing lines."""
+    out = []
+    for line in log.splitlines():
+        m = re.match(r"gyrolab report: notebooks/(\S+) -> (\S+) \(([\d.]+) s\)", line)
+        if m:
+            out.append((Path(m.group(2)).name, m.group(1), float(m.group(3))))
+    return out
+
+
 def main():
     n = len(REPORT_NOTEBOOKS)
+    repeats = int(os.environ.get("GYROLAB_BENCH_REPEATS", "3"))
+    rows, per_nb = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         nb = tmp / "floor.ipynb"
         _floor_notebook(nb)
-        floor = sum(_time([sys.executable, "-c", _FLOOR_RUN, str(nb), str(tmp / f"out{i}"), str(tmp)])[0]
-                    for i in range(n))
-        cold, logs = {}, {}
-        for jobs in (1, 2):
-            report_dir = tmp / f"report-j{jobs}"
-            cold[jobs], logs[jobs] = _time(
-                ["make", f"-j{jobs}", "report", f"REPORT_DIR={report_dir}"], cwd=paths.PROJECT_DIR
-            )
-        noop, _ = _time(["make", "report", f"REPORT_DIR={tmp / 'report-j1'}"], cwd=paths.PROJECT_DIR)
-    print(f"cores: {os.cpu_count()}; notebooks: {n}")
+        for r in range(repeats):
+            load = _load()
+            floor = _floor(nb, tmp, n)
+            report_dir = tmp / f"report-j1-{r}"
+            cold, log = _time(["make", "-j1", "report", f"REPORT_DIR={report_dir}"], cwd=paths.PROJECT_DIR)
+            rows.append((floor, cold, load, _load()))
+            for name, notebook, t in _per_notebook(log):
+                per_nb.setdefault((name, notebook), []).append(t / (floor / n))
+            print(f"  repeat {r + 1}/{repeats}: floor {floor:6.1f} s, cold make -j1 report {cold:6.1f} s "
+                  f"-> {cold / floor:.2f}x  (load average {load:.1f} -> {_load():.1f})", flush=True)
+        cold_j2, _ = _time(["make", "-j2", "report", f"REPORT_DIR={tmp / 'report-j2'}"], cwd=paths.PROJECT_DIR)
+        floor_j2 = statistics.median(f for f, *_ in rows)
+        noop, _ = _time(["make", "report", f"REPORT_DIR={tmp / 'report-j1-0'}"], cwd=paths.PROJECT_DIR)
+    ratios = [c / f for f, c, *_ in rows]
+    floor_med = statistics.median(f for f, *_ in rows)
+    print(f"cores: {os.cpu_count()}; notebooks: {n}; repeats: {repeats}")
     print(f"floor  ({n} x papermill + nbconvert HTML, one process each, import numpy+matplotlib, "
-          f"one figure): {floor:7.1f} s ({floor / n:.1f} s per notebook)")
-    for jobs, t in cold.items():
-        print(f"cold make -j{jobs} report: {t:7.1f} s  -> {t / floor:.2f}x the floor"
-              + (" (aim: <= 1.5x)" if jobs == 1 else ""))
+          f"one figure): median {floor_med:7.1f} s ({floor_med / n:.1f} s per notebook)")
+    print(f"cold make -j1 report / floor, back to back: min {min(ratios):.2f}x, median "
+          f"{statistics.median(ratios):.2f}x (aim: <= 1.5x)")
+    print(f"cold make -j2 report: {cold_j2:7.1f} s  -> {cold_j2 / floor_j2:.2f}x the median floor")
     print(f"second make report (nothing changed): {noop:.2f} s")
-    print("per notebook, serial run (gyrolab.report's own timing):")
-    for line in logs[1].splitlines():
-        m = re.match(r"gyrolab report: notebooks/(\S+) -> (\S+) \(([\d.]+) s\)", line)
-        if m:
-            print(f"  {Path(m.group(2)).name:<12} {m.group(1):<26} {float(m.group(3)):6.1f} s"
-                  f"  ({float(m.group(3)) / (floor / n):.2f}x a floor notebook)")
+    print("per notebook, serial runs (gyrolab.report's own timing), median over the repeats:")
+    for (name, notebook), xs in per_nb.items():
+        print(f"  {name:<12} {notebook:<26} {statistics.median(xs):5.2f}x a floor notebook")
