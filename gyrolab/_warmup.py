@@ -1,7 +1,13 @@
 """Compile gyrolab's numba kernels once into their on-disk cache (run by `make venv`).
 
 Without this the first call in every new process would pay the compilation
-(about a second); numba's cache makes later processes load the machine code.
+(about a second per kernel); numba's cache (``gyrolab/__pycache__/*.nbi``,
+``*.nbc``, beside the sources) makes later processes load the machine code.
+numba compiles one version per argument type, and a read-only array is a type
+of its own: the logs gyrolab reads hand out read-only arrays, so every kernel is
+run here on a writable and on a read-only record. (Without the read-only pass
+the first `make report` compiled ``centred_cumsum`` and the Kalman update
+inside a notebook.)
 """
 
 from __future__ import annotations
@@ -13,11 +19,15 @@ from . import allan, kalman
 
 def main():
     rng = np.random.default_rng(0)
-    y = rng.standard_normal(4096)
-    allan.allan_deviation(y, 0.01, taus="octave")
-    allan.allan_deviation(y, 0.01, taus="octave", overlapping=False)
-    kalman.rts_smoother(y, 1e-9, 1.0)
-    allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
+    writable = rng.standard_normal(4096)
+    read_only = writable.copy()
+    read_only.flags.writeable = False
+    for y in (writable, read_only):
+        allan.allan_deviation(y, 0.01, taus="octave")
+        allan.allan_deviation(y, 0.01, taus="octave", overlapping=False)
+        kalman.kalman_filter(y, 1e-9, 1.0)
+        kalman.rts_smoother(y, 1e-9, 1.0)
+        allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
     print("gyrolab: numba kernels compiled and cached")
 
 
