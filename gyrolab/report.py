@@ -387,17 +387,27 @@ def show_figure(fig, out_dir=None, name=None):
     return written
 
 
+#: The folder ipykernel writes each cell's code to (its process id in the name), as warnings show it.
+_KERNEL_FOLDER = re.compile(r"ipykernel_\d+")
+
+
 def _strip_volatile(nb, staging, out_dir):
     """Remove what changes from run to run: timings, random cell ids, the staging path.
 
     Papermill records start and end times; nbformat gives cells random ids;
     the injected ``out_dir`` names the staging folder, whose name is unique to
     the run, and so do the outputs that show a path in it (the files
-    :func:`show_figure` and :func:`save_values` return). Cell ids become their
-    position, and the staging path the final output folder (what a reader of
-    the executed notebook should see): as project-relative as the parameter
-    was given in the injected cell, absolute in the outputs.
+    :func:`show_figure` and :func:`save_values` return); a warning names the
+    cell by the kernel's file for it, ``/tmp/ipykernel_<pid>/<hash>.py``. Cell
+    ids become their position, the staging path the final output folder (what a
+    reader of the executed notebook should see: as project-relative as the
+    parameter was given in the injected cell, absolute in the outputs), and the
+    kernel's folder ``ipykernel`` without the process id.
     """
+
+    def stable(text):
+        return _KERNEL_FOLDER.sub("ipykernel", text.replace(str(staging), str(out_dir)))
+
     nb.metadata.pop("papermill", None)
     shown = _shown(out_dir)
     for i, cell in enumerate(nb.cells):
@@ -408,10 +418,10 @@ def _strip_volatile(nb, staging, out_dir):
             cell.source = cell.source.replace(str(staging), str(shown))
         for output in cell.get("outputs", []):
             if isinstance(output.get("text"), str):
-                output["text"] = output["text"].replace(str(staging), str(out_dir))
+                output["text"] = stable(output["text"])
             for mime, value in output.get("data", {}).items():
                 if mime.startswith("text/") and isinstance(value, str):
-                    output["data"][mime] = value.replace(str(staging), str(out_dir))
+                    output["data"][mime] = stable(value)
     return nb
 
 

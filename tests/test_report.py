@@ -114,6 +114,8 @@ from gyrolab.plotting import save_figure
 fig, ax = plt.subplots()
 ax.plot([0, 1, 2], [1, 0, 1])
 paths = save_figure(fig, out_dir, "tiny")
+import warnings
+warnings.warn("shown with the kernel's file for this cell, which names the kernel's process id")
 paths  # shown as the cell's result: paths in the run's staging folder, whose name is unique per run
 """
     nb = _notebook(tmp_path / "tiny.ipynb", body)
@@ -129,6 +131,7 @@ paths  # shown as the cell's result: paths in the run's staging folder, whose na
     # the executed notebook shows the final folder, not the staging one, in its parameters and outputs
     assert "gyrolab-staging" not in first["tiny.ipynb"].decode()
     assert str(out / "tiny.png") in first["tiny.ipynb"].decode()
+    assert "ipykernel/" in first["tiny.ipynb"].decode() and "ipykernel_" not in first["tiny.ipynb"].decode()
 
 
 # ---------------------------------------------------------------------------
