@@ -1,8 +1,8 @@
 """Compile gyrolab's numba kernels once into their on-disk cache (run by `make venv`).
 
 Without this the first call in every new process would pay the compilation
-(about a second per kernel); numba's cache (``gyrolab/__pycache__/*.nbi``,
-``*.nbc``, beside the sources) makes later processes load the machine code.
+(about a second per kernel); numba's cache (its ``*.nbi`` and ``*.nbc``
+files in the package's ``__pycache__`` folder, beside the sources) makes later processes load the machine code.
 numba compiles one version per argument type, and a read-only array is a type
 of its own: the logs gyrolab reads hand out read-only arrays, so every kernel is
 run here on a writable and on a read-only record. (Without the read-only pass
