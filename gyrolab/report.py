@@ -39,7 +39,6 @@ import numpy as np
 
 from . import paths
 from ._lazy import lazy_import
-from .allan import AllanResult
 from .errors import GyrolabError, InputError
 from .outputs import OutputFolder, build_lock, check_output_folder
 from .paths import resolve
@@ -55,6 +54,7 @@ nbconvert_preprocessors = lazy_import("nbconvert.preprocessors")
 traitlets_config = lazy_import("traitlets.config")
 plt = lazy_import("matplotlib.pyplot")
 ipython_display = lazy_import("IPython.display")
+allan = lazy_import("gyrolab.allan")  # AllanResult, for load_tuning
 plotting = lazy_import("gyrolab.plotting")
 paper = lazy_import("gyrolab.paper")
 
@@ -326,7 +326,7 @@ def load_tuning(path, axis=None):
     floats = {name: np.array(col[name], dtype=np.float64) for name in ("tau", "adev", "lo", "hi", "edf")}
     ints = {name: np.array(col[name], dtype=np.int64) for name in ("m", "n_terms", "alpha")}
     meta = stored["allan"]
-    allan = AllanResult(
+    curve = allan.AllanResult(
         tau=floats["tau"], m=ints["m"], deviation=floats["adev"], ci_low=floats["lo"],
         ci_high=floats["hi"], edf=floats["edf"], alpha=ints["alpha"],
         alpha_source=tuple(col["alpha_source"]), n_terms=ints["n_terms"],
@@ -336,7 +336,7 @@ def load_tuning(path, axis=None):
     return Tuning(
         q=float(stored["q"]), r=float(stored["r"]),
         t_c=stored["t_c"], N=float(stored["N"]), K=float(stored["K"]), dt=float(stored["dt"]),
-        source=stored["source"], terms=dict(stored["terms"]), log=stored["log"], axis=stored["axis"], allan=allan,
+        source=stored["source"], terms=dict(stored["terms"]), log=stored["log"], axis=stored["axis"], allan=curve,
     )
 
 
