@@ -38,13 +38,25 @@ from typing import NamedTuple
 import numpy as np
 
 from . import paths
+from ._lazy import lazy_import
 from .errors import GyrolabError, InputError
 from .outputs import MANIFEST, OutputFolder, build_lock, check_output_folder
 from .paths import resolve
 
-# papermill, nbformat and nbconvert are imported inside the functions that execute or render
-# notebooks: every notebook kernel imports this module (save_values, load_tuning, show_figure),
-# and should not pay ~1 s for machinery only the runner uses.
+# Loaded when first used (gyrolab._lazy). Every notebook kernel imports this module (save_values,
+# load_tuning, show_figure) and should not pay ~1 s for papermill and nbconvert, which only the
+# runner uses; the runner (`python -m gyrolab.report run`, one process per notebook) needs none of
+# matplotlib, IPython or the paper's pipeline.
+nbformat = lazy_import("nbformat")
+pm = lazy_import("papermill")
+nbconvert = lazy_import("nbconvert")
+nbconvert_preprocessors = lazy_import("nbconvert.preprocessors")
+traitlets_config = lazy_import("traitlets.config")
+plt = lazy_import("matplotlib.pyplot")
+ipython_display = lazy_import("IPython.display")
+allan = lazy_import("gyrolab.allan")  # AllanResult, for load_tuning
+plotting = lazy_import("gyrolab.plotting")
+paper = lazy_import("gyrolab.paper")
 
 __all__ = [
     "save_values",
@@ -291,10 +303,6 @@ def load_tuning(path, axis=None):
         If the file is missing (with the command that writes it), is not a
         tuning node's values file, or tunes another axis than `axis`.
     """
-    # here, not at the top: `python -m gyrolab.report run` starts once per notebook, and
-    # gyrolab.allan brings numba (~0.3 s) that the runner itself never needs
-    from .allan import AllanResult
-
     path = resolve(path)
     if not path.is_file():
         raise InputError(
@@ -319,7 +327,7 @@ def load_tuning(path, axis=None):
     floats = {name: np.array(col[name], dtype=np.float64) for name in ("tau", "adev", "lo", "hi", "edf")}
     ints = {name: np.array(col[name], dtype=np.int64) for name in ("m", "n_terms", "alpha")}
     meta = stored["allan"]
-    allan = AllanResult(
+    curve = allan.AllanResult(
         tau=floats["tau"], m=ints["m"], deviation=floats["adev"], ci_low=floats["lo"],
         ci_high=floats["hi"], edf=floats["edf"], alpha=ints["alpha"],
         alpha_source=tuple(col["alpha_source"]), n_terms=ints["n_terms"],
@@ -329,7 +337,7 @@ def load_tuning(path, axis=None):
     return Tuning(
         q=float(stored["q"]), r=float(stored["r"]),
         t_c=stored["t_c"], N=float(stored["N"]), K=float(stored["K"]), dt=float(stored["dt"]),
-        source=stored["source"], terms=dict(stored["terms"]), log=stored["log"], axis=stored["axis"], allan=allan,
+        source=stored["source"], terms=dict(stored["terms"]), log=stored["log"], axis=stored["axis"], allan=curve,
     )
 
 
@@ -357,19 +365,18 @@ def show_figure(fig, out_dir=None, name=None):
     list of Path
         The files written (empty without `out_dir`).
     """
-    # lazy, like every heavy import here: `python -m gyrolab.report run` starts once per notebook
-    # and needs none of matplotlib, IPython or the plotting module (only the kernels do)
-    import matplotlib.pyplot as plt
-    from IPython.display import Image, display
-
-    from .plotting import save_figure
-
     engine = fig.get_layout_engine()
     if engine is not None:
+        # solved at the resolution the PNG is drawn at: drawing it then reuses the renderer with its
+        # measured texts and mathtext labels instead of measuring every label again (positions move
+        # by under 2 px of the PNG against a layout solved at the figure's 100 dpi)
+        shown_dpi = fig.dpi
+        fig.set_dpi(plotting.STYLE["savefig.dpi"] if out_dir is not None else shown_dpi)
         engine.execute(fig)
         fig.set_layout_engine("none")  # keep the positions just solved
+        fig.set_dpi(shown_dpi)
     if out_dir is not None:
-        written = save_figure(fig, resolve(out_dir), name)
+        written = plotting.save_figure(fig, resolve(out_dir), name)
         png = written[0].read_bytes()
     else:
         written, buf = [], io.BytesIO()
@@ -377,18 +384,31 @@ def show_figure(fig, out_dir=None, name=None):
         png = buf.getvalue()
     width = round(fig.get_figwidth() * 100)
     plt.close(fig)
-    display(Image(png, width=width))
+    ipython_display.display(ipython_display.Image(png, width=width))
     return written
+
+
+#: The folder ipykernel writes each cell's code to (its process id in the name), as warnings show it.
+_KERNEL_FOLDER = re.compile(r"ipykernel_\d+")
 
 
 def _strip_volatile(nb, staging, out_dir):
     """Remove what changes from run to run: timings, random cell ids, the staging path.
 
     Papermill records start and end times; nbformat gives cells random ids;
-    the injected ``out_dir`` names the staging folder. Cell ids become their
-    position, and the staging path the final output folder (what a reader of
-    the executed notebook should see).
+    the injected ``out_dir`` names the staging folder, whose name is unique to
+    the run, and so do the outputs that show a path in it (the files
+    :func:`show_figure` and :func:`save_values` return); a warning names the
+    cell by the kernel's file for it, ``/tmp/ipykernel_<pid>/<hash>.py``. Cell
+    ids become their position, the staging path the final output folder (what a
+    reader of the executed notebook should see: as project-relative as the
+    parameter was given in the injected cell, absolute in the outputs), and the
+    kernel's folder ``ipykernel`` without the process id.
     """
+
+    def stable(text):
+        return _KERNEL_FOLDER.sub("ipykernel", text.replace(str(staging), str(out_dir)))
+
     nb.metadata.pop("papermill", None)
     shown = _shown(out_dir)
     for i, cell in enumerate(nb.cells):
@@ -397,6 +417,12 @@ def _strip_volatile(nb, staging, out_dir):
         cell["id"] = f"cell-{i}"
         if "injected-parameters" in cell.metadata.get("tags", []):
             cell.source = cell.source.replace(str(staging), str(shown))
+        for output in cell.get("outputs", []):
+            if isinstance(output.get("text"), str):
+                output["text"] = stable(output["text"])
+            for mime, value in output.get("data", {}).items():
+                if mime.startswith("text/") and isinstance(value, str):
+                    output["data"][mime] = stable(value)
     return nb
 
 
@@ -408,8 +434,6 @@ def _shown(path):
 
 def _failed_cell(executed):
     """Say which cell of the source notebook raised, counted from 1 as Jupyter shows them."""
-    import nbformat
-
     nb = nbformat.read(executed, as_version=4)
     added = {"injected-parameters", "papermill-error-cell-tag"}
     source_cells = [c for c in nb.cells if not added & set(c.metadata.get("tags", []))]
@@ -422,15 +446,11 @@ def _failed_cell(executed):
 
 def _export_html(nb, path):
     """Render the executed notebook; exercise answers (cells tagged ``answer``) stay out of the page."""
-    from nbconvert import HTMLExporter
-    from nbconvert.preprocessors import TagRemovePreprocessor
-    from traitlets.config import Config
-
-    config = Config()
+    config = traitlets_config.Config()
     config.TagRemovePreprocessor.remove_cell_tags = {"answer"}
     config.TagRemovePreprocessor.enabled = True
-    exporter = HTMLExporter(template_name="lab", config=config)
-    exporter.register_preprocessor(TagRemovePreprocessor(config=config), enabled=True)
+    exporter = nbconvert.HTMLExporter(template_name="lab", config=config)
+    exporter.register_preprocessor(nbconvert_preprocessors.TagRemovePreprocessor(config=config), enabled=True)
     body, _ = exporter.from_notebook_node(nb)
     Path(path).write_text(body, encoding="utf-8")
 
@@ -468,9 +488,6 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
     Path
         `out_dir`, now holding the new outputs.
     """
-    import nbformat
-    import papermill as pm
-
     notebook = resolve(notebook)
     out_dir = resolve(out_dir)
     name = name or out_dir.name
@@ -491,13 +508,17 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
         params["out_dir"] = str(staging)
         executed = staging / f"{name}.ipynb"
         try:
-            pm.execute_notebook(
+            # One write, at the end (or of the failed notebook, at the error), instead of papermill's
+            # default of writing the whole notebook before and after every cell: on the walkthrough
+            # (46 cells, 1.2 MB of figures) those writes were a second of its build.
+            executed_nb = pm.execute_notebook(
                 str(notebook),
                 str(executed),
                 parameters=params,
                 cwd=str(notebook.parent),
                 progress_bar=progress,
                 kernel_name="python3",
+                request_save_on_cell_execute=False,
             )
         except pm.PapermillExecutionError as exc:
             _keep_failed(executed, failed)
@@ -513,7 +534,7 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
                 f"{_shown(notebook)} ran but wrote no {name}.values.json (save_values(out_dir, {name!r}, ...)); "
                 f"the previous output in {out_dir} is left as it was, the executed notebook is {failed}"
             )
-        nb = _strip_volatile(nbformat.read(executed, as_version=4), staging, out_dir)
+        nb = _strip_volatile(executed_nb, staging, out_dir)
         nbformat.write(nb, executed)
         _export_html(nb, staging / f"{name}.html")
         if failed.is_file() and not failed.is_symlink():
@@ -772,8 +793,6 @@ def _say(message):
 
 
 def _build(report_dir, parameters, names, progress, intro):
-    import papermill as pm
-
     selected = [e for e in REPORT_NOTEBOOKS if names is None or e.name in names]
     parameters = parameters or {}
     per_notebook = bool(parameters) and set(parameters) <= {e.name for e in REPORT_NOTEBOOKS}
@@ -822,13 +841,11 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
     Path
         The index page.
     """
-    from .paper import load_log  # lazy: paper loads the numba kernels, which the report runner never needs
-
     log = Path(log).expanduser().absolute()
     out_dir = Path(out_dir).expanduser().absolute()
     options = {k: v for k, v in (read_options or {}).items() if v is not None}
     check_output_folder(out_dir, inputs=[log])  # e.g. --out inside the bag folder read: refused before any write
-    load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
+    paper.load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
     parameters = {"log": str(log), "long_log": str(log), "axis": axis, "log_options": options}
     intro = (
         f"The static-test analysis of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "

@@ -17,12 +17,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
+from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError
 from .imulog import file_sha256, relative_time
 from .ros import bag_files, imu_inferred, imu_messages, open_imu_topic
 from .table import TIME_UNITS, plan_table
+
+pd = lazy_import("pandas")  # only a text table's chunks need it
+pa = lazy_import("pyarrow")  # only a Parquet log's chunks need pyarrow
+pq = lazy_import("pyarrow.parquet")
 
 __all__ = ["CHUNK_SAMPLES", "ROS_FORMATS", "ChunkedLog", "ImuChunk", "estimated_samples", "iter_chunks"]
 
@@ -192,8 +196,6 @@ def estimated_samples(path, fmt):
     """
     path = Path(path)
     if fmt == "parquet":
-        import pyarrow.parquet as pq
-
         try:
             return int(pq.ParquetFile(path).metadata.num_rows)
         except Exception:  # a damaged file: the reader says why, later
@@ -287,9 +289,6 @@ def _csv_chunks(plan, chunk_samples):
 
 
 def _parquet_chunks(plan, chunk_samples):
-    import pyarrow as pa  # only a Parquet log needs it (start-up cost, as in io.table)
-    import pyarrow.parquet as pq
-
     path, names = plan.path, plan.columns.raw
     used = sorted(plan.used)
     clock = _Clock(None if plan.time_index is None else TIME_UNITS[plan.time_unit])
