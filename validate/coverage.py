@@ -51,6 +51,12 @@ SETS = {
     "+ GM bump": (1.0, 10.0, 20.0, 2**20, None, None, ((0.004, 20.0),)),
     "MPU-like (2 h)": (0.6, 20.0, 50.0, 720_000, 0.008, 1.0 / 131.0, ()),
     "ADIS-like (2.8 h)": (2.4, 30.0, 10.0, 1_000_000, 0.005, 0.05, ()),
+    # the same truths, recorded long enough for the targets: B's efficient sigma falls as 1/sqrt(length) (8.8 %
+    # at 2^20 samples, where the worst of 40 seeds exceeds 20 % with probability 0.6 even for an exact sigma),
+    # and the bump's noncentrality grows with the length (7.8 at 2^20: found in about half of the records)
+    "ideal N+B+K (11.7 h)": (1.0, 10.0, 20.0, 2**22, None, None, ()),
+    "+ low-pass + rounding (11.7 h)": (1.0, 10.0, 20.0, 2**22, 0.02, 0.05, ()),
+    "+ GM bump (47 h)": (1.0, 10.0, 20.0, 2**24, None, None, ((0.004, 20.0),)),
 }
 SCALE = {"N": 60.0, "B": 3600.0, "K": 3600.0**1.5}  # base (deg/s units) -> datasheet
 
