@@ -44,6 +44,8 @@ from .errors import GyrolabError, InputError
 _kernels = lazy_import("gyrolab._kernels")  # numba (0.3 s, 0.5 s more at the first call): only computing needs it
 gmm = lazy_import("gyrolab.gmm")  # scipy.special: only fit_noise_terms(method="gmm") needs it
 pd = lazy_import("pandas")  # only the to_frame tables need it (0.4 s)
+special = lazy_import("scipy.special")  # only the confidence intervals need it (0.2 s)
+optimize = lazy_import("scipy.optimize")  # only method="nnls" needs it (~0.5 s)
 
 __all__ = [
     "PAPER_TAUS",
@@ -472,11 +474,10 @@ def _chi2_bounds(dev, edf, confidence):
     # scipy.special, not scipy.stats: the same inverse of the regularised incomplete
     # gamma function (chi2.ppf(p, k) = 2 gammaincinv(k/2, p)), without the ~1 s that
     # importing scipy.stats costs every notebook process
-    from scipy.special import gammainccinv, gammaincinv
 
     tail = 0.5 * (1.0 - confidence)
-    lo = dev * np.sqrt(edf / (2.0 * gammainccinv(0.5 * edf, tail)))  # NIST SP 1065 eq. 45
-    hi = dev * np.sqrt(edf / (2.0 * gammaincinv(0.5 * edf, tail)))
+    lo = dev * np.sqrt(edf / (2.0 * special.gammainccinv(0.5 * edf, tail)))  # NIST SP 1065 eq. 45
+    hi = dev * np.sqrt(edf / (2.0 * special.gammaincinv(0.5 * edf, tail)))
     return lo, hi
 
 
@@ -1011,7 +1012,6 @@ def _weighted_nnls(X, avar, edf):
     the coefficients change by less than _IRLS_RTOL relative. Returns the
     coefficients, the final weights and whether it converged.
     """
-    from scipy.optimize import nnls  # lazy: ~0.5 s of imports that an Allan deviation alone never needs
 
     sigma2 = avar
     coef = None
@@ -1020,7 +1020,7 @@ def _weighted_nnls(X, avar, edf):
         w = np.sqrt(edf / 2.0) / sigma2
         Xw = X * w[:, None]
         scale = np.linalg.norm(Xw, axis=0)
-        sol, _ = nnls(Xw / scale, avar * w, maxiter=50 * X.shape[1])
+        sol, _ = optimize.nnls(Xw / scale, avar * w, maxiter=50 * X.shape[1])
         new = sol / scale
         model = X @ new
         if coef is not None and np.all(np.abs(new - coef) <= _IRLS_RTOL * np.abs(new)):

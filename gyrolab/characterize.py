@@ -40,12 +40,18 @@ from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
 from .io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
 from .io.chunks import CHUNK_SAMPLES, ROS_FORMATS, estimated_samples
+from ._lazy import lazy_import
 from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff
 from .outputs import OutputFolder, check_output_folder
 from .streaming import AllanSpool, TimingAccumulator, streaming_moments, streaming_outliers
 from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers, uniform_timing
 from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
 from .units import ACCEL_NAMES, ACCEL_RATE_UNIT, DEFAULT_TERMS, NAMES, STANDARD_GRAVITY, convert_term
+
+# matplotlib only when a plot is asked for: importing it costs about a second, which plot=False (the
+# command line's --no-plot, the tests, a fleet without plots) does not pay.
+mpl_figure = lazy_import("matplotlib.figure")
+plotting = lazy_import("gyrolab.plotting")
 
 __all__ = [
     "ACCEL",
@@ -1591,17 +1597,12 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
 
 
 def _plot(char, out):
-    # matplotlib only when a plot is asked for: importing it costs about a second,
-    # which plot=False (the command line's --no-plot, the tests) does not pay.
-    from matplotlib.figure import Figure
-
-    from .plotting import plot_allan, plot_noise_fit, save_figure, style_context
 
     rows = [char.sensor_axes(kind) for kind in char.sensors]
     rows = [r for r in rows if r]
     ncol = max(len(r) for r in rows)
-    with style_context():
-        fig = Figure(figsize=(4.2 * ncol, 3.6 * len(rows)), layout="constrained")
+    with plotting.style_context():
+        fig = mpl_figure.Figure(figsize=(4.2 * ncol, 3.6 * len(rows)), layout="constrained")
         axs = fig.subplots(len(rows), ncol, squeeze=False)
         for r, row in enumerate(rows):
             for c in range(ncol):
@@ -1611,7 +1612,7 @@ def _plot(char, out):
                     continue
                 a = row[c]
                 res, fit = a.allan, a.fit
-                plot_allan(res, ax, label=f"{a.label} ({res.confidence:.1%} CI)", unit=a.sensor.rate_unit,
+                plotting.plot_allan(res, ax, label=f"{a.label} ({res.confidence:.1%} CI)", unit=a.sensor.rate_unit,
                            color="C0")
                 tau = np.geomspace(res.tau[0], res.tau[-1], 200)
                 labels = {}
@@ -1619,13 +1620,13 @@ def _plot(char, out):
                     value, _, unit = a.term(sym)
                     if value is not None:
                         labels[sym] = f"{sym} = {value:.3g} {unit}"
-                plot_noise_fit(fit, tau, ax, term_labels=labels, label="fit")
+                plotting.plot_noise_fit(fit, tau, ax, term_labels=labels, label="fit")
                 lo = float(np.min(res.ci_low[res.ci_low > 0])) if np.any(res.ci_low > 0) else float(np.min(res.deviation))
                 hi = float(np.max(res.ci_high))
                 ax.set_ylim(lo / 3.0, hi * 3.0)  # term lines far below the data would stretch the axis
                 ax.set_title(a.label, fontsize=10)
                 ax.legend(fontsize=7, loc="lower left")  # "best" is slow on long curves
-    return save_figure(fig, out, "allan", formats=("png",))[0]
+    return plotting.save_figure(fig, out, "allan", formats=("png",))[0]
 
 
 # ---------------------------------------------------------------------------
@@ -1838,19 +1839,16 @@ def write_curve_outputs(curve, out_dir, *, plot=True):
     atomic_write_text(path, json.dumps(curve.to_dict(), indent=2, allow_nan=False) + "\n")
     written = [path]
     if plot:
-        from matplotlib.figure import Figure  # lazy, as in _plot: a second of import
 
-        from .plotting import plot_noise_fit, save_figure, style_context
-
-        with style_context():
-            fig = Figure(figsize=(5.0, 3.8), layout="constrained")
+        with plotting.style_context():
+            fig = mpl_figure.Figure(figsize=(5.0, 3.8), layout="constrained")
             ax = fig.subplots()
             ax.loglog(curve.tau, curve.deviation, "o", ms=3, color="C0", label=f"{curve.source} (given)")
             tau = np.geomspace(curve.tau[0], curve.tau[-1], 200)
-            plot_noise_fit(curve.fit, tau, ax, label=f"fit ({curve.fit.model})")
+            plotting.plot_noise_fit(curve.fit, tau, ax, label=f"fit ({curve.fit.model})")
             ax.set_xlabel("tau [s]")
             ax.set_ylabel("Allan deviation [deg/s]")
             ax.set_ylim(curve.deviation.min() / 3.0, curve.deviation.max() * 3.0)
             ax.legend(fontsize=7, loc="lower left")
-        written.append(save_figure(fig, out, "allan", formats=("png",))[0])
+        written.append(plotting.save_figure(fig, out, "allan", formats=("png",))[0])
     return written

@@ -36,11 +36,18 @@ import time as _time
 from pathlib import Path
 
 from . import __version__
+from ._lazy import lazy_import
 from ._validate import positive
 from .errors import GyrolabError
 from .outputs import committed_folders, deferred_signals
 from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from .units import DEFAULT_TERMS, convert_term
+
+# Deferred (gyrolab._lazy): only `gyrolab simulate` needs them, and --help or a usage error should not wait
+np = lazy_import("numpy")
+pa = lazy_import("pyarrow")
+pacsv = lazy_import("pyarrow.csv")
+pq = lazy_import("pyarrow.parquet")
 
 __all__ = ["build_parser", "main"]
 
@@ -525,9 +532,6 @@ def _cmd_fleet(args):
 
 
 def _cmd_simulate(args):
-    import numpy as np
-    import pyarrow as pa
-
     from .io import TEXT_SUFFIXES
     from .units import STANDARD_GRAVITY
     from .model import GyroSpec, rate_to_counts
@@ -667,12 +671,8 @@ def _max_simulated_samples():
 
 def _write_table(out, suffix, table):
     if suffix == ".parquet":
-        import pyarrow.parquet as pq
-
         pq.write_table(table, out)
     else:
-        import pyarrow.csv as pacsv
-
         delim = "\t" if suffix == ".tsv" else ","
         pacsv.write_csv(table, out, write_options=pacsv.WriteOptions(delimiter=delim, quoting_style="needed"))
 

@@ -13,9 +13,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ._lazy import lazy_import
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
 from .kalman import kalman_filter
+
+optimize = lazy_import("scipy.optimize")  # ~0.5 s: only the lag estimate needs it
 
 __all__ = ["TrackingError", "tracking_error", "estimate_lag", "q_tradeoff"]
 
@@ -85,7 +88,6 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
     lag : float
         [s]
     """
-    from scipy.optimize import minimize_scalar  # lazy: scipy.optimize costs ~0.5 s to import, and only a lag needs it
 
     est, ref = _pair(estimate, reference)
     dt = positive(dt, "dt", "s")
@@ -110,7 +112,7 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
     if hi <= lo:
         return float(grid[k])
-    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": dt * 1e-3})
+    res = optimize.minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": dt * 1e-3})
     return float(res.x)
 
 

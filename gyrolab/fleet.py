@@ -29,6 +29,7 @@ import csv
 import glob
 import html
 import json
+import logging
 import math
 import os
 import re
@@ -40,12 +41,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from urllib.parse import quote
 
-import numba
 import numpy as np
-import pandas as pd
 import yaml
 
 from . import __version__
+from ._lazy import lazy_import
 from .characterize import (
     ACCEL,
     GYRO,
@@ -64,6 +64,14 @@ from .io.table import unit_option
 from .io.rawlog import meta_path
 from .outputs import OutputFolder
 from .units import NAMES
+
+# Deferred (gyrolab._lazy): the command line imports this module for every run (is_single_log), and a
+# single log should not pay for Dask (about a second), numba, pandas or scipy.special.
+dask = lazy_import("dask")
+distributed = lazy_import("distributed")
+numba = lazy_import("numba")
+pd = lazy_import("pandas")
+special = lazy_import("scipy.special")  # only when replicates are pooled
 
 __all__ = [
     "COLUMNS",
@@ -482,9 +490,7 @@ def _worker_memory_budget():
     :func:`gyrolab.characterize.memory_plan`: a share of the memory available.
     """
     try:
-        from distributed import get_worker
-
-        worker = get_worker()
+        worker = distributed.get_worker()
     except (ImportError, ValueError):
         return None
     manager = getattr(worker, "memory_manager", None)
@@ -689,22 +695,16 @@ def _clock(seconds):
 
 def _embedded_cluster(workers):
     """A local cluster of `workers` single-threaded worker processes on 127.0.0.1, no dashboard."""
-    # distributed only when a fleet runs: importing it costs about a second that single runs do not pay.
-    import dask
-    import logging
-
-    from distributed import Client, LocalCluster
-
     # A worker that dies running a task makes the task suspicious; with one allowed failure the task
     # is tried on a second worker, then given up (KilledWorker): "retried once". Read by the scheduler
     # when it is created, so set around the creation.
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
         # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
         # rather than 8787, which another cluster may hold.
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR)
-    return cluster, Client(cluster)
+    return cluster, distributed.Client(cluster)
 
 
 def _run_on(client, tasks, on_result, task_function):
@@ -715,8 +715,6 @@ def _run_on(client, tasks, on_result, task_function):
     a death against every task the worker held), and the results waiting to be
     collected stay few.
     """
-    from distributed import as_completed
-
     pending = list(reversed(list(enumerate(tasks))))
     futures = {}
     run = uuid.uuid4().hex[:12]  # keys unique to this run: a shared scheduler may hold another fleet's
@@ -731,7 +729,7 @@ def _run_on(client, tasks, on_result, task_function):
         return max(1, sum(client.nthreads().values()))  # asked each time: workers may come and go
 
     first = [submit() for _ in range(min(len(pending), threads()))]
-    running, in_flight = as_completed(first), len(first)
+    running, in_flight = distributed.as_completed(first), len(first)
     results = {}
     for future in running:
         task = futures.pop(future)
@@ -818,11 +816,7 @@ def pool_runs(values, uncertainties):
     chi2 = float(np.sum(w * (x - mean) ** 2))
     dof = n - 1
     spread = float(np.std(x, ddof=1)) if n > 1 else math.nan
-    # scipy.special only when replicates are pooled: the command line imports this module for every run
-    # (is_single_log), and a single log should not pay for a hundred more modules.
-    from scipy.special import chdtrc
-
-    p = float(chdtrc(dof, chi2)) if dof > 0 else math.nan  # P(chi-square_dof >= chi2)
+    p = float(special.chdtrc(dof, chi2)) if dof > 0 else math.nan  # P(chi-square_dof >= chi2)
     return PooledEstimate(mean, unc, n, spread, chi2, dof, p)
 
 
@@ -1227,9 +1221,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
                 if embedded:
                     cluster, own = _embedded_cluster(min(n_workers, len(todo)))
                 else:
-                    from distributed import Client  # lazy, as in _embedded_cluster
-
-                    own = Client(scheduler)
+                    own = distributed.Client(scheduler)
                 try:
                     results.update(_run_on(own, todo, progress.update, task))
                 finally:

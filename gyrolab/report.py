@@ -21,6 +21,7 @@ static log's noise terms and the filter's Q, R and T_c once
 from __future__ import annotations
 
 import argparse
+import base64
 import csv
 import html
 import io
@@ -581,8 +582,6 @@ def old_report_folder(folder, name):
     -------
     bool
     """
-    import base64
-
     folder = Path(folder)
     try:
         entries = [e for e in os.scandir(folder) if not e.name.startswith(".gyrolab-")]

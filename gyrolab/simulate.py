@@ -40,6 +40,7 @@ import numpy as np
 import pandas as pd
 import scipy.fft
 
+from ._lazy import lazy_import
 from ._validate import as_samples, nonnegative, positive
 from .errors import GyrolabError, InputError
 from .model import (
@@ -54,6 +55,8 @@ from .model import (
     sample_period_us,
 )
 from .units import ACCEL_UNITS, NAMES, SYMBOLS, UNITS, convert_term
+
+signal = lazy_import("scipy.signal")  # 0.2 s: only the low-pass and Gauss-Markov helpers need it
 
 __all__ = [
     "ALGORITHM_VERSION",
@@ -572,12 +575,11 @@ def first_order_lowpass(rate, dt, time_constant):
     ndarray, shape (n,)
         The filtered rate. [deg/s]
     """
-    from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.2 s to import and only these helpers need it
 
     x = as_samples(rate, "rate")
     dt = positive(dt, "dt", "s")
     phi = math.exp(-dt / positive(time_constant, "time_constant", "s"))
-    out, _ = lfilter([1.0 - phi], [1.0, -phi], x, zi=[phi * x[0]])
+    out, _ = signal.lfilter([1.0 - phi], [1.0, -phi], x, zi=[phi * x[0]])
     return out
 
 
@@ -630,7 +632,6 @@ def gauss_markov(n, dt, sigma, correlation_time, rng=None):
     ndarray, shape (n,)
         [deg/s]
     """
-    from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.2 s to import and only these helpers need it
 
     n = _check_count(n)
     dt = positive(dt, "dt", "s")
@@ -639,7 +640,7 @@ def gauss_markov(n, dt, sigma, correlation_time, rng=None):
     rng = np.random.default_rng(rng)
     w = rng.standard_normal(n + 1)
     drive = sigma * math.sqrt(-math.expm1(-2.0 * dt / correlation_time)) * w[1:]
-    out, _ = lfilter([1.0], [1.0, -phi], drive, zi=[phi * sigma * w[0]])
+    out, _ = signal.lfilter([1.0], [1.0, -phi], drive, zi=[phi * sigma * w[0]])
     return out
 
 

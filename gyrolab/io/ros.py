@@ -4,8 +4,8 @@ Read with the ``rosbags`` package (no ROS installation needed): the messages'
 angular velocity [rad/s] becomes gyro rates [deg/s], their linear acceleration
 stays [m/s^2], and time comes from ``header.stamp`` or the bag's receive time.
 :func:`write_imu_bag` writes such bags, for simulated logs and the tests.
-``rosbags`` is imported inside the functions: it costs start-up time that
-only a ROS log needs.
+``rosbags`` is a deferred import (:mod:`gyrolab._lazy`): it costs start-up
+time that only a ROS log needs.
 """
 
 from __future__ import annotations
@@ -18,10 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
+from .._lazy import lazy_import
 from .._validate import choice
 from ..errors import GyrolabError, InputError
 from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, file_sha256, relative_time
+
+highlevel = lazy_import("rosbags.highlevel")
+rosbag1 = lazy_import("rosbags.rosbag1")  # the writer only
+rosbag2 = lazy_import("rosbags.rosbag2")  # the writer only
+typesys = lazy_import("rosbags.typesys")
 
 __all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "bag_files", "imu_inferred", "imu_messages", "open_imu_topic", "read_ros",
            "write_imu_bag"]
@@ -192,15 +198,12 @@ def open_imu_topic(path, fmt, topic, time_column, sample_rate):
     unreadable bag, no or several Imu topics, or a topic that is missing or
     carries another type; GyrolabError for bad time options.
     """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
     time_source = "header" if time_column is None else str(time_column).lower()
     choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
     if time_source == "none" and sample_rate is None:
         raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
     try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader = highlevel.AnyReader([path], default_typestore=typesys.get_typestore(typesys.Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
         if isinstance(exc, (MemoryError, KeyboardInterrupt)):
@@ -300,8 +303,6 @@ def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu",
     -------
     Path
     """
-    from rosbags.typesys import Stores, get_typestore
-
     path = Path(path)
     if path.exists():
         raise GyrolabError(f"{path}: exists; gyrolab does not overwrite logs")
@@ -314,7 +315,7 @@ def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu",
     stamps = (np.rint(t * 1e9).astype(np.int64) + 1_000_000_000).tolist()
     suffix = path.suffix.lower()
     ros1 = suffix == ".bag"
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    store = typesys.get_typestore(typesys.Stores.ROS1_NOETIC if ros1 else typesys.Stores.ROS2_HUMBLE)
     types = store.types
     Imu, Header, Time = types[IMU_MSGTYPE], types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
     Vector3, Quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
@@ -339,21 +340,18 @@ def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu",
             yield ns, msg
 
     if ros1:
-        from rosbags.rosbag1 import Writer
-
-        with Writer(path) as writer:
+        with rosbag1.Writer(path) as writer:
             conn = writer.add_connection(topic, IMU_MSGTYPE, typestore=store)
             for ns, msg in messages():
                 writer.write(conn, ns, store.serialize_ros1(msg, IMU_MSGTYPE))
         return path
 
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     single = suffix in (".mcap", ".db3")
-    plugin = StoragePlugin.MCAP if (suffix == ".mcap" or (not single and storage == "mcap")) else StoragePlugin.SQLITE3
+    mcap = suffix == ".mcap" or (not single and storage == "mcap")
+    plugin = rosbag2.StoragePlugin.MCAP if mcap else rosbag2.StoragePlugin.SQLITE3
     target = Path(tempfile.mkdtemp(prefix=".gyrolab-bag-", dir=path.parent)) / "bag" if single else path
     try:
-        with Writer(target, version=9, storage_plugin=plugin) as writer:
+        with rosbag2.Writer(target, version=9, storage_plugin=plugin) as writer:
             conn = writer.add_connection(topic, IMU_MSGTYPE, typestore=store)
             for ns, msg in messages():
                 writer.write(conn, ns, store.serialize_cdr(msg, IMU_MSGTYPE))
