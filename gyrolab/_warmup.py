@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import allan, kalman
+from . import allan, kalman, simulate
 
 
 def main():
@@ -28,6 +28,7 @@ def main():
         kalman.kalman_filter(y, 1e-9, 1.0)
         kalman.rts_smoother(y, 1e-9, 1.0)
         allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
+        simulate.first_order_lowpass(y, 0.01, 0.02)  # the first-order recursion kernel
     print("gyrolab: numba kernels compiled and cached")
 
 

@@ -44,8 +44,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from ._jit import kernel
 from ._validate import as_samples, nonnegative, positive
 from .errors import GyrolabError
 
@@ -203,8 +203,8 @@ def _readonly(*arrays):
 # ------------------------------------------------------------------- recursion
 
 
-@njit(cache=True)
-def _riccati_kernel(q, r, p0, pp, k, p):  # pragma: no cover - compiled
+@kernel()
+def _riccati_kernel(q, r, p0, pp, k, p):
     n = k.size
     pv = p0
     p_prev = np.nan
@@ -226,24 +226,24 @@ def _riccati_kernel(q, r, p0, pp, k, p):  # pragma: no cover - compiled
     return n, n
 
 
-@njit(cache=True)
-def _update_kernel(y, k, x, out):  # pragma: no cover - compiled
+@kernel()
+def _update_kernel(y, k, x, out):
     for i in range(out.size):
         x = x + k[i] * (y[i] - x)
         out[i] = x
     return x
 
 
-@njit(cache=True)
-def _backward_variance_kernel(p, g, q, ps, out):  # pragma: no cover - compiled
+@kernel()
+def _backward_variance_kernel(p, g, q, ps, out):
     for j in range(out.size - 1, -1, -1):
         ps = p[j] + g[j] * (ps - (p[j] + q)) * g[j]
         out[j] = ps
     return ps
 
 
-@njit(cache=True)
-def _backward_estimate_kernel(x, g, xs, out):  # pragma: no cover - compiled
+@kernel()
+def _backward_estimate_kernel(x, g, xs, out):
     for j in range(out.size - 1, -1, -1):
         xs = x[j] + g[j] * (xs - x[j])
         out[j] = xs
@@ -263,7 +263,7 @@ def _riccati(q, r, p0, n):
     10^5 steps to settle (small q/r) costs milliseconds, not seconds.
     """
     pp, k, p = np.empty(n), np.empty(n), np.empty(n)
-    m, settle = _riccati_kernel(q, r, p0, pp, k, p)
+    m, settle = _riccati_kernel.run(n, q, r, p0, pp, k, p)
     pp[m:], k[m:], p[m:] = pp[m - 1], k[m - 1], p[m - 1]
     return pp, k, p, settle
 
@@ -274,7 +274,7 @@ def _forward(y, q, r, x0, p0):
     prior, gain, variance, settle = _riccati(q, r, p0, n)
     # eq. 9 as written, one compiled step per sample with the precomputed gain
     est = np.empty(n)
-    _update_kernel(y, gain, x0, est)
+    _update_kernel.run(n, y, gain, x0, est)
     return est, variance, gain, prior, settle
 
 
@@ -538,14 +538,14 @@ def rts_smoother(measurements, q, r, x0=None, p0=1.0):
             prev2, prev = prev, ps
             k -= 1
     if k >= 0:
-        _backward_variance_kernel(p, gain, q, ps, var[: k + 1])
+        _backward_variance_kernel.run(n, p, gain, q, ps, var[: k + 1])
 
     # Smoothed estimate, backward: xs_k = x_k + G_k (xs_{k+1} - x_k), one
     # compiled step per sample with the precomputed gains.
     est = np.empty(n)
     est[n - 1] = x[n - 1]
     if n > 1:
-        _backward_estimate_kernel(x, gain, float(x[n - 1]), est[: n - 1])
+        _backward_estimate_kernel.run(n, x, gain, float(x[n - 1]), est[: n - 1])
 
     _readonly(est, var, gain)
     return SmootherResult(estimate=est, variance=var, gain=gain, filtered=filt)

@@ -25,8 +25,6 @@ from .units import UNITS, convert_term
 # Loaded when first used (gyrolab._lazy): Fig. 1's notebook needs none of them.
 kalman = lazy_import("gyrolab.kalman")  # numba: only the filtering functions need it
 evaluate = lazy_import("gyrolab.evaluate")  # tracking errors (imports kalman)
-pd = lazy_import("pandas")  # only show_table
-ipython_display = lazy_import("IPython.display")  # notebooks only: IPython is not loaded for library use
 
 __all__ = [
     "load_log",
@@ -38,7 +36,6 @@ __all__ = [
     "error_table",
     "tradeoff_table",
     "readoff_values",
-    "show_table",
     "duration_text",
 ]
 
@@ -322,11 +319,6 @@ def readoff_values(readoff):
             value, unit = convert_term(symbol, item.value, "datasheet")
             out[f"slope read-off {symbol} [{unit}]"] = value
     return out
-
-
-def show_table(table):
-    """Display a values-file table in a notebook (as a pandas DataFrame)."""
-    ipython_display.display(pd.DataFrame(table["rows"], columns=table["columns"]))
 
 
 def duration_text(seconds):

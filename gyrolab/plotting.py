@@ -16,7 +16,7 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
-from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+from matplotlib.ticker import FuncFormatter, LogFormatterSciNotation, LogLocator, NullFormatter
 
 from ._lazy import lazy_import
 from ._validate import choice
@@ -33,6 +33,8 @@ __all__ = [
     "plot_allan",
     "plot_noise_fit",
     "fast_log_ticks",
+    "PlainLogFormatter",
+    "plain_log_labels",
     "save_figure",
 ]
 
@@ -130,8 +132,8 @@ def plot_allan(result, ax=None, *, label=None, band=True, unit="deg/s", **style)
         ax.fill_between(
             result.tau, result.ci_low, result.ci_high, color=line.get_color(), alpha=0.2, lw=0
         )
-    ax.set_xlabel(r"cluster time $\tau$ [s]")
-    ax.set_ylabel(rf"Allan deviation $\sigma(\tau)$ [{unit}]")
+    ax.set_xlabel("cluster time τ [s]")
+    ax.set_ylabel(f"Allan deviation σ(τ) [{unit}]")
     ax.grid(True, which="both", alpha=STYLE["grid.alpha"])
     return ax
 
@@ -212,11 +214,81 @@ def fast_log_ticks(ax, which="both"):
     return ax
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+class PlainLogFormatter(LogFormatterSciNotation):
+    """Matplotlib's default log-axis labels (``10⁻²``, ``2×10⁻³``), in plain Unicode text.
+
+    The same ticks are labelled as by matplotlib's ``LogFormatterSciNotation``
+    (its decision is reused), but the label is text, not mathtext: the first
+    mathtext label of a process builds its parser, and every label is then
+    laid out glyph by glyph, about 0.1-0.7 s of each report notebook's figures
+    (measured with py-spy on the report's notebooks). DejaVu Sans, matplotlib's
+    default font, has the superscript digits.
+
+    Parameters
+    ----------
+    base : float
+        The axis' logarithm base.
+    **kwargs
+        ``labelOnlyBase``, ``minor_thresholds``, ``linthresh``, as for
+        ``matplotlib.ticker.LogFormatterSciNotation``.
+    """
+
+    def __init__(self, base=10.0, **kwargs):
+        super().__init__(base=base, **kwargs)
+        self.log_base = float(base)
+
+    def __call__(self, x, pos=None):
+        if not super().__call__(x, pos):  # the tick matplotlib leaves unlabelled
+            return ""
+        if x == 0:
+            return "0"
+        sign = "−" if x < 0 else ""
+        fx = np.log(abs(x)) / np.log(self.log_base)
+        exponent = int(round(fx)) if np.isclose(fx, round(fx)) else int(np.floor(fx))
+        coeff = round(self.log_base ** (fx - exponent))
+        base = f"{self.log_base:g}"
+        power = f"{base}{str(exponent).translate(_SUPERSCRIPT)}"
+        return f"{sign}{power}" if coeff == 1 else f"{sign}{coeff:g}×{power}"
+
+
+def plain_log_labels(fig):
+    """Give every log axis of `fig` that has matplotlib's default labels :class:`PlainLogFormatter`.
+
+    A formatter the caller chose (anything but the default
+    ``LogFormatterSciNotation``) is left as it is; linear axes are untouched.
+    :func:`save_figure` and :func:`gyrolab.report.show_figure` call it before
+    the figure is laid out, so a saved figure's log labels never need mathtext.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure
+
+    Returns
+    -------
+    fig : matplotlib Figure
+    """
+    for ax in fig.get_axes():
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() != "log":
+                continue
+            base = axis.get_transform().base
+            for fmt, setter in ((axis.get_major_formatter(), axis.set_major_formatter),
+                                (axis.get_minor_formatter(), axis.set_minor_formatter)):
+                if type(fmt) is LogFormatterSciNotation:
+                    setter(PlainLogFormatter(base, labelOnlyBase=fmt.labelOnlyBase,
+                                             minor_thresholds=fmt.minor_thresholds))
+    return fig
+
+
 def save_figure(fig, out_dir, name, formats=("png", "svg")):
     """Write `fig` as ``out_dir/name.png`` and ``.svg``, reproducibly.
 
     The files carry no creation date, and the SVG's element ids come from a
-    fixed salt, so two runs with the same data give identical bytes.
+    fixed salt, so two runs with the same data give identical bytes. Default
+    log-axis labels become plain text first (:func:`plain_log_labels`).
 
     Parameters
     ----------
@@ -242,6 +314,7 @@ def save_figure(fig, out_dir, name, formats=("png", "svg")):
         "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
     }
     paths = []
+    plain_log_labels(fig)
     with style_context():
         for fmt in formats:
             path = out / f"{name}.{fmt}"

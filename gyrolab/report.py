@@ -63,6 +63,8 @@ __all__ = [
     "save_values",
     "load_values",
     "show_figure",
+    "show_table",
+    "table_html",
     "save_tuning",
     "load_tuning",
     "Tuning",
@@ -366,6 +368,7 @@ def show_figure(fig, out_dir=None, name=None):
     list of Path
         The files written (empty without `out_dir`).
     """
+    plotting.plain_log_labels(fig)  # before the layout is solved: the labels' sizes are part of it
     engine = fig.get_layout_engine()
     if engine is not None:
         # solved at the resolution the PNG is drawn at: drawing it then reuses the renderer with its
@@ -374,7 +377,12 @@ def show_figure(fig, out_dir=None, name=None):
         shown_dpi = fig.dpi
         fig.set_dpi(plotting.STYLE["savefig.dpi"] if out_dir is not None else shown_dpi)
         engine.execute(fig)
-        fig.set_layout_engine("none")  # keep the positions just solved
+        # keep the positions just solved. No engine at all, not the "none" placeholder: savefig
+        # draws a figure that has any engine once more before printing it (PNG and SVG each),
+        # which was 0.8 s of the walkthrough's figures (py-spy)
+        fig.set_layout_engine(None)
+        if fig.get_layout_engine() is not None:  # the caller's rcParams ask for a default engine
+            fig.set_layout_engine("none")
         fig.set_dpi(shown_dpi)
     if out_dir is not None:
         written = plotting.save_figure(fig, resolve(out_dir), name)
@@ -654,13 +662,51 @@ def _fmt(value):
     return html.escape(str(value))
 
 
-def _table_html(title, table):
+def table_html(table):
+    """A values-file table (``{"columns", "rows", "note"?}``) as HTML: the index's and the notebooks' one renderer.
+
+    Parameters
+    ----------
+    table : dict
+        ``columns`` (list of str), ``rows`` (lists of numbers, strings or
+        None), optionally ``note`` (str), as :func:`save_values` stores tables.
+
+    Returns
+    -------
+    str
+        A ``<table>``, followed by the note as a paragraph if there is one;
+        numbers to 4 significant digits, None as a dash.
+    """
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in table["columns"])
     rows = "".join(
         "<tr>" + "".join(f"<td>{_fmt(v)}</td>" for v in row) + "</tr>" for row in table["rows"]
     )
     note = f"<p class='quoted'>{html.escape(table['note'])}</p>" if table.get("note") else ""
-    return f"<h3>{html.escape(title)}</h3><table><tr>{head}</tr>{rows}</table>{note}"
+    return f"<table><tr>{head}</tr>{rows}</table>{note}"
+
+
+def _table_text(table):
+    """The same table as aligned plain text (what a terminal or a text-only front end shows)."""
+    cells = [[str(c) for c in table["columns"]]]
+    cells += [[html.unescape(_fmt(v)) for v in row] for row in table["rows"]]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells]
+    return "\n".join(lines + ([table["note"]] if table.get("note") else []))
+
+
+def show_table(table):
+    """Display a values-file table in a notebook as the report's index shows it (:func:`table_html`).
+
+    Parameters
+    ----------
+    table : dict
+        ``columns``, ``rows`` and optionally ``note``, as for :func:`table_html`.
+    """
+    ipython_display.display({"text/html": table_html(table), "text/plain": _table_text(table)}, raw=True)
+
+
+def _table_section(title, table):
+    return f"<h3>{html.escape(title)}</h3>{table_html(table)}"
 
 
 _PAPER_INTRO = (
@@ -721,7 +767,7 @@ def build_index(report_dir, names=None, *, intro=None):
                 f"<a href='{name}/{fig}.png'>PNG</a>)</figcaption></figure>"
             )
         for table_title, table in v.get("tables", {}).items():
-            parts.append(_table_html(table_title, table))
+            parts.append(_table_section(table_title, table))
         if v.get("quoted"):
             items = "".join(
                 f"<li>{html.escape(k)}: {_fmt(val)}</li>" for k, val in v["quoted"].items()

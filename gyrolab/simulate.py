@@ -37,7 +37,6 @@ import math
 from numbers import Integral
 
 import numpy as np
-import pandas as pd
 import scipy.fft
 
 from ._lazy import lazy_import
@@ -56,7 +55,8 @@ from .model import (
 )
 from .units import ACCEL_UNITS, NAMES, SYMBOLS, UNITS, convert_term
 
-signal = lazy_import("scipy.signal")  # 0.2 s: only the low-pass and Gauss-Markov helpers need it
+pd = lazy_import("pandas")  # 0.3 s: only the simulated log's table needs it
+_kernels = lazy_import("gyrolab._kernels")  # numba: only the low-pass and Gauss-Markov helpers need it
 
 __all__ = [
     "ALGORITHM_VERSION",
@@ -579,7 +579,8 @@ def first_order_lowpass(rate, dt, time_constant):
     x = as_samples(rate, "rate")
     dt = positive(dt, "dt", "s")
     phi = math.exp(-dt / positive(time_constant, "time_constant", "s"))
-    out, _ = signal.lfilter([1.0 - phi], [1.0, -phi], x, zi=[phi * x[0]])
+    out = np.empty_like(x)
+    _kernels.first_order_recursion(np.ascontiguousarray(x), 1.0 - phi, phi, phi * x[0], out)
     return out
 
 
@@ -640,7 +641,8 @@ def gauss_markov(n, dt, sigma, correlation_time, rng=None):
     rng = np.random.default_rng(rng)
     w = rng.standard_normal(n + 1)
     drive = sigma * math.sqrt(-math.expm1(-2.0 * dt / correlation_time)) * w[1:]
-    out, _ = signal.lfilter([1.0], [1.0, -phi], drive, zi=[phi * sigma * w[0]])
+    out = np.empty_like(drive)
+    _kernels.first_order_recursion(drive, 1.0, phi, phi * sigma * w[0], out)
     return out
 
 

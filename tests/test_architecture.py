@@ -42,6 +42,7 @@ LAYERS = (
         # other name lazily, by name, so ``import gyrolab.errors`` never loads the floors above
         "__init__",
         "errors", "_validate", "_lazy", "paths", "units", "_kernels",
+        "_jit",  # numba kernels compiled only for records that repay it
         "model", "kalman", "allan", "simulate", "timing",
         "gmm", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)

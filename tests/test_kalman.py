@@ -18,7 +18,7 @@ from filterpy.kalman import update as fp_update
 from scipy.linalg import solve_discrete_are
 from scipy.signal import freqz
 
-from gyrolab import GyrolabError, InputError
+from gyrolab import GyrolabError, InputError, _jit
 from gyrolab.kalman import (
     equivalent_lowpass,
     kalman_filter,
@@ -418,3 +418,19 @@ def test_bad_steady_state_arguments():
         steady_state(0.0, 1e-2)
     with pytest.raises(GyrolabError, match=r"dt must be a positive.*\[s\]"):
         equivalent_lowpass(1e-4, 1e-2, 0.0)
+
+
+@pytest.mark.parametrize("q, r, p0", [(1e-3, 1.0, 1.0), (1e-9, 1.0, 10.0), (0.5, 1e-3, 0.0), (2e-6, 4e-4, 1.0)])
+def test_interpreted_and_compiled_filter_agree_bit_for_bit(monkeypatch, q, r, p0):
+    # Records under gyrolab._jit.COMPILE_FROM samples run the filter's loops as Python, longer
+    # ones compiled: the same IEEE operations, so the two must agree exactly, not within a
+    # tolerance (a difference would make a result depend on the record's length class).
+    y = np.random.default_rng(11).standard_normal(3000) * 0.05 + 0.2
+    runs = {}
+    for label, threshold in (("compiled", 1), ("interpreted", 10**12)):
+        monkeypatch.setattr(_jit, "COMPILE_FROM", threshold)
+        kf = kalman_filter(y, q, r, p0=p0)
+        sm = rts_smoother(y, q, r, p0=p0)
+        runs[label] = (kf.estimate, kf.variance, kf.gain, kf.settle_index, sm.estimate, sm.variance)
+    for a, b in zip(runs["compiled"], runs["interpreted"]):
+        np.testing.assert_array_equal(a, b)

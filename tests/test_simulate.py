@@ -13,6 +13,7 @@ import math
 import allantools
 import numpy as np
 import pytest
+import scipy.signal
 import scipy.special
 
 from gyrolab import experiments
@@ -27,6 +28,8 @@ from gyrolab.simulate import (
     GyroNoise,
     _flicker_psd,
     _hurwitz_zeta3,
+    first_order_lowpass,
+    gauss_markov,
     simulate_log,
     simulate_noise,
 )
@@ -407,3 +410,23 @@ def test_sensor_constants():
     # MPU-3050 datasheet: T = 35 + (raw + 13200) / 280
     assert MPU3050_THERMOMETER.to_celsius(-13200) == 35.0
     assert MPU3050_THERMOMETER.to_celsius(-15720) == pytest.approx(26.0, abs=1e-12)
+
+
+def test_first_order_filters_equal_scipy_lfilter_bit_for_bit():
+    # The low-pass and the Gauss-Markov process run the first-order recursion in a numba kernel
+    # instead of scipy.signal.lfilter (whose import costs 0.7 s); the kernel does lfilter's
+    # operations in lfilter's order, so the outputs are identical, not merely close.
+    rng = np.random.default_rng(7)
+    for n, dt, tf in ((1, 0.01, 0.02), (2, 0.001, 1.0), (1000, 0.01, 0.02), (100_001, 0.005, 3.0)):
+        x = rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 3)
+        phi = math.exp(-dt / tf)
+        expected = scipy.signal.lfilter([1.0 - phi], [1.0, -phi], x, zi=[phi * x[0]])[0]
+        np.testing.assert_array_equal(first_order_lowpass(x, dt, tf), expected)
+        strided = np.repeat(x, 2)[::2]  # a non-contiguous view of the same samples
+        np.testing.assert_array_equal(first_order_lowpass(strided, dt, tf), expected)
+    n, dt, sigma, tc = 5000, 0.01, 0.3, 2.0
+    phi = math.exp(-dt / tc)
+    w = np.random.default_rng(3).standard_normal(n + 1)  # gauss_markov's draws for seed 3
+    drive = sigma * math.sqrt(-math.expm1(-2.0 * dt / tc)) * w[1:]
+    expected = scipy.signal.lfilter([1.0], [1.0, -phi], drive, zi=[phi * sigma * w[0]])[0]
+    np.testing.assert_array_equal(gauss_markov(n, dt, sigma, tc, rng=3), expected)
