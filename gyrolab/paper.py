@@ -284,13 +284,16 @@ def noise_table(fits):
                 value, sigma = f"< {limit:.3g}", "95 % upper limit"
             row += [value, sigma]
         rows.append(row)
-    return {
-        "columns": columns,
-        "rows": rows,
-        "note": ("A dash: the term is undefined because ordinary least squares gave its coefficient A_n < 0, "
-                 "or it was not fitted, or (1σ column) the non-negative fit put it at its bound 0. Uncertainties are 1σ from the "
-                 "fit's covariance and optimistic, since neighbouring Allan points are correlated."),
-    }
+    methods = {f.method for f in fits.values()}
+    notes = ["A dash: the term is undefined because ordinary least squares gave its coefficient A_n < 0, "
+             "or it was not fitted, or (1σ column) the non-negative fit put it at its bound 0."]
+    if methods & {"ols", "nnls"}:
+        notes.append("OLS and NNLS uncertainties are 1σ from the fit's covariance and optimistic, since "
+                     "neighbouring Allan points are correlated.")
+    if "gmm" in methods:
+        notes.append("GMM uncertainties are 1σ from the Allan variances' full covariance, with the model "
+                     "selection's uncertainty; their coverage is measured by `make validate` (README).")
+    return {"columns": columns, "rows": rows, "note": " ".join(notes)}
 
 
 def error_table(errors):

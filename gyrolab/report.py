@@ -64,6 +64,7 @@ __all__ = [
     "load_values",
     "show_figure",
     "show_table",
+    "table_from_rows",
     "table_html",
     "save_tuning",
     "load_tuning",
@@ -692,6 +693,33 @@ def _table_text(table):
     widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
     lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells]
     return "\n".join(lines + ([table["note"]] if table.get("note") else []))
+
+
+def table_from_rows(rows):
+    """A values-file table from a list of dicts of equal keys (the first row's keys are the columns).
+
+    Parameters
+    ----------
+    rows : list of dict
+        One dict per row, column name -> value (number, string or None).
+
+    Returns
+    -------
+    dict
+        ``{"columns": [...], "rows": [[...], ...]}``, for :func:`show_table` and :func:`save_values`.
+
+    Raises
+    ------
+    GyrolabError
+        If `rows` is empty or a row's keys differ from the first row's.
+    """
+    if not rows:
+        raise GyrolabError("table_from_rows: no rows; a table needs at least one")
+    columns = list(rows[0])
+    for i, row in enumerate(rows):
+        if list(row) != columns:
+            raise GyrolabError(f"table_from_rows: row {i} has the columns {list(row)}, the first row {columns}")
+    return {"columns": columns, "rows": [list(row.values()) for row in rows]}
 
 
 def show_table(table):
