@@ -13,12 +13,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ._lazy import lazy_import
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
 from .kalman import kalman_filter
-
-optimize = lazy_import("scipy.optimize")  # ~0.5 s: only the lag estimate needs it
 
 __all__ = ["TrackingError", "tracking_error", "estimate_lag", "q_tradeoff"]
 
@@ -73,6 +70,12 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
     are resolved. For a steady first-order filter on a ramp this is the filter's
     time constant. A constant reference has no defined lag: 0 is returned.
 
+    Between two whole-sample shifts the interpolated reference is linear in L,
+    so the cost is a quadratic in L there: a grid of 201 lags brackets the
+    minimum (narrowed by grids of 21 while it spans more than 8 samples),
+    and the minimum is then computed exactly from the quadratics of the sample
+    intervals in the bracket, not to a tolerance.
+
     Parameters
     ----------
     estimate, reference : array_like, shape (n,)
@@ -106,14 +109,31 @@ def estimate_lag(estimate, reference, dt, max_lag=None):
         keep = t - lag >= 0
         return float(np.mean((est[keep] - shifted[keep]) ** 2))
 
-    grid = np.linspace(0.0, max_lag, 201)
-    costs = np.array([cost(g) for g in grid])
-    k = int(np.argmin(costs))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    if hi <= lo:
-        return float(grid[k])
-    res = optimize.minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": dt * 1e-3})
-    return float(res.x)
+    lo, hi, points = 0.0, max_lag, 201
+    while True:
+        grid = np.linspace(lo, hi, points)
+        points = 21  # the bracket, once found, is narrowed with fewer points
+        costs = np.array([cost(g) for g in grid])
+        k = int(np.argmin(costs))
+        best = float(grid[k])
+        lo, hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)])
+        if hi - lo <= 8 * dt:
+            break
+    # each sample interval [m dt, (m + 1) dt] of the bracket: the lag (m + s) dt, 0 < s < 1, keeps the
+    # samples i > m, whose residual est_i - ref(t_i - L) = e_i + s d_i is linear in s
+    candidates = [best, lo, hi]
+    for m in range(int(lo // dt), int(hi // dt) + 1):
+        e = est[m + 1:] - ref[1:ref.size - m]
+        d = ref[1:ref.size - m] - ref[:ref.size - m - 1]
+        dd = float(d @ d)
+        if dd > 0:
+            s_min = min(max(-float(e @ d) / dd, 0.0), 1.0)
+            lag = (m + s_min) * dt
+            if lo <= lag <= hi:
+                candidates.append(lag)
+        candidates.append(m * dt)  # a whole-sample shift keeps one sample more: its own cost
+    candidates = [c for c in candidates if lo <= c <= hi]
+    return float(min(candidates, key=cost))
 
 
 def tracking_error(estimate, reference, dt, *, filter_input=None):

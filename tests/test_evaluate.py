@@ -64,3 +64,21 @@ def test_q_tradeoff_lag_falls_as_q_rises():
 def test_mismatched_lengths_are_refused():
     with pytest.raises(InputError, match="estimate has 3 samples but reference has 2"):
         tracking_error([1.0, 2.0, 3.0], [1.0, 2.0], 0.1)
+
+
+def test_lag_is_the_exact_minimum_of_the_cost_not_a_tolerance():
+    # Reference: the cost evaluated directly on a dense grid of lags (1/1000 of a sample) around
+    # the answer; the returned lag must cost no more than any of them (to rounding, 1e-12 relative).
+    dt = 0.1
+    t = np.arange(1500) * dt
+    ref = np.minimum(t, 80.0) * 0.6 + 0.3 * np.sin(t / 7.0)
+    noisy = np.interp(t - 2.345, t, ref) + np.random.default_rng(4).normal(0.0, 0.05, t.size)
+
+    def cost(lag):
+        keep = t - lag >= 0
+        return float(np.mean((noisy[keep] - np.interp(t - lag, t, ref)[keep]) ** 2))
+
+    lag = estimate_lag(noisy, ref, dt)
+    assert abs(lag - 2.345) < 0.05
+    dense = np.arange(lag - 3 * dt, lag + 3 * dt, dt / 1000)
+    assert cost(lag) <= min(cost(g) for g in dense) * (1 + 1e-12)
