@@ -29,7 +29,6 @@ def main():
         kalman.rts_smoother(y, 1e-9, 1.0)
         allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
         simulate.first_order_lowpass(y, 0.01, 0.02)  # the first-order recursion kernel
-    simulate.simulate_noise(4096, 0.01, simulate.GyroNoise(bias_instability=0.001), rng=0)  # the flicker PSD kernel
     print("gyrolab: numba kernels compiled and cached")
 
 

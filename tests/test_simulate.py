@@ -16,7 +16,7 @@ import pytest
 import scipy.signal
 import scipy.special
 
-from gyrolab import _jit, experiments
+from gyrolab import experiments
 from gyrolab.allan import allan_deviation, fit_noise_terms
 from gyrolab.errors import GyrolabError, InputError
 from gyrolab.model import ADXL345, MPU3050_THERMOMETER
@@ -431,19 +431,3 @@ def test_first_order_filters_equal_scipy_lfilter_bit_for_bit():
     expected = scipy.signal.lfilter([1.0], [1.0, -phi], drive, zi=[phi * sigma * w[0]])[0]
     np.testing.assert_array_equal(gauss_markov(n, dt, sigma, tc, rng=3), expected)
 
-
-def test_hurwitz_kernel_equals_the_array_expression_bit_for_bit(monkeypatch):
-    # The flicker PSD's zeta(3, q) is summed per sample in a kernel (compiled from
-    # gyrolab._jit.COMPILE_FROM samples, interpreted below); both must give exactly what the
-    # array expression it replaced gives, so simulated records did not change by a bit.
-    q = np.random.default_rng(2).uniform(1e-7, 1.0, 6000)
-    expected = np.zeros_like(q)
-    for j in range(8):
-        r = 1.0 / (q + j)
-        expected += r * r * r
-    x = 1.0 / (q + 8)
-    x2 = x * x
-    expected += x2 * (0.5 + x * 0.5 + x2 * (0.25 + x2 * (-1.0 / 12.0 + x2 / 12.0)))
-    for threshold in (1, 10**12):
-        monkeypatch.setattr(_jit, "COMPILE_FROM", threshold)
-        np.testing.assert_array_equal(_hurwitz_zeta3(q), expected)
