@@ -373,7 +373,7 @@ def show_figure(fig, out_dir=None, name=None):
     engine = fig.get_layout_engine()
     if engine is not None:
         # solved at the resolution the PNG is drawn at: drawing it then reuses the renderer with its
-        # measured texts and mathtext labels instead of measuring every label again (positions move
+        # measured texts instead of measuring every label again (positions move
         # by under 2 px of the PNG against a layout solved at the figure's 100 dpi)
         shown_dpi = fig.dpi
         fig.set_dpi(plotting.STYLE["savefig.dpi"] if out_dir is not None else shown_dpi)
