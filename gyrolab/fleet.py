@@ -573,7 +573,7 @@ def up_to_date(task):
 
     Up to date means: ``run.json`` in the log's folder says it succeeded with
     the same options (:attr:`LogTask.fingerprint`: the checked options, the
-    reading options, the plot flag and the gyrolab version), every output file
+    reading options, the plot flag, the memory choice and the gyrolab version), every output file
     it lists is there, and every file the log was read from (a raw log's meta
     file too; a bag folder's every file) has the SHA-256 it had.
 
@@ -734,6 +734,11 @@ def _run_on(client, tasks, on_result, task_function):
     for future in running:
         task = futures.pop(future)
         in_flight -= 1
+        # the next log goes out before this one's result is fetched: its worker waits for one round trip
+        # (worker, scheduler, client, scheduler, worker) instead of two
+        while pending and in_flight < threads():
+            running.add(submit())
+            in_flight += 1
         if future.status == "finished":
             result = future.result()
         else:
@@ -741,9 +746,6 @@ def _run_on(client, tasks, on_result, task_function):
         results[task.name] = result
         future.release()
         on_result(result)
-        while pending and in_flight < threads():
-            running.add(submit())
-            in_flight += 1
     return results
 
 
@@ -1143,12 +1145,15 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     out_of_core : bool or None
         Read every log out of core (True), none (False), or each by its size
         against `memory_limit` (None, default): see
-        :func:`gyrolab.characterize.characterize_path`. Not part of the
-        options a rerun must match: both paths give the same results.
+        :func:`gyrolab.characterize.characterize_path`. Part of the options a
+        rerun must match (the two paths' characterization.json differ in its
+        ``processing`` block and to rounding): a rerun that asks otherwise
+        redoes the logs.
     memory_limit : float, optional
         Memory budget of one log [bytes]; default
         :data:`gyrolab.characterize.MEMORY_FRACTION` of its worker's memory
         limit (Dask's), so that a fleet of big logs stays in bounded memory per worker.
+        A rerun with another explicit budget and the automatic choice redoes the logs.
 
     Returns
     -------
@@ -1188,6 +1193,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         "characterize": asdict(settings),
         "read": dict(sorted(read_options.items())),
         "plot": bool(plot),
+        "memory": _memory_choice(out_of_core, memory_limit),
     }))
     embedded = client is None and scheduler is None
     n_workers = workers or os.cpu_count() or 1
@@ -1199,47 +1205,97 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     progress = progress or FleetProgress(enabled=False)
     progress.begin(len(tasks))
     results = {}
-    todo = tasks
-    if not force:
-        # Hashing is I/O and hashlib releases the GIL: a few threads check the logs side by side.
-        with ThreadPoolExecutor(max_workers=min(8, len(tasks))) as pool:
-            earlier = list(pool.map(up_to_date, tasks))
-        todo = []
-        for t, r in zip(tasks, earlier):
-            if r is None:
-                todo.append(t)
-            else:
-                results[t.name] = r
-                progress.update(r)
-    progress.draw()
-    cluster = None
+    todo = []
+    cluster = own = None
+    # The embedded cluster starts (worker processes spawned, their imports: a second or so) in the background as
+    # soon as one log is known to need running, while the resume checks of the others go on.
+    background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gyrolab-cluster")
+    starting = None
+
+    def need(t, unchecked):
+        nonlocal starting
+        todo.append(t)
+        if embedded and starting is None:
+            starting = background.submit(_embedded_cluster, min(n_workers, len(todo) + unchecked))
+
     try:
-        if todo:
-            if client is not None:
-                results.update(_run_on(client, todo, progress.update, task))
+        try:
+            if force:
+                for t in tasks:
+                    need(t, 0)
             else:
-                if embedded:
-                    cluster, own = _embedded_cluster(min(n_workers, len(todo)))
+                # Hashing is I/O and hashlib releases the GIL: a few threads check the logs side by side.
+                with ThreadPoolExecutor(max_workers=min(8, len(tasks))) as pool:
+                    for k, (t, r) in enumerate(zip(tasks, pool.map(up_to_date, tasks))):
+                        if r is None:
+                            need(t, len(tasks) - k - 1)
+                        else:
+                            results[t.name] = r
+                            progress.update(r)
+            progress.draw()
+            if todo:
+                if client is not None:
+                    results.update(_run_on(client, todo, progress.update, task))
                 else:
-                    own = distributed.Client(scheduler)
-                try:
+                    if embedded:
+                        cluster, own = starting.result()
+                    else:
+                        own = distributed.Client(scheduler)
                     results.update(_run_on(own, todo, progress.update, task))
-                finally:
-                    own.close()
+        except BaseException:
+            if starting is not None and cluster is None:
+                try:
+                    cluster, own = starting.result()  # started meanwhile: stopped here
+                except Exception:
+                    pass
+            _close(own, cluster)
+            own = cluster = None
+            raise
+        finally:
+            progress.close()  # the bar's line ends before anything else is said, also on an interrupt
+        # the cluster stops (a few tenths of a second) while the fleet's tables are written
+        closing = background.submit(_close, own, cluster) if own is not None else None
+        ordered = [results[t.name] for t in tasks]
+        rows = [dict(r, group=groups[res.name] or "") for res in ordered for r in res.rows]
+        rows += _pooled_rows(rows, groups)
+        table = _frame(rows)
+        _compare(table, groups, limits)
+        result = FleetResult(out=out, results=ordered, table=table, groups=groups, notes=notes,
+                             seconds=time.perf_counter() - start)
+        written = write_fleet_outputs(result, limits, fingerprint)
+        if closing is not None:
+            closing.result()
+    finally:
+        background.shutdown(wait=True)  # also on an error: no cluster outlives the call
+    return FleetResult(out=out, results=ordered, table=table, groups=groups, notes=notes, written=written,
+                       seconds=time.perf_counter() - start)
+
+
+def _memory_choice(out_of_core, memory_limit):
+    """The part of a rerun's fingerprint that says how a log was read: in memory, out of core, or by its size.
+
+    The two paths do not write the same files: characterization.json's
+    ``processing`` block names the path and why (``mode``, ``reason``: "asked
+    for" or the automatic choice), out of core adds its passes and the bounds of
+    its two histogram medians, and the numbers agree to 1e-9, not bit for bit
+    (tests/test_outofcore.py). So a rerun that asks for the other path, or for
+    the automatic choice against another explicit budget, redoes the log. The
+    budget is left out when the path is asked for (it then changes nothing),
+    and when it is the default (a share of each worker's memory, which depends
+    on the machine, not on the options).
+    """
+    budget = None if out_of_core is not None or memory_limit is None else float(memory_limit)
+    return {"out_of_core": out_of_core, "memory_limit": budget}
+
+
+def _close(client, cluster):
+    """Close a client and the embedded cluster behind it (either may be None)."""
+    try:
+        if client is not None:
+            client.close()
     finally:
         if cluster is not None:
             cluster.close()
-        progress.close()  # the bar's line ends before anything else is said, also on an interrupt
-    ordered = [results[t.name] for t in tasks]
-    rows = [dict(r, group=groups[res.name] or "") for res in ordered for r in res.rows]
-    rows += _pooled_rows(rows, groups)
-    table = _frame(rows)
-    _compare(table, groups, limits)
-    result = FleetResult(out=out, results=ordered, table=table, groups=groups, notes=notes,
-                         seconds=time.perf_counter() - start)
-    written = write_fleet_outputs(result, limits, fingerprint)
-    return FleetResult(out=out, results=ordered, table=table, groups=groups, notes=notes, written=written,
-                       seconds=time.perf_counter() - start)
 
 
 def write_fleet_outputs(result, limits, fingerprint):
