@@ -232,6 +232,33 @@ def test_rerun_skips_up_to_date_logs_and_redoes_changed_ones(tmp_path, logs, cli
                                          client=client).results] == [False, True, True]
 
 
+def test_a_rerun_that_changes_the_memory_choice_redoes_the_log(tmp_path, logs, client):
+    # The two paths write different characterization.json files (processing names the path and why), so
+    # --out-of-core and --max-memory are part of what a rerun must match; the budget only when it decides.
+    out = tmp_path / "out"
+
+    def run(**memory):
+        result = run_fleet(logs[:1], out, options=OPTS, plot=False, client=client, **memory)
+        assert not result.failed
+        doc = json.loads((out / logs[0].name / "characterization.json").read_text())
+        return result.results[0].skipped, doc["processing"]
+
+    skipped, in_memory = run(out_of_core=False)
+    assert not skipped and in_memory["mode"] == "in-memory"
+    assert run(out_of_core=False)[0]
+    skipped, out_of_core = run(out_of_core=True)
+    assert not skipped and out_of_core["mode"] == "out-of-core"
+    assert out_of_core != in_memory  # the outputs differ: why the choice is in the fingerprint
+    assert run(out_of_core=True, memory_limit=1 << 20)[0]  # a budget changes nothing once the path is asked for
+    skipped, automatic = run(memory_limit=1 << 40)  # the automatic choice: in memory, for another reason
+    assert not skipped and automatic["mode"] == "in-memory" and automatic["reason"] != in_memory["reason"]
+    assert run(memory_limit=1 << 40)[0]
+    skipped, small = run(memory_limit=1 << 20)  # another budget, which here changes the path
+    assert not skipped and small["mode"] == "out-of-core"
+    record = json.loads((out / logs[0].name / RUN_FILE).read_text())
+    assert record["options"]["memory"] == {"out_of_core": None, "memory_limit": float(1 << 20)}
+
+
 def test_replicates_are_pooled_per_unit_and_outliers_and_spec_are_flagged(tmp_path, client):
     folder = tmp_path / "logs"
     runs = [_write_log(folder / f"u{u}_run{k}.csv", SEED + 10 * u + k) for u in (1, 2) for k in (1, 2)]
