@@ -251,3 +251,73 @@ def test_gaps_ignored_and_saturated_counts_alike(tmp_path):
     assert any("50 sample(s) at the int16 full scale" in n for n in ooc.notes)
     assert ooc.gaps.policy == "ignore" and ooc.samples == t.size
     _assert_same(mem, ooc)
+
+
+# ---------------------------------------------------------------------------
+# ROS 1 bags in bounded memory: read chunk by chunk, in rosbags' own order
+
+
+def test_a_ros1_bag_is_read_chunk_by_chunk_in_rosbags_order(tmp_path):
+    # gyrolab reads a ROS 1 bag by its chunks, not through rosbags' index of every message (about 170 bytes
+    # a message: bench/bench_ros.py measures the memory). Reference: rosbags' own indexed reader on the
+    # same bag, message for message. The bag has what the order depends on: many small chunks that overlap
+    # in time (stamps written out of order), lz4 compression, two publishers of /imu with equal stamps
+    # (ties: rosbags orders them by connection, then by chunk and position) and a second topic in between.
+    from rosbags.rosbag1 import Reader, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from gyrolab.io.ros import open_imu_topic
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    types = store.types
+    rng = np.random.default_rng(SEED)
+    path = tmp_path / "mixed.bag"
+    n = 3000
+    stamps = 10**9 + np.arange(n, dtype=np.int64) * 10_000_000
+    order = np.argsort(np.arange(n) + rng.normal(0.0, 40.0, n))  # locally shuffled: chunks overlap in time
+    writer = Writer(path)
+    writer.set_compression(Writer.CompressionFormat.LZ4)
+    writer.chunk_threshold = 4096  # about 15 messages a chunk
+    with writer:
+        imu_a = writer.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=store, callerid="/a")
+        imu_b = writer.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=store, callerid="/b")
+        other = writer.add_connection("/other", "std_msgs/msg/String", typestore=store)
+        for k, i in enumerate(order):
+            ns = int(stamps[i])
+            t = types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+            both = (imu_b, imu_a) if i % 14 == 0 else (imu_a, imu_b)  # a tie, in either order in the chunk
+            for conn in both if i % 7 == 0 else ((imu_a,) if k % 2 else (imu_b,)):
+                w = rng.standard_normal(3)
+                msg = types["sensor_msgs/msg/Imu"](
+                    header=types["std_msgs/msg/Header"](seq=k, stamp=t, frame_id="imu"),
+                    orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                    orientation_covariance=np.zeros(9),
+                    angular_velocity=types["geometry_msgs/msg/Vector3"](x=w[0], y=w[1], z=w[2]),
+                    angular_velocity_covariance=np.zeros(9),
+                    linear_acceleration=types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=9.8),
+                    linear_acceleration_covariance=np.zeros(9),
+                )
+                writer.write(conn, ns, store.serialize_ros1(msg, "sensor_msgs/msg/Imu"))
+            if k % 5 == 0:
+                writer.write(other, ns, store.serialize_ros1(types["std_msgs/msg/String"](data=str(k)),
+                                                             "std_msgs/msg/String"))
+
+    with Reader(path) as stock:
+        assert len(stock.chunk_infos) > 100
+        imu = [c for c in stock.connections if c.topic == "/imu"]
+        expected = [(c.id, t, bytes(d)) for c, t, d in stock.messages(connections=imu)]
+        everything = [(c.id, t, bytes(d)) for c, t, d in stock.messages()]
+        counts = {c.id: c.msgcount for c in stock.connections}
+        # the stamps really are out of order across chunks, and ties across the two publishers exist
+        assert sum(a.end_time > b.start_time for a, b in zip(stock.chunk_infos, stock.chunk_infos[1:])) > 50
+    assert len({t for _, t, _ in expected}) < len(expected)
+
+    reader, topic, conns, _ = open_imu_topic(path, "ros1-bag", "/imu", None, None)
+    try:
+        chunked = reader.readers[0]
+        assert type(chunked) is not Reader and not chunked.indexes  # no index of every message kept
+        assert {c.id: c.msgcount for c in chunked.connections} == counts
+        assert [(c.id, t, bytes(d)) for c, t, d in reader.messages(connections=conns)] == expected
+        assert [(c.id, t, bytes(d)) for c, t, d in chunked.messages()] == everything
+    finally:
+        reader.close()

@@ -10,10 +10,13 @@ time that only a ROS log needs.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import heapq
 import os
 import shutil
 import tempfile
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -204,6 +207,8 @@ def open_imu_topic(path, fmt, topic, time_column, sample_rate):
         raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
     try:
         reader = highlevel.AnyReader([path], default_typestore=typesys.get_typestore(typesys.Stores.ROS2_HUMBLE))
+        if not reader.is2:  # a ROS 1 bag: read chunk by chunk, without rosbags' index of every message
+            reader.readers = [_bag1_reader_class()(path)]
         reader.open()
     except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
         if isinstance(exc, (MemoryError, KeyboardInterrupt)):
@@ -248,6 +253,91 @@ def open_imu_topic(path, fmt, topic, time_column, sample_rate):
         reader.close()
         raise
     return reader, topic, conns, time_source
+
+
+@functools.cache
+def _bag1_reader_class():
+    """rosbags' ROS 1 bag reader, reading the bag chunk by chunk instead of by its index of every message.
+
+    ``rosbags.rosbag1.Reader`` reads, when it opens a bag, the index records
+    of every chunk into one Python tuple per message (measured: about 170 bytes
+    per message, 4.4 GB for a 13,210 s log at 2 kHz) and then reads the
+    messages through that index. This subclass keeps only what the bag's own
+    summary holds (its connections and one record per chunk: position, time
+    range, messages per connection), so its memory grows with the chunks (a few
+    hundred bytes per chunk of about 1 MB), not with the messages; it reads a
+    chunk whole when the merge below first needs it and drops it when its
+    messages are passed on.
+
+    The messages come in rosbags' own order, which the index gave: by time,
+    ties by the connection's place in ``connections``, then by chunk (in the
+    order of the bag's chunk records) and position in the chunk
+    (``heapq.merge`` over the chunks, each opened when its start time is
+    reached). In a bag whose chunks follow one another in time, one or two
+    chunks are held at once; chunks that overlap in time are held together
+    (rosbags' index reader decompresses them again and again instead).
+    ``tests/test_outofcore.py`` compares every message with rosbags' reader;
+    ``bench/bench_ros.py`` measures the memory.
+    """
+    from rosbags.rosbag1.reader import Header, Reader, RecordType, read_bytes, read_uint32
+
+    class ChunkedBag1Reader(Reader):
+        def read_index_data(self, pos, indexes):
+            """Skip a chunk's index records: :meth:`messages` reads the chunks themselves."""
+
+        def open(self):
+            super().open()  # the connections, the chunk records and each chunk's header; no index (above)
+            counts = {}
+            for info in self.chunk_infos:
+                for conn, n in info.connection_counts.items():
+                    counts[conn] = counts.get(conn, 0) + n
+            # each connection's message count from the chunk records, as rosbags counts it from its index
+            self.connections = [type(c)(*c[0:5], counts.get(c.id, 0), *c[6:]) for c in self.connections]
+            self.indexes = {}
+
+        def messages(self, connections=(), start=None, stop=None):
+            self._check_open()
+            if not connections:
+                connections = self.connections
+            rank = {}
+            for k, c in enumerate(connections):
+                rank.setdefault(c.id, k)
+            by_id = {c.id: c for c in self.connections}
+            sources = [
+                self._chunk_messages(k, info, rank, by_id, start, stop)
+                for k, info in enumerate(self.chunk_infos)
+                if any(info.connection_counts.get(i) for i in rank)
+                and (start is None or info.end_time > start) and (stop is None or info.start_time < stop)
+            ]
+            for key, conn, data in heapq.merge(*sources, key=lambda item: item[0]):
+                if conn is not None:  # not a chunk's opening marker
+                    yield conn, key[0], data
+
+        def _chunk_messages(self, k, info, rank, by_id, start, stop):
+            # a marker that sorts before every message of the chunk: the chunk is read when it is reached
+            yield (info.start_time, -1, k, -1), None, None
+            chunk = self.chunks[info.pos]
+            self.bio.seek(chunk.datapos)
+            raw = BytesIO(chunk.decompressor(read_bytes(self.bio, chunk.datasize)))
+            size = raw.getbuffer().nbytes
+            items = []
+            while raw.tell() < size:
+                offset = raw.tell()
+                header = Header.read(raw)
+                length = read_uint32(raw)
+                if header.get_uint8("op") == RecordType.MSGDATA:
+                    conn = header.get_uint32("conn")
+                    if conn in rank:
+                        t = header.get_time("time")
+                        if (start is None or t >= start) and (stop is None or t < stop):
+                            items.append(((t, rank[conn], k, offset), by_id[conn], read_bytes(raw, length)))
+                            continue
+                raw.seek(length, os.SEEK_CUR)
+            items.sort(key=lambda item: item[0])
+            del raw
+            yield from items
+
+    return ChunkedBag1Reader
 
 
 def imu_messages(reader, conns, topic, path):
