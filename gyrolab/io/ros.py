@@ -260,14 +260,15 @@ def _bag1_reader_class():
     """rosbags' ROS 1 bag reader, reading the bag chunk by chunk instead of by its index of every message.
 
     ``rosbags.rosbag1.Reader`` reads, when it opens a bag, the index records
-    of every chunk into one Python tuple per message (measured: about 170 bytes
-    per message, 4.4 GB for a 13,210 s log at 2 kHz) and then reads the
-    messages through that index. This subclass keeps only what the bag's own
-    summary holds (its connections and one record per chunk: position, time
-    range, messages per connection), so its memory grows with the chunks (a few
-    hundred bytes per chunk of about 1 MB), not with the messages; it reads a
-    chunk whole when the merge below first needs it and drops it when its
-    messages are passed on.
+    of every chunk into one Python tuple per message (measured by
+    ``bench/bench_ros.py``: 177 bytes per message, 4.7 GB for a 13,210 s log at
+    2 kHz) and then reads the messages through that index. This subclass keeps
+    only what the bag's own summary holds (its connections and one record per
+    chunk: position, time range, messages per connection), so its memory grows
+    with the chunks, not with the messages (measured: 2.3 bytes per message, the
+    chunks' records; rosbags' MCAP reader keeps the same, 2.2); it reads a chunk
+    whole when the merge below first needs it and drops it when its messages
+    are passed on.
 
     The messages come in rosbags' own order, which the index gave: by time,
     ties by the connection's place in ``connections``, then by chunk (in the
