@@ -31,6 +31,7 @@ import html
 import json
 import logging
 import math
+import multiprocessing
 import os
 import re
 import sys
@@ -79,6 +80,7 @@ __all__ = [
     "ROBUST_Z_LIMIT",
     "AGREEMENT_P",
     "RUN_FILE",
+    "START_METHOD",
     "FleetProgress",
     "FleetResult",
     "LogResult",
@@ -114,6 +116,9 @@ ROBUST_Z_LIMIT = 3.5
 MIN_UNITS_FOR_Z = 5
 #: Replicate runs "agree within their uncertainties" when the chi-square test's p-value is at least this.
 AGREEMENT_P = 0.05
+
+#: How the embedded cluster starts its worker processes (see _embedded_cluster); "spawn" where there is no forkserver.
+START_METHOD = "forkserver"
 
 _GLOB_CHARS = re.compile(r"[*?\[]")
 _SENSORS = {GYRO.key: GYRO, ACCEL.key: ACCEL}
@@ -698,10 +703,22 @@ def _embedded_cluster(workers):
     # A worker that dies running a task makes the task suspicious; with one allowed failure the task
     # is tried on a second worker, then given up (KilledWorker): "retried once". Read by the scheduler
     # when it is created, so set around the creation.
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # distributed is imported before the configuration is set: its import adds its defaults to Dask's
+    # configuration, and a dask.config.set entered before that would remove them all on exit (every
+    # later lookup of a distributed.* key then fails: KeyError 'distributed').
+    local_cluster = distributed.LocalCluster
+    config = {"distributed.scheduler.allowed-failures": 1}
+    if START_METHOD in multiprocessing.get_all_start_methods():
+        # Worker processes forked from a server that has imported distributed, numpy and pandas once (Dask's
+        # own preload), instead of each spawned afresh and importing them itself: on 2 cores the first log
+        # starts about 0.4 s sooner (bench/bench_fleet.py). Nothing of gyrolab is preloaded (a worker imports
+        # it, so a session that edits gyrolab gets its edits), and nothing runs numba there (OpenMP's threads
+        # do not survive a fork). A worker restarted after a death is spawned as before.
+        config["distributed.worker.multiprocessing-method"] = START_METHOD
+    with dask.config.set(config):
         # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
         # rather than 8787, which another cluster may hold.
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+        cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR)
     return cluster, distributed.Client(cluster)

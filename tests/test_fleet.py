@@ -448,6 +448,22 @@ def test_embedded_cluster_survives_a_worker_that_dies(tmp_path, logs):
     assert "worker died" in result.results[0].message
 
 
+def test_the_command_line_fleet_runs_in_a_fresh_interpreter(tmp_path, logs):
+    # As a user runs it: a new process in which nothing has imported distributed yet. Its import registers
+    # its configuration defaults; entered before that, the cluster's dask.config.set removed them on exit and
+    # every worker's registration failed (KeyError 'distributed'): this test's process imports distributed
+    # at the top, so only a fresh interpreter shows it.
+    out = tmp_path / "out"
+    code = "import sys; from gyrolab.cli import main; sys.exit(main(sys.argv[1:]))"
+    done = subprocess.run([sys.executable, "-c", code, "characterize", *map(str, logs[:2]), "--out", str(out),
+                           "--no-plot", "--workers", "2", "--per-decade", "5", "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "KeyError" not in done.stderr and "Traceback" not in done.stderr, done.stderr
+    table = pd.read_csv(out / "fleet.csv")
+    assert sorted(set(table["log"])) == ["unit0.csv", "unit1.csv"] and set(table["status"]) == {"ok"}
+
+
 def _wait_for_file(path, proc, timeout):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
