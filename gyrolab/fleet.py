@@ -710,10 +710,12 @@ def _embedded_cluster(workers):
     config = {"distributed.scheduler.allowed-failures": 1}
     if START_METHOD in multiprocessing.get_all_start_methods():
         # Worker processes forked from a server that has imported distributed, numpy and pandas once (Dask's
-        # own preload), instead of each spawned afresh and importing them itself: on 2 cores the first log
-        # starts about 0.4 s sooner (bench/bench_fleet.py). Nothing of gyrolab is preloaded (a worker imports
-        # it, so a session that edits gyrolab gets its edits), and nothing runs numba there (OpenMP's threads
-        # do not survive a fork). A worker restarted after a death is spawned as before.
+        # own preload), instead of each spawned afresh and importing them itself: on 2 cores a fleet of 8
+        # logs took 4.1-4.2 s instead of 4.7-5.7 s (4 runs each, interleaved, other jobs loading the machine;
+        # its first log started 1.19-1.27 s after the call instead of 1.28-1.53 s). Nothing of gyrolab is
+        # preloaded (a worker imports it, so a session that edits gyrolab gets its edits), and nothing runs
+        # numba there (OpenMP's threads do not survive a fork: a forked child of a process that ran a parallel
+        # kernel is terminated). A worker restarted after a death is spawned as before.
         config["distributed.worker.multiprocessing-method"] = START_METHOD
     with dask.config.set(config):
         # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
