@@ -715,14 +715,16 @@ def _embedded_cluster(workers):
         # its first log started 1.19-1.27 s after the call instead of 1.28-1.53 s). Nothing of gyrolab is
         # preloaded (a worker imports it, so a session that edits gyrolab gets its edits), and nothing runs
         # numba there (OpenMP's threads do not survive a fork: a forked child of a process that ran a parallel
-        # kernel is terminated). A worker restarted after a death is spawned as before.
+        # kernel is terminated). A worker restarted after a death is spawned as before. The server lives as
+        # long as this process and forks with the environment it started with: the workers are given this
+        # call's environment (env below), so that a TMPDIR or NUMBA_NUM_THREADS set since reaches them.
         config["distributed.worker.multiprocessing-method"] = START_METHOD
     with dask.config.set(config):
         # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
         # rather than 8787, which another cluster may hold.
         cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.ERROR, env=dict(os.environ))
     return cluster, distributed.Client(cluster)
 
 

@@ -464,6 +464,21 @@ def test_the_command_line_fleet_runs_in_a_fresh_interpreter(tmp_path, logs):
     assert sorted(set(table["log"])) == ["unit0.csv", "unit1.csv"] and set(table["status"]) == {"ok"}
 
 
+def test_embedded_workers_see_the_environment_of_each_call(tmp_path, logs, monkeypatch):
+    # The workers fork from a server that outlives the call and kept the environment it started with; each
+    # call hands its own environment to its workers (a TMPDIR for the spools, say, set between two fleets).
+    def record(task):  # local: pickled by value into the worker processes
+        result = run_log(task)
+        Path(task.out_dir, "probe.txt").write_text(os.environ.get("GYROLAB_TEST_PROBE", "unset"))
+        return result
+
+    for value in ("first", "second"):
+        monkeypatch.setenv("GYROLAB_TEST_PROBE", value)
+        out = tmp_path / value
+        run_fleet(logs[:2], out, options=OPTS, plot=False, workers=2, task=record)
+        assert [(out / p.name / "probe.txt").read_text() for p in logs[:2]] == [value, value]
+
+
 def _wait_for_file(path, proc, timeout):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
