@@ -462,6 +462,13 @@ def test_the_command_line_fleet_runs_in_a_fresh_interpreter(tmp_path, logs):
     assert "KeyError" not in done.stderr and "Traceback" not in done.stderr, done.stderr
     table = pd.read_csv(out / "fleet.csv")
     assert sorted(set(table["log"])) == ["unit0.csv", "unit1.csv"] and set(table["status"]) == {"ok"}
+    # the forked workers' files are a single run's, byte for byte
+    for log in logs[:2]:
+        single = tmp_path / "single" / log.name
+        assert cli_main(["characterize", str(log.resolve()), "--out", str(single), "--no-plot", "--per-decade", "5",
+                         "--quiet"]) == 0
+        for name in ("characterization.json", "allan.csv", "kalibr_imu.yaml"):
+            assert (out / log.name / name).read_bytes() == (single / name).read_bytes(), (log.name, name)
 
 
 def test_embedded_workers_see_the_environment_of_each_call(tmp_path, logs, monkeypatch):
