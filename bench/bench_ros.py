@@ -82,8 +82,8 @@ def main(argv=None):
     print(f"sensor_msgs/msg/Imu at {RATE:g} Hz, {sizes[0]:,} and {sizes[1]:,} messages; peak RSS of a child "
           "process that reads the whole log (os.wait4); the machine may be shared: times are noisy")
     with tempfile.TemporaryDirectory(prefix="gyrolab-bench-ros-") as tmp:
-        for suffix, readers in ((".bag", (("gyrolab, chunk by chunk", _GYROLAB), ("rosbags' indexed reader", _ROSBAGS))),
-                                (".mcap", (("gyrolab (rosbags' MCAP reader)", _GYROLAB),))):
+        bag = (("gyrolab, chunk by chunk", _GYROLAB), ("rosbags' indexed reader", _ROSBAGS))
+        for suffix, readers in ((".bag", bag), (".mcap", (("gyrolab (rosbags' MCAP reader)", _GYROLAB),))):
             paths = []
             for n in sizes:
                 path = Path(tmp) / f"imu{n}{suffix}"

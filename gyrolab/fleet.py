@@ -578,9 +578,10 @@ def up_to_date(task):
 
     Up to date means: ``run.json`` in the log's folder says it succeeded with
     the same options (:attr:`LogTask.fingerprint`: the checked options, the
-    reading options, the plot flag, the memory choice and the gyrolab version), every output file
-    it lists is there, and every file the log was read from (a raw log's meta
-    file too; a bag folder's every file) has the SHA-256 it had.
+    reading options, the plot flag, the memory choice and the gyrolab
+    version), every output file it lists is there, and every file the log was
+    read from (a raw log's meta file too; a bag folder's every file) has the
+    SHA-256 it had.
 
     Returns
     -------
@@ -723,8 +724,8 @@ def _embedded_cluster(workers):
         # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
         # rather than 8787, which another cluster may hold.
         cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                               silence_logs=logging.ERROR, env=dict(os.environ))
+                                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                silence_logs=logging.ERROR, env=dict(os.environ))
     return cluster, distributed.Client(cluster)
 
 
@@ -747,7 +748,10 @@ def _run_on(client, tasks, on_result, task_function):
         return f
 
     def threads():
-        return max(1, sum(client.nthreads().values()))  # asked each time: workers may come and go
+        # asked each time: workers come and go. Only running workers count: one still starting (or
+        # closing) takes no task, and a task handed out for it would wait on another worker, where a
+        # death would implicate it too.
+        return max(1, sum(client.sync(client.scheduler.ncores_running).values()))
 
     first = [submit() for _ in range(min(len(pending), threads()))]
     running, in_flight = distributed.as_completed(first), len(first)
@@ -1260,6 +1264,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
                 else:
                     if embedded:
                         cluster, own = starting.result()
+                        own.wait_for_workers(len(cluster.workers), timeout=60)  # every worker running first
                     else:
                         own = distributed.Client(scheduler)
                     results.update(_run_on(own, todo, progress.update, task))

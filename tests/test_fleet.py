@@ -444,7 +444,8 @@ def test_embedded_cluster_survives_a_worker_that_dies(tmp_path, logs):
     # die.csv first: its two deaths overlap with the other logs' runs instead of following them
     result = run_fleet([die, *logs], tmp_path / "out", options=OPTS, plot=False, workers=2, task=killer)
     status = {r.name: r.status for r in result.results}
-    assert status == {"unit0.csv": "ok", "unit1.csv": "ok", "unit2.csv": "ok", "die.csv": "error"}
+    assert status == {"unit0.csv": "ok", "unit1.csv": "ok", "unit2.csv": "ok", "die.csv": "error"}, [
+        (r.name, r.message) for r in result.results]  # the messages say how an innocent log failed
     assert "worker died" in result.results[0].message
 
 
