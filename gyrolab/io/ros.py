@@ -319,8 +319,9 @@ def _bag1_reader_class():
             yield (info.start_time, -1, k, -1), None, None
             chunk = self.chunks[info.pos]
             self.bio.seek(chunk.datapos)
-            raw = BytesIO(chunk.decompressor(read_bytes(self.bio, chunk.datasize)))
-            size = raw.getbuffer().nbytes
+            data = chunk.decompressor(read_bytes(self.bio, chunk.datasize))
+            size, raw = len(data), BytesIO(data)
+            del data  # the BytesIO holds the bytes
             items = []
             while raw.tell() < size:
                 offset = raw.tell()
