@@ -232,6 +232,33 @@ def test_rerun_skips_up_to_date_logs_and_redoes_changed_ones(tmp_path, logs, cli
                                          client=client).results] == [False, True, True]
 
 
+def test_a_rerun_that_changes_the_memory_choice_redoes_the_log(tmp_path, logs, client):
+    # The two paths write different characterization.json files (processing names the path and why), so
+    # --out-of-core and --max-memory are part of what a rerun must match; the budget only when it decides.
+    out = tmp_path / "out"
+
+    def run(**memory):
+        result = run_fleet(logs[:1], out, options=OPTS, plot=False, client=client, **memory)
+        assert not result.failed
+        doc = json.loads((out / logs[0].name / "characterization.json").read_text())
+        return result.results[0].skipped, doc["processing"]
+
+    skipped, in_memory = run(out_of_core=False)
+    assert not skipped and in_memory["mode"] == "in-memory"
+    assert run(out_of_core=False)[0]
+    skipped, out_of_core = run(out_of_core=True)
+    assert not skipped and out_of_core["mode"] == "out-of-core"
+    assert out_of_core != in_memory  # the outputs differ: why the choice is in the fingerprint
+    assert run(out_of_core=True, memory_limit=1 << 20)[0]  # a budget changes nothing once the path is asked for
+    skipped, automatic = run(memory_limit=1 << 40)  # the automatic choice: in memory, for another reason
+    assert not skipped and automatic["mode"] == "in-memory" and automatic["reason"] != in_memory["reason"]
+    assert run(memory_limit=1 << 40)[0]
+    skipped, small = run(memory_limit=1 << 20)  # another budget, which here changes the path
+    assert not skipped and small["mode"] == "out-of-core"
+    record = json.loads((out / logs[0].name / RUN_FILE).read_text())
+    assert record["options"]["memory"] == {"out_of_core": None, "memory_limit": float(1 << 20)}
+
+
 def test_replicates_are_pooled_per_unit_and_outliers_and_spec_are_flagged(tmp_path, client):
     folder = tmp_path / "logs"
     runs = [_write_log(folder / f"u{u}_run{k}.csv", SEED + 10 * u + k) for u in (1, 2) for k in (1, 2)]
@@ -417,8 +444,47 @@ def test_embedded_cluster_survives_a_worker_that_dies(tmp_path, logs):
     # die.csv first: its two deaths overlap with the other logs' runs instead of following them
     result = run_fleet([die, *logs], tmp_path / "out", options=OPTS, plot=False, workers=2, task=killer)
     status = {r.name: r.status for r in result.results}
-    assert status == {"unit0.csv": "ok", "unit1.csv": "ok", "unit2.csv": "ok", "die.csv": "error"}
+    assert status == {"unit0.csv": "ok", "unit1.csv": "ok", "unit2.csv": "ok", "die.csv": "error"}, [
+        (r.name, r.message) for r in result.results]  # the messages say how an innocent log failed
     assert "worker died" in result.results[0].message
+
+
+def test_the_command_line_fleet_runs_in_a_fresh_interpreter(tmp_path, logs):
+    # As a user runs it: a new process in which nothing has imported distributed yet. Its import registers
+    # its configuration defaults; entered before that, the cluster's dask.config.set removed them on exit and
+    # every worker's registration failed (KeyError 'distributed'): this test's process imports distributed
+    # at the top, so only a fresh interpreter shows it.
+    out = tmp_path / "out"
+    code = "import sys; from gyrolab.cli import main; sys.exit(main(sys.argv[1:]))"
+    done = subprocess.run([sys.executable, "-c", code, "characterize", *map(str, logs[:2]), "--out", str(out),
+                           "--no-plot", "--workers", "2", "--per-decade", "5", "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "KeyError" not in done.stderr and "Traceback" not in done.stderr, done.stderr
+    table = pd.read_csv(out / "fleet.csv")
+    assert sorted(set(table["log"])) == ["unit0.csv", "unit1.csv"] and set(table["status"]) == {"ok"}
+    # the forked workers' files are a single run's, byte for byte
+    for log in logs[:2]:
+        single = tmp_path / "single" / log.name
+        assert cli_main(["characterize", str(log.resolve()), "--out", str(single), "--no-plot", "--per-decade", "5",
+                         "--quiet"]) == 0
+        for name in ("characterization.json", "allan.csv", "kalibr_imu.yaml"):
+            assert (out / log.name / name).read_bytes() == (single / name).read_bytes(), (log.name, name)
+
+
+def test_embedded_workers_see_the_environment_of_each_call(tmp_path, logs, monkeypatch):
+    # The workers fork from a server that outlives the call and kept the environment it started with; each
+    # call hands its own environment to its workers (a TMPDIR for the spools, say, set between two fleets).
+    def record(task):  # local: pickled by value into the worker processes
+        result = run_log(task)
+        Path(task.out_dir, "probe.txt").write_text(os.environ.get("GYROLAB_TEST_PROBE", "unset"))
+        return result
+
+    for value in ("first", "second"):
+        monkeypatch.setenv("GYROLAB_TEST_PROBE", value)
+        out = tmp_path / value
+        run_fleet(logs[:2], out, options=OPTS, plot=False, workers=2, task=record)
+        assert [(out / p.name / "probe.txt").read_text() for p in logs[:2]] == [value, value]
 
 
 def _wait_for_file(path, proc, timeout):
