@@ -436,7 +436,7 @@ def run_log(task):
     a result with status ``"error"`` and its one-line message, and the folder
     keeps only ``run.json`` saying so (earlier outputs gyrolab wrote are removed, so that no
     stale file is taken for this run's). Anything else is a bug or a crash and
-    propagates, so that Dask retries the task once and then reports it.
+    propagates, so that the fleet retries the task once, alone, and then reports it.
 
     Parameters
     ----------
@@ -701,14 +701,14 @@ def _clock(seconds):
 
 def _embedded_cluster(workers):
     """A local cluster of `workers` single-threaded worker processes on 127.0.0.1, no dashboard."""
-    # A worker that dies running a task makes the task suspicious; with one allowed failure the task
-    # is tried on a second worker, then given up (KilledWorker): "retried once". Read by the scheduler
-    # when it is created, so set around the creation.
+    # A worker that dies running a task makes the task suspicious; with no failure allowed, Dask gives
+    # it up at once (KilledWorker) and _run_on retries it once, alone: "retried once". Read by the
+    # scheduler when it is created, so set around the creation.
     # distributed is imported before the configuration is set: its import adds its defaults to Dask's
     # configuration, and a dask.config.set entered before that would remove them all on exit (every
     # later lookup of a distributed.* key then fails: KeyError 'distributed').
     local_cluster = distributed.LocalCluster
-    config = {"distributed.scheduler.allowed-failures": 1}
+    config = {"distributed.scheduler.allowed-failures": 0}
     if START_METHOD in multiprocessing.get_all_start_methods():
         # Worker processes forked from a server that has imported distributed, numpy and pandas once (Dask's
         # own preload), instead of each spawned afresh and importing them itself: on 2 cores a fleet of 8
@@ -733,18 +733,21 @@ def _run_on(client, tasks, on_result, task_function):
     """Run `tasks` on the cluster, at most one per worker thread at a time; {name: LogResult}.
 
     Submitting no more tasks than the cluster has threads keeps each worker to the
-    task it runs: a worker that dies then implicates that task alone (Dask counts
-    a death against every task the worker held), and the results waiting to be
-    collected stay few.
+    task it runs, and the results waiting to be collected stay few. A task whose
+    worker died, or that raised, is retried once, and alone: after the other
+    logs, with nothing else in flight. Dask counts a worker's death against every
+    task the worker holds, so a retry beside other logs could make an innocent
+    log share a second death (seen in about 1 of 40 runs of the worker-death
+    test); alone, a death implicates the log that caused it and no other.
     """
     pending = list(reversed(list(enumerate(tasks))))
     futures = {}
     run = uuid.uuid4().hex[:12]  # keys unique to this run: a shared scheduler may hold another fleet's
+    again = []  # (index, task) of the first attempts that failed
 
-    def submit():
-        i, t = pending.pop()
-        f = client.submit(task_function, t, key=f"gyrolab-log-{run}-{i}", pure=False, retries=1)
-        futures[f] = t
+    def submit(i, t, attempt):
+        f = client.submit(task_function, t, key=f"gyrolab-log-{run}-{i}-{attempt}", pure=False)
+        futures[f] = (i, t)
         return f
 
     def threads():
@@ -753,23 +756,31 @@ def _run_on(client, tasks, on_result, task_function):
         # death would implicate it too.
         return max(1, sum(client.sync(client.scheduler.ncores_running).values()))
 
-    first = [submit() for _ in range(min(len(pending), threads()))]
+    first = [submit(*pending.pop(), 0) for _ in range(min(len(pending), threads()))]
     running, in_flight = distributed.as_completed(first), len(first)
     results = {}
     for future in running:
-        task = futures.pop(future)
+        i, task = futures.pop(future)
         in_flight -= 1
         # the next log goes out before this one's result is fetched: its worker waits for one round trip
         # (worker, scheduler, client, scheduler, worker) instead of two
         while pending and in_flight < threads():
-            running.add(submit())
+            running.add(submit(*pending.pop(), 0))
             in_flight += 1
         if future.status == "finished":
             result = future.result()
+            results[task.name] = result
+            on_result(result)
         else:
-            result = _failure(task, future.exception())
-        results[task.name] = result
+            again.append((i, task, future.exception()))
         future.release()
+    for i, task, _first in again:  # one at a time, nothing else in flight
+        future = submit(i, task, 1)
+        distributed.wait(future)
+        futures.pop(future)
+        result = future.result() if future.status == "finished" else _failure(task, future.exception())
+        future.release()
+        results[task.name] = result
         on_result(result)
     return results
 
