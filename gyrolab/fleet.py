@@ -772,9 +772,9 @@ def _run_on(client, tasks, on_result, task_function):
             results[task.name] = result
             on_result(result)
         else:
-            again.append((i, task, future.exception()))
+            again.append((i, task))
         future.release()
-    for i, task, _first in again:  # one at a time, nothing else in flight
+    for i, task in again:  # one at a time, nothing else in flight
         future = submit(i, task, 1)
         distributed.wait(future)
         futures.pop(future)
