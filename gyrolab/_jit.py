@@ -57,9 +57,6 @@ class Kernel:
         """Call the kernel on a record of `n` samples: compiled from :data:`COMPILE_FROM` on, else as Python."""
         return (self.compiled if n >= COMPILE_FROM else self.py_func)(*args)
 
-    def __call__(self, *args):
-        return self.compiled(*args)
-
 
 def kernel(**options):
     """Decorator: ``@kernel()`` makes a :class:`Kernel` (numba options as for ``numba.njit``)."""

@@ -102,22 +102,6 @@ def centred_cumsum(y, mean, out):
         out[i + 1] = s
 
 
-@njit(cache=True)
-def first_order_recursion(x, b0, phi, z0, out):
-    """Fill ``out`` with ``y_k = b0 x_k + phi y_(k-1)``, the term ``phi y_(-1)`` given as `z0`.
-
-    The same operations in the same order as ``scipy.signal.lfilter([b0],
-    [1, -phi], x, zi=[z0])`` (its transposed direct form keeps ``phi y_k`` as
-    the delay), so the output is equal bit for bit (tests/test_simulate.py),
-    without importing scipy.signal (0.7 s).
-    """
-    z = z0
-    for k in range(x.shape[0]):
-        y = b0 * x[k] + z
-        out[k] = y
-        z = phi * y
-
-
 # ---------------------------------------------------------------------------
 # Allan variance sums
 # ---------------------------------------------------------------------------

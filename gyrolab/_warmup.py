@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import allan, kalman, simulate
+from . import _jit, allan, kalman, simulate
 
 
 def main():
     rng = np.random.default_rng(0)
-    writable = rng.standard_normal(4096)
+    writable = rng.standard_normal(max(4096, _jit.COMPILE_FROM))  # long enough for gyrolab._jit to compile
     read_only = writable.copy()
     read_only.flags.writeable = False
     for y in (writable, read_only):
@@ -28,7 +28,7 @@ def main():
         kalman.kalman_filter(y, 1e-9, 1.0)
         kalman.rts_smoother(y, 1e-9, 1.0)
         allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
-        simulate.first_order_lowpass(y, 0.01, 0.02)  # the first-order recursion kernel
+        simulate.first_order_lowpass(y, 0.01, 0.02)  # simulate's first-order recursion
     print("gyrolab: numba kernels compiled and cached")
 
 

@@ -38,7 +38,7 @@ import sys
 import time
 import uuid
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from urllib.parse import quote
 
@@ -1304,8 +1304,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
             closing.result()
     finally:
         background.shutdown(wait=True)  # also on an error: no cluster outlives the call
-    return FleetResult(out=out, results=ordered, table=table, groups=groups, notes=notes, written=written,
-                       seconds=time.perf_counter() - start)
+    return replace(result, written=written, seconds=time.perf_counter() - start)
 
 
 def _memory_choice(out_of_core, memory_limit):

@@ -23,12 +23,13 @@ solution (:func:`steady_state`) and, in floating point, reaches a fixed point
 after a transient of about ``15 / sqrt(Q/R)`` steps when Q << R (15 200 steps
 at Q/R = 1e-6). The module runs that recursion once, only until it settles,
 fills the rest of the gain and variance arrays with the settled values, and then
-applies eq. 9 with the precomputed gains in one compiled loop (numba): no
-covariance update per sample, no Python loop, and the same floating-point
+applies eq. 9 with the precomputed gains in one loop, compiled by numba for
+records of 4096 samples or more (:mod:`gyrolab._jit`; interpreted below, with the
+same results): no covariance update per sample, and the same floating-point
 operations as the per-step recursion, so the result equals it exactly (the
 tests compare with filterpy to 1e-12). The backward (RTS) pass is treated the
 same way. When ``Q/R`` is so small that the gain never settles within the
-record, the recursion simply runs to the end, still compiled.
+record, the recursion simply runs to the end.
 
 Public functions: :func:`kalman_filter`, :func:`rts_smoother`,
 :func:`steady_state`, :func:`equivalent_lowpass`, and
@@ -259,7 +260,7 @@ def _riccati(q, r, p0, n):
     constant, or ``n`` if it never settles. A floating-point 2-cycle (the gain
     alternating between two neighbouring doubles) counts as settled; the
     constant then differs from the per-step value by one unit in the last place
-    at every other sample. The loop is compiled (numba), so a gain that needs
+    at every other sample. The loop is compiled (numba) on long records, so a gain that needs
     10^5 steps to settle (small q/r) costs milliseconds, not seconds.
     """
     pp, k, p = np.empty(n), np.empty(n), np.empty(n)
@@ -272,7 +273,7 @@ def _forward(y, q, r, x0, p0):
     """Filter `y`; returns (estimate, variance, gain, prior_variance, settle)."""
     n = y.size
     prior, gain, variance, settle = _riccati(q, r, p0, n)
-    # eq. 9 as written, one compiled step per sample with the precomputed gain
+    # eq. 9 as written, one step per sample with the precomputed gain
     est = np.empty(n)
     _update_kernel.run(n, y, gain, x0, est)
     return est, variance, gain, prior, settle
@@ -387,7 +388,7 @@ def kalman_filter(measurements, q, r, x0=None, p0=1.0):
     12), starting from ``(x0, p0)``: the convention of filterpy's
     ``KalmanFilter.batch_filter``. The result equals the per-step recursion;
     the gains are computed once, only until they settle, and applied in one
-    compiled loop (see the module's docstring).
+    loop (see the module's docstring).
 
     Parameters
     ----------
@@ -473,7 +474,7 @@ def rts_smoother(measurements, q, r, x0=None, p0=1.0):
     the whole record, so the smoother has no lag (unlike the filter, see
     :func:`equivalent_lowpass`) but cannot run in real time. The backward gain
     is data-independent and constant wherever the forward gain has settled; the
-    backward pass applies the precomputed gains in one compiled loop.
+    backward pass applies the precomputed gains in one loop.
 
     It takes the measurements, not a :class:`KalmanResult`, so the forward
     pass it relies on is always the matching one; that pass is returned as
@@ -541,7 +542,7 @@ def rts_smoother(measurements, q, r, x0=None, p0=1.0):
         _backward_variance_kernel.run(n, p, gain, q, ps, var[: k + 1])
 
     # Smoothed estimate, backward: xs_k = x_k + G_k (xs_{k+1} - x_k), one
-    # compiled step per sample with the precomputed gains.
+    # step per sample with the precomputed gains.
     est = np.empty(n)
     est[n - 1] = x[n - 1]
     if n > 1:

@@ -733,10 +733,6 @@ def show_table(table):
     ipython_display.display({"text/html": table_html(table), "text/plain": _table_text(table)}, raw=True)
 
 
-def _table_section(title, table):
-    return f"<h3>{html.escape(title)}</h3>{table_html(table)}"
-
-
 _PAPER_INTRO = (
     "Reproduction of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
     "(MPU-3050: drift model, zero-offset separation, scalar Kalman filter, Allan variance and the "
@@ -795,7 +791,7 @@ def build_index(report_dir, names=None, *, intro=None):
                 f"<a href='{name}/{fig}.png'>PNG</a>)</figcaption></figure>"
             )
         for table_title, table in v.get("tables", {}).items():
-            parts.append(_table_section(table_title, table))
+            parts.append(f"<h3>{html.escape(table_title)}</h3>{table_html(table)}")
         if v.get("quoted"):
             items = "".join(
                 f"<li>{html.escape(k)}: {_fmt(val)}</li>" for k, val in v["quoted"].items()

@@ -39,6 +39,7 @@ from numbers import Integral
 import numpy as np
 import scipy.fft
 
+from ._jit import kernel
 from ._lazy import lazy_import
 from ._validate import as_samples, nonnegative, positive
 from .errors import GyrolabError, InputError
@@ -56,7 +57,6 @@ from .model import (
 from .units import ACCEL_UNITS, NAMES, SYMBOLS, UNITS, convert_term
 
 pd = lazy_import("pandas")  # 0.3 s: only the simulated log's table needs it
-_kernels = lazy_import("gyrolab._kernels")  # numba: only the low-pass and Gauss-Markov helpers need it
 
 __all__ = [
     "ALGORITHM_VERSION",
@@ -580,8 +580,24 @@ def first_order_lowpass(rate, dt, time_constant):
     dt = positive(dt, "dt", "s")
     phi = math.exp(-dt / positive(time_constant, "time_constant", "s"))
     out = np.empty_like(x)
-    _kernels.first_order_recursion(np.ascontiguousarray(x), 1.0 - phi, phi, phi * x[0], out)
+    _first_order_recursion.run(x.size, np.ascontiguousarray(x), 1.0 - phi, phi, phi * x[0], out)
     return out
+
+
+@kernel()
+def _first_order_recursion(x, b0, phi, z0, out):
+    """Fill ``out`` with ``y_k = b0 x_k + phi y_(k-1)``, the term ``phi y_(-1)`` given as `z0` (private).
+
+    The same operations in the same order as ``scipy.signal.lfilter([b0],
+    [1, -phi], x, zi=[z0])`` (its transposed direct form keeps ``phi y_k`` as
+    the delay), so the output is equal bit for bit, compiled or interpreted
+    (gyrolab._jit; tests/test_simulate.py), without importing scipy.signal (0.7 s).
+    """
+    z = z0
+    for k in range(x.shape[0]):
+        y = b0 * x[k] + z
+        out[k] = y
+        z = phi * y
 
 
 def round_to_lsb(rate, lsb):
@@ -642,7 +658,7 @@ def gauss_markov(n, dt, sigma, correlation_time, rng=None):
     w = rng.standard_normal(n + 1)
     drive = sigma * math.sqrt(-math.expm1(-2.0 * dt / correlation_time)) * w[1:]
     out = np.empty_like(drive)
-    _kernels.first_order_recursion(drive, 1.0, phi, phi * sigma * w[0], out)
+    _first_order_recursion.run(n, drive, 1.0, phi, phi * sigma * w[0], out)
     return out
 
 

@@ -10,7 +10,7 @@ import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 from gyrolab import GyrolabError, InputError, paths
-from gyrolab.report import NotebookFailed, build_index, load_values, run_notebook, save_values
+from gyrolab.report import NotebookFailed, build_index, load_values, run_notebook, save_values, table_from_rows
 
 
 def _notebook(path, body):
@@ -210,3 +210,12 @@ def test_report_on_a_users_log_tunes_on_that_log_first(tmp_path):
     expected = paper.filter_tuning(log)
     fig2 = load_values(tmp_path / "out" / "fig2" / "fig2.values.json")["quoted"]
     assert (fig2["Q [(deg/s)^2]"], fig2["R [(deg/s)^2]"]) == (expected["q"], expected["r"])
+
+
+def test_table_from_rows_takes_the_first_rows_keys_and_refuses_others():
+    rows = [{"term": "N", "value": 0.6}, {"term": "B", "value": None}]
+    assert table_from_rows(rows) == {"columns": ["term", "value"], "rows": [["N", 0.6], ["B", None]]}
+    with pytest.raises(GyrolabError, match=r"row 1 has the columns \['term', 'unit'\]"):
+        table_from_rows([{"term": "N", "value": 0.6}, {"term": "B", "unit": "deg/h"}])
+    with pytest.raises(GyrolabError, match="no rows"):
+        table_from_rows([])

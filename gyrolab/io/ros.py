@@ -293,7 +293,7 @@ def _bag1_reader_class():
                 for conn, n in info.connection_counts.items():
                     counts[conn] = counts.get(conn, 0) + n
             # each connection's message count from the chunk records, as rosbags counts it from its index
-            self.connections = [type(c)(*c[0:5], counts.get(c.id, 0), *c[6:]) for c in self.connections]
+            self.connections = [c._replace(msgcount=counts.get(c.id, 0)) for c in self.connections]
             self.indexes = {}
 
         def messages(self, connections=(), start=None, stop=None):
