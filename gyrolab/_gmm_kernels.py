@@ -1,10 +1,12 @@
-"""Compiled kernel behind :func:`gyrolab.noise_models.avar_covariance` (private).
+"""Compiled kernels behind :func:`gyrolab.noise_models.avar_covariance` (private).
 
-One pass over the quadrature nodes of every pair of cluster sizes: at each lag
-the cross-covariance ``c_ab(k)`` of the two Allan filters' outputs is built from
-the components' generalised covariances (the nine terms of eq. 2 in
-:mod:`gyrolab.noise_models`) and ``weight * c^2`` is summed per pair. Pairs are
-independent, so they are split over the cores. Compiled by numba with
+At every quadrature node of every pair of cluster sizes, the cross-covariance
+``c_ab(k)`` of the two Allan filters' outputs for one noise component of unit
+coefficient, built from its generalised covariance (the nine terms of eq. 2 in
+:mod:`gyrolab.noise_models`): :func:`unit_contrasts`, the costly part, evaluated
+once per component and time constant. A model's ``c_ab`` is their
+coefficient-weighted sum, and :func:`pair_sums` sums ``weight * c^2`` per pair.
+Pairs are independent, so they are split over the cores. Compiled by numba with
 ``cache=True``.
 """
 
@@ -96,21 +98,35 @@ def _contrast(code, a, x, ta, tb, dt, tc, pref, c1, phi):
 
 
 @njit(cache=True, parallel=True)
-def pair_sums(k, w, offsets, tau_a, tau_b, dt, codes, coefs, tcs, prefs, c1s, phis):
-    """sum over each pair's nodes of w * c_ab(k)^2; pair q owns nodes offsets[q]:offsets[q+1]."""
+def unit_contrasts(k, offsets, tau_a, tau_b, dt, code, tc, pref, c1, phi):
+    """c_ab(k) of one component with coefficient 1 at every node; pair q owns nodes offsets[q]:offsets[q+1].
+
+    c_ab is linear in the component's coefficient (its G is), so a model's c_ab is the
+    coefficient-weighted sum of these: :func:`pair_sums` forms it.
+    """
     npairs = offsets.shape[0] - 1
-    out = np.zeros(npairs)
+    out = np.empty(k.shape[0])
     for q in prange(npairs):
         ta = tau_a[q]
         tb = tau_b[q]
         norm = 1.0 / (2.0 * ta * tb)
+        for i in range(offsets[q], offsets[q + 1]):
+            out[i] = _contrast(code, 1.0, k[i] * dt, ta, tb, dt, tc, pref, c1, phi) * norm
+    return out
+
+
+@njit(cache=True, parallel=True)
+def pair_sums(w, offsets, contrasts, coefs):
+    """sum over each pair's nodes of w * c_ab(k)^2, c_ab = sum_j coefs[j] * contrasts[j] (rows of unit_contrasts)."""
+    npairs = offsets.shape[0] - 1
+    ncomp = contrasts.shape[0]
+    out = np.zeros(npairs)
+    for q in prange(npairs):
         acc = 0.0
         for i in range(offsets[q], offsets[q + 1]):
-            x = k[i] * dt
             c = 0.0
-            for j in range(codes.shape[0]):
-                c += _contrast(codes[j], coefs[j], x, ta, tb, dt, tcs[j], prefs[j], c1s[j], phis[j])
-            c *= norm
+            for j in range(ncomp):
+                c += coefs[j] * contrasts[j, i]
             acc += w[i] * c * c
         out[q] = acc
     return out

@@ -69,6 +69,8 @@ checks eq. 2 against the empirical covariance of simulated records.
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 
 import numpy as np
 
@@ -276,6 +278,11 @@ def _pair_nodes(ma, mb, ta, tb, long_memory):
 
 _NODE_CACHE = {}
 _NODE_CACHE_SIZE = 16  # node sets kept (a few MB each at 10^7 samples)
+_CONTRAST_CACHE = OrderedDict()
+#: Bytes of unit contrasts kept (:meth:`CovarianceGrid.unit_contrast`): at 10^6 samples (49 cluster sizes,
+#: 0.4-0.5 M nodes) the dozen components one log's three fits ask for; at 10^8 (1.2 M nodes) five of them.
+_CONTRAST_CACHE_BYTES = 48 * 2**20
+_CACHE_LOCK = threading.Lock()  # both caches: a Dask worker with several threads fits several axes at once
 
 
 class CovarianceGrid:
@@ -298,13 +305,18 @@ class CovarianceGrid:
         self.terms = self.n - 2 * self.ms + 1
         self._nodes = {}
 
+    def _key(self, long_memory):
+        # what the nodes depend on, EXACT_LAGS included: a cache keyed without it would answer a changed
+        # EXACT_LAGS with the old nodes
+        return tuple(self.ms.tolist()), self.n, self.dt, bool(long_memory), EXACT_LAGS
+
     def nodes(self, long_memory):
         """(k, weight, offsets, tau_a, tau_b, pairs) for the pairs a <= b, cached (also across grids: the
         axes of one log share their record length)."""
-        key = (tuple(self.ms.tolist()), self.n, self.dt, bool(long_memory))
-        if long_memory not in self._nodes and key in _NODE_CACHE:
-            self._nodes[long_memory] = _NODE_CACHE[key]
-        if long_memory not in self._nodes:
+        key = self._key(long_memory)
+        if key not in self._nodes and key in _NODE_CACHE:
+            self._nodes[key] = _NODE_CACHE[key]
+        if key not in self._nodes:
             L = self.ms.size
             pairs, ks, ws = [], [], []
             for i in range(L):
@@ -317,39 +329,62 @@ class CovarianceGrid:
             offsets = np.concatenate(([0], np.cumsum([k.size for k in ks]))).astype(np.int64)
             pa = np.array([p[0] for p in pairs])
             pb = np.array([p[1] for p in pairs])
-            self._nodes[long_memory] = (np.concatenate(ks), np.concatenate(ws), offsets,
-                                        self.ms[pa] * self.dt, self.ms[pb] * self.dt, (pa, pb))
-            if len(_NODE_CACHE) >= _NODE_CACHE_SIZE:
-                _NODE_CACHE.pop(next(iter(_NODE_CACHE)))
-            _NODE_CACHE[key] = self._nodes[long_memory]
-        return self._nodes[long_memory]
+            self._nodes[key] = (np.concatenate(ks), np.concatenate(ws), offsets,
+                                self.ms[pa] * self.dt, self.ms[pb] * self.dt, (pa, pb))
+            with _CACHE_LOCK:
+                if len(_NODE_CACHE) >= _NODE_CACHE_SIZE:
+                    _NODE_CACHE.pop(next(iter(_NODE_CACHE)))
+                _NODE_CACHE[key] = self._nodes[key]
+        return self._nodes[key]
 
     def covariance(self, components):
         """Eq. 2 for a model: see :func:`avar_covariance`."""
         active = [(kind, float(a), tc) for kind, a, tc in components if a > 0 and kind != "R"]
         long_memory = any(kind in _LONG_MEMORY for kind, _, _ in active)
         k, w, offsets, tau_a, tau_b, (pa, pb) = self.nodes(long_memory)
-        codes = np.array([_gmm_kernels.CODES[kind] for kind, _, _ in active], dtype=np.int64)
+        contrasts = np.empty((len(active), k.size))
+        for j, (kind, _, tc) in enumerate(active):
+            contrasts[j] = self.unit_contrast(kind, tc, long_memory)
         coefs = np.array([a for _, a, _ in active], dtype=np.float64)
-        tcs = np.ones(len(active))
-        prefs = np.zeros(len(active))
-        c1s = np.zeros(len(active))
-        phis = np.zeros(len(active))
-        for j, (kind, a, tc) in enumerate(active):
-            if kind in TIMED_KINDS:
-                phi, one_minus, c1 = _ar1_parts(self.dt, tc)
-                tcs[j], c1s[j], phis[j] = tc, c1, phi
-                if kind == "GM":
-                    prefs[j] = -0.5 * self.dt**2 * a / one_minus**2
-                else:
-                    prefs[j] = -0.5 * self.dt * a / (one_minus * (1.0 + phi))
-        sums = _gmm_kernels.pair_sums(k, w, offsets, tau_a, tau_b, self.dt, codes, coefs, tcs, prefs, c1s, phis)
+        sums = _gmm_kernels.pair_sums(w, offsets, contrasts, coefs)
         L = self.ms.size
         cov = np.empty((L, L))
         vals = 2.0 * sums / (self.terms[pa] * self.terms[pb])
         cov[pa, pb] = vals
         cov[pb, pa] = vals
         return cov
+
+    def unit_contrast(self, kind, tc, long_memory):
+        """c_ab(k) of one component of coefficient 1 at every node of :meth:`nodes` (eq. 2), cached.
+
+        A model's c_ab is the coefficient-weighted sum of its components' (c_ab is
+        linear in each coefficient), so a fit that re-weights the same components
+        with new coefficients, or the three axes of one log, evaluate each
+        component's nine-term sums once. Kept in a cache of at most
+        :data:`_CONTRAST_CACHE_BYTES`, least recently used first out.
+        """
+        tc = float(tc) if kind in TIMED_KINDS else None
+        key = (*self._key(long_memory), kind, tc)
+        with _CACHE_LOCK:
+            c = _CONTRAST_CACHE.get(key)
+            if c is not None:
+                _CONTRAST_CACHE.move_to_end(key)
+                return c
+        k, _, offsets, tau_a, tau_b, _ = self.nodes(long_memory)
+        time_constant, pref, c1, phi = 1.0, 0.0, 0.0, 0.0
+        if tc is not None:
+            phi, one_minus, c1 = _ar1_parts(self.dt, tc)
+            time_constant = tc
+            pref = -0.5 * self.dt**2 / one_minus**2 if kind == "GM" else -0.5 * self.dt / (one_minus * (1.0 + phi))
+        c = _gmm_kernels.unit_contrasts(k, offsets, tau_a, tau_b, self.dt, _gmm_kernels.CODES[kind], time_constant,
+                                        pref, c1, phi)
+        c.flags.writeable = False  # shared by every later caller
+        with _CACHE_LOCK:
+            _CONTRAST_CACHE[key] = c
+            size = sum(v.nbytes for v in _CONTRAST_CACHE.values())
+            while size > _CONTRAST_CACHE_BYTES and len(_CONTRAST_CACHE) > 1:
+                size -= _CONTRAST_CACHE.popitem(last=False)[1].nbytes
+        return c
 
 
 def avar_covariance(components, ms, n, dt):
@@ -376,6 +411,9 @@ def avar_covariance(components, ms, n, dt):
     Notes
     -----
     Repeated evaluations on one grid should use :class:`CovarianceGrid`, which
-    builds the quadrature nodes once.
+    builds the quadrature nodes once; each component's contribution to ``c_ab``
+    (for a unit coefficient) is evaluated once per grid and time constant and
+    kept (:meth:`CovarianceGrid.unit_contrast`), so that a model differing only in
+    its coefficients costs one weighted sum over the nodes.
     """
     return CovarianceGrid(ms, n, dt).covariance(components)

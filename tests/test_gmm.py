@@ -120,6 +120,43 @@ def test_quadrature_agrees_with_the_exact_lag_sum(monkeypatch):
     assert np.max(np.abs(fast - exact) / scale) < 1e-3  # measured 6e-5: sum-vs-integral error near the kinks
 
 
+def test_covariance_equals_the_gaussian_quadratic_form_whatever_the_caches_hold():
+    # reference: for Gaussian y with covariance R, Cov(y^T A y, y^T B y) = 2 tr(A R B R) (Isserlis), with
+    # A the overlapping estimator's quadratic form on the rate samples and R the white + AR(1) Toeplitz
+    # autocovariance: no node, quadrature or cached contrast of ours involved. n = 300 keeps every pair of
+    # cluster sizes in the exactly summed regime; only the long-memory tails are integrated (the tolerance).
+    n, ms = 300, np.array([1, 2, 3, 5, 8, 13])
+    N, gm, tc_gm, lp, tc_lp = 1e-4, 2e-5, 0.05, 4e-5, 0.02
+    comps = [("N", N, None), ("GM", gm, tc_gm), ("LP", lp, tc_lp)]
+    lags = np.arange(n)
+    phi_lp = math.exp(-DT / tc_lp)
+    R = toeplitz(gm * math.exp(-DT / tc_gm) ** lags
+                 + lp * (1 - phi_lp) / ((1 + phi_lp) * DT) * phi_lp ** lags)  # LP's coefficient is N_f^2
+    R[np.diag_indices(n)] += N / DT
+
+    def form(m):  # sigma^2(m) = y^T A y, from the second differences of the angle (NIST SP 1065 eq. 11)
+        T = n - 2 * m + 1
+        D = np.zeros((T, n))
+        for i in range(T):
+            D[i, i:i + m] -= 1.0
+            D[i, i + m:i + 2 * m] += 1.0
+        return D.T @ D * DT**2 / (2.0 * (m * DT) ** 2 * T)
+
+    forms = [form(int(m)) for m in ms]
+    ref = np.array([[2.0 * np.trace(A @ R @ B @ R) for B in forms] for A in forms])
+    scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
+    # first the caches filled by other models that share components (other coefficients, another GM) ...
+    nm._CONTRAST_CACHE.clear()
+    nm.avar_covariance([("N", 3.0, None), ("GM", 0.1, 7.0), ("GM", 0.2, 1.0)], ms, n, DT)
+    nm.avar_covariance([("LP", 0.5, tc_lp)], ms, n, DT)
+    warm = nm.avar_covariance(comps, ms, n, DT)
+    # ... then emptied
+    nm._CONTRAST_CACHE.clear()
+    cold = nm.avar_covariance(comps, ms, n, DT)
+    assert np.max(np.abs(cold - ref) / scale) < 1e-4  # the tails' quadrature; measured 9e-6 (white alone: 4e-16)
+    np.testing.assert_array_equal(warm, cold)
+
+
 def _mc_check(samples, comps, ms, n):
     """Empirical mean, variances and lag-1 correlations of avar_hat vs eqs. 1-2, at 4.5 MC standard errors."""
     R = samples.shape[0]
