@@ -72,6 +72,7 @@ dask = lazy_import("dask")
 distributed = lazy_import("distributed")
 numba = lazy_import("numba")
 pd = lazy_import("pandas")
+pa = lazy_import("pyarrow")
 special = lazy_import("scipy.special")  # only when replicates are pooled
 
 __all__ = [
@@ -319,9 +320,12 @@ class LogTask:
         What a rerun must match to skip the log (see :func:`up_to_date`).
     parameter_names : dict, optional
         Parameter -> the caller's name for it, for error messages (the CLI's flags).
-    numba_threads : int, optional
-        Threads of the compiled Allan kernels in this task (one per core of the
-        worker's share); None leaves numba's default.
+    threads : int, optional
+        Threads of the task's compiled kernels (numba) and of its Parquet
+        decoding (pyarrow): the cores of the worker's share, as a single run on
+        them would use. None leaves the libraries' defaults, which in a Dask
+        worker are all cores for numba but one for pyarrow (Dask sets
+        ``OMP_NUM_THREADS=1`` in its workers, and pyarrow sizes its pool by it).
     out_of_core : bool or None
         As :func:`gyrolab.characterize.characterize_path` (None: chosen by the memory budget).
     memory_limit : float, optional
@@ -337,7 +341,7 @@ class LogTask:
     plot: bool
     fingerprint: dict
     parameter_names: dict | None = None
-    numba_threads: int | None = None
+    threads: int | None = None
     out_of_core: bool | None = None
     memory_limit: float | None = None
 
@@ -449,8 +453,9 @@ def run_log(task):
     start = time.perf_counter()
     out = Path(task.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if task.numba_threads:
-        numba.set_num_threads(max(1, min(task.numba_threads, numba.config.NUMBA_NUM_THREADS)))
+    if task.threads:
+        numba.set_num_threads(max(1, min(task.threads, numba.config.NUMBA_NUM_THREADS)))
+        pa.set_cpu_count(task.threads)
     sha, files = None, {}
     try:
         # in memory, or out of core when the log would not fit this worker's share of memory
@@ -1236,7 +1241,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     threads = max(1, (os.cpu_count() or 1) // n_workers) if embedded else None
     tasks = [LogTask(name=n, path=os.path.abspath(p), out_dir=os.path.abspath(out / n),
                      read_options=read_options, options=options, plot=plot, fingerprint=fingerprint,
-                     parameter_names=parameter_names, numba_threads=threads, out_of_core=out_of_core,
+                     parameter_names=parameter_names, threads=threads, out_of_core=out_of_core,
                      memory_limit=memory_limit) for n, p in zip(names, paths)]
     progress = progress or FleetProgress(enabled=False)
     progress.begin(len(tasks))

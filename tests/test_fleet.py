@@ -487,6 +487,26 @@ def test_embedded_workers_see_the_environment_of_each_call(tmp_path, logs, monke
         assert [(out / p.name / "probe.txt").read_text() for p in logs[:2]] == [value, value]
 
 
+def test_embedded_workers_give_each_log_their_share_of_the_cores(tmp_path, logs):
+    # A log on a 1-worker cluster has every core, as a single run: numba's kernels and pyarrow's decoding
+    # both (Dask sets OMP_NUM_THREADS=1 in its workers, which alone would leave pyarrow on one thread);
+    # on as many workers as cores, one each.
+    def record(task):  # local: pickled by value into the worker processes
+        import numba
+        import pyarrow
+
+        result = run_log(task)
+        Path(task.out_dir, "threads.txt").write_text(f"{numba.get_num_threads()} {pyarrow.cpu_count()}")
+        return result
+
+    cores = os.cpu_count()
+    for workers in (1, cores):
+        out = tmp_path / f"w{workers}"
+        run_fleet(logs[:2], out, options=OPTS, plot=False, workers=workers, task=record)
+        share = max(1, cores // workers)
+        assert [(out / p.name / "threads.txt").read_text() for p in logs[:2]] == [f"{share} {share}"] * 2
+
+
 def _wait_for_file(path, proc, timeout):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
