@@ -27,10 +27,13 @@ printed):
    and the end (the last log's imbalance, fleet.* written, the cluster stopped).
 5. A rerun of the finished fleet (every log up to date: hashed, not
    recomputed), as a fraction of the first run.
-6. The per-log overhead of the Dask path: a few logs on a one-worker cluster
-   (its numba threads one per core, as a single run's) against the serial loop
-   over the same logs, with the cluster's start-up counted separately (goal:
-   <= 10 %).
+6. The per-log overhead of the Dask path: a few logs through
+   :func:`gyrolab.fleet.run_fleet` on a one-worker embedded cluster (its
+   libraries on every core, as a single run's), each log after the worker's
+   first timed inside the worker plus the gap to the next, against the serial
+   loop over the same logs (goal: <= 10 %); what the call costs once whatever
+   its number of logs (start-up, the first log's imports, the resume check,
+   fleet.*) is reported apart.
 7. From the fleet's measured cost per log, what 10,000 logs would take on N
    workers.
 
@@ -56,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULTS = {"logs": 64, "samples": 10**6, "workers": 2, "overhead_logs": 6, "repeat": 1}
+DEFAULTS = {"logs": 64, "samples": 10**6, "workers": 2, "overhead_logs": 8, "repeat": 1}
 SAMPLE_RATE = 100.0
 ROOT = Path(__file__).resolve().parents[1]
 #: Environment variable naming the folder where :func:`timed_run_log` records each log's times.
@@ -85,18 +88,18 @@ def _write_logs(folder, n_logs, n_samples, seed=0):
     return paths
 
 
-def _tasks(paths, out, options, numba_threads=None):
+def _tasks(paths, out, options, threads=None):
     from gyrolab.fleet import LogTask
 
     return [LogTask(name=p.name, path=str(p.resolve()), out_dir=str((out / p.name).resolve()), read_options={},
-                    options=options, plot=False, fingerprint={}, numba_threads=numba_threads) for p in paths]
+                    options=options, plot=False, fingerprint={}, threads=threads) for p in paths]
 
 
-def _serial(paths, out, options, numba_threads=None):
+def _serial(paths, out, options, threads=None):
     from gyrolab.fleet import run_log
 
     t0 = time.perf_counter()
-    for task in _tasks(paths, out, options, numba_threads):
+    for task in _tasks(paths, out, options, threads):
         if run_log(task).status != "ok":
             raise RuntimeError(f"{task.path} failed")
     return time.perf_counter() - t0
@@ -131,12 +134,12 @@ print(_serial(paths, out, {}, threads), flush=True)
 """
 
 
-def _children(groups, out, warm, env, numba_threads=None):
+def _children(groups, out, warm, env, threads=None):
     """Run each group of logs in a warmed child process, all started together; wall seconds until all are done."""
     procs = []
     for k, group in enumerate(groups):
         procs.append(subprocess.Popen(
-            [sys.executable, "-c", _CHILD, str(ROOT), str(numba_threads or 0), str(out / f"child{k}"), str(warm),
+            [sys.executable, "-c", _CHILD, str(ROOT), str(threads or 0), str(out / f"child{k}"), str(warm),
              *map(str, group)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env={**os.environ, **env}))
     try:
         for p in procs:
@@ -187,6 +190,7 @@ def _fleet(paths, out, options, workers, timeline):
         "first log starts": logs[0]["start"] - t0,
         "first extra": float(np.mean(firsts)),
         "median log": median,
+        "steady log": float(np.mean(steady)) if steady else 0.0,
         "median log CPU": float(np.median([r["cpu"] for r in logs])),
         "gaps per log": float(np.mean(gaps)) if gaps else 0.0,
         "end": min(ends),
@@ -208,12 +212,10 @@ def main(argv=()):
     parser.add_argument("--samples", type=int, default=DEFAULTS["samples"], help="samples per log (default 10^6)")
     parser.add_argument("--workers", type=int, default=DEFAULTS["workers"], help="workers of the cluster (default 2)")
     parser.add_argument("--overhead-logs", type=int, default=DEFAULTS["overhead_logs"],
-                        help="logs of the per-log overhead measurement (default 6)")
+                        help="logs of the per-log overhead measurement (default 8)")
     parser.add_argument("--repeat", type=int, default=DEFAULTS["repeat"],
                         help="runs of the speed-up sides, interleaved (default 1)")
     args = parser.parse_args(list(argv))
-
-    from distributed import Client, LocalCluster
 
     from gyrolab.fleet import run_fleet, run_log
 
@@ -241,7 +243,7 @@ def main(argv=()):
             sides["one"].append(one)
             print(f"serial loop, every library on one thread (a warmed child process): {one:7.1f} s = "
                   f"{one / n:.3f} s per log; the serial loop's threads gain {one / serial:.2f}x {_load()}", flush=True)
-            pair = _children([paths[:half], paths[half:]], tmp / f"pair{k}", paths[-1], {}, numba_threads=1)
+            pair = _children([paths[:half], paths[half:]], tmp / f"pair{k}", paths[-1], {}, threads=1)
             sides["pair"].append(pair)
             print(f"two warmed processes running run_log as the workers do (numba on one thread), half of the logs "
                   f"each, no start-up, no scheduler: {pair:7.1f} s = {serial / pair:.2f}x the serial loop; the "
@@ -274,29 +276,20 @@ def main(argv=()):
         print(f"rerun of the finished fleet ({len(again.skipped)} of {n} up to date): {rerun:.2f} s = "
               f"{100 * rerun / fleet:.1f} % of the first run")
 
-        k = max(1, min(args.overhead_logs, n))
+        k = max(2, min(args.overhead_logs, n))
         subset = paths[:k]
         serial_before = _serial(subset, tmp / "serial-k", options)
-        t0 = time.perf_counter()
-        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
-        client = Client(cluster)
-        client.run(lambda: None)
-        startup = time.perf_counter() - t0
-        try:
-            # the first task pays the worker's imports of gyrolab and numba's cache: once per worker
-            run_fleet(paths[-1:], tmp / "warm-worker", options=options, plot=False, client=client)
-            t0 = time.perf_counter()
-            run_fleet(subset, tmp / "one-worker", options=options, plot=False, client=client)
-            dask_one = time.perf_counter() - t0
-        finally:
-            client.close()
-            cluster.close()
+        total, _, parts = _fleet(subset, tmp / "one-worker", options, 1, tmp / "timeline-one")
         serial_after = _serial(subset, tmp / "serial-k2", options)
-        serial_k = 0.5 * (serial_before + serial_after)  # the serial loop before and after: drift of the load
-        print(f"per-log overhead of the Dask path ({k} logs, 1 worker vs the serial loop run before and after it): "
-              f"{dask_one / k:.2f} s vs {serial_before / k:.2f} s and {serial_after / k:.2f} s per log = "
-              f"{100 * (dask_one / serial_k - 1):+.1f} % (goal <= 10 %); cluster start-up {startup:.1f} s once")
+        serial_k = 0.5 * (serial_before + serial_after) / k  # the serial loop before and after: drift of the load
+        dask_log = parts["steady log"] + parts["gaps per log"]
+        fixed = total - k * dask_log
+        print(f"per-log cost of the Dask path ({k} logs on a 1-worker embedded cluster, its libraries on every "
+              f"core as a single run's; a log after the worker's first, plus the gap to the next): {dask_log:.3f} s "
+              f"vs the serial loop's {serial_before / k:.3f} s before and {serial_after / k:.3f} s after it = "
+              f"{100 * (dask_log / serial_k - 1):+.1f} % (goal <= 10 %); the fleet's fixed cost per call "
+              f"{fixed:.2f} s of its {total:.2f} s (cluster start-up, the worker's imports and numba's cache at "
+              f"its first log, the resume check, fleet.* written) {_load()}")
 
         per_log = fleet * args.workers / n  # worker-seconds per log, start-up amortised over the fleet
         print(f"measured cost: {per_log:.2f} worker-seconds per log of {args.samples:.0e} samples; 10,000 such logs "
