@@ -705,7 +705,16 @@ def _clock(seconds):
 
 
 def _embedded_cluster(workers):
-    """A local cluster of `workers` single-threaded worker processes on 127.0.0.1, no dashboard."""
+    """A local cluster of `workers` single-threaded worker processes on 127.0.0.1, no dashboard.
+
+    Returns (cluster, client, environ): `environ` the calling process's values
+    of the variables a Dask nanny sets in it before starting a worker
+    (``distributed.nanny.pre-spawn-environ``, ``PYTHONHASHSEED``,
+    ``__DASK_PARENT_PID``) and leaves
+    set, as they were before; :func:`_restore_environ` puts them back when the
+    fleet ends, so that what the process starts later (a notebook's
+    subprocesses, say) does not inherit ``OMP_NUM_THREADS=1``.
+    """
     # A worker that dies running a task makes the task suspicious; with no failure allowed, Dask gives
     # it up at once (KilledWorker) and _run_on retries it once, alone: "retried once". Read by the
     # scheduler when it is created, so set around the creation.
@@ -713,7 +722,16 @@ def _embedded_cluster(workers):
     # configuration, and a dask.config.set entered before that would remove them all on exit (every
     # later lookup of a distributed.* key then fails: KeyError 'distributed').
     local_cluster = distributed.LocalCluster
-    config = {"distributed.scheduler.allowed-failures": 0}
+    keys = [*dask.config.get("distributed.nanny.pre-spawn-environ"), "PYTHONHASHSEED", "__DASK_PARENT_PID"]
+    environ = {k: os.environ.get(k) for k in keys}
+    config = {
+        "distributed.scheduler.allowed-failures": 0,
+        # Not Dask's MALLOC_TRIM_THRESHOLD_: glibc reads it once, when a process starts, and set at all it
+        # also fixes the mmap threshold at 128 KiB, so that every array of a log is a fresh mapping whose
+        # pages fault in one by one. A worker holds no data between logs (nothing for the trimming to
+        # return); with it a log took 1.5-16 % longer (4.4x the minor page faults; 8 logs, 3 runs each).
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    }
     if START_METHOD in multiprocessing.get_all_start_methods():
         # Worker processes forked from a server that has imported distributed, numpy and pandas once (Dask's
         # own preload), instead of each spawned afresh and importing them itself: on 2 cores a fleet of 8
@@ -725,13 +743,26 @@ def _embedded_cluster(workers):
         # long as this process and forks with the environment it started with: the workers are given this
         # call's environment (env below), so that a TMPDIR or NUMBA_NUM_THREADS set since reaches them.
         config["distributed.worker.multiprocessing-method"] = START_METHOD
-    with dask.config.set(config):
-        # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
-        # rather than 8787, which another cluster may hold.
-        cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                silence_logs=logging.ERROR, env=dict(os.environ))
-    return cluster, distributed.Client(cluster)
+    try:
+        with dask.config.set(config):
+            # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
+            # rather than 8787, which another cluster may hold.
+            cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                    dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                    silence_logs=logging.ERROR, env=dict(os.environ))
+    except BaseException:
+        _restore_environ(environ)
+        raise
+    return cluster, distributed.Client(cluster), environ
+
+
+def _restore_environ(environ):
+    """Put the calling process's environment variables back as `environ` has them (None: unset)."""
+    for key, value in environ.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
 
 
 def _run_on(client, tasks, on_result, task_function):
@@ -1247,7 +1278,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     progress.begin(len(tasks))
     results = {}
     todo = []
-    cluster = own = None
+    cluster = own = environ = None
     # The embedded cluster starts (worker processes spawned, their imports: a second or so) in the background as
     # soon as one log is known to need running, while the resume checks of the others go on.
     background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gyrolab-cluster")
@@ -1279,7 +1310,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
                     results.update(_run_on(client, todo, progress.update, task))
                 else:
                     if embedded:
-                        cluster, own = starting.result()
+                        cluster, own, environ = starting.result()
                         own.wait_for_workers(len(cluster.workers), timeout=60)  # every worker running first
                     else:
                         own = distributed.Client(scheduler)
@@ -1287,7 +1318,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         except BaseException:
             if starting is not None and cluster is None:
                 try:
-                    cluster, own = starting.result()  # started meanwhile: stopped here
+                    cluster, own, environ = starting.result()  # started meanwhile: stopped here
                 except Exception:
                     pass
             _close(own, cluster)
@@ -1309,6 +1340,8 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
             closing.result()
     finally:
         background.shutdown(wait=True)  # also on an error: no cluster outlives the call
+        if environ is not None:
+            _restore_environ(environ)  # after the cluster: a worker restarted after a death sets them again
     return replace(result, written=written, seconds=time.perf_counter() - start)
 
 
