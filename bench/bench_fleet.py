@@ -33,7 +33,8 @@ printed):
    first timed inside the worker plus the gap to the next, against the serial
    loop over the same logs (goal: <= 10 %); what the call costs once whatever
    its number of logs (start-up, the first log's imports, the resume check,
-   fleet.*) is reported apart.
+   fleet.*) is reported apart. Measured in every repetition, right after the
+   fleet.
 7. From the fleet's measured cost per log, what 10,000 logs would take on N
    workers.
 
@@ -50,6 +51,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -106,12 +108,13 @@ def _serial(paths, out, options, threads=None):
 
 
 def timed_run_log(task):
-    """:func:`gyrolab.fleet.run_log`, recording the log's start and end (wall clock) and its process's CPU time."""
+    """:func:`gyrolab.fleet.run_log`, recording the log's start and end (wall clock), its process's CPU time and minor page faults."""
     from gyrolab.fleet import run_log
 
-    cpu, start = time.process_time(), time.time()
+    faults, cpu, start = resource.getrusage(resource.RUSAGE_SELF).ru_minflt, time.process_time(), time.time()
     result = run_log(task)
-    record = {"pid": os.getpid(), "start": start, "end": time.time(), "cpu": time.process_time() - cpu}
+    record = {"pid": os.getpid(), "start": start, "end": time.time(), "cpu": time.process_time() - cpu,
+              "faults": resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults}
     with open(Path(os.environ[TIMELINE]) / f"{os.getpid()}.jsonl", "a", encoding="utf-8") as f:
         f.write(json.dumps(record) + "\n")
     return result
@@ -200,6 +203,24 @@ def _fleet(paths, out, options, workers, timeline):
     return t1 - t0, result, parts
 
 
+def _overhead(paths, tmp, options):
+    """The per-log overhead of the Dask path: (its per-log cost / the serial loop's - 1, the call's fixed cost [s])."""
+    k = len(paths)
+    serial_before = _serial(paths, tmp / "serial-k", options)
+    total, _, parts = _fleet(paths, tmp / "one-worker", options, 1, tmp / "timeline-one")
+    serial_after = _serial(paths, tmp / "serial-k2", options)
+    serial_k = 0.5 * (serial_before + serial_after) / k  # the serial loop before and after: drift of the load
+    dask_log = parts["steady log"] + parts["gaps per log"]
+    fixed = total - k * dask_log
+    print(f"  per-log cost of the Dask path ({k} logs on a 1-worker embedded cluster, its libraries on every "
+          f"core as a single run's; a log after the worker's first, plus the gap to the next): {dask_log:.3f} s "
+          f"vs the serial loop's {serial_before / k:.3f} s before and {serial_after / k:.3f} s after it = "
+          f"{100 * (dask_log / serial_k - 1):+.1f} % (goal <= 10 %); the fleet's fixed cost per call "
+          f"{fixed:.2f} s of its {total:.2f} s (cluster start-up, the worker's imports and numba's cache at "
+          f"its first log, the resume check, fleet.* written) {_load()}", flush=True)
+    return dask_log / serial_k - 1, fixed
+
+
 def _stats(values):
     values = sorted(values)
     return f"min {values[0]:.2f}x, median {values[len(values) // 2]:.2f}x" if len(values) > 1 else f"{values[0]:.2f}x"
@@ -232,7 +253,7 @@ def main(argv=()):
         print(f"wrote {n} logs ({size / 1e9:.2f} GB) in {time.perf_counter() - t0:.1f} s")
         run_log(_tasks(paths[:1], tmp / "warm", options)[0])  # numba's cache, imports: not part of either side
 
-        sides = {"serial": [], "one": [], "pair": [], "fleet": []}
+        sides = {"serial": [], "one": [], "pair": [], "fleet": [], "overhead": []}
         half = (n + 1) // 2
         for k in range(args.repeat):
             serial = _serial(paths, tmp / f"serial{k}", options)
@@ -261,6 +282,8 @@ def main(argv=()):
                   f"{parts['median log CPU']:.3f} s CPU), gaps between a worker's logs "
                   f"{1000 * parts['gaps per log']:.0f} ms per log, the end {parts['end']:.2f} s after the last log "
                   f"(fleet.* written, cluster stopped) plus {parts['imbalance']:.2f} s of the other worker idle before it", flush=True)
+            sides["overhead"].append(_overhead(paths[:max(2, min(args.overhead_logs, n))], tmp / f"overhead{k}",
+                                               options))
 
         serial, fleet, one, pair = (float(np.median(sides[k])) for k in ("serial", "fleet", "one", "pair"))
         if args.repeat > 1:
@@ -268,6 +291,11 @@ def main(argv=()):
             amdahl = [2 * a / b for a, b in zip(sides["serial"], sides["one"])]
             print(f"over {args.repeat} runs: fleet speed-up {_stats(ratios['fleet'])}; two plain processes "
                   f"{_stats(ratios['pair'])}; the Amdahl bound {_stats(amdahl)}")
+        overheads = sorted(100 * o for o, _ in sides["overhead"])
+        fixed = float(np.median([f for _, f in sides["overhead"]]))
+        print(f"per-log overhead of the Dask path over {args.repeat} run(s): "
+              + ", ".join(f"{o:+.1f} %" for o in overheads)
+              + f"; median {overheads[len(overheads) // 2]:+.1f} % (goal <= 10 %); fixed cost per call {fixed:.2f} s")
 
         t0 = time.perf_counter()
         again = run_fleet(paths, tmp / f"fleet{args.repeat - 1}", options=options, plot=False, workers=args.workers,
@@ -275,21 +303,6 @@ def main(argv=()):
         rerun = time.perf_counter() - t0
         print(f"rerun of the finished fleet ({len(again.skipped)} of {n} up to date): {rerun:.2f} s = "
               f"{100 * rerun / fleet:.1f} % of the first run")
-
-        k = max(2, min(args.overhead_logs, n))
-        subset = paths[:k]
-        serial_before = _serial(subset, tmp / "serial-k", options)
-        total, _, parts = _fleet(subset, tmp / "one-worker", options, 1, tmp / "timeline-one")
-        serial_after = _serial(subset, tmp / "serial-k2", options)
-        serial_k = 0.5 * (serial_before + serial_after) / k  # the serial loop before and after: drift of the load
-        dask_log = parts["steady log"] + parts["gaps per log"]
-        fixed = total - k * dask_log
-        print(f"per-log cost of the Dask path ({k} logs on a 1-worker embedded cluster, its libraries on every "
-              f"core as a single run's; a log after the worker's first, plus the gap to the next): {dask_log:.3f} s "
-              f"vs the serial loop's {serial_before / k:.3f} s before and {serial_after / k:.3f} s after it = "
-              f"{100 * (dask_log / serial_k - 1):+.1f} % (goal <= 10 %); the fleet's fixed cost per call "
-              f"{fixed:.2f} s of its {total:.2f} s (cluster start-up, the worker's imports and numba's cache at "
-              f"its first log, the resume check, fleet.* written) {_load()}")
 
         per_log = fleet * args.workers / n  # worker-seconds per log, start-up amortised over the fleet
         print(f"measured cost: {per_log:.2f} worker-seconds per log of {args.samples:.0e} samples; 10,000 such logs "

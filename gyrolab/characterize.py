@@ -41,6 +41,7 @@ from .errors import GyrolabError, InputError
 from .io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
 from .io.chunks import CHUNK_SAMPLES, ROS_FORMATS, estimated_samples
 from ._lazy import lazy_import
+from ._memory import available_memory
 from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff
 from .outputs import OutputFolder, check_output_folder
 from .streaming import AllanSpool, TimingAccumulator, streaming_moments, streaming_outliers
@@ -1192,39 +1193,6 @@ BASE_BYTES = 300 << 20
 #: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
 #: 2^18 samples keep them near 25 MiB; 2^20 took 100 MiB). [samples]
 READ_BACK_SAMPLES = 1 << 18
-
-
-def available_memory():
-    """Memory this process may still use: MemAvailable of /proc/meminfo, within a cgroup's limit. [bytes]
-
-    Falls back on the physical memory (``os.sysconf``) where /proc is not there.
-    """
-    avail = None
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    avail = int(line.split()[1]) * 1024
-                    break
-    except (OSError, ValueError):
-        pass
-    if avail is None:
-        try:
-            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        except (ValueError, OSError, AttributeError):
-            avail = 1 << 33
-    for limit_file, usage_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
-                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
-        try:
-            limit = Path(limit_file).read_text().strip()
-            used = int(Path(usage_file).read_text().strip())
-        except (OSError, ValueError):
-            continue
-        if limit.isdigit() and int(limit) < 1 << 60:
-            avail = min(avail, max(int(limit) - used, 0))
-        break
-    return avail
 
 
 def memory_plan(path, *, out_of_core=None, memory_limit=None):

@@ -37,6 +37,7 @@ from pathlib import Path
 
 from . import __version__
 from ._lazy import lazy_import
+from ._memory import physical_memory
 from ._validate import positive
 from .errors import GyrolabError
 from .outputs import committed_folders, deferred_signals
@@ -662,11 +663,7 @@ _SIMULATE_BYTES_PER_SAMPLE = 256
 
 def _max_simulated_samples():
     """How many samples `gyrolab simulate` can hold in this machine's physical memory."""
-    try:
-        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        memory = 1 << 34
-    return max(2, memory // _SIMULATE_BYTES_PER_SAMPLE)
+    return max(2, physical_memory() // _SIMULATE_BYTES_PER_SAMPLE)
 
 
 def _write_table(out, suffix, table):

@@ -731,6 +731,10 @@ def _embedded_cluster(workers):
         # pages fault in one by one. A worker holds no data between logs (nothing for the trimming to
         # return); with it a log took 1.5-16 % longer (4.4x the minor page faults; 8 logs, 3 runs each).
         "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+        # Nor its statistical profiler: it samples a worker's task thread every 10 ms for the dashboard,
+        # which the embedded cluster does not have; on the GMM fit (Python-heavy) it cost about 5 %
+        # (0.041 vs 0.039 s per fit, two workers each way).
+        "distributed.worker.profile.enabled": False,
     }
     if START_METHOD in multiprocessing.get_all_start_methods():
         # Worker processes forked from a server that has imported distributed, numpy and pandas once (Dask's

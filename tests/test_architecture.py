@@ -41,7 +41,7 @@ LAYERS = (
         # the package's front door is ground floor: it imports ``errors`` and loads every
         # other name lazily, by name, so ``import gyrolab.errors`` never loads the floors above
         "__init__",
-        "errors", "_validate", "_lazy", "paths", "units", "_kernels",
+        "errors", "_validate", "_lazy", "_memory", "paths", "units", "_kernels",
         "_jit",  # numba kernels compiled only for records that repay it
         "model", "kalman", "allan", "simulate", "timing",
         "gmm", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit

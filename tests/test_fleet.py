@@ -490,10 +490,14 @@ def test_embedded_workers_see_the_environment_of_each_call(tmp_path, logs, monke
 def test_the_embedded_cluster_leaves_the_calling_process_environment_as_it_was(tmp_path, logs, monkeypatch):
     # Dask's nannies set OMP_NUM_THREADS=1 (and more) in the calling process before starting a worker, and
     # leave them: a notebook's later subprocesses would inherit them. And the workers do not get Dask's
-    # MALLOC_TRIM_THRESHOLD_ (it fixes glibc's mmap threshold: every array's pages fault in afresh).
+    # MALLOC_TRIM_THRESHOLD_ (it fixes glibc's mmap threshold: every array's pages fault in afresh), nor
+    # its profiler (it samples the task's thread for a dashboard the embedded cluster does not have).
     def record(task):  # local: pickled by value into the worker processes
         result = run_log(task)
-        Path(task.out_dir, "malloc.txt").write_text(os.environ.get("MALLOC_TRIM_THRESHOLD_", "unset"))
+        import dask
+
+        profiled = dask.config.get("distributed.worker.profile.enabled")
+        Path(task.out_dir, "malloc.txt").write_text(os.environ.get("MALLOC_TRIM_THRESHOLD_", "unset") + f" {profiled}")
         return result
 
     for key in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MALLOC_TRIM_THRESHOLD_"):
@@ -502,7 +506,7 @@ def test_the_embedded_cluster_leaves_the_calling_process_environment_as_it_was(t
     before = dict(os.environ)
     run_fleet(logs[:2], tmp_path / "out", options=OPTS, plot=False, workers=2, task=record)
     assert dict(os.environ) == before
-    assert [(tmp_path / "out" / p.name / "malloc.txt").read_text() for p in logs[:2]] == ["unset", "unset"]
+    assert [(tmp_path / "out" / p.name / "malloc.txt").read_text() for p in logs[:2]] == ["unset False"] * 2
 
 
 def test_embedded_workers_give_each_log_their_share_of_the_cores(tmp_path, logs):
