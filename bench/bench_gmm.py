@@ -5,7 +5,8 @@ each axis: the octave overlapping Allan variances (:func:`gyrolab.gmm.octave_ava
 ``fit_noise_terms((tau, avar), method="gmm")`` (every candidate, the iterated exact covariance, the
 upper limits); the reference is allantools' ``oadev`` alone (the Allan deviation only, no fit) on the
 same octave taus. Issue 9's target is <= 2 s for the three axes on the project machine. Prints
-absolute times (best of REPEATS, the first call after a warm-up so that numba's cache is loaded),
+absolute times (best of REPEATS, the first call after a warm-up so that numba's cache is loaded, each
+with the covariance's caches emptied so that it costs what a single run does),
 their ratio and os.cpu_count().
 """
 
@@ -42,6 +43,14 @@ def _identify(axes):
     return fits
 
 
+def _cold():
+    """Empty the covariance's caches of quadrature nodes and unit contrasts: each repeat costs what a single run does."""
+    from gyrolab import noise_models
+
+    noise_models._NODE_CACHE.clear()
+    noise_models._CONTRAST_CACHE.clear()
+
+
 def main():
     import allantools
 
@@ -52,6 +61,7 @@ def main():
     _identify(small)  # warm-up: numba cache, imports
     best = float("inf")
     for _ in range(REPEATS):
+        _cold()
         t0 = time.perf_counter()
         fits = _identify(axes)
         best = min(best, time.perf_counter() - t0)

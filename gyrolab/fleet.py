@@ -749,6 +749,8 @@ def _embedded_cluster(workers):
         config["distributed.worker.multiprocessing-method"] = START_METHOD
     try:
         with dask.config.set(config):
+            if START_METHOD in multiprocessing.get_all_start_methods():
+                _start_forkserver()
             # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
             # rather than 8787, which another cluster may hold.
             cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -758,6 +760,34 @@ def _embedded_cluster(workers):
         _restore_environ(environ)
         raise
     return cluster, distributed.Client(cluster), environ
+
+
+#: Imported once by the fork server besides Dask's own preload, instead of by every worker at its first log:
+#: the third-party modules a log needs (gyrolab itself is not preloaded: a session that edits it gets its
+#: edits). Measured on 2 cores, 16 logs, 3 fresh processes each way: a fresh worker's first log 0.21-0.28 s
+#: longer than the others instead of 0.46-0.64 s, the fleet 3.2-3.4 s instead of 3.5-3.9 s.
+FORKSERVER_PRELOAD = ("numba", "scipy.special", "scipy.optimize", "pyarrow.parquet", "yaml")
+
+
+def _start_forkserver():
+    """Start the fork server the embedded cluster's workers come from, now, with its preload.
+
+    Called with the cluster's configuration set and before the cluster is
+    created, so that the server imports its modules while the scheduler starts.
+    Its environment is the one the first worker's nanny would have given it
+    (Dask's ``pre-spawn-environ``: one BLAS thread, read when numpy loads); a
+    server already running (an earlier fleet of this process) is kept.
+    """
+    from multiprocessing import forkserver
+
+    from distributed.versions import optional_packages, required_packages  # Dask's own preload
+
+    for key, value in dask.config.get("distributed.nanny.pre-spawn-environ").items():
+        if value is not None:
+            os.environ.setdefault(key, str(value))  # as the nanny does next, and _restore_environ undoes
+    context = distributed.utils.get_mp_context()  # Dask's context; sets Dask's preload list, once
+    context.set_forkserver_preload([*required_packages, *optional_packages, *FORKSERVER_PRELOAD])
+    forkserver.ensure_running()
 
 
 def _restore_environ(environ):
@@ -1309,6 +1339,9 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
                             results[t.name] = r
                             progress.update(r)
             progress.draw()
+            # largest first: the logs that finish last are then short ones, not a long log started when the
+            # other workers were about to run out of work (its wait would be the fleet's)
+            todo.sort(key=_log_bytes, reverse=True)
             if todo:
                 if client is not None:
                     results.update(_run_on(client, todo, progress.update, task))
@@ -1347,6 +1380,17 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         if environ is not None:
             _restore_environ(environ)  # after the cluster: a worker restarted after a death sets them again
     return replace(result, written=written, seconds=time.perf_counter() - start)
+
+
+def _log_bytes(task):
+    """Bytes of a log on disk (a bag folder's files summed), 0 if unreadable: the order in which logs are run."""
+    path = Path(task.path)
+    try:
+        if path.is_dir():
+            return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+        return path.stat().st_size
+    except OSError:
+        return 0
 
 
 def _memory_choice(out_of_core, memory_limit):

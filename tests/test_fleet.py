@@ -434,14 +434,16 @@ def test_run_log_goes_out_of_core_when_the_log_exceeds_its_budget(tmp_path, logs
 
 
 def test_embedded_cluster_survives_a_worker_that_dies(tmp_path, logs):
-    die = _write_log(tmp_path / "logs" / "die.csv", SEED + 7)
+    die = _write_log(tmp_path / "logs" / "die.csv", SEED + 7, sigma=0.005)  # more leading zeros: the largest
+    assert die.stat().st_size > max(p.stat().st_size for p in logs)
 
     def killer(task):  # local: pickled by value into the worker processes
         if task.name == "die.csv":
             os._exit(13)
         return run_log(task)
 
-    # die.csv first: its two deaths overlap with the other logs' runs instead of following them
+    # die.csv first (the fleet runs the largest logs first): its two deaths overlap with the other logs' runs
+    # instead of following them
     result = run_fleet([die, *logs], tmp_path / "out", options=OPTS, plot=False, workers=2, task=killer)
     status = {r.name: r.status for r in result.results}
     assert status == {"unit0.csv": "ok", "unit1.csv": "ok", "unit2.csv": "ok", "die.csv": "error"}, [
