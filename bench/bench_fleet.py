@@ -27,14 +27,14 @@ printed):
    and the end (the last log's imbalance, fleet.* written, the cluster stopped).
 5. A rerun of the finished fleet (every log up to date: hashed, not
    recomputed), as a fraction of the first run.
-6. The per-log overhead of the Dask path: a few logs through
+6. The per-log overhead of the Dask path: 16 logs through
    :func:`gyrolab.fleet.run_fleet` on a one-worker embedded cluster (its
-   libraries on every core, as a single run's), each log after the worker's
-   first timed inside the worker plus the gap to the next, against the serial
-   loop over the same logs (goal: <= 10 %); what the call costs once whatever
-   its number of logs (start-up, the first log's imports, the resume check,
-   fleet.*) is reported apart. Measured in every repetition, right after the
-   fleet.
+   libraries on every core, as a single run's), the marginal cost of a log in
+   the worker (its second half of logs, with the gaps between them, timed in
+   the worker), against the serial loop over the same logs (goal: <= 10 %);
+   what the call costs once whatever its number of logs (start-up, the
+   worker's first logs, the resume check, fleet.*) is reported apart. Measured
+   in every repetition, right after the fleet.
 7. From the fleet's measured cost per log, what 10,000 logs would take on N
    workers.
 
@@ -61,7 +61,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULTS = {"logs": 64, "samples": 10**6, "workers": 2, "overhead_logs": 8, "repeat": 1}
+DEFAULTS = {"logs": 64, "samples": 10**6, "workers": 2, "overhead_logs": 16, "repeat": 1}
 SAMPLE_RATE = 100.0
 ROOT = Path(__file__).resolve().parents[1]
 #: Environment variable naming the folder where :func:`timed_run_log` records each log's times.
@@ -199,25 +199,34 @@ def _fleet(paths, out, options, workers, timeline):
         "end": min(ends),
         "imbalance": max(ends) - min(ends),
         "busy": sum(r["end"] - r["start"] for r in logs) / max(1, len(by_worker)),
+        "records": logs,
     }
     return t1 - t0, result, parts
 
 
 def _overhead(paths, tmp, options):
-    """The per-log overhead of the Dask path: (its per-log cost / the serial loop's - 1, the call's fixed cost [s])."""
+    """The per-log overhead of the Dask path: (its per-log cost / the serial loop's - 1, the call's fixed cost [s]).
+
+    The per-log cost is the marginal one, that of a long fleet: the time from the end of the worker's
+    log k/2 to the end of its last, over the k/2 logs in between (the logs and the gaps between them).
+    A fresh worker's first logs take longer (its imports, numba's cache, its heap and caches filling:
+    about the first five, here); that is a cost per call, not per log, and it is in the fixed cost.
+    """
     k = len(paths)
     serial_before = _serial(paths, tmp / "serial-k", options)
     total, _, parts = _fleet(paths, tmp / "one-worker", options, 1, tmp / "timeline-one")
     serial_after = _serial(paths, tmp / "serial-k2", options)
     serial_k = 0.5 * (serial_before + serial_after) / k  # the serial loop before and after: drift of the load
-    dask_log = parts["steady log"] + parts["gaps per log"]
+    ends = [r["end"] for r in parts["records"]]
+    h = k // 2
+    dask_log = (ends[-1] - ends[h - 1]) / (k - h)
     fixed = total - k * dask_log
     print(f"  per-log cost of the Dask path ({k} logs on a 1-worker embedded cluster, its libraries on every "
-          f"core as a single run's; a log after the worker's first, plus the gap to the next): {dask_log:.3f} s "
+          f"core as a single run's; logs {h + 1}-{k} of the worker, with the gaps between them): {dask_log:.3f} s "
           f"vs the serial loop's {serial_before / k:.3f} s before and {serial_after / k:.3f} s after it = "
           f"{100 * (dask_log / serial_k - 1):+.1f} % (goal <= 10 %); the fleet's fixed cost per call "
-          f"{fixed:.2f} s of its {total:.2f} s (cluster start-up, the worker's imports and numba's cache at "
-          f"its first log, the resume check, fleet.* written) {_load()}", flush=True)
+          f"{fixed:.2f} s of its {total:.2f} s (cluster start-up, the worker's first logs: imports, numba's "
+          f"cache, its caches filling; the resume check, fleet.* written) {_load()}", flush=True)
     return dask_log / serial_k - 1, fixed
 
 
@@ -233,7 +242,7 @@ def main(argv=()):
     parser.add_argument("--samples", type=int, default=DEFAULTS["samples"], help="samples per log (default 10^6)")
     parser.add_argument("--workers", type=int, default=DEFAULTS["workers"], help="workers of the cluster (default 2)")
     parser.add_argument("--overhead-logs", type=int, default=DEFAULTS["overhead_logs"],
-                        help="logs of the per-log overhead measurement (default 8)")
+                        help="logs of the per-log overhead measurement (default 16)")
     parser.add_argument("--repeat", type=int, default=DEFAULTS["repeat"],
                         help="runs of the speed-up sides, interleaved (default 1)")
     args = parser.parse_args(list(argv))
@@ -282,7 +291,7 @@ def main(argv=()):
                   f"{parts['median log CPU']:.3f} s CPU), gaps between a worker's logs "
                   f"{1000 * parts['gaps per log']:.0f} ms per log, the end {parts['end']:.2f} s after the last log "
                   f"(fleet.* written, cluster stopped) plus {parts['imbalance']:.2f} s of the other worker idle before it", flush=True)
-            sides["overhead"].append(_overhead(paths[:max(2, min(args.overhead_logs, n))], tmp / f"overhead{k}",
+            sides["overhead"].append(_overhead(paths[:max(4, min(args.overhead_logs, n))], tmp / f"overhead{k}",
                                                options))
 
         serial, fleet, one, pair = (float(np.median(sides[k])) for k in ("serial", "fleet", "one", "pair"))
