@@ -707,12 +707,11 @@ def _clock(seconds):
 def _embedded_cluster(workers):
     """A local cluster of `workers` single-threaded worker processes on 127.0.0.1, no dashboard.
 
-    Returns (cluster, client, environ): `environ` the calling process's values
-    of the variables a Dask nanny sets in it before starting a worker
-    (``distributed.nanny.pre-spawn-environ``, ``PYTHONHASHSEED``,
-    ``__DASK_PARENT_PID``) and leaves
-    set, as they were before; :func:`_restore_environ` puts them back when the
-    fleet ends, so that what the process starts later (a notebook's
+    Returns (cluster, client, environ). A Dask nanny sets variables in the
+    calling process before it starts a worker (``distributed.nanny.pre-spawn-environ``,
+    ``PYTHONHASHSEED``, ``__DASK_PARENT_PID``) and leaves them set; `environ`
+    holds their values from before, and :func:`_restore_environ` puts them back
+    when the fleet ends, so that what the process starts later (a notebook's
     subprocesses, say) does not inherit ``OMP_NUM_THREADS=1``.
     """
     # A worker that dies running a task makes the task suspicious; with no failure allowed, Dask gives
@@ -738,7 +737,8 @@ def _embedded_cluster(workers):
     }
     if START_METHOD in multiprocessing.get_all_start_methods():
         # Worker processes forked from a server that has imported distributed, numpy and pandas once (Dask's
-        # own preload), instead of each spawned afresh and importing them itself: on 2 cores a fleet of 8
+        # own preload; gyrolab adds FORKSERVER_PRELOAD), instead of each spawned afresh and importing them
+        # itself: on 2 cores a fleet of 8
         # logs took 4.1-4.2 s instead of 4.7-5.7 s (4 runs each, interleaved, other jobs loading the machine;
         # its first log started 1.19-1.27 s after the call instead of 1.28-1.53 s). Nothing of gyrolab is
         # preloaded (a worker imports it, so a session that edits gyrolab gets its edits), and nothing runs
@@ -764,8 +764,8 @@ def _embedded_cluster(workers):
 
 #: Imported once by the fork server besides Dask's own preload, instead of by every worker at its first log:
 #: the third-party modules a log needs (gyrolab itself is not preloaded: a session that edits it gets its
-#: edits). Measured on 2 cores, 16 logs, 3 fresh processes each way: a fresh worker's first log 0.21-0.28 s
-#: longer than the others instead of 0.46-0.64 s, the fleet 3.2-3.4 s instead of 3.5-3.9 s.
+#: edits). Measured on 2 cores, a fleet of 16 logs in 3 fresh processes each way: a fresh worker's first
+#: log 0.28-0.31 s longer than the others instead of 0.46-0.64 s, the fleet 3.25-3.64 s instead of 3.50-3.88 s.
 FORKSERVER_PRELOAD = ("numba", "scipy.special", "scipy.optimize", "pyarrow.parquet", "yaml")
 
 
