@@ -790,6 +790,22 @@ def _start_forkserver():
     forkserver.ensure_running()
 
 
+def _check_main_importable():
+    """Refuse, in one line, an embedded cluster that could not start: a main script its workers cannot re-read.
+
+    Python starts a worker process (spawned, or forked from the fork server) by
+    re-importing the main script from its path; a script read from stdin
+    (``python - < script.py``) has the path ``<stdin>``, and every worker would
+    fail to start with a traceback of Dask's ("Nanny failed to start").
+    """
+    main_path = getattr(sys.modules.get("__main__"), "__file__", None)
+    if main_path and not os.path.exists(main_path):
+        raise GyrolabError(
+            f"the embedded Dask cluster cannot start from a main script at {main_path!r}: its worker processes "
+            "re-import the main script from its path; run the script from a file (python script.py), a notebook "
+            "or the gyrolab command, or give an existing cluster (client= or scheduler=)")
+
+
 def _restore_environ(environ):
     """Put the calling process's environment variables back as `environ` has them (None: unset)."""
     for key, value in environ.items():
@@ -1285,6 +1301,8 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         raise OptionError("workers", f"{{@workers}} must be a whole number >= 1, got {workers!r}")
     if scheduler is not None and client is not None:
         raise OptionError("scheduler", "give {@scheduler} or a client, not both")
+    if client is None and scheduler is None:
+        _check_main_importable()
     paths = find_logs(logs, exclude=out)
     for p in paths:
         if out.resolve() == p.resolve() or (p.is_dir() and _inside(out, p)):

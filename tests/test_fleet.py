@@ -451,6 +451,16 @@ def test_embedded_cluster_survives_a_worker_that_dies(tmp_path, logs):
     assert "worker died" in result.results[0].message
 
 
+def test_a_script_read_from_stdin_is_told_why_the_embedded_cluster_cannot_start(tmp_path, logs):
+    # Workers re-import the main script from its path, and '<stdin>' is none: every worker failed to start
+    # and Dask said only "Nanny failed to start". Refused first, in one line that says what to do.
+    script = f"from gyrolab.fleet import run_fleet\nrun_fleet([{str(logs[0])!r}], {str(tmp_path / 'out')!r}, plot=False)\n"
+    done = subprocess.run([sys.executable, "-"], input=script, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1
+    assert "cannot start from a main script at '<stdin>'" in done.stderr and "Nanny" not in done.stderr, done.stderr
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
 def test_the_command_line_fleet_runs_in_a_fresh_interpreter(tmp_path, logs):
     # As a user runs it: a new process in which nothing has imported distributed yet. Its import registers
     # its configuration defaults; entered before that, the cluster's dask.config.set removed them on exit and
