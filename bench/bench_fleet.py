@@ -193,8 +193,8 @@ def _fleet(paths, out, options, workers, timeline):
         "first log starts": logs[0]["start"] - t0,
         "first extra": float(np.mean(firsts)),
         "median log": median,
-        "steady log": float(np.mean(steady)) if steady else 0.0,
         "median log CPU": float(np.median([r["cpu"] for r in logs])),
+        "median log faults": float(np.median([r["faults"] for r in logs])),
         "gaps per log": float(np.mean(gaps)) if gaps else 0.0,
         "end": min(ends),
         "imbalance": max(ends) - min(ends),
@@ -288,7 +288,8 @@ def main(argv=()):
                   f"{parts['first log starts']:.2f} s (cluster start-up), the first log's extra in a fresh worker "
                   f"{parts['first extra']:.2f} s (imports, numba's cache), each worker busy "
                   f"{parts['busy']:.1f} s (median log {parts['median log']:.3f} s wall, "
-                  f"{parts['median log CPU']:.3f} s CPU), gaps between a worker's logs "
+                  f"{parts['median log CPU']:.3f} s CPU, {parts['median log faults']:.0f} minor page faults), "
+                  f"gaps between a worker's logs "
                   f"{1000 * parts['gaps per log']:.0f} ms per log, the end {parts['end']:.2f} s after the last log "
                   f"(fleet.* written, cluster stopped) plus {parts['imbalance']:.2f} s of the other worker idle before it", flush=True)
             sides["overhead"].append(_overhead(paths[:max(4, min(args.overhead_logs, n))], tmp / f"overhead{k}",

@@ -34,12 +34,13 @@ def _e3(z):
 
 
 @njit(cache=True)
-def _contrast(code, a, x, ta, tb, dt, tc, pref, c1, phi):
-    """sum_pq alpha_p alpha_q G(x + q tb - p ta) for one component, without catastrophic cancellation.
+def _contrast(code, x, ta, tb, dt, tc, pref, c1, phi):
+    """sum_pq alpha_p alpha_q G(x + q tb - p ta) for one component of unit coefficient (GM / LP: `pref`
+    is the unit coefficient's), without catastrophic cancellation.
 
     Outside the overlap of the two filters (x <= -2 tb or x >= 2 ta) the finite-memory kinds give 0
     exactly, GM / LP give their exponential tail in closed form, and the flicker's h^2 ln|h| its
-    asymptotic ``-2 a ta^2 tb^2 / (2 pi x_c^2)`` beyond 64 spans (x_c = x + tb - ta; the next
+    asymptotic ``-2 ta^2 tb^2 / (2 pi x_c^2)`` beyond 64 spans (x_c = x + tb - ta; the next
     term is (span / x_c)^2 ~ 2e-4 smaller there).
     Inside, the nine terms are summed with the polynomial parts that contrasts annihilate removed
     in whichever form keeps the summands small.
@@ -49,7 +50,7 @@ def _contrast(code, a, x, ta, tb, dt, tc, pref, c1, phi):
     if code == 2:  # flicker
         xc = x + tb - ta
         if abs(xc) > 64.0 * span:
-            return -a * _INV_2PI * 2.0 * ta * ta * tb * tb / (xc * xc)  # f''''(x_c) / 4! * sum alpha alpha delta^4
+            return -_INV_2PI * 2.0 * ta * ta * tb * tb / (xc * xc)  # f''''(x_c) / 4! * sum alpha alpha delta^4
         scale = max(abs(xc), span)
         acc = 0.0
         for p in range(3):
@@ -59,7 +60,7 @@ def _contrast(code, a, x, ta, tb, dt, tc, pref, c1, phi):
                 h = abs(x + r * tb - p * ta)
                 if h > 0.0:
                     acc += ap * ar * h * h * math.log(h / scale)
-        return a * _INV_2PI * acc
+        return _INV_2PI * acc
     if code == 4 or code == 5:  # Gauss-Markov / low-passed white: pref * (|h|/dt c1 + 2 phi E(|h|/tc))
         if not inside:
             d = (x - 2.0 * ta) if x >= 2.0 * ta else (-x - 2.0 * tb)
@@ -89,11 +90,11 @@ def _contrast(code, a, x, ta, tb, dt, tc, pref, c1, phi):
             ar = 1.0 if r != 1 else -2.0
             h = abs(x + r * tb - p * ta)
             if code == 1:
-                acc += ap * ar * (-0.5 * a * h)
+                acc += ap * ar * (-0.5 * h)
             elif code == 3:
-                acc += ap * ar * (a * h * h * h / 12.0)
+                acc += ap * ar * (h * h * h / 12.0)
             elif h < 0.5 * dt:  # Q
-                acc += ap * ar * a
+                acc += ap * ar
     return acc
 
 
@@ -111,7 +112,7 @@ def unit_contrasts(k, offsets, tau_a, tau_b, dt, code, tc, pref, c1, phi):
         tb = tau_b[q]
         norm = 1.0 / (2.0 * ta * tb)
         for i in range(offsets[q], offsets[q + 1]):
-            out[i] = _contrast(code, 1.0, k[i] * dt, ta, tb, dt, tc, pref, c1, phi) * norm
+            out[i] = _contrast(code, k[i] * dt, ta, tb, dt, tc, pref, c1, phi) * norm
     return out
 
 

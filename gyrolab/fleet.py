@@ -735,21 +735,21 @@ def _embedded_cluster(workers):
         # (0.041 vs 0.039 s per fit, two workers each way).
         "distributed.worker.profile.enabled": False,
     }
-    if START_METHOD in multiprocessing.get_all_start_methods():
+    fork_server = START_METHOD in multiprocessing.get_all_start_methods()
+    if fork_server:
         # Worker processes forked from a server that has imported distributed, numpy and pandas once (Dask's
         # own preload; gyrolab adds FORKSERVER_PRELOAD), instead of each spawned afresh and importing them
-        # itself: on 2 cores a fleet of 8
-        # logs took 4.1-4.2 s instead of 4.7-5.7 s (4 runs each, interleaved, other jobs loading the machine;
-        # its first log started 1.19-1.27 s after the call instead of 1.28-1.53 s). Nothing of gyrolab is
-        # preloaded (a worker imports it, so a session that edits gyrolab gets its edits), and nothing runs
-        # numba there (OpenMP's threads do not survive a fork: a forked child of a process that ran a parallel
-        # kernel is terminated). A worker restarted after a death is spawned as before. The server lives as
+        # itself: on 2 cores a fleet of 8 logs took 4.1-4.2 s instead of 4.7-5.7 s (4 runs each, interleaved,
+        # other jobs loading the machine; its first log started 1.19-1.27 s after the call instead of
+        # 1.28-1.53 s). Nothing of gyrolab is preloaded (a worker imports it, so a session that edits gyrolab
+        # gets its edits), and nothing runs numba there (OpenMP's threads do not survive a fork: a forked
+        # child of a process that ran a parallel kernel is terminated). A worker restarted after a death is spawned as before. The server lives as
         # long as this process and forks with the environment it started with: the workers are given this
         # call's environment (env below), so that a TMPDIR or NUMBA_NUM_THREADS set since reaches them.
         config["distributed.worker.multiprocessing-method"] = START_METHOD
     try:
         with dask.config.set(config):
-            if START_METHOD in multiprocessing.get_all_start_methods():
+            if fork_server:
                 _start_forkserver()
             # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
             # rather than 8787, which another cluster may hold.

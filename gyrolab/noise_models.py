@@ -341,7 +341,7 @@ class CovarianceGrid:
         """Eq. 2 for a model: see :func:`avar_covariance`."""
         active = [(kind, float(a), tc) for kind, a, tc in components if a > 0 and kind != "R"]
         long_memory = any(kind in _LONG_MEMORY for kind, _, _ in active)
-        k, w, offsets, tau_a, tau_b, (pa, pb) = self.nodes(long_memory)
+        k, w, offsets, _, _, (pa, pb) = self.nodes(long_memory)
         contrasts = np.empty((len(active), k.size))
         for j, (kind, _, tc) in enumerate(active):
             contrasts[j] = self.unit_contrast(kind, tc, long_memory)

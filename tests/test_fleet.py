@@ -329,6 +329,24 @@ def test_unexpected_errors_are_retried_once_then_fail_only_that_log(tmp_path, lo
     assert "RuntimeError" in result.results[1].message and "simulated crash" in result.results[1].message
 
 
+def test_the_largest_logs_run_first_and_results_keep_the_given_order(tmp_path, client):
+    # The last logs to finish should be short ones, not a long log started when the others were done.
+    sizes = {"a.csv": 0.5, "b.csv": 0.05, "c.csv": 0.005}  # fewer leading zeros, fewer bytes: a < b < c
+    logs = [_write_log(tmp_path / "logs" / name, SEED + k, sigma=sigma) for k, (name, sigma) in enumerate(sizes.items())]
+    assert logs[0].stat().st_size < logs[1].stat().st_size < logs[2].stat().st_size
+    started = tmp_path / "started.txt"
+
+    def record(task):  # local: pickled by value, runs in the in-process workers
+        with open(started, "a") as f:
+            f.write(task.name + "\n")
+        return run_log(task)
+
+    result = run_fleet(logs, tmp_path / "out", options=OPTS, plot=False, client=client, task=record)
+    order = started.read_text().split()
+    assert sorted(order[:2]) == ["b.csv", "c.csv"] and order[2] == "a.csv"  # 2 threads: the two largest first
+    assert [r.name for r in result.results] == ["a.csv", "b.csv", "c.csv"]
+
+
 # ---------------------------------------------------------------------------
 # the command line
 
