@@ -85,7 +85,7 @@ from . import _kernels
 from ._lazy import lazy_import
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
-from .noise_models import TIMED_KINDS, CovarianceGrid, mean_avar
+from .noise_models import LINE_KINDS, TIMED_KINDS, CovarianceGrid, LineShape, mean_avar
 
 optimize = lazy_import("scipy.optimize")  # 0.5 s of imports that only the non-negative and J-test steps need
 
@@ -108,7 +108,7 @@ DEFAULT_TERMS = ("Q", "N", "B", "K")
 #: in 5 % of both (95 % points 8.2 and 7.7): a 5 % false-alarm rate.
 PENALTY = -math.log(0.01)  # = chi2.isf(0.01, 2) / 2, the 2-dof closed form
 #: Parameters each component adds to a candidate (B, K, R: 1 each, in every candidate alike).
-N_PARAMS = {"Q": 1, "N": 1, "B": 1, "K": 1, "R": 1, "GM": 2, "LP": 2}
+N_PARAMS = {"Q": 1, "N": 1, "B": 1, "K": 1, "R": 1, "GM": 2, "LP": 2, "SIN": 1, "OSC": 1}
 #: Level of the J test below which the model is rejected and its covariance inflated (G2): 1 %, not
 #: 5 %, because J's tail under a correct model is heavier than chi2(dof) (the longest cluster times,
 #: from a handful of clusters, are far from Gaussian): at 5 % the test rejected 15 % of simulated
@@ -183,16 +183,20 @@ class Component:
     Attributes
     ----------
     kind : str
-        "Q", "N", "B", "K", "R", "GM" or "LP" (see :mod:`gyrolab.noise_models`).
+        "Q", "N", "B", "K", "R", "GM", "LP", "SIN" or "OSC" (see
+        :mod:`gyrolab.noise_models`).
     coefficient : float
         Its coefficient a (Q^2, N^2, B^2, K^2, R^2, GM variance, LP white level
-        N_f^2). [rate unit^2 s^-n]
+        N_f^2, a line's variance). [rate unit^2 s^-n]
     coefficient_error : float or None
         1 sigma (G2); None at the bound.
     tc : float or None
-        GM correlation time or LP time constant. [s]
+        GM correlation time, LP time constant or an oscillator's damping time
+        (measured in the spectrum, not fitted). [s]
     tc_error : float or None
-        Its 1 sigma. [s]
+        Its 1 sigma (None for a line's). [s]
+    frequency : float or None
+        A line's centre frequency (measured in the spectrum). [Hz]
     """
 
     kind: str
@@ -200,6 +204,12 @@ class Component:
     coefficient_error: float | None
     tc: float | None = None
     tc_error: float | None = None
+    frequency: float | None = None
+
+    @property
+    def shape(self):
+        """What :func:`gyrolab.noise_models.mean_avar` takes as `tc`: the time constant, or a line's LineShape."""
+        return LineShape(self.frequency, self.tc) if self.kind in LINE_KINDS else self.tc
 
 
 @dataclass(frozen=True, eq=False)
@@ -265,17 +275,11 @@ class GmmFit:
         return sum(self.component_means(tau).values())
 
     def component_means(self, tau):
-        """Each component's Allan variance at `tau`, keyed "N", "B", ..., "GM1", "GM2". [rate unit^2]"""
+        """Each component's Allan variance at `tau`, keyed "N", "B", ..., "GM1", "GM2" and, numbered
+        together, a line's kind: "OSC1", "SIN2". [rate unit^2]"""
         tau = np.asarray(tau, dtype=np.float64)
-        out = {}
-        gm = 0
-        for c in self.components:
-            key = c.kind
-            if c.kind == "GM":
-                gm += 1
-                key = f"GM{gm}"
-            out[key] = mean_avar(c.kind, tau, self.dt, c.tc, c.coefficient)
-        return out
+        return {key: mean_avar(c.kind, tau, self.dt, c.shape, c.coefficient)
+                for key, c in zip(component_keys(self.components), self.components)}
 
     def coefficient(self, kind):
         """Summed coefficient of a kind (N: the white level, LP's included), and its 1 sigma (or None).
@@ -290,6 +294,22 @@ class GmmFit:
             return value, None
         var = float(np.sum(self.covariance[np.ix_(pos, pos)])) + self.model_variance.get(kind, 0.0)
         return value, math.sqrt(max(var, 0.0))
+
+
+def component_keys(components):
+    """The key of each component: its kind, Gauss-Markov terms numbered ("GM1", "GM2") and lines numbered
+    together ("OSC1", "SIN2"), in the order given."""
+    keys, gm, line = [], 0, 0
+    for c in components:
+        key = c.kind
+        if c.kind == "GM":
+            gm += 1
+            key = f"GM{gm}"
+        elif c.kind in LINE_KINDS:
+            line += 1
+            key = f"{c.kind}{line}"
+        keys.append(key)
+    return keys
 
 
 # ---------------------------------------------------------------------------
@@ -349,14 +369,32 @@ def _octave_subset(ms, n):
 class _Problem:
     """The data of one fit: points, grid (for Sigma) and the whitening of the current weights."""
 
-    def __init__(self, ms, avar, n, dt):
+    def __init__(self, ms, avar, n, dt, lines=()):
         self.ms = ms
         self.tau = ms * dt
         self.v = avar
         self.n = n
         self.dt = dt
+        self.lines = tuple(lines)  # LineShapes, in the order a candidate's line kinds take them
         self.grid = CovarianceGrid(ms, n, dt)
         self._design_cache = {}
+
+    @property
+    def line_kinds(self):
+        """The component kind of each line: "SIN" for a sinusoid, "OSC" for an oscillator."""
+        return tuple("SIN" if shape.time_constant is None else "OSC" for shape in self.lines)
+
+    def shapes(self, kinds):
+        """The fixed shapes of a candidate's components: each line kind's LineShape in turn, None elsewhere."""
+        out, j = [], 0
+        for k in kinds:
+            out.append(self.lines[j] if k in LINE_KINDS else None)
+            j += k in LINE_KINDS
+        return out
+
+    def sub(self, start):
+        """The same problem from the start-th cluster time on."""
+        return _Problem(self.ms[start:], self.v[start:], self.n, self.dt, self.lines)
 
     def column(self, kind, tc):
         key = (kind, tc)
@@ -412,8 +450,10 @@ def _solve(kinds, prob, Wh, start=None):
     timed = [i for i, k in enumerate(kinds) if k in TIMED_KINDS]
     y = Wh @ prob.v
 
+    fixed = prob.shapes(kinds)
+
     def inner(logtc):
-        tcs = [None] * len(kinds)
+        tcs = list(fixed)
         for j, i in enumerate(timed):
             tcs[i] = 10.0 ** logtc[j]
         a, J = _nnls(Wh @ prob.design(kinds, tcs), y)
@@ -496,7 +536,7 @@ _SETTLED = 2e-3
 def _moved(a0, t0, a1, t1):
     scale = np.maximum(np.abs(a0), np.abs(a1))
     da = np.abs(a1 - a0) / np.where(scale > 0, scale, 1.0)
-    dt_ = [abs(x - y) / x for x, y in zip(t0, t1) if x is not None]
+    dt_ = [abs(x - y) / x for x, y in zip(t0, t1) if isinstance(x, float)]  # time constants (lines' are fixed)
     return max([float(da.max(initial=0.0))] + dt_)
 
 
@@ -530,7 +570,7 @@ def _name(kinds):
     return "+".join(kinds)
 
 
-def _candidates(terms, steep, lp, max_gm, min_gm=0):
+def _candidates(terms, steep, lp, max_gm, min_gm=0, line_kinds=()):
     """The candidate models (G4): roll-off (none / LP / LP + white after it) x 0..max_gm Gauss-Markov terms,
     each with and without Q where the slope shows it. B, K (and R) are in every candidate: their presence
     is decided by the non-negativity bound and reported as an upper limit, not by selection (selecting
@@ -540,7 +580,7 @@ def _candidates(terms, steep, lp, max_gm, min_gm=0):
     power = tuple(t for t in ("B", "K", "R") if t in terms)
     for roll in rolls:
         for g in range(min_gm, max_gm + 1) if "GM" in terms else (0,):
-            base = roll + power + ("GM",) * g
+            base = roll + power + ("GM",) * g + tuple(line_kinds)
             out.append(base)
             if "Q" in terms and steep:
                 out.append(("Q",) + base)
@@ -567,7 +607,7 @@ def _reduced(fit):
 
 def _select(prob, terms, steep, lp, max_gm, min_gm=0):
     """Rank every candidate under the richest model's Sigma, iterate the best few with their own (G4)."""
-    cands = _candidates(terms, steep, lp, max_gm, min_gm)
+    cands = _candidates(terms, steep, lp, max_gm, min_gm, prob.line_kinds)
     richest = max(cands, key=len)
     a0, tcs0, _ = _solve(richest, prob, _diag_whitener(prob))
     if np.any(a0 > 0):
@@ -625,7 +665,8 @@ def _steep_start(tau, v):
     return slope < -0.75
 
 
-def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rolloff="auto", max_gm=1, min_gm=0):
+def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rolloff="auto", max_gm=1, min_gm=0,
+            lines=()):
     """Fit the noise model to overlapping Allan variances by efficient GMM, with model selection.
 
     Parameters
@@ -655,6 +696,10 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     min_gm : int, default 0
         Fewest Gauss-Markov terms in a candidate (e.g. 1 for a sensor known to
         have one; ``validate/selection.py`` uses it to fit the true structure).
+    lines : sequence of LineShape, optional
+        Spectral lines of the record (:func:`gyrolab.lines.find_lines`, each
+        Line's ``shape``): a ``SIN`` (no time constant) or ``OSC`` component
+        of that shape in every candidate, its variance fitted like B's.
 
     Returns
     -------
@@ -681,6 +726,13 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         raise GyrolabError(f"need whole numbers 0 <= min_gm <= max_gm, got min_gm={min_gm!r}, max_gm={max_gm!r}")
     if min_gm > 0 and "GM" not in terms:
         raise GyrolabError("min_gm > 0 needs 'GM' in terms")
+    lines = tuple(lines)
+    for shape in lines:
+        if not isinstance(shape, LineShape):
+            raise GyrolabError(f"lines must be LineShapes (a Line's .shape), got {type(shape).__name__}")
+        if not (0.0 < shape.frequency < 0.5 / dt) or not (shape.time_constant is None or shape.time_constant > 0):
+            raise GyrolabError(f"a line needs 0 < frequency < the Nyquist frequency {0.5 / dt:g} Hz and a positive "
+                               f"time constant (or None), got {shape}")
     if rolloff not in ("auto", "model", "exclude", "none"):
         raise GyrolabError(f"unknown rolloff {rolloff!r}; choose 'auto', 'model', 'exclude' or 'none'")
     tau = np.asarray(tau, dtype=np.float64)
@@ -703,7 +755,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     model_lp = rolloff in ("auto", "model")
     exclude = rolloff in ("auto", "exclude")
     notes = []
-    prob = _Problem(ms, v, n, dt)
+    prob = _Problem(ms, v, n, dt, lines)
     fit, cands, finals = _select(prob, terms, steep, model_lp, max_gm, min_gm)
     p = _p_value(fit, prob)
     how = "modelled (LP)" if "LP" in fit.kinds else "none needed (white noise down to the shortest tau)"
@@ -716,7 +768,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         start = 0
         while start + 1 < ms.size - 4 and ms[start + 1] <= ROLLOFF_MAX_M:
             start += 1
-            trial = _Problem(ms[start:], v[start:], n, dt)
+            trial = prob.sub(start)
             t_fit = _iterate(fit.kinds, trial, _diag_whitener(trial))
             tried.append((start, _p_value(t_fit, trial)))
             if tried[-1][1] >= ROLLOFF_LEVEL or not _worst_at_short_end(t_fit, trial):
@@ -724,7 +776,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         passed = [t for t in tried if t[1] >= ROLLOFF_LEVEL]
         start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
         if start > 0:
-            prob = _Problem(ms[start:], v[start:], n, dt)
+            prob = prob.sub(start)
             fit, cands, finals = _select(prob, terms, False, model_lp, max_gm, min_gm)
             p = _p_value(fit, prob)
             how = (f"excluded: tau < {ms[start] * dt:g} s dropped, the selected model being rejected "
@@ -827,6 +879,8 @@ def _finish(fit, cands, prob, p, how, notes, finals=()):
 
 
 def _component(kind, a, se, tc, tc_se):
+    if kind in LINE_KINDS:  # tc holds the line's fixed LineShape
+        return Component(kind, a, se, tc.time_constant, None, tc.frequency)
     return Component(kind, a, se, tc, tc_se)
 
 

@@ -30,7 +30,50 @@ kind   process                          G(h)                            E sigma^
 ``LP`` white noise N_f^2 through a      (eq. 4)                         -> a / tau for tau >> T
        first-order low-pass of time
        constant T [s]
+``SIN`` sinusoid of rms a^(1/2) at f0   (eq. 5), rho = 1                (eq. 6)
+       [Hz], random phase (IEEE 952
+       C.2.6's sinusoidal noise)
+``OSC`` stochastic oscillator: a line   (eq. 5)                         (from eq. 1)
+       at f0 [Hz] of FWHM 1/(pi T)
+       [Hz], variance a (a wandering
+       or damped line)
 ====== ================================ ============================== ==========================
+
+Lines (``SIN``, ``OSC``) are the real part of the complex AR(1) sequence
+``z_k = rho e^(i theta) z_(k-1) + e_k``, ``theta = 2 pi f0 dt``, ``rho = exp(-dt/T)``:
+rate autocovariance ``a rho^|k| cos(theta k)``, a Lorentzian line of FWHM
+``1/(pi T)`` at f0 for the oscillator and, with ``rho = 1``, a sinusoid of rms
+``sqrt(a)`` and random phase. With ``phi = rho e^(i theta)`` and ``x = |h| / dt``
+the sum of n samples has the GM form with a complex phi, so
+
+    G(h) = -(dt^2 a / 2) Re[x (1 + phi) / (1 - phi) + 2 phi^(x+1) / (1 - phi)^2]      (eq. 5)
+
+(its constant dropped), whose mean Allan variance for the sinusoid is IEEE Std
+952's ``Omega0^2 (sin^2(pi f0 tau) / (pi f0 tau))^2`` for the point-sampled
+record, ``Omega0 = sqrt(2 a)`` its peak:
+
+    E sigma^2(tau) = 2 a sin^4(pi f0 tau) / (m^2 sin^2(pi f0 dt)),  m = tau / dt     (eq. 6)
+
+(the continuous-time form with Omega0 / sinc(f0 dt) in place of Omega0). A line's
+frequency and width are measured in the spectrum (:mod:`gyrolab.lines`), not
+fitted: the octave Allan variances barely constrain them; its variance a is a
+coefficient like B's. In eq. 2 the line's oscillating part ``phi^x`` enters the
+exactly-summed pairs only: beyond them its contrast oscillates against smooth
+ones (its cross terms average out) and its share of the variance falls as
+1 / tau^2, like Q's; its smooth part (the ``x`` term, a white-noise level) enters
+every pair. Beyond the filters' overlap every lag sees the oscillating part
+alone, ``c_ab = -Re(beta phi^d) / (2 m_a m_b)`` at d lags past it on either side,
+``beta = phi (1 - phi^m_a)^2 (1 - phi^m_b)^2 / (1 - phi)^2``: the oscillator's own
+variance there and its covariance with another line (primed),
+
+    sum_d n_ab(k_d) Re(beta phi^d) Re(beta' phi'^d) / (2 m_a m_b)^2                    (eq. 7)
+
+is summed lag by lag (while ``(rho rho')^d > 1e-8``), and so are its cross
+terms with the other lines; its cross terms there with the long-memory
+components oscillate against smooth ones and are left out. The
+sinusoid's amplitude is not random, so the square of its own contrast, which a
+Gaussian line of zero width would give as variance that never averages down, is
+left out of eq. 2 (its cross terms with the noise stay).
 
 The flicker and random-walk forms are those of interval-averaged continuous
 processes, which gyrolab's simulator produces exactly; ``GM`` and ``LP`` are the
@@ -71,6 +114,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -81,6 +125,8 @@ __all__ = [
     "KINDS",
     "LINEAR_KINDS",
     "TIMED_KINDS",
+    "LINE_KINDS",
+    "LineShape",
     "EXACT_LAGS",
     "generalised_covariance",
     "mean_avar",
@@ -89,11 +135,13 @@ __all__ = [
 ]
 
 #: Every component kind (see the module docstring).
-KINDS = ("Q", "N", "B", "K", "R", "GM", "LP")
+KINDS = ("Q", "N", "B", "K", "R", "GM", "LP", "SIN", "OSC")
 #: Kinds whose Allan variance is a power law with a fixed shape (one coefficient).
 LINEAR_KINDS = ("Q", "N", "B", "K", "R")
 #: Kinds with a time constant T [s] besides their coefficient.
 TIMED_KINDS = ("GM", "LP")
+#: Spectral lines: a coefficient (the line's variance) and a fixed :class:`LineShape` (measured, not fitted).
+LINE_KINDS = ("SIN", "OSC")
 #: Pairs whose two filters span at most this many lags are summed exactly.
 EXACT_LAGS = 512
 
@@ -129,22 +177,63 @@ def _ar1_parts(dt, tc):
     return phi, one_minus, c1
 
 
+@dataclass(frozen=True)
+class LineShape:
+    """Where a spectral line sits and how wide it is (a ``SIN`` or ``OSC`` component's fixed shape).
+
+    Attributes
+    ----------
+    frequency : float
+        Centre frequency f0. [Hz]
+    time_constant : float or None
+        Damping time T of the oscillator, FWHM ``1 / (pi T)`` [Hz]; None for a
+        sinusoid (``SIN``). [s]
+    """
+
+    frequency: float
+    time_constant: float | None = None
+
+    def phi(self, dt):
+        """The complex AR(1) coefficient ``rho e^(i 2 pi f0 dt)`` of eq. 5."""
+        rho = 1.0 if self.time_constant is None else math.exp(-dt / self.time_constant)
+        return rho * complex(math.cos(2.0 * math.pi * self.frequency * dt), math.sin(2.0 * math.pi * self.frequency * dt))
+
+
+def _line_parts(shape, dt):
+    """(slope of G's |h| part per unit coefficient [s], phi, 1 / (1 - phi)^2) of eq. 5."""
+    phi = shape.phi(dt)
+    slope = -0.5 * dt * ((1.0 + phi) / (1.0 - phi)).real
+    return slope, phi, 1.0 / (1.0 - phi) ** 2
+
+
+def _line_g(shape, h, dt, oscillating=True):
+    """Eq. 5 per unit coefficient at lags h [s]; without the oscillating part where `oscillating` is False."""
+    h = np.abs(np.asarray(h, dtype=np.float64))
+    slope, phi, inv2 = _line_parts(shape, dt)
+    out = slope * h
+    if oscillating:
+        out = out - dt * dt * (phi * inv2 * np.exp(np.log(phi) * (h / dt))).real
+    return out
+
+
 def generalised_covariance(kind, a, h, dt, tc=None):
     """Generalised covariance G(h) of the angle for one noise component (module docstring's table).
 
     Parameters
     ----------
-    kind : {"Q", "N", "B", "K", "R", "GM", "LP"}
+    kind : {"Q", "N", "B", "K", "R", "GM", "LP", "SIN", "OSC"}
     a : float
         The component's coefficient: Q^2 [u^2 s^2], N^2 [u^2 s], B^2 [u^2],
         K^2 [u^2 / s], R^2 [u^2 / s^2], GM variance [u^2], LP white level
-        N_f^2 [u^2 s] (u: the rate's unit).
+        N_f^2 [u^2 s], a line's variance (its rms squared) [u^2] (u: the
+        rate's unit).
     h : array_like
         Lags. [s]
     dt : float
         Sample period. [s]
-    tc : float, optional
-        Correlation time of GM, time constant of LP. [s]
+    tc : float or LineShape, optional
+        Correlation time of GM, time constant of LP [s]; a line's
+        :class:`LineShape`.
 
     Returns
     -------
@@ -165,6 +254,8 @@ def generalised_covariance(kind, a, h, dt, tc=None):
         return np.where(h < 0.5 * dt, a, 0.0)
     if kind == "R":
         return np.zeros_like(h)
+    if kind in LINE_KINDS:
+        return a * _line_g(tc, h, dt)
     phi, one_minus, c1 = _ar1_parts(dt, tc)
     x = h / dt
     bracket = x * c1 + 2.0 * phi * _e3(h / tc)
@@ -186,8 +277,8 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
         Cluster times, whole multiples of dt. [s]
     dt : float
         Sample period. [s]
-    tc : float, optional
-        Time constant of GM / LP. [s]
+    tc : float or LineShape, optional
+        Time constant of GM / LP [s]; a line's :class:`LineShape`.
     a : float, default 1
         Coefficient (see :func:`generalised_covariance`).
 
@@ -207,6 +298,9 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
         return a * tau / 3.0
     if kind == "Q":
         return 3.0 * a / tau**2
+    if kind in LINE_KINDS:  # eq. 1 from eq. 5 (eq. 6 for the sinusoid)
+        g0, g1, g2 = (_line_g(tc, x, dt) for x in (np.zeros_like(tau), tau, 2.0 * tau))
+        return a * (6.0 * g0 - 8.0 * g1 + 2.0 * g2) / (2.0 * tau**2)
     if kind in TIMED_KINDS:  # compiled: called thousands of times by the time-constant search
         flat = np.ascontiguousarray(tau, dtype=np.float64).ravel()
         return _gmm_kernels.ar1_mean_avar(flat, float(dt), float(tc), _gmm_kernels.CODES[kind], float(a)).reshape(
@@ -347,6 +441,15 @@ class CovarianceGrid:
             contrasts[j] = self.unit_contrast(kind, tc, long_memory)
         coefs = np.array([a for _, a, _ in active], dtype=np.float64)
         sums = _gmm_kernels.pair_sums(w, offsets, contrasts, coefs)
+        sines = [j for j, (kind, _, _) in enumerate(active) if kind == "SIN"]
+        if sines:  # a sinusoid's amplitude is not random: no variance of its own, only its cross terms (eq. 5)
+            sums = sums - _gmm_kernels.pair_sums(w, offsets, np.ascontiguousarray(contrasts[sines]), coefs[sines])
+        lines = [(kind, a, tc) for kind, a, tc in active if kind in LINE_KINDS]
+        for i, (kind_i, a_i, tc_i) in enumerate(lines):  # lines beyond the filters' overlap (eq. 7)
+            for kind_j, a_j, tc_j in lines[i:]:
+                if kind_i == "SIN" and kind_j == "SIN":
+                    continue
+                sums = sums + (1.0 if tc_j is tc_i else 2.0) * a_i * a_j * self.line_tail(tc_i, tc_j)
         L = self.ms.size
         cov = np.empty((L, L))
         vals = 2.0 * sums / (self.terms[pa] * self.terms[pb])
@@ -363,7 +466,7 @@ class CovarianceGrid:
         component's nine-term sums once. Kept in a cache of at most
         :data:`_CONTRAST_CACHE_BYTES`, least recently used first out.
         """
-        tc = float(tc) if kind in TIMED_KINDS else None
+        tc = float(tc) if kind in TIMED_KINDS else (tc if kind in LINE_KINDS else None)
         key = (*self._key(long_memory), kind, tc)
         with _CACHE_LOCK:
             c = _CONTRAST_CACHE.get(key)
@@ -371,6 +474,12 @@ class CovarianceGrid:
                 _CONTRAST_CACHE.move_to_end(key)
                 return c
         k, _, offsets, tau_a, tau_b, _ = self.nodes(long_memory)
+        if kind in LINE_KINDS:
+            c = self._line_contrast(tc, long_memory)
+            c.flags.writeable = False
+            with _CACHE_LOCK:
+                _CONTRAST_CACHE[key] = c
+            return c
         time_constant, pref, c1, phi = 1.0, 0.0, 0.0, 0.0
         if tc is not None:
             phi, one_minus, c1 = _ar1_parts(self.dt, tc)
@@ -384,6 +493,68 @@ class CovarianceGrid:
             size = sum(v.nbytes for v in _CONTRAST_CACHE.values())
             while size > _CONTRAST_CACHE_BYTES and len(_CONTRAST_CACHE) > 1:
                 size -= _CONTRAST_CACHE.popitem(last=False)[1].nbytes
+        return c
+
+
+    def _line_contrast(self, shape, long_memory):
+        """c_ab(k) of a line of unit variance (eq. 5): its |h| part at every node (a multiple of N's), its
+        oscillating part at the nodes of the exactly-summed pairs inside the filters' overlap."""
+        slope, phi, inv2 = _line_parts(shape, self.dt)
+        c = -2.0 * slope * self.unit_contrast("N", None, long_memory)
+        k, _, offsets, tau_a, tau_b, _ = self.nodes(long_memory)
+        counts = np.diff(offsets)
+        ma = np.repeat(np.rint(tau_a / self.dt), counts)
+        mb = np.repeat(np.rint(tau_b / self.dt), counts)
+        near = (2.0 * (ma + mb) <= EXACT_LAGS) & (k >= -2.0 * mb) & (k <= 2.0 * ma)
+        kn, an, bn = k[near], ma[near], mb[near]
+        log_phi = np.log(phi)
+        acc = np.zeros(kn.size)
+        for p, alpha_p in enumerate(_ALPHA):
+            for q, alpha_q in enumerate(_ALPHA):
+                x = np.abs(kn + q * bn - p * an)
+                acc += alpha_p * alpha_q * (phi * inv2 * np.exp(log_phi * x)).real
+        c = c.copy()
+        c[near] += -self.dt**2 * acc / (2.0 * an * bn * self.dt**2)
+        return c
+
+
+    def line_tail(self, shape, other=None):
+        """Eq. 7 for lines of unit variance: each pair's ``sum_k n_ab(k) c_ab(k) c'_ab(k)`` over the lags beyond
+        the filters' overlap, `shape`'s contrast c and `other`'s c' (`shape`'s again by default), in the
+        exactly-summed pairs (0 in the others); cached with the contrasts.
+
+        The sum runs over the record's lags, or while ``(rho rho')^d`` exceeds 1e-8 (one of the two must
+        be an oscillator: two sinusoids never decay, and eq. 2 has no term for them).
+        """
+        other = shape if other is None else other
+        key = ("tail", tuple(self.ms.tolist()), self.n, self.dt, EXACT_LAGS, shape, other)
+        with _CACHE_LOCK:
+            c = _CONTRAST_CACHE.get(key)
+        if c is not None:
+            return c
+        parts = [_line_parts(s, self.dt) for s in (shape, other)]
+        decay = abs(parts[0][1]) * abs(parts[1][1])
+        reach = int(min(self.n, math.ceil(math.log(1e-8) / math.log(decay)) + 1))
+        d = np.arange(1, reach + 1, dtype=np.float64)
+        powers = [np.exp(np.log(phi) * d) for _, phi, _ in parts]
+        out = []
+        for i in range(self.ms.size):
+            for j in range(i, self.ms.size):
+                ma, mb = int(self.ms[i]), int(self.ms[j])
+                if 2 * (ma + mb) > EXACT_LAGS:
+                    out.append(0.0)
+                    continue
+                ta, tb = int(self.terms[i]), int(self.terms[j])
+                c = [(phi * inv2 * (1.0 - phi**ma) ** 2 * (1.0 - phi**mb) ** 2 * pw).real / (2.0 * ma * mb)
+                     for (_, phi, inv2), pw in zip(parts, powers)]
+                right = tb - 2 * ma - d  # n_ab at k = 2 m_a + d >= 0: t_b - k
+                k_left = -2.0 * mb - d  # n_ab at k < 0: t_b where k >= t_b - t_a, else t_a + k
+                left = np.where(k_left >= tb - ta, tb, ta + k_left)
+                out.append(float(np.sum(c[0] * c[1] * (np.clip(right, 0, None) + np.clip(left, 0, None)))))
+        c = np.array(out)
+        c.flags.writeable = False
+        with _CACHE_LOCK:
+            _CONTRAST_CACHE[key] = c
         return c
 
 
