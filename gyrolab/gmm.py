@@ -58,6 +58,25 @@ and the variance of N, B, K becomes ``sum_i w_i (var_i + (a_i - a_sel)^2)``
 (a the coefficient, a_sel the selected model's): the selected value, with the
 spread of the alternatives added to its uncertainty.
 
+Model error (G6): when even the selected model is rejected by far (J test p <
+FLOOR_LEVEL, 1e-6), the curve holds something no candidate describes (a line
+that was not found, a bump of another shape, a warm-up) and its most precise
+points, the shortest taus, would steer every term. First the shortest taus are
+dropped, one octave at a time up to 64 dt, wherever the worst point is: the
+first start that passes the J test at 1 % (or the best, if it is no longer
+rejected by far) is kept and the result says so. Where none does, each point's sigma is then
+widened by a model error proportional to the model, ``Sigma + eps^2
+diag(nu^2)``, with eps the floor that brings J/dof to 1 (a Birge-ratio-like
+floor that, unlike a scaled Sigma, also changes the weights), the candidates are
+selected again under it and the floor recomputed for the model selected; the
+result says so (``model_error``, a note). The covariance of the parameters
+then includes the floor.
+
+B's upper limit (G3) is at most the curve's own bound: B's Allan variance, the
+flicker plateau, is below the whole curve, so ``min_tau (v + 1.645 sqrt(Sigma_ii))
+/ (2 ln 2 / pi)`` bounds it too (what the classic read-off min / 0.664 does with
+the point estimate).
+
 Short-tau roll-off: modelled by ``LP`` (white noise through a first-order
 low-pass, which is what a DLPF does to the ARW; optionally plus white noise
 added after the filter, e.g. output rounding, LSB^2 dt / 12) and, when even the
@@ -120,6 +139,9 @@ SELECTION = ("lowest J + 4.6 x parameters (gyrolab.gmm.PENALTY; a Gauss-Markov t
              "the null (a Gauss-Markov term is selected in 5 % of simulated records without one; chi-square "
              "theory does not hold for it); the finalists' weights exp(-(criterion - best) / 2) widen N's, B's "
              "and K's uncertainty by their spread across the finalists (model averaging, Buckland et al. 1997)")
+#: J-test level below which the selected model is "rejected by far" and the model-error floor (G6) is used: far
+#: beyond J's tail under a correct model (a p-value this small in 1 of 10^6 records, heavier tail included).
+FLOOR_LEVEL = 1e-6
 #: Level below which the roll-off rule drops the shortest cluster time.
 ROLLOFF_LEVEL = 0.01
 #: The roll-off rule never starts the fit above this many samples.
@@ -248,6 +270,10 @@ class GmmFit:
         Variance added to the coefficient of N, B, K by the model uncertainty
         (G5): the spread of the finalists' estimates around the selected one,
         weighted by their selection weights. [rate unit^4 s^-2n]
+    model_error : float
+        The model-error floor eps (G6): each point's sigma includes ``eps nu``
+        (nu the model's Allan variance there); 0 unless every candidate was
+        rejected by far.
     """
 
     model: str
@@ -269,6 +295,7 @@ class GmmFit:
     n_samples: int
     notes: tuple = field(default=())
     model_variance: dict = field(default_factory=dict)
+    model_error: float = 0.0
 
     def mean(self, tau):
         """Model Allan variance at `tau` (eq. 1 of :mod:`gyrolab.noise_models`). [rate unit^2]"""
@@ -369,15 +396,30 @@ def _octave_subset(ms, n):
 class _Problem:
     """The data of one fit: points, grid (for Sigma) and the whitening of the current weights."""
 
-    def __init__(self, ms, avar, n, dt, lines=()):
+    def __init__(self, ms, avar, n, dt, lines=(), floor=0.0):
         self.ms = ms
         self.tau = ms * dt
         self.v = avar
         self.n = n
         self.dt = dt
         self.lines = tuple(lines)  # LineShapes, in the order a candidate's line kinds take them
+        self.floor = float(floor)  # the model-error floor epsilon (G6)
         self.grid = CovarianceGrid(ms, n, dt)
         self._design_cache = {}
+
+    def sigma(self, components):
+        """Sigma of the points under a model (eq. 2), plus the model-error floor ``eps^2 diag(nu^2)`` (G6)."""
+        out = self.grid.covariance(components)
+        if self.floor > 0:
+            nu = sum(mean_avar(k, self.tau, self.dt, t, a) for k, a, t in components)
+            out = out + np.diag((self.floor * nu) ** 2)
+        return out
+
+    def with_floor(self, floor):
+        """The same points with another model-error floor (G6)."""
+        out = _Problem(self.ms, self.v, self.n, self.dt, self.lines, floor)
+        out.grid, out._design_cache = self.grid, self._design_cache
+        return out
 
     @property
     def line_kinds(self):
@@ -394,7 +436,7 @@ class _Problem:
 
     def sub(self, start):
         """The same problem from the start-th cluster time on."""
-        return _Problem(self.ms[start:], self.v[start:], self.n, self.dt, self.lines)
+        return _Problem(self.ms[start:], self.v[start:], self.n, self.dt, self.lines, self.floor)
 
     def column(self, kind, tc):
         key = (kind, tc)
@@ -551,7 +593,7 @@ def _iterate(kinds, prob, Wh, start=None, iterations=ITERATIONS):
     for _ in range(iterations):
         if not np.any(a > 0):
             break
-        sigma = prob.grid.covariance(_components(kinds, a, tcs))
+        sigma = prob.sigma(_components(kinds, a, tcs))
         Wh = _whitener(sigma)
         a_new, tcs_new, J = _solve(kinds, prob, Wh, tcs if any(k in TIMED_KINDS for k in kinds) else None)
         settled = _moved(a, tcs, a_new, tcs_new) < _SETTLED
@@ -559,7 +601,7 @@ def _iterate(kinds, prob, Wh, start=None, iterations=ITERATIONS):
         if settled:
             break
     if np.any(a > 0) and not settled:  # J with the Sigma of the final estimate
-        sigma = prob.grid.covariance(_components(kinds, a, tcs))
+        sigma = prob.sigma(_components(kinds, a, tcs))
         Wh = _whitener(sigma)
         r = Wh @ (prob.v - prob.design(kinds, tcs) @ a)
         J = float(r @ r)
@@ -611,7 +653,7 @@ def _select(prob, terms, steep, lp, max_gm, min_gm=0):
     richest = max(cands, key=len)
     a0, tcs0, _ = _solve(richest, prob, _diag_whitener(prob))
     if np.any(a0 > 0):
-        W_common = _whitener(prob.grid.covariance(_components(richest, a0, tcs0)))
+        W_common = _whitener(prob.sigma(_components(richest, a0, tcs0)))
     else:
         W_common = _diag_whitener(prob)
     L = prob.tau.size
@@ -783,7 +825,78 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
                    f"(J test p < {ROLLOFF_LEVEL:g}) with them"
                    + ("" if passed else f"; no start up to {ms[len(tried) - 1] * dt:g} s passes, the best kept")
                    + ("; the low-pass (LP) is modelled above it" if "LP" in fit.kinds else ""))
+    if exclude and p < FLOOR_LEVEL and prob.ms[0] == ms[0]:
+        # rejected by far with every point: the shortest octaves again (G6), wherever the worst point is, as long
+        # as what they hold (an unmodelled line, a roll-off of another shape) is what no candidate describes
+        worst = _worst_tau(fit, prob)
+        tried = []
+        for start in range(1, ms.size - 5):
+            if ms[start] > ROLLOFF_MAX_M:
+                break
+            trial = prob.sub(start)
+            tried.append((start, _p_value(_iterate(fit.kinds, trial, _diag_whitener(trial)), trial)))
+            if tried[-1][1] >= ROLLOFF_LEVEL:
+                break
+        best = max(tried, key=lambda t: t[1], default=(0, 0.0))
+        if best[1] >= FLOOR_LEVEL:
+            start = next(t for t in tried if t[1] >= min(ROLLOFF_LEVEL, best[1]))[0]
+            prob = prob.sub(start)
+            fit, cands, finals = _select(prob, terms, False, model_lp, max_gm, min_gm)
+            p = _p_value(fit, prob)
+            how = (f"excluded: tau < {ms[start] * dt:g} s dropped, every candidate being rejected by far with them "
+                   f"(the worst point at tau = {worst:g} s: something there that no candidate describes, "
+                   "e.g. a line not found or a roll-off of another shape)"
+                   + ("; the low-pass (LP) is modelled above it" if "LP" in fit.kinds else ""))
+    if p < FLOOR_LEVEL:
+        # rejected by far (G6): no model of the catalogue describes the curve to its precision; the floor that
+        # brings J/dof to 1, then the selection again with it, and the floor again for what it selected
+        before = (fit.J, max(prob.tau.size - fit.n_free, 1))
+        floor = _model_error(fit, prob)
+        prob = prob.with_floor(floor)
+        fit, cands, finals = _select(prob, terms, steep and prob.ms[0] == ms[0], model_lp, max_gm, min_gm)
+        refined = _model_error(fit, prob.with_floor(0.0))
+        if abs(refined - floor) > 0.1 * floor:
+            prob = prob.with_floor(refined)
+            fit = _reduced(_iterate(fit.kinds, prob, fit.Wh, start=fit.tcs if any(
+                k in TIMED_KINDS for k in fit.kinds) else None))
+        p = _p_value(fit, prob)
+        notes.append(f"every candidate model is rejected by far (the selected one at J/dof = {before[0] / before[1]:.3g}"
+                     f" on {before[1]} dof): a model error of {100 * prob.floor:.2g} % of each Allan variance was "
+                     "added to its sigma, the floor that brings J/dof to 1, and the model chosen again with it (G6);"
+                     " the terms are what the curve supports within that error")
     return _finish(fit, cands, prob, p, how, tuple(notes), finals)
+
+
+def _model_error(fit, prob):
+    """(G6) The floor eps with ``r^T (Sigma + eps^2 diag(nu^2))^-1 r = dof`` for the fit's residuals r, mean nu
+    and Sigma without a floor (bisection on log eps; J falls as eps grows)."""
+    comps = _components(fit.kinds, fit.a, fit.tcs)
+    base = prob.with_floor(0.0).sigma(comps)
+    nu = prob.design(fit.kinds, fit.tcs) @ fit.a
+    r = prob.v - nu
+    dof = max(prob.tau.size - fit.n_free, 1)
+
+    def excess(log_eps):
+        Wh = _whitener(base + np.diag((math.exp(log_eps) * nu) ** 2))
+        z = Wh @ r
+        return float(z @ z) - dof
+
+    lo, hi = math.log(1e-6), math.log(10.0)
+    if excess(lo) <= 0:
+        return 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if excess(mid) > 0:
+            lo = mid
+        else:
+            hi = mid
+    return math.exp(hi)
+
+
+def _worst_tau(fit, prob):
+    """The cluster time of the largest standardised residual. [s]"""
+    z = (prob.v - prob.design(fit.kinds, fit.tcs) @ fit.a) / np.sqrt(np.diag(fit.sigma))
+    return float(prob.tau[int(np.argmax(np.abs(z)))])
 
 
 def _worst_at_short_end(fit, prob):
@@ -874,7 +987,7 @@ def _finish(fit, cands, prob, p, how, notes, finals=()):
         model=_name(fit.kinds), components=tuple(comps), covariance=cov, free=tuple(free), J=float(fit.J),
         dof=int(dof), p_value=float(p), inflation=float(inflation), tau=prob.tau.copy(), avar=prob.v.copy(),
         sigma=fit.sigma, tau_min=float(prob.tau[0]), rolloff=how, candidates=cands, upper_limits=upper,
-        dt=prob.dt, n_samples=prob.n, notes=notes, model_variance=model_variance,
+        dt=prob.dt, n_samples=prob.n, notes=notes, model_variance=model_variance, model_error=prob.floor,
     )
 
 
@@ -926,6 +1039,9 @@ def _upper_limits(fit, prob, D, free, inflation):
             limit = new
             if kind == "R":
                 break  # R adds no variance: Sigma does not change
-            Wh = _whitener(prob.grid.covariance(base + [(kind, limit, None)]))
+            Wh = _whitener(prob.sigma(base + [(kind, limit, None)]))
+        if kind == "B" and fit.sigma is not None:  # the curve's own bound (G3): the flicker plateau is below it
+            bound = np.min(prob.v + _Z95 * np.sqrt(np.diag(fit.sigma) * inflation)) / prob.column("B", None)[0]
+            limit = min(limit, float(bound))
         out[kind] = limit
     return out

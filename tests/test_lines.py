@@ -194,7 +194,7 @@ def test_short_records_have_no_spectrum_to_search():
 
 
 def test_a_modelled_line_gives_n_and_its_rms_within_their_sigmas():
-    # white + flicker + a 17.3 Hz oscillator 8x the floor: without the line the fit is rejected by far; with it
+    # white + flicker + a 17.3 Hz oscillator 8x the floor: without the line every model is rejected by far; with it
     # (its frequency and width as the spectrum measured them, 0.2 % and 10 % off here) the misfit is a few
     # times the noise, and N and the line's variance are within 3 of their stated (inflated) sigmas
     rng = np.random.default_rng(5)
@@ -209,7 +209,9 @@ def test_a_modelled_line_gives_n_and_its_rms_within_their_sigmas():
     assert [line.kind for line in lines] == ["OSC"]
     fit = fit_gmm(tau, v, n, DT, lines=[line.shape for line in lines])
     assert "OSC" in fit.model
-    assert plain.J / plain.dof > 1000 and fit.J / fit.dof < 5
+    # rejected by far with every point: the shortest taus dropped or a model error added (G6)
+    assert plain.model_error > 0 or plain.rolloff.startswith("excluded")
+    assert fit.model_error == 0.0 and fit.J / fit.dof < 5
     n_hat, n_se = fit.coefficient("N")
     assert abs(math.sqrt(n_hat) - N) < 3 * n_se / (2 * N)
     (osc,) = [c for c in fit.components if c.kind == "OSC"]
@@ -223,3 +225,44 @@ def test_fit_gmm_refuses_lines_it_cannot_model():
         fit_gmm(tau, v, 100_000, DT, lines=[nm.LineShape(60.0)])
     with pytest.raises(GyrolabError, match="LineShape"):
         fit_gmm(tau, v, 100_000, DT, lines=[Line(17.0, 0.0, 1.0, 5.0, 0.0, 0.02)])
+
+
+# ---------------------------------------------------------------- a fit that degrades gracefully (G6, G3)
+
+
+def test_a_curve_no_candidate_describes_gets_a_model_error_and_honest_terms():
+    # a strong 40 Hz line left out of the fit (as when the search cannot see it): every candidate is rejected by
+    # far, dropping the shortest taus is not enough, and the model-error floor (G6) must keep N near the white
+    # level the record has at long taus (the line's own white part included) with a sigma that covers it
+    rng = np.random.default_rng(8)
+    n, N, B, a = 2**20, 0.04, 0.005, 0.2
+    shape = nm.LineShape(40.0, 0.5)
+    x = simulate_noise(n, DT, GyroNoise(angle_random_walk=N, bias_instability=B), rng) + complex_ar1_line(
+        n, shape, a, rng)
+    n_eff = math.sqrt(N**2 + a * DT * ((1 + shape.phi(DT)) / (1 - shape.phi(DT))).real)  # eq. 5's |h| part
+    tau, v = octave_avar(x, DT)
+    fit = fit_gmm(tau, v, n, DT)
+    assert fit.model_error > 0 and any("rejected by far" in note for note in fit.notes)
+    assert fit.rolloff.startswith("excluded")
+    assert fit.J / fit.dof == pytest.approx(1.0, abs=0.5)  # the floor's purpose, up to the reselection
+    n_hat, n_var = fit.coefficient("N")
+    sd = n_var / (2 * math.sqrt(n_hat))
+    # one seed: within 3 sigma (a 2-sigma test fails 5 % of honest seeds) and within 5 %
+    assert abs(math.sqrt(n_hat) - n_eff) < 3 * sd and abs(math.sqrt(n_hat) - n_eff) < 0.05 * n_eff
+    # the floor is a model error, not a precision: the stated sigma is wider than with the line modelled
+    modelled = fit_gmm(tau, v, n, DT, lines=[shape])
+    assert modelled.model_error == 0 and sd > 3 * modelled.coefficient("N")[1] / (2 * n_eff)
+
+
+def test_b_upper_limit_is_never_above_the_curves_own_bound():
+    # B's Allan variance (the flicker plateau) lies below the whole curve, so its one-sided 95 % limit is at
+    # most min(v + 1.645 sigma) / (2 ln 2 / pi) (G3); a record whose curve still falls at its longest taus
+    rng = np.random.default_rng(4)
+    n = 3 * 10**5
+    x = simulate_noise(n, DT, GyroNoise(angle_random_walk=0.5), rng)
+    tau, v = octave_avar(x, DT)
+    fit = fit_gmm(tau, v, n, DT)
+    assert "B" in fit.upper_limits
+    bound = np.min(fit.avar + 1.645 * np.sqrt(np.diag(fit.sigma) * fit.inflation)) / (2 * math.log(2) / math.pi)
+    assert fit.upper_limits["B"] <= bound * (1 + 1e-12)
+    assert fit.upper_limits["B"] >= 0.2 * bound  # and not vanishingly below it: it is a limit, not a value
