@@ -1,8 +1,9 @@
 """Benchmark: noise identification (Allan + GMM fit + model selection + covariance) on 10^7 samples x 3 axes.
 
 Run with ``python -m bench gmm`` (or ``make bench``). gyrolab's side is the whole identification of
-each axis: the octave overlapping Allan variances (:func:`gyrolab.gmm.octave_avar`) and
-``fit_noise_terms((tau, avar), method="gmm")`` (every candidate, the iterated exact covariance, the
+each axis: the octave overlapping Allan variances (:func:`gyrolab.gmm.octave_avar`), the line search
+(:func:`gyrolab.lines.find_lines`, a Welch spectrum) and ``fit_noise_terms((tau, avar), method="gmm",
+lines=...)`` (every candidate, the iterated exact covariance, the
 upper limits); the reference is allantools' ``oadev`` alone (the Allan deviation only, no fit) on the
 same octave taus. Issue 9's target is <= 2 s for the three axes on the project machine. Prints
 absolute times (best of REPEATS, the first call after a warm-up so that numba's cache is loaded, each
@@ -24,22 +25,26 @@ SEED = 20261216
 
 
 def _axes():
-    """Three axes: ARW 0.6 deg/sqrt(h), B 20 deg/h, K 50 deg/h/sqrt(h), a 8 ms low-pass, 1/131 deg/s LSB."""
+    """Three axes: ARW 0.6 deg/sqrt(h), B 20 deg/h, K 50 deg/h/sqrt(h), a 8 ms low-pass, 1/131 deg/s LSB; the
+    third with a 17.3 Hz sinusoid of rms 0.05 deg/s (a line the search finds and the fit models)."""
     from gyrolab.simulate import GyroNoise, simulate_sensor
 
     noise = GyroNoise.from_datasheet(angle_random_walk=0.6, bias_instability=20.0, rate_random_walk=50.0)
-    return [simulate_sensor(N_SAMPLES, DT, noise, lowpass=0.008, lsb=1.0 / 131.0, offset=0.3, rng=SEED + k)
+    axes = [simulate_sensor(N_SAMPLES, DT, noise, lowpass=0.008, lsb=1.0 / 131.0, offset=0.3, rng=SEED + k)
             for k in range(3)]
+    axes[2] = axes[2] + 0.05 * np.sqrt(2.0) * np.cos(2.0 * np.pi * 17.3 * DT * np.arange(N_SAMPLES) + 0.4)
+    return axes
 
 
 def _identify(axes):
     from gyrolab.allan import fit_noise_terms
     from gyrolab.gmm import octave_avar
+    from gyrolab.lines import find_lines
 
     fits = []
     for y in axes:
         tau, avar = octave_avar(y, DT)
-        fits.append(fit_noise_terms((tau, avar), method="gmm", n_samples=y.size, dt=DT))
+        fits.append(fit_noise_terms((tau, avar), method="gmm", n_samples=y.size, dt=DT, lines=find_lines(y, DT)))
     return fits
 
 
@@ -81,8 +86,10 @@ def main():
     for k, fit in enumerate(fits):
         n = fit.terms["N"].in_units("datasheet")[0]
         b = fit.terms["B"].in_units("datasheet")[0]
-        print(f"  axis {k}: model {fit.model}, N {n:.4f} deg/sqrt(h), B {b:.2f} deg/h, J {fit.chi2:.1f}/{fit.dof}")
-    print(f"  gyrolab identification (Allan + GMM + selection + covariance), 3 axes: {best:.2f} s "
+        lines = "".join(f", line {ln['frequency']:.2f} Hz rms {ln['rms']:.4f} deg/s" for ln in fit.lines)
+        print(f"  axis {k}: model {fit.model}, N {n:.4f} deg/sqrt(h), B {b:.2f} deg/h, J {fit.chi2:.1f}/{fit.dof}"
+              f"{lines}")
+    print(f"  gyrolab identification (Allan + lines + GMM + selection + covariance), 3 axes: {best:.2f} s "
           f"(target <= 2 s; of which the Allan variances {t_avar:.2f} s), load average after = "
           f"{os.getloadavg()[0]:.2f}")
     print(f"  allantools.oadev alone, 3 axes, same taus:                      {t_at:.2f} s")

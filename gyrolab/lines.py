@@ -9,7 +9,9 @@ are sharp, and the Allan fit then estimates its variance with that shape fixed
 
 The spectrum (S1) is Welch's average of Hann-windowed periodograms of half-
 overlapping segments, one-sided, in [u^2 / Hz]; :class:`Spectrum` accumulates it
-block by block, so a record larger than memory is read once. Its floor is the
+block by block, so a record larger than memory is read once. The segments are
+transformed in single precision (the mean removed first, in double): a line
+search needs the spectrum to 1e-5, and float32 halves its cost. Its floor is the
 running median over a window of +-15 % in frequency (S2), taken again without
 the bins raised at the 1 % level (twice): wide against a line, narrow against the
 roll-off of a low-pass or the rise of flicker and random walk.
@@ -36,6 +38,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy import fft
 from scipy.special import gammaincc
 
 from .noise_models import LineShape
@@ -57,6 +61,7 @@ MAX_LINES = 3
 #: A line no wider than this many bins (FWHM after the window's own) is unresolved: a sinusoid.
 RESOLVED = 2.0
 _HANN_FWHM_BINS = 1.44
+_BATCH = 32  # segments transformed at once: 0.5 MB of float32, in cache (measured fastest of 16-128)
 _HANN_OVERLAP_CORR = 1.0 / 6.0  # correlation of Hann periodograms of half-overlapping segments, ~ 0.167
 
 
@@ -125,24 +130,28 @@ class Spectrum:
         self.dt = float(dt)
         self.nperseg = int(nperseg)
         self.mean = float(mean)
-        self._window = np.hanning(self.nperseg + 1)[:-1]  # periodic Hann
-        self._scale = 2.0 * self.dt / float(np.sum(self._window**2))  # one-sided [u^2/Hz]
+        self._window = np.hanning(self.nperseg + 1)[:-1].astype(np.float32)  # periodic Hann
+        self._scale = 2.0 * self.dt / float(np.sum(self._window.astype(np.float64) ** 2))  # one-sided [u^2/Hz]
         self._sum = np.zeros(self.nperseg // 2 + 1)
         self._carry = np.empty(0)
         self.segments = 0
 
     def add(self, block):
         """Feed the next samples of the record. [u]"""
-        x = np.concatenate((self._carry, np.asarray(block, dtype=np.float64) - self.mean))
+        x = np.asarray(block, dtype=np.float64)
+        if self._carry.size:
+            x = np.concatenate((self._carry, x))
         hop = self.nperseg // 2
         count = (x.size - self.nperseg) // hop + 1 if x.size >= self.nperseg else 0
         if count > 0:
-            idx = np.arange(count)[:, None] * hop + np.arange(self.nperseg)[None, :]
-            for start in range(0, count, 256):  # a few MB of segments at a time
-                seg = x[idx[start:start + 256]] * self._window
-                self._sum += np.sum(np.abs(np.fft.rfft(seg, axis=1)) ** 2, axis=0)
+            segments = sliding_window_view(x, self.nperseg)[::hop]  # a view: no copy of the record
+            for start in range(0, count, _BATCH):
+                seg = np.subtract(segments[start:start + _BATCH], self.mean, dtype=np.float32)
+                seg *= self._window
+                f = fft.rfft(seg, axis=1, overwrite_x=True)
+                self._sum += np.sum(f.real**2 + f.imag**2, axis=0, dtype=np.float64)
             self.segments += count
-        self._carry = x[count * hop:] if count > 0 else x
+        self._carry = x[count * hop:].copy() if count > 0 else x.copy()
         return self
 
     @property

@@ -138,10 +138,10 @@ def test_spectrum_in_blocks_is_scipy_welch():
     for part in np.array_split(x, 37):
         blocks.add(part)
     f, ref = signal.welch(x, fs=1.0 / DT, window="hann", nperseg=1024, noverlap=512, detrend=False)
-    # scipy keeps the last full segment; ours too (the same segments), so the averages agree to rounding
+    # the same segments as scipy (its last full one too), so the averages agree to float32 rounding
     np.testing.assert_allclose(whole.frequency, f)
-    np.testing.assert_allclose(whole.psd, ref, rtol=1e-10)
-    np.testing.assert_allclose(blocks.psd, whole.psd, rtol=1e-12)
+    np.testing.assert_allclose(whole.psd, ref, rtol=1e-5)  # single-precision transforms (lines.py)
+    np.testing.assert_allclose(blocks.psd, whole.psd, rtol=1e-12)  # the same segments, the same sums
     assert blocks.segments == whole.segments == (x.size - 1024) // 512 + 1
 
 
