@@ -548,7 +548,8 @@ def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel
 
 
 # ---------------------------------------------------------------------------
-# What real sensors add: a low-pass filter, output rounding, Gauss-Markov bumps
+# What real sensors add: a low-pass filter, output rounding, Gauss-Markov bumps,
+# spectral lines (a wandering one, a damped oscillator), a bias step
 # ---------------------------------------------------------------------------
 
 
@@ -662,6 +663,170 @@ def gauss_markov(n, dt, sigma, correlation_time, rng=None):
     return out
 
 
+def drifting_line(n, dt, rms, frequency, *, excursion=0.0, correlation_time=60.0, rng=None):
+    """A narrow spectral line of constant amplitude whose frequency wanders (a motor's or a resonance's line).
+
+    ``x_k = sqrt(2) rms cos(phi_0 + 2 pi dt sum_{j<k} f_j)``: the phase is the
+    integral of the instantaneous frequency (rectangle rule, exact for a
+    frequency constant over each sample interval), ``phi_0`` uniform on
+    [0, 2 pi), and ``f_k = f0 + d_k`` with d a stationary Ornstein-Uhlenbeck
+    process sampled at dt (:func:`gauss_markov`: rms `excursion`, correlation
+    time T_c). The amplitude never changes: the variance (over the random
+    phase) is ``rms**2`` at every sample.
+
+    The line's shape follows from the phase's wander: when ``2 pi excursion T_c
+    >> 1`` (slow wander) its spectrum is a Gaussian of rms width `excursion`
+    around f0; when ``<< 1`` (fast wander, small modulation index) it is a
+    Lorentzian of FWHM ``4 pi excursion**2 T_c``, the phase diffusing with
+    ``Var(phi(t + h) - phi(t)) -> 2 (2 pi excursion)**2 T_c |h|``. With
+    ``excursion = 0`` the line is a sinusoid of random phase (IEEE Std 952-1997
+    C.2.6), the ``SIN`` component of :mod:`gyrolab.noise_models` with
+    ``a = rms**2``. The wander is Gaussian, hence unbounded: keep `excursion` a
+    small fraction of ``min(f0, 1/(2 dt) - f0)``.
+
+    Draws from the generator, always all of them and in this order: one
+    uniform (phi_0), then those of :func:`gauss_markov` (n + 1 standard
+    normals, also when `excursion` is 0), so that the same seed with and
+    without wander gives the same starting phase.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dt : float
+        Sample period. [s]
+    rms : float
+        Root-mean-square amplitude, >= 0 (the peak is ``sqrt(2) rms``). [u, e.g. deg/s]
+    frequency : float
+        Centre frequency f0, in (0, 1/(2 dt)). [Hz]
+    excursion : float, default 0
+        Standard deviation of the instantaneous frequency about f0, >= 0. [Hz]
+    correlation_time : float, default 60
+        T_c of the frequency's wander. [s]
+    rng : numpy.random.Generator, int or None
+        Source of randomness, passed to :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        [u]
+    """
+    n = _check_count(n)
+    dt = positive(dt, "dt", "s")
+    rms = nonnegative(rms, "rms", "u")
+    f0 = _line_frequency(frequency, dt)
+    excursion = nonnegative(excursion, "excursion", "Hz")
+    correlation_time = positive(correlation_time, "correlation_time", "s")
+    rng = np.random.default_rng(rng)
+    phase0 = 2.0 * math.pi * rng.random()
+    wander = gauss_markov(n, dt, excursion, correlation_time, rng)
+    cycles = f0 * dt * np.arange(n, dtype=np.float64)
+    cycles[1:] += dt * np.cumsum(wander[:-1])
+    return math.sqrt(2.0) * rms * np.cos(2.0 * math.pi * np.mod(cycles, 1.0) + phase0)
+
+
+def damped_oscillator(n, dt, rms, frequency, time_constant, rng=None):
+    """A Gaussian damped oscillator: a stochastic line of Lorentzian shape (the ``OSC`` component).
+
+    The real part of the complex AR(1) sequence ``z_k = rho e^(i theta) z_(k-1) +
+    e_k``, ``theta = 2 pi f0 dt``, ``rho = exp(-dt / T)``, started in its
+    stationary distribution, so its autocovariance is ``a rho^|k| cos(theta k)``
+    exactly, ``a = rms**2``: the ``OSC`` component of :mod:`gyrolab.noise_models`
+    (its eq. 5), a line of FWHM ``1 / (pi T)`` at f0. Built in the frame
+    turning with the line: ``z_k = w_k e^(i theta k)`` with w's real and
+    imaginary parts two independent :func:`gauss_markov` processes of rms
+    `rms` and correlation time T (the innovations ``e_k`` stay independent and
+    circular), so ``x_k = u_k cos(theta k) - v_k sin(theta k)``. Its amplitude
+    is random (Rayleigh), unlike :func:`drifting_line`'s.
+
+    Draws from the generator: those of :func:`gauss_markov` for u, then for v
+    (2 (n + 1) standard normals).
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dt : float
+        Sample period. [s]
+    rms : float
+        Standard deviation of the process, >= 0. [u, e.g. deg/s]
+    frequency : float
+        Centre frequency f0, in (0, 1/(2 dt)). [Hz]
+    time_constant : float
+        Damping time T (the line's FWHM is ``1 / (pi T)``). [s]
+    rng : numpy.random.Generator, int or None
+        Source of randomness, passed to :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        [u]
+    """
+    n = _check_count(n)
+    dt = positive(dt, "dt", "s")
+    rms = nonnegative(rms, "rms", "u")
+    f0 = _line_frequency(frequency, dt)
+    time_constant = positive(time_constant, "time_constant", "s")
+    rng = np.random.default_rng(rng)
+    u = gauss_markov(n, dt, rms, time_constant, rng)
+    v = gauss_markov(n, dt, rms, time_constant, rng)
+    angle = 2.0 * math.pi * np.mod(f0 * dt * np.arange(n, dtype=np.float64), 1.0)
+    return u * np.cos(angle) - v * np.sin(angle)
+
+
+def _line_frequency(frequency, dt):
+    f0 = positive(frequency, "frequency", "Hz")
+    if f0 >= 0.5 / dt:
+        raise GyrolabError(f"frequency = {f0:g} Hz is not below the Nyquist frequency {0.5 / dt:g} Hz of dt; "
+                           "give a line frequency in (0, 1/(2 dt))")
+    return f0
+
+
+def bias_step(n, dt, time, size):
+    """A bias that jumps once: 0 before `time`, `size` from the first sample at or after it.
+
+    Sample k is taken at ``k dt`` (to 1e-9 of a sample, so that a time
+    computed as k dt is sample k). Deterministic (no draws). Its overlapping
+    Allan variance at ``tau = m dt``, for a step at least 2 m samples from both
+    ends, is ``size**2 (2 m**2 + 1) / (6 m (n - 2 m + 1))``, about
+    ``size**2 tau / (3 n dt)``: the slope of a rate random walk of
+    ``K = size / sqrt(n dt)`` over this record.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dt : float
+        Sample period. [s]
+    time : float
+        When the bias jumps, from the first sample. [s]
+    size : float
+        The jump, of either sign. [u, e.g. deg/s]
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        [u]
+    """
+    n = _check_count(n)
+    dt = positive(dt, "dt", "s")
+    time, size = _finite(time, "time", "s"), _finite(size, "size", "u")
+    out = np.zeros(n)
+    first = math.ceil(time / dt - 1e-9)  # a time k dt given as 3 * 0.1 = 0.30000000000000004 is sample k
+    out[max(0, min(n, first)):] = size
+    return out
+
+
+def _finite(value, name, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise GyrolabError(f"{name} must be a number [{unit}], got {value!r}") from None
+    if not math.isfinite(v):
+        raise GyrolabError(f"{name} must be a finite number [{unit}], got {value!r}")
+    return v
+
+
 def simulate_sensor(n, dt, noise, *, lowpass=None, lsb=None, bumps=(), offset=0.0, rng=None):
     """A sensor's rate error: IEEE noise, Gauss-Markov bumps, then its low-pass, then output rounding.
 
@@ -678,7 +843,7 @@ def simulate_sensor(n, dt, noise, *, lowpass=None, lsb=None, bumps=(), offset=0.
     dt : float
         Sample period. [s]
     noise : GyroNoise
-        N, B, K in datasheet units.
+        N, B, K in base units (:meth:`GyroNoise.from_datasheet` converts datasheet values).
     lowpass : float or None
         First-order low-pass time constant; None for none. [s]
     lsb : float or None
@@ -707,4 +872,5 @@ def simulate_sensor(n, dt, noise, *, lowpass=None, lsb=None, bumps=(), offset=0.
     return x
 
 
-__all__ += ["first_order_lowpass", "round_to_lsb", "gauss_markov", "simulate_sensor"]
+__all__ += ["first_order_lowpass", "round_to_lsb", "gauss_markov", "drifting_line", "damped_oscillator",
+            "bias_step", "simulate_sensor"]

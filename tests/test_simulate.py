@@ -19,8 +19,10 @@ import scipy.special
 from gyrolab import experiments
 from gyrolab.allan import allan_deviation, fit_noise_terms
 from gyrolab.errors import GyrolabError, InputError
+from gyrolab.gmm import octave_avar
 from gyrolab.model import ADXL345, MPU3050_THERMOMETER
 from gyrolab.model import MPU3050
+from gyrolab.noise_models import LineShape, mean_avar
 from gyrolab.simulate import (
     ALGORITHM_VERSION,
     DATASHEET_TO_BASE,
@@ -28,6 +30,9 @@ from gyrolab.simulate import (
     GyroNoise,
     _flicker_psd,
     _hurwitz_zeta3,
+    bias_step,
+    damped_oscillator,
+    drifting_line,
     first_order_lowpass,
     gauss_markov,
     simulate_log,
@@ -431,3 +436,73 @@ def test_first_order_filters_equal_scipy_lfilter_bit_for_bit():
     expected = scipy.signal.lfilter([1.0], [1.0, -phi], drive, zi=[phi * sigma * w[0]])[0]
     np.testing.assert_array_equal(gauss_markov(n, dt, sigma, tc, rng=3), expected)
 
+
+
+# ----------------------------------------------- spectral lines and a bias step
+
+
+def test_drifting_line_without_wander_is_a_sinusoid_of_random_phase():
+    n, dt, rms, f0 = 20_000, 0.01, 0.3, 12.34
+    x = drifting_line(n, dt, rms, f0, rng=5)
+    phase0 = 2.0 * math.pi * np.random.default_rng(5).random()  # its first draw
+    k = np.arange(n)
+    # the direct phase reaches 1.6e4 rad here, whose float64 rounding (~4e-12 rad) bounds the agreement
+    np.testing.assert_allclose(x, math.sqrt(2.0) * rms * np.cos(2.0 * math.pi * f0 * dt * k + phase0),
+                               rtol=0, atol=1e-10)
+    # the wander's draws come after the phase: the same seed starts at the same phase
+    assert drifting_line(n, dt, rms, f0, excursion=0.1, correlation_time=5.0, rng=5)[0] == x[0]
+    assert drifting_line(n, dt, rms, f0, rng=6)[0] != x[0]
+
+
+def test_drifting_line_keeps_its_amplitude_and_wanders_by_its_excursion():
+    # slow wander (2 pi s T_c = 12.6 >> 1): the spectrum is a Gaussian of rms width s around f0.
+    # The record holds 262 correlation times, so the sample rms of the frequency is s within
+    # about 1/sqrt(2 * 131) = 6 %; the Hann window's own 0.5-bin spread adds 0.2 % in quadrature.
+    n, dt, rms, f0, s, tc = 2**18, 0.01, 0.3, 20.0, 0.2, 10.0
+    x = drifting_line(n, dt, rms, f0, excursion=s, correlation_time=tc, rng=1)
+    assert np.sqrt(np.mean(x**2)) == pytest.approx(rms, rel=1e-3)  # constant amplitude
+    f, p = scipy.signal.welch(x, 1.0 / dt, nperseg=4096)
+    centre = np.sum(p * f) / np.sum(p)
+    assert centre == pytest.approx(f0, abs=0.05)
+    assert np.sqrt(np.sum(p * (f - centre) ** 2) / np.sum(p)) == pytest.approx(s, rel=0.15)
+
+
+def test_damped_oscillator_has_the_allan_variance_of_the_osc_component():
+    # the real part of the complex AR(1) of gyrolab.noise_models' OSC kind: the mean octave Allan
+    # variance over seeds within 4 standard errors (of that mean, from the seeds' own spread) of eq. 1
+    n, dt, rms, f0, tc, seeds = 2**15, 0.01, 0.5, 7.3, 0.8, 64
+    tau = octave_avar(np.zeros(n), dt)[0]
+    curves = np.array([octave_avar(damped_oscillator(n, dt, rms, f0, tc, rng=s), dt)[1] for s in range(seeds)])
+    expected = mean_avar("OSC", tau, dt, LineShape(f0, tc), rms**2)
+    se = curves.std(axis=0, ddof=1) / math.sqrt(seeds)
+    assert np.all(np.abs(curves.mean(axis=0) - expected) < 4.0 * se), (curves.mean(axis=0) / expected)
+
+
+def test_bias_step_closed_form_allan_variance():
+    # a step at sample p, at least 2m samples from both ends: the second difference of the cluster sums
+    # is a triangle of height m size, so sigma^2 = size^2 (2 m^2 + 1) / (6 m (n - 2m + 1)) exactly
+    n, dt, size = 4000, 0.01, -0.7
+    x = bias_step(n, dt, 2001 * dt, size)  # 2001 * 0.01 / 0.01 = 2001.0000000000002: still sample 2001
+    assert np.all(x[:2001] == 0.0) and np.all(x[2001:] == size)
+    m = np.array([1, 2, 5, 64, 500, 1000])
+    res = allan_deviation(x, dt, taus=m * dt)
+    np.testing.assert_allclose(res.variance, size**2 * (2 * m**2 + 1) / (6 * m * (n - 2 * m + 1)), rtol=1e-9)
+    assert np.all(bias_step(10, 0.1, -1.0, 2.0) == 2.0) and np.all(bias_step(10, 0.1, 5.0, 2.0) == 0.0)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: drifting_line(10, 0.01, 1.0, 50.0), "not below the Nyquist frequency 50 Hz"),
+        (lambda: drifting_line(10, 0.01, -1.0, 5.0), "rms must be a non-negative"),
+        (lambda: drifting_line(10, 0.01, 1.0, 5.0, excursion=-0.1), "excursion must be a non-negative"),
+        (lambda: damped_oscillator(10, 0.01, 1.0, 0.0, 1.0), "frequency must be a positive"),
+        (lambda: damped_oscillator(10, 0.01, 1.0, 5.0, 0.0), "time_constant must be a positive"),
+        (lambda: drifting_line(10, 0.01, 1.0, 5.0, correlation_time=0.0), "correlation_time must be a positive"),
+        (lambda: bias_step(10, 0.01, float("nan"), 1.0), "time must be a finite number"),
+        (lambda: bias_step(10, 0.01, 1.0, "big"), "size must be a number"),
+    ],
+)
+def test_lines_and_steps_reject_bad_parameters(call, match):
+    with pytest.raises(GyrolabError, match=match):
+        call()
