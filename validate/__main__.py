@@ -1,4 +1,7 @@
-"""Run every validation in turn (``python -m validate`` or ``make validate``); ``python -m validate coverage`` runs one."""
+"""Run every validation in turn (``python -m validate`` or ``make validate``); ``python -m validate coverage`` runs one.
+
+Each runs with its defaults; ``python -m validate.<name> [seeds ...]`` takes that module's own arguments.
+"""
 
 from __future__ import annotations
 
@@ -14,9 +17,10 @@ def main(argv=None):
     for name in names:
         if name not in MODULES:
             raise SystemExit(f"unknown validation {name!r}; choose from {', '.join(MODULES)}")
+    for name in names:
         print(f"\n=== {name} ===", flush=True)
         start = time.perf_counter()
-        importlib.import_module(f"validate.{name}").main()
+        importlib.import_module(f"validate.{name}").main([])  # its defaults, not this command's arguments
         print(f"({name}: {time.perf_counter() - start:.0f} s)", flush=True)
 
 
