@@ -904,10 +904,49 @@ class NoiseFit:
             )
         return out
 
-    def predict_terms(self, tau):
-        """Each term's own deviation curve ``sqrt(A_n tau^n)``, for plotting.
+    def components(self, tau):
+        """Every component of the fitted model, with its own Allan deviation curve, in the model's order.
 
-        Terms with A_n < 0 (OLS) have no curve and are left out.
+        The one list the outputs draw and label (labels and colours by kind:
+        :mod:`gyrolab.components`). Method "gmm": the components of the
+        selected model, keyed as :meth:`gyrolab.gmm.GmmFit.component_means`
+        keys them ("N", "B", "K", "GM1", "GM2", "LP", ...; the low-passed white
+        noise LP is its own component, N then the white noise added after the
+        filter); a term at its bound has a curve of zeros. Other methods: the
+        fitted terms by symbol, a term with A_n < 0 (OLS) a curve of NaN.
+
+        Parameters
+        ----------
+        tau : array_like
+            Cluster times. [s]
+
+        Returns
+        -------
+        dict of str -> (gyrolab.gmm.Component, ndarray)
+            Key -> the component (kind, coefficient in base units: term^2 for
+            Q, N, B, K, R, the variance of a GM term, the white level N_f^2 of
+            LP; time constant tc [s]) and its deviation ``sqrt(E sigma^2(tau))``
+            alone. [rate unit]
+        """
+        t = _positive_taus(tau)
+        if self.gmm is not None:
+            means = self.gmm.component_means(t)  # one key per component, in the order of the components
+            return {key: (c, np.sqrt(np.maximum(v, 0.0)))
+                    for (key, v), c in zip(means.items(), self.gmm.components, strict=True)}
+        out = {}
+        for s, term in self.terms.items():
+            c = _TERMS[s][2]  # A_n = c * term^2
+            error = None if term.coefficient_error is None else term.coefficient_error / c
+            a = term.coefficient * t**term.power
+            curve = np.sqrt(a) if term.coefficient >= 0 else np.full(t.shape, np.nan)
+            out[s] = (gmm.Component(s, term.coefficient / c, error), curve)
+        return out
+
+    def predict_terms(self, tau):
+        """Each component's own deviation curve, for plotting: :meth:`components` without the parameters.
+
+        Terms with A_n < 0 (OLS) have no curve and are left out; the low-pass
+        (method "gmm") is its own curve "LP", no longer inside "N".
 
         Parameters
         ----------
@@ -917,19 +956,9 @@ class NoiseFit:
         Returns
         -------
         dict of str -> ndarray
-            By symbol. [rate unit]
+            By component key ("N", "B", "GM1", "LP", ...). [rate unit]
         """
-        t = _positive_taus(tau)
-        if self.gmm is not None:  # per component; "N" includes the low-passed white noise
-            means = self.gmm.component_means(t)
-            if "LP" in means:
-                means["N"] = means.get("N", 0.0) + means.pop("LP")
-            return {s: np.sqrt(np.maximum(v, 0.0)) for s, v in means.items() if np.any(v > 0)}
-        return {
-            s: np.sqrt(term.coefficient * t**term.power)
-            for s, term in self.terms.items()
-            if term.coefficient >= 0
-        }
+        return {key: curve for key, (_, curve) in self.components(tau).items() if not np.isnan(curve).any()}
 
     def table(self, system="datasheet"):
         """The terms in one unit system: a DataFrame indexed by symbol.

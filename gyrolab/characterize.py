@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from . import gmm
+from . import components, gmm
 from .allan import allan_deviation, fit_noise_terms, read_off_terms
 from .errors import GyrolabError, InputError
 from .io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
@@ -76,12 +76,14 @@ __all__ = [
     "Settings",
     "IN_MEMORY_BYTES_PER_SAMPLE",
     "MEMORY_FRACTION",
+    "allan_figure",
     "atomic_write_text",
     "available_memory",
     "characterize",
     "characterize_path",
     "check_options",
     "check_outputs",
+    "curve_figure",
     "fit_curve",
     "memory_plan",
     "read_curve",
@@ -175,6 +177,17 @@ class SensorKind:
         system = system or self.system
         converted, unit = convert_term(symbol, 0.0 if value is None else value, system, self.rate_unit)
         return (None if value is None else converted), unit
+
+    def component_labels(self, fit):
+        """Each component of a fit of this sensor and its label in :attr:`system` (:func:`gyrolab.components.label`).
+
+        Returns
+        -------
+        dict of str -> (gyrolab.gmm.Component, str)
+            Keyed as :meth:`gyrolab.allan.NoiseFit.components` ("N", "GM1", "LP", ...).
+        """
+        return {key: (comp, components.label(key, comp, self.system, self.rate_unit))
+                for key, (comp, _) in fit.components(fit.tau).items()}
 
 
 #: A gyro: rate in deg/s, terms reported in datasheet units (and SI and base), tunes the filter.
@@ -1564,8 +1577,24 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
     return [tx.folder / name for name in OUTPUT_FILES if tx.folder / name in tx.written]
 
 
-def _plot(char, out):
+def allan_figure(char):
+    """The figure of allan.png: per sensor a row, per axis the Allan deviation with the fit and its components.
 
+    Each panel's legend has the curve, the fit and one entry per component of
+    the fitted model that has a curve (:meth:`gyrolab.allan.NoiseFit.components`),
+    labelled in the sensor's reporting units and coloured by kind
+    (:mod:`gyrolab.components`).
+
+    Parameters
+    ----------
+    char : Characterization
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A bare Figure (no pyplot): the axes are ``fig.axes``, sensor by sensor,
+        axis by axis (an unused panel hidden).
+    """
     rows = [char.sensor_axes(kind) for kind in char.sensors]
     rows = [r for r in rows if r]
     ncol = max(len(r) for r in rows)
@@ -1581,20 +1610,20 @@ def _plot(char, out):
                 a = row[c]
                 res, fit = a.allan, a.fit
                 plotting.plot_allan(res, ax, label=f"{a.label} ({res.confidence:.1%} CI)", unit=a.sensor.rate_unit,
-                           color="C0")
+                                    color="C0")
                 tau = np.geomspace(res.tau[0], res.tau[-1], 200)
-                labels = {}
-                for sym in fit.terms:
-                    value, _, unit = a.term(sym)
-                    if value is not None:
-                        labels[sym] = f"{sym} = {value:.3g} {unit}"
-                plotting.plot_noise_fit(fit, tau, ax, term_labels=labels, label="fit")
+                plotting.plot_noise_fit(fit, tau, ax, system=a.sensor.system, rate_unit=a.sensor.rate_unit,
+                                        label="fit")
                 lo = float(np.min(res.ci_low[res.ci_low > 0])) if np.any(res.ci_low > 0) else float(np.min(res.deviation))
                 hi = float(np.max(res.ci_high))
                 ax.set_ylim(lo / 3.0, hi * 3.0)  # term lines far below the data would stretch the axis
                 ax.set_title(a.label, fontsize=10)
                 ax.legend(fontsize=7, loc="lower left")  # "best" is slow on long curves
-    return plotting.save_figure(fig, out, "allan", formats=("png",))[0]
+    return fig
+
+
+def _plot(char, out):
+    return plotting.save_figure(allan_figure(char), out, "allan", formats=("png",))[0]
 
 
 # ---------------------------------------------------------------------------
@@ -1807,16 +1836,31 @@ def write_curve_outputs(curve, out_dir, *, plot=True):
     atomic_write_text(path, json.dumps(curve.to_dict(), indent=2, allow_nan=False) + "\n")
     written = [path]
     if plot:
-
-        with plotting.style_context():
-            fig = mpl_figure.Figure(figsize=(5.0, 3.8), layout="constrained")
-            ax = fig.subplots()
-            ax.loglog(curve.tau, curve.deviation, "o", ms=3, color="C0", label=f"{curve.source} (given)")
-            tau = np.geomspace(curve.tau[0], curve.tau[-1], 200)
-            plotting.plot_noise_fit(curve.fit, tau, ax, label=f"fit ({curve.fit.model})")
-            ax.set_xlabel("tau [s]")
-            ax.set_ylabel("Allan deviation [deg/s]")
-            ax.set_ylim(curve.deviation.min() / 3.0, curve.deviation.max() * 3.0)
-            ax.legend(fontsize=7, loc="lower left")
-        written.append(plotting.save_figure(fig, out, "allan", formats=("png",))[0])
+        written.append(plotting.save_figure(curve_figure(curve), out, "allan", formats=("png",))[0])
     return written
+
+
+def curve_figure(curve):
+    """The figure of a curve's allan.png: the points given, the fit and one line per fitted component.
+
+    Parameters
+    ----------
+    curve : CurveFit
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A bare Figure with one axes; its legend: the points, the fit, then each
+        component with a curve (:func:`gyrolab.plotting.plot_noise_fit`).
+    """
+    with plotting.style_context():
+        fig = mpl_figure.Figure(figsize=(5.0, 3.8), layout="constrained")
+        ax = fig.subplots()
+        ax.loglog(curve.tau, curve.deviation, "o", ms=3, color="C0", label=f"{curve.source} (given)")
+        tau = np.geomspace(curve.tau[0], curve.tau[-1], 200)
+        plotting.plot_noise_fit(curve.fit, tau, ax, label=f"fit ({curve.fit.model})")
+        ax.set_xlabel("tau [s]")
+        ax.set_ylabel("Allan deviation [deg/s]")
+        ax.set_ylim(curve.deviation.min() / 3.0, curve.deviation.max() * 3.0)
+        ax.legend(fontsize=7, loc="lower left")
+    return fig

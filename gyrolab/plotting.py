@@ -18,6 +18,7 @@ import matplotlib
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogFormatterSciNotation, LogLocator, NullFormatter
 
+from . import components
 from ._lazy import lazy_import
 from ._validate import choice
 
@@ -138,7 +139,8 @@ def plot_allan(result, ax=None, *, label=None, band=True, unit="deg/s", **style)
     return ax
 
 
-def plot_noise_fit(fit, tau, ax=None, *, terms=True, term_labels=None, **style):
+def plot_noise_fit(fit, tau, ax=None, *, terms=True, term_labels=None, system="datasheet", rate_unit=None,
+                   **style):
     """Overlay a noise-term fit (eq. 14) on an Allan plot.
 
     Where an ordinary-least-squares fit's variance is negative the curve has a
@@ -153,10 +155,19 @@ def plot_noise_fit(fit, tau, ax=None, *, terms=True, term_labels=None, **style):
     ax : matplotlib Axes, optional
         Where to draw; a new figure when None.
     terms : bool
-        Also draw each noise term's own line (dotted).
+        Also draw each component of the fit (:meth:`gyrolab.allan.NoiseFit.components`:
+        the IEEE terms, Gauss-Markov terms, the low-pass) as its own dotted line,
+        in its kind's fixed colour (:func:`gyrolab.components.color`); a
+        component at its bound (or an OLS term with A_n < 0) has no line.
     term_labels : dict of str -> str, optional
-        Legend label per term symbol; default the symbol with its value in
-        datasheet units, e.g. ``"N = 0.6 deg/sqrt(h)"``.
+        Legend label per component key, replacing the default: the component
+        with its values in `system` (:func:`gyrolab.components.label`), e.g.
+        ``"N = 0.6 deg/sqrt(h)"``, ``"GM1: sigma 14.4 deg/h, T 20 s"``.
+    system : {"datasheet", "si", "base"}, default "datasheet"
+        Unit system of the default labels.
+    rate_unit : str, optional
+        Unit of the record the fit was made on, for the labels (default the
+        fit's ``rate_unit``; "m/s^2" for an accelerometer, with system "si").
     **style
         Passed to ``ax.loglog`` for the total.
 
@@ -173,15 +184,15 @@ def plot_noise_fit(fit, tau, ax=None, *, terms=True, term_labels=None, **style):
     dev = np.sqrt(np.where(var > 0, var, np.nan))
     ax.loglog(tau, dev, label=style.pop("label", f"fit ({fit.method})"), **style)
     if terms:
-        for i, (symbol, curve) in enumerate(fit.predict_terms(tau).items()):
+        unit = fit.rate_unit if rate_unit is None else rate_unit
+        for key, (comp, curve) in fit.components(tau).items():
             if not np.any(curve > 0):
                 continue
-            if term_labels is not None and symbol in term_labels:
-                label = term_labels[symbol]
+            if term_labels is not None and key in term_labels:
+                label = term_labels[key]
             else:
-                value, _, unit = fit.terms[symbol].in_units("datasheet")
-                label = f"{symbol} = {value:.3g} {unit}"
-            ax.loglog(tau, curve, ls=":", lw=1.0, color=f"C{i + 1}", label=label)
+                label = components.label(key, comp, system, unit)
+            ax.loglog(tau, curve, ls=":", lw=1.0, color=components.color(key, comp.kind), label=label)
     return ax
 
 

@@ -47,6 +47,7 @@ LAYERS = (
         "gmm", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
         "outputs",  # output folders as transactions
+        "components",  # how a fitted noise component is shown: its label and colour, by kind
     )),
     ("middle", (
         "io", "io.imulog", "io.table", "io.rawlog", "io.ros", "io.chunks",
