@@ -97,13 +97,17 @@ class _Progress:
 # terminal table
 
 
+#: The terms the table has a column for; the model line names every other component of the fit.
+_COLUMNS = ("N", "B", "K")
+
+
 def _model_line(name, fit, kind):
-    """One line on the model the GMM fit selected: its name, J test, inflation, roll-off, Gauss-Markov terms."""
-    gm = "".join(
-        "{}, GM sigma {:.3g} {} T_c {:.3g} s".format("", *kind.in_system("B", g["sigma"]), g["correlation_time"])
-        for g in fit.gauss_markov)
+    """One line on the model the GMM fit selected: its name, J test, inflation, fitted range, and each component
+    it holds beyond the table's columns (Q, R, Gauss-Markov terms, the low-pass, ...) with its values."""
+    others = "".join(f"; {label}" for comp, label in kind.component_labels(fit).values()
+                     if comp.kind not in _COLUMNS and comp.coefficient > 0)
     return (f"{name}: model {fit.model}, J test p = {fit.p_value:.2g}, inflation {fit.inflation:.3g}, "
-            f"fit from tau {fit.tau_min:.3g} s{gm}")
+            f"fit from tau {fit.tau_min:.3g} s{others}")
 
 
 def _table(char):
@@ -136,7 +140,7 @@ def _table(char):
                       for d in dead]
             continue
         blank = [""] if len(lines) > 1 else []  # a blank line between the sensors' tables
-        unit = {sym: kind.term_unit(sym) for sym in ("N", "B", "K")}
+        unit = {sym: kind.term_unit(sym) for sym in _COLUMNS}
         head = (f"{'axis':<6}{kind.labels['N'] + ' [' + unit['N'] + ']':>24}"
                 f"{kind.labels['B'] + ' [' + unit['B'] + ']':>24}{'min/0.664 [' + unit['B'] + ']':>19}"
                 f"{kind.labels['K'] + ' [' + unit['K'] + ']':>24}{'spikes':>8}")
@@ -149,7 +153,7 @@ def _table(char):
         lines += [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
                   for d in dead]
         lines += [_model_line(kind.axis_prefix + a.axis, a.fit, kind) for a in axes if a.fit.model is not None]
-        if any(a.term_upper_limit(s) is not None for a in axes for s in ("N", "B", "K")):
+        if any(a.term_upper_limit(s) is not None for a in axes for s in _COLUMNS):
             lines.append("< X: not seen in this log; X is the one-sided 95 % upper limit")
     k = char.kalibr
     lines.append("")

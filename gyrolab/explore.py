@@ -62,7 +62,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import allan, kalman, model, tuning
+from . import allan, components, kalman, model, tuning
 from ._lazy import lazy_import
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError, InputError
@@ -1123,7 +1123,9 @@ def draw_allan(ax, view, artists=None):
     -------
     dict of str -> artist
         ``"allan"``, ``"band"`` (a PolyCollection, re-made each call),
-        ``"allan_filtered"``, ``"fit"`` and ``"term Q"`` ... ``"term R"``;
+        ``"allan_filtered"``, ``"fit"`` and ``"term <key>"`` per component of the
+        fit (:meth:`gyrolab.allan.NoiseFit.components`: ``"term N"``, ``"term GM1"``,
+        ``"term LP"``, ...; colours by kind, :mod:`gyrolab.components`);
         lines with nothing to show are hidden.
     """
     first = artists is None
@@ -1152,12 +1154,9 @@ def draw_allan(ax, view, artists=None):
 
     fit = view.fit
     fit_line = _line(ax, artists, "fit", lw=1.2, color=_COLORS["fit"])
-    term_lines = {s: _line(ax, artists, f"term {s}", ls=":", lw=1.0, color=f"C{i + 4}")
-                  for i, s in enumerate(_TERMS)}
+    shown = []  # the component keys in the legend, in the model's order
     if fit is None:
         _hide(fit_line)
-        for line in term_lines.values():
-            _hide(line)
     else:
         tau = np.geomspace(res.tau[0], res.tau[-1], 200)
         var = fit.predict_variance(tau)
@@ -1166,15 +1165,27 @@ def draw_allan(ax, view, artists=None):
         dev[ok] = np.sqrt(var[ok])
         note = "" if ok.all() else f", sigma^2 < 0 on {np.count_nonzero(~ok)} of {ok.size} taus"
         _show(fit_line, tau, dev, f"fit ({fit.method}){note}")
-        curves = fit.predict_terms(tau)
-        for symbol, line in term_lines.items():
-            term = fit.terms.get(symbol)
-            if term is None:
-                _hide(line)
-            elif symbol in curves and term.coefficient > 0:
-                _show(line, tau, curves[symbol], _term_label(term))
+        parts = fit.components(tau)
+        for key, (comp, curve) in parts.items():
+            line = _line(ax, artists, f"term {key}", ls=":", lw=1.0, color=components.color(key, comp.kind))
+            term = fit.terms.get(key)
+            # a term's own label (with its 1 sigma) where the component is the whole term: N's value includes
+            # a low-pass's white level, which is a component of its own
+            whole = term is not None and not (key == "N" and "LP" in parts)
+            label = _term_label(term) if whole else components.label(key, comp)
+            if np.any(curve > 0):
+                _show(line, tau, curve, label)
             else:  # undefined or at the bound: in the legend, with why, but no curve
-                _show(line, [], [], _term_label(term))
+                _show(line, [], [], label)
+            shown.append(key)
+        for symbol, term in fit.terms.items():  # a term reported without a component (gmm: Q not a candidate)
+            if symbol not in parts:
+                _show(_line(ax, artists, f"term {symbol}", ls=":", lw=1.0, color=components.color(symbol, symbol)),
+                      [], [], _term_label(term))
+                shown.append(symbol)
+    for key, line in artists.items():
+        if key.startswith("term ") and key[len("term "):] not in shown:
+            _hide(line)
     grid = {"log": f"log grid, {view.settings.per_decade}/decade", "octave": "octave grid",
             "paper": "the paper's taus"}[view.settings.taus]
     est = "overlapping" if res.overlapping else "non-overlapping (eq. 13)"
@@ -1185,7 +1196,7 @@ def draw_allan(ax, view, artists=None):
     high = max(float(np.max(a)) for a in highs)
     ax.set_ylim(low / 1.5, high * 1.5)
     # Upper centre: above the bottom of the usual U-shaped curve, where it covers least.
-    _legend(ax, artists, ("allan", "allan_filtered", "fit") + tuple(f"term {s}" for s in _TERMS),
+    _legend(ax, artists, ("allan", "allan_filtered", "fit") + tuple(f"term {k}" for k in shown),
             loc="upper center", fontsize=7)
     return artists
 
