@@ -75,6 +75,7 @@ __all__ = [
     "SensorKind",
     "Settings",
     "IN_MEMORY_BYTES_PER_SAMPLE",
+    "KALIBR_KINDS",
     "MEMORY_FRACTION",
     "allan_figure",
     "atomic_write_text",
@@ -91,6 +92,10 @@ __all__ = [
     "write_outputs",
 ]
 
+#: The component kinds Kalibr's imu.yaml holds: its noise density is the white level N (a low-pass's
+#: included, :attr:`gyrolab.allan.NoiseFit.angle_random_walk`), its random walk K; the file's header says
+#: that the bias instability B is not written. Any other fitted component is named in a NOTE as left out.
+KALIBR_KINDS = ("N", "LP", "K", "B")
 #: Fewest samples :func:`characterize` accepts (an Allan curve needs a few decades of tau).
 MIN_SAMPLES = 100
 #: Files :func:`write_outputs` writes.
@@ -1022,6 +1027,11 @@ def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_note
                     "not a bound at a stated confidence)")
         kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote a long-tau read-off instead "
                             "(method 'gmm' gives an upper limit)")
+    left_out = [text for comp, text in kind.component_labels(fit).values()
+                if comp.kind not in KALIBR_KINDS and comp.coefficient > 0]
+    if left_out:
+        kalibr_notes.append(f"{label}: the fitted model also holds {'; '.join(left_out)}, which Kalibr's white "
+                            "noise + random walk model has no key for: left out")
     return AxisCharacterization(
         sensor=kind, axis=axis, mean=mean, std=std, allan=result, fit=fit,
         read_off=readoff, minimum=allan_minimum(result), tuning=tuning, tuning_note=tuning_note,
