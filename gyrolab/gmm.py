@@ -116,7 +116,7 @@ def _chi2_sf(x, dof):
     return gammaincc(0.5 * dof, 0.5 * x)
 
 
-#: The IEEE Std 952 terms considered by default (Q only where the data show its slope, R on request).
+#: The IEEE Std 952 terms considered by default (R on request).
 DEFAULT_TERMS = ("Q", "N", "B", "K")
 #: Penalty per parameter in the selection criterion J + PENALTY * p (G4), p counted by structure (a
 #: Gauss-Markov term or the low-pass 2, white noise after the low-pass 1, Q 1): a Gauss-Markov term
@@ -612,11 +612,14 @@ def _name(kinds):
     return "+".join(kinds)
 
 
-def _candidates(terms, steep, lp, max_gm, min_gm=0, line_kinds=()):
+def _candidates(terms, lp, max_gm, min_gm=0, line_kinds=()):
     """The candidate models (G4): roll-off (none / LP / LP + white after it) x 0..max_gm Gauss-Markov terms,
-    each with and without Q where the slope shows it. B, K (and R) are in every candidate: their presence
-    is decided by the non-negativity bound and reported as an upper limit, not by selection (selecting
-    them would bias the terms that survive upwards)."""
+    those without a low-pass each with and without Q (selected by the same criterion: a Q must lower J by
+    4.6). Q and the low-pass both shape the shortest taus, in opposite directions: together, a Q absorbed
+    the misfit of a rounded low-passed rate (rounding a rate is white rate noise, not angle quantisation),
+    so a roll-off is one or the other. The spectral lines are in every candidate. B, K (and R) are in
+    every candidate: their presence is decided by the non-negativity bound and reported as an upper limit,
+    not by selection (selecting them would bias the terms that survive upwards)."""
     out = []
     rolls = [("N",), ("LP",), ("LP", "N")] if lp else [("N",)]
     power = tuple(t for t in ("B", "K", "R") if t in terms)
@@ -624,7 +627,7 @@ def _candidates(terms, steep, lp, max_gm, min_gm=0, line_kinds=()):
         for g in range(min_gm, max_gm + 1) if "GM" in terms else (0,):
             base = roll + power + ("GM",) * g + tuple(line_kinds)
             out.append(base)
-            if "Q" in terms and steep:
+            if "Q" in terms and "LP" not in roll:
                 out.append(("Q",) + base)
     return out
 
@@ -647,9 +650,9 @@ def _reduced(fit):
                      fit.sigma, fit.Wh)
 
 
-def _select(prob, terms, steep, lp, max_gm, min_gm=0):
+def _select(prob, terms, lp, max_gm, min_gm=0):
     """Rank every candidate under the richest model's Sigma, iterate the best few with their own (G4)."""
-    cands = _candidates(terms, steep, lp, max_gm, min_gm, prob.line_kinds)
+    cands = _candidates(terms, lp, max_gm, min_gm, prob.line_kinds)
     richest = max(cands, key=len)
     a0, tcs0, _ = _solve(richest, prob, _diag_whitener(prob))
     if np.any(a0 > 0):
@@ -699,14 +702,6 @@ def _select(prob, terms, steep, lp, max_gm, min_gm=0):
 # ---------------------------------------------------------------------------
 
 
-def _steep_start(tau, v):
-    """Whether the Allan deviation falls faster than white noise at the shortest taus (slope < -0.75)."""
-    if tau.size < 2:
-        return False
-    slope = 0.5 * math.log(v[1] / v[0]) / math.log(tau[1] / tau[0])
-    return slope < -0.75
-
-
 def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rolloff="auto", max_gm=1, min_gm=0,
             lines=()):
     """Fit the noise model to overlapping Allan variances by efficient GMM, with model selection.
@@ -723,10 +718,10 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         Sample period. [s]
     terms : sequence of {"Q", "N", "B", "K", "R", "GM"}
         Terms the candidates may contain. N (white, or its low-passed form LP)
-        is always present; Q enters only where the Allan deviation falls with a
-        slope steeper than -3/4 at the shortest taus (angle quantisation's -1;
-        rounding of a *rate* adds white rate noise instead); R (rate ramp)
-        only when asked for.
+        is always present; Q (angle quantisation, whose Allan deviation falls as
+        tau^-1) is in half the candidates and kept where it lowers the
+        criterion (rounding a *rate* adds white rate noise, not Q, and is not
+        mistaken for it); R (rate ramp) only when asked for.
     rolloff : {"auto", "model", "exclude", "none"}
         ``"auto"`` (default): candidates with and without LP, then the exclusion
         rule when even the selected model is rejected; ``"model"``: LP
@@ -793,12 +788,11 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
                          "use a longer record")
     if np.any(~np.isfinite(v)) or np.any(v <= 0):
         raise InputError("the Allan variance must be positive and finite at every tau", "check the record")
-    steep = "Q" in terms and _steep_start(ms * dt, v)
     model_lp = rolloff in ("auto", "model")
     exclude = rolloff in ("auto", "exclude")
     notes = []
     prob = _Problem(ms, v, n, dt, lines)
-    fit, cands, finals = _select(prob, terms, steep, model_lp, max_gm, min_gm)
+    fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
     p = _p_value(fit, prob)
     how = "modelled (LP)" if "LP" in fit.kinds else "none needed (white noise down to the shortest tau)"
     if not model_lp and not exclude:
@@ -819,7 +813,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
         if start > 0:
             prob = prob.sub(start)
-            fit, cands, finals = _select(prob, terms, False, model_lp, max_gm, min_gm)
+            fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
             p = _p_value(fit, prob)
             how = (f"excluded: tau < {ms[start] * dt:g} s dropped, the selected model being rejected "
                    f"(J test p < {ROLLOFF_LEVEL:g}) with them"
@@ -841,7 +835,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         if best[1] >= FLOOR_LEVEL:
             start = next(t for t in tried if t[1] >= min(ROLLOFF_LEVEL, best[1]))[0]
             prob = prob.sub(start)
-            fit, cands, finals = _select(prob, terms, False, model_lp, max_gm, min_gm)
+            fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
             p = _p_value(fit, prob)
             how = (f"excluded: tau < {ms[start] * dt:g} s dropped, every candidate being rejected by far with them "
                    f"(the worst point at tau = {worst:g} s: something there that no candidate describes, "
@@ -853,18 +847,20 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         before = (fit.J, max(prob.tau.size - fit.n_free, 1))
         floor = _model_error(fit, prob)
         prob = prob.with_floor(floor)
-        fit, cands, finals = _select(prob, terms, steep and prob.ms[0] == ms[0], model_lp, max_gm, min_gm)
+        fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
         refined = _model_error(fit, prob.with_floor(0.0))
         if abs(refined - floor) > 0.1 * floor:
             prob = prob.with_floor(refined)
             fit = _reduced(_iterate(fit.kinds, prob, fit.Wh, start=fit.tcs if any(
                 k in TIMED_KINDS for k in fit.kinds) else None))
         p = _p_value(fit, prob)
+        if not how.startswith("excluded") and model_lp:  # the roll-off of the model chosen under the floor
+            how = "modelled (LP)" if "LP" in fit.kinds else "none needed (white noise down to the shortest tau)"
         notes.append(f"every candidate model is rejected by far (the selected one at J/dof = {before[0] / before[1]:.3g}"
                      f" on {before[1]} dof): a model error of {100 * prob.floor:.2g} % of each Allan variance was "
                      "added to its sigma, the floor that brings J/dof to 1, and the model chosen again with it (G6);"
                      " the terms are what the curve supports within that error")
-    return _finish(fit, cands, prob, p, how, tuple(notes), finals)
+    return _finish(fit, cands, prob, p, how, tuple(notes), finals, limits=("Q",) if "Q" in terms else ())
 
 
 def _model_error(fit, prob):
@@ -961,7 +957,7 @@ def _model_variance(fit, free, cov, finals, prob):
     return out
 
 
-def _finish(fit, cands, prob, p, how, notes, finals=()):
+def _finish(fit, cands, prob, p, how, notes, finals=(), limits=()):
     L = prob.tau.size
     dof = L - fit.n_free
     cov, free, D, inflation = _covariance(fit, prob, p)
@@ -977,7 +973,7 @@ def _finish(fit, cands, prob, p, how, notes, finals=()):
             j = free.index((i, "logtc"))
             tc_se = t * math.sqrt(max(cov[j, j], 0.0))
         comps.append(_component(k, float(ai), se, t, tc_se))
-    upper = _upper_limits(fit, prob, D, free, inflation)
+    upper = _upper_limits(fit, prob, D, free, inflation, limits)
     for kind in AVERAGED:  # present but not significant (below 2 sigma): its limit too (G3)
         value, var = _kind_moment(fit, free, cov, kind)
         var += model_variance.get(kind, 0.0)
@@ -1001,8 +997,9 @@ def _component(kind, a, se, tc, tc_se):
 _UL_PASSES = 3
 
 
-def _upper_limits(fit, prob, D, free, inflation):
-    """One-sided 95 % upper limits (G3) for N, B, K (and Q, R if fitted) where absent or at the bound.
+def _upper_limits(fit, prob, D, free, inflation, candidates=()):
+    """One-sided 95 % upper limits (G3) for N, B, K (and Q, R if fitted, or in `candidates`) where absent or at
+    the bound.
 
     The unconstrained GLS estimate a_u of the term's coefficient (the other free parameters refitted
     linearly) and its standard error s give ``a_UL = max(a_u, 0) + 1.645 s``. Weighting with the Sigma
@@ -1018,7 +1015,7 @@ def _upper_limits(fit, prob, D, free, inflation):
     base = _components(fit.kinds, fit.a, fit.tcs)
     r = prob.v - prob.design(fit.kinds, fit.tcs) @ fit.a
     for kind in ("Q", "N", "B", "K", "R"):
-        if kind in present or (kind in ("Q", "R") and kind not in fit.kinds):
+        if kind in present or (kind in ("Q", "R") and kind not in fit.kinds and kind not in candidates):
             continue
         col = prob.column(kind, None)
         Wh = fit.Wh

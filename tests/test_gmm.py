@@ -380,6 +380,25 @@ def test_quantised_angle_gets_q_and_rounded_rate_does_not():
     assert "Q" not in fit2.model
 
 
+def test_quantisation_too_weak_to_steepen_the_curve_is_still_found():
+    # issue 23's case: Q 17.3 arcsec under N 6 deg/sqrt(h) does not make the curve fall faster than tau^-3/4
+    # (Q was once tried only then: it came out 0 and N 21 % high); Q is a candidate on every log now, kept
+    # where it lowers the criterion, and the same records without quantisation keep Q at 0 (an upper limit)
+    n = 2**20
+    noise = GyroNoise.from_datasheet(angle_random_walk=6.0, bias_instability=10.0, rate_random_walk=5.0)
+    step = 17.3 / 3600 * math.sqrt(12)  # [deg]: Q^2 = step^2 / 12
+    for seed in range(3):
+        rate = simulate_noise(n, DT, noise, np.random.default_rng(seed))
+        angle = np.concatenate(([0.0], np.cumsum(rate) * DT))
+        quantised = np.diff(np.round(angle / step) * step) / DT
+        fit = fit_noise_terms(octave_avar(quantised, DT), method="gmm", n_samples=n, dt=DT)
+        q, q_se, _ = fit.terms["Q"].in_units("datasheet")
+        assert "Q" in fit.model and abs(q - 17.3) < 3 * q_se
+        assert fit.terms["N"].in_units("datasheet")[0] == pytest.approx(6.0, rel=0.01)
+        plain = fit_noise_terms(octave_avar(rate, DT), method="gmm", n_samples=n, dt=DT)
+        assert "Q" not in plain.model and plain.terms["Q"].upper_limit is not None
+
+
 # ---------------------------------------------------------------- API and bad input
 
 

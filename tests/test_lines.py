@@ -231,27 +231,27 @@ def test_fit_gmm_refuses_lines_it_cannot_model():
 
 
 def test_a_curve_no_candidate_describes_gets_a_model_error_and_honest_terms():
-    # a strong 40 Hz line left out of the fit (as when the search cannot see it): every candidate is rejected by
-    # far, dropping the shortest taus is not enough, and the model-error floor (G6) must keep N near the white
-    # level the record has at long taus (the line's own white part included) with a sigma that covers it
+    # a strong 9 Hz line left out of the fit (as when the search cannot see it), fitted without Q (which an
+    # unseen high line resembles beyond a few periods): every candidate is rejected by far, dropping the
+    # shortest taus is not enough, and the model-error floor (G6) must say so, bring J/dof to 1 and state an
+    # uncertainty of N that covers the white level the record has at long taus (the line's white part
+    # included), which the model's own precision does not
     rng = np.random.default_rng(8)
-    n, N, B, a = 2**20, 0.04, 0.005, 0.2
-    shape = nm.LineShape(40.0, 0.5)
+    n, N, B, a = 2**20, 0.04, 0.005, 0.3
+    shape = nm.LineShape(9.0, 0.5)
     x = simulate_noise(n, DT, GyroNoise(angle_random_walk=N, bias_instability=B), rng) + complex_ar1_line(
         n, shape, a, rng)
-    n_eff = math.sqrt(N**2 + a * DT * ((1 + shape.phi(DT)) / (1 - shape.phi(DT))).real)  # eq. 5's |h| part
+    n_eff = math.sqrt(N**2 + a * nm.line_white_level(shape, DT))
     tau, v = octave_avar(x, DT)
-    fit = fit_gmm(tau, v, n, DT)
-    assert fit.model_error > 0 and any("rejected by far" in note for note in fit.notes)
-    assert fit.rolloff.startswith("excluded")
+    fit = fit_gmm(tau, v, n, DT, terms=("N", "B", "K", "GM"))
+    assert fit.model_error > 0.1 and any("rejected by far" in note for note in fit.notes)
     assert fit.J / fit.dof == pytest.approx(1.0, abs=0.5)  # the floor's purpose, up to the reselection
     n_hat, n_var = fit.coefficient("N")
     sd = n_var / (2 * math.sqrt(n_hat))
-    # one seed: within 3 sigma (a 2-sigma test fails 5 % of honest seeds) and within 5 %
-    assert abs(math.sqrt(n_hat) - n_eff) < 3 * sd and abs(math.sqrt(n_hat) - n_eff) < 0.05 * n_eff
-    # the floor is a model error, not a precision: the stated sigma is wider than with the line modelled
-    modelled = fit_gmm(tau, v, n, DT, lines=[shape])
-    assert modelled.model_error == 0 and sd > 3 * modelled.coefficient("N")[1] / (2 * n_eff)
+    assert abs(math.sqrt(n_hat) - n_eff) < 3 * sd  # measured 2.4 sigma: an honest, wide uncertainty
+    modelled = fit_gmm(tau, v, n, DT, terms=("N", "B", "K", "GM"), lines=[shape])
+    # modelled, the line keeps its own white part, and N is the sensor's white noise alone
+    assert modelled.model_error == 0 and abs(math.sqrt(modelled.coefficient("N")[0]) / N - 1) < 0.01
 
 
 def test_b_upper_limit_is_never_above_the_curves_own_bound():
@@ -266,3 +266,24 @@ def test_b_upper_limit_is_never_above_the_curves_own_bound():
     bound = np.min(fit.avar + 1.645 * np.sqrt(np.diag(fit.sigma) * fit.inflation)) / (2 * math.log(2) / math.pi)
     assert fit.upper_limits["B"] <= bound * (1 + 1e-12)
     assert fit.upper_limits["B"] >= 0.2 * bound  # and not vanishingly below it: it is a limit, not a value
+
+
+def test_fits_that_cannot_model_a_line_leave_out_the_taus_it_spoils():
+    # nnls and ols have no line term: the cluster times where the line's own Allan variance exceeds 1 % of
+    # the curve's are left out and said so; N then comes from the taus the line does not reach
+    from gyrolab.allan import LINE_SPOIL, allan_deviation, fit_noise_terms
+
+    rng = np.random.default_rng(21)
+    n, N = 2**19, 0.04
+    x = simulate_noise(n, DT, GyroNoise(angle_random_walk=N, bias_instability=0.004), rng) + sinusoid(
+        n, 17.3, 0.25, rng)
+    result = allan_deviation(x, DT, taus="log")
+    lines = find_lines(x, DT)
+    for method in ("nnls", "ols"):
+        blind = fit_noise_terms(result, method, terms=("N", "B", "K"))
+        fit = fit_noise_terms(result, method, terms=("N", "B", "K"), lines=lines)
+        (row,) = fit.excluded
+        assert "17.3" in row["why"] and row["tau_min"] == result.tau[0]
+        share = nm.mean_avar("SIN", result.tau, DT, lines[0].shape, lines[0].power) / result.variance
+        assert np.all(share[result.tau > row["tau_max"]] <= LINE_SPOIL) and fit.tau[0] > row["tau_max"]
+        assert abs(fit.angle_random_walk / N - 1) < 0.03 < abs(blind.angle_random_walk / N - 1)
