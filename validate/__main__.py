@@ -9,7 +9,7 @@ import importlib
 import sys
 import time
 
-MODULES = ("covariance", "selection", "coverage")
+MODULES = ("covariance", "selection", "coverage", "sets")
 
 
 def main(argv=None):
