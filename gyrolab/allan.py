@@ -43,6 +43,7 @@ from .errors import GyrolabError, InputError
 
 _kernels = lazy_import("gyrolab._kernels")  # numba (0.3 s, 0.5 s more at the first call): only computing needs it
 gmm = lazy_import("gyrolab.gmm")  # scipy.special: only fit_noise_terms(method="gmm") needs it
+noise_models = lazy_import("gyrolab.noise_models")  # a line's Allan variance, for the fits that cannot model it
 pd = lazy_import("pandas")  # only the to_frame tables need it (0.4 s)
 special = lazy_import("scipy.special")  # only the confidence intervals need it (0.2 s)
 optimize = lazy_import("scipy.optimize")  # only method="nnls" needs it (~0.5 s)
@@ -677,7 +678,7 @@ _TERMS = {
     "R": ("rate_ramp", 2, 0.5),
 }
 _METHODS = ("gmm", "nnls", "ols")
-_GMM_TERMS = ("Q", "N", "B", "K", "GM")  # gmm's default candidates: Q only where the slope shows it
+_GMM_TERMS = ("Q", "N", "B", "K", "GM")  # gmm's default candidates
 
 
 @dataclass(frozen=True)
@@ -807,6 +808,15 @@ class NoiseFit:
         rejected at 1 %, method "gmm"; gyrolab.gmm.REJECT_LEVEL); 1 otherwise.
     gmm : gyrolab.gmm.GmmFit or None
         Method "gmm": the full estimator result.
+    lines : tuple of dict
+        Method "gmm": the spectral lines modelled, each ``{"kind"}`` ("SIN" a
+        sinusoid, "OSC" a stochastic oscillator), ``{"frequency", "width"}``
+        [Hz] (width: FWHM, 0 when unresolved), ``{"rms", "rms_uncertainty"}``
+        (the Allan fit's) and ``{"spectral_rms"}`` (the spectrum's excess)
+        [rate unit], ``{"peak_ratio", "p_value"}`` and a ``{"note"}``.
+    excluded : tuple of dict
+        Cluster-time ranges left out of the fit, each ``{"tau_min",
+        "tau_max"}`` [s] and ``{"why"}``.
     """
 
     method: str
@@ -826,6 +836,8 @@ class NoiseFit:
     p_value: float | None = None
     inflation: float = 1.0
     gmm: object = None
+    lines: tuple = ()
+    excluded: tuple = ()
 
     def _value(self, symbol):
         term = self.terms.get(symbol)
@@ -1064,7 +1076,7 @@ def _weighted_nnls(X, avar, edf):
 
 
 def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_unit="deg/s",
-                    n_samples=None, dt=None):
+                    n_samples=None, dt=None, lines=()):
     """Fit the noise terms Q, N, B, K, R to an Allan variance curve (eq. 14; IEEE Std 952-1997 Annex C).
 
     The model is ``sigma^2(tau) = sum_{n=-2..2} A_n tau^n`` with
@@ -1099,8 +1111,8 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
     terms : sequence of {"Q", "N", "B", "K", "R"} (and "GM" for "gmm"), optional
         The terms in the model, e.g. ``("N", "B", "K")`` for a gyro log without
         visible quantisation or ramp. Default: all five for "nnls" and
-        "ols"; ``("Q", "N", "B", "K", "GM")`` for "gmm", which admits Q only
-        where the curve falls faster than white noise at the shortest taus.
+        "ols"; ``("Q", "N", "B", "K", "GM")`` for "gmm", which keeps Q only
+        where it lowers the selection criterion (else an upper limit).
     tau_range : (float or None, float or None), optional
         Only fit points with tau in this closed range. [s]
     rate_unit : {"deg/s", "rad/s"}, default "deg/s"
@@ -1109,6 +1121,14 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
         Length of the record (method "gmm" with plain arrays).
     dt : float, optional
         Its sample period (method "gmm" with plain arrays). [s]
+    lines : sequence of gyrolab.lines.Line, optional
+        Narrow spectral lines of the record (:func:`gyrolab.lines.find_lines`).
+        Method "gmm" models each with its measured frequency and width (a
+        ``SIN`` or ``OSC`` component of :mod:`gyrolab.noise_models`) and
+        reports its rms amplitude (``NoiseFit.lines``); "nnls" and "ols",
+        which cannot model them, leave out the cluster times a line spoils
+        (where its Allan variance, from its spectral power, exceeds
+        :data:`LINE_SPOIL` of the curve's) and say so in ``NoiseFit.excluded``.
 
     Returns
     -------
@@ -1150,7 +1170,7 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
     choice(method, _METHODS, "fit method")
     choice(rate_unit, _RATE_UNITS, "rate_unit")
     if method == "gmm":
-        return _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt)
+        return _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt, lines)
     if not isinstance(result, AllanResult):
         raise GyrolabError(f"result must be an AllanResult from allan_deviation, got {type(result).__name__}")
     if terms is None:
@@ -1166,6 +1186,9 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
 
     tau = np.asarray(result.tau, dtype=np.float64)
     keep = _tau_window(tau, tau_range)
+    excluded = _spoiled(tau, np.asarray(result.variance, dtype=np.float64), result.dt, tuple(lines), keep)
+    for row in excluded:
+        keep &= ~((tau >= row["tau_min"]) & (tau <= row["tau_max"]))
     avar = np.asarray(result.variance, dtype=np.float64)[keep]
     edf = np.asarray(result.edf, dtype=np.float64)[keep]
     tau = tau[keep]
@@ -1262,7 +1285,32 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
         chi2=chi2,
         dof=dof,
         rate_unit=rate_unit,
+        excluded=excluded,
     )
+
+
+#: A line spoils the cluster times where its Allan variance (eq. 5-6 of gyrolab.noise_models, with the
+#: spectrum's power; less the white level an oscillator adds at long taus, which is white noise) exceeds
+#: this fraction of the curve's: methods "nnls" and "ols" leave them out.
+LINE_SPOIL = 0.01
+
+
+def _spoiled(tau, avar, dt, lines, keep):
+    """The cluster-time ranges the lines spoil (LINE_SPOIL), for the fits that cannot model lines: one
+    ``{"tau_min", "tau_max", "why"}`` per line, from the shortest tau to the longest spoiled one."""
+    out = []
+    for line in lines:
+        # the line's own shape, less the white level it adds at long taus (which is white noise: N's)
+        own = noise_models.mean_avar(line.kind, tau, dt, line.shape, line.power) - line.power * (
+            noise_models.line_white_level(line.shape, dt) / tau)
+        share = np.abs(own) / avar
+        bad = np.flatnonzero(keep & (share > LINE_SPOIL))
+        if bad.size:
+            out.append({"tau_min": float(tau[keep][0]), "tau_max": float(tau[bad[-1]]),
+                        "why": f"the spectral line at {line.frequency:.4g} Hz adds more than {100 * LINE_SPOIL:g} % "
+                               f"of the Allan variance up to tau = {tau[bad[-1]]:.3g} s, and this method cannot model "
+                               "it (method 'gmm' can)"})
+    return tuple(out)
 
 
 def _tau_window(tau, tau_range):
@@ -1302,7 +1350,7 @@ def _finite_basis(tau, avar, symbols):
     return basis
 
 
-def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
+def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt, lines=()):
     """fit_noise_terms(method="gmm"): gyrolab.gmm.fit_gmm, its result expressed as a NoiseFit."""
     if isinstance(result, AllanResult):
         if not result.overlapping:
@@ -1330,19 +1378,13 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
     pos = keep & (avar > 0)  # a zero variance gets gmm's own message
     if pos.any():
         _finite_basis(tau[pos], avar[pos], [s for s in _TERMS if s in terms])
-    g = gmm.fit_gmm(tau[keep], avar[keep], n_samples, dt, terms=terms)
+    lines = tuple(lines)
+    g = gmm.fit_gmm(tau[keep], avar[keep], n_samples, dt, terms=terms, lines=[line.shape for line in lines])
     coefficients, errors, fitted = {}, {}, {}
     kinds = {c.kind for c in g.components}
-    for s in [s for s in _TERMS if s in terms]:
+    for s in [s for s in _TERMS if s in terms]:  # every term asked for is in the result (Q with its limit if unseen)
         name, p, c = _TERMS[s]
         a, se = g.coefficient(s)
-        if s == "Q" and "Q" not in kinds and "Q" not in g.upper_limits:
-            # Q was no candidate: asked for, so reported (every term asked for is in the result), as 0
-            fitted[s] = NoiseTerm(s, name, int(p), 0.0, None, 0.0, None, True,
-                                  "not a candidate: the curve shows no -1 slope at the shortest taus (rounding "
-                                  "a rate adds white rate noise, not angle quantisation)", rate_unit)
-            coefficients[int(p)], errors[int(p)] = 0.0, None
-            continue
         if s == "R" and "R" not in kinds:
             continue
         ul = g.upper_limits.get(s)
@@ -1376,12 +1418,27 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt):
         if comp.kind == "LP" and comp.coefficient > 0:
             lowpass = {"time_constant": comp.tc, "time_constant_uncertainty": comp.tc_error,
                        "white_after_filter": math.sqrt(sum(c.coefficient for c in g.components if c.kind == "N"))}
+    fitted_lines = [c for c in g.components if c.kind in ("SIN", "OSC")]
+    line_rows = tuple(_line_row(line, comp) for line, comp in zip(lines, fitted_lines))
     return NoiseFit(
         method="gmm", terms=fitted, coefficients=coefficients, coefficient_errors=errors, tau=_readonly(g.tau),
         chi2=g.J, dof=g.dof, rate_unit=rate_unit, model=g.model, candidates=g.candidates,
         gauss_markov=tuple(gms), lowpass=lowpass, rolloff=g.rolloff, tau_min=g.tau_min, p_value=g.p_value,
-        inflation=g.inflation, gmm=g,
+        inflation=g.inflation, gmm=g, lines=line_rows,
     )
+
+
+def _line_row(line, comp):
+    """One line of NoiseFit.lines: what the spectrum measured and the rms amplitude the Allan fit gives it."""
+    rms = math.sqrt(comp.coefficient) if comp.coefficient > 0 else 0.0
+    unc = None
+    if comp.coefficient > 0 and comp.coefficient_error is not None:
+        unc = comp.coefficient_error / (2.0 * rms)
+    return {
+        "kind": comp.kind, "frequency": line.frequency, "width": line.width, "rms": rms, "rms_uncertainty": unc,
+        "spectral_rms": math.sqrt(line.power), "peak_ratio": line.peak_ratio, "p_value": line.p_value,
+        "note": "" if rms > 0 else "in the spectrum, but the Allan curve gives it no variance (at the bound 0)",
+    }
 
 
 # ---------------------------------------------------------------------------

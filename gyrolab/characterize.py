@@ -44,6 +44,7 @@ from ._lazy import lazy_import
 from ._memory import available_memory
 from .kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff
 from .outputs import OutputFolder, check_output_folder
+from .lines import Spectrum, segment_length
 from .streaming import AllanSpool, TimingAccumulator, streaming_moments, streaming_outliers
 from .timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD, find_outliers, replace_outliers, uniform_timing
 from .tuning import MIN_CLUSTERS_AT_MINIMUM, allan_minimum, qr_from_fit
@@ -672,6 +673,8 @@ def _fit_dict(fit, method, kind):
         "chi2": _finite_or_none(fit.chi2),
         "dof": int(fit.dof),
     }
+    out["excluded"] = [{"tau_min_s": row["tau_min"], "tau_max_s": row["tau_max"], "why": row["why"]}
+                       for row in fit.excluded]
     if method != "gmm":
         out["chi2_meaning"] = ("sum of squared residuals in units of each point's standard error "
                                "(neighbouring points' correlation ignored)")
@@ -700,6 +703,10 @@ def _fit_dict(fit, method, kind):
             },
         },
         "j_test_p_value": _finite_or_none(fit.p_value),
+        "model_error": _finite_or_none(fit.gmm.model_error),
+        "model_error_meaning": ("relative model error added to each Allan variance's sigma (G6 of gyrolab.gmm) when "
+                                "every candidate was rejected by far (J test p < 1e-6): the floor that brings J/dof "
+                                "to 1; 0 when the selected model describes the curve"),
         "inflation": _finite_or_none(fit.inflation),
         "inflation_meaning": "factor the covariance was multiplied by: J/dof when the J test rejects the "
                              f"model at {100 * gmm.REJECT_LEVEL:g} %, else 1",
@@ -714,6 +721,25 @@ def _fit_dict(fit, method, kind):
             }
             for g in fit.gauss_markov
         ],
+        "lines": [
+            {
+                "kind": ln["kind"],
+                "frequency_hz": _finite_or_none(ln["frequency"]),
+                "width_hz": _finite_or_none(ln["width"]),
+                "rms": _finite_or_none(ln["rms"]),
+                "rms_uncertainty": _finite_or_none(ln["rms_uncertainty"]),
+                "rms_unit": kind.rate_unit,
+                "spectral_rms": _finite_or_none(ln["spectral_rms"]),
+                "peak_to_floor": _finite_or_none(ln["peak_ratio"]),
+                "p_value": _finite_or_none(ln["p_value"]),
+                "note": ln["note"],
+            }
+            for ln in fit.lines
+        ],
+        "lines_meaning": ("narrow spectral lines found in the axis's Welch spectrum (gyrolab.lines: significant at "
+                          "0.1 % over all bins, at least 2x the floor), modelled in the fit with their measured "
+                          "frequency and width: SIN a sinusoid (unresolved), OSC a stochastic oscillator of that "
+                          "FWHM; rms from the Allan fit, spectral_rms from the spectrum's excess"),
     })
     return out
 
@@ -982,13 +1008,16 @@ def _guarded(kind, axis, path, compute):
 
 
 def _axis(kind, axis, x, dt, settings, notes, kalibr_notes):
-    """One axis in memory: its Allan deviation, then :func:`_axis_from_allan`."""
+    """One axis in memory: its Allan deviation and spectral lines, then :func:`_axis_from_allan`."""
     result = _noting_warnings(f"{kind.key} {axis}", notes, lambda: allan_deviation(
         x, dt, taus="log", per_decade=settings.per_decade, confidence=settings.confidence))
-    return _axis_from_allan(kind, axis, result, float(np.mean(x)), float(np.std(x)), settings, notes, kalibr_notes)
+    mean = float(np.mean(x))
+    spectrum = Spectrum(dt, segment_length(x.size), mean).add(x)
+    return _axis_from_allan(kind, axis, result, mean, float(np.std(x)), settings, notes, kalibr_notes,
+                            spectrum.lines())
 
 
-def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes):
+def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes, lines=()):
     """One axis from its Allan deviation: the fit, read-offs, minimum, filter tuning and Kalibr values.
 
     What both paths share (:func:`characterize` in memory, :func:`characterize_path`
@@ -1001,10 +1030,18 @@ def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_note
         # is converted here, with the sensor's unit (SensorKind.in_system).
         terms = settings.terms + (("GM",) if settings.method == "gmm" else ())
         fit = fit_noise_terms(result, settings.method, terms=terms, tau_range=settings.fit_tau_range,
-                              rate_unit="deg/s")
+                              rate_unit="deg/s", lines=lines)
         return fit, read_off_terms(result)
 
     fit, readoff = _noting_warnings(label, notes, fit_and_read_off)
+    notes.extend(f"{label}: tau {row['tau_min']:g}-{row['tau_max']:g} s left out of the fit: {row['why']}"
+                 for row in fit.excluded)
+    if fit.gmm is not None:
+        notes.extend(f"{label}: {note}" for note in fit.gmm.notes)
+        if fit.inflation > 1.0:
+            notes.append(f"{label}: the J test rejects the selected model {fit.model} (J/dof = "
+                         f"{fit.chi2 / max(fit.dof, 1):.3g}, p = {fit.p_value:.2g}): its covariance was multiplied by "
+                         f"{fit.inflation:.3g}, so the uncertainties are wider than the model's")
     tuning, tuning_note = None, None
     if kind.tunes_filter:
         try:
@@ -1443,7 +1480,17 @@ def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, pro
                         pinned[1] = True
                     yield b
 
-            _, mean, std, lo, hi = streaming_moments(counted(spool.blocks(start, stop, READ_BACK_SAMPLES)))
+            spectrum = [None]
+
+            def with_spectrum(blocks):  # the spectrum from the moments' pass (its offset: the first block's mean)
+                for b in blocks:
+                    if spectrum[0] is None:
+                        spectrum[0] = Spectrum(dt, segment_length(stop - start), float(np.mean(b)))
+                    spectrum[0].add(b)
+                    yield b
+
+            _, mean, std, lo, hi = streaming_moments(with_spectrum(counted(spool.blocks(start, stop,
+                                                                                      READ_BACK_SAMPLES))))
             if lo == hi:
                 _dead_note(kind, axis, lo, dead, notes)
                 spool.close()
@@ -1456,7 +1503,8 @@ def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, pro
                     dt, "log", start=start, stop=stop, per_decade=settings.per_decade,
                     confidence=settings.confidence))
                 spool.close()  # its disk back before the next axis
-                return _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes)
+                return _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes,
+                                        spectrum[0].lines())
 
             axes_done[(kind.key, axis)] = _guarded(kind, axis, path, analyse)
     processing = {**processing, "passes": (

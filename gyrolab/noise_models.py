@@ -127,6 +127,7 @@ __all__ = [
     "TIMED_KINDS",
     "LINE_KINDS",
     "LineShape",
+    "line_white_level",
     "EXACT_LAGS",
     "generalised_covariance",
     "mean_avar",
@@ -204,6 +205,12 @@ def _line_parts(shape, dt):
     phi = shape.phi(dt)
     slope = -0.5 * dt * ((1.0 + phi) / (1.0 - phi)).real
     return slope, phi, 1.0 / (1.0 - phi) ** 2
+
+
+def line_white_level(shape, dt):
+    """The white-noise level N^2 [u^2 s] a line of unit variance adds at long cluster times: eq. 5's |h| part,
+    ``dt Re[(1 + phi) / (1 - phi)]`` (0 for a sinusoid); its Allan variance tends to this over tau."""
+    return -2.0 * _line_parts(shape, dt)[0]
 
 
 def _line_g(shape, h, dt, oscillating=True):

@@ -45,6 +45,7 @@ LAYERS = (
         "_jit",  # numba kernels compiled only for records that repay it
         "model", "kalman", "allan", "simulate", "timing",
         "gmm", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
+        "lines",  # narrow spectral lines: the Welch spectrum and its line search
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
         "outputs",  # output folders as transactions
         "components",  # how a fitted noise component is shown: its label and colour, by kind
