@@ -170,6 +170,10 @@ class Spectrum:
             out[-1] *= 0.5
         return out
 
+    def floor(self):
+        """The floor the line search compares each bin with (S2), the bins a line raises left out. [u^2/Hz]"""
+        return _floor(self.frequency, self.psd, _dof(self.segments))
+
     def lines(self):
         """The significant lines (S3), strongest first, at most :data:`MAX_LINES`."""
         return _find(self.frequency, self.psd, self.segments)
@@ -218,14 +222,25 @@ def floor(psd, frequency, masked=None):
     return np.interp(np.arange(n), anchors, values)
 
 
+def _dof(segments):
+    """Degrees of freedom of a Welch bin of K half-overlapping Hann segments: 2 K / (1 + 2 r^2)."""
+    return 2.0 * segments / (1.0 + 2.0 * _HANN_OVERLAP_CORR**2)
+
+
+def _floor(freq, psd, nu):
+    """S2's floor, then again twice without the bins raised at 1 % (a wide line lifts the median)."""
+    base = floor(psd, freq)
+    for _ in range(2):
+        raised = gammaincc(0.5 * nu, 0.5 * nu * psd / np.where(base > 0, base, np.inf)) < 0.01
+        base = floor(psd, freq, raised)
+    return base
+
+
 def _find(freq, psd, segments):
     if segments < 8 or psd.size < 4 * LOW_BINS:
         return ()
-    nu = 2.0 * segments / (1.0 + 2.0 * _HANN_OVERLAP_CORR**2)
-    base = floor(psd, freq)
-    for _ in range(2):  # the floor again without the bins a line raises (a wide line lifts the median)
-        raised = gammaincc(0.5 * nu, 0.5 * nu * psd / np.where(base > 0, base, np.inf)) < 0.01
-        base = floor(psd, freq, raised)
+    nu = _dof(segments)
+    base = _floor(freq, psd, nu)
     ratio = psd / np.where(base > 0, base, np.inf)
     searched = np.arange(psd.size) >= LOW_BINS
     searched[-4:] = False  # the Nyquist edge
