@@ -979,8 +979,9 @@ def _finish(fit, cands, prob, p, how, notes, finals=(), limits=()):
         var += model_variance.get(kind, 0.0)
         if value > 0 and var > 0 and value < 0.5 * SIGNIFICANT * math.sqrt(var):
             upper[kind] = value + _Z95 * math.sqrt(var)
+    named = [k for k, ai in zip(fit.kinds, fit.a) if not (k in LINE_KINDS and ai <= 0)]  # a line at 0: not seen
     return GmmFit(
-        model=_name(fit.kinds), components=tuple(comps), covariance=cov, free=tuple(free), J=float(fit.J),
+        model=_name(named), components=tuple(comps), covariance=cov, free=tuple(free), J=float(fit.J),
         dof=int(dof), p_value=float(p), inflation=float(inflation), tau=prob.tau.copy(), avar=prob.v.copy(),
         sigma=fit.sigma, tau_min=float(prob.tau[0]), rolloff=how, candidates=cands, upper_limits=upper,
         dt=prob.dt, n_samples=prob.n, notes=notes, model_variance=model_variance, model_error=prob.floor,

@@ -33,7 +33,7 @@ from gyrolab.characterize import CURVE_OUTPUT_FILES, OUTPUT_FILES
 from gyrolab.cli import CHARACTERIZE_FLAGS, main
 from gyrolab.fleet import FLEET_FILES, run_fleet
 from gyrolab.noise_models import KINDS
-from gyrolab.simulate import GyroNoise, simulate_sensor
+from gyrolab.simulate import GyroNoise, drifting_line, simulate_sensor
 
 SEED = 20170117  # issue 17
 N_SAMPLES = 2**17  # 22 min at 100 Hz: B's floor and K's rise both inside the Allan curve, ~1 s per log
@@ -103,6 +103,10 @@ CASES = {
     "rate_ramp": Case(_ramped, holds={"R": 1}, options={"terms": ("Q", "N", "B", "K", "R")}),
     "rate_ramp_nnls": Case(_ramped, holds={"N": 1, "R": 1},
                            options={"method": "nnls", "terms": ("N", "B", "K", "R")}),
+    "sinusoid": Case(lambda rng: simulate_sensor(N_SAMPLES, DT, NBK, rng=rng) + drifting_line(
+        N_SAMPLES, DT, 0.03, 23.0, rng=rng), holds={"SIN": 1, "GM": 0}),
+    "wandering_line": Case(lambda rng: simulate_sensor(N_SAMPLES, DT, NBK, rng=rng) + drifting_line(
+        N_SAMPLES, DT, 0.03, 17.0, excursion=0.3, correlation_time=0.5, rng=rng), holds={"OSC": 1, "GM": 0}),
     "two_gauss_markov": Case(
         lambda rng: simulate_sensor(N_SAMPLES, DT, NBK, bumps=[(0.006, 1.0), (0.004, 40.0)], rng=rng),
         holds={"GM": 2}, forced_gm=(2, 2)),
