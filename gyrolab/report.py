@@ -38,7 +38,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import paths
+from . import page, paths
 from ._lazy import lazy_import
 from .errors import GyrolabError, InputError
 from .outputs import MANIFEST, OutputFolder, build_lock, check_output_folder
@@ -637,32 +637,6 @@ def _keep_failed(executed, failed):
         os.replace(executed, failed)
 
 
-_CSS = """
-body { font-family: system-ui, sans-serif; max-width: 980px; margin: 2em auto; padding: 0 1em;
-       color: #222; line-height: 1.45; }
-h1 { margin-bottom: 0.2em; } h2 { border-bottom: 1px solid #ddd; padding-bottom: 0.2em; margin-top: 2em; }
-figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
-figcaption { font-size: 0.92em; color: #444; }
-table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
-th { background: #f4f4f4; } td:first-child, th:first-child { text-align: left; }
-.quoted { font-size: 0.92em; } .nb { font-size: 0.9em; }
-nav a { margin-right: 1em; }
-"""
-
-
-def _fmt(value):
-    if value is None:
-        return "&ndash;"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return html.escape(str(value))
-
-
 def table_html(table):
     """A values-file table (``{"columns", "rows", "note"?}``) as HTML: the index's and the notebooks' one renderer.
 
@@ -676,20 +650,19 @@ def table_html(table):
     -------
     str
         A ``<table>``, followed by the note as a paragraph if there is one;
-        numbers to 4 significant digits, None as a dash.
+        numbers to 4 significant digits, None and a non-finite number as a dash
+        (:func:`gyrolab.page.format_value`).
     """
-    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in table["columns"])
-    rows = "".join(
-        "<tr>" + "".join(f"<td>{_fmt(v)}</td>" for v in row) + "</tr>" for row in table["rows"]
-    )
-    note = f"<p class='quoted'>{html.escape(table['note'])}</p>" if table.get("note") else ""
-    return f"<table><tr>{head}</tr>{rows}</table>{note}"
+    head = page.row(page.cell(page.escape(c), header=True) for c in table["columns"])
+    rows = [page.row(page.cell(page.format_value(v)) for v in row) for row in table["rows"]]
+    note = f"<p class='quoted'>{page.escape(table['note'])}</p>" if table.get("note") else ""
+    return page.table([head, *rows]) + note
 
 
 def _table_text(table):
     """The same table as aligned plain text (what a terminal or a text-only front end shows)."""
     cells = [[str(c) for c in table["columns"]]]
-    cells += [[html.unescape(_fmt(v)) for v in row] for row in table["rows"]]
+    cells += [[html.unescape(page.format_value(v)) for v in row] for row in table["rows"]]
     widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
     lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells]
     return "\n".join(lines + ([table["note"]] if table.get("note") else []))
@@ -779,22 +752,22 @@ def build_index(report_dir, names=None, *, intro=None):
         if not values_path.is_file():
             raise GyrolabError(f"{values_path}: missing; the notebook {name} has not been run")
         v = load_values(values_path)
-        title = html.escape(v.get("title", name))
-        nav.append(f"<a href='#{name}'>{html.escape(v.get('short', name))}</a>")
+        title = page.escape(v.get("title", name))
+        nav.append(f"<a href='#{name}'>{page.escape(v.get('short', name))}</a>")
         parts = [f"<section id='{name}'><h2>{title}</h2>"]
         if v.get("caption"):
-            parts.append(f"<p>{html.escape(v['caption'])}</p>")
+            parts.append(f"<p>{page.escape(v['caption'])}</p>")
         for fig in v.get("figures", []):
             parts.append(
-                f"<figure><a href='{name}/{name}.html'><img src='{name}/{fig}.png' alt='{html.escape(fig)}'></a>"
-                f"<figcaption>{html.escape(fig)} (<a href='{name}/{fig}.svg'>SVG</a>, "
+                f"<figure><a href='{name}/{name}.html'><img src='{name}/{fig}.png' alt='{page.escape(fig)}'></a>"
+                f"<figcaption>{page.escape(fig)} (<a href='{name}/{fig}.svg'>SVG</a>, "
                 f"<a href='{name}/{fig}.png'>PNG</a>)</figcaption></figure>"
             )
         for table_title, table in v.get("tables", {}).items():
-            parts.append(f"<h3>{html.escape(table_title)}</h3>{table_html(table)}")
+            parts.append(f"<h3>{page.escape(table_title)}</h3>{table_html(table)}")
         if v.get("quoted"):
             items = "".join(
-                f"<li>{html.escape(k)}: {_fmt(val)}</li>" for k, val in v["quoted"].items()
+                f"<li>{page.escape(k)}: {page.format_value(val)}</li>" for k, val in v["quoted"].items()
             )
             parts.append(f"<ul class='quoted'>{items}</ul>")
         parts.append(
@@ -803,18 +776,15 @@ def build_index(report_dir, names=None, *, intro=None):
             f"<a href='{name}/{name}.values.json'>{name}.values.json</a></p></section>"
         )
         sections.append("".join(parts))
-    page = (
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-        "<title>gyrolab report: Compensation of MEMS gyroscope error based on Kalman filter</title>"
-        f"<style>{_CSS}</style></head><body>"
-        "<h1>gyrolab report</h1>"
-        f"<p>{intro or _PAPER_INTRO}</p>"
-        f"<nav>{''.join(nav)}</nav>{''.join(sections)}</body></html>\n"
+    text = page.document(
+        "gyrolab report: Compensation of MEMS gyroscope error based on Kalman filter",
+        ["<h1>gyrolab report</h1>", f"<p>{intro or _PAPER_INTRO}</p>", f"<nav>{''.join(nav)}</nav>", *sections],
+        style="report",
     )
     # only index.html is this transaction's: the notebooks' folders have their own manifests
     with OutputFolder(report_dir, writer="gyrolab report index", replace_all=False,
                       adopt=lambda folder: any((folder / n / f"{n}.values.json").is_file() for n in names)) as tx:
-        tx.write_text("index.html", page)
+        tx.write_text("index.html", text)
     return report_dir / "index.html"
 
 
@@ -919,7 +889,7 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
     intro = (
         f"The static-test analysis of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
         f"(zero-offset separation, scalar Kalman filter, Allan deviation and noise terms; the paper's Figs 1-3) "
-        f"applied to <code>{html.escape(str(log))}</code>, axis {html.escape(axis)}."
+        f"applied to <code>{page.escape(log)}</code>, axis {page.escape(axis)}."
     )
     return build(out_dir, parameters, names=STATIC_NOTEBOOKS, progress=progress, intro=intro)
 

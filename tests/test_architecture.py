@@ -49,6 +49,7 @@ LAYERS = (
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
         "outputs",  # output folders as transactions
         "components",  # how a fitted noise component is shown: its label and colour, by kind
+        "page",  # HTML pages: skeleton, stylesheets, tables, escaping (the report's index, fleet.html)
     )),
     ("middle", (
         "io", "io.imulog", "io.table", "io.rawlog", "io.ros", "io.chunks",
