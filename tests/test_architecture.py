@@ -69,7 +69,7 @@ LAYERS = (
 HOW_TO_PLACE = (
     "add it to LAYERS in tests/test_architecture.py on the floor it belongs to (ground: needs only "
     "ground modules; middle: reading logs, tuning, evaluation, plots; upper: pipelines, the explorer, "
-    "the report; top: the command line), and to the README's Architecture section"
+    "the report; top: the command line), and to the floor table of docs/architecture.md"
 )
 
 
