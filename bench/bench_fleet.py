@@ -44,6 +44,23 @@ Plots are off (``--no-plot``) so the numbers are the analysis'; allan.png adds
 about half a second per log. The machine may be shared: absolute times are
 noisy, the ratios within one run less so (the load average is printed beside
 each side).
+
+What earlier runs on 2 cores showed for the embedded cluster's settings
+(gyrolab/fleet/cluster.py states the rules; the numbers live here):
+
+- workers forked from Dask's preloaded fork server instead of spawned: a fleet
+  of 8 logs 4.1-4.2 s instead of 4.7-5.7 s (4 runs each, interleaved, other jobs
+  loading the machine), its first log starting 1.19-1.27 s after the call
+  instead of 1.28-1.53 s;
+- ``FORKSERVER_PRELOAD`` added to Dask's preload: on 16 logs in 3 fresh
+  processes each way, a fresh worker's first log 0.28-0.31 s longer than the
+  others instead of 0.46-0.64 s, the fleet 3.25-3.64 s instead of 3.50-3.88 s;
+- Dask's ``MALLOC_TRIM_THRESHOLD_`` unset: with it a log took 1.5-16 % longer,
+  with 4.4x the minor page faults (8 logs, 3 runs each);
+- Dask's statistical profiler off: on the GMM fit it cost about 5 % (0.041 vs
+  0.039 s per fit, two workers each way);
+- a retry beside other logs made an innocent log share a worker's second death
+  in about 1 of 40 runs of the worker-death test: retries now run alone.
 """
 
 from __future__ import annotations

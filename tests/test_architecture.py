@@ -57,7 +57,8 @@ LAYERS = (
     )),
     ("upper", (
         "characterize", "paper", "experiments", "explore", "report",
-        "fleet",  # many logs on Dask
+        "fleet", "fleet.discovery", "fleet.tasks", "fleet.cluster", "fleet.progress", "fleet.replicates",
+        "fleet.limits", "fleet.table", "fleet.page", "fleet.run",  # many logs on Dask, one idea per module
     )),
     ("top", (
         "cli",

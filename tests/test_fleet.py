@@ -418,13 +418,13 @@ def test_a_column_one_log_lacks_fails_that_log_only(tmp_path, logs, client):
 def test_a_worker_gives_each_log_a_share_of_its_memory_limit(client):
     # On a Dask worker the budget is MEMORY_FRACTION of the worker's memory limit (per thread);
     # outside one, None (characterize_path then takes a share of the memory available).
-    from gyrolab import fleet
     from gyrolab.characterize import MEMORY_FRACTION
+    from gyrolab.fleet.tasks import worker_memory_budget
 
     limits = {w["id"]: w["memory_limit"] for w in client.scheduler_info()["workers"].values()}
-    budget = client.submit(fleet._worker_memory_budget, pure=False).result()
+    budget = client.submit(worker_memory_budget, pure=False).result()
     assert budget in {MEMORY_FRACTION * limit for limit in limits.values()} and budget > 0
-    assert fleet._worker_memory_budget() is None
+    assert worker_memory_budget() is None
 
 
 def test_run_log_goes_out_of_core_when_the_log_exceeds_its_budget(tmp_path, logs):
@@ -500,6 +500,27 @@ def test_the_command_line_fleet_runs_in_a_fresh_interpreter(tmp_path, logs):
                          "--quiet"]) == 0
         for name in ("characterization.json", "allan.csv", "kalibr_imu.yaml"):
             assert (out / log.name / name).read_bytes() == (single / name).read_bytes(), (log.name, name)
+
+
+def test_the_command_line_and_a_single_log_do_not_import_dask(tmp_path, logs):
+    # The command line imports gyrolab.fleet for every run (is_single_log); Dask is deferred to the fleet's
+    # first use of it, so `gyrolab --help` and a single log do not pay for it. A fresh interpreter: this
+    # test's process has imported Dask at the top.
+    code = (
+        "import sys\n"
+        "from gyrolab.cli import main\n"
+        "try:\n"
+        "    main(['--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "print(sorted(m for m in ('dask', 'distributed') if m in sys.modules))\n"
+        "assert main(['characterize', sys.argv[1], '--out', sys.argv[2], '--no-plot', '--quiet']) == 0\n"
+        "print(sorted(m for m in ('dask', 'distributed') if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code, str(logs[0]), str(tmp_path / "single")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-2:] == ["[]", "[]"], done.stdout
 
 
 def test_embedded_workers_see_the_environment_of_each_call(tmp_path, logs, monkeypatch):

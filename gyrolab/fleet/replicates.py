@@ -1,0 +1,211 @@
+"""Replicate runs of one unit: which logs are one unit, and their estimates pooled with a test of agreement.
+
+:func:`assign_groups` says which logs are runs of one unit (a regular
+expression on their paths, or a manifest); :func:`pool_runs` pools the runs'
+estimates of a term by the inverse-variance weighted mean, with the
+chi-square test of their spread (:data:`AGREEMENT_P`); :func:`pooled_rows`
+adds a unit's pooled rows to fleet.csv.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._lazy import lazy_import
+from ..characterize import OptionError
+from ..errors import InputError
+
+special = lazy_import("scipy.special")  # only when replicates are pooled
+
+__all__ = ["AGREEMENT_P", "PooledEstimate", "assign_groups", "pool_runs", "pooled_rows"]
+
+#: Replicate runs "agree within their uncertainties" when the chi-square test's p-value is at least this.
+AGREEMENT_P = 0.05
+
+
+@dataclass(frozen=True)
+class PooledEstimate:
+    """Replicate runs of one unit pooled into one estimate of a term.
+
+    Attributes
+    ----------
+    value : float
+        Inverse-variance weighted mean, sum(w_i x_i) / sum(w_i), w_i = 1/u_i^2.
+    uncertainty : float
+        Its standard uncertainty, 1 / sqrt(sum w_i).
+    runs : int
+        Runs pooled (those with a finite value and a positive uncertainty).
+    between_run_std : float
+        Sample standard deviation of the pooled runs' values (ddof 1; NaN for one run).
+    chi2 : float
+        sum w_i (x_i - value)^2: whether the runs agree within their stated
+        uncertainties, chi-square with `dof` degrees of freedom if they do.
+    dof : int
+        runs - 1.
+    p_value : float
+        P(chi-square_dof >= chi2); NaN for one run.
+    """
+
+    value: float
+    uncertainty: float
+    runs: int
+    between_run_std: float
+    chi2: float
+    dof: int
+    p_value: float
+
+    @property
+    def consistent(self):
+        """Whether the runs agree (p-value >= :data:`AGREEMENT_P`); None for one run."""
+        return None if self.runs < 2 else bool(self.p_value >= AGREEMENT_P)
+
+
+def pool_runs(values, uncertainties):
+    """Pool replicate estimates of one term: inverse-variance weighted mean and chi-square test.
+
+    Parameters
+    ----------
+    values, uncertainties : sequence of float
+        Each run's estimate and its 1-sigma uncertainty (same unit). Runs with a
+        missing or non-finite value, or without a positive finite uncertainty,
+        are left out (they cannot be weighted).
+
+    Returns
+    -------
+    PooledEstimate or None
+        None when no run can be weighted.
+    """
+    x = np.asarray([np.nan if v is None else v for v in values], dtype=float)
+    u = np.asarray([np.nan if v is None else v for v in uncertainties], dtype=float)
+    keep = np.isfinite(x) & np.isfinite(u) & (u > 0)
+    x, u = x[keep], u[keep]
+    if x.size == 0:
+        return None
+    w = 1.0 / u**2
+    mean = float(np.sum(w * x) / np.sum(w))
+    unc = float(1.0 / np.sqrt(np.sum(w)))
+    n = int(x.size)
+    chi2 = float(np.sum(w * (x - mean) ** 2))
+    dof = n - 1
+    spread = float(np.std(x, ddof=1)) if n > 1 else math.nan
+    p = float(special.chdtrc(dof, chi2)) if dof > 0 else math.nan  # P(chi-square_dof >= chi2)
+    return PooledEstimate(mean, unc, n, spread, chi2, dof, p)
+
+
+def _read_manifest(path):
+    """``log,unit`` rows of a manifest CSV: {log: unit}."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise InputError(f"cannot be read ({exc.strerror or exc})", "check the manifest's path", file=path) from None
+    reader = csv.reader(text.splitlines())
+    header = next(reader, None)
+    if header is None or [h.strip().lower() for h in header[:2]] != ["log", "unit"]:
+        raise InputError("the first line must be the header 'log,unit'", "one row per log: its name or path, "
+                         "then its unit", file=path, line=1)
+    out = {}
+    for line, row in enumerate(reader, start=2):
+        if not row or not any(c.strip() for c in row):
+            continue
+        if len(row) < 2 or not row[0].strip() or not row[1].strip():
+            raise InputError("needs a log and a unit", "write 'log,unit', e.g. 'imu_017.csv,unit17'", file=path,
+                             line=line)
+        out[row[0].strip()] = row[1].strip()
+    return out
+
+
+def assign_groups(names, paths, *, group_by=None, manifest=None):
+    """The unit of each log, for pooling replicates; logs in no group stand alone.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The logs' names (:func:`log_names`).
+    paths : sequence of str or Path
+        Their paths, as given.
+    group_by : str, optional
+        A regular expression searched (``re.search``) in each log's path as
+        given (so it can match a folder or a file name): the unit is its first
+        group if it has one, else the whole match. A log it does not match is in
+        no group.
+    manifest : str or Path, optional
+        A CSV with the header ``log,unit``; ``log`` is a log's name, its file
+        name or its path as given.
+
+    Returns
+    -------
+    (dict, list of str)
+        Name -> unit (or None), and notes (manifest rows that match no log).
+
+    Raises
+    ------
+    GyrolabError
+        Both given, or a bad regular expression.
+    """
+    if group_by is not None and manifest is not None:
+        raise OptionError("group_by", "{@group_by} and {@manifest} both say which logs are one unit; give one of them")
+    groups = {n: None for n in names}
+    notes = []
+    if group_by is not None:
+        try:
+            pattern = re.compile(group_by)
+        except re.error as exc:
+            raise OptionError("group_by", f"{{@group_by}} {group_by!r} is not a regular expression ({exc})") from None
+        for n, p in zip(names, paths):
+            m = pattern.search(Path(p).as_posix())
+            if m:
+                groups[n] = m.group(1) if pattern.groups and m.group(1) else m.group(0)
+    elif manifest is not None:
+        table = _read_manifest(manifest)
+        used = set()
+        for n, p in zip(names, paths):
+            for key in (n, Path(p).name, str(p), Path(p).as_posix()):
+                if key in table:
+                    groups[n] = table[key]
+                    used.add(key)
+                    break
+        unused = [k for k in table if k not in used]
+        if unused:
+            notes.append(f"manifest rows that match no log of this run: {', '.join(unused)}")
+    return groups, notes
+
+
+def pooled_rows(rows, groups):
+    """One row per unit, sensor, axis and term from its runs' rows (units with two or more runs)."""
+    members = {}
+    for n, g in groups.items():
+        if g is not None:
+            members.setdefault(g, []).append(n)
+    out = []
+    for g, logs in members.items():
+        runs = [r for r in rows if r["log"] in logs and r["status"] == "ok"]
+        keys = {}
+        for r in runs:
+            keys.setdefault((r["sensor"], r["axis"], r["term"]), []).append(r)
+        for (sensor, axis, term), rs in keys.items():
+            pooled = pool_runs([r["value"] for r in rs], [r["uncertainty"] for r in rs])
+            base = {"log": g, "kind": "unit", "group": g, "path": "", "sensor": sensor, "axis": axis, "term": term,
+                    "term_name": rs[0]["term_name"], "unit": rs[0]["unit"], "status": "ok",
+                    "input_sha256": "", "runs": len(rs)}
+            if pooled is None:
+                out.append({**base, "message": f"none of the {len(rs)} runs has a value with an uncertainty"})
+                continue
+            left_out = len(rs) - pooled.runs
+            message = f"pooled {pooled.runs} of {len(rs)} runs ({', '.join(sorted(r['log'] for r in rs))})"
+            if left_out:
+                message += f"; {left_out} without a value and uncertainty left out"
+            if pooled.runs > 1:
+                message += (f"; chi2 = {pooled.chi2:.3g} on {pooled.dof} dof, p = {pooled.p_value:.3g}: "
+                            + ("the runs agree" if pooled.consistent else "the runs disagree")
+                            + " within their stated uncertainties")
+            out.append({**base, "value": pooled.value, "uncertainty": pooled.uncertainty, "message": message,
+                        "runs": pooled.runs, "between_run_std": pooled.between_run_std, "chi2": pooled.chi2,
+                        "dof": pooled.dof, "p_value": pooled.p_value})
+    return out

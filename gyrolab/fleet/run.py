@@ -1,0 +1,357 @@
+"""A fleet run from start to end: the options checked once, the logs run on Dask, the fleet's files written.
+
+:func:`run_fleet` checks every option before any log runs, finds the logs and
+their names (:mod:`gyrolab.fleet.discovery`), skips those up to date and runs
+the others, one task per log (:mod:`gyrolab.fleet.tasks`), on the embedded
+cluster or a given one (:mod:`gyrolab.fleet.cluster`), pools replicates
+(:mod:`gyrolab.fleet.replicates`), compares the units
+(:mod:`gyrolab.fleet.limits`) and writes fleet.csv, fleet.parquet and
+fleet.html (:func:`write_fleet_outputs`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from .. import __version__
+from .._lazy import lazy_import
+from .._validate import positive
+from ..characterize import OptionError, atomic_write_text, check_options
+from ..errors import GyrolabError
+from ..io import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS
+from ..io.table import unit_option
+from .cluster import check_main_importable, close_cluster, embedded_cluster, restore_environ, run_on
+from .discovery import find_logs, inside, log_names
+from .limits import compare, read_spec
+from .page import render as render_page
+from .progress import FleetProgress
+from .replicates import assign_groups, pooled_rows
+from .table import to_frame
+from .tasks import LogTask, run_log, up_to_date
+
+distributed = lazy_import("distributed")
+pd = lazy_import("pandas")
+
+__all__ = ["FleetResult", "check_read_options", "run_fleet", "write_fleet_outputs"]
+
+#: Field delimiters a text table may be given (``--delimiter``), as gyrolab.io.table names them.
+_DELIMITER_NAMES = (",", "tab", "\t", ";", "|", "whitespace", "space", " ")
+
+
+def check_read_options(read_options):
+    """Refuse the reading options that are wrong whatever the log (GyrolabError, one line), before any log runs.
+
+    A value no log could take (an unknown unit, a rate or sensitivity that is
+    not a positive number, a ``--columns`` list of no or more than three
+    columns or naming one twice, a negative ``--skip-rows``, an unknown
+    delimiter) is a usage error of the whole fleet, said once; what depends on
+    the log (a column it does not have, an option that does not apply to its
+    format) stays that log's failure.
+
+    Parameters
+    ----------
+    read_options : dict
+        Keyword arguments of :func:`gyrolab.io.read_imu_log`.
+
+    Raises
+    ------
+    GyrolabError
+        Naming the option by its command-line flag.
+    """
+    o = read_options
+    for name, unit in (("sample_rate", "Hz"), ("sensitivity", "LSB/(deg/s)"), ("accel_sensitivity", "LSB/g")):
+        if o.get(name) is not None:
+            positive(o[name], _flag(name), unit)
+    for name, units in (("units", GYRO_UNITS), ("accel_units", ACCEL_UNITS), ("time_unit", TIME_UNITS)):
+        if o.get(name) is not None:
+            unit_option(o[name], tuple(units), _flag(name))
+    for name, most in (("columns", 3), ("accel_columns", 3)):
+        value = o.get(name)
+        if value is None:
+            continue
+        cols = [c.strip() for c in value.split(",") if c.strip()] if isinstance(value, str) else list(value)
+        if name == "accel_columns" and [str(c).lower() for c in cols] == ["none"]:
+            continue
+        if not 1 <= len(cols) <= most:
+            raise GyrolabError(f"{_flag(name)} takes 1 to {most} columns separated by commas, got {value!r}")
+        if len(set(map(str, cols))) != len(cols):
+            raise GyrolabError(f"{_flag(name)} names the same column twice: {value!r}")
+    skip = o.get("skip_rows")
+    if skip is not None and (isinstance(skip, bool) or not isinstance(skip, int) or skip < 0):
+        raise GyrolabError(f"--skip-rows must be a whole number >= 0, got {skip!r}")
+    delimiter = o.get("delimiter")
+    if delimiter is not None and delimiter not in _DELIMITER_NAMES:
+        raise GyrolabError(f"unknown --delimiter {delimiter!r}; choose one of ',', 'tab', ';', '|', 'whitespace'")
+
+
+def _flag(name):
+    return "--" + name.replace("_", "-")
+
+
+@dataclass(frozen=True, eq=False)
+class FleetResult:
+    """What :func:`run_fleet` did.
+
+    Attributes
+    ----------
+    out : Path
+    results : list of LogResult
+        In the order of the logs.
+    table : pandas.DataFrame
+        fleet.csv's content (:data:`COLUMNS`).
+    groups : dict
+        Log name -> unit (None: in no group).
+    notes : list of str
+    written : list of Path
+        The fleet's files.
+    seconds : float
+        Wall time. [s]
+    """
+
+    out: Path
+    results: list
+    table: pd.DataFrame
+    groups: dict
+    notes: list = field(default_factory=list)
+    written: list = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def failed(self):
+        """The results that failed."""
+        return [r for r in self.results if r.status != "ok"]
+
+    @property
+    def skipped(self):
+        """The results found up to date."""
+        return [r for r in self.results if r.skipped]
+
+
+def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=False, workers=None,
+              scheduler=None, client=None, group_by=None, manifest=None, spec=None, progress=None,
+              parameter_names=None, task=run_log, out_of_core=None, memory_limit=None):
+    """Characterise many logs with the same options, on Dask, and compare them.
+
+    Parameters
+    ----------
+    logs : sequence of str or Path
+        Log files, ROS 2 bag folders, folders of logs, glob patterns
+        (:func:`find_logs`).
+    out : str or Path
+        Output folder: ``OUT/<log name>/`` per log (:func:`log_names`), and
+        :data:`FLEET_FILES`.
+    read_options : dict, optional
+        Keyword arguments of :func:`gyrolab.io.read_imu_log`, for every log.
+    options : dict, optional
+        Keyword arguments of :func:`gyrolab.characterize.characterize`, for
+        every log; checked once, first.
+    plot : bool
+        Write each log's allan.png.
+    force : bool
+        Recompute logs that are up to date (:func:`up_to_date`).
+    workers : int, optional
+        Worker processes of the embedded local cluster (default: one per core).
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:port``, ``tls://...``
+        with Dask's own security configuration) instead of the embedded cluster.
+    client : distributed.Client, optional
+        A client to use as it is (left open); instead of `workers`/`scheduler`.
+    group_by, manifest : optional
+        Replicate runs of one unit (:func:`assign_groups`).
+    spec : str or Path, optional
+        Spec limits (:func:`read_spec`).
+    progress : FleetProgress, optional
+        Updated as logs finish.
+    parameter_names : dict, optional
+        Parameter -> the caller's name for it in error messages.
+    task : callable, optional
+        What runs per log on a worker, given a :class:`LogTask` and returning a
+        :class:`LogResult`: :func:`run_log` (a wrapper may add to it; the tests
+        pass one that kills its worker).
+    out_of_core : bool or None
+        Read every log out of core (True), none (False), or each by its size
+        against `memory_limit` (None, default): see
+        :func:`gyrolab.characterize.characterize_path`. Part of the options a
+        rerun must match (the two paths' characterization.json differ in its
+        ``processing`` block and to rounding): a rerun that asks otherwise
+        redoes the logs.
+    memory_limit : float, optional
+        Memory budget of one log [bytes]; default
+        :data:`gyrolab.characterize.MEMORY_FRACTION` of its worker's memory
+        limit (Dask's), so that a fleet of big logs stays in bounded memory per worker.
+        A rerun with another explicit budget and the automatic choice redoes the logs.
+
+    Returns
+    -------
+    FleetResult
+
+    Raises
+    ------
+    GyrolabError
+        Before any log is run: a bad option, spec, manifest, pattern or path.
+    """
+    start = time.perf_counter()
+    out = Path(out)
+    options = dict(options or {})
+    read_options = dict(read_options or {})
+    settings = check_options(**options)  # a bad option is said once, not once per log
+    check_read_options(read_options)  # so is a reading option no log could take
+    if out_of_core not in (None, True, False):
+        raise OptionError("out_of_core", f"{{@out_of_core}} must be True, False or None, got {out_of_core!r}")
+    if memory_limit is not None:
+        positive(memory_limit, "memory_limit", "bytes")
+    limits = read_spec(spec) if spec is not None else {}
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise OptionError("workers", f"{{@workers}} must be a whole number >= 1, got {workers!r}")
+    if scheduler is not None and client is not None:
+        raise OptionError("scheduler", "give {@scheduler} or a client, not both")
+    if client is None and scheduler is None:
+        check_main_importable()
+    paths = find_logs(logs, exclude=out)
+    for p in paths:
+        if out.resolve() == p.resolve() or (p.is_dir() and inside(out, p)):
+            raise GyrolabError(f"{out}: the output folder is (inside) the log {p}; choose another --out")
+    names = log_names(paths)
+    groups, notes = assign_groups(names, [str(p) for p in paths], group_by=group_by, manifest=manifest)
+    out.mkdir(parents=True, exist_ok=True)
+
+    # as run.json will hold it (JSON: tuples become lists), so that a rerun compares like with like
+    fingerprint = json.loads(json.dumps({
+        "gyrolab_version": __version__,
+        "characterize": asdict(settings),
+        "read": dict(sorted(read_options.items())),
+        "plot": bool(plot),
+        "memory": _memory_choice(out_of_core, memory_limit),
+    }))
+    embedded = client is None and scheduler is None
+    n_workers = workers or os.cpu_count() or 1
+    threads = max(1, (os.cpu_count() or 1) // n_workers) if embedded else None
+    tasks = [LogTask(name=n, path=os.path.abspath(p), out_dir=os.path.abspath(out / n),
+                     read_options=read_options, options=options, plot=plot, fingerprint=fingerprint,
+                     parameter_names=parameter_names, threads=threads, out_of_core=out_of_core,
+                     memory_limit=memory_limit) for n, p in zip(names, paths)]
+    progress = progress or FleetProgress(enabled=False)
+    progress.begin(len(tasks))
+    results = {}
+    todo = []
+    cluster = own = environ = None
+    # The embedded cluster starts (worker processes and their imports) in the background as soon as one log is
+    # known to need running, while the resume checks of the others go on.
+    background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gyrolab-cluster")
+    starting = None
+
+    def need(t, unchecked):
+        nonlocal starting
+        todo.append(t)
+        if embedded and starting is None:
+            starting = background.submit(embedded_cluster, min(n_workers, len(todo) + unchecked))
+
+    try:
+        try:
+            if force:
+                for t in tasks:
+                    need(t, 0)
+            else:
+                # Hashing is I/O and hashlib releases the GIL: a few threads check the logs side by side.
+                with ThreadPoolExecutor(max_workers=min(8, len(tasks))) as pool:
+                    for k, (t, r) in enumerate(zip(tasks, pool.map(up_to_date, tasks))):
+                        if r is None:
+                            need(t, len(tasks) - k - 1)
+                        else:
+                            results[t.name] = r
+                            progress.update(r)
+            progress.draw()
+            # largest first: the logs that finish last are then short ones, not a long log started when the
+            # other workers were about to run out of work (its wait would be the fleet's)
+            todo.sort(key=_log_bytes, reverse=True)
+            if todo:
+                if client is not None:
+                    results.update(run_on(client, todo, progress.update, task))
+                else:
+                    if embedded:
+                        cluster, own, environ = starting.result()
+                        own.wait_for_workers(len(cluster.workers), timeout=60)  # every worker running first
+                    else:
+                        own = distributed.Client(scheduler)
+                    results.update(run_on(own, todo, progress.update, task))
+        except BaseException:
+            if starting is not None and cluster is None:
+                try:
+                    cluster, own, environ = starting.result()  # started meanwhile: stopped here
+                except Exception:
+                    pass
+            close_cluster(own, cluster)
+            own = cluster = None
+            raise
+        finally:
+            progress.close()  # the bar's line ends before anything else is said, also on an interrupt
+        # the cluster stops while the fleet's tables are written
+        closing = background.submit(close_cluster, own, cluster) if own is not None else None
+        ordered = [results[t.name] for t in tasks]
+        rows = [dict(r, group=groups[res.name] or "") for res in ordered for r in res.rows]
+        rows += pooled_rows(rows, groups)
+        table = to_frame(rows)
+        compare(table, groups, limits)
+        result = FleetResult(out=out, results=ordered, table=table, groups=groups, notes=notes,
+                             seconds=time.perf_counter() - start)
+        written = write_fleet_outputs(result, limits, fingerprint)
+        if closing is not None:
+            closing.result()
+    finally:
+        background.shutdown(wait=True)  # also on an error: no cluster outlives the call
+        if environ is not None:
+            restore_environ(environ)  # after the cluster: a worker restarted after a death sets them again
+    return replace(result, written=written, seconds=time.perf_counter() - start)
+
+
+def _log_bytes(task):
+    """Bytes of a log on disk (a bag folder's files summed), 0 if unreadable: the order in which logs are run."""
+    path = Path(task.path)
+    try:
+        if path.is_dir():
+            return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+def _memory_choice(out_of_core, memory_limit):
+    """The part of a rerun's fingerprint that says how a log was read: in memory, out of core, or by its size.
+
+    The two paths do not write the same files: characterization.json's
+    ``processing`` block names the path and why (``mode``, ``reason``: "asked
+    for" or the automatic choice), out of core adds its passes and the bounds of
+    its two histogram medians, and the numbers agree to 1e-9, not bit for bit
+    (tests/test_outofcore.py). So a rerun that asks for the other path, or for
+    the automatic choice against another explicit budget, redoes the log. The
+    budget is left out when the path is asked for (it then changes nothing),
+    and when it is the default (a share of each worker's memory, which depends
+    on the machine, not on the options).
+    """
+    budget = None if out_of_core is not None or memory_limit is None else float(memory_limit)
+    return {"out_of_core": out_of_core, "memory_limit": budget}
+
+
+def write_fleet_outputs(result, limits, fingerprint):
+    """Write fleet.csv, fleet.parquet and fleet.html into ``result.out``; returns their paths."""
+    out = result.out
+    written = []
+    path = out / "fleet.csv"
+    tmp = path.with_name(".fleet.csv.tmp")
+    result.table.to_csv(tmp, index=False)
+    os.replace(tmp, path)
+    written.append(path)
+    path = out / "fleet.parquet"
+    tmp = path.with_name(".fleet.parquet.tmp")
+    result.table.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+    written.append(path)
+    path = out / "fleet.html"
+    atomic_write_text(path, render_page(result, limits, fingerprint))
+    written.append(path)
+    return written
