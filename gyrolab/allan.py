@@ -1095,7 +1095,7 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
         :mod:`gyrolab.gmm` (full covariance of the Allan variances computed for
         the fitted model, iterated; model selection among roll-off and
         Gauss-Markov structures; one-sided 95 % upper limits for terms it does
-        not see; see that module for the equations and README's coverage table).
+        not see; see that module for the equations and docs/estimator.md's coverage table).
         ``"nnls"``: non-negative least squares
         (``scipy.optimize.nnls``) on the IEEE Std 952 basis ``3/tau^2, 1/tau,
         2 ln2/pi, tau/3, tau^2/2`` for Q^2, N^2, B^2, K^2, R^2, each point

@@ -131,7 +131,7 @@ N_PARAMS = {"Q": 1, "N": 1, "B": 1, "K": 1, "R": 1, "GM": 2, "LP": 2, "SIN": 1, 
 #: Level of the J test below which the model is rejected and its covariance inflated (G2): 1 %, not
 #: 5 %, because J's tail under a correct model is heavier than chi2(dof) (the longest cluster times,
 #: from a handful of clusters, are far from Gaussian): at 5 % the test rejected 15 % of simulated
-#: N+B+K records fitted with the true structure (README's terms section).
+#: N+B+K records fitted with the true structure (docs/estimator.md, coverage).
 REJECT_LEVEL = 0.01
 #: The selection rule, as the JSON states it.
 SELECTION = ("lowest J + 4.6 x parameters (gyrolab.gmm.PENALTY; a Gauss-Markov term or the low-pass 2, Q or "

@@ -145,11 +145,12 @@ class Spectrum:
         count = (x.size - self.nperseg) // hop + 1 if x.size >= self.nperseg else 0
         if count > 0:
             segments = sliding_window_view(x, self.nperseg)[::hop]  # a view: no copy of the record
-            for start in range(0, count, _BATCH):
-                seg = np.subtract(segments[start:start + _BATCH], self.mean, dtype=np.float32)
-                seg *= self._window
-                f = fft.rfft(seg, axis=1, overwrite_x=True)
-                self._sum += np.sum(f.real**2 + f.imag**2, axis=0, dtype=np.float64)
+            with np.errstate(over="ignore", invalid="ignore"):  # a value beyond float32 makes the spectrum inf
+                for start in range(0, count, _BATCH):
+                    seg = np.subtract(segments[start:start + _BATCH], self.mean, dtype=np.float32)
+                    seg *= self._window
+                    f = fft.rfft(seg, axis=1, overwrite_x=True)
+                    self._sum += np.sum(f.real**2 + f.imag**2, axis=0, dtype=np.float64)
             self.segments += count
         self._carry = x[count * hop:].copy() if count > 0 else x.copy()
         return self
@@ -237,8 +238,8 @@ def _floor(freq, psd, nu):
 
 
 def _find(freq, psd, segments):
-    if segments < 8 or psd.size < 4 * LOW_BINS:
-        return ()
+    if segments < 8 or psd.size < 4 * LOW_BINS or not np.all(np.isfinite(psd)):
+        return ()  # no spectrum to search (a record too short, or with values beyond single precision)
     nu = _dof(segments)
     base = _floor(freq, psd, nu)
     ratio = psd / np.where(base > 0, base, np.inf)

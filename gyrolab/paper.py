@@ -292,7 +292,7 @@ def noise_table(fits):
                      "neighbouring Allan points are correlated.")
     if "gmm" in methods:
         notes.append("GMM uncertainties are 1σ from the Allan variances' full covariance, with the model "
-                     "selection's uncertainty; their coverage is measured by `make validate` (README).")
+                     "selection's uncertainty; their coverage is measured by `make validate` (docs/estimator.md).")
     return {"columns": columns, "rows": rows, "note": " ".join(notes)}
 
 

@@ -56,7 +56,10 @@ LAYERS = (
         "tuning", "evaluate", "kalibr", "plotting",
     )),
     ("upper", (
-        "characterize", "paper", "experiments", "explore", "report",
+        "characterize", "characterize.sensors", "characterize.options", "characterize.results",
+        "characterize.records", "characterize.pipeline", "characterize.files",
+        "characterize.curve",  # one log, room by room
+        "paper", "experiments", "explore", "report",
         "fleet", "fleet.discovery", "fleet.tasks", "fleet.cluster", "fleet.progress", "fleet.replicates",
         "fleet.limits", "fleet.table", "fleet.page", "fleet.run",  # many logs on Dask, one idea per module
     )),

@@ -176,7 +176,7 @@ def _run_capturing(argv, monkeypatch):
         return seen["figure"]
 
     monkeypatch.setattr(characterize_module, "write_outputs", writing)
-    monkeypatch.setattr(characterize_module, "allan_figure", drawing)
+    monkeypatch.setattr(characterize_module.files, "allan_figure", drawing)
     status = main([str(a) for a in argv])
     return status, seen.get("char"), seen.get("figure")
 

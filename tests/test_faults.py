@@ -170,7 +170,7 @@ def test_write_error_keeps_previous_set(tmp_path, char, monkeypatch):
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device", str(out / "x"))
 
-    import gyrolab.characterize as ch
+    import gyrolab.characterize.files as ch  # where write_outputs looks the writer up
 
     monkeypatch.setattr(ch, "kalibr_yaml_text", full)  # the last file of the set fails
     with pytest.raises(OutputError, match="no space left"):

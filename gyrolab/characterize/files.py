@@ -1,0 +1,178 @@
+"""The files a characterisation delivers: :func:`write_outputs` (``characterization.json``, ``allan.csv``,
+``allan.png``, ``kalibr_imu.yaml``) into an output folder as one transaction, :func:`check_outputs` before
+the analysis, and the figure (:func:`allan_figure`)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__
+from .._lazy import lazy_import
+from ..kalibr import kalibr_yaml_text
+from ..outputs import OutputFolder, check_output_folder
+
+# matplotlib only when a plot is asked for: importing it costs about a second, which plot=False (the
+# command line's --no-plot, the tests, a fleet without plots) does not pay.
+mpl_figure = lazy_import("matplotlib.figure")
+plotting = lazy_import("gyrolab.plotting")
+
+
+#: Files :func:`write_outputs` writes.
+OUTPUT_FILES = ("characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml")
+
+
+def atomic_write_text(path, text):
+    """Write `text` (UTF-8) as `path`: a new file renamed over the old one (never written through a link).
+
+    The temporary file has a name unique to the process, and is removed if the write fails.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _written_before_manifests(folder):
+    """Whether `folder` holds a characterization.json of a gyrolab from before output manifests."""
+    path = Path(folder) / "characterization.json"
+    if path.is_symlink() or not path.is_file():
+        return False
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and "gyrolab_version" in doc and "input" in doc
+
+
+def check_outputs(out_dir, *, plot=True, inputs=()):
+    """Refuse (one line) an `out_dir` that :func:`write_outputs` may not write into; writes nothing.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+    plot : bool
+        Whether allan.png will be written.
+    inputs : iterable of Path
+        What the run reads.
+
+    Raises
+    ------
+    gyrolab.outputs.OutputError
+        See :func:`write_outputs`.
+    """
+    names = [n for n in OUTPUT_FILES if plot or n != "allan.png"]
+    check_output_folder(out_dir, names, inputs=inputs, adopt=_written_before_manifests)
+
+
+def write_outputs(char, out_dir, *, plot=True, inputs=None):
+    """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`, as one set.
+
+    Through a :class:`gyrolab.outputs.OutputFolder`: the files are written into
+    a staging folder and swapped in together, so a failure or an interrupt
+    leaves the previous set complete; only files gyrolab wrote there before
+    (listed in its manifest, unchanged) are replaced, and a previous
+    allan.png is removed when `plot` is False.
+
+    Parameters
+    ----------
+    char : Characterization
+        From :func:`characterize`.
+    out_dir : str or Path
+        Created if missing.
+    plot : bool
+        Write allan.png.
+    inputs : iterable of Path, optional
+        What the run read (default: the log's path); never overwritten.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    gyrolab.outputs.OutputError
+        `out_dir` is a file, lies in the input, or holds a file under one of
+        these names that gyrolab did not write (or a link); or a write failed
+        (a full disk), naming the file.
+    """
+    if inputs is None:
+        path = Path(char.log.path)
+        inputs = [path] + ([path.with_name(name) for name in char.log.files] if path.is_file() else [])
+    with OutputFolder(out_dir, writer=f"gyrolab characterize {__version__}", inputs=inputs,
+                      adopt=_written_before_manifests) as tx:
+        check_outputs(tx.folder, plot=plot, inputs=inputs)
+        tx.write_text("characterization.json", json.dumps(char.to_dict(), indent=2, allow_nan=False) + "\n")
+        frames = []
+        for a in char.axes.values():
+            f = a.allan.to_frame()
+            f.insert(0, "axis", a.axis)
+            f.insert(0, "sensor", a.sensor.key)
+            f["unit"] = a.sensor.rate_unit
+            f["fit"] = a.fit.predict(a.allan.tau)
+            frames.append(f)
+        pd.concat(frames, ignore_index=True).to_csv(tx.path("allan.csv"), index=False, float_format="%.10g")
+        if plot:
+            _plot(char, tx.staging)
+        tx.write_text("kalibr_imu.yaml", kalibr_yaml_text(char.kalibr, char.kalibr_comments))
+    return [tx.folder / name for name in OUTPUT_FILES if tx.folder / name in tx.written]
+
+
+def allan_figure(char):
+    """The figure of allan.png: per sensor a row, per axis the Allan deviation with the fit and its components.
+
+    Each panel's legend has the curve, the fit and one entry per component of
+    the fitted model that has a curve (:meth:`gyrolab.allan.NoiseFit.components`),
+    labelled in the sensor's reporting units and coloured by kind
+    (:mod:`gyrolab.components`).
+
+    Parameters
+    ----------
+    char : Characterization
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A bare Figure (no pyplot): the axes are ``fig.axes``, sensor by sensor,
+        axis by axis (an unused panel hidden).
+    """
+    rows = [char.sensor_axes(kind) for kind in char.sensors]
+    rows = [r for r in rows if r]
+    ncol = max(len(r) for r in rows)
+    with plotting.style_context():
+        fig = mpl_figure.Figure(figsize=(4.2 * ncol, 3.6 * len(rows)), layout="constrained")
+        axs = fig.subplots(len(rows), ncol, squeeze=False)
+        for r, row in enumerate(rows):
+            for c in range(ncol):
+                ax = axs[r][c]
+                if c >= len(row):
+                    ax.set_visible(False)
+                    continue
+                a = row[c]
+                res, fit = a.allan, a.fit
+                plotting.plot_allan(res, ax, label=f"{a.label} ({res.confidence:.1%} CI)", unit=a.sensor.rate_unit,
+                                    color="C0")
+                tau = np.geomspace(res.tau[0], res.tau[-1], 200)
+                plotting.plot_noise_fit(fit, tau, ax, system=a.sensor.system, rate_unit=a.sensor.rate_unit,
+                                        label="fit")
+                lo = float(np.min(res.ci_low[res.ci_low > 0])) if np.any(res.ci_low > 0) else float(np.min(res.deviation))
+                hi = float(np.max(res.ci_high))
+                ax.set_ylim(lo / 3.0, hi * 3.0)  # term lines far below the data would stretch the axis
+                ax.set_title(a.label, fontsize=10)
+                ax.legend(fontsize=7, loc="lower left")  # "best" is slow on long curves
+    return fig
+
+
+def _plot(char, out):
+    return plotting.save_figure(allan_figure(char), out, "allan", formats=("png",))[0]
+
+

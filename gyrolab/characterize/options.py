@@ -1,0 +1,192 @@
+"""The options of a characterisation, checked once: :func:`check_options` and :class:`Settings`; a bad
+option raises :class:`OptionError`, which names the library parameter so that a caller (the command line)
+can say it in its own words (its flag)."""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from numbers import Integral
+
+from ..errors import GyrolabError, InputError
+from ..timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
+from ..units import DEFAULT_TERMS, NAMES
+
+
+
+#: Noise-term fits (see :func:`gyrolab.allan.fit_noise_terms`) with the sentence the JSON states for each.
+FIT_METHODS = {
+    "gmm": (
+        "efficient generalized method of moments on the overlapping Allan variances (gyrolab.gmm; Hansen "
+        "1982, Guerrier et al. JASA 2013): the model's Allan variances (IEEE Std 952 terms Q, N, B, K, R, "
+        "first-order Gauss-Markov terms, white noise through a low-pass, the spectral lines found in the axis's "
+        "spectrum) fitted with the inverse of their "
+        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x "
+        "parameters; uncertainty 1 sigma from the efficient covariance, widened by the spread of the close "
+        "candidates (their selection weights) and inflated by J/dof when the J test rejects the model at 1 %; "
+        "where every candidate is rejected by far, the shortest taus left out or a model error added (G6); "
+        "a term not seen, or below 2 sigma, gets a one-sided 95 % upper limit"
+    ),
+    "nnls": (
+        "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "
+        "basis (eq. 14: sigma^2 = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2), "
+        "weights 1/standard error from the Greenhall edf; uncertainty 1 sigma from the fit covariance "
+        "(optimistic: neighbouring Allan points are correlated)"
+    ),
+    "ols": (
+        "ordinary least squares of the overlapping Allan variance on tau^n, n = -2..2 (the paper's eq. 14); "
+        "uncertainty 1 sigma from the sandwich covariance"
+    ),
+}
+
+
+
+
+# A parameter is named in a message as "{@name}", or "{@name=value}" with the
+# value to give it; :func:`_render` writes it as a keyword (gaps='split'), or
+# with a caller's own names (the command line's "--gaps split").
+_PARAMETER = re.compile(r"\{@([A-Za-z_][A-Za-z_0-9]*(?:\[[0-9]\])?)(?:=([^{}]*))?\}")
+
+
+def _render(template, names=None):
+    def sub(match):
+        name, value = match.group(1), match.group(2)
+        if names and name in names:
+            return names[name] if value is None else f"{names[name]} {value}"
+        return name if value is None else f"{name}={value!r}"
+
+    return _PARAMETER.sub(sub, template)
+
+
+class NamesParameters:
+    """Mixin of the errors whose message names parameters of :func:`characterize`.
+
+    ``str(error)`` names them as the library's keywords; :meth:`named` says the
+    same with a caller's own names for them (e.g. the command line's flags).
+    """
+
+    def named(self, names):
+        """The message with `names` (parameter -> name, e.g. ``{"gaps": "--gaps"}``) for the parameters."""
+        raise NotImplementedError
+
+
+class OptionError(NamesParameters, GyrolabError):
+    """A bad option of :func:`characterize`.
+
+    Attributes
+    ----------
+    parameter : str
+        The parameter, e.g. ``"per_decade"`` (``"fit_tau_range[0]"`` for one
+        end of a range).
+    """
+
+    def __init__(self, parameter, template):
+        self.parameter = parameter
+        self.template = template
+        super().__init__(_render(template))
+
+    def named(self, names):
+        return _render(self.template, names)
+
+
+class LogInputError(NamesParameters, InputError):
+    """An :class:`gyrolab.errors.InputError` of the log whose hint names parameters (gaps refused, ...)."""
+
+    def __init__(self, what, hint=None, *, file=None, line=None, column=None):
+        self.templates = (what, hint)
+        super().__init__(_render(what), None if hint is None else _render(hint), file=file, line=line,
+                         column=column)
+
+    def named(self, names):
+        what, hint = (None if t is None else _render(t, names) for t in self.templates)
+        return str(InputError(what, hint, file=self.file, line=self.line, column=self.column))
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The checked options of one :func:`characterize` run (see its parameters)."""
+
+    gaps: str = "refuse"
+    outliers: str = "keep"
+    outlier_threshold: float = OUTLIER_THRESHOLD
+    per_decade: int = 10
+    confidence: float = 0.683
+    method: str = "gmm"
+    terms: tuple = DEFAULT_TERMS
+    fit_tau_range: tuple | None = None
+
+
+def one_of(parameter, value, allowed, what):
+    if value not in allowed:
+        raise OptionError(parameter, f"unknown {what} {{@{parameter}}} {value!r}; choose one of "
+                                     f"{', '.join(repr(a) for a in allowed)}")
+    return value
+
+
+def positive_option(parameter, value, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise OptionError(parameter, f"{{@{parameter}}} must be a positive finite number [{unit}], got {value!r}")
+    return v
+
+
+def settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range):
+    """Check every option once; raises OptionError naming the parameter."""
+    one_of("gaps", gaps, GAP_POLICIES, "gap policy")
+    one_of("outliers", outliers, OUTLIER_POLICIES, "outlier policy")
+    threshold = OUTLIER_THRESHOLD if outlier_threshold is None else positive_option(
+        "outlier_threshold", outlier_threshold, "robust standard deviations")
+    if isinstance(per_decade, bool) or not isinstance(per_decade, Integral) or per_decade < 1:
+        raise OptionError("per_decade", f"{{@per_decade}} must be a whole number >= 1, got {per_decade!r}")
+    try:
+        conf = float(confidence)
+    except (TypeError, ValueError):
+        conf = math.nan
+    if not 0.0 < conf < 1.0:
+        raise OptionError("confidence", f"{{@confidence}} must be in (0, 1), e.g. 0.683 or 0.95, got {confidence!r}")
+    one_of("method", method, tuple(FIT_METHODS), "fit method")
+    terms = tuple(terms)
+    if not terms:
+        raise OptionError("terms", "{@terms} is empty; give at least one noise term, e.g. N")
+    for t in terms:
+        one_of("terms", t, tuple(NAMES), "noise term in")
+    tau_range = None
+    if fit_tau_range is not None:
+        try:
+            lo, hi = fit_tau_range
+        except (TypeError, ValueError):
+            raise OptionError("fit_tau_range", f"{{@fit_tau_range}} must be a pair (low, high) [s], "
+                                               f"either None, got {fit_tau_range!r}") from None
+        lo = None if lo is None else positive_option("fit_tau_range[0]", lo, "s")
+        hi = None if hi is None else positive_option("fit_tau_range[1]", hi, "s")
+        if lo is not None and hi is not None and lo >= hi:
+            raise OptionError("fit_tau_range",
+                              f"{{@fit_tau_range[0]}} ({lo:g} s) must be below {{@fit_tau_range[1]}} ({hi:g} s)")
+        tau_range = None if lo is None and hi is None else (lo, hi)
+    return Settings(gaps=gaps, outliers=outliers, outlier_threshold=threshold, per_decade=int(per_decade),
+                    confidence=conf, method=method, terms=terms, fit_tau_range=tau_range)
+
+
+def check_options(*, gaps="refuse", outliers="keep", outlier_threshold=None, per_decade=10, confidence=0.683,
+                  method="gmm", terms=DEFAULT_TERMS, fit_tau_range=None):
+    """Check :func:`characterize`'s options without a log (the same checks, the same errors).
+
+    For a caller that runs many logs with one set of options (:mod:`gyrolab.fleet`): a bad option is
+    said once, before any log is read.
+
+    Returns
+    -------
+    Settings
+
+    Raises
+    ------
+    OptionError
+        As :func:`characterize` would.
+    """
+    return settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
+
+

@@ -1,0 +1,645 @@
+"""The analysis of one log: :func:`characterize` in memory, :func:`characterize_path` for a file (in memory,
+or out of core for a log larger than the memory budget: :func:`memory_plan`). Per axis the Allan deviation,
+the spectral lines, the noise-term fit, the read-offs, the filter tuning and the Kalibr values."""
+
+from __future__ import annotations
+
+import warnings
+from contextlib import ExitStack
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..allan import fit_noise_terms, read_off_terms
+from ..errors import GyrolabError, InputError
+from ..io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
+from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS, estimated_samples
+from .._memory import available_memory
+from ..kalibr import KALIBR_KEYS, kalibr_values, rrw_long_tau_readoff
+from ..streaming import AllanSpool, TimingAccumulator
+from ..timing import uniform_timing
+from ..tuning import allan_minimum, qr_from_fit
+from ..units import DEFAULT_TERMS, STANDARD_GRAVITY
+from .options import LogInputError, OptionError, positive_option, settings_from, check_options
+from .records import ArrayAxis, SpooledAxis
+from .results import AxisCharacterization, Characterization, DeadAxis, GapHandling, LogSummary, Outliers
+from .sensors import ACCEL, GYRO
+
+#: The component kinds Kalibr's imu.yaml holds: its noise density is the white level N (a low-pass's
+#: included, :attr:`gyrolab.allan.NoiseFit.angle_random_walk`), its random walk K; the file's header says
+#: that the bias instability B is not written. Any other fitted component is named in a NOTE as left out.
+KALIBR_KINDS = ("N", "LP", "K", "B")
+#: Fewest samples :func:`characterize` accepts (an Allan curve needs a few decades of tau).
+MIN_SAMPLES = 100
+
+
+def _no_progress(message):
+    return None
+
+
+def _gap_handling(t, gaps, notes, path, line_of):
+    """What the gap policy `gaps` does with the log whose timing is `t`: a GapHandling (raises for "refuse")."""
+    if t.n_gaps == 0:
+        return GapHandling(gaps, "none needed (no gaps)")
+    start, stop = t.longest_segment()
+    first = int(t.gap_index[0])
+    if gaps == "refuse":
+        where = {}
+        if line_of is not None:
+            line = line_of(first)
+            if line is not None:
+                where["line"] = line
+        raise LogInputError(
+            f"{t.n_gaps} gap(s) in the time stamps: {t.dropped_samples} dropped sample(s), the longest "
+            f"{t.longest_gap_samples} sample(s) = {t.longest_gap_seconds:.6g} s; the first ends at sample {first} "
+            f"(the interval after t = {float(t.gap_time[0]):.6g} s)",
+            f"pass {{@gaps=split}} to analyse the longest gap-free segment ({stop - start} samples, "
+            f"{(stop - start) * t.dt:.6g} s), or {{@gaps=ignore}} to treat the samples as contiguous",
+            file=path,
+            **where,
+        )
+    if gaps == "split":
+        action = (
+            f"split at {t.n_gaps} gap(s); analysed the longest gap-free segment, samples {start}..{stop - 1} "
+            f"({stop - start} of {t.n_samples})"
+        )
+        notes.append(action)
+        return GapHandling(gaps, action, (start, stop))
+    action = (
+        f"ignored: the {t.n_gaps} gap(s) ({t.dropped_samples} dropped samples) were treated as contiguous "
+        "samples at the median interval; Allan values at long tau are slightly biased"
+    )
+    notes.append(action)
+    return GapHandling(gaps, action)
+
+
+def _too_short(n, gap_handling, path):
+    if n < MIN_SAMPLES:
+        raise InputError(
+            f"has {n} samples{' in its longest gap-free segment' if gap_handling.segment else ''}; "
+            f"an Allan analysis needs at least {MIN_SAMPLES}",
+            "record a longer log (hours, for bias instability and rate random walk)",
+            file=path,
+        )
+
+
+#: Full-scale limits of a 16-bit sensor: samples pinned there are clipped, not measured. [counts]
+INT16_LIMITS = (-32768, 32767)
+#: Fewest samples at a limit that are reported as saturation (one may be a genuine reading).
+SATURATION_MIN_SAMPLES = 2
+
+
+def _pinned(kind, x, inferred):
+    """How many samples of `x` sit at the int16 full scale of a log read in counts; None for other logs."""
+    key = "gyro_sensitivity_lsb_per_dps" if kind is GYRO else "accel_sensitivity_lsb_per_g"
+    sensitivity = inferred.get(key)
+    if not sensitivity:
+        return None
+    counts = x * sensitivity / (1.0 if kind is GYRO else STANDARD_GRAVITY)
+    lo, hi = INT16_LIMITS
+    # the counts come back from the unit conversion within a rounding: 0.5 count is far above it
+    return int(np.count_nonzero((counts >= hi - 0.5) | (counts <= lo + 0.5)))
+
+
+def _saturation_note(kind, axis, pinned, notes):
+    """A note when `pinned` samples sat at the int16 full scale (clipped readings)."""
+    if pinned is not None and pinned >= SATURATION_MIN_SAMPLES:
+        lo, hi = INT16_LIMITS
+        notes.append(
+            f"{kind.key} {axis}: {pinned} sample(s) at the int16 full scale ({lo}/{hi} counts): the sensor "
+            "saturated there, and the Allan values include the clipping; use a wider range setting"
+        )
+
+
+def _dead_note(kind, axis, value, dead, notes):
+    # a dead axis (a broken sensor, a column of zeros): reported as such, the live axes analysed
+    dead[(kind.key, axis)] = DeadAxis(kind, axis, float(value))
+    notes.append(f"{kind.key} {axis} is constant ({value:g} {kind.rate_unit} in every sample): a dead "
+                 "axis, not analysed")
+
+
+def _outlier_note(kind, axis, count, replaced, notes):
+    if replaced:
+        notes.append(f"{kind.key} {axis}: {count} spike(s) replaced by the median of their neighbours")
+    elif count:
+        notes.append(
+            f"{kind.key} {axis}: {count} spike(s) found and kept (they inflate the short-tau Allan "
+            "deviation; the outlier policy 'exclude' replaces them)"
+        )
+
+
+def _noting_warnings(label, notes, compute):
+    """``compute()``, its warnings appended to `notes` as ``label: message``."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = compute()
+    for w in caught:
+        notes.append(f"{label}: {w.message}")
+    return result
+
+
+def _guarded(kind, axis, path, compute):
+    """``compute()``, a GyrolabError of the analysis said as the log's InputError naming the axis."""
+    try:
+        return compute()
+    except GyrolabError as exc:
+        if isinstance(exc, (InputError, OptionError)):
+            raise
+        raise InputError(f"{kind.key} {axis}: {exc}", file=path) from None
+
+
+def analyse_sensor(kind, records, context):
+    """Every axis of one sensor, whatever holds it (:mod:`gyrolab.characterize.records`): the one body of the
+    analysis. First each axis's spikes (reported; replaced with policy "exclude"), then per axis its moments
+    (a constant axis is dead and left out), saturation, Allan deviation, spectral lines and
+    :func:`_axis_from_allan`. Fills the context's results; each axis's storage is let go after its turn."""
+    c = context
+    settings, notes = c.settings, c.notes
+    c.progress(f"outliers: {kind.key}")
+    for axis, record in records.items():
+        found = record.spikes(settings.outlier_threshold)
+        replaced = bool(found.count and settings.outliers == "exclude")
+        if replaced:
+            record.replace(found.index)
+        _outlier_note(kind, axis, found.count, replaced, notes)
+        if found.ambiguous:
+            notes.append(f"{kind.key} {axis}: {found.ambiguous} first difference(s) lie within the streaming "
+                         "check's bound of the spike threshold: the in-memory check could class them otherwise")
+        if found.scale_bound is not None:
+            c.scale_bounds[f"{kind.key} {axis}"] = found.scale_bound
+        c.outliers[(kind.key, axis)] = Outliers(found.count, found.scale, found.index + c.offset,
+                                                np.asarray(c.times(found.index)), replaced)
+    for axis, record in records.items():
+        moments = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
+        if moments.constant is not None:
+            _dead_note(kind, axis, moments.constant, c.dead, notes)
+            record.close()
+            continue
+        _saturation_note(kind, axis, moments.pinned, notes)
+        c.progress(f"Allan deviation and fit: {kind.key} {axis} ({len(record)} samples{c.mode_note})")
+
+        def analyse():
+            result = _noting_warnings(f"{kind.key} {axis}", notes, lambda: record.allan(
+                c.dt, settings.per_decade, settings.confidence))
+            record.close()
+            return _axis_from_allan(kind, axis, result, moments.mean, moments.std, settings, notes, c.kalibr_notes,
+                                    moments.spectrum.lines())
+
+        c.axes[(kind.key, axis)] = _guarded(kind, axis, c.path, analyse)
+
+
+@dataclass
+class _Context:
+    """What :func:`analyse_sensor` reads (the log's settings, timing and numbering) and fills (the results)."""
+
+    settings: object
+    path: object
+    inferred: dict
+    dt: float
+    offset: int  # the analysed segment's first sample in the log
+    times: object  # index in the segment -> its time stamps [s]
+    progress: object
+    notes: list
+    mode_note: str = ""
+    axes: dict = field(default_factory=dict)
+    outliers: dict = field(default_factory=dict)
+    kalibr_notes: list = field(default_factory=list)
+    dead: dict = field(default_factory=dict)
+    scale_bounds: dict = field(default_factory=dict)
+
+
+def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes, lines=()):
+    """One axis from its Allan deviation: the fit, read-offs, minimum, filter tuning and Kalibr values.
+
+    What both paths share (:func:`characterize` in memory, :func:`characterize_path`
+    out of core): only the Allan deviation and the moments are computed differently.
+    """
+    label = f"{kind.key} {axis}"
+
+    def fit_and_read_off():
+        # The fit's own conversions (NoiseTerm.in_units) know gyro rates only; every value reported
+        # is converted here, with the sensor's unit (SensorKind.in_system).
+        terms = settings.terms + (("GM",) if settings.method == "gmm" else ())
+        fit = fit_noise_terms(result, settings.method, terms=terms, tau_range=settings.fit_tau_range,
+                              rate_unit="deg/s", lines=lines)
+        return fit, read_off_terms(result)
+
+    fit, readoff = _noting_warnings(label, notes, fit_and_read_off)
+    notes.extend(f"{label}: tau {row['tau_min']:g}-{row['tau_max']:g} s left out of the fit: {row['why']}"
+                 for row in fit.excluded)
+    if fit.gmm is not None:
+        notes.extend(f"{label}: {note}" for note in fit.gmm.notes)
+        if fit.inflation > 1.0:
+            notes.append(f"{label}: the J test rejects the selected model {fit.model} (J/dof = "
+                         f"{fit.chi2 / max(fit.dof, 1):.3g}, p = {fit.p_value:.2g}): its covariance was multiplied by "
+                         f"{fit.inflation:.3g}, so the uncertainties are wider than the model's")
+    tuning, tuning_note = None, None
+    if kind.tunes_filter:
+        try:
+            tuning = qr_from_fit(fit, result)
+        except GyrolabError as exc:
+            tuning_note = str(exc)
+    # Kalibr: N and K in SI; where the fit sees no K, its upper limit (gmm) or a long-tau read-off.
+    n_val = fit.angle_random_walk or 0.0
+    k_val = fit.rate_random_walk or 0.0
+    k_source = "fit"
+    k_term = fit.terms.get("K")
+    if not k_val > 0 and k_term is not None and k_term.upper_limit is not None:
+        k_val = k_term.upper_limit
+        k_source = "upper limit (one-sided 95 %) of the fit: no rate random walk seen"
+        kalibr_notes.append(f"{label}: no rate random walk seen; wrote its one-sided 95 % upper limit, "
+                            "an upper limit, not a measured value")
+    elif not k_val > 0:
+        k_val = rrw_long_tau_readoff(result)
+        k_source = ("long-tau read-off min over tau of sqrt(3 sigma_hi^2 / tau) (the fit found no random walk; "
+                    "not a bound at a stated confidence)")
+        kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote a long-tau read-off instead "
+                            "(method 'gmm' gives an upper limit)")
+    left_out = [text for comp, text in kind.component_labels(fit).values()
+                if comp.kind not in KALIBR_KINDS and comp.coefficient > 0]
+    if left_out:
+        kalibr_notes.append(f"{label}: the fitted model also holds {'; '.join(left_out)}, which Kalibr's white "
+                            "noise + random walk model has no key for: left out")
+    return AxisCharacterization(
+        sensor=kind, axis=axis, mean=mean, std=std, allan=result, fit=fit,
+        read_off=readoff, minimum=allan_minimum(result), tuning=tuning, tuning_note=tuning_note,
+        kalibr_noise_density=kind.in_system("N", n_val, "si")[0],
+        kalibr_random_walk=kind.in_system("K", k_val, "si")[0],
+        random_walk_source=k_source,
+    )
+
+
+def _kalibr_comments(log, axes, kalibr_notes):
+    comments = [
+        f"Kalibr IMU noise parameters written by gyrolab {__version__} (gyrolab characterize).",
+        f"Log: {log.path.name}  sha256 {log.sha256}",
+        "Continuous-time values: noise densities are N (angle / velocity random walk), random walks are K",
+        "(rate / acceleration random walk: the bias as Brownian motion), NOT the bias instability B.",
+        "Each value is the largest over the axes (Kalibr takes one per sensor); per axis, "
+        "see characterization.json:",
+    ]
+    for a in axes:
+        nd_key, rw_key = a.sensor.kalibr_keys
+        comments.append(f"  {a.sensor.key} {a.axis}: noise_density {a.kalibr_noise_density:.6g} {KALIBR_KEYS[nd_key]}, "
+                        f"random_walk {a.kalibr_random_walk:.6g} {KALIBR_KEYS[rw_key]}")
+    comments += [f"NOTE {c}" for c in kalibr_notes]
+    if not any(a.sensor is ACCEL for a in axes):
+        comments.append("The log has no accelerometer (or its unit was not given): accelerometer keys left out.")
+    if log.topic is None:
+        comments.append("rostopic: the log is not a ROS bag; /imu0 is a placeholder, set your IMU topic.")
+    comments += [
+        "These are the values measured in this log, unmodified. Kalibr users often inflate them to cover",
+        "what the noise model leaves out (vibration, temperature, discretisation); do that yourself, and say so.",
+    ]
+    return comments
+
+
+def characterize(
+    log,
+    *,
+    gaps="refuse",
+    outliers="keep",
+    outlier_threshold=None,
+    per_decade=10,
+    confidence=0.683,
+    method="gmm",
+    terms=DEFAULT_TERMS,
+    fit_tau_range=None,
+    progress=None,
+):
+    """Characterise the noise of an IMU log: Allan deviation, noise terms, Kalman and Kalibr values.
+
+    Per gyro (and accelerometer) axis: the overlapping Allan deviation on a
+    log grid of cluster times with confidence intervals
+    (:func:`gyrolab.allan.allan_deviation`), the noise-term fit of eq. 14
+    (:func:`gyrolab.allan.fit_noise_terms`), the slope read-offs as a
+    cross-check, the Allan minimum (:func:`gyrolab.tuning.allan_minimum`) and,
+    for the gyro, the Kalman filter's q, r (:func:`gyrolab.tuning.qr_from_fit`).
+
+    Parameters
+    ----------
+    log : gyrolab.io.ImuLog
+        From :func:`gyrolab.io.read_imu_log`.
+    gaps : {"refuse", "split", "ignore"}
+        What to do when the timestamps show dropped samples: raise an
+        InputError saying so (default), analyse the longest gap-free segment,
+        or treat the samples as contiguous. Never interpolated.
+    outliers : {"keep", "exclude"}
+        Single-sample spikes (:func:`gyrolab.timing.find_outliers`) are always
+        reported; ``"exclude"`` replaces each by the median of its nearest good
+        neighbours (:func:`gyrolab.timing.replace_outliers`) before the analysis.
+    outlier_threshold : float, optional
+        Spike threshold in robust standard deviations of the first difference,
+        > 0 (default :data:`gyrolab.timing.OUTLIER_THRESHOLD`, 8). [1]
+    per_decade : int
+        Cluster times per decade of the log grid, >= 1.
+    confidence : float
+        Two-sided confidence level of the Allan intervals, in (0, 1) (0.683 = 1
+        sigma). [1]
+    method : {"gmm", "nnls", "ols"}
+        Noise-term fit (see :func:`gyrolab.allan.fit_noise_terms`): the
+        efficient-GMM estimator with model selection (default), weighted
+        non-negative least squares, or the paper's ordinary least squares.
+    terms : sequence of {"Q", "N", "B", "K", "R"}
+        The IEEE Std 952 terms fitted. Method "gmm" also considers one
+        first-order Gauss-Markov term and a low-pass roll-off at short tau,
+        keeps Q only where it lowers the selection criterion, and models the
+        narrow spectral lines found in each axis's spectrum
+        (:mod:`gyrolab.lines`).
+    fit_tau_range : (float or None, float or None), optional
+        Fit only the Allan points with tau in this range, e.g. ``(0.2, None)``
+        to leave out the shortest cluster times where a sensor's anti-alias
+        filter bends the curve; each end > 0, the lower below the upper. [s]
+    progress : callable, optional
+        Called with a short message at each stage.
+
+    Returns
+    -------
+    Characterization
+
+    Raises
+    ------
+    OptionError
+        An option out of range; its ``parameter`` names it.
+    InputError
+        Gaps with ``gaps="refuse"``, a log too short (fewer than
+        :data:`MIN_SAMPLES` samples), every gyro axis constant (a constant
+        axis alone is reported in :attr:`Characterization.dead`), or anything
+        the Allan analysis rejects.
+    """
+    settings = settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
+    progress = progress or _no_progress
+    notes = list(log.inferred.get("notes", [])) + list(log.timing.notes)
+    _progress_timing(progress, log.timing)
+    summary = LogSummary(path=log.path, sha256=log.sha256, files=dict(log.files), format=log.format,
+                         topic=log.topic, inferred=log.inferred, timing=log.timing)
+    gap_handling = _gap_handling(log.timing, settings.gaps, notes, log.path, log.line_of)
+    if gap_handling.segment:
+        log = log.segment(*gap_handling.segment)
+    n = log.n_samples
+    _too_short(n, gap_handling, log.path)
+    dt = log.dt
+    offset = gap_handling.segment[0] if gap_handling.segment else 0
+
+    sensors = [(GYRO, log.gyro)] + ([(ACCEL, log.accel)] if log.accel else [])
+    context = _Context(settings, log.path, log.inferred, dt, offset, lambda index: log.time[index], progress, notes)
+    for kind, arrays in sensors:
+        analyse_sensor(kind, {axis: ArrayAxis(x) for axis, x in arrays.items()}, context)
+    return _characterization(summary, gap_handling, n, log.sample_rate, [k for k, _ in sensors], context,
+                             {"mode": "in-memory"})
+
+
+def _progress_timing(progress, t):
+    progress(f"timing: {t.sample_rate:.6g} Hz, {t.n_gaps} gap(s), jitter {t.jitter_std:.3g} s")
+
+
+def _characterization(summary, gap_handling, n, sample_rate, kinds, context, processing):
+    """The Characterization from the axes analysed (both paths): the required-sensor check, Kalibr values."""
+    axes, dead, progress = context.axes, context.dead, context.progress
+    if kind_required := [k for k in kinds if k.required and not any(a.sensor is k for a in axes.values())]:
+        kind = kind_required[0]
+        raise InputError(
+            f"every {kind.key} axis is constant ("
+            + ", ".join(f"{a} = {d.value:g}" for (k, a), d in dead.items() if k == kind.key)
+            + f" {kind.rate_unit} in every sample): there is no noise to analyse",
+            "check the columns and the units (a gyro at rest still shows noise)",
+            file=summary.path,
+        )
+    progress("collecting results")
+    per_kind = {kind.key: {a.axis: (a.kalibr_noise_density, a.kalibr_random_walk)
+                           for a in axes.values() if a.sensor is kind} for kind in kinds}
+    kalibr = kalibr_values(per_kind["gyro"], sample_rate, accel=per_kind.get("accel") or None,
+                           rostopic=summary.topic or "/imu0")
+    return Characterization(
+        log=summary, gaps=gap_handling, samples=n, dt=context.dt, settings=context.settings,
+        sensors=tuple(kinds), axes=axes, outliers=context.outliers, kalibr=kalibr,
+        kalibr_comments=tuple(_kalibr_comments(summary, list(axes.values()), context.kalibr_notes)),
+        notes=tuple(context.notes), dead=dead, processing=processing,
+    )
+
+
+# ---------------------------------------------------------------------------
+# out of core: a log larger than memory
+
+#: Share of the memory available that the automatic choice gives one in-memory run.
+MEMORY_FRACTION = 0.5
+#: Peak resident memory of an in-memory run per sample of the log, by format: the slope of
+#: ``gyrolab characterize`` runs on logs of 10^6 and 4 x 10^6 samples (10^5 and 4 x 10^5 messages for a
+#: ROS 1 bag) with a time column, 3 gyro and 3 accelerometer axes, measured as the child's ru_maxrss
+#: (2026-12-16: Parquet 88, CSV 79, bag 469; rounded up). A log with fewer columns needs less. A bag's
+#: messages are Python objects while they are read; a raw log is assumed to cost what a text table does.
+#: [bytes]
+IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 80, "parquet": 90, "ros": 470, "gyrolab-raw-log": 80}
+#: Resident memory of the interpreter, the libraries and the plot, to which the per-sample cost adds
+#: (the same runs' intercept: 280-306 MB). [bytes]
+BASE_BYTES = 300 << 20
+
+
+def memory_plan(path, *, out_of_core=None, memory_limit=None):
+    """Whether :func:`characterize_path` reads `path` whole or out of core, and why.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log.
+    out_of_core : bool or None
+        True: out of core (refused for a gyrolab raw log, which is read
+        whole); False: in memory; None (default): out of core when the
+        estimated peak memory of an in-memory run exceeds `memory_limit`.
+    memory_limit : float, optional
+        The memory one run may take [bytes]; default :data:`MEMORY_FRACTION`
+        of :func:`available_memory`.
+
+    Returns
+    -------
+    dict
+        ``mode`` ("in-memory" or "out-of-core"), ``reason`` (a sentence naming
+        no figure of this machine), ``estimated_samples``,
+        ``estimated_in_memory_mib`` and ``memory_limit_mib`` (the budget).
+
+    Raises
+    ------
+    OptionError
+        A bad `memory_limit` or `out_of_core`; out of core asked for a raw log.
+    InputError
+        The log does not exist or has an unknown format.
+    """
+    if out_of_core not in (None, True, False):
+        raise OptionError("out_of_core",
+                          f"{{@out_of_core}} must be True, False or None (automatic), got {out_of_core!r}")
+    limit = MEMORY_FRACTION * available_memory() if memory_limit is None else positive_option(
+        "memory_limit", memory_limit, "bytes")
+    fmt = detect_format(path)
+    n = estimated_samples(path, fmt)
+    group = "ros" if fmt in ROS_FORMATS else fmt
+    estimate = None if n is None else BASE_BYTES + n * IN_MEMORY_BYTES_PER_SAMPLE[group]
+    mib = 1 << 20
+    plan = {"estimated_samples": n, "estimated_in_memory_mib": None if estimate is None else round(estimate / mib),
+            "memory_limit_mib": round(limit / mib)}
+    over = estimate is not None and estimate > limit
+    # the reasons name no figure of this machine: a fleet's worker and a single run write the same JSON
+    if fmt == "gyrolab-raw-log":
+        if out_of_core:
+            raise OptionError("out_of_core", "a gyrolab raw log is read whole (its checks need every row): leave "
+                                             "out {@out_of_core} to characterise it in memory, or convert it to "
+                                             "Parquet for a log larger than memory")
+        reason = "a gyrolab raw log is read whole" + (
+            " (though its estimated in-memory peak exceeds the memory budget)" if over else "")
+        return {"mode": "in-memory", "reason": reason, **plan}
+    if out_of_core is not None:
+        return {"mode": "out-of-core" if out_of_core else "in-memory", "reason": "asked for", **plan}
+    if over:
+        return {"mode": "out-of-core", "reason": "the estimated peak memory of an in-memory run exceeds the memory "
+                "budget", **plan}
+    why = "the log's size is unknown" if estimate is None else (
+        "the estimated peak memory of an in-memory run fits the memory budget")
+    return {"mode": "in-memory", "reason": why, **plan}
+
+
+def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, memory_limit=None,
+                      chunk_samples=CHUNK_SAMPLES, tmp_dir=None, progress=None, **options):
+    """Characterise the log at `path`: in memory, or out of core when it would not fit the memory budget.
+
+    The same :class:`Characterization` as ``characterize(read_imu_log(path, ...))``
+    either way (the JSON's ``processing`` says which path ran and why, see
+    :func:`memory_plan`); out of core, the log is read once, in blocks
+    (:func:`gyrolab.io.iter_imu_chunks`: Parquet by record batches, text tables
+    in chunks, bags message by message), checked for gaps and jitter
+    (:class:`gyrolab.streaming.TimingAccumulator`) and each axis spooled to an
+    unnamed temporary file (:class:`gyrolab.streaming.AllanSpool`); then per
+    axis, from its spool: spikes (:func:`gyrolab.streaming.streaming_outliers`,
+    replaced in place with ``outliers="exclude"``), mean, deviation, dead axis
+    and saturation, and the Allan deviation of the samples analysed (the
+    longest gap-free segment with ``gaps="split"``); the fit and everything
+    after it is the in-memory path's code.
+
+    Out of core equals in memory to rounding (Allan deviation 1e-9
+    relative, tested), except two medians taken from histograms of exact
+    counts: the timing report's median interval and the spikes' robust
+    sigma, each within 2^-11 relative (the notes say so, and how many values
+    that close to a threshold could have been classed otherwise).
+
+    Parameters
+    ----------
+    path : str or Path
+        The log (any format of :func:`gyrolab.io.read_imu_log`; a gyrolab raw
+        log is always read whole).
+    read_options : dict, optional
+        Keyword arguments of :func:`gyrolab.io.read_imu_log` (columns, units, ...).
+    axes : str or sequence of str, optional
+        As :func:`gyrolab.io.read_imu_log`'s `axes`.
+    out_of_core : bool or None
+        True / False to choose; None (default) chooses by `memory_limit`.
+    memory_limit : float, optional
+        Memory one run may take [bytes] (default half the memory available).
+    chunk_samples : int
+        Samples per block read (out of core).
+    tmp_dir : str or Path, optional
+        Folder of the temporary files (default the system's, TMPDIR): they
+        take 8 bytes per sample per axis analysed, plus the time stamps, and
+        are freed when the run ends (also on an error, interrupt or kill).
+    progress : callable, optional
+        Called with a short message at each stage.
+    **options
+        Those of :func:`characterize` (gaps, outliers, ...).
+
+    Returns
+    -------
+    Characterization
+
+    Raises
+    ------
+    OptionError, InputError
+        As :func:`characterize` and :func:`gyrolab.io.read_imu_log`.
+    """
+    check_options(**options)  # a bad option before anything is read
+    progress = progress or _no_progress
+    read_options = dict(read_options or {})
+    processing = memory_plan(path, out_of_core=out_of_core, memory_limit=memory_limit)
+    budget = processing.pop("memory_limit_mib")  # this machine's: not in the JSON (see memory_plan)
+    progress(f"memory: in-memory run estimated at {processing['estimated_in_memory_mib']} MiB, budget {budget} MiB")
+    if processing["mode"] == "in-memory":
+        progress(f"reading {path} (in memory: {processing['reason']})")
+        log = read_imu_log(path, **read_options, axes=axes)
+        progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
+        char = characterize(log, progress=progress, **options)
+        return replace(char, processing=processing)
+    progress(f"reading {path} out of core ({processing['reason']})")
+    with ExitStack() as stack:
+        return _out_of_core(Path(path), read_options, axes, check_options(**options), chunk_samples, tmp_dir,
+                            progress, processing, stack)
+
+
+def _chunk_axes(path, fmt, chunk, axes):
+    """The gyro and accelerometer keys `axes` selects, as :meth:`gyrolab.io.ImuLog.select` selects them."""
+    if axes is None:
+        return list(chunk.gyro), list(chunk.accel), None
+    probe = ImuLog(path=path, format=fmt, sha256="", gyro=chunk.gyro, timing=None, accel=chunk.accel).select(axes)
+    return list(probe.gyro), list(probe.accel), probe.inferred["axes_selected"]
+
+
+def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, progress, processing, stack):
+    chunks = iter_imu_chunks(path, chunk_samples=chunk_samples, **read_options)
+    stack.callback(chunks.close)
+    stated = read_options.get("sample_rate")
+    timing_acc = time_spool = None
+    spools, keys, selected = {}, None, None
+    n = 0
+    for chunk in chunks:
+        if keys is None:
+            g, a, selected = _chunk_axes(path, chunks.format, chunk, axes)
+            keys = {GYRO.key: g, ACCEL.key: a}
+            for key, names in keys.items():
+                for axis in names:
+                    spools[(key, axis)] = stack.enter_context(AllanSpool(tmp_dir))
+            if chunk.time is not None:
+                timing_acc = TimingAccumulator(stated, file=path)
+                time_spool = stack.enter_context(AllanSpool(tmp_dir))
+        if chunk.time is not None:
+            timing_acc.add(chunk.time)
+            time_spool.add(chunk.time)
+        for kind, arrays in ((GYRO, chunk.gyro), (ACCEL, chunk.accel)):
+            for axis in keys[kind.key]:
+                spools[(kind.key, axis)].add(arrays[axis])
+        n += len(chunk)
+        if n % (1 << 24) < len(chunk):
+            progress(f"read {n} samples")
+    if keys is None:  # the readers refuse an empty log; a reader that does not is refused here
+        raise InputError("has no samples", "give a log with samples", file=path)
+    sha, files = chunks.files()
+    inferred = chunks.inferred if selected is None else {**chunks.inferred, "axes_selected": selected}
+    timing = timing_acc.report() if timing_acc is not None else uniform_timing(n, positive_option(
+        "sample_rate", stated, "Hz"))
+    progress(f"read {n} samples, {len(keys[GYRO.key])} gyro axes, {len(keys[ACCEL.key])} accelerometer axes")
+    notes = list(inferred.get("notes", [])) + list(timing.notes)
+    _progress_timing(progress, timing)
+    summary = LogSummary(path=path, sha256=sha, files=files, format=chunks.format, topic=chunks.topic,
+                         inferred=inferred, timing=timing)
+    gap_handling = _gap_handling(timing, settings.gaps, notes, path, chunks.line_of)
+    start, stop = gap_handling.segment or (0, n)
+    _too_short(stop - start, gap_handling, path)
+    dt, rate = timing.dt, timing.sample_rate
+    if gap_handling.segment:  # as ImuLog.segment: the timing measured on the segment's stamps
+        dt = timing_acc.segment_dt(start, stop)
+        rate = 1.0 / dt
+
+    def stamps(index):
+        if time_spool is None:
+            return index * dt  # ImuLog.time without stamps: arange(n) * dt
+        return np.array([time_spool.read(i, i + 1)[0] for i in (index + start).tolist()])
+
+    kinds = [GYRO] + ([ACCEL] if keys[ACCEL.key] else [])
+    context = _Context(settings, path, inferred, dt, start, stamps, progress, notes, ", out of core")
+    for kind in kinds:
+        analyse_sensor(kind, {axis: SpooledAxis(spools[(kind.key, axis)], start, stop) for axis in keys[kind.key]},
+                       context)
+    processing = {**processing, "passes": (
+        "the log read once, in blocks of samples; each axis spooled to a temporary file, from which its spikes "
+        "(3 passes), moments (1) and Allan deviation (3) were computed"),
+        "timing_median_bound_s": timing_acc.hist.median()[1] if timing_acc is not None else 0.0,
+        "spike_robust_sigma_bound": context.scale_bounds,
+        "bounds_meaning": "the median interval and each axis's robust sigma of spikes come from histograms of exact "
+                          "counts: the in-memory values lie within these bounds of those reported"}
+    return _characterization(summary, gap_handling, stop - start, rate, kinds, context, processing)

@@ -1,0 +1,182 @@
+"""One axis of a log, as the analysis reads it: in memory over an array, or spooled to disk in blocks.
+
+The analysis (:func:`gyrolab.characterize.pipeline.analyse_sensor`) asks an axis
+five things, in this order: its spikes, to replace them, its moments (with the
+spectrum and the saturation count from the same pass), its Allan deviation, and
+to let go of its storage. :class:`ArrayAxis` answers from a NumPy array
+(:func:`gyrolab.timing.find_outliers`, :func:`gyrolab.allan.allan_deviation`);
+:class:`SpooledAxis` from a :class:`gyrolab.streaming.AllanSpool` read back in
+blocks, with the streaming counterparts, which give the in-memory values to the
+tolerances :mod:`gyrolab.streaming` states. Both return the same types, so one
+body of code analyses a log whatever its size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..allan import allan_deviation
+from ..lines import Spectrum, segment_length
+from ..streaming import streaming_moments, streaming_outliers
+from ..timing import find_outliers, replace_outliers
+
+#: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
+#: 2^18 samples keep them near 25 MiB). [samples]
+READ_BACK_SAMPLES = 1 << 18
+
+
+@dataclass(frozen=True)
+class Spikes:
+    """The spikes of one axis.
+
+    Attributes
+    ----------
+    count : int
+    scale : float
+        Robust standard deviation of the first difference the threshold is in. [u]
+    index : ndarray of int
+        Their samples, in the axis's numbering (from 0 at its first sample).
+    ambiguous : int
+        First differences within the streaming check's bound of the threshold (0 in memory).
+    scale_bound : float or None
+        Bound on `scale`'s difference from the in-memory value (None in memory). [u]
+    """
+
+    count: int
+    scale: float
+    index: np.ndarray
+    ambiguous: int = 0
+    scale_bound: float | None = None
+
+
+@dataclass(frozen=True)
+class Moments:
+    """Mean and standard deviation of one axis, whether it is constant, and what the same pass counted.
+
+    Attributes
+    ----------
+    mean, std : float
+        [u]
+    constant : float or None
+        The axis's only value, if every sample has it (a dead axis). [u]
+    pinned : int or None
+        Samples at a 16-bit full scale (None where the sensor is not read in counts).
+    spectrum : gyrolab.lines.Spectrum or None
+        Its Welch spectrum (the line search's input); None for a constant axis.
+    """
+
+    mean: float
+    std: float
+    constant: float | None
+    pinned: int | None
+    spectrum: Spectrum | None
+
+
+class ArrayAxis:
+    """An axis held in memory.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Its samples. [u]
+    """
+
+    def __init__(self, x):
+        self.x = x
+
+    def __len__(self):
+        return self.x.size
+
+    def spikes(self, threshold):
+        found = find_outliers(self.x, threshold)
+        return Spikes(found.count, found.scale, found.index)
+
+    def replace(self, index):
+        """Replace the samples at `index` by the median of their nearest good neighbours (a new array)."""
+        self.x = replace_outliers(self.x, index)
+
+    def moments(self, dt, pinned):
+        """The moments; `pinned(block)` counts saturated samples in a block (or returns None)."""
+        x = self.x
+        if x[0] == x[-1] and np.all(x == x[0]):
+            return Moments(float(x[0]), 0.0, x[0], None, None)
+        with np.errstate(over="ignore"):  # a value too large to square: the Allan deviation refuses the axis
+            mean, std = float(np.mean(x)), float(np.std(x))
+        return Moments(mean, std, None, pinned(x), Spectrum(dt, segment_length(x.size), mean).add(x))
+
+    def allan(self, dt, per_decade, confidence):
+        return allan_deviation(self.x, dt, taus="log", per_decade=per_decade, confidence=confidence)
+
+    def close(self):
+        self.x = None
+
+
+class SpooledAxis:
+    """An axis spooled to disk (:class:`gyrolab.streaming.AllanSpool`), from sample `start` to `stop`.
+
+    Parameters
+    ----------
+    spool : gyrolab.streaming.AllanSpool
+    start, stop : int
+        The part of the spool analysed (the gap-free segment). [samples]
+    """
+
+    def __init__(self, spool, start, stop):
+        self.spool, self.start, self.stop = spool, int(start), int(stop)
+
+    def __len__(self):
+        return self.stop - self.start
+
+    def _blocks(self):
+        return self.spool.blocks(self.start, self.stop, READ_BACK_SAMPLES)
+
+    def spikes(self, threshold):
+        found = streaming_outliers(self._blocks, threshold)
+        rep = found.report
+        return Spikes(rep.count, rep.scale, rep.index, found.ambiguous, found.scale_bound)
+
+    def replace(self, index):
+        """Replace the samples at `index` (the axis's numbering) by the median of their nearest good
+        neighbours, in the spool: the same values as :func:`gyrolab.timing.replace_outliers`."""
+        self.spool.replace(index + self.start, _replacements(self.spool, self.start, self.stop, index))
+
+    def moments(self, dt, pinned):
+        counted = [0, False]
+        spectrum = [None]
+
+        def passing(blocks):  # the spike count and the spectrum from the moments' own pass
+            for b in blocks:
+                p = pinned(b)
+                if p is not None:
+                    counted[0] += p
+                    counted[1] = True
+                if spectrum[0] is None:  # its offset: the first block's mean (a Hann segment leaks little of it)
+                    spectrum[0] = Spectrum(dt, segment_length(len(self)), float(np.mean(b)))
+                spectrum[0].add(b)
+                yield b
+
+        _, mean, std, low, high = streaming_moments(passing(self._blocks()))
+        if low == high:
+            return Moments(mean, std, low, None, None)
+        return Moments(mean, std, None, counted[0] if counted[1] else None, spectrum[0])
+
+    def allan(self, dt, per_decade, confidence):
+        return self.spool.allan(dt, "log", start=self.start, stop=self.stop, per_decade=per_decade,
+                                confidence=confidence)
+
+    def close(self):
+        self.spool.close()  # its disk back before the next axis
+
+
+def _replacements(spool, start, stop, index):
+    """The ``outliers="exclude"`` values of the spikes `index` (sorted, in the segment's numbering), from their
+    neighbours in the spool: :func:`gyrolab.timing.replace_outliers` on a window of each."""
+    values = np.empty(index.size)
+    n = stop - start
+    for k, i in enumerate(index.tolist()):
+        lo, hi = max(0, i - 2), min(n, i + 3)
+        near = index[np.searchsorted(index, lo):np.searchsorted(index, hi)] - lo
+        values[k] = replace_outliers(spool.read(start + lo, start + hi), near)[i - lo]
+    return values
