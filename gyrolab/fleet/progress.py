@@ -27,13 +27,13 @@ class FleetProgress:
         self.begin(0)
 
     def begin(self, total):
-        """Start counting a fleet of `total` logs (:func:`run_fleet` calls it)."""
+        """Start counting a fleet of `total` logs (:func:`gyrolab.fleet.run_fleet` calls it)."""
         self.total = total
         self.start = time.perf_counter()
         self.done = self.failed = self.skipped = self.computed = 0
 
     def update(self, result):
-        """Count one finished log (a :class:`LogResult`) and redraw."""
+        """Count one finished log (a :class:`gyrolab.fleet.LogResult`) and redraw."""
         if result.status == "ok":
             self.done += 1
         else:

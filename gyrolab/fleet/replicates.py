@@ -127,7 +127,7 @@ def assign_groups(names, paths, *, group_by=None, manifest=None):
     Parameters
     ----------
     names : sequence of str
-        The logs' names (:func:`log_names`).
+        The logs' names (:func:`gyrolab.fleet.log_names`).
     paths : sequence of str or Path
         Their paths, as given.
     group_by : str, optional

@@ -103,7 +103,7 @@ class FleetResult:
     results : list of LogResult
         In the order of the logs.
     table : pandas.DataFrame
-        fleet.csv's content (:data:`COLUMNS`).
+        fleet.csv's content (:data:`gyrolab.fleet.COLUMNS`).
     groups : dict
         Log name -> unit (None: in no group).
     notes : list of str
@@ -141,10 +141,10 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     ----------
     logs : sequence of str or Path
         Log files, ROS 2 bag folders, folders of logs, glob patterns
-        (:func:`find_logs`).
+        (:func:`gyrolab.fleet.find_logs`).
     out : str or Path
-        Output folder: ``OUT/<log name>/`` per log (:func:`log_names`), and
-        :data:`FLEET_FILES`.
+        Output folder: ``OUT/<log name>/`` per log (:func:`gyrolab.fleet.log_names`), and
+        :data:`gyrolab.fleet.FLEET_FILES`.
     read_options : dict, optional
         Keyword arguments of :func:`gyrolab.io.read_imu_log`, for every log.
     options : dict, optional
@@ -153,7 +153,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     plot : bool
         Write each log's allan.png.
     force : bool
-        Recompute logs that are up to date (:func:`up_to_date`).
+        Recompute logs that are up to date (:func:`gyrolab.fleet.up_to_date`).
     workers : int, optional
         Worker processes of the embedded local cluster (default: one per core).
     scheduler : str, optional
@@ -162,16 +162,16 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     client : distributed.Client, optional
         A client to use as it is (left open); instead of `workers`/`scheduler`.
     group_by, manifest : optional
-        Replicate runs of one unit (:func:`assign_groups`).
+        Replicate runs of one unit (:func:`gyrolab.fleet.assign_groups`).
     spec : str or Path, optional
-        Spec limits (:func:`read_spec`).
+        Spec limits (:func:`gyrolab.fleet.read_spec`).
     progress : FleetProgress, optional
         Updated as logs finish.
     parameter_names : dict, optional
         Parameter -> the caller's name for it in error messages.
     task : callable, optional
-        What runs per log on a worker, given a :class:`LogTask` and returning a
-        :class:`LogResult`: :func:`run_log` (a wrapper may add to it; the tests
+        What runs per log on a worker, given a :class:`gyrolab.fleet.LogTask` and returning a
+        :class:`gyrolab.fleet.LogResult`: :func:`gyrolab.fleet.run_log` (a wrapper may add to it; the tests
         pass one that kills its worker).
     out_of_core : bool or None
         Read every log out of core (True), none (False), or each by its size

@@ -41,7 +41,7 @@ class LogTask:
     Attributes
     ----------
     name : str
-        The log's folder name in OUT (:func:`log_names`).
+        The log's folder name in OUT (:func:`gyrolab.fleet.log_names`).
     path : str
         The log, absolute (workers of a remote cluster see the same file system).
     out_dir : str
@@ -94,7 +94,7 @@ class LogResult:
         One line: why it failed; empty when it did not.
     input_sha256 : str or None
     rows : list of dict
-        Its rows of fleet.csv (:data:`COLUMNS`), one per sensor, axis and term.
+        Its rows of fleet.csv (:data:`gyrolab.fleet.COLUMNS`), one per sensor, axis and term.
     seconds : float
         Wall time of the task (0 when skipped). [s]
     skipped : bool
