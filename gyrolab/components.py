@@ -72,7 +72,7 @@ def _lowpass(key, component, convert):
 
 
 def _line(key, component, convert):
-    """A spectral line: its rms (a rate, in B's unit) and frequency; an oscillator also its width (FWHM)."""
+    """A spectral line: its rms (a rate, in the record's unit) and frequency; an oscillator also its width (FWHM)."""
     rms, unit = convert("B", math.sqrt(max(component.coefficient, 0.0)))
     text = f"{key}: rms {rms:.3g} {unit} at {component.frequency:.4g} Hz"
     if component.kind == "OSC" and component.tc:
@@ -93,6 +93,8 @@ STYLES = {
     "SIN": Style(_line, ("tab:olive", "darkolivegreen")),
     "OSC": Style(_line, ("slateblue", "darkslateblue")),
 }
+#: Kinds labelled in the record's own unit whatever the system asked for (a line's rms is a rate).
+_RATE_LABELS = ("SIN", "OSC")
 #: The colour of a component whose kind has no entry in :data:`STYLES`.
 GENERIC_COLOR = "tab:gray"
 
@@ -129,8 +131,11 @@ def label(key, component, system="datasheet", rate_unit="deg/s"):
         E.g. ``"N = 0.3 deg/sqrt(h)"``, ``"GM1: sigma 14.4 deg/h, T 20 s"``,
         ``"LP: N 0.3 deg/sqrt(h) low-passed, T 0.05 s"``.
     """
+    # a line's rms is a rate: in the record's own unit (deg/s, m/s^2), not in B's datasheet deg/h
+    units = "base" if component.kind in _RATE_LABELS else system
+
     def convert(symbol, value):
-        return convert_term(symbol, value, system, rate_unit)
+        return convert_term(symbol, value, units, rate_unit)
 
     style = STYLES.get(component.kind)
     return (_generic if style is None else style.label)(key, component, convert)

@@ -54,8 +54,9 @@ MIN_RATIO = 2.0
 EXTEND = 0.1
 #: Half-width of the floor's running median, as a fraction of the frequency (S2).
 FLOOR_WINDOW = 0.15
-#: Lines are searched from this many bins above 0 Hz (below, flicker and random walk rise steeply).
-LOW_BINS = 32
+#: Lines are searched from this many bins above 0 Hz (below, the floor's window holds too few bins: flicker and random
+#: walk rise steeply there). 12 bins is 0.3 Hz at 100 Hz and 4096-sample segments.
+LOW_BINS = 12
 #: Most lines reported per axis (the strongest by power).
 MAX_LINES = 3
 #: A line no wider than this many bins (FWHM after the window's own) is unresolved: a sinusoid.

@@ -207,9 +207,10 @@ def test_labels_are_in_the_units_asked_for():
         "LP: N 0.6 deg/sqrt(h) low-passed, T 0.05 s"
     assert components.color("GM1", "GM") != components.color("GM2", "GM")
     line = gmm.Component("OSC", 0.01**2, None, 1.0 / (math.pi * 0.2), frequency=17.0)  # FWHM 0.2 Hz
-    assert components.label("OSC1", line) == "OSC1: rms 36 deg/h at 17 Hz, FWHM 0.2 Hz"
-    assert components.label("SIN2", gmm.Component("SIN", 0.01**2, None, frequency=50.0)) == \
-        "SIN2: rms 36 deg/h at 50 Hz"
+    # a line's rms is a rate, in the record's own unit whatever the system (not B's deg/h)
+    assert components.label("OSC1", line) == "OSC1: rms 0.01 deg/s at 17 Hz, FWHM 0.2 Hz"
+    assert components.label("SIN2", gmm.Component("SIN", 0.01**2, None, frequency=50.0), "si", "m/s^2") == \
+        "SIN2: rms 0.01 m/s^2 at 50 Hz"
 
 
 # --------------------------------------------------------------------------- one log, every output
