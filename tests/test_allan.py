@@ -253,12 +253,12 @@ def test_white_angle_noise_uses_fallback_edf_without_crashing():
 
 @pytest.mark.parametrize("overlapping", [True, False])
 def test_fallback_edf_where_greenhall_has_no_case(overlapping, capsys):
-    from gyrolab.allan import _edfs
+    from gyrolab.allan.edf import edfs
 
     n = 2048
     ms = np.array([1, 512, 700, 1024], dtype=np.int64)
     n_terms = (n - 2 * ms + 1) if overlapping else (n // ms - 1)
-    edf = _edfs(np.full(4, 2), ms, n, overlapping, n_terms)
+    edf = edfs(np.full(4, 2), ms, n, overlapping, n_terms)
     big_n = n + 1.0
     simple = (big_n + 1) * (big_n - 2 * ms) / (2 * (big_n - ms))  # NIST SP 1065 Table 5, white PM
     ref1 = allantools.edf_greenhall(alpha=2, d=2, m=1, N=n + 1, overlapping=overlapping, modified=False)

@@ -43,8 +43,9 @@ LAYERS = (
         "__init__",
         "errors", "_validate", "_lazy", "_memory", "paths", "units", "_kernels",
         "_jit",  # numba kernels compiled only for records that repay it
-        "model", "kalman", "allan", "simulate", "timing",
-        "gmm", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
+        "model", "kalman", "simulate", "timing",
+        "allan", "allan.deviation", "allan.edf", "allan.fit", "allan.readoff",  # the Allan curve and its fits
+        "gmm", "gmm_results", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
         "lines",  # narrow spectral lines: the Welch spectrum and its line search
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
         "outputs",  # output folders as transactions

@@ -16,7 +16,8 @@ import pytest
 from scipy.stats import chi2
 
 from gyrolab import GyrolabError
-from gyrolab.allan import _chi2_bounds, greenhall_edf  # noqa: PLC2701 (the private bound helper is the unit under test)
+from gyrolab.allan import greenhall_edf
+from gyrolab.allan.edf import chi2_bounds
 
 ALPHAS = (-2, -1, 0, 1, 2)
 MS = (1, 2, 3, 7, 16, 33, 34, 50, 51, 100, 333, 1000, 4096)
@@ -66,7 +67,7 @@ def test_chi2_bounds_match_scipy_stats():
     dev = np.array([1.0, 2.0, 0.5, 3.0])
     edf = np.array([1.0, 2.7, 40.0, 5e4])
     for confidence in (0.683, 0.95):
-        lo, hi = _chi2_bounds(dev, edf, confidence)
+        lo, hi = chi2_bounds(dev, edf, confidence)
         tail = 0.5 * (1 - confidence)
         # NIST SP 1065 eq. 45 with scipy.stats' chi-square quantiles
         np.testing.assert_allclose(lo, dev * np.sqrt(edf / chi2.isf(tail, edf)), rtol=1e-10)
