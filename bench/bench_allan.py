@@ -71,7 +71,8 @@ def main():
     import allantools
 
     from gyrolab import _kernels
-    from gyrolab.allan import _chi2_bounds, _edfs, _noise_types, allan_deviation, log_taus
+    from gyrolab.allan import allan_deviation, log_taus
+    from gyrolab.allan.edf import chi2_bounds, edfs
 
     print("bench_allan: overlapping Allan deviation, gyrolab vs allantools.oadev")
     print(f"  os.cpu_count() = {os.cpu_count()}, numba threads = {_numba_threads()}, "
@@ -117,22 +118,18 @@ def main():
         dropped = "" if same.all() else f" (over {same.sum()} taus: allantools drops results of a single difference)"
         print(f"    max relative difference of the deviations: {rel:.2e}{dropped}")
         print(f"    peak extra memory / input size: gyrolab {mem_g:.2f}x, allantools {mem_a:.2f}x")
-    # the CI's own cost, split
+    # the CI's own cost, split (the noise identification is the rest of "with CI" less "without CI")
     res = allan_deviation(y, DT, taus=grids["log-100"])
-    S = np.empty(y.size + 1)
-    _kernels.centred_cumsum(y, float(np.mean(y)), S)
     alpha = res.alpha
-    (t_id, t_edf, t_chi), _ = _best_interleaved(
+    (t_edf, t_chi), _ = _best_interleaved(
         [
-            lambda: _noise_types(S, res.m, res.variance),
-            lambda: _edfs(alpha, res.m, y.size, True, res.n_terms),
-            lambda: _chi2_bounds(res.deviation, res.edf, 0.683),
+            lambda: edfs(alpha, res.m, y.size, True, res.n_terms),
+            lambda: chi2_bounds(res.deviation, res.edf, 0.683),
         ],
-        [REPEATS] * 3,
+        [REPEATS] * 2,
     )
     print(f"  load average after = {os.getloadavg()[0]:.2f}")
-    print(f"  CI cost on the log-100 grid: noise ID {t_id:.3f} s, Greenhall edf {t_edf:.3f} s, "
-          f"chi-square bounds {t_chi:.4f} s")
+    print(f"  CI cost on the log-100 grid: Greenhall edf {t_edf:.3f} s, chi-square bounds {t_chi:.4f} s")
 
 
 def _core(y, dt, ms):
