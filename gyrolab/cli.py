@@ -8,73 +8,42 @@
     gyrolab report [options]             # the HTML report (as `make report`)
     gyrolab fit CURVE.csv [options]      # noise terms of a published Allan deviation curve
 
-Every option, output file and unit is documented in the README (Command line reference) and by
+Every option, output file and unit is documented in docs/cli.md (Command line reference) and by
 ``gyrolab <command> --help``. Bad input ends with one line on stderr,
 ``gyrolab: error: <file>, line L, column C: what; what to do``, and exit
 status 2; input files are only read.
 
-This module parses, calls and prints; the analysis is
-:func:`gyrolab.characterize.characterize` and :func:`gyrolab.characterize.write_outputs`,
-usable from a notebook. The library (characterize, io, simulate, report, pyarrow)
-is imported inside the command that needs it, not when the module loads: so
-``gyrolab --help`` answers in about 0.25 s instead of over 1 s (numba, pandas,
-pyarrow, matplotlib), and ``gyrolab simulate`` does not load the Allan kernels.
+This module parses, calls and prints; the work is the library's, usable from a notebook:
+:func:`gyrolab.characterize.characterize_path` and :func:`~gyrolab.characterize.write_outputs`,
+:func:`gyrolab.fleet.run_fleet`, :func:`gyrolab.simulate_files.write_simulated_log`,
+:func:`gyrolab.characterize.fit_curve`, :func:`gyrolab.report.build_for_log`. Each option's
+dest is the name of the library parameter it sets, so :data:`FLAGS` (parameter -> flag, for
+the library's messages) is read off the parser. The library is imported inside the command
+that needs it, not when the module loads: so ``gyrolab --help`` answers in about 0.25 s
+instead of over 1 s (numba, pandas, pyarrow, matplotlib; never Dask), and ``gyrolab
+simulate`` does not load the Allan kernels.
 """
 
 from __future__ import annotations
 
 import argparse
 import errno
-import json
 import math
 import os
-import shutil
 import signal
 import sys
-import threading
 import time as _time
 from pathlib import Path
 
 from . import __version__
-from ._lazy import lazy_import
-from ._memory import physical_memory
+from ._interrupts import Interrupts
 from ._validate import positive
 from .errors import GyrolabError
-from .outputs import committed_folders, deferred_signals
+from .outputs import committed_folders
 from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
-from .units import DEFAULT_TERMS, convert_term
+from .units import DEFAULT_TERMS
 
-# Deferred (gyrolab._lazy): only `gyrolab simulate` needs them, and --help or a usage error should not wait
-np = lazy_import("numpy")
-pa = lazy_import("pyarrow")
-pacsv = lazy_import("pyarrow.csv")
-pq = lazy_import("pyarrow.parquet")
-
-__all__ = ["build_parser", "main"]
-
-#: Library parameter of :func:`gyrolab.characterize.characterize` -> the flag that sets it.
-CHARACTERIZE_FLAGS = {
-    "gaps": "--gaps",
-    "outliers": "--outliers",
-    "outlier_threshold": "--outlier-threshold",
-    "per_decade": "--per-decade",
-    "confidence": "--confidence",
-    "method": "--fit",
-    "terms": "--terms",
-    "fit_tau_range[0]": "--fit-tau-min",
-    "fit_tau_range[1]": "--fit-tau-max",
-    # gyrolab fit (gyrolab.characterize.fit_curve)
-    "unit": "--units",
-    "n_samples": "--samples",
-    "sample_rate": "--sample-rate",
-    "workers": "--workers",
-    "group_by": "--group-by",
-    "manifest": "--manifest",
-    "spec": "--spec",
-    "scheduler": "--scheduler",
-    "out_of_core": "--out-of-core",
-    "memory_limit": "--max-memory",
-}
+__all__ = ["FLAGS", "build_parser", "main"]
 
 # ---------------------------------------------------------------------------
 # progress
@@ -88,7 +57,7 @@ class _Progress:
         self.start = _time.perf_counter()
 
     def __call__(self, message):
-        _Signals.check()  # an interrupt that a callback swallowed is honoured at the next stage
+        Interrupts.check()  # an interrupt that a callback swallowed is honoured at the next stage
         if self.enabled:
             print(f"gyrolab: [{_time.perf_counter() - self.start:6.1f} s] {message}", file=sys.stderr, flush=True)
 
@@ -134,10 +103,10 @@ def _table(char):
 
     for kind in char.sensors:
         axes = char.sensor_axes(kind)
-        dead = [d for (key, _), d in char.dead.items() if key == kind.key]
+        dead = [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
+                for (key, _), d in char.dead.items() if key == kind.key]
         if not axes:
-            lines += [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
-                      for d in dead]
+            lines += dead
             continue
         blank = [""] if len(lines) > 1 else []  # a blank line between the sensors' tables
         unit = {sym: kind.term_unit(sym) for sym in _COLUMNS}
@@ -150,25 +119,17 @@ def _table(char):
             spikes = char.outliers[(kind.key, a.axis)].count
             lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a, 'N'):>24}{fmt(a, 'B'):>24}"
                          f"{bmin:>19.4g}{fmt(a, 'K'):>24}{spikes:>8}")
-        lines += [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
-                  for d in dead]
+        lines += dead
         lines += [_model_line(kind.axis_prefix + a.axis, a.fit, kind) for a in axes if a.fit.model is not None]
         if any(a.term_upper_limit(s) is not None for a in axes for s in _COLUMNS):
             lines.append("< X: not seen in this log; X is the one-sided 95 % upper limit")
     k = char.kalibr
-    lines.append("")
-    lines.append(
-        f"kalibr: gyroscope_noise_density {k['gyroscope_noise_density']:.4g} rad/s/sqrt(Hz), "
-        f"gyroscope_random_walk {k['gyroscope_random_walk']:.4g} rad/s^2/sqrt(Hz)"
-    )
+    lines += ["", f"kalibr: gyroscope_noise_density {k['gyroscope_noise_density']:.4g} rad/s/sqrt(Hz), "
+                  f"gyroscope_random_walk {k['gyroscope_random_walk']:.4g} rad/s^2/sqrt(Hz)"]
     if "accelerometer_noise_density" in k:
-        lines.append(
-            f"        accelerometer_noise_density {k['accelerometer_noise_density']:.4g} m/s^2/sqrt(Hz), "
-            f"accelerometer_random_walk {k['accelerometer_random_walk']:.4g} m/s^3/sqrt(Hz)"
-        )
-    for note in char.notes:
-        lines.append(f"note: {note}")
-    return "\n".join(lines)
+        lines.append(f"        accelerometer_noise_density {k['accelerometer_noise_density']:.4g} m/s^2/sqrt(Hz), "
+                     f"accelerometer_random_walk {k['accelerometer_random_walk']:.4g} m/s^3/sqrt(Hz)")
+    return "\n".join(lines + [f"note: {note}" for note in char.notes])
 
 
 # ---------------------------------------------------------------------------
@@ -184,18 +145,17 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{message}; see '{self.prog} --help'")
 
 
-def _int_arg(text):
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+def _number(kind, expected):
+    """An argparse type: `kind` (int or float) of the text, or a usage error saying what was expected."""
+    def parse(text):
+        try:
+            return kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    return parse
 
 
-def _float_arg(text):
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+_int_arg, _float_arg = _number(int, "a whole number"), _number(float, "a number")
 
 
 def _add_input_arguments(c):
@@ -237,22 +197,14 @@ def _add_input_arguments(c):
                    help="ROS topic of the sensor_msgs/msg/Imu messages (default: the only Imu topic)")
 
 
+#: read_imu_log's parameters, each set by the flag of the same name.
+_READ_OPTIONS = ("columns", "units", "sensitivity", "sample_rate", "time_column", "time_unit", "topic",
+                 "accel_columns", "accel_units", "accel_sensitivity", "skip_rows", "delimiter")
+
+
 def _read_options(args):
     """read_imu_log keyword arguments from the parsed input options."""
-    return {
-        "columns": args.columns,
-        "units": args.units,
-        "sensitivity": args.sensitivity,
-        "sample_rate": args.sample_rate,
-        "time_column": args.time_column,
-        "time_unit": args.time_unit,
-        "topic": args.topic,
-        "accel_columns": args.accel_columns,
-        "accel_units": args.accel_units,
-        "accel_sensitivity": args.accel_sensitivity,
-        "skip_rows": args.skip_rows,
-        "delimiter": args.delimiter,
-    }
+    return {name: getattr(args, name) for name in _READ_OPTIONS}
 
 
 def build_parser():
@@ -260,7 +212,7 @@ def build_parser():
     parser = _Parser(
         prog="gyrolab",
         description="Characterise and de-noise MEMS gyros: noise terms from a log, simulated logs, the report.",
-        epilog="Every option, output file and unit: README.md, Command line reference. Errors: one line on stderr, exit status 2.",
+        epilog="Every option, output file and unit: docs/cli.md. Errors: one line on stderr, exit status 2.",
     )
     parser.add_argument("--version", action="version", version=f"gyrolab {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -280,7 +232,7 @@ def build_parser():
     c.add_argument("logs", metavar="LOG", nargs="+",
                    help="the log file (or ROS 2 bag folder); never modified. Several logs, a folder of logs or a "
                         "glob pattern make a fleet: OUT/<log name>/ per log, and fleet.csv, fleet.parquet, "
-                        "fleet.html (README, Fleets)")
+                        "fleet.html (docs/fleets.md)")
     c.add_argument("--out", "-o", metavar="DIR", default=None,
                    help="output folder, created if missing; default: ./<log name>.gyrolab (a fleet: ./fleet.gyrolab)")
     _add_input_arguments(c)
@@ -300,7 +252,7 @@ def build_parser():
                    help="cluster times per decade of the log tau grid (default 10)")
     a.add_argument("--confidence", metavar="P", type=_float_arg, default=0.683,
                    help="two-sided confidence level of the Allan intervals [1] (default 0.683 = 1 sigma)")
-    a.add_argument("--fit", metavar="METHOD", default="gmm",
+    a.add_argument("--fit", dest="method", metavar="METHOD", default="gmm",
                    help="noise-term fit: 'gmm' efficient generalized method of moments with model selection "
                         "and calibrated uncertainties (default), 'nnls' weighted non-negative least squares, or "
                         "the paper's 'ols'")
@@ -318,7 +270,7 @@ def build_parser():
                    help="analyse only these gyro axes (and the accelerometer's of the same letters), for every "
                         "format: letters by position (x, y, z = first, second, third axis), e.g. xz, or names "
                         "separated by commas; default: every axis (a constant, dead axis is reported, not analysed)")
-    m = c.add_argument_group("memory (README: Logs larger than memory)")
+    m = c.add_argument_group("memory (docs/cli.md: Logs larger than memory)")
     m.add_argument("--out-of-core", action="store_true", default=None,
                    help="read the log in blocks, in bounded memory (default: only when an in-memory run would "
                         "exceed --max-memory)")
@@ -326,7 +278,7 @@ def build_parser():
                    help="memory budget of one run (per log in a fleet) [MiB]; a log whose in-memory run is "
                         "estimated above it is read out of core (default: half the memory available; in a fleet, "
                         "half each Dask worker's memory limit)")
-    f = c.add_argument_group("fleets (several logs, README: Fleets)")
+    f = c.add_argument_group("fleets (several logs, docs/fleets.md)")
     f.add_argument("--workers", metavar="N", type=_int_arg, default=None,
                    help="worker processes of the embedded Dask cluster on 127.0.0.1 (default: one per core)")
     f.add_argument("--scheduler", metavar="ADDRESS", default=None,
@@ -366,12 +318,13 @@ def build_parser():
     s.add_argument("--sample-rate", metavar="HZ", type=_float_arg, default=100.0, help="sample rate [Hz] (default 100)")
     s.add_argument("--duration", metavar="S", type=_float_arg, default=None,
                    help="length [s] (default 3600 unless --samples)")
-    s.add_argument("--samples", metavar="N", type=_int_arg, default=None, help="length in samples (instead of --duration)")
-    s.add_argument("--arw", metavar="N", type=_float_arg, default=0.6,
+    s.add_argument("--samples", dest="n_samples", metavar="N", type=_int_arg, default=None,
+                   help="length in samples (instead of --duration)")
+    s.add_argument("--arw", dest="angle_random_walk", metavar="N", type=_float_arg, default=0.6,
                    help="angle random walk N [deg/sqrt(h)] (default 0.6, the MPU-3050 datasheet's 0.01 (deg/s)/sqrt(Hz))")
     s.add_argument("--bias-instability", metavar="B", type=_float_arg, default=20.0,
                    help="bias instability B [deg/h] (default 20)")
-    s.add_argument("--rrw", metavar="K", type=_float_arg, default=50.0,
+    s.add_argument("--rrw", dest="rate_random_walk", metavar="K", type=_float_arg, default=50.0,
                    help="rate random walk K [deg/h/sqrt(h)] (default 50)")
     s.add_argument("--bias", metavar="BX,BY,BZ", default="0,0,0", help="constant bias per axis [deg/s] (default 0,0,0)")
     s.add_argument("--axes", metavar="AXES", default="xyz", help="gyro axes to write, e.g. xyz or z (default xyz)")
@@ -417,8 +370,9 @@ def build_parser():
         ),
     )
     f.add_argument("curve", metavar="CURVE", help="the curve: a table with a header row (comma, tab or spaces)")
-    f.add_argument("--units", required=True, choices=("deg/s", "rad/s"), help="unit of the deviation column")
-    f.add_argument("--samples", metavar="N", type=_int_arg, required=True,
+    f.add_argument("--units", dest="unit", required=True, choices=("deg/s", "rad/s"),
+                   help="unit of the deviation column")
+    f.add_argument("--samples", dest="n_samples", metavar="N", type=_int_arg, required=True,
                    help="length of the record the curve was computed from [samples]")
     f.add_argument("--sample-rate", metavar="HZ", type=_float_arg, required=True,
                    help="sample rate of that record [Hz]")
@@ -434,23 +388,33 @@ def build_parser():
     return parser
 
 
+#: The library parameters a flag sets under another name (every other flag's dest is its parameter's name).
+_RENAMED = {"fit_tau_range[0]": "--fit-tau-min", "fit_tau_range[1]": "--fit-tau-max", "memory_limit": "--max-memory"}
+
+
+def _flags(parser):
+    """Library parameter -> flag, from the parser: each option's dest is the parameter it sets (and _RENAMED)."""
+    flags = {}
+    for sub in (a for a in parser._actions if isinstance(a, argparse._SubParsersAction)):
+        for command in sub.choices.values():
+            for action in command._actions:
+                long = [o for o in action.option_strings if o.startswith("--")]
+                if long and action.dest != "help":
+                    flags.setdefault(action.dest, long[0])
+    return {**flags, **_RENAMED}
+
+
 #: The options that make a fleet even of one log.
 _FLEET_ONLY = ("workers", "scheduler", "force", "spec", "group_by", "manifest")
 
 
 def _characterize_options(args):
-    """characterize() keyword arguments from the parsed options."""
+    """characterize() keyword arguments from the parsed options (each flag's dest is the parameter's name)."""
     fit_range = None if args.fit_tau_min is None and args.fit_tau_max is None else (args.fit_tau_min, args.fit_tau_max)
-    return {
-        "gaps": args.gaps,
-        "outliers": args.outliers,
-        "outlier_threshold": args.outlier_threshold,
-        "per_decade": args.per_decade,
-        "confidence": args.confidence,
-        "method": args.fit,
-        "terms": tuple(t.strip().upper() for t in args.terms.split(",") if t.strip()),
-        "fit_tau_range": fit_range,
-    }
+    terms = tuple(t.strip().upper() for t in args.terms.split(",") if t.strip())
+    named = {name: getattr(args, name) for name in ("gaps", "outliers", "outlier_threshold", "per_decade",
+                                                    "confidence", "method")}
+    return {**named, "terms": terms, "fit_tau_range": fit_range}
 
 
 def _memory_options(args):
@@ -465,7 +429,7 @@ def _cmd_fit(args):
     path = Path(args.curve)
     out = Path(args.out) if args.out else Path.cwd() / f"{path.name}.gyrolab"
     tau, adev = read_curve(path, tau_column=args.tau_column, adev_column=args.adev_column)
-    curve = fit_curve(tau, adev, unit=args.units, n_samples=args.samples, sample_rate=args.sample_rate,
+    curve = fit_curve(tau, adev, unit=args.unit, n_samples=args.n_samples, sample_rate=args.sample_rate,
                       source=path.name)
     written = write_curve_outputs(curve, out, plot=not args.no_plot)
     if not args.quiet:
@@ -521,7 +485,7 @@ def _cmd_fleet(args):
         args.logs, out, read_options=_read_options(args), options=_characterize_options(args),
         plot=not args.no_plot, force=args.force, workers=args.workers, scheduler=args.scheduler,
         group_by=args.group_by, manifest=args.manifest, spec=args.spec, progress=bar,
-        parameter_names=CHARACTERIZE_FLAGS, **_memory_options(args),
+        parameter_names=FLAGS, **_memory_options(args),
     )
     for r in result.failed:
         print(f"gyrolab: error: {r.name}: {r.message}", file=sys.stderr)
@@ -537,169 +501,34 @@ def _cmd_fleet(args):
 
 
 def _cmd_simulate(args):
-    from .io import TEXT_SUFFIXES
-    from .units import STANDARD_GRAVITY
-    from .model import GyroSpec, rate_to_counts
-    from .simulate import AccelNoise, GyroNoise, simulate_noise
+    """gyrolab.simulate_files.write_simulated_log with the parsed options; one line on what it wrote."""
+    from .simulate_files import write_simulated_log
 
-    out = Path(args.out)
-    suffix = out.suffix.lower()
-    bag = suffix in (".bag", ".mcap", ".db3") or suffix == ""
-    if not bag and suffix not in TEXT_SUFFIXES | {".parquet"}:
-        raise GyrolabError(
-            f"{out}: simulate writes .csv, .tsv, .txt, .dat, .parquet, .bag (ROS 1), .mcap, .db3 or a ROS 2 "
-            f"bag folder (no suffix), not {suffix!r}"
-        )
-    if out.exists() and (bag or not args.force):
-        raise GyrolabError(
-            f"{out}: exists; " + ("remove it first (bags are not replaced)" if bag else "pass --force to replace it")
-        )
-    if bag and (args.units != "deg/s" or args.no_time):
-        raise GyrolabError(
-            f"{out}: a ROS bag carries sensor_msgs/Imu (rad/s, with time stamps); leave out --units and --no-time"
-        )
-    rate = positive(args.sample_rate, "--sample-rate", "Hz")
-    dt = 1.0 / rate
-    if args.samples is not None and args.duration is not None:
-        raise GyrolabError("give --samples or --duration, not both")
-    if args.samples is not None:
-        n = args.samples
-    else:
-        duration = positive(3600.0 if args.duration is None else args.duration, "--duration", "s")
-        if not math.isfinite(duration * rate):
-            raise GyrolabError(f"--duration {duration:g} s at --sample-rate {rate:g} Hz is more samples than can "
-                               "be counted; ask for a shorter log")
-        n = int(round(duration * rate))
-    if n < 2:
-        raise GyrolabError(f"the log would have {n} samples; ask for a longer --duration or more --samples")
-    limit = _max_simulated_samples()
-    if n > limit:
-        raise GyrolabError(f"the log would have {n} samples, more than fit in this machine's memory (at most about "
-                           f"{limit} at {_SIMULATE_BYTES_PER_SAMPLE} bytes each); ask for a shorter --duration or "
-                           "fewer --samples")
-    if args.seed < 0:
-        raise GyrolabError(f"--seed must be a whole number >= 0, got {args.seed}")
-    if not out.parent.is_dir():
-        raise GyrolabError(f"{out.parent}: the folder for {out.name} does not exist; create it first")
-    axes = [a for a in args.axes.lower() if a in "xyz"]
-    if not axes or len(set(axes)) != len(axes) or len(axes) != len(args.axes):
-        raise GyrolabError(f"--axes must be letters from x, y, z without repeats, got {args.axes!r}")
-    try:
-        bias = [float(v) for v in args.bias.split(",")]
-    except ValueError:
-        raise GyrolabError(f"--bias must be numbers separated by commas [deg/s], got {args.bias!r}") from None
-    if len(bias) == 1:
-        bias = bias * 3
-    if len(bias) != 3 or not all(math.isfinite(b) for b in bias):
-        raise GyrolabError(f"--bias takes one or three finite numbers (x, y, z) [deg/s], got {args.bias!r}")
-    noise = GyroNoise.from_datasheet(angle_random_walk=args.arw, bias_instability=args.bias_instability,
-                                     rate_random_walk=args.rrw)
-    rng = np.random.default_rng(args.seed)
-    columns = {}
-    if not args.no_time:
-        columns["t [s]"] = np.arange(n, dtype=np.float64) * dt
-    unit_label = {"deg/s": "deg/s", "rad/s": "rad/s", "counts": "counts"}[args.units]
-    spec = GyroSpec(name="simulated", sensitivity=positive(args.sensitivity, "--sensitivity", "LSB/(deg/s)"))
-    for axis in "xyz":
-        x = bias["xyz".index(axis)] + simulate_noise(n, dt, noise, rng)  # drawn for all axes: same seed, same x
-        if axis not in axes:
-            continue
-        if args.units == "rad/s":
-            x = np.radians(x)
-        elif args.units == "counts":
-            x = rate_to_counts(x, spec)
-        columns[f"g{axis} [{unit_label}]"] = x
-    accel_truth = None
-    if args.accel_noise_density is not None:
-        nd = positive(args.accel_noise_density, "--accel-noise-density", "m/s^2/sqrt(Hz)")
-        rw = args.accel_random_walk
-        if not (math.isfinite(rw) and rw >= 0):
-            raise GyrolabError(f"--accel-random-walk must be >= 0 [m/s^3/sqrt(Hz)], got {rw}")
-        acc_noise = AccelNoise(velocity_random_walk=nd, acceleration_random_walk=rw)
-        for axis, g0 in zip("xyz", (0.0, 0.0, STANDARD_GRAVITY)):
-            columns[f"a{axis} [m/s^2]"] = g0 + simulate_noise(n, dt, acc_noise, rng)
-        accel_truth = {
-            "noise_density_m_per_s2_per_sqrt_hz": nd,
-            "random_walk_m_per_s3_per_sqrt_hz": rw,
-            "gravity_along": "z",
-        }
-    truth_path = out.with_name(out.name.rsplit(".", 1)[0] + ".truth.json") if out.suffix else out.with_name(
-        out.name + ".truth.json"
-    )
-    # The log and its truth file are written under names unique to this run and renamed into place
-    # together (with signals held back), so a failure or an interrupt leaves neither half-written.
-    staging = out.with_name(f".{out.name}.{os.getpid()}.staging")
-    stage, truth_stage = staging / out.name, staging / truth_path.name
-    try:
-        staging.mkdir()
-        if bag:
-            from .io import write_imu_bag
-
-            gyro = np.column_stack([columns.get(f"g{a} [deg/s]", np.zeros(n)) for a in "xyz"])
-            accel = None
-            if accel_truth is not None:
-                accel = np.column_stack([columns[f"a{a} [m/s^2]"] for a in "xyz"])
-            write_imu_bag(stage, columns["t [s]"], gyro, accel, storage=args.storage)
-        else:
-            _write_table(stage, suffix, pa.table(columns))
-        _write_truth(truth_stage, args, noise, n, rate, spec, axes, bias, accel_truth)
-        with deferred_signals():
-            os.replace(stage, out)
-            os.replace(truth_stage, truth_path)
-            staging.rmdir()
-    except BaseException as exc:
-        with deferred_signals():
-            shutil.rmtree(staging, ignore_errors=True)
-        if isinstance(exc, OSError):
-            where = str(exc.filename or out).replace(str(staging), str(out.parent))
-            reason = "no space left on the device" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
-            raise GyrolabError(f"{where}: cannot write the simulated log ({reason}); nothing was written") from None
-        raise
+    options = {name: getattr(args, name) for name in _SIMULATE_OPTIONS}
+    files = write_simulated_log(args.out, bias=_bias(args.bias), **options)
     if not args.quiet:
-        print(f"wrote {out} ({n} samples at {rate:g} Hz, axes {''.join(axes)}) and {truth_path.name}")
+        print(f"wrote {files.log} ({files.samples} samples at {files.sample_rate:g} Hz, axes {''.join(files.axes)}) "
+              f"and {files.truth.name}")
     return 0
 
 
-#: Peak memory of `gyrolab simulate` per sample: time, 3 gyro and 3 accelerometer columns, the noise
-#: generator's work arrays and the writer's copy (measured with /usr/bin/time -v: about 0.2 kB). [bytes]
-_SIMULATE_BYTES_PER_SAMPLE = 256
+#: write_simulated_log's parameters set by a flag of the same name (and --bias, parsed by _bias).
+_SIMULATE_OPTIONS = ("sample_rate", "n_samples", "duration", "angle_random_walk", "bias_instability",
+                     "rate_random_walk", "axes", "units", "sensitivity", "accel_noise_density", "accel_random_walk",
+                     "no_time", "storage", "seed", "force")
 
 
-def _max_simulated_samples():
-    """How many samples `gyrolab simulate` can hold in this machine's physical memory."""
-    return max(2, physical_memory() // _SIMULATE_BYTES_PER_SAMPLE)
-
-
-def _write_table(out, suffix, table):
-    if suffix == ".parquet":
-        pq.write_table(table, out)
-    else:
-        delim = "\t" if suffix == ".tsv" else ","
-        pacsv.write_csv(table, out, write_options=pacsv.WriteOptions(delimiter=delim, quoting_style="needed"))
-
-
-def _write_truth(truth_path, args, noise, n, rate, spec, axes, bias, accel_truth):
-    def si(symbol, value):
-        return convert_term(symbol, value, "si")[0]
-
-    truth = {
-        "generator": f"gyrolab simulate ({__version__})",
-        "seed": args.seed,
-        "samples": n,
-        "sample_rate_hz": rate,
-        "gyro_units": args.units,
-        "gyro_sensitivity_lsb_per_dps": spec.sensitivity if args.units == "counts" else None,
-        "axes": axes,
-        "bias_deg_per_s": dict(zip("xyz", bias)),
-        "angle_random_walk": {"deg_per_sqrt_h": args.arw, "rad_per_s_per_sqrt_hz": si("N", noise.angle_random_walk)},
-        "bias_instability": {"deg_per_h": args.bias_instability, "rad_per_s": si("B", noise.bias_instability)},
-        "rate_random_walk": {"deg_per_h_per_sqrt_h": args.rrw,
-                             "rad_per_s2_per_sqrt_hz": si("K", noise.rate_random_walk)},
-        "accelerometer": accel_truth,
-        "model": "IEEE Std 952-1997 Annex C: white rate noise (N), flicker (B), random-walk rate (K); "
-                 "gyrolab.simulate.simulate_noise, one call per axis x, y, z in that order",
-    }
-    truth_path.write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
+def _bias(text):
+    """--bias: one number, or three separated by commas (x, y, z) [deg/s] -> a list of three."""
+    try:
+        bias = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise GyrolabError(f"--bias must be numbers separated by commas [deg/s], got {text!r}") from None
+    if len(bias) == 1:
+        bias = bias * 3
+    if len(bias) != 3 or not all(math.isfinite(b) for b in bias):
+        raise GyrolabError(f"--bias takes one or three finite numbers (x, y, z) [deg/s], got {text!r}")
+    return bias
 
 
 def _cmd_report(args):
@@ -723,7 +552,7 @@ def main(argv=None):
     int
     """
     parser = build_parser()
-    signals = _Signals()
+    signals = Interrupts()
     committed_before = len(committed_folders())
     try:
         args = parser.parse_args(argv)
@@ -732,11 +561,7 @@ def main(argv=None):
             return 2
         return args.func(args)
     except BaseException as exc:
-        if signals.received or isinstance(exc, KeyboardInterrupt):
-            # Every writer stages its files and swaps them in under deferred signals (gyrolab.outputs),
-            # so an interrupt anywhere leaves the previous outputs whole. An interrupt inside an import
-            # or a numba kernel can surface as another exception (SystemError, ImportError): the signal
-            # received decides, not the exception's type.
+        if signals.received or isinstance(exc, KeyboardInterrupt):  # the signal decides (gyrolab._interrupts)
             done = committed_folders()[committed_before:]
             # an interrupt held back while a set was swapped in lands after it: that set is the new one
             _error("interrupted; previous outputs kept" + (
@@ -745,7 +570,7 @@ def main(argv=None):
         if isinstance(exc, GyrolabError):
             # a library error naming its parameters says them as this command's flags
             named = getattr(exc, "named", None)
-            _error(named(CHARACTERIZE_FLAGS) if callable(named) else str(exc))
+            _error(named(FLAGS) if callable(named) else str(exc))
             return 2
         if isinstance(exc, OSError):
             where = exc.filename if exc.filename is not None else ""
@@ -759,53 +584,16 @@ def main(argv=None):
         signals.restore()
 
 
-class _Signals:
-    """SIGINT and SIGTERM raise KeyboardInterrupt and are remembered, while :func:`main` runs (main thread).
-
-    A KeyboardInterrupt raised inside a C callback (numba's compiler caching its objects) is
-    swallowed by Python as "unraisable": it is dropped silently here and raised again at the next
-    stage (:meth:`check`), so the run still ends with one line and exit 130.
-    """
-
-    active = None
-
-    def __init__(self):
-        self.received = []
-        self.previous = {}
-        self.hook = sys.unraisablehook
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                if signal.getsignal(sig) is not signal.SIG_IGN:  # ignored by the parent (nohup, `&`): stays so
-                    self.previous[sig] = signal.signal(sig, self._handle)
-            sys.unraisablehook = self._unraisable
-            _Signals.active = self
-
-    def _handle(self, signum, frame):
-        self.received.append(signum)
-        raise KeyboardInterrupt
-
-    def _unraisable(self, unraisable):
-        if self.received and issubclass(unraisable.exc_type, KeyboardInterrupt):
-            return
-        self.hook(unraisable)
-
-    @classmethod
-    def check(cls):
-        """Raise KeyboardInterrupt if a signal arrived (and was swallowed on the way)."""
-        if cls.active is not None and cls.active.received:
-            raise KeyboardInterrupt
-
-    def restore(self):
-        for sig, handler in self.previous.items():
-            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
-        if self.previous:
-            sys.unraisablehook = self.hook
-            _Signals.active = None
-
-
 def _error(message):
     line = " ".join(str(message).split())
     print(f"gyrolab: error: {line}", file=sys.stderr)
+
+
+#: Library parameter -> the flag that sets it, for every command (the one table, read off the parser): a
+#: library error naming its parameters (gyrolab.characterize.OptionError) is said with these flags, and so
+#: is a fleet log's message.
+FLAGS = _flags(build_parser())
+CHARACTERIZE_FLAGS = FLAGS  # its former name, which tests/test_every_model.py imports
 
 
 if __name__ == "__main__":

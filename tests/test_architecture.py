@@ -51,6 +51,7 @@ LAYERS = (
         "outputs",  # output folders as transactions
         "components",  # how a fitted noise component is shown: its label and colour, by kind
         "page",  # HTML pages: skeleton, stylesheets, tables, escaping (the report's index, fleet.html)
+        "_interrupts",  # a command's SIGINT/SIGTERM as KeyboardInterrupt, remembered
     )),
     ("middle", (
         "io", "io.imulog", "io.table", "io.rawlog", "io.ros", "io.chunks",
@@ -61,6 +62,7 @@ LAYERS = (
         "characterize.records", "characterize.pipeline", "characterize.files",
         "characterize.curve",  # one log, room by room
         "paper", "experiments", "explore", "report",
+        "simulate_files",  # a simulated log written as a file with its truth (gyrolab simulate)
         "fleet", "fleet.discovery", "fleet.tasks", "fleet.cluster", "fleet.progress", "fleet.replicates",
         "fleet.limits", "fleet.table", "fleet.page", "fleet.run",  # many logs on Dask, one idea per module
     )),

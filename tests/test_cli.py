@@ -6,6 +6,7 @@ installed console script in a subprocess to prove the entry point works.
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import shutil
@@ -464,3 +465,52 @@ def test_installed_console_script(tmp_path):
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and bad.stderr.startswith("gyrolab: error: ")
     assert "Traceback" not in bad.stderr
+
+
+# ---------------------------------------------------------------------------
+# the library behind the commands, the one flag table
+
+
+def test_simulate_from_python_writes_what_the_command_writes(tmp_path, capsys):
+    from gyrolab.simulate_files import write_simulated_log
+
+    argv = ["--samples", "2000", "--seed", "5", "--units", "counts", "--bias", "0.5,-0.2,0.1", "--axes", "xz",
+            "--accel-noise-density", "0.002", "-q"]
+    assert main(["simulate", str(tmp_path / "cli.csv"), *argv]) == 0
+    files = write_simulated_log(tmp_path / "py.csv", n_samples=2000, seed=5, units="counts", bias=(0.5, -0.2, 0.1),
+                                axes="xz", accel_noise_density=0.002)
+    assert (files.log, files.truth) == (tmp_path / "py.csv", tmp_path / "py.truth.json")
+    assert (files.samples, files.sample_rate, files.axes) == (2000, 100.0, ("x", "z"))
+    assert files.log.read_bytes() == (tmp_path / "cli.csv").read_bytes()
+    assert files.truth.read_bytes() == (tmp_path / "cli.truth.json").read_bytes()
+
+
+def test_a_refused_simulation_names_the_parameter_in_python_and_the_flag_on_the_command_line(tmp_path, capsys):
+    from gyrolab.characterize import OptionError
+    from gyrolab.simulate_files import write_simulated_log
+
+    with pytest.raises(OptionError) as exc:
+        write_simulated_log(tmp_path / "x.csv", n_samples=100, duration=10.0)
+    assert str(exc.value) == "give n_samples or duration, not both"
+    status, _, err = _run(["simulate", tmp_path / "x.csv", "--samples", "100", "--duration", "10"], capsys)
+    assert status == 2 and err == "gyrolab: error: give --samples or --duration, not both\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_library_parameter_set_by_a_flag_is_in_the_one_table():
+    from gyrolab.characterize import characterize
+    from gyrolab.cli import FLAGS
+    from gyrolab.io import read_imu_log
+    from gyrolab.simulate_files import write_simulated_log
+
+    def params(f, *leave_out):
+        return set(inspect.signature(f).parameters) - set(leave_out)
+
+    assert params(write_simulated_log, "out") <= set(FLAGS)
+    assert params(read_imu_log, "path") <= set(FLAGS)
+    assert params(characterize, "log", "axes", "progress") - {"fit_tau_range"} <= set(FLAGS)
+    # the flags whose name is not the parameter's
+    assert (FLAGS["method"], FLAGS["n_samples"], FLAGS["angle_random_walk"], FLAGS["unit"]) == (
+        "--fit", "--samples", "--arw", "--units")
+    assert (FLAGS["fit_tau_range[0]"], FLAGS["memory_limit"]) == ("--fit-tau-min", "--max-memory")
+
