@@ -21,6 +21,16 @@ by name in the same spirit (PEP 562 ``__getattr__`` in ``gyrolab/__init__.py``).
 Use it for a module whose attributes are read inside functions; a name needed
 while the importing module itself runs (a base class, a decorator, a default
 argument) needs an ordinary import, as does ``from X import name``.
+
+The optional dependencies (``pip install 'gyrolab[fleet]'``, ``[ros]``,
+``[report]``, ``[lab]``; ``pyproject.toml``) are all imported through it, so a
+missing one is said in one line, where it is first needed: importing a module
+of :data:`EXTRAS` that is not installed raises :class:`MissingExtra`, a
+:class:`gyrolab.errors.GyrolabError` (the command line prints it as its one
+error line, a fleet as that log's failure) and a :class:`ModuleNotFoundError`
+(``except ImportError`` still catches it), e.g. ``a fleet of logs needs Dask,
+which is not installed: pip install 'gyrolab[fleet]'``. An import of such a
+module outside this mechanism can say the same with :func:`missing_extra`.
 """
 
 from __future__ import annotations
@@ -28,7 +38,70 @@ from __future__ import annotations
 import importlib
 import sys
 
-__all__ = ["LazyModule", "lazy_import"]
+from .errors import GyrolabError
+
+__all__ = ["EXTRAS", "LazyModule", "MissingExtra", "lazy_import", "missing_extra"]
+
+#: The optional dependencies, by top-level module: (the extra of pyproject.toml that installs it,
+#: what in gyrolab needs it, the package's name as its users know it).
+EXTRAS = {
+    "dask": ("fleet", "a fleet of logs needs", "Dask"),
+    "distributed": ("fleet", "a fleet of logs needs", "Dask"),
+    "rosbags": ("ros", "a ROS bag needs", "rosbags"),
+    "papermill": ("report", "the report needs", "papermill"),
+    "nbformat": ("report", "the report needs", "nbformat"),
+    "nbconvert": ("report", "the report needs", "nbconvert"),
+    "traitlets": ("report", "the report needs", "traitlets"),
+    "IPython": ("report", "the report's notebooks need", "IPython"),
+    "ipywidgets": ("lab", "the explorer's controls need", "ipywidgets"),
+}
+
+
+class MissingExtra(GyrolabError, ModuleNotFoundError):
+    """An optional dependency is not installed: the message says which extra installs it.
+
+    Attributes
+    ----------
+    name : str
+        The module that could not be imported (as :class:`ModuleNotFoundError`'s).
+    extra : str
+        The extra of ``pip install 'gyrolab[extra]'`` that installs it.
+    """
+
+    def __init__(self, name, extra, message):
+        super().__init__(message)
+        self.name = name
+        self.extra = extra
+
+
+def missing_extra(exc):
+    """The :class:`MissingExtra` that says how to install the module `exc` did not find, or None.
+
+    Parameters
+    ----------
+    exc : ModuleNotFoundError
+        From an import.
+
+    Returns
+    -------
+    MissingExtra or None
+        None when the missing module is not one of :data:`EXTRAS` (a broken installation, a
+        misspelt name: the original error says more then).
+
+    Examples
+    --------
+    ::
+
+        try:
+            from rosbags.rosbag1.reader import Reader
+        except ModuleNotFoundError as exc:
+            raise (missing_extra(exc) or exc) from None
+    """
+    top = (getattr(exc, "name", None) or "").partition(".")[0]
+    if top not in EXTRAS or isinstance(exc, MissingExtra):
+        return None
+    extra, needs, package = EXTRAS[top]
+    return MissingExtra(exc.name, extra, f"{needs} {package}, which is not installed: pip install 'gyrolab[{extra}]'")
 
 
 class LazyModule:
@@ -50,7 +123,13 @@ class LazyModule:
     def _load(self):
         module = self._lazy_module
         if module is None:
-            module = self._lazy_module = importlib.import_module(self._lazy_name)
+            try:
+                module = self._lazy_module = importlib.import_module(self._lazy_name)
+            except ModuleNotFoundError as exc:
+                missing = missing_extra(exc)
+                if missing is None:
+                    raise
+                raise missing from None
         return module
 
     def __getattr__(self, attr):
@@ -76,7 +155,8 @@ def lazy_import(name):
     -------
     module or LazyModule
         The module itself when it is already imported, else a :class:`LazyModule`.
-        A misspelt name fails at first use, with the usual ``ModuleNotFoundError``.
+        A misspelt name fails at first use, with the usual ``ModuleNotFoundError``; a
+        module of :data:`EXTRAS` that is not installed, with :class:`MissingExtra`.
     """
     module = sys.modules.get(name)
     return module if module is not None else LazyModule(name)

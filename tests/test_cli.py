@@ -468,7 +468,7 @@ def test_installed_console_script(tmp_path):
 
 
 # ---------------------------------------------------------------------------
-# the library behind the commands, the one flag table
+# the library behind the commands, the one flag table, the extras
 
 
 def test_simulate_from_python_writes_what_the_command_writes(tmp_path, capsys):
@@ -514,3 +514,39 @@ def test_every_library_parameter_set_by_a_flag_is_in_the_one_table():
         "--fit", "--samples", "--arw", "--units")
     assert (FLAGS["fit_tau_range[0]"], FLAGS["memory_limit"]) == ("--fit-tau-min", "--max-memory")
 
+
+# Run in a fresh interpreter with the optional packages made unimportable (None in sys.modules).
+_WITHOUT_EXTRAS = """
+import sys
+for name in ("dask", "distributed", "rosbags", "papermill", "nbformat", "nbconvert"):
+    sys.modules[name] = None
+from gyrolab.cli import main
+try:
+    main(["--help"])
+except SystemExit:
+    pass
+print("imported at --help:", sorted(m for m in sys.modules if m.partition(".")[0] in {
+    "dask", "distributed", "rosbags", "papermill", "nbformat", "nbconvert", "pandas", "numba", "scipy",
+    "matplotlib", "pyarrow"} and sys.modules[m] is not None))
+log, out = sys.argv[1:3]
+print("one log:", main(["characterize", log, "--out", out + "/one", "--no-plot", "-q"]))
+for argv in (["characterize", log, log + ".copy", "--out", out + "/fleet", "--no-plot"],
+             ["simulate", out + "/x.bag", "--samples", "100"],
+             ["report", "--log", log, "--out", out + "/report"]):
+    print(main(argv), file=sys.stderr)
+"""
+
+
+def test_without_the_extras_one_log_works_and_what_needs_one_says_so_in_one_line(tmp_path):
+    log = tmp_path / "s.csv"
+    assert main(["simulate", str(log), "--samples", "3000", "-q"]) == 0
+    shutil.copy(log, tmp_path / "s.csv.copy")
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_EXTRAS, str(log), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.stdout.splitlines()[-2:] == ["imported at --help: []", "one log: 0"], done.stderr
+    assert done.stderr.splitlines() == [
+        "gyrolab: error: a fleet of logs needs Dask, which is not installed: pip install 'gyrolab[fleet]'", "2",
+        "gyrolab: error: a ROS bag needs rosbags, which is not installed: pip install 'gyrolab[ros]'", "2",
+        "gyrolab: error: the report needs papermill, which is not installed: pip install 'gyrolab[report]'", "2",
+    ]
+    assert not any((tmp_path / "fleet").rglob("*")) and not (tmp_path / "x.bag").exists()  # nothing written
