@@ -37,6 +37,10 @@ bench: $(STAMP) ## benchmarks against filterpy, allantools and papermill, ratios
 validate: $(STAMP) ## noise-term estimator over many seeds: covariance vs Monte Carlo, coverage table (minutes)
 	$(PY) -m validate
 
+BASE ?= HEAD
+same-outputs: $(STAMP) ## a refactor's check: the working tree's outputs against BASE's (default HEAD), bit for bit (~1 min)
+	$(PY) -m validate.same_outputs --base $(BASE)
+
 # ---------------------------------------------------------------------------
 # The report: one papermill run per notebook, a file-based graph.
 # Each notebook's outputs (executed .ipynb, .html, figures, values file) land in
@@ -105,4 +109,4 @@ lock: ## re-resolve dependencies and rewrite constraints.txt (needs the network)
 clean: ## remove build products and the report (keeps .venv and data/)
 	rm -rf build $(REPORT_DIR)
 
-.PHONY: help venv test bench validate lock clean report data data-verify lab
+.PHONY: help venv test bench validate same-outputs lock clean report data data-verify lab
