@@ -593,7 +593,6 @@ def _error(message):
 #: library error naming its parameters (gyrolab.characterize.OptionError) is said with these flags, and so
 #: is a fleet log's message.
 FLAGS = _flags(build_parser())
-CHARACTERIZE_FLAGS = FLAGS  # its former name, which tests/test_every_model.py imports
 
 
 if __name__ == "__main__":

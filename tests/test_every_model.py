@@ -30,7 +30,7 @@ from gyrolab import characterize as characterize_module
 from gyrolab import components, gmm
 from gyrolab.allan import allan_deviation
 from gyrolab.characterize import CURVE_OUTPUT_FILES, OUTPUT_FILES
-from gyrolab.cli import CHARACTERIZE_FLAGS, main
+from gyrolab.cli import FLAGS, main
 from gyrolab.fleet import FLEET_FILES, run_fleet
 from gyrolab.noise_models import KINDS
 from gyrolab.simulate import GyroNoise, drifting_line, simulate_sensor
@@ -114,10 +114,10 @@ CASES = {
 
 
 def _argv(options):
-    """The command-line flags of characterize() options (gyrolab.cli.CHARACTERIZE_FLAGS)."""
+    """The command-line flags of characterize() options (gyrolab.cli.FLAGS)."""
     argv = []
     for name, value in options.items():
-        argv += [CHARACTERIZE_FLAGS[name], ",".join(value) if isinstance(value, tuple) else str(value)]
+        argv += [FLAGS[name], ",".join(value) if isinstance(value, tuple) else str(value)]
     return argv
 
 
