@@ -55,6 +55,7 @@ LAYERS = (
     )),
     ("middle", (
         "io", "io.imulog", "io.table", "io.rawlog", "io.ros", "io.chunks",
+        "io.options", "io.sniff", "io.columns", "io.source", "io.rows", "io.parquet",  # a table, one idea per room
         "tuning", "evaluate", "kalibr", "plotting",
     )),
     ("upper", (
@@ -62,6 +63,7 @@ LAYERS = (
         "characterize.records", "characterize.pipeline", "characterize.files",
         "characterize.curve",  # one log, room by room
         "paper", "experiments", "explore", "report",
+        "explore_types", "explore_panels", "explore_controls",  # the explorer's vocabulary, drawing and widgets
         "simulate_files",  # a simulated log written as a file with its truth (gyrolab simulate)
         "fleet", "fleet.discovery", "fleet.tasks", "fleet.cluster", "fleet.progress", "fleet.replicates",
         "fleet.limits", "fleet.table", "fleet.page", "fleet.run",  # many logs on Dask, one idea per module

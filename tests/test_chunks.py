@@ -115,7 +115,7 @@ def test_bad_cells_are_named_in_the_block_that_holds_them(tmp_path):
 
 def test_options_are_checked_as_read_imu_log_checks_them(tmp_path):
     path = write_imu_bag(tmp_path / "imu.bag", np.arange(10) * 0.01, _rates(10))
-    with pytest.raises(GyrolabError, match="--units does not apply"):
+    with pytest.raises(GyrolabError, match="option units does not apply"):
         iter_imu_chunks(path, units="deg/s")
     with pytest.raises(GyrolabError, match="chunk_samples must be an integer >= 2"):
         iter_imu_chunks(path, chunk_samples=1)

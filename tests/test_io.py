@@ -11,6 +11,7 @@ import collections
 import gzip
 import hashlib
 import os
+import re
 import sys
 
 import numpy as np
@@ -113,10 +114,10 @@ def test_mpu6050_shaped_csv_preamble_is_skipped(tmp_path):
     assert log.inferred["header_line"] == 5
     np.testing.assert_allclose(log.gyro["x"], gyr[:, 0] / 131.0, rtol=0, atol=0)  # one division: exact
     np.testing.assert_allclose(log.accel["z"], acc[:, 2] * STANDARD_GRAVITY / 16384.0, rtol=1e-15)  # one mul+div
-    # without --sample-rate the error quotes the preamble's Fs line
-    with pytest.raises(GyrolabError, match=r"preamble says 'Fs,100'.*--sample-rate 100"):
+    # without sample_rate the error quotes the preamble's Fs line
+    with pytest.raises(GyrolabError, match=r"preamble says 'Fs,100'.*pass sample_rate=100\)"):
         read_imu_log(path, units="counts", sensitivity=131)
-    # without --accel-units the accelerometer is skipped, and a note says so
+    # without accel_units the accelerometer is skipped, and a note says so
     log = read_imu_log(path, units="counts", sensitivity=131, sample_rate=100)
     assert log.accel == {} and any("accelerometer columns ax, ay, az" in n for n in log.inferred["notes"])
 
@@ -301,7 +302,7 @@ def _bag_with_topics(path, topics, *, zero_header=False):
 
 def test_ros_topic_choice_and_receive_time_fallback(tmp_path):
     two = _bag_with_topics(tmp_path / "two.bag", ["/imu0", "/imu1"])
-    with pytest.raises(InputError, match=r"several sensor_msgs/msg/Imu topics: /imu0, /imu1; choose one with --topic"):
+    with pytest.raises(InputError, match=r"several sensor_msgs/msg/Imu topics: /imu0, /imu1; choose one with topic$"):
         read_imu_log(two)
     log = read_imu_log(two, topic="/imu1")
     np.testing.assert_array_equal(log.gyro["y"], np.degrees(np.ones(200)))  # y = topic number 1 rad/s
@@ -466,3 +467,110 @@ def test_a_ros1_bag_or_mcap_file_is_opened_once(tmp_path, suffix):
     log, opens = _opens_while(lambda: read_imu_log(path))
     assert opens[os.path.realpath(path)] == 1, opens
     assert log.sha256 == _sha(path)
+
+
+# ---------------------------------------------------------------------------
+# messages name the library's parameters, and a caller says its own names
+
+
+def _gyro_csv(tmp_path, header=("t [s]", "gx [deg/s]", "gy [deg/s]", "gz [deg/s]"), name="log.csv"):
+    g = _rates(300)
+    return _write_text(tmp_path / name, _table_text(list(header), np.column_stack([np.arange(300) * 0.01, g])))
+
+
+def _bag(tmp_path):
+    return write_imu_bag(tmp_path / "imu.bag", np.arange(300) * 0.01, _rates(300))
+
+
+#: (id, log builder, read_imu_log options, error type, parameter, library wording, the same said with flags)
+NAMED_OPTIONS = [
+    ("skip_rows negative", _gyro_csv, {"skip_rows": -1}, GyrolabError, "skip_rows",
+     "skip_rows must be a whole number >= 0, got -1", "--skip-rows must be a whole number >= 0, got -1"),
+    ("skip_rows past the end", _gyro_csv, {"skip_rows": 1000}, InputError, None,
+     "has no line after the 1000 skipped; lower skip_rows", "has no line after the 1000 skipped; lower --skip-rows"),
+    ("unknown delimiter", _gyro_csv, {"delimiter": "#"}, GyrolabError, "delimiter",
+     "unknown delimiter '#'; choose one of", "unknown --delimiter '#'; choose one of"),
+    ("unknown unit", _gyro_csv, {"units": "furlongs/fortnight"}, GyrolabError, "units",
+     "unknown unit 'furlongs/fortnight' for units; choose one of deg/s, rad/s, counts",
+     "unknown unit 'furlongs/fortnight' for --units; choose one of deg/s, rad/s, counts"),
+    ("zero sample rate", _gyro_csv, {"sample_rate": 0}, GyrolabError, "sample_rate",
+     "sample_rate must be a positive finite number [Hz], got 0", "--sample-rate must be a positive finite number [Hz]"),
+    ("unit not stated", lambda p: _gyro_csv(p, ("t [s]", "gx", "gy", "gz")), {}, GyrolabError, "units",
+     "pass units='deg/s', rad/s or counts (with sensitivity in LSB/(deg/s))",
+     "pass --units deg/s, rad/s or counts (with --sensitivity in LSB/(deg/s))"),
+    ("units contradict the header", _gyro_csv, {"units": "rad/s"}, GyrolabError, "units",
+     "units='rad/s' contradicts the header, which says the gyro columns are in deg/s; leave units out",
+     "--units rad/s contradicts the header, which says the gyro columns are in deg/s; leave --units out"),
+    ("counts without sensitivity", lambda p: _gyro_csv(p, ("t [s]", "gx", "gy", "gz")), {"units": "counts"},
+     GyrolabError, "sensitivity", "no sensitivity was given; pass sensitivity in [LSB/(deg/s)]",
+     "no sensitivity was given; pass --sensitivity in [LSB/(deg/s)]"),
+    ("four gyro columns", _gyro_csv, {"columns": "1,2,3,4"}, GyrolabError, "columns",
+     "columns takes 1 to 3 gyro columns, got 4", "--columns takes 1 to 3 gyro columns, got 4"),
+    ("time unit contradicts", _gyro_csv, {"time_unit": "ms"}, GyrolabError, "time_unit",
+     "time_unit='ms' contradicts the time column's name, which says s; leave time_unit out",
+     "--time-unit ms contradicts the time column's name, which says s; leave --time-unit out"),
+    ("no time, no rate", _gyro_csv, {"time_column": "none"}, GyrolabError, "sample_rate",
+     "and no sample rate was given; pass sample_rate in Hz, or name the time column with time_column",
+     "and no sample rate was given; pass --sample-rate in Hz, or name the time column with --time-column"),
+    ("accel units without accel columns", _gyro_csv, {"accel_units": "g"}, GyrolabError, "accel_units",
+     "accel_units/accel_sensitivity given but no accelerometer columns were found; name them with accel_columns",
+     "--accel-units/--accel-sensitivity given but no accelerometer columns were found; name them with --accel-columns"),
+    ("topic for a table", _gyro_csv, {"topic": "/imu"}, GyrolabError, "topic",
+     "topic applies to ROS bags and MCAP files only", "--topic applies to ROS bags and MCAP files only"),
+    ("table options for a bag", _bag, {"units": "deg/s", "skip_rows": 1}, GyrolabError, "units",
+     "option units, skip_rows does not apply to a ros1-bag", "option --units, --skip-rows does not apply to a ros1-bag"),
+    ("bag time column unknown", _bag, {"time_column": "wall"}, GyrolabError, "time_column",
+     "unknown time_column for a ROS bag 'wall'", "unknown --time-column for a ROS bag 'wall'"),
+    ("bag without stamps or rate", _bag, {"time_column": "none"}, GyrolabError, "sample_rate",
+     "time_column='none' needs sample_rate in Hz", "--time-column none needs --sample-rate in Hz"),
+    ("axes repeated", _gyro_csv, {"axes": "xx"}, InputError, None,
+     "axes 'xx' names no axis or one twice", "--axes 'xx' names no axis or one twice"),
+]
+
+
+def _flags(names):
+    return {n: "--" + n.replace("_", "-") for n in names}
+
+
+@pytest.mark.parametrize("build, options, kind, parameter, library, caller", [c[1:] for c in NAMED_OPTIONS],
+                         ids=[c[0] for c in NAMED_OPTIONS])
+def test_errors_name_the_library_parameter_and_a_caller_says_its_own(tmp_path, build, options, kind, parameter,
+                                                                     library, caller):
+    path = build(tmp_path)
+    with pytest.raises(kind) as exc:
+        read_imu_log(path, **options)
+    error = exc.value
+    assert library in str(error) and "--" not in str(error)
+    if parameter is not None:
+        assert error.parameter == parameter
+    assert parameter is None or parameter in error.parameters
+    assert caller in error.named(_flags(error.parameters))
+
+
+def test_notes_and_time_source_name_parameters_too(tmp_path):
+    g = _rates(300)
+    path = _write_text(tmp_path / "acc.csv", _table_text(["gx [deg/s]", "gy [deg/s]", "gz [deg/s]", "ax", "ay", "az"],
+                                                         np.column_stack([g, g])))
+    log = read_imu_log(path, sample_rate=100)
+    note = next(n for n in log.inferred["notes"] if n.startswith("accelerometer columns"))
+    assert note.endswith("(pass accel_units='m/s^2', g or counts with accel_sensitivity)")
+    assert note.named(_flags(note.parameters)).endswith("(pass --accel-units m/s^2, g or counts with --accel-sensitivity)")
+    assert log.inferred["time_source"] == "stated sample rate (sample_rate)"
+    assert log.inferred["time_source"].named({"sample_rate": "--sample-rate"}) == "stated sample rate (--sample-rate)"
+
+
+def test_no_reader_or_explorer_module_spells_a_command_line_flag():
+    """Only the command line spells its flags: a library message names the parameter ({@name}, gyrolab.errors)."""
+    import ast
+    from pathlib import Path
+
+    import gyrolab
+
+    root = Path(gyrolab.__file__).parent
+    flag = re.compile(r"(?<![\w-])--[a-z][a-z-]*")
+    spelt = []
+    for path in sorted([*root.glob("io/*.py"), *root.glob("explore*.py")]):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and flag.search(node.value):
+                spelt.append(f"{path.relative_to(root.parent)}, line {node.lineno}: {flag.search(node.value).group()}")
+    assert spelt == []

@@ -85,7 +85,7 @@ def test_stated_sample_rate_is_checked_or_replaces_the_stamps(log):
     unstamped = read_raw_log(log, sample_rate=20.0, time_column="none")
     assert unstamped.timestamps is None and unstamped.dt == 0.05
     np.testing.assert_array_equal(unstamped.time, np.arange(6) * 0.05)
-    with pytest.raises(GyrolabError, match="needs --sample-rate"):
+    with pytest.raises(GyrolabError, match="time_column='none' needs sample_rate in Hz"):
         read_raw_log(log, time_column="none")
 
 

@@ -18,7 +18,10 @@ first sample, gyro rates [deg/s], accelerations [m/s^2] (a ``g`` is
 :data:`gyrolab.units.STANDARD_GRAVITY`), and where the source records them the
 die temperature [degC] and a rate table's commanded rate [deg/s]. Every problem
 raises :class:`gyrolab.errors.InputError` naming the file, the line or column,
-what was wrong and what to do. Input files are only ever opened for reading,
+what was wrong and what to do; a bad option (checked once, by
+:mod:`gyrolab.io.options`) raises :class:`gyrolab.errors.OptionError`. A message
+names the library's parameters (``skip_rows``), never a command-line flag; the
+command line says its flag instead through :meth:`~gyrolab.errors.NamesParameters.named`. Input files are only ever opened for reading,
 and each once (a FIFO or a device is refused before that): a text table is
 sniffed, parsed, row-checked and hashed in one pass, so :attr:`ImuLog.sha256`
 is the SHA-256 of the very bytes parsed (``sha256sum``'s; a ``.gz``'s
@@ -35,21 +38,13 @@ from __future__ import annotations
 import stat
 from pathlib import Path
 
-from .._validate import positive
-from ..errors import GyrolabError, InputError
+from ..errors import InputError
 from . import rawlog
 from .chunks import CHUNK_SAMPLES, iter_chunks
 from .imulog import ImuLog, file_sha256
+from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, reader_options
 from .ros import ROS_SUFFIXES, read_ros, write_imu_bag
-from .table import (
-    ACCEL_UNITS,
-    GYRO_UNITS,
-    PARQUET_SUFFIXES,
-    TEXT_SUFFIXES,
-    TIME_UNITS,
-    read_table,
-    unit_option,
-)
+from .table import PARQUET_SUFFIXES, TEXT_SUFFIXES, read_table
 
 __all__ = [
     "ImuLog",
@@ -211,6 +206,11 @@ def read_imu_log(
     InputError
         For anything unreadable or inconsistent, naming the file, line or
         column, what was wrong and what to do.
+    OptionError
+        For an option no log could take, one this log's format does not
+        take, or one the log contradicts; it names the parameter
+        (``error.parameter``; :meth:`gyrolab.errors.OptionError.named` says
+        it in a caller's words).
     """
     fmt, options = _reader_options(
         path, columns=columns, units=units, sensitivity=sensitivity, sample_rate=sample_rate,
@@ -261,52 +261,15 @@ def iter_imu_chunks(path, chunk_samples=CHUNK_SAMPLES, **read_options):
 
     Raises
     ------
-    InputError, GyrolabError
-        As :func:`read_imu_log`, when the block holding the problem is read.
+    InputError, OptionError
+        As :func:`read_imu_log` (a bad option at once, a bad sample when the block holding it is read).
     """
     fmt, options = _reader_options(path, **read_options)
     return iter_chunks(Path(path), fmt, chunk_samples, options)
 
 
-def _reader_options(path, *, columns=None, units=None, sensitivity=None, sample_rate=None, time_column=None,
-                    time_unit=None, topic=None, accel_columns=None, accel_units=None, accel_sensitivity=None,
-                    skip_rows=None, delimiter=None):
-    """The format of `path` and the checked options its reader takes."""
+def _reader_options(path, **options):
+    """The format of `path` and the checked options its reader takes (:func:`gyrolab.io.options.reader_options`)."""
     path = Path(path)
     fmt = detect_format(path)
-    if sample_rate is not None:
-        sample_rate = positive(sample_rate, "--sample-rate", "Hz")
-    if units is not None:
-        units = unit_option(units, ("deg/s", "rad/s", "counts"), "--units")
-    if accel_units is not None:
-        accel_units = unit_option(accel_units, ("m/s^2", "g", "counts"), "--accel-units")
-    if time_unit is not None:
-        time_unit = unit_option(time_unit, ("s", "ms", "us", "ns"), "--time-unit")
-    if sensitivity is not None:
-        sensitivity = positive(sensitivity, "--sensitivity", "LSB/(deg/s)")
-    if accel_sensitivity is not None:
-        accel_sensitivity = positive(accel_sensitivity, "--accel-sensitivity", "LSB/g")
-    table_only = {
-        "columns": columns, "units": units, "sensitivity": sensitivity, "time_unit": time_unit,
-        "accel_columns": accel_columns, "accel_units": accel_units,
-        "accel_sensitivity": accel_sensitivity, "skip_rows": skip_rows, "delimiter": delimiter,
-    }
-    if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log"):
-        given = [k for k, v in table_only.items() if v is not None]
-        if given:
-            what = (
-                "sensor_msgs/Imu fixes the fields and units (rad/s, m/s^2)"
-                if fmt != "gyrolab-raw-log"
-                else "the raw log's meta file fixes the columns and units"
-            )
-            raise GyrolabError(
-                f"{path}: option {', '.join('--' + g.replace('_', '-') for g in given)} does not apply "
-                f"to a {fmt}: {what}; leave it out"
-            )
-    elif topic is not None:
-        raise GyrolabError(f"{path}: --topic applies to ROS bags and MCAP files only; leave it out")
-    if fmt in ("csv", "parquet"):
-        return fmt, {**table_only, "sample_rate": sample_rate, "time_column": time_column}
-    if fmt == "gyrolab-raw-log":
-        return fmt, {"sample_rate": sample_rate, "time_column": time_column}
-    return fmt, {"topic": topic, "sample_rate": sample_rate, "time_column": time_column}
+    return fmt, reader_options(path, fmt, **options)

@@ -302,7 +302,7 @@ def _parquet_chunks(plan, chunk_samples):
             typ = col.type
             if pa.types.is_timestamp(typ):
                 if i != plan.time_index:
-                    raise InputError("is a timestamp, not a rate", "name the rate columns with --columns",
+                    raise InputError("is a timestamp, not a rate", "name the rate columns with {@columns}",
                                      file=path, column=names[i])
                 unit_ns = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}[typ.unit]
                 arr = col.cast(pa.int64()).to_numpy() * unit_ns
@@ -386,7 +386,7 @@ def _ros_chunk(rows, hdr, recv, start, source, clock, path, topic):
     elif source == "receive-fallback" and h.any():
         raise InputError(
             f"header.stamp is zero in the first messages but not in message {start + int(np.argmax(h != 0))}",
-            "pass --time-column receive to use the bag's receive times instead", file=path,
+            "pass {@time_column=receive} to use the bag's receive times instead", file=path,
         )
     time = None
     if source == "header":

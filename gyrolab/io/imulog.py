@@ -202,7 +202,7 @@ class ImuLog:
             wanted = [str(a) for a in axes]
         wanted = [a.lower() if a.lower() in _POSITIONAL_AXES else a for a in wanted]
         if not wanted or len(set(wanted)) != len(wanted):
-            raise InputError(f"--axes {axes!r} names no axis or one twice",
+            raise InputError(f"{{@axes}} {axes!r} names no axis or one twice",
                              f"give axis letters (e.g. xz) or names from {', '.join(self.gyro)}", file=self.path)
         gyro = {}
         for a in wanted:

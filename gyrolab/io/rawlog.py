@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from .._lazy import lazy_import
-from ..errors import GyrolabError, InputError
+from ..errors import GyrolabError, InputError, OptionError, ParameterText
 from ..model import ADXL345, MPU3050, MPU3050_THERMOMETER, Thermometer, sample_period_us
 from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
@@ -649,13 +649,13 @@ def read_raw_log(path, *, sample_rate=None, time_column=None):
 
     if time_column is not None and str(time_column).lower() == "none":
         if sample_rate is None:
-            raise GyrolabError(f"{csv_path}: --time-column none needs --sample-rate in Hz")
+            raise OptionError("sample_rate", f"{csv_path}: {{@time_column=none}} needs {{@sample_rate}} in Hz")
         stamps = None
         timing = uniform_timing(len(t_us), sample_rate)
-        inferred.update(time_column=None, time_source="stated sample rate (--sample-rate)")
+        inferred.update(time_column=None, time_source=ParameterText("stated sample rate ({@sample_rate})"))
     else:
         if time_column is not None and str(time_column) not in ("t_us", "1"):
-            raise GyrolabError(f"{csv_path}: a raw log's time column is t_us; leave --time-column out")
+            raise OptionError("time_column", f"{csv_path}: a raw log's time column is t_us; leave {{@time_column}} out")
         stamps = t_us.astype(np.float64) / 1e6
         stamps = stamps - stamps[0]
         # The stamps step by exactly the period (checked above): the period is the meta file's, not the

@@ -23,9 +23,10 @@ import numpy as np
 
 from .._lazy import lazy_import
 from .._validate import choice
-from ..errors import GyrolabError, InputError
+from ..errors import GyrolabError, InputError, OptionError, ParameterText
 from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, file_sha256, relative_time
+from .options import choice_option
 
 highlevel = lazy_import("rosbags.highlevel")
 rosbag1 = lazy_import("rosbags.rosbag1")  # the writer only
@@ -113,8 +114,8 @@ def read_ros(path, fmt, *, topic, sample_rate, time_column):
     except InputError as exc:
         if time_source == "header" and "must increase" in str(exc):
             raise InputError(
-                exc.what.replace("timestamp of sample", f"header.stamp of message"),
-                "pass --time-column receive to use the bag's receive times instead",
+                exc.what_template.replace("timestamp of sample", "header.stamp of message"),
+                "pass {@time_column=receive} to use the bag's receive times instead",
                 file=path,
             ) from None
         raise
@@ -143,7 +144,7 @@ def imu_inferred(fmt, topic, n, count, time_source, notes):
         "accel_columns": ["linear_acceleration.x", "linear_acceleration.y", "linear_acceleration.z"],
         "accel_unit": "m/s^2",
         "time_source": {"header": "header.stamp", "receive": "bag receive time",
-                        "none": "stated sample rate (--sample-rate)"}[time_source],
+                        "none": ParameterText("stated sample rate ({@sample_rate})")}[time_source],
     }
 
 
@@ -199,12 +200,12 @@ def open_imu_topic(path, fmt, topic, time_column, sample_rate):
 
     Parameters are those of :func:`read_ros`. Raises InputError for an
     unreadable bag, no or several Imu topics, or a topic that is missing or
-    carries another type; GyrolabError for bad time options.
+    carries another type; OptionError for bad time options.
     """
     time_source = "header" if time_column is None else str(time_column).lower()
-    choice(time_source, ("header", "receive", "none"), "--time-column for a ROS bag")
+    choice_option(time_source, ("header", "receive", "none"), "time_column", " for a ROS bag")
     if time_source == "none" and sample_rate is None:
-        raise GyrolabError(f"{path}: --time-column none needs --sample-rate in Hz")
+        raise OptionError("sample_rate", f"{path}: {{@time_column=none}} needs {{@sample_rate}} in Hz")
     try:
         reader = highlevel.AnyReader([path], default_typestore=typesys.get_typestore(typesys.Stores.ROS2_HUMBLE))
         if not reader.is2:  # a ROS 1 bag: read chunk by chunk, without rosbags' index of every message
@@ -234,13 +235,13 @@ def open_imu_topic(path, fmt, topic, time_column, sample_rate):
             if len(imu) > 1:
                 raise InputError(
                     f"has several {IMU_MSGTYPE} topics: {', '.join(sorted(imu))}",
-                    "choose one with --topic",
+                    "choose one with {@topic}",
                     file=path,
                 )
             topic = next(iter(imu))
         elif topic not in topics:
             raise InputError(
-                f"has no topic {topic!r} (topics: {listing})", "check the --topic name", file=path
+                f"has no topic {topic!r} (topics: {listing})", "check the {@topic} name", file=path
             )
         elif topic not in imu:
             raise InputError(

@@ -1,0 +1,133 @@
+"""The explorer's widgets (ipywidgets) wired to a :class:`gyrolab.explore.Explorer`: what
+``notebooks/explore.ipynb`` shows.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._lazy import lazy_import
+from .errors import GyrolabError
+from .explore_types import AXES, FIT_METHODS, SLIDERS, TAU_GRIDS, TERMS
+
+widgets = lazy_import("ipywidgets")  # only the interactive notebook's Controls need it
+
+__all__ = ["Controls"]
+
+
+class Controls:
+    """The explorer's widgets wired to an :class:`gyrolab.explore.Explorer`: what ``notebooks/explore.ipynb`` shows.
+
+    Each widget changes one setting through :meth:`gyrolab.explore.Explorer.apply`. After every
+    change the widgets are set back to the explorer's settings (without a
+    second redraw), so they never disagree with the panels: a refused change
+    (an empty term selection, say) snaps its widget back and the status line
+    says why; a change of log re-derives Q and R and moves their sliders.
+    Q and R sliders are logarithmic (:data:`SLIDERS`).
+
+    Parameters
+    ----------
+    explorer : gyrolab.explore.Explorer
+    panels : gyrolab.explore.Panels
+        From :meth:`gyrolab.explore.Explorer.draw`; redrawn in place.
+    dpi : float
+        Resolution of the panels. [dots per inch]
+    png : bytes, optional
+        The image shown first; default the panels as they are.
+
+    Attributes
+    ----------
+    widgets : dict of str -> ipywidgets widget
+        One per setting: log, axis, fit_method, q, r, taus, per_decade, terms.
+    from_fit : ipywidgets.Button
+        Sets Q and R to :meth:`gyrolab.explore.Explorer.identified_qr`.
+    status : ipywidgets.Label
+        What the last change did.
+    image : ipywidgets.Image
+        The panels.
+    ui : ipywidgets.VBox
+        Everything, laid out, to ``display``.
+    """
+
+    def __init__(self, explorer, panels, *, dpi=80, png=None):
+        self.explorer, self.panels, self.dpi = explorer, panels, dpi
+        s = explorer.settings
+        wide = widgets.Layout(width="640px")  # a track of ~420 px: ~40 px per decade of Q
+        label = {"description_width": "80px"}
+
+        def log_slider(name, description):
+            low, high, step = SLIDERS[name]
+            return widgets.FloatLogSlider(value=getattr(s, name), base=10, min=low, max=high, step=step,
+                                          description=description, readout_format=".2e",
+                                          continuous_update=False, layout=wide, style=label)
+
+        self.widgets = {
+            "log": widgets.Dropdown(options=list(explorer.logs), value=s.log, description="log"),
+            "axis": widgets.Dropdown(options=list(AXES), value=s.axis, description="axis"),
+            "fit_method": widgets.Dropdown(options=list(FIT_METHODS), value=s.fit_method, description="fit"),
+            "q": log_slider("q", "Q [(°/s)²]"),
+            "r": log_slider("r", "R [(°/s)²]"),
+            "taus": widgets.Dropdown(options=list(TAU_GRIDS), value=s.taus, description="tau grid"),
+            "per_decade": widgets.IntSlider(value=s.per_decade, min=3, max=30, description="per decade",
+                                            continuous_update=False),
+            "terms": widgets.SelectMultiple(options=list(TERMS), value=s.terms, rows=len(TERMS),
+                                            description="terms"),
+        }
+        self.from_fit = widgets.Button(description="Q, R from the fit")
+        self.status = widgets.Label()
+        self._holding = False  # True while the widgets are set from the settings: no redraw
+        self._show_settings()  # Q or R off the sliders' default scale widen it
+        self.image = widgets.Image(value=png if png is not None else panels.png(dpi=dpi), format="png")
+        for name, w in self.widgets.items():
+            w.observe(lambda change, name=name: self.change(**{name: change["new"]}), names="value")
+        self.from_fit.on_click(lambda _button: self.set_from_fit())
+        w = self.widgets
+        self.ui = widgets.VBox([
+            widgets.HBox([w["log"], w["axis"], w["fit_method"]]),
+            widgets.HBox([w["q"], self.from_fit]),
+            w["r"],
+            widgets.HBox([w["taus"], w["per_decade"], w["terms"]]),
+            self.status,
+            self.image,
+        ])
+
+    def change(self, **changes):
+        """Apply a change as a widget would: redraw, report, and show the settings in the widgets.
+
+        Returns
+        -------
+        Redraw
+            What :meth:`gyrolab.explore.Explorer.apply` returned (None while the widgets are
+            being set from the settings).
+        """
+        if self._holding:
+            return None
+        done = self.explorer.apply(self.panels, dpi=self.dpi, **changes)
+        self._show_settings()
+        self.status.value = done.status
+        if done.png is not None:
+            self.image.value = done.png
+        return done
+
+    def set_from_fit(self):
+        """Set Q and R from the noise terms identified on the current log (the button)."""
+        try:
+            q, r = self.explorer.identified_qr()
+        except GyrolabError as exc:  # shown to the user; the sliders stay where they are
+            self.status.value = f"not changed: {exc}"
+            return None
+        return self.change(q=q, r=r)
+
+    def _show_settings(self):
+        s = self.explorer.settings
+        self._holding = True
+        try:
+            for name, w in self.widgets.items():
+                value = getattr(s, name)
+                if name in SLIDERS:  # a value off the slider's scale widens it rather than being clipped
+                    w.min = min(w.min, math.floor(math.log10(value)))
+                    w.max = max(w.max, math.ceil(math.log10(value)))
+                if w.value != value:
+                    w.value = value
+        finally:
+            self._holding = False

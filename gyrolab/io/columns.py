@@ -1,0 +1,214 @@
+"""A table's column names: which are the gyro, accelerometer and time axes, and the unit each one states.
+
+Columns are found by their usual names (``gx``, ``gyro_x``, ``w_RS_S_x``,
+``angular_velocity.x`` ...; time: ``t``, ``time``, ``timestamp``, ``stamp``,
+optionally with a unit suffix ``_s``, ``_ms``, ``_us``, ``_ns``) or named
+explicitly, by name or 1-based number. A unit written in the header
+(``gx [deg/s]``, ``#timestamp [ns]``, ``gyro_x_dps``) is read here; gyrolab never
+guesses one.
+"""
+
+from __future__ import annotations
+
+import re
+
+from ..errors import InputError
+from .options import canonical_unit
+
+__all__ = ["Columns"]
+
+_GYRO_WORDS = {"g", "gyr", "gyro", "gyros", "gyroscope", "w", "omega", "angular", "angvel", "rate"}
+_ACCEL_WORDS = {"a", "acc", "accel", "accelerometer", "acceleration", "linear", "lin"}
+_TIME_WORDS = {"t", "time", "timestamp", "stamp", "ts", "timestamps"}
+# Unit suffixes after the axis letter of a rate column's name ('gyro_x_dps', 'accel_x_g').
+_SUFFIX_UNITS = {
+    "dps": "deg/s", "degps": "deg/s", "degs": "deg/s", "rads": "rad/s", "radps": "rad/s",
+    "g": "g", "mps2": "m/s^2", "ms2": "m/s^2", "lsb": "counts", "raw": "counts", "counts": "counts",
+}
+
+
+def _split_unit(name):
+    """'gx [deg/s]' -> ('gx', 'deg/s'); 'gx' -> ('gx', None)."""
+    m = re.match(r"^(.*?)\s*[\[(]([^\])]*)[\])]\s*$", name)
+    if m:
+        return m.group(1).strip(), m.group(2).strip()
+    return name.strip(), None
+
+
+def _tokens(name):
+    spaced = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", name)
+    return [t for t in re.split(r"[^0-9a-zA-Zµμ]+", spaced.lower()) if t]
+
+
+def _axis_of(name, words, exclude=frozenset()):
+    """The axis letter if `name` looks like a rate column of that kind, else None."""
+    toks = _tokens(name)
+    if not toks or any(t in exclude for t in toks[:-1]):
+        return None
+    last = toks[-1]
+    if last in ("x", "y", "z"):
+        return last if any(t in words for t in toks[:-1]) else None
+    if len(toks) == 1 and len(last) >= 2 and last[-1] in "xyz" and last[:-1] in words:
+        return last[-1]
+    if len(toks) >= 2 and last[-1] in "xyz" and last[:-1] in words:
+        return last[-1]
+    return None
+
+
+def _time_unit_of(name):
+    """(is a time column, unit or None) from a bare column name."""
+    toks = _tokens(name)
+    if not toks or toks[0] not in _TIME_WORDS:
+        return False, None
+    rest = toks[1:]
+    if not rest:
+        return True, None
+    if len(rest) == 1:
+        unit = canonical_unit(rest[0], ("s", "ms", "us", "ns"))
+        if unit is not None:
+            return True, unit
+    return False, None
+
+
+class Columns:
+    """The names of a table's columns, what each one is and the unit its name states.
+
+    Parameters
+    ----------
+    names : list of str
+        The header's names, in column order (numbers as text for a table without one).
+    path : Path
+        The table, for the messages.
+    numbered : bool
+        Whether the table has no header line (its columns are known by number only).
+
+    Raises
+    ------
+    InputError
+        If a name appears twice.
+    """
+
+    def __init__(self, names, path, numbered):
+        self.raw = list(names)
+        self.path = path
+        self.numbered = numbered
+        self.bare = []
+        self.stem = []  # the name without a unit suffix, for recognising axes
+        self.unit = []
+        for raw in self.raw:
+            bare, unit = _split_unit(raw.lstrip("#").strip().strip('"').strip("'"))
+            stem = bare
+            toks = _tokens(bare)
+            if unit is None and len(toks) >= 3 and toks[-2] in ("x", "y", "z") and toks[-1] in _SUFFIX_UNITS:
+                unit = _SUFFIX_UNITS[toks[-1]]  # 'gyro_x_dps', 'accel_x_g'
+                stem = "_".join(toks[:-1])
+            self.bare.append(bare)
+            self.stem.append(stem)
+            self.unit.append(unit)
+        seen = {}
+        for i, b in enumerate(self.raw):
+            if b in seen and not numbered:
+                raise InputError(
+                    f"column name {b!r} appears twice (columns {seen[b] + 1} and {i + 1})",
+                    "rename one of them in the header",
+                    file=path,
+                )
+            seen[b] = i
+
+    def listing(self):
+        """The columns, for a message: their names quoted, or how many for a table without header."""
+        return ", ".join(repr(r) for r in self.raw) if not self.numbered else f"{len(self.raw)} unnamed columns"
+
+    def resolve(self, spec, what):
+        """Index of the column named or numbered `spec`."""
+        text = str(spec).strip()
+        if text.isdigit():
+            k = int(text)
+            if not 1 <= k <= len(self.raw):
+                raise InputError(
+                    f"{what} column number {k} is out of range (the table has {len(self.raw)} columns)",
+                    "columns are numbered from 1",
+                    file=self.path,
+                    column=k,
+                )
+            return k - 1
+        if self.numbered:
+            raise InputError(
+                f"{what} column {text!r} named, but the table has no header line",
+                "add a header line, or give the columns by number (1-based), e.g. {@columns=4,5,6}",
+                file=self.path,
+            )
+        for i, (raw, bare) in enumerate(zip(self.raw, self.bare)):
+            if text in (raw, bare, raw.lstrip("#").strip()):
+                return i
+        lowered = [i for i, b in enumerate(self.bare) if b.lower() == text.lower()]
+        if len(lowered) == 1:
+            return lowered[0]
+        raise InputError(
+            f"{what} column {text!r} is not among the columns",
+            f"the columns are {self.listing()}",
+            file=self.path,
+        )
+
+    def find_gyro(self):
+        """The gyro columns recognised by name, {axis: index} (an accelerometer's words excluded)."""
+        return self._find_rates(_GYRO_WORDS, "gyro", _ACCEL_WORDS - {"a"}, "columns")
+
+    def find_accel(self):
+        """The accelerometer columns recognised by name, {axis: index} (a gyro's words excluded)."""
+        return self._find_rates(_ACCEL_WORDS, "accelerometer", _GYRO_WORDS - {"g", "rate"}, "accel_columns")
+
+    def _find_rates(self, words, kind, exclude, parameter):
+        """Auto-detected {axis: index} for gyro or accel columns; `parameter` names them when several fit."""
+        found = {}
+        for i, stem in enumerate(self.stem):
+            axis = _axis_of(stem, words, exclude)
+            if axis is not None:
+                found.setdefault(axis, []).append(i)
+        for axis, idx in found.items():
+            if len(idx) > 1:
+                names = ", ".join(repr(self.raw[i]) for i in idx)
+                raise InputError(
+                    f"several columns look like the {kind} {axis} axis: {names}",
+                    f"name the ones to use with {{@{parameter}}}",
+                    file=self.path,
+                )
+        return {a: found[a][0] for a in sorted(found)}
+
+    def find_time(self):
+        """The time column recognised by name (index), or None."""
+        hits = [i for i, b in enumerate(self.bare) if _time_unit_of(b)[0]]
+        if len(hits) > 1:
+            raise InputError(
+                f"several columns look like time: {', '.join(repr(self.raw[i]) for i in hits)}",
+                "name the one to use with {@time_column} (or 'none' to use {@sample_rate})",
+                file=self.path,
+            )
+        return hits[0] if hits else None
+
+    def unit_of(self, i, kinds):
+        """Canonical unit from the header of column i (None when it states none)."""
+        unit = self.unit[i]
+        if unit is None:
+            if "s" in kinds:
+                return _time_unit_of(self.bare[i])[1]
+            return None
+        canon = canonical_unit(unit, kinds)
+        if canon is None:
+            raise InputError(
+                f"unit {unit!r} in the header is not one gyrolab knows (expected one of {', '.join(kinds)})",
+                "fix the header, or rename the column and give the unit as an option",
+                file=self.path,
+                column=self.raw[i],
+            )
+        return canon
+
+    def axis_keys(self, indices):
+        """Keys for explicitly named columns: the axis letter when recognisable, else the column's name."""
+        names = []
+        for i in indices:
+            axis = _axis_of(self.stem[i], _GYRO_WORDS | _ACCEL_WORDS)
+            names.append(axis if axis is not None else (self.raw[i] if not self.numbered else f"col{i + 1}"))
+        if len(set(names)) != len(names):
+            names = [self.raw[i] if not self.numbered else f"col{i + 1}" for i in indices]
+        return names

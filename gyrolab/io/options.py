@@ -1,0 +1,180 @@
+"""What a caller says about a log, checked once: the units a reader accepts and their spellings, and the
+options of :func:`gyrolab.io.read_imu_log` for the log's format.
+
+A bad option raises :class:`gyrolab.errors.OptionError`, whose message names the library's parameter
+(``skip_rows``), so that the command line can say its own flag instead.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._validate import choice, positive
+from ..errors import GyrolabError, OptionError
+from ..units import STANDARD_GRAVITY
+
+__all__ = [
+    "GYRO_UNITS",
+    "ACCEL_UNITS",
+    "TIME_UNITS",
+    "canonical_unit",
+    "unit_option",
+    "positive_option",
+    "choice_option",
+    "reader_options",
+]
+
+#: Gyro input units and their factor to deg/s (``counts`` needs a sensitivity).
+GYRO_UNITS = {"deg/s": 1.0, "rad/s": 180.0 / math.pi, "counts": None}
+#: Accelerometer input units and their factor to m/s^2 (``counts`` needs a sensitivity [LSB/g]).
+ACCEL_UNITS = {"m/s^2": 1.0, "g": STANDARD_GRAVITY, "counts": None}
+#: Time units and their factor to s.
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+_UNIT_ALIASES = {
+    "deg/s": {"deg/s", "degs^-1", "deg/sec", "dps", "degree/s", "degrees/s", "degps", "deg.s^-1", "°/s"},
+    "rad/s": {"rad/s", "rads^-1", "rad/sec", "radps", "rad.s^-1"},
+    "counts": {"counts", "count", "lsb", "raw", "adc", "digits"},
+    "m/s^2": {"m/s^2", "m/s2", "ms^-2", "m/s/s", "mps2", "m.s^-2", "m/s²", "m/sec^2"},
+    "g": {"g", "gee", "g0"},
+    "s": {"s", "sec", "secs", "second", "seconds"},
+    "ms": {"ms", "msec", "millisecond", "milliseconds"},
+    "us": {"us", "µs", "μs", "usec", "microsecond", "microseconds"},
+    "ns": {"ns", "nsec", "nanosecond", "nanoseconds"},
+}
+
+#: The options that only a table's reader takes (a ROS bag or a raw log fixes its columns and units).
+_TABLE_ONLY = ("columns", "units", "sensitivity", "time_unit", "accel_columns", "accel_units",
+               "accel_sensitivity", "skip_rows", "delimiter")
+
+
+def canonical_unit(text, kinds):
+    """Map a unit spelling to its canonical name among `kinds`, or None.
+
+    Parameters
+    ----------
+    text : str
+        A unit as written in a header or an option (``"deg/s"``, ``"dps"``, ``"°/s"``, ...).
+    kinds : iterable of str
+        The canonical units to consider (keys of the alias table).
+
+    Returns
+    -------
+    str or None
+    """
+    key = text.strip().lower().replace(" ", "").replace("°", "deg").replace("²", "^2").replace("**", "^")
+    for kind in kinds:
+        if key in _UNIT_ALIASES[kind] or key == kind:
+            return kind
+    return None
+
+
+def unit_option(value, allowed, option):
+    """The canonical name of a unit given as an option.
+
+    Parameters
+    ----------
+    value : str
+        The unit as the user spelt it (``"deg/s"``, ``"dps"``, ``"rad/s"``, ...).
+    allowed : tuple of str
+        The canonical units accepted.
+    option : str
+        The parameter that gave it (``"units"``, ``"accel_units"``, ``"time_unit"``), named by the error.
+
+    Returns
+    -------
+    str
+        One of `allowed`.
+
+    Raises
+    ------
+    OptionError
+        If `value` is no spelling of an allowed unit.
+    """
+    canon = canonical_unit(str(value), allowed)
+    if canon is None:
+        raise OptionError(option, f"unknown unit {value!r} for {{@{option}}}; choose one of {', '.join(allowed)}")
+    return canon
+
+
+def positive_option(value, parameter, unit):
+    """`value` as a positive finite float, or an OptionError naming `parameter`.
+
+    The rule and its words are :func:`gyrolab._validate.positive`'s, given the
+    parameter as ``{@parameter}`` (:func:`gyrolab.errors.render_parameters`).
+    """
+    try:
+        return positive(value, f"{{@{parameter}}}", unit)
+    except GyrolabError as exc:
+        raise OptionError(parameter, str(exc)) from None
+
+
+def choice_option(value, allowed, parameter, what=""):
+    """`value` if it is one of `allowed`, else an OptionError naming `parameter` (:func:`gyrolab._validate.choice`).
+
+    `what` follows the parameter in the message (``"unknown time_column for a ROS bag 'x'"``).
+    """
+    try:
+        return choice(value, allowed, f"{{@{parameter}}}{what}")
+    except GyrolabError as exc:
+        raise OptionError(parameter, str(exc)) from None
+
+
+def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sample_rate=None, time_column=None,
+                   time_unit=None, topic=None, accel_columns=None, accel_units=None, accel_sensitivity=None,
+                   skip_rows=None, delimiter=None):
+    """The checked options the reader of `fmt` takes, from those of :func:`gyrolab.io.read_imu_log`.
+
+    Parameters
+    ----------
+    path : Path
+        The log (for the messages).
+    fmt : str
+        Its format (:func:`gyrolab.io.detect_format`).
+
+    Returns
+    -------
+    dict
+        Keyword arguments of the format's reader: units canonical, sensitivities and rate positive.
+
+    Raises
+    ------
+    OptionError
+        For a value no log could take, or an option that does not apply to the format.
+    """
+    if sample_rate is not None:
+        sample_rate = positive_option(sample_rate, "sample_rate", "Hz")
+    if units is not None:
+        units = unit_option(units, ("deg/s", "rad/s", "counts"), "units")
+    if accel_units is not None:
+        accel_units = unit_option(accel_units, ("m/s^2", "g", "counts"), "accel_units")
+    if time_unit is not None:
+        time_unit = unit_option(time_unit, ("s", "ms", "us", "ns"), "time_unit")
+    if sensitivity is not None:
+        sensitivity = positive_option(sensitivity, "sensitivity", "LSB/(deg/s)")
+    if accel_sensitivity is not None:
+        accel_sensitivity = positive_option(accel_sensitivity, "accel_sensitivity", "LSB/g")
+    given = dict(columns=columns, units=units, sensitivity=sensitivity, time_unit=time_unit,
+                 accel_columns=accel_columns, accel_units=accel_units, accel_sensitivity=accel_sensitivity,
+                 skip_rows=skip_rows, delimiter=delimiter)
+    table_only = {k: given[k] for k in _TABLE_ONLY}
+    if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log"):
+        named = [k for k, v in table_only.items() if v is not None]
+        if named:
+            what = (
+                "sensor_msgs/Imu fixes the fields and units (rad/s, m/s^2)"
+                if fmt != "gyrolab-raw-log"
+                else "the raw log's meta file fixes the columns and units"
+            )
+            raise OptionError(
+                named[0],
+                f"{path}: option {', '.join('{@' + k + '}' for k in named)} does not apply to a {fmt}: {what}; "
+                "leave it out",
+            )
+    elif topic is not None:
+        raise OptionError("topic", f"{path}: {{@topic}} applies to ROS bags and MCAP files only; leave it out")
+    if fmt in ("csv", "parquet"):
+        return {**table_only, "sample_rate": sample_rate, "time_column": time_column}
+    if fmt == "gyrolab-raw-log":
+        return {"sample_rate": sample_rate, "time_column": time_column}
+    return {"topic": topic, "sample_rate": sample_rate, "time_column": time_column}

@@ -1,0 +1,282 @@
+"""A text table's rows: parsed by pandas, every row's fields counted as its bytes go past, and the first bad
+row or cell found and named (file, line, column) when something does not parse.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+
+import numpy as np
+
+from .._lazy import lazy_import
+from ..errors import InputError
+from .sniff import open_text, split_fields
+from .source import READ_BYTES
+
+pd = lazy_import("pandas")  # 0.4 s: only a text table's reader needs it (raw logs are read with numpy)
+
+__all__ = ["RowCheck", "KnownLines", "CsvLines", "load_csv", "ragged", "scan_for_bad_cell"]
+
+
+class RowCheck:
+    """The field counts of a text table's rows, checked as its bytes go past (the ragged-row check).
+
+    pandas drops surplus fields silently when it is given ``usecols``, so the
+    rows are checked here: per block of whole lines the delimiter bytes and
+    the newlines are counted (``bytes.count``); only a block whose counts do
+    not add up is looked at line by line (vectorised). The first `skip` lines
+    (preamble and header) are not checked. A row short of fields is caught
+    here too, or, if a surplus row in the same block cancels it out, by the
+    empty cell pandas gives it (when that column is read). Whitespace-delimited
+    tables are not checked (pandas splits them itself). Quoted fields holding
+    the delimiter would be reported as ragged rows.
+
+    Attributes
+    ----------
+    bad : int or None
+        The line of the first ragged row, counted from the first line after the skipped ones (1).
+    blanks : list of int or None
+        The lines of blank lines, counted so too (None where the counts
+        cannot tell: whitespace delimiter, a single column).
+    """
+
+    def __init__(self, delim, skip, nfields):
+        self.code = None if delim == " " else delim.encode()
+        self.expected = nfields - 1
+        self.skip_lines = skip
+        self.skip = skip  # lines still to skip
+        self.carry = b""
+        self.done = 0  # lines (after the skipped ones) counted so far
+        self.bad = None
+        self.blanks = [] if self.code is not None and self.expected > 0 else None
+        self.scratch = np.empty(0, dtype=bool)
+
+    def feed(self, data):
+        """Count the lines of `data` (bytes; empty at the end of the file), continuing those of the previous call."""
+        if self.code is None or self.bad is not None:
+            return
+        if not data:  # end of file: the last line, without its newline
+            tail, self.carry = self.carry, b""
+            if tail:
+                self._block(tail, 0, len(tail))
+            return
+        start = 0
+        if self.skip or self.carry:
+            # the skipped lines, then the line begun in the previous call: short, joined to their ends
+            buf = self.carry + data
+            while self.skip:
+                nl = buf.find(b"\n", start)
+                if nl < 0:
+                    self.carry = buf[start:]
+                    return
+                start = nl + 1
+                self.skip -= 1
+            nl = buf.find(b"\n", start)
+            if nl < 0:
+                self.carry = buf[start:]
+                return
+            if start < len(self.carry):
+                self._block(buf, start, nl + 1)
+                start = nl + 1
+            start -= len(self.carry)  # back to an offset in data
+            self.carry = b""
+        end = data.rfind(b"\n", start) + 1
+        if end <= start:
+            self.carry = data[start:]
+            return
+        self.carry = data[end:]
+        self._block(data, start, end)
+
+    def _block(self, buf, start, end):
+        """Check the whole lines ``buf[start:end]`` (the last may lack its newline only at the end of the file)."""
+        # numpy, into one reused scratch array: ten times bytes.count's speed, no copy of the block
+        if self.scratch.size < end - start:
+            self.scratch = np.empty(end - start, dtype=bool)
+        arr = np.frombuffer(buf, dtype=np.uint8, count=end - start, offset=start)
+        eq = self.scratch[: arr.size]
+        lines = int(np.count_nonzero(np.equal(arr, 10, out=eq))) + (buf[end - 1] != 10)
+        if int(np.count_nonzero(np.equal(arr, self.code[0], out=eq))) != self.expected * lines:
+            self._lines(bytes(buf[start:end]))
+        self.done += lines
+
+    def _lines(self, region):
+        """Line-by-line look at one block of whole lines: blank lines noted, the first ragged one kept."""
+        arr = np.frombuffer(region, dtype=np.uint8)
+        nl = np.flatnonzero(arr == 10)
+        if nl.size == 0 or nl[-1] != arr.size - 1:
+            nl = np.append(nl, arr.size)
+        dl = np.flatnonzero(arr == self.code[0])
+        counts = np.diff(np.searchsorted(dl, nl), prepend=0)
+        starts = np.concatenate([[0], nl[:-1] + 1])
+        for k in np.flatnonzero(counts != self.expected):
+            line = self.done + int(k) + 1
+            if region[starts[k]: nl[k]].strip():
+                self.bad = line
+                return
+            if self.blanks is not None:
+                self.blanks.append(line)
+
+    def line_locator(self, path):
+        """A callable giving the 1-based file line of a data row, from the blank lines seen (or a scan of `path`)."""
+        if self.blanks is None:
+            return CsvLines(path, self.skip_lines)
+        return KnownLines(self.skip_lines, tuple(self.blanks))
+
+
+class KnownLines:
+    """Data row index -> 1-based file line, from the blank lines the row check saw (no second read)."""
+
+    def __init__(self, skip, blanks):
+        self.skip = skip
+        self.blanks = blanks  # counted from the first line after the skipped ones, ascending
+
+    def __call__(self, row):
+        line = row + 1
+        for b in self.blanks:
+            if b <= line:
+                line += 1
+            else:
+                break
+        return self.skip + line
+
+
+def load_csv(plan, dtypes, source):
+    """Read the used columns of a text table with `dtypes` from its open `source`; {index: ndarray}, a line locator."""
+    path, delim, skip, used, cols, t_idx = plan.path, plan.delimiter, plan.skip, plan.used, plan.columns, plan.time_index
+    check = RowCheck(delim, skip, len(cols.raw))
+    stream = source.stream(check)
+    # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
+    # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
+    try:
+        df = pd.read_csv(
+            stream,
+            sep=r"\s+" if delim == " " else delim,
+            header=None,
+            skiprows=skip,
+            usecols=sorted(used),
+            dtype=dtypes,
+            engine="c",
+            skip_blank_lines=True,
+            compression=None,
+        )
+    except (ValueError, pd.errors.ParserError) as exc:
+        with source.lines() as f:
+            scan_for_bad_cell(path, delim, skip, used, cols, f)
+        if dtypes.get(t_idx) is np.int64:  # stamps with decimals: read them as float64 instead
+            return load_csv(plan, {**dtypes, t_idx: np.float64}, source)
+        raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
+    except pd.errors.EmptyDataError:
+        raise InputError("has a header but no samples", "give a log with samples", file=path) from None
+    check.feed(b"")  # the last line, if it has no newline
+    if check.bad is not None:
+        with source.lines() as f:  # the first problem in file order (a bad cell may come before)
+            scan_for_bad_cell(path, delim, skip, used, cols, f)
+        raise InputError(f"has another number of fields than the header ({len(cols.raw)})",
+                         "every row needs one value per column; repair or remove that row", file=path,
+                         line=check.bad + skip)
+    line_of = check.line_locator(path)
+    frame = {i: df[i].to_numpy() for i in sorted(used)}
+    del df
+    for i, arr in frame.items():
+        if arr.dtype.kind in "iuf" and not arr.flags.writeable:
+            # pandas hands out read-only views of its blocks; with the DataFrame gone these arrays are
+            # their blocks' only users, so they may be written (scaled in place) instead of copied.
+            try:
+                arr.flags.writeable = True
+            except ValueError:
+                frame[i] = np.array(arr, copy=True)
+    for i in sorted(used):
+        arr = frame[i]
+        if arr.dtype.kind not in "iuf":
+            with source.lines() as f:
+                scan_for_bad_cell(path, delim, skip, [i], cols, f)
+            raise InputError("is not numeric", "check its cells", file=path, column=cols.raw[i])
+        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            with source.lines() as f:
+                scan_for_bad_cell(path, delim, skip, used, cols, f)
+            row = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise InputError(
+                "has an empty, NaN or infinite cell",
+                "repair or remove that row (gyrolab never interpolates silently)",
+                file=path, line=line_of(row), column=cols.raw[i],
+            )
+    return frame, line_of
+
+
+def ragged(path, delim, skip, nfields):
+    """Whether a non-blank line after the first `skip` has other than `nfields` fields (see :class:`RowCheck`).
+
+    For :func:`gyrolab.io.chunks.iter_imu_chunks`, which reads the table in
+    blocks with its own reader; :func:`gyrolab.io.table.read_table` checks in its one pass.
+    """
+    check = RowCheck(delim, skip, nfields)
+    if check.code is None:
+        return False
+    with open_text(path) as f:
+        while (data := f.read(READ_BYTES)) and check.bad is None:
+            check.feed(data)
+        check.feed(b"")
+    return check.bad is not None
+
+
+class CsvLines:
+    """Maps a data row index to its 1-based line in the file (scans the file when asked)."""
+
+    def __init__(self, path, skip):
+        self.path = path
+        self.skip = skip
+
+    def __call__(self, row):
+        k = -1
+        with open_text(self.path) as f:
+            for n, line in enumerate(f, 1):
+                if n <= self.skip or not line.strip():
+                    continue
+                k += 1
+                if k == row:
+                    return n
+        return None
+
+
+def scan_for_bad_cell(path, delim, skip, used, cols, f=None):
+    """Find the first bad row/cell of the used columns and raise an InputError naming it.
+
+    Reads `f` (the text, binary, from its first line) when given, else opens `path`.
+    """
+    with contextlib.nullcontext(f) if f is not None else open_text(path) as f:
+        _scan_lines(f, path, delim, skip, used, cols)
+
+
+def _scan_lines(f, path, delim, skip, used, cols):
+    nfields = len(cols.raw)
+    for n, raw in enumerate(f, 1):
+        if n <= skip:
+            continue
+        line = raw.decode("utf-8", errors="replace").rstrip("\r\n")
+        if not line.strip():
+            continue
+        cells = split_fields(line, delim)
+        if len(cells) != nfields:
+            raise InputError(
+                f"has {len(cells)} fields where the header has {nfields}",
+                "every row needs one value per column; repair or remove that row",
+                file=path, line=n,
+            )
+        for i in used:
+            cell = cells[i].strip().strip('"')
+            try:
+                v = float(cell)
+            except ValueError:
+                what = "is empty" if cell == "" else f"is not a number: {cell!r}"
+                raise InputError(
+                    what,
+                    "repair or remove that row (gyrolab never interpolates silently)",
+                    file=path, line=n, column=cols.raw[i],
+                ) from None
+            if not math.isfinite(v):
+                raise InputError(
+                    f"is {cell!r}",
+                    "repair or remove that row (gyrolab never interpolates silently)",
+                    file=path, line=n, column=cols.raw[i],
+                )
