@@ -9,11 +9,14 @@ size, not by the record's length:
   identification as :func:`gyrolab.allan.allan_deviation`, equal to it to
   rounding (1e-9 relative is tested; 1e-14 to 1e-11 is measured).
 - :class:`TimingAccumulator` / :func:`streaming_timing`: the time-stamp check
-  of :func:`gyrolab.timing.check_timing`, exact except for its median
-  interval, which a histogram of exact counts bounds to 2^-11 relative.
-- :func:`streaming_outliers`: the spike rule of
-  :func:`gyrolab.timing.find_outliers`, with its median and MAD bounded the
-  same way, in three passes over the record.
+  of :func:`gyrolab.timing.check_timing`, the same verdict
+  (:func:`gyrolab.timing.judge_timing`) on statistics gathered block by
+  block, exact except for the median interval, which a histogram of exact
+  counts bounds to 2^-11 relative.
+- :func:`streaming_outliers`: the spike check of
+  :func:`gyrolab.timing.find_outliers`, the same rule
+  (:func:`gyrolab.timing.spike_scale`, :func:`gyrolab.timing.flag_spikes`)
+  on a median and MAD bounded the same way, in three passes over the record.
 - :class:`AllanSpool`: a record spooled to a temporary file, read back for
   the passes above and the Allan deviation of a segment of it; what
   :func:`gyrolab.characterize.characterize_path` feeds, one per axis, in one
@@ -29,9 +32,8 @@ from __future__ import annotations
 
 import math
 import os
-import statistics
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,10 +41,7 @@ from . import _kernels
 from .allan import NOISE_ID_MIN_POINTS, allan_options, allan_result, cluster_sizes
 from ._validate import positive
 from .errors import GyrolabError, InputError
-from .timing import (
-    BURST_GAP_SHARE, BURST_GAP_TIME, BURST_MIN_GAPS, GAP_FACTOR, JITTER_LIMIT, JITTER_NOTE, OUTLIER_THRESHOLD,
-    RATE_TOLERANCE, OutlierReport, TimingReport,
-)
+from .timing import GAP_FACTOR, OUTLIER_THRESHOLD, RATE_TOLERANCE, OutlierReport, flag_spikes, judge_timing, spike_scale
 
 __all__ = [
     "BLOCK_SAMPLES",
@@ -60,7 +59,6 @@ __all__ = [
 #: Default samples per block of the passes over the temporary file (8 MiB of float64).
 BLOCK_SAMPLES = 1 << 20
 _F8 = 8  # bytes per float64
-_MAD_TO_SIGMA = 1.0 / statistics.NormalDist().inv_cdf(0.75)  # MAD -> Gaussian sigma, as gyrolab.timing's
 
 
 class _Store:
@@ -528,25 +526,30 @@ class _Histogram:
 _CANDIDATE_FACTOR = 1.25
 #: Most gap candidates kept (32 bytes each). A log with more gaps is refused.
 MAX_GAPS = 1 << 20
+#: Intervals per run summarised by its shortest and longest (where a refusal for scatter looks). [1]
+_RUN = 4096
 
 
 class TimingAccumulator:
     """The time-stamp check of :func:`gyrolab.timing.check_timing`, fed block by block.
 
-    :meth:`add` each block of stamps in order, then :meth:`report`. Exact (to
-    rounding) for everything but the median interval: the count of samples,
-    the span, the gaps (intervals longer than ``GAP_FACTOR`` times the median),
-    the rate from the gap-free segments, the jitter (RMS and largest) and the
-    refusals (stamps not increasing, bursts, jitter above ``JITTER_LIMIT``).
-    The median is bounded by a histogram of exact counts to ``2^-11``
-    relative (:data:`MEDIAN_BITS`); an interval within that of the gap
-    threshold could be classed otherwise than ``check_timing`` would, and the
-    report's notes say how many there are (none in a timer-driven log).
+    :meth:`add` each block of stamps in order, then :meth:`report`, which is
+    :func:`gyrolab.timing.judge_timing` (the one verdict, with its messages)
+    on the statistics gathered here. They are exact (to rounding) but for the
+    median interval: the count of samples, the span, the gaps (intervals
+    longer than ``GAP_FACTOR`` times the median), the rate from the gap-free
+    segments, the jitter (RMS and largest), the first stamp not later than the
+    one before. The median is bounded by a histogram of exact counts to
+    ``2^-11`` relative (:data:`MEDIAN_BITS`); an interval within that of the
+    gap threshold could be classed otherwise than ``check_timing`` would, and
+    the report's last note says how many there are (none in a timer-driven
+    log).
 
     Memory: the histogram's pages in use (32 MiB of address space, a few
     pages resident for stamps), 32 bytes per interval longer than 1.25 times
-    the first block's median interval (at most :data:`MAX_GAPS`), and a few
-    copies of one block.
+    the first block's median interval (at most :data:`MAX_GAPS`), a list entry
+    per run of blocks of at least 4096 intervals (its shortest and longest
+    interval), and a few copies of one block.
 
     Parameters
     ----------
@@ -554,14 +557,24 @@ class TimingAccumulator:
         The stated sample rate, checked as :func:`gyrolab.timing.check_timing` checks it. [Hz]
     file : str or Path, optional
         The log's path, for messages.
+    line_of : callable, optional
+        ``line_of(i)`` gives the file line (1-based) of sample `i`, for messages.
+    stamps : callable, optional
+        ``stamps(start, stop)`` gives the stamps ``start:stop`` again (e.g.
+        :meth:`AllanSpool.read` of a spool of them). Only a refusal for
+        scattered intervals uses it, to name the first irregular one exactly;
+        without it, the refusal names the run of at most ``4096`` + one block
+        of samples it lies in.
     tolerance : float
         Relative tolerance on `expected_rate`. [1]
     """
 
-    def __init__(self, expected_rate=None, *, file=None, tolerance=RATE_TOLERANCE):
+    def __init__(self, expected_rate=None, *, file=None, line_of=None, stamps=None, tolerance=RATE_TOLERANCE):
         self.expected_rate = expected_rate
         self.file = file
+        self.line_of = line_of
         self.tolerance = tolerance
+        self._reread = stamps
         self.hist = _Histogram()
         self.n = 0
         self.first = self.last = None
@@ -569,41 +582,55 @@ class TimingAccumulator:
         self.not_later = 0
         self.backwards = 0
         self.first_bad = None
+        self._bad_stamps = None  # the first stamp not later than the one before, and that one
+        self._non_finite = None  # (index, value) of the first non-finite stamp
         self.cand_index, self.cand_d, self.cand_t, self.cand_after = [], [], [], []
-        self._edges = {}  # sample -> its stamp, at the ends of the gap-free segments (set by report)
+        self._runs = []  # [first interval, count, shortest, longest <= 1.25 c] of runs of blocks, each >= _RUN
+        self._edges = {}  # sample -> its stamp, at the ends of the gap-free segments (set by gaps)
+        self._median = None
+        self._gap_limit, self._regular, self._ambiguous = None, None, 0
         self.n_small = 0  # intervals <= 1.25 c: their count, sums about c, min and max
         self.sum_small = self.sum2_small = 0.0
         self.min_small, self.max_small = math.inf, -math.inf
 
     def add(self, time):
-        """Add the next block of stamps. [s]"""
+        """Add the next block of stamps. [s]
+
+        Raises
+        ------
+        InputError
+            A non-finite stamp, as soon as :func:`gyrolab.timing.judge_timing` refuses it.
+        """
         t = np.asarray(time, dtype=np.float64)
         if t.ndim != 1:
             raise GyrolabError(f"time blocks must be 1-D, got shape {t.shape}")
         if not t.size:
             return
-        if not np.isfinite(t).all():
+        self._median = None
+        if self._non_finite is None and not np.isfinite(t).all():
             i = int(np.flatnonzero(~np.isfinite(t))[0])
-            raise InputError(
-                f"timestamp of sample {self.n + i} is {float(t[i])}",
-                "every sample needs a finite time stamp; repair the log or drop the time column "
-                "and give the sample rate",
-                file=self.file,
-            )
+            self._non_finite = (self.n + i, float(t[i]))
+        if self._non_finite is not None:  # nothing more is summed: the verdict is a refusal
+            self.n += t.size
+            if self.n >= 2:
+                self.report()
+            return
         carried = self.last is not None
-        prev = t[:-1] if self.last is None else np.concatenate([[self.last], t[:-1]])
-        base = self.n if self.last is None else self.n - 1  # index of the sample before each interval
+        s = np.concatenate([[self.last], t]) if carried else t  # stamps from the one before the first interval
+        base = self.n - 1 if carried else self.n  # index of s[0]: interval j is from sample base + j to the next
         if self.first is None:
             self.first = float(t[0])
-        d = t[1:] - t[:-1] if self.last is None else np.diff(np.concatenate([[self.last], t]))
         self.n += t.size
         self.last = float(t[-1])
+        d = s[1:] - s[:-1]
         if not d.size:
             return
         bad = d <= 0
         if bad.any():
             if self.first_bad is None:
-                self.first_bad = base + int(np.argmax(bad)) + 1
+                j = int(np.argmax(bad))
+                self.first_bad = base + j + 1
+                self._bad_stamps = (float(s[j + 1]), float(s[j]))
             self.not_later += int(np.count_nonzero(bad))
             self.backwards += int(np.count_nonzero(d < 0))
         self.hist.add(d)
@@ -614,8 +641,8 @@ class TimingAccumulator:
             idx = np.flatnonzero(big)
             self.cand_index.append(base + idx)
             self.cand_d.append(d[idx])
-            self.cand_t.append(prev[idx])
-            self.cand_after.append(t[idx + (0 if carried else 1)])
+            self.cand_t.append(s[idx])
+            self.cand_after.append(s[idx + 1])
             if sum(a.size for a in self.cand_index) > MAX_GAPS:
                 raise InputError(
                     f"more than {MAX_GAPS} intervals are longer than {_CANDIDATE_FACTOR} times the first "
@@ -626,43 +653,60 @@ class TimingAccumulator:
                     file=self.file,
                 )
         small = d[~big] - self.c
+        shortest, longest = float(d.min()), -math.inf
         if small.size:
             self.n_small += small.size
             self.sum_small += float(np.sum(small))
             self.sum2_small += float(np.dot(small, small))
             kept = d[~big]
+            longest = float(kept.max())
             self.min_small = min(self.min_small, float(kept.min()))
-            self.max_small = max(self.max_small, float(kept.max()))
+            self.max_small = max(self.max_small, longest)
+        run = self._runs[-1] if self._runs else None
+        if run is not None and run[1] < _RUN:
+            run[1] += d.size
+            run[2], run[3] = min(run[2], shortest), max(run[3], longest)
+        else:
+            self._runs.append([base, d.size, shortest, longest])
 
     def report(self):
-        """The :class:`gyrolab.timing.TimingReport` of all stamps added.
+        """The :class:`gyrolab.timing.TimingReport` of all stamps added: :func:`gyrolab.timing.judge_timing`'s.
+
+        Its notes end with one on the streaming check: the median's bound,
+        and how many intervals lie that close to the gap threshold.
 
         Raises
         ------
         InputError
-            As :func:`gyrolab.timing.check_timing`: fewer than 2 stamps, stamps
-            not increasing, bursts, jitter above ``JITTER_LIMIT``, a stated rate
-            that disagrees.
+            As :func:`gyrolab.timing.judge_timing`; and, of this check, a
+            median interval far below the first block's (whose intervals
+            decided which ones were kept as gap candidates).
         """
-        if self.n < 2:
-            raise InputError(
-                f"the time column has {self.n} stamps, at least 2 are needed to infer a sample rate",
-                "record a longer log", file=self.file,
-            )
-        n_int = self.n - 1
-        span = self.last - self.first
-        median, bound = self.hist.median()
-        if self.first_bad is not None:
-            same = self.not_later - self.backwards
-            raise InputError(
-                f"timestamp of sample {self.first_bad} is not later than the one before; time must increase "
-                f"({self.backwards} of the {n_int} stamps after the first go backwards, {same} repeat the one "
-                f"before; median interval {median:.6g} s)",
-                "sort the log by time or remove duplicated rows (gyrolab does not reorder or drop samples); "
-                "if the stamps are wrong and the sensor samples uniformly, pass --time-column none --sample-rate HZ",
-                file=self.file,
-            )
-        limit = GAP_FACTOR * median
+        rep = judge_timing(self, self.expected_rate, file=self.file, line_of=self.line_of,
+                           tolerance=self.tolerance)
+        median, bound = self.median()
+        note = (f"streaming check: median interval {median:.9g} s within {bound:.3g} s (histogram of exact "
+                f"counts); {self._ambiguous} interval(s) that close to the gap threshold")
+        return replace(rep, notes=rep.notes + (note,))
+
+    # What gyrolab.timing.judge_timing asks (see there).
+
+    def non_finite(self):
+        return self._non_finite
+
+    def median(self):
+        if self._median is None:
+            self._median = self.hist.median()
+        return self._median
+
+    def not_increasing(self):
+        if self.first_bad is None:
+            return None
+        stamp, before = self._bad_stamps
+        return self.first_bad, stamp, before, self.backwards, self.not_later - self.backwards
+
+    def gaps(self, limit):
+        median, bound = self.median()
         if GAP_FACTOR * (median - bound) <= _CANDIDATE_FACTOR * self.c:
             raise InputError(
                 f"the median interval ({median:.6g} s) is far below the first block's ({self.c:.6g} s)",
@@ -673,66 +717,43 @@ class TimingAccumulator:
         cd = np.concatenate(self.cand_d) if self.cand_d else np.zeros(0)
         ct = np.concatenate(self.cand_t) if self.cand_t else np.zeros(0)
         gap = cd > limit
-        ambiguous = int(np.count_nonzero(np.abs(cd - limit) <= GAP_FACTOR * bound))
+        self._gap_limit, self._regular = limit, cd[~gap]
+        self._ambiguous = int(np.count_nonzero(np.abs(cd - limit) <= GAP_FACTOR * bound))
         gi, gap_seconds, gap_time = ci[gap], cd[gap], ct[gap]
         after = np.concatenate(self.cand_after)[gap] if self.cand_after else np.zeros(0)
         self._edges = {0: self.first, self.n - 1: self.last}
         self._edges.update(zip((gi + 1).tolist(), after.tolist()))
         self._edges.update(zip(gi.tolist(), gap_time.tolist()))
-        reg = cd[~gap]
-        n_regular = n_int - gi.size
-        covered = span - math.fsum(gap_seconds.tolist())
-        dt = covered / n_regular
+        covered = (self.last - self.first) - math.fsum(gap_seconds.tolist())
+        return gi, gap_seconds.astype(np.float64), gap_time.astype(np.float64), covered
+
+    def jitter(self, dt, before):
+        reg = self._regular
         shift = dt - self.c  # sums about c moved to dt
         ss = self.sum2_small - 2.0 * shift * self.sum_small + self.n_small * shift * shift
         ss += float(np.dot(reg - dt, reg - dt))
-        jitter_std = math.sqrt(max(ss, 0.0) / n_regular)
         lo = min([self.min_small] + ([float(reg.min())] if reg.size else []))
         hi = max([self.max_small] + ([float(reg.max())] if reg.size else []))
-        jitter_max = max(hi - dt, dt - lo)
-        missing = np.maximum(np.rint(gap_seconds / dt).astype(np.int64) - 1, 1)
-        bursts = (
-            gi.size >= BURST_MIN_GAPS and gi.size >= BURST_GAP_SHARE * n_int and covered <= (1 - BURST_GAP_TIME) * span
-        )
-        if bursts or jitter_std > JITTER_LIMIT * dt:
-            what = (
-                "the time stamps come in bursts: short intervals separated by long gaps"
-                if bursts else f"the sample intervals scatter by more than {JITTER_LIMIT:.0%} of the interval"
-            )
-            raise InputError(
-                f"{what} (median interval {median:.6g} s, gap-free interval {dt:.6g} s, jitter "
-                f"{jitter_std / dt:.3g} of it (RMS), {gi.size} gap(s) in {n_int} intervals)",
-                "if the logger stamps samples in batches or late (USB, BLE) and the sensor samples uniformly, "
-                "pass --time-column none --sample-rate HZ",
-                file=self.file,
-            )
-        notes = []
-        if jitter_std > JITTER_NOTE * dt:
-            notes.append(f"time stamps jitter by {jitter_std / dt:.3g} of the sample interval (RMS); analysed as "
-                         f"uniform samples at {1.0 / dt:.6g} Hz")
-        if abs(median - dt) > JITTER_NOTE * dt + bound:
-            notes.append(f"the median interval ({median:.6g} s) is away from the mean interval of the gap-free "
-                         f"segments ({dt:.6g} s), e.g. coarsely quantised stamps; the rate is taken from the mean")
-        notes.append(f"streaming check: median interval {median:.9g} s within {bound:.3g} s (histogram of exact "
-                     f"counts); {ambiguous} interval(s) that close to the gap threshold")
-        rate = 1.0 / dt
-        expected = self.expected_rate
-        if expected is not None:
-            expected = positive(expected, "sample rate", "Hz")
-            if abs(rate - expected) > self.tolerance * expected:
-                raise InputError(
-                    f"the time stamps give a sample rate of {rate:.6g} Hz but {expected:.6g} Hz was stated "
-                    f"(they differ by more than {self.tolerance:.0%})",
-                    "drop --sample-rate to use the time stamps, or pass --time-column none to ignore them",
-                    file=self.file,
-                )
-        return TimingReport(
-            n_samples=int(self.n), sample_rate=rate, dt=dt, duration=span, jitter_std=jitter_std,
-            jitter_max=jitter_max, expected_rate=expected, gap_index=(gi + 1).astype(np.int64),
-            gap_missing=missing, gap_seconds=gap_seconds.astype(np.float64), gap_time=gap_time.astype(np.float64),
-            median_dt=median, notes=tuple(notes),
-        )
+        return max(ss, 0.0), max(hi - dt, dt - lo)
 
+    def first_irregular(self, dt, limit):
+        # The candidates are kept one by one: the first irregular one is known exactly.
+        ci = np.concatenate(self.cand_index) if self.cand_index else np.zeros(0, dtype=np.int64)
+        cd = np.concatenate(self.cand_d) if self.cand_d else np.zeros(0)
+        odd = np.flatnonzero((np.abs(cd - dt) > limit) & ~(cd > self._gap_limit))
+        exact = int(ci[odd[0]]) + 1 if odd.size else None
+        # The other intervals: the first run whose shortest or longest one lies that far from dt.
+        for first, count, shortest, longest in self._runs:
+            if exact is not None and exact <= first + 1:
+                break
+            if dt - shortest > limit or longest - dt > limit:
+                if self._reread is None:
+                    return first + 1, first + count if exact is None else min(exact, first + count)
+                d = np.diff(self._reread(first, first + count + 1))
+                j = np.flatnonzero((np.abs(d - dt) > limit) & ~(d > self._gap_limit))
+                found = first + int(j[0]) + 1 if j.size else first + count
+                return (found, found) if exact is None or found < exact else (exact, exact)
+        return (exact, exact) if exact is not None else (1, 1)
 
     def segment_dt(self, start, stop):
         """The sample period of the gap-free segment ``start:stop``, as ``check_timing`` finds it there.
@@ -759,21 +780,21 @@ class TimingAccumulator:
         return float(last - first) / (stop - start - 1)
 
 
-def streaming_timing(blocks, expected_rate=None, *, file=None, tolerance=RATE_TOLERANCE):
+def streaming_timing(blocks, expected_rate=None, *, file=None, line_of=None, tolerance=RATE_TOLERANCE):
     """:class:`TimingAccumulator` over an iterable of stamp blocks: the streaming :func:`gyrolab.timing.check_timing`.
 
     Parameters
     ----------
     blocks : iterable of array_like
         Time stamps in order, in blocks. [s]
-    expected_rate, file, tolerance
+    expected_rate, file, line_of, tolerance
         As :class:`TimingAccumulator`.
 
     Returns
     -------
     gyrolab.timing.TimingReport
     """
-    acc = TimingAccumulator(expected_rate, file=file, tolerance=tolerance)
+    acc = TimingAccumulator(expected_rate, file=file, line_of=line_of, tolerance=tolerance)
     for block in blocks:
         acc.add(block)
     return acc.report()
@@ -822,20 +843,22 @@ def _differences(blocks):
 
 
 def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
-    """The spike rule of :func:`gyrolab.timing.find_outliers` in three passes over a series given in blocks.
+    """The spike check of :func:`gyrolab.timing.find_outliers` in three passes over a series given in blocks.
 
-    Sample i is a spike when ``|x[i] - x[i-1]| > k s`` and ``|x[i+1] - x[i]| > k s``
-    with opposite signs, ``s = 1.4826 * median(|d - median(d)|)``, ``d = diff(x)``
-    (``std(d)`` when that is 0). Pass 1 counts d in a histogram of exact counts
-    (bins of relative width 2^-10, :data:`MEDIAN_BITS`), which bounds median(d)
-    to a bin; values in the median's bin are tracked in pass 2, so a median that
-    many samples share exactly (quantised data) comes out exact. Pass 2 counts
-    ``|d - median|`` the same way: the MAD is bounded by its bin plus the
-    median's bound (``|d - a|`` moves by at most ``|a - b|`` when a becomes b).
-    Pass 3 flags the spikes with the estimated ``s``. Relative error of ``s``:
-    about ``2^-11 (1 + |median(d)| / MAD)``; with it, the spikes are exactly
-    ``find_outliers``' unless a difference lies within ``k * scale_bound`` of the
-    limit (counted in ``ambiguous``).
+    The same rule, :func:`gyrolab.timing.spike_scale` and
+    :func:`gyrolab.timing.flag_spikes` (the first and last samples judged as
+    there), on a robust scale ``s = 1.4826 * median(|d - median(d)|)``,
+    ``d = diff(x)``, bounded here rather than computed exactly. Pass 1 counts d
+    in a histogram of exact counts (bins of relative width 2^-10,
+    :data:`MEDIAN_BITS`), which bounds median(d) to a bin; values in the
+    median's bin are tracked in pass 2, so a median that many samples share
+    exactly (quantised data) comes out exact. Pass 2 counts ``|d - median|``
+    the same way: the MAD is bounded by its bin plus the median's bound
+    (``|d - a|`` moves by at most ``|a - b|`` when a becomes b). Pass 3 flags
+    the spikes with the estimated ``s``. Relative error of ``s``: about
+    ``2^-11 (1 + |median(d)| / MAD)``; with it, the spikes are exactly
+    ``find_outliers``' unless a difference lies within ``k * scale_bound`` of
+    the limit (counted in ``ambiguous``).
 
     Parameters
     ----------
@@ -852,7 +875,7 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
     Notes
     -----
     Memory: two histograms (32 MiB of address space each, only the pages of
-    bins in use resident), a few copies of one block, and the spikes found.
+    bins in use resident), a few copies of two blocks, and the spikes found.
     """
     k = positive(threshold, "outlier threshold", "robust standard deviations")
     # pass 1: median of d, and sums about the first difference for the std fallback
@@ -868,9 +891,8 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
             s1 += float(np.sum(e))
             s2 += float(np.dot(e, e))
     n_d = h.n
-    empty = OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0))
     if n_d < 2:
-        return StreamingOutliers(empty, 0.0, 0)
+        return _no_spikes(k)
     med, med_b = h.median()
     lo, hi = med - med_b, med + med_b
     # pass 2: |d - med| counted; the values in the median's range tracked (exact when they are all one)
@@ -889,15 +911,16 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
             return _outliers_exact_median(blocks, k, vmin, n_d, s1, s2)
         med_b = 0.0
     mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
-    mad_b += med_b
-    scale = _MAD_TO_SIGMA * mad
-    scale_b = _MAD_TO_SIGMA * mad_b
-    if scale == 0.0:
-        scale = math.sqrt(max(s2 / n_d - (s1 / n_d) ** 2, 0.0))
-        scale_b = 0.0
-    if scale == 0.0:
-        return StreamingOutliers(OutlierReport(empty.index, k, 0.0, empty.excess), 0.0, 0)
-    return _flag(blocks, k, scale, scale_b)
+    return _flag(blocks, k, *spike_scale(mad, _std(n_d, s1, s2), mad_b + med_b))
+
+
+def _no_spikes(k):
+    return StreamingOutliers(OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0)), 0.0, 0)
+
+
+def _std(n, s1, s2):
+    """The standard deviation (ddof 0) from sums about a value, when asked."""
+    return lambda: math.sqrt(max(s2 / n - (s1 / n) ** 2, 0.0))
 
 
 def _outliers_exact_median(blocks, k, median, n_d, s1, s2):
@@ -909,36 +932,41 @@ def _outliers_exact_median(blocks, k, median, n_d, s1, s2):
         zeros += int(np.count_nonzero(a == 0.0))
         h2.add(a)
     mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
-    scale, scale_b = _MAD_TO_SIGMA * mad, _MAD_TO_SIGMA * mad_b
-    if scale == 0.0:
-        scale, scale_b = math.sqrt(max(s2 / n_d - (s1 / n_d) ** 2, 0.0)), 0.0
-    if scale == 0.0:
-        return StreamingOutliers(OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0)), 0.0, 0)
-    return _flag(blocks, k, scale, scale_b)
+    return _flag(blocks, k, *spike_scale(mad, _std(n_d, s1, s2), mad_b))
 
 
 def _flag(blocks, k, scale, scale_b):
-    """Pass 3: samples whose differences on both sides exceed k * scale, with opposite signs."""
+    """Pass 3: :func:`gyrolab.timing.flag_spikes` on runs of differences, each overlapping the next by one.
+
+    A run is judged when the next block arrives (then it is not the series' last), or at the end;
+    it starts at sample `s`, and the first run also judges the first sample once it holds two differences.
+    """
+    if scale == 0.0:
+        return _no_spikes(k)
     limit = k * scale
     found, excess = [], []
     ambiguous = 0
-    prev = None  # the last difference of the previous block
-    start = 0  # index in d of this block's first difference
+    run, s, first = None, 0, True
+
+    def judge(last):
+        index, exc = flag_spikes(run, limit, scale, first=first, last=last)
+        found.append(s + index)
+        excess.append(exc)
+
     for d in _differences(blocks()):
         if not d.size:
             continue
-        a = np.abs(d)
-        ambiguous += int(np.count_nonzero(np.abs(a - limit) <= k * scale_b))
-        dd = d if prev is None else np.concatenate([[prev], d])
-        off = start if prev is None else start - 1
-        big = np.abs(dd) > limit
-        cand = np.flatnonzero(big[:-1] & big[1:])
-        left, right = dd[cand], dd[cand + 1]
-        keep = np.sign(left) != np.sign(right)
-        found.append(off + cand[keep] + 1)
-        excess.append(np.minimum(np.abs(left[keep]), np.abs(right[keep])) / scale)
-        prev = float(d[-1])
-        start += d.size
+        ambiguous += int(np.count_nonzero(np.abs(np.abs(d) - limit) <= k * scale_b))
+        if run is None:
+            run = d
+        elif run.size < 2:  # the first sample needs two differences to be judged
+            run = np.concatenate([run, d])
+        else:
+            judge(last=False)
+            s += run.size - 1
+            run, first = np.concatenate([run[-1:], d]), False
+    if run is not None:
+        judge(last=True)
     idx = np.concatenate(found).astype(np.int64) if found else np.zeros(0, dtype=np.int64)
     exc = np.concatenate(excess) if excess else np.zeros(0)
     return StreamingOutliers(OutlierReport(idx, k, scale, exc), scale_b, ambiguous)

@@ -4,20 +4,27 @@ Allan variance assumes uniformly sampled data. A real log may have jittery
 timestamps, dropped samples (gaps), stamps that go backwards or repeat, stamps
 that come in bursts (a USB or BLE logger that stamps a batch of samples on
 arrival), and single-sample spikes (bus glitches). This module measures all of
-that and reports it; it never repairs anything silently.
+that and reports it; it never repairs anything silently. Each rule is written
+once, here, and called by both paths: on an array in memory, and on the
+statistics :mod:`gyrolab.streaming` gathers from the blocks of a log larger
+than memory.
 
-- :func:`check_timing`: the sample rate as (intervals) / (time) over the
-  gap-free segments, compared with ``1 / median(dt)`` and with the whole log's
-  ``(n - 1) / span``; the jitter relative to the interval; gaps (intervals
-  longer than 1.5 median intervals). Stamps that go backwards or repeat, and
-  irregular stamps (bursts, or a spread of the intervals beyond
-  :data:`JITTER_LIMIT`) are refused with an :class:`InputError` that gives the
-  numbers, names the sample (and the file line, when known) and says what to
-  do; an honest but jittery log is accepted with a note.
+- :func:`judge_timing`: the verdict on the statistics of the stamps (the
+  rate as (intervals) / (time) over the gap-free segments, compared with
+  ``1 / median(dt)`` and with the whole log's ``(n - 1) / span``; the jitter
+  relative to the interval; gaps, intervals longer than 1.5 median
+  intervals). Stamps that go backwards or repeat, and irregular stamps
+  (bursts, or a spread of the intervals beyond :data:`JITTER_LIMIT`) are
+  refused with an :class:`InputError` that gives the numbers, names the
+  sample (and the file line, when known) and says what to do; an honest but
+  jittery log is accepted with a note. :func:`check_timing` is that verdict on
+  an array of stamps.
 - :func:`find_outliers`: single-sample spikes, found robustly from the first
   difference (median absolute deviation, threshold ``k`` robust sigmas, default
-  8), and :func:`replace_outliers`, which replaces exactly those samples by the
-  median of their nearest good neighbours and says how many it replaced.
+  8): the scale by :func:`spike_scale`, the spikes by :func:`flag_spikes`
+  (which judges the first and last samples too); and :func:`replace_outliers`,
+  which replaces exactly those samples by the median of their nearest good
+  neighbours (:func:`spike_replacements`).
 
 Gap policies (see :data:`GAP_POLICIES`): ``"refuse"`` (the default of the
 command line: the user decides), ``"split"`` (cut the log at every gap and
@@ -28,6 +35,7 @@ offered: it would invent data whose noise is not the sensor's.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,7 +58,11 @@ __all__ = [
     "OutlierReport",
     "check_timing",
     "find_outliers",
+    "flag_spikes",
+    "judge_timing",
     "replace_outliers",
+    "spike_replacements",
+    "spike_scale",
     "uniform_timing",
 ]
 
@@ -244,9 +256,10 @@ def _where(line_of, index):
     return {} if line_of is None else {"line": line_of(index)}
 
 
-def _intervals(median, n_intervals, span):
-    """The interval numbers every time-stamp message quotes, as plain floats."""
-    text = f"median interval {median:.6g} s, mean interval from the span {span / n_intervals:.6g} s"
+def _intervals(median, n_intervals, span, bound=0.0):
+    """The interval numbers every time-stamp message quotes, as plain floats (with the median's bound, if any)."""
+    within = f" (within {bound:.3g} s)" if bound else ""
+    text = f"median interval {median:.6g} s{within}, mean interval from the span {span / n_intervals:.6g} s"
     if median > 0 and span > 0:
         text += f" (ratio {span / n_intervals / median:.4g})"
     return text
@@ -258,7 +271,7 @@ def _percent(share):
 
 
 def _drop_stamps_hint(n_intervals, span, why):
-    """What to do when the stamps are wrong but the sensor sampled uniformly."""
+    """What to do when the stamps are wrong but the sensor samples uniformly."""
     rate = f" (the span gives {n_intervals / span:.6g} Hz)" if span > 0 else ""
     return f"if {why} and the sensor samples uniformly, {_DROP_STAMPS}{rate}"
 
@@ -266,12 +279,17 @@ def _drop_stamps_hint(n_intervals, span, why):
 def check_timing(time, expected_rate=None, *, file=None, line_of=None, tolerance=RATE_TOLERANCE):
     """Measure the sampling of a log from its timestamps, refusing stamps that are not honest.
 
-    With ``d`` the intervals between stamps, gaps are intervals longer than
-    ``GAP_FACTOR * median(d)`` (dropped samples; what to do with them is the
-    caller's gap policy). The sample interval `dt` is the time the gap-free
-    segments cover divided by their number of intervals (the pooled
-    ``(n - 1) / span`` of those segments), and the jitter is the RMS of the
-    gap-free intervals about `dt`. The stamps are refused as irregular when
+    The statistics of the stamps (median interval, gaps, the time the
+    gap-free segments cover, the jitter) are computed exactly, with one
+    scratch array of intervals, and judged by :func:`judge_timing`, the
+    verdict :class:`gyrolab.streaming.TimingAccumulator` calls on the same
+    statistics gathered block by block. With ``d`` the intervals between
+    stamps, gaps are intervals longer than ``GAP_FACTOR * median(d)``
+    (dropped samples; what to do with them is the caller's gap policy). The
+    sample interval `dt` is the time the gap-free segments cover divided by
+    their number of intervals (the pooled ``(n - 1) / span`` of those
+    segments), and the jitter is the RMS of the gap-free intervals about
+    `dt`. The stamps are refused as irregular when
 
     - the jitter exceeds ``JITTER_LIMIT * dt`` (e.g. intervals alternating
       between two values), or
@@ -307,50 +325,93 @@ def check_timing(time, expected_rate=None, *, file=None, line_of=None, tolerance
     Raises
     ------
     InputError
+        As :func:`judge_timing`; and `time` not one series.
+    """
+    t = np.asarray(time, dtype=np.float64)
+    if t.ndim != 1:
+        raise InputError(f"the time stamps have shape {t.shape}; one stamp per sample is needed", file=file)
+    return judge_timing(_ArrayStamps(t), expected_rate, file=file, line_of=line_of, tolerance=tolerance)
+
+
+def judge_timing(stamps, expected_rate=None, *, file=None, line_of=None, tolerance=RATE_TOLERANCE):
+    """The verdict on a log's time stamps, from the statistics a pass over them gathered.
+
+    The one home of the time-stamp rules (which intervals are gaps, the sample
+    interval, the jitter, bursts, the stated-rate check) and of every message
+    they give: :func:`check_timing` calls it on statistics computed exactly
+    from an array, :class:`gyrolab.streaming.TimingAccumulator` on statistics
+    gathered block by block. `stamps` answers these questions, in this order,
+    each asked only when the verdict needs it:
+
+    - ``n``: the number of stamps; ``first``, ``last``: the first and last
+      stamp [s];
+    - ``non_finite()``: None, or ``(i, value)`` of the first stamp that is not
+      finite;
+    - ``median()``: ``(median, bound)``, the median interval (every interval
+      counted) and how far the exact one may lie from it [s];
+    - ``not_increasing()``: None, or ``(i, stamp, before, backwards, repeats)``
+      for the first stamp not later than the one before: its index, it and the
+      stamp before [s], and how many intervals are negative and zero;
+    - ``gaps(limit)``: ``(before, seconds, time, covered)`` for the intervals
+      longer than `limit` [s]: the index of the sample before each, its length
+      [s], the stamp before it [s], and the time the gap-free segments cover [s];
+    - ``jitter(dt, before)``: ``(sum_squares, largest)``, the sum of the squared
+      deviations from `dt` of the intervals that are not gaps [s^2] and the
+      largest absolute one [s];
+    - ``first_irregular(dt, limit)``: ``(lo, hi)``: the first interval that is
+      no gap and lies farther than `limit` from `dt` ends at one of the samples
+      ``lo..hi`` (``lo == hi`` when it is known exactly).
+
+    Parameters
+    ----------
+    stamps : object
+        The statistics, as above.
+    expected_rate, file, line_of, tolerance
+        As :func:`check_timing`.
+
+    Returns
+    -------
+    TimingReport
+
+    Raises
+    ------
+    InputError
         Fewer than 2 stamps, a non-finite stamp, a stamp not later than the one
         before, irregular stamps (each naming the first such sample and line and
         quoting the median interval, the span's mean interval and their ratio),
         or a stated rate that disagrees with the timestamps.
     """
-    t = np.asarray(time, dtype=np.float64)
-    if t.ndim != 1 or t.size < 2:
+    n = stamps.n
+    if n < 2:
         raise InputError(
-            f"the time column has {t.size} stamps, at least 2 are needed to infer a sample rate",
+            f"the time column has {n} stamps, at least 2 are needed to infer a sample rate",
             "record a longer log",
             file=file,
         )
-    finite = np.isfinite(t)
-    if not finite.all():
-        i = int(np.flatnonzero(~finite)[0])
+    bad = stamps.non_finite()
+    if bad is not None:
+        i, value = bad
         raise InputError(
-            f"timestamp of sample {i} is {float(t[i])}",
+            f"timestamp of sample {i} is {value}",
             "every sample needs a finite time stamp; repair the log or drop the time column "
             "and give the sample rate",
             file=file,
             **_where(line_of, i),
         )
-    n_int = t.size - 1
-    span = float(t[-1] - t[0])
-    d = np.diff(t)
-    _refuse_not_increasing(t, d, span, file, line_of)
-    median = _median_inplace(d)  # reorders d; recomputed in place below (one scratch array, not two)
-    np.subtract(t[1:], t[:-1], out=d)
-    gi = np.flatnonzero(d > GAP_FACTOR * median)
-    # Gap-free segments: samples starts[k] .. ends[k]; their pooled (intervals) / (time) is the rate.
-    starts = np.concatenate([[0], gi + 1])
-    ends = np.concatenate([gi, [n_int]])
-    covered = float(np.sum(t[ends] - t[starts]))
+    n_int = n - 1
+    span = stamps.last - stamps.first
+    median, bound = stamps.median()
+    disorder = stamps.not_increasing()
+    if disorder is not None:
+        _refuse_not_increasing(*disorder, n_int, span, _intervals(median, n_int, span, bound), file, line_of)
+    gi, gap_seconds, gap_time, covered = stamps.gaps(GAP_FACTOR * median)
     n_regular = n_int - gi.size  # >= n_int / 2: the intervals up to the median are never gaps
     dt = covered / n_regular
-    gap_seconds = d[gi].astype(np.float64)
     missing = np.maximum(np.rint(gap_seconds / dt).astype(np.int64) - 1, 1)
-    # Jitter over the regular intervals, in place (no temporaries the size of the log).
-    d -= dt
-    d[gi] = 0.0
-    jitter_std = float(np.sqrt(np.dot(d, d) / n_regular))
-    jitter_max = float(max(d.max(), -d.min()))
+    sum_squares, jitter_max = stamps.jitter(dt, gi)
+    jitter_std = math.sqrt(sum_squares / n_regular)
     numbers = (
-        f"{_intervals(median, n_int, span)}; gap-free segments: interval {dt:.6g} s, jitter "
+        f"{_intervals(median, n_int, span, bound)}; gap-free segments: interval {dt:.6g} s, jitter "
         f"{_percent(jitter_std / dt)} (RMS), {gi.size} gap(s) in {n_int} intervals holding "
         f"{_percent(1.0 - covered / span)} of the span"
     )
@@ -359,16 +420,18 @@ def check_timing(time, expected_rate=None, *, file=None, line_of=None, tolerance
     )
     if bursts or jitter_std > JITTER_LIMIT * dt:
         if bursts:
-            what, i = "the time stamps come in bursts: short intervals separated by long gaps", int(gi[0]) + 1
+            what, lo = "the time stamps come in bursts: short intervals separated by long gaps", int(gi[0]) + 1
+            hi = lo
         else:
-            i = int(np.argmax(np.abs(d) > JITTER_LIMIT * dt)) + 1
+            lo, hi = stamps.first_irregular(dt, JITTER_LIMIT * dt)
             what = f"the sample intervals scatter by more than {JITTER_LIMIT:.0%} of the interval"
+        at = f"sample {lo}" if lo == hi else f"one of samples {lo}..{hi}"
         raise InputError(
-            f"{what} ({numbers}; the first irregular interval ends at sample {i})",
+            f"{what} ({numbers}; the first irregular interval ends at {at})",
             _drop_stamps_hint(n_int, span, "the logger stamps samples in batches or late (USB, BLE)")
             + "; if the samples really are this irregular, the log cannot be analysed as uniformly sampled",
             file=file,
-            **_where(line_of, i),
+            **_where(line_of, lo),
         )
     notes = []
     if jitter_std > JITTER_NOTE * dt:
@@ -376,7 +439,7 @@ def check_timing(time, expected_rate=None, *, file=None, line_of=None, tolerance
             f"time stamps jitter by {_percent(jitter_std / dt)} of the sample interval (RMS, largest "
             f"{_percent(jitter_max / dt)}); analysed as uniform samples at {1.0 / dt:.6g} Hz"
         )
-    if abs(median - dt) > JITTER_NOTE * dt:
+    if abs(median - dt) > JITTER_NOTE * dt + bound:  # beyond what the median's bound may explain
         notes.append(
             f"the median interval ({median:.6g} s) is {_percent(median / dt - 1)} from the mean interval of the "
             f"gap-free segments ({dt:.6g} s), e.g. coarsely quantised stamps; the rate is taken from the mean"
@@ -392,7 +455,7 @@ def check_timing(time, expected_rate=None, *, file=None, line_of=None, tolerance
                 file=file,
             )
     return TimingReport(
-        n_samples=int(t.size),
+        n_samples=int(n),
         sample_rate=rate,
         dt=dt,
         duration=span,
@@ -402,24 +465,15 @@ def check_timing(time, expected_rate=None, *, file=None, line_of=None, tolerance
         gap_index=(gi + 1).astype(np.int64),
         gap_missing=missing,
         gap_seconds=gap_seconds,
-        gap_time=t[gi].astype(np.float64),
+        gap_time=gap_time,
         median_dt=median,
         notes=tuple(notes),
     )
 
 
-def _refuse_not_increasing(t, d, span, file, line_of):
+def _refuse_not_increasing(i, stamp, before, back, same, n_int, span, intervals, file, line_of):
     """Raise InputError at the first stamp not later than the one before, with how many there are."""
-    bad = d <= 0
-    if not bad.any():
-        return
-    i = int(np.argmax(bad)) + 1
-    del bad
-    back = int(np.count_nonzero(d < 0))
-    same = int(np.count_nonzero(d == 0))
-    n_int = d.size
-    kind = "repeats the one before" if d[i - 1] == 0 else "is earlier than the one before"
-    median = float(np.median(d))  # a copy of the intervals: affordable on the way to a refusal
+    kind = "repeats the one before" if stamp == before else "is earlier than the one before"
     counts = []
     if same:
         counts.append(f"{same} of the {n_int} stamps after the first ({_percent(same / n_int)}) repeat the one before")
@@ -434,12 +488,63 @@ def _refuse_not_increasing(t, d, span, file, line_of):
         duplicates = "if rows were duplicated, remove them (gyrolab does not drop samples)"
         todo = f"{batches}; {duplicates}" if same > _BATCHED_SHARE * n_int else f"{duplicates}; {batches}"
     raise InputError(
-        f"timestamp of sample {i} ({float(t[i]):.15g} s) {kind} ({float(t[i - 1]):.15g} s); time must increase "
-        f"({', '.join(counts)}; {_intervals(median, n_int, span)})",
+        f"timestamp of sample {i} ({stamp:.15g} s) {kind} ({before:.15g} s); time must increase "
+        f"({', '.join(counts)}; {intervals})",
         todo,
         file=file,
         **_where(line_of, i),
     )
+
+
+class _ArrayStamps:
+    """What :func:`judge_timing` asks, computed exactly from stamps in memory (one scratch array of intervals)."""
+
+    def __init__(self, t):
+        self.t = t
+        self.n = int(t.size)
+        self.first, self.last = (float(t[0]), float(t[-1])) if t.size else (0.0, 0.0)
+        self.d = None
+
+    def non_finite(self):
+        finite = np.isfinite(self.t)
+        if finite.all():
+            return None
+        i = int(np.flatnonzero(~finite)[0])
+        return i, float(self.t[i])
+
+    def median(self):
+        t = self.t
+        self.d = d = np.diff(t)
+        median = _median_inplace(d)  # reorders d; recomputed in place (one scratch array, not two)
+        np.subtract(t[1:], t[:-1], out=d)
+        return median, 0.0
+
+    def not_increasing(self):
+        t, d = self.t, self.d
+        bad = d <= 0
+        if not bad.any():
+            return None
+        i = int(np.argmax(bad)) + 1
+        del bad
+        return i, float(t[i]), float(t[i - 1]), int(np.count_nonzero(d < 0)), int(np.count_nonzero(d == 0))
+
+    def gaps(self, limit):
+        t, d = self.t, self.d
+        gi = np.flatnonzero(d > limit)
+        # Gap-free segments: samples starts[k] .. ends[k]; their pooled (intervals) / (time) is the rate.
+        starts = np.concatenate([[0], gi + 1])
+        ends = np.concatenate([gi, [d.size]])
+        return gi, d[gi].astype(np.float64), t[gi].astype(np.float64), float(np.sum(t[ends] - t[starts]))
+
+    def jitter(self, dt, before):
+        d = self.d  # in place: no temporaries the size of the log
+        d -= dt
+        d[before] = 0.0
+        return float(np.dot(d, d)), float(max(d.max(), -d.min()))
+
+    def first_irregular(self, dt, limit):
+        i = int(np.argmax(np.abs(self.d) > limit)) + 1  # d holds the deviations from dt, gaps 0 (jitter)
+        return i, i
 
 
 def uniform_timing(n_samples, sample_rate):
@@ -500,17 +605,25 @@ class OutlierReport:
 def find_outliers(x, threshold=OUTLIER_THRESHOLD):
     """Find single-sample spikes in a series.
 
+    The robust scale of the first difference ``d = diff(x)``,
+    ``s = 1.4826 * median(|d - median(d)|)``, computed exactly, is judged by
+    the rule :func:`gyrolab.streaming.streaming_outliers` applies to the same
+    scale bounded from blocks: :func:`spike_scale` (the scale) and
+    :func:`flag_spikes` (which samples are spikes).
+
     Sample ``i`` is a spike when it differs from both neighbours, in the same
     direction, by more than `threshold` robust standard deviations of the first
     difference: ``|x[i] - x[i-1]| > k s``, ``|x[i+1] - x[i]| > k s`` and the two
-    differences have opposite signs, with ``s = 1.4826 * median(|d - median(d)|)``
-    for ``d = diff(x)``. Differencing makes the test insensitive to slow drift
-    (bias instability, random walk), the median makes ``s`` insensitive to the
-    spikes themselves, and requiring both sides rejects steps (a genuine change
-    of rate shows one large difference, a glitch two). With white Gaussian noise
-    and k = 8 a false alarm has a probability below 1e-14 per sample. When the
-    MAD is 0 (coarsely quantised, mostly constant data) ``s`` falls back to the
-    standard deviation of ``d``. First and last samples are never flagged.
+    differences have opposite signs. Differencing makes the test insensitive to
+    slow drift (bias instability, random walk), the median makes ``s``
+    insensitive to the spikes themselves, and requiring both sides rejects steps
+    (a genuine change of rate shows one large difference, a glitch two). With
+    white Gaussian noise and k = 8 a false alarm has a probability below 1e-14
+    per sample. When the MAD is 0 (coarsely quantised, mostly constant data)
+    ``s`` falls back to the standard deviation of ``d``. The first sample, which
+    has one neighbour, is a spike when it differs from each of the next two
+    samples, in the same direction, by more than ``k s``; the last likewise
+    from the two before it.
 
     Parameters
     ----------
@@ -535,21 +648,98 @@ def find_outliers(x, threshold=OUTLIER_THRESHOLD):
     med = _median_inplace(work)
     np.subtract(d, med, out=work)
     np.abs(work, out=work)
-    scale = _MAD_TO_SIGMA * _median_inplace(work)
-    if scale == 0.0:
-        scale = float(np.std(d))
-    if scale == 0.0:
-        return OutlierReport(empty.index, k, 0.0, empty.excess)
-    limit = k * scale
-    np.abs(d, out=work)
-    big = work > limit
+    scale, _ = spike_scale(_median_inplace(work), lambda: float(np.std(d)))
     del work
+    if scale == 0.0:
+        return empty
+    index, excess = flag_spikes(d, k * scale, scale)
+    return OutlierReport(index, k, scale, excess)
+
+
+def spike_scale(mad, std, mad_bound=0.0):
+    """The scale the spike threshold is in: the one rule of :func:`find_outliers` and the streaming check.
+
+    ``1.4826 * mad``, the Gaussian standard deviation a median absolute
+    deviation of the first difference stands for; when the MAD is 0 (coarsely
+    quantised, mostly constant data), the first difference's standard
+    deviation ``std()``. A scale of 0 (a constant series) means no spikes.
+
+    Parameters
+    ----------
+    mad : float
+        Median absolute deviation of the first difference. [unit of x]
+    std : callable
+        ``std()``, the first difference's standard deviation (ddof 0), asked only when the MAD is 0. [unit of x]
+    mad_bound : float
+        How far the exact MAD may lie from `mad` (0 when it is exact). [unit of x]
+
+    Returns
+    -------
+    (float, float)
+        The scale and how far the exact one may lie from it (0 when `std` is used). [unit of x]
+    """
+    scale = _MAD_TO_SIGMA * mad
+    if scale != 0.0:
+        return scale, _MAD_TO_SIGMA * mad_bound
+    return std(), 0.0
+
+
+def flag_spikes(d, limit, scale, *, first=True, last=True):
+    """The spikes among the samples a run of first differences surrounds: the one spike rule of both paths.
+
+    With ``d[j] = x[s + j + 1] - x[s + j]`` for a run of ``m`` differences
+    starting at sample ``s``, the samples ``s + 1 .. s + m - 1`` are judged
+    (each has both its differences in the run): a spike differs from both
+    neighbours by more than `limit` with opposite signs. When `first`, ``d[0]``
+    is the series' first difference and sample ``s`` (the first sample) is
+    judged too: it is a spike when it differs from each of the next two
+    samples by more than `limit`, in the same direction (``d[0]`` and
+    ``d[0] + d[1]`` beyond `limit` with one sign); when `last`, the last
+    sample likewise, from ``d[-1]`` and ``d[-2] + d[-1]``. As inside, a
+    sample flagged next to another keeps a good neighbour unless three in a
+    row are flagged.
+
+    Parameters
+    ----------
+    d : ndarray, shape (m,)
+        The run of first differences. [unit of x]
+    limit : float
+        ``k * scale``. [unit of x]
+    scale : float
+        The robust scale (:func:`spike_scale`), for the excess. [unit of x]
+    first, last : bool
+        Whether the run starts at the series' first difference, ends at its last.
+
+    Returns
+    -------
+    index : ndarray of int
+        The spikes, counted from sample ``s``, ascending.
+    excess : ndarray of float
+        How far each stands out: the smaller of its two differences (at an edge, to the next two samples), in
+        units of `scale`. [1]
+    """
+    big = (d > limit) | (d < -limit)  # |d| > limit, without a float temporary the size of d
     cand = np.flatnonzero(big[:-1] & big[1:])
     left, right = d[cand], d[cand + 1]
     keep = np.sign(left) != np.sign(right)
-    idx = cand[keep]
+    index = (cand[keep] + 1).astype(np.int64)
     excess = np.minimum(np.abs(left[keep]), np.abs(right[keep])) / scale
-    return OutlierReport((idx + 1).astype(np.int64), k, scale, excess)
+    if d.size < 2:
+        return index, excess
+    if first and (edge := _edge_excess(float(d[0]), float(d[0] + d[1]), limit)):
+        index = np.concatenate([[0], index]).astype(np.int64)
+        excess = np.concatenate([[edge / scale], excess])
+    if last and (edge := _edge_excess(float(d[-1]), float(d[-2] + d[-1]), limit)):
+        index = np.concatenate([index, [d.size]]).astype(np.int64)
+        excess = np.concatenate([excess, [edge / scale]])
+    return index, excess
+
+
+def _edge_excess(near, far, limit):
+    """The smaller of an edge sample's differences to its next two samples, if both exceed `limit` with one sign."""
+    if abs(near) > limit and abs(far) > limit and (near > 0) == (far > 0):
+        return min(abs(near), abs(far))
+    return 0.0
 
 
 def _median_inplace(a):
@@ -568,8 +758,9 @@ def replace_outliers(x, index, *, out=None):
 
     Each sample in `index` takes the median of the up-to-four samples at
     ``i-2, i-1, i+1, i+2`` that are not themselves in `index` (fewer at the
-    ends). This is the ``--outliers exclude`` policy: one sample per spike is
-    changed, the sampling stays uniform, and the caller reports how many.
+    ends): :func:`spike_replacements` on the array. This is the
+    ``--outliers exclude`` policy: one sample per spike is changed, the
+    sampling stays uniform, and the caller reports how many.
 
     Parameters
     ----------
@@ -588,18 +779,57 @@ def replace_outliers(x, index, *, out=None):
     x = np.asarray(x, dtype=np.float64)
     index = np.asarray(index, dtype=np.int64)
     y = x.copy() if out is None else out
-    if index.size == 0:
-        return y
-    if index.min() < 0 or index.max() >= x.size:
-        raise GyrolabError(f"outlier indices must lie in [0, {x.size}), got {index.min()}..{index.max()}")
-    flagged = np.zeros(x.size, dtype=bool)
-    flagged[index] = True
-    for i in index:
-        nb = [j for j in (i - 2, i - 1, i + 1, i + 2) if 0 <= j < x.size and not flagged[j]]
-        if not nb:
+    if index.size:
+        y[index] = spike_replacements(index, x.size, lambda lo, hi: x[lo:hi])
+    return y
+
+
+def spike_replacements(index, n, read):
+    """The values the ``--outliers exclude`` policy gives the spikes `index` of a series: the one replacement rule.
+
+    Each spike ``i`` takes the median of the up-to-four samples at ``i-2, i-1,
+    i+1, i+2`` that lie in the series and are not spikes themselves; the
+    samples are read through `read`, so that a series in memory and one on
+    disk are replaced alike.
+
+    Parameters
+    ----------
+    index : array_like of int
+        The spikes. [samples]
+    n : int
+        Length of the series. [samples]
+    read : callable
+        ``read(lo, hi)`` returns the samples ``lo:hi`` of the series (at most 5). [any unit]
+
+    Returns
+    -------
+    ndarray of float, shape (len(index),)
+        The replacement of each spike. [unit of the series]
+
+    Raises
+    ------
+    InputError
+        A spike whose four neighbours are all spikes (or outside the series): not an isolated glitch.
+    """
+    index = np.asarray(index, dtype=np.int64)
+    values = np.empty(index.size)
+    if not index.size:
+        return values
+    if index.min() < 0 or index.max() >= n:
+        raise GyrolabError(f"outlier indices must lie in [0, {n}), got {index.min()}..{index.max()}")
+    flagged = np.unique(index)
+    near = index[:, None] + np.array([-2, -1, 1, 2])
+    pos = np.minimum(np.searchsorted(flagged, near), flagged.size - 1)
+    good = (near >= 0) & (near < n) & (flagged[pos] != near)
+    for k, i in enumerate(index.tolist()):
+        nb = near[k][good[k]]
+        if not nb.size:
             raise InputError(
-                f"sample {int(i)} and all its neighbours are spikes; there is nothing to replace them with",
+                f"sample {i} and all its neighbours within two samples are spikes; there is nothing to replace "
+                "it with",
                 "inspect the log: this is not an isolated glitch; use --outliers keep",
             )
-        y[i] = float(np.median(x[nb]))
-    return y
+        lo = max(0, i - 2)
+        y = read(lo, min(n, i + 3))
+        values[k] = float(np.median(y[nb - lo]))
+    return values

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -321,3 +322,83 @@ def test_a_ros1_bag_is_read_chunk_by_chunk_in_rosbags_order(tmp_path):
         assert [(c.id, t, bytes(d)) for c, t, d in chunked.messages()] == everything
     finally:
         reader.close()
+
+
+# ---------------------------------------------------------------------------
+# issue 23: spikes at the edges and in runs, and refused stamps, judged alike by both paths
+
+#: The edits of gyrolab/characterize (records.py: spike_replacements; pipeline.py: _guarded around the
+#: replacement, TimingAccumulator given line_of and its spool) that these tests need; drop the mark with them.
+NEEDS_CHARACTERIZE_EDIT = pytest.mark.xfail(strict=True, reason="issue 23: needs the edit of "
+                                            "gyrolab/characterize/records.py and pipeline.py")
+
+
+def _spiky_log(tmp_path, spikes, n=30_000):
+    """A CSV of _signals (spikes of its own at 20990 and 27113) with spikes added on gyro x at the given samples
+    (of the log as read)."""
+    t, g, a = _signals(n)
+    g[spikes, 0] += 6.0 * (-1.0) ** np.arange(len(spikes))  # alternating: a run of them is a run of spikes
+    path = tmp_path / "spiky.csv"
+    pd.DataFrame({"t [s]": t, "gx [deg/s]": g[:, 0], "gy [deg/s]": g[:, 1], "ax [m/s^2]": a[:, 0]}).to_csv(
+        path, index=False, float_format="%.17g")
+    return path
+
+
+def _both(path):
+    mem = characterize(read_imu_log(path), **OPTIONS)
+    ooc = characterize_path(path, out_of_core=True, chunk_samples=4_099, **OPTIONS)
+    return mem, ooc
+
+
+def test_spikes_at_the_edges_of_the_segment_alike(tmp_path):
+    # the analysed segment runs from sample 10000 (after the gap) to the last: spikes on both of its edges
+    n = 30_000
+    mem, ooc = _both(_spiky_log(tmp_path, [10_000, n - 1], n))
+    assert ooc.gaps.segment == (10_000, n)
+    assert mem.outliers[("gyro", "x")].index.tolist() == [10_000, 20_990, 27_113, n - 1]  # and _signals' own
+    _assert_same(mem, ooc)
+
+
+@NEEDS_CHARACTERIZE_EDIT
+def test_a_run_of_spikes_is_replaced_alike(tmp_path):
+    # three alternating spikes near the segment's start: replaced in memory; out of core each was replaced from
+    # a window of five samples, refused for a spike at the window's edge ("sample 4 and all its neighbours")
+    mem, ooc = _both(_spiky_log(tmp_path, [10_002, 10_003, 10_004]))
+    assert mem.outliers[("gyro", "x")].index.tolist()[:3] == [10_002, 10_003, 10_004]
+    _assert_same(mem, ooc)
+
+
+@NEEDS_CHARACTERIZE_EDIT
+def test_spikes_that_cannot_be_replaced_are_refused_alike_naming_the_file_and_axis(tmp_path):
+    path = _spiky_log(tmp_path, list(range(12_000, 12_005)))  # five in a row: the middle one has no good neighbour
+    messages = []
+    for ooc in (False, True):
+        with pytest.raises(InputError) as err:
+            characterize_path(path, out_of_core=ooc, chunk_samples=4_099, **OPTIONS)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    assert messages[0].startswith(f"{path}: gyro x: sample 2002 and all its neighbours within two samples are spikes")
+
+
+@NEEDS_CHARACTERIZE_EDIT
+def test_scattered_stamps_are_refused_alike_naming_the_line(tmp_path):
+    # from sample 2345 on, intervals of 0.6, 1.0 or 1.3 times 10 ms: 28 % RMS, no gaps
+    n = 20_000
+    rng = np.random.default_rng(SEED)
+    spread = np.where(np.arange(n - 1) < 2_344, 1.0, rng.choice([0.6, 1.0, 1.3], n - 1, p=[0.35, 0.3, 0.35]))
+    d = DT * spread * (1.0 + 0.01 * rng.uniform(-1, 1, n - 1))
+    d[2_344] = 0.5 * DT
+    path = tmp_path / "scattered.csv"
+    pd.DataFrame({"t [s]": np.concatenate([[0.0], np.cumsum(d)]), "gx [deg/s]": rng.standard_normal(n)}).to_csv(
+        path, index=False, float_format="%.17g")
+    messages = []
+    for ooc in (False, True):
+        with pytest.raises(InputError) as err:
+            characterize_path(path, out_of_core=ooc, chunk_samples=4_099, **OPTIONS)
+        # the numbers that follow from the median interval, which the streaming check bounds
+        text = re.sub(r"median interval [0-9.e+-]+ s( \(within [0-9.e+-]+ s\))?", "median interval M s",
+                      str(err.value))
+        messages.append(re.sub(r"\(ratio [0-9.e+-]+\)", "(ratio R)", text))
+    assert messages[0] == messages[1]
+    assert messages[0].startswith(f"{path}, line 2347: the sample intervals scatter by more than 25%")
+    assert "the first irregular interval ends at sample 2345)" in messages[0]

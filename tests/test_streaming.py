@@ -12,6 +12,7 @@ kept cluster edges) are exercised as well as those inside one.
 from __future__ import annotations
 
 import os
+import re
 import warnings
 
 import numpy as np
@@ -197,23 +198,76 @@ def test_streaming_timing_equals_check_timing_but_for_a_bounded_median():
     assert "0 interval(s) that close to the gap threshold" in got.notes[-1]
 
 
-def test_streaming_timing_refuses_what_check_timing_refuses():
-    bursty = np.concatenate([k * 0.1 + np.arange(10) * 1e-3 for k in range(2000)])  # 10 stamps per 100 ms
-    with pytest.raises(InputError, match="bursts"):
-        check_timing(bursty)
-    with pytest.raises(InputError, match="bursts"):
-        streaming_timing(_blocks(bursty, 333))
-    t = _stamps(n=10_000, n_gaps=0)
-    t[5_001] = t[5_000]
-    with pytest.raises(InputError, match="sample 5001 .*repeats"):
-        check_timing(t)
-    with pytest.raises(InputError, match="sample 5001 is not later than the one before.*0 of the 9999 stamps "
-                                          "after the first go backwards, 1 repeat"):
-        streaming_timing(_blocks(t, 777))
-    acc = TimingAccumulator(expected_rate=50.0)
-    acc.add(_stamps(n=1000, n_gaps=0))
-    with pytest.raises(InputError, match=r"sample rate of 99\.99\d* Hz but 50 Hz was stated"):
+def _lines(i):
+    return i + 2  # a CSV's header is line 1
+
+
+def _refusals(t, size, **kw):
+    """What check_timing and the streaming check (re-reading its stamps where it needs to) say of `t`."""
+    with pytest.raises(InputError) as mem:
+        check_timing(t, file="log.csv", line_of=_lines, **kw)
+    with pytest.raises(InputError) as streamed:
+        acc = TimingAccumulator(file="log.csv", line_of=_lines, stamps=lambda a, b: t[a:b], **kw)
+        for b in _blocks(t, size):
+            acc.add(b)
         acc.report()
+    return str(mem.value), str(streamed.value)
+
+
+def _but_the_median(text):
+    """A time-stamp message without the numbers that follow from the median interval."""
+    text = re.sub(r"median interval [0-9.e+-]+ s( \(within [0-9.e+-]+ s\))?", "median interval M s", text)
+    return re.sub(r"\(ratio [0-9.e+-]+\)", "(ratio R)", text)
+
+
+def _scattered(n=20_000, seed=SEED):
+    # regular until sample 2345, then intervals of 0.6, 1.0 or 1.3 times 10 ms (35, 30, 35 %), each within 1 %:
+    # median 10 ms, no gaps (1.3 < 1.5 medians), 28 % RMS; the first of them 0.5, irregular
+    rng = np.random.default_rng(seed)
+    spread = np.where(np.arange(n - 1) < 2_344, 1.0, rng.choice([0.6, 1.0, 1.3], n - 1, p=[0.35, 0.3, 0.35]))
+    d = DT * spread * (1.0 + 0.01 * rng.uniform(-1, 1, n - 1))
+    d[2_344] = 0.5 * DT
+    return np.concatenate([[0.0], np.cumsum(d)])
+
+
+def _refused_stamps():
+    repeated = _stamps(n=10_000, n_gaps=0)
+    repeated[5_001] = repeated[5_000]
+    backwards = _stamps(n=10_000, n_gaps=0)
+    backwards[7_000] = backwards[6_998]
+    missing = _stamps(n=10_000, n_gaps=0)
+    missing[4_321] = np.nan
+    return {
+        "bursts": (np.concatenate([k * 0.1 + np.arange(10) * 1e-3 for k in range(2000)]), "line 12: the time stamps "
+                   "come in bursts", {}),  # 10 stamps per 100 ms: the first gap ends at sample 10
+        "repeated": (repeated, "line 5003: timestamp of sample 5001 (1700000050.00334 s) repeats the one before", {}),
+        "backwards": (backwards, "line 7002: timestamp of sample 7000 (", {}),
+        "non-finite": (missing, "line 4323: timestamp of sample 4321 is nan", {}),
+        "scattered": (_scattered(), "line 2347: the sample intervals scatter by more than 25%", {}),
+        "stated rate": (_stamps(n=1000, n_gaps=0), "sample rate of 99.9", {"expected_rate": 50.0}),
+    }
+
+
+@pytest.mark.parametrize("case", ["bursts", "repeated", "backwards", "non-finite", "scattered", "stated rate"])
+def test_streaming_timing_refuses_what_check_timing_refuses_in_the_same_words(case):
+    # one verdict (gyrolab.timing.judge_timing) for both: the same message, file, line and numbers, but for the
+    # median interval, which the streaming check bounds rather than computes (and says within what)
+    t, expected, options = _refused_stamps()[case]
+    mem, streamed = _refusals(t, 777, **options)
+    assert expected in mem
+    assert _but_the_median(streamed) == _but_the_median(mem)
+    if "median interval" in mem:
+        assert re.search(r"median interval [0-9.e+-]+ s \(within [0-9.e+-]+ s\)", streamed)
+
+
+def test_a_scattered_log_is_located_exactly_when_the_stamps_can_be_read_again():
+    t = _scattered()
+    mem, _ = _refusals(t, 999)
+    assert "the first irregular interval ends at sample 2345)" in mem
+    with pytest.raises(InputError) as err:  # one pass only: the run of intervals it lies in
+        streaming_timing(_blocks(t, 999), file="log.csv", line_of=_lines)
+    lo, hi = map(int, re.search(r"ends at one of samples (\d+)\.\.(\d+)\)", str(err.value)).groups())
+    assert lo <= 2_345 <= hi and hi - lo < 4096 + 999 and str(err.value).startswith(f"log.csv, line {lo + 2}: ")
 
 
 # ---------------------------------------------------------------------------
@@ -257,3 +311,26 @@ def test_streaming_outliers_on_integer_steps_and_the_std_fallback():
     got = streaming_outliers(lambda: _blocks(y, 999))
     np.testing.assert_array_equal(got.report.index, ref.index)
     assert (got.scale_bound, got.report.scale) == (0.0, pytest.approx(ref.scale, rel=1e-12))  # sums about d[0]
+
+
+def _sized(x, sizes, size):
+    """Blocks of the given first sizes, then of `size` (the carry-over at the edges exercised)."""
+    start = 0
+    for k in sizes:
+        yield x[start:start + k]
+        start += k
+    yield from _blocks(x[start:], size)
+
+
+@pytest.mark.parametrize("sizes", [(), (1,), (2,), (1, 1, 1)])
+@pytest.mark.parametrize("n", [10_000, 10_001 + 998, 10_002 + 998])  # the last block of 999, 1 or 2 samples
+def test_streaming_outliers_judge_the_first_and_last_samples_as_find_outliers(sizes, n):
+    # spikes at both ends and one sample from each end: the edge rule and the interior one, whatever the blocks
+    for at in ([0, n - 1], [1, n - 2], [0, 2, n - 3, n - 1]):
+        x = 0.05 * np.random.default_rng(SEED).standard_normal(n)
+        x[at] += np.array([1.0, -1.0, 1.0, -1.0][: len(at)])  # 14 robust sigma of the difference
+        ref = find_outliers(x)
+        got = streaming_outliers(lambda: _sized(x, sizes, 999))
+        assert ref.index.tolist() == at and got.ambiguous == 0
+        np.testing.assert_array_equal(got.report.index, ref.index)
+        np.testing.assert_allclose(got.report.excess, ref.excess, rtol=2.0 ** -MEDIAN_BITS)
