@@ -327,10 +327,6 @@ def test_a_ros1_bag_is_read_chunk_by_chunk_in_rosbags_order(tmp_path):
 # ---------------------------------------------------------------------------
 # issue 23: spikes at the edges and in runs, and refused stamps, judged alike by both paths
 
-#: The edits of gyrolab/characterize (records.py: spike_replacements; pipeline.py: _guarded around the
-#: replacement, TimingAccumulator given line_of and its spool) that these tests need; drop the mark with them.
-NEEDS_CHARACTERIZE_EDIT = pytest.mark.xfail(strict=True, reason="issue 23: needs the edit of "
-                                            "gyrolab/characterize/records.py and pipeline.py")
 
 
 def _spiky_log(tmp_path, spikes, n=30_000):
@@ -359,7 +355,6 @@ def test_spikes_at_the_edges_of_the_segment_alike(tmp_path):
     _assert_same(mem, ooc)
 
 
-@NEEDS_CHARACTERIZE_EDIT
 def test_a_run_of_spikes_is_replaced_alike(tmp_path):
     # three alternating spikes near the segment's start: replaced in memory; out of core each was replaced from
     # a window of five samples, refused for a spike at the window's edge ("sample 4 and all its neighbours")
@@ -368,7 +363,6 @@ def test_a_run_of_spikes_is_replaced_alike(tmp_path):
     _assert_same(mem, ooc)
 
 
-@NEEDS_CHARACTERIZE_EDIT
 def test_spikes_that_cannot_be_replaced_are_refused_alike_naming_the_file_and_axis(tmp_path):
     path = _spiky_log(tmp_path, list(range(12_000, 12_005)))  # five in a row: the middle one has no good neighbour
     messages = []
@@ -380,7 +374,6 @@ def test_spikes_that_cannot_be_replaced_are_refused_alike_naming_the_file_and_ax
     assert messages[0].startswith(f"{path}: gyro x: sample 2002 and all its neighbours within two samples are spikes")
 
 
-@NEEDS_CHARACTERIZE_EDIT
 def test_scattered_stamps_are_refused_alike_naming_the_line(tmp_path):
     # from sample 2345 on, intervals of 0.6, 1.0 or 1.3 times 10 ms: 28 % RMS, no gaps
     n = 20_000

@@ -145,7 +145,7 @@ def _guarded(kind, axis, path, compute):
     try:
         return compute()
     except GyrolabError as exc:
-        if isinstance(exc, (InputError, OptionError)):
+        if isinstance(exc, OptionError) or (isinstance(exc, InputError) and exc.file is not None):
             raise
         raise InputError(f"{kind.key} {axis}: {exc}", file=path) from None
 
@@ -162,7 +162,7 @@ def analyse_sensor(kind, records, context):
         found = record.spikes(settings.outlier_threshold)
         replaced = bool(found.count and settings.outliers == "exclude")
         if replaced:
-            record.replace(found.index)
+            _guarded(kind, axis, c.path, lambda: record.replace(found.index))
         _outlier_note(kind, axis, found.count, replaced, notes)
         if found.ambiguous:
             notes.append(f"{kind.key} {axis}: {found.ambiguous} first difference(s) lie within the streaming "
@@ -595,8 +595,8 @@ def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, pro
                 for axis in names:
                     spools[(key, axis)] = stack.enter_context(AllanSpool(tmp_dir))
             if chunk.time is not None:
-                timing_acc = TimingAccumulator(stated, file=path)
                 time_spool = stack.enter_context(AllanSpool(tmp_dir))
+                timing_acc = TimingAccumulator(stated, file=path, line_of=chunks.line_of, stamps=time_spool.read)
         if chunk.time is not None:
             timing_acc.add(chunk.time)
             time_spool.add(chunk.time)

@@ -20,7 +20,7 @@ import numpy as np
 from ..allan import allan_deviation
 from ..lines import Spectrum, segment_length
 from ..streaming import streaming_moments, streaming_outliers
-from ..timing import find_outliers, replace_outliers
+from ..timing import find_outliers, replace_outliers, spike_replacements
 
 #: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
 #: 2^18 samples keep them near 25 MiB). [samples]
@@ -172,11 +172,5 @@ class SpooledAxis:
 
 def _replacements(spool, start, stop, index):
     """The ``outliers="exclude"`` values of the spikes `index` (sorted, in the segment's numbering), from their
-    neighbours in the spool: :func:`gyrolab.timing.replace_outliers` on a window of each."""
-    values = np.empty(index.size)
-    n = stop - start
-    for k, i in enumerate(index.tolist()):
-        lo, hi = max(0, i - 2), min(n, i + 3)
-        near = index[np.searchsorted(index, lo):np.searchsorted(index, hi)] - lo
-        values[k] = replace_outliers(spool.read(start + lo, start + hi), near)[i - lo]
-    return values
+    neighbours in the spool: the rule of :func:`gyrolab.timing.replace_outliers`."""
+    return spike_replacements(index, stop - start, lambda lo, hi: spool.read(start + lo, start + hi))
