@@ -38,7 +38,7 @@ from pathlib import Path
 from . import __version__
 from ._interrupts import Interrupts
 from ._validate import positive
-from .errors import GyrolabError
+from .errors import GyrolabError, NamesParameters
 from .outputs import committed_folders
 from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from .units import DEFAULT_TERMS
@@ -129,7 +129,7 @@ def _table(char):
     if "accelerometer_noise_density" in k:
         lines.append(f"        accelerometer_noise_density {k['accelerometer_noise_density']:.4g} m/s^2/sqrt(Hz), "
                      f"accelerometer_random_walk {k['accelerometer_random_walk']:.4g} m/s^3/sqrt(Hz)")
-    return "\n".join(lines + [f"note: {note}" for note in char.notes])
+    return "\n".join(lines + [f"note: {_said(note)}" for note in char.notes])
 
 
 # ---------------------------------------------------------------------------
@@ -568,9 +568,7 @@ def main(argv=None):
                 f", except in {', '.join(map(str, done))}, whose new set was complete already" if done else ""))
             return 128 + int(signals.received[0] if signals.received else signal.SIGINT)
         if isinstance(exc, GyrolabError):
-            # a library error naming its parameters says them as this command's flags
-            named = getattr(exc, "named", None)
-            _error(named(FLAGS) if callable(named) else str(exc))
+            _error(_said(exc))  # a library error naming its parameters says them as this command's flags
             return 2
         if isinstance(exc, OSError):
             where = exc.filename if exc.filename is not None else ""
@@ -584,13 +582,18 @@ def main(argv=None):
         signals.restore()
 
 
+def _said(text):
+    """A library message or note in this command's words: the parameters it names said as flags."""
+    return text.named(FLAGS) if isinstance(text, NamesParameters) else str(text)
+
+
 def _error(message):
     line = " ".join(str(message).split())
     print(f"gyrolab: error: {line}", file=sys.stderr)
 
 
 #: Library parameter -> the flag that sets it, for every command (the one table, read off the parser): a
-#: library error naming its parameters (gyrolab.characterize.OptionError) is said with these flags, and so
+#: library error naming its parameters (gyrolab.errors.NamesParameters) is said with these flags, and so
 #: is a fleet log's message.
 FLAGS = _flags(build_parser())
 

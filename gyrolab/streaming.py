@@ -192,7 +192,7 @@ class AllanSpool:
     :meth:`add` the blocks in order (one pass over a log can feed one spool
     per axis); then read the samples back (:meth:`blocks`, e.g. for
     :func:`streaming_outliers` or :func:`streaming_moments`), replace some
-    (:meth:`replace`, the ``--outliers exclude`` policy), and finally compute
+    (:meth:`replace`, the ``outliers='exclude'`` policy), and finally compute
     the Allan deviation of the whole record or of a segment of it
     (:meth:`allan`, which turns the file into its cumulative sum: the
     samples are gone after it). :func:`streaming_allan` is ``add`` + ``allan``.

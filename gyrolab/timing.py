@@ -104,7 +104,7 @@ _MAD_TO_SIGMA = 1.482602218505602
 # duplicated rows repeat far fewer. Only orders the two hints of a refusal.
 _BATCHED_SHARE = 0.1
 # What to do when the stamps, not the samples, are wrong (the command line's flags).
-_DROP_STAMPS = "pass --time-column none --sample-rate HZ"
+_DROP_STAMPS = "pass {@time_column=none} {@sample_rate=HZ}"
 
 
 @dataclass(frozen=True)
@@ -451,7 +451,7 @@ def judge_timing(stamps, expected_rate=None, *, file=None, line_of=None, toleran
             raise InputError(
                 f"the time stamps give a sample rate of {rate:.6g} Hz but {expected_rate:.6g} Hz "
                 f"was stated (they differ by more than {tolerance:.0%})",
-                "drop --sample-rate to use the time stamps, or pass --time-column none to ignore them",
+                "drop {@sample_rate} to use the time stamps, or pass {@time_column=none} to ignore them",
                 file=file,
             )
     return TimingReport(
@@ -759,7 +759,7 @@ def replace_outliers(x, index, *, out=None):
     Each sample in `index` takes the median of the up-to-four samples at
     ``i-2, i-1, i+1, i+2`` that are not themselves in `index` (fewer at the
     ends): :func:`spike_replacements` on the array. This is the
-    ``--outliers exclude`` policy: one sample per spike is changed, the
+    ``outliers='exclude'`` policy: one sample per spike is changed, the
     sampling stays uniform, and the caller reports how many.
 
     Parameters
@@ -785,7 +785,7 @@ def replace_outliers(x, index, *, out=None):
 
 
 def spike_replacements(index, n, read):
-    """The values the ``--outliers exclude`` policy gives the spikes `index` of a series: the one replacement rule.
+    """The values the ``outliers='exclude'`` policy gives the spikes `index` of a series: the one replacement rule.
 
     Each spike ``i`` takes the median of the up-to-four samples at ``i-2, i-1,
     i+1, i+2`` that lie in the series and are not spikes themselves; the
@@ -827,7 +827,7 @@ def spike_replacements(index, n, read):
             raise InputError(
                 f"sample {i} and all its neighbours within two samples are spikes; there is nothing to replace "
                 "it with",
-                "inspect the log: this is not an isolated glitch; use --outliers keep",
+                "inspect the log: this is not an isolated glitch; use {@outliers=keep}",
             )
         lo = max(0, i - 2)
         y = read(lo, min(n, i + 3))

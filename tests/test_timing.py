@@ -26,7 +26,7 @@ from gyrolab.timing import (
 
 RNG_SEED = 20240611
 DT = 0.01  # true sample interval of every log below [s] (100 Hz)
-DROP_STAMPS = "pass --time-column none --sample-rate HZ"
+DROP_STAMPS = "pass time_column='none' sample_rate=HZ"
 
 
 def _stamps(intervals):

@@ -5,11 +5,10 @@ can say it in its own words (its flag)."""
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from numbers import Integral
 
-from ..errors import GyrolabError, InputError
+from ..errors import InputError, NamesParameters, OptionError  # noqa: F401 (re-exported by gyrolab.characterize)
 from ..timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from ..units import DEFAULT_TERMS, NAMES
 
@@ -43,64 +42,8 @@ FIT_METHODS = {
 
 
 
-# A parameter is named in a message as "{@name}", or "{@name=value}" with the
-# value to give it; :func:`_render` writes it as a keyword (gaps='split'), or
-# with a caller's own names (the command line's "--gaps split").
-_PARAMETER = re.compile(r"\{@([A-Za-z_][A-Za-z_0-9]*(?:\[[0-9]\])?)(?:=([^{}]*))?\}")
-
-
-def _render(template, names=None):
-    def sub(match):
-        name, value = match.group(1), match.group(2)
-        if names and name in names:
-            return names[name] if value is None else f"{names[name]} {value}"
-        return name if value is None else f"{name}={value!r}"
-
-    return _PARAMETER.sub(sub, template)
-
-
-class NamesParameters:
-    """Mixin of the errors whose message names parameters of :func:`characterize`.
-
-    ``str(error)`` names them as the library's keywords; :meth:`named` says the
-    same with a caller's own names for them (e.g. the command line's flags).
-    """
-
-    def named(self, names):
-        """The message with `names` (parameter -> name, e.g. ``{"gaps": "--gaps"}``) for the parameters."""
-        raise NotImplementedError
-
-
-class OptionError(NamesParameters, GyrolabError):
-    """A bad option of :func:`characterize`.
-
-    Attributes
-    ----------
-    parameter : str
-        The parameter, e.g. ``"per_decade"`` (``"fit_tau_range[0]"`` for one
-        end of a range).
-    """
-
-    def __init__(self, parameter, template):
-        self.parameter = parameter
-        self.template = template
-        super().__init__(_render(template))
-
-    def named(self, names):
-        return _render(self.template, names)
-
-
-class LogInputError(NamesParameters, InputError):
-    """An :class:`gyrolab.errors.InputError` of the log whose hint names parameters (gaps refused, ...)."""
-
-    def __init__(self, what, hint=None, *, file=None, line=None, column=None):
-        self.templates = (what, hint)
-        super().__init__(_render(what), None if hint is None else _render(hint), file=file, line=line,
-                         column=column)
-
-    def named(self, names):
-        what, hint = (None if t is None else _render(t, names) for t in self.templates)
-        return str(InputError(what, hint, file=self.file, line=self.line, column=self.column))
+#: Former name of an InputError whose hint names parameters: every gyrolab.errors.InputError does now.
+LogInputError = InputError
 
 
 @dataclass(frozen=True)

@@ -21,10 +21,11 @@ from pathlib import Path
 from .. import __version__
 from .._lazy import lazy_import
 from .._validate import positive
-from ..characterize import OptionError, atomic_write_text, check_options
-from ..errors import GyrolabError
+from ..characterize import atomic_write_text, check_options
+from ..errors import OptionError
 from ..io import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS
-from ..io.table import unit_option
+from ..io.options import positive_option, unit_option
+from ..io.sniff import delimiter_option
 from .cluster import check_main_importable, close_cluster, embedded_cluster, restore_environ, run_on
 from .discovery import find_logs, inside, log_names
 from .limits import compare, read_spec
@@ -39,16 +40,13 @@ pd = lazy_import("pandas")
 
 __all__ = ["FleetResult", "check_read_options", "run_fleet", "write_fleet_outputs"]
 
-#: Field delimiters a text table may be given (``--delimiter``), as gyrolab.io.table names them.
-_DELIMITER_NAMES = (",", "tab", "\t", ";", "|", "whitespace", "space", " ")
-
 
 def check_read_options(read_options):
-    """Refuse the reading options that are wrong whatever the log (GyrolabError, one line), before any log runs.
+    """Refuse the reading options that are wrong whatever the log (OptionError, one line), before any log runs.
 
     A value no log could take (an unknown unit, a rate or sensitivity that is
-    not a positive number, a ``--columns`` list of no or more than three
-    columns or naming one twice, a negative ``--skip-rows``, an unknown
+    not a positive number, a ``columns`` list of no or more than three
+    columns or naming one twice, a negative ``skip_rows``, an unknown
     delimiter) is a usage error of the whole fleet, said once; what depends on
     the log (a column it does not have, an option that does not apply to its
     format) stays that log's failure.
@@ -60,16 +58,16 @@ def check_read_options(read_options):
 
     Raises
     ------
-    GyrolabError
-        Naming the option by its command-line flag.
+    OptionError
+        Naming the parameter (the command line says its flag).
     """
     o = read_options
     for name, unit in (("sample_rate", "Hz"), ("sensitivity", "LSB/(deg/s)"), ("accel_sensitivity", "LSB/g")):
         if o.get(name) is not None:
-            positive(o[name], _flag(name), unit)
+            positive_option(o[name], name, unit)
     for name, units in (("units", GYRO_UNITS), ("accel_units", ACCEL_UNITS), ("time_unit", TIME_UNITS)):
         if o.get(name) is not None:
-            unit_option(o[name], tuple(units), _flag(name))
+            unit_option(o[name], tuple(units), name)
     for name, most in (("columns", 3), ("accel_columns", 3)):
         value = o.get(name)
         if value is None:
@@ -78,19 +76,14 @@ def check_read_options(read_options):
         if name == "accel_columns" and [str(c).lower() for c in cols] == ["none"]:
             continue
         if not 1 <= len(cols) <= most:
-            raise GyrolabError(f"{_flag(name)} takes 1 to {most} columns separated by commas, got {value!r}")
+            raise OptionError(name, f"{{@{name}}} takes 1 to {most} columns separated by commas, got {value!r}")
         if len(set(map(str, cols))) != len(cols):
-            raise GyrolabError(f"{_flag(name)} names the same column twice: {value!r}")
+            raise OptionError(name, f"{{@{name}}} names the same column twice: {value!r}")
     skip = o.get("skip_rows")
     if skip is not None and (isinstance(skip, bool) or not isinstance(skip, int) or skip < 0):
-        raise GyrolabError(f"--skip-rows must be a whole number >= 0, got {skip!r}")
-    delimiter = o.get("delimiter")
-    if delimiter is not None and delimiter not in _DELIMITER_NAMES:
-        raise GyrolabError(f"unknown --delimiter {delimiter!r}; choose one of ',', 'tab', ';', '|', 'whitespace'")
-
-
-def _flag(name):
-    return "--" + name.replace("_", "-")
+        raise OptionError("skip_rows", f"{{@skip_rows}} must be a whole number >= 0, got {skip!r}")
+    if o.get("delimiter") is not None:
+        delimiter_option(o["delimiter"])
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,7 +208,7 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     paths = find_logs(logs, exclude=out)
     for p in paths:
         if out.resolve() == p.resolve() or (p.is_dir() and inside(out, p)):
-            raise GyrolabError(f"{out}: the output folder is (inside) the log {p}; choose another --out")
+            raise OptionError("out", f"{out}: the output folder is (inside) the log {p}; choose another {{@out}}")
     names = log_names(paths)
     groups, notes = assign_groups(names, [str(p) for p in paths], group_by=group_by, manifest=manifest)
     out.mkdir(parents=True, exist_ok=True)
