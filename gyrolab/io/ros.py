@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._lazy import lazy_import
+from .._lazy import MissingExtra, lazy_import
 from .._validate import choice
 from ..errors import GyrolabError, InputError, OptionError, ParameterText
 from ..timing import check_timing, uniform_timing
@@ -212,7 +212,7 @@ def open_imu_topic(path, fmt, topic, time_column, sample_rate):
             reader.readers = [_bag1_reader_class()(path)]
         reader.open()
     except Exception as exc:  # rosbags raises its own ReaderError/AnyReaderError family and others
-        if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+        if isinstance(exc, (MemoryError, KeyboardInterrupt, MissingExtra)):  # no rosbags: its one-line hint
             raise
         raise InputError(
             f"is not a readable {fmt} ({type(exc).__name__}: {exc})",
