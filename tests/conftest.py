@@ -45,3 +45,18 @@ def _write_simulated(folder, name, true_rate, dt, *, bias, temperature, accelera
 def write_simulated_log():
     """The function that writes a seeded simulated raw log (see :func:`_write_simulated`)."""
     return _write_simulated
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A Dask client on two worker threads in this process (a fleet's tests): fast to start, and run_log is the
+    same function a worker process runs."""
+    from distributed import Client, LocalCluster  # only the fleet's tests pay for Dask
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+    c = Client(cluster)
+    try:
+        yield c
+    finally:
+        c.close()
+        cluster.close()

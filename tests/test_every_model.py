@@ -24,7 +24,6 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pytest
 import yaml
-from distributed import Client, LocalCluster
 
 from gyrolab import characterize as characterize_module
 from gyrolab import components, gmm
@@ -313,16 +312,6 @@ def test_fit_of_the_published_curve_writes_its_outputs(name, logs, tmp_path, mon
 # --------------------------------------------------------------------------- a fleet of them
 
 
-@pytest.fixture(scope="module")
-def client():
-    # threads in this process, as tests/test_fleet.py: fast to start, and run_log is what a process runs
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
-    c = Client(cluster)
-    try:
-        yield c
-    finally:
-        c.close()
-        cluster.close()
 
 
 def _fleets():

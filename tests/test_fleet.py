@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from distributed import Client, LocalCluster
+from distributed import Client
 
 from gyrolab.characterize import OUTPUT_FILES
 from gyrolab.cli import main as cli_main
@@ -63,16 +63,6 @@ def _bad_log(path):
     return path
 
 
-@pytest.fixture(scope="module")
-def client():
-    # Threads in this process: fast to start, and run_log is the same function a process runs.
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
-    c = Client(cluster)
-    try:
-        yield c
-    finally:
-        c.close()
-        cluster.close()
 
 
 @pytest.fixture()
