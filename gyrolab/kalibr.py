@@ -33,12 +33,12 @@ limit, not a measurement.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import yaml
 
 from .errors import GyrolabError
+from .outputs import atomic_write_text
 
 __all__ = ["KALIBR_KEYS", "kalibr_values", "kalibr_yaml_text", "write_kalibr_yaml", "rrw_long_tau_readoff"]
 
@@ -147,7 +147,7 @@ def kalibr_yaml_text(values, comments=()):
 
 
 def write_kalibr_yaml(path, values, comments=()):
-    """Write a Kalibr imu.yaml.
+    """Write a Kalibr imu.yaml, in one step (:func:`gyrolab.outputs.atomic_write_text`).
 
     Parameters
     ----------
@@ -162,6 +162,4 @@ def write_kalibr_yaml(path, values, comments=()):
     -------
     Path
     """
-    path = Path(path)
-    path.write_text(kalibr_yaml_text(values, comments), encoding="utf-8")
-    return path
+    return atomic_write_text(path, kalibr_yaml_text(values, comments))

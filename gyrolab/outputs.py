@@ -16,6 +16,14 @@ notebooks, ``gyrolab report --log``) writes it through one
 3. on any failure (an exception, SIGINT, a full disk) the staging folder is
    removed: the previous set stays complete and no temporary file is left.
 
+A file outside such a folder that a reader may be looking at while it changes
+(a fleet's tables, a notebook's values file, a Kalibr file, a manifest
+recovered) is replaced in one step with :func:`atomic_file` (text:
+:func:`atomic_write_text`): the new bytes go into a new file beside it,
+renamed over it once complete. These are gyrolab's two ways of writing
+outputs: a folder's set of files through :class:`OutputFolder`, a file (or a
+pair, a log and its description) through :func:`atomic_file`.
+
 What gyrolab may replace or delete is exactly what its manifest lists and
 still holds the bytes it wrote. Anything else where it would write (a
 user's file, a file changed since, a symbolic link, a file with other hard
@@ -41,8 +49,8 @@ from pathlib import Path
 
 from .errors import GyrolabError
 
-__all__ = ["LOCK_FILE", "MANIFEST", "OutputError", "OutputFolder", "build_lock", "check_output_folder", "sha256_file",
-           "deferred_signals", "committed_folders"]
+__all__ = ["LOCK_FILE", "MANIFEST", "OutputError", "OutputFolder", "atomic_file", "atomic_write_text", "build_lock",
+           "check_output_folder", "sha256_file", "deferred_signals", "committed_folders"]
 
 #: The manifest of the files gyrolab wrote in an output folder.
 MANIFEST = ".gyrolab-manifest.json"
@@ -146,6 +154,64 @@ def build_lock(folder, *, wait=True, what="a build", on_wait=None):
         os.close(fd)  # releases the lock
 
 
+@contextlib.contextmanager
+def atomic_file(path, *more):
+    """Replace a file (or a few together) in one step: yields new paths beside them, renamed over them at the end.
+
+    ::
+
+        with atomic_file(out / "fleet.parquet") as tmp:
+            table.to_parquet(tmp)
+        with atomic_file(log, truth) as (log_tmp, truth_tmp):
+            ...  # a log and the file that describes it: both new, or both old
+
+    Each new path has its target's name, in a private folder beside it
+    (``.<name>.<pid>-<random>.tmp/<name>``: the rename stays on one file
+    system, and a writer that goes by the suffix sees the target's). When the
+    block ends normally each becomes its target by :func:`os.replace`, in the
+    order given, while SIGINT, SIGTERM and SIGHUP are held back
+    (:func:`deferred_signals`): a reader sees the old file or the new one,
+    never part of one, and a link at a target is replaced, never written
+    through. Whatever happens (an error, an interrupt, a full disk), the
+    private folders and what is left in them are removed; after a failure
+    the targets are as they were.
+
+    Parameters
+    ----------
+    path, *more : str or Path
+        The files to replace (or create); their folders must exist. A target
+        may be a folder (a ROS 2 bag) if it does not exist yet.
+
+    Yields
+    ------
+    Path, or tuple of Path with `more`
+        Where to write each new file, in the order of the targets.
+    """
+    targets = [Path(p) for p in (path, *more)]
+    token = f"{os.getpid()}-{secrets.token_hex(4)}"
+    folders = [t.with_name(f".{t.name}.{token}.tmp") for t in targets]
+    try:
+        for folder in folders:
+            folder.mkdir()
+        news = [folder / t.name for folder, t in zip(folders, targets)]
+        yield tuple(news) if more else news[0]
+        with deferred_signals():
+            for new, target in zip(news, targets):
+                os.replace(new, target)
+    finally:
+        with deferred_signals():
+            for folder in folders:
+                shutil.rmtree(folder, ignore_errors=True)
+
+
+def atomic_write_text(path, text):
+    """Write `text` (UTF-8) as `path` through :func:`atomic_file`; returns `path` as a Path."""
+    path = Path(path)
+    with atomic_file(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path
+
+
 def sha256_file(path):
     """SHA-256 of a regular file's bytes, read in 8 MiB blocks (64 hexadecimal digits).
 
@@ -228,7 +294,7 @@ def _recover(folder):
         for rel in pending.get("remove", []):
             (folder / rel).unlink(missing_ok=True)
         final = {k: v for k, v in manifest.items() if k != "pending"}
-        _write_json(folder / MANIFEST, final, folder / f".{MANIFEST}.recover")
+        atomic_write_text(folder / MANIFEST, json.dumps(final, indent=2, sort_keys=True) + "\n")
         shutil.rmtree(staging, ignore_errors=True)
     try:
         entries = list(os.scandir(folder))
@@ -243,11 +309,6 @@ def _recover(folder):
             continue
         if pid != os.getpid() and not _pid_alive(pid):
             shutil.rmtree(entry.path, ignore_errors=True)
-
-
-def _write_json(path, data, tmp):
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def _inside(path, folder):

@@ -12,6 +12,8 @@ Eq. 4 wants the acceleration in g: :meth:`gyrolab.io.ImuLog.accel_g` gives it
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from . import allan, model, tuning
@@ -112,60 +114,55 @@ def filter_tuning(noise_log, axis="x", *, q=None, r=None, log_options=None):
 
     Returns
     -------
-    dict
-        What :func:`tuning_from_fit` returns.
+    gyrolab.tuning.Tuning
+        With ``log`` and ``axis`` set.
     """
     raw = load_log(noise_log, **(log_options or {}))
     result, fit = identify_noise(raw.rate(axis), raw.dt)
-    return tuning_from_fit(result, fit, q=q, r=r, source_name=noise_log)
+    return tuning_from_fit(result, fit, q=q, r=r, log=noise_log, axis=axis)
 
 
-def tuning_from_fit(result, fit, *, q=None, r=None, source_name="the static log"):
+def tuning_from_fit(result, fit, *, q=None, r=None, log=None, axis=None):
     """Q and R for the paper's filter from an identified Allan curve and its noise fit.
 
     The paper states neither. R = N^2/dt and Q = K^2 dt plus a Gauss-Markov
     stand-in for the bias instability (:func:`gyrolab.tuning.qr_from_fit`),
     from the fit's N, B and K; a value passed as `q` or `r` overrides its
-    derived counterpart.
+    derived counterpart. The source sentence adds the log, the terms in
+    datasheet units and the overrides.
 
     Parameters
     ----------
     result : gyrolab.allan.AllanResult
-        The static log's Allan deviation (gives dt and the Allan minimum).
+        The static log's Allan deviation (gives dt).
     fit : gyrolab.allan.NoiseFit
         The noise-term fit made on `result`.
     q, r : float, optional
         Overrides. [(deg/s)^2]
-    source_name : str
-        How the source sentence names the log.
+    log : str or Path, optional
+        The static log, as the source sentence names it (default: "the static log").
+    axis : str, optional
+        Its gyro axis.
 
     Returns
     -------
-    dict
-        ``q``, ``r`` [(deg/s)^2], ``N`` [deg/s/sqrt(Hz)], ``K`` [deg/s/sqrt(s)],
-        ``dt`` [s], ``t_c`` [s] (the Gauss-Markov stand-in's correlation time,
-        None without B) and ``source``, a sentence saying where each came from.
+    gyrolab.tuning.Tuning
     """
-    n, k = fit.angle_random_walk, fit.rate_random_walk or 0.0
     derived = tuning.qr_from_fit(fit, result)
     quoted = ", ".join(
         "{} = {:.3g} {}".format(s, *convert_term(s, getattr(fit, name) or 0.0))
         for s, name in (("N", "angle_random_walk"), ("B", "bias_instability"), ("K", "rate_random_walk"))
     )
-    source = f"{derived.source}, from the noise terms of {source_name} ({quoted}, dt = {result.dt:g} s)"
+    named = "the static log" if log is None else log
+    source = f"{derived.source}, from the noise terms of {named} ({quoted}, dt = {result.dt:g} s)"
     if q is not None or r is not None:
         source += "; overridden: " + ", ".join(
             f"{name} = {value:g}" for name, value in (("Q", q), ("R", r)) if value is not None
         )
-    return {
-        "q": float(derived.q if q is None else q),
-        "r": float(derived.r if r is None else r),
-        "N": float(n),
-        "K": float(k),
-        "dt": float(result.dt),
-        "t_c": None if derived.correlation_time is None else float(derived.correlation_time),
-        "source": source,
-    }
+    return dataclasses.replace(
+        derived, q=float(derived.q if q is None else q), r=float(derived.r if r is None else r), source=source,
+        log=None if log is None else str(log), axis=axis,
+    )
 
 
 def _phases(reference):
@@ -190,8 +187,8 @@ def rate_table_run(log, static_log, *, q_static, r, phase, axis="x", q_table):
     static_log : str or Path
         Static log whose constant zero-offset J (eq. 6) is the bias A0 of eq. 5.
     q_static, r : float
-        Q and R from the static noise terms (:func:`filter_tuning`, which the
-        report's tuning node runs once). [(deg/s)^2]
+        Q and R from the static noise terms (a :class:`gyrolab.tuning.Tuning`'s
+        ``q`` and ``r``, which the report's tuning node derives once). [(deg/s)^2]
     phase : {"ramp", "constant"}
         Which phase: the uniform acceleration, or the constant rate.
     axis : {"x", "y", "z"}

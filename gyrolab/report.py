@@ -13,16 +13,16 @@ Command line (what ``make report`` calls)::
     python -m gyrolab.report index reports
 
 The report is a small graph: ``notebooks/tuning.ipynb`` identifies the long
-static log's noise terms and the filter's Q, R and T_c once
-(:func:`save_tuning`), and every notebook that filters reads them back with
-:func:`load_tuning` from the path in its ``tuning`` parameter.
+static log's noise terms and the filter's Q, R and T_c once, a
+:class:`gyrolab.tuning.Tuning` (:func:`save_tuning`), and every notebook that
+filters reads it back with :func:`load_tuning` from the path in its ``tuning``
+parameter.
 """
 
 from __future__ import annotations
 
 import argparse
 import base64
-import csv
 import html
 import io
 import json
@@ -41,13 +41,14 @@ import numpy as np
 from . import page, paths
 from ._lazy import lazy_import
 from .errors import GyrolabError, InputError
-from .outputs import MANIFEST, OutputFolder, build_lock, check_output_folder
+from .outputs import MANIFEST, OutputFolder, atomic_file, atomic_write_text, build_lock, check_output_folder
 from .paths import resolve
+from .tuning import Tuning
 
-# Loaded when first used (gyrolab._lazy). Every notebook kernel imports this module (save_values,
-# load_tuning, show_figure) and should not pay ~1 s for papermill and nbconvert, which only the
-# runner uses; the runner (`python -m gyrolab.report run`, one process per notebook) needs none of
-# matplotlib, IPython or the paper's pipeline.
+# Loaded when first used (gyrolab._lazy): every notebook kernel imports this module (save_values,
+# load_tuning, show_figure) and never loads papermill or nbconvert, which only the runner uses; the
+# runner (`python -m gyrolab.report run`, one process per notebook) never loads matplotlib, IPython or
+# the paper's pipeline.
 nbformat = lazy_import("nbformat")
 pm = lazy_import("papermill")
 nbconvert = lazy_import("nbconvert")
@@ -55,7 +56,7 @@ nbconvert_preprocessors = lazy_import("nbconvert.preprocessors")
 traitlets_config = lazy_import("traitlets.config")
 plt = lazy_import("matplotlib.pyplot")
 ipython_display = lazy_import("IPython.display")
-allan = lazy_import("gyrolab.allan")  # AllanResult, for load_tuning
+allan = lazy_import("gyrolab.allan")  # AllanResult, the format of the tuning node's curve file
 plotting = lazy_import("gyrolab.plotting")
 paper = lazy_import("gyrolab.paper")
 
@@ -68,7 +69,6 @@ __all__ = [
     "table_html",
     "save_tuning",
     "load_tuning",
-    "Tuning",
     "tuning_values_path",
     "run_notebook",
     "old_report_folder",
@@ -145,7 +145,9 @@ def save_values(out_dir, name, values):
 
     The report reads this file back; a notebook never has its numbers typed
     into the report by hand. Keys are sorted and floats written with full
-    precision, so identical results give identical bytes.
+    precision, so identical results give identical bytes. The file is replaced
+    in one step (:func:`gyrolab.outputs.atomic_write_text`): a reader sees the
+    old values or the new ones.
 
     Parameters
     ----------
@@ -168,8 +170,7 @@ def save_values(out_dir, name, values):
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.values.json"
     text = json.dumps(_plain(values), indent=2, sort_keys=True, allow_nan=False) + "\n"
-    path.write_text(text, encoding="utf-8")
-    return path
+    return atomic_write_text(path, text)
 
 
 def load_values(path):
@@ -182,103 +183,51 @@ def tuning_values_path(report_dir):
     return Path(report_dir) / "tuning" / "tuning.values.json"
 
 
-#: Columns of the tuning node's Allan-curve CSV, in order.
-_ALLAN_COLUMNS = ("tau", "adev", "lo", "hi", "edf", "m", "n_terms", "alpha", "alpha_source")
-
-
-class Tuning(NamedTuple):
-    """The filter tuning of the report, as :func:`load_tuning` reads it back.
-
-    What :func:`gyrolab.paper.tuning_from_fit` returned on the long static log,
-    plus the correlation time, the fitted terms and the Allan curve.
-
-    Attributes
-    ----------
-    q : float
-        Process noise of the scalar filter (eq. 7). [(deg/s)^2 per step]
-    r : float
-        Measurement noise. [(deg/s)^2]
-    t_c : float or None
-        Correlation time of the bias instability's Gauss-Markov stand-in. [s]
-    N, K : float
-        Angle random walk [deg/s/sqrt(Hz)] and rate random walk
-        [deg/s/sqrt(s)] of the fit (base units; K = 0 if not found).
-    dt : float
-        Sample period of the long log. [s]
-    source : str
-        A sentence saying where Q and R came from (overrides included).
-    terms : dict
-        Symbol -> fitted value in base units (eq. 14's terms the fit found).
-    log : str
-        The long static log, as the tuning notebook was given it.
-    axis : str
-        Its gyro axis.
-    allan : gyrolab.allan.AllanResult
-        The Allan deviation the terms were fitted to (eq. 13, overlapping, NIST
-        SP 1065 eq. 11), rebuilt from the node's CSV; bit for bit the one fitted.
-    """
-
-    q: float
-    r: float
-    t_c: float | None
-    N: float
-    K: float
-    dt: float
-    source: str
-    terms: dict
-    log: str
-    axis: str
-    allan: object
-
-
-def save_tuning(out_dir, tuning, result, fit, *, log, axis):
+def save_tuning(out_dir, tuning):
     """Write the tuning node's values file and its Allan curve (``tuning_allan.csv``).
 
     Parameters
     ----------
     out_dir : str or Path
         The tuning notebook's output folder.
-    tuning : dict
-        What :func:`gyrolab.paper.tuning_from_fit` returned (q, r, N, K, dt, t_c, source).
-    result : gyrolab.allan.AllanResult
-        The Allan deviation of the long log the terms were fitted to.
-    fit : gyrolab.allan.NoiseFit
-        The noise-term fit (N, B, K, method "gmm") that gave Q and R.
-    log : str
-        The long static log (as the notebook's parameter gave it).
-    axis : str
-        Gyro axis.
+    tuning : gyrolab.tuning.Tuning
+        From :func:`gyrolab.paper.tuning_from_fit` with its ``log`` and
+        ``axis``: Q, R, T_c, the fitted terms and the Allan deviation of the
+        long log they were fitted to.
 
     Returns
     -------
     Path
         The values file.
+
+    Raises
+    ------
+    GyrolabError
+        If the tuning does not name its log and axis.
     """
+    if tuning.log is None or tuning.axis is None:
+        raise GyrolabError("save_tuning: the tuning names no log or no axis; pass log= and axis= to "
+                           "gyrolab.paper.tuning_from_fit")
     out = resolve(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    columns = (result.tau, result.deviation, result.ci_low, result.ci_high, result.edf,
-               result.m, result.n_terms, result.alpha)
-    # repr: the shortest text that reads back to the same float, so a re-fit gives the same numbers
-    rows = [",".join([*(repr(float(v)) for v in row[:5]), *(str(int(v)) for v in row[5:]), source])
-            for *row, source in zip(*columns, result.alpha_source)]
-    (out / "tuning_allan.csv").write_text(",".join(_ALLAN_COLUMNS) + "\n" + "\n".join(rows) + "\n",
-                                          encoding="utf-8")
-    terms = {s: t.value for s, t in fit.terms.items() if t.defined}
-    t_c = tuning["t_c"]
+    result, axis = tuning.allan, tuning.axis
+    with atomic_file(out / "tuning_allan.csv") as tmp:
+        result.to_csv(tmp)  # read back bit for bit (AllanResult.read_csv), so a re-fit gives the same numbers
+    t_c = tuning.correlation_time
     values = {
         "title": f"Filter tuning: noise terms of the {axis}-axis long static log and the Q, R they give",
         "short": "Tuning",
         "caption": ("The one place the report derives the scalar filter's Q and R: the overlapping Allan "
                     "deviation of the long static log (eq. 13), the efficient-GMM fit of N, B, K and the "
                     "Gauss-Markov candidates (eq. 14, gyrolab.gmm), and Q, R and T_c from them. Figs 2-5 and the walkthrough read these values. "
-                    + tuning["source"]),
+                    + tuning.source),
         "figures": ["tuning"],
-        "quoted": {"Q [(deg/s)^2]": tuning["q"], "R [(deg/s)^2]": tuning["r"],
+        "quoted": {"Q [(deg/s)^2]": tuning.q, "R [(deg/s)^2]": tuning.r,
                    "T_c of the bias-instability stand-in [s]": t_c if t_c is not None else "no B found",
-                   "dt [s]": tuning["dt"], "log": str(log), "axis": axis},
-        "tuning": {"q": tuning["q"], "r": tuning["r"], "t_c": t_c, "N": tuning["N"], "K": tuning["K"],
-                   "dt": tuning["dt"], "source": tuning["source"], "terms": terms, "log": str(log),
-                   "axis": axis, "allan_csv": "tuning_allan.csv",
+                   "dt [s]": tuning.dt, "log": tuning.log, "axis": axis},
+        "tuning": {"q": tuning.q, "r": tuning.r, "t_c": t_c, "N": tuning.terms["N"],
+                   "K": tuning.terms.get("K") or 0.0, "dt": tuning.dt, "source": tuning.source,
+                   "terms": tuning.terms, "log": tuning.log, "axis": axis, "allan_csv": "tuning_allan.csv",
                    "allan": {"n_samples": result.n_samples, "overlapping": result.overlapping,
                              "confidence": result.confidence}},
     }
@@ -299,7 +248,9 @@ def load_tuning(path, axis=None):
 
     Returns
     -------
-    Tuning
+    gyrolab.tuning.Tuning
+        As the tuning node saved it, its Allan deviation rebuilt from the
+        node's CSV bit for bit.
 
     Raises
     ------
@@ -325,23 +276,13 @@ def load_tuning(path, axis=None):
             f"run notebooks/tuning.ipynb with `-p axis {axis}` and pass its values file",
             file=path,
         )
-    with open(path.parent / stored["allan_csv"], newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    col = {name: [row[name] for row in rows] for name in _ALLAN_COLUMNS}
-    floats = {name: np.array(col[name], dtype=np.float64) for name in ("tau", "adev", "lo", "hi", "edf")}
-    ints = {name: np.array(col[name], dtype=np.int64) for name in ("m", "n_terms", "alpha")}
     meta = stored["allan"]
-    curve = allan.AllanResult(
-        tau=floats["tau"], m=ints["m"], deviation=floats["adev"], ci_low=floats["lo"],
-        ci_high=floats["hi"], edf=floats["edf"], alpha=ints["alpha"],
-        alpha_source=tuple(col["alpha_source"]), n_terms=ints["n_terms"],
-        dt=float(stored["dt"]), n_samples=int(meta["n_samples"]), overlapping=bool(meta["overlapping"]),
-        confidence=float(meta["confidence"]),
-    )
+    curve = allan.AllanResult.read_csv(path.parent / stored["allan_csv"], dt=stored["dt"],
+                                       n_samples=meta["n_samples"], overlapping=meta["overlapping"],
+                                       confidence=meta["confidence"])
     return Tuning(
-        q=float(stored["q"]), r=float(stored["r"]),
-        t_c=stored["t_c"], N=float(stored["N"]), K=float(stored["K"]), dt=float(stored["dt"]),
-        source=stored["source"], terms=dict(stored["terms"]), log=stored["log"], axis=stored["axis"], allan=curve,
+        q=float(stored["q"]), r=float(stored["r"]), correlation_time=stored["t_c"], source=stored["source"],
+        terms=dict(stored["terms"]), allan=curve, log=stored["log"], axis=stored["axis"],
     )
 
 
@@ -349,9 +290,8 @@ def show_figure(fig, out_dir=None, name=None):
     """Lay a notebook's figure out once, save it for the report, and show that PNG.
 
     A figure with a constrained layout re-solves it at every draw, and a
-    notebook's inline backend draws the figure twice more to show it; on the
-    report's figures that was most of their cost. Here the layout is solved
-    once and frozen, the figure is written by
+    notebook's inline backend draws the figure twice more to show it. Here
+    the layout is solved once and frozen, the figure is written by
     :func:`gyrolab.plotting.save_figure` (PNG and SVG, reproducible) and the
     notebook shows the PNG just written, at the size the inline backend would
     have shown (the figure's size at 100 dpi). The figure is then closed.
@@ -373,14 +313,12 @@ def show_figure(fig, out_dir=None, name=None):
     engine = fig.get_layout_engine()
     if engine is not None:
         # solved at the resolution the PNG is drawn at: drawing it then reuses the renderer with its
-        # measured texts instead of measuring every label again (positions move
-        # by under 2 px of the PNG against a layout solved at the figure's 100 dpi)
+        # measured texts instead of measuring every label again
         shown_dpi = fig.dpi
         fig.set_dpi(plotting.STYLE["savefig.dpi"] if out_dir is not None else shown_dpi)
         engine.execute(fig)
         # keep the positions just solved. No engine at all, not the "none" placeholder: savefig
-        # draws a figure that has any engine once more before printing it (PNG and SVG each),
-        # which was 0.8 s of the walkthrough's figures (py-spy)
+        # draws a figure that has any engine once more before printing it (PNG and SVG each)
         fig.set_layout_engine(None)
         if fig.get_layout_engine() is not None:  # the caller's rcParams ask for a default engine
             fig.set_layout_engine("none")
@@ -518,9 +456,8 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
         params["out_dir"] = str(staging)
         executed = staging / f"{name}.ipynb"
         try:
-            # One write, at the end (or of the failed notebook, at the error), instead of papermill's
-            # default of writing the whole notebook before and after every cell: on the walkthrough
-            # (46 cells, 1.2 MB of figures) those writes were a second of its build.
+            # One write, at the end (or of the failed notebook, at the error), not papermill's default
+            # of the whole notebook, figures included, before and after every cell.
             executed_nb = pm.execute_notebook(
                 str(notebook),
                 str(executed),
@@ -621,7 +558,7 @@ def old_report_folder(folder, name):
             elif f == f"{name}.values.json":
                 ok = isinstance(json.loads((folder / f).read_text(encoding="utf-8")), dict)
             elif f == "tuning_allan.csv":
-                ok = head.split(b"\n", 1)[0].decode("ascii", "replace").strip() == ",".join(_ALLAN_COLUMNS)
+                ok = head.split(b"\n", 1)[0].decode("ascii", "replace").strip() == ",".join(allan.AllanResult.CSV_COLUMNS)
             else:
                 ok = False
             if not ok:

@@ -2,26 +2,28 @@
 
 The one place gyrolab turns an identified noise model (the Allan fit of eq. 14,
 by default the efficient-GMM fit of :mod:`gyrolab.gmm`) into the inputs of the
-scalar Kalman filter of :mod:`gyrolab.kalman` (eqs. 7-12): the report, the
-explorer and ``gyrolab characterize`` all call :func:`qr_from_fit`, and all
-read the Allan minimum with :func:`allan_minimum`, one rule.
+scalar Kalman filter of :mod:`gyrolab.kalman` (eqs. 7-12), and the one type of
+a filter tuning, :class:`Tuning`: the report, the explorer and ``gyrolab
+characterize`` all call :func:`qr_from_fit`, and all read the Allan minimum
+with :func:`allan_minimum`, one rule.
 
-- :func:`noise_to_qr`: R = N^2/dt, Q = K^2 dt + the increments of fitted
-  Gauss-Markov terms + a Gauss-Markov stand-in for B, from terms in base
-  units (rate in deg/s);
+- :func:`qr_from_fit`: the rule, Q and R from a :class:`gyrolab.allan.NoiseFit`
+  with every term the fit found (N, K, B, Gauss-Markov terms), every time
+  constant taken from the fitted terms (:func:`flicker_correlation_time`), none
+  from the noisy points of the curve; returns a :class:`Tuning`;
+- :func:`noise_to_qr`: the formulas it applies, R = N^2/dt, Q = K^2 dt + the
+  increments of fitted Gauss-Markov terms + a Gauss-Markov stand-in for B,
+  from terms in base units (rate in deg/s), for a caller that holds the terms
+  rather than a fit;
 - :func:`allan_minimum`: the lowest Allan deviation over the cluster times with
   at least :data:`MIN_CLUSTERS_AT_MINIMUM` non-overlapping clusters, and the
-  datasheet-style read-off min / 0.664 (IEEE Std 952-1997, C.1.3);
-- :func:`qr_from_fit`: Q and R from a :class:`gyrolab.allan.NoiseFit`, every
-  time constant taken from the fitted terms (:func:`flicker_correlation_time`),
-  none from the noisy points of the curve.
+  datasheet-style read-off min / 0.664 (IEEE Std 952-1997, C.1.3).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -32,7 +34,7 @@ from .units import FLICKER_FLOOR
 __all__ = [
     "MIN_CLUSTERS_AT_MINIMUM",
     "AllanMinimum",
-    "FitTuning",
+    "Tuning",
     "allan_minimum",
     "flicker_correlation_time",
     "noise_to_qr",
@@ -56,6 +58,11 @@ MIN_CLUSTERS_AT_MINIMUM = 10
 def noise_to_qr(angle_random_walk, dt, rate_random_walk=0.0, bias_instability=0.0,
                 correlation_time=None, gauss_markov=()):
     """Q and R of the paper's filter from identified gyro noise terms.
+
+    The formulas; the rule that chooses the terms is :func:`qr_from_fit`, which
+    passes every term a fit found. From a fit, call that instead: given N and K
+    alone, this leaves out B's stand-in, which is most of Q on a log whose
+    Allan floor shows B.
 
     Derivation (units: rate in deg/s, dt in s; IEEE Std 952-1997 Annex C
     definitions of N, K, B):
@@ -225,25 +232,51 @@ def allan_minimum(result):
     )
 
 
-class FitTuning(NamedTuple):
-    """Q and R of the paper's filter derived from a noise-term fit (see :func:`qr_from_fit`).
+@dataclass(frozen=True)
+class Tuning:
+    """The paper's filter tuned from a noise-term fit: Q, R, T_c and what they were derived from.
+
+    gyrolab's one type of a filter tuning. :func:`qr_from_fit` makes it (for
+    ``gyrolab characterize`` and the explorer); :func:`gyrolab.paper.tuning_from_fit`
+    adds overrides and names the log; the report's tuning node writes it
+    (:func:`gyrolab.report.save_tuning`) and every notebook that filters reads
+    it back (:func:`gyrolab.report.load_tuning`).
 
     Attributes
     ----------
     q : float
-        Q, state increment variance per sample. [(deg/s)^2 per step]
+        Q, state increment variance per sample (eq. 7). [(deg/s)^2 per step]
     r : float
         R, measurement noise variance. [(deg/s)^2]
     correlation_time : float or None
         T_c of the Gauss-Markov stand-in for B; None without B. [s]
     source : str
-        How Q and R were derived, a sentence for a report.
+        How Q and R were derived (and overridden), a sentence for a report.
+    terms : dict
+        IEEE Std 952 symbol -> value of each term the fit defines (eq. 14), in
+        base units (rate in deg/s, e.g. N [deg/s/sqrt(Hz)], K [deg/s/sqrt(s)]).
+    allan : gyrolab.allan.AllanResult
+        The Allan deviation the terms were fitted to (eq. 13). Not compared:
+        two tunings are equal when their numbers are.
+    log : str or None
+        The static log the terms come from, as it was named; None if not said.
+    axis : str or None
+        Its gyro axis; None if not said.
     """
 
     q: float
     r: float
     correlation_time: float | None
     source: str
+    terms: dict
+    allan: object = field(compare=False, repr=False)
+    log: str | None = None
+    axis: str | None = None
+
+    @property
+    def dt(self):
+        """Sample period of the record, the Allan deviation's. [s]"""
+        return float(self.allan.dt)
 
 
 def flicker_correlation_time(fit):
@@ -293,8 +326,10 @@ def qr_from_fit(fit, allan_result):
       bias instability, its Gauss-Markov stand-in with T_c from
       :func:`flicker_correlation_time` (see :func:`noise_to_qr`).
 
-    This is the one place gyrolab turns identified noise into filter
-    settings: the report, the explorer and ``gyrolab characterize`` all call it.
+    This is the one rule by which gyrolab turns identified noise into filter
+    settings: the report, the explorer and ``gyrolab characterize`` all call
+    it, and so should a user who has a fit (:func:`noise_to_qr` alone leaves
+    out B and the Gauss-Markov terms unless they are passed).
 
     Parameters
     ----------
@@ -305,10 +340,11 @@ def qr_from_fit(fit, allan_result):
 
     Returns
     -------
-    FitTuning
+    Tuning
         ``q`` [(deg/s)^2 per step], ``r`` [(deg/s)^2], ``correlation_time``
-        T_c of B's stand-in [s] (None without B) and ``source``, a sentence
-        for a report.
+        T_c of B's stand-in [s] (None without B), ``source``, a sentence
+        for a report, the fit's defined ``terms`` and `allan_result`; no
+        ``log`` or ``axis``.
 
     Raises
     ------
@@ -330,4 +366,5 @@ def qr_from_fit(fit, allan_result):
     if tc is not None:
         parts.append(f"a Gauss-Markov stand-in for B (T_c = {tc:.3g} s from the fitted N and K)")
     r_part = "R = N^2/dt" + (" (N the low-frequency white level; the low-pass is modelled)" if fit.lowpass else "")
-    return FitTuning(q=q, r=r, correlation_time=tc, source=f"{r_part}, Q = " + " + ".join(parts))
+    return Tuning(q=q, r=r, correlation_time=tc, source=f"{r_part}, Q = " + " + ".join(parts),
+                  terms={s: t.value for s, t in fit.terms.items() if t.defined}, allan=allan_result)

@@ -95,6 +95,15 @@ def test_yaml_text_round_trips_with_units_and_comments(tmp_path):
         assert line.endswith(f"# [{unit}]") if unit else "#" not in line
     path = write_kalibr_yaml(tmp_path / "imu.yaml", values, ["written by a test", "second line"])
     assert path.read_text(encoding="utf-8") == text
+    # in one step (gyrolab.outputs.atomic_file): a link at the name is replaced, the file it names untouched
+    theirs = tmp_path / "theirs.yaml"
+    theirs.write_text("a user's file\n")
+    link = tmp_path / "linked.yaml"
+    link.symlink_to(theirs)
+    write_kalibr_yaml(link, values)
+    assert not link.is_symlink() and yaml.safe_load(link.read_text()) == values
+    assert theirs.read_text() == "a user's file\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["imu.yaml", "linked.yaml", "theirs.yaml"]  # no .tmp left
 
 
 def test_rrw_long_tau_readoff():

@@ -73,14 +73,16 @@ def test_load_log_passes_options_for_other_formats(tmp_path):
 
 def test_filter_tuning_reports_r_as_n_squared_over_dt(logs):
     tuning = paper.filter_tuning(logs["noise"])
-    assert tuning["dt"] == DT  # the raw log's period exactly
-    assert tuning["r"] == pytest.approx(tuning["N"] ** 2 / tuning["dt"], rel=1e-12)  # R = N^2/dt
+    assert tuning.dt == DT  # the raw log's period exactly
+    assert (tuning.log, tuning.axis) == (str(logs["noise"]), "x")
+    n = tuning.terms["N"]
+    assert tuning.r == pytest.approx(n ** 2 / tuning.dt, rel=1e-12)  # R = N^2/dt
     # The fit recovers the simulated N: on 36,000 samples its scatter is a few 0.1 %; quantisation
     # (1/131 deg/s) adds (1/131)^2/12 = 4.9e-6 (deg/s)^2 to sigma^2 = 1e-3, i.e. +0.24 % on N. 5 % is generous.
-    assert tuning["N"] == pytest.approx(N_BASE, rel=0.05)
-    assert tuning["q"] > 0 and "noise" in tuning["source"]
+    assert n == pytest.approx(N_BASE, rel=0.05)
+    assert tuning.q > 0 and "noise" in tuning.source
     over = paper.filter_tuning(logs["noise"], q=1e-5)
-    assert over["q"] == 1e-5 and over["r"] == tuning["r"] and "overridden: Q = 1e-05" in over["source"]
+    assert over.q == 1e-5 and over.r == tuning.r and "overridden: Q = 1e-05" in over.source
 
 
 # ----------------------------------------------------------- rate_table_run
@@ -100,7 +102,7 @@ def _columns(path):
 def test_rate_table_run_compensates_with_eq5_and_recovers_the_truth(logs, phase, size):
     q_table = (TOP_DPS / RAMP_S * DT) ** 2  # (table acceleration x dt)^2 [(deg/s)^2]
     tuning = paper.filter_tuning(logs["noise"])
-    run = paper.rate_table_run(logs["table"], logs["static"], q_static=tuning["q"], r=tuning["r"],
+    run = paper.rate_table_run(logs["table"], logs["static"], q_static=tuning.q, r=tuning.r,
                                phase=phase, q_table=q_table)
     static = _columns(logs["static"])
     table = _columns(logs["table"])
@@ -127,7 +129,7 @@ def test_rate_table_run_compensates_with_eq5_and_recovers_the_truth(logs, phase,
     drift = BIAS[0] + 0.1 * np.mean(table["temperature"][sel] - 25.0) + 0.1 * 1.0
     assert run["errors"]["raw"].mean == pytest.approx(drift, abs=0.01)
 
-    assert (run["r"], run["q_static"], run["q_table"]) == (tuning["r"], tuning["q"], q_table)
+    assert (run["r"], run["q_static"], run["q_table"]) == (tuning.r, tuning.q, q_table)
     # the offline smoother beats the causal filter with the same Q (it also uses later samples)
     assert run["errors"]["+ RTS smoother, table Q"].rmse < run["errors"]["+ Kalman, table Q"].rmse
     assert (run["errors"]["+ Kalman, table Q"].lag is None) == (phase == "constant")  # no lag without a ramp

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import nbformat
@@ -49,6 +50,26 @@ def test_values_file_is_deterministic_and_plain(tmp_path):
 def test_values_refuse_nan(tmp_path):
     with pytest.raises(GyrolabError, match="NaN"):
         save_values(tmp_path, "v", {"x": float("nan")})
+
+
+def test_a_values_file_is_replaced_in_one_step(tmp_path, monkeypatch):
+    # gyrolab.outputs.atomic_file: a write that fails (here the disk, mid-file) leaves the old file whole and no
+    # temporary file; a notebook run by hand writes straight into its out_dir, where a reader may be looking
+    from pathlib import Path
+
+    path = save_values(tmp_path, "v", {"answer": 1})
+    before = path.read_bytes()
+
+    def full_disk(self, text, encoding=None):
+        Path.write_bytes(self, text[:3].encode())
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", full_disk)
+    with pytest.raises(OSError, match="No space"):
+        save_values(tmp_path, "v", {"answer": 2})
+    monkeypatch.undo()
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.values.json"]
 
 
 def test_failed_notebook_keeps_previous_output(tmp_path):
@@ -138,18 +159,20 @@ paths  # shown as the cell's result: paths in the run's staging folder, whose na
 # the tuning node's values file and Allan curve
 
 
-def _tuning_inputs():
-    """A record, its Allan deviation and NNLS fit, and a tuning_from_fit-shaped dict for it."""
-    from gyrolab import allan
+def _tuning_inputs(log="data/raw/x.csv", axis="y"):
+    """A record, its Allan deviation and NNLS fit, and a Tuning of it with set numbers."""
+    import dataclasses
+
+    from gyrolab import allan, tuning
 
     rng = np.random.default_rng(8)
     dt = 0.1
     rate = 0.03 * rng.standard_normal(20_000) + np.cumsum(2e-5 * rng.standard_normal(20_000))
     result = allan.allan_deviation(rate, dt, taus="log")
     fit = allan.fit_noise_terms(result, method="nnls", terms=("N", "B", "K"))
-    tuning = {"q": 1e-7, "r": 1e-3, "N": fit.angle_random_walk, "K": fit.rate_random_walk or 0.0,
-              "dt": dt, "t_c": 12.5, "source": "R = N^2/dt, Q = K^2 dt, from a test record"}
-    return result, fit, tuning
+    tuned = dataclasses.replace(tuning.qr_from_fit(fit, result), q=1e-7, r=1e-3, correlation_time=12.5,
+                                source="R = N^2/dt, Q = K^2 dt, from a test record", log=log, axis=axis)
+    return result, fit, tuned
 
 
 def test_tuning_round_trips_the_allan_curve_bit_for_bit(tmp_path):
@@ -157,10 +180,13 @@ def test_tuning_round_trips_the_allan_curve_bit_for_bit(tmp_path):
     from gyrolab.report import load_tuning, save_tuning
 
     result, fit, tuning = _tuning_inputs()
-    path = save_tuning(tmp_path / "tuning", tuning, result, fit, log="data/raw/x.csv", axis="y")
+    path = save_tuning(tmp_path / "tuning", tuning)
     back = load_tuning(path, axis="y")
-    assert (back.q, back.r, back.t_c, back.source, back.log, back.axis) == (
-        1e-7, 1e-3, 12.5, tuning["source"], "data/raw/x.csv", "y")
+    assert back == tuning  # the one Tuning type, written and read back
+    assert (back.q, back.r, back.correlation_time, back.source, back.log, back.axis, back.dt) == (
+        1e-7, 1e-3, 12.5, tuning.source, "data/raw/x.csv", "y", 0.1)
+    stored = load_values(path)["tuning"]
+    assert (stored["N"], stored["K"]) == (fit.angle_random_walk, fit.rate_random_walk or 0.0)
     for field in ("tau", "m", "deviation", "ci_low", "ci_high", "edf", "alpha", "n_terms"):
         np.testing.assert_array_equal(getattr(back.allan, field), getattr(result, field), err_msg=field)
     assert back.allan.alpha_source == result.alpha_source
@@ -174,8 +200,11 @@ def test_tuning_round_trips_the_allan_curve_bit_for_bit(tmp_path):
 def test_tuning_of_another_axis_or_a_missing_file_is_refused(tmp_path):
     from gyrolab.report import load_tuning, save_tuning
 
-    result, fit, tuning = _tuning_inputs()
-    path = save_tuning(tmp_path / "tuning", {**tuning, "t_c": None}, result, fit, log="x.csv", axis="x")
+    result, fit, tuning = _tuning_inputs(log="x.csv", axis="x")
+    path = save_tuning(tmp_path / "tuning", dataclasses.replace(tuning, correlation_time=None))
+    assert load_tuning(path).correlation_time is None
+    with pytest.raises(GyrolabError, match="names no log or no axis"):
+        save_tuning(tmp_path / "unnamed", dataclasses.replace(tuning, log=None))
     with pytest.raises(InputError, match=r"the tuning is of the x axis, not z.*-p axis z"):
         load_tuning(path, axis="z")
     with pytest.raises(InputError, match=r"no tuning values file.*make .*notebooks/tuning.ipynb"):
@@ -209,7 +238,7 @@ def test_report_on_a_users_log_tunes_on_that_log_first(tmp_path):
     # fig2 filters with the Q and R identified on the user's log, not on the project's long log
     expected = paper.filter_tuning(log)
     fig2 = load_values(tmp_path / "out" / "fig2" / "fig2.values.json")["quoted"]
-    assert (fig2["Q [(deg/s)^2]"], fig2["R [(deg/s)^2]"]) == (expected["q"], expected["r"])
+    assert (fig2["Q [(deg/s)^2]"], fig2["R [(deg/s)^2]"]) == (expected.q, expected.r)
 
 
 def test_table_from_rows_takes_the_first_rows_keys_and_refuses_others():

@@ -19,7 +19,7 @@ from gyrolab.allan import AllanResult, allan_deviation, fit_noise_terms
 from gyrolab.simulate import GyroNoise, simulate_noise
 from gyrolab.tuning import (
     MIN_CLUSTERS_AT_MINIMUM,
-    FitTuning,
+    Tuning,
     allan_minimum,
     flicker_correlation_time,
     noise_to_qr,
@@ -66,8 +66,9 @@ def test_allan_minimum_of_a_record_too_short_for_ten_clusters_takes_the_first_ta
 
 def _fit(n, k, b, tau=(0.5, 200.0), gauss_markov=(), lowpass=None):
     """A NoiseFit-shaped namespace: the attributes qr_from_fit reads."""
+    terms = {s: SimpleNamespace(value=v, defined=True) for s, v in (("N", n), ("B", b), ("K", k))}
     return SimpleNamespace(angle_random_walk=n, rate_random_walk=k, bias_instability=b, tau=np.array(tau),
-                           gauss_markov=gauss_markov, lowpass=lowpass)
+                           gauss_markov=gauss_markov, lowpass=lowpass, terms=terms)
 
 
 def test_flicker_correlation_time_comes_from_the_fitted_terms():
@@ -91,7 +92,7 @@ def test_qr_from_fit_ignores_the_noisy_allan_minimum():
     res1 = _result([1, 10, 50, 100, 200, 400], [1.0, 0.3, 0.2, 0.25, 0.1, 0.05], n_samples=1000, dt=0.5)
     res2 = _result([1, 10, 50, 100, 200, 400], [1.0, 0.3, 0.25, 0.2, 0.3, 0.4], n_samples=1000, dt=0.5)
     fit = _fit(0.01, 0.0, 5e-3)
-    assert qr_from_fit(fit, res1) == qr_from_fit(fit, res2)
+    assert qr_from_fit(fit, res1) == qr_from_fit(fit, res2)  # a Tuning compares its numbers, not its curve
     tc = 200.0 / GM_PEAK_TAU
     assert qr_from_fit(fit, res1).correlation_time == pytest.approx(tc, rel=1e-15)
     assert qr_from_fit(fit, res1).source == (
@@ -124,11 +125,14 @@ def test_qr_from_a_fit_without_b_is_the_closed_form_exactly():
     fit = fit_noise_terms(res, "nnls", terms=("N", "K"))
     assert fit.bias_instability is None and fit.angle_random_walk > 0 and fit.rate_random_walk > 0
     tuning = qr_from_fit(fit, res)
-    assert isinstance(tuning, FitTuning)
+    assert isinstance(tuning, Tuning)
     assert tuning.r == fit.angle_random_walk**2 / dt
     assert tuning.q == fit.rate_random_walk**2 * dt
     assert tuning.correlation_time is None
     assert tuning.source == "R = N^2/dt, Q = K^2 dt"
+    # what it was derived from: the fit's terms in base units, the curve and its dt; no log named
+    assert tuning.terms == {"N": fit.angle_random_walk, "K": fit.rate_random_walk}
+    assert tuning.allan is res and tuning.dt == dt and (tuning.log, tuning.axis) == (None, None)
 
 
 def test_qr_from_fit_adds_every_term_the_fit_found():

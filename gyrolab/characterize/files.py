@@ -5,7 +5,6 @@ the analysis, and the figure (:func:`allan_figure`)."""
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -14,31 +13,16 @@ import pandas as pd
 from .. import __version__
 from .._lazy import lazy_import
 from ..kalibr import kalibr_yaml_text
-from ..outputs import OutputFolder, check_output_folder
+from ..outputs import OutputFolder, atomic_write_text, check_output_folder  # noqa: F401 (atomic_write_text: gyrolab.characterize's name for it)
 
-# matplotlib only when a plot is asked for: importing it costs about a second, which plot=False (the
-# command line's --no-plot, the tests, a fleet without plots) does not pay.
+# matplotlib only when a plot is asked for: plot=False (the command line's --no-plot, the tests, a
+# fleet without plots) never imports it.
 mpl_figure = lazy_import("matplotlib.figure")
 plotting = lazy_import("gyrolab.plotting")
 
 
 #: Files :func:`write_outputs` writes.
 OUTPUT_FILES = ("characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml")
-
-
-def atomic_write_text(path, text):
-    """Write `text` (UTF-8) as `path`: a new file renamed over the old one (never written through a link).
-
-    The temporary file has a name unique to the process, and is removed if the write fails.
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def _written_before_manifests(folder):
