@@ -70,17 +70,17 @@ from .errors import GyrolabError
 from .evaluate import tracking_error
 from .explore_controls import Controls
 from .explore_panels import Panels, draw_allan, draw_series, draw_table, envelope
-from .explore_types import (AXES, DEFAULT_LOGS, FIT_METHODS, SLIDERS, TAU_GRIDS, TERMS, Prepared, Redraw, Settings,
-                            TableRun, View)
+from .explore_types import (AXES, DEFAULT_LOGS, FIT_CHOICES, SLIDERS, TAU_GRIDS, TERMS, ExplorerSettings, Prepared,
+                            Redraw, TableRun, View)
 from .paths import resolve
 from .plotting import fast_log_ticks  # noqa: F401 (re-exported)
 
 __all__ = [
     "DEFAULT_LOGS",
     "TAU_GRIDS",
-    "FIT_METHODS",
+    "FIT_CHOICES",
     "SLIDERS",
-    "Settings",
+    "ExplorerSettings",
     "Prepared",
     "TableRun",
     "View",
@@ -207,7 +207,7 @@ class Explorer:
         self.static_log = self._pick_log(static_log, "static_short", want_reference=False, what="static_log")
         self.table_log = self._pick_log(table_log, "ratetable", want_reference=True, what="table_log")
         first = next(iter(self.logs)) if log is None else log
-        provisional = Settings(log=first, axis=axis, taus=taus, per_decade=per_decade,
+        provisional = ExplorerSettings(log=first, axis=axis, taus=taus, per_decade=per_decade,
                                overlapping=overlapping, fit_method=fit_method, terms=tuple(terms))
         self._settings = self._check(provisional)
         if q is None or r is None:
@@ -220,7 +220,7 @@ class Explorer:
 
     @property
     def settings(self):
-        """The current :class:`Settings`."""
+        """The current :class:`ExplorerSettings`."""
         return self._settings
 
     def _pick_log(self, name, default, *, want_reference, what):
@@ -244,7 +244,7 @@ class Explorer:
             raise GyrolabError(f"per_decade must be a whole number >= 1 [points per decade], got {s.per_decade!r}")
         if not isinstance(s.overlapping, (bool, np.bool_)):
             raise GyrolabError(f"overlapping must be True or False, got {s.overlapping!r}")
-        choice(s.fit_method, FIT_METHODS, "fit method")
+        choice(s.fit_method, FIT_CHOICES, "fit method")
         terms = tuple(t for t in TERMS if t in s.terms)  # canonical order
         for t in s.terms:
             choice(t, TERMS, "noise term")
@@ -259,7 +259,7 @@ class Explorer:
         Parameters
         ----------
         **changes
-            Any fields of :class:`Settings` (log, axis, q, r, taus, per_decade,
+            Any fields of :class:`ExplorerSettings` (log, axis, q, r, taus, per_decade,
             overlapping, fit_method, terms). A change of log or axis without q
             and r re-derives them from the new series' noise terms
             (:meth:`identified_qr`); where those give none (no white noise, no
@@ -275,11 +275,11 @@ class Explorer:
             For an unknown field or a value out of range; the settings are then
             left as they were.
         """
-        unknown = set(changes) - set(Settings.__dataclass_fields__)
+        unknown = set(changes) - set(ExplorerSettings.__dataclass_fields__)
         if unknown:
             raise GyrolabError(
                 f"unknown setting(s) {', '.join(sorted(unknown))}; "
-                f"choose from {', '.join(Settings.__dataclass_fields__)}"
+                f"choose from {', '.join(ExplorerSettings.__dataclass_fields__)}"
             )
         old = self._settings
         new = self._check(replace(old, **changes))
@@ -409,7 +409,7 @@ class Explorer:
             None for ``"none"``.
         """
         s = self._settings
-        method = s.fit_method if method is None else choice(method, FIT_METHODS, "fit method")
+        method = s.fit_method if method is None else choice(method, FIT_CHOICES, "fit method")
         terms = s.terms if terms is None else self._check(replace(s, terms=tuple(terms))).terms
         if method == "none":
             return None
@@ -436,10 +436,10 @@ class Explorer:
             [(deg/s)^2]
         """
         try:
-            q, r, _, _ = tuning.qr_from_fit(self.fit("gmm", ("N", "B", "K")), self.allan())
+            tuned = tuning.qr_from_fit(self.fit("gmm", ("N", "B", "K")), self.allan())
         except GyrolabError as exc:
             raise GyrolabError(f"log {self._settings.log!r}: {exc}") from None
-        return q, r
+        return tuned.q, tuned.r
 
     def filtered(self):
         """The Kalman filter (eqs. 7-12) of the current series with the current Q and R.

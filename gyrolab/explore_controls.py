@@ -8,7 +8,7 @@ import math
 
 from ._lazy import lazy_import
 from .errors import GyrolabError
-from .explore_types import AXES, FIT_METHODS, SLIDERS, TAU_GRIDS, TERMS
+from .explore_types import AXES, FIT_CHOICES, SLIDERS, TAU_GRIDS, TERMS
 
 widgets = lazy_import("ipywidgets")  # only the interactive notebook's Controls need it
 
@@ -64,7 +64,7 @@ class Controls:
         self.widgets = {
             "log": widgets.Dropdown(options=list(explorer.logs), value=s.log, description="log"),
             "axis": widgets.Dropdown(options=list(AXES), value=s.axis, description="axis"),
-            "fit_method": widgets.Dropdown(options=list(FIT_METHODS), value=s.fit_method, description="fit"),
+            "fit_method": widgets.Dropdown(options=list(FIT_CHOICES), value=s.fit_method, description="fit"),
             "q": log_slider("q", "Q [(°/s)²]"),
             "r": log_slider("r", "R [(°/s)²]"),
             "taus": widgets.Dropdown(options=list(TAU_GRIDS), value=s.taus, description="tau grid"),

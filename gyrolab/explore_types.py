@@ -1,5 +1,5 @@
 """The explorer's vocabulary (:mod:`gyrolab.explore`): what it offers (logs, tau grids, fits, the Q and R
-sliders), its :class:`Settings`, and what it answers (:class:`Prepared`, :class:`TableRun`, :class:`View`,
+sliders), its :class:`ExplorerSettings`, and what it answers (:class:`Prepared`, :class:`TableRun`, :class:`View`,
 :class:`Redraw`).
 """
 
@@ -9,16 +9,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .allan import FIT_METHODS
 from .units import NAMES
 
 __all__ = [
     "DEFAULT_LOGS",
     "TAU_GRIDS",
-    "FIT_METHODS",
+    "FIT_CHOICES",
     "TERMS",
     "AXES",
     "SLIDERS",
-    "Settings",
+    "ExplorerSettings",
     "Prepared",
     "TableRun",
     "View",
@@ -33,8 +34,8 @@ DEFAULT_LOGS = {
 }
 #: Tau grids offered (see :func:`gyrolab.allan.allan_deviation`).
 TAU_GRIDS = ("log", "octave", "paper")
-#: Noise-term fits offered: :func:`gyrolab.allan.fit_noise_terms`'s methods, or none.
-FIT_METHODS = ("gmm", "nnls", "ols", "none")
+#: Noise-term fits offered: :data:`gyrolab.allan.FIT_METHODS`, or none.
+FIT_CHOICES = (*FIT_METHODS, "none")
 #: The noise terms a fit may hold: eq. 14's, IEEE Std 952 symbols, in units.NAMES' order.
 TERMS = tuple(NAMES)
 #: The Q and R sliders: (log10 of the lowest value, log10 of the highest, step in decades).
@@ -47,7 +48,7 @@ AXES = ("x", "y", "z")
 
 
 @dataclass(frozen=True)
-class Settings:
+class ExplorerSettings:
     """Everything the views depend on.
 
     Attributes
@@ -154,11 +155,11 @@ class TableRun:
 
 @dataclass(frozen=True, eq=False)
 class View:
-    """What the three panels show for one set of :class:`Settings`.
+    """What the three panels show for one set of :class:`ExplorerSettings`.
 
     Attributes
     ----------
-    settings : Settings
+    settings : ExplorerSettings
     series : Prepared
         The analysed series.
     filtered : gyrolab.kalman.KalmanResult
@@ -176,7 +177,7 @@ class View:
         The rate-table panel (None when there is no rate-table log).
     """
 
-    settings: Settings
+    settings: ExplorerSettings
     series: Prepared
     filtered: object
     lowpass: object

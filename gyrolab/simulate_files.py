@@ -4,10 +4,8 @@
 (IEEE Std 952 N, B, K per gyro axis; white noise and a bias random walk per
 accelerometer axis), writes them as a text table, a Parquet file or a ROS bag,
 and writes ``<stem>.truth.json`` with every parameter. Both files appear
-together or not at all: they are written under names unique to the run in a
-staging folder beside the target and renamed into place with signals held back
-(:func:`gyrolab.outputs.deferred_signals`), so a failure or an interrupt leaves
-neither half-written.
+together or not at all (:func:`gyrolab.outputs.atomic_file`), so a failure or
+an interrupt leaves neither half-written.
 
 Bad options raise :class:`gyrolab.characterize.OptionError`, which names the
 parameter (``n_samples``) so that the command line can say its flag
@@ -19,8 +17,6 @@ from __future__ import annotations
 import errno
 import json
 import math
-import os
-import shutil
 from dataclasses import dataclass
 from numbers import Integral
 from pathlib import Path
@@ -32,7 +28,7 @@ from ._lazy import lazy_import
 from ._memory import physical_memory
 from .errors import GyrolabError
 from .model import GyroSpec, rate_to_counts
-from .outputs import deferred_signals
+from .outputs import atomic_file
 from .simulate import AccelNoise, GyroNoise, simulate_noise
 from .units import STANDARD_GRAVITY, convert_term
 
@@ -278,31 +274,20 @@ def _columns(n, dt, noise, accel, biases, axes, units, spec, no_time, rng):
 
 
 def _write_together(out, truth_file, columns, truth, *, bag, suffix, storage, with_accel):
-    """Write the log and its truth file in a staging folder beside `out`, then rename both into place."""
-    staging = out.with_name(f".{out.name}.{os.getpid()}.staging")
-    stage, truth_stage = staging / out.name, staging / truth_file.name
+    """Write the log and its truth file, both or neither (:func:`gyrolab.outputs.atomic_file`)."""
     try:
-        staging.mkdir()
-        if bag:
-            n = len(next(iter(columns.values())))
-            gyro = np.column_stack([columns.get(f"g{a} [deg/s]", np.zeros(n)) for a in "xyz"])
-            accel = np.column_stack([columns[f"a{a} [m/s^2]"] for a in "xyz"]) if with_accel else None
-            io.write_imu_bag(stage, columns["t [s]"], gyro, accel, storage=storage)
-        elif suffix == ".parquet":
-            pq.write_table(pa.table(columns), stage)
-        else:
-            pacsv.write_csv(pa.table(columns), stage, write_options=pacsv.WriteOptions(
-                delimiter="\t" if suffix == ".tsv" else ",", quoting_style="needed"))
-        truth_stage.write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
-        with deferred_signals():
-            os.replace(stage, out)
-            os.replace(truth_stage, truth_file)
-            staging.rmdir()
-    except BaseException as exc:
-        with deferred_signals():
-            shutil.rmtree(staging, ignore_errors=True)
-        if isinstance(exc, OSError):
-            where = str(exc.filename or out).replace(str(staging), str(out.parent))
-            reason = "no space left on the device" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
-            raise GyrolabError(f"{where}: cannot write the simulated log ({reason}); nothing was written") from None
-        raise
+        with atomic_file(out, truth_file) as (stage, truth_stage):
+            if bag:
+                n = len(next(iter(columns.values())))
+                gyro = np.column_stack([columns.get(f"g{a} [deg/s]", np.zeros(n)) for a in "xyz"])
+                accel = np.column_stack([columns[f"a{a} [m/s^2]"] for a in "xyz"]) if with_accel else None
+                io.write_imu_bag(stage, columns["t [s]"], gyro, accel, storage=storage)
+            elif suffix == ".parquet":
+                pq.write_table(pa.table(columns), stage)
+            else:
+                pacsv.write_csv(pa.table(columns), stage, write_options=pacsv.WriteOptions(
+                    delimiter="\t" if suffix == ".tsv" else ",", quoting_style="needed"))
+            truth_stage.write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
+    except OSError as exc:
+        reason = "no space left on the device" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        raise GyrolabError(f"{out}: cannot write the simulated log ({reason}); nothing was written") from None

@@ -201,8 +201,8 @@ def test_identified_qr_from_angle_and_rate_random_walk():
     ex = Explorer({"memory": _MemoryLog(rate, DT)})  # q and r from the log's noise terms
     result, fit = _nbk_fit(rate, DT)
     assert fit.rate_random_walk > 0
-    q, r, _, _ = tuning.qr_from_fit(fit, result)  # the one rule (tests/test_tuning.py checks its closed forms)
-    assert (ex.settings.q, ex.settings.r) == (q, r)
+    tuned = tuning.qr_from_fit(fit, result)  # the one rule (tests/test_tuning.py checks its closed forms)
+    assert (ex.settings.q, ex.settings.r) == (tuned.q, tuned.r)
     assert ex.counts["load"] == 0  # an in-memory log is not read from disk
 
 
@@ -467,4 +467,4 @@ def test_the_term_table_is_units_names():
     from gyrolab import explore, units
 
     assert not hasattr(explore, "NOISE_TERMS")
-    assert explore.Settings(log="x").terms == tuple(units.NAMES)
+    assert explore.ExplorerSettings(log="x").terms == tuple(units.NAMES)

@@ -52,10 +52,11 @@ from .deviation import (  # noqa: F401
     log_taus,
 )
 from .edf import greenhall_edf
-from .fit import LINE_SPOIL, NoiseFit, NoiseTerm, fit_noise_terms  # noqa: F401
+from .fit import FIT_METHODS, LINE_SPOIL, NoiseFit, NoiseTerm, fit_noise_terms  # noqa: F401
 from .readoff import ReadOff, read_off_terms
 
 __all__ = [
+    "FIT_METHODS",
     "PAPER_TAUS",
     "UNITS",
     "AllanResult",

@@ -36,7 +36,7 @@ noise_models = lazy_import("gyrolab.noise_models")  # a line's Allan variance, f
 pd = lazy_import("pandas")  # only the to_frame tables need it (0.4 s)
 optimize = lazy_import("scipy.optimize")  # only method="nnls" needs it (~0.5 s)
 
-__all__ = ["LINE_SPOIL", "NoiseFit", "NoiseTerm", "fit_noise_terms"]
+__all__ = ["FIT_METHODS", "LINE_SPOIL", "NoiseFit", "NoiseTerm", "fit_noise_terms"]
 
 
 # symbol -> (name, power n of tau, c) with A_n = c * term^2 (IEEE Std 952-1997 Annex C)
@@ -47,7 +47,30 @@ _TERMS = {
     "K": ("rate_random_walk", 1, 1.0 / 3.0),
     "R": ("rate_ramp", 2, 0.5),
 }
-_METHODS = ("gmm", "nnls", "ols")
+#: The fits :func:`fit_noise_terms` knows, each with the sentence that describes it (characterization.json states it).
+FIT_METHODS = {
+    "gmm": (
+        "efficient generalized method of moments on the overlapping Allan variances (gyrolab.gmm; Hansen "
+        "1982, Guerrier et al. JASA 2013): the model's Allan variances (IEEE Std 952 terms Q, N, B, K, R, "
+        "first-order Gauss-Markov terms, white noise through a low-pass, the spectral lines found in the axis's "
+        "spectrum) fitted with the inverse of their "
+        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x "
+        "parameters; uncertainty 1 sigma from the efficient covariance, widened by the spread of the close "
+        "candidates (their selection weights) and inflated by J/dof when the J test rejects the model at 1 %; "
+        "where every candidate is rejected by far, the shortest taus left out or a model error added (G6); "
+        "a term not seen, or below 2 sigma, gets a one-sided 95 % upper limit"
+    ),
+    "nnls": (
+        "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "
+        "basis (eq. 14: sigma^2 = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2), "
+        "weights 1/standard error from the Greenhall edf; uncertainty 1 sigma from the fit covariance "
+        "(optimistic: neighbouring Allan points are correlated)"
+    ),
+    "ols": (
+        "ordinary least squares of the overlapping Allan variance on tau^n, n = -2..2 (the paper's eq. 14); "
+        "uncertainty 1 sigma from the sandwich covariance"
+    ),
+}
 _GMM_TERMS = ("Q", "N", "B", "K", "GM")  # gmm's default candidates
 
 
@@ -537,7 +560,7 @@ def fit_noise_terms(result, method="gmm", *, terms=None, tau_range=None, rate_un
     (estimate - truth) / stated sigma was 1.25 / 1.46 / 1.70 (N / B / K) on the
     octave grid and 1.14 / 1.49 / 1.78 on ``taus="log"`` (10 per decade).
     """
-    choice(method, _METHODS, "fit method")
+    choice(method, tuple(FIT_METHODS), "fit method")
     choice(rate_unit, _RATE_UNITS, "rate_unit")
     if method == "gmm":
         return _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt, lines)

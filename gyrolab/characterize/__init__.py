@@ -48,7 +48,7 @@ from .pipeline import (
     characterize_path,
     memory_plan,
 )
-from .files import OUTPUT_FILES, allan_figure, atomic_write_text, check_outputs, write_outputs
+from .files import OUTPUT_FILES, allan_figure, check_outputs, write_outputs
 from .curve import CURVE_OUTPUT_FILES, CURVE_UNITS, CurveFit, curve_figure, fit_curve, read_curve, write_curve_outputs
 
 __all__ = [
@@ -76,7 +76,6 @@ __all__ = [
     "KALIBR_KINDS",
     "MEMORY_FRACTION",
     "allan_figure",
-    "atomic_write_text",
     "available_memory",
     "characterize",
     "characterize_path",

@@ -23,7 +23,7 @@ from ..units import DEFAULT_TERMS
 mpl_figure = lazy_import("matplotlib.figure")
 plotting = lazy_import("gyrolab.plotting")
 
-from .files import atomic_write_text
+from ..outputs import atomic_write_text
 from .options import OptionError, one_of, positive_option
 from .results import fit_dict, term_entries
 from .sensors import GYRO

@@ -13,7 +13,7 @@ import pandas as pd
 from .. import __version__
 from .._lazy import lazy_import
 from ..kalibr import kalibr_yaml_text
-from ..outputs import OutputFolder, atomic_write_text, check_output_folder  # noqa: F401 (atomic_write_text: gyrolab.characterize's name for it)
+from ..outputs import OutputFolder, check_output_folder
 
 # matplotlib only when a plot is asked for: plot=False (the command line's --no-plot, the tests, a
 # fleet without plots) never imports it.

@@ -8,38 +8,10 @@ import math
 from dataclasses import dataclass
 from numbers import Integral
 
+from ..allan import FIT_METHODS
 from ..errors import InputError, NamesParameters, OptionError  # noqa: F401 (re-exported by gyrolab.characterize)
 from ..timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from ..units import DEFAULT_TERMS, NAMES
-
-
-
-#: Noise-term fits (see :func:`gyrolab.allan.fit_noise_terms`) with the sentence the JSON states for each.
-FIT_METHODS = {
-    "gmm": (
-        "efficient generalized method of moments on the overlapping Allan variances (gyrolab.gmm; Hansen "
-        "1982, Guerrier et al. JASA 2013): the model's Allan variances (IEEE Std 952 terms Q, N, B, K, R, "
-        "first-order Gauss-Markov terms, white noise through a low-pass, the spectral lines found in the axis's "
-        "spectrum) fitted with the inverse of their "
-        "exact covariance computed for the fitted model, iterated; model chosen by the lowest J + 4.6 x "
-        "parameters; uncertainty 1 sigma from the efficient covariance, widened by the spread of the close "
-        "candidates (their selection weights) and inflated by J/dof when the J test rejects the model at 1 %; "
-        "where every candidate is rejected by far, the shortest taus left out or a model error added (G6); "
-        "a term not seen, or below 2 sigma, gets a one-sided 95 % upper limit"
-    ),
-    "nnls": (
-        "weighted non-negative least squares of the overlapping Allan variance on the IEEE Std 952-1997 "
-        "basis (eq. 14: sigma^2 = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2), "
-        "weights 1/standard error from the Greenhall edf; uncertainty 1 sigma from the fit covariance "
-        "(optimistic: neighbouring Allan points are correlated)"
-    ),
-    "ols": (
-        "ordinary least squares of the overlapping Allan variance on tau^n, n = -2..2 (the paper's eq. 14); "
-        "uncertainty 1 sigma from the sandwich covariance"
-    ),
-}
-
-
 
 
 #: Former name of an InputError whose hint names parameters: every gyrolab.errors.InputError does now.

@@ -12,9 +12,10 @@ import numpy as np
 
 from .. import __version__
 from .. import gmm
+from ..allan import FIT_METHODS
 from ..kalibr import KALIBR_KEYS
 from ..tuning import MIN_CLUSTERS_AT_MINIMUM
-from .options import FIT_METHODS, Settings
+from .options import Settings
 from .sensors import ACCEL, GYRO, SensorKind
 
 
@@ -139,7 +140,7 @@ class AxisCharacterization:
         Terms in base units of `sensor.rate_unit`.
     read_off : dict of str to gyrolab.allan.ReadOff
     minimum : gyrolab.tuning.AllanMinimum
-    tuning : gyrolab.tuning.FitTuning or None
+    tuning : gyrolab.tuning.Tuning or None
         The paper's filter settings (sensors that tune it; None when the fit
         gives none, see `tuning_note`).
     tuning_note : str or None

@@ -21,11 +21,12 @@ from pathlib import Path
 from .. import __version__
 from .._lazy import lazy_import
 from .._validate import positive
-from ..characterize import atomic_write_text, check_options
+from ..characterize import check_options
 from ..errors import OptionError
 from ..io import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS
 from ..io.options import positive_option, unit_option
 from ..io.sniff import delimiter_option
+from ..outputs import atomic_file, atomic_write_text
 from .cluster import check_main_importable, close_cluster, embedded_cluster, restore_environ, run_on
 from .discovery import find_logs, inside, log_names
 from .limits import compare, read_spec
@@ -335,14 +336,12 @@ def write_fleet_outputs(result, limits, fingerprint):
     out = result.out
     written = []
     path = out / "fleet.csv"
-    tmp = path.with_name(".fleet.csv.tmp")
-    result.table.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        result.table.to_csv(tmp, index=False)
     written.append(path)
     path = out / "fleet.parquet"
-    tmp = path.with_name(".fleet.parquet.tmp")
-    result.table.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        result.table.to_parquet(tmp, index=False)
     written.append(path)
     path = out / "fleet.html"
     atomic_write_text(path, render_page(result, limits, fingerprint))

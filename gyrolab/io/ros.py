@@ -14,8 +14,6 @@ import functools
 import hashlib
 import heapq
 import os
-import shutil
-import tempfile
 from io import BytesIO
 from pathlib import Path
 
@@ -24,6 +22,7 @@ import numpy as np
 from .._lazy import MissingExtra, lazy_import
 from .._validate import choice
 from ..errors import GyrolabError, InputError, OptionError, ParameterText
+from ..outputs import atomic_file
 from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, file_sha256, relative_time
 from .options import choice_option
@@ -432,26 +431,23 @@ def write_imu_bag(path, time, gyro, accel=None, *, topic="/imu", frame_id="imu",
             )
             yield ns, msg
 
-    if ros1:
-        with rosbag1.Writer(path) as writer:
-            conn = writer.add_connection(topic, IMU_MSGTYPE, typestore=store)
-            for ns, msg in messages():
-                writer.write(conn, ns, store.serialize_ros1(msg, IMU_MSGTYPE))
-        return path
-
     single = suffix in (".mcap", ".db3")
     mcap = suffix == ".mcap" or (not single and storage == "mcap")
-    plugin = rosbag2.StoragePlugin.MCAP if mcap else rosbag2.StoragePlugin.SQLITE3
-    target = Path(tempfile.mkdtemp(prefix=".gyrolab-bag-", dir=path.parent)) / "bag" if single else path
-    try:
+    # the whole file (or bag folder) appears at once, or nothing (gyrolab.outputs.atomic_file)
+    with atomic_file(path) as new:
+        if ros1:
+            with rosbag1.Writer(new) as writer:
+                conn = writer.add_connection(topic, IMU_MSGTYPE, typestore=store)
+                for ns, msg in messages():
+                    writer.write(conn, ns, store.serialize_ros1(msg, IMU_MSGTYPE))
+            return path
+        # rosbags writes a ROS 2 bag as a folder: a single file is taken out of one beside `new`
+        target = new.with_name("bag") if single else new
+        plugin = rosbag2.StoragePlugin.MCAP if mcap else rosbag2.StoragePlugin.SQLITE3
         with rosbag2.Writer(target, version=9, storage_plugin=plugin) as writer:
             conn = writer.add_connection(topic, IMU_MSGTYPE, typestore=store)
             for ns, msg in messages():
                 writer.write(conn, ns, store.serialize_cdr(msg, IMU_MSGTYPE))
         if single:
-            inner = next(p for p in target.iterdir() if p.suffix in (".mcap", ".db3"))
-            shutil.move(str(inner), path)
-    finally:
-        if single:
-            shutil.rmtree(target.parent, ignore_errors=True)
+            os.replace(next(p for p in target.iterdir() if p.suffix in (".mcap", ".db3")), new)
     return path
