@@ -271,7 +271,7 @@ def test_b_upper_limit_is_never_above_the_curves_own_bound():
 def test_fits_that_cannot_model_a_line_leave_out_the_taus_it_spoils():
     # nnls and ols have no line term: the cluster times where the line's own Allan variance exceeds 1 % of
     # the curve's are left out and said so; N then comes from the taus the line does not reach
-    from gyrolab.allan import LINE_SPOIL, allan_deviation, fit_noise_terms
+    from gyrolab.allan import LINE_SPOIL, GyrolabWarning, allan_deviation, fit_noise_terms
 
     rng = np.random.default_rng(21)
     n, N = 2**19, 0.04
@@ -280,7 +280,11 @@ def test_fits_that_cannot_model_a_line_leave_out_the_taus_it_spoils():
     result = allan_deviation(x, DT, taus="log")
     lines = find_lines(x, DT)
     for method in ("nnls", "ols"):
-        blind = fit_noise_terms(result, method, terms=("N", "B", "K"))
+        if method == "nnls":  # the re-weighted fit says when its model misses the curve; the line does that
+            with pytest.warns(GyrolabWarning, match="fits the Allan curve poorly"):
+                blind = fit_noise_terms(result, method, terms=("N", "B", "K"))
+        else:
+            blind = fit_noise_terms(result, method, terms=("N", "B", "K"))
         fit = fit_noise_terms(result, method, terms=("N", "B", "K"), lines=lines)
         (row,) = fit.excluded
         assert "17.3" in row["why"] and row["tau_min"] == result.tau[0]
