@@ -26,7 +26,7 @@ import numbers
 from dataclasses import dataclass, fields
 from typing import Callable
 
-from .units import convert_term
+from .units import LINE_KINDS, convert_term
 
 __all__ = ["STYLES", "Style", "GENERIC_COLOR", "label", "color"]
 
@@ -93,8 +93,6 @@ STYLES = {
     "SIN": Style(_line, ("tab:olive", "darkolivegreen")),
     "OSC": Style(_line, ("slateblue", "darkslateblue")),
 }
-#: Kinds labelled in the record's own unit whatever the system asked for (a line's rms is a rate).
-_RATE_LABELS = ("SIN", "OSC")
 #: The colour of a component whose kind has no entry in :data:`STYLES`.
 GENERIC_COLOR = "tab:gray"
 
@@ -132,7 +130,7 @@ def label(key, component, system="datasheet", rate_unit="deg/s"):
         ``"LP: N 0.3 deg/sqrt(h) low-passed, T 0.05 s"``.
     """
     # a line's rms is a rate: in the record's own unit (deg/s, m/s^2), not in B's datasheet deg/h
-    units = "base" if component.kind in _RATE_LABELS else system
+    units = "base" if component.kind in LINE_KINDS else system
 
     def convert(symbol, value):
         return convert_term(symbol, value, units, rate_unit)

@@ -105,7 +105,8 @@ from ._lazy import lazy_import
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
 from .gmm_results import Candidate, Component, GmmFit, component_keys  # noqa: F401 (component_keys re-exported)
-from .noise_models import LINE_KINDS, TIMED_KINDS, CovarianceGrid, LineShape, mean_avar
+from .noise_models import TIMED_KINDS, CovarianceGrid, LineShape, mean_avar
+from .units import LINE_KINDS
 
 optimize = lazy_import("scipy.optimize")  # 0.5 s of imports that only the non-negative and J-test steps need
 
@@ -627,15 +628,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     if exclude and p < ROLLOFF_LEVEL and _worst_at_short_end(fit, prob):
         # the exclusion rule: drop the shortest octaves, one at a time, refitting the selected structure,
         # while the worst-fitting point is one of the two shortest (a misfit elsewhere is not a roll-off)
-        tried = [(0, p)]
-        start = 0
-        while start + 1 < ms.size - 4 and ms[start + 1] <= ROLLOFF_MAX_M:
-            start += 1
-            trial = prob.sub(start)
-            t_fit = _iterate(fit.kinds, trial, _diag_whitener(trial))
-            tried.append((start, _p_value(t_fit, trial)))
-            if tried[-1][1] >= ROLLOFF_LEVEL or not _worst_at_short_end(t_fit, trial):
-                break
+        tried = [(0, p)] + _later_starts(fit, prob, _worst_at_short_end)
         passed = [t for t in tried if t[1] >= ROLLOFF_LEVEL]
         start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
         if start > 0:
@@ -650,14 +643,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         # rejected by far with every point: the shortest octaves again (G6), wherever the worst point is, as long
         # as what they hold (an unmodelled line, a roll-off of another shape) is what no candidate describes
         worst = _worst_tau(fit, prob)
-        tried = []
-        for start in range(1, ms.size - 5):
-            if ms[start] > ROLLOFF_MAX_M:
-                break
-            trial = prob.sub(start)
-            tried.append((start, _p_value(_iterate(fit.kinds, trial, _diag_whitener(trial)), trial)))
-            if tried[-1][1] >= ROLLOFF_LEVEL:
-                break
+        tried = _later_starts(fit, prob)
         best = max(tried, key=lambda t: t[1], default=(0, 0.0))
         if best[1] >= FLOOR_LEVEL:
             start = next(t for t in tried if t[1] >= min(ROLLOFF_LEVEL, best[1]))[0]
@@ -675,7 +661,7 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         floor = _model_error(fit, prob)
         prob = prob.with_floor(floor)
         fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
-        refined = _model_error(fit, prob.with_floor(0.0))
+        refined = _model_error(fit, prob)
         if abs(refined - floor) > 0.1 * floor:
             prob = prob.with_floor(refined)
             fit = _reduced(_iterate(fit.kinds, prob, fit.Wh, start=fit.tcs if any(
@@ -690,9 +676,25 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     return _finish(fit, cands, prob, p, how, tuple(notes), finals, limits=("Q",) if "Q" in terms else ())
 
 
+def _later_starts(fit, prob, keep_going=None):
+    """(start, J-test p) of the selected structure refitted from each later cluster time, one octave at a time up
+    to ROLLOFF_MAX_M samples (at least 5 points kept), until a start passes the J test at ROLLOFF_LEVEL or
+    ``keep_going(trial_fit, trial_problem)`` is false."""
+    tried = []
+    for start in range(1, prob.ms.size - 4):
+        if prob.ms[start] > ROLLOFF_MAX_M:
+            break
+        trial = prob.sub(start)
+        t_fit = _iterate(fit.kinds, trial, _diag_whitener(trial))
+        tried.append((start, _p_value(t_fit, trial)))
+        if tried[-1][1] >= ROLLOFF_LEVEL or (keep_going is not None and not keep_going(t_fit, trial)):
+            break
+    return tried
+
+
 def _model_error(fit, prob):
     """(G6) The floor eps with ``r^T (Sigma + eps^2 diag(nu^2))^-1 r = dof`` for the fit's residuals r, mean nu
-    and Sigma without a floor (bisection on log eps; J falls as eps grows)."""
+    and Sigma without a floor, whatever floor `prob` has (bisection on log eps; J falls as eps grows)."""
     comps = _components(fit.kinds, fit.a, fit.tcs)
     base = prob.with_floor(0.0).sigma(comps)
     nu = prob.design(fit.kinds, fit.tcs) @ fit.a

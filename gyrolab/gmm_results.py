@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .noise_models import LINE_KINDS, LineShape, mean_avar
+from .noise_models import LineShape, mean_avar
+from .units import LINE_KINDS
 
 __all__ = ["Candidate", "Component", "GmmFit", "component_keys"]
 

@@ -119,7 +119,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _gmm_kernels
-from .units import FLICKER_FLOOR
+from .units import FLICKER_FLOOR, LINE_KINDS  # lines: a variance and a fixed, measured LineShape
 
 __all__ = [
     "KINDS",
@@ -141,8 +141,6 @@ KINDS = ("Q", "N", "B", "K", "R", "GM", "LP", "SIN", "OSC")
 LINEAR_KINDS = ("Q", "N", "B", "K", "R")
 #: Kinds with a time constant T [s] besides their coefficient.
 TIMED_KINDS = ("GM", "LP")
-#: Spectral lines: a coefficient (the line's variance) and a fixed :class:`LineShape` (measured, not fitted).
-LINE_KINDS = ("SIN", "OSC")
 #: Pairs whose two filters span at most this many lags are summed exactly.
 EXACT_LAGS = 512
 
@@ -213,14 +211,11 @@ def line_white_level(shape, dt):
     return -2.0 * _line_parts(shape, dt)[0]
 
 
-def _line_g(shape, h, dt, oscillating=True):
-    """Eq. 5 per unit coefficient at lags h [s]; without the oscillating part where `oscillating` is False."""
+def _line_g(shape, h, dt):
+    """Eq. 5 per unit coefficient at lags h [s]."""
     h = np.abs(np.asarray(h, dtype=np.float64))
     slope, phi, inv2 = _line_parts(shape, dt)
-    out = slope * h
-    if oscillating:
-        out = out - dt * dt * (phi * inv2 * np.exp(np.log(phi) * (h / dt))).real
-    return out
+    return slope * h - dt * dt * (phi * inv2 * np.exp(np.log(phi) * (h / dt))).real
 
 
 def generalised_covariance(kind, a, h, dt, tc=None):

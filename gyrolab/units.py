@@ -24,6 +24,7 @@ __all__ = [
     "ACCEL_UNITS",
     "DEFAULT_TERMS",
     "FLICKER_FLOOR",
+    "LINE_KINDS",
     "NAMES",
     "RATE_UNITS",
     "STANDARD_GRAVITY",
@@ -53,6 +54,9 @@ NAMES = {
 DEFAULT_TERMS = ("Q", "N", "B", "K")
 #: API name -> symbol.
 SYMBOLS = {name: symbol for symbol, name in NAMES.items()}
+#: The noise-component kinds of a spectral line (gyrolab.noise_models): a sinusoid and a stochastic
+#: oscillator; their coefficient is the line's variance, their rms a rate in the record's own unit.
+LINE_KINDS = ("SIN", "OSC")
 #: IEEE Std 952 symbol -> name of an accelerometer's term (IEEE Std 1293 wording:
 #: the white noise of a specific force integrates to a velocity random walk).
 ACCEL_NAMES = {

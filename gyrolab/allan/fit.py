@@ -27,6 +27,7 @@ from .._validate import choice
 from ..errors import GyrolabError, InputError
 from ..units import FLICKER_FLOOR as _SQRT_2LN2_PI
 from ..units import RATE_UNITS as _RATE_UNITS
+from ..units import LINE_KINDS
 from ..units import SYSTEMS as _SYSTEMS
 from ..units import term_factor as _factor
 from .deviation import AllanResult, GyrolabWarning, readonly
@@ -811,7 +812,7 @@ def _fit_gmm(result, terms, tau_range, rate_unit, n_samples, dt, lines=()):
         if comp.kind == "LP" and comp.coefficient > 0:
             lowpass = {"time_constant": comp.tc, "time_constant_uncertainty": comp.tc_error,
                        "white_after_filter": math.sqrt(sum(c.coefficient for c in g.components if c.kind == "N"))}
-    fitted_lines = [c for c in g.components if c.kind in ("SIN", "OSC")]
+    fitted_lines = [c for c in g.components if c.kind in LINE_KINDS]  # in the order of `lines` (gmm keeps it)
     line_rows = tuple(_line_row(line, comp) for line, comp in zip(lines, fitted_lines))
     return NoiseFit(
         method="gmm", terms=fitted, coefficients=coefficients, coefficient_errors=errors, tau=readonly(g.tau),
