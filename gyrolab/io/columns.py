@@ -1,23 +1,27 @@
 """A table's column names: which are the gyro, accelerometer and time axes, and the unit each one states.
 
-Columns are found by their usual names (``gx``, ``gyro_x``, ``w_RS_S_x``,
+Columns are found by their usual names (``gx``, ``gyro_x``, ``w_RS_S_x``, ``ωx``,
 ``angular_velocity.x`` ...; time: ``t``, ``time``, ``timestamp``, ``stamp``,
 optionally with a unit suffix ``_s``, ``_ms``, ``_us``, ``_ns``) or named
 explicitly, by name or 1-based number. A unit written in the header
-(``gx [deg/s]``, ``#timestamp [ns]``, ``gyro_x_dps``) is read here; gyrolab never
-guesses one.
+(``gx [deg/s]``, ``#timestamp [ns]``, ``gyro_x_dps``) or in a units row under it
+(:func:`header_columns`) is read here; gyrolab never guesses one. A column whose
+name is not recognised but whose unit is a rate's (``yaw [deg/s]``) is left out
+with a note that names it (:attr:`Columns.notes`).
 """
 
 from __future__ import annotations
 
 import re
 
-from ..errors import InputError
+from ..errors import InputError, ParameterText
 from .options import canonical_unit
+from .sniff import split_fields
 
-__all__ = ["Columns"]
+__all__ = ["Columns", "header_columns"]
 
-_GYRO_WORDS = {"g", "gyr", "gyro", "gyros", "gyroscope", "w", "omega", "angular", "angvel", "rate"}
+# 'ω' (and 'Ω', lowered) is the symbol of an angular rate: 'ωx', 'ω_y'
+_GYRO_WORDS = {"g", "gyr", "gyro", "gyros", "gyroscope", "w", "omega", "ω", "angular", "angvel", "rate"}
 _ACCEL_WORDS = {"a", "acc", "accel", "accelerometer", "acceleration", "linear", "lin"}
 _TIME_WORDS = {"t", "time", "timestamp", "stamp", "ts", "timestamps"}
 # Unit suffixes after the axis letter of a rate column's name ('gyro_x_dps', 'accel_x_g').
@@ -35,9 +39,14 @@ def _split_unit(name):
     return name.strip(), None
 
 
+def _same_unit(text):
+    """A unit's canonical name if gyrolab knows it (so 'dps' and 'deg/s' compare equal), else the text."""
+    return canonical_unit(text, ("deg/s", "rad/s", "counts", "m/s^2", "g", "s", "ms", "us", "ns")) or text
+
+
 def _tokens(name):
     spaced = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", name)
-    return [t for t in re.split(r"[^0-9a-zA-Zµμ]+", spaced.lower()) if t]
+    return [t for t in re.split(r"[^0-9a-zA-Zµμω]+", spaced.lower()) if t]
 
 
 def _axis_of(name, words, exclude=frozenset()):
@@ -81,30 +90,45 @@ class Columns:
         The table, for the messages.
     numbered : bool
         Whether the table has no header line (its columns are known by number only).
+    units : list of str, optional
+        The unit of each column from a units row under the header ('' where it states none).
+
+    Attributes
+    ----------
+    notes : list of str
+        What a reader should be told about the columns (a units row taken, a rate column
+        left out); :func:`gyrolab.io.table.plan_table` adds them to ``inferred["notes"]``.
 
     Raises
     ------
     InputError
-        If a name appears twice.
+        If a name appears twice, or a units row contradicts a unit in the header.
     """
 
-    def __init__(self, names, path, numbered):
+    def __init__(self, names, path, numbered, units=None):
         self.raw = list(names)
         self.path = path
         self.numbered = numbered
+        self.notes = []
         self.bare = []
         self.stem = []  # the name without a unit suffix, for recognising axes
         self.unit = []
-        for raw in self.raw:
+        for k, raw in enumerate(self.raw):
             bare, unit = _split_unit(raw.lstrip("#").strip().strip('"').strip("'"))
             stem = bare
             toks = _tokens(bare)
             if unit is None and len(toks) >= 3 and toks[-2] in ("x", "y", "z") and toks[-1] in _SUFFIX_UNITS:
                 unit = _SUFFIX_UNITS[toks[-1]]  # 'gyro_x_dps', 'accel_x_g'
                 stem = "_".join(toks[:-1])
+            row_unit = units[k].strip("[]()").strip() if units is not None and units[k] else None
+            if row_unit and unit is not None and _same_unit(row_unit) != _same_unit(unit):
+                raise InputError(
+                    f"the units row under the header says {row_unit!r}, the header's name says {unit!r}",
+                    "make them agree (or leave the unit out of one of them)", file=path, column=raw,
+                )
             self.bare.append(bare)
             self.stem.append(stem)
-            self.unit.append(unit)
+            self.unit.append(unit or row_unit)
         seen = {}
         for i, b in enumerate(self.raw):
             if b in seen and not numbered:
@@ -151,8 +175,25 @@ class Columns:
         )
 
     def find_gyro(self):
-        """The gyro columns recognised by name, {axis: index} (an accelerometer's words excluded)."""
-        return self._find_rates(_GYRO_WORDS, "gyro", _ACCEL_WORDS - {"a"}, "columns")
+        """The gyro columns recognised by name, {axis: index} (an accelerometer's words excluded).
+
+        A column left out whose unit is an angular rate's (deg/s, rad/s) is named in :attr:`notes`.
+        """
+        found = self._find_rates(_GYRO_WORDS, "gyro", _ACCEL_WORDS - {"a"}, "columns")
+        if found:
+            rates = [i for i, u in enumerate(self.unit)
+                     if i not in found.values() and u is not None and canonical_unit(u, ("deg/s", "rad/s"))]
+            if rates:
+                names = ", ".join(repr(self.raw[i]) for i in rates)
+                chosen = ",".join(self.bare[i] for i in found.values())
+                self.notes.append(ParameterText(
+                    f"column{'s' if len(rates) > 1 else ''} {names} state{'' if len(rates) > 1 else 's'} a rate "
+                    f"unit but {'are' if len(rates) > 1 else 'is'} not named as a gyro axis: left out (the gyro "
+                    f"columns read are {', '.join(repr(self.raw[i]) for i in found.values())}; to read "
+                    f"{'them' if len(rates) > 1 else 'it'}, name the gyro columns with {{@columns}}, e.g. "
+                    f"{{@columns={chosen},{self.bare[rates[0]]}}})"
+                ))
+        return found
 
     def find_accel(self):
         """The accelerometer columns recognised by name, {axis: index} (a gyro's words excluded)."""
@@ -212,3 +253,37 @@ class Columns:
         if len(set(names)) != len(names):
             names = [self.raw[i] if not self.numbered else f"col{i + 1}" for i in indices]
         return names
+
+
+def header_columns(lines, delim, header_line, data_line, path):
+    """The :class:`Columns` of a header line, with the units of a units row under it if there is one.
+
+    Parameters
+    ----------
+    lines : list of (int, str)
+        The head's lines (:func:`gyrolab.io.sniff.sniff_lines`).
+    delim : str
+        The field delimiter.
+    header_line, data_line : int
+        The header's line and the first data line (:func:`gyrolab.io.sniff.find_header`); a
+        non-blank line between them is a units row.
+    path : Path
+        The table, for the messages.
+
+    Returns
+    -------
+    Columns
+        Its :attr:`~Columns.notes` say where a units row was found and what it said.
+    """
+    text = dict(lines)
+    names = split_fields(text[header_line], delim)
+    between = [n for n in range(header_line + 1, data_line) if text.get(n, "").strip()]
+    if not between:
+        return Columns(names, path, numbered=False)
+    units = split_fields(text[between[0]], delim)
+    cols = Columns(names, path, numbered=False, units=units)
+    cols.notes.append(
+        f"line {between[0]} is a units row under the header ({', '.join(u or '-' for u in units)}): "
+        "each column's unit taken from it, as if written in the header"
+    )
+    return cols

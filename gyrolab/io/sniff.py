@@ -1,21 +1,37 @@
-"""A text table's head: its first lines read as text, its field delimiter and its header line.
+"""A text table's head: its first lines read as text, its field delimiter, its header line and a units row.
 
-The table reader (:func:`gyrolab.io.table.plan_table`) sniffs the first 64 kB of a
-text table (``.gz`` decompressed) here: encodings gyrolab does not read are
-refused (UTF-16, binary), the delimiter is the one that splits the last lines
-read into the same number of fields (comma, tab, semicolon, bar, whitespace), and
-the header is the line just before the first all-numeric row with that number of
-fields (or the line after ``skip_rows`` preamble lines).
+The table reader (:func:`gyrolab.io.table.plan_table`) sniffs the head of a text
+table (``.gz`` decompressed) here: the first 64 kB, or more (doubling, up to
+16 MiB) until it holds 24 whole lines after the ``skip_rows`` skipped, so a long
+header line or a long preamble is read whole; a table whose first line does not
+end within 16 MiB is refused, saying so. Encodings gyrolab does not read are
+refused (UTF-16, binary). Lines end with LF, CRLF or CR alone (old Mac
+exports), as pandas reads them. Fields may be quoted as RFC 4180 has it
+(``"temp, degC"``: the delimiter inside quotes is part of the name). The
+delimiter is the one that splits the last lines read into the same number of
+fields (comma, tab, semicolon, bar, whitespace), and the header is the line
+just before the first all-numeric row with that number of fields (or the line
+after ``skip_rows`` preamble lines).
+
+A units row is a line between the header and the first row of numbers, as many
+spreadsheet and logger exports write (``time,gx`` then ``s,deg/s``): a line with
+the header's number of fields, none a number, at least one a unit gyrolab
+knows (``s``, ``ms``, ``deg/s``, ``rad/s``, ``m/s^2``, ``g``, ``counts`` ...,
+bare or in brackets). Its units are taken as if written in the header
+(``time [s]``, ``gx [deg/s]``: :func:`gyrolab.io.columns.header_columns`), and
+``inferred["notes"]`` says so.
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import gzip
 import re
 import zlib
 
 from ..errors import InputError, OptionError
+from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit
 
 __all__ = [
     "DELIMITERS",
@@ -26,12 +42,18 @@ __all__ = [
     "detect_delimiter",
     "delimiter_option",
     "find_header",
+    "units_row",
+    "line_breaks",
     "damaged_gzip",
     "preamble_rate_hint",
 ]
 
 _SNIFF_BYTES = 1 << 16  # small: a freed buffer above 128 kB would raise glibc's mmap threshold
+_MAX_HEAD_BYTES = 1 << 24  # the most read to find the head's lines [bytes]
 _SNIFF_LINES = 400
+_LINES_AFTER = 24  # whole lines wanted after the skipped ones: a header, a units row, 20 rows for the delimiter
+#: A line break as pandas reads one: LF, CRLF or a CR alone.
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
 #: Field delimiters, by the character, with the name :attr:`gyrolab.io.ImuLog.inferred` gives each.
 DELIMITERS = {",": ",", "\t": "tab", ";": ";", "|": "|", " ": "whitespace"}
 _DELIMITER_NAMES = {"tab": "\t", "whitespace": " ", "space": " "}
@@ -44,23 +66,68 @@ def open_text(path):
     return open(path, "rb")
 
 
-def sniff_lines(path, source=None):
+def sniff_lines(path, source=None, skip_rows=None):
     """The first lines of a text file as (line number, text) pairs, and whether it ended.
 
     Read from `source` (a :class:`gyrolab.io.source.TextSource` of the file, which keeps the
-    bytes for the parse that follows) when given, else from a new open of `path`.
+    bytes for the parse that follows) when given, else from a new open of `path`. The
+    first 64 kB are read, or more (doubling, up to 16 MiB) until they hold 24 whole
+    lines after the `skip_rows` skipped or the file ends.
+
+    Raises
+    ------
+    InputError
+        If the file is empty, not UTF-8 (or Latin-1) text, or its first line does not end
+        within 16 MiB; or if it ends within the `skip_rows` skipped (saying how many lines it has).
     """
+    skip = skip_rows if isinstance(skip_rows, int) and not isinstance(skip_rows, bool) and skip_rows > 0 else 0
+    want = skip + _LINES_AFTER
+    size = _SNIFF_BYTES
     with contextlib.nullcontext(source) if source is not None else open_text(path) as f:
-        try:
-            if source is not None:
-                raw, more = source.read_head(_SNIFF_BYTES)
-            else:
-                raw = f.read(_SNIFF_BYTES)
-                more = bool(f.read(1))
-        except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
-            raise damaged_gzip(path, exc) from None
-        except OSError as exc:
-            raise InputError(f"cannot be read ({exc})", "check that it is an uncorrupted file", file=path) from None
+        while True:
+            raw, more = _read_head(path, f, source, size)
+            lines = _decoded_lines(path, raw, more)
+            if not more or len(lines) >= want or size >= _MAX_HEAD_BYTES:
+                break
+            size *= 2
+    if more and not lines:
+        raise InputError(
+            f"has no line break in its first {_mib(len(raw))} (line 1 is at least {len(raw)} bytes long)",
+            "a text table has one sample per line (ending in LF, CRLF or CR): check that this is one",
+            file=path,
+        )
+    if skip and len(lines) <= skip:
+        found = (f"it has {len(lines)} lines" if not more
+                 else f"its first {_mib(len(raw))}, the most gyrolab reads for a preamble, hold {len(lines)} lines")
+        raise InputError(f"has no line after the {skip} skipped",
+                         f"lower {{@skip_rows}}: {found}", file=path)
+    keep = max(_SNIFF_LINES, skip + _SNIFF_LINES)
+    return [(i + 1, s) for i, s in enumerate(lines[:keep])], not more and len(lines) <= keep
+
+
+def _mib(nbytes):
+    """A byte count as a reader says it: '64 kB', '16 MiB'."""
+    return f"{nbytes / (1 << 20):g} MiB" if nbytes >= 1 << 20 else f"{nbytes / 1000:g} kB"
+
+
+def _read_head(path, f, source, size):
+    """The first `size` bytes of the text (decompressed) and whether more follow."""
+    try:
+        if source is not None:
+            if size > _SNIFF_BYTES:
+                source.restart()  # a longer head: read again from the first byte (the digest starts again too)
+            return source.read_head(size)
+        f.seek(0)
+        raw = f.read(size)
+        return raw, bool(f.read(1))
+    except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+        raise damaged_gzip(path, exc) from None
+    except OSError as exc:
+        raise InputError(f"cannot be read ({exc})", "check that it is an uncorrupted file", file=path) from None
+
+
+def _decoded_lines(path, raw, more):
+    """The whole lines of the head `raw` (the last, perhaps cut, left out when `more` follows)."""
     if not raw:
         raise InputError("is empty", "give a log with a header line and samples", file=path)
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or _looks_utf16(raw):
@@ -86,10 +153,23 @@ def sniff_lines(path, source=None):
                 text = raw.decode("latin-1")
             except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes any byte
                 raise InputError("is not UTF-8 text", "save it as UTF-8", file=path) from None
-    lines = text.splitlines()
-    if more and lines:
-        lines = lines[:-1]  # the last line may be cut in the middle
-    return [(i + 1, s) for i, s in enumerate(lines[:_SNIFF_LINES])], not more and len(lines) <= _SNIFF_LINES
+    lines = _LINE_BREAK.split(text)
+    if more or lines[-1] == "":
+        lines = lines[:-1]  # a line cut at the end of the head, or the empty rest after the last line break
+    return lines
+
+
+def line_breaks(head):
+    """The byte a text's lines end with, from its first line break: ``b"\\r"`` for CR alone, else ``b"\\n"``.
+
+    None while `head` (bytes) holds no line break that tells (none, or a CR as its last byte).
+    """
+    cr, lf = head.find(b"\r"), head.find(b"\n")
+    if cr < 0 or (0 <= lf < cr):
+        return b"\n" if lf >= 0 else None
+    if cr + 1 == len(head):
+        return None
+    return b"\n" if head[cr + 1: cr + 2] == b"\n" else b"\r"
 
 
 def _looks_utf16(raw):
@@ -113,10 +193,33 @@ def _decimal_comma_hint(lines):
     return ""
 
 
+_WHITESPACE_FIELD = re.compile(r'"[^"]*"|\S+')
+_KNOWN_UNITS = (*GYRO_UNITS, *ACCEL_UNITS, *TIME_UNITS)
+
+
 def split_fields(line, delim):
-    """The fields of one line, stripped of blanks and quotes (`delim` ``" "``: any run of whitespace)."""
-    cells = line.split() if delim == " " else line.split(delim)
+    """The fields of one line, stripped of blanks and quotes (`delim` ``" "``: any run of whitespace).
+
+    A field in double quotes may hold the delimiter (RFC 4180: ``"temp, degC"`` is one field).
+    """
+    if '"' not in line:
+        cells = line.split() if delim == " " else line.split(delim)
+    elif delim == " ":
+        cells = _WHITESPACE_FIELD.findall(line)
+    else:
+        cells = next(csv.reader([line], delimiter=delim, skipinitialspace=True))
     return [c.strip().strip('"').strip("'").strip() for c in cells]
+
+
+def units_row(cells):
+    """Whether a line's fields (below a header) are a units row: none a number, one at least a unit gyrolab knows.
+
+    A unit may stand bare (``deg/s``) or in brackets (``[deg/s]``, ``(s)``); empty fields and units gyrolab
+    does not read (``degC``) may stand beside them.
+    """
+    if any(is_number(c) for c in cells if c != ""):
+        return False
+    return any(canonical_unit(c.strip("[]()").strip(), _KNOWN_UNITS) is not None for c in cells if c != "")
 
 
 def is_number(cell):
@@ -145,19 +248,25 @@ def detect_delimiter(lines, path):
 
 
 def find_header(lines, delim, path, skip_rows):
-    """Locate the header: (header line number or None, first data line number, number of fields)."""
+    """Locate the header: (header line number or None, first data line number, number of fields).
+
+    The first data line is past a units row under the header (:func:`units_row`), if there is one.
+    """
     body = [(n, s) for n, s in lines if s.strip()]
     if skip_rows is not None:
         if isinstance(skip_rows, bool) or not isinstance(skip_rows, int) or skip_rows < 0:
             raise OptionError("skip_rows", f"{{@skip_rows}} must be a whole number >= 0, got {skip_rows!r}")
         body = [(n, s) for n, s in body if n > skip_rows]
         if not body:
-            raise InputError(f"has no line after the {skip_rows} skipped", "lower {@skip_rows}", file=path)
+            last = lines[-1][0] if lines else 0
+            raise InputError(f"has no line after the {skip_rows} skipped",
+                             f"lower {{@skip_rows}}: lines {skip_rows + 1}-{last} are blank", file=path)
         n, s = body[0]
         cells = split_fields(s, delim)
         if all(is_number(c) for c in cells if c != ""):
             return None, n, len(cells)
-        nxt = body[1][0] if len(body) > 1 else n + 1
+        k = 2 if len(body) > 2 and _is_units_row(body[1][1], delim, len(cells)) else 1
+        nxt = body[k][0] if len(body) > k else n + 1
         return n, nxt, len(cells)
     nfields = len(split_fields(body[-1][1], delim))
     first = None
@@ -168,8 +277,9 @@ def find_header(lines, delim, path, skip_rows):
             break
     if first is None:
         comma = _decimal_comma_hint(lines)
+        read = f"the {len(lines)} lines read" if len(lines) > 1 else "its one line"
         raise InputError(
-            "has no row of numbers in its first lines" + comma,
+            f"has no row of numbers in {read} (none splits into {nfields} numbers by {DELIMITERS[delim]!r})" + comma,
             "give a table with a header line and numeric rows (or {@skip_rows} to skip a long preamble)"
             if not comma else "export the table with decimal points (e.g. `sed 's/,/./g'` on a ';'-delimited file)",
             file=path,
@@ -178,6 +288,10 @@ def find_header(lines, delim, path, skip_rows):
         n, s = body[first - 1]
         cells = split_fields(s, delim)
         if len(cells) == nfields and not all(is_number(c) for c in cells if c != ""):
+            if first > 1 and _is_units_row(s, delim, nfields) and not _is_units_row(body[first - 2][1], delim, nfields):
+                hn, hs = body[first - 2]
+                if len(split_fields(hs, delim)) == nfields:
+                    return hn, body[first][0], nfields  # a header, then a units row
             if first > 1 and any(is_number(c) for c in cells):
                 # A row of numbers with a bad cell, right after the real header line?
                 hn, hs = body[first - 2]
@@ -191,6 +305,11 @@ def find_header(lines, delim, path, skip_rows):
                     )
             return n, body[first][0], nfields
     return None, body[first][0], nfields
+
+
+def _is_units_row(line, delim, nfields):
+    cells = split_fields(line, delim)
+    return len(cells) == nfields and units_row(cells)
 
 
 def delimiter_option(delimiter):

@@ -35,13 +35,13 @@ from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError, OptionError, ParameterText
 from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
-from .columns import Columns
+from .columns import Columns, header_columns
 from .imulog import ImuLog, owned_float64, relative_time
 from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit, unit_option
 from .parquet import load_parquet, parquet_file
 from .rows import CsvLines, load_csv, ragged, scan_for_bad_cell
 from .sniff import (DELIMITERS, damaged_gzip, delimiter_option, detect_delimiter, find_header, preamble_rate_hint,
-                    sniff_lines, split_fields)
+                    sniff_lines)
 from .source import open_source
 
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
@@ -188,7 +188,7 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
 
     The options are those of :func:`gyrolab.io.read_imu_log`, already checked
     there (units canonical, sensitivities and rate positive). A text table's
-    first 64 kB are read; a Parquet file's schema.
+    head is read (:func:`gyrolab.io.sniff.sniff_lines`); a Parquet file's schema.
 
     Parameters
     ----------
@@ -207,7 +207,7 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     """
     inferred = {"format": fmt, "notes": []}
     if fmt == "csv":
-        lines, _ = sniff_lines(path, source)
+        lines, _ = sniff_lines(path, source, skip_rows=skip_rows)
         if not any(s.strip() for _, s in lines):
             raise InputError("has no lines with content", "give a log with a header line and samples", file=path)
         if delimiter is not None:
@@ -219,9 +219,8 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
             cols = Columns([str(i + 1) for i in range(nfields)], path, numbered=True)
             skip = data_line - 1
         else:
-            header_text = dict(lines)[header_line]
-            cols = Columns(split_fields(header_text, delim), path, numbered=False)
-            skip = header_line
+            cols = header_columns(lines, delim, header_line, data_line, path)
+            skip = data_line - 1  # the header, and a units row under it
         inferred.update(
             delimiter=DELIMITERS[delim],
             header_line=header_line,
@@ -374,6 +373,7 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
                 "name them with {@accel_columns}",
             )
 
+    inferred["notes"].extend(cols.notes)
     inferred.update(
         gyro_columns=[cols.raw[i] for i in g_idx],
         gyro_unit=g_unit,
