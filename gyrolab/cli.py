@@ -40,7 +40,8 @@ from ._interrupts import Interrupts
 from ._validate import positive
 from .errors import GyrolabError, NamesParameters
 from .outputs import committed_folders
-from .timing import GAP_FACTOR, GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
+from .spikes import OUTLIER_POLICIES, OUTLIER_THRESHOLD
+from .timing import GAP_FACTOR, GAP_POLICIES
 from .units import DEFAULT_TERMS
 
 __all__ = ["FLAGS", "build_parser", "main"]

@@ -13,10 +13,6 @@ size, not by the record's length:
   (:func:`gyrolab.timing.judge_timing`) on statistics gathered block by
   block, exact except for the median interval, which a histogram of exact
   counts bounds to 2^-11 relative.
-- :func:`streaming_outliers`: the spike check of
-  :func:`gyrolab.timing.find_outliers`, the same rule
-  (:func:`gyrolab.timing.spike_scale`, :func:`gyrolab.timing.flag_spikes`)
-  on a median and MAD bounded the same way, in three passes over the record.
 - :class:`AllanSpool`: a record spooled to a temporary file, read back for
   the passes above and the Allan deviation of a segment of it; what
   :func:`gyrolab.characterize.characterize_path` feeds, one per axis, in one
@@ -33,26 +29,25 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from . import _kernels
 from .allan import NOISE_ID_MIN_POINTS, allan_options, allan_result, cluster_sizes
+from ._medians import MEDIAN_BITS, Histogram
 from ._validate import positive
 from .errors import GyrolabError, InputError
-from .timing import GAP_FACTOR, OUTLIER_THRESHOLD, RATE_TOLERANCE, OutlierReport, flag_spikes, judge_timing, spike_scale
+from .timing import GAP_FACTOR, RATE_TOLERANCE, judge_timing
 
 __all__ = [
     "BLOCK_SAMPLES",
     "MAX_GAPS",
     "MEDIAN_BITS",
     "AllanSpool",
-    "StreamingOutliers",
     "TimingAccumulator",
     "streaming_allan",
     "streaming_moments",
-    "streaming_outliers",
     "streaming_timing",
 ]
 
@@ -191,7 +186,7 @@ class AllanSpool:
 
     :meth:`add` the blocks in order (one pass over a log can feed one spool
     per axis); then read the samples back (:meth:`blocks`, e.g. for
-    :func:`streaming_outliers` or :func:`streaming_moments`), replace some
+    :func:`gyrolab.spikes.streaming_outliers` or :func:`streaming_moments`), replace some
     (:meth:`replace`, the ``outliers='exclude'`` policy), and finally compute
     the Allan deviation of the whole record or of a segment of it
     (:meth:`allan`, which turns the file into its cumulative sum: the
@@ -450,75 +445,6 @@ def _sums(store, n, ms, overlapping, L):
 
 
 # ---------------------------------------------------------------------------
-# Medians from a histogram of exact counts
-# ---------------------------------------------------------------------------
-
-#: Mantissa bits that resolve a histogram bin: a bin spans a factor 1 + 2^-MEDIAN_BITS. [1]
-MEDIAN_BITS = 10
-_SHIFT = 52 - MEDIAN_BITS
-_N_BINS = 1 << (64 - _SHIFT)
-
-
-def _keys(x):
-    """Monotone bin keys of float64 values: the sign, exponent and top MEDIAN_BITS mantissa bits."""
-    u = np.ascontiguousarray(x, dtype=np.float64).view(np.uint64)
-    neg = u >> np.uint64(63) == 1
-    k = np.where(neg, ~u, u | np.uint64(1 << 63))
-    return (k >> np.uint64(_SHIFT)).astype(np.int64)
-
-
-def _bin_edges(key):
-    """The value range [lo, hi] of a bin (both edges inclusive, as floats)."""
-    k = np.uint64(key) << np.uint64(_SHIFT)
-    top = np.uint64((1 << _SHIFT) - 1)
-    vals = []
-    for raw in (k, k | top):
-        u = raw & np.uint64((1 << 63) - 1) if raw >> np.uint64(63) == 1 else ~raw
-        vals.append(float(np.array([u], dtype=np.uint64).view(np.float64)[0]))
-    return min(vals), max(vals)
-
-
-class _Histogram:
-    """Exact counts of float64 values per bin of relative width 2^-MEDIAN_BITS.
-
-    The 2^22 counts (32 MiB of address space) are allocated zeroed by the
-    system and only the pages of bins that occur are ever written, so the
-    resident memory is that of the bins in use (a few pages for a rate or an
-    interval series), plus a block's ``bincount`` over its own range of bins.
-    """
-
-    def __init__(self):
-        self.counts = np.zeros(_N_BINS, dtype=np.int64)
-        self.n = 0
-
-    def add(self, x):
-        if x.size:
-            keys = _keys(x)
-            low = int(keys.min())
-            counts = np.bincount(keys - low)
-            used = np.flatnonzero(counts)
-            self.counts[low + used] += counts[used]
-            self.n += x.size
-
-    def median(self):
-        """(estimate, bound): the median lies within ``bound`` of ``estimate``.
-
-        The median's rank(s) fall in known bins (the counts are exact); the
-        estimate is the middle of the range they span and the bound half its
-        width, at most ``2^-(MEDIAN_BITS + 1) * |median|`` when both ranks share
-        a bin (plus half the distance between two bins otherwise).
-        """
-        used = np.flatnonzero(self.counts)
-        cum = np.cumsum(self.counts[used])
-        ranks = (self.n // 2,) if self.n % 2 else (self.n // 2 - 1, self.n // 2)
-        keys = [int(used[np.searchsorted(cum, r, side="right")]) for r in ranks]
-        lo = _bin_edges(keys[0])[0]
-        hi = _bin_edges(keys[-1])[1]
-        # plus a few ulp, so that the rounding of the estimate and of products with it stays inside
-        return 0.5 * (lo + hi), 0.5 * (hi - lo) + 4.0 * float(np.spacing(max(abs(lo), abs(hi))))
-
-
-# ---------------------------------------------------------------------------
 # Time stamps
 # ---------------------------------------------------------------------------
 
@@ -575,7 +501,7 @@ class TimingAccumulator:
         self.line_of = line_of
         self.tolerance = tolerance
         self._reread = stamps
-        self.hist = _Histogram()
+        self.hist = Histogram()
         self.n = 0
         self.first = self.last = None
         self.c = None  # provisional interval (median of the first block's), the centre of the sums
@@ -798,175 +724,3 @@ def streaming_timing(blocks, expected_rate=None, *, file=None, line_of=None, tol
     for block in blocks:
         acc.add(block)
     return acc.report()
-
-
-# ---------------------------------------------------------------------------
-# Spikes
-# ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class StreamingOutliers:
-    """What :func:`streaming_outliers` found, and how far its robust scale may be off.
-
-    Attributes
-    ----------
-    report : gyrolab.timing.OutlierReport
-        The spikes, as :func:`gyrolab.timing.find_outliers` reports them, with
-        the estimated scale.
-    scale_bound : float
-        The scale of :func:`gyrolab.timing.find_outliers` lies within this of
-        ``report.scale``. [unit of x]
-    ambiguous : int
-        First differences within ``threshold * scale_bound`` of the spike limit,
-        which the exact scale could class otherwise (0: the spikes are exactly
-        those ``find_outliers`` finds).
-    """
-
-    report: OutlierReport
-    scale_bound: float
-    ambiguous: int
-
-
-def _differences(blocks):
-    """The first differences of a series given in blocks, block by block (the carry across blocks included)."""
-    last = None
-    for block in blocks:
-        x = np.asarray(block, dtype=np.float64)
-        if x.ndim != 1:
-            raise GyrolabError(f"series blocks must be 1-D, got shape {x.shape}")
-        if not x.size:
-            continue
-        d = np.diff(x) if last is None else np.diff(np.concatenate([[last], x]))
-        last = float(x[-1])
-        yield d
-
-
-def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
-    """The spike check of :func:`gyrolab.timing.find_outliers` in three passes over a series given in blocks.
-
-    The same rule, :func:`gyrolab.timing.spike_scale` and
-    :func:`gyrolab.timing.flag_spikes` (the first and last samples judged as
-    there), on a robust scale ``s = 1.4826 * median(|d - median(d)|)``,
-    ``d = diff(x)``, bounded here rather than computed exactly. Pass 1 counts d
-    in a histogram of exact counts (bins of relative width 2^-10,
-    :data:`MEDIAN_BITS`), which bounds median(d) to a bin; values in the
-    median's bin are tracked in pass 2, so a median that many samples share
-    exactly (quantised data) comes out exact. Pass 2 counts ``|d - median|``
-    the same way: the MAD is bounded by its bin plus the median's bound
-    (``|d - a|`` moves by at most ``|a - b|`` when a becomes b). Pass 3 flags
-    the spikes with the estimated ``s``. Relative error of ``s``: about
-    ``2^-11 (1 + |median(d)| / MAD)``; with it, the spikes are exactly
-    ``find_outliers``' unless a difference lies within ``k * scale_bound`` of
-    the limit (counted in ``ambiguous``).
-
-    Parameters
-    ----------
-    blocks : callable
-        ``blocks()`` returns a fresh iterable of the series' blocks, in order
-        (called three times), e.g. ``lambda: (c.gyro["x"] for c in iter_imu_chunks(path))``. [any unit]
-    threshold : float
-        k, in robust standard deviations. [1]
-
-    Returns
-    -------
-    StreamingOutliers
-
-    Notes
-    -----
-    Memory: two histograms (32 MiB of address space each, only the pages of
-    bins in use resident), a few copies of two blocks, and the spikes found.
-    """
-    k = positive(threshold, "outlier threshold", "robust standard deviations")
-    # pass 1: median of d, and sums about the first difference for the std fallback
-    h = _Histogram()
-    c = None
-    s1 = s2 = 0.0
-    for d in _differences(blocks()):
-        h.add(d)
-        if c is None and d.size:
-            c = float(d[0])
-        if d.size:
-            e = d - c
-            s1 += float(np.sum(e))
-            s2 += float(np.dot(e, e))
-    n_d = h.n
-    if n_d < 2:
-        return _no_spikes(k)
-    med, med_b = h.median()
-    lo, hi = med - med_b, med + med_b
-    # pass 2: |d - med| counted; the values in the median's range tracked (exact when they are all one)
-    h2 = _Histogram()
-    zeros = 0
-    vmin, vmax = math.inf, -math.inf
-    for d in _differences(blocks()):
-        inside = d[(d >= lo) & (d <= hi)]
-        if inside.size:
-            vmin, vmax = min(vmin, float(inside.min())), max(vmax, float(inside.max()))
-        a = np.abs(d - med)
-        zeros += int(np.count_nonzero(a == 0.0))
-        h2.add(a)
-    if vmin == vmax:  # every value in the median's bins is the same: that is the median, exactly
-        if med != vmin:
-            return _outliers_exact_median(blocks, k, vmin, n_d, s1, s2)
-        med_b = 0.0
-    mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
-    return _flag(blocks, k, *spike_scale(mad, _std(n_d, s1, s2), mad_b + med_b))
-
-
-def _no_spikes(k):
-    return StreamingOutliers(OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0)), 0.0, 0)
-
-
-def _std(n, s1, s2):
-    """The standard deviation (ddof 0) from sums about a value, when asked."""
-    return lambda: math.sqrt(max(s2 / n - (s1 / n) ** 2, 0.0))
-
-
-def _outliers_exact_median(blocks, k, median, n_d, s1, s2):
-    """Pass 2 again with the median known exactly (all values in its bins equal)."""
-    h2 = _Histogram()
-    zeros = 0
-    for d in _differences(blocks()):
-        a = np.abs(d - median)
-        zeros += int(np.count_nonzero(a == 0.0))
-        h2.add(a)
-    mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
-    return _flag(blocks, k, *spike_scale(mad, _std(n_d, s1, s2), mad_b))
-
-
-def _flag(blocks, k, scale, scale_b):
-    """Pass 3: :func:`gyrolab.timing.flag_spikes` on runs of differences, each overlapping the next by one.
-
-    A run is judged when the next block arrives (then it is not the series' last), or at the end;
-    it starts at sample `s`, and the first run also judges the first sample once it holds two differences.
-    """
-    if scale == 0.0:
-        return _no_spikes(k)
-    limit = k * scale
-    found, excess = [], []
-    ambiguous = 0
-    run, s, first = None, 0, True
-
-    def judge(last):
-        index, exc = flag_spikes(run, limit, scale, first=first, last=last)
-        found.append(s + index)
-        excess.append(exc)
-
-    for d in _differences(blocks()):
-        if not d.size:
-            continue
-        ambiguous += int(np.count_nonzero(np.abs(np.abs(d) - limit) <= k * scale_b))
-        if run is None:
-            run = d
-        elif run.size < 2:  # the first sample needs two differences to be judged
-            run = np.concatenate([run, d])
-        else:
-            judge(last=False)
-            s += run.size - 1
-            run, first = np.concatenate([run[-1:], d]), False
-    if run is not None:
-        judge(last=True)
-    idx = np.concatenate(found).astype(np.int64) if found else np.zeros(0, dtype=np.int64)
-    exc = np.concatenate(excess) if excess else np.zeros(0)
-    return StreamingOutliers(OutlierReport(idx, k, scale, exc), scale_b, ambiguous)

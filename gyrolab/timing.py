@@ -1,10 +1,9 @@
-"""Checks of a log before it is analysed: its timestamps, and spikes in its samples.
+"""Checks of a log's timestamps before it is analysed.
 
 Allan variance assumes uniformly sampled data. A real log may have jittery
-timestamps, dropped samples (gaps), stamps that go backwards or repeat, stamps
+timestamps, dropped samples (gaps), stamps that go backwards or repeat, and stamps
 that come in bursts (a USB or BLE logger that stamps a batch of samples on
-arrival), and single-sample spikes (bus glitches). This module measures all of
-that and reports it; it never repairs anything silently. Each rule is written
+arrival). This module measures all of that and reports it; it never repairs anything silently. Each rule is written
 once, here, and called by both paths: on an array in memory, and on the
 statistics :mod:`gyrolab.streaming` gathers from the blocks of a log larger
 than memory.
@@ -19,13 +18,6 @@ than memory.
   sample (and the file line, when known) and says what to do; an honest but
   jittery log is accepted with a note. :func:`check_timing` is that verdict on
   an array of stamps.
-- :func:`find_outliers`: single-sample spikes, found robustly from the first
-  difference (median absolute deviation, threshold ``k`` robust sigmas, default
-  8): the scale by :func:`spike_scale`, the spikes by :func:`flag_spikes`
-  (which judges the first and last samples too); and :func:`replace_outliers`,
-  which replaces exactly those samples by the median of their nearest good
-  neighbours (:func:`spike_replacements`).
-
 Gap policies (see :data:`GAP_POLICIES`): ``"refuse"`` (the default of the
 command line: the user decides), ``"split"`` (cut the log at every gap and
 analyse the longest gap-free segment), ``"ignore"`` (treat the samples as
@@ -40,38 +32,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._medians import median_inplace
 from ._validate import positive
-from .errors import GyrolabError, InputError
+from .errors import InputError
 
 __all__ = [
     "GAP_POLICIES",
-    "OUTLIER_POLICIES",
     "GAP_FACTOR",
     "JITTER_NOTE",
     "JITTER_LIMIT",
     "BURST_MIN_GAPS",
     "BURST_GAP_SHARE",
     "BURST_GAP_TIME",
-    "OUTLIER_THRESHOLD",
     "RATE_TOLERANCE",
     "TimingReport",
-    "OutlierReport",
     "check_timing",
-    "find_outliers",
-    "flag_spikes",
     "judge_timing",
-    "replace_outliers",
-    "spike_replacements",
-    "spike_scale",
     "uniform_timing",
 ]
 
 #: What to do with dropped samples: stop, analyse the longest gap-free segment,
 #: or treat the samples as contiguous.
 GAP_POLICIES = ("refuse", "split", "ignore")
-#: What to do with spikes: leave them in, or replace each by the median of its
-#: nearest good neighbours (reported, never silent).
-OUTLIER_POLICIES = ("keep", "exclude")
 #: An interval longer than this many median intervals is a gap (dropped samples).
 GAP_FACTOR = 1.5
 #: Jitter (RMS of the gap-free intervals about their mean, as a fraction of the
@@ -92,14 +74,10 @@ BURST_GAP_SHARE = 0.01
 #: samples on arrival makes 50-100 %; random drops of 10 % of the samples about
 #: 18 %, which stays a matter for the gap policy. [1]
 BURST_GAP_TIME = 1 / 3
-#: Default spike threshold, in robust standard deviations of the first difference.
-OUTLIER_THRESHOLD = 8.0
 #: Largest relative difference accepted between a stated sample rate and the
 #: one the timestamps give. [1]
 RATE_TOLERANCE = 0.01
 
-# 1 / Phi^-1(3/4): turns a median absolute deviation into a Gaussian sigma.
-_MAD_TO_SIGMA = 1.482602218505602
 # A logger that stamps batches of b samples repeats (b - 1) / b of its stamps, at least half; a few
 # duplicated rows repeat far fewer. Only orders the two hints of a refusal.
 _BATCHED_SHARE = 0.1
@@ -515,7 +493,7 @@ class _ArrayStamps:
     def median(self):
         t = self.t
         self.d = d = np.diff(t)
-        median = _median_inplace(d)  # reorders d; recomputed in place (one scratch array, not two)
+        median = median_inplace(d)  # reorders d; recomputed in place (one scratch array, not two)
         np.subtract(t[1:], t[:-1], out=d)
         return median, 0.0
 
@@ -572,264 +550,3 @@ def uniform_timing(n_samples, sample_rate):
         jitter_max=0.0,
         expected_rate=rate,
     )
-
-
-@dataclass(frozen=True)
-class OutlierReport:
-    """Single-sample spikes found in one series.
-
-    Attributes
-    ----------
-    index : ndarray of int, shape (count,)
-        Indices of the spike samples.
-    threshold : float
-        The threshold used, in robust standard deviations of the first difference. [1]
-    scale : float
-        That robust standard deviation, ``1.4826 * MAD(diff(x))``. [unit of x]
-    excess : ndarray of float, shape (count,)
-        How far each spike stands out: the smaller of its two differences
-        (to the sample before and after), in units of `scale`. [1]
-    """
-
-    index: np.ndarray
-    threshold: float
-    scale: float
-    excess: np.ndarray
-
-    @property
-    def count(self):
-        """Number of spikes."""
-        return int(self.index.size)
-
-
-def find_outliers(x, threshold=OUTLIER_THRESHOLD):
-    """Find single-sample spikes in a series.
-
-    The robust scale of the first difference ``d = diff(x)``,
-    ``s = 1.4826 * median(|d - median(d)|)``, computed exactly, is judged by
-    the rule :func:`gyrolab.streaming.streaming_outliers` applies to the same
-    scale bounded from blocks: :func:`spike_scale` (the scale) and
-    :func:`flag_spikes` (which samples are spikes).
-
-    Sample ``i`` is a spike when it differs from both neighbours, in the same
-    direction, by more than `threshold` robust standard deviations of the first
-    difference: ``|x[i] - x[i-1]| > k s``, ``|x[i+1] - x[i]| > k s`` and the two
-    differences have opposite signs. Differencing makes the test insensitive to
-    slow drift (bias instability, random walk), the median makes ``s``
-    insensitive to the spikes themselves, and requiring both sides rejects steps
-    (a genuine change of rate shows one large difference, a glitch two). With
-    white Gaussian noise and k = 8 a false alarm has a probability below 1e-14
-    per sample. When the MAD is 0 (coarsely quantised, mostly constant data)
-    ``s`` falls back to the standard deviation of ``d``. The first sample, which
-    has one neighbour, is a spike when it differs from each of the next two
-    samples, in the same direction, by more than ``k s``; the last likewise
-    from the two before it.
-
-    Parameters
-    ----------
-    x : array_like, shape (n,)
-        The series, e.g. an angular rate. [any unit]
-    threshold : float
-        k, in robust standard deviations. [1]
-
-    Returns
-    -------
-    OutlierReport
-    """
-    k = positive(threshold, "outlier threshold", "robust standard deviations")
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim != 1:
-        raise GyrolabError(f"find_outliers takes one series, got shape {x.shape}")
-    empty = OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0))
-    if x.size < 3:
-        return empty
-    d = np.diff(x)
-    work = d.copy()  # one scratch array, reused; medians by in-place selection
-    med = _median_inplace(work)
-    np.subtract(d, med, out=work)
-    np.abs(work, out=work)
-    scale, _ = spike_scale(_median_inplace(work), lambda: float(np.std(d)))
-    del work
-    if scale == 0.0:
-        return empty
-    index, excess = flag_spikes(d, k * scale, scale)
-    return OutlierReport(index, k, scale, excess)
-
-
-def spike_scale(mad, std, mad_bound=0.0):
-    """The scale the spike threshold is in: the one rule of :func:`find_outliers` and the streaming check.
-
-    ``1.4826 * mad``, the Gaussian standard deviation a median absolute
-    deviation of the first difference stands for; when the MAD is 0 (coarsely
-    quantised, mostly constant data), the first difference's standard
-    deviation ``std()``. A scale of 0 (a constant series) means no spikes.
-
-    Parameters
-    ----------
-    mad : float
-        Median absolute deviation of the first difference. [unit of x]
-    std : callable
-        ``std()``, the first difference's standard deviation (ddof 0), asked only when the MAD is 0. [unit of x]
-    mad_bound : float
-        How far the exact MAD may lie from `mad` (0 when it is exact). [unit of x]
-
-    Returns
-    -------
-    (float, float)
-        The scale and how far the exact one may lie from it (0 when `std` is used). [unit of x]
-    """
-    scale = _MAD_TO_SIGMA * mad
-    if scale != 0.0:
-        return scale, _MAD_TO_SIGMA * mad_bound
-    return std(), 0.0
-
-
-def flag_spikes(d, limit, scale, *, first=True, last=True):
-    """The spikes among the samples a run of first differences surrounds: the one spike rule of both paths.
-
-    With ``d[j] = x[s + j + 1] - x[s + j]`` for a run of ``m`` differences
-    starting at sample ``s``, the samples ``s + 1 .. s + m - 1`` are judged
-    (each has both its differences in the run): a spike differs from both
-    neighbours by more than `limit` with opposite signs. When `first`, ``d[0]``
-    is the series' first difference and sample ``s`` (the first sample) is
-    judged too: it is a spike when it differs from each of the next two
-    samples by more than `limit`, in the same direction (``d[0]`` and
-    ``d[0] + d[1]`` beyond `limit` with one sign); when `last`, the last
-    sample likewise, from ``d[-1]`` and ``d[-2] + d[-1]``. As inside, a
-    sample flagged next to another keeps a good neighbour unless three in a
-    row are flagged.
-
-    Parameters
-    ----------
-    d : ndarray, shape (m,)
-        The run of first differences. [unit of x]
-    limit : float
-        ``k * scale``. [unit of x]
-    scale : float
-        The robust scale (:func:`spike_scale`), for the excess. [unit of x]
-    first, last : bool
-        Whether the run starts at the series' first difference, ends at its last.
-
-    Returns
-    -------
-    index : ndarray of int
-        The spikes, counted from sample ``s``, ascending.
-    excess : ndarray of float
-        How far each stands out: the smaller of its two differences (at an edge, to the next two samples), in
-        units of `scale`. [1]
-    """
-    big = (d > limit) | (d < -limit)  # |d| > limit, without a float temporary the size of d
-    cand = np.flatnonzero(big[:-1] & big[1:])
-    left, right = d[cand], d[cand + 1]
-    keep = np.sign(left) != np.sign(right)
-    index = (cand[keep] + 1).astype(np.int64)
-    excess = np.minimum(np.abs(left[keep]), np.abs(right[keep])) / scale
-    if d.size < 2:
-        return index, excess
-    if first and (edge := _edge_excess(float(d[0]), float(d[0] + d[1]), limit)):
-        index = np.concatenate([[0], index]).astype(np.int64)
-        excess = np.concatenate([[edge / scale], excess])
-    if last and (edge := _edge_excess(float(d[-1]), float(d[-2] + d[-1]), limit)):
-        index = np.concatenate([index, [d.size]]).astype(np.int64)
-        excess = np.concatenate([excess, [edge / scale]])
-    return index, excess
-
-
-def _edge_excess(near, far, limit):
-    """The smaller of an edge sample's differences to its next two samples, if both exceed `limit` with one sign."""
-    if abs(near) > limit and abs(far) > limit and (near > 0) == (far > 0):
-        return min(abs(near), abs(far))
-    return 0.0
-
-
-def _median_inplace(a):
-    """Median of `a`, reordering `a` (no copy)."""
-    n = a.size
-    k = n // 2
-    if n % 2:
-        a.partition(k)
-        return float(a[k])
-    a.partition([k - 1, k])
-    return 0.5 * (float(a[k - 1]) + float(a[k]))
-
-
-def replace_outliers(x, index, *, out=None):
-    """Replace the given samples by the median of their nearest good neighbours.
-
-    Each sample in `index` takes the median of the up-to-four samples at
-    ``i-2, i-1, i+1, i+2`` that are not themselves in `index` (fewer at the
-    ends): :func:`spike_replacements` on the array. This is the
-    ``outliers='exclude'`` policy: one sample per spike is changed, the
-    sampling stays uniform, and the caller reports how many.
-
-    Parameters
-    ----------
-    x : array_like, shape (n,)
-        The series. [any unit]
-    index : array_like of int
-        The samples to replace (e.g. ``find_outliers(x).index``).
-    out : ndarray, optional
-        Write into this array (may be `x` itself) instead of a copy.
-
-    Returns
-    -------
-    ndarray, shape (n,)
-        The series with those samples replaced.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    index = np.asarray(index, dtype=np.int64)
-    y = x.copy() if out is None else out
-    if index.size:
-        y[index] = spike_replacements(index, x.size, lambda lo, hi: x[lo:hi])
-    return y
-
-
-def spike_replacements(index, n, read):
-    """The values the ``outliers='exclude'`` policy gives the spikes `index` of a series: the one replacement rule.
-
-    Each spike ``i`` takes the median of the up-to-four samples at ``i-2, i-1,
-    i+1, i+2`` that lie in the series and are not spikes themselves; the
-    samples are read through `read`, so that a series in memory and one on
-    disk are replaced alike.
-
-    Parameters
-    ----------
-    index : array_like of int
-        The spikes. [samples]
-    n : int
-        Length of the series. [samples]
-    read : callable
-        ``read(lo, hi)`` returns the samples ``lo:hi`` of the series (at most 5). [any unit]
-
-    Returns
-    -------
-    ndarray of float, shape (len(index),)
-        The replacement of each spike. [unit of the series]
-
-    Raises
-    ------
-    InputError
-        A spike whose four neighbours are all spikes (or outside the series): not an isolated glitch.
-    """
-    index = np.asarray(index, dtype=np.int64)
-    values = np.empty(index.size)
-    if not index.size:
-        return values
-    if index.min() < 0 or index.max() >= n:
-        raise GyrolabError(f"outlier indices must lie in [0, {n}), got {index.min()}..{index.max()}")
-    flagged = np.unique(index)
-    near = index[:, None] + np.array([-2, -1, 1, 2])
-    pos = np.minimum(np.searchsorted(flagged, near), flagged.size - 1)
-    good = (near >= 0) & (near < n) & (flagged[pos] != near)
-    for k, i in enumerate(index.tolist()):
-        nb = near[k][good[k]]
-        if not nb.size:
-            raise InputError(
-                f"sample {i} and all its neighbours within two samples are spikes; there is nothing to replace "
-                "it with",
-                "inspect the log: this is not an isolated glitch; use {@outliers=keep}",
-            )
-        lo = max(0, i - 2)
-        y = read(lo, min(n, i + 3))
-        values[k] = float(np.median(y[nb - lo]))
-    return values

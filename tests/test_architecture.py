@@ -44,7 +44,11 @@ LAYERS = (
         "errors", "_validate", "_lazy", "_memory", "paths", "units", "_kernels",
         "_jit",  # numba kernels compiled only for records that repay it
         "model", "kalman", "simulate", "timing",
+        "_medians",  # medians of large series, in memory and bounded from blocks (time stamps, spikes)
+        "spikes",  # spikes in a series: found in memory or from blocks, replaced by one rule
         "allan", "allan.deviation", "allan.edf", "allan.fit", "allan.readoff",  # the Allan curve and its fits
+        "allan.dynamic",  # the Allan deviation in a sliding window (a warm-up is not stationary)
+        "thermal",  # the temperature term (eq. 3): bias as a polynomial in T, fitted on plain arrays
         "gmm", "gmm_results", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
         "lines",  # narrow spectral lines: the Welch spectrum and its line search
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
@@ -57,6 +61,7 @@ LAYERS = (
         "io", "io.imulog", "io.table", "io.rawlog", "io.ros", "io.chunks",
         "io.options", "io.sniff", "io.columns", "io.source", "io.rows", "io.parquet",  # a table, one idea per room
         "tuning", "evaluate", "kalibr", "plotting",
+        "thermal_log", "thermal_files", "thermal_plot",  # a log with its temperature, the thermal exports, figures
     )),
     ("upper", (
         "characterize", "characterize.sensors", "characterize.options", "characterize.results",
@@ -70,6 +75,7 @@ LAYERS = (
     )),
     ("top", (
         "cli",
+        "thermal_cli",  # the `gyrolab thermal` subcommand's parser and command, registered by cli
         "__main__",  # the console script's entry: the interrupt handler before any heavy import
         "_warmup",  # run by `make venv` to compile the numba kernels; an entry point, nothing imports it
     )),

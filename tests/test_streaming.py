@@ -1,9 +1,9 @@
 """gyrolab.streaming: Allan deviation and log checks from blocks equal the in-memory ones.
 
 References: :func:`gyrolab.allan.allan_deviation` (itself checked against
-allantools in test_allan), :func:`gyrolab.timing.check_timing` and
-:func:`gyrolab.timing.find_outliers` (checked in test_timing), on the same
-records. Blocks are small and of odd sizes, so that many of them and the
+allantools in test_allan) and :func:`gyrolab.timing.check_timing` (checked in
+test_timing), on the same records; the spike check from blocks is tested in
+test_spikes. Blocks are small and of odd sizes, so that many of them and the
 carry-over across them are exercised; ``block_samples`` of the Allan passes is
 small too, so that cluster sizes far beyond one window (the far reads and the
 kept cluster edges) are exercised as well as those inside one.
@@ -29,10 +29,9 @@ from gyrolab.streaming import (
     TimingAccumulator,
     streaming_allan,
     streaming_moments,
-    streaming_outliers,
     streaming_timing,
 )
-from gyrolab.timing import check_timing, find_outliers
+from gyrolab.timing import check_timing
 
 SEED = 20261216
 N = 1_000_000
@@ -268,69 +267,3 @@ def test_a_scattered_log_is_located_exactly_when_the_stamps_can_be_read_again():
         streaming_timing(_blocks(t, 999), file="log.csv", line_of=_lines)
     lo, hi = map(int, re.search(r"ends at one of samples (\d+)\.\.(\d+)\)", str(err.value)).groups())
     assert lo <= 2_345 <= hi and hi - lo < 4096 + 999 and str(err.value).startswith(f"log.csv, line {lo + 2}: ")
-
-
-# ---------------------------------------------------------------------------
-# spikes
-
-
-def _spiky(n=300_000, seed=SEED):
-    rng = np.random.default_rng(seed)
-    x = 0.05 * rng.standard_normal(n) + np.cumsum(1e-4 * rng.standard_normal(n))
-    at = rng.choice(np.arange(2, n - 2), 30, replace=False)
-    x[at] += rng.choice([-1.0, 1.0], 30) * rng.uniform(1.0, 3.0, 30)  # 20-60 sigma glitches
-    return x
-
-
-@pytest.mark.parametrize("quantum", [0.0, 0.05])  # raw doubles; and coarse steps, a median many share
-def test_streaming_outliers_equal_find_outliers(quantum):
-    x = _spiky()
-    if quantum:
-        x = np.round(x / quantum) * quantum
-    ref = find_outliers(x)
-    got = streaming_outliers(lambda: _blocks(x, 4097))
-    assert got.ambiguous == 0  # no difference near the limit: the flags must be find_outliers' own
-    np.testing.assert_array_equal(got.report.index, ref.index)
-    assert abs(got.report.scale - ref.scale) <= got.scale_bound
-    # the stated relative bound: 2^-11 of the MAD and of the median of d (here ~0) together
-    assert got.scale_bound <= 2.0 ** -(MEDIAN_BITS + 1) * 1.01 * (ref.scale + 1.4826 * abs(np.median(np.diff(x))))
-    np.testing.assert_allclose(got.report.excess, ref.excess, rtol=2.0 ** -MEDIAN_BITS)
-
-
-def test_streaming_outliers_on_integer_steps_and_the_std_fallback():
-    x = np.zeros(10_000)
-    x[::3] = 1.0  # differences -1, 0, 1: median 0 (exact: every value in its bin is 0), MAD 1
-    x[5000] = 40.0
-    ref = find_outliers(x)
-    got = streaming_outliers(lambda: _blocks(x, 999))
-    np.testing.assert_array_equal(got.report.index, ref.index)
-    assert abs(got.report.scale - ref.scale) <= got.scale_bound <= 2.0 ** -(MEDIAN_BITS + 1) * ref.scale * 1.01
-    y = np.zeros(10_000)
-    y[[100, 7000]] = 9.0  # MAD 0: most differences are 0, so both fall back to std(diff(y))
-    ref = find_outliers(y)
-    got = streaming_outliers(lambda: _blocks(y, 999))
-    np.testing.assert_array_equal(got.report.index, ref.index)
-    assert (got.scale_bound, got.report.scale) == (0.0, pytest.approx(ref.scale, rel=1e-12))  # sums about d[0]
-
-
-def _sized(x, sizes, size):
-    """Blocks of the given first sizes, then of `size` (the carry-over at the edges exercised)."""
-    start = 0
-    for k in sizes:
-        yield x[start:start + k]
-        start += k
-    yield from _blocks(x[start:], size)
-
-
-@pytest.mark.parametrize("sizes", [(), (1,), (2,), (1, 1, 1)])
-@pytest.mark.parametrize("n", [10_000, 10_001 + 998, 10_002 + 998])  # the last block of 999, 1 or 2 samples
-def test_streaming_outliers_judge_the_first_and_last_samples_as_find_outliers(sizes, n):
-    # spikes at both ends and one sample from each end: the edge rule and the interior one, whatever the blocks
-    for at in ([0, n - 1], [1, n - 2], [0, 2, n - 3, n - 1]):
-        x = 0.05 * np.random.default_rng(SEED).standard_normal(n)
-        x[at] += np.array([1.0, -1.0, 1.0, -1.0][: len(at)])  # 14 robust sigma of the difference
-        ref = find_outliers(x)
-        got = streaming_outliers(lambda: _sized(x, sizes, 999))
-        assert ref.index.tolist() == at and got.ambiguous == 0
-        np.testing.assert_array_equal(got.report.index, ref.index)
-        np.testing.assert_allclose(got.report.excess, ref.excess, rtol=2.0 ** -MEDIAN_BITS)

@@ -1,4 +1,4 @@
-"""gyrolab.timing: time-stamp checks (rate, jitter, gaps, irregular stamps) and spike checks.
+"""gyrolab.timing: time-stamp checks (rate, jitter, gaps, irregular stamps).
 
 Every log here is built from its construction (a true rate, a known pattern of
 intervals), so the expected rate is a closed form of that construction, never a
@@ -18,9 +18,6 @@ from gyrolab.timing import (
     BURST_GAP_SHARE,
     JITTER_LIMIT,
     check_timing,
-    find_outliers,
-    replace_outliers,
-    spike_replacements,
     uniform_timing,
 )
 
@@ -257,82 +254,3 @@ def test_bursts_need_many_gaps_not_a_few_pauses():
     rep = check_timing(t)
     assert rep.n_gaps == 3 and 3 < BURST_GAP_SHARE * 100_000
     assert rep.sample_rate == pytest.approx(1 / DT, rel=1e-9)
-
-
-# ---------------------------------------------------------------------------
-# spikes
-
-
-def test_find_outliers_finds_spikes_not_steps_or_drift():
-    rng = np.random.default_rng(RNG_SEED)
-    n = 1_000_000
-    x = 0.05 * rng.standard_normal(n) + np.cumsum(2e-4 * rng.standard_normal(n))  # white + random walk
-    x[500_000:] += 2.0  # a step of 28 sigma of the difference: a real change of rate, not a glitch
-    spikes = [1234, 777_777, 999_000]
-    x[spikes] += np.array([1.0, -2.0, 0.8])  # 16, 32 and 13 sigma of the difference
-    rep = find_outliers(x)
-    assert rep.index.tolist() == spikes
-    assert rep.scale == pytest.approx(0.05 * math.sqrt(2), rel=0.01)  # MAD of the difference of white noise
-    clean = 0.05 * np.random.default_rng(RNG_SEED + 1).standard_normal(n)
-    assert find_outliers(clean).count == 0  # k = 8: false-alarm probability < 1e-14 per sample
-
-
-def test_find_outliers_judges_the_first_and_last_samples():
-    # issue 23: a spike at the first or last sample was never flagged. The edge rule: it differs from each of
-    # the next (previous) two samples, in the same direction, by more than k robust sigmas.
-    n = 100_000
-    x = 0.05 * np.random.default_rng(RNG_SEED).standard_normal(n)  # robust sigma 0.05 sqrt(2) of the difference
-    y = x.copy()
-    y[[0, 2, n - 1]] += [1.0, -1.0, -1.0]  # 14 sigma; a spike at sample 2 does not hide the one at 0
-    rep = find_outliers(y)
-    assert rep.index.tolist() == [0, 2, n - 1]
-    assert rep.excess[0] == min(abs(y[1] - y[0]), abs(y[2] - y[0])) / rep.scale
-    assert rep.excess[-1] == min(abs(y[-1] - y[-2]), abs(y[-1] - y[-3])) / rep.scale
-    y = x.copy()
-    y[1] += 1.0  # next to the edge: the interior rule's, and sample 0 agrees with sample 2
-    assert find_outliers(y).index.tolist() == [1]
-    y = x.copy()
-    y[1:] += 2.0  # a step after the first sample leaves it alone: one sample off the rest, a glitch
-    assert find_outliers(y).index.tolist() == [0]
-    y = x.copy()
-    y[2:] += 2.0  # a step after the second: two samples agree, no spike
-    assert find_outliers(y).count == 0
-
-
-def test_find_outliers_on_quantised_data_falls_back_to_std():
-    x = np.zeros(1000)
-    x[::50] = 1.0 / 131  # one-count blips: the MAD of the difference is 0
-    rep = find_outliers(x)
-    assert rep.scale == pytest.approx(np.std(np.diff(x)), rel=1e-12)
-    # std(diff) = 1 LSB * sqrt(2/50) = 0.2 LSB, so a one-LSB blip stands 5 "sigma" out: kept at k = 8,
-    assert rep.count == 0
-    # flagged at k = 3, the first sample too: it differs from samples 1 and 2 alike (the edge rule)
-    assert find_outliers(x, threshold=3).index.tolist() == list(range(0, 1000, 50))
-    assert find_outliers(np.full(100, 2.0)).count == 0  # constant: no scale, no spikes
-
-
-def test_replace_outliers_uses_the_median_of_good_neighbours():
-    x = np.array([1.0, 2.0, 3.0, 100.0, 5.0, 6.0, 7.0])
-    y = replace_outliers(x, [3])
-    assert y[3] == np.median([2.0, 3.0, 5.0, 6.0])
-    assert x[3] == 100.0  # input untouched
-    y = replace_outliers(x, [3, 4])
-    assert y[3] == np.median([2.0, 3.0, 6.0]) and y[4] == np.median([3.0, 6.0, 7.0])
-
-
-def test_spike_replacements_read_only_the_neighbours_and_refuse_a_run_of_spikes():
-    x = np.arange(20.0)
-    index = [0, 5, 6, 19]
-    reads = []
-
-    def read(lo, hi):
-        reads.append((lo, hi))
-        return x[lo:hi]
-
-    values = spike_replacements(index, x.size, read)
-    # 0: median(1, 2); 5: median(3, 4, 7); 6: median(4, 7, 8); 19: median(17, 18)
-    assert values.tolist() == [1.5, 4.0, 7.0, 17.5] and max(hi - lo for lo, hi in reads) == 5
-    np.testing.assert_array_equal(replace_outliers(x, index)[index], values)
-    # sample 10's four neighbours are spikes too: refused (sample 8 and 9 still have a good neighbour)
-    with pytest.raises(InputError, match="sample 10 and all its neighbours within two samples are spikes"):
-        spike_replacements([8, 9, 10, 11, 12], x.size, lambda lo, hi: x[lo:hi])

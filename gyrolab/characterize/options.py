@@ -10,7 +10,8 @@ from numbers import Integral
 
 from ..allan import FIT_METHODS
 from ..errors import InputError, NamesParameters, OptionError  # noqa: F401 (re-exported by gyrolab.characterize)
-from ..timing import GAP_POLICIES, OUTLIER_POLICIES, OUTLIER_THRESHOLD
+from ..spikes import OUTLIER_POLICIES, OUTLIER_THRESHOLD
+from ..timing import GAP_POLICIES
 from ..units import DEFAULT_TERMS, NAMES
 
 

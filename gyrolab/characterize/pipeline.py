@@ -327,12 +327,12 @@ def characterize(
         InputError saying so (default), analyse the longest gap-free segment,
         or treat the samples as contiguous. Never interpolated.
     outliers : {"keep", "exclude"}
-        Single-sample spikes (:func:`gyrolab.timing.find_outliers`) are always
+        Single-sample spikes (:func:`gyrolab.spikes.find_outliers`) are always
         reported; ``"exclude"`` replaces each by the median of its nearest good
-        neighbours (:func:`gyrolab.timing.replace_outliers`) before the analysis.
+        neighbours (:func:`gyrolab.spikes.replace_outliers`) before the analysis.
     outlier_threshold : float, optional
         Spike threshold in robust standard deviations of the first difference,
-        > 0 (default :data:`gyrolab.timing.OUTLIER_THRESHOLD`, 8). [1]
+        > 0 (default :data:`gyrolab.spikes.OUTLIER_THRESHOLD`, 8). [1]
     per_decade : int
         Cluster times per decade of the log grid, >= 1.
     confidence : float
@@ -509,7 +509,7 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
     in chunks, bags message by message), checked for gaps and jitter
     (:class:`gyrolab.streaming.TimingAccumulator`) and each axis spooled to an
     unnamed temporary file (:class:`gyrolab.streaming.AllanSpool`); then per
-    axis, from its spool: spikes (:func:`gyrolab.streaming.streaming_outliers`,
+    axis, from its spool: spikes (:func:`gyrolab.spikes.streaming_outliers`,
     replaced in place with ``outliers="exclude"``), mean, deviation, dead axis
     and saturation, and the Allan deviation of the samples analysed (the
     longest gap-free segment with ``gaps="split"``); the fit and everything

@@ -4,7 +4,7 @@ The analysis (:func:`gyrolab.characterize.pipeline.analyse_sensor`) asks an axis
 five things, in this order: its spikes, to replace them, its moments (with the
 spectrum and the saturation count from the same pass), its Allan deviation, and
 to let go of its storage. :class:`ArrayAxis` answers from a NumPy array
-(:func:`gyrolab.timing.find_outliers`, :func:`gyrolab.allan.allan_deviation`);
+(:func:`gyrolab.spikes.find_outliers`, :func:`gyrolab.allan.allan_deviation`);
 :class:`SpooledAxis` from a :class:`gyrolab.streaming.AllanSpool` read back in
 blocks, with the streaming counterparts, which give the in-memory values to the
 tolerances :mod:`gyrolab.streaming` states. Both return the same types, so one
@@ -19,8 +19,8 @@ import numpy as np
 
 from ..allan import allan_deviation
 from ..lines import Spectrum, segment_length
-from ..streaming import streaming_moments, streaming_outliers
-from ..timing import find_outliers, replace_outliers, spike_replacements
+from ..spikes import find_outliers, replace_outliers, spike_replacements, streaming_outliers
+from ..streaming import streaming_moments
 
 #: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
 #: 2^18 samples keep them near 25 MiB). [samples]
@@ -139,7 +139,7 @@ class SpooledAxis:
 
     def replace(self, index):
         """Replace the samples at `index` (the axis's numbering) by the median of their nearest good
-        neighbours, in the spool: the same values as :func:`gyrolab.timing.replace_outliers`."""
+        neighbours, in the spool: the same values as :func:`gyrolab.spikes.replace_outliers`."""
         self.spool.replace(index + self.start, _replacements(self.spool, self.start, self.stop, index))
 
     def moments(self, dt, pinned):
@@ -172,5 +172,5 @@ class SpooledAxis:
 
 def _replacements(spool, start, stop, index):
     """The ``outliers="exclude"`` values of the spikes `index` (sorted, in the segment's numbering), from their
-    neighbours in the spool: the rule of :func:`gyrolab.timing.replace_outliers`."""
+    neighbours in the spool: the rule of :func:`gyrolab.spikes.replace_outliers`."""
     return spike_replacements(index, stop - start, lambda lo, hi: spool.read(start + lo, start + hi))

@@ -89,7 +89,7 @@ class GapHandling:
 
 @dataclass(frozen=True, eq=False)
 class Outliers:
-    """Single-sample spikes found on one axis (:func:`gyrolab.timing.find_outliers`).
+    """Single-sample spikes found on one axis (:func:`gyrolab.spikes.find_outliers`).
 
     Attributes
     ----------
