@@ -1,6 +1,12 @@
 """Parquet files: the pyarrow file opened through the reader's one open, and the used columns read one at a
 time (an Arrow column's copy freed before the next is read). ``pyarrow`` is imported by this code only: it costs
 start-up time that only a Parquet log needs.
+
+A struct column (nested fields, as a ROS bag's export writes ``angular_velocity`` with ``x``, ``y``, ``z``)
+is seen as its fields, each a column named by its dotted path (``angular_velocity.x``,
+``header.stamp.sec``): :class:`FlatParquet` lists them, so they are found by their names or named with
+``columns`` like any other, and reads only the fields asked for (pyarrow selects nested fields by path);
+:func:`leaf_batch` does the same for a record batch.
 """
 
 from __future__ import annotations
@@ -13,13 +19,13 @@ from ..errors import InputError
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
 pq = lazy_import("pyarrow.parquet")
 
-__all__ = ["parquet_file", "load_parquet"]
+__all__ = ["parquet_file", "load_parquet", "FlatParquet", "leaf_fields", "leaf_batch"]
 
 
 def parquet_file(path, source=None):
-    """The pyarrow ParquetFile of `path`, read through `source` (its one open) when given."""
+    """The :class:`FlatParquet` of `path`, read through `source` (its one open) when given."""
     try:
-        return pq.ParquetFile(source.raw if source is not None else path)
+        return FlatParquet(pq.ParquetFile(source.raw if source is not None else path))
     except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ... on a bad file
         if isinstance(exc, (MemoryError, KeyboardInterrupt)):
             raise
@@ -30,7 +36,72 @@ def parquet_file(path, source=None):
         ) from None
 
 
+def leaf_fields(schema):
+    """The columns of an Arrow schema with struct columns flattened: (dotted name, path of field names, type)."""
+    leaves = []
+
+    def walk(field, parts):
+        if pa.types.is_struct(field.type):
+            for child in field.type:
+                walk(child, parts + (child.name,))
+        else:
+            leaves.append((".".join(parts), parts, field.type))
+
+    for field in schema:
+        walk(field, (field.name,))
+    return leaves
+
+
+def leaf_batch(batch, columns):
+    """A record batch (or table) read with `columns` (dotted paths), as exactly those columns, flat, in that order.
+
+    pyarrow returns the fields asked for inside their struct columns (``angular_velocity: struct<x>``), in
+    the file's order; here each becomes a column of its own, its parent's nulls kept.
+    """
+    paths = {name: parts for name, parts, _ in leaf_fields(batch.schema)}
+    arrays = []
+    for name in columns:
+        parts = paths[name]
+        col = batch.column(batch.schema.get_field_index(parts[0]))
+        for part in parts[1:]:
+            col = col.flatten()[col.type.get_field_index(part)]  # flatten: the struct's nulls carried down
+        arrays.append(col)
+    kind = pa.Table if isinstance(batch, pa.Table) else pa.RecordBatch
+    return kind.from_arrays(arrays, names=list(columns))
+
+
+class FlatParquet:
+    """A Parquet file whose struct columns are seen as their fields, named by dotted path (``angular_velocity.x``).
+
+    Parameters
+    ----------
+    file : pyarrow.parquet.ParquetFile
+
+    Attributes
+    ----------
+    schema_arrow : pyarrow.Schema
+        One field per column read (a struct's fields by dotted name).
+    metadata
+        The file's (rows, row groups).
+    """
+
+    def __init__(self, file):
+        self.file = file
+        self.metadata = file.metadata
+        self.schema_arrow = pa.schema([pa.field(name, typ) for name, _, typ in leaf_fields(file.schema_arrow)])
+
+    def read(self, columns):
+        """The columns named (dotted paths for struct fields), as a flat table."""
+        return leaf_batch(self.file.read(columns=list(columns)), columns)
+
+    def iter_batches(self, *, columns, **options):
+        """Record batches of the columns named (see :meth:`pyarrow.parquet.ParquetFile.iter_batches`), flat."""
+        for batch in self.file.iter_batches(columns=list(columns), **options):
+            yield leaf_batch(batch, columns)
+
+
 def load_parquet(path, pq, used, cols, t_idx):
+    """The used columns of the :class:`FlatParquet` `pq`, {index: ndarray}, and a line locator (rows have no line)."""
     frame = {}
     for i in sorted(used):
         name = cols.raw[i]

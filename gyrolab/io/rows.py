@@ -6,17 +6,20 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 
 import numpy as np
 
 from .._lazy import lazy_import
 from ..errors import InputError
-from .sniff import open_text, split_fields
+from .sniff import line_breaks, open_text, split_fields
 from .source import READ_BYTES
 
 pd = lazy_import("pandas")  # 0.4 s: only a text table's reader needs it (raw logs are read with numpy)
 
-__all__ = ["RowCheck", "KnownLines", "CsvLines", "load_csv", "ragged", "scan_for_bad_cell"]
+_BREAK = re.compile(rb"\r\n|\r|\n")
+
+__all__ = ["RowCheck", "KnownLines", "CsvLines", "load_csv", "ragged", "scan_for_bad_cell", "iter_lines"]
 
 
 class RowCheck:
@@ -29,8 +32,11 @@ class RowCheck:
     (preamble and header) are not checked. A row short of fields is caught
     here too, or, if a surplus row in the same block cancels it out, by the
     empty cell pandas gives it (when that column is read). Whitespace-delimited
-    tables are not checked (pandas splits them itself). Quoted fields holding
-    the delimiter would be reported as ragged rows.
+    tables are not checked (pandas splits them itself). A line whose count is
+    off but which holds a double quote is split as RFC 4180 has it (a quoted
+    field may hold the delimiter) before it is called ragged. Lines end where
+    the text's first line break says (:func:`gyrolab.io.sniff.line_breaks`):
+    LF (and CRLF), or CR alone.
 
     Attributes
     ----------
@@ -42,7 +48,10 @@ class RowCheck:
     """
 
     def __init__(self, delim, skip, nfields):
+        self.delim = delim
         self.code = None if delim == " " else delim.encode()
+        self.nl = None  # the line-break byte (b"\n" or b"\r"), once the text's first line break shows it
+        self.pending = b""  # the text before that
         self.expected = nfields - 1
         self.skip_lines = skip
         self.skip = skip  # lines still to skip
@@ -56,6 +65,20 @@ class RowCheck:
         """Count the lines of `data` (bytes; empty at the end of the file), continuing those of the previous call."""
         if self.code is None or self.bad is not None:
             return
+        if self.nl is None:  # which byte ends a line, from the text's first line break
+            self.pending += data
+            self.nl = line_breaks(self.pending) or (None if data else b"\n")
+            if self.nl is None:
+                return
+            held, self.pending = self.pending, b""
+            if held:
+                self._feed(held)
+            if data:
+                return
+        self._feed(data)
+
+    def _feed(self, data):
+        nlb = self.nl
         if not data:  # end of file: the last line, without its newline
             tail, self.carry = self.carry, b""
             if tail:
@@ -66,13 +89,13 @@ class RowCheck:
             # the skipped lines, then the line begun in the previous call: short, joined to their ends
             buf = self.carry + data
             while self.skip:
-                nl = buf.find(b"\n", start)
+                nl = buf.find(nlb, start)
                 if nl < 0:
                     self.carry = buf[start:]
                     return
                 start = nl + 1
                 self.skip -= 1
-            nl = buf.find(b"\n", start)
+            nl = buf.find(nlb, start)
             if nl < 0:
                 self.carry = buf[start:]
                 return
@@ -81,7 +104,7 @@ class RowCheck:
                 start = nl + 1
             start -= len(self.carry)  # back to an offset in data
             self.carry = b""
-        end = data.rfind(b"\n", start) + 1
+        end = data.rfind(nlb, start) + 1
         if end <= start:
             self.carry = data[start:]
             return
@@ -95,7 +118,7 @@ class RowCheck:
             self.scratch = np.empty(end - start, dtype=bool)
         arr = np.frombuffer(buf, dtype=np.uint8, count=end - start, offset=start)
         eq = self.scratch[: arr.size]
-        lines = int(np.count_nonzero(np.equal(arr, 10, out=eq))) + (buf[end - 1] != 10)
+        lines = int(np.count_nonzero(np.equal(arr, self.nl[0], out=eq))) + (buf[end - 1] != self.nl[0])
         if int(np.count_nonzero(np.equal(arr, self.code[0], out=eq))) != self.expected * lines:
             self._lines(bytes(buf[start:end]))
         self.done += lines
@@ -103,7 +126,7 @@ class RowCheck:
     def _lines(self, region):
         """Line-by-line look at one block of whole lines: blank lines noted, the first ragged one kept."""
         arr = np.frombuffer(region, dtype=np.uint8)
-        nl = np.flatnonzero(arr == 10)
+        nl = np.flatnonzero(arr == self.nl[0])
         if nl.size == 0 or nl[-1] != arr.size - 1:
             nl = np.append(nl, arr.size)
         dl = np.flatnonzero(arr == self.code[0])
@@ -111,7 +134,10 @@ class RowCheck:
         starts = np.concatenate([[0], nl[:-1] + 1])
         for k in np.flatnonzero(counts != self.expected):
             line = self.done + int(k) + 1
-            if region[starts[k]: nl[k]].strip():
+            text = region[starts[k]: nl[k]]
+            if text.strip():
+                if b'"' in text and len(split_fields(text.decode("utf-8", "replace"), self.delim)) == self.expected + 1:
+                    continue  # a quoted field holds the delimiter
                 self.bad = line
                 return
             if self.blanks is not None:
@@ -230,7 +256,7 @@ class CsvLines:
     def __call__(self, row):
         k = -1
         with open_text(self.path) as f:
-            for n, line in enumerate(f, 1):
+            for n, line in enumerate(iter_lines(f), 1):
                 if n <= self.skip or not line.strip():
                     continue
                 k += 1
@@ -250,10 +276,10 @@ def scan_for_bad_cell(path, delim, skip, used, cols, f=None):
 
 def _scan_lines(f, path, delim, skip, used, cols):
     nfields = len(cols.raw)
-    for n, raw in enumerate(f, 1):
+    for n, raw in enumerate(iter_lines(f), 1):
         if n <= skip:
             continue
-        line = raw.decode("utf-8", errors="replace").rstrip("\r\n")
+        line = raw.decode("utf-8", errors="replace")
         if not line.strip():
             continue
         cells = split_fields(line, delim)
@@ -280,3 +306,21 @@ def _scan_lines(f, path, delim, skip, used, cols):
                     "repair or remove that row (gyrolab never interpolates silently)",
                     file=path, line=n, column=cols.raw[i],
                 )
+
+
+def iter_lines(f):
+    """The lines of a binary text stream `f` as pandas splits them (at LF, CRLF or CR alone), without their breaks."""
+    carry = b""
+    while block := f.read(READ_BYTES):
+        block = carry + block
+        held = b""
+        if block.endswith(b"\r"):
+            block, held = block[:-1], b"\r"  # perhaps the first half of a CRLF
+        parts = _BREAK.split(block)
+        carry = parts.pop() + held
+        yield from parts
+    if carry:
+        parts = _BREAK.split(carry)
+        if parts[-1] == b"":
+            parts.pop()
+        yield from parts
