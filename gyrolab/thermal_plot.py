@@ -1,0 +1,98 @@
+"""The thermal fit's figures: ``thermal.png`` (bias vs temperature with the fit) and ``davar.png`` (the dynamic
+Allan deviation as a heat map over the temperature trace)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import plotting
+from ._lazy import lazy_import
+
+mpl_figure = lazy_import("matplotlib.figure")
+mpl_colors = lazy_import("matplotlib.colors")
+
+__all__ = ["thermal_figure", "davar_figure"]
+
+
+def thermal_figure(fit, time, temperature):
+    """Per axis: the bins' bias vs temperature with the fit (left) and the bins' residuals (right); below,
+    the temperature over time.
+
+    Parameters
+    ----------
+    fit : gyrolab.thermal.ThermalFit
+    time : ndarray, shape (n,)
+        Time of each sample. [s]
+    temperature : ndarray, shape (n,)
+        [degC]
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    axes = list(fit.axes.values())
+    grid = np.linspace(fit.t_min, fit.t_max, 200)
+    with plotting.style_context():
+        fig = mpl_figure.Figure(figsize=(9.0, 2.6 * (len(axes) + 1)), layout="constrained")
+        panels = fig.subplots(len(axes) + 1, 2, squeeze=False)
+        for row, a in zip(panels, axes):
+            b = a.bins
+            row[0].errorbar(b["temperature"], b["bias"], yerr=b["sigma"], fmt="o", ms=3, color="C0", label="bins")
+            row[0].plot(grid, a.polynomial(grid), color="C3", label=f"order {a.order} ({a.chosen_by})")
+            if a.order > 3:
+                row[0].plot(grid, a.cubic(grid), color="C2", ls="--", label="cubic (the exports)")
+            row[0].set_ylabel(f"{a.axis} bias [deg/s]")
+            row[0].set_title(f"{a.axis}: slope at 25 degC {a.slope_25:.3g} +- {a.slope_25_sigma:.2g} (deg/s)/degC "
+                             "(paper 0.1)", fontsize=9)
+            row[0].legend(fontsize=7, loc="best")
+            resid = b["bias"] - a.polynomial(b["temperature"])
+            row[1].errorbar(b["temperature"], resid, yerr=b["sigma"], fmt="o", ms=3, color="C0")
+            row[1].axhline(0.0, color="k", lw=0.8)
+            row[1].set_ylabel("residual [deg/s]")
+            row[1].set_title(f"rms {a.residual_rms:.2g} deg/s", fontsize=9)
+        for ax in panels[-2]:
+            ax.set_xlabel("temperature [degC]")
+        step = max(1, len(time) // 5000)  # a plotted trace needs no more points than the panel has pixels
+        bottom = panels[-1][0]
+        bottom.plot(np.asarray(time)[::step], np.asarray(temperature)[::step], color="C1")
+        bottom.set_xlabel("time [s]")
+        bottom.set_ylabel("temperature [degC]")
+        panels[-1][1].set_visible(False)
+    return fig
+
+
+def davar_figure(davars, time, temperature):
+    """The dynamic Allan deviation of each axis as a heat map (time across, tau up), the temperature below.
+
+    Parameters
+    ----------
+    davars : dict of str to gyrolab.allan.dynamic.DynamicAllan
+    time, temperature : ndarray, shape (n,)
+        [s], [degC]
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    with plotting.style_context():
+        fig = mpl_figure.Figure(figsize=(8.0, 2.4 * (len(davars) + 1)), layout="constrained")
+        panels = fig.subplots(len(davars) + 1, 1, squeeze=False, sharex=True)[:, 0]
+        for ax, (axis, d) in zip(panels, davars.items()):
+            dev = np.where(d.deviation > 0, d.deviation, np.nan)
+            half = 0.5 * d.step
+            edges_t = np.concatenate([d.time - half, [d.time[-1] + half]])
+            lt = np.log10(d.tau)
+            edges_tau = 10 ** np.concatenate([[lt[0] - 0.5 * (lt[1] - lt[0]) if lt.size > 1 else lt[0] - 0.5],
+                                              0.5 * (lt[1:] + lt[:-1]),
+                                              [lt[-1] + 0.5 * (lt[-1] - lt[-2]) if lt.size > 1 else lt[-1] + 0.5]])
+            mesh = ax.pcolormesh(edges_t, edges_tau, dev.T, norm=mpl_colors.LogNorm(), cmap="viridis")
+            ax.set_yscale("log")
+            ax.set_ylabel(f"{axis}: tau [s]")
+            fig.colorbar(mesh, ax=ax, label="Allan dev. [deg/s]")
+            ax.set_title(f"{axis}: window {d.window:g} s, step {d.step:g} s", fontsize=9)
+        step = max(1, len(time) // 5000)
+        panels[-1].plot(np.asarray(time)[::step], np.asarray(temperature)[::step], color="C1")
+        panels[-1].set_xlabel("time [s]")
+        panels[-1].set_ylabel("temperature [degC]")
+        plotting.plain_log_labels(fig)
+    return fig
