@@ -31,28 +31,18 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench import PEAK_KB_SOURCE
+
 N_SAMPLES = 10**7
 SAMPLE_RATE = 100.0
 REPEATS = 2
 MIN_FREE_BYTES = 5 * 10**9
 
-_CHILD = r"""
+_CHILD = PEAK_KB_SOURCE + r"""
 import json, resource, sys, time
 import numpy, pandas, pyarrow, pyarrow.parquet, pyarrow.csv, matplotlib, yaml, scipy.optimize
 from matplotlib.figure import Figure
 import gyrolab.cli, gyrolab.characterize, gyrolab.io, gyrolab.allan, gyrolab.kalman, gyrolab.timing, gyrolab.kalibr, gyrolab.tuning, gyrolab.plotting
-
-def peak_kb():
-    # VmHWM: this process's own peak RSS. ru_maxrss would also count the memory of the parent at
-    # fork time (Linux carries it across exec), which is what a big parent would report.
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1])
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
 gyrolab.allan.allan_deviation(numpy.random.default_rng(0).standard_normal(4096), 0.01, taus="log")
 base = peak_kb()
