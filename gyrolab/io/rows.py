@@ -19,7 +19,7 @@ pd = lazy_import("pandas")  # 0.4 s: only a text table's reader needs it (raw lo
 
 _BREAK = re.compile(rb"\r\n|\r|\n")
 
-__all__ = ["RowCheck", "KnownLines", "CsvLines", "load_csv", "ragged", "scan_for_bad_cell", "iter_lines"]
+__all__ = ["RowCheck", "KnownLines", "CsvLines", "LfStream", "load_csv", "ragged", "scan_for_bad_cell", "iter_lines"]
 
 
 class RowCheck:
@@ -150,6 +150,35 @@ class RowCheck:
         return KnownLines(self.skip_lines, tuple(self.blanks))
 
 
+class LfStream:
+    """A binary stream for pandas with the line breaks of a CR-only text (old Mac exports) turned into LF.
+
+    pandas splits such a text at its CRs, but counts ``skiprows`` past blank
+    lines otherwise than in an LF text (a row is lost after a blank line in the
+    lines skipped); as LF text it counts them as :class:`RowCheck` and
+    :func:`iter_lines` do. The text's first line break decides
+    (:func:`gyrolab.io.sniff.line_breaks`); any other text passes unchanged.
+    """
+
+    def __init__(self, stream):
+        self.stream = stream
+        self.cr = None  # whether the text's lines end in CR alone, once its first line break shows it
+        self.closed = False
+
+    def readable(self):
+        return True
+
+    def read(self, n=-1):
+        data = self.stream.read(n)
+        if self.cr is None and (found := line_breaks(data)) is not None:
+            self.cr = found == b"\r"
+        return data.replace(b"\r", b"\n") if self.cr else data
+
+    def close(self):
+        self.closed = True
+        self.stream.close()
+
+
 class KnownLines:
     """Data row index -> 1-based file line, from the blank lines the row check saw (no second read)."""
 
@@ -171,7 +200,7 @@ def load_csv(plan, dtypes, source):
     """Read the used columns of a text table with `dtypes` from its open `source`; {index: ndarray}, a line locator."""
     path, delim, skip, used, cols, t_idx = plan.path, plan.delimiter, plan.skip, plan.used, plan.columns, plan.time_index
     check = RowCheck(delim, skip, len(cols.raw))
-    stream = source.stream(check)
+    stream = LfStream(source.stream(check))
     # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
     # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
     try:
