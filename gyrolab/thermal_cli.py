@@ -82,6 +82,9 @@ def add_parser(subparsers, input_arguments):
                    help="window of the dynamic Allan deviation [s] (default a tenth of the log)")
     d.add_argument("--davar-step", metavar="S", type=_number, default=None,
                    help="spacing of its windows [s] (default half the window)")
+    p.add_argument("--write-compensated", metavar="FILE", default=None,
+                   help="also write the log with bias(T) removed, as a new .csv or .parquet table (t [s], "
+                        "g<axis> [deg/s], temperature_degC); an existing file is refused")
     p.add_argument("--no-plot", action="store_true", help="do not write thermal.png and davar.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no table on stdout")
     flags = {a.dest: next(o for o in a.option_strings if o.startswith("--"))
@@ -129,12 +132,15 @@ def _run(args):
     from .allan.dynamic import dynamic_allan_deviation
     from .outputs import check_output_folder
     from .thermal import fit_thermal
+    from .thermal_compensated import check_compensated_path, compensation_allan, write_compensated_log
     from .thermal_files import PLOT_NAMES, thermal_names, write_thermal_outputs
     from .thermal_log import read_thermal_log
 
     path = Path(args.log)
     out = Path(args.out) if args.out else Path.cwd() / f"{path.name}.thermal"
     check_output_folder(out, thermal_names(plot=not args.no_plot), inputs=[path])
+    if args.write_compensated is not None:
+        check_compensated_path(args.write_compensated, [path])  # refused before the analysis, not after it
     options = {name: getattr(args, name) for name in args.read_option_names}
     tlog = read_thermal_log(path, temperature_column=args.temperature_column, axes=args.axes, **options)
     log = tlog.log
@@ -144,6 +150,7 @@ def _run(args):
     window = args.davar_window if args.davar_window is not None else duration / 10.0
     step = args.davar_step if args.davar_step is not None else window / 2.0
     davars = {a: dynamic_allan_deviation(log.gyro[a], log.dt, window, step) for a in fit.axes}
+    gains = compensation_allan(fit, log.gyro, tlog.temperature, log.dt)
     figures = {}
     if not args.no_plot:
         from .thermal_plot import davar_figure, thermal_figure
@@ -157,16 +164,27 @@ def _run(args):
         "options": {"order": args.order, "bin_width_degC": args.bin_width, "px4_instance": args.px4_instance,
                     "px4_device_id": args.px4_device_id, "ardupilot_imu": args.ardupilot_imu},
         "dynamic_allan": {a: d.to_dict() for a, d in davars.items()},
+        "compensation": {a: g.to_dict() for a, g in gains.items()},
     }
     inputs = [path] + ([path.with_name(n) for n in log.files] if path.is_file() else [])
     written = write_thermal_outputs(fit, out, document=document, figures=figures, px4_instance=args.px4_instance,
                                     px4_device_id=args.px4_device_id, ardupilot_imu=args.ardupilot_imu,
                                     source=path.name, inputs=inputs)
+    compensated = None
+    if args.write_compensated is not None:
+        compensated = write_compensated_log(args.write_compensated, log.time,
+                                            fit.compensate(log.gyro, tlog.temperature), tlog.temperature,
+                                            inputs=inputs)
     if not args.quiet:
         print(f"{path.name}: {log.n_samples} samples at {log.sample_rate:.6g} Hz, temperature {fit.t_min:.4g} to "
               f"{fit.t_max:.4g} degC ({tlog.source})")
         print("\n".join(_table(fit)))
+        for g in gains.values():
+            print(f"{g.axis}: Allan deviation at tau {g.tau[-1]:.4g} s {g.raw[-1]:.3g} deg/s raw, "
+                  f"{g.compensated[-1]:.3g} compensated; minimum {g.raw.min():.3g} -> {g.compensated.min():.3g}")
         for note in [*log.inferred.get("notes", []), *fit.notes]:
             print(f"note: {_said(note, args.thermal_flags)}")
         print(f"wrote {', '.join(p.name for p in written)} into {out}")
+        if compensated is not None:
+            print(f"wrote {compensated} (the log with bias(T) removed)")
     return 0

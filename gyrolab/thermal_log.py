@@ -5,8 +5,10 @@ Parquet file names its temperature column (``temperature_column``): it is read t
 public reader, as a second pass that takes that column in the place of a rate column (no unit
 conversion, the same time column, rows and checks). So a bad cell in it is reported with its file,
 line and column as any other, and the two passes agree row for row. The cost is a second read of
-the file, and a temperature column must hold degC (not sensor counts). ROS bags carry no
-temperature (``sensor_msgs/msg/Imu`` has none).
+the file; a temperature column must hold degC (not sensor counts), and its header name may not carry
+a unit in brackets (``temp [degC]``: the rate reader refuses a unit it does not know; ``temp_degC``
+is read). ROS bags carry no temperature (``sensor_msgs/msg/Imu`` has none). A ``temperature_column``
+option of the reader itself would lift both limits.
 """
 
 from __future__ import annotations
@@ -90,6 +92,13 @@ def read_thermal_log(path, *, temperature_column=None, **read_options):
         # the temperature column in the place of a rate column: factor 1, the same rows and time stamps
         temp_log = read_imu_log(path, columns=[temperature_column], units="deg/s", accel_columns=["none"], **second)
     except InputError as exc:
+        if "in the header is not one gyrolab knows" in exc.what_template:
+            raise InputError(
+                "the temperature column's header states a unit in brackets, which the second pass (a rate "
+                "column's reader) does not take",
+                "use a copy of the log whose temperature column has no bracketed unit (e.g. temp_degC), or read "
+                "the temperature yourself and call gyrolab.thermal.fit_thermal", file=exc.file, column=exc.column,
+            ) from None
         raise InputError(exc.what_template.replace("gyro column", "temperature column"), exc.hint_template,
                          file=exc.file, line=exc.line, column=exc.column) from None
     temperature = next(iter(temp_log.gyro.values()))

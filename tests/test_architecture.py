@@ -61,7 +61,7 @@ LAYERS = (
         "io", "io.imulog", "io.table", "io.rawlog", "io.ros", "io.chunks",
         "io.options", "io.sniff", "io.columns", "io.source", "io.rows", "io.parquet",  # a table, one idea per room
         "tuning", "evaluate", "kalibr", "plotting",
-        "thermal_log", "thermal_files", "thermal_plot",  # a log with its temperature, the thermal exports, figures
+        "thermal_log", "thermal_files", "thermal_plot", "thermal_compensated",  # a log with its temperature, its exports, figures, bias(T) removed
     )),
     ("upper", (
         "characterize", "characterize.sensors", "characterize.options", "characterize.results",

@@ -20,6 +20,7 @@ from gyrolab.allan.dynamic import dynamic_allan_deviation
 from gyrolab.errors import GyrolabError, InputError, OptionError
 from gyrolab.outputs import OutputError
 from gyrolab.simulate import GyroNoise, simulate_noise
+from gyrolab.thermal_compensated import compensation_allan, write_compensated_log
 from gyrolab.thermal import PAPER_SLOPE, Polynomial, fit_thermal, temperature_direction
 from gyrolab.thermal_files import (ARDUPILOT_NAME, JSON_NAME, PX4_NAME, ardupilot_params, px4_params,
                                    read_ardupilot_params, read_px4_params, write_thermal_outputs)
@@ -346,11 +347,38 @@ def test_read_thermal_log_from_a_table(tmp_path):
         read_thermal_log(path)
     with pytest.raises(OptionError, match="is a gyro rate column"):
         read_thermal_log(path, temperature_column="gx [deg/s]")
+    path.write_text(path.read_text().replace("temp_C", "temp [degC]", 1))
+    with pytest.raises(InputError, match="header states a unit in brackets"):  # the second pass's limit
+        read_thermal_log(path, temperature_column="temp [degC]")
     with pytest.raises(InputError, match="temperature column 'tmp' is not among the columns"):
         read_thermal_log(path, temperature_column="tmp")
     _write_csv(path, time, temperature, gyro, bad_row=99)
     with pytest.raises(InputError, match=r"line 101, column temp_C"):  # header is line 1, row 99 is line 101
         read_thermal_log(path, temperature_column="temp_C")
+
+
+# --------------------------------------------------------------------------- the compensated log
+
+
+def test_compensated_log_has_no_temperature_term_left(tmp_path):
+    """The compensated log, read back as a table, has a slope at 25 degC within 4 sigma of 0, and its Allan
+    deviation at the longest tau is far below the raw one (the warm-up's drift, 0.25 deg/s, removed)."""
+    time, temperature, gyro = warmup(19, n=60_000, time_constant=150.0)
+    fit = fit_thermal(temperature, gyro)
+    path = write_compensated_log(tmp_path / "comp.csv", time, fit.compensate(gyro, temperature), temperature)
+    again = read_thermal_log(path, temperature_column="temperature_degC")
+    assert again.log.axes == ("x", "y", "z") and again.log.inferred["gyro_columns"][0] == "gx [deg/s]"
+    refit = fit_thermal(again.temperature, again.log.gyro)
+    for a in refit.axes.values():
+        assert abs(a.slope_25) <= 4 * a.slope_25_sigma
+    gains = compensation_allan(fit, gyro, temperature, DT)
+    for g in gains.values():
+        assert g.compensated[-1] < 0.2 * g.raw[-1]
+        assert g.compensated[0] == pytest.approx(g.raw[0], rel=0.01)  # the white noise at the shortest tau stays
+    with pytest.raises(OutputError, match="exists"):
+        write_compensated_log(path, time, gyro, temperature)
+    with pytest.raises(OutputError, match=".csv or .parquet"):
+        write_compensated_log(tmp_path / "comp.txt", time, gyro, temperature)
 
 
 # --------------------------------------------------------------------------- the dynamic Allan deviation
@@ -419,7 +447,8 @@ def test_thermal_command_end_to_end(tmp_path, capsys):
     _write_csv(path, time, temperature, gyro)
     out = tmp_path / "out"
     assert _command(["thermal", str(path), "--temperature-column", "temp_C", "--out", str(out),
-                     "--px4-device-id", "7", "--davar-window", "30"]) == 0
+                     "--px4-device-id", "7", "--davar-window", "30",
+                     "--write-compensated", str(tmp_path / "comp.parquet")]) == 0
     printed = capsys.readouterr().out
     assert "slope at 25 degC" in printed and "wrote" in printed
     names = {p.name for p in out.iterdir()}
@@ -428,6 +457,8 @@ def test_thermal_command_end_to_end(tmp_path, capsys):
     assert body["log"]["temperature_source"] == "temp_C"
     assert body["dynamic_allan"]["x"]["window_s"] == pytest.approx(30.0)
     assert read_px4_params((out / PX4_NAME).read_text())["TC_G0_ID"] == 7
+    assert body["compensation"]["x"]["compensated_at_longest_tau_dps"] < body["compensation"]["x"]["raw_at_longest_tau_dps"]
+    assert read_thermal_log(tmp_path / "comp.parquet", temperature_column="temperature_degC").log.n_samples == 12_000
 
 
 # --------------------------------------------------------------------------- coverage over seeds (not a test)
