@@ -159,6 +159,10 @@ REFUSED = [
      {"skip_rows": 301}, ["has no line after the 301 skipped; lower skip_rows: lines 302-306 are blank"], None),
     ("a header and no numbers", _header_only, {},
      ["has no row of numbers in the 2 lines read (none splits into 4 numbers by ',')", "skip_rows"], None),
+    ("rows of 4 and 5 fields", lambda p: _write(p, _text([",".join(HEADER)] + [
+        r + (",1.0" if k % 2 else "") for k, r in enumerate(_rows(n=30))]), ".csv"), {},
+     ["the delimiter could not be detected (the last 20 of the 31 lines read do not split into the same number of "
+      "fields by any delimiter; by ',' into 4 to 5)", "delimiter"], None),
     ("a units row contradicting the header", _units_contradict, {},
      ["column gx [rad/s]: the units row under the header says 'deg/s', the header's name says 'rad/s'"], None),
 ]

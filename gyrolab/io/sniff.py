@@ -240,8 +240,10 @@ def detect_delimiter(lines, path):
             return delim
     if all(len(split_fields(s, d)) == 1 for s in tail for d in (",", "\t", ";", "|", " ")):
         return ","  # a single column
+    counts = sorted({len(split_fields(s, ",")) for s in tail})
     raise InputError(
-        "the delimiter could not be detected (its last lines read do not split into the same number of fields)",
+        f"the delimiter could not be detected (the last {len(tail)} of the {len(lines)} lines read do not split "
+        f"into the same number of fields by any delimiter; by ',' into {counts[0]} to {counts[-1]})",
         "pass {@delimiter} (',', 'tab', ';', '|' or 'whitespace'), and check that every row has the same columns",
         file=path,
     )
@@ -277,7 +279,7 @@ def find_header(lines, delim, path, skip_rows):
             break
     if first is None:
         comma = _decimal_comma_hint(lines)
-        read = f"the {len(lines)} lines read" if len(lines) > 1 else "its one line"
+        read = f"the {len(lines)} line{'s' if len(lines) != 1 else ''} read"
         raise InputError(
             f"has no row of numbers in {read} (none splits into {nfields} numbers by {DELIMITERS[delim]!r})" + comma,
             "give a table with a header line and numeric rows (or {@skip_rows} to skip a long preamble)"
