@@ -24,6 +24,7 @@ from gyrolab.io import iter_imu_chunks, read_imu_log
 RNG_SEED = 20261222
 N = 300
 HEADER = ["t [s]", "gx [deg/s]", "gy [deg/s]", "gz [deg/s]"]
+HEADER_LINE = ",".join(HEADER)
 
 
 def _samples(n=N):
@@ -42,7 +43,7 @@ def _text(lines, newline="\n"):
 
 
 def _long_preamble(lines):
-    return _text([f"# logger comment {k}: gain 1, filter off" for k in range(lines)] + [",".join(HEADER)] + _rows())
+    return _text([f"# logger comment {k}: gain 1, filter off" for k in range(lines)] + [HEADER_LINE] + _rows())
 
 
 def _long_name_header():
@@ -61,6 +62,8 @@ ACCEPTED = [
     ("skip_rows past 400 lines", _long_preamble(1000), ".csv", {"skip_rows": 1000},
      "1000 preamble line(s) before the header were skipped"),
     ("skip_rows past 64 kB", _long_preamble(5000), ".csv", {"skip_rows": 5000}, None),
+    ("a 2000-line preamble, detected", _long_preamble(2000), ".csv", {},
+     "2000 preamble line(s) before the header were skipped"),
     ("96 kB column name", _long_name_header(), ".csv", {}, None),
     ("96 kB header line, 8800 columns", _wide_header(), ".csv", {}, None),
     ("96 kB header line, gzip", _long_name_header(), ".csv.gz", {}, None),
@@ -68,11 +71,11 @@ ACCEPTED = [
      _text(['"t [s]","gx [deg/s]","gy [deg/s]","gz [deg/s]","temp, degC"'] + _rows(extra=["25.0"])), ".csv", {}, None),
     ("quoted cell holding the delimiter",
      _text([",".join(HEADER + ["comment"])] + _rows(extra=['"ok, steady"'])), ".csv", {"skip_rows": 0}, None),
-    ("CR-only line endings", _text([",".join(HEADER)] + _rows(), "\r"), ".csv", {}, None),
+    ("CR-only line endings", _text([HEADER_LINE] + _rows(), "\r"), ".csv", {}, None),
     ("CR-only line endings, preamble and skip_rows",
-     _text(["# exported", "# by a logger", ",".join(HEADER)] + _rows(), "\r"), ".csv", {"skip_rows": 2}, None),
-    ("CR-only line endings, gzip", _text([",".join(HEADER)] + _rows(), "\r"), ".csv.gz", {}, None),
-    ("CRLF line endings", _text([",".join(HEADER)] + _rows(), "\r\n"), ".csv", {}, None),
+     _text(["# exported", "# by a logger", HEADER_LINE] + _rows(), "\r"), ".csv", {"skip_rows": 2}, None),
+    ("CR-only line endings, gzip", _text([HEADER_LINE] + _rows(), "\r"), ".csv.gz", {}, None),
+    ("CRLF line endings", _text([HEADER_LINE] + _rows(), "\r\n"), ".csv", {}, None),
     ("units row under the header", _text(["time,gx,gy,gz", "s,deg/s,deg/s,deg/s"] + _rows()), ".csv", {},
      "line 2 is a units row under the header (s, deg/s, deg/s, deg/s)"),
     ("units row in brackets, a unit gyrolab does not read, tabs",
@@ -135,12 +138,21 @@ def _one_long_line(tmp_path):
     return path
 
 
+def _long_second_line(tmp_path):
+    path = tmp_path / "log.csv"
+    with open(path, "wb") as f:  # a header, then 20 MB of numbers and commas without a line break
+        f.write((HEADER_LINE + "\n").encode())
+        for _ in range(20):
+            f.write(b"0.25," * 200_000)
+    return path
+
+
 def _skip_past_the_end(tmp_path):
-    return _write(tmp_path, _text([",".join(HEADER)] + _rows()), ".csv")
+    return _write(tmp_path, _text([HEADER_LINE] + _rows()), ".csv")
 
 
 def _header_only(tmp_path):
-    return _write(tmp_path, _text([",".join(HEADER), "n/a,n/a,n/a,n/a"]), ".csv")
+    return _write(tmp_path, _text([HEADER_LINE, "n/a,n/a,n/a,n/a"]), ".csv")
 
 
 def _units_contradict(tmp_path):
@@ -152,14 +164,18 @@ REFUSED = [
     ("a 64 MB single line", _one_long_line, {},
      ["log.csv: has no line break in its first 16 MiB (line 1 is at least 16777216 bytes long)",
       "ending in LF, CRLF or CR"], None),
+    ("a 20 MB second line", _long_second_line, {},
+     # the 16 MiB read less line 1 and its line break
+     [f"log.csv, line 2: is at least {(1 << 24) - len(HEADER_LINE) - 1} bytes long "
+      "(no line break in the 16 MiB after line 1)"], None),
     ("skip_rows past the end", _skip_past_the_end, {"skip_rows": 1000},
      ["has no line after the 1000 skipped; lower skip_rows: it has 301 lines"],
      "has no line after the 1000 skipped; lower --skip-rows: it has 301 lines"),
-    ("skip_rows onto blank lines", lambda p: _write(p, _text([",".join(HEADER)] + _rows() + [""] * 5), ".csv"),
+    ("skip_rows onto blank lines", lambda p: _write(p, _text([HEADER_LINE] + _rows() + [""] * 5), ".csv"),
      {"skip_rows": 301}, ["has no line after the 301 skipped; lower skip_rows: lines 302-306 are blank"], None),
     ("a header and no numbers", _header_only, {},
      ["has no row of numbers in the 2 lines read (none splits into 4 numbers by ',')", "skip_rows"], None),
-    ("rows of 4 and 5 fields", lambda p: _write(p, _text([",".join(HEADER)] + [
+    ("rows of 4 and 5 fields", lambda p: _write(p, _text([HEADER_LINE] + [
         r + (",1.0" if k % 2 else "") for k, r in enumerate(_rows(n=30))]), ".csv"), {},
      ["the delimiter could not be detected (the last 20 of the 31 lines read do not split into the same number of "
       "fields by any delimiter; by ',' into 4 to 5)", "delimiter"], None),

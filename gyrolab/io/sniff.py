@@ -2,9 +2,10 @@
 
 The table reader (:func:`gyrolab.io.table.plan_table`) sniffs the head of a text
 table (``.gz`` decompressed) here: the first 64 kB, or more (doubling, up to
-16 MiB) until it holds 24 whole lines after the ``skip_rows`` skipped, so a long
-header line or a long preamble is read whole; a table whose first line does not
-end within 16 MiB is refused, saying so. Encodings gyrolab does not read are
+16 MiB) until it holds 24 whole lines after the ``skip_rows`` skipped (or after
+its first line of numbers), so a long header line or a long preamble is read
+whole; a table with a line among those that does not end within 16 MiB is
+refused, saying which and how long. Encodings gyrolab does not read are
 refused (UTF-16, binary). Lines end with LF, CRLF or CR alone (old Mac
 exports), as pandas reads them. Fields may be quoted as RFC 4180 has it
 (``"temp, degC"``: the delimiter inside quotes is part of the name). The
@@ -72,42 +73,63 @@ def sniff_lines(path, source=None, skip_rows=None):
     Read from `source` (a :class:`gyrolab.io.source.TextSource` of the file, which keeps the
     bytes for the parse that follows) when given, else from a new open of `path`. The
     first 64 kB are read, or more (doubling, up to 16 MiB) until they hold 24 whole
-    lines after the `skip_rows` skipped or the file ends.
+    lines after the `skip_rows` skipped (without `skip_rows`: after the first line of
+    numbers) or the file ends; the lines kept run 400 past those.
 
     Raises
     ------
     InputError
-        If the file is empty, not UTF-8 (or Latin-1) text, or its first line does not end
-        within 16 MiB; or if it ends within the `skip_rows` skipped (saying how many lines it has).
+        If the file is empty, not UTF-8 (or Latin-1) text, or a line among those wanted
+        does not end within 16 MiB; or if it ends within the `skip_rows` skipped (saying
+        how many lines it has).
     """
     skip = skip_rows if isinstance(skip_rows, int) and not isinstance(skip_rows, bool) and skip_rows > 0 else 0
-    want = skip + _LINES_AFTER
     size = _SNIFF_BYTES
     with contextlib.nullcontext(source) if source is not None else open_text(path) as f:
         while True:
             raw, more = _read_head(path, f, source, size)
             lines = _decoded_lines(path, raw, more)
-            if not more or len(lines) >= want or size >= _MAX_HEAD_BYTES:
+            start = skip if skip_rows is not None else _first_numbers(lines)
+            if not more or len(lines) >= start + _LINES_AFTER or size >= _MAX_HEAD_BYTES:
                 break
             size *= 2
+    cut = len(raw) - 1 - max(raw.rfind(b"\n"), raw.rfind(b"\r"))  # the bytes of the line left unfinished
     if more and not lines:
         raise InputError(
             f"has no line break in its first {_mib(len(raw))} (line 1 is at least {len(raw)} bytes long)",
             "a text table has one sample per line (ending in LF, CRLF or CR): check that this is one",
             file=path,
         )
+    if more and len(lines) < start + _LINES_AFTER and cut >= _MAX_HEAD_BYTES // 2:
+        raise InputError(
+            f"is at least {cut} bytes long (no line break in the {_mib(cut)} after line {len(lines)})",
+            "a text table has one sample per line (ending in LF, CRLF or CR): repair or remove that line",
+            file=path, line=len(lines) + 1,
+        )
     if skip and len(lines) <= skip:
         found = (f"it has {len(lines)} lines" if not more
                  else f"its first {_mib(len(raw))}, the most gyrolab reads for a preamble, hold {len(lines)} lines")
         raise InputError(f"has no line after the {skip} skipped",
                          f"lower {{@skip_rows}}: {found}", file=path)
-    keep = max(_SNIFF_LINES, skip + _SNIFF_LINES)
+    keep = max(_SNIFF_LINES, min(start, len(lines)) + _SNIFF_LINES)
     return [(i + 1, s) for i, s in enumerate(lines[:keep])], not more and len(lines) <= keep
 
 
+_NUMBERS_LINE = re.compile(r"[,;\t| ]+")
+
+
+def _first_numbers(lines):
+    """The index of the first line whose fields (split at any delimiter) are all numbers; len(lines) if none is."""
+    for k, line in enumerate(lines):
+        cells = [c.strip('"\'') for c in _NUMBERS_LINE.split(line.strip())]
+        if cells != [""] and all(is_number(c) for c in cells if c):
+            return k
+    return len(lines)
+
+
 def _mib(nbytes):
-    """A byte count as a reader says it: '64 kB', '16 MiB'."""
-    return f"{nbytes / (1 << 20):g} MiB" if nbytes >= 1 << 20 else f"{nbytes / 1000:g} kB"
+    """A byte count as a reader says it: '64 KiB', '16 MiB'."""
+    return f"{nbytes / (1 << 20):.3g} MiB" if nbytes >= 1 << 20 else f"{nbytes / 1024:.0f} KiB"
 
 
 def _read_head(path, f, source, size):
