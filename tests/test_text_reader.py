@@ -42,8 +42,8 @@ def _text(lines, newline="\n"):
     return newline.join(lines) + newline
 
 
-def _long_preamble(lines):
-    return _text([f"# logger comment {k}: gain 1, filter off" for k in range(lines)] + [HEADER_LINE] + _rows())
+def _long_preamble(lines, rows=N):
+    return _text([f"# logger comment {k}: gain 1, filter off" for k in range(lines)] + [HEADER_LINE] + _rows(n=rows))
 
 
 def _long_name_header():
@@ -64,6 +64,7 @@ ACCEPTED = [
     ("skip_rows past 64 kB", _long_preamble(5000), ".csv", {"skip_rows": 5000}, None),
     ("a 2000-line preamble, detected", _long_preamble(2000), ".csv", {},
      "2000 preamble line(s) before the header were skipped"),
+    ("3 rows after a 1000-line preamble", _long_preamble(1000, rows=3), ".csv", {}, None),
     ("96 kB column name", _long_name_header(), ".csv", {}, None),
     ("96 kB header line, 8800 columns", _wide_header(), ".csv", {}, None),
     ("96 kB header line, gzip", _long_name_header(), ".csv.gz", {}, None),

@@ -254,14 +254,24 @@ def is_number(cell):
 
 
 def detect_delimiter(lines, path):
-    """The delimiter that splits the last lines read into the same number (>= 2) of fields; ',' for one column."""
+    """The delimiter that splits the last lines read into the same number (>= 2) of fields; ',' for one column.
+
+    When none splits all of the last 20 so (a table of a few rows after a long preamble), the one that
+    splits the longest run of lines at the end so, if that run holds two lines or more.
+    """
     tail = [s for _, s in lines if s.strip()][-20:]
+    runs = {}
     for delim in (",", "\t", ";", "|", " "):
-        counts = {len(split_fields(s, delim)) for s in tail}
-        if len(counts) == 1 and counts.pop() >= 2:
+        counts = [len(split_fields(s, delim)) for s in tail]
+        if len(set(counts)) == 1 and counts[0] >= 2:
             return delim
+        run = next((k for k, c in enumerate(reversed(counts)) if c != counts[-1]), len(counts))
+        runs[delim] = run if counts[-1] >= 2 else 0
     if all(len(split_fields(s, d)) == 1 for s in tail for d in (",", "\t", ";", "|", " ")):
         return ","  # a single column
+    best = max(runs, key=runs.get)  # the first of the longest
+    if runs[best] >= 2:
+        return best
     counts = sorted({len(split_fields(s, ",")) for s in tail})
     raise InputError(
         f"the delimiter could not be detected (the last {len(tail)} of the {len(lines)} lines read do not split "
