@@ -94,8 +94,20 @@ data: $(STAMP) ## regenerate the raw logs from data/params into build/data and c
 data-verify: $(STAMP) ## check data/raw against data/SHA256SUMS
 	$(PY) -m gyrolab.experiments verify
 
-lab: $(STAMP) $(TUNING) ## open the notebooks in JupyterLab (the walkthrough first; the tuning node is built first)
-	$(VENV)/bin/jupyter lab notebooks/
+# JupyterLab works on copies in lab/ (ignored by git, left alone by `make clean`): autosave and Run All write
+# there, so notebooks/ stays as committed. A copy is made once; one older than its notebook is kept (it holds
+# the reader's edits and outputs) with a note saying how to take the new one.
+LAB_DIR := lab
+lab: $(STAMP) $(TUNING) ## open copies of the notebooks (in lab/, ignored by git) in JupyterLab; the tuning node is built first
+	@mkdir -p $(LAB_DIR)
+	@for nb in notebooks/*.ipynb; do \
+	  copy=$(LAB_DIR)/$${nb#notebooks/}; \
+	  if [ ! -e "$$copy" ]; then cp "$$nb" "$$copy"; \
+	  elif [ "$$nb" -nt "$$copy" ] && ! cmp -s "$$nb" "$$copy"; then \
+	    echo "note: $$copy is older than $$nb and kept (your edits); delete it to start from the new one"; fi; \
+	done
+	@echo "==> JupyterLab on copies of notebooks/ in $(LAB_DIR)/ (the walkthrough: 00-walkthrough.ipynb)"
+	$(VENV)/bin/jupyter lab $(LAB_DIR)/
 
 lock: ## re-resolve dependencies and rewrite constraints.txt (needs the network)
 	rm -rf build/lockenv

@@ -55,6 +55,7 @@ LAYERS = (
         "outputs",  # output folders as transactions
         "components",  # how a fitted noise component is shown: its label and colour, by kind
         "page",  # HTML pages: skeleton, stylesheets, tables, escaping (the report's index, fleet.html)
+        "answers",  # exercise answers folded in a closed <details>, after Run All too
         "_interrupts",  # a command's SIGINT/SIGTERM as KeyboardInterrupt, remembered
     )),
     ("middle", (

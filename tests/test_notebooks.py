@@ -263,24 +263,31 @@ def test_walkthrough_numbers_against_allantools_and_closed_forms(report):
 
 
 def test_walkthrough_answers_are_hidden_and_left_out_of_the_page(report):
+    # JupyterLab and Notebook 7 reveal a cell's output when it runs and a Markdown cell's source when Run All
+    # renders it, whatever the metadata says; a <details> element stays closed (checked in a browser by hand,
+    # docs/report.md). So each answer's text is inside one, and the code cells' source stays collapsed.
     source = nbformat.read(paths.NOTEBOOK_DIR / "00-walkthrough.ipynb", as_version=4)
     answers = [c for c in source.cells if "answer" in c.metadata.get("tags", [])]
     assert len(answers) == 5
-    for cell in answers:
-        hidden = cell.metadata["jupyter"]
-        assert hidden["source_hidden"] is True
-        if cell.cell_type == "code":
-            assert hidden["outputs_hidden"] is True
-            # the line a collapsed cell shows names the answer and gives nothing away
-            assert cell.source.splitlines()[0] in {f"# Answer {i}" for i in range(2, 6)}
+    for n, cell in enumerate(answers, 1):
+        if cell.cell_type == "markdown":
+            assert cell.source.startswith(f"<details><summary><b>Answer {n}</b>")
+            assert cell.source.rstrip().endswith("</details>")
+        else:
+            assert cell.metadata["jupyter"]["source_hidden"] is True
+            # the line a collapsed cell shows names the answer and gives nothing away; the rest runs folded
+            assert cell.source.splitlines()[:2] == [f"# Answer {n}", f'with hidden_answer("Answer {n}"):']
     html = (report / "walkthrough" / "walkthrough.html").read_text()
     assert "Answer 1" not in html and "Answer 4" not in html
     executed = nbformat.read(report / "walkthrough" / "walkthrough.ipynb", as_version=4)
     answer4 = next(c for c in executed.cells if c.source.startswith("# Answer 4"))
-    text = "".join(o.get("text", "") for o in answer4.outputs)
+    (output,) = answer4.outputs  # one folded block: nothing printed outside it
+    folded = output["data"]["text/html"]
+    assert folded.startswith("<details><summary><b>Answer 4</b>") and folded.endswith("</details>")
     # twice the angle random walk, same K: R = N^2/dt x 4; K_inf ~ sqrt(Q/R) and the time
     # constant ~ dt/K to first order in K ~ 0.008, so 0.500 and 2.000 to three decimals
-    assert "R x 4.000, gain x 0.500, time constant x 2.000" in text
+    assert "R x 4.000, gain x 0.500, time constant x 2.000" in folded
+    assert "R x 4.000, gain x 0.500, time constant x 2.000" in output["data"]["text/plain"]
 
 
 def test_notebooks_committed_clean():
