@@ -16,7 +16,7 @@ import re
 
 from ..errors import InputError, ParameterText
 from .options import canonical_unit
-from .sniff import split_fields
+from .sniff import fitted, split_fields
 
 __all__ = ["Columns", "header_columns"]
 
@@ -131,7 +131,7 @@ class Columns:
             self.unit.append(unit or row_unit)
         seen = {}
         for i, b in enumerate(self.raw):
-            if b in seen and not numbered:
+            if b in seen and not numbered and b != "":  # empty names: columns no one can name
                 raise InputError(
                     f"column name {b!r} appears twice (columns {seen[b] + 1} and {i + 1})",
                     "rename one of them in the header",
@@ -277,10 +277,12 @@ def header_columns(lines, delim, header_line, data_line, path):
     """
     text = dict(lines)
     names = split_fields(text[header_line], delim)
+    if data_line in text:  # as many names as the rows have fields (a delimiter ending every line)
+        names = fitted(names, len(split_fields(text[data_line], delim)))
     between = [n for n in range(header_line + 1, data_line) if text.get(n, "").strip()]
     if not between:
         return Columns(names, path, numbered=False)
-    units = split_fields(text[between[0]], delim)
+    units = fitted(split_fields(text[between[0]], delim), len(names))
     cols = Columns(names, path, numbered=False, units=units)
     cols.notes.append(
         f"line {between[0]} is a units row under the header ({', '.join(u or '-' for u in units)}): "

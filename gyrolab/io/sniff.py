@@ -44,6 +44,7 @@ __all__ = [
     "delimiter_option",
     "find_header",
     "units_row",
+    "fitted",
     "line_breaks",
     "damaged_gzip",
     "preamble_rate_hint",
@@ -299,9 +300,11 @@ def find_header(lines, delim, path, skip_rows):
         cells = split_fields(s, delim)
         if all(is_number(c) for c in cells if c != ""):
             return None, n, len(cells)
-        k = 2 if len(body) > 2 and _is_units_row(body[1][1], delim, len(cells)) else 1
-        nxt = body[k][0] if len(body) > k else n + 1
-        return n, nxt, len(cells)
+        k = 2 if len(body) > 2 and _is_units_row(body[1][1], delim, split_fields(body[2][1], delim)) else 1
+        if len(body) <= k:
+            return n, n + 1, len(cells)
+        row = split_fields(body[k][1], delim)
+        return n, body[k][0], len(row) if _fits(cells, row) else len(cells)
     nfields = len(split_fields(body[-1][1], delim))
     first = None
     for k, (n, s) in enumerate(body):
@@ -321,10 +324,11 @@ def find_header(lines, delim, path, skip_rows):
     if first > 0:
         n, s = body[first - 1]
         cells = split_fields(s, delim)
-        if len(cells) == nfields and not all(is_number(c) for c in cells if c != ""):
-            if first > 1 and _is_units_row(s, delim, nfields) and not _is_units_row(body[first - 2][1], delim, nfields):
+        row = split_fields(body[first][1], delim)
+        if _fits(cells, row) and not all(is_number(c) for c in cells if c != ""):
+            if first > 1 and _is_units_row(s, delim, row) and not _is_units_row(body[first - 2][1], delim, row):
                 hn, hs = body[first - 2]
-                if len(split_fields(hs, delim)) == nfields:
+                if _fits(split_fields(hs, delim), row):
                     return hn, body[first][0], nfields  # a header, then a units row
             if first > 1 and any(is_number(c) for c in cells):
                 # A row of numbers with a bad cell, right after the real header line?
@@ -341,9 +345,32 @@ def find_header(lines, delim, path, skip_rows):
     return None, body[first][0], nfields
 
 
-def _is_units_row(line, delim, nfields):
+def _is_units_row(line, delim, row):
+    """Whether `line` is a units row of a table whose first data row has the fields `row`."""
     cells = split_fields(line, delim)
-    return len(cells) == nfields and units_row(cells)
+    return _fits(cells, row) and units_row(cells)
+
+
+def _fits(cells, row):
+    """Whether a header's (or units row's) fields name the fields of data row `row`.
+
+    As many; or, but for empty fields at the end of either (a delimiter that ends every line), the header's
+    fields come first and the row's fields past them are empty.
+    """
+    if len(cells) == len(row):
+        return True
+    named = len(cells)
+    while named and cells[named - 1] == "":
+        named -= 1
+    return 0 < named <= len(row) and all(c == "" for c in row[named:])
+
+
+def fitted(cells, nfields):
+    """A header's (or units row's) fields made `nfields` long: empty fields at its end cut off or added."""
+    cells = list(cells)
+    while len(cells) > nfields and cells[-1] == "":
+        cells.pop()
+    return cells + [""] * (nfields - len(cells))
 
 
 def delimiter_option(delimiter):
