@@ -256,7 +256,8 @@ def test_parquet_struct_fields_are_listed_when_none_is_recognised(tmp_path):
 #: (id, the column's name, the columns the note advises, whether that advice reads it: one unit for all)
 NOTED = [
     ("a name with no axis", "yaw [deg/s]", "gx,gy,yaw", True),
-    ("a rate in rad/s", "rot z (rad/s)", "gx,gy,rot z", False),
+    ("a rate in rad/s, a name with a space", "rot z (rad/s)", "2,3,4", False),
+    ("a name of letters beyond ASCII", "ωy2 [deg/s]", "gx,gy,ωy2", True),
 ]
 
 

@@ -185,13 +185,16 @@ class Columns:
                      if i not in found.values() and u is not None and canonical_unit(u, ("deg/s", "rad/s"))]
             if rates:
                 names = ", ".join(repr(self.raw[i]) for i in rates)
-                chosen = ",".join(self.bare[i] for i in found.values())
+                picked = [*found.values()][:2] + [rates[0]]  # at most 3 gyro columns
+                simple = all(re.fullmatch(r"[\w.\-]+", self.bare[i]) for i in picked)
+                # by name when each is one word (a shell takes it as typed), else by 1-based number
+                chosen = ",".join(self.bare[i] if simple else str(i + 1) for i in picked)
                 self.notes.append(ParameterText(
                     f"column{'s' if len(rates) > 1 else ''} {names} state{'' if len(rates) > 1 else 's'} a rate "
                     f"unit but {'are' if len(rates) > 1 else 'is'} not named as a gyro axis: left out (the gyro "
                     f"columns read are {', '.join(repr(self.raw[i]) for i in found.values())}; to read "
                     f"{'them' if len(rates) > 1 else 'it'}, name the gyro columns with {{@columns}}, e.g. "
-                    f"{{@columns={chosen},{self.bare[rates[0]]}}})"
+                    f"{{@columns={chosen}}})"
                 ))
         return found
 
