@@ -186,6 +186,11 @@ REFUSED = [
         r + (",1.0" if k % 2 else "") for k, r in enumerate(_rows(n=30))]), ".csv"), {},
      ["the delimiter could not be detected (the last 20 of the 31 lines read do not split into the same number of "
       "fields by any delimiter; by ',' into 4 to 5)", "delimiter"], None),
+    ("skip_rows onto a units row", lambda p: _write(p, _text(["# v2", "time,gx,gy,gz", "s,deg/s,deg/s,deg/s"] + _rows()),
+                                                   ".csv"), {"skip_rows": 2},
+     ["log.csv, line 3: the line after the 2 skipped is a units row (s, deg/s, deg/s, deg/s), under the header "
+      "line 2; pass skip_rows=1 (the lines before the header), or leave skip_rows out"],
+     "pass --skip-rows 1 (the lines before the header), or leave --skip-rows out"),
     ("a units row contradicting the header", _units_contradict, {},
      ["column gx [rad/s]: the units row under the header says 'deg/s', the header's name says 'rad/s'"], None),
 ]

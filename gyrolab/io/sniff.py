@@ -300,6 +300,16 @@ def find_header(lines, delim, path, skip_rows):
         cells = split_fields(s, delim)
         if all(is_number(c) for c in cells if c != ""):
             return None, n, len(cells)
+        names = [(m, t) for m, t in lines if m < n and t.strip()][-1:]
+        if units_row(cells) and names and _fits(split_fields(names[0][1], delim), cells):
+            m = names[0][0]
+            raise InputError(
+                f"the line after the {skip_rows} skipped is a units row ({', '.join(c or '-' for c in cells)}), "
+                f"under the header line {m}",
+                f"pass {{@skip_rows={m - 1}}} (the lines before the header), or leave {{@skip_rows}} out: a units "
+                "row under the header is read as its units",
+                file=path, line=n,
+            )
         k = 2 if len(body) > 2 and _is_units_row(body[1][1], delim, split_fields(body[2][1], delim)) else 1
         if len(body) <= k:
             return n, n + 1, len(cells)
