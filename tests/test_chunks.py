@@ -7,6 +7,13 @@ them, and the carry-over of the first time stamp across them, are exercised.
 
 from __future__ import annotations
 
+import collections
+import gzip
+import hashlib
+import os
+import re
+import sys
+
 import numpy as np
 import pandas as pd
 import pyarrow as pa
@@ -119,3 +126,157 @@ def test_options_are_checked_as_read_imu_log_checks_them(tmp_path):
         iter_imu_chunks(path, units="deg/s")
     with pytest.raises(GyrolabError, match="chunk_samples must be an integer >= 2"):
         iter_imu_chunks(path, chunk_samples=1)
+
+
+# ---------------------------------------------------------------------------
+# one reader: every read fault refused alike in blocks and whole, and the same bytes hashed (issue 22 item 4)
+
+_HEADER = "t [s],gx [deg/s],gy [deg/s],gz [deg/s]\n"
+
+
+def _rows(n=3000):
+    g = _rates(n).tolist()
+    return [f"{0.01 * i!r},{g[i][0]!r},{g[i][1]!r},{g[i][2]!r}" for i in range(n)]
+
+
+def _text(rows):
+    return (_HEADER + "\n".join(rows) + "\n").encode()
+
+
+def _edited(k, edit):
+    rows = _rows()
+    rows[k] = edit(rows[k])
+    return _text(rows)
+
+
+def _gz_cut(data):
+    packed = gzip.compress(data)
+    return packed[: len(packed) * 2 // 3]
+
+
+def _gz_crc(data):
+    packed = bytearray(gzip.compress(data))
+    packed[-8] ^= 0xFF  # the CRC-32 of the trailer: the data decompress, the check fails
+    return bytes(packed)
+
+
+def _parquet(path, **columns):
+    n = 3000
+    table = {"t [s]": np.arange(n) * 0.01, "gx [deg/s]": _rates(n)[:, 0], **columns}
+    pq.write_table(pa.table(table), path, row_group_size=1000)
+    return path
+
+
+def _corrupt_page(path):
+    _parquet(path)
+    data = bytearray(path.read_bytes())
+    for k in range(len(data) // 3, len(data) // 3 + 2000):  # inside the column chunks, not the footer
+        data[k] ^= 0x5A
+    path.write_bytes(bytes(data))
+    return path
+
+
+# (file name, its bytes or a writer, read options, the message expected: file, line, column and what)
+FAULTS = {
+    "truncated gz": ("log.csv.gz", lambda: _gz_cut(_text(_rows())), {},
+                     r"log\.csv\.gz: ends before its end-of-stream marker"),
+    "CRC-damaged gz": ("log.csv.gz", lambda: _gz_crc(_text(_rows())), {},
+                       r"log\.csv\.gz: is a damaged gzip file \(CRC check failed"),
+    "bad cell mid-file": ("log.csv", lambda: _edited(2500, lambda r: r.rsplit(",", 1)[0] + ",oops"), {},
+                          r"log\.csv, line 2502, column gz \[deg/s\]: is not a number: 'oops'"),
+    "NaN cell mid-file": ("log.csv", lambda: _edited(2500, lambda r: r.rsplit(",", 1)[0] + ",nan"), {},
+                          r"log\.csv, line 2502, column gz \[deg/s\]: is 'nan'"),
+    "row with a field too many": ("log.csv", lambda: _edited(2600, lambda r: r + ",0.5"), {},
+                                  r"log\.csv, line 2602: has 5 fields where the header has 4"),
+    "row with a field too few": ("log.csv", lambda: _edited(2600, lambda r: r.rsplit(",", 1)[0]), {},
+                                 r"log\.csv, line 2602: has 3 fields where the header has 4"),
+    "empty file": ("log.csv", lambda: b"", {}, r"log\.csv: is empty"),
+    "wrong column": ("log.csv", lambda: _text(_rows()), {"columns": "gq"},
+                     r"log\.csv: gyro column 'gq' is not among the columns"),
+    "Parquet null mid-file": ("log.parquet", lambda p: _parquet(p, **{"gy [deg/s]": pa.array(
+        [None if i == 2200 else 0.1 * i for i in range(3000)])}), {},
+        r"log\.parquet, column gy \[deg/s\]: has an empty \(null\) value at row 2200"),
+    "Parquet damaged page": ("log.parquet", _corrupt_page, {}, r"log\.parquet: is not a readable Parquet file"),
+}
+
+
+def _write_fault(tmp_path, name, content):
+    path = tmp_path / name
+    if name.endswith(".parquet"):
+        content(path)
+    else:
+        path.write_bytes(content())
+    return path
+
+
+def _message_in_blocks(path, options):
+    with pytest.raises(InputError) as caught:
+        for _ in iter_imu_chunks(path, chunk_samples=1000, **options):  # three blocks: the fault is in the third
+            pass
+    return str(caught.value)
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_a_read_fault_is_refused_alike_in_blocks_and_whole(tmp_path, fault):
+    name, content, options, expected = FAULTS[fault]
+    path = _write_fault(tmp_path, name, content)
+    with pytest.raises(InputError) as whole:
+        read_imu_log(path, **options)
+    assert re.search(expected, str(whole.value)), str(whole.value)
+    assert _message_in_blocks(path, options) == str(whole.value)
+
+
+def test_stamps_that_turn_decimal_later_are_read_whole_and_refused_in_blocks(tmp_path):
+    """Integer ns stamps read as int64 (exact); one decimal stamp after the first block: read_imu_log reads the
+    table again with float stamps, and the blocks, which cannot take back what they gave, say so."""
+    rows = [f"{10**15 + i * 10_000_000}," + r.split(",", 1)[1] for i, r in enumerate(_rows())]
+    rows[2900] = "1000029000000000.5," + rows[2900].split(",", 1)[1]
+    path = tmp_path / "log.csv"
+    path.write_text("t_ns,gx [deg/s],gy [deg/s],gz [deg/s]\n" + "\n".join(rows) + "\n")
+    log = read_imu_log(path)
+    stamps = np.array([float(r.split(",")[0]) for r in rows])  # the float64 reading of every stamp
+    np.testing.assert_array_equal(log.timestamps, (stamps - stamps[0]) * 1e-9)
+    assert _message_in_blocks(path, {}).startswith(f"{path}: has integer time stamps that turn decimal after "
+                                                   "sample 2000")
+
+
+_OPENED = None  # while a test counts: the real paths opened
+
+
+def _audit(event, args):
+    if event == "open" and _OPENED is not None and isinstance(args[0], (str, bytes, os.PathLike)):
+        _OPENED.append(os.path.realpath(os.fsdecode(args[0])))
+
+
+sys.addaudithook(_audit)  # a hook cannot be removed: it counts only while _OPENED is a list
+
+
+@pytest.mark.parametrize("kind", ["csv", "csv.gz", "parquet", "bag", "mcap"])
+def test_both_paths_open_the_file_once_and_hash_the_bytes_read(tmp_path, kind):
+    """ImuLog.sha256 and the blocks' files() are sha256sum's (a .gz's compressed bytes), on one open each."""
+    global _OPENED
+    n = 3000
+    if kind in ("bag", "mcap"):
+        path = write_imu_bag(tmp_path / f"imu.{kind}", np.arange(n) * 0.01, _rates(n))
+    elif kind == "parquet":
+        path = _parquet(tmp_path / "log.parquet")
+    else:
+        path = tmp_path / f"log.{kind}"
+        data = _text(_rows(n))
+        path.write_bytes(gzip.compress(data) if kind.endswith("gz") else data)
+    sha = hashlib.sha256(path.read_bytes()).hexdigest()  # hashlib on the bytes: what `sha256sum FILE` prints
+    _OPENED = []
+    try:
+        log = read_imu_log(path)
+        whole_opens, _OPENED[:] = collections.Counter(_OPENED), []
+        blocks = iter_imu_chunks(path, chunk_samples=1000)
+        assert sum(len(c) for c in blocks) == n
+        block_files = blocks.files()
+        blocks.close()
+        block_opens = collections.Counter(_OPENED)
+    finally:
+        _OPENED = None
+    assert log.sha256 == sha and log.files == {path.name: sha}
+    assert block_files == (sha, {path.name: sha})
+    assert whole_opens[os.path.realpath(path)] == 1 and block_opens[os.path.realpath(path)] == 1, (whole_opens,
+                                                                                                   block_opens)

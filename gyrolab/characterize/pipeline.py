@@ -14,8 +14,8 @@ import numpy as np
 from .. import __version__
 from ..allan import fit_noise_terms, read_off_terms
 from ..errors import GyrolabError, InputError
-from ..io import ImuLog, detect_format, iter_imu_chunks, read_imu_log
-from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS, estimated_samples
+from ..io import ImuLog, detect_format, estimated_samples, iter_imu_chunks, read_imu_log
+from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS
 from .._memory import available_memory
 from ..kalibr import KALIBR_KEYS, kalibr_values, rrw_long_tau_readoff
 from ..streaming import AllanSpool, TimingAccumulator

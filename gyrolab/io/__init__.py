@@ -1,6 +1,8 @@
 """Read an IMU log from any common format into one structure, :class:`ImuLog`.
 
-Formats, chosen by the path (:func:`detect_format`), each read by one module:
+Formats, chosen by the path (:func:`detect_format`), each understood by one module
+and read in blocks by :mod:`gyrolab.io.chunks` (a log read whole is its blocks
+concatenated; a raw log is read whole, since its checks need every row):
 
 - :mod:`gyrolab.io.table`: text tables (``.csv``, ``.tsv``, ``.txt``,
   ``.dat``, optionally ``.gz`` compressed; the header, delimiter and preamble
@@ -28,28 +30,35 @@ is the SHA-256 of the very bytes parsed (``sha256sum``'s; a ``.gz``'s
 compressed bytes); Parquet files, raw logs, ROS 1 bags and MCAP files are
 hashed through the descriptor they are read with.
 
-To add a reader: a module here whose function returns an :class:`ImuLog`, a
-suffix test in :func:`detect_format`, a name in :data:`FORMATS` and a branch in
-:func:`read_imu_log`.
+To add a reader: a module here that understands the format, its blocks read in
+:mod:`gyrolab.io.chunks` (or a function returning an :class:`ImuLog`, for a
+format whose checks need every row), a suffix test in :func:`detect_format`, a
+name in :data:`FORMATS` and a branch in :func:`read_imu_log`.
 """
 
 from __future__ import annotations
 
+import gzip
 import stat
+import zlib
 from pathlib import Path
 
-from ..errors import InputError
+from .._lazy import lazy_import
+from ..errors import GyrolabError, InputError
 from . import rawlog
-from .chunks import CHUNK_SAMPLES, iter_chunks
+from .chunks import CHUNK_SAMPLES, ROS_FORMATS, iter_chunks, read_whole
 from .imulog import ImuLog, file_sha256
 from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, reader_options
-from .ros import ROS_SUFFIXES, read_ros, write_imu_bag
-from .table import PARQUET_SUFFIXES, TEXT_SUFFIXES, read_table
+from .ros import ROS_SUFFIXES, open_imu_topic, write_imu_bag
+from .table import PARQUET_SUFFIXES, TEXT_SUFFIXES
+
+pq = lazy_import("pyarrow.parquet")  # only a Parquet log's footer needs it
 
 __all__ = [
     "ImuLog",
     "read_imu_log",
     "iter_imu_chunks",
+    "estimated_samples",
     "detect_format",
     "file_sha256",
     "FORMATS",
@@ -218,18 +227,16 @@ def read_imu_log(
         accel_units=accel_units, accel_sensitivity=accel_sensitivity, skip_rows=skip_rows, delimiter=delimiter,
     )
     path = Path(path)
-    if fmt in ("csv", "parquet"):
-        log = read_table(path, fmt, **options)
-        meta = rawlog.meta_path(path)
-        if fmt == "csv" and path.suffix.lower() == ".csv" and meta.is_file():
-            log.inferred["notes"].append(
-                f"{meta.name} beside the log is not a gyrolab raw-log meta file (no \"format\": "
-                f"\"{rawlog.FORMAT_ID}\"): ignored, the log was read as a plain table"
-            )
-    elif fmt == "gyrolab-raw-log":
+    if fmt == "gyrolab-raw-log":
         log = rawlog.read_raw_log(path, **options)
     else:
-        log = read_ros(path, fmt, **options)
+        log = read_whole(path, fmt, options)
+    meta = rawlog.meta_path(path)
+    if fmt == "csv" and path.suffix.lower() == ".csv" and meta.is_file():
+        log.inferred["notes"].append(
+            f"{meta.name} beside the log is not a gyrolab raw-log meta file (no \"format\": "
+            f"\"{rawlog.FORMAT_ID}\"): ignored, the log was read as a plain table"
+        )
     return log if axes is None else log.select(axes)
 
 
@@ -273,3 +280,65 @@ def _reader_options(path, **options):
     path = Path(path)
     fmt = detect_format(path)
     return fmt, reader_options(path, fmt, **options)
+
+
+def estimated_samples(path, fmt):
+    """About how many samples a log holds, from its size or metadata, without reading it.
+
+    Parquet: the row count of its footer (exact). Text tables: the file's
+    size over the mean length of the first 64 kB's lines (``.gz``: the
+    uncompressed size from the gzip trailer, taken modulo 2^32 as gzip
+    stores it, raised by 2^32 until it is at least the compressed size).
+    ROS bags: the message counts of the bag's index. A gyrolab raw log: its
+    ``.csv`` as a text table. Otherwise (a raw log given by its meta file): None.
+
+    Parameters
+    ----------
+    path : Path
+    fmt : str
+        Its format (:func:`detect_format`).
+
+    Returns
+    -------
+    int or None
+    """
+    path = Path(path)
+    if fmt == "parquet":
+        try:
+            return int(pq.ParquetFile(path).metadata.num_rows)
+        except Exception:  # a damaged file: the reader says why, later
+            return None
+    if fmt == "gyrolab-raw-log" and path.suffix.lower() == ".csv":
+        fmt = "csv"  # its .csv, a text table
+    if fmt == "csv":
+        try:
+            return _text_rows(path)
+        except (OSError, EOFError, ValueError, zlib.error):  # a damaged file: its reader says why, later
+            return None
+    if fmt in ROS_FORMATS:
+        try:
+            reader, _, conns, _ = open_imu_topic(path, fmt, None, None, None)
+        except GyrolabError:
+            return None
+        try:
+            return int(sum(getattr(c, "msgcount", 0) or 0 for c in conns)) or None
+        finally:
+            reader.close()
+    return None
+
+
+def _text_rows(path):
+    """A text table's row count from its size over the mean line length of its first 64 kB."""
+    size = path.stat().st_size
+    opener = open
+    if path.suffix.lower() == ".gz":
+        with open(path, "rb") as f:
+            f.seek(-4, 2)  # the gzip trailer's uncompressed size, modulo 2^32
+            raw = int.from_bytes(f.read(4), "little")
+        while raw < size:
+            raw += 1 << 32
+        size, opener = raw, gzip.open
+    with opener(path, "rb") as f:
+        head = f.read(1 << 16)
+    lines = max(head.count(b"\n"), 1)
+    return max(1, int(size * lines / max(len(head), 1)))

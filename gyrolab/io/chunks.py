@@ -1,12 +1,17 @@
-"""A log read in blocks of samples, for logs larger than memory: :func:`iter_imu_chunks`.
+"""A log read in blocks of samples: the one reader of text tables, Parquet files and ROS bags.
 
-The same columns, units and scaling as :func:`gyrolab.io.read_imu_log` (the
-column detection is :func:`gyrolab.io.table.plan_table`'s, on the same head),
-but one block of samples at a time: Parquet by record batches
-(``pyarrow.parquet.ParquetFile.iter_batches``), text tables by
-``pandas.read_csv(chunksize=...)``, ROS bags message by message. The blocks
-concatenated equal ``read_imu_log``'s arrays exactly. The time-stamp check
-is left to the caller (:mod:`gyrolab.streaming`), since it needs every stamp.
+Each format has one reader, which yields the log's samples block by block
+(:class:`ImuChunk`) through the one open of its file: text tables by
+``pandas.read_csv(chunksize=...)`` on the stream of a
+:class:`gyrolab.io.source.TextSource` (sniffed, parsed, row-checked and hashed
+in one pass), Parquet files by record batches through the descriptor of a
+:class:`~gyrolab.io.source.BinarySource`, ROS bags message by message. The
+column detection is :func:`gyrolab.io.table.plan_table`'s, on the same head.
+:func:`read_whole` is the log read whole (what :func:`gyrolab.io.read_imu_log`
+returns): the blocks concatenated, and its time stamps checked. So a log larger
+than memory (:func:`gyrolab.io.iter_imu_chunks`, whose caller checks the stamps
+block by block, :mod:`gyrolab.streaming`) and a log read whole pass through the
+same code, and every fault of the file is refused with the same message.
 """
 
 from __future__ import annotations
@@ -20,18 +25,32 @@ import numpy as np
 
 from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError
-from .imulog import file_sha256, relative_time
-from .ros import bag_files, imu_inferred, imu_messages, open_imu_topic
-from .table import TIME_UNITS, plan_table
+from ..timing import check_timing, uniform_timing
+from .imulog import ImuLog, relative_time
+from .options import TIME_UNITS
+from .parquet import FlatParquet, unreadable
+from .ros import bag_files, hash_through, imu_inferred, imu_messages, open_imu_topic, restate_stamp_error
+from .rows import CsvLines, KnownLines, LfStream, RowCheck, scan_for_bad_cell
+from .sniff import damaged_gzip
+from .source import open_source
+from .table import plan_table
 
-pd = lazy_import("pandas")  # only a text table's chunks need it
-pa = lazy_import("pyarrow")  # only a Parquet log's chunks need pyarrow
+pd = lazy_import("pandas")  # only a text table needs it
+pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
 pq = lazy_import("pyarrow.parquet")
 
-__all__ = ["CHUNK_SAMPLES", "ROS_FORMATS", "ChunkedLog", "ImuChunk", "estimated_samples", "iter_chunks"]
+__all__ = ["CHUNK_SAMPLES", "WHOLE_CHUNK_SAMPLES", "ROS_FORMATS", "ChunkedLog", "ImuChunk", "iter_chunks",
+           "read_whole"]
 
 #: Default samples per block.
 CHUNK_SAMPLES = 1 << 18
+#: Samples per block when a log is read whole (:func:`read_whole`): the blocks are concatenated, so a larger
+#: block costs only its own memory and saves the per-block work.
+WHOLE_CHUNK_SAMPLES = 1 << 20
+#: The formats read message by message.
+ROS_FORMATS = ("ros1-bag", "ros2-bag", "mcap")
+#: The formats read in blocks (a gyrolab raw log is read whole: its checks need every row).
+BLOCK_FORMATS = ("csv", "parquet") + ROS_FORMATS
 
 
 @dataclass(frozen=True)
@@ -74,10 +93,11 @@ class _Clock:
 
 
 class ChunkedLog:
-    """A log's blocks of samples (an iterator of :class:`ImuChunk`), with what its reader found.
+    """A log's blocks of samples (an iterator of :class:`ImuChunk`), read through the one open of its file.
 
-    What :func:`gyrolab.io.iter_imu_chunks` returns. Iterate it once; the
-    attributes describe the log as :class:`gyrolab.io.ImuLog`'s do, and are
+    What :func:`gyrolab.io.iter_imu_chunks` returns. Iterate it once, then ask
+    :meth:`files`; close it (or use it as a context manager) to close the file.
+    The attributes describe the log as :class:`gyrolab.io.ImuLog`'s do, and are
     complete once the blocks are read (a bag's message count, a time-stamp
     fallback are known only then).
 
@@ -87,17 +107,32 @@ class ChunkedLog:
     format : str
     inferred : dict
         As :attr:`gyrolab.io.ImuLog.inferred`.
+    sample_rate : float or None
+        The stated sample rate. [Hz]
+    samples : int or None
+        The number of samples, where the file says it before it is read (a Parquet footer).
     topic : str or None
-        The ROS topic read (known once the first block is read).
+        The ROS topic read.
     line_of : callable or None
         The 1-based line of a data row of a text table, else None.
+    on_restart : callable or None
+        Called when the reader must read the log again from its start (a text
+        table's integer time stamps that turn decimal after the first block:
+        they are read again as floats); the blocks yielded so far are then void.
+        Without it (a caller that cannot take them back) that is refused.
     """
 
-    def __init__(self, path, fmt, blocks, inferred, line_of=None):
-        self.path, self.format, self.inferred, self.line_of = Path(path), fmt, inferred, line_of
+    def __init__(self, path, fmt, inferred, *, sample_rate=None, samples=None, source=None):
+        self.path, self.format, self.inferred = Path(path), fmt, inferred
+        self.sample_rate, self.samples = sample_rate, samples
         self.topic = None
-        self._blocks = blocks
-        self._stat = _stat(self.path)
+        self.line_of = None
+        self.on_restart = None
+        self.slot = None  # (kind, axis, start, k) -> where a reader may write an axis's block, or None
+        self.source = source  # the one open of a table's file
+        self.sha = None  # a bag's SHA-256, hashed through its reader before it closed
+        self._blocks = iter(())
+        self._stat = None if source is not None else _stat(self.path)
 
     def __iter__(self):
         return self
@@ -105,49 +140,45 @@ class ChunkedLog:
     def __next__(self):
         return next(self._blocks)
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
     def close(self):
         """Stop reading (closes the file or bag)."""
         self._blocks.close()
+        if self.source is not None:
+            self.source.raw.close()
 
     def files(self):
         """SHA-256 of the log, and of each file it was read from: ``(sha256, {name: sha256})``.
 
-        Call after the blocks are read: the log must not have changed meanwhile.
+        Call after the blocks are read: the hash is of the bytes read (a table's,
+        through its one open; a bag's, through its reader's descriptor), and the
+        log must not have changed meanwhile.
 
         Raises
         ------
         InputError
             The file changed while it was being read.
         """
-        sha, files = bag_files(self.path) if self.format in ROS_FORMATS else (None, None)
-        if sha is None:
-            sha = file_sha256(self.path)
-            files = {self.path.name: sha}
+        if self.source is not None:
+            sha = self.source.sha256()
+            self.source.check_unchanged()
+            return sha, {self.path.name: sha}
+        sha, files = bag_files(self.path, self.sha)
         if _stat(self.path) != self._stat:
             raise InputError("changed while it was being read", "read it again once the program writing it is "
                              "done (or copy it first)", file=self.path)
         return sha, files
 
-
-#: The formats read message by message.
-ROS_FORMATS = ("ros1-bag", "ros2-bag", "mcap")
-
-
-def _text_rows(path):
-    """A text table's row count from its size over the mean line length of its first 64 kB."""
-    size = path.stat().st_size
-    opener = open
-    if path.suffix.lower() == ".gz":
-        with open(path, "rb") as f:
-            f.seek(-4, 2)  # the gzip trailer's uncompressed size, modulo 2^32
-            raw = int.from_bytes(f.read(4), "little")
-        while raw < size:
-            raw += 1 << 32
-        size, opener = raw, gzip.open
-    with opener(path, "rb") as f:
-        head = f.read(1 << 16)
-    lines = max(head.count(b"\n"), 1)
-    return max(1, int(size * lines / max(len(head), 1)))
+    def timing_error(self, exc):
+        """A time-stamp refusal (`exc`, an InputError) in this format's words (a bag's header.stamp)."""
+        if self.format in ROS_FORMATS and self.inferred.get("time_source", "header.stamp") == "header.stamp":
+            return restate_stamp_error(exc, self.path)
+        return exc
 
 
 def _stat(path):
@@ -160,13 +191,22 @@ def iter_chunks(path, fmt, chunk_samples, options):
     if isinstance(chunk_samples, bool) or not isinstance(chunk_samples, (int, np.integer)) or chunk_samples < 2:
         raise GyrolabError(f"chunk_samples must be an integer >= 2, got {chunk_samples!r}")
     chunk_samples = int(chunk_samples)
+    path = Path(path)
     if fmt in ("csv", "parquet"):
-        plan = plan_table(path, fmt, **options)
-        blocks = _csv_chunks(plan, chunk_samples) if fmt == "csv" else _parquet_chunks(plan, chunk_samples)
-        return ChunkedLog(path, fmt, blocks, plan.inferred, plan.line_locator() if fmt == "csv" else None)
+        source = open_source(path, fmt)
+        try:
+            plan = plan_table(path, fmt, **options, source=source)
+            samples = plan.parquet.metadata.num_rows if fmt == "parquet" else None
+            log = ChunkedLog(path, fmt, plan.inferred, sample_rate=plan.sample_rate, samples=samples, source=source)
+            log._blocks = _text_blocks(log, plan, chunk_samples) if fmt == "csv" else _parquet_blocks(
+                log, plan, chunk_samples)
+        except BaseException:
+            source.raw.close()
+            raise
+        return log
     if fmt in ROS_FORMATS:
-        log = ChunkedLog(path, fmt, iter(()), {})
-        log._blocks = _ros_chunks(log, path, fmt, chunk_samples, **options)
+        log = ChunkedLog(path, fmt, {}, sample_rate=options.get("sample_rate"))
+        log._blocks = _ros_blocks(log, path, fmt, chunk_samples, **options)
         return log
     raise GyrolabError(
         f"{path}: a {fmt} is not read in chunks; read it whole with read_imu_log "
@@ -174,139 +214,275 @@ def iter_chunks(path, fmt, chunk_samples, options):
     )
 
 
-def estimated_samples(path, fmt):
-    """About how many samples a log holds, from its size or metadata, without reading it.
+def read_whole(path, fmt, options):
+    """A text table, Parquet file or ROS bag read whole into an :class:`~gyrolab.io.ImuLog`: its blocks concatenated.
 
-    Parquet: the row count of its footer (exact). Text tables: the file's
-    size over the mean length of the first 64 kB's lines (``.gz``: the
-    uncompressed size from the gzip trailer, taken modulo 2^32 as gzip
-    stores it, raised by 2^32 until it is at least the compressed size).
-    ROS bags: the message counts of the bag's index. A gyrolab raw log: its
-    ``.csv`` as a text table. Otherwise (a raw log given by its meta file): None.
+    The blocks of :func:`iter_chunks` (with :data:`WHOLE_CHUNK_SAMPLES` per
+    block) concatenated, axis by axis (into arrays allocated once where the
+    file states its number of samples, a Parquet footer; else each axis's
+    blocks joined and let go before the next axis's), then the time stamps
+    checked (:func:`gyrolab.timing.check_timing`).
 
     Parameters
     ----------
     path : Path
     fmt : str
-        Its format (:func:`gyrolab.io.detect_format`).
+        One of :data:`BLOCK_FORMATS`.
+    options : dict
+        The checked options of its reader (:func:`gyrolab.io.options.reader_options`).
 
     Returns
     -------
-    int or None
+    ImuLog
     """
-    path = Path(path)
-    if fmt == "parquet":
-        try:
-            return int(pq.ParquetFile(path).metadata.num_rows)
-        except Exception:  # a damaged file: the reader says why, later
-            return None
-    if fmt == "gyrolab-raw-log" and path.suffix.lower() == ".csv":
-        fmt = "csv"  # its .csv, a text table
-    if fmt == "csv":
-        try:
-            return _text_rows(path)
-        except (OSError, EOFError, ValueError, zlib.error):  # a damaged file: its reader says why, later
-            return None
-    if fmt in ROS_FORMATS:
-        try:
-            reader, _, conns, _ = open_imu_topic(path, fmt, None, None, None)
-        except GyrolabError:
-            return None
-        try:
-            return int(sum(getattr(c, "msgcount", 0) or 0 for c in conns)) or None
-        finally:
-            reader.close()
-    return None
+    with iter_chunks(path, fmt, WHOLE_CHUNK_SAMPLES, options) as blocks:
+        columns = _Columns(blocks.samples)
+        blocks.on_restart, blocks.slot = columns.clear, columns.slot
+        for chunk in blocks:
+            columns.add(chunk)
+        sha, files = blocks.files()
+    gyro, accel, time = columns.arrays()
+    n = next(iter(gyro.values())).size
+    try:
+        if time is None:
+            timing = uniform_timing(n, blocks.sample_rate)
+        else:
+            timing = check_timing(time, blocks.sample_rate, file=path, line_of=blocks.line_of)
+    except InputError as exc:
+        raise blocks.timing_error(exc) from None
+    return ImuLog(path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
+                  inferred=blocks.inferred, files=files, line_of=blocks.line_of, topic=blocks.topic)
 
 
-def _table_chunk(plan, frame, start, clock):
+class _Columns:
+    """A log's columns gathered from its blocks: into arrays of `samples` (when known) or as lists of blocks."""
+
+    def __init__(self, samples):
+        self.samples = samples
+        self.clear()
+
+    def clear(self):
+        self.parts, self.filled, self.n = {}, None, 0
+
+    def slot(self, kind, axis, start, k):
+        """Where samples ``start:start + k`` of an axis go (a view of its array), or None (no array of it)."""
+        if self.samples is None or start + k > self.samples:
+            return None
+        if self.filled is None:
+            self.filled = {}
+        if (kind, axis) not in self.filled:
+            self.filled[(kind, axis)] = np.empty(self.samples)
+        return self.filled[(kind, axis)][start:start + k]
+
+    def add(self, chunk):
+        k = len(chunk)
+        columns = [("gyro", a, x) for a, x in chunk.gyro.items()] + [("accel", a, x) for a, x in chunk.accel.items()]
+        if chunk.time is not None:
+            columns.append(("time", None, chunk.time))
+        for kind, axis, x in columns:
+            parts = self.parts.setdefault((kind, axis), [])
+            into = None if parts else self.slot(kind, axis, self.n, k)
+            if into is None:
+                parts.append(x)
+            elif x.base is not self.filled[(kind, axis)]:  # not already written there by the reader
+                into[...] = x
+        self.n += k
+
+    def arrays(self):
+        """The gyro and accelerometer dicts and the time (or None); each axis's blocks let go once joined."""
+        out = {}
+        for key, parts in self.parts.items():
+            if self.filled is not None and key in self.filled:  # the footer's count: blocks beyond it (none) after
+                head = self.filled.pop(key)
+                out[key] = np.concatenate([head] + parts) if parts else head[:self.n]
+            elif len(parts) == 1:
+                out[key] = parts.pop()
+            else:
+                out[key] = np.concatenate(parts)
+                parts.clear()
+        gyro = {axis: x for (kind, axis), x in out.items() if kind == "gyro"}
+        accel = {axis: x for (kind, axis), x in out.items() if kind == "accel"}
+        return gyro, accel, out.get(("time", None))
+
+
+# ---------------------------------------------------------------------------
+# text tables and Parquet files
+
+def _table_chunk(plan, frame, start, clock, slot=None):
     time = None
     if plan.time_index is not None:
         time = clock(frame.pop(plan.time_index))
-    gyro, accel = plan.convert(frame)
+    k = len(next(iter(frame.values())))
+    gyro, accel = plan.convert(frame, None if slot is None else (lambda kind, axis: slot(kind, axis, start, k)))
     return ImuChunk(start=start, time=time, gyro=gyro, accel=accel)
 
 
-def _csv_chunks(plan, chunk_samples):
-    path, cols = plan.path, plan.columns
-    if plan.ragged():  # pandas drops surplus fields silently; read_table checks the same way
-        plan.raise_bad_cell()
+class _Unparsed(Exception):
+    """pandas could not parse a block (not a ValueError: the checks' own InputErrors are)."""
+
+    def __init__(self, exc):
+        super().__init__(str(exc))
+        self.exc = exc
+
+
+class _DecimalStamps(Exception):
+    """Integer time stamps that turn decimal after `start` samples: the table is read again with float stamps."""
+
+    def __init__(self, start):
+        super().__init__(start)
+        self.start = start
+
+
+def _text_blocks(log, plan, chunk_samples):
+    """A text table's blocks, through its source's one stream (see :class:`ChunkedLog`)."""
     dtypes = plan.csv_dtypes()
-    line_of = plan.line_locator()
-    clock = _Clock(None if plan.time_index is None else TIME_UNITS[plan.time_unit])
-    start = 0
-    for attempt in (0, 1):
+    try:
+        while True:
+            try:
+                yield from _text_pass(log, plan, dtypes, chunk_samples)
+                return
+            except _DecimalStamps as again:
+                if again.start:
+                    if log.on_restart is None:
+                        raise InputError(
+                            f"has integer time stamps that turn decimal after sample {again.start}",
+                            "such a table is read whole only (read_imu_log, or characterise it in memory); "
+                            "or write every stamp with the same number of decimals",
+                            file=plan.path,
+                        ) from None
+                    log.on_restart()
+                dtypes = {**dtypes, plan.time_index: np.float64}  # stamps with decimals: read as float64
+    except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+        raise damaged_gzip(plan.path, exc) from None
+
+
+def _frames(reader):
+    """pandas' blocks, its parse errors raised as :class:`_Unparsed`."""
+    while True:
         try:
-            reader = pd.read_csv(
-                path,
-                sep=r"\s+" if plan.delimiter == " " else plan.delimiter,
-                header=None,
-                skiprows=plan.skip,
-                usecols=sorted(plan.used),
-                dtype=dtypes,
-                engine="c",
-                skip_blank_lines=True,
-                compression="infer",
-                chunksize=chunk_samples,
-            )
-            with reader:
-                for df in reader:
-                    frame = {i: df[i].to_numpy(copy=True) for i in sorted(plan.used)}
-                    del df
-                    for i, arr in frame.items():
-                        if arr.dtype.kind not in "iuf":
-                            plan.raise_bad_cell([i])
-                            raise InputError("is not numeric", "check its cells", file=path, column=cols.raw[i])
-                        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-                            plan.raise_bad_cell()
-                            row = start + int(np.flatnonzero(~np.isfinite(arr))[0])
-                            raise InputError(
-                                "has an empty, NaN or infinite cell",
-                                "repair or remove that row (gyrolab never interpolates silently)",
-                                file=path, line=line_of(row), column=cols.raw[i],
-                            )
-                    chunk = _table_chunk(plan, frame, start, clock)
-                    start += len(chunk)
-                    yield chunk
-            break
+            df = next(reader)
+        except StopIteration:
+            return
         except (ValueError, pd.errors.ParserError) as exc:
-            plan.raise_bad_cell()
-            if attempt == 0 and start == 0 and dtypes.get(plan.time_index) is np.int64:
-                dtypes = {**dtypes, plan.time_index: np.float64}  # stamps with decimals, as read_table does
-                continue
-            if start:
-                raise InputError(
-                    f"could not be parsed after sample {start} ({exc})",
-                    "integer time stamps that turn decimal part way through are read whole only "
-                    "(read_imu_log); check the rows after that sample",
-                    file=path,
-                ) from None
-            raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
-        except pd.errors.EmptyDataError:
-            raise InputError("has a header but no samples", "give a log with samples", file=path) from None
+            raise _Unparsed(exc) from None
+        yield df
+
+
+def _text_pass(log, plan, dtypes, chunk_samples):
+    """One read of a text table from its first byte: each block parsed, row-checked and checked for bad cells."""
+    path, cols, source, t_idx = plan.path, plan.columns, log.source, plan.time_index
+    used = sorted(plan.used)
+    check = RowCheck(plan.delimiter, plan.skip, len(cols.raw))
+    # the lines of rows from the blank lines the row check has seen (no second read), as they are counted
+    log.line_of = line_of = (CsvLines(path, plan.skip) if check.blanks is None
+                             else KnownLines(plan.skip, check.blanks))
+    clock = _Clock(None if t_idx is None else TIME_UNITS[plan.time_unit])
+
+    def first_problem(columns=used):
+        with source.lines() as f:  # the first problem in file order, on the same descriptor
+            scan_for_bad_cell(path, plan.delimiter, plan.skip, columns, cols, f)
+
+    start = 0
+    # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
+    # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
+    try:
+        reader = pd.read_csv(
+            LfStream(source.stream(check)),  # a CR-only text as LF text, the lines pandas counts
+            sep=r"\s+" if plan.delimiter == " " else plan.delimiter,
+            header=None,
+            skiprows=plan.skip,
+            usecols=used,
+            dtype=dtypes,
+            engine="c",
+            skip_blank_lines=True,
+            compression=None,
+            chunksize=chunk_samples,
+        )
+        with reader:
+            for df in _frames(reader):
+                if check.bad is not None:  # a ragged row in the bytes read so far
+                    _ragged(check, plan, first_problem)
+                frame = {i: _owned(df[i].to_numpy()) for i in used}
+                del df
+                for i in used:
+                    arr = frame[i]
+                    if arr.dtype.kind not in "iuf":
+                        first_problem([i])
+                        raise InputError("is not numeric", "check its cells", file=path, column=cols.raw[i])
+                    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+                        first_problem()
+                        row = start + int(np.flatnonzero(~np.isfinite(arr))[0])
+                        raise InputError(
+                            "has an empty, NaN or infinite cell",
+                            "repair or remove that row (gyrolab never interpolates silently)",
+                            file=path, line=line_of(row), column=cols.raw[i],
+                        )
+                chunk = _table_chunk(plan, frame, start, clock)
+                start += len(chunk)
+                yield chunk
+    except _Unparsed as exc:
+        first_problem()
+        if dtypes.get(t_idx) is np.int64:
+            raise _DecimalStamps(start) from None
+        raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
+    except pd.errors.EmptyDataError:
+        raise InputError("has a header but no samples", "give a log with samples", file=path) from None
+    check.feed(b"")  # the last line, if it has no newline
+    if check.bad is not None:
+        _ragged(check, plan, first_problem)
     if start == 0:
         raise InputError("has a header but no samples", "give a log with samples", file=path)
 
 
-def _parquet_chunks(plan, chunk_samples):
+def _ragged(check, plan, first_problem):
+    """Raise the InputError of the first problem in file order, a row with another number of fields at the latest."""
+    first_problem()
+    raise InputError(f"has another number of fields than the header ({len(plan.columns.raw)})",
+                     "every row needs one value per column; repair or remove that row", file=plan.path,
+                     line=check.bad + plan.skip)
+
+
+def _owned(arr):
+    """A column of a parsed block as a writeable array: pandas' read-only view made writeable, or a copy.
+
+    pandas hands out read-only views of its blocks; with the block's DataFrame
+    gone these arrays are their only users, so they may be scaled in place.
+    """
+    if arr.dtype.kind in "iuf" and not arr.flags.writeable:
+        try:
+            arr.flags.writeable = True
+        except ValueError:
+            arr = np.array(arr, copy=True)
+    return arr
+
+
+def _parquet_blocks(log, plan, chunk_samples):
+    """A Parquet file's blocks, by record batches read through the one open of plan_table (each axis written
+    where ``log.slot`` says, when it says)."""
     path, names = plan.path, plan.columns.raw
     used = sorted(plan.used)
+    for i in used:  # every column's type from the schema, before any value is read
+        typ = plan.parquet.schema_arrow.field(names[i]).type
+        if pa.types.is_timestamp(typ):
+            if i != plan.time_index:
+                raise InputError("is a timestamp, not a rate", "name the rate columns with {@columns}",
+                                 file=path, column=names[i])
+        elif not (pa.types.is_integer(typ) or pa.types.is_floating(typ)):
+            raise InputError(f"is of type {typ}, not a number", "store rates and times as numbers",
+                             file=path, column=names[i])
     clock = _Clock(None if plan.time_index is None else TIME_UNITS[plan.time_unit])
     start = 0
-    # Reopened without pre-buffering: pre-buffered column chunks stay allocated (100 MB at 10^7 rows).
-    source = pq.ParquetFile(path, pre_buffer=False)
-    for batch in source.iter_batches(batch_size=chunk_samples, columns=[names[i] for i in used], use_threads=False):
+    # Read without pre-buffering: pre-buffered column chunks stay allocated (100 MB at 10^7 rows).
+    file = FlatParquet(pq.ParquetFile(log.source.raw, metadata=plan.parquet.metadata, pre_buffer=False))
+    batches = file.iter_batches(batch_size=chunk_samples, columns=[names[i] for i in used], use_threads=False)
+    for batch in _decoded(batches, path):
         frame = {}
         for k, i in enumerate(used):
             col = batch.column(k)
-            typ = col.type
-            if pa.types.is_timestamp(typ):
-                if i != plan.time_index:
-                    raise InputError("is a timestamp, not a rate", "name the rate columns with {@columns}",
-                                     file=path, column=names[i])
-                unit_ns = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}[typ.unit]
+            if pa.types.is_timestamp(col.type):
+                unit_ns = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}[col.type.unit]
                 arr = col.cast(pa.int64()).to_numpy() * unit_ns
-            elif pa.types.is_integer(typ) or pa.types.is_floating(typ):
+            else:
                 if col.null_count:
                     row = start + int(np.flatnonzero(col.is_null().to_numpy(zero_copy_only=False))[0])
                     raise InputError(
@@ -314,7 +490,7 @@ def _parquet_chunks(plan, chunk_samples):
                         "repair or remove that row (gyrolab never interpolates silently)",
                         file=path, column=names[i],
                     )
-                arr = np.array(col.to_numpy(), copy=True)
+                arr = col.to_numpy()  # the batch's buffer: plan.convert copies it into gyrolab's unit
                 if arr.dtype.kind == "f" and not np.isfinite(arr).all():
                     row = start + int(np.flatnonzero(~np.isfinite(arr))[0])
                     raise InputError(
@@ -322,29 +498,44 @@ def _parquet_chunks(plan, chunk_samples):
                         "repair or remove that row (gyrolab never interpolates silently)",
                         file=path, column=names[i],
                     )
-            else:
-                raise InputError(f"is of type {typ}, not a number", "store rates and times as numbers",
-                                 file=path, column=names[i])
             frame[i] = arr
-        del batch
-        chunk = _table_chunk(plan, frame, start, clock)
+        chunk = _table_chunk(plan, frame, start, clock, log.slot)
+        del batch, frame
+        pa.default_memory_pool().release_unused()  # the batch's buffers back before the next batch's
         start += len(chunk)
         yield chunk
     if start == 0:
         raise InputError("has a header but no samples", "give a log with samples", file=path)
 
 
-def _ros_chunks(log, path, fmt, chunk_samples, *, topic=None, time_column=None, sample_rate=None):
+def _decoded(batches, path):
+    """pyarrow's record batches, a page it cannot decode (damaged data, a bad compression) said as the file's."""
+    while True:
+        try:
+            batch = next(batches)
+        except StopIteration:
+            return
+        except Exception as exc:  # pyarrow raises OSError, ArrowInvalid, ... on a damaged page
+            if isinstance(exc, (MemoryError, KeyboardInterrupt)):
+                raise
+            raise unreadable(path, exc) from None
+        yield batch
+
+
+# ---------------------------------------------------------------------------
+# ROS bags
+
+def _ros_blocks(log, path, fmt, chunk_samples, *, topic=None, time_column=None, sample_rate=None):
     """Message by message, gathered into blocks; time from header.stamp or the receive time.
 
-    ``read_imu_log`` falls back to the receive time when header.stamp is zero
-    in every message; here that is decided on the first block: zero stamps
-    there select the receive time, and a non-zero stamp later raises (the
-    whole-log reader would then refuse the stamps as not increasing).
-    `log` (the :class:`ChunkedLog`) gets the topic and ``inferred``.
+    When header.stamp is zero in every message of the first block, the
+    receive time is used (a note says so), and a non-zero stamp later is
+    refused. `log` (the :class:`ChunkedLog`) gets the topic, ``inferred`` and
+    the bag's hash, read through the reader's own descriptor before it closes.
     """
     reader, topic, conns, source = open_imu_topic(path, fmt, topic, time_column, sample_rate)
     log.topic = topic
+    log.inferred.update(imu_inferred(fmt, topic, 0, 0, source, []))
     clock = _Clock(1e-9)
     try:
         count = sum(getattr(c, "msgcount", 0) or 0 for c in conns)
@@ -370,6 +561,7 @@ def _ros_chunks(log, path, fmt, chunk_samples, *, topic=None, time_column=None, 
             notes.append("header.stamp is zero in every message: used the bag's receive time instead")
             source = "receive"
         log.inferred.update(imu_inferred(fmt, topic, start, count, source, notes))
+        log.sha = None if path.is_dir() else hash_through(reader, path)
     finally:
         reader.close()
 

@@ -1,6 +1,6 @@
-"""Parquet files: the pyarrow file opened through the reader's one open, and the used columns read one at a
-time (an Arrow column's copy freed before the next is read). ``pyarrow`` is imported by this code only: it costs
-start-up time that only a Parquet log needs.
+"""Parquet files: the pyarrow file opened through the reader's one open (its record batches read by
+:mod:`gyrolab.io.chunks`), and what a file pyarrow cannot read is told. ``pyarrow`` is imported by this code only:
+it costs start-up time that only a Parquet log needs.
 
 A struct column (nested fields, as a ROS bag's export writes ``angular_velocity`` with ``x``, ``y``, ``z``)
 is seen as its fields, each a column named by its dotted path (``angular_velocity.x``,
@@ -11,7 +11,6 @@ is seen as its fields, each a column named by its dotted path (``angular_velocit
 
 from __future__ import annotations
 
-import numpy as np
 
 from .._lazy import lazy_import
 from ..errors import InputError
@@ -19,7 +18,7 @@ from ..errors import InputError
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
 pq = lazy_import("pyarrow.parquet")
 
-__all__ = ["parquet_file", "load_parquet", "FlatParquet", "leaf_fields", "leaf_batch"]
+__all__ = ["parquet_file", "unreadable", "FlatParquet", "leaf_fields", "leaf_batch"]
 
 
 def parquet_file(path, source=None):
@@ -29,11 +28,16 @@ def parquet_file(path, source=None):
     except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ... on a bad file
         if isinstance(exc, (MemoryError, KeyboardInterrupt)):
             raise
-        raise InputError(
-            f"is not a readable Parquet file ({type(exc).__name__}: {exc})",
-            "check that it was written completely, or give it the suffix of its real format",
-            file=path,
-        ) from None
+        raise unreadable(path, exc) from None
+
+
+def unreadable(path, exc):
+    """The InputError of a Parquet file pyarrow cannot open or decode (`exc`: what pyarrow raised)."""
+    return InputError(
+        f"is not a readable Parquet file ({type(exc).__name__}: {exc})",
+        "check that it was written completely, or give it the suffix of its real format",
+        file=path,
+    )
 
 
 def leaf_fields(schema):
@@ -98,47 +102,3 @@ class FlatParquet:
         """Record batches of the columns named (see :meth:`pyarrow.parquet.ParquetFile.iter_batches`), flat."""
         for batch in self.file.iter_batches(columns=list(columns), **options):
             yield leaf_batch(batch, columns)
-
-
-def load_parquet(path, pq, used, cols, t_idx):
-    """The used columns of the :class:`FlatParquet` `pq`, {index: ndarray}, and a line locator (rows have no line)."""
-    frame = {}
-    for i in sorted(used):
-        name = cols.raw[i]
-        # One column at a time: the Arrow copy of a column is freed before the next is read.
-        col = pq.read(columns=[name]).column(name)
-        typ = col.type
-        if pa.types.is_timestamp(typ):
-            unit_ns = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}[typ.unit]
-            col = col.cast(pa.int64())
-            if i != t_idx:
-                raise InputError("is a timestamp, not a rate", "name the rate columns with {@columns}", file=path,
-                                 column=name)
-            arr = col.to_numpy() * unit_ns
-        elif pa.types.is_integer(typ) or pa.types.is_floating(typ):
-            if col.null_count:
-                row = int(np.flatnonzero(col.is_null().to_numpy(zero_copy_only=False))[0])
-                raise InputError(
-                    f"has an empty (null) value at row {row} (0-based)",
-                    "repair or remove that row (gyrolab never interpolates silently)",
-                    file=path, column=name,
-                )
-            arr = col.to_numpy()
-            if len(col.chunks) <= 1 or not arr.flags.owndata:
-                arr = np.array(arr, copy=True)  # own the data, so the Arrow buffers can go
-            if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-                row = int(np.flatnonzero(~np.isfinite(arr))[0])
-                raise InputError(
-                    f"has a NaN or infinite value at row {row} (0-based)",
-                    "repair or remove that row (gyrolab never interpolates silently)",
-                    file=path, column=name,
-                )
-        else:
-            raise InputError(
-                f"is of type {typ}, not a number",
-                "store rates and times as numbers", file=path, column=name,
-            )
-        frame[i] = arr
-        del col
-        pa.default_memory_pool().release_unused()
-    return frame, (lambda row: None)

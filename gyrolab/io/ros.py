@@ -3,7 +3,11 @@
 Read with the ``rosbags`` package (no ROS installation needed): the messages'
 angular velocity [rad/s] becomes gyro rates [deg/s], their linear acceleration
 stays [m/s^2], and time comes from ``header.stamp`` or the bag's receive time.
-:func:`write_imu_bag` writes such bags, for simulated logs and the tests.
+This module opens a bag and finds its Imu topic (:func:`open_imu_topic`), decodes
+its messages (:func:`imu_messages`) and hashes it through the reader's descriptor
+(:func:`hash_through`); :mod:`gyrolab.io.chunks` gathers the messages into blocks,
+whose concatenation is the log read whole. :func:`write_imu_bag` writes such bags,
+for simulated logs and the tests.
 ``rosbags`` is a deferred import (:mod:`gyrolab._lazy`): it costs start-up
 time that only a ROS log needs.
 """
@@ -23,8 +27,7 @@ from .._lazy import MissingExtra, lazy_import
 from .._validate import choice
 from ..errors import GyrolabError, InputError, OptionError, ParameterText
 from ..outputs import atomic_file
-from ..timing import check_timing, uniform_timing
-from .imulog import ImuLog, file_sha256, relative_time
+from .imulog import file_sha256
 from .options import choice_option
 
 highlevel = lazy_import("rosbags.highlevel")
@@ -32,8 +35,8 @@ rosbag1 = lazy_import("rosbags.rosbag1")  # the writer only
 rosbag2 = lazy_import("rosbags.rosbag2")  # the writer only
 typesys = lazy_import("rosbags.typesys")
 
-__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "bag_files", "imu_inferred", "imu_messages", "open_imu_topic", "read_ros",
-           "write_imu_bag"]
+__all__ = ["IMU_MSGTYPE", "ROS_SUFFIXES", "bag_files", "hash_through", "imu_inferred", "imu_messages", "open_imu_topic",
+           "restate_stamp_error", "write_imu_bag"]
 
 #: The message type read and written.
 IMU_MSGTYPE = "sensor_msgs/msg/Imu"
@@ -50,80 +53,13 @@ def _repair_hint(fmt):
             "suffix of its real format")
 
 
-def read_ros(path, fmt, *, topic, sample_rate, time_column):
-    """Read the sensor_msgs/msg/Imu messages of one topic of a ROS 1 bag, ROS 2 bag or MCAP file.
-
-    Parameters
-    ----------
-    path : Path
-        The ``.bag``, ``.db3`` or ``.mcap`` file, or a ROS 2 bag folder.
-    fmt : {"ros1-bag", "ros2-bag", "mcap"}
-        Its format (:func:`gyrolab.io.detect_format`).
-    topic : str or None
-        The topic; None when the bag has exactly one Imu topic.
-    sample_rate : float or None
-        Stated sample rate, checked against the stamps (or used without them). [Hz]
-    time_column : {"header", "receive", "none"} or None
-        Time from header.stamp (default), the bag's receive time, or none.
-
-    Returns
-    -------
-    ImuLog
-        Gyro [deg/s] (the messages' rad/s converted), accelerometer [m/s^2].
-    """
-    reader, topic, conns, time_source = open_imu_topic(path, fmt, topic, time_column, sample_rate)
-    try:
-        count = sum(getattr(c, "msgcount", 0) or 0 for c in conns)
-        header_ns, recv_ns, vals = [], [], []
-        for h, r, v in imu_messages(reader, conns, topic, path):
-            header_ns.append(h)
-            recv_ns.append(r)
-            vals.append(v)
-        sha = None if path.is_dir() else _sha256_through(reader, path)
-    finally:
-        reader.close()
-    n = len(vals)
-    if n == 0:
-        raise InputError(f"topic {topic!r} has no messages", "record some IMU data", file=path)
-    v = np.asarray(vals, dtype=np.float64)
-    gyro = {axis: np.degrees(v[:, k]) for k, axis in enumerate("xyz")}
-    accel = {axis: np.ascontiguousarray(v[:, 3 + k]) for k, axis in enumerate("xyz")}
-    if not np.isfinite(v).all():
-        k = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
-        raise InputError(
-            f"message {k} on {topic} has a NaN or infinite rate or acceleration",
-            "remove that message (gyrolab never interpolates silently)",
-            file=path,
-        )
-    notes = []
-    hdr = np.asarray(header_ns, dtype=np.int64)
-    if time_source == "header" and not hdr.any():
-        notes.append("header.stamp is zero in every message: used the bag's receive time instead")
-        time_source = "receive"
-    time = None
-    if time_source == "header":
-        time = relative_time(hdr, 1e-9)
-    elif time_source == "receive":
-        time = relative_time(np.asarray(recv_ns, dtype=np.int64), 1e-9)
-    try:
-        if time is None:
-            timing = uniform_timing(n, sample_rate)
-        else:
-            timing = check_timing(time, sample_rate, file=path)
-    except InputError as exc:
-        if time_source == "header" and "must increase" in str(exc):
-            raise InputError(
-                exc.what_template.replace("timestamp of sample", "header.stamp of message"),
-                "pass {@time_column=receive} to use the bag's receive times instead",
-                file=path,
-            ) from None
-        raise
-    inferred = imu_inferred(fmt, topic, n, count, time_source, notes)
-    sha, files = bag_files(path, sha)
-    return ImuLog(
-        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
-        inferred=inferred, files=files, topic=topic,
-    )
+def restate_stamp_error(exc, path):
+    """A refusal of time stamps that do not increase (`exc`, from :func:`gyrolab.timing.judge_timing`) in a bag's
+    words: header.stamp of message i, and the receive time as the way out; any other refusal as it is."""
+    if "must increase" not in str(exc):
+        return exc
+    return InputError(exc.what_template.replace("timestamp of sample", "header.stamp of message"),
+                      "pass {@time_column=receive} to use the bag's receive times instead", file=path)
 
 
 def imu_inferred(fmt, topic, n, count, time_source, notes):
@@ -151,7 +87,7 @@ def bag_files(path, sha=None):
     """SHA-256 of a bag (file, or folder manifest) and of each of its files: (sha256, {name: sha256}).
 
     `sha`, when the caller already hashed the file through its reader's descriptor
-    (:func:`_sha256_through`), is used instead of reading the file again.
+    (:func:`hash_through`), is used instead of reading the file again.
     """
     path = Path(path)
     sha = sha or file_sha256(path)  # a ROS 2 bag (SQLite opens it) and folders: hashed on their own
@@ -160,7 +96,7 @@ def bag_files(path, sha=None):
     return sha, {path.name: sha}
 
 
-def _sha256_through(reader, path):
+def hash_through(reader, path):
     """SHA-256 of the bag file `path` read through the descriptor its reader holds open, or None.
 
     rosbags opens a ROS 1 bag or an MCAP file itself and reads it by its
@@ -197,7 +133,8 @@ def _sha256_through(reader, path):
 def open_imu_topic(path, fmt, topic, time_column, sample_rate):
     """Open a bag and find its sensor_msgs/msg/Imu topic; the reader (open: close it), topic, connections and time source.
 
-    Parameters are those of :func:`read_ros`. Raises InputError for an
+    `topic` (None: the bag's one Imu topic), `time_column` ("header", "receive"
+    or "none") and `sample_rate` [Hz] are the reader's options. Raises InputError for an
     unreadable bag, no or several Imu topics, or a topic that is missing or
     carries another type; OptionError for bad time options.
     """

@@ -16,8 +16,8 @@ Use :func:`gyrolab.io.read_imu_log`, which checks the options
 (:mod:`gyrolab.io.options`) and dispatches here.
 
 This module plans a table from its head (:func:`plan_table`: the columns, units
-and scale factors) and reads it (:func:`read_table`); the rooms it uses, one
-idea each: :mod:`gyrolab.io.sniff` (the head's lines, delimiter and header
+and scale factors); :mod:`gyrolab.io.chunks` reads it in blocks by that plan (the
+table read whole is their concatenation). The rooms it uses, one idea each: :mod:`gyrolab.io.sniff` (the head's lines, delimiter and header
 line), :mod:`gyrolab.io.columns` (what each column is), :mod:`gyrolab.io.source`
 (the one open of the file, its hash), :mod:`gyrolab.io.rows` (a text table's
 rows parsed and checked), :mod:`gyrolab.io.parquet` (a Parquet file's columns).
@@ -25,24 +25,19 @@ rows parsed and checked), :mod:`gyrolab.io.parquet` (a Parquet file's columns).
 
 from __future__ import annotations
 
-import gzip
-import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError, OptionError, ParameterText
-from ..timing import check_timing, uniform_timing
 from ..units import STANDARD_GRAVITY
 from .columns import Columns, header_columns
-from .imulog import ImuLog, owned_float64, relative_time
+from .imulog import owned_float64
 from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit, unit_option
-from .parquet import load_parquet, parquet_file
-from .rows import CsvLines, load_csv, ragged, scan_for_bad_cell
-from .sniff import (DELIMITERS, damaged_gzip, delimiter_option, detect_delimiter, find_header, preamble_rate_hint,
+from .parquet import parquet_file
+from .sniff import (DELIMITERS, delimiter_option, detect_delimiter, find_header, preamble_rate_hint,
                     sniff_lines)
-from .source import open_source
 
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
 
@@ -56,7 +51,6 @@ __all__ = [
     "unit_option",
     "TablePlan",
     "plan_table",
-    "read_table",
 ]
 
 #: Suffixes of text tables (each may be followed by ``.gz``).
@@ -92,8 +86,8 @@ def _rate_factor(kind, unit, sensitivity, cols, idx, path):
 class TablePlan:
     """What :func:`plan_table` found in a table's head: where the columns are and how to scale them.
 
-    The one column detection behind both :func:`read_table` (the whole table)
-    and :func:`gyrolab.io.chunks.iter_imu_chunks` (the table in blocks).
+    The one column detection behind the table's one reader
+    (:func:`gyrolab.io.chunks.iter_chunks`: in blocks, or whole as their concatenation).
 
     Attributes
     ----------
@@ -151,34 +145,26 @@ class TablePlan:
             dtypes[self.time_index] = np.int64
         return dtypes
 
-    def line_locator(self):
-        """A callable giving the 1-based file line of a data row (text tables; None for Parquet rows)."""
-        if self.fmt == "csv":
-            return CsvLines(self.path, self.skip)
-        return lambda row: None
-
-    def raise_bad_cell(self, used=None):
-        """Scan a text table for its first bad row or cell and raise the InputError naming it (if any)."""
-        scan_for_bad_cell(self.path, self.delimiter, self.skip, self.used if used is None else used, self.columns)
-
-    def ragged(self):
-        """Whether a row of the text table has another number of fields than the header (see :func:`gyrolab.io.rows.ragged`)."""
-        return ragged(self.path, self.delimiter, self.skip, len(self.columns.raw))
-
-    def convert(self, frame):
+    def convert(self, frame, out=None):
         """Scale the columns of `frame` (popped from it) into gyro [deg/s] and accel [m/s^2] dicts.
 
         Parameters
         ----------
         frame : dict of int to ndarray
             Used column index -> the numbers read.
+        out : callable, optional
+            ``out(kind, axis)`` ("gyro" or "accel"): the float64 array to write
+            that axis into, or None for a new one.
 
         Returns
         -------
         gyro, accel : dict of str to ndarray of float64
         """
-        gyro = {axis: _scaled(frame, i, self.gyro_factor) for axis, i in zip(self.gyro_axes, self.gyro_index)}
-        accel = {axis: _scaled(frame, i, self.accel_factor) for axis, i in zip(self.accel_axes, self.accel_index)}
+        out = out or (lambda kind, axis: None)
+        gyro = {axis: _scaled(frame, i, self.gyro_factor, out("gyro", axis))
+                for axis, i in zip(self.gyro_axes, self.gyro_index)}
+        accel = {axis: _scaled(frame, i, self.accel_factor, out("accel", axis))
+                 for axis, i in zip(self.accel_axes, self.accel_index)}
         return gyro, accel
 
 
@@ -198,8 +184,8 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
         Its format (:func:`gyrolab.io.detect_format`).
 
     source : optional
-        The file, already open (:func:`read_table` passes its one open of
-        the file); opened here when omitted.
+        The file, already open (:func:`gyrolab.io.chunks.iter_chunks` passes its
+        one open of the file); opened here when omitted.
 
     Returns
     -------
@@ -392,69 +378,20 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     )
 
 
-def read_table(path, fmt, **options):
-    """Read a text table or Parquet file into an ImuLog.
-
-    The file is opened once (:class:`gyrolab.io.source.TextSource`, :class:`~gyrolab.io.source.BinarySource`):
-    a text table's head is sniffed, its rows parsed by pandas, their field
-    counts checked (the ragged-row check) and its SHA-256 computed from the
-    same bytes in one pass (a ``.gz``'s hash is of its compressed bytes, as
-    ``sha256sum`` gives it); a Parquet file is hashed and parsed through the
-    same descriptor.
-
-    Parameters
-    ----------
-    path : Path
-        The file.
-    fmt : {"csv", "parquet"}
-        Its format (:func:`gyrolab.io.detect_format`).
-    **options
-        Those of :func:`plan_table`.
-
-    Returns
-    -------
-    ImuLog
-        Gyro [deg/s], accelerometer [m/s^2] when its unit is known, timestamps
-        [s] when the table has a time column; no temperature or reference.
-    """
-    with open_source(path, fmt) as source:
-        plan = plan_table(path, fmt, **options, source=source)
-        if fmt == "csv":
-            try:
-                frame, line_of = load_csv(plan, plan.csv_dtypes(), source)
-            except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
-                raise damaged_gzip(path, exc) from None
-        else:
-            frame, line_of = load_parquet(path, plan.parquet, plan.used, plan.columns, plan.time_index)
-        sha = source.sha256()
-        source.check_unchanged()
-    n = len(frame[plan.gyro_index[0]])
-    if n == 0:
-        raise InputError("has a header but no samples", "give a log with samples", file=path)
-    gyro, accel = plan.convert(frame)
-    time = None
-    if plan.time_index is not None:
-        raw_t = frame.pop(plan.time_index)
-        time = relative_time(raw_t, TIME_UNITS[plan.time_unit])
-        timing = check_timing(time, plan.sample_rate, file=path, line_of=line_of)
-    else:
-        timing = uniform_timing(n, plan.sample_rate)
-    return ImuLog(
-        path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
-        inferred=plan.inferred, files={path.name: sha}, line_of=line_of,
-    )
-
-
 def _as_list(value):
     if isinstance(value, str):
         return [v.strip() for v in value.split(",") if v.strip()]
     return list(value)
 
 
-def _scaled(frame, i, factor):
-    """Column i as float64 in gyrolab's unit, scaled in place: ``x / div * mul`` (no extra copies)."""
+def _scaled(frame, i, factor, out=None):
+    """Column i as float64 in gyrolab's unit, scaled in place: ``x / div * mul`` (no extra copies); into `out`."""
     mul, div = factor
-    arr = owned_float64(frame.pop(i))
+    if out is None:
+        arr = owned_float64(frame.pop(i))
+    else:
+        arr = out
+        arr[...] = frame.pop(i)
     if div != 1.0:
         arr /= div
     if mul != 1.0:
