@@ -23,14 +23,17 @@ from __future__ import annotations
 
 import argparse
 import base64
+import functools
 import html
 import io
 import json
 import math
 import os
 import re
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -54,6 +57,8 @@ pm = lazy_import("papermill")
 nbconvert = lazy_import("nbconvert")
 nbconvert_preprocessors = lazy_import("nbconvert.preprocessors")
 traitlets_config = lazy_import("traitlets.config")
+traitlets = lazy_import("traitlets")
+kernel_managers = lazy_import("jupyter_client.manager")
 plt = lazy_import("matplotlib.pyplot")
 ipython_display = lazy_import("IPython.display")
 allan = lazy_import("gyrolab.allan")  # AllanResult, the format of the tuning node's curve file
@@ -403,6 +408,43 @@ def _export_html(nb, path):
     Path(path).write_text(body, encoding="utf-8")
 
 
+@functools.cache
+def _kernel_manager_class():
+    """The kernel manager papermill starts each notebook's kernel with: one that keeps a good run quiet.
+
+    Two defaults of jupyter_client make a successful build print alarms. Its kernels talk over TCP on
+    the loopback, which ipykernel warns at every start is unencrypted; and it interrupts a kernel
+    (SIGINT) before every shutdown request, which ipykernel logs as an error ("KeyboardInterrupt
+    caught in kernel") when the signal lands inside a message handler. Here the kernel's channels are
+    Unix sockets (IPC transport) in a private folder made for the kernel and removed after it, and a
+    kernel is not interrupted when it is shut down: papermill shuts it down after the notebook ran,
+    with nothing running to interrupt. A kernel that does not exit on the shutdown request is still
+    killed after jupyter_client's wait, and Ctrl-C at the terminal reaches the kernel's process
+    group directly.
+    """
+
+    class QuietKernelManager(kernel_managers.AsyncKernelManager):
+        transport = traitlets.CaselessStrEnum(["tcp", "ipc"], default_value="ipc", config=True)
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            # absolute, so the runner and the kernel (started in the notebook's folder) name the same
+            # sockets; short, for the 107-byte limit of a socket's path
+            self._socket_dir = tempfile.mkdtemp(prefix="gyrolab-kernel-")
+            self.ip = os.path.join(self._socket_dir, "k")
+
+        async def _async_interrupt_kernel(self):
+            if not self.shutting_down:
+                await super()._async_interrupt_kernel()
+
+        async def _async_cleanup_resources(self, restart=False):
+            await super()._async_cleanup_resources(restart=restart)
+            if not restart:
+                shutil.rmtree(self._socket_dir, ignore_errors=True)
+
+    return QuietKernelManager
+
+
 def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True):
     """Execute one notebook with papermill and publish its outputs atomically.
 
@@ -466,6 +508,7 @@ def run_notebook(notebook, out_dir, parameters=None, *, name=None, progress=True
                 progress_bar=progress,
                 kernel_name="python3",
                 request_save_on_cell_execute=False,
+                kernel_manager_class=_kernel_manager_class(),
             )
         except pm.PapermillExecutionError as exc:
             _keep_failed(executed, failed)

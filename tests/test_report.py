@@ -248,3 +248,27 @@ def test_table_from_rows_takes_the_first_rows_keys_and_refuses_others():
         table_from_rows([{"term": "N", "value": 0.6}, {"term": "B", "unit": "deg/h"}])
     with pytest.raises(GyrolabError, match="no rows"):
         table_from_rows([])
+
+
+QUIET_BODY = """
+import signal
+from gyrolab.report import save_values
+# a SIGINT after this cell (jupyter_client's default interrupts every kernel it shuts down) leaves a mark
+signal.signal(signal.SIGINT, lambda *_: open(out_dir + "/../interrupted", "w").close())
+save_values(out_dir, "tiny", {"title": "Tiny", "quoted": {"answer": 42}, "figures": []})
+"""
+
+
+def test_a_good_run_is_quiet(tmp_path, capfd):
+    # a successful build prints no alarm: ipykernel warns of TCP without encryption at every start, and
+    # logs "KeyboardInterrupt caught in kernel" when the SIGINT sent before a shutdown lands in a handler
+    import glob
+    import tempfile
+
+    before = set(glob.glob(f"{tempfile.gettempdir()}/gyrolab-kernel-*"))
+    nb = _notebook(tmp_path / "tiny.ipynb", QUIET_BODY)
+    run_notebook(nb, tmp_path / "r" / "tiny", progress=False)
+    err = capfd.readouterr().err  # the kernel's stderr is this process's
+    assert "without encryption" not in err and "KeyboardInterrupt" not in err and "ERROR" not in err, err
+    assert not (tmp_path / "r" / "interrupted").exists()  # shut down without an interrupt
+    assert set(glob.glob(f"{tempfile.gettempdir()}/gyrolab-kernel-*")) == before  # its sockets' folder removed
