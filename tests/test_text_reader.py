@@ -91,6 +91,7 @@ ACCEPTED = [
     ("units row after a preamble, skip_rows",
      _text(["Device: MPU-6050", "Fs,100", "time,gx,gy,gz", "s,dps,dps,dps"] + _rows()), ".csv", {"skip_rows": 2},
      "line 4 is a units row under the header"),
+    # pandas counts skiprows past a blank CR-only line otherwise than past an LF one (a row was lost): rows.LfStream
     ("units row and a blank line, CR-only",
      _text(["time,gx,gy,gz", "s,deg/s,deg/s,deg/s", ""] + _rows(), "\r"), ".csv", {}, "units row"),
 ]
@@ -121,14 +122,7 @@ def test_a_table_the_reader_should_accept_is_read_exactly(tmp_path, text, suffix
         assert any(note in str(n) for n in log.inferred["notes"]), log.inferred["notes"]
 
 
-# pandas counts skiprows past a blank line of a CR-only text otherwise than of an LF text (a row is lost):
-# the block reader must hand pandas its stream through gyrolab.io.rows.LfStream, as rows.load_csv does
-_CR_BLANK = pytest.mark.xfail(reason="io/chunks.py reads a text without rows.LfStream")
-
-
-@pytest.mark.parametrize("text, suffix, options", [
-    pytest.param(*c[1:4], id=c[0], marks=[_CR_BLANK] if c[0] == "units row and a blank line, CR-only" else [])
-    for c in ACCEPTED])
+@pytest.mark.parametrize("text, suffix, options", [c[1:4] for c in ACCEPTED], ids=[c[0] for c in ACCEPTED])
 def test_the_block_reader_reads_the_same_numbers(tmp_path, text, suffix, options):
     path = _write(tmp_path, text, suffix)
     t, g = _truth(text)

@@ -1,5 +1,6 @@
-"""A text table's rows: parsed by pandas, every row's fields counted as its bytes go past, and the first bad
-row or cell found and named (file, line, column) when something does not parse.
+"""A text table's rows for the block reader (:mod:`gyrolab.io.chunks`): every row's fields counted as its
+bytes go past (the ragged-row check), a CR-only text handed to pandas as LF text, its lines split as pandas
+splits them, and the first bad row or cell found and named (file, line, column) when something does not parse.
 """
 
 from __future__ import annotations
@@ -10,16 +11,13 @@ import re
 
 import numpy as np
 
-from .._lazy import lazy_import
 from ..errors import InputError
 from .sniff import line_breaks, open_text, split_fields
 from .source import READ_BYTES
 
-pd = lazy_import("pandas")  # 0.4 s: only a text table's reader needs it (raw logs are read with numpy)
-
 _BREAK = re.compile(rb"\r\n|\r|\n")
 
-__all__ = ["RowCheck", "KnownLines", "CsvLines", "LfStream", "load_csv", "ragged", "scan_for_bad_cell", "iter_lines"]
+__all__ = ["RowCheck", "KnownLines", "CsvLines", "LfStream", "scan_for_bad_cell", "iter_lines"]
 
 
 class RowCheck:
@@ -194,85 +192,6 @@ class KnownLines:
             else:
                 break
         return self.skip + line
-
-
-def load_csv(plan, dtypes, source):
-    """Read the used columns of a text table with `dtypes` from its open `source`; {index: ndarray}, a line locator."""
-    path, delim, skip, used, cols, t_idx = plan.path, plan.delimiter, plan.skip, plan.used, plan.columns, plan.time_index
-    check = RowCheck(delim, skip, len(cols.raw))
-    stream = LfStream(source.stream(check))
-    # Every column gets its dtype (pandas' type inference costs memory). Integer ns/us stamps are
-    # read as int64, so that epoch nanoseconds keep their precision (float64 would round to 256 ns).
-    try:
-        df = pd.read_csv(
-            stream,
-            sep=r"\s+" if delim == " " else delim,
-            header=None,
-            skiprows=skip,
-            usecols=sorted(used),
-            dtype=dtypes,
-            engine="c",
-            skip_blank_lines=True,
-            compression=None,
-        )
-    except (ValueError, pd.errors.ParserError) as exc:
-        with source.lines() as f:
-            scan_for_bad_cell(path, delim, skip, used, cols, f)
-        if dtypes.get(t_idx) is np.int64:  # stamps with decimals: read them as float64 instead
-            return load_csv(plan, {**dtypes, t_idx: np.float64}, source)
-        raise InputError(f"could not be parsed ({exc})", "check the rows after the header", file=path) from None
-    except pd.errors.EmptyDataError:
-        raise InputError("has a header but no samples", "give a log with samples", file=path) from None
-    check.feed(b"")  # the last line, if it has no newline
-    if check.bad is not None:
-        with source.lines() as f:  # the first problem in file order (a bad cell may come before)
-            scan_for_bad_cell(path, delim, skip, used, cols, f)
-        raise InputError(f"has another number of fields than the header ({len(cols.raw)})",
-                         "every row needs one value per column; repair or remove that row", file=path,
-                         line=check.bad + skip)
-    line_of = check.line_locator(path)
-    frame = {i: df[i].to_numpy() for i in sorted(used)}
-    del df
-    for i, arr in frame.items():
-        if arr.dtype.kind in "iuf" and not arr.flags.writeable:
-            # pandas hands out read-only views of its blocks; with the DataFrame gone these arrays are
-            # their blocks' only users, so they may be written (scaled in place) instead of copied.
-            try:
-                arr.flags.writeable = True
-            except ValueError:
-                frame[i] = np.array(arr, copy=True)
-    for i in sorted(used):
-        arr = frame[i]
-        if arr.dtype.kind not in "iuf":
-            with source.lines() as f:
-                scan_for_bad_cell(path, delim, skip, [i], cols, f)
-            raise InputError("is not numeric", "check its cells", file=path, column=cols.raw[i])
-        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-            with source.lines() as f:
-                scan_for_bad_cell(path, delim, skip, used, cols, f)
-            row = int(np.flatnonzero(~np.isfinite(arr))[0])
-            raise InputError(
-                "has an empty, NaN or infinite cell",
-                "repair or remove that row (gyrolab never interpolates silently)",
-                file=path, line=line_of(row), column=cols.raw[i],
-            )
-    return frame, line_of
-
-
-def ragged(path, delim, skip, nfields):
-    """Whether a non-blank line after the first `skip` has other than `nfields` fields (see :class:`RowCheck`).
-
-    For :func:`gyrolab.io.chunks.iter_imu_chunks`, which reads the table in
-    blocks with its own reader; :func:`gyrolab.io.table.read_table` checks in its one pass.
-    """
-    check = RowCheck(delim, skip, nfields)
-    if check.code is None:
-        return False
-    with open_text(path) as f:
-        while (data := f.read(READ_BYTES)) and check.bad is None:
-            check.feed(data)
-        check.feed(b"")
-    return check.bad is not None
 
 
 class CsvLines:
