@@ -6,8 +6,11 @@ concatenated; a raw log is read whole, since its checks need every row):
 
 - :mod:`gyrolab.io.table`: text tables (``.csv``, ``.tsv``, ``.txt``,
   ``.dat``, optionally ``.gz`` compressed; the header, delimiter and preamble
-  are detected) and Parquet (``.parquet``, ``.pq``; only the needed columns
-  are read);
+  are detected, lines end in LF, CRLF or CR, a quoted name may hold the
+  delimiter, and a units row under the header, ``time,gx`` then ``s,deg/s``,
+  is read as the header's units: :mod:`gyrolab.io.sniff`) and Parquet
+  (``.parquet``, ``.pq``; only the needed columns are read, a struct column's
+  fields by dotted path, ``angular_velocity.x``: :mod:`gyrolab.io.parquet`);
 - :mod:`gyrolab.io.rawlog`: the project's raw log (a ``.csv`` with a sibling
   ``<stem>.meta.json``, format ``gyrolab-raw-log/1``), its reader and writer;
 - :mod:`gyrolab.io.ros`: ROS 1 bags (``.bag``), ROS 2 bags (a folder holding

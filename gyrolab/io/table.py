@@ -1,11 +1,15 @@
 """Text tables (CSV, TSV, ... optionally gzip-compressed) and Parquet files: the column-finding reader.
 
 - text tables (``.csv``, ``.tsv``, ``.txt``, ``.dat``, optionally ``.gz``
-  compressed): a header line naming the columns, any delimiter (comma, tab,
-  semicolon, bar or whitespace, detected), optional preamble lines before the
-  header (detected: the header is the line just before the first all-numeric
-  row with the same number of fields; or say ``skip_rows``);
-- Parquet (``.parquet``, ``.pq``): only the needed columns are read.
+  compressed): a header line naming the columns (quoted as RFC 4180 has it),
+  any delimiter (comma, tab, semicolon, bar or whitespace, detected), lines
+  ending in LF, CRLF or CR, optional preamble lines before the header
+  (detected: the header is the line just before the first all-numeric row
+  with the same number of fields; or say ``skip_rows``) and an optional units
+  row under the header (``s,deg/s``), read as the header's units
+  (:mod:`gyrolab.io.sniff`);
+- Parquet (``.parquet``, ``.pq``): only the needed columns are read; a struct
+  column's fields are columns named by their dotted path (``angular_velocity.x``).
 
 Columns are found by their usual names or named explicitly
 (:class:`gyrolab.io.columns.Columns`). A unit written in the header is used;
