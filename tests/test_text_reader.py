@@ -72,7 +72,10 @@ ACCEPTED = [
      _text(['"t [s]","gx [deg/s]","gy [deg/s]","gz [deg/s]","temp, degC"'] + _rows(extra=["25.0"])), ".csv", {}, None),
     ("quoted cell holding the delimiter",
      _text([",".join(HEADER + ["comment"])] + _rows(extra=['"ok, steady"'])), ".csv", {"skip_rows": 0}, None),
+    ("every field quoted", _text(['"' + '","'.join(HEADER) + '"'] + ['"' + r.replace(",", '","') + '"' for r in _rows()]),
+     ".csv", {}, None),
     ("CR-only line endings", _text([HEADER_LINE] + _rows(), "\r"), ".csv", {}, None),
+    ("CR-only line endings, whitespace", _text(["t_s gx_dps gy_dps gz_dps"] + _rows(delim="  "), "\r"), ".txt", {}, None),
     ("CR-only line endings, preamble and skip_rows",
      _text(["# exported", "# by a logger", HEADER_LINE] + _rows(), "\r"), ".csv", {"skip_rows": 2}, None),
     ("CR-only line endings, gzip", _text([HEADER_LINE] + _rows(), "\r"), ".csv.gz", {}, None),
@@ -99,7 +102,7 @@ ACCEPTED = [
 
 def _truth(text):
     """The samples a table of ACCEPTED was written from: as many as it has data lines (those starting with a digit)."""
-    return _samples(sum(1 for line in re.split(r"\r\n|\r|\n", text) if line[:1].isdigit()))
+    return _samples(sum(1 for line in re.split(r"\r\n|\r|\n", text) if line.lstrip('"')[:1].isdigit()))
 
 
 def _write(tmp_path, text, suffix):

@@ -4,7 +4,7 @@ Columns are found by their usual names (``gx``, ``gyro_x``, ``w_RS_S_x``, ``ωx`
 ``angular_velocity.x`` ...; time: ``t``, ``time``, ``timestamp``, ``stamp``,
 optionally with a unit suffix ``_s``, ``_ms``, ``_us``, ``_ns``) or named
 explicitly, by name or 1-based number. A unit written in the header
-(``gx [deg/s]``, ``#timestamp [ns]``, ``gyro_x_dps``) or in a units row under it
+(``gx [deg/s]``, ``#timestamp [ns]``, ``gyro_x_dps``, ``gx_dps``) or in a units row under it
 (:func:`header_columns`) is read here; gyrolab never guesses one. A column whose
 name is not recognised but whose unit is a rate's (``yaw [deg/s]``) is left out
 with a note that names it (:attr:`Columns.notes`).
@@ -117,8 +117,10 @@ class Columns:
             bare, unit = _split_unit(raw.lstrip("#").strip().strip('"').strip("'"))
             stem = bare
             toks = _tokens(bare)
-            if unit is None and len(toks) >= 3 and toks[-2] in ("x", "y", "z") and toks[-1] in _SUFFIX_UNITS:
-                unit = _SUFFIX_UNITS[toks[-1]]  # 'gyro_x_dps', 'accel_x_g'
+            if unit is None and len(toks) >= 2 and toks[-1] in _SUFFIX_UNITS and (
+                    (len(toks) >= 3 and toks[-2] in ("x", "y", "z"))
+                    or _axis_of("_".join(toks[:-1]), _GYRO_WORDS | _ACCEL_WORDS) is not None):
+                unit = _SUFFIX_UNITS[toks[-1]]  # 'gyro_x_dps', 'accel_x_g', 'gx_dps'
                 stem = "_".join(toks[:-1])
             row_unit = units[k].strip("[]()").strip() if units is not None and units[k] else None
             if row_unit and unit is not None and _same_unit(row_unit) != _same_unit(unit):
