@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from gyrolab.errors import InputError
-from gyrolab.io import iter_imu_chunks, read_imu_log
+from gyrolab.io import estimated_samples, iter_imu_chunks, read_imu_log
 
 RNG_SEED = 20261222
 N = 300
@@ -288,3 +288,12 @@ def test_omega_names_a_gyro_axis(tmp_path, name):
     assert list(log.gyro) == ["x", "y", "z"]
     np.testing.assert_array_equal(log.gyro["z"], g[:, 2])
     assert not [n for n in log.inferred["notes"] if "left out" in str(n)]
+
+
+def test_a_cr_only_table_is_sized_as_its_lf_twin(tmp_path):
+    """The memory plan's row estimate counts CR-only lines as it counts LF ones (the same bytes but the breaks)."""
+    lf = _write(tmp_path, _text([HEADER_LINE] + _rows(n=5000)), ".csv")
+    (tmp_path / "cr").mkdir()
+    cr = _write(tmp_path / "cr", _text([HEADER_LINE] + _rows(n=5000), "\r"), ".csv")
+    assert estimated_samples(cr, "csv") == estimated_samples(lf, "csv")
+    assert abs(estimated_samples(lf, "csv") - 5001) < 0.02 * 5001  # the mean line length of a uniform table

@@ -343,5 +343,5 @@ def _text_rows(path):
         size, opener = raw, gzip.open
     with opener(path, "rb") as f:
         head = f.read(1 << 16)
-    lines = max(head.count(b"\n"), 1)
+    lines = max(head.count(b"\n") or head.count(b"\r"), 1)  # LF (CRLF) lines, or CR-only ones
     return max(1, int(size * lines / max(len(head), 1)))
