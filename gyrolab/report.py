@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import copy
 import functools
 import html
 import io
@@ -41,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import page, paths
+from . import mathml, page, paths
 from ._lazy import lazy_import
 from .errors import GyrolabError, InputError
 from .outputs import MANIFEST, OutputFolder, atomic_file, atomic_write_text, build_lock, check_output_folder
@@ -58,6 +59,7 @@ nbconvert = lazy_import("nbconvert")
 nbconvert_preprocessors = lazy_import("nbconvert.preprocessors")
 traitlets_config = lazy_import("traitlets.config")
 traitlets = lazy_import("traitlets")
+jinja2 = lazy_import("jinja2")
 kernel_managers = lazy_import("jupyter_client.manager")
 plt = lazy_import("matplotlib.pyplot")
 ipython_display = lazy_import("IPython.display")
@@ -397,14 +399,45 @@ def _failed_cell(executed):
     return "an unknown cell"
 
 
+#: The notebook pages' template: nbconvert's "lab" page without what it would fetch from a CDN
+#: (require.js, MathJax, mermaid) or any widget manager; math is MathML already (:mod:`gyrolab.mathml`).
+_OFFLINE_TEMPLATE = """{%- extends 'lab/index.html.j2' -%}
+{%- block html_head_js -%}{%- endblock html_head_js -%}
+{%- block jupyter_widgets -%}{%- endblock jupyter_widgets -%}
+{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
+{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
+{%- block extra_css -%}<style type="text/css">math { font-size: 1.15em; }</style>{%- endblock extra_css -%}
+"""
+
+
+def _with_mathml(nb):
+    """A copy of `nb` whose Markdown (cells and ``text/markdown`` outputs) has its math as MathML."""
+    nb = copy.deepcopy(nb)
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            cell.source = mathml.markdown_with_mathml(cell.source)
+        for output in cell.get("outputs", []):
+            if isinstance(output.get("data", {}).get("text/markdown"), str):
+                output["data"]["text/markdown"] = mathml.markdown_with_mathml(output["data"]["text/markdown"])
+    return nb
+
+
 def _export_html(nb, path):
-    """Render the executed notebook; exercise answers (cells tagged ``answer``) stay out of the page."""
+    """Render the executed notebook as a page that loads nothing from another host.
+
+    Exercise answers (cells tagged ``answer``) stay out of the page; math is
+    typeset at build time as MathML (:mod:`gyrolab.mathml`), and the page has
+    no script from a CDN (:data:`_OFFLINE_TEMPLATE`): it reads the same offline.
+    """
     config = traitlets_config.Config()
     config.TagRemovePreprocessor.remove_cell_tags = {"answer"}
     config.TagRemovePreprocessor.enabled = True
-    exporter = nbconvert.HTMLExporter(template_name="lab", config=config)
+    exporter = nbconvert.HTMLExporter(
+        template_name="lab", config=config, template_file="gyrolab_offline.html.j2",
+        extra_loaders=[jinja2.DictLoader({"gyrolab_offline.html.j2": _OFFLINE_TEMPLATE})],
+    )
     exporter.register_preprocessor(nbconvert_preprocessors.TagRemovePreprocessor(config=config), enabled=True)
-    body, _ = exporter.from_notebook_node(nb)
+    body, _ = exporter.from_notebook_node(_with_mathml(nb))
     Path(path).write_text(body, encoding="utf-8")
 
 

@@ -56,6 +56,7 @@ LAYERS = (
         "components",  # how a fitted noise component is shown: its label and colour, by kind
         "page",  # HTML pages: skeleton, stylesheets, tables, escaping (the report's index, fleet.html)
         "answers",  # exercise answers folded in a closed <details>, after Run All too
+        "mathml",  # TeX in Markdown typeset as MathML when a page is built (the report reads offline)
         "_interrupts",  # a command's SIGINT/SIGTERM as KeyboardInterrupt, remembered
     )),
     ("middle", (

@@ -272,3 +272,21 @@ def test_a_good_run_is_quiet(tmp_path, capfd):
     assert "without encryption" not in err and "KeyboardInterrupt" not in err and "ERROR" not in err, err
     assert not (tmp_path / "r" / "interrupted").exists()  # shut down without an interrupt
     assert set(glob.glob(f"{tempfile.gettempdir()}/gyrolab-kernel-*")) == before  # its sockets' folder removed
+
+
+def test_a_notebook_page_loads_nothing_from_another_host(tmp_path):
+    # the page is read offline: no script or stylesheet from a CDN (nbconvert's lab template loads require.js
+    # and MathJax from one), and its math is MathML typeset at build time, none left as TeX
+    import re
+
+    body = BODY + '\nfrom IPython.display import Markdown, display\ndisplay(Markdown("shown: $\\\\tau_0$"))\n'
+    nb = _notebook(tmp_path / "tiny.ipynb", body)
+    book = nbformat.read(nb, as_version=4)
+    book.cells[0].source = "# A tiny notebook\n\nThe Allan variance $\\sigma^2(\\tau)$:\n\n$$\\sigma^2 = \\frac{N^2}{\\tau}$$"
+    nbformat.write(book, nb)
+    out = run_notebook(nb, tmp_path / "r" / "tiny", progress=False)
+    page = (out / "tiny.html").read_text()
+    assert re.findall(r"<(?:script|link|img|iframe)[^>]*(?:src|href)=['\"]?(?:https?:)?//", page) == []
+    assert "<script" not in page  # nothing runs, so nothing can fetch
+    assert page.count("<math ") == 3  # two formulas in the Markdown cell, one in the displayed Markdown
+    assert "$" not in re.sub(r"<style.*?</style>|<pre>.*?</pre>", "", page, flags=re.S)  # but in the code shown
