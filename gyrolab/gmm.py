@@ -160,11 +160,22 @@ _Z95 = float(ndtri(0.95))  # one-sided 95 %: 1.645
 #: stated sigmas gets an upper limit too (G3); by the delta method that is a coefficient a = value^2
 #: below SIGNIFICANT / 2 of its sigma.
 SIGNIFICANT = 2.0
-#: LP time constants searched, log10(T/dt): 0.03 dt ... 10 dt (a DLPF's; slower ones are Gauss-Markov terms).
-_LOG_LP = (-1.5, 1.0)
-#: Shortest Gauss-Markov correlation time, in samples: the LP range ends there, so that the two families
-#: (both AR(1) sequences) never describe the same thing under two names.
-_GM_MIN_SAMPLES = 10.0
+#: Shortest LP time constant searched, log10(T/dt): 0.03 dt (a DLPF's; the longest is the problem's lp_max).
+_LOG_LP_MIN = -1.5
+#: Longest LP time constant, and the shortest Gauss-Markov correlation time, in samples, unless the curve
+#: shows a longer roll-off (:func:`_bend`): the LP range ends where the GM range starts, so that the two
+#: families (both AR(1) sequences) never describe the same thing under two names.
+_LP_MAX_SAMPLES = 10.0
+#: The curve "bends below the -1/2 line" when m * avar(m) at the shortest cluster time is below this share
+#: of its largest value over m <= ROLLOFF_MAX_M (white noise: m * avar(m) is flat; angle quantisation and
+#: white noise after a filter raise it at short m, a low-pass of any order lowers it).
+BEND_SHARE = 0.8
+#: A first-order low-pass of T samples brings m * avar(m) to half its plateau at m = 2.7 T (1 - (T/m)(3 -
+#: 4 exp(-m/T) + exp(-2 m/T)) / 2 = 1/2); the LP range reaches the half-way cluster size itself, a margin of
+#: 2.7 for a filter of higher order, whose hump is later (a 2nd-order Butterworth's at 1.5-2 T).
+_HALF_TO_T = 1.0
+#: Where the curve bends, the roll-off rule may start the fit up to this many half-way cluster sizes.
+_BEND_STARTS = 8
 
 
 # ---------------------------------------------------------------------------
@@ -224,7 +235,7 @@ def _octave_subset(ms, n):
 class _Problem:
     """The data of one fit: points, grid (for Sigma) and the whitening of the current weights."""
 
-    def __init__(self, ms, avar, n, dt, lines=(), floor=0.0):
+    def __init__(self, ms, avar, n, dt, lines=(), floor=0.0, lp_max=_LP_MAX_SAMPLES):
         self.ms = ms
         self.tau = ms * dt
         self.v = avar
@@ -232,6 +243,7 @@ class _Problem:
         self.dt = dt
         self.lines = tuple(lines)  # LineShapes, in the order a candidate's line kinds take them
         self.floor = float(floor)  # the model-error floor epsilon (G6)
+        self.lp_max = float(lp_max)  # longest LP time constant, where the GM family starts [samples]
         self.grid = CovarianceGrid(ms, n, dt)
         self._design_cache = {}
 
@@ -245,7 +257,7 @@ class _Problem:
 
     def with_floor(self, floor):
         """The same points with another model-error floor (G6)."""
-        out = _Problem(self.ms, self.v, self.n, self.dt, self.lines, floor)
+        out = _Problem(self.ms, self.v, self.n, self.dt, self.lines, floor, self.lp_max)
         out.grid, out._design_cache = self.grid, self._design_cache
         return out
 
@@ -264,7 +276,7 @@ class _Problem:
 
     def sub(self, start):
         """The same problem from the start-th cluster time on."""
-        return _Problem(self.ms[start:], self.v[start:], self.n, self.dt, self.lines, self.floor)
+        return _Problem(self.ms[start:], self.v[start:], self.n, self.dt, self.lines, self.floor, self.lp_max)
 
     def column(self, kind, tc):
         key = (kind, tc)
@@ -311,8 +323,8 @@ def _tc_bounds(kind, prob):
     """log10 bounds of a time constant [s]."""
     dt = prob.dt
     if kind == "LP":
-        return math.log10(dt) + _LOG_LP[0], math.log10(dt) + _LOG_LP[1]
-    return math.log10(max(2.0 * prob.tau[0], _GM_MIN_SAMPLES * dt)), math.log10(prob.n * dt)
+        return math.log10(dt) + _LOG_LP_MIN, math.log10(prob.lp_max * dt)
+    return math.log10(max(2.0 * prob.tau[0], prob.lp_max * dt)), math.log10(prob.n * dt)
 
 
 def _solve(kinds, prob, Wh, start=None):
@@ -619,34 +631,56 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     model_lp = rolloff in ("auto", "model")
     exclude = rolloff in ("auto", "exclude")
     notes = []
-    prob = _Problem(ms, v, n, dt, lines)
+    half = _bend(ms, v, n)
+    prob = _Problem(ms, v, n, dt, lines, lp_max=max(_LP_MAX_SAMPLES, _HALF_TO_T * (half or 0.0)))
     fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
     p = _p_value(fit, prob)
     how = "modelled (LP)" if "LP" in fit.kinds else "none needed (white noise down to the shortest tau)"
     if not model_lp and not exclude:
         how = "not handled (rolloff='none')"
-    if exclude and p < ROLLOFF_LEVEL and _worst_at_short_end(fit, prob):
-        # the exclusion rule: drop the shortest octaves, one at a time, refitting the selected structure,
-        # while the worst-fitting point is one of the two shortest (a misfit elsewhere is not a roll-off)
-        tried = [(0, p)] + _later_starts(fit, prob, _worst_at_short_end)
+    # where the curve bends below the -1/2 line, the later starts refit the low-pass candidates with the fewest
+    # Gauss-Markov terms too (a GM term soaks up a roll-off LP cannot follow), up to _BEND_STARTS half-way
+    # cluster sizes: a filter of higher order than LP's misfits most at its hump, past the shortest taus, and
+    # is LP-shaped above it; the start chosen, every candidate is selected again there
+    structures = [fit.kinds] + ([k for k in _candidates(terms, True, min_gm, min_gm, prob.line_kinds)
+                                 if "LP" in k and k != fit.kinds] if half is not None and model_lp else [])
+    max_m = max(ROLLOFF_MAX_M, _BEND_STARTS * half) if half is not None else ROLLOFF_MAX_M
+    if exclude and p < ROLLOFF_LEVEL and (half is not None or _worst_at_short_end(fit, prob)):
+        # the exclusion rule: drop the shortest octaves, one at a time, refitting the selected structure (and
+        # the low-pass ones where the curve bends), while the curve bends or the worst-fitting point is one of
+        # the two shortest (a misfit elsewhere is not a roll-off)
+        tried = [(0, p)] + _later_starts(structures, prob, None if half is not None else _worst_at_short_end,
+                                         max_m)
         passed = [t for t in tried if t[1] >= ROLLOFF_LEVEL]
         start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
+        # where the curve bends, one octave past the first start that passes: a filter of higher order than LP's
+        # still biases N there by up to 1 % with a J the test cannot see (noncentrality 0.5-3), by < 0.1 % an
+        # octave later (the pseudo-true N of 1st- and 2nd-order Butterworth filters at 5-50 Hz, 100 Hz-1 kHz)
+        margin = bool(passed) and half is not None and prob.ms.size - start > 5
+        start += margin
         if start > 0:
+            rejected = _rejection(fit, prob, p)
             prob = prob.sub(start)
             fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
             p = _p_value(fit, prob)
             how = (f"excluded: tau < {ms[start] * dt:g} s dropped, the selected model being rejected "
                    f"(J test p < {ROLLOFF_LEVEL:g}) with them"
                    + ("" if passed else f"; no start up to {ms[len(tried) - 1] * dt:g} s passes, the best kept")
+                   + (f" (the curve bends below the -1/2 line: the first start that passes, "
+                      f"{ms[start - 1] * dt:g} s, and one octave more)" if margin else "")
                    + ("; the low-pass (LP) is modelled above it" if "LP" in fit.kinds else ""))
+            notes.append(f"{rejected}: tau < {ms[start] * dt:g} s left out of the fit (a roll-off"
+                         + (", the curve bending below the -1/2 line" if half is not None else "")
+                         + f"), and the model chosen again from there: {_name(fit.kinds)}, J test p = {p:.2g}")
     if exclude and p < FLOOR_LEVEL and prob.ms[0] == ms[0]:
         # rejected by far with every point: the shortest octaves again (G6), wherever the worst point is, as long
         # as what they hold (an unmodelled line, a roll-off of another shape) is what no candidate describes
         worst = _worst_tau(fit, prob)
-        tried = _later_starts(fit, prob)
+        tried = _later_starts(structures, prob, None, max_m)
         best = max(tried, key=lambda t: t[1], default=(0, 0.0))
         if best[1] >= FLOOR_LEVEL:
             start = next(t for t in tried if t[1] >= min(ROLLOFF_LEVEL, best[1]))[0]
+            rejected = _rejection(fit, prob, p)
             prob = prob.sub(start)
             fit, cands, finals = _select(prob, terms, model_lp, max_gm, min_gm)
             p = _p_value(fit, prob)
@@ -654,6 +688,9 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
                    f"(the worst point at tau = {worst:g} s: something there that no candidate describes, "
                    "e.g. a line not found or a roll-off of another shape)"
                    + ("; the low-pass (LP) is modelled above it" if "LP" in fit.kinds else ""))
+            notes.append(f"{rejected} (rejected by far): tau < {ms[start] * dt:g} s left out of the fit, something "
+                         f"there that no candidate describes, and the model chosen again from there: {_name(fit.kinds)}, "
+                         f"J test p = {p:.2g}")
     if p < FLOOR_LEVEL:
         # rejected by far (G6): no model of the catalogue describes the curve to its precision; the floor that
         # brings J/dof to 1, then the selection again with it, and the floor again for what it selected
@@ -676,20 +713,45 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
     return _finish(fit, cands, prob, p, how, tuple(notes), finals, limits=("Q",) if "Q" in terms else ())
 
 
-def _later_starts(fit, prob, keep_going=None):
-    """(start, J-test p) of the selected structure refitted from each later cluster time, one octave at a time up
-    to ROLLOFF_MAX_M samples (at least 5 points kept), until a start passes the J test at ROLLOFF_LEVEL or
-    ``keep_going(trial_fit, trial_problem)`` is false."""
+def _rejection(fit, prob, p):
+    """What a note says of a fit the J test rejects: its model, J/dof, dof and p-value."""
+    dof = max(prob.tau.size - fit.n_free, 1)
+    return (f"the J test rejects the selected model {_name(fit.kinds)} with every point (J/dof = {fit.J / dof:.3g} on "
+            f"{dof} dof, p = {p:.2g}, below {ROLLOFF_LEVEL:g})")
+
+
+def _later_starts(structures, prob, keep_going=None, max_m=ROLLOFF_MAX_M):
+    """(start, J-test p) of the best of `structures` (lowest criterion, G4) refitted from each later cluster time,
+    one octave at a time up to `max_m` samples (at least 5 points kept), until a start passes the J test at
+    ROLLOFF_LEVEL or ``keep_going(trial_fit, trial_problem)`` is false."""
     tried = []
     for start in range(1, prob.ms.size - 4):
-        if prob.ms[start] > ROLLOFF_MAX_M:
+        if prob.ms[start] > max_m:
             break
         trial = prob.sub(start)
-        t_fit = _iterate(fit.kinds, trial, _diag_whitener(trial))
+        fits = [_iterate(kinds, trial, _diag_whitener(trial)) for kinds in structures]
+        t_fit = min(fits, key=lambda f: _score(f.J, f.kinds))
         tried.append((start, _p_value(t_fit, trial)))
         if tried[-1][1] >= ROLLOFF_LEVEL or (keep_going is not None and not keep_going(t_fit, trial)):
             break
     return tried
+
+
+def _bend(ms, v, n):
+    """Whether the curve bends below the -1/2 line at the shortest taus, as a low-pass makes it: None if not,
+    else the half-way cluster size [samples], the shortest m at which m * avar(m) reaches half its plateau.
+
+    m * avar(m) is flat for white noise; the curve bends when its value at the shortest m is below
+    BEND_SHARE of its largest over m <= ROLLOFF_MAX_M. The plateau is its value where it stops rising by 10 %
+    an octave (or its largest over m <= n / 64, at least 64 clusters, if it rises all the way)."""
+    w = ms * v
+    short = ms <= ROLLOFF_MAX_M
+    if short.sum() < 2 or not w[0] < BEND_SHARE * w[short].max():
+        return None
+    usable = ms <= max(n / 64.0, ms[1])
+    rising = np.flatnonzero(w[1:] < 1.1 * w[:-1])
+    plateau = w[rising[0] + 1] if rising.size else w[usable].max()
+    return float(ms[int(np.argmax(w >= 0.5 * plateau))])
 
 
 def _model_error(fit, prob):

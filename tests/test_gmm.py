@@ -399,6 +399,48 @@ def test_quantisation_too_weak_to_steepen_the_curve_is_still_found():
         assert "Q" not in plain.model and plain.terms["Q"].upper_limit is not None
 
 
+@pytest.mark.parametrize("fs, fc, order, n, seed", [
+    (1000.0, 20.0, 2, 2**19, 3),  # issue 23's MPU-6050 with its DLPF: once N+B+K+GM, p = 0, N "not seen"
+    (1000.0, 50.0, 2, 2**19, 4),  # once N 0.090 +- 0.12, "not significant"
+    (1000.0, 20.0, 1, 2**19, 5),  # a 1st-order (bilinear) filter, which LP's AR(1) is not either
+    (100.0, 20.0, 2, 2**18, 6),  # a 2nd-order filter at another rate
+])
+def test_a_low_pass_of_any_order_is_found_where_the_curve_bends(fs, fc, order, n, seed):
+    # white noise (and a little flicker) through a Butterworth low-pass of DC gain 1 (scipy.signal.butter): the
+    # low-frequency white level is the simulated N. A 2nd-order filter misfits LP most at its hump, 10-20 samples
+    # out; the fit leaves out the taus up to one octave past the first start that passes, and says so
+    from scipy.signal import butter, lfilter
+
+    dt = 1.0 / fs
+    truth = 0.0949 if fs == 1000.0 else 1.0  # [deg/sqrt(h)]
+    y = simulate_noise(n, dt, GyroNoise.from_datasheet(angle_random_walk=truth, bias_instability=1.0), seed)
+    b, a = butter(order, fc, fs=fs)
+    fit = fit_noise_terms(octave_avar(lfilter(b, a, y), dt), method="gmm", n_samples=n, dt=dt)
+    value, unc, _ = fit.terms["N"].in_units("datasheet")
+    assert "LP" in fit.model and fit.terms["N"].upper_limit is None  # seen, and significant
+    # 3 stated sigmas (about 1 %): validate/sets.py (lp20, lp50) measures the sigma's coverage over seeds
+    assert unc is not None and abs(value - truth) < 3.0 * unc and unc < 0.02 * truth, (value, unc)
+    assert fit.p_value >= 0.01 and fit.inflation == 1.0
+    assert fit.gmm.rolloff.startswith("excluded") and fit.tau_min > dt
+    # the rejected full-range fit is a note with its J/dof and what was done
+    note = next(n for n in fit.gmm.notes if n.startswith("the J test rejects"))
+    assert "J/dof = " in note and "left out of the fit" in note and "bending below the -1/2 line" in note
+
+
+def test_a_slow_low_pass_widens_the_lp_range_and_is_not_a_gauss_markov_term():
+    # 2nd order at 5 Hz and 1 kHz: half the white plateau is reached at ~100 samples, beyond LP's default 10;
+    # a Gauss-Markov term with N at 0 once took the whole white noise ("N not seen")
+    from scipy.signal import butter, lfilter
+
+    n, dt, truth = 2**20, 1e-3, 0.0949
+    y = simulate_noise(n, dt, GyroNoise.from_datasheet(angle_random_walk=truth, bias_instability=1.0), 7)
+    b, a = butter(2, 5.0, fs=1000.0)
+    fit = fit_noise_terms(octave_avar(lfilter(b, a, y), dt), method="gmm", n_samples=n, dt=dt)
+    value, unc, _ = fit.terms["N"].in_units("datasheet")
+    assert "LP" in fit.model and "GM" not in fit.model
+    assert abs(value - truth) < 3.0 * unc and unc < 0.05 * truth, (value, unc)  # 3 sigma, as above
+
+
 # ---------------------------------------------------------------- API and bad input
 
 

@@ -12,6 +12,16 @@ K = 20 deg/h/sqrt(h) (``validate/coverage.py``'s ideal set) plus one thing real 
 - ``short``: a short log, 0.9 h (324,000 samples);
 - ``gm``: a Gauss-Markov bump (0.004 deg/s, T_c = 20 s; ``validate/coverage.py``'s).
 
+Three sets of issue 23 have their own rate and truths:
+
+- ``lp20``, ``lp50``: a 1 kHz log (N = 0.0949 deg/sqrt(h), B = 2 deg/h, K = 1 deg/h/sqrt(h), 2^20 samples,
+  17.5 min) through a 2nd-order Butterworth low-pass at 20 or 50 Hz (``scipy.signal.butter``/``lfilter``,
+  the DLPF of an MPU-6050); its DC gain is 1, so the truth of N, B and K is the simulated one;
+- ``quant``: angle quantisation, Q = 17.3 arcsec under N = 6 deg/sqrt(h) (B 10, K 5; 100 Hz, 2^20
+  samples): the rate's angle (``cumsum(rate) dt``) rounded to a step ``Q sqrt(12)`` and differenced, which
+  adds white angle noise of variance Q^2 when the angle sweeps many steps (the rate has a constant
+  :data:`OFFSET`); Q is then a reported term too.
+
 Each record is characterised as ``gyrolab characterize`` does it: an in-memory log (one gyro axis, read at
 a stated 100 Hz, as a table without a time column is) through :func:`gyrolab.characterize.characterize`
 with 95 % Allan intervals (``confidence=0.95``; the fit does not use them), i.e. the overlapping Allan
@@ -54,13 +64,14 @@ from gyrolab.characterize import characterize
 from gyrolab.io import ImuLog
 from gyrolab.lines import segment_length
 from gyrolab.simulate import GyroNoise, bias_step, drifting_line, round_to_lsb, simulate_sensor
+from scipy.signal import butter, lfilter
 from gyrolab.timing import uniform_timing
 
 #: Records per set by default: all five sets within 10 minutes on a 2-core machine.
 SEEDS = 80
-DT = 0.01  # [s], 100 Hz in every set
+DT = 0.01  # [s], 100 Hz unless a set has its own (Scenario.dt)
 TRUTH = {"N": 1.0, "B": 10.0, "K": 20.0}  # [deg/sqrt(h)], [deg/h], [deg/h/sqrt(h)]
-SCALE = {"N": 60.0, "B": 3600.0, "K": 3600.0**1.5}  # base (deg/s units) -> datasheet
+SCALE = {"N": 60.0, "B": 3600.0, "K": 3600.0**1.5, "Q": 3600.0}  # base (deg/s units) -> datasheet
 SIGMA_WHITE = TRUTH["N"] / SCALE["N"] / math.sqrt(DT)  # the white noise's per-sample sigma [deg/s]
 OFFSET = 0.37  # a constant bias, so that rounding does not act on a signal centred on a step [deg/s]
 
@@ -75,6 +86,8 @@ LSB = SIGMA_WHITE / 5.0  # coarse rounding [deg/s]
 CURVE_TAUS = (1.0, 0.1)  # the curve check's taus: from 1 s to this share of the record [s, 1]
 
 TARGETS = {"N worst": 0.05, "B worst": 0.30, "cover": 0.85, "curve": 0.90}
+LP_TRUTH = {"N": 0.0949, "B": 2.0, "K": 1.0}  # the low-pass sets' [deg/sqrt(h)], [deg/h], [deg/h/sqrt(h)]
+QUANT_TRUTH = {"N": 6.0, "B": 10.0, "K": 5.0, "Q": 17.3}  # the quantised set's, Q [arcsec]
 
 
 @dataclass(frozen=True)
@@ -97,6 +110,14 @@ class Scenario:
         Round the rate to this LSB. [deg/s]
     bumps : tuple of (float, float)
         Gauss-Markov terms (sigma [deg/s], T_c [s]).
+    dt : float
+        Sample period. [s]
+    truth : dict or None
+        N, B, K [datasheet units] in place of :data:`TRUTH`.
+    lowpass : (int, float) or None
+        A Butterworth low-pass's order and cut-off frequency [1, Hz], applied to the rate.
+    quantization : float or None
+        Q of the angle's quantisation. [arcsec]
     """
 
     about: str
@@ -106,6 +127,10 @@ class Scenario:
     step: bool = False
     lsb: float | None = None
     bumps: tuple = ()
+    dt: float = DT
+    truth: dict | None = None
+    lowpass: tuple | None = None
+    quantization: float | None = None
 
 
 SETS = {
@@ -114,6 +139,9 @@ SETS = {
     "rounding": Scenario("rate rounded, LSB = sigma/5", 2**20, 32_000, lsb=LSB),
     "short": Scenario("short log, 0.9 h", 324_000, 33_000),
     "gm": Scenario("Gauss-Markov bump 0.004 deg/s, 20 s", 2**20, 34_000, bumps=((0.004, 20.0),)),
+    "lp20": Scenario("1 kHz, 2nd-order 20 Hz low-pass", 2**20, 35_000, dt=0.001, truth=LP_TRUTH, lowpass=(2, 20.0)),
+    "lp50": Scenario("1 kHz, 2nd-order 50 Hz low-pass", 2**20, 36_000, dt=0.001, truth=LP_TRUTH, lowpass=(2, 50.0)),
+    "quant": Scenario("angle quantised, Q 17.3 arcsec, N 6", 2**20, 37_000, truth=QUANT_TRUTH, quantization=17.3),
 }
 
 
@@ -145,12 +173,19 @@ def simulate(scenario, i):
     truth : dict
         N, B, K [datasheet units]; ``f0`` [Hz], ``line_rms`` [deg/s] and ``peak_ratio`` for a line.
     """
-    n = scenario.samples
+    n, dt = scenario.samples, scenario.dt
     rng = np.random.default_rng(scenario.seed + i)
-    noise = GyroNoise.from_datasheet(angle_random_walk=TRUTH["N"], bias_instability=TRUTH["B"],
-                                     rate_random_walk=TRUTH["K"])
-    x = simulate_sensor(n, DT, noise, bumps=scenario.bumps, offset=OFFSET, rng=rng)
-    truth = dict(TRUTH)
+    truth = dict(scenario.truth or TRUTH)
+    noise = GyroNoise.from_datasheet(angle_random_walk=truth["N"], bias_instability=truth["B"],
+                                     rate_random_walk=truth["K"])
+    x = simulate_sensor(n, dt, noise, bumps=scenario.bumps, offset=OFFSET, rng=rng)
+    if scenario.lowpass is not None:
+        b, a = butter(scenario.lowpass[0], scenario.lowpass[1], fs=1.0 / dt)
+        x = OFFSET + lfilter(b, a, x - OFFSET)  # started at rest on the offset: no start-up transient
+    if scenario.quantization is not None:
+        step = scenario.quantization / SCALE["Q"] * math.sqrt(12.0)  # [deg]: Q^2 = step^2 / 12
+        angle = np.concatenate(([0.0], np.cumsum(x) * dt))
+        x = np.diff(np.round(angle / step) * step) / dt
     if scenario.line:
         f0, ratio = rng.uniform(*LINE_BAND), rng.uniform(*LINE_PEAK_RATIO)
         floor = 2.0 * (TRUTH["N"] / SCALE["N"]) ** 2  # one-sided white PSD; flicker adds < 0.1 % above 5 Hz
@@ -170,7 +205,7 @@ def simulate(scenario, i):
 def characterise(name, i, x):
     """What ``gyrolab characterize`` gives for one record: its gyro axis (AllanResult, NoiseFit and all)."""
     log = ImuLog(path=Path(f"simulated/{name}-{i}"), format="csv", sha256="", gyro={"x": x},
-                 timing=uniform_timing(x.size, 1.0 / DT))
+                 timing=uniform_timing(x.size, 1.0 / SETS[name].dt))
     return characterize(log, confidence=0.95).axes[("gyro", "x")]
 
 
@@ -178,7 +213,7 @@ def measure(scenario, axis, x, truth):
     """One record's figures: each term's (value, sigma, upper limit), the line's, the curve check, the read-off."""
     fit, allan = axis.fit, axis.allan
     out = {}
-    for s in ("N", "B", "K"):
+    for s in ("N", "B", "K") + (("Q",) if scenario.quantization is not None else ()):
         term = fit.terms[s]
         value, unc, _ = term.in_units("datasheet")
         ul = term.upper_limit_in("datasheet")[0]
@@ -190,12 +225,12 @@ def measure(scenario, axis, x, truth):
         out["Lsp"] = (row["spectral_rms"], None, None) if row else (None, None, None)
         out["line"] = {"found": row is not None, "kind": row["kind"] if row else None,
                        "peak_ratio": row["peak_ratio"] if row else None, "others": len(fit.lines) - len(near)}
-    lo, hi = CURVE_TAUS[0], CURVE_TAUS[1] * x.size * DT
+    lo, hi = CURVE_TAUS[0], CURVE_TAUS[1] * x.size * scenario.dt
     band = (allan.tau >= lo) & (allan.tau <= hi)
     curve = fit.predict(allan.tau[band])
     inside = (curve >= allan.ci_low[band]) & (curve <= allan.ci_high[band])
     out["curve"] = (int(inside.sum()), int(band.sum()))
-    read_off = 60.0 * float(allan_deviation(x, DT, taus=[1.0]).deviation[0])
+    read_off = 60.0 * float(allan_deviation(x, scenario.dt, taus=[1.0]).deviation[0])
     out["read_off"] = abs(out["N"][0] - read_off) / read_off
     out["model"] = fit.model
     return out
@@ -260,7 +295,7 @@ def report(name, rows, elapsed):
     """Print one set's table and return its verdicts {target: bool}."""
     scenario = SETS[name]
     verdicts, worst, misses = {}, [], []
-    terms = ("N", "B", "K") + (("L", "Lsp") if scenario.line else ())
+    terms = ("N", "B", "K") + (("L", "Lsp") if scenario.line else ()) + (("Q",) if scenario.quantization else ())
     for s in terms:
         r = summarise(rows, s)
         if r["worst_at"] is not None and s != "Lsp":
@@ -324,13 +359,14 @@ def main(argv=None):
     for name in names:
         if name not in SETS:
             raise SystemExit(f"unknown set {name!r}; choose from {', '.join(SETS)}")
-    print(f"Noise terms through gyrolab.characterize, {seeds} seeds per set, dt = {DT} s; truth N {TRUTH['N']} "
+    print(f"Noise terms through gyrolab.characterize, {seeds} seeds per set, dt = {DT} s unless said; truth N {TRUTH['N']} "
           f"deg/sqrt(h), B {TRUTH['B']} deg/h, K {TRUTH['K']} deg/h/sqrt(h) (L: the line's rms [deg/s], drawn per "
           "seed). Errors relative to the truth (worst |error|, mean signed, rms); sig: median stated sigma; in1/in2 over the seeds with a sigma; "
           "UL: seeds with an upper limit instead, share above the truth; cover: seeds whose 2-sigma interval "
           "or upper limit covers the truth")
     for name in names:
-        print(f"{name:9s} {SETS[name].about} ({SETS[name].samples} samples)")
+        print(f"{name:9s} {SETS[name].about} ({SETS[name].samples} samples at {1.0 / SETS[name].dt:g} Hz"
+              + (f"; truth {SETS[name].truth}" if SETS[name].truth else "") + ")")
     print(f"{'set':9s} {'term':4s} {'truth':>7s} {'sig/val':>7s} {'worst':>7s} {'mean':>7s} {'rms':>7s} {'sig':>7s} {'in1':>5s} "
           f"{'in2':>5s} {'n_UL':>4s} {'UL>t':>5s} {'cover':>6s}  targets")
     verdicts = {}
