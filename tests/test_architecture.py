@@ -74,6 +74,7 @@ LAYERS = (
         "simulate_files",  # a simulated log written as a file with its truth (gyrolab simulate)
         "fleet", "fleet.discovery", "fleet.tasks", "fleet.cluster", "fleet.progress", "fleet.replicates",
         "fleet.limits", "fleet.table", "fleet.page", "fleet.run",  # many logs on Dask, one idea per module
+        "fleet.scheduler", "fleet.dasklog",  # an existing cluster's scheduler checked; Dask's logging kept off stderr
     )),
     ("top", (
         "cli",

@@ -1,9 +1,11 @@
 """Dask for a fleet: the embedded local cluster, and running the logs' tasks on any cluster with one retry.
 
 The embedded cluster (:func:`embedded_cluster`) is one single-threaded worker
-process per core, bound to 127.0.0.1, without a dashboard, its workers forked
+process per core at most (:func:`worker_count`: no more than the cores and the
+logs), bound to 127.0.0.1, without a dashboard, its workers forked
 from a server that has imported the libraries a log needs
-(:data:`FORKSERVER_PRELOAD`); it leaves the calling process's environment as
+(:data:`FORKSERVER_PRELOAD`), Dask's messages kept off the terminal
+(:mod:`gyrolab.fleet.dasklog`); it leaves the calling process's environment as
 it found it (:func:`restore_environ`). :func:`run_on` runs the tasks on it or
 on an existing cluster: a log that fails, or whose worker dies, fails alone,
 retried once.
@@ -14,11 +16,13 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import signal
 import sys
 import uuid
 
 from .._lazy import lazy_import
-from ..errors import GyrolabError
+from ..errors import GyrolabError, ParameterText
+from .dasklog import LOG_FILE_VARIABLE, PRELOAD, DaskLogs, hold, release, start_resource_tracker
 from .tasks import LogResult, error_row, one_line
 
 # Deferred (gyrolab._lazy): the command line imports the fleet for every run, and a single log should not
@@ -26,8 +30,10 @@ from .tasks import LogResult, error_row, one_line
 dask = lazy_import("dask")
 distributed = lazy_import("distributed")
 
-__all__ = ["FORKSERVER_PRELOAD", "START_METHOD", "check_main_importable", "close_cluster", "embedded_cluster",
-           "restore_environ", "run_on"]
+__all__ = ["FORKSERVER_PRELOAD", "START_METHOD", "available_cores", "check_main_importable", "close_cluster",
+           "embedded_cluster", "restore_environ", "run_on", "worker_count"]
+
+_SIGMASK = hasattr(signal, "pthread_sigmask")
 
 #: How the embedded cluster starts its worker processes (see embedded_cluster); "spawn" where there is no forkserver.
 START_METHOD = "forkserver"
@@ -44,8 +50,54 @@ def _failure(task, exc):
     return LogResult(task.name, task.path, "error", message, None, [error_row(task.name, task.path, message, None)])
 
 
-def embedded_cluster(workers):
+def available_cores():
+    """The cores this process may run on (its CPU affinity where the system has one, else all)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def worker_count(workers, logs):
+    """How many worker processes the embedded cluster starts for `logs` logs: (count, note or None).
+
+    One per core by default; never more than the cores (each worker runs one
+    log at a time, whose compiled kernels already take the worker's share of
+    the cores: more workers only share the same cores and add a process's
+    memory each) nor than the logs (a worker beyond them would have nothing to
+    do). A `workers` asked for and lowered comes with a note that says so.
+
+    Parameters
+    ----------
+    workers : int or None
+        Asked for (None: one per core).
+    logs : int
+        Logs to run.
+
+    Returns
+    -------
+    (int, gyrolab.errors.ParameterText or None)
+    """
+    cores = available_cores()
+    count = max(1, min(workers or cores, cores, logs))
+    if workers is None or count >= workers:
+        return count, None
+    bounds = []
+    if workers > cores:
+        bounds.append(f"the {cores} core{'s' * (cores != 1)}")
+    if workers > logs:
+        bounds.append(f"the {logs} log{'s' * (logs != 1)}")
+    return count, ParameterText(f"{{@workers}}={workers} lowered to {count}: no more worker processes than "
+                                f"{' or '.join(bounds)}")
+
+
+def embedded_cluster(workers, *, log_file=None):
     """A local cluster of `workers` single-threaded worker processes on 127.0.0.1, no dashboard.
+
+    At most one worker per core (:func:`available_cores`; :func:`worker_count`
+    says so when it lowers a count). Dask's messages, the calling process's and
+    the workers', go to `log_file` (appended) or nowhere, until
+    :func:`close_cluster` (:mod:`gyrolab.fleet.dasklog`).
 
     Returns (cluster, client, environ). A Dask nanny sets variables in the
     calling process before it starts a worker (``distributed.nanny.pre-spawn-environ``,
@@ -61,6 +113,7 @@ def embedded_cluster(workers):
     # configuration, and a dask.config.set entered before that would remove them all on exit (every
     # later lookup of a distributed.* key then fails: KeyError 'distributed').
     local_cluster = distributed.LocalCluster
+    workers = max(1, min(workers, available_cores()))
     keys = [*dask.config.get("distributed.nanny.pre-spawn-environ"), "PYTHONHASHSEED", "__DASK_PARENT_PID"]
     environ = {k: os.environ.get(k) for k in keys}
     config = {
@@ -85,19 +138,31 @@ def embedded_cluster(workers):
         # this process and forks with the environment it started with: the workers are given this call's
         # environment (env below), so that a TMPDIR or NUMBA_NUM_THREADS set since reaches them.
         config["distributed.worker.multiprocessing-method"] = START_METHOD
+    logs = DaskLogs(log_file).start()
+    cluster = None
     try:
         with dask.config.set(config):
+            start_resource_tracker()  # its warning at exit about a killed worker's semaphores: not on the terminal
             if fork_server:
                 _start_forkserver()
             # No dashboard; the scheduler's small HTTP server (health, metrics) on a free port of 127.0.0.1
-            # rather than 8787, which another cluster may hold.
+            # rather than 8787, which another cluster may hold. Each worker runs PRELOAD's dask_setup as it
+            # starts: its stderr to the log file (LOG_FILE_VARIABLE, "" for none), Ctrl-C left to this process.
+            env = {**os.environ, LOG_FILE_VARIABLE: "" if log_file is None else os.path.abspath(log_file)}
             cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                     dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                    silence_logs=logging.ERROR, env=dict(os.environ))
+                                    silence_logs=logging.ERROR, env=env, preload=[PRELOAD])
+        client = distributed.Client(cluster)
     except BaseException:
-        restore_environ(environ)
+        try:
+            if cluster is not None:
+                cluster.close()
+        finally:
+            logs.stop()
+            restore_environ(environ)
         raise
-    return cluster, distributed.Client(cluster), environ
+    hold(client, logs)
+    return cluster, client, environ
 
 
 #: Imported once by the fork server besides Dask's own preload, instead of by every worker at its first log:
@@ -124,7 +189,15 @@ def _start_forkserver():
             os.environ.setdefault(key, str(value))  # as the nanny does next, and restore_environ undoes
     context = distributed.utils.get_mp_context()  # Dask's context; sets Dask's preload list, once
     context.set_forkserver_preload([*required_packages, *optional_packages, *FORKSERVER_PRELOAD])
-    forkserver.ensure_running()
+    # Started with SIGINT blocked, which the server and every worker it forks inherit: a terminal's Ctrl-C
+    # reaches every process of the command, and would end the server in the middle of its imports (a
+    # traceback) or a worker in a task (another); only the calling process takes it, and stops the cluster.
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if _SIGMASK else None
+    try:
+        forkserver.ensure_running()
+    finally:
+        if blocked is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def check_main_importable():
@@ -208,12 +281,15 @@ def run_on(client, tasks, on_result, task_function):
     return results
 
 
-
 def close_cluster(client, cluster):
-    """Close a client and the embedded cluster behind it (either may be None)."""
+    """Close a client and the embedded cluster behind it (either may be None); then Dask's logging is given back."""
     try:
-        if client is not None:
-            client.close()
+        try:
+            if client is not None:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
     finally:
-        if cluster is not None:
-            cluster.close()
+        if client is not None:
+            release(client)  # what Dask logs while the cluster closes is kept off the terminal too
