@@ -3,8 +3,10 @@
 :func:`assign_groups` says which logs are runs of one unit (a regular
 expression on their paths, or a manifest); :func:`pool_runs` pools the runs'
 estimates of a term by the inverse-variance weighted mean, with the
-chi-square test of their spread (:data:`AGREEMENT_P`); :func:`pooled_rows`
-adds a unit's pooled rows to fleet.csv.
+chi-square test of their spread (:data:`AGREEMENT_P`); :func:`pool_limits`
+combines runs of which some state only a one-sided 95 % upper limit (a term
+they do not see) into a pooled limit, never a value from the others alone;
+:func:`pooled_rows` adds a unit's pooled rows to fleet.csv.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from ..errors import InputError
 
 special = lazy_import("scipy.special")  # only when replicates are pooled
 
-__all__ = ["AGREEMENT_P", "PooledEstimate", "assign_groups", "pool_runs", "pooled_rows"]
+__all__ = ["AGREEMENT_P", "PooledEstimate", "PooledLimit", "assign_groups", "pool_limits", "pool_runs",
+           "pooled_rows"]
 
 #: Replicate runs "agree within their uncertainties" when the chi-square test's p-value is at least this.
 AGREEMENT_P = 0.05
@@ -96,6 +99,89 @@ def pool_runs(values, uncertainties):
     spread = float(np.std(x, ddof=1)) if n > 1 else math.nan
     p = float(special.chdtrc(dof, chi2)) if dof > 0 else math.nan  # P(chi-square_dof >= chi2)
     return PooledEstimate(mean, unc, n, spread, chi2, dof, p)
+
+
+#: One-sided 95 % point of the normal distribution: a measured run's own upper limit is value + this x sigma.
+_Z95 = 1.6448536269514722
+
+
+@dataclass(frozen=True)
+class PooledLimit:
+    """Replicate runs of one unit of which some state only an upper limit: their pooled one-sided 95 % limit.
+
+    Attributes
+    ----------
+    upper_limit : float
+        The largest of the runs' one-sided 95 % upper limits (a measured run's
+        is its value + 1.645 sigma): each run's limit holds with 95 %
+        probability, so the largest holds with at least 95 %, whatever the
+        runs' dependence. Runs that state only a limit carry no estimate to
+        weight, so no tighter limit can be formed from fleet.csv's figures.
+    runs : int
+        Runs combined.
+    limits : int
+        Runs that state only an upper limit.
+    measured : int
+        Runs with a value and an uncertainty.
+    conflicts : tuple of (int, int)
+        (measured run, limit run) index pairs, in the order given, where the
+        measured value lies more than 2 sigma above the other run's limit: the
+        runs disagree.
+    """
+
+    upper_limit: float
+    runs: int
+    limits: int
+    measured: int
+    conflicts: tuple = ()
+
+    @property
+    def consistent(self):
+        """Whether no measured run lies more than 2 sigma above another run's limit."""
+        return not self.conflicts
+
+
+def pool_limits(values, uncertainties, limits):
+    """Combine replicate runs where some state only an upper limit: a pooled limit, never a value.
+
+    A run that does not see a term (value 0 or missing, a one-sided 95 % upper
+    limit instead) says the term is small; pooling only the others' values would
+    drop that and bias the pooled value upwards (issue 23: K 252 +- 154 "pooled"
+    from 1 of 3 runs). The runs are combined as limits instead (:class:`PooledLimit`).
+
+    Parameters
+    ----------
+    values, uncertainties, limits : sequence of float or None
+        Each run's value, 1-sigma uncertainty and upper limit (same unit). A run
+        with a value > 0 and an uncertainty > 0 is measured (a limit beside them,
+        a term not significant, is ignored: the value and sigma say more); one
+        with a limit > 0 and no value > 0 states a limit; others are left out.
+
+    Returns
+    -------
+    PooledLimit or None
+        None when no run states a limit (pool them with :func:`pool_runs`) or
+        no run can be used.
+    """
+    measured, limited = [], []
+    for i, (v, u, ul) in enumerate(zip(values, uncertainties, limits)):
+        v, u, ul = (_finite(x) for x in (v, u, ul))
+        if v is not None and v > 0 and u is not None and u > 0:
+            measured.append((i, v, u))
+        elif ul is not None and ul > 0 and not (v is not None and v > 0):
+            limited.append((i, ul))
+    if not limited:
+        return None
+    own = [v + _Z95 * u for _, v, u in measured] + [ul for _, ul in limited]
+    conflicts = tuple((i, j) for i, v, u in measured for j, ul in limited if v - 2.0 * u > ul)
+    return PooledLimit(float(max(own)), len(own), len(limited), len(measured), conflicts)
+
+
+def _finite(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
 
 
 def _read_manifest(path):
@@ -190,12 +276,18 @@ def pooled_rows(rows, groups):
         for r in runs:
             keys.setdefault((r["sensor"], r["axis"], r["term"]), []).append(r)
         for (sensor, axis, term), rs in keys.items():
-            pooled = pool_runs([r["value"] for r in rs], [r["uncertainty"] for r in rs])
             base = {"log": g, "kind": "unit", "group": g, "path": "", "sensor": sensor, "axis": axis, "term": term,
                     "term_name": rs[0]["term_name"], "unit": rs[0]["unit"], "status": "ok",
                     "input_sha256": "", "runs": len(rs)}
+            limit = pool_limits([r["value"] for r in rs], [r["uncertainty"] for r in rs],
+                                [r.get("upper_limit") for r in rs])
+            if limit is not None:
+                out.append({**base, **_limit_row(limit, rs)})
+                continue
+            pooled = pool_runs([r["value"] for r in rs], [r["uncertainty"] for r in rs])
             if pooled is None:
-                out.append({**base, "message": f"none of the {len(rs)} runs has a value with an uncertainty"})
+                out.append({**base, "message": f"none of the {len(rs)} runs has a value with an uncertainty or an "
+                                               "upper limit: not poolable"})
                 continue
             left_out = len(rs) - pooled.runs
             message = f"pooled {pooled.runs} of {len(rs)} runs ({', '.join(sorted(r['log'] for r in rs))})"
@@ -209,3 +301,19 @@ def pooled_rows(rows, groups):
                         "runs": pooled.runs, "between_run_std": pooled.between_run_std, "chi2": pooled.chi2,
                         "dof": pooled.dof, "p_value": pooled.p_value})
     return out
+
+
+def _limit_row(limit, rs):
+    """The fleet.csv fields of a unit's pooled limit (:func:`pool_limits`), its message saying what was done."""
+    names = sorted(r["log"] for r in rs)
+    message = (f"upper limit pooled from {limit.runs} of {len(rs)} runs ({', '.join(names)}): {limit.limits} state "
+               f"only an upper limit (the term not seen), so the runs are not poolable as a value; the pooled figure "
+               "is the largest of the runs' one-sided 95 % upper limits (a measured run's: value + 1.645 sigma), "
+               "itself a 95 % limit")
+    if limit.runs < len(rs):
+        message += f"; {len(rs) - limit.runs} without a value, uncertainty or limit left out"
+    if limit.conflicts:
+        pairs = ", ".join(f"{rs[i]['log']} above {rs[j]['log']}'s limit" for i, j in limit.conflicts)
+        message += f"; the runs disagree (a measured value more than 2 sigma above another run's limit: {pairs})"
+    return {"value": None, "uncertainty": None, "upper_limit": limit.upper_limit, "message": message,
+            "runs": limit.runs}
