@@ -20,7 +20,16 @@ import yaml
 
 from gyrolab import GyrolabError
 from gyrolab.allan import allan_deviation, fit_noise_terms
-from gyrolab.kalibr import KALIBR_KEYS, kalibr_values, kalibr_yaml_text, rrw_long_tau_readoff, write_kalibr_yaml
+from gyrolab.kalibr import (
+    KALIBR_KEYS,
+    arw_short_tau_readoff,
+    axis_values,
+    kalibr_values,
+    kalibr_yaml_text,
+    missing_keys,
+    rrw_long_tau_readoff,
+    write_kalibr_yaml,
+)
 from gyrolab.units import convert_term
 
 DT = 0.005  # 200 Hz
@@ -127,3 +136,74 @@ def test_bad_values_are_refused():
         kalibr_values({"x": (math.nan, 1e-5)}, 100.0)
     with pytest.raises(GyrolabError, match="finite and >= 0, got -1"):
         kalibr_values({"x": (1e-4, 1e-5)}, 100.0, accel={"x": (-1.0, 0.0)})
+
+
+# ---------------------------------------------------------------------------
+# issue 19 (the accelerometer keys), 23 (no 0, no limit as a measurement), 24 (names in the comments)
+
+
+@pytest.mark.parametrize("name", ["a\nrostopic: /evil", "a\r\nb", "tab\there", "nel\x85ls\u2028ps\u2029",
+                                  "bom\ufeffesc\x1b[31m", "del\x7f", "bell\x07: key"])
+def test_a_control_character_in_a_comment_never_breaks_the_yaml(name):
+    # a log's name goes into a comment line; YAML's line breaks are \n, \r and (YAML 1.1, PyYAML) NEL, LS, PS
+    values = kalibr_values({"x": (1e-4, 1e-5)}, 100.0, accel={"x": (2e-3, 1e-4)})
+    text = kalibr_yaml_text(values, [f"Log: {name}  sha256 0", "second"])
+    assert yaml.safe_load(text) == values  # nothing added, nothing lost
+    comments = [line for line in text.splitlines() if line.startswith("#")]
+    assert len(comments) == 2 and comments[0].startswith("# Log: ")
+    assert not any(ch in text for ch in "\r\x85\u2028\u2029\ufeff\x1b\x7f\x07")
+    assert "\\n" in comments[0] or "\n" not in name  # the newline is shown, escaped
+
+
+def test_a_gyro_only_log_names_the_keys_kalibr_requires_or_takes_given_values():
+    without = kalibr_values({"x": (1e-4, 1e-5)}, 100.0)
+    assert missing_keys(without) == ("accelerometer_noise_density", "accelerometer_random_walk")
+    given = kalibr_values({"x": (1e-4, 1e-5)}, 100.0, accel_given=(2e-3, 3e-4))
+    assert missing_keys(given) == ()
+    assert given["accelerometer_noise_density"] == 2e-3 and given["accelerometer_random_walk"] == 3e-4
+    # every required key a YAML float > 0, as Kalibr's ImuParameters reads them
+    loaded = yaml.safe_load(kalibr_yaml_text(given))
+    assert all(isinstance(loaded[k], float) and loaded[k] > 0 for k in KALIBR_KEYS if k not in ("rostopic",))
+    for bad in ((0.0, 1e-4), (1e-3,), (math.inf, 1e-4), ("1e-3", 1e-4)):
+        with pytest.raises(GyrolabError, match="two numbers > 0"):
+            kalibr_values({"x": (1e-4, 1e-5)}, 100.0, accel_given=bad)
+    with pytest.raises(GyrolabError, match="has an accelerometer"):
+        kalibr_values({"x": (1e-4, 1e-5)}, 100.0, accel={"x": (1e-3, 1e-4)}, accel_given=(1e-3, 1e-4))
+
+
+def _term(value, limit, unit="deg/s"):
+    return SimpleNamespace(value=value, upper_limit=limit, rate_unit=unit)
+
+
+def test_a_term_not_seen_is_written_as_its_limit_and_said_so_never_as_zero():
+    curve = SimpleNamespace(tau=np.array([1.0, 10.0, 100.0]), ci_high=np.array([1e-2, 1e-3, 1e-3]))
+    # N and K seen: the fit's values, no note
+    seen = axis_values(SimpleNamespace(terms={"N": _term(2e-3, None), "K": _term(1e-5, None)}), curve, "gyro x")
+    assert (seen.noise_density, seen.random_walk, seen.notes) == (2e-3, 1e-5, ())
+    assert not seen.noise_density_is_upper_limit and not seen.random_walk_is_upper_limit
+    # neither seen: each its upper limit, flagged as one, with a note per value naming the axis
+    limits = axis_values(SimpleNamespace(terms={"N": _term(0.0, 4e-3), "K": _term(0.0, 2e-5)}), curve, "gyro y")
+    assert (limits.noise_density, limits.random_walk) == (4e-3, 2e-5)
+    assert limits.noise_density_is_upper_limit and limits.random_walk_is_upper_limit
+    assert len(limits.notes) == 2 and all(n.startswith("gyro y: ") and "not a measured value" in n
+                                          for n in limits.notes)
+    # K seen but not significant: its value, and a note giving its limit
+    weak = axis_values(SimpleNamespace(terms={"N": _term(2e-3, None), "K": _term(1e-5, 3e-5)}), curve)
+    assert weak.random_walk == 1e-5 and "not significant" in weak.notes[0] and "3e-05" in weak.notes[0]
+    # no limit (nnls): the curve's read-offs, said to be read-offs; K's as rrw_long_tau_readoff computes it
+    read = axis_values(SimpleNamespace(terms={"N": _term(2e-3, None), "K": _term(0.0, None)}), curve)
+    assert read.random_walk == rrw_long_tau_readoff(curve) and "read-off" in read.random_walk_source
+    # nothing positive anywhere: refused, not written as 0
+    flat = SimpleNamespace(tau=np.array([1.0]), ci_high=np.array([0.0]))
+    with pytest.raises(GyrolabError, match="no positive number"):
+        axis_values(SimpleNamespace(terms={"N": _term(2e-3, None), "K": _term(0.0, None)}), flat)
+
+
+def test_the_short_tau_readoff_of_n_is_n_on_a_white_curve():
+    # white noise: sigma(tau) = N / sqrt(tau) exactly (IEEE Std 952 C.1.2), so sqrt(tau) sigma = N at every
+    # tau; taus below 100 x the shortest are not used (a low-pass lowers them)
+    tau = np.logspace(-2, 2, 20)
+    white = SimpleNamespace(tau=tau, ci_high=3e-3 / np.sqrt(tau))
+    assert arw_short_tau_readoff(white) == pytest.approx(3e-3, rel=1e-12)
+    lowpassed = SimpleNamespace(tau=tau, ci_high=np.where(tau < 0.1, 1e-6, 3e-3 / np.sqrt(tau)))
+    assert arw_short_tau_readoff(lowpassed) == pytest.approx(3e-3, rel=1e-12)
