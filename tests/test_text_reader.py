@@ -151,7 +151,7 @@ def _long_second_line(tmp_path):
     return path
 
 
-def _skip_past_the_end(tmp_path):
+def _plain_table(tmp_path):
     return _write(tmp_path, _text([HEADER_LINE] + _rows()), ".csv")
 
 
@@ -172,7 +172,7 @@ REFUSED = [
      # the 16 MiB read less line 1 and its line break
      [f"log.csv, line 2: is at least {(1 << 24) - len(HEADER_LINE) - 1} bytes long "
       "(no line break in the 16 MiB after line 1)"], None),
-    ("skip_rows past the end", _skip_past_the_end, {"skip_rows": 1000},
+    ("skip_rows past the end", _plain_table, {"skip_rows": 1000},
      ["has no line after the 1000 skipped; lower skip_rows: it has 301 lines"],
      "has no line after the 1000 skipped; lower --skip-rows: it has 301 lines"),
     ("skip_rows onto blank lines", lambda p: _write(p, _text([HEADER_LINE] + _rows() + [""] * 5), ".csv"),
@@ -188,6 +188,14 @@ REFUSED = [
      ["log.csv, line 3: the line after the 2 skipped is a units row (s, deg/s, deg/s, deg/s), under the header "
       "line 2; pass skip_rows=1 (the lines before the header), or leave skip_rows out"],
      "pass --skip-rows 1 (the lines before the header), or leave --skip-rows out"),
+    ("a header of 3 names over rows of 4", lambda p: _write(p, _text(["t [s],gx [deg/s],gy [deg/s]"] + _rows()), ".csv"),
+     {}, ["has no header line naming the columns (line 1, above the first row of numbers, has 3 fields by ',', "
+          "the rows 4)"], None),
+    ("no header line", lambda p: _write(p, _text(_rows()), ".csv"), {},
+     ["has no header line naming the columns (line 1, its first, is a row of numbers)"], None),
+    ("skip_rows past the header", _plain_table, {"skip_rows": 1},
+     ["has no header line naming the columns (line 2, the first after the 1 skipped, is a row of numbers; lower "
+      "skip_rows if the header is above it)"], "lower --skip-rows if the header is above it"),
     ("a units row contradicting the header", _units_contradict, {},
      ["column gx [rad/s]: the units row under the header says 'deg/s', the header's name says 'rad/s'"], None),
 ]

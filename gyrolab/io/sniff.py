@@ -45,6 +45,7 @@ __all__ = [
     "find_header",
     "units_row",
     "fitted",
+    "header_gap",
     "line_breaks",
     "damaged_gzip",
     "preamble_rate_hint",
@@ -353,6 +354,22 @@ def find_header(lines, delim, path, skip_rows):
                     )
             return n, body[first][0], nfields
     return None, body[first][0], nfields
+
+
+def header_gap(lines, delim, data_line, skip_rows):
+    """Why no line of the head was taken as the header: a clause for the message, saying what the line above the
+    first row of numbers holds."""
+    if skip_rows is not None:
+        return (f" (line {data_line}, the first after the {skip_rows} skipped, is a row of numbers; lower "
+                "{@skip_rows} if the header is above it)")
+    before = [(n, s) for n, s in lines if n < data_line and s.strip()]
+    if not before:
+        return f" (line {data_line}, its first, is a row of numbers)"
+    n, s = before[-1]
+    k = len(split_fields(s, delim))
+    nfields = len(split_fields(dict(lines)[data_line], delim))
+    return (f" (line {n}, above the first row of numbers, has {k} field{'s' if k != 1 else ''} by "
+            f"{DELIMITERS[delim]!r}, the rows {nfields})")
 
 
 def _is_units_row(line, delim, row):

@@ -40,7 +40,7 @@ from .columns import Columns, header_columns
 from .imulog import owned_float64
 from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit, unit_option
 from .parquet import parquet_file
-from .sniff import (DELIMITERS, delimiter_option, detect_delimiter, find_header, preamble_rate_hint,
+from .sniff import (DELIMITERS, delimiter_option, detect_delimiter, find_header, header_gap, preamble_rate_hint,
                     sniff_lines)
 
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
@@ -227,7 +227,7 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     # gyro columns
     if columns is None and cols.numbered:
         raise InputError(
-            "has no header line naming the columns",
+            "has no header line naming the columns" + header_gap(lines, delim, data_line, skip_rows),
             "add one (e.g. 't [s],gx [deg/s],gy [deg/s],gz [deg/s]'), or give the gyro columns by number "
             "(e.g. {@columns=2,3,4}) with {@units} and {@sample_rate} or {@time_column}",
             file=path,
