@@ -87,7 +87,7 @@ def worker_count(workers, logs):
         bounds.append(f"the {cores} core{'s' * (cores != 1)}")
     if workers > logs:
         bounds.append(f"the {logs} log{'s' * (logs != 1)}")
-    return count, ParameterText(f"{{@workers}}={workers} lowered to {count}: no more worker processes than "
+    return count, ParameterText(f"{{@workers={workers}}} lowered to {count}: no more worker processes than "
                                 f"{' or '.join(bounds)}")
 
 
