@@ -48,6 +48,9 @@ def positive(value, name, unit=""):
         raise GyrolabError(f"{name} must be a positive number{unit and ' [' + unit + ']'}, got {value!r}") from None
     if not np.isfinite(v) or v <= 0:
         raise GyrolabError(f"{name} must be a positive finite number{unit and ' [' + unit + ']'}, got {value!r}")
+    if v < np.finfo(np.float64).tiny:  # subnormal: its reciprocal (a rate's period, say) is not a finite number
+        raise GyrolabError(f"{name} must be at least {np.finfo(np.float64).tiny:.3g}{unit and ' [' + unit + ']'} "
+                           f"(its reciprocal must be a finite number), got {value!r}")
     return v
 
 

@@ -19,16 +19,13 @@ This module parses, calls and prints; the work is the library's, usable from a n
 :func:`gyrolab.characterize.fit_curve`, :func:`gyrolab.report.build_for_log`. Each option's
 dest is the name of the library parameter it sets, so :data:`FLAGS` (parameter -> flag, for
 the library's messages) is read off the parser. The library is imported inside the command
-that needs it, not when the module loads: so ``gyrolab --help`` answers in about 0.25 s
-instead of over 1 s (numba, pandas, pyarrow, matplotlib; never Dask), and ``gyrolab
-simulate`` does not load the Allan kernels.
+that needs it, so ``gyrolab --help`` loads none of numba, pandas, pyarrow, matplotlib or Dask.
 """
 
 from __future__ import annotations
 
 import argparse
 import errno
-import math
 import os
 import signal
 import sys
@@ -39,7 +36,7 @@ from . import __version__
 from ._interrupts import Interrupts
 from ._validate import positive
 from .errors import GyrolabError, NamesParameters
-from .outputs import committed_folders
+from .outputs import committed_folders, fitting_name
 from .spikes import OUTLIER_POLICIES, OUTLIER_THRESHOLD
 from .timing import GAP_FACTOR, GAP_POLICIES
 from .units import DEFAULT_TERMS
@@ -426,22 +423,20 @@ def _memory_options(args):
 
 def _cmd_fit(args):
     from .characterize import GYRO, fit_curve, read_curve, write_curve_outputs
+    from .characterize.curve import check_curve_outputs
 
     path = Path(args.curve)
-    out = Path(args.out) if args.out else Path.cwd() / f"{path.name}.gyrolab"
+    out = Path(args.out) if args.out else Path.cwd() / fitting_name(path.name, ".gyrolab")
+    check_curve_outputs(out, plot=not args.no_plot, inputs=[path])  # refused before the fit, not after it
     tau, adev = read_curve(path, tau_column=args.tau_column, adev_column=args.adev_column)
     curve = fit_curve(tau, adev, unit=args.unit, n_samples=args.n_samples, sample_rate=args.sample_rate,
                       source=path.name)
-    written = write_curve_outputs(curve, out, plot=not args.no_plot)
+    written = write_curve_outputs(curve, out, plot=not args.no_plot, inputs=[path])
     if not args.quiet:
-        entries = curve.to_dict()["terms"]
-        for name, e in entries.items():
-            if e["upper_limit"] is not None and not e["value"]:
-                text = f"< {e['upper_limit']:.4g} (one-sided 95 % upper limit: not seen)"
-            elif e["uncertainty"] is None:
-                text = f"{e['value']:.4g}"
-            else:
-                text = f"{e['value']:.4g} +- {e['uncertainty']:.2g}"
+        for name, e in curve.to_dict()["terms"].items():
+            limit, value, unc = e["upper_limit"], e["value"], e["uncertainty"]
+            text = (f"< {limit:.4g} (one-sided 95 % upper limit: not seen)" if limit is not None and not value
+                    else f"{value:.4g}" if unc is None else f"{value:.4g} +- {unc:.2g}")
             print(f"{e['symbol']} {name:<20} {text} {e['unit']}")
         print(_model_line(path.name, curve.fit, GYRO))
         print(f"wrote {', '.join(p.name for p in written)} into {out}")
@@ -462,7 +457,7 @@ def _cmd_characterize(args):
     show = not args.quiet and not args.no_progress and sys.stderr.isatty()
     progress = _Progress(show)
     log_path = Path(args.logs[0])
-    out = Path(args.out) if args.out else Path.cwd() / f"{log_path.name}.gyrolab"
+    out = Path(args.out) if args.out else Path.cwd() / fitting_name(log_path.name, ".gyrolab")
     # refused before the analysis, not after it; write_outputs checks again when it swaps the files in
     check_outputs(out, plot=not args.no_plot, inputs=[log_path])
     char = characterize_path(log_path, read_options=_read_options(args), axes=args.axes, progress=progress,
@@ -489,7 +484,7 @@ def _cmd_fleet(args):
         parameter_names=FLAGS, **_memory_options(args),
     )
     for r in result.failed:
-        print(f"gyrolab: error: {r.name}: {r.message}", file=sys.stderr)
+        _error(f"{r.name}: {r.message}")
     if not args.quiet:
         n = len(result.results)
         flagged = int((result.table["flags"] != "").sum())
@@ -505,37 +500,24 @@ def _cmd_simulate(args):
     """gyrolab.simulate_files.write_simulated_log with the parsed options; one line on what it wrote."""
     from .simulate_files import write_simulated_log
 
-    options = {name: getattr(args, name) for name in _SIMULATE_OPTIONS}
-    files = write_simulated_log(args.out, bias=_bias(args.bias), **options)
+    files = write_simulated_log(args.out, **{name: getattr(args, name) for name in _SIMULATE_OPTIONS})
     if not args.quiet:
         print(f"wrote {files.log} ({files.samples} samples at {files.sample_rate:g} Hz, axes {''.join(files.axes)}) "
               f"and {files.truth.name}")
     return 0
 
 
-#: write_simulated_log's parameters set by a flag of the same name (and --bias, parsed by _bias).
+#: write_simulated_log's parameters, each set by the flag of the same name.
 _SIMULATE_OPTIONS = ("sample_rate", "n_samples", "duration", "angle_random_walk", "bias_instability",
-                     "rate_random_walk", "axes", "units", "sensitivity", "accel_noise_density", "accel_random_walk",
-                     "no_time", "storage", "seed", "force")
-
-
-def _bias(text):
-    """--bias: one number, or three separated by commas (x, y, z) [deg/s] -> a list of three."""
-    try:
-        bias = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise GyrolabError(f"--bias must be numbers separated by commas [deg/s], got {text!r}") from None
-    if len(bias) == 1:
-        bias = bias * 3
-    if len(bias) != 3 or not all(math.isfinite(b) for b in bias):
-        raise GyrolabError(f"--bias takes one or three finite numbers (x, y, z) [deg/s], got {text!r}")
-    return bias
+                     "rate_random_walk", "bias", "axes", "units", "sensitivity", "accel_noise_density",
+                     "accel_random_walk", "no_time", "storage", "seed", "force")
 
 
 def _cmd_report(args):
     from .report import build_for_log
 
-    index = build_for_log(args.log, args.out, axis=args.axis, read_options=_read_options(args))
+    index = build_for_log(args.log, args.out, axis=args.axis, read_options=_read_options(args),
+                          progress=sys.stderr.isatty())  # papermill's bars only on a terminal
     print(f"gyrolab report: wrote {index}")
     return 0
 
@@ -551,6 +533,7 @@ def main(argv=None):
     Returns
     -------
     int
+        Also 1 when logs of a fleet failed, 128 + the signal when interrupted (141: stdout's reader went).
     """
     parser = build_parser()
     signals = Interrupts()
@@ -560,7 +543,9 @@ def main(argv=None):
         if args.command is None:
             parser.print_help()
             return 2
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a reader that has gone (| head) is found here, not at the interpreter's exit
+        return status
     except BaseException as exc:
         if signals.received or isinstance(exc, KeyboardInterrupt):  # the signal decides (gyrolab._interrupts)
             done = committed_folders()[committed_before:]
@@ -568,6 +553,9 @@ def main(argv=None):
             _error("interrupted; previous outputs kept" + (
                 f", except in {', '.join(map(str, done))}, whose new set was complete already" if done else ""))
             return 128 + int(signals.received[0] if signals.received else signal.SIGINT)
+        if isinstance(exc, BrokenPipeError):  # the reader of stdout stopped: quiet, as Unix tools are
+            _drop_stdout()
+            return 128 + signal.SIGPIPE
         if isinstance(exc, GyrolabError):
             _error(_said(exc))  # a library error naming its parameters says them as this command's flags
             return 2
@@ -591,6 +579,14 @@ def _said(text):
 def _error(message):
     line = " ".join(str(message).split())
     print(f"gyrolab: error: {line}", file=sys.stderr)
+
+
+def _drop_stdout():
+    """Point stdout at /dev/null, so that the interpreter's last flush into a closed pipe says nothing."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # not a file descriptor (a test's capture)
+        pass
 
 
 #: Library parameter -> the flag that sets it, for every command (the one table, read off the parser): a

@@ -1,7 +1,8 @@
 """Output folders as transactions: gyrolab replaces only what it wrote, and a set of files all at once.
 
-Every command that writes a result (``gyrolab characterize``, the report's
-notebooks, ``gyrolab report --log``) writes it through one
+Every command that writes a set of results (``gyrolab characterize`` and each
+log's folder of a fleet, a fleet's summaries, ``gyrolab fit``, the report's
+notebooks, ``gyrolab report`` on a user's log) writes it through one
 :class:`OutputFolder`:
 
 1. the files are written into a staging folder inside the output folder
@@ -17,8 +18,8 @@ notebooks, ``gyrolab report --log``) writes it through one
    removed: the previous set stays complete and no temporary file is left.
 
 A file outside such a folder that a reader may be looking at while it changes
-(a fleet's tables, a notebook's values file, a Kalibr file, a manifest
-recovered) is replaced in one step with :func:`atomic_file` (text:
+(a notebook's values file, a Kalibr file, a manifest recovered, a simulated
+log and its truth file) is replaced in one step with :func:`atomic_file` (text:
 :func:`atomic_write_text`): the new bytes go into a new file beside it,
 renamed over it once complete. These are gyrolab's two ways of writing
 outputs: a folder's set of files through :class:`OutputFolder`, a file (or a
@@ -49,13 +50,15 @@ from pathlib import Path
 
 from .errors import GyrolabError
 
-__all__ = ["LOCK_FILE", "MANIFEST", "OutputError", "OutputFolder", "atomic_file", "atomic_write_text", "build_lock",
-           "check_output_folder", "sha256_file", "deferred_signals", "committed_folders"]
+__all__ = ["LOCK_FILE", "MANIFEST", "NAME_MAX", "OutputError", "OutputFolder", "atomic_file", "atomic_write_text",
+           "build_lock", "check_output_folder", "fitting_name", "json_document", "sha256_file", "deferred_signals", "committed_folders"]
 
 #: The manifest of the files gyrolab wrote in an output folder.
 MANIFEST = ".gyrolab-manifest.json"
 #: The lock file of a build in a folder (:func:`build_lock`).
 LOCK_FILE = ".gyrolab-build.lock"
+#: Longest file name gyrolab makes [bytes of UTF-8]: the limit of ext4, XFS, Btrfs, APFS and NTFS.
+NAME_MAX = 255
 _FORMAT = "gyrolab-outputs/1"
 _STAGING_PREFIX = ".gyrolab-staging-"
 _COMMITTED = []  # the folders whose set this process swapped in, in order (committed_folders)
@@ -88,6 +91,34 @@ def deferred_signals():
             signal.signal(sig, signal.SIG_DFL if handler is None else handler)
         if caught:
             signal.raise_signal(caught[0])
+
+
+def fitting_name(name, suffix=""):
+    """`name` followed by `suffix`, shortened to :data:`NAME_MAX` bytes if it is longer.
+
+    A name that fits is returned as it is. A longer one keeps as much of
+    `name` as fits (cut at a character, never inside one), then ``-`` and the
+    first 12 hexadecimal digits of the SHA-256 of the whole `name`, then
+    `suffix`: the same name gives the same short name on every run, and two
+    names that differ only after the cut stay apart.
+
+    Parameters
+    ----------
+    name : str
+    suffix : str
+        Kept whole (e.g. ``".gyrolab"``).
+
+    Returns
+    -------
+    str
+    """
+    whole = name + suffix
+    if len(whole.encode("utf-8", "surrogateescape")) <= NAME_MAX:
+        return whole
+    tag = "-" + hashlib.sha256(name.encode("utf-8", "surrogateescape")).hexdigest()[:12]
+    room = NAME_MAX - len((tag + suffix).encode("utf-8", "surrogateescape"))
+    head = name.encode("utf-8", "surrogateescape")[:max(room, 0)].decode("utf-8", "ignore")
+    return head + tag + suffix
 
 
 def committed_folders():
@@ -166,8 +197,9 @@ def atomic_file(path, *more):
             ...  # a log and the file that describes it: both new, or both old
 
     Each new path has its target's name, in a private folder beside it
-    (``.<name>.<pid>-<random>.tmp/<name>``: the rename stays on one file
-    system, and a writer that goes by the suffix sees the target's). When the
+    (``.<name>.<pid>-<random>.tmp/<name>``, the name shortened by
+    :func:`fitting_name` when it would be too long: the rename stays on one
+    file system, and a writer that goes by the suffix sees the target's). When the
     block ends normally each becomes its target by :func:`os.replace`, in the
     order given, while SIGINT, SIGTERM and SIGHUP are held back
     (:func:`deferred_signals`): a reader sees the old file or the new one,
@@ -189,7 +221,7 @@ def atomic_file(path, *more):
     """
     targets = [Path(p) for p in (path, *more)]
     token = f"{os.getpid()}-{secrets.token_hex(4)}"
-    folders = [t.with_name(f".{t.name}.{token}.tmp") for t in targets]
+    folders = [t.with_name(fitting_name(f".{t.name}", f".{token}.tmp")) for t in targets]
     try:
         for folder in folders:
             folder.mkdir()
@@ -223,6 +255,22 @@ def sha256_file(path):
         while chunk := f.read(1 << 23):
             h.update(chunk)
     return h.hexdigest()
+
+
+def json_document(path):
+    """The JSON object held by the regular file `path` (not a link), or None: missing, unreadable, not an object.
+
+    How a file gyrolab wrote without a manifest (before manifests, or beside a
+    log) is recognised by its content.
+    """
+    path = Path(path)
+    if path.is_symlink() or not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
 
 
 def _read_manifest(folder):

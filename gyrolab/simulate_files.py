@@ -8,8 +8,10 @@ together or not at all (:func:`gyrolab.outputs.atomic_file`), so a failure or
 an interrupt leaves neither half-written.
 
 Bad options raise :class:`gyrolab.characterize.OptionError`, which names the
-parameter (``n_samples``) so that the command line can say its flag
-(``--samples``).
+parameter (``n_samples``), so that a caller can say it in its own words.
+Neither file replaces one gyrolab did not write: an existing log only with
+`force` (a bag never), an existing truth file only with `force` and only when
+it is a truth file of gyrolab's.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import errno
 import json
 import math
+import os
 from dataclasses import dataclass
 from numbers import Integral
 from pathlib import Path
@@ -28,7 +31,7 @@ from ._lazy import lazy_import
 from ._memory import physical_memory
 from .errors import GyrolabError
 from .model import GyroSpec, rate_to_counts
-from .outputs import atomic_file
+from .outputs import NAME_MAX, atomic_file, json_document
 from .simulate import AccelNoise, GyroNoise, simulate_noise
 from .units import STANDARD_GRAVITY, convert_term
 
@@ -127,7 +130,8 @@ def write_simulated_log(out, *, sample_rate=100.0, n_samples=None, duration=None
     angle_random_walk, bias_instability, rate_random_walk : float
         N [deg/sqrt(h)], B [deg/h], K [deg/h/sqrt(h)] (datasheet units), default 0.6, 20, 50.
     bias : float or sequence of 3 floats, default 0
-        Constant bias, one for every axis or per axis x, y, z. [deg/s]
+        Constant bias, one for every axis or per axis x, y, z (also as text:
+        one number, or three separated by commas). [deg/s]
     axes : str, default "xyz"
         The gyro axes written, letters from x, y, z without repeats.
     units : {"deg/s", "rad/s", "counts"}
@@ -145,7 +149,8 @@ def write_simulated_log(out, *, sample_rate=100.0, n_samples=None, duration=None
     seed : int, default 0
         Seed of the generator, >= 0.
     force : bool, default False
-        Replace an existing table (a bag is never replaced).
+        Replace an existing table and its truth file (a bag is never
+        replaced, nor a file of the truth file's name that gyrolab did not write).
 
     Returns
     -------
@@ -166,9 +171,21 @@ def write_simulated_log(out, *, sample_rate=100.0, n_samples=None, duration=None
             f"{out}: simulate writes .csv, .tsv, .txt, .dat, .parquet, .bag (ROS 1), .mcap, .db3 or a ROS 2 "
             f"bag folder (no suffix), not {suffix!r}"
         )
-    if out.exists() and (bag or not force):
+    truth_file = truth_path(out)
+    for name, what in ((out.name, "the name"), (truth_file.name, "the name of its truth file, <stem>.truth.json,")):
+        size = len(name.encode("utf-8", "surrogateescape"))
+        if size > NAME_MAX:
+            raise GyrolabError(f"{out}: {what} is {size} bytes, more than the {NAME_MAX} a file name may have; "
+                               "choose a shorter name")
+    if os.path.lexists(out) and (bag or not force):
         _refuse("force", f"{out}: exists; " + ("remove it first (bags are not replaced)" if bag
                                                else "pass {@force} to replace it"))
+    if os.path.lexists(truth_file):
+        if not force:
+            _refuse("force", f"{truth_file}: exists (the truth file of {out.name}); pass {{@force}} to replace it")
+        if not _is_truth_file(truth_file):
+            raise GyrolabError(f"{truth_file}: exists and is not a truth file gyrolab wrote; gyrolab replaces only "
+                               "its own: move it away or choose another name for the log")
     if units not in GYRO_UNITS:
         _refuse("units", f"unknown {{@units}} {units!r}; choose one of {', '.join(map(repr, GYRO_UNITS))}")
     if storage not in STORAGES:
@@ -204,13 +221,16 @@ def write_simulated_log(out, *, sample_rate=100.0, n_samples=None, duration=None
     letters = [a for a in str(axes).lower() if a in "xyz"]
     if not letters or len(set(letters)) != len(letters) or len(letters) != len(str(axes)):
         _refuse("axes", f"{{@axes}} must be letters from x, y, z without repeats, got {axes!r}")
+    given = bias
+    if isinstance(bias, str):  # "0.1" or "0.1,0,-0.2", as a command line gives it
+        bias = bias.split(",") if "," in bias else bias
     biases = [bias] * 3 if np.ndim(bias) == 0 else list(bias)
     try:
         biases = [float(b) for b in biases]
     except (TypeError, ValueError):
         biases = []
     if len(biases) != 3 or not all(math.isfinite(b) for b in biases):
-        _refuse("bias", f"{{@bias}} takes one or three finite numbers (x, y, z) [deg/s], got {bias!r}")
+        _refuse("bias", f"{{@bias}} takes one or three finite numbers (x, y, z) [deg/s], got {given!r}")
     noise = GyroNoise.from_datasheet(angle_random_walk=angle_random_walk, bias_instability=bias_instability,
                                      rate_random_walk=rate_random_walk)
     spec = GyroSpec(name="simulated", sensitivity=_positive("sensitivity", sensitivity, "LSB/(deg/s)"))
@@ -243,10 +263,15 @@ def write_simulated_log(out, *, sample_rate=100.0, n_samples=None, duration=None
         "model": "IEEE Std 952-1997 Annex C: white rate noise (N), flicker (B), random-walk rate (K); "
                  "gyrolab.simulate.simulate_noise, one call per axis x, y, z in that order",
     }
-    truth_file = truth_path(out)
     _write_together(out, truth_file, columns, truth, bag=bag, suffix=suffix, storage=storage,
                     with_accel=accel is not None)
     return SimulatedFiles(log=out, truth=truth_file, samples=n, sample_rate=rate, axes=tuple(letters))
+
+
+def _is_truth_file(path):
+    """Whether `path` is a regular file holding a truth file of ``gyrolab simulate`` (its "generator" says so)."""
+    doc = json_document(path)
+    return doc is not None and str(doc.get("generator", "")).startswith("gyrolab simulate")
 
 
 def _si(symbol, value):

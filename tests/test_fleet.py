@@ -347,7 +347,7 @@ def test_cli_exit_status_and_a_single_log_stays_a_single_run(tmp_path, logs, cli
     opts = ["--no-plot", "--per-decade", "5", "--out", str(out), "--scheduler", address]
     logs = [str(p) for p in logs]
     assert cli_main(["characterize", *logs, *opts]) == 0
-    assert {p.name for p in out.iterdir()} == {*FLEET_FILES, *(Path(p).name for p in logs)}
+    assert {p.name for p in out.iterdir()} == {*FLEET_FILES, MANIFEST, *(Path(p).name for p in logs)}
     _bad_log(tmp_path / "short.csv")
     assert cli_main(["characterize", *logs, str(tmp_path / "short.csv"), *opts]) == 1
     err = capsys.readouterr().err

@@ -13,9 +13,9 @@ import pandas as pd
 from .. import __version__
 from .._lazy import lazy_import
 from ..kalibr import kalibr_yaml_text
-from ..outputs import OutputFolder, check_output_folder
+from ..outputs import OutputFolder, check_output_folder, json_document
 
-# matplotlib only when a plot is asked for: plot=False (the command line's --no-plot, the tests, a
+# matplotlib only when a plot is asked for: plot=False (a run without its figure, the tests, a
 # fleet without plots) never imports it.
 mpl_figure = lazy_import("matplotlib.figure")
 plotting = lazy_import("gyrolab.plotting")
@@ -27,14 +27,8 @@ OUTPUT_FILES = ("characterization.json", "allan.csv", "allan.png", "kalibr_imu.y
 
 def _written_before_manifests(folder):
     """Whether `folder` holds a characterization.json of a gyrolab from before output manifests."""
-    path = Path(folder) / "characterization.json"
-    if path.is_symlink() or not path.is_file():
-        return False
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return False
-    return isinstance(doc, dict) and "gyrolab_version" in doc and "input" in doc
+    doc = json_document(Path(folder) / "characterization.json")
+    return doc is not None and "gyrolab_version" in doc and "input" in doc
 
 
 def check_outputs(out_dir, *, plot=True, inputs=()):

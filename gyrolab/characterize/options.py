@@ -5,6 +5,7 @@ can say it in its own words (its flag)."""
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from numbers import Integral
 
@@ -33,6 +34,12 @@ class Settings:
     fit_tau_range: tuple | None = None
 
 
+#: Most cluster times per decade of the tau grid. At 100 neighbouring cluster times differ by 2.3 %: their
+#: overlapping Allan estimates are almost fully correlated, so more add no information, while the GMM fit's
+#: covariance grows with the square of the number of points (and the grid's memory with the number).
+MAX_PER_DECADE = 100
+
+
 def one_of(parameter, value, allowed, what):
     if value not in allowed:
         raise OptionError(parameter, f"unknown {what} {{@{parameter}}} {value!r}; choose one of "
@@ -47,6 +54,9 @@ def positive_option(parameter, value, unit):
         v = math.nan
     if not (math.isfinite(v) and v > 0):
         raise OptionError(parameter, f"{{@{parameter}}} must be a positive finite number [{unit}], got {value!r}")
+    if v < sys.float_info.min:  # subnormal: its reciprocal (a rate's period) is not a finite number
+        raise OptionError(parameter, f"{{@{parameter}}} must be at least {sys.float_info.min:.3g} [{unit}] (its "
+                                     f"reciprocal must be a finite number), got {value!r}")
     return v
 
 
@@ -58,6 +68,10 @@ def settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, met
         "outlier_threshold", outlier_threshold, "robust standard deviations")
     if isinstance(per_decade, bool) or not isinstance(per_decade, Integral) or per_decade < 1:
         raise OptionError("per_decade", f"{{@per_decade}} must be a whole number >= 1, got {per_decade!r}")
+    if per_decade > MAX_PER_DECADE:
+        raise OptionError("per_decade", f"{{@per_decade}} {per_decade} is more than {MAX_PER_DECADE}: cluster times "
+                                        "closer than 2.3 % give almost the same Allan deviation (no information), "
+                                        f"while the fit's cost grows with their square; use at most {MAX_PER_DECADE}")
     try:
         conf = float(confidence)
     except (TypeError, ValueError):

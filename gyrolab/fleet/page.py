@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from urllib.parse import quote
 
 from .. import __version__, page
@@ -22,6 +23,12 @@ __all__ = ["render"]
 _LINK_LABELS = {"characterization.json": "json", "allan.csv": "csv", "allan.png": "plot", "kalibr_imu.yaml": "kalibr"}
 
 _esc = page.escape
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def _name(text):
+    """A log's or unit's name as HTML text: a control character (a newline in a file name) shown as its escape."""
+    return _esc(_CONTROL.sub(lambda m: repr(m.group())[1:-1], str(text)))
 
 
 def _fmt(v, digits=4):
@@ -71,7 +78,7 @@ def _strip_svg(values, median, limit, flagged, labels, unit):
         if math.isfinite(v):
             colour = "#d62728" if bad else "#333"
             parts.append(f'<circle cx="{x(v):.1f}" cy="20" r="3.5" fill="{colour}" fill-opacity="0.6">'
-                         f'<title>{_esc(label)}: {v:.4g}</title></circle>')
+                         f'<title>{_name(label)}: {v:.4g}</title></circle>')
     parts.append(f'<text x="{pad}" y="44">{lo:.3g}</text>'
                  f'<text x="{width - pad}" y="44" text-anchor="end">{hi:.3g} {_esc(unit)}</text></svg>')
     return "".join(parts)
@@ -114,7 +121,7 @@ def render(result, limits, fingerprint):
     for note in result.notes:
         out.append(f"<p class='note'>note: {_esc(note)}</p>")
     if failed:
-        rows = [page.row([_left(_esc(r.name)), page.cell(_esc(r.message), cls="l err")]) for r in failed]
+        rows = [page.row([_left(_name(r.name)), page.cell(_esc(r.message), cls="l err")]) for r in failed]
         out.append("<h2>Failed logs</h2>" + page.table([_head(["log", "message"]), *rows], sep="\n"))
     # plain records from here: filtering a DataFrame per unit would make the page quadratic in the fleet
     ok = [r for r in t.to_dict("records") if r["status"] == "ok"]
@@ -122,7 +129,7 @@ def render(result, limits, fingerprint):
     out.append(f"<h2>Flagged</h2><p>{len(flagged)} value(s) outside the spec or far from the fleet"
                + (" (no spec given)" if not limits else "") + ".</p>")
     if flagged:
-        rows = [page.row([_left(_esc(r["log"])), _left(_esc(r["sensor"])), _left(_esc(r["axis"])), _left(_esc(r["term"])),
+        rows = [page.row([_left(_name(r["log"])), _left(_esc(r["sensor"])), _left(_esc(r["axis"])), _left(_esc(r["term"])),
                           page.cell(_fmt(r["value"])), _left(_esc(r["unit"])), _left(_esc(r["flags"]))], cls="flag")
                 for r in flagged]
         out.append(page.table([_head(["log / unit", "sensor", "axis", "term", "value", "unit", "flags"], {"value"}), *rows],
@@ -163,10 +170,10 @@ def render(result, limits, fingerprint):
                     else:
                         if r["log"] not in links:
                             links[r["log"]] = _links(result.out, r["log"])
-                        what = links[r["log"]] + (f" <span class='note'>(unit {_esc(r['group'])})</span>"
+                        what = links[r["log"]] + (f" <span class='note'>(unit {_name(r['group'])})</span>"
                                                   if r["group"] else "")
                     lines.append(page.row([
-                        _left(_esc(r["log"])), _left(_esc(r["axis"])), page.cell(_fmt(r["value"])),
+                        _left(_name(r["log"])), _left(_esc(r["axis"])), page.cell(_fmt(r["value"])),
                         page.cell(_fmt(r["uncertainty"], 2)), page.cell(_fmt(r["upper_limit"])),
                         page.cell(_fmt(r["deviation"], 3)), page.cell(_fmt(dev_pct, 3)),
                         page.cell(_fmt(r["robust_z"], 2)), _left(_esc(r["flags"])), _left(what)], cls=cls.strip()))

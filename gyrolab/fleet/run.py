@@ -11,6 +11,7 @@ fleet.html (:func:`write_fleet_outputs`).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -21,25 +22,25 @@ from pathlib import Path
 from .. import __version__
 from .._lazy import lazy_import
 from .._validate import positive
-from ..characterize import check_options
-from ..errors import OptionError
+from ..characterize import check_options, check_outputs
+from ..errors import GyrolabError, NamesParameters, OptionError
 from ..io import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS
 from ..io.options import positive_option, unit_option
 from ..io.sniff import delimiter_option
-from ..outputs import atomic_file, atomic_write_text
+from ..outputs import OutputError, OutputFolder, check_output_folder, fitting_name
 from .cluster import check_main_importable, close_cluster, embedded_cluster, restore_environ, run_on
-from .discovery import find_logs, inside, log_names
+from .discovery import FLEET_FILES, find_logs, inside, log_names
 from .limits import compare, read_spec
 from .page import render as render_page
 from .progress import FleetProgress
 from .replicates import assign_groups, pooled_rows
-from .table import to_frame
-from .tasks import LogTask, run_log, up_to_date
+from .table import COLUMNS, to_frame
+from .tasks import RUN_FILE, LogResult, LogTask, error_row, one_line, run_log, up_to_date
 
 distributed = lazy_import("distributed")
 pd = lazy_import("pandas")
 
-__all__ = ["FleetResult", "check_read_options", "run_fleet", "write_fleet_outputs"]
+__all__ = ["FleetResult", "check_fleet_folder", "check_read_options", "run_fleet", "write_fleet_outputs"]
 
 
 def check_read_options(read_options):
@@ -207,12 +208,10 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     if client is None and scheduler is None:
         check_main_importable()
     paths = find_logs(logs, exclude=out)
-    for p in paths:
-        if out.resolve() == p.resolve() or (p.is_dir() and inside(out, p)):
-            raise OptionError("out", f"{out}: the output folder is (inside) the log {p}; choose another {{@out}}")
-    names = log_names(paths)
+    names = [fitting_name(n) for n in log_names(paths)]  # a name too long for the file system: cut, with a hash
+    check_fleet_folder(out, paths, names, plot=plot)
     groups, notes = assign_groups(names, [str(p) for p in paths], group_by=group_by, manifest=manifest)
-    out.mkdir(parents=True, exist_ok=True)
+    # OUT is made by the first write into it: a run refused, or whose scheduler cannot be reached, leaves none
 
     # as run.json will hold it (JSON: tuples become lists), so that a rerun compares like with like
     fingerprint = json.loads(json.dumps({
@@ -249,12 +248,14 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         try:
             if force:
                 for t in tasks:
+                    _check_not_another_logs(t)
                     need(t, 0)
             else:
                 # Hashing is I/O and hashlib releases the GIL: a few threads check the logs side by side.
                 with ThreadPoolExecutor(max_workers=min(8, len(tasks))) as pool:
                     for k, (t, r) in enumerate(zip(tasks, pool.map(up_to_date, tasks))):
                         if r is None:
+                            _check_not_another_logs(t)
                             need(t, len(tasks) - k - 1)
                         else:
                             results[t.name] = r
@@ -264,15 +265,18 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
             # other workers were about to run out of work (its wait would be the fleet's)
             todo.sort(key=_log_bytes, reverse=True)
             if todo:
+                # a refusal found while a log runs (a file in its folder that is not gyrolab's) is its failure,
+                # said in its row; only a crash is retried
+                job = functools.partial(_refusal_as_failure, task)
                 if client is not None:
-                    results.update(run_on(client, todo, progress.update, task))
+                    results.update(run_on(client, todo, progress.update, job))
                 else:
                     if embedded:
                         cluster, own, environ = starting.result()
                         own.wait_for_workers(len(cluster.workers), timeout=60)  # every worker running first
                     else:
                         own = distributed.Client(scheduler)
-                    results.update(run_on(own, todo, progress.update, task))
+                    results.update(run_on(own, todo, progress.update, job))
         except BaseException:
             if starting is not None and cluster is None:
                 try:
@@ -331,19 +335,113 @@ def _memory_choice(out_of_core, memory_limit):
     return {"out_of_core": out_of_core, "memory_limit": budget}
 
 
+def _fleet_before_manifests(folder):
+    """Whether `folder` holds a fleet.csv of a gyrolab from before output manifests (its header is fleet.csv's)."""
+    path = Path(folder) / "fleet.csv"
+    if path.is_symlink() or not path.is_file():
+        return False
+    try:
+        with open(path, encoding="utf-8") as f:
+            header = f.readline().rstrip("\r\n")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return header.split(",")[:7] == list(COLUMNS[:7])
+
+
+def check_fleet_folder(out, paths, names, *, plot=True):
+    """Refuse, with one line and before any log runs, a fleet's output folder gyrolab may not write into.
+
+    Refused: `out` a file, a log or inside one (a bag folder), the folder of
+    a log or above it (the logs would mix with the fleet's files); a fleet
+    file (:data:`gyrolab.fleet.FLEET_FILES`) in `out` that gyrolab did not
+    write there; a log's folder ``out/<name>`` that is not a folder, or holds
+    a ``run.json`` or an output that is not the one its manifest lists
+    (edited, or put there by hand). Nothing is written.
+
+    Parameters
+    ----------
+    out : Path
+    paths : list of Path
+        The logs.
+    names : list of str
+        Their folder names in `out`.
+    plot : bool
+        Whether each log's allan.png will be written.
+
+    Raises
+    ------
+    OptionError
+        `out` and the logs overlap (naming the parameter ``out``).
+    gyrolab.outputs.OutputError
+        Anything else above, naming the file.
+    """
+    real = out.resolve()
+    for p in paths:
+        if real == p.resolve() or (p.is_dir() and inside(out, p)):
+            raise OptionError("out", f"{out}: the output folder is (inside) the log {p}; choose another {{@out}}")
+        if p.resolve().parent == real:
+            raise OptionError("out", f"{out}: is the folder of the log {p}; a fleet writes a folder per log and "
+                                     "fleet.csv, .parquet, .html, which would mix with the logs: choose an {@out} "
+                                     "outside the logs' folders")
+        if inside(p, out):
+            raise OptionError("out", f"{p}: the log lies inside the output folder {out}, where the fleet writes; "
+                                     "choose an {@out} outside the logs' folders")
+    check_output_folder(out, FLEET_FILES, inputs=paths, adopt=_fleet_before_manifests)
+    for name, p in zip(names, paths):
+        folder = out / name
+        try:
+            check_output_folder(folder, [RUN_FILE], inputs=[p])
+            check_outputs(folder, plot=plot, inputs=[p])
+        except OutputError as exc:
+            raise OutputError(f"{exc} (the folder of the log {p})") from None
+
+
+def _check_not_another_logs(task):
+    """Refuse a log's folder whose run.json records another log (a fleet of other logs in the same OUT)."""
+    try:
+        record = json.loads((Path(task.out_dir) / RUN_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    recorded = (record.get("input") or {}).get("path") if isinstance(record, dict) else None
+    # a log moved since (its old path gone) is the same log; another one still there is not
+    if isinstance(recorded, str) and recorded != task.path and os.path.lexists(recorded):
+        raise OutputError(
+            f"{Path(task.out_dir) / RUN_FILE}: holds the run of another log, {recorded}, whose files are not "
+            f"{task.path}'s; choose another output folder for this fleet, or remove that log's folder")
+
+
+def _refusal_as_failure(task_function, task):
+    """Run `task_function` on `task`; a refusal it raises (GyrolabError, OSError) is the log's failure, not a crash.
+
+    A crash (any other exception, a worker's death) propagates, so that the
+    fleet retries the log once; a refusal would only be said again.
+    """
+    try:
+        return task_function(task)
+    except (GyrolabError, OSError) as exc:
+        names = task.parameter_names
+        if isinstance(exc, NamesParameters) and names:
+            message = one_line(exc.named(names))
+        elif isinstance(exc, OSError) and exc.filename is not None:
+            message = one_line(f"{exc.filename}: {exc.strerror or exc}; check the path and its permissions")
+        else:
+            message = one_line(exc)
+        return LogResult(task.name, task.path, "error", message, None,
+                         [error_row(task.name, task.path, message, None)])
+
+
 def write_fleet_outputs(result, limits, fingerprint):
-    """Write fleet.csv, fleet.parquet and fleet.html into ``result.out``; returns their paths."""
+    """Write fleet.csv, fleet.parquet and fleet.html into ``result.out`` as one set; returns their paths.
+
+    Through a :class:`gyrolab.outputs.OutputFolder` (the three files swapped
+    in together, listed in the folder's manifest): a file of those names that
+    gyrolab did not write there is refused (:class:`gyrolab.outputs.OutputError`),
+    and a failure (a full disk) leaves the previous three and no temporary file.
+    """
     out = result.out
-    written = []
-    path = out / "fleet.csv"
-    with atomic_file(path) as tmp:
-        result.table.to_csv(tmp, index=False)
-    written.append(path)
-    path = out / "fleet.parquet"
-    with atomic_file(path) as tmp:
-        result.table.to_parquet(tmp, index=False)
-    written.append(path)
-    path = out / "fleet.html"
-    atomic_write_text(path, render_page(result, limits, fingerprint))
-    written.append(path)
-    return written
+    with OutputFolder(out, writer=f"gyrolab characterize (fleet) {__version__}", replace_all=False,
+                      adopt=_fleet_before_manifests) as tx:
+        result.table.to_csv(tx.path("fleet.csv"), index=False)
+        result.table.to_parquet(tx.path("fleet.parquet"), index=False)
+        tx.write_text("fleet.html", render_page(result, limits, fingerprint))
+    return [out / name for name in FLEET_FILES]
