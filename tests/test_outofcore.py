@@ -395,3 +395,21 @@ def test_scattered_stamps_are_refused_alike_naming_the_line(tmp_path):
     assert messages[0] == messages[1]
     assert messages[0].startswith(f"{path}, line 2347: the sample intervals scatter by more than 25%")
     assert "the first irregular interval ends at sample 2345)" in messages[0]
+
+
+def test_a_bag_whose_header_stamps_do_not_increase_is_refused_alike_in_its_own_words(tmp_path):
+    # one front end, one verdict on the stamps: a ROS bag's refusal names header.stamp and the receive time
+    # as the way out on both paths (the in-memory reader said so; the block path said "timestamp of sample")
+    n = 3_000
+    t = np.arange(n) * DT
+    t[1_800] = t[1_799]  # a stamp that repeats the one before (the bag is in receive order, = header.stamp here)
+    path = write_imu_bag(tmp_path / "back.bag", t, np.random.default_rng(SEED).normal(0.0, 0.1, (n, 3)))
+    messages = []
+    for ooc in (False, True):
+        with pytest.raises(InputError) as err:
+            characterize_path(path, out_of_core=ooc, chunk_samples=1_000)
+        messages.append(re.sub(r"median interval [0-9.e+-]+ s( \(within [0-9.e+-]+ s\))?", "median interval M s",
+                               str(err.value)))
+    assert messages[0] == messages[1]
+    assert messages[0].startswith(f"{path}: header.stamp of message 1800 (17.99 s) repeats the one before")
+    assert messages[0].endswith("pass time_column='receive' to use the bag's receive times instead")

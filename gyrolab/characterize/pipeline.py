@@ -370,25 +370,55 @@ def characterize(
         the Allan analysis rejects.
     """
     settings = settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
-    progress = progress or _no_progress
+    return _analyse(_Whole(log), settings, progress or _no_progress)
+
+
+def _analyse(log, settings, progress):
+    """The one front end of the analysis, whatever holds the log (:class:`_Whole`, :class:`_Spooled`): its
+    timing's notes, the gap policy's segment, the length check, then :func:`analyse_sensor` per sensor and the
+    Characterization."""
     notes = list(log.inferred.get("notes", [])) + list(log.timing.notes)
     _progress_timing(progress, log.timing)
-    summary = LogSummary(path=log.path, sha256=log.sha256, files=dict(log.files), format=log.format,
-                         topic=log.topic, inferred=log.inferred, timing=log.timing)
     gap_handling = _gap_handling(log.timing, settings.gaps, notes, log.path, log.line_of)
-    if gap_handling.segment:
-        log = log.segment(*gap_handling.segment)
-    n = log.n_samples
-    _too_short(n, gap_handling, log.path)
-    dt = log.dt
-    offset = gap_handling.segment[0] if gap_handling.segment else 0
+    start, stop = gap_handling.segment or (0, log.n)
+    _too_short(stop - start, gap_handling, log.path)
+    dt, rate, times = log.select(gap_handling.segment)
+    sensors = log.sensors()
+    context = _Context(settings, log.path, log.inferred, dt, start, times, progress, notes, log.mode_note)
+    for kind, records in sensors:
+        analyse_sensor(kind, records, context)
+    return _characterization(log.summary, gap_handling, stop - start, rate, [k for k, _ in sensors], context,
+                             log.processing(context))
 
-    sensors = [(GYRO, log.gyro)] + ([(ACCEL, log.accel)] if log.accel else [])
-    context = _Context(settings, log.path, log.inferred, dt, offset, lambda index: log.time[index], progress, notes)
-    for kind, arrays in sensors:
-        analyse_sensor(kind, {axis: ArrayAxis(x) for axis, x in arrays.items()}, context)
-    return _characterization(summary, gap_handling, n, log.sample_rate, [k for k, _ in sensors], context,
-                             {"mode": "in-memory"})
+
+class _Whole:
+    """A log read whole (an :class:`~gyrolab.io.ImuLog`, its timing checked on its stamps): its axes as
+    :class:`~gyrolab.characterize.records.ArrayAxis` records."""
+
+    mode_note = ""
+
+    def __init__(self, log):
+        self.log = self.part = log
+        self.path, self.inferred, self.timing, self.line_of = log.path, log.inferred, log.timing, log.line_of
+        self.n = log.n_samples
+        self.summary = LogSummary(path=log.path, sha256=log.sha256, files=dict(log.files), format=log.format,
+                                  topic=log.topic, inferred=log.inferred, timing=log.timing)
+
+    def select(self, segment):
+        """Analyse the samples ``segment`` (start, stop; None: all): their dt [s], rate [Hz] and index -> time [s]."""
+        if segment:  # its timing measured on the segment's stamps (ImuLog.segment)
+            self.part = self.log.segment(*segment)
+        part = self.part
+        return part.dt, part.sample_rate, lambda index: part.time[index]
+
+    def sensors(self):
+        """Each sensor and its axes' records, of the samples selected."""
+        part = self.part
+        return [(GYRO, {axis: ArrayAxis(x) for axis, x in part.gyro.items()})] + (
+            [(ACCEL, {axis: ArrayAxis(x) for axis, x in part.accel.items()})] if part.accel else [])
+
+    def processing(self, context):
+        return {"mode": "in-memory"}
 
 
 def _progress_timing(progress, t):
@@ -567,9 +597,11 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
         char = characterize(log, progress=progress, **options)
         return replace(char, processing=processing)
     progress(f"reading {path} out of core ({processing['reason']})")
+    settings = check_options(**options)
     with ExitStack() as stack:
-        return _out_of_core(Path(path), read_options, axes, check_options(**options), chunk_samples, tmp_dir,
-                            progress, processing, stack)
+        log = _Spooled(Path(path), read_options, axes, chunk_samples, tmp_dir, progress, stack)
+        char = _analyse(log, settings, progress)
+        return replace(char, processing={**processing, **char.processing})
 
 
 def _chunk_axes(path, fmt, chunk, axes):
@@ -580,66 +612,82 @@ def _chunk_axes(path, fmt, chunk, axes):
     return list(probe.gyro), list(probe.accel), probe.inferred["axes_selected"]
 
 
-def _out_of_core(path, read_options, axes, settings, chunk_samples, tmp_dir, progress, processing, stack):
-    chunks = iter_imu_chunks(path, chunk_samples=chunk_samples, **read_options)
-    stack.callback(chunks.close)
-    stated = read_options.get("sample_rate")
-    timing_acc = time_spool = None
-    spools, keys, selected = {}, None, None
-    n = 0
-    for chunk in chunks:
-        if keys is None:
-            g, a, selected = _chunk_axes(path, chunks.format, chunk, axes)
-            keys = {GYRO.key: g, ACCEL.key: a}
-            for key, names in keys.items():
-                for axis in names:
-                    spools[(key, axis)] = stack.enter_context(AllanSpool(tmp_dir))
-            if chunk.time is not None:
-                time_spool = stack.enter_context(AllanSpool(tmp_dir))
-                timing_acc = TimingAccumulator(stated, file=path, line_of=chunks.line_of, stamps=time_spool.read)
-        if chunk.time is not None:
-            timing_acc.add(chunk.time)
-            time_spool.add(chunk.time)
-        for kind, arrays in ((GYRO, chunk.gyro), (ACCEL, chunk.accel)):
-            for axis in keys[kind.key]:
-                spools[(kind.key, axis)].add(arrays[axis])
-        n += len(chunk)
-        if n % (1 << 24) < len(chunk):
-            progress(f"read {n} samples")
-    if keys is None:  # the readers refuse an empty log; a reader that does not is refused here
-        raise InputError("has no samples", "give a log with samples", file=path)
-    sha, files = chunks.files()
-    inferred = chunks.inferred if selected is None else {**chunks.inferred, "axes_selected": selected}
-    timing = timing_acc.report() if timing_acc is not None else uniform_timing(n, positive_option(
-        "sample_rate", stated, "Hz"))
-    progress(f"read {n} samples, {len(keys[GYRO.key])} gyro axes, {len(keys[ACCEL.key])} accelerometer axes")
-    notes = list(inferred.get("notes", [])) + list(timing.notes)
-    _progress_timing(progress, timing)
-    summary = LogSummary(path=path, sha256=sha, files=files, format=chunks.format, topic=chunks.topic,
-                         inferred=inferred, timing=timing)
-    gap_handling = _gap_handling(timing, settings.gaps, notes, path, chunks.line_of)
-    start, stop = gap_handling.segment or (0, n)
-    _too_short(stop - start, gap_handling, path)
-    dt, rate = timing.dt, timing.sample_rate
-    if gap_handling.segment:  # as ImuLog.segment: the timing measured on the segment's stamps
-        dt = timing_acc.segment_dt(start, stop)
-        rate = 1.0 / dt
+class _Spooled:
+    """A log read once in blocks (:func:`gyrolab.io.iter_imu_chunks`, the reader of :func:`gyrolab.io.read_imu_log`),
+    each axis spooled to a temporary file (:class:`gyrolab.streaming.AllanSpool`) and its stamps checked block
+    by block (:class:`gyrolab.streaming.TimingAccumulator`, the verdict of :func:`gyrolab.timing.check_timing`):
+    its axes as :class:`~gyrolab.characterize.records.SpooledAxis` records. The spools live as long as `stack`."""
 
-    def stamps(index):
-        if time_spool is None:
-            return index * dt  # ImuLog.time without stamps: arange(n) * dt
-        return np.array([time_spool.read(i, i + 1)[0] for i in (index + start).tolist()])
+    mode_note = ", out of core"
 
-    kinds = [GYRO] + ([ACCEL] if keys[ACCEL.key] else [])
-    context = _Context(settings, path, inferred, dt, start, stamps, progress, notes, ", out of core")
-    for kind in kinds:
-        analyse_sensor(kind, {axis: SpooledAxis(spools[(kind.key, axis)], start, stop) for axis in keys[kind.key]},
-                       context)
-    processing = {**processing, "passes": (
-        "the log read once, in blocks of samples; each axis spooled to a temporary file, from which its spikes "
-        "(3 passes), moments (1) and Allan deviation (3) were computed"),
-        "timing_median_bound_s": timing_acc.hist.median()[1] if timing_acc is not None else 0.0,
-        "spike_robust_sigma_bound": context.scale_bounds,
-        "bounds_meaning": "the median interval and each axis's robust sigma of spikes come from histograms of exact "
-                          "counts: the in-memory values lie within these bounds of those reported"}
-    return _characterization(summary, gap_handling, stop - start, rate, kinds, context, processing)
+    def __init__(self, path, read_options, axes, chunk_samples, tmp_dir, progress, stack):
+        chunks = iter_imu_chunks(path, chunk_samples=chunk_samples, **read_options)
+        stack.callback(chunks.close)
+        stated = read_options.get("sample_rate")
+        self.timing_acc = self.time_spool = None
+        self.spools, keys, selected = {}, None, None
+        n = 0
+        try:
+            for chunk in chunks:
+                if keys is None:
+                    g, a, selected = _chunk_axes(path, chunks.format, chunk, axes)
+                    keys = {GYRO.key: g, ACCEL.key: a}
+                    for key, names in keys.items():
+                        for axis in names:
+                            self.spools[(key, axis)] = stack.enter_context(AllanSpool(tmp_dir))
+                    if chunk.time is not None:
+                        self.time_spool = stack.enter_context(AllanSpool(tmp_dir))
+                        self.timing_acc = TimingAccumulator(stated, file=path, line_of=chunks.line_of,
+                                                            stamps=self.time_spool.read)
+                if chunk.time is not None:
+                    self.timing_acc.add(chunk.time)
+                    self.time_spool.add(chunk.time)
+                for kind, arrays in ((GYRO, chunk.gyro), (ACCEL, chunk.accel)):
+                    for axis in keys[kind.key]:
+                        self.spools[(kind.key, axis)].add(arrays[axis])
+                n += len(chunk)
+                if n % (1 << 24) < len(chunk):
+                    progress(f"read {n} samples")
+            if keys is None:  # the readers refuse an empty log; a reader that does not is refused here
+                raise InputError("has no samples", "give a log with samples", file=path)
+            sha, files = chunks.files()
+            self.timing = self.timing_acc.report() if self.timing_acc is not None else uniform_timing(
+                n, positive_option("sample_rate", stated, "Hz"))
+        except InputError as exc:
+            raise chunks.timing_error(exc) from None  # a refusal of the stamps in the format's words
+        self.path, self.keys, self.n, self.line_of = path, keys, n, chunks.line_of
+        self.inferred = chunks.inferred if selected is None else {**chunks.inferred, "axes_selected": selected}
+        progress(f"read {n} samples, {len(keys[GYRO.key])} gyro axes, {len(keys[ACCEL.key])} accelerometer axes")
+        self.summary = LogSummary(path=path, sha256=sha, files=files, format=chunks.format, topic=chunks.topic,
+                                  inferred=self.inferred, timing=self.timing)
+        self.start, self.stop = 0, n
+
+    def select(self, segment):
+        """As :meth:`_Whole.select`: a segment's dt from the stamps kept at the ends of the gap-free segments."""
+        dt, rate = self.timing.dt, self.timing.sample_rate
+        if segment:  # as ImuLog.segment: the timing measured on the segment's stamps
+            self.start, self.stop = segment
+            dt = self.timing_acc.segment_dt(*segment)
+            rate = 1.0 / dt
+        start, spool = self.start, self.time_spool
+
+        def times(index):
+            if spool is None:
+                return index * dt  # ImuLog.time without stamps: arange(n) * dt
+            return np.array([spool.read(i, i + 1)[0] for i in (index + start).tolist()])
+
+        return dt, rate, times
+
+    def sensors(self):
+        kinds = [GYRO] + ([ACCEL] if self.keys[ACCEL.key] else [])
+        return [(kind, {axis: SpooledAxis(self.spools[(kind.key, axis)], self.start, self.stop)
+                        for axis in self.keys[kind.key]}) for kind in kinds]
+
+    def processing(self, context):
+        return {"passes": (
+            "the log read once, in blocks of samples; each axis spooled to a temporary file, from which its spikes "
+            "(3 passes), moments (1) and Allan deviation (3) were computed"),
+            "timing_median_bound_s": self.timing_acc.hist.median()[1] if self.timing_acc is not None else 0.0,
+            "spike_robust_sigma_bound": context.scale_bounds,
+            "bounds_meaning": "the median interval and each axis's robust sigma of spikes come from histograms of "
+                              "exact counts: the in-memory values lie within these bounds of those reported"}
