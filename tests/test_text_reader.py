@@ -71,7 +71,10 @@ ACCEPTED = [
     ("RFC 4180 quoted header with a comma",
      _text(['"t [s]","gx [deg/s]","gy [deg/s]","gz [deg/s]","temp, degC"'] + _rows(extra=["25.0"])), ".csv", {}, None),
     ("quoted cell holding the delimiter",
-     _text([",".join(HEADER + ["comment"])] + _rows(extra=['"ok, steady"'])), ".csv", {"skip_rows": 0}, None),
+     _text([",".join(HEADER + ["comment"])] + _rows(extra=['"ok, steady"'])), ".csv", {}, None),
+    ("a text column", _text([HEADER_LINE + ",status"] + _rows(extra=["OK"])), ".csv", {}, None),
+    ("a text column, no header, skip_rows", _text(["# v2"] + _rows(extra=["OK"])), ".csv",
+     {"skip_rows": 1, "columns": "2,3,4", "units": "deg/s", "time_column": "1", "time_unit": "s"}, None),
     ("every field quoted", _text(['"' + '","'.join(HEADER) + '"'] + ['"' + r.replace(",", '","') + '"' for r in _rows()]),
      ".csv", {}, None),
     ("CR-only line endings", _text([HEADER_LINE] + _rows(), "\r"), ".csv", {}, None),
@@ -117,8 +120,8 @@ def test_a_table_the_reader_should_accept_is_read_exactly(tmp_path, text, suffix
     path = _write(tmp_path, text, suffix)
     t, g = _truth(text)
     log = read_imu_log(path, **options)
-    assert list(log.gyro) == ["x", "y", "z"]
-    for k, axis in enumerate("xyz"):
+    assert list(log.gyro) == (["x", "y", "z"] if "columns" not in options else ["col2", "col3", "col4"])
+    for k, axis in enumerate(log.gyro):
         np.testing.assert_array_equal(log.gyro[axis], g[:, k])  # repr round-trips: exact
     np.testing.assert_array_equal(log.timestamps, t)
     if note is not None:
@@ -130,7 +133,8 @@ def test_the_block_reader_reads_the_same_numbers(tmp_path, text, suffix, options
     path = _write(tmp_path, text, suffix)
     t, g = _truth(text)
     chunks = list(iter_imu_chunks(path, chunk_samples=64, **options))
-    for k, axis in enumerate("xyz"):
+    assert len(chunks[0].gyro) == 3
+    for k, axis in enumerate(chunks[0].gyro):
         np.testing.assert_array_equal(np.concatenate([c.gyro[axis] for c in chunks]), g[:, k])
 
 

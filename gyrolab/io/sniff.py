@@ -11,8 +11,9 @@ exports), as pandas reads them. Fields may be quoted as RFC 4180 has it
 (``"temp, degC"``: the delimiter inside quotes is part of the name). The
 delimiter is the one that splits the last lines read into the same number of
 fields (comma, tab, semicolon, bar, whitespace), and the header is the line
-just before the first all-numeric row with that number of fields (or the line
-after ``skip_rows`` preamble lines).
+just before the first row of numbers with that number of fields (text allowed
+in the columns that hold text in the last line read: a status, a comment), or
+the line after ``skip_rows`` preamble lines.
 
 A units row is a line between the header and the first row of numbers, as many
 spreadsheet and logger exports write (``time,gx`` then ``s,deg/s``): a line with
@@ -121,10 +122,11 @@ _NUMBERS_LINE = re.compile(r"[,;\t| ]+")
 
 
 def _first_numbers(lines):
-    """The index of the first line whose fields (split at any delimiter) are all numbers; len(lines) if none is."""
+    """The index of the first line whose fields (split at any delimiter) are half or more numbers; len(lines) if
+    none is (a row of samples may hold a text field or two: a status, a comment)."""
     for k, line in enumerate(lines):
-        cells = [c.strip('"\'') for c in _NUMBERS_LINE.split(line.strip())]
-        if cells != [""] and all(is_number(c) for c in cells if c):
+        cells = [c.strip('"\'') for c in _NUMBERS_LINE.split(line.strip()) if c.strip('"\'')]
+        if cells and 2 * sum(is_number(c) for c in cells) >= len(cells):
             return k
     return len(lines)
 
@@ -299,7 +301,7 @@ def find_header(lines, delim, path, skip_rows):
                              f"lower {{@skip_rows}}: lines {skip_rows + 1}-{last} are blank", file=path)
         n, s = body[0]
         cells = split_fields(s, delim)
-        if all(is_number(c) for c in cells if c != ""):
+        if all(is_number(c) for c in cells if c != "") or _samples_row(cells, split_fields(body[-1][1], delim)):
             return None, n, len(cells)
         names = [(m, t) for m, t in lines if m < n and t.strip()][-1:]
         if units_row(cells) and names and _fits(split_fields(names[0][1], delim), cells):
@@ -316,13 +318,9 @@ def find_header(lines, delim, path, skip_rows):
             return n, n + 1, len(cells)
         row = split_fields(body[k][1], delim)
         return n, body[k][0], len(row) if _fits(cells, row) else len(cells)
-    nfields = len(split_fields(body[-1][1], delim))
-    first = None
-    for k, (n, s) in enumerate(body):
-        cells = split_fields(s, delim)
-        if len(cells) == nfields and any(cells) and all(is_number(c) for c in cells if c != ""):
-            first = k
-            break
+    last = split_fields(body[-1][1], delim)
+    nfields = len(last)
+    first = next((k for k, (n, s) in enumerate(body) if _samples_row(split_fields(s, delim), last)), None)
     if first is None:
         comma = _decimal_comma_hint(lines)
         read = f"the {len(lines)} line{'s' if len(lines) != 1 else ''} read"
@@ -370,6 +368,13 @@ def header_gap(lines, delim, data_line, skip_rows):
     nfields = len(split_fields(dict(lines)[data_line], delim))
     return (f" (line {n}, above the first row of numbers, has {k} field{'s' if k != 1 else ''} by "
             f"{DELIMITERS[delim]!r}, the rows {nfields})")
+
+
+def _samples_row(cells, last):
+    """Whether a line's fields are a row of samples like the last line read (`last`): as many, numbers but for
+    the columns that hold text in `last` (a status, a comment), one number at least."""
+    return (len(cells) == len(last) and any(is_number(c) for c in cells if c != "")
+            and all(c == "" or is_number(c) or not is_number(t) and t != "" for c, t in zip(cells, last)))
 
 
 def _is_units_row(line, delim, row):
