@@ -70,7 +70,7 @@ class DaskLogs:
     Parameters
     ----------
     path : str or Path, optional
-        The log file; None: the records are dropped.
+        The log file (appended; its folder made if missing); None: the records are dropped.
     """
 
     _fanout = None
@@ -88,6 +88,7 @@ class DaskLogs:
             return self
         handler = None
         if self.path is not None:
+            os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)  # OUT/dask.log: OUT made first
             handler = logging.FileHandler(self.path, mode="a", encoding="utf-8")
             handler.setFormatter(logging.Formatter(_FORMAT))
         with _lock:

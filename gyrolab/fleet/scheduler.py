@@ -219,6 +219,12 @@ class _Deadline:
 
 def _resolve(address, deadline):
     """The socket addresses of `address`'s host, looked up within the deadline (a lookup can block for long)."""
+    try:
+        ipaddress.ip_address(address.host)
+    except ValueError:
+        pass
+    else:  # an IP address: no lookup, nothing to wait for
+        return socket.getaddrinfo(address.host, address.port, type=socket.SOCK_STREAM, flags=socket.AI_NUMERICHOST)
     found = {}
 
     def lookup():
@@ -432,10 +438,12 @@ def connect_scheduler(address, *, connect_timeout=CONNECT_TIMEOUT, security=None
         listening, no answer in time, a peer that is not a Dask scheduler.
     """
     parsed = parse_scheduler(address)
-    deadline = _Deadline(check_connect_timeout(connect_timeout))
+    seconds = check_connect_timeout(connect_timeout)
+    client_type = distributed.Client  # Dask imported first: its import (seconds on a busy machine) is not the peer's
+    deadline = _Deadline(seconds)
     logs = DaskLogs(log_file).start()  # what Dask logs while it connects (and until close_cluster): not on stderr
     try:
-        client = _connect(parsed, deadline, security)
+        client = _connect(parsed, deadline, security, client_type)
     except BaseException:
         logs.stop()
         raise
@@ -443,7 +451,7 @@ def connect_scheduler(address, *, connect_timeout=CONNECT_TIMEOUT, security=None
     return client
 
 
-def _connect(parsed, deadline, security):
+def _connect(parsed, deadline, security, client_type):
     """connect_scheduler's checks and its client, in order (see there)."""
     if parsed.scheme == "inproc":
         from distributed.comm.inproc import global_manager
@@ -459,8 +467,7 @@ def _connect(parsed, deadline, security):
         _probe(parsed, deadline, context)
         _identity(parsed, security, deadline)
     try:
-        return distributed.Client(parsed.url, timeout=max(deadline.left(), 0.5), security=security,
-                                  set_as_default=False)
+        return client_type(parsed.url, timeout=max(deadline.left(), 0.5), security=security, set_as_default=False)
     except Exception as exc:  # whatever Dask's client raises for the peer's answer: it is said in one line
         if isinstance(exc, TimeoutError) or (isinstance(exc, OSError) and "Timed out" in str(exc)):
             raise _refuse(parsed.url, f"no Dask scheduler answered within {deadline.seconds:g} s",
