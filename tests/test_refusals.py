@@ -154,6 +154,19 @@ def test_a_rerun_with_other_options_redoes_the_logs(tmp_path, logs, client, caps
     assert status == 0 and "2 ok (2 up to date, skipped)" in stdout
 
 
+@pytest.mark.parametrize("force", [False, True])
+def test_logs_moved_since_are_the_same_logs(tmp_path, logs, client, capsys, force):
+    # run.json records the old path; with the old path gone the log is not another one
+    address = client.scheduler.address
+    out = tmp_path / "out"
+    assert _run(["characterize", *logs, "--out", out, "--scheduler", address, *OPTS], capsys)[0] == 0
+    moved = tmp_path / "moved"
+    (tmp_path / "logs").rename(moved)
+    argv = ["characterize", *(moved / p.name for p in logs), "--out", out, "--scheduler", address, *OPTS]
+    status, _, err = _run([*argv, *(["--force"] if force else [])], capsys)
+    assert status == 0, err
+
+
 def test_a_full_disk_during_the_summary_keeps_the_previous_one(tmp_path, logs, client, monkeypatch):
     import gyrolab.fleet.run as run_module
 

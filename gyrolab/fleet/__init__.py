@@ -32,7 +32,8 @@ One idea per module:
 - :mod:`gyrolab.fleet.limits`: spec limits and the comparison across units;
 - :mod:`gyrolab.fleet.table`: fleet.csv's columns and types;
 - :mod:`gyrolab.fleet.page`: fleet.html (drawn with :mod:`gyrolab.page`, the report's renderer);
-- :mod:`gyrolab.fleet.run`: :func:`run_fleet`, from the options to the fleet's files.
+- :mod:`gyrolab.fleet.run`: :func:`run_fleet`, from the options to the fleet's files (an output folder
+  it may not write refused first, :func:`check_fleet_folder`).
 
 Importing the package imports no Dask, numba, pandas or scipy.special (each is
 deferred, :mod:`gyrolab._lazy`): the command line imports it for every run
@@ -46,7 +47,7 @@ from .discovery import FLEET_FILES, find_logs, is_single_log, log_names
 from .limits import MIN_UNITS_FOR_Z, ROBUST_Z_LIMIT, read_spec
 from .progress import FleetProgress
 from .replicates import AGREEMENT_P, PooledEstimate, assign_groups, pool_runs
-from .run import FleetResult, check_read_options, run_fleet, write_fleet_outputs
+from .run import FleetResult, check_fleet_folder, check_read_options, run_fleet, write_fleet_outputs
 from .table import COLUMNS
 from .tasks import RUN_FILE, LogResult, LogTask, rows_of, run_log, up_to_date
 
@@ -65,6 +66,7 @@ __all__ = [
     "LogTask",
     "PooledEstimate",
     "assign_groups",
+    "check_fleet_folder",
     "check_read_options",
     "find_logs",
     "is_single_log",
