@@ -74,7 +74,7 @@ $(eval $(call notebook_rule,fig3,fig3_allan.ipynb,$(LOG_static_short) $(TUNING),
 $(eval $(call notebook_rule,fig4,rate_table.ipynb,$(LOG_static_short) $(LOG_ratetable) $(TUNING),$(USES_TUNING) -p phase ramp))
 $(eval $(call notebook_rule,fig5,rate_table.ipynb,$(LOG_static_short) $(LOG_ratetable) $(TUNING),$(USES_TUNING) -p phase constant))
 
-$(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py gyrolab/page.py
+$(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py gyrolab/report_index.py gyrolab/page.py
 	@$(PY) -m gyrolab.report index $(REPORT_DIR)
 	@echo "==> report ready: $(REPORT_DIR)/index.html"
 

@@ -262,13 +262,20 @@ def noise_table(fits):
     -------
     dict
         ``{"columns": [...], "rows": [[...], ...], "note": str}`` for a values file;
-        a term left undefined by a negative coefficient shows as None.
+        a term left undefined by a negative coefficient shows as None; a fit with a
+        term it did not see has a column of its own for the one-sided 95 % upper
+        limits, and the term's value reads "not seen".
     """
     labels = list(fits)
     symbols = [s for s in UNITS if any(s in f.terms for f in fits.values())]
+
+    def unseen(term):  # not seen (method "gmm"): quoted by its one-sided 95 % upper limit
+        return term is not None and term.upper_limit is not None and not term.value
+
+    limited = {label: any(unseen(t) for t in fits[label].terms.values()) for label in labels}
     columns = ["term", "unit"]
     for label in labels:
-        columns += [label, "1σ"]
+        columns += [label, "1σ"] + (["95 % upper limit"] if limited[label] else [])
     rows = []
     for symbol in symbols:
         first = next(f.terms[symbol] for f in fits.values() if symbol in f.terms)
@@ -276,10 +283,10 @@ def noise_table(fits):
         for label in labels:
             term = fits[label].terms.get(symbol)
             value, sigma, _ = term.in_units("datasheet") if term is not None else (None, None, None)
-            limit = None if term is None else term.upper_limit_in("datasheet")[0]
-            if limit is not None and not value:  # not seen (method "gmm"): its one-sided 95 % upper limit
-                value, sigma = f"< {limit:.3g}", "95 % upper limit"
-            row += [value, sigma]
+            limit = None
+            if unseen(term):
+                value, sigma, limit = "not seen", None, term.upper_limit_in("datasheet")[0]
+            row += [value, sigma] + ([limit] if limited[label] else [])
         rows.append(row)
     methods = {f.method for f in fits.values()}
     notes = ["A dash: the term is undefined because ordinary least squares gave its coefficient A_n < 0, "

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
-from matplotlib.ticker import FuncFormatter, LogFormatterSciNotation, LogLocator, NullFormatter
+from matplotlib.ticker import Formatter, FuncFormatter, LogFormatterSciNotation, LogLocator
 
 from . import components
 from ._lazy import lazy_import
@@ -76,8 +76,15 @@ def new_axes(ax=None, figsize=(7.0, 3.6)):
     return ax
 
 
-def plot_series(t, values, ax=None, *, label=None, ylabel="rate [deg/s]", **style):
-    """Plot a time series.
+def plot_series(t, values, ax=None, *, label=None, ylabel="rate [deg/s]", max_points=4000, **style):
+    """Plot a time series; a long one as the envelope and mean of consecutive bins, which the label says.
+
+    A record of hundreds of thousands of samples drawn point by point is a
+    solid block at any figure size. Beyond `max_points` samples the series is
+    cut into about ``max_points / 2`` consecutive bins of equal length (the last
+    may be shorter): each bin's mean is drawn as the line and its minimum to
+    maximum as a band, so that the spread, the trend and every outlier stay
+    visible; the legend label names the bin length.
 
     Parameters
     ----------
@@ -89,6 +96,8 @@ def plot_series(t, values, ax=None, *, label=None, ylabel="rate [deg/s]", **styl
         Where to draw; a new figure when None.
     label, ylabel : str
         Legend label and y-axis label.
+    max_points : int
+        Longest series drawn sample by sample. [samples]
     **style
         Passed to ``ax.plot``.
 
@@ -98,7 +107,19 @@ def plot_series(t, values, ax=None, *, label=None, ylabel="rate [deg/s]", **styl
     """
     ax = new_axes(ax)
     style.setdefault("lw", 0.8)
-    ax.plot(t, values, label=label, **style)
+    values = np.asarray(values, dtype=float)
+    if values.size > max_points:
+        per = -(-values.size // (max_points // 2))  # samples per bin
+        starts = np.arange(0, values.size, per)
+        counts = np.diff(np.append(starts, values.size))
+        centre = np.add.reduceat(np.asarray(t, dtype=float), starts) / counts
+        shown = f"{label}: " if label else ""
+        (line,) = ax.plot(centre, np.add.reduceat(values, starts) / counts,
+                          label=f"{shown}mean of {per}-sample bins, band: their min to max", **style)
+        ax.fill_between(centre, np.minimum.reduceat(values, starts), np.maximum.reduceat(values, starts),
+                        color=line.get_color(), alpha=0.3, lw=0)
+    else:
+        ax.plot(t, values, label=label, **style)
     ax.grid(True, alpha=STYLE["grid.alpha"])
     ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
@@ -199,10 +220,12 @@ def plot_noise_fit(fit, tau, ax=None, *, terms=True, term_labels=None, system="d
 def fast_log_ticks(ax, which="both"):
     """Make an axes log-scaled, with ticks that render quickly.
 
-    Plain-text major labels (``0.01``, ``1``, ``100``) and unlabelled minor
-    ticks at 2 and 5 of each decade. Matplotlib's default log ticks (mathtext
-    labels, eight minor ticks per decade) made a log-log panel's redraw about
-    three times slower than its data (measured on a 2-core machine).
+    Plain-text major labels (``0.01``, ``1``, ``100``) and minor ticks at 2
+    and 5 of each decade, labelled too when the axis spans less than two
+    decades (so that a short axis never shows a single label). Matplotlib's
+    default log ticks (mathtext labels, eight minor ticks per decade) made a
+    log-log panel's redraw about three times slower than its data (measured
+    on a 2-core machine).
 
     Parameters
     ----------
@@ -221,8 +244,16 @@ def fast_log_ticks(ax, which="both"):
         axis.set_major_locator(LogLocator(base=10.0))
         axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
         axis.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
-        axis.set_minor_formatter(NullFormatter())
+        axis.set_minor_formatter(_ShortAxisMinorLabels())
     return ax
+
+
+class _ShortAxisMinorLabels(Formatter):
+    """Minor log ticks labelled in plain text (``0.002``, ``0.005``) only on an axis under two decades long."""
+
+    def __call__(self, x, pos=None):
+        low, high = sorted(self.axis.get_view_interval())
+        return f"{x:g}" if low > 0 and np.log10(high / low) < 2.0 else ""
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")

@@ -25,7 +25,6 @@ import argparse
 import base64
 import copy
 import functools
-import html
 import io
 import json
 import math
@@ -47,6 +46,7 @@ from ._lazy import lazy_import
 from .errors import GyrolabError, InputError
 from .outputs import MANIFEST, OutputFolder, atomic_file, atomic_write_text, build_lock, check_output_folder
 from .paths import resolve
+from .report_index import Quoted, table_html, table_text, write_index
 from .tuning import Tuning
 
 # Loaded when first used (gyrolab._lazy): every notebook kernel imports this module (save_values,
@@ -74,6 +74,7 @@ __all__ = [
     "show_table",
     "table_from_rows",
     "table_html",
+    "Quoted",
     "save_tuning",
     "load_tuning",
     "tuning_values_path",
@@ -176,6 +177,8 @@ def save_values(out_dir, name, values):
     out = resolve(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.values.json"
+    if isinstance(values.get("quoted"), Quoted):  # the order the notebook stated them in, for the index
+        values = {**values, "quoted_sections": values["quoted"].sections()}
     text = json.dumps(_plain(values), indent=2, sort_keys=True, allow_nan=False) + "\n"
     return atomic_write_text(path, text)
 
@@ -221,6 +224,11 @@ def save_tuning(out_dir, tuning):
     with atomic_file(out / "tuning_allan.csv") as tmp:
         result.to_csv(tmp)  # read back bit for bit (AllanResult.read_csv), so a re-fit gives the same numbers
     t_c = tuning.correlation_time
+    quoted = Quoted()  # in the order the index shows them
+    for label, value in (("Q [(deg/s)^2]", tuning.q), ("R [(deg/s)^2]", tuning.r),
+                         ("T_c of the bias-instability stand-in [s]", t_c if t_c is not None else "no B found"),
+                         ("dt [s]", tuning.dt), ("log", tuning.log), ("axis", axis)):
+        quoted[label] = value
     values = {
         "title": f"Filter tuning: noise terms of the {axis}-axis long static log and the Q, R they give",
         "short": "Tuning",
@@ -229,9 +237,10 @@ def save_tuning(out_dir, tuning):
                     "Gauss-Markov candidates (eq. 14, gyrolab.gmm), and Q, R and T_c from them. Figs 2-5 and the walkthrough read these values. "
                     + tuning.source),
         "figures": ["tuning"],
-        "quoted": {"Q [(deg/s)^2]": tuning.q, "R [(deg/s)^2]": tuning.r,
-                   "T_c of the bias-instability stand-in [s]": t_c if t_c is not None else "no B found",
-                   "dt [s]": tuning.dt, "log": tuning.log, "axis": axis},
+        "captions": {"tuning": "The long static log's Allan deviation with its band, the GMM fit of eq. 14 and each "
+                               "fitted term's line. Look for: the fit following the data over the whole tau range; "
+                               "N and K set R and Q, B's stand-in adds to Q."},
+        "quoted": quoted,
         "tuning": {"q": tuning.q, "r": tuning.r, "t_c": t_c, "N": tuning.terms["N"],
                    "K": tuning.terms.get("K") or 0.0, "dt": tuning.dt, "source": tuning.source,
                    "terms": tuning.terms, "log": tuning.log, "axis": axis, "allan_csv": "tuning_allan.csv",
@@ -650,37 +659,6 @@ def _keep_failed(executed, failed):
         os.replace(executed, failed)
 
 
-def table_html(table):
-    """A values-file table (``{"columns", "rows", "note"?}``) as HTML: the index's and the notebooks' one renderer.
-
-    Parameters
-    ----------
-    table : dict
-        ``columns`` (list of str), ``rows`` (lists of numbers, strings or
-        None), optionally ``note`` (str), as :func:`save_values` stores tables.
-
-    Returns
-    -------
-    str
-        A ``<table>``, followed by the note as a paragraph if there is one;
-        numbers to 4 significant digits, None and a non-finite number as a dash
-        (:func:`gyrolab.page.format_value`).
-    """
-    head = page.row(page.cell(page.escape(c), header=True) for c in table["columns"])
-    rows = [page.row(page.cell(page.format_value(v)) for v in row) for row in table["rows"]]
-    note = f"<p class='quoted'>{page.escape(table['note'])}</p>" if table.get("note") else ""
-    return page.table([head, *rows]) + note
-
-
-def _table_text(table):
-    """The same table as aligned plain text (what a terminal or a text-only front end shows)."""
-    cells = [[str(c) for c in table["columns"]]]
-    cells += [[html.unescape(page.format_value(v)) for v in row] for row in table["rows"]]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells]
-    return "\n".join(lines + ([table["note"]] if table.get("note") else []))
-
-
 def table_from_rows(rows):
     """A values-file table from a list of dicts of equal keys (the first row's keys are the columns).
 
@@ -716,7 +694,7 @@ def show_table(table):
     table : dict
         ``columns``, ``rows`` and optionally ``note``, as for :func:`table_html`.
     """
-    ipython_display.display({"text/html": table_html(table), "text/plain": _table_text(table)}, raw=True)
+    ipython_display.display({"text/html": table_html(table), "text/plain": table_text(table)}, raw=True)
 
 
 _PAPER_INTRO = (
@@ -759,46 +737,9 @@ def build_index(report_dir, names=None, *, intro=None):
         # an index without a section would look complete: refused instead
         raise GyrolabError(f"{report_dir / missing[0] / (missing[0] + '.values.json')}: missing, so index.html is "
                            f"not built (notebooks not run: {', '.join(missing)}); run `make report`")
-    sections, nav = [], []
-    for name in names:
-        values_path = report_dir / name / f"{name}.values.json"
-        if not values_path.is_file():
-            raise GyrolabError(f"{values_path}: missing; the notebook {name} has not been run")
-        v = load_values(values_path)
-        title = page.escape(v.get("title", name))
-        nav.append(f"<a href='#{name}'>{page.escape(v.get('short', name))}</a>")
-        parts = [f"<section id='{name}'><h2>{title}</h2>"]
-        if v.get("caption"):
-            parts.append(f"<p>{page.escape(v['caption'])}</p>")
-        for fig in v.get("figures", []):
-            parts.append(
-                f"<figure><a href='{name}/{name}.html'><img src='{name}/{fig}.png' alt='{page.escape(fig)}'></a>"
-                f"<figcaption>{page.escape(fig)} (<a href='{name}/{fig}.svg'>SVG</a>, "
-                f"<a href='{name}/{fig}.png'>PNG</a>)</figcaption></figure>"
-            )
-        for table_title, table in v.get("tables", {}).items():
-            parts.append(f"<h3>{page.escape(table_title)}</h3>{table_html(table)}")
-        if v.get("quoted"):
-            items = "".join(
-                f"<li>{page.escape(k)}: {page.format_value(val)}</li>" for k, val in v["quoted"].items()
-            )
-            parts.append(f"<ul class='quoted'>{items}</ul>")
-        parts.append(
-            f"<p class='nb'>Executed notebook: <a href='{name}/{name}.html'>{name}.html</a> "
-            f"(<a href='{name}/{name}.ipynb'>.ipynb</a>), numbers: "
-            f"<a href='{name}/{name}.values.json'>{name}.values.json</a></p></section>"
-        )
-        sections.append("".join(parts))
-    text = page.document(
-        "gyrolab report: Compensation of MEMS gyroscope error based on Kalman filter",
-        ["<h1>gyrolab report</h1>", f"<p>{intro or _PAPER_INTRO}</p>", f"<nav>{''.join(nav)}</nav>", *sections],
-        style="report",
-    )
-    # only index.html is this transaction's: the notebooks' folders have their own manifests
-    with OutputFolder(report_dir, writer="gyrolab report index", replace_all=False,
-                      adopt=lambda folder: any((folder / n / f"{n}.values.json").is_file() for n in names)) as tx:
-        tx.write_text("index.html", text)
-    return report_dir / "index.html"
+    sections = [(name, load_values(report_dir / name / f"{name}.values.json")) for name in names]
+    return write_index(report_dir, sections, intro=intro or _PAPER_INTRO,
+                       title="gyrolab report: Compensation of MEMS gyroscope error based on Kalman filter")
 
 
 def build(report_dir, parameters=None, *, names=None, progress=True, intro=None):

@@ -70,6 +70,7 @@ LAYERS = (
         "characterize.records", "characterize.pipeline", "characterize.files",
         "characterize.curve",  # one log, room by room
         "paper", "experiments", "explore", "report",
+        "report_index",  # the report's index page, and the quoted numbers by section it shows
         "explore_types", "explore_panels", "explore_controls",  # the explorer's vocabulary, drawing and widgets
         "simulate_files",  # a simulated log written as a file with its truth (gyrolab simulate)
         "fleet", "fleet.discovery", "fleet.tasks", "fleet.cluster", "fleet.progress", "fleet.replicates",

@@ -154,7 +154,9 @@ def _fit(seed, terms, n=20_000):
 def test_noise_table_in_datasheet_units_with_gaps_for_unfitted_terms():
     fits = {"all": _fit(1, ("N", "B", "K")), "no B": _fit(2, ("N", "K"))}
     table = paper.noise_table(fits)
-    assert table["columns"] == ["term", "unit", "all", "1σ", "no B", "1σ"]
+    limited = any(t.upper_limit is not None and not t.value for t in fits["all"].terms.values())
+    assert table["columns"] == ["term", "unit", "all", "1σ"] + ["95 % upper limit"] * limited + ["no B", "1σ"]
+    width = 3 if limited else 2  # "all"'s columns
     rows = {row[0]: row for row in table["rows"]}
     assert list(rows) == ["angle_random_walk (N)", "bias_instability (B)", "rate_random_walk (K)"]
     # IEEE Std 952 datasheet units: 1 deg/s/sqrt(Hz) = 60 deg/sqrt(h), 1 deg/s = 3600 deg/h,
@@ -163,13 +165,15 @@ def test_noise_table_in_datasheet_units_with_gaps_for_unfitted_terms():
         row = next(r for r in table["rows"] if r[0].endswith(f"({symbol})"))
         assert row[1] == unit
         term = fits["all"].terms[symbol]
-        if term.upper_limit is not None and not term.value:  # not seen (gmm): "< X", X the 95 % upper limit
-            assert row[2:4] == [f"< {term.upper_limit * factor:.3g}", "95 % upper limit"]
+        if term.upper_limit is not None and not term.value:  # not seen (gmm): the limit in its own column
+            assert row[2:5] == ["not seen", None, pytest.approx(term.upper_limit * factor, rel=1e-12)]
             continue
         assert row[2] == pytest.approx(term.value * factor, rel=1e-12)
         assert row[3] == (None if term.uncertainty is None else pytest.approx(term.uncertainty * factor, rel=1e-12))
-    assert rows["bias_instability (B)"][4:] == [None, None]  # not fitted in "no B"
-    assert rows["angle_random_walk (N)"][4] == pytest.approx(fits["no B"].terms["N"].value * 60.0, rel=1e-12)
+        if limited:
+            assert row[4] is None
+    assert rows["bias_instability (B)"][2 + width:] == [None, None]  # not fitted in "no B"
+    assert rows["angle_random_walk (N)"][2 + width] == pytest.approx(fits["no B"].terms["N"].value * 60.0, rel=1e-12)
 
 
 def test_error_table_rows_are_the_tracking_errors_in_column_order():

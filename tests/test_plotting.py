@@ -96,3 +96,52 @@ def test_show_table_shows_the_index_html_and_aligned_text(monkeypatch):
 def test_decade_labels(value, text):
     fmt = plotting.PlainLogFormatter()
     assert fmt(value) == text
+
+
+def test_a_short_log_axis_has_more_than_one_label():
+    # an Allan panel over 0.003-0.03 deg/s holds one decade tick (0.01): its 2 and 5 ticks are labelled too,
+    # while an axis of many decades keeps them unlabelled (the labels would crowd)
+    import matplotlib.pyplot as plt
+
+    from gyrolab.plotting import fast_log_ticks
+
+    fig, (short, long) = plt.subplots(1, 2)
+    short.plot([1, 10], [0.003, 0.03])
+    long.plot([1, 10], [1e-4, 1e2])
+    for ax in (short, long):
+        fast_log_ticks(ax)
+        ax.set_xlim(1, 10)
+    short.set_ylim(0.003, 0.03)
+    long.set_ylim(1e-4, 1e2)
+    fig.canvas.draw()
+
+    def labels(ax):
+        low, high = ax.get_ylim()
+        return [t.get_text() for t in ax.yaxis.get_majorticklabels() + ax.yaxis.get_minorticklabels()
+                if t.get_text() and low <= t.get_position()[1] <= high]
+
+    assert sorted(labels(short), key=float) == ["0.005", "0.01", "0.02"]
+    assert labels(long) == ["0.0001", "0.001", "0.01", "0.1", "1", "10", "100"]
+    plt.close(fig)
+
+
+def test_a_long_series_is_drawn_as_bin_means_and_their_envelope():
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(5)
+    values = rng.standard_normal(10_001)
+    values[7777] = 40.0  # one spike: the envelope must keep it
+    t = np.arange(values.size) * 0.01
+    ax = plotting.plot_series(t, values, label="S", max_points=1000)
+    (line,) = ax.get_lines()
+    per = 21  # ceil(10001 / 500) samples a bin; the last bin holds the 5 left over
+    assert line.get_label() == f"S: mean of {per}-sample bins, band: their min to max"
+    assert line.get_xdata().size == -(-values.size // per)
+    assert line.get_ydata()[0] == pytest.approx(values[:per].mean(), rel=1e-12)
+    assert line.get_ydata()[-1] == pytest.approx(values[-5:].mean(), rel=1e-12)
+    (band,) = ax.collections
+    top = band.get_paths()[0].vertices[:, 1]
+    assert top.max() == 40.0 and top.min() == values.min()
+    short = plotting.plot_series(t[:500], values[:500], max_points=1000)  # short: sample by sample, as given
+    assert short.get_lines()[0].get_ydata().size == 500 and not short.collections
+    plt.close("all")

@@ -118,7 +118,37 @@ def test_index_links_figures_and_tables(tmp_path):
     assert "<img src='fig1/fig1.png'" in page
     assert "href='fig1/fig1.html'" in page
     assert "<td>raw</td><td>0.5</td>" in page
-    assert "samples: 1000" in page
+    assert "<td>samples</td><td>1000</td>" in page  # a label without a unit: a count
+    assert "<figcaption>fig1 (" in page  # no caption given: the file's name
+
+
+def test_index_shows_quoted_numbers_by_section_in_order_with_units_and_limits(tmp_path):
+    from gyrolab.report import Quoted
+
+    quoted = Quoted()
+    quoted.section("2. Zero-offset separation (eq. 6)")
+    quoted["zero-offset J [deg/s]"] = -3.3
+    quoted["std of S [deg/s]"] = 0.033
+    quoted.section("5. Noise terms (eq. 14)")
+    quoted["GMM fit N [deg/sqrt(h)]"] = 0.6
+    quoted["GMM fit N 1-sigma [deg/sqrt(h)]"] = 0.0016
+    quoted["GMM fit B 95 % upper limit [deg/h]"] = 4.0
+    save_values(tmp_path / "w", "w", {"title": "W", "figures": ["w_1"], "captions": {"w_1": "What it shows."},
+                                      "quoted": quoted})
+    stored = load_values(tmp_path / "w" / "w.values.json")
+    assert list(stored["quoted"]) == sorted(quoted)  # the mapping keeps sorted keys (the same bytes)
+    page = build_index(tmp_path, ["w"]).read_text()
+    assert "<figcaption>What it shows. (" in page
+    first, second = page.index("<h4>2. Zero-offset"), page.index("<h4>5. Noise terms")
+    assert first < second
+    # stated order, not sorted: J before the std of S; the unit in a column of its own
+    zero = page[first:second]
+    assert zero.index("<td>zero-offset J</td><td>-3.3</td><td>deg/s</td>") < zero.index("<td>std of S</td>")
+    # the uncertainty shares its value's row, an upper limit has a column of its own
+    noise = page[second:]
+    assert "<th>quantity</th><th>value</th><th>1σ</th><th>95 % upper limit</th><th>unit</th>" in noise
+    assert "<td>GMM fit N</td><td>0.6</td><td>0.0016</td><td>&ndash;</td><td>deg/sqrt(h)</td>" in noise
+    assert "<td>GMM fit B</td><td>not seen</td><td>&ndash;</td><td>4</td><td>deg/h</td>" in noise
 
 
 def test_index_without_outputs_says_what_to_do(tmp_path):
