@@ -27,8 +27,12 @@ How (each step a rule, not a tuning):
 4. **Order** 1-5 by the Bayesian information criterion, ``BIC = chi2 + (order + 1) ln(bins)``, with
    the weights of the highest order's fit (the noise level the data show, not one a low order's misfit
    inflates); `order` fixes it instead.
-5. **Uncertainties**: the coefficients' covariance ``(X^T W X)^-1`` of the chosen order's weighted fit;
-   the slope at 25 degC and any value of the curve carry it through (their gradient).
+5. **Uncertainties**: the coefficients' covariance ``(X^T W X)^-1`` of the chosen order's weighted fit,
+   each variance raised to that of 64 draws of the residual series' own noise model (its N, B, K) where
+   theirs is larger: slow bias wander (bias instability, rate random walk) moves neighbouring bins
+   together, which the fit's formula takes for independent scatter, and the draws do not (the BIC's chi-squares are divided by ``(1 + rho) / (1 - rho)`` for the lag-1
+   correlation rho of the residuals from bin to bin, for the same reason). The slope at 25 degC and
+   any value of the curve carry the covariance through (their gradient).
 
 Everything is in deg/s and degC; :mod:`gyrolab.thermal_files` writes the flight stacks' forms (PX4's
 ``TC_G*`` in rad/s about the range's middle, ArduPilot's ``INS_TCAL*`` about 35 degC).
@@ -37,12 +41,15 @@ Everything is in deg/s and degC; :mod:`gyrolab.thermal_files` writes the flight 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .allan import GyrolabWarning, allan_deviation, fit_noise_terms
 from .errors import InputError, OptionError
 from .model import MPU3050
+from .simulate import GyroNoise, simulate_noise
 
 __all__ = ["ORDERS", "MIN_RANGE", "SPIKE_THRESHOLD", "Polynomial", "Hysteresis", "AxisThermal", "ThermalFit",
            "fit_thermal", "temperature_direction"]
@@ -55,6 +62,10 @@ MIN_RANGE = 10.0
 SPIKE_THRESHOLD = 8.0
 #: Bins over the temperature range when the sensor's step allows. [1]
 TARGET_BINS = 40
+#: Draws of the residual series' noise model behind the coefficients' covariance. [1]
+SURROGATES = 64
+#: The noise is drawn at the rate of blocks of samples, at most this many. [1]
+MAX_BLOCKS = 1 << 14
 #: Fewest samples a bin needs to be a point of the fit. [samples]
 MIN_BIN_SAMPLES = 3
 #: The datasheet's temperature coefficient and reference that the paper uses (eq. 3). [(deg/s)/degC], [degC]
@@ -451,11 +462,87 @@ def _bin_means(t, y, index, keep):
     return (sum_t[ok] / count[ok], mean_y[ok], var[ok] / count[ok], count[ok].astype(np.int64), np.flatnonzero(ok))
 
 
+def _inflation(resid, w):
+    """Variance inflation ``(1 + rho) / (1 - rho)`` of residuals correlated from bin to bin (>= 1).
+
+    rho is the lag-1 autocorrelation of the standardised residuals in temperature order (clipped to
+    [0, 0.9]): slow bias wander (bias instability, rate random walk) moves neighbouring bins together,
+    which the between-bin variance alone treats as independent scatter.
+    """
+    z = resid * np.sqrt(w)
+    if z.size < 4 or not np.any(z):
+        return 1.0
+    rho = min(max(float(np.sum(z[1:] * z[:-1]) / np.sum(z * z)), 0.0), 0.9)
+    return (1.0 + rho) / (1.0 - rho)
+
+
+def _significant(term):
+    """A noise term's value when it is seen (at least twice its uncertainty), else 0 [its unit].
+
+    A term fitted from noise alone (a rate random walk of 1.8 sigma in a white record) would widen
+    every coefficient's sigma by what it is not.
+    """
+    if term is None or not term.value:
+        return 0.0
+    return float(term.value) if term.uncertainty is None or term.value >= 2.0 * term.uncertainty else 0.0
+
+
+def _noise_covariance(series, dt, index, keep, bins, a_matrix, rng):
+    """Covariance of the coefficients under the residual series' own noise model (correlated noise included).
+
+    The coefficients are linear in the bin means, ``c = A y`` with ``A = (X^T W X)^-1 X^T W``, so their
+    noise is ``A e`` for the bins' noise e. The residual series (the samples minus the fit, spikes at 0)
+    gives the noise terms N, B, K (its Allan deviation, fitted by :func:`gyrolab.allan.fit_noise_terms`
+    up to a twentieth of the log, each kept when seen at 2 sigma, where removing a polynomial in T has not yet flattened the curve: a
+    warm-up is smooth in time, so the fit absorbs the slow part of the wander, which the residuals then
+    lack and the model restores); e is drawn :data:`SURROGATES` times as the bin means of that noise,
+    simulated (:func:`gyrolab.simulate.simulate_noise`) at the rate of blocks of samples, at most
+    :data:`MAX_BLOCKS` of them (a bin holds many blocks; the simulator's samples are interval means).
+    """
+    r = np.where(keep, series, 0.0)
+    b = max(1, -(-r.size // MAX_BLOCKS))
+    m = r.size // b
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GyrolabWarning)
+        curve = allan_deviation(r, dt, "log", per_decade=5)
+        terms = fit_noise_terms(curve, method="nnls", terms=("N", "B", "K"),
+                                tau_range=(None, r.size * dt / 20.0)).terms
+    value = {k: _significant(terms.get(k)) for k in ("N", "B", "K")}
+    noise = GyroNoise(angle_random_walk=value["N"], bias_instability=value["B"], rate_random_walk=value["K"])
+    where = index[: m * b].reshape(m, b)[:, b // 2]
+    nbin = int(index.max()) + 1
+    count = np.bincount(where, minlength=nbin)[bins].astype(np.float64)
+    draws = []
+    for _ in range(SURROGATES):
+        sums = np.bincount(where, weights=simulate_noise(m, b * dt, noise, rng), minlength=nbin)[bins]
+        draws.append(a_matrix @ np.divide(sums, count, out=np.zeros_like(sums), where=count > 0))
+    draws = np.asarray(draws)
+    return draws.T @ draws / len(draws)  # the noise has mean 0
+
+
+def _widened(cov, x, w, series, dt, index, keep, bins, rng):
+    """The weighted fit's covariance, each variance raised to the noise model's where that is larger.
+
+    Both estimate the same thing: the noise model sees noise correlated from bin to bin, the fit's
+    formula the scatter about the curve. The larger is kept, variable by variable, with the
+    correlations of the fit's formula. Without `dt` (no time scale for the noise) the formula's alone.
+    """
+    if dt is None:
+        return cov
+    basis = np.vander(x, cov.shape[0], increasing=True)
+    a_matrix = cov @ (basis * w[:, None]).T
+    sur = _noise_covariance(series, dt, index, keep, bins, a_matrix, rng)
+    ratio = np.sqrt(np.maximum(np.diag(sur) / np.maximum(np.diag(cov), np.finfo(float).tiny), 1.0))
+    return cov * np.outer(ratio, ratio)
+
+
 def _choose_order(x, y, se2, orders):
-    """BIC of each order, with the weights of the highest order's fit (its between-bin variance)."""
-    tau2, _ = _paule_mandel(x, y, se2, max(orders))
+    """BIC of each order, with the weights of the highest order's fit (its between-bin variance) and its
+    residuals' correlation (:func:`_inflation`) dividing every chi-square."""
+    tau2, (_, _, _, resid) = _paule_mandel(x, y, se2, max(orders))
     w = 1.0 / (se2 + tau2)
-    bic = {p: _weighted_fit(x, y, w, p)[2] + (p + 1) * math.log(x.size) for p in orders}
+    c = _inflation(resid, w)
+    bic = {p: _weighted_fit(x, y, w, p)[2] / c + (p + 1) * math.log(x.size) for p in orders}
     return min(bic, key=bic.get), bic
 
 
@@ -526,7 +613,7 @@ def _hysteresis(t, resid, direction, index, keep):
 
 
 def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike_threshold=SPIKE_THRESHOLD,
-                file=None):
+                rng=0, file=None):
     """Bias of each gyro axis as a polynomial in temperature, from a static log (eq. 3 identified).
 
     Parameters
@@ -536,14 +623,17 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
     gyro : dict of str to array_like, shape (n,)
         Rate per axis, the sensor at rest. [deg/s]
     dt : float, optional
-        Sample period; with it, heating and cooling are told apart (:func:`temperature_direction`) and
-        the hysteresis measured. [s]
+        Sample period; with it, heating and cooling are told apart (:func:`temperature_direction`), the
+        hysteresis measured, and the uncertainties see noise correlated in time (step 5). [s]
     order : int, optional
         The polynomial order, 1 to 5; default chosen per axis by BIC (the module's step 4).
     bin_width : float, optional
         Width of the temperature bins; default a 40th of the range (rounded up to whole sensor steps). [degC]
     spike_threshold : float, default 8
         Robust standard deviations from the bin's median beyond which a sample is a spike. [1]
+    rng : numpy.random.Generator, int or None, default 0
+        The draws of the residual noise model (step 5 of the module; with `dt` only); the default seed
+        makes the result reproducible.
     file : str or Path, optional
         The log, named in messages.
 
@@ -567,6 +657,7 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
         raise OptionError("order", f"{{@order}} must be one of {', '.join(map(str, ORDERS))}, got {order!r}")
     if not spike_threshold > 0:
         raise OptionError("spike_threshold", "{@spike_threshold} must be > 0 [1]")
+    rng = np.random.default_rng(rng)
     notes = []
     if hi - lo < MIN_RANGE:
         notes.append(f"the temperature covers only {hi - lo:.3g} degC ({lo:.4g} to {hi:.4g} degC), under the "
@@ -585,7 +676,7 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
         if y.size != n:
             raise InputError(f"gyro axis {axis} has {y.size} samples but the temperature has {n}", file=file)
         keep = _spikes(y, index, spike_threshold)
-        tb, yb, se2, count, _ = _bin_means(t, y, index, keep)
+        tb, yb, se2, count, bins = _bin_means(t, y, index, keep)
         if tb.size < 3:
             raise InputError(
                 f"the temperature falls into only {tb.size} bin(s) of {width:.3g} degC with {MIN_BIN_SAMPLES} "
@@ -604,12 +695,16 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
         else:
             chosen, bic = order, {}
         tau2, (coef, cov, _, resid) = _paule_mandel(x, yb, se2, chosen)
+        series = y - np.polynomial.polynomial.polyval((t - centre) / scale, coef)
+        cov = _widened(cov, x, 1.0 / (se2 + tau2), series, dt, index, keep, bins, rng)
         poly = _in_degrees(coef, cov, centre, scale)
         if chosen <= 3:
             cubic = poly.padded(3)
         else:
-            _, (c3, v3, _, _) = _paule_mandel(x, yb, se2, 3)
-            cubic = _in_degrees(c3, v3, centre, scale)
+            t3, (c3, v3, _, _) = _paule_mandel(x, yb, se2, 3)
+            series3 = y - np.polynomial.polynomial.polyval((t - centre) / scale, c3)
+            cubic = _in_degrees(c3, _widened(v3, x, 1.0 / (se2 + t3), series3, dt, index, keep, bins, rng),
+                                centre, scale)
         slope, slope_sigma = poly.slope(PAPER_REFERENCE)
         sample_resid = y - poly(t)
         hyst = None if direction is None else _hysteresis(t, sample_resid, direction, index, keep)

@@ -86,9 +86,10 @@ def davar_figure(davars, time, temperature):
                                               0.5 * (lt[1:] + lt[:-1]),
                                               [lt[-1] + 0.5 * (lt[-1] - lt[-2]) if lt.size > 1 else lt[-1] + 0.5]])
             mesh = ax.pcolormesh(edges_t, edges_tau, dev.T, norm=mpl_colors.LogNorm(), cmap="viridis")
-            ax.set_yscale("log")
+            plotting.fast_log_ticks(ax, "y")
             ax.set_ylabel(f"{axis}: tau [s]")
-            fig.colorbar(mesh, ax=ax, label="Allan dev. [deg/s]")
+            bar = fig.colorbar(mesh, ax=ax, label="Allan dev. [deg/s]")
+            plotting.fast_log_ticks(bar.ax, "y")
             ax.set_title(f"{axis}: window {d.window:g} s, step {d.step:g} s", fontsize=9)
         step = max(1, len(time) // 5000)
         panels[-1].plot(np.asarray(time)[::step], np.asarray(temperature)[::step], color="C1")

@@ -469,10 +469,10 @@ def coverage(seeds=200, noise=WHITE):
     hits, orders = {}, []
     for seed in range(seeds):
         _, temperature, gyro = warmup(1000 + seed, n=180_000, time_constant=600.0, noise=noise)
-        fit = fit_thermal(temperature, {"x": gyro["x"]})
+        fit = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT)
         a = fit.axes["x"]
         orders.append(a.order)
-        p = fit_thermal(temperature, {"x": gyro["x"]}, order=3).axes["x"].polynomial.about(35.0)
+        p = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT, order=3).axes["x"].polynomial.about(35.0)
         for k in range(4):
             hits.setdefault(f"c{k}", []).append(abs(p.coefficients[k] - CUBIC["x"][k]) <= p.sigmas[k])
         true_slope = CUBIC["x"][1] - 20 * CUBIC["x"][2] + 300 * CUBIC["x"][3]
