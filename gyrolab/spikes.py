@@ -1,11 +1,12 @@
 """Spikes in a series: found robustly, in memory or from blocks, and replaced by one rule.
 
-- :func:`find_outliers`: single-sample spikes, found robustly from the first
-  difference (median absolute deviation, threshold ``k`` robust sigmas, default
-  8): the scale by :func:`spike_scale`, the spikes by :func:`flag_spikes`
-  (which judges the first and last samples too); and :func:`replace_outliers`,
-  which replaces exactly those samples by the median of their nearest good
-  neighbours (:func:`spike_replacements`).
+- :func:`find_outliers`: spikes and glitches of up to :data:`MAX_RUN` samples
+  in a row, found robustly (a sample more than ``k`` robust sigmas of the
+  first difference, its median absolute deviation, from the median of the
+  eleven samples around it; default k = 8): the scale by :func:`spike_scale`, the
+  spikes by :func:`flag_spikes` (which judges the first and last samples
+  too); and :func:`replace_outliers`, which replaces exactly those samples by
+  the median of the good samples around their run (:func:`spike_replacements`).
 - :func:`streaming_outliers`: the same check in three passes over a series
   given in blocks (a log larger than memory), the same rule on a median and
   MAD bounded by a histogram of exact counts.
@@ -28,6 +29,8 @@ from .errors import GyrolabError, InputError
 __all__ = [
     "OUTLIER_POLICIES",
     "OUTLIER_THRESHOLD",
+    "MAX_RUN",
+    "JUDGED_SAMPLES",
     "OutlierReport",
     "StreamingOutliers",
     "find_outliers",
@@ -43,6 +46,10 @@ __all__ = [
 OUTLIER_POLICIES = ("keep", "exclude")
 #: Default spike threshold, in robust standard deviations of the first difference.
 OUTLIER_THRESHOLD = 8.0
+#: Longest run of consecutive samples judged as one glitch (a bus error a few samples long). [samples]
+MAX_RUN = 5
+#: Samples the in-memory check judges per buffer (its temporaries are a few of this size). [samples]
+JUDGED_SAMPLES = 1 << 18
 
 # 1 / Phi^-1(3/4): turns a median absolute deviation into a Gaussian sigma.
 _MAD_TO_SIGMA = 1.482602218505602
@@ -50,19 +57,19 @@ _MAD_TO_SIGMA = 1.482602218505602
 
 @dataclass(frozen=True)
 class OutlierReport:
-    """Single-sample spikes found in one series.
+    """Spikes and short glitches found in one series.
 
     Attributes
     ----------
     index : ndarray of int, shape (count,)
-        Indices of the spike samples.
+        Indices of the flagged samples (a glitch's every sample), ascending.
     threshold : float
         The threshold used, in robust standard deviations of the first difference. [1]
     scale : float
         That robust standard deviation, ``1.4826 * MAD(diff(x))``. [unit of x]
     excess : ndarray of float, shape (count,)
-        How far each spike stands out: the smaller of its two differences
-        (to the sample before and after), in units of `scale`. [1]
+        How far each flagged sample stands out of the median of its window
+        of eleven samples, in units of `scale`. [1]
     """
 
     index: np.ndarray
@@ -77,27 +84,28 @@ class OutlierReport:
 
 
 def find_outliers(x, threshold=OUTLIER_THRESHOLD):
-    """Find single-sample spikes in a series.
+    """Find spikes and short glitches (runs of up to :data:`MAX_RUN` samples) in a series.
 
     The robust scale of the first difference ``d = diff(x)``,
     ``s = 1.4826 * median(|d - median(d)|)``, computed exactly, is judged by
-    the rule :func:`streaming_outliers` applies to the same
-    scale bounded from blocks: :func:`spike_scale` (the scale) and
-    :func:`flag_spikes` (which samples are spikes).
+    the rule :func:`streaming_outliers` applies to the same scale bounded from
+    blocks: :func:`spike_scale` (the scale) and :func:`flag_spikes` (which
+    samples are spikes).
 
-    Sample ``i`` is a spike when it differs from both neighbours, in the same
-    direction, by more than `threshold` robust standard deviations of the first
-    difference: ``|x[i] - x[i-1]| > k s``, ``|x[i+1] - x[i]| > k s`` and the two
-    differences have opposite signs. Differencing makes the test insensitive to
-    slow drift (bias instability, random walk), the median makes ``s``
-    insensitive to the spikes themselves, and requiring both sides rejects steps
-    (a genuine change of rate shows one large difference, a glitch two). With
-    white Gaussian noise and k = 8 a false alarm has a probability below 1e-14
-    per sample. When the MAD is 0 (coarsely quantised, mostly constant data)
-    ``s`` falls back to the standard deviation of ``d``. The first sample, which
-    has one neighbour, is a spike when it differs from each of the next two
-    samples, in the same direction, by more than ``k s``; the last likewise
-    from the two before it.
+    Sample ``j`` is a spike when it lies more than `threshold` robust
+    standard deviations of the first difference, ``k s``, from the median of the
+    ``2 MAX_RUN + 1 = 11`` samples centred on it (a Hampel filter with a global
+    scale). A glitch of up to :data:`MAX_RUN` samples in a row leaves that
+    median on the good samples, so every sample of it is flagged, at any size;
+    after a genuine change of rate (a step) at least six of the eleven agree
+    with the sample, so it is not; slow drift (bias instability, random walk)
+    moves the median with it. The median makes ``s`` insensitive to the spikes
+    themselves. With white Gaussian noise (``s = sqrt(2) sigma``) and k = 8 a
+    sample stands 11 sigmas out with a probability below 1e-27. When the MAD
+    is 0 (coarsely quantised, mostly constant data) ``s`` falls back to the
+    standard deviation of ``d``. At the record's edges the window is the
+    first (last) eleven samples: up to five samples at the start that differ
+    from the rest are flagged, six are a step.
 
     Parameters
     ----------
@@ -124,9 +132,11 @@ def find_outliers(x, threshold=OUTLIER_THRESHOLD):
     np.abs(work, out=work)
     scale, _ = spike_scale(median_inplace(work), lambda: float(np.std(d)))
     del work
+    d = None  # freed before the judgement
     if scale == 0.0:
         return empty
-    index, excess = flag_spikes(d, k * scale, scale)
+    index, excess, _ = flag_spikes((x[i:i + JUDGED_SAMPLES] for i in range(0, x.size, JUDGED_SAMPLES)),
+                                   k * scale, scale)
     return OutlierReport(index, k, scale, excess)
 
 
@@ -158,72 +168,111 @@ def spike_scale(mad, std, mad_bound=0.0):
     return std(), 0.0
 
 
-def flag_spikes(d, limit, scale, *, first=True, last=True):
-    """The spikes among the samples a run of first differences surrounds: the one spike rule of both paths.
+def flag_spikes(blocks, limit, scale, bound=0.0):
+    """The spikes and glitches of a series given in blocks: the one rule of both paths (see :func:`find_outliers`).
 
-    With ``d[j] = x[s + j + 1] - x[s + j]`` for a run of ``m`` differences
-    starting at sample ``s``, the samples ``s + 1 .. s + m - 1`` are judged
-    (each has both its differences in the run): a spike differs from both
-    neighbours by more than `limit` with opposite signs. When `first`, ``d[0]``
-    is the series' first difference and sample ``s`` (the first sample) is
-    judged too: it is a spike when it differs from each of the next two
-    samples by more than `limit`, in the same direction (``d[0]`` and
-    ``d[0] + d[1]`` beyond `limit` with one sign); when `last`, the last
-    sample likewise, from ``d[-1]`` and ``d[-2] + d[-1]``. As inside, a
-    sample flagged next to another keeps a good neighbour unless three in a
-    row are flagged.
+    Sample ``j`` is flagged when it lies more than `limit` from the median of
+    the ``2 MAX_RUN + 1`` samples centred on it (the first or last that many
+    at the series' edges). The blocks are judged in buffers that overlap by
+    ``2 MAX_RUN`` samples, so that every sample is judged once with its whole
+    window, whatever the block sizes; the in-memory check feeds the array in
+    blocks of :data:`JUDGED_SAMPLES`, so both paths make the same comparisons.
 
     Parameters
     ----------
-    d : ndarray, shape (m,)
-        The run of first differences. [unit of x]
+    blocks : iterable of ndarray
+        The series in order. [unit of x]
     limit : float
         ``k * scale``. [unit of x]
     scale : float
         The robust scale (:func:`spike_scale`), for the excess. [unit of x]
-    first, last : bool
-        Whether the run starts at the series' first difference, ends at its last.
+    bound : float
+        How far the exact limit may lie from `limit` (0 when it is exact). [unit of x]
 
     Returns
     -------
     index : ndarray of int
-        The spikes, counted from sample ``s``, ascending.
+        The flagged samples, ascending.
     excess : ndarray of float
-        How far each stands out: the smaller of its two differences (at an edge, to the next two samples), in
-        units of `scale`. [1]
+        How far each stands out of its window's median, in units of `scale`. [1]
+    ambiguous : int
+        Samples whose distance from their window's median lies within `bound` of `limit` (0 when `bound` is 0).
     """
-    big = (d > limit) | (d < -limit)  # |d| > limit, without a float temporary the size of d
-    cand = np.flatnonzero(big[:-1] & big[1:])
-    left, right = d[cand], d[cand + 1]
-    keep = np.sign(left) != np.sign(right)
-    index = (cand[keep] + 1).astype(np.int64)
-    excess = np.minimum(np.abs(left[keep]), np.abs(right[keep])) / scale
-    if d.size < 2:
-        return index, excess
-    if first and (edge := _edge_excess(float(d[0]), float(d[0] + d[1]), limit)):
-        index = np.concatenate([[0], index]).astype(np.int64)
-        excess = np.concatenate([[edge / scale], excess])
-    if last and (edge := _edge_excess(float(d[-1]), float(d[-2] + d[-1]), limit)):
-        index = np.concatenate([index, [d.size]]).astype(np.int64)
-        excess = np.concatenate([excess, [edge / scale]])
-    return index, excess
+    width = 2 * MAX_RUN + 1
+    found, excess = [], []
+    ambiguous = 0
+    buf, base, judged = np.zeros(0), 0, 0  # buf holds samples base..; samples before `judged` are judged
 
+    def judge(lo, hi, centre):
+        """Samples lo..hi-1 of buf, each against the window centred on centre(j) (buffer numbering)."""
+        nonlocal ambiguous
+        if hi <= lo:
+            return
+        j = np.arange(lo, hi)
+        c = centre(j)
+        if hi - lo > MAX_RUN:  # interior (c = j): only where the window's range allows a deviation that large
+            x = buf[lo:hi]
+            low, high = x.copy(), x.copy()
+            for k in range(-MAX_RUN, MAX_RUN + 1):
+                np.minimum(low, buf[lo + k:hi + k], out=low)
+                np.maximum(high, buf[lo + k:hi + k], out=high)
+            low -= x
+            high -= x
+            reach = limit - bound
+            keep = (low < -reach) | (high > reach)  # |x - median| <= max(x - min, max - x)
+            del low, high
+            j, c = j[keep], c[keep]
+        windows = np.lib.stride_tricks.sliding_window_view(buf, width)[c - MAX_RUN]
+        med = np.partition(windows, MAX_RUN, axis=1)[:, MAX_RUN] if j.size else np.zeros(0)
+        dev = np.abs(buf[j] - med)
+        hit = np.flatnonzero(dev > limit)
+        found.append(base + j[hit])
+        excess.append(dev[hit] / scale)
+        if bound:
+            ambiguous += int(np.count_nonzero(np.abs(dev - limit) <= bound))
 
-def _edge_excess(near, far, limit):
-    """The smaller of an edge sample's differences to its next two samples, if both exceed `limit` with one sign."""
-    if abs(near) > limit and abs(far) > limit and (near > 0) == (far > 0):
-        return min(abs(near), abs(far))
-    return 0.0
+    for block in blocks:
+        block = np.asarray(block, dtype=np.float64)
+        if not block.size:
+            continue
+        buf = np.concatenate([buf, block])
+        n_now = base + buf.size
+        if n_now < width:
+            continue
+        if judged == 0:  # the first samples: the window of the first `width`
+            judge(0, MAX_RUN, lambda j: np.full(j.size, MAX_RUN))
+            judged = MAX_RUN
+        end = n_now - MAX_RUN  # samples with a whole centred window in the buffer
+        judge(judged - base, end - base, lambda j: j)
+        judged = max(judged, end)
+        keep = min(judged - MAX_RUN - base, buf.size - width)  # the last window's samples stay
+        if keep > 0:
+            buf, base = buf[keep:], base + keep
+    n = base + buf.size
+    if n >= 3:
+        if n < width:  # a short series: one window, all of it
+            med = float(np.median(buf))
+            dev = np.abs(buf - med)
+            hit = np.flatnonzero(dev > limit)
+            found.append(hit)
+            excess.append(dev[hit] / scale)
+            if bound:
+                ambiguous += int(np.count_nonzero(np.abs(dev - limit) <= bound))
+        else:  # the last samples: the window of the last `width`
+            judge(judged - base, buf.size, lambda j: np.full(j.size, buf.size - 1 - MAX_RUN))
+    if not found:
+        return np.zeros(0, dtype=np.int64), np.zeros(0), ambiguous
+    return np.concatenate(found).astype(np.int64), np.concatenate(excess), ambiguous
 
 
 def replace_outliers(x, index, *, out=None):
     """Replace the given samples by the median of their nearest good neighbours.
 
-    Each sample in `index` takes the median of the up-to-four samples at
-    ``i-2, i-1, i+1, i+2`` that are not themselves in `index` (fewer at the
-    ends): :func:`spike_replacements` on the array. This is the
-    ``outliers='exclude'`` policy: one sample per spike is changed, the
-    sampling stays uniform, and the caller reports how many.
+    Each run of consecutive samples in `index` takes the median of the up-to-four
+    samples just outside it, two before and two after, that are not themselves
+    in `index` (fewer at the ends): :func:`spike_replacements` on the array.
+    This is the ``outliers='exclude'`` policy: the flagged samples are changed,
+    the sampling stays uniform, and the caller reports how many.
 
     Parameters
     ----------
@@ -250,10 +299,11 @@ def replace_outliers(x, index, *, out=None):
 def spike_replacements(index, n, read):
     """The values the ``outliers='exclude'`` policy gives the spikes `index` of a series: the one replacement rule.
 
-    Each spike ``i`` takes the median of the up-to-four samples at ``i-2, i-1,
-    i+1, i+2`` that lie in the series and are not spikes themselves; the
-    samples are read through `read`, so that a series in memory and one on
-    disk are replaced alike.
+    The flagged samples form runs of consecutive samples; every sample of a
+    run takes the median of the up-to-four samples at ``a-2, a-1`` and
+    ``b+1, b+2`` (the run being ``a .. b``) that lie in the series and are not
+    flagged themselves. The samples are read through `read`, so that a series
+    in memory and one on disk are replaced alike.
 
     Parameters
     ----------
@@ -262,7 +312,7 @@ def spike_replacements(index, n, read):
     n : int
         Length of the series. [samples]
     read : callable
-        ``read(lo, hi)`` returns the samples ``lo:hi`` of the series (at most 5). [any unit]
+        ``read(lo, hi)`` returns the samples ``lo:hi`` of the series (at most ``MAX_RUN + 4``). [any unit]
 
     Returns
     -------
@@ -272,7 +322,8 @@ def spike_replacements(index, n, read):
     Raises
     ------
     InputError
-        A spike whose four neighbours are all spikes (or outside the series): not an isolated glitch.
+        More than :data:`MAX_RUN` flagged samples in a row, or a run with no good sample around it: not a
+        glitch.
     """
     index = np.asarray(index, dtype=np.int64)
     values = np.empty(index.size)
@@ -281,26 +332,28 @@ def spike_replacements(index, n, read):
     if index.min() < 0 or index.max() >= n:
         raise GyrolabError(f"outlier indices must lie in [0, {n}), got {index.min()}..{index.max()}")
     flagged = np.unique(index)
-    near = index[:, None] + np.array([-2, -1, 1, 2])
-    pos = np.minimum(np.searchsorted(flagged, near), flagged.size - 1)
-    good = (near >= 0) & (near < n) & (flagged[pos] != near)
-    for k, i in enumerate(index.tolist()):
-        nb = near[k][good[k]]
-        if not nb.size:
+    cut = np.flatnonzero(np.diff(flagged) != 1)
+    starts = flagged[np.concatenate([[0], cut + 1])]
+    stops = flagged[np.concatenate([cut, [flagged.size - 1]])] + 1
+    run_value = np.empty(starts.size)
+    for r, (a, b) in enumerate(zip(starts.tolist(), stops.tolist())):
+        near = np.array([a - 2, a - 1, b, b + 1])
+        pos = np.minimum(np.searchsorted(flagged, near), flagged.size - 1)
+        nb = near[(near >= 0) & (near < n) & (flagged[pos] != near)]
+        if b - a > MAX_RUN or not nb.size:
+            what = f"samples {a}..{b - 1} ({b - a} in a row) are" if b - a > 1 else f"sample {a} is"
             raise InputError(
-                f"sample {i} and all its neighbours within two samples are spikes; there is nothing to replace "
-                "it with",
+                f"{what} all spikes, with no good sample within two samples of them"
+                if not nb.size and b - a <= MAX_RUN else
+                f"{what} all spikes: longer than a glitch ({MAX_RUN} samples at most); there is nothing to "
+                "replace them with",
                 "inspect the log: this is not an isolated glitch; use {@outliers=keep}",
             )
-        lo = max(0, i - 2)
-        y = read(lo, min(n, i + 3))
-        values[k] = float(np.median(y[nb - lo]))
+        lo = max(0, a - 2)
+        y = read(lo, min(n, b + 2))
+        run_value[r] = float(np.median(y[nb - lo]))
+    values[:] = run_value[np.searchsorted(starts, index, side="right") - 1]
     return values
-
-
-# ---------------------------------------------------------------------------
-# Spikes
-# ---------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -434,37 +487,8 @@ def _outliers_exact_median(blocks, k, median, n_d, s1, s2):
 
 
 def _flag(blocks, k, scale, scale_b):
-    """Pass 3: :func:`flag_spikes` on runs of differences, each overlapping the next by one.
-
-    A run is judged when the next block arrives (then it is not the series' last), or at the end;
-    it starts at sample `s`, and the first run also judges the first sample once it holds two differences.
-    """
+    """Pass 3: :func:`flag_spikes` on the series' blocks, with the limit's bound."""
     if scale == 0.0:
         return _no_spikes(k)
-    limit = k * scale
-    found, excess = [], []
-    ambiguous = 0
-    run, s, first = None, 0, True
-
-    def judge(last):
-        index, exc = flag_spikes(run, limit, scale, first=first, last=last)
-        found.append(s + index)
-        excess.append(exc)
-
-    for d in _differences(blocks()):
-        if not d.size:
-            continue
-        ambiguous += int(np.count_nonzero(np.abs(np.abs(d) - limit) <= k * scale_b))
-        if run is None:
-            run = d
-        elif run.size < 2:  # the first sample needs two differences to be judged
-            run = np.concatenate([run, d])
-        else:
-            judge(last=False)
-            s += run.size - 1
-            run, first = np.concatenate([run[-1:], d]), False
-    if run is not None:
-        judge(last=True)
-    idx = np.concatenate(found).astype(np.int64) if found else np.zeros(0, dtype=np.int64)
-    exc = np.concatenate(excess) if excess else np.zeros(0)
-    return StreamingOutliers(OutlierReport(idx, k, scale, exc), scale_b, ambiguous)
+    index, excess, ambiguous = flag_spikes(blocks(), k * scale, scale, k * scale_b)
+    return StreamingOutliers(OutlierReport(index, k, scale, excess), scale_b, ambiguous)

@@ -46,6 +46,7 @@ LAYERS = (
         "model", "kalman", "simulate", "timing",
         "_medians",  # medians of large series, in memory and bounded from blocks (time stamps, spikes)
         "spikes",  # spikes in a series: found in memory or from blocks, replaced by one rule
+        "steps",  # bias steps in a rate record: found from block means, located, sized
         "allan", "allan.deviation", "allan.edf", "allan.fit", "allan.readoff",  # the Allan curve and its fits
         "allan.dynamic",  # the Allan deviation in a sliding window (a warm-up is not stationary)
         "thermal",  # the temperature term (eq. 3): bias as a polynomial in T, fitted on plain arrays

@@ -364,14 +364,14 @@ def test_a_run_of_spikes_is_replaced_alike(tmp_path):
 
 
 def test_spikes_that_cannot_be_replaced_are_refused_alike_naming_the_file_and_axis(tmp_path):
-    path = _spiky_log(tmp_path, list(range(12_000, 12_005)))  # five in a row: the middle one has no good neighbour
+    path = _spiky_log(tmp_path, list(range(12_000, 12_006)))  # six in a row: longer than a glitch (five at most)
     messages = []
     for ooc in (False, True):
         with pytest.raises(InputError) as err:
             characterize_path(path, out_of_core=ooc, chunk_samples=4_099, **OPTIONS)
         messages.append(str(err.value))
     assert messages[0] == messages[1]
-    assert messages[0].startswith(f"{path}: gyro x: sample 2002 and all its neighbours within two samples are spikes")
+    assert messages[0].startswith(f"{path}: gyro x: samples 2000..2005 (6 in a row) are all spikes: longer than")
 
 
 def test_scattered_stamps_are_refused_alike_naming_the_line(tmp_path):

@@ -12,10 +12,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
+from gyrolab.characterize import characterize_path
 from gyrolab.errors import InputError
-from gyrolab.spikes import find_outliers, replace_outliers, spike_replacements, streaming_outliers
+from gyrolab.simulate import GyroNoise, simulate_noise
+from gyrolab.spikes import MAX_RUN, find_outliers, flag_spikes, replace_outliers, spike_replacements, streaming_outliers
 from gyrolab.streaming import MEDIAN_BITS
 
 RNG_SEED = 20240611
@@ -44,16 +47,17 @@ def test_find_outliers_finds_spikes_not_steps_or_drift():
 
 
 def test_find_outliers_judges_the_first_and_last_samples():
-    # issue 23: a spike at the first or last sample was never flagged. The edge rule: it differs from each of
-    # the next (previous) two samples, in the same direction, by more than k robust sigmas.
+    # issue 23: a spike at the first or last sample was never flagged. The edge rule: it lies more than k robust
+    # sigmas from the median of the first (last) eleven samples.
     n = 100_000
     x = 0.05 * np.random.default_rng(RNG_SEED).standard_normal(n)  # robust sigma 0.05 sqrt(2) of the difference
     y = x.copy()
     y[[0, 2, n - 1]] += [1.0, -1.0, -1.0]  # 14 sigma; a spike at sample 2 does not hide the one at 0
     rep = find_outliers(y)
     assert rep.index.tolist() == [0, 2, n - 1]
-    assert rep.excess[0] == min(abs(y[1] - y[0]), abs(y[2] - y[0])) / rep.scale
-    assert rep.excess[-1] == min(abs(y[-1] - y[-2]), abs(y[-1] - y[-3])) / rep.scale
+    # at an edge the window is the first (last) eleven samples
+    assert rep.excess[0] == abs(y[0] - np.median(y[:11])) / rep.scale
+    assert rep.excess[-1] == abs(y[-1] - np.median(y[-11:])) / rep.scale
     y = x.copy()
     y[1] += 1.0  # next to the edge: the interior rule's, and sample 0 agrees with sample 2
     assert find_outliers(y).index.tolist() == [1]
@@ -61,8 +65,14 @@ def test_find_outliers_judges_the_first_and_last_samples():
     y[1:] += 2.0  # a step after the first sample leaves it alone: one sample off the rest, a glitch
     assert find_outliers(y).index.tolist() == [0]
     y = x.copy()
-    y[2:] += 2.0  # a step after the second: two samples agree, no spike
-    assert find_outliers(y).count == 0
+    y[2:] += 2.0  # a step after the second: the first two are a glitch of two samples at the edge
+    assert find_outliers(y).index.tolist() == [0, 1]
+    y = x.copy()
+    y[6:] += 2.0  # after the sixth: six samples agree, longer than a glitch (MAX_RUN 5): no spike
+    assert MAX_RUN == 5 and find_outliers(y).count == 0
+    y = x.copy()
+    y[: n - 5] += 2.0  # the last five apart from the rest: a glitch at the end
+    assert find_outliers(y).index.tolist() == list(range(n - 5, n))
 
 
 def test_find_outliers_on_quantised_data_falls_back_to_std():
@@ -82,8 +92,8 @@ def test_replace_outliers_uses_the_median_of_good_neighbours():
     y = replace_outliers(x, [3])
     assert y[3] == np.median([2.0, 3.0, 5.0, 6.0])
     assert x[3] == 100.0  # input untouched
-    y = replace_outliers(x, [3, 4])
-    assert y[3] == np.median([2.0, 3.0, 6.0]) and y[4] == np.median([3.0, 6.0, 7.0])
+    y = replace_outliers(x, [3, 4])  # a run of two: both take the median of the two samples on either side
+    assert y[3] == y[4] == np.median([2.0, 3.0, 6.0, 7.0])
 
 
 def test_spike_replacements_read_only_the_neighbours_and_refuse_a_run_of_spikes():
@@ -96,12 +106,13 @@ def test_spike_replacements_read_only_the_neighbours_and_refuse_a_run_of_spikes(
         return x[lo:hi]
 
     values = spike_replacements(index, x.size, read)
-    # 0: median(1, 2); 5: median(3, 4, 7); 6: median(4, 7, 8); 19: median(17, 18)
-    assert values.tolist() == [1.5, 4.0, 7.0, 17.5] and max(hi - lo for lo, hi in reads) == 5
+    # 0: median(1, 2); the run 5..6: median(3, 4, 7, 8); 19: median(17, 18)
+    assert values.tolist() == [1.5, 5.5, 5.5, 17.5] and max(hi - lo for lo, hi in reads) == 6
     np.testing.assert_array_equal(replace_outliers(x, index)[index], values)
-    # sample 10's four neighbours are spikes too: refused (sample 8 and 9 still have a good neighbour)
-    with pytest.raises(InputError, match="sample 10 and all its neighbours within two samples are spikes"):
-        spike_replacements([8, 9, 10, 11, 12], x.size, lambda lo, hi: x[lo:hi])
+    # a run of five is a glitch, replaced whole from its outside neighbours; six in a row are refused
+    assert spike_replacements([8, 9, 10, 11, 12], x.size, lambda lo, hi: x[lo:hi]).tolist() == [10.0] * 5
+    with pytest.raises(InputError, match=r"samples 8\.\.13 \(6 in a row\) are all spikes: longer than a glitch"):
+        spike_replacements(list(range(8, 14)), x.size, lambda lo, hi: x[lo:hi])
 
 
 # ---------------------------------------------------------------------------
@@ -168,3 +179,125 @@ def test_streaming_outliers_judge_the_first_and_last_samples_as_find_outliers(si
         assert ref.index.tolist() == at and got.ambiguous == 0
         np.testing.assert_array_equal(got.report.index, ref.index)
         np.testing.assert_allclose(got.report.excess, ref.excess, rtol=2.0 ** -MEDIAN_BITS)
+
+
+# ---------------------------------------------------------------------------
+# runs of glitches, from blocks as in memory
+
+
+def _runs():
+    """White noise with runs of 1-5 samples (and one of 6) of either sign and any size, at the edges, one sample
+    from them, and across block borders; the samples expected flagged (a run of six is a step's plateau)."""
+    n = 20_000
+    x = 0.05 * np.random.default_rng(SEED).standard_normal(n)
+    runs = {0: 2, 6: 1, 997: 5, 5_000: 3, 12_345: 4, 15_000: 6, n - 3: 3}
+    for start, length in runs.items():
+        x[start:start + length] += (1.0 if start % 2 else -1.0) * 10.0 ** (1 + length % 4)
+    return x, [i for start, length in runs.items() if length <= MAX_RUN for i in range(start, start + length)]
+
+
+def test_find_outliers_finds_runs_and_flag_spikes_the_same_in_any_blocks():
+    x, expect = _runs()
+    ref = find_outliers(x)
+    assert ref.index.tolist() == expect
+    for size in (1, 2, 7, 11, 12, 999):  # buffers that overlap by ten samples, whatever the blocks
+        index, excess, ambiguous = flag_spikes(_blocks(x, size), ref.threshold * ref.scale, ref.scale)
+        np.testing.assert_array_equal(index, ref.index)
+        np.testing.assert_array_equal(excess, ref.excess)
+        assert ambiguous == 0
+    # a series shorter than a window: one window, all of it
+    y = np.zeros(8)
+    y[[0, 1]] = 1.0
+    index, _, _ = flag_spikes([y[:3], y[3:]], 0.5, 0.1)
+    assert index.tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("sizes", [(), (1, 2, 3)])
+@pytest.mark.parametrize("size", [999, 4097])
+def test_streaming_outliers_find_runs_as_find_outliers(sizes, size):
+    x, expect = _runs()
+    ref = find_outliers(x)
+    got = streaming_outliers(lambda: _sized(x, sizes, size))
+    assert got.ambiguous == 0
+    np.testing.assert_array_equal(got.report.index, ref.index)
+    np.testing.assert_allclose(got.report.excess, ref.excess, rtol=2.0 ** -MEDIAN_BITS)
+
+
+def test_runs_are_not_found_in_smooth_or_coarse_noise():
+    # a 2nd-order low-pass at a tenth of the sample rate (differences at lag 6 far above those at lag 1), and
+    # output rounding to a fifth of the noise: no glitch in a million samples
+    from gyrolab.simulate import first_order_lowpass, simulate_sensor
+
+    noise = GyroNoise(angle_random_walk=0.01, bias_instability=0.003, rate_random_walk=1e-4)
+    x = simulate_sensor(1_000_000, 0.001, noise, rng=SEED)
+    smooth = first_order_lowpass(first_order_lowpass(x, 0.001, 0.008), 0.001, 0.008)  # 20 Hz, twice
+    assert find_outliers(smooth).count == 0
+    coarse = simulate_sensor(1_000_000, 0.01, noise, lsb=0.02, offset=0.3, rng=SEED)
+    assert find_outliers(coarse).count == 0
+
+
+# ---------------------------------------------------------------------------
+# through characterize: both paths, the issue's logs
+
+
+def _write(path, gyro, dt=0.01):
+    cols = {"t [s]": np.arange(gyro.shape[0]) * dt}
+    cols.update({f"g{a} [deg/s]": gyro[:, k] for k, a in enumerate("xyz")})
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.17g")
+    return path
+
+
+def _both(path, **options):
+    return [characterize_path(path, out_of_core=ooc, chunk_samples=7_001, **options) for ooc in (False, True)]
+
+
+def test_a_glitch_of_two_samples_is_replaced_whole_alike(tmp_path):
+    # issue 23: a 2-sample 1e4 deg/s glitch on 0.06 deg/sqrt(h) noise gave N 384 and no word
+    n, dt = 200_000, 0.01
+    noise = GyroNoise.from_datasheet(angle_random_walk=0.06)
+    g = np.column_stack([simulate_noise(n, dt, noise, SEED + k) for k in range(3)])
+    g[100_000:100_002, 0] += 1e4
+    g[0, 1] += 50.0  # and a spike at the first sample (the issue's edge case)
+    path = _write(tmp_path / "glitch.csv", g)
+    mem, ooc = _both(path, outliers="exclude")
+    for c in (mem, ooc):
+        assert c.outliers[("gyro", "x")].index.tolist() == [100_000, 100_001]
+        assert c.outliers[("gyro", "y")].index.tolist() == [0]
+        for axis in "xy":
+            # the truth 0.06 deg/sqrt(h); 2e5 samples give N a sigma of 0.2 %, 2 % is ten of them
+            assert c.axes[("gyro", axis)].term("N")[0] == pytest.approx(0.06, rel=0.02)
+            assert c.axes[("gyro", axis)].term("Q") is None or not c.axes[("gyro", axis)].term("Q")[0] > 0
+    a, b = mem.to_dict()["outliers"]["gyro"], ooc.to_dict()["outliers"]["gyro"]
+    for axis in "xyz":  # the same spikes; the robust sigma out of core from a histogram, to 2^-10 relative
+        sa, sb = a[axis].pop("robust_sigma_of_first_difference"), b[axis].pop("robust_sigma_of_first_difference")
+        assert a[axis] == b[axis] and sb == pytest.approx(sa, rel=2.0 ** -MEDIAN_BITS)
+    kept = characterize_path(path, out_of_core=False)
+    assert any(note.startswith("gyro x: 2 spike sample(s) (single spikes, or glitches of up to 5 samples) found "
+                               "and kept") for note in kept.notes)
+
+
+def test_an_axis_constant_but_for_one_sample_is_dead_alike(tmp_path):
+    # issue 23: it was analysed as live (N 0.000458 +- 0.8 %, Kalibr 1.3e-7)
+    n, dt = 20_000, 0.01
+    g = np.column_stack([simulate_noise(n, dt, GyroNoise.from_datasheet(angle_random_walk=0.6), SEED + k)
+                         for k in range(3)])
+    g[:, 2] = 0.0
+    g[5_000, 2] = 0.01
+    path = _write(tmp_path / "neardead.csv", g)
+    for c in _both(path):
+        assert ("gyro", "z") not in c.axes and ("gyro", "x") in c.axes
+        assert c.dead[("gyro", "z")].others == 1
+        assert c.to_dict()["dead_axes"]["gyro"]["z"]["samples_with_another_value"] == 1
+        assert "gyro z is constant but for 1 sample(s) (0 deg/s in every other sample): a dead axis" in \
+            " ".join(c.notes)
+    g[:, :2] = 0.25
+    g[[7, 9_000], 0] = -3.0  # every axis near-dead: refused as a dead log is
+    path = _write(tmp_path / "alldead.csv", g)
+    messages = []
+    for ooc in (False, True):
+        with pytest.raises(InputError) as err:
+            characterize_path(path, out_of_core=ooc, chunk_samples=7_001)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    assert "every gyro axis is constant (x = 0.25 but for 2 sample(s), y = 0.25, z = 0 but for 1 sample(s)" in \
+        messages[0]

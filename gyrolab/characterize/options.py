@@ -12,6 +12,7 @@ from numbers import Integral
 from ..allan import FIT_METHODS
 from ..errors import InputError, NamesParameters, OptionError  # noqa: F401 (re-exported by gyrolab.characterize)
 from ..spikes import OUTLIER_POLICIES, OUTLIER_THRESHOLD
+from ..steps import STEP_POLICIES
 from ..timing import GAP_POLICIES
 from ..units import DEFAULT_TERMS, NAMES
 
@@ -32,6 +33,7 @@ class Settings:
     method: str = "gmm"
     terms: tuple = DEFAULT_TERMS
     fit_tau_range: tuple | None = None
+    steps: str = "note"
 
 
 #: Most cluster times per decade of the tau grid. At 100 neighbouring cluster times differ by 2.3 %: their
@@ -60,8 +62,10 @@ def positive_option(parameter, value, unit):
     return v
 
 
-def settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range):
+def settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range,
+                  steps="note"):
     """Check every option once; raises OptionError naming the parameter."""
+    one_of("steps", steps, STEP_POLICIES, "bias step policy")
     one_of("gaps", gaps, GAP_POLICIES, "gap policy")
     one_of("outliers", outliers, OUTLIER_POLICIES, "outlier policy")
     threshold = OUTLIER_THRESHOLD if outlier_threshold is None else positive_option(
@@ -98,11 +102,11 @@ def settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, met
                               f"{{@fit_tau_range[0]}} ({lo:g} s) must be below {{@fit_tau_range[1]}} ({hi:g} s)")
         tau_range = None if lo is None and hi is None else (lo, hi)
     return Settings(gaps=gaps, outliers=outliers, outlier_threshold=threshold, per_decade=int(per_decade),
-                    confidence=conf, method=method, terms=terms, fit_tau_range=tau_range)
+                    confidence=conf, method=method, terms=terms, fit_tau_range=tau_range, steps=steps)
 
 
 def check_options(*, gaps="refuse", outliers="keep", outlier_threshold=None, per_decade=10, confidence=0.683,
-                  method="gmm", terms=DEFAULT_TERMS, fit_tau_range=None):
+                  method="gmm", terms=DEFAULT_TERMS, fit_tau_range=None, steps="note"):
     """Check :func:`characterize`'s options without a log (the same checks, the same errors).
 
     For a caller that runs many logs with one set of options (:mod:`gyrolab.fleet`): a bad option is
@@ -117,6 +121,7 @@ def check_options(*, gaps="refuse", outliers="keep", outlier_threshold=None, per
     OptionError
         As :func:`characterize` would.
     """
-    return settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
+    return settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range,
+                         steps)
 
 

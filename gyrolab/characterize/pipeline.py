@@ -18,13 +18,14 @@ from ..io import ImuLog, detect_format, estimated_samples, iter_imu_chunks, read
 from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS
 from .._memory import available_memory
 from ..kalibr import KALIBR_KEYS, kalibr_values, rrw_long_tau_readoff
+from ..spikes import MAX_RUN
 from ..streaming import AllanSpool, TimingAccumulator
 from ..timing import uniform_timing
 from ..tuning import allan_minimum, qr_from_fit
 from ..units import DEFAULT_TERMS, STANDARD_GRAVITY
 from .options import LogInputError, OptionError, positive_option, settings_from, check_options
 from .records import ArrayAxis, SpooledAxis
-from .results import AxisCharacterization, Characterization, DeadAxis, GapHandling, LogSummary, Outliers
+from .results import AxisCharacterization, BiasSteps, Characterization, DeadAxis, GapHandling, LogSummary, Outliers
 from .sensors import ACCEL, GYRO
 
 #: The component kinds Kalibr's imu.yaml holds: its noise density is the white level N (a low-pass's
@@ -113,21 +114,92 @@ def _saturation_note(kind, axis, pinned, notes):
         )
 
 
-def _dead_note(kind, axis, value, dead, notes):
-    # a dead axis (a broken sensor, a column of zeros): reported as such, the live axes analysed
-    dead[(kind.key, axis)] = DeadAxis(kind, axis, float(value))
-    notes.append(f"{kind.key} {axis} is constant ({value:g} {kind.rate_unit} in every sample): a dead "
-                 "axis, not analysed")
+#: Most samples off its value that an axis may have and still be dead (all but a few samples constant). [samples]
+NEAR_DEAD_SAMPLES = 10
+#: Share of an axis's samples off its value below which a live axis gets a note (mostly constant). [1]
+MOSTLY_CONSTANT_SHARE = 0.01
+
+
+def _dead_note(kind, axis, moments, dead, notes):
+    # a dead axis (a broken sensor, a column of zeros; or one of those with a few odd samples): reported as
+    # such, the live axes analysed
+    value = moments.dominant if moments.constant is None else moments.constant
+    others = 0 if moments.constant is not None else moments.others
+    dead[(kind.key, axis)] = DeadAxis(kind, axis, float(value), others)
+    if not others:
+        notes.append(f"{kind.key} {axis} is constant ({value:g} {kind.rate_unit} in every sample): a dead "
+                     "axis, not analysed")
+    else:
+        notes.append(f"{kind.key} {axis} is constant but for {others} sample(s) ({value:g} {kind.rate_unit} in "
+                     f"every other sample): a dead axis with glitches, not analysed")
+
+
+def _is_dead(moments):
+    """A constant axis, or one constant but for at most NEAR_DEAD_SAMPLES samples."""
+    return moments.constant is not None or moments.others <= NEAR_DEAD_SAMPLES
+
+
+def _mostly_constant_note(kind, axis, moments, n, notes):
+    if moments.others < MOSTLY_CONSTANT_SHARE * n:
+        notes.append(f"{kind.key} {axis}: all but {moments.others} of {n} samples are {moments.dominant:g} "
+                     f"{kind.rate_unit}: the Allan deviation describes those few samples more than the sensor's "
+                     "noise (coarse quantisation at rest, or a nearly dead axis)")
 
 
 def _outlier_note(kind, axis, count, replaced, notes):
     if replaced:
-        notes.append(f"{kind.key} {axis}: {count} spike(s) replaced by the median of their neighbours")
+        notes.append(f"{kind.key} {axis}: {count} spike sample(s) (single spikes, or glitches of up to "
+                     f"{MAX_RUN} samples) replaced by the median of their neighbours")
     elif count:
         notes.append(
-            f"{kind.key} {axis}: {count} spike(s) found and kept (they inflate the short-tau Allan "
-            "deviation; the outlier policy 'exclude' replaces them)"
+            f"{kind.key} {axis}: {count} spike sample(s) (single spikes, or glitches of up to {MAX_RUN} samples) "
+            "found and kept (they inflate the short-tau Allan deviation; the outlier policy 'exclude' replaces "
+            "them)"
         )
+
+
+def _step_note(kind, axis, found, context):
+    """A note per bias step found on an axis."""
+    c = context
+    for st in found.steps:
+        t = float(np.asarray(c.times(np.array([st.index])))[0])
+        c.notes.append(
+            f"{kind.key} {axis}: a bias step at t = {t:.6g} s (sample {st.index + c.offset}) of {st.size:+.3g} "
+            f"{kind.rate_unit} (+- {st.uncertainty:.2g}, {st.significance:.3g} robust sigmas of the noise): the "
+            "Allan deviation reads a step as rate random walk (K)"
+            + ("" if c.settings.steps == "split" else "; the step policy 'split' analyses the longest step-free "
+               "segment"))
+
+
+def _step_segment(kind, found, n, context):
+    """With the step policy 'split', the longest segment free of every axis's steps (None: the whole)."""
+    cuts = sorted({st.index for f in found.values() for st in f.steps})
+    if context.settings.steps != "split" or not cuts:
+        return None
+    edges = [0] + cuts + [n]
+    start, stop = max(zip(edges[:-1], edges[1:]), key=lambda ab: ab[1] - ab[0])
+    if stop - start < MIN_SAMPLES:
+        raise InputError(
+            f"{kind.key}: the longest segment free of bias steps has {stop - start} samples; an Allan analysis "
+            f"needs at least {MIN_SAMPLES}",
+            "analyse the whole log with {@steps=note}", file=context.path)
+    context.notes.append(
+        f"{kind.key}: split at {len(cuts)} bias step(s); analysed the longest step-free segment, samples "
+        f"{start + context.offset}..{stop - 1 + context.offset} ({stop - start} of {n})")
+    return start, stop
+
+
+def _bias_steps(kind, found, segment, context):
+    """The axis's BiasSteps for the JSON (the log's numbering)."""
+    c = context
+    index = np.array([st.index for st in found.steps], dtype=np.int64)
+    return BiasSteps(
+        policy=c.settings.steps, index=index + c.offset,
+        time=np.asarray(c.times(index), dtype=np.float64) if index.size else np.zeros(0),
+        size=np.array([st.size for st in found.steps]), uncertainty=np.array([st.uncertainty for st in found.steps]),
+        significance=np.array([st.significance for st in found.steps]), unit=kind.rate_unit,
+        threshold=found.threshold, block=found.block, searched=found.searched,
+        segment=None if segment is None else (segment[0] + c.offset, segment[1] + c.offset))
 
 
 def _noting_warnings(label, notes, compute):
@@ -152,12 +224,15 @@ def _guarded(kind, axis, path, compute):
 
 def analyse_sensor(kind, records, context):
     """Every axis of one sensor, whatever holds it (:mod:`gyrolab.characterize.records`): the one body of the
-    analysis. First each axis's spikes (reported; replaced with policy "exclude"), then per axis its moments
-    (a constant axis is dead and left out), saturation, Allan deviation, spectral lines and
-    :func:`_axis_from_allan`. Fills the context's results; each axis's storage is let go after its turn."""
+    analysis. First each axis's spikes (reported; replaced with policy "exclude") and bias steps (reported; with
+    step policy "split" every axis analysed on the longest segment free of the sensor's steps), then per axis
+    its moments (a constant axis, or one constant but for a few samples, is dead and left out), saturation,
+    Allan deviation, spectral lines and :func:`_axis_from_allan`. Fills the context's results; each axis's
+    storage is let go after its turn."""
     c = context
     settings, notes = c.settings, c.notes
     c.progress(f"outliers: {kind.key}")
+    steps = {}
     for axis, record in records.items():
         found = record.spikes(settings.outlier_threshold)
         replaced = bool(found.count and settings.outliers == "exclude")
@@ -171,12 +246,19 @@ def analyse_sensor(kind, records, context):
             c.scale_bounds[f"{kind.key} {axis}"] = found.scale_bound
         c.outliers[(kind.key, axis)] = Outliers(found.count, found.scale, found.index + c.offset,
                                                 np.asarray(c.times(found.index)), replaced)
+        steps[axis] = record.steps(found.index)
+    n = len(next(iter(records.values()))) if records else 0
+    segment = _step_segment(kind, steps, n, c)
+    if segment is not None:
+        records = {axis: record.segment(*segment) for axis, record in records.items()}
     for axis, record in records.items():
         moments = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
-        if moments.constant is not None:
-            _dead_note(kind, axis, moments.constant, c.dead, notes)
+        if _is_dead(moments):
+            _dead_note(kind, axis, moments, c.dead, notes)
             record.close()
             continue
+        _mostly_constant_note(kind, axis, moments, len(record), notes)
+        _step_note(kind, axis, steps[axis], c)
         _saturation_note(kind, axis, moments.pinned, notes)
         c.progress(f"Allan deviation and fit: {kind.key} {axis} ({len(record)} samples{c.mode_note})")
 
@@ -187,7 +269,8 @@ def analyse_sensor(kind, records, context):
             return _axis_from_allan(kind, axis, result, moments.mean, moments.std, settings, notes, c.kalibr_notes,
                                     moments.spectrum.lines())
 
-        c.axes[(kind.key, axis)] = _guarded(kind, axis, c.path, analyse)
+        c.axes[(kind.key, axis)] = replace(_guarded(kind, axis, c.path, analyse),
+                                           bias_steps=_bias_steps(kind, steps[axis], segment, c))
 
 
 @dataclass
@@ -307,6 +390,7 @@ def characterize(
     method="gmm",
     terms=DEFAULT_TERMS,
     fit_tau_range=None,
+    steps="note",
     progress=None,
 ):
     """Characterise the noise of an IMU log: Allan deviation, noise terms, Kalman and Kalibr values.
@@ -352,6 +436,10 @@ def characterize(
         Fit only the Allan points with tau in this range, e.g. ``(0.2, None)``
         to leave out the shortest cluster times where a sensor's anti-alias
         filter bends the curve; each end > 0, the lower below the upper. [s]
+    steps : {"note", "split"}
+        Bias steps (:func:`gyrolab.steps.find_steps`) are always reported
+        (per axis in the JSON, and a note); ``"split"`` analyses every axis of
+        a sensor on the longest segment free of that sensor's steps.
     progress : callable, optional
         Called with a short message at each stage.
 
@@ -369,7 +457,8 @@ def characterize(
         axis alone is reported in :attr:`Characterization.dead`), or anything
         the Allan analysis rejects.
     """
-    settings = settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range)
+    settings = settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range,
+                             steps)
     return _analyse(_Whole(log), settings, progress or _no_progress)
 
 
@@ -432,7 +521,8 @@ def _characterization(summary, gap_handling, n, sample_rate, kinds, context, pro
         kind = kind_required[0]
         raise InputError(
             f"every {kind.key} axis is constant ("
-            + ", ".join(f"{a} = {d.value:g}" for (k, a), d in dead.items() if k == kind.key)
+            + ", ".join(f"{a} = {d.value:g}" + (f" but for {d.others} sample(s)" if d.others else "")
+                        for (k, a), d in dead.items() if k == kind.key)
             + f" {kind.rate_unit} in every sample): there is no noise to analyse",
             "check the columns and the units (a gyro at rest still shows noise)",
             file=summary.path,

@@ -1,9 +1,10 @@
 """One axis of a log, as the analysis reads it: in memory over an array, or spooled to disk in blocks.
 
 The analysis (:func:`gyrolab.characterize.pipeline.analyse_sensor`) asks an axis
-five things, in this order: its spikes, to replace them, its moments (with the
-spectrum and the saturation count from the same pass), its Allan deviation, and
-to let go of its storage. :class:`ArrayAxis` answers from a NumPy array
+these things, in this order: its spikes, to replace them, its bias steps
+(:func:`gyrolab.steps.find_steps`), perhaps a segment of it, its moments (with
+the spectrum, the saturation count and the samples off a near-dead axis's value
+from the same pass), its Allan deviation, and to let go of its storage. :class:`ArrayAxis` answers from a NumPy array
 (:func:`gyrolab.spikes.find_outliers`, :func:`gyrolab.allan.allan_deviation`);
 :class:`SpooledAxis` from a :class:`gyrolab.streaming.AllanSpool` read back in
 blocks, with the streaming counterparts, which give the in-memory values to the
@@ -19,9 +20,12 @@ import numpy as np
 
 from ..allan import allan_deviation
 from ..lines import Spectrum, segment_length
-from ..spikes import find_outliers, replace_outliers, spike_replacements, streaming_outliers
+from ..spikes import JUDGED_SAMPLES, find_outliers, replace_outliers, spike_replacements, streaming_outliers
+from ..steps import find_steps
 from ..streaming import streaming_moments
 
+#: Samples of an axis's start whose median is the value a near-dead axis holds (all but a few samples). [samples]
+DOMINANT_SAMPLES = 64
 #: Samples per block read back from a spool (the spike passes make about a dozen temporaries of a block:
 #: 2^18 samples keep them near 25 MiB). [samples]
 READ_BACK_SAMPLES = 1 << 18
@@ -53,7 +57,7 @@ class Spikes:
 
 @dataclass(frozen=True)
 class Moments:
-    """Mean and standard deviation of one axis, whether it is constant, and what the same pass counted.
+    """Mean and standard deviation of one axis, whether it is constant (or nearly), and what the same pass counted.
 
     Attributes
     ----------
@@ -65,6 +69,11 @@ class Moments:
         Samples at a 16-bit full scale (None where the sensor is not read in counts).
     spectrum : gyrolab.lines.Spectrum or None
         Its Welch spectrum (the line search's input); None for a constant axis.
+    dominant : float
+        The median of the first :data:`DOMINANT_SAMPLES` samples: the value of an axis constant but for a
+        few samples. [u]
+    others : int
+        Samples whose value is not `dominant`. [samples]
     """
 
     mean: float
@@ -72,6 +81,8 @@ class Moments:
     constant: float | None
     pinned: int | None
     spectrum: Spectrum | None
+    dominant: float = 0.0
+    others: int = 0
 
 
 class ArrayAxis:
@@ -97,14 +108,26 @@ class ArrayAxis:
         """Replace the samples at `index` by the median of their nearest good neighbours (a new array)."""
         self.x = replace_outliers(self.x, index)
 
+    def steps(self, exclude):
+        """The bias steps (:func:`gyrolab.steps.find_steps`), the samples `exclude` (spikes) left out."""
+        x = self.x
+        return find_steps((x[i:i + JUDGED_SAMPLES] for i in range(0, x.size, JUDGED_SAMPLES)), x.size,
+                          lambda lo, hi: x[lo:hi], exclude=exclude)
+
+    def segment(self, start, stop):
+        """The axis's samples ``start:stop`` as an axis (a view)."""
+        return ArrayAxis(self.x[start:stop])
+
     def moments(self, dt, pinned):
         """The moments; `pinned(block)` counts saturated samples in a block (or returns None)."""
         x = self.x
         if x[0] == x[-1] and np.all(x == x[0]):
-            return Moments(float(x[0]), 0.0, x[0], None, None)
+            return Moments(float(x[0]), 0.0, x[0], None, None, float(x[0]), 0)
+        dominant = float(np.median(x[:DOMINANT_SAMPLES]))
         with np.errstate(over="ignore"):  # a value too large to square: the Allan deviation refuses the axis
             mean, std = float(np.mean(x)), float(np.std(x))
-        return Moments(mean, std, None, pinned(x), Spectrum(dt, segment_length(x.size), mean).add(x))
+        return Moments(mean, std, None, pinned(x), Spectrum(dt, segment_length(x.size), mean).add(x), dominant,
+                       int(np.count_nonzero(x != dominant)))
 
     def allan(self, dt, per_decade, confidence):
         return allan_deviation(self.x, dt, taus="log", per_decade=per_decade, confidence=confidence)
@@ -142,11 +165,21 @@ class SpooledAxis:
         neighbours, in the spool: the same values as :func:`gyrolab.spikes.replace_outliers`."""
         self.spool.replace(index + self.start, _replacements(self.spool, self.start, self.stop, index))
 
+    def steps(self, exclude):
+        """The bias steps, as :meth:`ArrayAxis.steps` finds them (the same block means), from one pass."""
+        return find_steps(self._blocks(), len(self), lambda lo, hi: self.spool.read(self.start + lo, self.start + hi),
+                          exclude=exclude)
+
+    def segment(self, start, stop):
+        """The axis's samples ``start:stop`` (its numbering) as an axis on the same spool."""
+        return SpooledAxis(self.spool, self.start + start, self.start + stop)
+
     def moments(self, dt, pinned):
         counted = [0, False]
         spectrum = [None]
+        dominant, others = [None], [0]
 
-        def passing(blocks):  # the spike count and the spectrum from the moments' own pass
+        def passing(blocks):  # the spike count, the spectrum and the samples off the dominant value, in one pass
             for b in blocks:
                 p = pinned(b)
                 if p is not None:
@@ -154,13 +187,15 @@ class SpooledAxis:
                     counted[1] = True
                 if spectrum[0] is None:  # its offset: the first block's mean (a Hann segment leaks little of it)
                     spectrum[0] = Spectrum(dt, segment_length(len(self)), float(np.mean(b)))
+                    dominant[0] = float(np.median(b[:DOMINANT_SAMPLES]))
                 spectrum[0].add(b)
+                others[0] += int(np.count_nonzero(b != dominant[0]))
                 yield b
 
         _, mean, std, low, high = streaming_moments(passing(self._blocks()))
         if low == high:
-            return Moments(mean, std, low, None, None)
-        return Moments(mean, std, None, counted[0] if counted[1] else None, spectrum[0])
+            return Moments(mean, std, low, None, None, low, 0)
+        return Moments(mean, std, None, counted[0] if counted[1] else None, spectrum[0], dominant[0], others[0])
 
     def allan(self, dt, per_decade, confidence):
         return self.spool.allan(dt, "log", start=self.start, stop=self.stop, per_decade=per_decade,

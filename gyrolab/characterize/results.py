@@ -1,6 +1,6 @@
 """The typed result of a characterisation: :class:`Characterization` (its JSON, ``to_dict``), per axis
-:class:`AxisCharacterization`, and the log's :class:`LogSummary`, :class:`GapHandling`, :class:`Outliers`,
-:class:`DeadAxis`."""
+:class:`AxisCharacterization` (with its :class:`BiasSteps`), and the log's :class:`LogSummary`,
+:class:`GapHandling`, :class:`Outliers`, :class:`DeadAxis`."""
 
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ class GapHandling:
 
 @dataclass(frozen=True, eq=False)
 class Outliers:
-    """Single-sample spikes found on one axis (:func:`gyrolab.spikes.find_outliers`).
+    """Spikes and short glitches found on one axis (:func:`gyrolab.spikes.find_outliers`).
 
     Attributes
     ----------
@@ -121,7 +121,8 @@ class Outliers:
             "replaced": self.replaced,
         }
         if self.replaced:
-            out["replacement"] = "median of the nearest good neighbours (i-2, i-1, i+1, i+2)"
+            out["replacement"] = ("median of the nearest good neighbours of the run a..b of flagged samples "
+                                  "(a-2, a-1, b+1, b+2)")
         return out
 
 
@@ -150,6 +151,8 @@ class AxisCharacterization:
     random_walk_source : str
         ``"fit"``, or what was written instead where the fit sees no random
         walk (its upper limit, or a long-tau read-off).
+    bias_steps : BiasSteps or None
+        The bias steps looked for on the axis, and the segment analysed.
     """
 
     sensor: SensorKind
@@ -165,6 +168,7 @@ class AxisCharacterization:
     kalibr_noise_density: float
     kalibr_random_walk: float
     random_walk_source: str
+    bias_steps: object = None
 
     @property
     def label(self):
@@ -224,6 +228,8 @@ class AxisCharacterization:
             "random_walk_source": self.random_walk_source,
             "random_walk_is_upper_limit": self.random_walk_source.startswith("upper limit"),
         }
+        if self.bias_steps is not None:
+            entry["bias_steps"] = self.bias_steps.to_dict()
         return entry
 
     def _minimum_dict(self):
@@ -265,26 +271,100 @@ class AxisCharacterization:
         return entry
 
 
+@dataclass(frozen=True, eq=False)
+class BiasSteps:
+    """The bias steps found on one axis (:func:`gyrolab.steps.find_steps`), and what the step policy did.
+
+    Attributes
+    ----------
+    policy : str
+        ``"note"`` or ``"split"``.
+    index : ndarray of int
+        The first sample after each step, in the log as read.
+    time : ndarray
+        Its time. [s]
+    size, uncertainty : ndarray
+        Mean after minus mean before, and its one-sigma spread from the noise. [rate unit]
+    significance : ndarray
+        In robust sigmas of the noise's window difference. [1]
+    unit : str
+    threshold : float
+        A step stands out by more than this. [1]
+    block : int
+        Samples per block of the search (each step is located within two blocks). [samples]
+    searched : bool
+        False when the axis was too short (or its block means constant) for a search.
+    segment : (int, int) or None
+        ``(start, stop)`` samples of the log as read that were analysed, with ``"split"`` and a step.
+    """
+
+    policy: str
+    index: np.ndarray
+    time: np.ndarray
+    size: np.ndarray
+    uncertainty: np.ndarray
+    significance: np.ndarray
+    unit: str
+    threshold: float
+    block: int
+    searched: bool = True
+    segment: tuple | None = None
+
+    @property
+    def count(self):
+        """Number of steps."""
+        return int(self.index.size)
+
+    def to_dict(self):
+        """JSON-ready."""
+        out = {
+            "count": self.count,
+            "policy": self.policy,
+            "searched": self.searched,
+            "steps": [{"index": int(i), "time_s": float(t), "size": float(v), "uncertainty": float(u),
+                       "significance_robust_sigma": float(z), "unit": self.unit}
+                      for i, t, v, u, z in zip(self.index, self.time, self.size, self.uncertainty, self.significance)],
+            "threshold_robust_sigma": self.threshold,
+            "block_samples": self.block,
+            "method": ("block means (spikes left out) compared over windows of 1, 2, 4, ... blocks before and after "
+                       "each block boundary; a step stands out of the windows' robust spread (1.4826 MAD) by more "
+                       "than the threshold; located to the sample by the change point of its two blocks, sized as "
+                       "the mean of the windows after minus before"),
+        }
+        if self.segment is not None:
+            start, stop = self.segment
+            out["analysed_segment"] = {"start": start, "stop": stop, "samples": stop - start}
+        return out
+
+
 @dataclass(frozen=True)
 class DeadAxis:
-    """An axis whose every sample is the same value: a dead sensor or an empty column, not analysed.
+    """An axis whose every sample (or all but a few) is the same value: a dead sensor or an empty column, not analysed.
 
     Attributes
     ----------
     sensor : SensorKind
     axis : str
     value : float
-        The value of every sample. [rate unit]
+        The value of every sample (of all but `others`). [rate unit]
+    others : int
+        Samples with another value (0: constant). [samples]
     """
 
     sensor: SensorKind
     axis: str
     value: float
+    others: int = 0
 
     def to_dict(self):
         """JSON-ready."""
+        if not self.others:
+            return {"dead": True, "constant_value": self.value, "unit": self.sensor.rate_unit,
+                    "reason": "every sample has this value: no noise to analyse (a dead sensor or an empty column?)"}
         return {"dead": True, "constant_value": self.value, "unit": self.sensor.rate_unit,
-                "reason": "every sample has this value: no noise to analyse (a dead sensor or an empty column?)"}
+                "samples_with_another_value": self.others,
+                "reason": f"every sample but {self.others} has this value: no noise to analyse, only a few odd "
+                          "samples (a dead sensor or an empty column with glitches?)"}
 
 
 def _term_values(kind, sym, term, system):
@@ -484,9 +564,10 @@ class Characterization:
                 "policy": s.outliers,
                 "threshold_robust_sigma": s.outlier_threshold,
                 "method": (
-                    "single-sample spikes: both differences to the neighbours exceed the threshold times "
-                    "1.4826 MAD of the first difference, with opposite signs; indices are 0-based samples of "
-                    "the log as read"
+                    "spikes and glitches of up to 5 samples in a row: every sample of the run lies beyond both "
+                    "samples just outside it by more than the threshold times 1.4826 MAD of the first difference, "
+                    "on one side of both (at the log's edges: beyond the next two samples); indices are 0-based "
+                    "samples of the log as read"
                 ),
                 **outliers,
             },
