@@ -416,6 +416,10 @@ def check_output_folder(folder, names=(), *, inputs=(), adopt=None):
     manifest = _read_manifest(folder)
     listed = manifest.get("files", {})
     legacy = not manifest and adopt is not None and adopt(folder)
+    # a commit a killed run left half done: a file not renamed yet is in its staging folder, and the next
+    # transaction's recovery puts it in place before anything else
+    pending = manifest.get("pending")
+    staged = folder / pending["staging"] if isinstance(pending, dict) and "staging" in pending else None
     for rel in names:
         target = folder / rel
         for item, r in resolved_inputs:
@@ -425,7 +429,7 @@ def check_output_folder(folder, names=(), *, inputs=(), adopt=None):
         _check_parents(folder, rel)
         if not os.path.lexists(target):
             continue
-        if rel in listed and _is_own(target, listed[rel]):
+        if rel in listed and (_is_own(target, listed[rel]) or (staged and _is_own(staged / rel, listed[rel]))):
             continue
         if legacy and _why_not_own(target).startswith("was not written"):
             continue

@@ -219,6 +219,7 @@ def test_a_commit_killed_half_way_is_finished_by_the_next_run(tmp_path):
                "pending": {"staging": staged.name, "remove": []}}
     (out / MANIFEST).write_text(json.dumps(journal))
     os.replace(staged / "a.txt", out / "a.txt")
+    outputs.check_output_folder(out, ["a.txt", "b.txt"])  # a check before the next run: both are gyrolab's
     with OutputFolder(out, writer="test", replace_all=False) as tx2:  # the next run recovers first
         tx2.write_text("c.txt", "c\n")
     assert (out / "a.txt").read_text() == "new a\n"  # rolled forward: the new set, complete
