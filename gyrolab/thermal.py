@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .allan import GyrolabWarning, allan_deviation, fit_noise_terms
-from .errors import InputError, OptionError
+from .errors import GyrolabError, InputError, OptionError
 from .model import MPU3050
 from .simulate import GyroNoise, simulate_noise
 
@@ -290,7 +290,10 @@ class ThermalFit:
         Share of the samples taken while the temperature rose, fell (None without time stamps). [1]
     notes : list of str
         Everything worth saying: a narrow range, a slope extrapolated to 25 degC, an order limited by
-        the bins, spikes left out.
+        the bins, spikes left out, a dead axis.
+    axis_names : tuple of str
+        Every gyro axis given, in order (a dead axis is among them but not in `axes`): the exports
+        place each axis by its position here.
     """
 
     axes: dict
@@ -302,6 +305,7 @@ class ThermalFit:
     heating_fraction: float | None = None
     cooling_fraction: float | None = None
     notes: list = field(default_factory=list)
+    axis_names: tuple = ()
 
     @property
     def span(self):
@@ -344,6 +348,7 @@ class ThermalFit:
             "samples": self.samples,
             "heating_fraction": self.heating_fraction,
             "cooling_fraction": self.cooling_fraction,
+            "axis_names": list(self.axis_names),
             "axes": {a: fit.to_dict() for a, fit in self.axes.items()},
             "notes": [str(n) for n in self.notes],
         }
@@ -502,11 +507,14 @@ def _noise_covariance(series, dt, index, keep, bins, a_matrix, rng):
     r = np.where(keep, series, 0.0)
     b = max(1, -(-r.size // MAX_BLOCKS))
     m = r.size // b
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", GyrolabWarning)
-        curve = allan_deviation(r, dt, "log", per_decade=5)
-        terms = fit_noise_terms(curve, method="nnls", terms=("N", "B", "K"),
-                                tau_range=(None, r.size * dt / 20.0)).terms
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", GyrolabWarning)
+            curve = allan_deviation(r, dt, "log", per_decade=5)
+            terms = fit_noise_terms(curve, method="nnls", terms=("N", "B", "K"),
+                                    tau_range=(None, r.size * dt / 20.0)).terms
+    except GyrolabError:
+        return None  # no noise model (a residual series too short or without noise): the formula's alone
     value = {k: _significant(terms.get(k)) for k in ("N", "B", "K")}
     noise = GyroNoise(angle_random_walk=value["N"], bias_instability=value["B"], rate_random_walk=value["K"])
     where = index[: m * b].reshape(m, b)[:, b // 2]
@@ -532,6 +540,8 @@ def _widened(cov, x, w, series, dt, index, keep, bins, rng):
     basis = np.vander(x, cov.shape[0], increasing=True)
     a_matrix = cov @ (basis * w[:, None]).T
     sur = _noise_covariance(series, dt, index, keep, bins, a_matrix, rng)
+    if sur is None:
+        return cov
     ratio = np.sqrt(np.maximum(np.diag(sur) / np.maximum(np.diag(cov), np.finfo(float).tiny), 1.0))
     return cov * np.outer(ratio, ratio)
 
@@ -675,6 +685,12 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
     for axis, y in rates.items():
         if y.size != n:
             raise InputError(f"gyro axis {axis} has {y.size} samples but the temperature has {n}", file=file)
+        if not np.all(np.isfinite(y)):
+            raise InputError(f"gyro axis {axis} has NaN or inf samples, the first sample "
+                             f"{int(np.flatnonzero(~np.isfinite(y))[0])}", file=file)
+        if y.min() == y.max():
+            notes.append(f"{axis}: constant ({y[0]:g} deg/s) in every sample, a dead axis: not fitted")
+            continue
         keep = _spikes(y, index, spike_threshold)
         tb, yb, se2, count, bins = _bin_means(t, y, index, keep)
         if tb.size < 3:
@@ -721,6 +737,8 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
                   "samples": count},
             hysteresis=hyst,
         )
+    if not axes:
+        raise InputError("every gyro axis is constant (dead): there is no bias to fit", file=file)
     if not lo <= PAPER_REFERENCE <= hi:
         notes.append(f"25 degC lies outside the range fitted ({lo:.4g} to {hi:.4g} degC): the slope at 25 degC "
                      "is extrapolated")
@@ -730,4 +748,4 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
     if direction is not None:
         heat, cool = float(np.mean(direction > 0)), float(np.mean(direction < 0))
     return ThermalFit(axes=axes, t_min=lo, t_max=hi, resolution=resolution, bin_width=width, samples=n,
-                      heating_fraction=heat, cooling_fraction=cool, notes=notes)
+                      heating_fraction=heat, cooling_fraction=cool, notes=notes, axis_names=tuple(rates))

@@ -49,9 +49,9 @@ _PX4_INT, _PX4_FLOAT = 6, 9  # MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32
 
 
 def _three_axes(fit):
-    """The first three axes of the fit (PX4 axes 0, 1, 2; ArduPilot X, Y, Z), None where the log has none."""
-    axes = list(fit.axes.values())[:3]
-    return axes + [None] * (3 - len(axes))
+    """The log's first three axes, by position (PX4 axes 0, 1, 2; ArduPilot X, Y, Z); None for one not fitted."""
+    names = list(fit.axis_names or fit.axes)[:3]
+    return [fit.axes.get(name) for name in names] + [None] * (3 - len(names))
 
 
 def _cubic_note(fit):
@@ -63,8 +63,11 @@ def _cubic_note(fit):
 
 
 def _missing_note(fit):
-    n = len(fit.axes)
-    return [] if n >= 3 else [f"the log has {n} gyro axis(es): the other axes' coefficients are 0 (no correction)"]
+    missing = [k for k, a in zip("XYZ", _three_axes(fit)) if a is None]
+    if not missing:
+        return []
+    return [f"axis(es) {', '.join(missing)} not fitted (absent from the log, or dead): their coefficients are 0 "
+            "(no correction)"]
 
 
 def px4_params(fit, *, instance=0, device_id=0, source=""):

@@ -299,7 +299,19 @@ def test_one_axis_exports_zeros_for_the_others():
     fit = fit_thermal(temperature, {"x": gyro["x"]})
     px4 = read_px4_params(px4_params(fit))
     assert px4["TC_G0_X1_1"] == 0.0 and px4["TC_G0_X0_2"] == 0.0 and px4["TC_G0_X1_0"] != 0.0
-    assert "1 gyro axis" in px4_params(fit)
+    assert "axis(es) Y, Z not fitted" in px4_params(fit)
+
+
+def test_a_dead_axis_is_noted_and_keeps_the_others_in_place():
+    """A constant y axis is not fitted, said so, and x and z stay PX4's axes 0 and 2 (not 0 and 1)."""
+    _, temperature, gyro = warmup(20, n=40_000)
+    gyro["y"] = np.zeros_like(gyro["y"])
+    fit = fit_thermal(temperature, gyro, dt=DT)
+    assert set(fit.axes) == {"x", "z"} and any("y: constant" in n for n in fit.notes)
+    px4 = read_px4_params(px4_params(fit))
+    assert px4["TC_G0_X1_1"] == 0.0 and px4["TC_G0_X1_2"] != 0.0
+    with pytest.raises(InputError, match="every gyro axis is constant"):
+        fit_thermal(temperature, {"x": np.ones(temperature.size)})
 
 
 def test_thermal_files_written_as_one_set(tmp_path):
