@@ -441,6 +441,26 @@ def test_a_slow_low_pass_widens_the_lp_range_and_is_not_a_gauss_markov_term():
     assert abs(value - truth) < 3.0 * unc and unc < 0.05 * truth, (value, unc)  # 3 sigma, as above
 
 
+def test_a_rejected_fit_of_a_quantised_log_is_noted_with_its_j_per_dof_and_what_was_done():
+    # issue 23's quantised log (Q 17.3 arcsec under N 6) fitted without Q: the J test rejects N+B+K by far; the
+    # note gives the model, J/dof and dof and says which taus were left out; with Q (the default) nothing is
+    # rejected and no note is written
+    n = 2**18
+    noise = GyroNoise.from_datasheet(angle_random_walk=6.0, bias_instability=10.0, rate_random_walk=5.0)
+    step = 17.3 / 3600 * math.sqrt(12)  # [deg]: Q^2 = step^2 / 12
+    rate = simulate_noise(n, DT, noise, np.random.default_rng(0))
+    angle = np.concatenate(([0.0], np.cumsum(rate) * DT))
+    curve = octave_avar(np.diff(np.round(angle / step) * step) / DT, DT)
+    without = fit_noise_terms(curve, method="gmm", n_samples=n, dt=DT, terms=("N", "B", "K"))
+    (note,) = without.gmm.notes
+    dof = int(note.split(" dof")[0].split(" on ")[-1])
+    j_per_dof = float(note.split("J/dof = ")[1].split(" ")[0])
+    assert note.startswith("the J test rejects the selected model N+B+K") and "left out of the fit" in note
+    assert j_per_dof > 10 and dof >= 10 and without.tau_min > DT  # rejected by far, the short taus dropped
+    default = fit_noise_terms(curve, method="gmm", n_samples=n, dt=DT)
+    assert "Q" in default.model and default.p_value >= 0.01 and default.gmm.notes == ()
+
+
 # ---------------------------------------------------------------- API and bad input
 
 
