@@ -227,6 +227,7 @@ def test_both_groupings_at_once_are_refused(tmp_path):
 #: worker running a.csv and raises an unexpected error in b.csv (the others run as usual).
 DRIVER = '''
 import os, signal, sys, time
+from pathlib import Path
 
 import gyrolab.fleet
 from gyrolab.cli import main
@@ -278,6 +279,7 @@ def test_an_interrupt_of_a_running_fleet_is_one_line(tmp_path, logs, signum, sta
     try:
         _wait_for(marks, proc, 2)  # both workers in a task
         assert proc.poll() is None, proc.communicate()
+        assert len(list(marks.iterdir())) == 2  # the tasks run (and sleep): the signal lands in a running fleet
         os.killpg(proc.pid, signum)
         out, err = proc.communicate(timeout=300)
     finally:

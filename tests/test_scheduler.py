@@ -23,8 +23,8 @@ from distributed import Client, LocalCluster, Security
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gyrolab.errors import OptionError
-from gyrolab.fleet.cluster import close_cluster
+from gyrolab.errors import GyrolabError, OptionError
+from gyrolab.fleet.cluster import close_cluster, run_on
 from gyrolab.fleet.scheduler import (
     CONNECT_TIMEOUT,
     SCHEDULER_SCHEMES,
@@ -381,3 +381,28 @@ def test_a_tls_scheduler_is_connected_with_certificates_and_tls_against_tcp_is_r
     with pytest.raises(OptionError) as caught:
         connect_scheduler(tcp, connect_timeout=30, security=security)
     assert "TLS handshake failed" in _one_line_refusal(caught.value)
+
+
+def _twice(task):
+    return task.value * 2
+
+
+def test_a_scheduler_lost_while_the_fleet_runs_is_one_line():
+    # it was "Timed out trying to connect" with no word of the scheduler, or a traceback from Dask's futures
+    from collections import namedtuple
+
+    Task = namedtuple("Task", "name value")
+    cluster = LocalCluster(n_workers=1, protocol="tcp", host=LOOPBACK, **LOCAL)
+    with dask.config.set({"distributed.comm.timeouts.connect": "2s"}):  # the client's wait to reconnect
+        client = connect_scheduler(cluster.scheduler_address, connect_timeout=30)
+    try:
+        done = run_on(client, [Task("a", 1), Task("b", 2)], lambda result: None, _twice)
+        assert done == {"a": 2, "b": 4}  # run_on on a client that is not the default one
+        address = cluster.scheduler_address
+        cluster.close()
+        with pytest.raises(GyrolabError) as caught:
+            run_on(client, [Task("c", 3)], lambda result: None, _twice)
+        text = str(caught.value)
+        assert "\n" not in text and f"the Dask scheduler at {address} stopped answering" in text, text
+    finally:
+        close_cluster(client, None)

@@ -13,6 +13,8 @@ retried once.
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
 import logging
 import multiprocessing
 import os
@@ -235,7 +237,23 @@ def run_on(client, tasks, on_result, task_function):
     task the worker holds, so a retry beside other logs could make an innocent
     log share a second death; alone, a death implicates the log that caused it
     and no other.
+
+    A scheduler that stops answering meanwhile (it was stopped, or its machine
+    or the network went away) ends the fleet with one line
+    (:class:`gyrolab.errors.GyrolabError`): the logs finished are in their
+    folders, and a rerun resumes from them.
     """
+    try:
+        return _run_on(client, tasks, on_result, task_function)
+    except (OSError, TimeoutError, concurrent.futures.CancelledError, asyncio.CancelledError) as exc:
+        address = getattr(getattr(client, "scheduler", None), "address", None) or "the scheduler"
+        raise GyrolabError(f"the Dask scheduler at {address} stopped answering while the fleet ran "
+                           f"({type(exc).__name__}: {one_line(exc) or 'no detail'}); the logs finished so far are "
+                           "in their folders, and a rerun resumes from them") from None
+
+
+def _run_on(client, tasks, on_result, task_function):
+    """run_on's work (see there), with Dask's errors for a lost scheduler left to run_on to say."""
     pending = list(reversed(list(enumerate(tasks))))
     futures = {}
     run = uuid.uuid4().hex[:12]  # keys unique to this run: a shared scheduler may hold another fleet's
@@ -253,7 +271,8 @@ def run_on(client, tasks, on_result, task_function):
         return max(1, sum(client.sync(client.scheduler.ncores_running).values()))
 
     first = [submit(*pending.pop(), 0) for _ in range(min(len(pending), threads()))]
-    running, in_flight = distributed.as_completed(first), len(first)
+    # the client's own loop: it need not be the default client (connect_scheduler's is not)
+    running, in_flight = distributed.as_completed(first, loop=client.loop), len(first)
     results = {}
     for future in running:
         i, task = futures.pop(future)
@@ -272,7 +291,8 @@ def run_on(client, tasks, on_result, task_function):
         future.release()
     for i, task in again:  # one at a time, nothing else in flight
         future = submit(i, task, 1)
-        distributed.wait(future)
+        for _ in distributed.as_completed([future], loop=client.loop):  # until it ends, however it ends
+            pass
         futures.pop(future)
         result = future.result() if future.status == "finished" else _failure(task, future.exception())
         future.release()

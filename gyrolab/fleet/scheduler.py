@@ -410,8 +410,10 @@ def connect_scheduler(address, *, connect_timeout=CONNECT_TIMEOUT, security=None
     ``distributed.comm.require-encryption`` a ``tls://`` or ``wss://``
     address; a connection is opened and, for ``tcp://`` and ``tls://``, the
     peer's greeting read and checked (a Dask scheduler sends a small frame at
-    once); then Dask's client connects, which refuses a Dask process that is not
-    a scheduler (a worker's address). All within `connect_timeout`.
+    once); Dask's ``identity`` request is answered, by a scheduler (a worker's
+    address is refused, naming its scheduler). All within `connect_timeout`;
+    then Dask's client connects, with Dask's own timeout
+    (``distributed.comm.timeouts.connect``), which it keeps for reconnecting.
 
     Parameters
     ----------
@@ -467,11 +469,13 @@ def _connect(parsed, deadline, security, client_type):
         _probe(parsed, deadline, context)
         _identity(parsed, security, deadline)
     try:
-        return client_type(parsed.url, timeout=max(deadline.left(), 0.5), security=security, set_as_default=False)
+        # Dask's own timeout (distributed.comm.timeouts.connect), not what is left of connect_timeout: the
+        # scheduler has just answered, and the client keeps the timeout for reconnecting during a long fleet
+        return client_type(parsed.url, security=security, set_as_default=False)
     except Exception as exc:  # whatever Dask's client raises for the peer's answer: it is said in one line
-        if isinstance(exc, TimeoutError) or (isinstance(exc, OSError) and "Timed out" in str(exc)):
-            raise _refuse(parsed.url, f"no Dask scheduler answered within {deadline.seconds:g} s",
-                          "check the address, or allow more time with {@connect_timeout}") from None
+        if isinstance(exc, (OSError, TimeoutError)):
+            raise _refuse(parsed.url, f"Dask's client could not connect after the scheduler answered "
+                                      f"({_one_line(exc)})", "check the scheduler, and run again") from None
         raise _refuse(parsed.url, f"the Dask process there did not take a client ({type(exc).__name__}: "
                                   f"{_one_line(exc)})",
                       "give the scheduler's address (the one dask scheduler prints), not a worker's") from None
