@@ -250,7 +250,7 @@ def fit_curve(tau, adev, *, unit, n_samples, sample_rate, source="curve"):
         Overlapping Allan deviation, positive. [`unit`]
     unit : {"deg/s", "rad/s"}
     n_samples : int
-        Length of the record the curve came from: at least 2 m + 1 for the
+        Length of the record the curve came from: at least 2 m for the
         longest cluster time of m samples, at most :data:`MAX_SAMPLES_PER_TAU` m.
     sample_rate : float
         Its sample rate, > 0. [Hz]
@@ -293,10 +293,10 @@ def fit_curve(tau, adev, *, unit, n_samples, sample_rate, source="curve"):
         raise InputError("two cluster times round to the same number of samples", "check {@sample_rate}",
                          file=source)
     longest = float(m[-1])
-    if n_samples < 2 * longest + 1:
+    if n_samples < 2 * longest:
         raise OptionError("n_samples", f"{{@n_samples}} {n_samples} is too short for the curve's longest cluster "
                                        f"time, {tau[-1]:g} s = {longest:.6g} samples: the overlapping Allan deviation "
-                                       f"there needs a record of at least {2 * longest + 1:.6g} samples; check "
+                                       f"there needs a record of at least {2 * longest:.6g} samples; check "
                                        "{@n_samples} and {@sample_rate}")
     if n_samples > MAX_SAMPLES_PER_TAU * longest:
         raise OptionError("n_samples", f"{{@n_samples}} {n_samples} is more than {MAX_SAMPLES_PER_TAU:g} times the "
