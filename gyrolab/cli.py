@@ -32,7 +32,7 @@ import sys
 import time as _time
 from pathlib import Path
 
-from . import __version__
+from . import __version__, thermal_cli
 from ._interrupts import Interrupts
 from ._validate import positive
 from .errors import GyrolabError, NamesParameters
@@ -383,6 +383,7 @@ def build_parser():
     f.add_argument("--no-plot", action="store_true", help="do not write allan.png")
     f.add_argument("--quiet", "-q", action="store_true", help="no table on stdout")
     f.set_defaults(func=_cmd_fit)
+    thermal_cli.add_parser(sub, _add_input_arguments)  # gyrolab thermal LOG --temperature-column COL (docs/thermal.md)
     return parser
 
 
