@@ -473,6 +473,24 @@ def test_thermal_command_end_to_end(tmp_path, capsys):
     assert read_thermal_log(tmp_path / "comp.parquet", temperature_column="temperature_degC").log.n_samples == 12_000
 
 
+def test_thermal_command_errors_are_one_line_naming_flags(tmp_path, capsys):
+    """Through gyrolab.cli.main: a table without --temperature-column, and a bad --davar-window, end with one
+    line on stderr, exit status 2, the library's parameters said as this command's flags."""
+    from gyrolab import cli
+
+    time, temperature, gyro = warmup(21, n=6000, time_constant=20.0)
+    path = tmp_path / "log.csv"
+    _write_csv(path, time, temperature, gyro)
+    assert cli.main(["thermal", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "records no temperature" in err[0] and "--temperature-column" in err[0]
+    assert cli.main(["thermal", str(path), "--temperature-column", "temp_C", "--out", str(tmp_path / "o"),
+                     "--davar-window", "1000", "--no-plot", "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--davar-window" in err[0]
+    assert not (tmp_path / "o" / JSON_NAME).exists()
+
+
 # --------------------------------------------------------------------------- coverage over seeds (not a test)
 
 
