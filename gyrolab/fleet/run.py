@@ -188,7 +188,11 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
     Raises
     ------
     GyrolabError
-        Before any log is run: a bad option, spec, manifest, pattern or path.
+        Before any log is run: a bad option, spec, manifest, pattern or path,
+        or an output folder gyrolab may not write (:func:`check_fleet_folder`;
+        a log's folder of another log still there). Found while a log runs, the
+        same refusal is that log's failure (its row, not retried); a rerun with
+        other options redoes the logs whose options changed.
     """
     start = time.perf_counter()
     out = Path(out)
