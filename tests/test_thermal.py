@@ -369,6 +369,21 @@ def test_read_thermal_log_from_a_table(tmp_path):
         read_thermal_log(path, temperature_column="temp_C")
 
 
+def test_raw_log_brings_its_temperature_the_papers_room_is_constant():
+    """The project's static raw log was recorded (simulated) at 25 degC in a constant-temperature room (the
+    paper's section 4): its die temperature is read, and the fit refuses it in one line naming the file."""
+    from gyrolab import paths
+
+    path = paths.RAW_DIR / "static_short.csv"
+    tlog = read_thermal_log(path)
+    assert tlog.source == "raw log" and tlog.temperature.size == tlog.log.n_samples
+    with pytest.raises(InputError, match="constant \\(25 degC\\)") as e:
+        fit_thermal(tlog.temperature, tlog.log.gyro, dt=tlog.log.dt, file=path)
+    assert str(e.value).startswith(str(path))
+    with pytest.raises(OptionError, match="brings its own temperature"):
+        read_thermal_log(path, temperature_column="temp")
+
+
 # --------------------------------------------------------------------------- the compensated log
 
 
