@@ -151,6 +151,8 @@ class AxisCharacterization:
     random_walk_source : str
         ``"fit"``, or what was written instead where the fit sees no random
         walk (its upper limit, or a long-tau read-off).
+    noise_density_source : str
+        The same for the noise density (:class:`gyrolab.kalibr.KalibrAxis`).
     bias_steps : BiasSteps or None
         The bias steps looked for on the axis, and the segment analysed.
     """
@@ -168,6 +170,7 @@ class AxisCharacterization:
     kalibr_noise_density: float
     kalibr_random_walk: float
     random_walk_source: str
+    noise_density_source: str = "fit"
     bias_steps: object = None
 
     @property
@@ -227,6 +230,8 @@ class AxisCharacterization:
             "random_walk_unit": KALIBR_KEYS[rw_key],
             "random_walk_source": self.random_walk_source,
             "random_walk_is_upper_limit": self.random_walk_source.startswith("upper limit"),
+            "noise_density_source": self.noise_density_source,
+            "noise_density_is_upper_limit": self.noise_density_source.startswith("upper limit"),
         }
         if self.bias_steps is not None:
             entry["bias_steps"] = self.bias_steps.to_dict()
