@@ -64,13 +64,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import allan, kalman, model, tuning
+from . import allan, kalman, model, page, report_index, tuning
 from ._validate import as_samples, choice, positive
 from .errors import GyrolabError
 from .evaluate import tracking_error
 from .explore_controls import Controls
 from .explore_panels import Panels, draw_allan, draw_series, draw_table, envelope
-from .explore_types import (AXES, DEFAULT_LOGS, FIT_CHOICES, SLIDERS, TAU_GRIDS, TERMS, ExplorerSettings, Prepared,
+from .explore_types import (AXES, DEFAULT_LOGS, FIT_CHOICES, FIT_TERMS, SLIDERS, TAU_GRIDS, TERMS, ExplorerSettings, Prepared,
                             Redraw, TableRun, View)
 from .paths import resolve
 from .plotting import fast_log_ticks  # noqa: F401 (re-exported)
@@ -145,7 +145,8 @@ class Explorer:
     fit_method : {"gmm", "nnls", "ols", "none"}
         Noise-term fit.
     terms : sequence of str
-        Terms of the fit (IEEE Std 952 symbols).
+        Terms of the fit (IEEE Std 952 symbols); default :data:`FIT_TERMS`,
+        the command line's (R only when asked for).
     static_log : str or None
         Name of the static log whose mean gives the bias J of eq. 5 for
         rate-table logs; default ``"static_short"`` if offered, else the first
@@ -179,7 +180,7 @@ class Explorer:
     """
 
     def __init__(self, logs=None, *, log=None, axis="x", q=None, r=None, taus="log", per_decade=10,
-                 overlapping=True, fit_method="gmm", terms=TERMS, static_log=None,
+                 overlapping=True, fit_method="gmm", terms=FIT_TERMS, static_log=None,
                  table_log=None, table_axis="x", filtered_allan=True, cache_size=8):
         if logs is None:
             logs = {k: v for k, v in DEFAULT_LOGS.items() if resolve(v).is_file()}
@@ -499,6 +500,49 @@ class Explorer:
             return TableRun(p.time, p.reference, p.rate, filtered, smooth.estimate, errors)
 
         return self._table.get((s.q, s.r), run)
+
+    def numbers(self):
+        """The current view's numbers as values-file tables, title -> table (what the numbers cell shows).
+
+        Returns
+        -------
+        dict of str -> dict
+            ``{"columns", "rows"}`` tables (:func:`gyrolab.report_index.table_html`
+            renders them): the filter (Q, R, steady gain, time constant); the noise
+            terms in datasheet units, with 1σ and, for a term not seen, the one-sided
+            95 % upper limit in a column of its own (absent for ``fit_method="none"``);
+            the rate-table errors (absent without a rate-table log).
+        """
+        view = self.view()
+        s = view.settings
+        tables = {"Kalman filter": {"columns": ["quantity", "value", "unit"], "rows": [
+            ["Q", s.q, "(deg/s)^2"], ["R", s.r, "(deg/s)^2"], ["steady gain", view.lowpass.gain, None],
+            ["time constant", view.lowpass.time_constant, "s"]]}}
+        if view.fit is not None:
+            rows = []
+            for symbol, term in view.fit.terms.items():
+                value, sigma, unit = term.in_units("datasheet")
+                limit = term.upper_limit_in("datasheet")[0]
+                if limit is not None and not value:
+                    value, sigma = "not seen", None
+                elif not term.defined:
+                    value, limit = "undefined (A < 0)", None
+                else:
+                    limit = None
+                rows.append([f"{term.name} ({symbol})", value, sigma, limit, unit])
+            tables[f"Noise terms of {s.log}, axis {s.axis} ({s.fit_method} fit, eq. 14)"] = {
+                "columns": ["term", "value", "1σ", "95 % upper limit", "unit"], "rows": rows,
+                "note": f"model {view.fit.model}"}
+        if view.table is not None:
+            tables["Rate table, against the commanded rate"] = {
+                "columns": ["series", "RMSE [deg/s]", "lag [s]"],
+                "rows": [[name, e.rmse, e.lag] for name, e in view.table.errors.items()]}
+        return tables
+
+    def numbers_html(self):
+        """:meth:`numbers` as HTML: each table under its title, numbers to 4 significant digits."""
+        return "".join(f"<h4>{page.escape(title)}</h4>{report_index.table_html(table)}"
+                       for title, table in self.numbers().items())
 
     def view(self):
         """Everything the panels show for the current settings (computed or cached).

@@ -45,6 +45,8 @@ class Controls:
         What the last change did.
     image : ipywidgets.Image
         The panels.
+    numbers : ipywidgets.HTML
+        The current view's numbers (:meth:`gyrolab.explore.Explorer.numbers`), formatted; redrawn with the panels.
     ui : ipywidgets.VBox
         Everything, laid out, to ``display``.
     """
@@ -78,6 +80,7 @@ class Controls:
         self._holding = False  # True while the widgets are set from the settings: no redraw
         self._show_settings()  # Q or R off the sliders' default scale widen it
         self.image = widgets.Image(value=png if png is not None else panels.png(dpi=dpi), format="png")
+        self.numbers = widgets.HTML(value=explorer.numbers_html())  # follows every change
         for name, w in self.widgets.items():
             w.observe(lambda change, name=name: self.change(**{name: change["new"]}), names="value")
         self.from_fit.on_click(lambda _button: self.set_from_fit())
@@ -89,6 +92,7 @@ class Controls:
             widgets.HBox([w["taus"], w["per_decade"], w["terms"]]),
             self.status,
             self.image,
+            self.numbers,
         ])
 
     def change(self, **changes):
@@ -107,6 +111,7 @@ class Controls:
         self.status.value = done.status
         if done.png is not None:
             self.image.value = done.png
+        self.numbers.value = self.explorer.numbers_html()
         return done
 
     def set_from_fit(self):

@@ -10,13 +10,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .allan import FIT_METHODS
-from .units import NAMES
+from .units import DEFAULT_TERMS, NAMES
 
 __all__ = [
     "DEFAULT_LOGS",
     "TAU_GRIDS",
     "FIT_CHOICES",
     "TERMS",
+    "FIT_TERMS",
     "AXES",
     "SLIDERS",
     "ExplorerSettings",
@@ -38,6 +39,8 @@ TAU_GRIDS = ("log", "octave", "paper")
 FIT_CHOICES = (*FIT_METHODS, "none")
 #: The noise terms a fit may hold: eq. 14's, IEEE Std 952 symbols, in units.NAMES' order.
 TERMS = tuple(NAMES)
+#: The terms fitted unless the reader picks others: the command line's (gyrolab characterize), R not among them.
+FIT_TERMS = DEFAULT_TERMS
 #: The Q and R sliders: (log10 of the lowest value, log10 of the highest, step in decades).
 #: Q spans the static logs' identified Q (1e-8 .. 1e-6) up to the rate table's (1e-3 .. 1e-2),
 #: R the white noise of MEMS gyros sampled at 1-1000 Hz; a 0.05-decade step is a 12 % change.
@@ -81,7 +84,7 @@ class ExplorerSettings:
     per_decade: int = 10
     overlapping: bool = True
     fit_method: str = "gmm"
-    terms: tuple = TERMS
+    terms: tuple = FIT_TERMS
 
 
 @dataclass(frozen=True, eq=False)

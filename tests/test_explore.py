@@ -104,7 +104,7 @@ def test_fit_method_change_only_refits(explorer):
     explorer.update(terms=("N", "B", "K"))
     assert _delta(explorer, before) == {"fit": 1}
     before = dict(explorer.counts)
-    explorer.update(fit_method="gmm", terms=("Q", "N", "B", "K", "R"))  # the defaults: cached
+    explorer.update(fit_method="gmm", terms=("Q", "N", "B", "K"))  # the defaults: cached
     assert _delta(explorer, before) == {}
     explorer.update(fit_method="none")
     assert explorer.view().fit is None
@@ -147,7 +147,7 @@ def test_views_hold_the_package_results(explorer, logs):
     direct = allan.allan_deviation(S, DT, taus="log", per_decade=10)
     np.testing.assert_array_equal(view.allan.deviation, direct.deviation)
     np.testing.assert_array_equal(view.allan.ci_high, direct.ci_high)
-    fit = allan.fit_noise_terms(direct, terms=("Q", "N", "B", "K", "R", "GM"))  # the default: gmm, all terms
+    fit = allan.fit_noise_terms(direct, terms=("Q", "N", "B", "K", "GM"))  # the default: gmm, the CLI's terms
     assert view.fit.angle_random_walk == fit.angle_random_walk
     kf = kalman.kalman_filter(S, 1e-6, 1e-3)
     np.testing.assert_array_equal(view.filtered.estimate, kf.estimate)
@@ -392,6 +392,8 @@ def test_explore_notebook_runs_headless(tmp_path):
     images = [o for o in outputs if "image/png" in o.get("data", {})]
     assert len(images) == 1  # the static default view, shown once
     assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in outputs)
+    # the numbers cell: formatted tables, not a raw frame
+    assert any("<h4>Kalman filter</h4>" in o.get("data", {}).get("text/html", "") for o in outputs)
 
 
 # ------------------------------------------------------------------ log changes and the widgets
@@ -467,4 +469,28 @@ def test_the_term_table_is_units_names():
     from gyrolab import explore, units
 
     assert not hasattr(explore, "NOISE_TERMS")
-    assert explore.ExplorerSettings(log="x").terms == tuple(units.NAMES)
+    assert explore.TERMS == tuple(units.NAMES)  # what the term selector offers
+    # the default fit is the command line's (gyrolab characterize: settings' terms, GM candidates for gmm)
+    from gyrolab.characterize.options import Settings
+
+    assert explore.ExplorerSettings(log="x").terms == Settings().terms == units.DEFAULT_TERMS
+
+
+def test_the_numbers_follow_the_view_formatted(explorer):
+    view = explorer.view()
+    tables = explorer.numbers()
+    kf = tables["Kalman filter"]["rows"]
+    assert kf[0] == ["Q", explorer.settings.q, "(deg/s)^2"] and kf[1] == ["R", explorer.settings.r, "(deg/s)^2"]
+    assert kf[3] == ["time constant", view.lowpass.time_constant, "s"]
+    (terms_title,) = [t for t in tables if t.startswith("Noise terms")]
+    rows = {row[0]: row for row in tables[terms_title]["rows"]}
+    n_value, n_sigma, n_unit = view.fit.terms["N"].in_units("datasheet")
+    assert rows["angle_random_walk (N)"] == ["angle_random_walk (N)", n_value, n_sigma, None, n_unit]
+    assert set(tables["Rate table, against the commanded rate"]["columns"]) == {"series", "RMSE [deg/s]", "lag [s]"}
+    html = explorer.numbers_html()
+    assert f"<td>{n_value:.4g}</td>" in html  # 4 significant digits, not a frame's 16
+    explorer.update(q=1e-3)  # the numbers follow the controls
+    assert explorer.numbers()["Kalman filter"]["rows"][0][1] == 1e-3
+    explorer.update(fit_method="none")
+    assert not any(t.startswith("Noise terms") for t in explorer.numbers())
+
