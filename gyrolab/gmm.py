@@ -81,9 +81,15 @@ Short-tau roll-off: modelled by ``LP`` (white noise through a first-order
 low-pass, which is what a DLPF does to the ARW; optionally plus white noise
 added after the filter, e.g. output rounding, LSB^2 dt / 12) and, when even the
 selected model is rejected (J test p < 1 %) and its worst-fitting point is one
-of the two shortest, the shortest cluster times are dropped one at a time (at
-most to tau = 64 dt) until it is not: the result records the tau_min used and
-why.
+of the two shortest, or the curve bends below the -1/2 line (:func:`_bend`: a
+low-pass of any order), the shortest cluster times are dropped one at a time
+(at most to tau = 64 dt, or 8 half-way cluster sizes where the curve bends),
+refitting the selected structure and, where it bends, the LP ones, until one
+passes, and where it bends one octave more (a filter of higher order than LP's
+still biases N at the first start that passes): the result records the tau_min
+used and why, and a note gives the rejected fit's J/dof. Where the curve bends
+slowly, LP's range reaches the half-way cluster size and the Gauss-Markov range
+starts there.
 
 Public API
 ----------
