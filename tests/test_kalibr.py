@@ -207,3 +207,17 @@ def test_the_short_tau_readoff_of_n_is_n_on_a_white_curve():
     assert arw_short_tau_readoff(white) == pytest.approx(3e-3, rel=1e-12)
     lowpassed = SimpleNamespace(tau=tau, ci_high=np.where(tau < 0.1, 1e-6, 3e-3 / np.sqrt(tau)))
     assert arw_short_tau_readoff(lowpassed) == pytest.approx(3e-3, rel=1e-12)
+
+
+def test_a_short_white_log_gets_ks_upper_limit_from_the_gmm_fit_with_a_note():
+    # 2^16 samples of white noise at 200 Hz (5.5 min): no random walk to see; the GMM gives K's one-sided 95 %
+    # upper limit, which Kalibr gets (never 0) flagged as a limit, and N as measured within 5 % (its sigma ~1 %)
+    sigma_d = 0.02
+    rate = np.random.default_rng(31).normal(0.0, sigma_d, 2**16)
+    result = allan_deviation(rate, DT, taus="log")
+    fit = fit_noise_terms(result, "gmm", rate_unit="rad/s")
+    k = axis_values(fit, result, "gyro z")
+    assert fit.terms["K"].value == 0.0 and k.random_walk == fit.terms["K"].upper_limit > 0
+    assert k.random_walk_is_upper_limit and not k.noise_density_is_upper_limit
+    assert k.noise_density == pytest.approx(sigma_d * math.sqrt(DT), rel=0.05)
+    assert any(n.startswith("gyro z: no random walk seen") for n in k.notes)
