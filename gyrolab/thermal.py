@@ -30,9 +30,10 @@ How (each step a rule, not a tuning):
 5. **Uncertainties**: the coefficients' covariance ``(X^T W X)^-1`` of the chosen order's weighted fit,
    each variance raised to that of 64 draws of the residual series' own noise model (its N, B, K) where
    theirs is larger: slow bias wander (bias instability, rate random walk) moves neighbouring bins
-   together, which the fit's formula takes for independent scatter, and the draws do not (the BIC's chi-squares are divided by ``(1 + rho) / (1 - rho)`` for the lag-1
-   correlation rho of the residuals from bin to bin, for the same reason). The slope at 25 degC and
-   any value of the curve carry the covariance through (their gradient).
+   together, which the fit's formula takes for independent scatter, and the draws do not (the BIC's
+   chi-squares are divided by ``(1 + rho) / (1 - rho)`` for the lag-1 correlation rho of the
+   residuals from bin to bin, for the same reason). The slope at 25 degC and any value of the curve
+   carry the covariance through (their gradient).
 
 Everything is in deg/s and degC; :mod:`gyrolab.thermal_files` writes the flight stacks' forms (PX4's
 ``TC_G*`` in rad/s about the range's middle, ArduPilot's ``INS_TCAL*`` about 35 degC).
@@ -234,6 +235,11 @@ class AxisThermal:
         bin's standard error) [deg/s], ``weight`` [1/(deg/s)^2], ``samples``.
     hysteresis : Hysteresis or None
         Heating vs cooling, when the log holds both over a common range.
+    widening : float
+        The largest factor the residuals' noise model raised a coefficient's sigma by (1: the fit's
+        formula held; step 5 of the module). [1]
+    noise_terms : dict of str to float
+        That noise model: ``N`` [deg/sqrt(s)], ``B`` [deg/s], ``K`` [deg/s/sqrt(s)]; empty without `dt`.
     """
 
     axis: str
@@ -250,6 +256,8 @@ class AxisThermal:
     slope_25_sigma: float
     bins: dict
     hysteresis: Hysteresis | None = None
+    widening: float = 1.0
+    noise_terms: dict = field(default_factory=dict)
 
     def to_dict(self):
         """JSON-ready, with units."""
@@ -268,6 +276,10 @@ class AxisThermal:
             "sample_residual_rms_dps": self.sample_residual_rms,
             "spikes": self.spikes,
             "hysteresis": None if self.hysteresis is None else self.hysteresis.to_dict(),
+            "sigma_widening": self.widening,
+            "residual_noise_terms": {"N_deg_per_sqrt_s": self.noise_terms.get("N"),
+                                     "B_dps": self.noise_terms.get("B"),
+                                     "K_dps_per_sqrt_s": self.noise_terms.get("K")},
             "bins": {k: [float(v) for v in a] for k, a in self.bins.items()},
         }
 
@@ -482,14 +494,14 @@ def _inflation(resid, w):
 
 
 def _significant(term):
-    """A noise term's value when it is seen (at least twice its uncertainty), else 0 [its unit].
+    """A noise term's value when it is seen (at least 3 times its uncertainty), else 0 [its unit].
 
-    A term fitted from noise alone (a rate random walk of 1.8 sigma in a white record) would widen
-    every coefficient's sigma by what it is not.
+    A term fitted from noise alone (a rate random walk of 2.3 sigma in a white record: the NNLS fit's
+    sigmas are somewhat optimistic) would widen every coefficient's sigma by what it is not.
     """
     if term is None or not term.value:
         return 0.0
-    return float(term.value) if term.uncertainty is None or term.value >= 2.0 * term.uncertainty else 0.0
+    return float(term.value) if term.uncertainty is None or term.value >= 3.0 * term.uncertainty else 0.0
 
 
 def _noise_covariance(series, dt, index, keep, bins, a_matrix, rng):
@@ -498,11 +510,12 @@ def _noise_covariance(series, dt, index, keep, bins, a_matrix, rng):
     The coefficients are linear in the bin means, ``c = A y`` with ``A = (X^T W X)^-1 X^T W``, so their
     noise is ``A e`` for the bins' noise e. The residual series (the samples minus the fit, spikes at 0)
     gives the noise terms N, B, K (its Allan deviation, fitted by :func:`gyrolab.allan.fit_noise_terms`
-    up to a twentieth of the log, each kept when seen at 2 sigma, where removing a polynomial in T has not yet flattened the curve: a
-    warm-up is smooth in time, so the fit absorbs the slow part of the wander, which the residuals then
-    lack and the model restores); e is drawn :data:`SURROGATES` times as the bin means of that noise,
-    simulated (:func:`gyrolab.simulate.simulate_noise`) at the rate of blocks of samples, at most
-    :data:`MAX_BLOCKS` of them (a bin holds many blocks; the simulator's samples are interval means).
+    up to a twentieth of the log, each kept when seen at 3 sigma, where removing a polynomial in T has
+    not yet flattened the curve: a warm-up is smooth in time, so the fit absorbs the slow part of the
+    wander, which the residuals then lack and the model restores); e is drawn :data:`SURROGATES` times
+    as the bin means of that noise, simulated (:func:`gyrolab.simulate.simulate_noise`) at the rate of
+    blocks of samples, at most :data:`MAX_BLOCKS` of them (a bin holds many blocks; the simulator's
+    samples are interval means).
     """
     r = np.where(keep, series, 0.0)
     b = max(1, -(-r.size // MAX_BLOCKS))
@@ -514,7 +527,7 @@ def _noise_covariance(series, dt, index, keep, bins, a_matrix, rng):
             terms = fit_noise_terms(curve, method="nnls", terms=("N", "B", "K"),
                                     tau_range=(None, r.size * dt / 20.0)).terms
     except GyrolabError:
-        return None  # no noise model (a residual series too short or without noise): the formula's alone
+        return None, {}  # no noise model (a residual series too short or without noise): the formula's alone
     value = {k: _significant(terms.get(k)) for k in ("N", "B", "K")}
     noise = GyroNoise(angle_random_walk=value["N"], bias_instability=value["B"], rate_random_walk=value["K"])
     where = index[: m * b].reshape(m, b)[:, b // 2]
@@ -525,7 +538,7 @@ def _noise_covariance(series, dt, index, keep, bins, a_matrix, rng):
         sums = np.bincount(where, weights=simulate_noise(m, b * dt, noise, rng), minlength=nbin)[bins]
         draws.append(a_matrix @ np.divide(sums, count, out=np.zeros_like(sums), where=count > 0))
     draws = np.asarray(draws)
-    return draws.T @ draws / len(draws)  # the noise has mean 0
+    return draws.T @ draws / len(draws), value  # the noise has mean 0
 
 
 def _widened(cov, x, w, series, dt, index, keep, bins, rng):
@@ -534,16 +547,24 @@ def _widened(cov, x, w, series, dt, index, keep, bins, rng):
     Both estimate the same thing: the noise model sees noise correlated from bin to bin, the fit's
     formula the scatter about the curve. The larger is kept, variable by variable, with the
     correlations of the fit's formula. Without `dt` (no time scale for the noise) the formula's alone.
+
+    Returns
+    -------
+    cov : ndarray
+    widening : float
+        The largest factor a sigma was raised by. [1]
+    terms : dict of str to float
+        The noise model: N [deg/sqrt(s)], B [deg/s], K [deg/s/sqrt(s)] (empty without one).
     """
     if dt is None:
-        return cov
+        return cov, 1.0, {}
     basis = np.vander(x, cov.shape[0], increasing=True)
     a_matrix = cov @ (basis * w[:, None]).T
-    sur = _noise_covariance(series, dt, index, keep, bins, a_matrix, rng)
+    sur, terms = _noise_covariance(series, dt, index, keep, bins, a_matrix, rng)
     if sur is None:
-        return cov
+        return cov, 1.0, {}
     ratio = np.sqrt(np.maximum(np.diag(sur) / np.maximum(np.diag(cov), np.finfo(float).tiny), 1.0))
-    return cov * np.outer(ratio, ratio)
+    return cov * np.outer(ratio, ratio), float(ratio.max()), terms
 
 
 def _choose_order(x, y, se2, orders):
@@ -712,14 +733,19 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
             chosen, bic = order, {}
         tau2, (coef, cov, _, resid) = _paule_mandel(x, yb, se2, chosen)
         series = y - np.polynomial.polynomial.polyval((t - centre) / scale, coef)
-        cov = _widened(cov, x, 1.0 / (se2 + tau2), series, dt, index, keep, bins, rng)
+        cov, widening, noise_terms = _widened(cov, x, 1.0 / (se2 + tau2), series, dt, index, keep, bins, rng)
+        if widening > 2.0:
+            notes.append(f"{axis}: the sigmas are widened up to {widening:.3g}x for bias wander (the residuals' "
+                         f"B = {noise_terms.get('B', 0.0):.3g} deg/s, K = {noise_terms.get('K', 0.0):.3g} "
+                         "deg/s/sqrt(s)): over one sweep, wander and temperature are confounded; a second sweep "
+                         "(cooling, another day) separates them")
         poly = _in_degrees(coef, cov, centre, scale)
         if chosen <= 3:
             cubic = poly.padded(3)
         else:
             t3, (c3, v3, _, _) = _paule_mandel(x, yb, se2, 3)
             series3 = y - np.polynomial.polynomial.polyval((t - centre) / scale, c3)
-            cubic = _in_degrees(c3, _widened(v3, x, 1.0 / (se2 + t3), series3, dt, index, keep, bins, rng),
+            cubic = _in_degrees(c3, _widened(v3, x, 1.0 / (se2 + t3), series3, dt, index, keep, bins, rng)[0],
                                 centre, scale)
         slope, slope_sigma = poly.slope(PAPER_REFERENCE)
         sample_resid = y - poly(t)
@@ -735,7 +761,7 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
             slope_25=slope, slope_25_sigma=slope_sigma,
             bins={"temperature": tb, "bias": yb, "sigma": np.sqrt(se2), "weight": 1.0 / (se2 + tau2),
                   "samples": count},
-            hysteresis=hyst,
+            hysteresis=hyst, widening=widening, noise_terms=noise_terms,
         )
     if not axes:
         raise InputError("every gyro axis is constant (dead): there is no bias to fit", file=file)

@@ -99,6 +99,22 @@ def test_cubic_recovered_within_its_sigmas():
     assert fit.heating_fraction > 0.5 and fit.cooling_fraction == 0.0
 
 
+def test_bias_wander_widens_the_sigmas_and_says_so():
+    """With bias instability (B = 0.002 deg/s) the residuals' noise model finds B within 20 % and widens the
+    sigmas (a note says so); with white noise alone it finds no B or K and leaves them within 20 %."""
+    flicker = GyroNoise(angle_random_walk=0.05 * math.sqrt(DT), bias_instability=0.002)
+    _, temperature, gyro = warmup(23, noise=flicker)
+    fit = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT)
+    a = fit.axes["x"]
+    assert a.noise_terms["B"] == pytest.approx(0.002, rel=0.2) and a.widening > 2
+    assert any("widened" in n for n in fit.notes)
+    _, temperature, gyro = warmup(23)
+    fit = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT)
+    a = fit.axes["x"]
+    assert a.noise_terms["B"] == 0.0 and a.noise_terms["K"] == 0.0 and a.widening < 1.2
+    assert not any("widened" in n for n in fit.notes)
+
+
 def test_linear_term_chosen_and_compared_with_the_paper():
     """A linear truth (eq. 3's form, 0.008 (deg/s)/degC) is fitted as order 1, 12x below the paper's 0.1."""
     coefficients = {"x": (0.2, 0.008)}
@@ -484,7 +500,8 @@ def test_thermal_command_end_to_end(tmp_path, capsys):
     assert body["log"]["temperature_source"] == "temp_C"
     assert body["dynamic_allan"]["x"]["window_s"] == pytest.approx(30.0)
     assert read_px4_params((out / PX4_NAME).read_text())["TC_G0_ID"] == 7
-    assert body["compensation"]["x"]["compensated_at_longest_tau_dps"] < body["compensation"]["x"]["raw_at_longest_tau_dps"]
+    gain = body["compensation"]["x"]
+    assert gain["compensated_at_longest_tau_dps"] < gain["raw_at_longest_tau_dps"]
     assert read_thermal_log(tmp_path / "comp.parquet", temperature_column="temperature_degC").log.n_samples == 12_000
 
 
