@@ -149,10 +149,8 @@ def tuning_from_fit(result, fit, *, q=None, r=None, log=None, axis=None):
     gyrolab.tuning.Tuning
     """
     derived = tuning.qr_from_fit(fit, result)
-    quoted = ", ".join(
-        "{} = {:.3g} {}".format(s, *convert_term(s, getattr(fit, name) or 0.0))
-        for s, name in (("N", "angle_random_walk"), ("B", "bias_instability"), ("K", "rate_random_walk"))
-    )
+    quoted = ", ".join(_quoted_term(fit, s, name)
+                       for s, name in (("N", "angle_random_walk"), ("B", "bias_instability"), ("K", "rate_random_walk")))
     named = "the static log" if log is None else log
     source = f"{derived.source}, from the noise terms of {named} ({quoted}, dt = {result.dt:g} s)"
     if q is not None or r is not None:
@@ -163,6 +161,19 @@ def tuning_from_fit(result, fit, *, q=None, r=None, log=None, axis=None):
         derived, q=float(derived.q if q is None else q), r=float(derived.r if r is None else r), source=source,
         log=None if log is None else str(log), axis=axis,
     )
+
+
+def _quoted_term(fit, symbol, name):
+    """A fitted term for a sentence, in datasheet units: ``B = 19.4 deg/h``; one not seen as
+    ``characterize`` prints it, ``B < 4.0 deg/h`` (its one-sided 95 % upper limit); never ``B = 0``."""
+    value = getattr(fit, name)
+    term = fit.terms.get(symbol)
+    if not value and term is not None and term.upper_limit is not None:
+        limit, unit = term.upper_limit_in("datasheet")
+        return f"{symbol} < {limit:.3g} {unit} (not seen: one-sided 95 % upper limit)"
+    if not value:
+        return f"{symbol} not fitted"
+    return "{} = {:.3g} {}".format(symbol, *convert_term(symbol, value))
 
 
 def _phases(reference):

@@ -211,3 +211,18 @@ def test_readoff_values_quote_datasheet_units_or_the_reason():
 @pytest.mark.parametrize("seconds, text", [(100.0, "100 s"), (450.0, "7.5 min"), (10_800.0, "3 h")])
 def test_duration_text(seconds, text):
     assert paper.duration_text(seconds) == text
+
+
+def test_a_tuning_names_a_term_not_seen_by_its_upper_limit_as_characterize_does():
+    # _fit's record of seed 1: B is not seen (value 0, a one-sided 95 % upper limit), so the sentence says
+    # "B < X deg/h", the command line's wording, never "B = 0 deg/h"
+    rng = np.random.default_rng(1)
+    rate = N_BASE / math.sqrt(DT) * rng.standard_normal(20_000) + np.cumsum(1e-4 * rng.standard_normal(20_000))
+    result, fit = paper.identify_noise(rate, DT, terms=("N", "B", "K"))
+    b = fit.terms["B"]
+    assert not b.value and b.upper_limit is not None
+    tuned = paper.tuning_from_fit(result, fit, log="sim.csv", axis="x")
+    limit = b.upper_limit * 3600.0  # deg/s -> deg/h
+    assert f"B < {limit:.3g} deg/h (not seen: one-sided 95 % upper limit)" in tuned.source
+    assert "B = 0" not in tuned.source
+    assert f"N = {fit.angle_random_walk * 60.0:.3g} deg/sqrt(h)" in tuned.source  # 1 deg/s/sqrt(Hz) = 60 deg/sqrt(h)
