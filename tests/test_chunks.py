@@ -280,3 +280,20 @@ def test_both_paths_open_the_file_once_and_hash_the_bytes_read(tmp_path, kind):
     assert block_files == (sha, {path.name: sha})
     assert whole_opens[os.path.realpath(path)] == 1 and block_opens[os.path.realpath(path)] == 1, (whole_opens,
                                                                                                    block_opens)
+
+
+@pytest.mark.parametrize("kind", ["csv", "parquet"])
+def test_a_table_written_to_while_its_blocks_are_read_is_refused(tmp_path, kind):
+    """The hash is of the bytes read, so a file that grows between two blocks is refused once they end."""
+    if kind == "parquet":
+        path = _parquet(tmp_path / "log.parquet")
+    else:
+        path = tmp_path / "log.csv"
+        path.write_bytes(_text(_rows()))
+    blocks = iter_imu_chunks(path, chunk_samples=1000)
+    next(blocks)
+    with open(path, "ab") as f:  # another program appends (a logger still recording)
+        f.write(b"29.99,0.1,0.2,0.3\n")
+    with pytest.raises(InputError, match=r"log\.(csv|parquet): changed while it was being read"):
+        for _ in blocks:
+            pass

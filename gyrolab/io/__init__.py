@@ -267,7 +267,9 @@ def iter_imu_chunks(path, chunk_samples=CHUNK_SAMPLES, **read_options):
         An iterator of :class:`gyrolab.io.chunks.ImuChunk` (``start``, the first
         sample's index; ``time`` [s] or None; ``gyro`` [deg/s]; ``accel``
         [m/s^2]), which also carries what the reader found (``inferred``,
-        ``topic``, ``line_of``) and the log's SHA-256 (``files()``).
+        ``topic``, ``line_of``) and, once every block is read, the SHA-256 of
+        the bytes read (``files()``). The file is opened once and closed when
+        the last block is read (or on ``close()``, or a refusal).
 
     Raises
     ------

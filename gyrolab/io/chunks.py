@@ -131,6 +131,7 @@ class ChunkedLog:
         self.slot = None  # (kind, axis, start, k) -> where a reader may write an axis's block, or None
         self.source = source  # the one open of a table's file
         self.sha = None  # a bag's SHA-256, hashed through its reader before it closed
+        self._files = None  # a table's files(), from its source once the last block is read
         self._blocks = iter(())
         self._stat = None if source is not None else _stat(self.path)
 
@@ -165,9 +166,9 @@ class ChunkedLog:
             The file changed while it was being read.
         """
         if self.source is not None:
-            sha = self.source.sha256()
-            self.source.check_unchanged()
-            return sha, {self.path.name: sha}
+            if self._files is None:
+                raise GyrolabError(f"{self.path}: its hash is known once every block is read")
+            return self._files
         sha, files = bag_files(self.path, self.sha)
         if _stat(self.path) != self._stat:
             raise InputError("changed while it was being read", "read it again once the program writing it is "
@@ -179,6 +180,18 @@ class ChunkedLog:
         if self.format in ROS_FORMATS and self.inferred.get("time_source", "header.stamp") == "header.stamp":
             return restate_stamp_error(exc, self.path)
         return exc
+
+
+def _to_the_end(log, blocks):
+    """A table's `blocks`, then its hash (the bytes read) and the check that it did not change; the file is
+    closed when the blocks end, are closed or fail."""
+    try:
+        yield from blocks
+        sha = log.source.sha256()
+        log.source.check_unchanged()
+        log._files = (sha, {log.path.name: sha})
+    finally:
+        log.source.raw.close()
 
 
 def _stat(path):
@@ -198,8 +211,8 @@ def iter_chunks(path, fmt, chunk_samples, options):
             plan = plan_table(path, fmt, **options, source=source)
             samples = plan.parquet.metadata.num_rows if fmt == "parquet" else None
             log = ChunkedLog(path, fmt, plan.inferred, sample_rate=plan.sample_rate, samples=samples, source=source)
-            log._blocks = _text_blocks(log, plan, chunk_samples) if fmt == "csv" else _parquet_blocks(
-                log, plan, chunk_samples)
+            log._blocks = _to_the_end(log, _text_blocks(log, plan, chunk_samples) if fmt == "csv"
+                                      else _parquet_blocks(log, plan, chunk_samples))
         except BaseException:
             source.raw.close()
             raise
