@@ -19,6 +19,7 @@ threads as there are idle cores in the process's CPU set (runnable tasks from
 ``/proc/loadavg``), one thread below :data:`PARALLEL_MIN_SAMPLES`, and chunks
 of :data:`PARALLEL_CHUNK` iterations handed out as threads free up
 (``numba.set_parallel_chunksize``), so that a slowed thread takes fewer blocks.
+The GMM's covariance kernels (:mod:`gyrolab.noise_models`) run under the same rule.
 """
 
 from __future__ import annotations
@@ -65,10 +66,14 @@ def idle_cores():
 
 
 def choose_threads(n_samples):
-    """Threads for a parallel call on `n_samples` samples: 1 for small records, else the idle cores."""
+    """Threads for a parallel call on `n_samples` samples: 1 for small records, else the idle cores.
+
+    Never more than the calling thread's ``numba.get_num_threads()``, so that a
+    caller's share of the cores (a fleet worker's ``numba.set_num_threads``) holds.
+    """
     if n_samples < PARALLEL_MIN_SAMPLES:
         return 1
-    return max(1, min(numba.config.NUMBA_NUM_THREADS, idle_cores()))
+    return max(1, min(numba.get_num_threads(), idle_cores()))
 
 
 @contextlib.contextmanager

@@ -118,7 +118,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _gmm_kernels
+from . import _gmm_kernels, _kernels
 from .units import FLICKER_FLOOR, LINE_KINDS  # lines: a variance and a fixed, measured LineShape
 
 __all__ = [
@@ -442,10 +442,11 @@ class CovarianceGrid:
         for j, (kind, _, tc) in enumerate(active):
             contrasts[j] = self.unit_contrast(kind, tc, long_memory)
         coefs = np.array([a for _, a, _ in active], dtype=np.float64)
-        sums = _gmm_kernels.pair_sums(w, offsets, contrasts, coefs)
         sines = [j for j, (kind, _, _) in enumerate(active) if kind == "SIN"]
-        if sines:  # a sinusoid's amplitude is not random: no variance of its own, only its cross terms (eq. 5)
-            sums = sums - _gmm_kernels.pair_sums(w, offsets, np.ascontiguousarray(contrasts[sines]), coefs[sines])
+        with _kernels.parallel_threads(k.size):  # each pair summed by one thread: the same bits at any count
+            sums = _gmm_kernels.pair_sums(w, offsets, contrasts, coefs)
+            if sines:  # a sinusoid's amplitude is not random: no variance of its own, only its cross terms (eq. 5)
+                sums = sums - _gmm_kernels.pair_sums(w, offsets, np.ascontiguousarray(contrasts[sines]), coefs[sines])
         lines = [(kind, a, tc) for kind, a, tc in active if kind in LINE_KINDS]
         for i, (kind_i, a_i, tc_i) in enumerate(lines):  # lines beyond the filters' overlap (eq. 7)
             for kind_j, a_j, tc_j in lines[i:]:
@@ -487,8 +488,9 @@ class CovarianceGrid:
             phi, one_minus, c1 = _ar1_parts(self.dt, tc)
             time_constant = tc
             pref = -0.5 * self.dt**2 / one_minus**2 if kind == "GM" else -0.5 * self.dt / (one_minus * (1.0 + phi))
-        c = _gmm_kernels.unit_contrasts(k, offsets, tau_a, tau_b, self.dt, _gmm_kernels.CODES[kind], time_constant,
-                                        pref, c1, phi)
+        with _kernels.parallel_threads(k.size):
+            c = _gmm_kernels.unit_contrasts(k, offsets, tau_a, tau_b, self.dt, _gmm_kernels.CODES[kind],
+                                            time_constant, pref, c1, phi)
         c.flags.writeable = False  # shared by every later caller
         with _CACHE_LOCK:
             _CONTRAST_CACHE[key] = c
