@@ -8,12 +8,13 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .. import __version__
 from .._lazy import lazy_import
 from ..kalibr import kalibr_yaml_text
 from ..outputs import OutputFolder, check_output_folder, json_document
+
+pd = lazy_import("pandas")  # only allan.csv's table needs it (0.4 s to import)
 
 # matplotlib only when a plot is asked for: plot=False (a run without its figure, the tests, a
 # fleet without plots) never imports it.
