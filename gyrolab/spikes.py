@@ -100,10 +100,12 @@ def find_outliers(x, threshold=OUTLIER_THRESHOLD):
     after a genuine change of rate (a step) at least six of the eleven agree
     with the sample, so it is not; slow drift (bias instability, random walk)
     moves the median with it. The median makes ``s`` insensitive to the spikes
-    themselves. With white Gaussian noise (``s = sqrt(2) sigma``) and k = 8 a
-    sample stands 11 sigmas out with a probability below 1e-27. When the MAD
-    is 0 (coarsely quantised, mostly constant data) ``s`` falls back to the
-    standard deviation of ``d``. At the record's edges the window is the
+    themselves. With white Gaussian noise (``s = sqrt(2) sigma``; a sample's
+    distance from the median of its window, itself included, has a sigma of
+    0.98 sigma) and k = 8 a sample is flagged when it stands 11.6 of those
+    sigmas out, a probability of 5e-31. When the MAD is 0 (coarsely
+    quantised, mostly constant data) ``s`` falls back to the standard
+    deviation of ``d``. At the record's edges the window is the
     first (last) eleven samples: up to five samples at the start that differ
     from the rest are flagged, six are a step.
 
