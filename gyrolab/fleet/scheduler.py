@@ -10,7 +10,8 @@ a peer that says nothing (an HTTP server waiting for its request) or one that
 sends what is not Dask's greeting (an HTTP response, whose first 8 bytes Dask
 would read as a length of 3 EiB) is refused in one line within
 `connect_timeout` seconds (:data:`CONNECT_TIMEOUT`), never a hang or a
-traceback of Dask's.
+traceback of Dask's; so is a Dask process that answers Dask's ``identity``
+request as a worker, not a scheduler.
 """
 
 from __future__ import annotations
@@ -224,7 +225,12 @@ def _resolve(address, deadline):
     except ValueError:
         pass
     else:  # an IP address: no lookup, nothing to wait for
-        return socket.getaddrinfo(address.host, address.port, type=socket.SOCK_STREAM, flags=socket.AI_NUMERICHOST)
+        try:
+            return socket.getaddrinfo(address.host, address.port, type=socket.SOCK_STREAM,
+                                      flags=socket.AI_NUMERICHOST)
+        except OSError as exc:  # an IPv6 address where the system has no IPv6, say
+            raise _refuse(address.url, f"cannot be reached ({getattr(exc, 'strerror', None) or _one_line(exc)})",
+                          "check the host") from None
     found = {}
 
     def lookup():
