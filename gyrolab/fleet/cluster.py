@@ -153,7 +153,8 @@ def embedded_cluster(workers, *, log_file=None):
             env = {**os.environ, LOG_FILE_VARIABLE: "" if log_file is None else os.path.abspath(log_file)}
             cluster = local_cluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                     dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                    silence_logs=logging.ERROR, env=env, preload=[PRELOAD])
+                                    silence_logs=logging.ERROR, env=env,
+                                    preload=[*dask.config.get("distributed.worker.preload"), PRELOAD])
         client = distributed.Client(cluster)
     except BaseException:
         try:
