@@ -117,17 +117,20 @@ def unit_contrasts(k, offsets, tau_a, tau_b, dt, code, tc, pref, c1, phi):
 
 
 @njit(cache=True, parallel=True)
-def pair_sums(w, offsets, contrasts, coefs):
-    """sum over each pair's nodes of w * c_ab(k)^2, c_ab = sum_j coefs[j] * contrasts[j] (rows of unit_contrasts)."""
+def pair_sums(w, offsets, table, rows, coefs):
+    """sum over each pair's nodes of w * c_ab(k)^2, c_ab = sum_j coefs[j] * table[rows[j]] (rows of unit_contrasts).
+
+    The components' contrasts are read where they are kept (rows of `table`), never copied together.
+    """
     npairs = offsets.shape[0] - 1
-    ncomp = contrasts.shape[0]
+    ncomp = rows.shape[0]
     out = np.zeros(npairs)
     for q in prange(npairs):
         acc = 0.0
         for i in range(offsets[q], offsets[q + 1]):
             c = 0.0
             for j in range(ncomp):
-                c += coefs[j] * contrasts[j, i]
+                c += coefs[j] * table[rows[j], i]
             acc += w[i] * c * c
         out[q] = acc
     return out

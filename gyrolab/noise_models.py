@@ -378,6 +378,9 @@ _CONTRAST_CACHE = OrderedDict()
 #: Bytes of unit contrasts kept (:meth:`CovarianceGrid.unit_contrast`): at 10^6 samples (49 cluster sizes,
 #: 0.4-0.5 M nodes) the dozen components one log's three fits ask for; at 10^8 (1.2 M nodes) five of them.
 _CONTRAST_CACHE_BYTES = 48 * 2**20
+_SCRATCH = threading.local()  # each thread's table of unit contrasts (CovarianceGrid._rows)
+#: Rows of that table: the components of the largest candidates (Q, N, B, K, a GM or LP term, a line).
+_SCRATCH_ROWS = 6
 _CACHE_LOCK = threading.Lock()  # both caches: a Dask worker with several threads fits several axes at once
 
 
@@ -438,15 +441,13 @@ class CovarianceGrid:
         active = [(kind, float(a), tc) for kind, a, tc in components if a > 0 and kind != "R"]
         long_memory = any(kind in _LONG_MEMORY for kind, _, _ in active)
         k, w, offsets, _, _, (pa, pb) = self.nodes(long_memory)
-        contrasts = np.empty((len(active), k.size))
-        for j, (kind, _, tc) in enumerate(active):
-            contrasts[j] = self.unit_contrast(kind, tc, long_memory)
+        table, rows = self._rows(active, long_memory, k.size)
         coefs = np.array([a for _, a, _ in active], dtype=np.float64)
         sines = [j for j, (kind, _, _) in enumerate(active) if kind == "SIN"]
         with _kernels.parallel_threads(k.size):  # each pair summed by one thread: the same bits at any count
-            sums = _gmm_kernels.pair_sums(w, offsets, contrasts, coefs)
+            sums = _gmm_kernels.pair_sums(w, offsets, table, rows, coefs)
             if sines:  # a sinusoid's amplitude is not random: no variance of its own, only its cross terms (eq. 5)
-                sums = sums - _gmm_kernels.pair_sums(w, offsets, np.ascontiguousarray(contrasts[sines]), coefs[sines])
+                sums = sums - _gmm_kernels.pair_sums(w, offsets, table, rows[sines], coefs[sines])
         lines = [(kind, a, tc) for kind, a, tc in active if kind in LINE_KINDS]
         for i, (kind_i, a_i, tc_i) in enumerate(lines):  # lines beyond the filters' overlap (eq. 7)
             for kind_j, a_j, tc_j in lines[i:]:
@@ -459,6 +460,36 @@ class CovarianceGrid:
         cov[pa, pb] = vals
         cov[pb, pa] = vals
         return cov
+
+    def _rows(self, active, long_memory, size):
+        """This thread's table of unit contrasts holding `active`'s components, and their rows in it.
+
+        The table (:data:`_SCRATCH_ROWS` rows or more, one per component) is reused from call to call:
+        a fit evaluates the same components with new coefficients many times, and the three axes of a
+        log the same power-law kinds, so a component already in the table is not copied again; a new
+        one takes the row used longest ago by a component the model does not use.
+        """
+        keys = [(*self._key(long_memory), kind, tc if kind in TIMED_KINDS or kind in LINE_KINDS else None)
+                for kind, _, tc in active]
+        s = _SCRATCH
+        if getattr(s, "table", None) is None or s.table.shape[1] != size or s.table.shape[0] < len(active):
+            s.table = np.empty((max(len(active), _SCRATCH_ROWS), size))
+            s.keys = [None] * s.table.shape[0]
+            s.last = [0] * s.table.shape[0]
+            s.clock = 0
+        s.clock += 1
+        rows = [s.keys.index(key) if key in s.keys else -1 for key in keys]
+        for j, (kind, _, tc) in enumerate(active):
+            if rows[j] < 0:
+                free = [r for r in range(len(s.keys)) if r not in rows]
+                r = min(free, key=lambda r: s.last[r])
+                s.keys[r] = None  # a copy cut short by an exception leaves no stale key behind
+                s.table[r] = self.unit_contrast(kind, tc, long_memory)
+                s.keys[r] = keys[j]
+                rows[j] = r
+        for r in rows:
+            s.last[r] = s.clock
+        return s.table, np.array(rows, dtype=np.int64)
 
     def unit_contrast(self, kind, tc, long_memory):
         """c_ab(k) of one component of coefficient 1 at every node of :meth:`nodes` (eq. 2), cached.
