@@ -5,12 +5,16 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 from ._lazy import lazy_import
 from .errors import GyrolabError
+from .explore_panels import draw_allan
+from .plotting import style_context
 from .explore_types import AXES, FIT_CHOICES, SLIDERS, TAU_GRIDS, TERMS
 
 widgets = lazy_import("ipywidgets")  # only the interactive notebook's Controls need it
+ipympl_backend = lazy_import("ipympl.backend_nbagg")  # the zoomable Allan panel (the [lab] extra)
 
 __all__ = ["Controls"]
 
@@ -34,6 +38,9 @@ class Controls:
         Resolution of the panels. [dots per inch]
     png : bytes, optional
         The image shown first; default the panels as they are.
+    zoomable : bool
+        Also show the Allan panel as a live matplotlib widget (ipympl): zoom and pan with its
+        toolbar, the cursor's tau and sigma read out under it; redrawn in place with every change.
 
     Attributes
     ----------
@@ -45,13 +52,15 @@ class Controls:
         What the last change did.
     image : ipywidgets.Image
         The panels.
+    allan : ipympl Canvas or None
+        The zoomable Allan panel (None without `zoomable`).
     numbers : ipywidgets.HTML
         The current view's numbers (:meth:`gyrolab.explore.Explorer.numbers`), formatted; redrawn with the panels.
     ui : ipywidgets.VBox
         Everything, laid out, to ``display``.
     """
 
-    def __init__(self, explorer, panels, *, dpi=80, png=None):
+    def __init__(self, explorer, panels, *, dpi=80, png=None, zoomable=True):
         self.explorer, self.panels, self.dpi = explorer, panels, dpi
         s = explorer.settings
         wide = widgets.Layout(width="640px")  # a track of ~420 px: ~40 px per decade of Q
@@ -81,6 +90,9 @@ class Controls:
         self._show_settings()  # Q or R off the sliders' default scale widen it
         self.image = widgets.Image(value=png if png is not None else panels.png(dpi=dpi), format="png")
         self.numbers = widgets.HTML(value=explorer.numbers_html())  # follows every change
+        self.allan, self._allan_artists = (self._zoomable_allan() if zoomable else None), None
+        if self.allan is not None:
+            self._draw_allan()
         for name, w in self.widgets.items():
             w.observe(lambda change, name=name: self.change(**{name: change["new"]}), names="value")
         self.from_fit.on_click(lambda _button: self.set_from_fit())
@@ -92,6 +104,8 @@ class Controls:
             widgets.HBox([w["taus"], w["per_decade"], w["terms"]]),
             self.status,
             self.image,
+            *([widgets.HTML("<b>The Allan panel, zoomable</b> (toolbar: zoom, pan, home; the cursor's tau "
+                            "and sigma are read out below it)"), self.allan] if self.allan is not None else []),
             self.numbers,
         ])
 
@@ -112,7 +126,31 @@ class Controls:
         if done.png is not None:
             self.image.value = done.png
         self.numbers.value = self.explorer.numbers_html()
+        if self.allan is not None:
+            self._draw_allan()
         return done
+
+    def _zoomable_allan(self):
+        """A figure of its own for the Allan panel, shown as an ipympl widget (not through pyplot)."""
+        from matplotlib.figure import Figure
+
+        with style_context():
+            fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+            fig.add_subplot()
+        with warnings.catch_warnings():
+            # ipympl 0.10's toolbar hands traitlets an argument it does not take: its own deprecation,
+            # which nothing a reader does can change
+            warnings.filterwarnings("ignore", r"Passing unrecognized arguments to super\(Toolbar\)",
+                                    DeprecationWarning)
+            canvas = ipympl_backend.new_figure_manager_given_figure(id(fig), fig).canvas
+        canvas.header_visible = False
+        canvas.toolbar_position = "top"  # on the left it covers the y axis' label
+        return canvas
+
+    def _draw_allan(self):
+        ax = self.allan.figure.axes[0]
+        self._allan_artists = draw_allan(ax, self.explorer.view(), artists=self._allan_artists)
+        self.allan.draw_idle()
 
     def set_from_fit(self):
         """Set Q and R from the noise terms identified on the current log (the button)."""

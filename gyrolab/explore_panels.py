@@ -171,6 +171,9 @@ def _term_label(term):
     value, unc, unit = term.in_units("datasheet")
     if value is None:
         return f"{term.symbol}: undefined (A_{term.power} < 0)"
+    limit = term.upper_limit_in("datasheet")[0]
+    if limit is not None and not value:  # not seen: characterize's wording, its one-sided 95 % upper limit
+        return f"{term.symbol} < {limit:.3g} {unit} (not seen)"
     if unc is None:
         return f"{term.symbol} = {value:.3g} {unit}"
     return f"{term.symbol} = {value:.3g} ± {unc:.2g} {unit}"

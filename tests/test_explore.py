@@ -451,6 +451,25 @@ def test_controls_snap_back_a_refused_change_and_follow_a_re_derived_q(logs):
             assert step <= 0.1 and (high - low) / step >= 100  # a step is at most a 26 % change
 
 
+def test_the_zoomable_allan_panel_follows_the_controls(logs):
+    # an ipympl widget (zoom, pan, cursor readout in the browser) holding the Allan panel's own lines,
+    # redrawn in place with every change; and the formatted numbers follow the same change
+    pytest.importorskip("ipympl")
+    from gyrolab.explore import Controls
+
+    ex = Explorer(logs, log="static_long", q=1e-6, r=1e-3)
+    controls = Controls(ex, ex.draw())
+    assert type(controls.allan).__name__ == "Canvas" and controls.allan in controls.ui.children
+    (ax,) = controls.allan.figure.axes
+    allan_line = next(line for line in ax.get_lines() if line.get_label().startswith("before the filter"))
+    np.testing.assert_array_equal(allan_line.get_ydata(), ex.view().allan.deviation)
+    controls.widgets["log"].value = "static_short"
+    np.testing.assert_array_equal(allan_line.get_ydata(), ex.view().allan.deviation)  # the same line, new data
+    assert ex.settings.log == "static_short"
+    assert controls.numbers.value == ex.numbers_html()
+    assert Controls(ex, ex.draw(), zoomable=False).allan is None
+
+
 def test_no_title_is_clipped_on_the_rate_table_log(explorer):
     explorer.update(log="ratetable")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -494,3 +513,16 @@ def test_the_numbers_follow_the_view_formatted(explorer):
     explorer.update(fit_method="none")
     assert not any(t.startswith("Noise terms") for t in explorer.numbers())
 
+
+
+def test_a_term_not_seen_is_labelled_by_its_upper_limit(explorer):
+    # characterize's wording: "Q < X arcsec", never "Q = 0 arcsec"
+    panels = explorer.draw()
+    fit = explorer.view().fit
+    unseen = [t for t in fit.terms.values() if t.upper_limit is not None and not t.value]
+    assert unseen  # the fixture's 6000-sample log shows neither Q nor K
+    labels = [line.get_label() for line in panels.axes[1].get_lines()]
+    for term in unseen:
+        limit, unit = term.upper_limit_in("datasheet")
+        assert f"{term.symbol} < {limit:.3g} {unit} (not seen)" in labels
+    assert not any(label.startswith(f"{t.symbol} = 0 ") for t in unseen for label in labels)
