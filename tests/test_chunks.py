@@ -88,6 +88,7 @@ def test_parquet_float32_by_batches_with_timestamp_and_int_stamps(tmp_path):
     table = pa.table({
         "time": pa.array(stamps.to_numpy(), type=pa.timestamp("ns")),
         "t_us": np.arange(n, dtype=np.int64) * 10_000 + 10**15,
+        "t_s": 1.7e9 + np.arange(n) * 0.01,  # float epoch seconds: differenced in float64, as the whole read does
         "gx [rad/s]": g[:, 0], "gy [rad/s]": g[:, 1], "gz [rad/s]": g[:, 2],
         "note": ["x"] * n,
     })
@@ -95,6 +96,9 @@ def test_parquet_float32_by_batches_with_timestamp_and_int_stamps(tmp_path):
     pq.write_table(table, path, row_group_size=1500)  # batches cross row groups
     _assert_chunks_equal_whole(path, 333, time_column="time")
     _assert_chunks_equal_whole(path, 1024, time_column="t_us")
+    whole, _ = _assert_chunks_equal_whole(path, 700, time_column="t_s")
+    t_s = table.column("t_s").to_numpy()
+    np.testing.assert_array_equal(whole.timestamps, t_s - t_s[0])  # relative_time's rule, the one reference
 
 
 @pytest.mark.parametrize("name", ["imu.bag", "imu.mcap", "bag_sqlite"])

@@ -85,11 +85,20 @@ class _Clock:
         self.factor = factor
         self.first = None
 
-    def __call__(self, raw):
+    def __call__(self, raw, out=None):
+        """The block's time [s]: a new array, or written into `out` (float64) with the same operations."""
         raw = np.asarray(raw)
         if self.first is None:
             self.first = raw[:1].copy()
-        return relative_time(np.concatenate([self.first, raw]), self.factor)[1:]
+        if out is None:
+            return relative_time(np.concatenate([self.first, raw]), self.factor)[1:]
+        if raw.dtype.kind in "iu":
+            out[...] = raw - self.first  # integers differenced exactly, then converted
+        else:
+            out[...] = raw
+            out -= np.float64(self.first[0])
+        out *= self.factor
+        return out
 
 
 class ChunkedLog:
@@ -322,11 +331,13 @@ class _Columns:
 # text tables and Parquet files
 
 def _table_chunk(plan, frame, start, clock, slot=None):
+    """A block from the columns read (`frame`), each column written where `slot` says when it says."""
+    k = len(next(iter(frame.values())))
+    out = (lambda kind, axis: None) if slot is None else (lambda kind, axis: slot(kind, axis, start, k))
     time = None
     if plan.time_index is not None:
-        time = clock(frame.pop(plan.time_index))
-    k = len(next(iter(frame.values())))
-    gyro, accel = plan.convert(frame, None if slot is None else (lambda kind, axis: slot(kind, axis, start, k)))
+        time = clock(frame.pop(plan.time_index), out("time", None))
+    gyro, accel = plan.convert(frame, out)
     return ImuChunk(start=start, time=time, gyro=gyro, accel=accel)
 
 
