@@ -38,6 +38,7 @@ from ._validate import positive
 from .errors import GyrolabError, NamesParameters
 from .outputs import committed_folders, fitting_name
 from .spikes import OUTLIER_POLICIES, OUTLIER_THRESHOLD
+from .steps import STEP_POLICIES
 from .timing import GAP_FACTOR, GAP_POLICIES
 from .units import DEFAULT_TERMS
 
@@ -58,76 +59,6 @@ class _Progress:
         Interrupts.check()  # an interrupt that a callback swallowed is honoured at the next stage
         if self.enabled:
             print(f"gyrolab: [{_time.perf_counter() - self.start:6.1f} s] {message}", file=sys.stderr, flush=True)
-
-
-# ---------------------------------------------------------------------------
-# terminal table
-
-
-#: The terms the table has a column for; the model line names every other component of the fit.
-_COLUMNS = ("N", "B", "K")
-
-
-def _model_line(name, fit, kind):
-    """One line on the model the GMM fit selected: its name, J test, inflation, fitted range, and each component
-    it holds beyond the table's columns (Q, R, Gauss-Markov terms, the low-pass, ...) with its values."""
-    others = "".join(f"; {label}" for comp, label in kind.component_labels(fit).values()
-                     if comp.kind not in _COLUMNS and comp.coefficient > 0)
-    return (f"{name}: model {fit.model}, J test p = {fit.p_value:.2g}, inflation {fit.inflation:.3g}, "
-            f"fit from tau {fit.tau_min:.3g} s{others}")
-
-
-def _table(char):
-    """The terminal summary, from the typed result (not from its JSON)."""
-    s = char.log.timing
-    lines = [
-        f"{char.log.name}: {char.log.format}, {char.samples} samples at {1.0 / char.dt:.6g} Hz "
-        f"({char.samples * char.dt:.6g} s), gaps {s.n_gaps}, jitter {s.jitter_std:.3g} s",
-    ]
-
-    def fmt(a, symbol):
-        term = a.term(symbol)
-        if term is None:
-            return "not fitted"
-        value, unc, _ = term
-        limit = a.term_upper_limit(symbol)
-        if value is None:
-            return "undefined"
-        if limit is not None and not value > 0:
-            return f"< {limit:.4g}"  # one-sided 95 % upper limit of a term not seen
-        if unc is None:
-            return f"{value:.4g}" + (" (none seen)" if value == 0 else "")
-        return f"{value:.4g} +- {unc:.2g}"
-
-    for kind in char.sensors:
-        axes = char.sensor_axes(kind)
-        dead = [f"{kind.axis_prefix + d.axis:<6}dead: constant {d.value:g} {kind.rate_unit}, not analysed"
-                for (key, _), d in char.dead.items() if key == kind.key]
-        if not axes:
-            lines += dead
-            continue
-        blank = [""] if len(lines) > 1 else []  # a blank line between the sensors' tables
-        unit = {sym: kind.term_unit(sym) for sym in _COLUMNS}
-        head = (f"{'axis':<6}{kind.labels['N'] + ' [' + unit['N'] + ']':>24}"
-                f"{kind.labels['B'] + ' [' + unit['B'] + ']':>24}{'min/0.664 [' + unit['B'] + ']':>19}"
-                f"{kind.labels['K'] + ' [' + unit['K'] + ']':>24}{'spikes':>8}")
-        lines += blank + [head, "-" * len(head)]
-        for a in axes:
-            bmin = kind.in_system("B", a.minimum.bias_instability)[0]
-            spikes = char.outliers[(kind.key, a.axis)].count
-            lines.append(f"{kind.axis_prefix + a.axis:<6}{fmt(a, 'N'):>24}{fmt(a, 'B'):>24}"
-                         f"{bmin:>19.4g}{fmt(a, 'K'):>24}{spikes:>8}")
-        lines += dead
-        lines += [_model_line(kind.axis_prefix + a.axis, a.fit, kind) for a in axes if a.fit.model is not None]
-        if any(a.term_upper_limit(s) is not None for a in axes for s in _COLUMNS):
-            lines.append("< X: not seen in this log; X is the one-sided 95 % upper limit")
-    k = char.kalibr
-    lines += ["", f"kalibr: gyroscope_noise_density {k['gyroscope_noise_density']:.4g} rad/s/sqrt(Hz), "
-                  f"gyroscope_random_walk {k['gyroscope_random_walk']:.4g} rad/s^2/sqrt(Hz)"]
-    if "accelerometer_noise_density" in k:
-        lines.append(f"        accelerometer_noise_density {k['accelerometer_noise_density']:.4g} m/s^2/sqrt(Hz), "
-                     f"accelerometer_random_walk {k['accelerometer_random_walk']:.4g} m/s^3/sqrt(Hz)")
-    return "\n".join(lines + [f"note: {_said(note)}" for note in char.notes])
 
 
 # ---------------------------------------------------------------------------
@@ -240,11 +171,14 @@ def build_parser():
                         "(default: stop and report them), 'split' (analyse the longest gap-free segment), "
                         "'ignore' (treat the samples as contiguous); gyrolab never interpolates")
     q.add_argument("--outliers", choices=OUTLIER_POLICIES, default="keep",
-                   help="single-sample spikes are always reported; 'exclude' replaces each by the median of "
-                        "its nearest good neighbours (said so in the JSON); default 'keep'")
+                   help="spikes and glitches of up to 5 samples in a row are always reported; 'exclude' replaces "
+                        "each run by the median of the good samples around it (said so in the JSON); default 'keep'")
     q.add_argument("--outlier-threshold", metavar="K", type=_float_arg, default=None,
-                   help=f"spike threshold in robust standard deviations (1.4826 MAD) of the first difference "
-                        f"[1]; default {OUTLIER_THRESHOLD:g}")
+                   help=f"a sample more than K robust standard deviations (1.4826 MAD of the first difference) "
+                        f"from the median of the 11 samples around it is a spike [1]; default {OUTLIER_THRESHOLD:g}")
+    q.add_argument("--steps", choices=STEP_POLICIES, default="note",
+                   help="bias steps are always reported (the JSON's bias_steps and a note); 'split' analyses each "
+                        "sensor on the longest segment free of its steps; default 'note'")
     a = c.add_argument_group("analysis")
     a.add_argument("--per-decade", metavar="N", type=_int_arg, default=10,
                    help="cluster times per decade of the log tau grid (default 10)")
@@ -412,7 +346,7 @@ def _characterize_options(args):
     fit_range = None if args.fit_tau_min is None and args.fit_tau_max is None else (args.fit_tau_min, args.fit_tau_max)
     terms = tuple(t.strip().upper() for t in args.terms.split(",") if t.strip())
     named = {name: getattr(args, name) for name in ("gaps", "outliers", "outlier_threshold", "per_decade",
-                                                    "confidence", "method")}
+                                                    "confidence", "method", "steps")}
     return {**named, "terms": terms, "fit_tau_range": fit_range}
 
 
@@ -423,7 +357,7 @@ def _memory_options(args):
 
 
 def _cmd_fit(args):
-    from .characterize import GYRO, fit_curve, read_curve, write_curve_outputs
+    from .characterize import GYRO, fit_curve, model_line, read_curve, write_curve_outputs
     from .characterize.curve import check_curve_outputs
 
     path = Path(args.curve)
@@ -439,7 +373,7 @@ def _cmd_fit(args):
             text = (f"< {limit:.4g} (one-sided 95 % upper limit: not seen)" if limit is not None and not value
                     else f"{value:.4g}" if unc is None else f"{value:.4g} +- {unc:.2g}")
             print(f"{e['symbol']} {name:<20} {text} {e['unit']}")
-        print(_model_line(path.name, curve.fit, GYRO))
+        print(model_line(path.name, curve.fit, GYRO))
         print(f"wrote {', '.join(p.name for p in written)} into {out}")
     return 0
 
@@ -453,7 +387,7 @@ def _cmd_characterize(args):
         and not os.path.isfile(args.logs[0])
     if (not is_single_log(args.logs) and not special) or fleet_flags:
         return _cmd_fleet(args)
-    from .characterize import characterize_path, check_outputs, write_outputs
+    from .characterize import characterize_path, check_outputs, summary_table, write_outputs
 
     show = not args.quiet and not args.no_progress and sys.stderr.isatty()
     progress = _Progress(show)
@@ -467,7 +401,7 @@ def _cmd_characterize(args):
     written = write_outputs(char, out, plot=not args.no_plot)
     progress("done")
     if not args.quiet:
-        print(_table(char))
+        print(summary_table(char, said=_said))
         print(f"wrote {', '.join(p.name for p in written)} into {out}")
     return 0
 

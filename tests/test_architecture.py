@@ -69,7 +69,7 @@ LAYERS = (
     ("upper", (
         "characterize", "characterize.sensors", "characterize.options", "characterize.results",
         "characterize.records", "characterize.pipeline", "characterize.files",
-        "characterize.curve",  # one log, room by room
+        "characterize.curve", "characterize.summary",  # one log, room by room
         "paper", "experiments", "explore", "report",
         "report_index",  # the report's index page, and the quoted numbers by section it shows
         "explore_types", "explore_panels", "explore_controls",  # the explorer's vocabulary, drawing and widgets

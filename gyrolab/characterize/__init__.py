@@ -18,7 +18,7 @@ The package's rooms: :mod:`.sensors` (the sensor kinds), :mod:`.options` (the
 options, checked once), :mod:`.results` (the typed result and its JSON),
 :mod:`.pipeline` (the analysis, in memory or out of core), :mod:`.files` (the
 delivered files and the figure), :mod:`.curve` (``gyrolab fit``'s published
-curves).
+curves), :mod:`.summary` (the text both commands print).
 
 Options are checked in :mod:`.options`, once; a bad one raises
 :class:`OptionError`, which names the parameter so that a caller (the command
@@ -49,6 +49,7 @@ from .pipeline import (
     memory_plan,
 )
 from .files import OUTPUT_FILES, allan_figure, check_outputs, write_outputs
+from .summary import model_line, summary_table
 from .curve import CURVE_OUTPUT_FILES, CURVE_UNITS, CurveFit, curve_figure, fit_curve, read_curve, write_curve_outputs
 
 __all__ = [
@@ -84,7 +85,9 @@ __all__ = [
     "curve_figure",
     "fit_curve",
     "memory_plan",
+    "model_line",
     "read_curve",
+    "summary_table",
     "write_curve_outputs",
     "write_outputs",
 ]
