@@ -37,7 +37,7 @@ __all__ = []
 BLOCK = 8192
 #: Cluster means per work block of the noise identification.
 ID_BLOCK = 65536
-#: Sums the noise identification collects per cluster size (see _id_block).
+#: Sums the noise identification collects per cluster size (see _id_block_ew and _id_block_v).
 _N_ID_SUMS = 10
 #: Fewest samples for which the parallel kernels use more than one thread (below, handing
 #: the work to the thread pool costs more than it saves; see ``make bench``, threads).
@@ -187,55 +187,6 @@ def second_difference_sums(S, ms, overlapping, count=None):
 
 
 @njit(cache=True)
-def _id_block(S, m, j0, j1, tbar, out):
-    """Add to `out` the sums over cluster means j0 <= j < j1 (j0 >= 3) that the noise ID needs.
-
-    With e_j = (S[(j+1)m] - S[jm]) / m, w_j = e_j - e_{j-1}, v_j = w_j - w_{j-1},
-    t_j = j - tbar: out += [sum e, sum t e, sum e^2, sum e_{j-1} e_j, sum w,
-    sum w^2, sum w_{j-1} w_j, sum v, sum v^2, sum v_{j-1} v_j].
-    """
-    inv_m = 1.0 / m
-    e3 = (S[(j0 - 2) * m] - S[(j0 - 3) * m]) * inv_m
-    e2 = (S[(j0 - 1) * m] - S[(j0 - 2) * m]) * inv_m
-    e = (S[j0 * m] - S[(j0 - 1) * m]) * inv_m
-    w = e - e2
-    v = w - (e2 - e3)
-    sum_e = sum_te = sum_ee = sum_ep = 0.0
-    sum_w = sum_ww = sum_wp = 0.0
-    sum_v = sum_vv = sum_vp = 0.0
-    prev = S[j0 * m]
-    t = j0 - tbar
-    for j in range(j0, j1):
-        cur = S[(j + 1) * m]
-        e_new = (cur - prev) * inv_m
-        prev = cur
-        w_new = e_new - e
-        v_new = w_new - w
-        sum_e += e_new
-        sum_te += t * e_new
-        sum_ee += e_new * e_new
-        sum_ep += e * e_new
-        sum_w += w_new
-        sum_ww += w_new * w_new
-        sum_wp += w * w_new
-        sum_v += v_new
-        sum_vv += v_new * v_new
-        sum_vp += v * v_new
-        e, w, v = e_new, w_new, v_new
-        t += 1.0
-    out[0] += sum_e
-    out[1] += sum_te
-    out[2] += sum_ee
-    out[3] += sum_ep
-    out[4] += sum_w
-    out[5] += sum_ww
-    out[6] += sum_wp
-    out[7] += sum_v
-    out[8] += sum_vv
-    out[9] += sum_vp
-
-
-@njit(cache=True)
 def _lag1(sum_x, sum_xx, sum_xy, first, last, length):
     """Lag-1 autocorrelation (Riley & Greenhall 2004, eq. 2) of a series x_0..x_{L-1} from its sums.
 
@@ -338,22 +289,106 @@ def lag1_finish(s0, s1, s2, s3, sl3, sl2, sl1, sl0, m, M, sums, dmax):
     return rho, 2
 
 
+@njit(cache=True)
+def _id_block_ew(S, m, j0, j1, tbar, out):
+    """Add to `out` the sums over cluster means j0 <= j < j1 (j0 >= 3) that d = 0 and d = 1 need.
+
+    With e_j = (S[(j+1)m] - S[jm]) / m, w_j = e_j - e_{j-1}, t_j = j - tbar:
+    out[0:7] += [sum e, sum t e, sum e^2, sum e_{j-1} e_j, sum w, sum w^2, sum w_{j-1} w_j].
+    """
+    inv_m = 1.0 / m
+    e2 = (S[(j0 - 1) * m] - S[(j0 - 2) * m]) * inv_m
+    e = (S[j0 * m] - S[(j0 - 1) * m]) * inv_m
+    w = e - e2
+    sum_e = sum_te = sum_ee = sum_ep = 0.0
+    sum_w = sum_ww = sum_wp = 0.0
+    prev = S[j0 * m]
+    t = j0 - tbar
+    for j in range(j0, j1):
+        cur = S[(j + 1) * m]
+        e_new = (cur - prev) * inv_m
+        prev = cur
+        w_new = e_new - e
+        sum_e += e_new
+        sum_te += t * e_new
+        sum_ee += e_new * e_new
+        sum_ep += e * e_new
+        sum_w += w_new
+        sum_ww += w_new * w_new
+        sum_wp += w * w_new
+        e, w = e_new, w_new
+        t += 1.0
+    out[0] += sum_e
+    out[1] += sum_te
+    out[2] += sum_ee
+    out[3] += sum_ep
+    out[4] += sum_w
+    out[5] += sum_ww
+    out[6] += sum_wp
+
+
+@njit(cache=True)
+def _id_block_v(S, m, j0, j1, out):
+    """Add to `out` the sums over cluster means j0 <= j < j1 (j0 >= 3) that d = 2 needs.
+
+    With v_j = w_j - w_{j-1} (see :func:`_id_block_ew`): out[7:10] += [sum v, sum v^2, sum v_{j-1} v_j].
+    """
+    inv_m = 1.0 / m
+    e3 = (S[(j0 - 2) * m] - S[(j0 - 3) * m]) * inv_m
+    e2 = (S[(j0 - 1) * m] - S[(j0 - 2) * m]) * inv_m
+    e = (S[j0 * m] - S[(j0 - 1) * m]) * inv_m
+    w = e - e2
+    v = w - (e2 - e3)
+    sum_v = sum_vv = sum_vp = 0.0
+    prev = S[j0 * m]
+    for j in range(j0, j1):
+        cur = S[(j + 1) * m]
+        e_new = (cur - prev) * inv_m
+        prev = cur
+        w_new = e_new - e
+        v_new = w_new - w
+        sum_v += v_new
+        sum_vv += v_new * v_new
+        sum_vp += v * v_new
+        e, w, v = e_new, w_new, v_new
+    out[7] += sum_v
+    out[8] += sum_vv
+    out[9] += sum_vp
+
+
 @njit(cache=True, parallel=True)
 def _noise_id(S, ms, item_k, item_j0, item_j1, ok, dmax):
+    # The sums of e and w for every tau, then those of v only where d = 1 does not settle it (rho >= 0.25
+    # after one difference), which needs noise redder than a rate random walk: 7 of the 10 sums per mean.
     n = S.shape[0] - 1
     nt = ms.shape[0]
-    part = np.zeros((item_k.shape[0], _N_ID_SUMS))
-    for q in prange(item_k.shape[0]):
+    nitem = item_k.shape[0]
+    part = np.zeros((nitem, _N_ID_SUMS))
+    for q in prange(nitem):
         m = ms[item_k[q]]
         tbar = 0.5 * (n // m - 1)
-        _id_block(S, m, item_j0[q], item_j1[q], tbar, part[q])
+        _id_block_ew(S, m, item_j0[q], item_j1[q], tbar, part[q])
     sums = np.zeros((nt, _N_ID_SUMS))
-    for q in range(item_k.shape[0]):
+    for q in range(nitem):
         sums[item_k[q]] += part[q]
     rho = np.full(nt, np.nan)
     dout = np.full(nt, -1, dtype=np.int64)
-    for k in prange(nt):
+    more = np.zeros(nt, dtype=np.bool_)
+    for k in range(nt):
         if ok[k]:
+            r, d = _id_finish(S, ms[k], sums[k], min(dmax, 1))
+            rho[k] = r
+            dout[k] = d
+            more[k] = dmax > 1 and d == 1 and r >= 0.25
+    again = np.flatnonzero(more[item_k])
+    for p in prange(again.shape[0]):
+        q = again[p]
+        _id_block_v(S, ms[item_k[q]], item_j0[q], item_j1[q], part[q])
+    for p in range(again.shape[0]):
+        q = again[p]
+        sums[item_k[q], 7:] += part[q, 7:]
+    for k in range(nt):
+        if more[k]:
             r, d = _id_finish(S, ms[k], sums[k], dmax)
             rho[k] = r
             dout[k] = d
@@ -368,7 +403,8 @@ def lag1_block_sums(S, m, j0, j1, tbar, out):
     `tbar` = (M - 1) / 2 minus the window's first cluster index (gyrolab.streaming
     does). See :func:`lag1_finish` for what follows.
     """
-    _id_block(S, m, j0, j1, tbar, out)
+    _id_block_ew(S, m, j0, j1, tbar, out)
+    _id_block_v(S, m, j0, j1, out)
 
 
 def lag1_noise_id(S, ms, min_points, dmax):
@@ -378,7 +414,9 @@ def lag1_noise_id(S, ms, min_points, dmax):
     (Riley & Greenhall 2004): average the rate in clusters of m samples, remove a
     least-squares straight line, then difference until ``rho = r1 / (1 + r1) <
     0.25`` or ``d == dmax`` (at most 2). One pass over the M = n // m cluster
-    means per m, split into blocks of ID_BLOCK means. Returns ``rho`` and ``d``
+    means per m, split into blocks of ID_BLOCK means, for the sums of d = 0 and
+    1, and a second one for d = 2 only at the m that need it (the same sums as
+    :func:`lag1_block_sums`, in the same order). Returns ``rho`` and ``d``
     per m; ``d = -1`` (and rho NaN) where fewer than `min_points` cluster means
     exist or a series is exactly constant.
     """
