@@ -320,9 +320,10 @@ def find_header(lines, delim, path, skip_rows):
         return n, body[k][0], len(row) if _fits(cells, row) else len(cells)
     last = split_fields(body[-1][1], delim)
     nfields = len(last)
-    first = next((k for k, (n, s) in enumerate(body) if _samples_row(split_fields(s, delim), last)), None)
+    comma = _decimal_comma_hint(lines)  # before the search: a text column would take '0,01' as text
+    first = None if comma else next((k for k, (n, s) in enumerate(body) if _samples_row(split_fields(s, delim), last)),
+                                    None)
     if first is None:
-        comma = _decimal_comma_hint(lines)
         read = f"the {len(lines)} line{'s' if len(lines) != 1 else ''} read"
         raise InputError(
             f"has no row of numbers in {read} (none splits into {nfields} numbers by {DELIMITERS[delim]!r})" + comma,
