@@ -105,7 +105,7 @@ print(json.dumps({"imports_s": imports, "cumulative": by_name}))
 #: Stage name -> the functions (``name`` or ``file.py:name``) whose cumulative time is that stage's
 #: (the largest one counts).
 STAGES = {
-    "read the log": ("read_imu_log", "iter_imu_chunks", "read_table"),
+    "read the log": ("read_imu_log", "iter_imu_chunks", "read_whole"),
     "timing check": ("check_timing", "judge_timing"),
     "spikes": ("find_outliers", "flag_spikes", "records.py:spikes"),
     "spectrum": ("lines.py:add",),
