@@ -22,7 +22,7 @@ Use it for a module whose attributes are read inside functions; a name needed
 while the importing module itself runs (a base class, a decorator, a default
 argument) needs an ordinary import, as does ``from X import name``.
 
-The optional dependencies (``pip install 'gyrolab[fleet]'``, ``[ros]``,
+The optional dependencies (``pip install 'gyrolab[fleet]'``, ``[ros]``, ``[flight]``,
 ``[report]``, ``[lab]``; ``pyproject.toml``) are all imported through it, so a
 missing one is said in one line, where it is first needed: importing a module
 of :data:`EXTRAS` that is not installed raises :class:`MissingExtra`, a
@@ -48,6 +48,8 @@ EXTRAS = {
     "dask": ("fleet", "a fleet of logs needs", "Dask"),
     "distributed": ("fleet", "a fleet of logs needs", "Dask"),
     "rosbags": ("ros", "a ROS bag needs", "rosbags"),
+    "pyulog": ("flight", "a PX4 ULog needs", "pyulog"),
+    "pymavlink": ("flight", "an ArduPilot DataFlash log needs", "pymavlink"),
     "papermill": ("report", "the report needs", "papermill"),
     "nbformat": ("report", "the report needs", "nbformat"),
     "nbconvert": ("report", "the report needs", "nbconvert"),

@@ -63,6 +63,7 @@ LAYERS = (
     ("middle", (
         "io", "io.imulog", "io.table", "io.rawlog", "io.ros", "io.chunks",
         "io.options", "io.sniff", "io.columns", "io.source", "io.rows", "io.parquet",  # a table, one idea per room
+        "io.flight", "io.ulog", "io.dataflash",  # flight controllers' logs: PX4 ULog, ArduPilot DataFlash
         "tuning", "evaluate", "kalibr", "plotting",
         "thermal_log", "thermal_files", "thermal_plot", "thermal_compensated",  # a log with its temperature, its exports, figures, bias(T) removed
     )),

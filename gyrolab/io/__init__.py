@@ -16,7 +16,10 @@ concatenated; a raw log is read whole, since its checks need every row):
 - :mod:`gyrolab.io.ros`: ROS 1 bags (``.bag``), ROS 2 bags (a folder holding
   ``metadata.yaml``, or a single ``.db3``) and MCAP files (``.mcap``) carrying
   ``sensor_msgs/msg/Imu``, read with the ``rosbags`` package (no ROS
-  installation needed), and :func:`write_imu_bag`, which writes them.
+  installation needed), and :func:`write_imu_bag`, which writes them;
+- :mod:`gyrolab.io.ulog` and :mod:`gyrolab.io.dataflash`: flight controllers' logs, PX4 ULog
+  (``.ulg``, ``sensor_gyro`` and its temperature, read with ``pyulog``) and ArduPilot DataFlash
+  (``.bin``, ``IMU`` messages, read with ``pymavlink``).
 
 Everything comes out in one set of units (:class:`ImuLog`): time [s] from the
 first sample, gyro rates [deg/s], accelerations [m/s^2] (a ``g`` is
@@ -50,10 +53,12 @@ from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError
 from . import rawlog
 from .chunks import CHUNK_SAMPLES, ROS_FORMATS, iter_chunks, read_whole
+from .dataflash import DATAFLASH_SUFFIXES
 from .imulog import ImuLog, file_sha256
 from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, reader_options
 from .ros import ROS_SUFFIXES, open_imu_topic, write_imu_bag
 from .table import PARQUET_SUFFIXES, TEXT_SUFFIXES
+from .ulog import ULOG_SUFFIXES
 
 pq = lazy_import("pyarrow.parquet")  # only a Parquet log's footer needs it
 
@@ -73,7 +78,7 @@ __all__ = [
 ]
 
 #: The formats :func:`read_imu_log` reads.
-FORMATS = ("csv", "parquet", "gyrolab-raw-log", "ros1-bag", "ros2-bag", "mcap")
+FORMATS = ("csv", "parquet", "gyrolab-raw-log", "ros1-bag", "ros2-bag", "mcap", "px4-ulog", "ardupilot-dataflash")
 
 
 def detect_format(path):
@@ -123,12 +128,14 @@ def detect_format(path):
         return "parquet"
     if last in ROS_SUFFIXES:
         return ROS_SUFFIXES[last]
+    if last in ULOG_SUFFIXES or last in DATAFLASH_SUFFIXES:
+        return {**ULOG_SUFFIXES, **DATAFLASH_SUFFIXES}[last]
     if path.name.endswith(".meta.json"):
         return "gyrolab-raw-log"
     raise InputError(
         f"unsupported file type {last or '(no suffix)'!r}",
         "gyrolab reads .csv/.tsv/.txt/.dat (optionally .gz), .parquet, .bag (ROS 1), "
-        ".db3 or a bag folder (ROS 2), .mcap, and gyrolab raw logs; convert the log or rename it",
+        ".db3 or a bag folder (ROS 2), .mcap, .ulg (PX4), .bin (ArduPilot) and gyrolab raw logs; convert the log or rename it",
         file=path,
     )
 

@@ -29,11 +29,13 @@ from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, relative_time
 from .options import TIME_UNITS
 from .parquet import FlatParquet, unreadable
+from .dataflash import dataflash_blocks
 from .ros import bag_files, hash_through, imu_inferred, imu_messages, open_imu_topic, restate_stamp_error
 from .rows import CsvLines, KnownLines, LfStream, RowCheck, scan_for_bad_cell
 from .sniff import damaged_gzip
 from .source import open_source
 from .table import plan_table
+from .ulog import ulog_blocks
 
 pd = lazy_import("pandas")  # only a text table needs it
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
@@ -49,8 +51,10 @@ CHUNK_SAMPLES = 1 << 18
 WHOLE_CHUNK_SAMPLES = 1 << 20
 #: The formats read message by message.
 ROS_FORMATS = ("ros1-bag", "ros2-bag", "mcap")
+#: The flight controllers' logs, by format: their block readers (:mod:`gyrolab.io.ulog`, :mod:`gyrolab.io.dataflash`).
+FLIGHT_READERS = {"px4-ulog": ulog_blocks, "ardupilot-dataflash": dataflash_blocks}
 #: The formats read in blocks (a gyrolab raw log is read whole: its checks need every row).
-BLOCK_FORMATS = ("csv", "parquet") + ROS_FORMATS
+BLOCK_FORMATS = ("csv", "parquet") + ROS_FORMATS + tuple(FLIGHT_READERS)
 
 
 @dataclass(frozen=True)
@@ -67,12 +71,15 @@ class ImuChunk:
         Angular rate per axis, keys as :attr:`gyrolab.io.ImuLog.gyro`. [deg/s]
     accel : dict of str to ndarray, shape (k,)
         Specific force per axis, keys as :attr:`gyrolab.io.ImuLog.accel`. [m/s^2]
+    temperature : ndarray, shape (k,), or None
+        Die temperature, where the format records it (a flight log). [degC]
     """
 
     start: int
     time: np.ndarray | None
     gyro: dict
     accel: dict
+    temperature: np.ndarray | None = None
 
     def __len__(self):
         return int(next(iter(self.gyro.values())).size)
@@ -230,6 +237,10 @@ def iter_chunks(path, fmt, chunk_samples, options):
         log = ChunkedLog(path, fmt, {}, sample_rate=options.get("sample_rate"))
         log._blocks = _ros_blocks(log, path, fmt, chunk_samples, **options)
         return log
+    if fmt in FLIGHT_READERS:
+        log = ChunkedLog(path, fmt, {}, sample_rate=options.get("sample_rate"))
+        log._blocks = _numbered(FLIGHT_READERS[fmt](log, path, chunk_samples, **options))
+        return log
     raise GyrolabError(
         f"{path}: a {fmt} is not read in chunks; read it whole with read_imu_log "
         "(chunked reading serves text tables, Parquet files and ROS bags)"
@@ -264,6 +275,7 @@ def read_whole(path, fmt, options):
             columns.add(chunk)
         sha, files = blocks.files()
     gyro, accel, time = columns.arrays()
+    temperature = columns.temperature
     n = next(iter(gyro.values())).size
     try:
         if time is None:
@@ -273,7 +285,17 @@ def read_whole(path, fmt, options):
     except InputError as exc:
         raise blocks.timing_error(exc) from None
     return ImuLog(path=path, format=fmt, sha256=sha, gyro=gyro, accel=accel, timestamps=time, timing=timing,
-                  inferred=blocks.inferred, files=files, line_of=blocks.line_of, topic=blocks.topic)
+                  inferred=blocks.inferred, files=files, line_of=blocks.line_of, topic=blocks.topic,
+                  temperature=temperature)
+
+
+def _numbered(blocks):
+    """A flight log's blocks, (time, gyro, accel, temperature) each, as :class:`ImuChunk` numbered from 0."""
+    start = 0
+    for time, gyro, accel, temperature in blocks:
+        chunk = ImuChunk(start=start, time=time, gyro=gyro, accel=accel, temperature=temperature)
+        start += len(chunk)
+        yield chunk
 
 
 class _Columns:
@@ -301,6 +323,8 @@ class _Columns:
         columns = [("gyro", a, x) for a, x in chunk.gyro.items()] + [("accel", a, x) for a, x in chunk.accel.items()]
         if chunk.time is not None:
             columns.append(("time", None, chunk.time))
+        if chunk.temperature is not None:
+            columns.append(("temperature", None, chunk.temperature))
         for kind, axis, x in columns:
             parts = self.parts.setdefault((kind, axis), [])
             into = None if parts else self.slot(kind, axis, self.n, k)
@@ -322,6 +346,7 @@ class _Columns:
             else:
                 out[key] = np.concatenate(parts)
                 parts.clear()
+        self.temperature = out.get(("temperature", None))  # [degC], where the blocks carry it
         gyro = {axis: x for (kind, axis), x in out.items() if kind == "gyro"}
         accel = {axis: x for (kind, axis), x in out.items() if kind == "accel"}
         return gyro, accel, out.get(("time", None))

@@ -158,13 +158,14 @@ def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sam
                  accel_columns=accel_columns, accel_units=accel_units, accel_sensitivity=accel_sensitivity,
                  skip_rows=skip_rows, delimiter=delimiter)
     table_only = {k: given[k] for k in _TABLE_ONLY}
-    if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log"):
+    if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log", "px4-ulog", "ardupilot-dataflash"):
         named = [k for k, v in table_only.items() if v is not None]
         if named:
             what = (
                 "sensor_msgs/Imu fixes the fields and units (rad/s, m/s^2)"
-                if fmt != "gyrolab-raw-log"
-                else "the raw log's meta file fixes the columns and units"
+                if fmt in ("ros1-bag", "ros2-bag", "mcap")
+                else "the raw log's meta file fixes the columns and units" if fmt == "gyrolab-raw-log"
+                else "the flight log's IMU message fixes the fields and units (rad/s, m/s^2)"
             )
             raise OptionError(
                 named[0],
@@ -172,7 +173,8 @@ def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sam
                 "leave it out",
             )
     elif topic is not None:
-        raise OptionError("topic", f"{path}: {{@topic}} applies to ROS bags and MCAP files only; leave it out")
+        raise OptionError("topic", f"{path}: {{@topic}} applies to ROS bags and MCAP files only, and to "
+                                   "flight logs (their IMU's instance); leave it out")
     if fmt in ("csv", "parquet"):
         return {**table_only, "sample_rate": sample_rate, "time_column": time_column}
     if fmt == "gyrolab-raw-log":

@@ -1,0 +1,179 @@
+"""ArduPilot DataFlash logs (``.bin``): the ``IMU`` messages, with their accelerations and die temperature.
+
+Indexed with ArduPilot's own parser, ``pymavlink``'s ``DFReader_binary`` (``pip install
+'gyrolab[flight]'``; a deferred import, :mod:`gyrolab._lazy`), which reads the file's ``FMT`` messages
+and finds every message's offset; the ``IMU`` messages' fields are then taken from the file's bytes
+in blocks, by the layout its ``FMT`` message states (``TimeUS`` [us], ``I`` the IMU's instance,
+``GyrX``/``GyrY``/``GyrZ`` [rad/s] -> gyro rates [deg/s], ``AccX``/``AccY``/``AccZ`` [m/s^2], ``T``
+[degC]). A log with several IMUs is read one instance at a time, the one ``topic`` names
+(:func:`gyrolab.io.flight.choose_instance`).
+
+pymavlink maps the file once (after its first three bytes are checked); :attr:`gyrolab.io.ImuLog.sha256`
+is the SHA-256 of that mapping (``sha256sum``'s). pymavlink's indexer writes a line to standard output
+for each byte of a damaged stretch inside a log (compiled code, which gyrolab cannot catch). A file that ends inside a message (a log cut short), one that is not a DataFlash
+log (it starts with the ``FMT`` message's header ``A3 95 80``) and one without ``IMU`` messages are refused.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import struct
+
+import numpy as np
+
+from .._lazy import MissingExtra, lazy_import
+from ..errors import InputError
+from .flight import block, choose_instance, seconds, time_source
+
+DFReader = lazy_import("pymavlink.DFReader")
+
+__all__ = ["DATAFLASH_SUFFIXES", "IMU_MESSAGE", "dataflash_blocks"]
+
+#: Suffixes of ArduPilot DataFlash logs, by format.
+DATAFLASH_SUFFIXES = {".bin": "ardupilot-dataflash"}
+#: The message read.
+IMU_MESSAGE = "IMU"
+#: The header every DataFlash message starts with, and the FMT message's type (the file's first message).
+_HEAD, _FMT_TYPE = b"\xa3\x95", 0x80
+#: DataFlash format characters read as plain numbers, as numpy types (little-endian, as the logs are).
+_PLAIN = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4", "f": "<f4", "d": "<f8",
+          "q": "<i8", "Q": "<u8"}
+_GYRO, _ACCEL = ("GyrX", "GyrY", "GyrZ"), ("AccX", "AccY", "AccZ")
+
+
+def _open(path):
+    """pymavlink's reader of `path` (open: close it) and what it printed.
+
+    The file's first three bytes are read before pymavlink maps it: its indexer, compiled code, writes
+    a line to the process's standard output for every byte that is not a message, so a file that is not
+    a DataFlash log never reaches it.
+    """
+    with open(path, "rb") as f:
+        head = f.read(3)
+    if head != _HEAD + bytes([_FMT_TYPE]):
+        raise InputError("is not an ArduPilot DataFlash log (it does not start with an FMT message, bytes A3 95 80)"
+                         if head else "is empty",
+                         "check that it is a .bin log from an ArduPilot vehicle's SD card (a .log is its text "
+                         "form, which gyrolab does not read: give the .bin)", file=path)
+    printed = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+            reader = DFReader.DFReader_binary(str(path))
+    except Exception as exc:  # pymavlink raises ValueError (an empty file's mmap), struct.error, ... on a bad file
+        if isinstance(exc, (MemoryError, KeyboardInterrupt, MissingExtra)):
+            raise
+        raise InputError(f"is not a readable ArduPilot DataFlash log ({type(exc).__name__}: {exc})",
+                         "check that it is a .bin log from an ArduPilot vehicle's SD card", file=path) from None
+    return reader, printed.getvalue()
+
+
+def _layout(reader, path):
+    """The IMU message's type, length [bytes] and numpy record type of the fields read (those it has)."""
+    if IMU_MESSAGE not in reader.name_to_id:
+        raise InputError(f"has no {IMU_MESSAGE} messages (messages: {', '.join(sorted(reader.name_to_id))})",
+                         "log the IMU (ArduPilot's LOG_BITMASK with IMU set)", file=path)
+    fmt = reader.formats[reader.name_to_id[IMU_MESSAGE]]
+    wanted = ("TimeUS", "I") + _GYRO + _ACCEL + ("T",)
+    names, types, offsets, at = [], [], [], 0
+    for column, char in zip(fmt.columns, fmt.format):
+        if column in wanted:
+            if char not in _PLAIN:
+                raise InputError(f"{IMU_MESSAGE}'s field {column} has the format {char!r}, not a plain number",
+                                 "convert the log with mavlogdump.py to CSV and read that", file=path)
+            names.append(column)
+            types.append(_PLAIN[char])
+            offsets.append(at)
+        at += struct.calcsize("<" + DFReader.FORMAT_TO_STRUCT[char][0])
+    missing = [c for c in ("TimeUS",) + _GYRO if c not in names]
+    if missing:
+        raise InputError(f"{IMU_MESSAGE} has no field {', '.join(missing)} (fields: {', '.join(fmt.columns)})",
+                         "give a log whose IMU message has TimeUS and GyrX/GyrY/GyrZ", file=path)
+    return fmt.type, fmt.len, np.dtype({"names": names, "formats": types, "offsets": offsets,
+                                        "itemsize": fmt.len - 3})
+
+
+def _records(raw, offsets, length, dtype):
+    """The messages at `offsets` (their headers' positions) as records of `dtype`."""
+    rows = raw[np.asarray(offsets, dtype=np.int64)[:, None] + 3 + np.arange(length - 3)]
+    return rows.view(dtype).ravel()
+
+
+def _cut(reader):
+    """True when the file's last message is not whole (the log was cut short)."""
+    ends = [reader.offsets[t][-1] + reader.formats[t].len
+            for t in reader.formats if t < len(reader.offsets) and reader.offsets[t]]
+    return bool(ends) and max(ends) > reader.data_len
+
+
+def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_column=None):
+    """The chosen IMU instance's messages in blocks: (time [s] or None, gyro [deg/s], accel [m/s^2],
+    temperature [degC] or None) per block.
+
+    `log` (a :class:`gyrolab.io.chunks.ChunkedLog`) gets the instance (``topic``), what was read
+    (``inferred``) and the file's SHA-256 (``sha``). `topic` names the instance (field ``I``), needed
+    when the log has several; `time_column` ``"stamp"`` (default) or ``"none"`` (then `sample_rate` [Hz]).
+
+    Raises
+    ------
+    InputError
+        Not a DataFlash log, cut short, no IMU messages, several instances and none chosen, a NaN rate.
+    OptionError
+        A bad `topic` or `time_column`.
+    """
+    source = time_source(time_column, sample_rate, path, "an ArduPilot DataFlash log")
+    reader, printed = _open(path)
+    raw = None
+    try:
+        if _cut(reader):
+            raise InputError(f"ends inside a message at byte {reader.data_len} (the log was cut short)",
+                             "copy the log again from the vehicle (or cut the file at its last whole message)",
+                             file=path)
+        mtype, length, dtype = _layout(reader, path)
+        raw = np.frombuffer(reader.data_map, dtype=np.uint8)
+        offsets = np.asarray(reader.offsets[mtype], dtype=np.int64)
+        if "I" in dtype.names:
+            ids = raw[offsets + 3 + dtype.fields["I"][1]].astype(np.int64)
+        else:
+            ids = np.zeros(offsets.size, dtype=np.int64)
+        instances = sorted(int(i) for i in np.unique(ids))
+        if not instances:
+            raise InputError(f"has an {IMU_MESSAGE} format but no {IMU_MESSAGE} messages",
+                             "log the IMU (ArduPilot's LOG_BITMASK with IMU set)", file=path)
+        counts = {i: int(np.count_nonzero(ids == i)) for i in instances}
+        instance = choose_instance(instances, topic, path, IMU_MESSAGE, lambda i: f"{counts[i]} messages")
+        offsets = offsets[ids == instance]
+        del ids
+        has_accel = all(c in dtype.names for c in _ACCEL)
+        has_temp = "T" in dtype.names
+        notes = [] if not printed.strip() else [
+            f"pymavlink skipped bytes it could not read as messages ({printed.strip().splitlines()[0]})"]
+        if not has_accel:
+            notes.append(f"{IMU_MESSAGE} has no AccX/AccY/AccZ: the accelerometer was left out")
+        if not has_temp:
+            notes.append(f"{IMU_MESSAGE} has no field T: the log has no temperature")
+        log.topic = f"{IMU_MESSAGE}:{instance}"
+        log.inferred.update({
+            "format": "ardupilot-dataflash", "notes": notes, "topic": IMU_MESSAGE, "instance": instance,
+            "messages": int(offsets.size),
+            "gyro_columns": [f"{IMU_MESSAGE}.{c}" for c in _GYRO], "gyro_unit": "rad/s",
+            "accel_columns": [f"{IMU_MESSAGE}.{c}" for c in _ACCEL] if has_accel else [], "accel_unit": "m/s^2",
+            "temperature_column": f"{IMU_MESSAGE}.T" if has_temp else None,
+            "time_source": f"{IMU_MESSAGE}.TimeUS [us]" if source == "stamp" else "stated sample rate",
+        })
+        first = None
+        for start in range(0, offsets.size, chunk_samples):
+            rec = _records(raw, offsets[start:start + chunk_samples], length, dtype)
+            if first is None:
+                first = rec["TimeUS"][0]
+            gyro, accel, temp = block(start, {a: rec[c] for a, c in zip("xyz", _GYRO)},
+                                      {a: rec[c] for a, c in zip("xyz", _ACCEL)} if has_accel else {},
+                                      rec["T"] if has_temp else None, path, IMU_MESSAGE)
+            time = seconds(rec["TimeUS"], first) if source == "stamp" else None
+            del rec
+            yield time, gyro, accel, temp
+        log.sha = hashlib.sha256(reader.data_map).hexdigest()
+    finally:
+        del raw  # the mapping's buffer released before it closes
+        reader.close()

@@ -1,0 +1,201 @@
+"""PX4 ULog files (``.ulg``): the ``sensor_gyro`` topic, ``sensor_accel`` beside it, and the die temperature.
+
+Read with PX4's own parser, ``pyulog`` (``pip install 'gyrolab[flight]'``; a deferred import,
+:mod:`gyrolab._lazy`): the topic's ``x``, ``y``, ``z`` [rad/s] become gyro rates [deg/s], its
+``temperature`` [degC] the log's temperature, and time comes from ``timestamp_sample`` (the sensor's
+sample time) or, where the topic has none, ``timestamp`` [us]. A log with several gyros (``multi_id``
+0, 1, ...) is read one instance at a time, the one ``topic`` names (:func:`gyrolab.io.flight.choose_instance`).
+``sensor_accel`` of the same instance is read beside it when its messages are the gyro's samples (as
+many, each stamp within half a sample interval of the gyro's); otherwise a note says it was left out.
+
+pyulog reads the file through :class:`HashingReader`, so the file is opened once and
+:attr:`gyrolab.io.ImuLog.sha256` is the SHA-256 of the bytes parsed (``sha256sum``'s). A file that ends
+inside a message (a log cut short) is refused, as is one that is not a ULog or has no ``sensor_gyro``;
+bytes pyulog skipped to find its next sync marker are a note. :func:`ulog_blocks` yields the
+instance's messages in blocks, which :mod:`gyrolab.io.chunks` gathers: pyulog parses the whole file
+into memory first (only these two topics are kept).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import os
+
+import numpy as np
+
+from .._lazy import MissingExtra, lazy_import
+from ..errors import InputError
+from .flight import block, choose_instance, seconds, time_source
+
+pyulog = lazy_import("pyulog")
+
+__all__ = ["ULOG_SUFFIXES", "GYRO_TOPIC", "ACCEL_TOPIC", "HashingReader", "ulog_blocks"]
+
+#: Suffixes of PX4 ULog files, by format.
+ULOG_SUFFIXES = {".ulg": "px4-ulog"}
+#: The topics read.
+GYRO_TOPIC, ACCEL_TOPIC = "sensor_gyro", "sensor_accel"
+
+
+class HashingReader(io.RawIOBase):
+    """A binary file read by a parser that may seek, hashed as the bytes it reads go by.
+
+    Every byte of the file enters the hash once, in file order: a read past the bytes hashed so far
+    adds its new part, a seek forward over bytes not yet read has them read with ``os.pread`` on the same
+    descriptor, and :meth:`sha256` hashes whatever the parser left unread at the end. ``cut`` is True
+    when a read got some but not all of the bytes it asked for (the file ended inside a record).
+    """
+
+    def __init__(self, raw):
+        super().__init__()
+        self.raw = raw
+        self.digest = hashlib.sha256()
+        self.hashed = 0  # bytes [0, hashed) are in the digest
+        self.cut = False
+
+    def readable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def read(self, n=-1):
+        pos = self.raw.tell()
+        data = self.raw.read(n)
+        if n is not None and n >= 0 and 0 < len(data) < n:
+            self.cut = True
+        self._hash_to(pos)
+        if pos + len(data) > self.hashed:
+            self.digest.update(memoryview(data)[self.hashed - pos:])
+            self.hashed = pos + len(data)
+        return data
+
+    def readinto(self, b):
+        data = self.read(len(b))
+        b[:len(data)] = data
+        return len(data)
+
+    def seek(self, offset, whence=0):
+        return self.raw.seek(offset, whence)
+
+    def tell(self):
+        return self.raw.tell()
+
+    def close(self):
+        """Keeps the file open: :meth:`sha256` still reads it (the caller closes ``raw``)."""
+
+    def _hash_to(self, pos):
+        fd = self.raw.fileno()
+        while self.hashed < pos:
+            chunk = os.pread(fd, min(1 << 23, pos - self.hashed), self.hashed)
+            if not chunk:
+                break
+            self.digest.update(chunk)
+            self.hashed += len(chunk)
+
+    def sha256(self):
+        """The SHA-256 of the whole file (the bytes not read by the parser read here, through the same descriptor)."""
+        self._hash_to(os.fstat(self.raw.fileno()).st_size)
+        return self.digest.hexdigest()
+
+
+def _parse(path):
+    """pyulog's parse of `path` with only the two topics kept: (ULog, sha256, what pyulog printed)."""
+    with open(path, "rb") as raw:
+        reader = HashingReader(raw)
+        printed = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+                ulog = pyulog.ULog(reader, [GYRO_TOPIC, ACCEL_TOPIC])
+        except Exception as exc:  # pyulog raises ULogException, struct.error, ValueError ... on a bad file
+            if isinstance(exc, (MemoryError, KeyboardInterrupt, MissingExtra)):
+                raise
+            raise InputError(f"is not a readable PX4 ULog ({type(exc).__name__}: {exc})",
+                             "check that it is a .ulg file from a PX4 log (its first bytes are 'ULog')",
+                             file=path) from None
+        if reader.cut:
+            raise InputError(f"ends inside a message at byte {os.fstat(raw.fileno()).st_size} (the log was cut "
+                             "short)", "copy the log again from the vehicle (or cut the file at its last whole "
+                             "message)", file=path)
+        return ulog, reader.sha256(), printed.getvalue()
+
+
+def _stamps(data, field):
+    return data[field] if field in data else data["timestamp"]
+
+
+def ulog_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_column=None):
+    """The chosen ``sensor_gyro`` instance's messages in blocks: (time [s] or None, gyro [deg/s],
+    accel [m/s^2], temperature [degC] or None) per block.
+
+    `log` (a :class:`gyrolab.io.chunks.ChunkedLog`) gets the instance (``topic``), what was read
+    (``inferred``) and the file's SHA-256 (``sha``). `topic` names the instance (``multi_id``), needed
+    when the log has several; `time_column` ``"stamp"`` (default) or ``"none"`` (then `sample_rate` [Hz]).
+
+    Raises
+    ------
+    InputError
+        Not a ULog, cut short, no ``sensor_gyro``, several instances and none chosen, a NaN rate.
+    OptionError
+        A bad `topic` or `time_column`.
+    """
+    source = time_source(time_column, sample_rate, path, "a PX4 ULog")
+    ulog, sha, printed = _parse(path)
+    gyros = {d.multi_id: d for d in ulog.data_list if d.name == GYRO_TOPIC}
+    accels = {d.multi_id: d for d in ulog.data_list if d.name == ACCEL_TOPIC}
+    if not gyros:
+        names = ", ".join(sorted(ulog.message_formats)) or "none"
+        raise InputError(f"has no {GYRO_TOPIC} messages (topics defined: {names})",
+                         "log the gyro (PX4's logger profile with sensor_gyro, e.g. SDLOG_PROFILE's "
+                         "high-rate or thermal-calibration bit)", file=path)
+
+    def describe(i):
+        d = gyros[i].data
+        dev = f"device_id {int(d['device_id'][0])}, " if "device_id" in d else ""
+        return f"{dev}{d['timestamp'].size} messages"
+
+    instance = choose_instance(sorted(gyros), topic, path, GYRO_TOPIC, describe)
+    data = gyros[instance].data
+    field = "timestamp_sample" if "timestamp_sample" in data else "timestamp"
+    stamps = _stamps(data, field)
+    notes = []
+    if ulog.file_corruption:
+        notes.append("pyulog found corrupt bytes in the file and skipped them to its next sync marker"
+                     + (f" ({printed.strip().splitlines()[0]})" if printed.strip() else ""))
+    accel = {}
+    acc = accels.get(instance)
+    if acc is not None:
+        a_stamps = _stamps(acc.data, field)
+        dt = np.median(np.diff(stamps)) if stamps.size > 1 else 0
+        if a_stamps.size == stamps.size and np.all(np.abs(a_stamps.astype(np.int64) - stamps.astype(np.int64))
+                                                   <= dt / 2):
+            accel = {a: acc.data[a] for a in "xyz"}
+        else:
+            notes.append(f"{ACCEL_TOPIC} instance {instance} is not sampled with {GYRO_TOPIC}'s messages "
+                         f"({a_stamps.size} vs {stamps.size} messages, or stamps apart): the accelerometer was "
+                         "left out")
+    temperature = data.get("temperature")
+    if temperature is None:
+        notes.append(f"{GYRO_TOPIC} has no temperature field: the log has no temperature")
+    elif not np.isfinite(temperature).any():
+        notes.append(f"{GYRO_TOPIC}'s temperature is NaN in every message (the driver reports none): the log "
+                     "has no temperature")
+        temperature = None
+    log.topic = f"{GYRO_TOPIC}:{instance}"
+    log.inferred.update({
+        "format": "px4-ulog", "notes": notes, "topic": GYRO_TOPIC, "multi_id": instance,
+        "messages": int(stamps.size),
+        "gyro_columns": [f"{GYRO_TOPIC}.{a}" for a in "xyz"], "gyro_unit": "rad/s",
+        "accel_columns": [f"{ACCEL_TOPIC}.{a}" for a in "xyz"] if accel else [], "accel_unit": "m/s^2",
+        "temperature_column": None if temperature is None else f"{GYRO_TOPIC}.temperature",
+        "time_source": f"{GYRO_TOPIC}.{field} [us]" if source == "stamp" else "stated sample rate",
+    })
+    first = stamps[0] if stamps.size else 0
+    for start in range(0, stamps.size, chunk_samples):
+        part = slice(start, start + chunk_samples)
+        gyro, acc_block, temp = block(start, {a: data[a][part] for a in "xyz"}, {a: v[part] for a, v in accel.items()},
+                                      None if temperature is None else temperature[part], path, GYRO_TOPIC)
+        yield (seconds(stamps[part], first) if source == "stamp" else None), gyro, acc_block, temp
+    log.sha = sha

@@ -1,0 +1,268 @@
+"""Flight controllers' logs: PX4 ULog (``.ulg``) and ArduPilot DataFlash (``.bin``) read back exactly.
+
+The logs are written here byte by byte from the formats' specifications (ULog: the 16-byte header,
+then flag bits, format, subscription and data messages, https://docs.px4.io/main/en/dev_log/ulog_file_format.html;
+DataFlash: ``A3 95 <type>`` messages, the first ones ``FMT`` messages stating the others' layouts, as
+ArduPilot's AP_Logger writes them), not with the readers' libraries, so the readers (pyulog, pymavlink)
+are checked against an independent writer. The values written are float32 (as both formats store
+them), so the expected values are those float32 numbers in float64, converted to deg/s: equal exactly.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyulog")
+pytest.importorskip("pymavlink")
+
+from gyrolab import cli  # noqa: E402
+from gyrolab.errors import InputError, OptionError  # noqa: E402
+from gyrolab.io import detect_format, iter_imu_chunks, read_imu_log  # noqa: E402
+from gyrolab.thermal_log import read_thermal_log  # noqa: E402
+
+# --------------------------------------------------------------------------- ULog, by its specification
+
+GYRO_FIELDS = ("uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float x;float y;float z;"
+               "float temperature;uint32_t error_count;uint8_t[3] clip_counter;uint8_t samples;")
+GYRO_STRUCT = struct.Struct("<QQIffffI3BB")
+ACCEL_FIELDS = "uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float x;float y;float z;float temperature;"
+ACCEL_STRUCT = struct.Struct("<QQIffff")
+
+
+def _ulog_message(kind, payload):
+    return struct.pack("<HB", len(payload), ord(kind)) + payload
+
+
+def write_ulog(path, instances, accel=None):
+    """A ULog with ``sensor_gyro`` instances (multi_id -> dict of stamps [us], x, y, z [rad/s], temperature
+    [degC]) and optionally ``sensor_accel`` ones (same keys, x, y, z [m/s^2]); messages interleaved in time."""
+    out = bytearray(b"ULog\x01\x12\x35\x01" + struct.pack("<Q", 0))
+    out += _ulog_message("B", bytes(16) + struct.pack("<3Q", 0, 0, 0))  # flag bits: no flags, nothing appended
+    out += _ulog_message("I", b"\x0echar[4] sys_name" + b"PX4\x00")
+    out += _ulog_message("F", ("sensor_gyro:" + GYRO_FIELDS).encode())
+    if accel:
+        out += _ulog_message("F", ("sensor_accel:" + ACCEL_FIELDS).encode())
+    streams = []
+    for msg_id, (multi_id, d) in enumerate(sorted(instances.items())):
+        out += _ulog_message("A", struct.pack("<BH", multi_id, msg_id) + b"sensor_gyro")
+        for k, t in enumerate(d["stamps"]):
+            body = GYRO_STRUCT.pack(int(t), int(t), 2621474 + multi_id, d["x"][k], d["y"][k], d["z"][k],
+                                    d["temperature"][k], 0, 0, 0, 0, 1)
+            streams.append((int(t), msg_id, body))
+    for msg_id, (multi_id, d) in enumerate(sorted((accel or {}).items()), start=len(instances)):
+        out += _ulog_message("A", struct.pack("<BH", multi_id, msg_id) + b"sensor_accel")
+        for k, t in enumerate(d["stamps"]):
+            body = ACCEL_STRUCT.pack(int(t), int(t), 1, d["x"][k], d["y"][k], d["z"][k], d["temperature"][k])
+            streams.append((int(t), msg_id, body))
+    for _, msg_id, body in sorted(streams, key=lambda s: (s[0], s[1])):
+        out += _ulog_message("D", struct.pack("<H", msg_id) + body)
+    path.write_bytes(bytes(out))
+    return path
+
+
+# --------------------------------------------------------------------------- DataFlash, by its specification
+
+FMT_STRUCT = struct.Struct("<BB4s16s64s")
+IMU_TYPE = 77
+IMU_FORMAT, IMU_COLUMNS = "QBffffffIIfBBHH", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz"
+IMU_STRUCT = struct.Struct("<" + IMU_FORMAT)
+
+
+def _fmt(mtype, name, fmt, columns, length):
+    return b"\xa3\x95\x80" + FMT_STRUCT.pack(mtype, length, name.encode(), fmt.encode(), columns.encode())
+
+
+def write_dataflash(path, instances):
+    """A DataFlash log of IMU messages (instance -> dict of stamps [us], x, y, z [rad/s], ax, ay, az [m/s^2],
+    temperature [degC]), the instances' messages interleaved in time."""
+    out = bytearray(_fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns", 89))
+    out += _fmt(IMU_TYPE, "IMU", IMU_FORMAT, IMU_COLUMNS, 3 + IMU_STRUCT.size)
+    rows = []
+    for i, d in instances.items():
+        for k, t in enumerate(d["stamps"]):
+            rows.append((int(t), i, IMU_STRUCT.pack(int(t), i, d["x"][k], d["y"][k], d["z"][k], d["ax"][k],
+                                                    d["ay"][k], d["az"][k], 0, 0, d["temperature"][k], 1, 1,
+                                                    1000, 1000)))
+    for _, _, body in sorted(rows, key=lambda r: (r[0], r[1])):
+        out += bytes([0xA3, 0x95, IMU_TYPE]) + body
+    path.write_bytes(bytes(out))
+    return path
+
+
+# --------------------------------------------------------------------------- the values written
+
+def series(seed, n, *, rate=100.0, t0=15.0, t1=45.0, slope=0.0, noise=0.05):
+    """Stamps [us] at `rate` [Hz] (from an arbitrary boot time), rates [rad/s] as float32 with a bias of
+    `slope` (deg/s)/degC about 25 degC and white noise `noise` [deg/s], a linear temperature ramp, and
+    accelerations [m/s^2] near 1 g, all float32."""
+    rng = np.random.default_rng(seed)
+    temperature = np.linspace(t0, t1, n).astype(np.float32)
+    bias = slope * (temperature.astype(np.float64) - 25.0)
+    d = {"stamps": 5_000_000 + np.arange(n, dtype=np.int64) * int(round(1e6 / rate)), "temperature": temperature}
+    for axis in "xyz":
+        d[axis] = np.radians(bias + noise * rng.standard_normal(n)).astype(np.float32)
+    for axis, g in zip(("ax", "ay", "az"), (0.0, 0.0, -9.80665)):
+        d[axis] = (g + 0.02 * rng.standard_normal(n)).astype(np.float32)
+    return d
+
+
+def expected_gyro(d):
+    return {a: np.degrees(d[a].astype(np.float64)) for a in "xyz"}
+
+
+def expected_time(d):
+    return (d["stamps"] - d["stamps"][0]).astype(np.float64) * 1e-6
+
+
+# --------------------------------------------------------------------------- reading back
+
+def test_ulog_read_back_exactly_with_temperature_and_accel(tmp_path):
+    d = series(1, 3000)
+    acc = {k: d[k] for k in ("stamps", "temperature")} | {a: d["a" + a] for a in "xyz"}
+    path = write_ulog(tmp_path / "flight.ulg", {0: d}, accel={0: acc})
+    assert detect_format(path) == "px4-ulog"
+    log = read_imu_log(path)
+    for axis, values in expected_gyro(d).items():
+        np.testing.assert_array_equal(log.gyro[axis], values)
+        np.testing.assert_array_equal(log.accel[axis], acc[axis].astype(np.float64))
+    np.testing.assert_array_equal(log.temperature, d["temperature"].astype(np.float64))
+    np.testing.assert_array_equal(log.time, expected_time(d))
+    assert log.sample_rate == pytest.approx(100.0)
+    assert log.sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert log.inferred["multi_id"] == 0 and log.inferred["time_source"].startswith("sensor_gyro.timestamp_sample")
+
+
+def test_dataflash_read_back_exactly_with_temperature_and_accel(tmp_path):
+    d = series(2, 3000)
+    path = write_dataflash(tmp_path / "flight.bin", {0: d})
+    assert detect_format(path) == "ardupilot-dataflash"
+    log = read_imu_log(path)
+    for axis, values in expected_gyro(d).items():
+        np.testing.assert_array_equal(log.gyro[axis], values)
+        np.testing.assert_array_equal(log.accel[axis], d["a" + axis].astype(np.float64))
+    np.testing.assert_array_equal(log.temperature, d["temperature"].astype(np.float64))
+    np.testing.assert_array_equal(log.time, expected_time(d))
+    assert log.sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("kind", ["ulog", "dataflash"])
+def test_blocks_concatenated_are_the_whole_read(tmp_path, kind):
+    d = series(3, 1000)
+    path = (write_ulog(tmp_path / "f.ulg", {0: d}) if kind == "ulog"
+            else write_dataflash(tmp_path / "f.bin", {0: d}))
+    whole = read_imu_log(path)
+    with iter_imu_chunks(path, chunk_samples=300) as blocks:
+        parts = list(blocks)
+        sha, _ = blocks.files()
+    assert [p.start for p in parts] == [0, 300, 600, 900]
+    for axis in "xyz":
+        np.testing.assert_array_equal(np.concatenate([p.gyro[axis] for p in parts]), whole.gyro[axis])
+    np.testing.assert_array_equal(np.concatenate([p.temperature for p in parts]), whole.temperature)
+    np.testing.assert_array_equal(np.concatenate([p.time for p in parts]), whole.time)
+    assert sha == whole.sha256
+
+
+@pytest.mark.parametrize("kind", ["ulog", "dataflash"])
+def test_several_instances_refused_unless_one_is_chosen(tmp_path, kind):
+    a, b = series(4, 500), series(5, 500)
+    path = (write_ulog(tmp_path / "f.ulg", {0: a, 1: b}) if kind == "ulog"
+            else write_dataflash(tmp_path / "f.bin", {0: a, 1: b}))
+    with pytest.raises(InputError) as info:
+        read_imu_log(path)
+    assert "2" in str(info.value) and "instances" in str(info.value) and str(path) in str(info.value)
+    assert "\n" not in str(info.value)
+    log = read_imu_log(path, topic="1")
+    np.testing.assert_array_equal(log.gyro["y"], expected_gyro(b)["y"])
+    with pytest.raises(InputError, match="no .* instance 2"):
+        read_imu_log(path, topic="2")
+    with pytest.raises(OptionError):
+        read_imu_log(path, topic="gyro")
+
+
+@pytest.mark.parametrize("kind", ["ulog", "dataflash"])
+def test_truncated_log_refused_in_one_line_naming_the_file(tmp_path, kind):
+    d = series(6, 400)
+    path = (write_ulog(tmp_path / "f.ulg", {0: d}) if kind == "ulog"
+            else write_dataflash(tmp_path / "f.bin", {0: d}))
+    path.write_bytes(path.read_bytes()[:-7])  # cut inside the last message
+    with pytest.raises(InputError) as info:
+        read_imu_log(path)
+    message = str(info.value)
+    assert "cut short" in message and str(path) in message and "\n" not in message
+
+
+def test_not_a_flight_log_and_no_gyro_refused(tmp_path):
+    for name in ("junk.ulg", "junk.bin"):
+        path = tmp_path / name
+        path.write_bytes(b"time,gx\n0,1\n" * 50)
+        with pytest.raises(InputError, match="is not a"):
+            read_imu_log(path)
+    empty = tmp_path / "empty.bin"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match="is empty"):
+        read_imu_log(empty)
+    no_gyro = tmp_path / "nogyro.ulg"
+    no_gyro.write_bytes(b"ULog\x01\x12\x35\x01" + bytes(8) + _ulog_message("B", bytes(40))
+                        + _ulog_message("F", ("sensor_accel:" + ACCEL_FIELDS).encode()))
+    with pytest.raises(InputError, match="no sensor_gyro"):
+        read_imu_log(no_gyro)
+
+
+def test_table_options_refused_for_a_flight_log(tmp_path):
+    path = write_dataflash(tmp_path / "f.bin", {0: series(7, 200)})
+    with pytest.raises(OptionError) as info:
+        read_imu_log(path, units="deg/s")
+    assert info.value.parameter == "units"
+
+
+# --------------------------------------------------------------------------- the commands, end to end
+
+@pytest.mark.parametrize("kind", ["ulog", "dataflash"])
+def test_characterize_and_thermal_end_to_end(tmp_path, capsys, kind):
+    slope = 0.01  # the simulated bias's temperature coefficient [(deg/s)/degC]
+    d = series(8, 12_000, slope=slope)
+    path = (write_ulog(tmp_path / "f.ulg", {0: d}) if kind == "ulog"
+            else write_dataflash(tmp_path / "f.bin", {0: d}))
+    out = tmp_path / "char"
+    assert cli.main(["characterize", str(path), "--out", str(out), "--no-plot", "-q"]) == 0
+    body = json.loads((out / "characterization.json").read_text())
+    assert hashlib.sha256(path.read_bytes()).hexdigest() in json.dumps(body)
+    therm = tmp_path / "therm"
+    assert cli.main(["thermal", str(path), "--out", str(therm), "--no-plot", "-q"]) == 0
+    fit = json.loads((therm / "thermal.json").read_text())
+    assert read_thermal_log(path).temperature.size == 12_000
+    x = fit["thermal"]["axes"]["x"]
+    # the slope at 25 degC within 5 of its stated sigmas of the truth (white noise 0.05 deg/s over 12000
+    # samples and 30 degC: a sigma of about 1e-4 (deg/s)/degC as stated, so a slope 5 % off fails)
+    assert abs(x["slope_at_25degC_dps_per_degC"] - slope) < 5 * x["slope_at_25degC_sigma_dps_per_degC"]
+    assert x["slope_at_25degC_sigma_dps_per_degC"] < 0.05 * slope
+    assert fit["log"]["format"] == ("px4-ulog" if kind == "ulog" else "ardupilot-dataflash")
+    assert fit["log"]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+_WITHOUT_THE_EXTRA = """
+import sys
+sys.modules["pyulog"] = sys.modules["pymavlink"] = None
+from gyrolab.cli import main
+for log in sys.argv[1:3]:
+    print(main(["characterize", log, "--out", sys.argv[3] + "/" + log[-3:], "--no-plot", "-q"]), file=sys.stderr)
+"""
+
+
+def test_without_the_extra_a_flight_log_says_what_to_install_in_one_line(tmp_path):
+    d = series(9, 200)
+    ulg, binary = write_ulog(tmp_path / "f.ulg", {0: d}), write_dataflash(tmp_path / "f.bin", {0: d})
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_THE_EXTRA, str(ulg), str(binary), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.stderr.splitlines() == [
+        "gyrolab: error: a PX4 ULog needs pyulog, which is not installed: pip install 'gyrolab[flight]'", "2",
+        "gyrolab: error: an ArduPilot DataFlash log needs pymavlink, which is not installed: "
+        "pip install 'gyrolab[flight]'", "2",
+    ]
