@@ -107,7 +107,8 @@ lab: $(STAMP) $(TUNING) ## open copies of the notebooks (in lab/, ignored by git
 	    echo "note: $$copy is older than $$nb and kept (your edits); delete it to start from the new one"; fi; \
 	done
 	@echo "==> JupyterLab on copies of notebooks/ in $(LAB_DIR)/ (the walkthrough: 00-walkthrough.ipynb)"
-	$(VENV)/bin/jupyter lab $(LAB_DIR)/
+	@# Jupyter refuses to run as root unless told; on 127.0.0.1 (its default) that is the only difference
+	$(VENV)/bin/jupyter lab --ip 127.0.0.1 $$([ "$$(id -u)" = 0 ] && echo --allow-root) $(LAB_DIR)/
 
 lock: ## re-resolve dependencies and rewrite constraints.txt (needs the network)
 	rm -rf build/lockenv

@@ -837,7 +837,7 @@ def build_for_log(log, out_dir, *, axis="x", read_options=None, progress=True):
     log = Path(log).expanduser().absolute()
     out_dir = Path(out_dir).expanduser().absolute()
     options = {k: v for k, v in (read_options or {}).items() if v is not None}
-    check_output_folder(out_dir, inputs=[log])  # e.g. --out inside the bag folder read: refused before any write
+    check_output_folder(out_dir, inputs=[log])  # e.g. out_dir inside the bag folder read: refused before any write
     paper.load_log(log, **options).rate(axis)  # fail here, clearly, not inside a notebook
     parameters = {"log": str(log), "long_log": str(log), "axis": axis, "log_options": options}
     intro = (

@@ -14,7 +14,7 @@ class FleetProgress:
     Parameters
     ----------
     enabled : bool
-        Draw at all (the CLI: stderr is a terminal and neither --quiet nor --no-progress).
+        Draw at all (the command line: when stderr is a terminal and no quiet mode is asked for).
     stream : file, optional
         Default ``sys.stderr``.
     """
