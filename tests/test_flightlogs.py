@@ -136,7 +136,7 @@ def test_ulog_read_back_exactly_with_temperature_and_accel(tmp_path):
     np.testing.assert_array_equal(log.time, expected_time(d))
     assert log.sample_rate == pytest.approx(100.0)
     assert log.sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
-    assert log.inferred["multi_id"] == 0 and log.inferred["time_source"].startswith("sensor_gyro.timestamp_sample")
+    assert log.inferred["multi_id"] == 0 and log.inferred["device_id"] == 2621474 and log.inferred["time_source"].startswith("sensor_gyro.timestamp_sample")
 
 
 def test_dataflash_read_back_exactly_with_temperature_and_accel(tmp_path):
@@ -266,3 +266,17 @@ def test_without_the_extra_a_flight_log_says_what_to_install_in_one_line(tmp_pat
         "gyrolab: error: an ArduPilot DataFlash log needs pymavlink, which is not installed: "
         "pip install 'gyrolab[flight]'", "2",
     ]
+
+
+def test_unmatched_accel_and_missing_temperature_are_notes(tmp_path, capsys):
+    d = series(10, 2000)
+    d["temperature"] = np.full(2000, np.nan, dtype=np.float32)  # a driver that reports no temperature
+    acc = {k: d[k][:1500] for k in ("stamps", "temperature")} | {a: d["a" + a][:1500] for a in "xyz"}
+    path = write_ulog(tmp_path / "f.ulg", {0: d}, accel={0: acc})
+    log = read_imu_log(path)
+    assert log.accel == {} and log.temperature is None
+    notes = " ".join(log.inferred["notes"])
+    assert "accelerometer was left out" in notes and "temperature is NaN in every message" in notes
+    assert cli.main(["thermal", str(path), "--out", str(tmp_path / "t"), "--no-plot", "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "records no temperature" in err[0] and str(path) in err[0]

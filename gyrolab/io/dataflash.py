@@ -153,6 +153,10 @@ def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, 
             notes.append(f"{IMU_MESSAGE} has no AccX/AccY/AccZ: the accelerometer was left out")
         if not has_temp:
             notes.append(f"{IMU_MESSAGE} has no field T: the log has no temperature")
+        older = [name for name in ("IMU2", "IMU3") if name in reader.name_to_id]
+        if older:
+            notes.append(f"{' and '.join(older)} messages (an older firmware's further IMUs) were not read: only "
+                         f"{IMU_MESSAGE}")
         log.topic = f"{IMU_MESSAGE}:{instance}"
         log.inferred.update({
             "format": "ardupilot-dataflash", "notes": notes, "topic": IMU_MESSAGE, "instance": instance,

@@ -186,6 +186,7 @@ def ulog_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_
     log.topic = f"{GYRO_TOPIC}:{instance}"
     log.inferred.update({
         "format": "px4-ulog", "notes": notes, "topic": GYRO_TOPIC, "multi_id": instance,
+        "device_id": int(data["device_id"][0]) if "device_id" in data else None,
         "messages": int(stamps.size),
         "gyro_columns": [f"{GYRO_TOPIC}.{a}" for a in "xyz"], "gyro_unit": "rad/s",
         "accel_columns": [f"{ACCEL_TOPIC}.{a}" for a in "xyz"] if accel else [], "accel_unit": "m/s^2",
