@@ -1,0 +1,70 @@
+"""The compiled kernels' sharing rules: threads, the covariance's table of contrasts, the noise ID's second pass."""
+
+from __future__ import annotations
+
+import allantools
+import numba
+import numpy as np
+import pytest
+
+from gyrolab import _gmm_kernels, _kernels, noise_models
+from gyrolab.allan import NOISE_ID_MIN_POINTS
+
+
+def test_threads_never_exceed_the_callers_setting():
+    previous = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)  # a fleet worker's share
+        assert _kernels.choose_threads(10**8) == 1
+        with _kernels.parallel_threads(10**8):
+            assert numba.get_num_threads() == 1
+    finally:
+        numba.set_num_threads(previous)
+
+
+def _fresh(grid, components):
+    """Eq. 2's pair sums from a fresh stack of the components' unit contrasts (no table reused)."""
+    lm = any(kind in noise_models._LONG_MEMORY for kind, _, _ in components)
+    _, w, offsets, _, _, (pa, pb) = grid.nodes(lm)
+    stack = np.array([grid.unit_contrast(kind, tc, lm) for kind, _, tc in components])
+    coefs = np.array([a for _, a, _ in components])
+    sums = _gmm_kernels.pair_sums(w, offsets, stack, np.arange(len(components)), coefs)
+    return 2.0 * sums / (grid.terms[pa] * grid.terms[pb]), (pa, pb)
+
+
+def test_covariance_from_the_table_equals_a_fresh_stack_bit_for_bit():
+    ms = np.unique(np.round(np.logspace(0, 4, 25)).astype(np.int64))
+    grid = noise_models.CovarianceGrid(ms, 40_000, 0.01)
+    models = [
+        [("N", 1e-6, None), ("B", 1e-8, None), ("K", 1e-8, None)],
+        [("Q", 1e-11, None), ("N", 1e-6, None), ("B", 2e-8, None), ("K", 1e-8, None)],
+        [("N", 1e-6, None), ("K", 1e-8, None), ("GM", 5e-8, 31.0)],
+        [("N", 1e-6, None), ("K", 1e-8, None), ("GM", 5e-8, 32.0)],
+        [("K", 1e-8, None), ("N", 1e-6, None)],
+        [("Q", 1e-11, None), ("N", 1e-6, None), ("B", 1e-8, None), ("K", 1e-8, None), ("GM", 5e-8, 3.0),
+         ("LP", 1e-6, 0.05)],
+    ]
+    rng = np.random.default_rng(5)
+    for model in [models[i] for i in rng.integers(len(models), size=30)]:  # rows replaced, reused, reordered
+        expected, (pa, pb) = _fresh(grid, model)
+        assert np.array_equal(grid.covariance(model)[pa, pb], expected), model
+
+
+def _cumsum(y):
+    S = np.empty(y.size + 1)
+    _kernels.centred_cumsum(y, float(np.mean(y)), S)
+    return S
+
+
+def test_noise_id_second_pass_matches_allantools():
+    # a doubly integrated white noise is redder than a rate random walk: d = 2 at every tau, the
+    # sums of the second pass; allantools' autocorr_noise_id is the independent reference
+    rng = np.random.default_rng(9)
+    y = np.cumsum(np.cumsum(rng.standard_normal(3000)))
+    ms = np.array([1, 2, 3, 5, 8, 13, 21, 34, 55, 89], dtype=np.int64)
+    rho, d = _kernels.lag1_noise_id(_cumsum(y), ms, NOISE_ID_MIN_POINTS, 2)
+    for m, r, dd in zip(ms, rho, d):
+        _, _, ref_d, ref_rho = allantools.autocorr_noise_id(y, int(m), data_type="freq")
+        assert dd == ref_d == 2
+        # the same sums in one pass each: equal to ~1e-12 (cancellation in the detrend expansion), as in test_allan
+        assert r == pytest.approx(ref_rho, abs=1e-9)
