@@ -187,15 +187,22 @@ def test_several_instances_refused_unless_one_is_chosen(tmp_path, kind):
 
 
 @pytest.mark.parametrize("kind", ["ulog", "dataflash"])
-def test_truncated_log_refused_in_one_line_naming_the_file(tmp_path, kind):
+@pytest.mark.parametrize("left", ["body", "header", "part of the header"])
+def test_truncated_log_refused_in_one_line_naming_the_file(tmp_path, kind, left):
     d = series(6, 400)
     path = (write_ulog(tmp_path / "f.ulg", {0: d}) if kind == "ulog"
             else write_dataflash(tmp_path / "f.bin", {0: d}))
-    path.write_bytes(path.read_bytes()[:-7])  # cut inside the last message
+    full = path.read_bytes()
+    size = 3 + (2 + GYRO_STRUCT.size if kind == "ulog" else IMU_STRUCT.size)  # the last message's bytes
+    keep = {"body": size - 7, "header": 3, "part of the header": 2}[left]  # of the last message
+    path.write_bytes(full[:len(full) - size + keep])
     with pytest.raises(InputError) as info:
         read_imu_log(path)
     message = str(info.value)
     assert "cut short" in message and str(path) in message and "\n" not in message
+    assert f"keep its first {len(full) - size} bytes" in message  # where the last whole message ends
+    path.write_bytes(full[:len(full) - size])
+    assert read_imu_log(path).n_samples == 399
 
 
 def test_not_a_flight_log_and_no_gyro_refused(tmp_path):

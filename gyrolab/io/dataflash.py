@@ -101,10 +101,19 @@ def _records(raw, offsets, length, dtype):
 
 
 def _cut(reader):
-    """True when the file's last message is not whole (the log was cut short)."""
-    ends = [reader.offsets[t][-1] + reader.formats[t].len
+    """Where the file's last message starts when it is not whole (the log was cut short) [bytes], else None.
+
+    A message cut inside its body, or inside its header (the file's last bytes ``A3``, ``A3 95`` or
+    ``A3 95 <type>``); other bytes after the last message (a block-based log's unused page) are not a cut.
+    """
+    last = [(reader.offsets[t][-1], reader.formats[t].len)
             for t in reader.formats if t < len(reader.offsets) and reader.offsets[t]]
-    return bool(ends) and max(ends) > reader.data_len
+    start, length = max(last, default=(0, 0))
+    end = start + length
+    if end > reader.data_len:
+        return start
+    rest = bytes(reader.data_map[end:end + 4])
+    return end if 0 < len(rest) <= 3 and rest[:2] == _HEAD[:len(rest)] else None
 
 
 def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_column=None):
@@ -126,10 +135,11 @@ def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, 
     reader, printed = _open(path)
     raw = None
     try:
-        if _cut(reader):
-            raise InputError(f"ends inside a message at byte {reader.data_len} (the log was cut short)",
-                             "copy the log again from the vehicle (or cut the file at its last whole message)",
-                             file=path)
+        cut = _cut(reader)
+        if cut is not None:
+            raise InputError(f"ends inside its last message, which starts at byte {cut} of {reader.data_len} (the "
+                             "log was cut short)", f"copy the log again from the vehicle, or keep its first {cut} "
+                             "bytes (its whole messages)", file=path)
         mtype, length, dtype = _layout(reader, path)
         raw = np.frombuffer(reader.data_map, dtype=np.uint8)
         offsets = np.asarray(reader.offsets[mtype], dtype=np.int64)

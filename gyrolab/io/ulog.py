@@ -45,7 +45,8 @@ class HashingReader(io.RawIOBase):
     Every byte of the file enters the hash once, in file order: a read past the bytes hashed so far
     adds its new part, a seek forward over bytes not yet read has them read with ``os.pread`` on the same
     descriptor, and :meth:`sha256` hashes whatever the parser left unread at the end. ``cut`` is True
-    when a read got some but not all of the bytes it asked for (the file ended inside a record).
+    when a read got some but not all of the bytes it asked for (the file ended inside a record), and
+    ``cut_at`` where that record starts [bytes] (pyulog reads a message's 3-byte header, then its body).
     """
 
     def __init__(self, raw):
@@ -54,6 +55,8 @@ class HashingReader(io.RawIOBase):
         self.digest = hashlib.sha256()
         self.hashed = 0  # bytes [0, hashed) are in the digest
         self.cut = False
+        self.cut_at = None
+        self._header = False  # the last read was a whole 3-byte message header
 
     def readable(self):
         return True
@@ -64,8 +67,10 @@ class HashingReader(io.RawIOBase):
     def read(self, n=-1):
         pos = self.raw.tell()
         data = self.raw.read(n)
-        if n is not None and n >= 0 and 0 < len(data) < n:
-            self.cut = True
+        if n is not None and n > 0 and len(data) < n and (data or self._header):
+            self.cut = True  # part of a record, or a header whose body is missing
+            self.cut_at = pos if n == 3 else max(pos - 3, 0)
+        self._header = n == 3 and len(data) == 3
         self._hash_to(pos)
         if pos + len(data) > self.hashed:
             self.digest.update(memoryview(data)[self.hashed - pos:])
@@ -116,9 +121,10 @@ def _parse(path):
                              "check that it is a .ulg file from a PX4 log (its first bytes are 'ULog')",
                              file=path) from None
         if reader.cut:
-            raise InputError(f"ends inside a message at byte {os.fstat(raw.fileno()).st_size} (the log was cut "
-                             "short)", "copy the log again from the vehicle (or cut the file at its last whole "
-                             "message)", file=path)
+            raise InputError(f"ends inside its last message, which starts at byte {reader.cut_at} of "
+                             f"{os.fstat(raw.fileno()).st_size} (the log was cut short)",
+                             f"copy the log again from the vehicle, or keep its first {reader.cut_at} bytes (its "
+                             "whole messages)", file=path)
         return ulog, reader.sha256(), printed.getvalue()
 
 
@@ -146,10 +152,11 @@ def ulog_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_
     gyros = {d.multi_id: d for d in ulog.data_list if d.name == GYRO_TOPIC}
     accels = {d.multi_id: d for d in ulog.data_list if d.name == ACCEL_TOPIC}
     if not gyros:
-        names = ", ".join(sorted(ulog.message_formats)) or "none"
-        raise InputError(f"has no {GYRO_TOPIC} messages (topics defined: {names})",
-                         "log the gyro (PX4's logger profile with sensor_gyro, e.g. SDLOG_PROFILE's "
-                         "high-rate or thermal-calibration bit)", file=path)
+        names = sorted(ulog.message_formats)
+        shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "") if names else "none"
+        raise InputError(f"has no {GYRO_TOPIC} messages (topics defined: {shown})",
+                         "log the gyro (PX4's SDLOG_PROFILE with its thermal-calibration or "
+                         "sensor-comparison bit logs sensor_gyro)", file=path)
 
     def describe(i):
         d = gyros[i].data
