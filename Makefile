@@ -15,7 +15,7 @@ help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | \
 	  awk 'BEGIN {FS = ":.*## "}; {printf "  make %-12s %s\n", $$1, $$2}'
 
-# '.[dev]' is every extra of pyproject.toml (fleet, ros, report, lab) and the test tools: make's targets need them all.
+# '.[dev]' is every extra of pyproject.toml (fleet, ros, flight, report, lab) and the test tools: make's targets need them all.
 $(STAMP): pyproject.toml constraints.txt
 	@echo "==> creating $(VENV) with pinned versions (constraints.txt)"
 	$(PYTHON) -m venv $(VENV)
