@@ -574,3 +574,14 @@ def test_no_reader_or_explorer_module_spells_a_command_line_flag():
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and flag.search(node.value):
                 spelt.append(f"{path.relative_to(root.parent)}, line {node.lineno}: {flag.search(node.value).group()}")
     assert spelt == []
+
+
+def test_a_log_whose_name_leaves_no_room_for_a_meta_file_is_a_plain_table(tmp_path):
+    # a 250-byte stem: '<stem>.meta.json' would be 260 bytes, over the 255 a name may have, so asking the
+    # file system about it fails (ENAMETOOLONG); such a log has no meta file and is read as a table
+    path = tmp_path / ("a" * 250 + ".csv")
+    rows = "\n".join(f"{i * 0.01},{0.01 * (i % 7)},{0.02 * (i % 5)},{0.03 * (i % 3)}" for i in range(200))
+    path.write_text("t [s],gx [deg/s],gy [deg/s],gz [deg/s]\n" + rows + "\n")
+    assert detect_format(path) == "csv"
+    log = read_imu_log(path)
+    assert log.n_samples == 200 and log.gyro["x"][3] == pytest.approx(0.03)

@@ -121,7 +121,7 @@ def detect_format(path):
     if last == ".gz" and len(suffixes) >= 2 and suffixes[-2] in TEXT_SUFFIXES:
         return "csv"
     if last in TEXT_SUFFIXES:
-        if last == ".csv" and rawlog.meta_path(path).is_file() and rawlog.is_raw_meta(rawlog.meta_path(path)):
+        if last == ".csv" and rawlog.has_meta(path) and rawlog.is_raw_meta(rawlog.meta_path(path)):
             return "gyrolab-raw-log"
         return "csv"
     if last in PARQUET_SUFFIXES:
@@ -242,7 +242,7 @@ def read_imu_log(
     else:
         log = read_whole(path, fmt, options)
     meta = rawlog.meta_path(path)
-    if fmt == "csv" and path.suffix.lower() == ".csv" and meta.is_file():
+    if fmt == "csv" and path.suffix.lower() == ".csv" and rawlog.has_meta(path):
         log.inferred["notes"].append(
             f"{meta.name} beside the log is not a gyrolab raw-log meta file (no \"format\": "
             f"\"{rawlog.FORMAT_ID}\"): ignored, the log was read as a plain table"

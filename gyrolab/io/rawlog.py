@@ -42,6 +42,7 @@ The sensor constants the meta file records (:class:`gyrolab.model.GyroSpec`,
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
@@ -66,6 +67,7 @@ __all__ = [
     "FORMAT_ID",
     "COLUMNS",
     "REFERENCE_COLUMNS",
+    "has_meta",
     "make_meta",
     "write_raw_log",
     "read_raw_log",
@@ -552,6 +554,20 @@ def meta_path(path):
     if path.name.endswith(".meta.json"):
         return path
     return path.with_name(path.stem + ".meta.json")
+
+
+def has_meta(path):
+    """Whether the meta file :func:`meta_path` names exists beside `path`.
+
+    A ``<stem>.csv`` whose name leaves no room for ``.meta.json`` (the file system's limit on a
+    name, 255 bytes on most) cannot have one: False, where asking the file system would fail.
+    """
+    try:
+        return meta_path(path).is_file()
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            return False
+        raise
 
 
 def read_raw_log(path, *, sample_rate=None, time_column=None):
