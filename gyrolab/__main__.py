@@ -64,7 +64,8 @@ def _install():
             signal.signal(sig, _interrupted)
 
 
-_install()
+if __name__ != "__mp_main__":  # a worker spawned by multiprocessing re-imports this module under that name
+    _install()
 
 
 def main(argv=None):

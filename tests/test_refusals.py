@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +22,7 @@ import pandas as pd
 import pytest
 
 from gyrolab.cli import main
+from gyrolab.errors import GyrolabError
 from gyrolab.fleet import FLEET_FILES, RUN_FILE, run_fleet, run_log
 from gyrolab.outputs import MANIFEST, NAME_MAX, fitting_name
 
@@ -184,18 +186,15 @@ def test_a_full_disk_during_the_summary_keeps_the_previous_one(tmp_path, logs, c
     assert _leftovers(out) == []
 
 
-def test_a_scheduler_that_cannot_be_reached_leaves_no_output_folder(tmp_path, logs, monkeypatch):
-    import gyrolab.fleet.run as run_module
-
-    class Unreachable:
-        @staticmethod
-        def Client(address):
-            raise OSError(f"Timed out trying to connect to {address}")
-
-    monkeypatch.setattr(run_module, "distributed", Unreachable)
+def test_a_scheduler_that_cannot_be_reached_leaves_no_output_folder(tmp_path, logs):
+    # a closed loopback port: a port the system gave out and that nobody listens on now
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     out = tmp_path / "deep" / "out"
-    with pytest.raises(OSError, match="Timed out"):
-        run_fleet(logs, out, options={"per_decade": 5}, plot=False, scheduler="tcp://127.0.0.1:9")
+    with pytest.raises(GyrolabError, match="127.0.0.1"):
+        run_fleet(logs, out, options={"per_decade": 5}, plot=False, scheduler=f"tcp://127.0.0.1:{port}",
+                  connect_timeout=2.0)
     assert not (tmp_path / "deep").exists()
 
 

@@ -43,10 +43,10 @@ deferred, :mod:`gyrolab._lazy`): the command line imports it for every run
 from __future__ import annotations
 
 from .cluster import FORKSERVER_PRELOAD, START_METHOD
-from .discovery import FLEET_FILES, find_logs, is_single_log, log_names
+from .discovery import FLEET_FILES, assign_groups, find_logs, is_single_log, log_names
 from .limits import MIN_UNITS_FOR_Z, ROBUST_Z_LIMIT, read_spec
 from .progress import FleetProgress
-from .replicates import AGREEMENT_P, PooledEstimate, assign_groups, pool_runs
+from .replicates import AGREEMENT_P, PooledEstimate, pool_runs
 from .run import FleetResult, check_fleet_folder, check_read_options, run_fleet, write_fleet_outputs
 from .table import COLUMNS
 from .tasks import RUN_FILE, LogResult, LogTask, rows_of, run_log, up_to_date

@@ -23,7 +23,7 @@ import stat
 from pathlib import Path
 
 from ..errors import GyrolabError, InputError, OptionError, ParameterText
-from ..io import PARQUET_SUFFIXES, ROS_SUFFIXES, TEXT_SUFFIXES, detect_format
+from ..io import DATAFLASH_SUFFIXES, PARQUET_SUFFIXES, ROS_SUFFIXES, TEXT_SUFFIXES, ULOG_SUFFIXES, detect_format
 from ..io.rawlog import meta_path
 
 __all__ = ["FLEET_FILES", "assign_groups", "check_input", "find_logs", "inside", "is_single_log", "log_names",
@@ -40,7 +40,8 @@ def _log_suffix(path):
     last = suffixes[-1] if suffixes else ""
     if last == ".gz" and len(suffixes) >= 2:
         return suffixes[-2] in TEXT_SUFFIXES
-    return last in TEXT_SUFFIXES or last in PARQUET_SUFFIXES or last in ROS_SUFFIXES
+    return any(last in known for known in (TEXT_SUFFIXES, PARQUET_SUFFIXES, ROS_SUFFIXES, ULOG_SUFFIXES,
+                                           DATAFLASH_SUFFIXES))
 
 
 def _is_bag_folder(path):
@@ -184,8 +185,8 @@ def find_logs(specs, *, exclude=None):
                 logs = _logs_in_folder(m, exclude)
                 if not logs and p.exists():
                     raise GyrolabError(
-                        f"{m}: the folder holds no log (.csv, .tsv, .txt, .dat, .parquet, .bag, .db3, .mcap or a "
-                        "ROS 2 bag folder); check the path"
+                        f"{m}: the folder holds no log (.csv, .tsv, .txt, .dat, .parquet, .bag, .db3, .mcap, .ulg, "
+                        ".bin or a ROS 2 bag folder); check the path"
                     )
                 found.extend(logs)
             elif _log_suffix(m) or _is_bag_folder(m) or p.exists():

@@ -1,7 +1,7 @@
-"""Replicate runs of one unit: which logs are one unit, and their estimates pooled with a test of agreement.
+"""Replicate runs of one unit: their estimates pooled with a test of agreement.
 
-:func:`assign_groups` says which logs are runs of one unit (a regular
-expression on their paths, or a manifest); :func:`pool_runs` pools the runs'
+Which logs are runs of one unit is :func:`gyrolab.fleet.discovery.assign_groups`'s
+(a regular expression on their paths, or a manifest); :func:`pool_runs` pools the runs'
 estimates of a term by the inverse-variance weighted mean, with the
 chi-square test of their spread (:data:`AGREEMENT_P`); :func:`pool_limits`
 combines runs of which some state only a one-sided 95 % upper limit (a term
@@ -11,22 +11,16 @@ they do not see) into a pooled limit, never a value from the others alone;
 
 from __future__ import annotations
 
-import csv
 import math
-import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from .._lazy import lazy_import
-from ..characterize import OptionError
-from ..errors import InputError
 
 special = lazy_import("scipy.special")  # only when replicates are pooled
 
-__all__ = ["AGREEMENT_P", "PooledEstimate", "PooledLimit", "assign_groups", "pool_limits", "pool_runs",
-           "pooled_rows"]
+__all__ = ["AGREEMENT_P", "PooledEstimate", "PooledLimit", "pool_limits", "pool_runs", "pooled_rows"]
 
 #: Replicate runs "agree within their uncertainties" when the chi-square test's p-value is at least this.
 AGREEMENT_P = 0.05
@@ -182,85 +176,6 @@ def _finite(x):
         return None
     x = float(x)
     return x if math.isfinite(x) else None
-
-
-def _read_manifest(path):
-    """``log,unit`` rows of a manifest CSV: {log: unit}."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise InputError(f"cannot be read ({exc.strerror or exc})", "check the manifest's path", file=path) from None
-    reader = csv.reader(text.splitlines())
-    header = next(reader, None)
-    if header is None or [h.strip().lower() for h in header[:2]] != ["log", "unit"]:
-        raise InputError("the first line must be the header 'log,unit'", "one row per log: its name or path, "
-                         "then its unit", file=path, line=1)
-    out = {}
-    for line, row in enumerate(reader, start=2):
-        if not row or not any(c.strip() for c in row):
-            continue
-        if len(row) < 2 or not row[0].strip() or not row[1].strip():
-            raise InputError("needs a log and a unit", "write 'log,unit', e.g. 'imu_017.csv,unit17'", file=path,
-                             line=line)
-        out[row[0].strip()] = row[1].strip()
-    return out
-
-
-def assign_groups(names, paths, *, group_by=None, manifest=None):
-    """The unit of each log, for pooling replicates; logs in no group stand alone.
-
-    Parameters
-    ----------
-    names : sequence of str
-        The logs' names (:func:`gyrolab.fleet.log_names`).
-    paths : sequence of str or Path
-        Their paths, as given.
-    group_by : str, optional
-        A regular expression searched (``re.search``) in each log's path as
-        given (so it can match a folder or a file name): the unit is its first
-        group if it has one, else the whole match. A log it does not match is in
-        no group.
-    manifest : str or Path, optional
-        A CSV with the header ``log,unit``; ``log`` is a log's name, its file
-        name or its path as given.
-
-    Returns
-    -------
-    (dict, list of str)
-        Name -> unit (or None), and notes (manifest rows that match no log).
-
-    Raises
-    ------
-    GyrolabError
-        Both given, or a bad regular expression.
-    """
-    if group_by is not None and manifest is not None:
-        raise OptionError("group_by", "{@group_by} and {@manifest} both say which logs are one unit; give one of them")
-    groups = {n: None for n in names}
-    notes = []
-    if group_by is not None:
-        try:
-            pattern = re.compile(group_by)
-        except re.error as exc:
-            raise OptionError("group_by", f"{{@group_by}} {group_by!r} is not a regular expression ({exc})") from None
-        for n, p in zip(names, paths):
-            m = pattern.search(Path(p).as_posix())
-            if m:
-                groups[n] = m.group(1) if pattern.groups and m.group(1) else m.group(0)
-    elif manifest is not None:
-        table = _read_manifest(manifest)
-        used = set()
-        for n, p in zip(names, paths):
-            for key in (n, Path(p).name, str(p), Path(p).as_posix()):
-                if key in table:
-                    groups[n] = table[key]
-                    used.add(key)
-                    break
-        unused = [k for k in table if k not in used]
-        if unused:
-            notes.append(f"manifest rows that match no log of this run: {', '.join(unused)}")
-    return groups, notes
 
 
 def pooled_rows(rows, groups):

@@ -28,16 +28,17 @@ from ..io import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS
 from ..io.options import positive_option, unit_option
 from ..io.sniff import delimiter_option
 from ..outputs import OutputError, OutputFolder, check_output_folder, fitting_name
-from .cluster import check_main_importable, close_cluster, embedded_cluster, restore_environ, run_on
-from .discovery import FLEET_FILES, find_logs, inside, log_names
+from .cluster import (available_cores, check_main_importable, close_cluster, embedded_cluster, restore_environ,
+                      run_on, worker_count)
+from .discovery import FLEET_FILES, assign_groups, find_logs, inside, log_names
 from .limits import compare, read_spec
 from .page import render as render_page
 from .progress import FleetProgress
-from .replicates import assign_groups, pooled_rows
+from .replicates import pooled_rows
+from .scheduler import CONNECT_TIMEOUT, check_connect_timeout, connect_scheduler, parse_scheduler
 from .table import COLUMNS, to_frame
 from .tasks import RUN_FILE, LogResult, LogTask, error_row, one_line, run_log, up_to_date
 
-distributed = lazy_import("distributed")
 pd = lazy_import("pandas")
 
 __all__ = ["FleetResult", "check_fleet_folder", "check_read_options", "run_fleet", "write_fleet_outputs"]
@@ -129,7 +130,8 @@ class FleetResult:
 
 def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=False, workers=None,
               scheduler=None, client=None, group_by=None, manifest=None, spec=None, progress=None,
-              parameter_names=None, task=run_log, out_of_core=None, memory_limit=None):
+              parameter_names=None, task=run_log, out_of_core=None, memory_limit=None, connect_timeout=None,
+              dask_log=False):
     """Characterise many logs with the same options, on Dask, and compare them.
 
     Parameters
@@ -153,7 +155,16 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         Worker processes of the embedded local cluster (default: one per core).
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://host:port``, ``tls://...``
-        with Dask's own security configuration) instead of the embedded cluster.
+        with Dask's own security configuration) instead of the embedded cluster;
+        checked before any log is looked at, and connected to with the checks of
+        :func:`gyrolab.fleet.scheduler.connect_scheduler`.
+    connect_timeout : float, optional
+        Seconds the connection to `scheduler` may take; default
+        :data:`gyrolab.fleet.scheduler.CONNECT_TIMEOUT`. [s]
+    dask_log : bool
+        Keep Dask's own messages (the calling process's, the embedded
+        workers') in ``OUT/dask.log`` (appended) rather than drop them; they are
+        never on the terminal (:mod:`gyrolab.fleet.dasklog`).
     client : distributed.Client, optional
         A client to use as it is (left open); instead of `workers`/`scheduler`.
     group_by, manifest : optional
@@ -209,12 +220,16 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         raise OptionError("workers", f"{{@workers}} must be a whole number >= 1, got {workers!r}")
     if scheduler is not None and client is not None:
         raise OptionError("scheduler", "give {@scheduler} or a client, not both")
+    if scheduler is not None:
+        parse_scheduler(scheduler)  # a malformed address is said before any log is looked at
+    connect_timeout = CONNECT_TIMEOUT if connect_timeout is None else check_connect_timeout(connect_timeout)
     if client is None and scheduler is None:
         check_main_importable()
     paths = find_logs(logs, exclude=out)
     names = [fitting_name(n) for n in log_names(paths)]  # a name too long for the file system: cut, with a hash
     check_fleet_folder(out, paths, names, plot=plot)
     groups, notes = assign_groups(names, [str(p) for p in paths], group_by=group_by, manifest=manifest)
+    notes = list(notes)
     # OUT is made by the first write into it: a run refused, or whose scheduler cannot be reached, leaves none
 
     # as run.json will hold it (JSON: tuples become lists), so that a rerun compares like with like
@@ -226,8 +241,11 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         "memory": _memory_choice(out_of_core, memory_limit),
     }))
     embedded = client is None and scheduler is None
-    n_workers = workers or os.cpu_count() or 1
-    threads = max(1, (os.cpu_count() or 1) // n_workers) if embedded else None
+    n_workers, lowered = worker_count(workers, len(paths))  # no more than the cores and the logs, said if lowered
+    if embedded and lowered is not None:
+        notes.append(lowered)
+    threads = max(1, available_cores() // n_workers) if embedded else None
+    log_file = out / "dask.log" if dask_log else None
     tasks = [LogTask(name=n, path=os.path.abspath(p), out_dir=os.path.abspath(out / n),
                      read_options=read_options, options=options, plot=plot, fingerprint=fingerprint,
                      parameter_names=parameter_names, threads=threads, out_of_core=out_of_core,
@@ -246,10 +264,12 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
         nonlocal starting
         todo.append(t)
         if embedded and starting is None:
-            starting = background.submit(embedded_cluster, min(n_workers, len(todo) + unchecked))
+            starting = background.submit(embedded_cluster, min(n_workers, len(todo) + unchecked), log_file=log_file)
 
     try:
         try:
+            if scheduler is not None:  # before the resume checks: an unreachable scheduler is said at once
+                own = connect_scheduler(scheduler, connect_timeout=connect_timeout, log_file=log_file)
             if force:
                 for t in tasks:
                     _check_not_another_logs(t)
@@ -278,8 +298,6 @@ def run_fleet(logs, out, *, read_options=None, options=None, plot=True, force=Fa
                     if embedded:
                         cluster, own, environ = starting.result()
                         own.wait_for_workers(len(cluster.workers), timeout=60)  # every worker running first
-                    else:
-                        own = distributed.Client(scheduler)
                     results.update(run_on(own, todo, progress.update, job))
         except BaseException:
             if starting is not None and cluster is None:
