@@ -118,12 +118,13 @@ def _add_input_arguments(c):
     t.add_argument("--time-column", metavar="NAME", default=None,
                    help="time column by name or 1-based number (default: t, time, timestamp or stamp, with an "
                         "optional unit suffix); 'none' ignores it; for ROS bags 'header' (header.stamp, the "
-                        "default) or 'receive' (the bag's receive time)")
+                        "default) or 'receive' (the bag's receive time); for flight logs 'stamp' (default) or 'none'")
     t.add_argument("--time-unit", metavar="UNIT", default=None,
                    help="unit of the time column: s, ms, us or ns (default: from its name, e.g. t_us or "
                         "'timestamp [ns]'; required otherwise)")
     t.add_argument("--topic", metavar="T", default=None,
-                   help="ROS topic of the sensor_msgs/msg/Imu messages (default: the only Imu topic)")
+                   help="ROS topic of the sensor_msgs/msg/Imu messages, or a flight log's IMU instance number "
+                        "(default: the only one)")
 
 
 #: read_imu_log's parameters, each set by the flag of the same name.
@@ -152,10 +153,10 @@ def build_parser():
         aliases=["characterise"],
         help="noise terms (ARW, bias instability, RRW), Allan plot and Kalibr file from an IMU log",
         description=(
-            "Read an IMU log (CSV/text, Parquet, gyrolab raw log, ROS 1/2 bag, MCAP), check its time "
-            "stamps and spikes, compute the overlapping Allan deviation of each axis with confidence "
-            "intervals, fit the noise terms, and write characterization.json, allan.csv, allan.png and "
-            "kalibr_imu.yaml into --out."
+            "Read an IMU log (CSV/text, Parquet, gyrolab raw log, ROS 1/2 bag, MCAP, PX4 ULog, ArduPilot "
+            "DataFlash), check its time stamps, spikes and bias steps, compute the overlapping Allan deviation "
+            "of each axis with confidence intervals, fit the noise terms, and write characterization.json, "
+            "allan.csv, allan.png and (with an accelerometer, which Kalibr needs) kalibr_imu.yaml into --out."
         ),
     )
     c.add_argument("logs", metavar="LOG", nargs="+",
@@ -216,6 +217,10 @@ def build_parser():
     f.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="use an existing Dask cluster: its scheduler's tcp://HOST:PORT (or tls://, with Dask's "
                         "security configuration); its workers must have gyrolab and see the logs' paths")
+    f.add_argument("--connect-timeout", metavar="S", type=_float_arg, default=None,
+                   help="seconds the connection to --scheduler may take (default 5)")
+    f.add_argument("--dask-log", action="store_true",
+                   help="keep Dask's own messages in OUT/dask.log (they are never on the terminal)")
     f.add_argument("--force", action="store_true",
                    help="recompute every log (by default a log whose outputs exist and whose input SHA-256 and "
                         "options are unchanged is skipped)")
@@ -338,7 +343,7 @@ def _flags(parser):
 
 
 #: The options that make a fleet even of one log.
-_FLEET_ONLY = ("workers", "scheduler", "force", "spec", "group_by", "manifest")
+_FLEET_ONLY = ("workers", "scheduler", "connect_timeout", "dask_log", "force", "spec", "group_by", "manifest")
 
 
 def _characterize_options(args):
@@ -416,6 +421,7 @@ def _cmd_fleet(args):
         args.logs, out, read_options=_read_options(args), options=_characterize_options(args),
         plot=not args.no_plot, force=args.force, workers=args.workers, scheduler=args.scheduler,
         group_by=args.group_by, manifest=args.manifest, spec=args.spec, progress=bar,
+        connect_timeout=args.connect_timeout, dask_log=args.dask_log,
         parameter_names=FLAGS, **_memory_options(args),
     )
     for r in result.failed:
@@ -426,7 +432,7 @@ def _cmd_fleet(args):
         print(f"fleet: {n} log(s), {n - len(result.failed)} ok ({len(result.skipped)} up to date, skipped), "
               f"{len(result.failed)} failed; {flagged} value(s) flagged; {result.seconds:.1f} s")
         for note in result.notes:
-            print(f"note: {note}")
+            print(f"note: {_said(note)}")
         print(f"wrote {', '.join(p.name for p in result.written)} and one folder per log into {out}")
     return 1 if result.failed else 0
 

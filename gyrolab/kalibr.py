@@ -180,8 +180,8 @@ def axis_values(fit, result, label=""):
         if value is not None and value > 0:
             source = "fit"
             if limit is not None:
-                notes.append(f"{prefix}the {what} is not significant (below 2 sigma): wrote the fitted value "
-                             f"{value:.4g}; its one-sided 95 % upper limit is {limit:.4g} [{term.rate_unit}-based]")
+                notes.append(f"{prefix}the {what} is not significant (below 2 sigma): wrote the fitted value; "
+                             f"its one-sided 95 % upper limit is {limit / value:.3g} x that value")
         elif limit is not None and limit > 0:
             value, source = limit, _UPPER.format(what=what)
             notes.append(f"{prefix}no {what} seen: wrote its one-sided 95 % upper limit, an upper limit, not a "

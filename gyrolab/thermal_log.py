@@ -37,7 +37,8 @@ class ThermalLog:
     temperature : ndarray, shape (n,)
         Temperature at each sample. [degC]
     source : str
-        Where the temperature came from: the column's name, or ``"raw log"``.
+        Where the temperature came from: the column's name, ``"raw log"``, ``"ULog sensor_gyro"`` or
+        ``"DataFlash IMU"``.
     """
 
     log: ImuLog
@@ -76,8 +77,9 @@ def read_thermal_log(path, *, temperature_column=None, **read_options):
                 "the log records no temperature",
                 "name its temperature column [degC] with {@temperature_column}" if log.format in TABLE_FORMATS
                 else "a thermal fit needs a log with the die temperature (a table with a temperature column, "
-                     "or a gyrolab raw log)", file=log.path)
-        return ThermalLog(log, np.asarray(log.temperature, dtype=np.float64), "raw log")
+                     "a gyrolab raw log, a PX4 ULog or an ArduPilot DataFlash log)", file=log.path)
+        source = {"gyrolab-raw-log": "raw log", "px4-ulog": "ULog sensor_gyro", "ardupilot-dataflash": "DataFlash IMU"}
+        return ThermalLog(log, np.asarray(log.temperature, dtype=np.float64), source.get(log.format, log.format))
     if log.format not in TABLE_FORMATS:
         raise OptionError("temperature_column", f"{log.path}: {{@temperature_column}} names a column of a text table "
                                                 f"or Parquet file; a {log.format} log "

@@ -279,10 +279,11 @@ def test_a_ros_bag_characterises_with_its_topic_and_plots_without_touching_rcpar
     write_outputs(char, tmp_path / "o")
     assert dict(matplotlib.rcParams) == before  # the plot's style is its own (gyrolab.plotting.style_context)
     assert (tmp_path / "o" / "allan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    values = yaml.safe_load((tmp_path / "o" / "kalibr_imu.yaml").read_text())
-    assert values["rostopic"] == "/sensors/imu" and values["update_rate"] == 200.0
-    assert values["gyroscope_noise_density"] == pytest.approx(0.5 / 60 * DEG, rel=0.02)  # 3 x 2e4 samples
-    assert "accelerometer_noise_density" not in values  # the bag's accelerometer is constant zero
+    assert char.kalibr["rostopic"] == "/sensors/imu" and char.kalibr["update_rate"] == 200.0
+    assert char.kalibr["gyroscope_noise_density"] == pytest.approx(0.5 / 60 * DEG, rel=0.02)  # 3 x 2e4 samples
+    # the bag's accelerometer is constant zero: no accelerometer keys, so no kalibr_imu.yaml, and a note says why
+    assert "accelerometer_noise_density" not in char.kalibr and not (tmp_path / "o" / "kalibr_imu.yaml").exists()
+    assert any(note.startswith("kalibr_imu.yaml not written") for note in char.notes)
     assert ACCEL in char.sensors and not char.sensor_axes(ACCEL)
     assert any("accel x is constant" in note for note in char.notes)
 
@@ -376,5 +377,7 @@ def test_a_term_not_seen_gets_an_upper_limit_in_every_unit_block_and_in_kalibr(t
         assert n["value"] > 0 and n["uncertainty"] > 0 and n["upper_limit"] is None
     assert f"< {doc['gyro']['x']['terms']['rate_random_walk']['upper_limit']:.4g}" in table
     assert "one-sided 95 % upper limit" in table
-    yaml_text = (out / "kalibr_imu.yaml").read_text()
-    assert "one-sided 95 % upper limit, an upper limit, not a measured value" in yaml_text
+    # a gyro-only log gets no kalibr_imu.yaml (Kalibr's reader refuses one without the accelerometer keys),
+    # and a note says why
+    assert not (out / "kalibr_imu.yaml").exists()
+    assert "kalibr_imu.yaml not written: the log has no accelerometer" in table

@@ -149,6 +149,11 @@ def forced(monkeypatch):
     return force
 
 
+def _expected_files(case):
+    """The files characterize writes for `case`: kalibr_imu.yaml only where the log has an accelerometer."""
+    return [name for name in OUTPUT_FILES if case.accel or name != "kalibr_imu.yaml"]
+
+
 def _held(fit):
     """Kind -> number of components of the fit with a coefficient above 0."""
     return Counter(comp.kind for comp, _ in fit.components(fit.tau).values() if comp.coefficient > 0)
@@ -224,7 +229,8 @@ def test_characterize_writes_every_output_for_the_model(name, logs, tmp_path, mo
     text, err = capsys.readouterr()
     assert status == 0, err
     _assert_holds(case, char)
-    assert sorted(p.name for p in out.iterdir() if p.name in OUTPUT_FILES) == sorted(OUTPUT_FILES)
+    # every file; kalibr_imu.yaml only with an accelerometer (Kalibr's reader needs its keys)
+    assert sorted(p.name for p in out.iterdir() if p.name in OUTPUT_FILES) == sorted(_expected_files(case))
 
     # allan.png: per panel the curve, the fit, then one entry per component, each in its kind's colour
     panels = [ax for ax in fig.axes if ax.get_visible()]
@@ -259,15 +265,21 @@ def test_characterize_writes_every_output_for_the_model(name, logs, tmp_path, mo
     assert len(table) == sum(len(a.allan) for a in char.axes.values())
     assert np.isfinite(table["fit"]).all()
 
-    # kalibr_imu.yaml: the keys, and each component Kalibr has no key for named in a NOTE
-    kalibr_text = (out / "kalibr_imu.yaml").read_text()
-    kalibr = yaml.safe_load(kalibr_text)
-    assert kalibr["gyroscope_noise_density"] > 0 and kalibr["gyroscope_random_walk"] > 0
-    assert ("accelerometer_noise_density" in kalibr) == case.accel
-    for a in char.axes.values():
-        for key, (comp, label) in a.sensor.component_labels(a.fit).items():
-            if comp.kind not in characterize_module.KALIBR_KINDS and comp.coefficient > 0:
-                assert label in kalibr_text, (a.label, key)
+    # kalibr_imu.yaml, written only with an accelerometer (Kalibr refuses a file without its keys): every key
+    # a number > 0, and each component Kalibr has no key for named in a NOTE; without one, a note says why not
+    assert char.kalibr["gyroscope_noise_density"] > 0 and char.kalibr["gyroscope_random_walk"] > 0
+    if not case.accel:
+        assert not (out / "kalibr_imu.yaml").exists()
+        assert any(note.startswith("kalibr_imu.yaml not written") for note in char.notes)
+    else:
+        kalibr_text = (out / "kalibr_imu.yaml").read_text()
+        kalibr = yaml.safe_load(kalibr_text)
+        assert all(kalibr[key] > 0 for key in ("gyroscope_noise_density", "gyroscope_random_walk",
+                                               "accelerometer_noise_density", "accelerometer_random_walk"))
+        for a in char.axes.values():
+            for key, (comp, label) in a.sensor.component_labels(a.fit).items():
+                if comp.kind not in characterize_module.KALIBR_KINDS and comp.coefficient > 0:
+                    assert label in kalibr_text, (a.label, key)
 
     # the terminal: a model line per axis naming every component beyond the table's columns N, B, K
     for a in char.axes.values():
@@ -333,4 +345,4 @@ def test_a_fleet_of_every_model_fails_no_log(names, logs, tmp_path, client, forc
     assert (table["status"] == "ok").all() and sorted(set(table["log"])) == sorted(f"{n}.csv" for n in names)
     assert all((out / f).is_file() for f in FLEET_FILES) and len(pd.read_parquet(out / "fleet.parquet")) == len(table)
     for n in names:
-        assert all((out / f"{n}.csv" / f).is_file() for f in OUTPUT_FILES), n
+        assert all((out / f"{n}.csv" / f).is_file() for f in _expected_files(CASES[n])), n

@@ -31,11 +31,15 @@ from gyrolab.outputs import MANIFEST, OutputError, OutputFolder
 SEED = 11
 HEADER = "t [s],gx [deg/s],gy [deg/s],gz [deg/s]"
 
-def _log(path, n=400, seed=SEED, scale=0.05):
+def _log(path, n=400, seed=SEED, scale=0.05, accel=False):
+    """A 100 Hz CSV of white gyro noise [deg/s]; with `accel`, an accelerometer too (gravity on z [m/s^2])."""
     rng = np.random.default_rng(seed)
-    g = rng.normal(0.0, scale, (n, 3))
+    g = rng.normal(0.0, scale, (n, 6 if accel else 3))
+    if accel:
+        g[:, 5] += 9.80665
+    header = HEADER + (",ax [m/s^2],ay [m/s^2],az [m/s^2]" if accel else "")
     rows = [",".join(repr(float(v)) for v in (i * 0.01, *g[i])) for i in range(n)]
-    path.write_text(HEADER + "\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    path.write_text(header + "\n" + "\n".join(rows) + "\n", encoding="utf-8")
     return path
 
 def _run(argv, capsys):
@@ -66,8 +70,8 @@ def _leftovers(folder):
             if p.name.startswith(".gyrolab-staging-") or p.name.endswith(".tmp")]
 
 @pytest.fixture()
-def char(tmp_path):
-    log = read_imu_log(_log(tmp_path / "log.csv"))
+def char(tmp_path):  # with an accelerometer, so that the set holds every file (kalibr_imu.yaml needs one)
+    log = read_imu_log(_log(tmp_path / "log.csv", accel=True))
     return characterize(log)
 
 # ---------------------------------------------------------------------------

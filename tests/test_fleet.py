@@ -182,8 +182,11 @@ def test_fleet_rows_equal_single_runs_and_a_failed_log_is_one_row(tmp_path, logs
         single = tmp_path / "single" / log.name
         assert cli_main(["characterize", str(log.resolve()), "--out", str(single), "--no-plot", "--per-decade", "5",
                          "--quiet"]) == 0
+        # kalibr_imu.yaml is written only with an accelerometer: the same files, the same bytes
         for name in ("characterization.json", "allan.csv", "kalibr_imu.yaml"):
-            assert (out / log.name / name).read_bytes() == (single / name).read_bytes(), (log.name, name)
+            assert (out / log.name / name).exists() == (single / name).exists(), (log.name, name)
+            if (single / name).exists():
+                assert (out / log.name / name).read_bytes() == (single / name).read_bytes(), (log.name, name)
         # fleet.csv holds the numbers of characterization.json (written with full precision)
         gyro = json.loads((single / "characterization.json").read_text())["gyro"]
         rows = table[(table["log"] == log.name)]
@@ -370,7 +373,9 @@ def test_cli_exit_status_and_a_single_log_stays_a_single_run(tmp_path, logs, cli
     single = tmp_path / "single"
     assert cli_main(["characterize", logs[0], "--out", str(single), "--quiet"]) == 0
     # (besides gyrolab.outputs' manifest of them)
-    assert sorted(p.name for p in single.iterdir() if p.name != ".gyrolab-manifest.json") == sorted(OUTPUT_FILES)
+    # (kalibr_imu.yaml needs an accelerometer, which these logs do not have)
+    assert sorted(p.name for p in single.iterdir() if p.name != ".gyrolab-manifest.json") == sorted(
+        n for n in OUTPUT_FILES if n != "kalibr_imu.yaml")
 
 
 @pytest.mark.parametrize("flags, named", [
@@ -488,8 +493,11 @@ def test_the_command_line_fleet_runs_in_a_fresh_interpreter(tmp_path, logs):
         single = tmp_path / "single" / log.name
         assert cli_main(["characterize", str(log.resolve()), "--out", str(single), "--no-plot", "--per-decade", "5",
                          "--quiet"]) == 0
+        # kalibr_imu.yaml is written only with an accelerometer: the same files, the same bytes
         for name in ("characterization.json", "allan.csv", "kalibr_imu.yaml"):
-            assert (out / log.name / name).read_bytes() == (single / name).read_bytes(), (log.name, name)
+            assert (out / log.name / name).exists() == (single / name).exists(), (log.name, name)
+            if (single / name).exists():
+                assert (out / log.name / name).read_bytes() == (single / name).read_bytes(), (log.name, name)
 
 
 def test_the_command_line_and_a_single_log_do_not_import_dask(tmp_path, logs):
@@ -604,7 +612,9 @@ def test_fleet_on_a_dask_scheduler_and_worker_started_as_subprocesses(tmp_path, 
         assert cli_main(["characterize", str(logs[0].resolve()), "--out", str(single),
                          "--per-decade", "5", "--quiet"]) == 0
         for name in OUTPUT_FILES:  # another process, another machine's worth of state: the same bytes
-            assert (tmp_path / "out" / logs[0].name / name).read_bytes() == (single / name).read_bytes()
+            assert (tmp_path / "out" / logs[0].name / name).exists() == (single / name).exists(), name
+            if (single / name).exists():
+                assert (tmp_path / "out" / logs[0].name / name).read_bytes() == (single / name).read_bytes()
     finally:
         for p in reversed(procs):
             p.terminate()

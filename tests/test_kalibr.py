@@ -189,7 +189,7 @@ def test_a_term_not_seen_is_written_as_its_limit_and_said_so_never_as_zero():
                                           for n in limits.notes)
     # K seen but not significant: its value, and a note giving its limit
     weak = axis_values(SimpleNamespace(terms={"N": _term(2e-3, None), "K": _term(1e-5, 3e-5)}), curve)
-    assert weak.random_walk == 1e-5 and "not significant" in weak.notes[0] and "3e-05" in weak.notes[0]
+    assert weak.random_walk == 1e-5 and "not significant" in weak.notes[0] and "3 x that value" in weak.notes[0]
     # no limit (nnls): the curve's read-offs, said to be read-offs; K's as rrw_long_tau_readoff computes it
     read = axis_values(SimpleNamespace(terms={"N": _term(2e-3, None), "K": _term(0.0, None)}), curve)
     assert read.random_walk == rrw_long_tau_readoff(curve) and "read-off" in read.random_walk_source

@@ -167,7 +167,8 @@ def test_the_outputs_of_both_paths_agree(logs, tmp_path):
     ooc = characterize_path(path, out_of_core=True, chunk_samples=10_007, **OPTIONS)
     write_outputs(mem, tmp_path / "mem", plot=False)
     written = write_outputs(ooc, tmp_path / "ooc", plot=True)
-    assert {p.name for p in written} == {"characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml"}
+    kalibr = {"kalibr_imu.yaml"} if "accelerometer_noise_density" in ooc.kalibr else set()  # Kalibr needs both
+    assert {p.name for p in written} == {"characterization.json", "allan.csv", "allan.png"} | kalibr
     a = pd.read_csv(tmp_path / "mem" / "allan.csv")
     b = pd.read_csv(tmp_path / "ooc" / "allan.csv")
     pd.testing.assert_frame_equal(a, b, rtol=1e-8)  # written with 10 significant digits

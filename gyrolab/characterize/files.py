@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import __version__
 from .._lazy import lazy_import
-from ..kalibr import kalibr_yaml_text
+from ..kalibr import kalibr_yaml_text, missing_keys
 from ..outputs import OutputFolder, check_output_folder, json_document
 
 pd = lazy_import("pandas")  # only allan.csv's table needs it (0.4 s to import)
@@ -54,6 +54,9 @@ def check_outputs(out_dir, *, plot=True, inputs=()):
 
 def write_outputs(char, out_dir, *, plot=True, inputs=None):
     """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`, as one set.
+
+    kalibr_imu.yaml only where the log has an accelerometer: Kalibr's reader refuses a file without its keys
+    (a note says so, and the gyro's values are in the JSON's ``kalibr``).
 
     Through a :class:`gyrolab.outputs.OutputFolder`: the files are written into
     a staging folder and swapped in together, so a failure or an interrupt
@@ -102,7 +105,8 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
         pd.concat(frames, ignore_index=True).to_csv(tx.path("allan.csv"), index=False, float_format="%.10g")
         if plot:
             _plot(char, tx.staging)
-        tx.write_text("kalibr_imu.yaml", kalibr_yaml_text(char.kalibr, char.kalibr_comments))
+        if not missing_keys(char.kalibr):  # a file Kalibr's reader refuses is not written (a note says so)
+            tx.write_text("kalibr_imu.yaml", kalibr_yaml_text(char.kalibr, char.kalibr_comments))
     return [tx.folder / name for name in OUTPUT_FILES if tx.folder / name in tx.written]
 
 

@@ -17,7 +17,7 @@ from ..errors import GyrolabError, InputError
 from ..io import ImuLog, detect_format, estimated_samples, iter_imu_chunks, read_imu_log
 from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS
 from .._memory import available_memory
-from ..kalibr import KALIBR_KEYS, kalibr_values, rrw_long_tau_readoff
+from ..kalibr import KALIBR_KEYS, axis_values, kalibr_values, missing_keys
 from ..spikes import MAX_RUN
 from ..streaming import AllanSpool, TimingAccumulator
 from ..timing import uniform_timing
@@ -324,22 +324,10 @@ def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_note
             tuning = qr_from_fit(fit, result)
         except GyrolabError as exc:
             tuning_note = str(exc)
-    # Kalibr: N and K in SI; where the fit sees no K, its upper limit (gmm) or a long-tau read-off.
-    n_val = fit.angle_random_walk or 0.0
-    k_val = fit.rate_random_walk or 0.0
-    k_source = "fit"
-    k_term = fit.terms.get("K")
-    if not k_val > 0 and k_term is not None and k_term.upper_limit is not None:
-        k_val = k_term.upper_limit
-        k_source = "upper limit (one-sided 95 %) of the fit: no rate random walk seen"
-        kalibr_notes.append(f"{label}: no rate random walk seen; wrote its one-sided 95 % upper limit, "
-                            "an upper limit, not a measured value")
-    elif not k_val > 0:
-        k_val = rrw_long_tau_readoff(result)
-        k_source = ("long-tau read-off min over tau of sqrt(3 sigma_hi^2 / tau) (the fit found no random walk; "
-                    "not a bound at a stated confidence)")
-        kalibr_notes.append(f"{label}: no rate random walk in the fit; wrote a long-tau read-off instead "
-                            "(method 'gmm' gives an upper limit)")
+    # Kalibr: N and K in SI, never 0; an upper limit or a read-off written only with a note (file and terminal)
+    k = axis_values(fit, result, label)
+    kalibr_notes.extend(k.notes)
+    notes.extend(f"kalibr_imu.yaml: {note}" for note in k.notes)
     left_out = [text for comp, text in kind.component_labels(fit).values()
                 if comp.kind not in KALIBR_KINDS and comp.coefficient > 0]
     if left_out:
@@ -348,9 +336,9 @@ def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_note
     return AxisCharacterization(
         sensor=kind, axis=axis, mean=mean, std=std, allan=result, fit=fit,
         read_off=readoff, minimum=allan_minimum(result), tuning=tuning, tuning_note=tuning_note,
-        kalibr_noise_density=kind.in_system("N", n_val, "si")[0],
-        kalibr_random_walk=kind.in_system("K", k_val, "si")[0],
-        random_walk_source=k_source,
+        kalibr_noise_density=kind.in_system("N", k.noise_density, "si")[0],
+        kalibr_random_walk=kind.in_system("K", k.random_walk, "si")[0],
+        random_walk_source=k.random_walk_source, noise_density_source=k.noise_density_source,
     )
 
 
@@ -368,8 +356,6 @@ def _kalibr_comments(log, axes, kalibr_notes):
         comments.append(f"  {a.sensor.key} {a.axis}: noise_density {a.kalibr_noise_density:.6g} {KALIBR_KEYS[nd_key]}, "
                         f"random_walk {a.kalibr_random_walk:.6g} {KALIBR_KEYS[rw_key]}")
     comments += [f"NOTE {c}" for c in kalibr_notes]
-    if not any(a.sensor is ACCEL for a in axes):
-        comments.append("The log has no accelerometer (or its unit was not given): accelerometer keys left out.")
     if log.topic is None:
         comments.append("rostopic: the log is not a ROS bag; /imu0 is a placeholder, set your IMU topic.")
     comments += [
@@ -532,6 +518,12 @@ def _characterization(summary, gap_handling, n, sample_rate, kinds, context, pro
                            for a in axes.values() if a.sensor is kind} for kind in kinds}
     kalibr = kalibr_values(per_kind["gyro"], sample_rate, accel=per_kind.get("accel") or None,
                            rostopic=summary.topic or "/imu0")
+    if missing := missing_keys(kalibr):
+        # no file: the notes on what it would have held go too, and one says why there is none
+        context.notes[:] = [n for n in context.notes if not str(n).startswith("kalibr_imu.yaml: ")]
+        context.notes.append(f"kalibr_imu.yaml not written: the log has no accelerometer (or its unit was not given), "
+                             f"and Kalibr's reader refuses a file without {' and '.join(missing)}; the gyro's values "
+                             "are in characterization.json (kalibr)")
     return Characterization(
         log=summary, gaps=gap_handling, samples=n, dt=context.dt, settings=context.settings,
         sensors=tuple(kinds), axes=axes, outliers=context.outliers, kalibr=kalibr,
