@@ -658,7 +658,12 @@ def fit_gmm(tau, avar, n_samples, dt, *, terms=("Q", "N", "B", "K", "GM"), rollo
         tried = [(0, p)] + _later_starts(structures, prob, None if half is not None else _worst_at_short_end,
                                          max_m)
         passed = [t for t in tried if t[1] >= ROLLOFF_LEVEL]
-        start = passed[0][0] if passed else max(tried, key=lambda t: t[1])[0]
+        best = max(tried, key=lambda t: t[1])
+        start = passed[0][0] if passed else best[0]
+        if not passed and best[1] < FLOOR_LEVEL and not _worst_at_short_end(fit, prob):
+            # a bend that no later start explains, the worst point past the shortest taus: not a roll-off
+            # (an unmodelled line bends the curve too); the whole curve goes to the rejected-by-far rule below
+            start = 0
         # where the curve bends, one octave past the first start that passes: a filter of higher order than LP's
         # still biases N there by up to 1 % with a J the test cannot see (noncentrality 0.5-3), by < 0.1 % an
         # octave later (the pseudo-true N of 1st- and 2nd-order Butterworth filters at 5-50 Hz, 100 Hz-1 kHz)
