@@ -53,7 +53,10 @@ def client():
     same function a worker process runs."""
     from distributed import Client, LocalCluster  # only the fleet's tests pay for Dask
 
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+    # no dashboard, and the scheduler's and workers' own HTTP servers (health, metrics) on free ports of
+    # 127.0.0.1, not on every interface (8787 and others), which they take even with dashboard_address=None
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
+                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, worker_dashboard_address="127.0.0.1:0")
     c = Client(cluster)
     try:
         yield c

@@ -594,15 +594,17 @@ def test_fleet_on_a_dask_scheduler_and_worker_started_as_subprocesses(tmp_path, 
     scheduler_file = tmp_path / "scheduler.json"
     procs = []
     try:
-        # --port 0: a free port chosen by the OS, written to the scheduler file
+        # --port 0: a free port chosen by the OS, written to the scheduler file; the HTTP servers (health,
+        # metrics), which --no-dashboard leaves running, on 127.0.0.1 too, not on every interface
         procs.append(subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                                       "--scheduler-file", str(scheduler_file)],
+                                       "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(scheduler_file)],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         _wait_for_file(scheduler_file, procs[0], 60)
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
         procs.append(subprocess.Popen([dask, "worker", address, "--host", "127.0.0.1", "--nworkers", "1",
-                                       "--nthreads", "1", "--no-dashboard", "--no-nanny"],
+                                       "--nthreads", "1", "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
+                                       "--no-nanny"],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(address, timeout=60) as c:
             c.wait_for_workers(1, timeout=60)

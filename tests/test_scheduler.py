@@ -272,7 +272,7 @@ def test_a_websocket_address_of_an_http_server_is_refused_within_the_timeout(pee
 #: In-process clusters for the tests: the scheduler's HTTP server on a free port of 127.0.0.1 (and, for tcp:// and
 #: tls://, every other port there too: host=LOOPBACK).
 LOCAL = {"threads_per_worker": 1, "processes": False, "dashboard_address": None,
-         "scheduler_kwargs": {"dashboard_address": "127.0.0.1:0"}}
+         "scheduler_kwargs": {"dashboard_address": "127.0.0.1:0"}, "worker_dashboard_address": "127.0.0.1:0"}
 LOOPBACK = "127.0.0.1"
 
 
