@@ -4,7 +4,10 @@ the analysis, and the figure (:func:`allan_figure`)."""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +16,6 @@ from .. import __version__
 from .._lazy import lazy_import
 from ..kalibr import kalibr_yaml_text, missing_keys
 from ..outputs import OutputFolder, check_output_folder, json_document
-
-pd = lazy_import("pandas")  # only allan.csv's table needs it (0.4 s to import)
 
 # matplotlib only when a plot is asked for: plot=False (a run without its figure, the tests, a
 # fleet without plots) never imports it.
@@ -94,20 +95,49 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
                       adopt=_written_before_manifests) as tx:
         check_outputs(tx.folder, plot=plot, inputs=inputs)
         tx.write_text("characterization.json", json.dumps(char.to_dict(), indent=2, allow_nan=False) + "\n")
-        frames = []
-        for a in char.axes.values():
-            f = a.allan.to_frame()
-            f.insert(0, "axis", a.axis)
-            f.insert(0, "sensor", a.sensor.key)
-            f["unit"] = a.sensor.rate_unit
-            f["fit"] = a.fit.predict(a.allan.tau)
-            frames.append(f)
-        pd.concat(frames, ignore_index=True).to_csv(tx.path("allan.csv"), index=False, float_format="%.10g")
+        tx.write_text("allan.csv", allan_csv_text(char))
         if plot:
             _plot(char, tx.staging)
         if not missing_keys(char.kalibr):  # a file Kalibr's reader refuses is not written (a note says so)
             tx.write_text("kalibr_imu.yaml", kalibr_yaml_text(char.kalibr, char.kalibr_comments))
     return [tx.folder / name for name in OUTPUT_FILES if tx.folder / name in tx.written]
+
+
+#: Columns of allan.csv: the sensor and axis, then :meth:`gyrolab.allan.AllanResult.to_frame`'s, the rate
+#: unit and the fitted model's Allan deviation at each tau.
+ALLAN_CSV_COLUMNS = ("sensor", "axis", "tau_s", "adev", "adev_lo", "adev_hi", "avar", "edf", "alpha", "n_terms",
+                     "unit", "fit")
+
+
+def allan_csv_text(char):
+    """allan.csv's text: one row per sensor, axis and tau (:data:`ALLAN_CSV_COLUMNS`).
+
+    Floats as ``%.10g`` (a NaN as an empty field), integers as integers, text quoted where CSV needs it;
+    written without pandas, which a Parquet run would import for this table alone.
+
+    Parameters
+    ----------
+    char : Characterization
+
+    Returns
+    -------
+    str
+    """
+    def number(x):
+        x = float(x)
+        return "" if math.isnan(x) else "%.10g" % x
+
+    buf = io.StringIO()
+    out = csv.writer(buf, lineterminator="\n")
+    out.writerow(ALLAN_CSV_COLUMNS)
+    for a in char.axes.values():
+        r = a.allan
+        fit = a.fit.predict(r.tau)
+        for i in range(len(r)):
+            floats = (number(v[i]) for v in (r.tau, r.deviation, r.ci_low, r.ci_high, r.variance, r.edf))
+            out.writerow((a.sensor.key, a.axis, *floats, int(r.alpha[i]), int(r.n_terms[i]), a.sensor.rate_unit,
+                          number(fit[i])))
+    return buf.getvalue()
 
 
 def allan_figure(char):

@@ -505,6 +505,17 @@ def _owned(arr):
     return arr
 
 
+def _numbers(col):
+    """A null-free Arrow array of fixed-width numbers as a numpy view of its buffer (others: ``to_numpy``).
+
+    ``Array.to_numpy`` imports pandas (0.3 s of CPU), which a Parquet log needs nowhere else.
+    """
+    if (pa.types.is_integer(col.type) or pa.types.is_floating(col.type)) and col.null_count == 0:
+        dtype = np.dtype(col.type.to_pandas_dtype())
+        return np.frombuffer(col.buffers()[1], dtype=dtype, count=len(col), offset=col.offset * dtype.itemsize)
+    return col.to_numpy()
+
+
 def _parquet_blocks(log, plan, chunk_samples):
     """A Parquet file's blocks, by record batches read through the one open of plan_table (each axis written
     where ``log.slot`` says, when it says)."""
@@ -530,7 +541,7 @@ def _parquet_blocks(log, plan, chunk_samples):
             col = batch.column(k)
             if pa.types.is_timestamp(col.type):
                 unit_ns = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}[col.type.unit]
-                arr = col.cast(pa.int64()).to_numpy() * unit_ns
+                arr = _numbers(col.cast(pa.int64())) * unit_ns
             else:
                 if col.null_count:
                     row = start + int(np.flatnonzero(col.is_null().to_numpy(zero_copy_only=False))[0])
@@ -539,7 +550,7 @@ def _parquet_blocks(log, plan, chunk_samples):
                         "repair or remove that row (gyrolab never interpolates silently)",
                         file=path, column=names[i],
                     )
-                arr = col.to_numpy()  # the batch's buffer: plan.convert copies it into gyrolab's unit
+                arr = _numbers(col)  # the batch's buffer: plan.convert copies it into gyrolab's unit
                 if arr.dtype.kind == "f" and not np.isfinite(arr).all():
                     row = start + int(np.flatnonzero(~np.isfinite(arr))[0])
                     raise InputError(
