@@ -364,17 +364,18 @@ def _strip_volatile(nb, staging, out_dir):
     the run, and so do the outputs that show a path in it (the files
     :func:`show_figure` and :func:`save_values` return); a warning names the
     cell by the kernel's file for it, ``/tmp/ipykernel_<pid>/<hash>.py``. Cell
-    ids become their position, the staging path the final output folder (what a
-    reader of the executed notebook should see: as project-relative as the
-    parameter was given in the injected cell, absolute in the outputs), and the
-    kernel's folder ``ipykernel`` without the process id.
+    ids become their position, the staging path the final output folder as a
+    reader should see it (relative to the project when inside it, in the
+    injected cell and the outputs alike, so that a build in another clone gives
+    the same bytes), and the kernel's folder ``ipykernel`` without the process id.
     """
 
+    shown = _shown(out_dir)
+
     def stable(text):
-        return _KERNEL_FOLDER.sub("ipykernel", text.replace(str(staging), str(out_dir)))
+        return _KERNEL_FOLDER.sub("ipykernel", text.replace(str(staging), str(shown)))
 
     nb.metadata.pop("papermill", None)
-    shown = _shown(out_dir)
     for i, cell in enumerate(nb.cells):
         cell.metadata.pop("papermill", None)
         cell.metadata.pop("execution", None)
