@@ -267,7 +267,7 @@ def analyse_sensor(kind, records, context):
                 c.dt, settings.per_decade, settings.confidence))
             record.close()
             return _axis_from_allan(kind, axis, result, moments.mean, moments.std, settings, notes, c.kalibr_notes,
-                                    moments.spectrum.lines())
+                                    c.kalibr_said, moments.spectrum.lines())
 
         c.axes[(kind.key, axis)] = replace(_guarded(kind, axis, c.path, analyse),
                                            bias_steps=_bias_steps(kind, steps[axis], segment, c))
@@ -288,12 +288,13 @@ class _Context:
     mode_note: str = ""
     axes: dict = field(default_factory=dict)
     outliers: dict = field(default_factory=dict)
-    kalibr_notes: list = field(default_factory=list)
+    kalibr_notes: list = field(default_factory=list)  # the comments of kalibr_imu.yaml
+    kalibr_said: list = field(default_factory=list)  # what the terminal says of its values, if it is written
     dead: dict = field(default_factory=dict)
     scale_bounds: dict = field(default_factory=dict)
 
 
-def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes, lines=()):
+def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_notes, kalibr_said, lines=()):
     """One axis from its Allan deviation: the fit, read-offs, minimum, filter tuning and Kalibr values.
 
     What both paths share (:func:`characterize` in memory, :func:`characterize_path`
@@ -327,7 +328,7 @@ def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_note
     # Kalibr: N and K in SI, never 0; an upper limit or a read-off written only with a note (file and terminal)
     k = axis_values(fit, result, label)
     kalibr_notes.extend(k.notes)
-    notes.extend(f"kalibr_imu.yaml: {note}" for note in k.notes)
+    kalibr_said.extend(f"kalibr_imu.yaml: {note}" for note in k.notes)
     left_out = [text for comp, text in kind.component_labels(fit).values()
                 if comp.kind not in KALIBR_KINDS and comp.coefficient > 0]
     if left_out:
@@ -518,9 +519,9 @@ def _characterization(summary, gap_handling, n, sample_rate, kinds, context, pro
                            for a in axes.values() if a.sensor is kind} for kind in kinds}
     kalibr = kalibr_values(per_kind["gyro"], sample_rate, accel=per_kind.get("accel") or None,
                            rostopic=summary.topic or "/imu0")
-    if missing := missing_keys(kalibr):
-        # no file: the notes on what it would have held go too, and one says why there is none
-        context.notes[:] = [n for n in context.notes if not str(n).startswith("kalibr_imu.yaml: ")]
+    if not (missing := missing_keys(kalibr)):
+        context.notes.extend(context.kalibr_said)
+    else:
         context.notes.append(f"kalibr_imu.yaml not written: the log has no accelerometer (or its unit was not given), "
                              f"and Kalibr's reader refuses a file without {' and '.join(missing)}; the gyro's values "
                              "are in characterization.json (kalibr)")
