@@ -7,8 +7,6 @@ installed console script in a subprocess to prove the entry point works.
 from __future__ import annotations
 
 import inspect
-import json
-import math
 import shutil
 import subprocess
 import sys
@@ -18,18 +16,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-import yaml
 
 from gyrolab.cli import main
+from cli_run import run_cli as _run
 from gyrolab.io import file_sha256, write_imu_bag
 
 SEED = 7
 
 
-def _run(argv, capsys):
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
 def _csv(path, header, rows):

@@ -24,7 +24,7 @@ import pytest
 from gyrolab import outputs
 from gyrolab import GyrolabError
 from gyrolab.characterize import OUTPUT_FILES, characterize, write_outputs
-from gyrolab.cli import main
+from cli_run import one_error_line as _one_line, run_cli as _run
 from gyrolab.io import file_sha256, read_imu_log, write_imu_bag
 from gyrolab.outputs import MANIFEST, OutputError, OutputFolder
 
@@ -42,16 +42,7 @@ def _log(path, n=400, seed=SEED, scale=0.05, accel=False):
     path.write_text(header + "\n" + "\n".join(rows) + "\n", encoding="utf-8")
     return path
 
-def _run(argv, capsys):
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
-def _one_line(err):
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    return lines[0]
 
 def _snapshot(folder):
     """{relative name: bytes} of every file under `folder` (links reported as such)."""

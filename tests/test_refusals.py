@@ -22,6 +22,7 @@ import pandas as pd
 import pytest
 
 from gyrolab.cli import main
+from cli_run import one_error_line as _one_line, run_cli as _run
 from gyrolab.errors import GyrolabError
 from gyrolab.fleet import FLEET_FILES, RUN_FILE, run_fleet, run_log
 from gyrolab.outputs import MANIFEST, NAME_MAX, fitting_name
@@ -40,17 +41,8 @@ def _log(path, seed=SEED):
     return path
 
 
-def _run(argv, capsys):
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return status, out, err
 
 
-def _one_line(err):
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err and "please report" not in err, err
-    return lines[0]
 
 
 def _snapshot(folder):
