@@ -11,7 +11,11 @@ output, checked by ``data/SHA256SUMS``:
   curve and the noise-term fit mean something;
 - ``ratetable``: x axis along the table's rotation axis, 0 -> 60 deg/s in
   100 s then 100 s at 60 deg/s, with self-heating and centripetal
-  acceleration (paper section 6, Figs 4-5).
+  acceleration (paper section 6, Figs 4-5);
+- ``thermal``: at rest while a board heater warms the die from 15 to 45 degC
+  and lets it cool back, the bias a cubic in temperature of a real board's
+  size (0.008 (deg/s)/degC at 25 degC, not the datasheet's 0.1): eq. 3
+  identified from data (``notebooks/thermal.ipynb``).
 
 Command line::
 
@@ -52,6 +56,7 @@ __all__ = [
     "Profiles",
     "Experiment",
     "load_params",
+    "temperature_polynomial",
     "profiles",
     "simulate_experiment",
     "load",
@@ -62,7 +67,7 @@ __all__ = [
 ]
 
 #: The experiments, by the stem of their params file and raw log.
-EXPERIMENTS = ("static_short", "static_long", "ratetable")
+EXPERIMENTS = ("static_short", "static_long", "ratetable", "thermal")
 #: Where the experiments' parameter files are.
 PARAMS_DIR = paths.DATA_DIR / "params"
 #: The checksums of the committed raw logs (sha256sum format, names relative to data/raw).
@@ -192,16 +197,76 @@ def _per_axis(params, dotted, unit, *, minimum=None):
     return np.array([_number(params, f"{dotted}.{a}", unit, minimum=minimum) for a in _AXES])
 
 
+def _has(params, dotted):
+    node = params
+    for key in dotted.split("."):
+        if not isinstance(node, dict) or key not in node:
+            return False
+        node = node[key]
+    return True
+
+
 def _gyro_spec(params):
+    if _has(params, "gyro.temperature_polynomial"):
+        if _has(params, "gyro.temp_coefficient_dps_per_degC"):
+            raise InputError("parameters give both 'gyro.temp_coefficient_dps_per_degC' and "
+                             "'gyro.temperature_polynomial'", "keep one: the polynomial's c1 is the line's slope")
+        slope = 0.0  # the polynomial holds the whole temperature term
+    else:
+        slope = _number(params, "gyro.temp_coefficient_dps_per_degC", "(deg/s)/degC")
     return dataclasses.replace(
         MPU3050,
         name=str(_get(params, "gyro.part", "the part's name")),
         sensitivity=_number(params, "gyro.sensitivity_lsb_per_dps", "LSB/(deg/s)", minimum=0, strict=True),
         full_scale=_number(params, "gyro.full_scale_dps", "deg/s", minimum=0, strict=True),
-        temp_coefficient=_number(params, "gyro.temp_coefficient_dps_per_degC", "(deg/s)/degC"),
+        temp_coefficient=slope,
         reference_temperature=_number(params, "gyro.reference_temperature_degC", "degC"),
         g_sensitivity=_number(params, "gyro.g_sensitivity_dps_per_g", "(deg/s)/g"),
     )
+
+
+def _coefficient_key(j):
+    return f"c{j}_dps_per_degC" + (str(j) if j > 1 else "")
+
+
+def temperature_polynomial(params):
+    """The coefficients of an experiment's temperature polynomial, or None (eq. 3's line).
+
+    ``gyro.temperature_polynomial.<axis>`` holds ``c1_dps_per_degC``, ``c2_dps_per_degC2``, ... of
+    ``sum_j c_j (T - gyro.reference_temperature_degC)^j`` [(deg/s)/degC^j]
+    (:func:`gyrolab.model.temperature_polynomial`).
+
+    Parameters
+    ----------
+    params : dict
+        An experiment's parameters (:func:`load_params`).
+
+    Returns
+    -------
+    ndarray, shape (3, k), or None
+        c_1 ... c_k per axis x, y, z; None when the parameters give the line of eq. 3 instead.
+
+    Raises
+    ------
+    InputError
+        Coefficients missing, of other names, or not finite numbers.
+    """
+    if not _has(params, "gyro.temperature_polynomial"):
+        return None
+    rows = []
+    for axis in _AXES:
+        node = _get(params, f"gyro.temperature_polynomial.{axis}", "an object of c1_dps_per_degC, c2_dps_per_degC2 ...")
+        want = [_coefficient_key(j) for j in range(1, len(node) + 1)] if isinstance(node, dict) else []
+        if not want or set(node) != set(want):
+            names = ", ".join(want or ["c1_dps_per_degC"])
+            raise InputError(f"parameter 'gyro.temperature_polynomial.{axis}' must hold {names}, got {node!r}",
+                             "name the coefficients c1_dps_per_degC, c2_dps_per_degC2, ... from the first power up")
+        rows.append([_number(params, f"gyro.temperature_polynomial.{axis}.{k}", f"(deg/s)/degC^{j}")
+                     for j, k in enumerate(want, start=1)])
+    if len({len(r) for r in rows}) != 1:
+        raise InputError("parameter 'gyro.temperature_polynomial' gives the axes different orders",
+                         "give every axis the same coefficients (0 where a power is absent)")
+    return np.array(rows)
 
 
 def _noise(params):
@@ -237,9 +302,23 @@ def _time(params):
     return np.arange(n, dtype=np.int64) * period_us / 1e6, dt
 
 
+def _heater(params, t):
+    start = _number(params, "temperature.start_degC", "degC")
+    heated = _number(params, "temperature.heated_degC", "degC")
+    tau_h = _number(params, "temperature.heating_time_constant_s", "s", minimum=0, strict=True)
+    off = _number(params, "temperature.heater_off_s", "s", minimum=0)
+    ambient = _number(params, "temperature.ambient_degC", "degC")
+    tau_c = _number(params, "temperature.cooling_time_constant_s", "s", minimum=0, strict=True)
+    on = start + (heated - start) * (1.0 - np.exp(-np.minimum(t, off) / tau_h))
+    at_off = start + (heated - start) * (1.0 - math.exp(-off / tau_h))
+    return np.where(t < off, on, ambient + (at_off - ambient) * np.exp(-np.maximum(t - off, 0.0) / tau_c))
+
+
 def _temperature(params, t):
-    kind = choice(_get(params, "temperature.model", "'room' or 'self_heating'"), ("room", "self_heating"),
-                  "temperature model")
+    kind = choice(_get(params, "temperature.model", "'room', 'self_heating' or 'heater'"),
+                  ("room", "self_heating", "heater"), "temperature model")
+    if kind == "heater":
+        return _heater(params, t)
     if kind == "room":
         mean = _number(params, "temperature.mean_degC", "degC")
         amp = _number(params, "temperature.wander_amplitude_degC", "degC", minimum=0)
@@ -307,6 +386,9 @@ def profiles(params):
     rate is the commanded one (a precision table); specific force
     ``-omega^2 r / g`` on y and ``alpha r / g`` on z; die temperature
     ``start + (final - start)(1 - exp(-t / time_constant))``.
+    A board heater (``temperature.model = "heater"``): first order towards
+    ``heated`` from ``start`` until ``heater_off``, then first order back
+    towards ``ambient``, each with its own time constant.
 
     Parameters
     ----------
@@ -366,6 +448,7 @@ def simulate_experiment(params):
         accel=accel,
         thermometer=MPU3050_THERMOMETER,
         rng=seed,
+        temperature_polynomial=temperature_polynomial(params),
     )
     provenance = {
         "generator": "gyrolab.simulate",

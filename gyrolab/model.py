@@ -38,6 +38,7 @@ __all__ = [
     "counts_to_rate",
     "rate_to_counts",
     "drift_error",
+    "temperature_polynomial",
     "apply_drift",
     "compensate",
     "split_zero_offset",
@@ -318,6 +319,35 @@ def drift_error(bias, temperature, acceleration=0.0, random=0.0, spec=MPU3050):
         + np.asarray(random, dtype=np.float64)
         + spec.g_sensitivity * a
     )
+
+
+def temperature_polynomial(temperature, coefficients, reference_temperature=25.0):
+    """A temperature term of higher order than eq. 3's line: ``sum_j c_j (t - t_ref)^j``, j = 1 ... k.
+
+    A real board's zero-rate output bends with temperature (flight stacks calibrate a cubic per board);
+    with ``coefficients = (0.1,)`` this is eq. 3 itself. No constant: at ``t_ref`` the term is 0 and the
+    bias is A0.
+
+    Parameters
+    ----------
+    temperature : float or array_like
+        Die temperature t. [degC]
+    coefficients : sequence of float
+        c_1 ... c_k. [(deg/s)/degC^j]
+    reference_temperature : float, default 25
+        t_ref. [degC]
+
+    Returns
+    -------
+    term : ndarray
+        The temperature part of the bias, shaped as `temperature`. [deg/s]
+    """
+    dt = np.asarray(temperature, dtype=np.float64) - float(reference_temperature)
+    c = np.asarray(coefficients, dtype=np.float64)
+    if c.ndim != 1 or c.size < 1 or not np.isfinite(c).all():
+        raise InputError(f"coefficients must be one or more finite numbers c_1 ... c_k, got {coefficients!r}",
+                         "give the polynomial's coefficients from the first power up [(deg/s)/degC^j]")
+    return np.polynomial.polynomial.polyval(dt, np.concatenate([[0.0], c]))
 
 
 def apply_drift(true_rate, bias, temperature, acceleration=0.0, random=0.0, spec=MPU3050):

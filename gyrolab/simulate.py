@@ -52,6 +52,7 @@ from .model import (
     Thermometer,
     drift_error,
     rate_to_counts,
+    temperature_polynomial as polynomial_term,
     sample_period_us,
 )
 from .units import ACCEL_UNITS, NAMES, SYMBOLS, UNITS, convert_term
@@ -430,7 +431,8 @@ def _per_axis(values, name, n, unit):
 
 
 def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel_noise=0.0,
-                 spec=MPU3050, accel=ADXL345, thermometer=MPU3050_THERMOMETER, rng=None):
+                 spec=MPU3050, accel=ADXL345, thermometer=MPU3050_THERMOMETER, rng=None,
+                 temperature_polynomial=None):
     """Simulate the raw log an MPU-3050 (plus an ADXL345) would write.
 
     Per axis k the gyro reads (eqs. 1 and 5, scale-factor error B = 0)
@@ -478,6 +480,11 @@ def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel
         The temperature sensor's conversion.
     rng : numpy.random.Generator, int or None
         Source of randomness, passed to :func:`numpy.random.default_rng`.
+    temperature_polynomial : array_like, shape (3, k), optional
+        A bias that bends with temperature, per axis x, y, z the coefficients c_1 ... c_k of
+        ``sum_j c_j (t - t_ref)^j`` (:func:`gyrolab.model.temperature_polynomial`, t_ref the spec's
+        reference temperature), added to the drift beside eq. 3's line (give a spec whose
+        ``temp_coefficient`` is 0 for the polynomial alone). None adds nothing. [(deg/s)/degC^j]
 
     Returns
     -------
@@ -532,6 +539,12 @@ def simulate_log(true_rate, dt, *, bias, temperature, acceleration, noise, accel
     acc_noise = np.column_stack([s * rng.standard_normal(n) for s in sigma_acc])
 
     drift = drift_error(bias[None, :], temp[:, None], acc, spec=spec)
+    if temperature_polynomial is not None:
+        poly = np.asarray(temperature_polynomial, dtype=np.float64)
+        if poly.ndim != 2 or poly.shape[0] != 3:
+            raise InputError(f"temperature_polynomial must have shape (3, k), got {poly.shape}",
+                             "give per axis x, y, z the coefficients c_1 ... c_k [(deg/s)/degC^j]")
+        drift = drift + np.column_stack([polynomial_term(temp, c, spec.reference_temperature) for c in poly])
     gyro_counts = rate_to_counts(rate + drift + gyro_noise, spec)
     acc_counts = accel.to_counts(acc + acc_noise)
     temp_counts = thermometer.to_counts(temp)
