@@ -379,6 +379,7 @@ def characterize(
     fit_tau_range=None,
     steps="note",
     progress=None,
+    davar=None,
 ):
     """Characterise the noise of an IMU log: Allan deviation, noise terms, Kalman and Kalibr values.
 
@@ -429,6 +430,8 @@ def characterize(
         a sensor on the longest segment free of that sensor's steps.
     progress : callable, optional
         Called with a short message at each stage.
+    davar : gyrolab.characterize.davar.DavarRequest, optional
+        Also each gyro axis's dynamic Allan deviation and stationarity verdict (held by the request).
 
     Returns
     -------
@@ -446,10 +449,10 @@ def characterize(
     """
     settings = settings_from(gaps, outliers, outlier_threshold, per_decade, confidence, method, terms, fit_tau_range,
                              steps)
-    return _analyse(_Whole(log), settings, progress or _no_progress)
+    return _analyse(_Whole(log), settings, progress or _no_progress, davar)
 
 
-def _analyse(log, settings, progress):
+def _analyse(log, settings, progress, davar=None):
     """The one front end of the analysis, whatever holds the log (:class:`_Whole`, :class:`_Spooled`): its
     timing's notes, the gap policy's segment, the length check, then :func:`analyse_sensor` per sensor and the
     Characterization."""
@@ -461,8 +464,12 @@ def _analyse(log, settings, progress):
     dt, rate, times = log.select(gap_handling.segment)
     sensors = log.sensors()
     context = _Context(settings, log.path, log.inferred, dt, start, times, progress, notes, log.mode_note)
+    if davar is not None:  # each gyro axis's dynamic Allan deviation, before its Allan pass (characterize.davar)
+        sensors = davar.watch(sensors, context, getattr(getattr(log, "part", None), "temperature", None))
     for kind, records in sensors:
         analyse_sensor(kind, records, context)
+    if davar is not None:
+        davar.finish()
     return _characterization(log.summary, gap_handling, stop - start, rate, [k for k, _ in sensors], context,
                              log.processing(context))
 
@@ -612,7 +619,7 @@ def memory_plan(path, *, out_of_core=None, memory_limit=None):
 
 
 def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, memory_limit=None,
-                      chunk_samples=CHUNK_SAMPLES, tmp_dir=None, progress=None, **options):
+                      chunk_samples=CHUNK_SAMPLES, tmp_dir=None, progress=None, davar=None, **options):
     """Characterise the log at `path`: in memory, or out of core when it would not fit the memory budget.
 
     The same :class:`Characterization` as ``characterize(read_imu_log(path, ...))``
@@ -655,6 +662,8 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
         are freed when the run ends (also on an error, interrupt or kill).
     progress : callable, optional
         Called with a short message at each stage.
+    davar : gyrolab.characterize.davar.DavarRequest, optional
+        As :func:`characterize`'s.
     **options
         Those of :func:`characterize` (gaps, outliers, ...).
 
@@ -677,13 +686,13 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
         progress(f"reading {path} (in memory: {processing['reason']})")
         log = read_imu_log(path, **read_options, axes=axes)
         progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
-        char = characterize(log, progress=progress, **options)
+        char = characterize(log, progress=progress, davar=davar, **options)
         return replace(char, processing=processing)
     progress(f"reading {path} out of core ({processing['reason']})")
     settings = check_options(**options)
     with ExitStack() as stack:
         log = _Spooled(Path(path), read_options, axes, chunk_samples, tmp_dir, progress, stack)
-        char = _analyse(log, settings, progress)
+        char = _analyse(log, settings, progress, davar)
         return replace(char, processing={**processing, **char.processing})
 
 
