@@ -1,24 +1,26 @@
 """A log read with its temperature, for the thermal fit (:func:`read_thermal_log`).
 
-:func:`gyrolab.io.read_imu_log` returns the die temperature of a gyrolab raw log. A text table or a
-Parquet file names its temperature column (``temperature_column``): it is read through the same
-public reader, as a second pass that takes that column in the place of a rate column (no unit
-conversion, the same time column, rows and checks). So a bad cell in it is reported with its file,
-line and column as any other, and the two passes agree row for row. The cost is a second read of
-the file; a temperature column must hold degC (not sensor counts), and its header name may not carry
-a unit in brackets (``temp [degC]``: the rate reader refuses a unit it does not know; ``temp_degC``
-is read). ROS bags carry no temperature (``sensor_msgs/msg/Imu`` has none). A ``temperature_column``
-option of the reader itself would lift both limits.
+:func:`gyrolab.io.read_imu_log` returns the die temperature of a gyrolab raw log and of a flight log
+(PX4 ULog, ArduPilot DataFlash). A text table or a Parquet file names its temperature column
+(``temperature_column``): it is an option of the table's one reader
+(:func:`gyrolab.io.options.reader_options`, :func:`gyrolab.io.table.plan_table`), so the file is read
+once and the temperature comes with the rates, through the same row checks: a bad cell in it is
+reported with its file, line and column as any other. Its header may state its unit (``temp [degC]``,
+``temperature (K)``, ``temp_degF``): kelvin and Fahrenheit are converted to degC, with a note. ROS bags
+carry no temperature (``sensor_msgs/msg/Imu`` has none).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, OptionError
-from .io import ImuLog, read_imu_log
+from .errors import InputError
+from .io import ImuLog, detect_format, read_imu_log, rawlog
+from .io.chunks import read_whole
+from .io.options import reader_options
 
 __all__ = ["ThermalLog", "read_thermal_log", "TABLE_FORMATS"]
 
@@ -46,7 +48,7 @@ class ThermalLog:
     source: str
 
 
-def read_thermal_log(path, *, temperature_column=None, **read_options):
+def read_thermal_log(path, *, temperature_column=None, axes=None, **read_options):
     """Read a log with its temperature.
 
     Parameters
@@ -54,8 +56,11 @@ def read_thermal_log(path, *, temperature_column=None, **read_options):
     path : str or Path
         The log (any format :func:`gyrolab.io.read_imu_log` reads).
     temperature_column : str or int, optional
-        The temperature column of a text table or Parquet file, by header name or 1-based number,
-        in degC. A gyrolab raw log brings its own temperature and takes none.
+        The temperature column of a text table or Parquet file, by header name or 1-based number;
+        its unit from the header (degC, K or degF), degC where none is stated. A gyrolab raw log and
+        a flight log bring their own temperature and take none.
+    axes : str or sequence of str, optional
+        Only these gyro axes (:meth:`gyrolab.io.ImuLog.select`).
     **read_options
         Those of :func:`gyrolab.io.read_imu_log` (columns, units, time ...).
 
@@ -68,10 +73,10 @@ def read_thermal_log(path, *, temperature_column=None, **read_options):
     InputError
         The log has no temperature, or its temperature column is unreadable (file, line, column).
     OptionError
-        A temperature column for a format that has none, or the column of a gyro axis.
+        A temperature column for a format that has none, or the column of a gyro axis or the time.
     """
-    log = read_imu_log(path, **read_options)
     if temperature_column is None:
+        log = read_imu_log(path, axes=axes, **read_options)
         if log.temperature is None:
             raise InputError(
                 "the log records no temperature",
@@ -80,31 +85,14 @@ def read_thermal_log(path, *, temperature_column=None, **read_options):
                      "a gyrolab raw log, a PX4 ULog or an ArduPilot DataFlash log)", file=log.path)
         source = {"gyrolab-raw-log": "raw log", "px4-ulog": "ULog sensor_gyro", "ardupilot-dataflash": "DataFlash IMU"}
         return ThermalLog(log, np.asarray(log.temperature, dtype=np.float64), source.get(log.format, log.format))
-    if log.format not in TABLE_FORMATS:
-        raise OptionError("temperature_column", f"{log.path}: {{@temperature_column}} names a column of a text table "
-                                                f"or Parquet file; a {log.format} log "
-                                                + ("brings its own temperature: leave it out"
-                                                   if log.temperature is not None else "has no temperature column"))
-    name = str(temperature_column)
-    if name in log.inferred.get("gyro_columns", ()) or name in log.axes:
-        raise OptionError("temperature_column",
-                          f"{log.path}: {{@temperature_column={name}}} is a gyro rate column; name the temperature")
-    second = {k: read_options.get(k) for k in ("sample_rate", "time_column", "time_unit", "skip_rows", "delimiter")}
-    try:
-        # the temperature column in the place of a rate column: factor 1, the same rows and time stamps
-        temp_log = read_imu_log(path, columns=[temperature_column], units="deg/s", accel_columns=["none"], **second)
-    except InputError as exc:
-        if "in the header is not one gyrolab knows" in exc.what_template:
-            raise InputError(
-                "the temperature column's header states a unit in brackets, which the second pass (a rate "
-                "column's reader) does not take",
-                "use a copy of the log whose temperature column has no bracketed unit (e.g. temp_degC), or read "
-                "the temperature yourself and call gyrolab.thermal.fit_thermal", file=exc.file, column=exc.column,
-            ) from None
-        raise InputError(exc.what_template.replace("gyro column", "temperature column"), exc.hint_template,
-                         file=exc.file, line=exc.line, column=exc.column) from None
-    temperature = next(iter(temp_log.gyro.values()))
-    if temperature.size != log.n_samples:
-        raise InputError(f"the temperature column has {temperature.size} rows but the rates {log.n_samples}",
-                         file=log.path, column=name)
-    return ThermalLog(log, temperature, name)
+    path = Path(path)
+    fmt = detect_format(path)
+    # the table's one reader, asked for the temperature column too (read_imu_log's steps for a table)
+    log = read_whole(path, fmt, reader_options(path, fmt, temperature_column=temperature_column, **read_options))
+    if fmt == "csv" and path.suffix.lower() == ".csv" and rawlog.has_meta(path):
+        log.inferred["notes"].append(
+            f"{rawlog.meta_path(path).name} beside the log is not a gyrolab raw-log meta file (no \"format\": "
+            f"\"{rawlog.FORMAT_ID}\"): ignored, the log was read as a plain table")
+    if axes is not None:
+        log = log.select(axes)
+    return ThermalLog(log, log.temperature, log.inferred["temperature_column"])

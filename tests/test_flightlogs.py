@@ -186,23 +186,94 @@ def test_several_instances_refused_unless_one_is_chosen(tmp_path, kind):
         read_imu_log(path, topic="gyro")
 
 
+def _message_ends(data, kind):
+    """The offsets [bytes] where each message of a log written here ends, from the format's own framing
+    (ULog: a 16-byte file header, then 2-byte size + 1-byte type + body; DataFlash: A3 95 <type> + the
+    length its FMT message states), and how many gyro messages end at or before each."""
+    ends, gyros = [], []
+    n = 0
+    if kind == "ulog":
+        at = 16
+        while at < len(data):
+            size, mtype = struct.unpack_from("<HB", data, at)
+            at += 3 + size
+            n += mtype == ord("D")
+            ends.append(at)
+            gyros.append(n)
+    else:
+        lengths = {0x80: 89, IMU_TYPE: 3 + IMU_STRUCT.size}
+        at = 0
+        while at < len(data):
+            mtype = data[at + 2]
+            at += lengths[mtype]
+            n += mtype == IMU_TYPE
+            ends.append(at)
+            gyros.append(n)
+    return ends, gyros
+
+
 @pytest.mark.parametrize("kind", ["ulog", "dataflash"])
-@pytest.mark.parametrize("left", ["body", "header", "part of the header"])
-def test_truncated_log_refused_in_one_line_naming_the_file(tmp_path, kind, left):
+def test_a_log_cut_mid_message_is_read_up_to_its_last_whole_message(tmp_path, kind):
+    """A log cut off at any byte after its first few gyro messages (a vehicle that lost power while logging)
+    gives exactly the messages that end before the cut, and one note naming the bytes dropped and the offset
+    they start at: the messages' own framing (_message_ends) is the reference."""
     d = series(6, 400)
     path = (write_ulog(tmp_path / "f.ulg", {0: d}) if kind == "ulog"
             else write_dataflash(tmp_path / "f.bin", {0: d}))
     full = path.read_bytes()
-    size = 3 + (2 + GYRO_STRUCT.size if kind == "ulog" else IMU_STRUCT.size)  # the last message's bytes
-    keep = {"body": size - 7, "header": 3, "part of the header": 2}[left]  # of the last message
-    path.write_bytes(full[:len(full) - size + keep])
-    with pytest.raises(InputError) as info:
+    ends, gyros = _message_ends(full, kind)
+    assert ends[-1] == len(full) and gyros[-1] == 400
+    body = 3 + (2 + GYRO_STRUCT.size if kind == "ulog" else IMU_STRUCT.size)
+    # inside the last message's body, its header, part of its header; in the middle; just after a few messages
+    cuts = [len(full) - 7, len(full) - body + 3, len(full) - body + 2, len(full) - body + 1, len(full) // 2 + 5,
+            ends[gyros.index(3)] + 10]
+    for cut in cuts:
+        path.write_bytes(full[:cut])
+        last = max(e for e in ends if e <= cut)  # where the last whole message ends
+        n = gyros[ends.index(last)]
+        log = read_imu_log(path)
+        assert log.n_samples == n, cut
+        for axis, values in expected_gyro(d).items():
+            np.testing.assert_array_equal(log.gyro[axis], values[:n])
+        np.testing.assert_array_equal(log.temperature, d["temperature"][:n].astype(np.float64))
+        np.testing.assert_array_equal(log.time, expected_time(d)[:n])
+        notes = [str(x) for x in log.inferred["notes"]]
+        said = [x for x in notes if "cut short" in x]
+        assert len(said) == 1 and f"the last {cut - last} bytes, from byte {last} of {cut}, were dropped" in said[0]
+        assert log.sha256 == hashlib.sha256(full[:cut]).hexdigest()  # the file's bytes, all of them
+    path.write_bytes(full)
+    assert not any("cut short" in str(x) for x in read_imu_log(path).inferred["notes"])  # a whole log: no note
+
+
+@pytest.mark.parametrize("kind", ["ulog", "dataflash"])
+def test_a_log_cut_before_its_first_gyro_message_or_with_a_bad_header_is_refused(tmp_path, kind):
+    d = series(6, 50)
+    path = (write_ulog(tmp_path / "f.ulg", {0: d}) if kind == "ulog"
+            else write_dataflash(tmp_path / "f.bin", {0: d}))
+    full = path.read_bytes()
+    ends, gyros = _message_ends(full, kind)
+    first = ends[gyros.index(1)] - (3 + (2 + GYRO_STRUCT.size if kind == "ulog" else IMU_STRUCT.size))
+    for cut in (ends[0] + 5, first + 4):  # inside the definitions; inside the first gyro message
+        path.write_bytes(full[:cut])
+        with pytest.raises(InputError) as info:
+            read_imu_log(path)
+        message = str(info.value)
+        assert message.startswith(str(path)) and "\n" not in message
+        assert "cut short" in message and f" of {cut}" in message and "at byte " in message
+    path.write_bytes(b"XXXX" + full[4:])  # a bad header: not the format
+    with pytest.raises(InputError, match="is not a"):
         read_imu_log(path)
-    message = str(info.value)
-    assert "cut short" in message and str(path) in message and "\n" not in message
-    assert f"keep its first {len(full) - size} bytes" in message  # where the last whole message ends
-    path.write_bytes(full[:len(full) - size])
-    assert read_imu_log(path).n_samples == 399
+
+
+def test_thermal_says_the_cut_in_one_note(tmp_path, capsys):
+    d = series(11, 6000, slope=0.01)
+    path = write_dataflash(tmp_path / "f.bin", {0: d})
+    path.write_bytes(path.read_bytes()[:-20])
+    assert cli.main(["thermal", str(path), "--out", str(tmp_path / "t"), "--no-plot"]) == 0
+    printed = [line for line in capsys.readouterr().out.splitlines() if "cut short" in line]
+    assert len(printed) == 1 and printed[0].startswith("note: the file ends inside a message")
+    body = json.loads((tmp_path / "t" / "thermal.json").read_text())
+    assert body["log"]["samples"] == 5999 and any("cut short" in n for n in body["log"]["notes"])
 
 
 def test_not_a_flight_log_and_no_gyro_refused(tmp_path):

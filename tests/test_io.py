@@ -585,3 +585,121 @@ def test_a_log_whose_name_leaves_no_room_for_a_meta_file_is_a_plain_table(tmp_pa
     assert detect_format(path) == "csv"
     log = read_imu_log(path)
     assert log.n_samples == 200 and log.gyro["x"][3] == pytest.approx(0.03)
+
+
+# ---------------------------------------------------------------------------
+# a table's temperature column, read with the rates (temperature_column)
+
+def _thermal_table(tmp_path, header, kind="csv", n=3000, bad=None):
+    """A table t, gx, gy, gz [deg/s], temperature (the numbers 20 + k / 1000, k = row, as text by repr);
+    `bad` = (row, text) writes that text in the temperature cell of that row."""
+    rates = _rates(n)
+    temp = 20.0 + np.arange(n) / 1000.0
+    if kind == "parquet":
+        path = tmp_path / "warm.parquet"
+        pq.write_table(pa.table({"t [s]": np.arange(n) * 0.01, "gx [deg/s]": rates[:, 0], "gy [deg/s]": rates[:, 1],
+                                 "gz [deg/s]": rates[:, 2], header: temp}), path)
+        return path, rates, temp
+    lines = [f"t [s],gx [deg/s],gy [deg/s],gz [deg/s],{header}"]
+    for k in range(n):
+        cell = bad[1] if bad is not None and k == bad[0] else repr(float(temp[k]))
+        lines.append(",".join(repr(float(v)) for v in (k * 0.01, *rates[k])) + f",{cell}")
+    return _write_text(tmp_path / "warm.csv", "\n".join(lines) + "\n"), rates, temp
+
+
+@pytest.mark.parametrize("kind", ["csv", "parquet"])
+def test_the_temperature_column_comes_with_the_rates_in_one_read(tmp_path, kind):
+    """read_thermal_log opens the table once (the audit hook counts opens), and its rates and time are those
+    read_imu_log reads (the same reader); the temperature is the numbers written, exactly."""
+    from gyrolab.thermal_log import read_thermal_log
+
+    path, rates, temp = _thermal_table(tmp_path, "temp_C", kind)
+    tlog, opens = _opens_while(lambda: read_thermal_log(path, temperature_column="temp_C"))
+    assert opens[os.path.realpath(path)] == 1, opens
+    np.testing.assert_array_equal(tlog.temperature, temp)
+    plain = read_imu_log(path)
+    for axis in "xyz":
+        np.testing.assert_array_equal(tlog.log.gyro[axis], plain.gyro[axis])
+    np.testing.assert_array_equal(tlog.log.time, plain.time)
+    assert plain.temperature is None and "temperature_column" not in plain.inferred  # not asked for: not read
+    assert tlog.source == "temp_C" and tlog.log.inferred["temperature_unit"] == "degC"
+    assert tlog.log.sha256 == _sha(path)
+
+
+@pytest.mark.parametrize("header, expected", [
+    ("temp [degC]", lambda x: x), ("temperature (C)", lambda x: x), ("T [°C]", lambda x: x),
+    ("temp_degC", lambda x: x),
+    ("temp [K]", lambda x: x - 273.15), ("temp_K", lambda x: x - 273.15),
+    ("temp [degF]", lambda x: (x - 32.0) * 5.0 / 9.0), ("temperature (°F)", lambda x: (x - 32.0) * 5.0 / 9.0),
+])
+def test_a_bracketed_temperature_unit_is_read_and_kelvin_and_fahrenheit_converted(tmp_path, header, expected):
+    """The header's unit decides: degC as it is; K and degF converted (the closed forms, to 1e-12 relative:
+    a subtraction and a product in float64), with a note naming the column and the rule."""
+    from gyrolab.thermal_log import read_thermal_log
+
+    path, _, temp = _thermal_table(tmp_path, header, n=500)
+    bare = re.sub(r"\s*[\[(].*$", "", header)
+    tlog = read_thermal_log(path, temperature_column=bare)
+    np.testing.assert_allclose(tlog.temperature, expected(temp), rtol=1e-12, atol=0)
+    notes = [str(n) for n in tlog.log.inferred["notes"]]
+    converted = expected(100.0) != 100.0
+    assert any("converted to degC" in n and header in n for n in notes) == converted
+    assert read_thermal_log(path, temperature_column=5).source == header  # by number: the same column
+
+
+def test_a_units_row_states_the_temperature_unit(tmp_path):
+    from gyrolab.thermal_log import read_thermal_log
+
+    text = "t,gx,gy,gz,temp\ns,deg/s,deg/s,deg/s,K\n" + "".join(f"{k * 0.01},0.1,0.2,0.3,{300 + k}\n" for k in range(200))
+    tlog = read_thermal_log(_write_text(tmp_path / "u.csv", text), temperature_column="temp")
+    np.testing.assert_allclose(tlog.temperature, 300.0 + np.arange(200) - 273.15, rtol=1e-12)
+
+
+def test_temperature_column_refusals_name_file_line_column_and_parameter(tmp_path):
+    from gyrolab.errors import OptionError
+    from gyrolab.io.options import reader_options
+    from gyrolab.thermal_log import read_thermal_log
+
+    path, _, _ = _thermal_table(tmp_path, "temp_C", n=300, bad=(99, "abc"))
+    with pytest.raises(InputError) as e:
+        read_thermal_log(path, temperature_column="temp_C")
+    assert str(e.value).startswith(f"{path}, line 101, column temp_C: is not a number") and "\n" not in str(e.value)  # header = 1
+    path, _, _ = _thermal_table(tmp_path, "temp_C", n=300, bad=(250, ""))
+    with pytest.raises(InputError, match="line 252, column temp_C: is empty"):
+        read_thermal_log(path, temperature_column="temp_C")
+    path, _, _ = _thermal_table(tmp_path, "temp [V]", n=50)
+    with pytest.raises(InputError, match=r"column temp \[V\]: unit 'V' in the header is not a temperature unit"):
+        read_thermal_log(path, temperature_column="temp")
+    for column, what in (("gx [deg/s]", "gyro rate column"), ("t", "time column"), (2, "gyro rate column")):
+        with pytest.raises(OptionError, match=what) as e:
+            read_thermal_log(path, temperature_column=column)
+        assert e.value.parameter == "temperature_column"
+    with pytest.raises(InputError, match="temperature column 'tmp' is not among the columns"):
+        read_thermal_log(path, temperature_column="tmp")
+    for fmt, why in (("ros1-bag", "has no temperature"), ("mcap", "has no temperature"),
+                     ("gyrolab-raw-log", "brings its own"), ("px4-ulog", "brings its own"),
+                     ("ardupilot-dataflash", "brings its own")):
+        with pytest.raises(OptionError, match=why) as e:
+            reader_options(path, fmt, temperature_column="temp")
+        assert e.value.parameter == "temperature_column"
+
+
+def test_a_null_temperature_in_parquet_is_named_by_row_and_column(tmp_path):
+    from gyrolab.thermal_log import read_thermal_log
+
+    path = tmp_path / "n.parquet"
+    n = 100
+    temp = pa.array([20.0 + k if k != 40 else None for k in range(n)], pa.float64())
+    pq.write_table(pa.table({"t [s]": np.arange(n) * 0.01, "gx [deg/s]": np.zeros(n), "temp [degC]": temp}), path)
+    with pytest.raises(InputError, match=r"column temp \[degC\]: has an empty \(null\) value at row 40"):
+        read_thermal_log(path, temperature_column="temp")
+
+
+def test_blocks_carry_the_temperature_column_as_the_whole_read(tmp_path):
+    from gyrolab.io import iter_imu_chunks
+
+    path, _, temp = _thermal_table(tmp_path, "temp [degC]", n=1000)
+    with iter_imu_chunks(path, chunk_samples=300, temperature_column="temp") as blocks:
+        parts = [c.temperature for c in blocks]
+    assert [p.size for p in parts] == [300, 300, 300, 100]
+    np.testing.assert_array_equal(np.concatenate(parts), temp)

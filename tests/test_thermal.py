@@ -373,11 +373,11 @@ def test_read_thermal_log_from_a_table(tmp_path):
     assert np.array_equal(by_number.temperature, tlog.temperature)
     with pytest.raises(InputError, match="records no temperature"):
         read_thermal_log(path)
-    with pytest.raises(OptionError, match="is a gyro rate column"):
+    with pytest.raises(OptionError, match="is the gyro rate column"):
         read_thermal_log(path, temperature_column="gx [deg/s]")
     path.write_text(path.read_text().replace("temp_C", "temp [degC]", 1))
-    with pytest.raises(InputError, match="header states a unit in brackets"):  # the second pass's limit
-        read_thermal_log(path, temperature_column="temp [degC]")
+    bracketed = read_thermal_log(path, temperature_column="temp")  # the header's unit, in brackets
+    assert np.array_equal(bracketed.temperature, tlog.temperature) and bracketed.source == "temp [degC]"
     with pytest.raises(InputError, match="temperature column 'tmp' is not among the columns"):
         read_thermal_log(path, temperature_column="tmp")
     _write_csv(path, time, temperature, gyro, bad_row=99)

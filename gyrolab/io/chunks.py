@@ -72,7 +72,8 @@ class ImuChunk:
     accel : dict of str to ndarray, shape (k,)
         Specific force per axis, keys as :attr:`gyrolab.io.ImuLog.accel`. [m/s^2]
     temperature : ndarray, shape (k,), or None
-        Die temperature, where the format records it (a flight log). [degC]
+        Die temperature, where the format records it (a flight log) or a table's temperature column
+        was asked for (``temperature_column``). [degC]
     """
 
     start: int
@@ -359,11 +360,13 @@ def _table_chunk(plan, frame, start, clock, slot=None):
     """A block from the columns read (`frame`), each column written where `slot` says when it says."""
     k = len(next(iter(frame.values())))
     out = (lambda kind, axis: None) if slot is None else (lambda kind, axis: slot(kind, axis, start, k))
-    time = None
+    time = temperature = None
     if plan.time_index is not None:
         time = clock(frame.pop(plan.time_index), out("time", None))
+    if plan.temperature_index is not None:
+        temperature = plan.temperature(frame, out("temperature", None))
     gyro, accel = plan.convert(frame, out)
-    return ImuChunk(start=start, time=time, gyro=gyro, accel=accel)
+    return ImuChunk(start=start, time=time, gyro=gyro, accel=accel, temperature=temperature)
 
 
 class _Unparsed(Exception):
@@ -524,6 +527,9 @@ def _parquet_blocks(log, plan, chunk_samples):
     for i in used:  # every column's type from the schema, before any value is read
         typ = plan.parquet.schema_arrow.field(names[i]).type
         if pa.types.is_timestamp(typ):
+            if i == plan.temperature_index:
+                raise InputError("is a timestamp, not a temperature", "name the temperature column with "
+                                 "{@temperature_column}", file=path, column=names[i])
             if i != plan.time_index:
                 raise InputError("is a timestamp, not a rate", "name the rate columns with {@columns}",
                                  file=path, column=names[i])

@@ -7,7 +7,10 @@ explicitly, by name or 1-based number. A unit written in the header
 (``gx [deg/s]``, ``#timestamp [ns]``, ``gyro_x_dps``, ``gx_dps``) or in a units row under it
 (:func:`header_columns`) is read here; gyrolab never guesses one. A column whose
 name is not recognised but whose unit is a rate's (``yaw [deg/s]``) is left out
-with a note that names it (:attr:`Columns.notes`).
+with a note that names it (:attr:`Columns.notes`). A temperature column is only ever
+named (``temperature_column``); its unit, in brackets or a units row (``temp [degC]``,
+``temperature (K)``) or as the name's last word (``temp_C``, ``temp_degF``), is one of
+:data:`TEMPERATURE_UNITS` (:meth:`Columns.temperature_unit`), degC where none is stated.
 """
 
 from __future__ import annotations
@@ -18,7 +21,17 @@ from ..errors import InputError, ParameterText
 from .options import canonical_unit
 from .sniff import fitted, split_fields
 
-__all__ = ["Columns", "header_columns"]
+__all__ = ["Columns", "header_columns", "TEMPERATURE_UNITS"]
+
+#: A temperature column's units: (offset, factor) turning its numbers into degC as ``(x + offset) * factor``.
+TEMPERATURE_UNITS = {"degC": (0.0, 1.0), "K": (-273.15, 1.0), "degF": (-32.0, 5.0 / 9.0)}
+# their spellings, lowered, without blanks, with the degree sign as 'deg' ('°C', 'deg C', 'celsius', 'K')
+_TEMPERATURE_SPELLINGS = {
+    "degC": {"degc", "c", "celsius", "degcelsius", "degreec", "degreesc", "degreecelsius", "degreescelsius", "centigrade"},
+    "K": {"k", "kelvin", "degk"},
+    "degF": {"degf", "f", "fahrenheit", "degfahrenheit", "degreef", "degreesf", "degreefahrenheit",
+             "degreesfahrenheit"},
+}
 
 # 'ω' (and 'Ω', lowered) is the symbol of an angular rate: 'ωx', 'ω_y'
 _GYRO_WORDS = {"g", "gyr", "gyro", "gyros", "gyroscope", "w", "omega", "ω", "angular", "angvel", "rate"}
@@ -176,6 +189,32 @@ class Columns:
             file=self.path,
         )
 
+    def temperature_unit(self, i):
+        """The unit of temperature column i: a key of :data:`TEMPERATURE_UNITS`, ``"degC"`` where none is stated.
+
+        The unit is the one in brackets or in a units row (``temp [degC]``, ``temperature (K)``), else
+        the name's last word when it is a temperature unit's (``temp_C``, ``temperature_degF``).
+
+        Raises
+        ------
+        InputError
+            The header states a unit that is not a temperature's (naming the file and column).
+        """
+        unit = self.unit[i]
+        if unit is None:
+            toks = _tokens(self.bare[i])
+            last = toks[-1] if len(toks) >= 2 else ""
+            return _temperature_unit(last) or "degC"
+        canon = _temperature_unit(unit)
+        if canon is None:
+            raise InputError(
+                f"unit {unit!r} in the header is not a temperature unit gyrolab knows "
+                f"(expected one of {', '.join(TEMPERATURE_UNITS)})",
+                "fix the header, or name another column with {@temperature_column}",
+                file=self.path, column=self.raw[i],
+            )
+        return canon
+
     def find_gyro(self):
         """The gyro columns recognised by name, {axis: index} (an accelerometer's words excluded).
 
@@ -221,9 +260,16 @@ class Columns:
                 )
         return {a: found[a][0] for a in sorted(found)}
 
-    def find_time(self):
-        """The time column recognised by name (index), or None."""
-        hits = [i for i, b in enumerate(self.bare) if _time_unit_of(b)[0]]
+    def find_time(self, exclude=None):
+        """The time column recognised by name (index), or None.
+
+        Column `exclude` (the temperature column, ``T [degC]``) is not one unless it states a time unit.
+        """
+        def stated(i):
+            return _time_unit_of(self.bare[i])[1] is not None or (
+                self.unit[i] is not None and canonical_unit(self.unit[i], ("s", "ms", "us", "ns")) is not None)
+
+        hits = [i for i, b in enumerate(self.bare) if _time_unit_of(b)[0] and (i != exclude or stated(i))]
         if len(hits) > 1:
             raise InputError(
                 f"several columns look like time: {', '.join(repr(self.raw[i]) for i in hits)}",
@@ -258,6 +304,15 @@ class Columns:
         if len(set(names)) != len(names):
             names = [self.raw[i] if not self.numbered else f"col{i + 1}" for i in indices]
         return names
+
+
+def _temperature_unit(text):
+    """A temperature unit's canonical name (a key of :data:`TEMPERATURE_UNITS`), or None."""
+    key = text.strip().lower().replace(" ", "").replace("°", "deg").replace("º", "deg")
+    for canon, spellings in _TEMPERATURE_SPELLINGS.items():
+        if key in spellings:
+            return canon
+    return None
 
 
 def header_columns(lines, delim, header_line, data_line, path):

@@ -10,8 +10,10 @@ in blocks, by the layout its ``FMT`` message states (``TimeUS`` [us], ``I`` the 
 
 pymavlink maps the file once (after its first three bytes are checked); :attr:`gyrolab.io.ImuLog.sha256`
 is the SHA-256 of that mapping (``sha256sum``'s). pymavlink's indexer writes a line to standard output
-for each byte of a damaged stretch inside a log (compiled code, which gyrolab cannot catch). A file that ends inside a message (a log cut short), one that is not a DataFlash
-log (it starts with the ``FMT`` message's header ``A3 95 80``) and one without ``IMU`` messages are refused.
+for each byte of a damaged stretch inside a log (compiled code, which gyrolab cannot catch). A file that ends inside a message (a log cut short: the vehicle lost power while
+logging) is read up to its last whole message, with a note saying how many bytes were dropped from
+which offset; one that is not a DataFlash log (it starts with the ``FMT`` message's header ``A3 95 80``)
+and one without ``IMU`` messages are refused.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import numpy as np
 
 from .._lazy import MissingExtra, lazy_import
 from ..errors import InputError
-from .flight import block, choose_instance, seconds, time_source
+from .flight import block, choose_instance, cut_note, seconds, time_source
 
 DFReader = lazy_import("pymavlink.DFReader")
 
@@ -127,7 +129,7 @@ def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, 
     Raises
     ------
     InputError
-        Not a DataFlash log, cut short, no IMU messages, several instances and none chosen, a NaN rate.
+        Not a DataFlash log, cut short before its first IMU message, no IMU messages, several instances and none chosen, a NaN rate.
     OptionError
         A bad `topic` or `time_column`.
     """
@@ -136,18 +138,23 @@ def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, 
     raw = None
     try:
         cut = _cut(reader)
-        if cut is not None:
-            raise InputError(f"ends inside its last message, which starts at byte {cut} of {reader.data_len} (the "
-                             "log was cut short)", f"copy the log again from the vehicle, or keep its first {cut} "
-                             "bytes (its whole messages)", file=path)
+        if cut is not None and IMU_MESSAGE not in reader.name_to_id:
+            raise InputError(f"ends inside a message at byte {cut} of {reader.data_len}, before any {IMU_MESSAGE} "
+                             "message (the log was cut short)", "copy the log again from the vehicle", file=path)
         mtype, length, dtype = _layout(reader, path)
         raw = np.frombuffer(reader.data_map, dtype=np.uint8)
         offsets = np.asarray(reader.offsets[mtype], dtype=np.int64)
+        if cut is not None:
+            offsets = offsets[offsets < cut]  # the whole messages, up to the one the file ends inside
         if "I" in dtype.names:
             ids = raw[offsets + 3 + dtype.fields["I"][1]].astype(np.int64)
         else:
             ids = np.zeros(offsets.size, dtype=np.int64)
         instances = sorted(int(i) for i in np.unique(ids))
+        if not instances and cut is not None:
+            raise InputError(f"ends inside a message at byte {cut} of {reader.data_len}, before any whole "
+                             f"{IMU_MESSAGE} message (the log was cut short)", "copy the log again from the vehicle",
+                             file=path)
         if not instances:
             raise InputError(f"has an {IMU_MESSAGE} format but no {IMU_MESSAGE} messages",
                              "log the IMU (ArduPilot's LOG_BITMASK with IMU set)", file=path)
@@ -157,8 +164,9 @@ def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, 
         del ids
         has_accel = all(c in dtype.names for c in _ACCEL)
         has_temp = "T" in dtype.names
-        notes = [] if not printed.strip() else [
-            f"pymavlink skipped bytes it could not read as messages ({printed.strip().splitlines()[0]})"]
+        notes = [] if cut is None else [cut_note(cut, reader.data_len)]
+        if printed.strip():
+            notes.append(f"pymavlink skipped bytes it could not read as messages ({printed.strip().splitlines()[0]})")
         if not has_accel:
             notes.append(f"{IMU_MESSAGE} has no AccX/AccY/AccZ: the accelerometer was left out")
         if not has_temp:

@@ -5,7 +5,9 @@ A flight controller logs each of its IMUs as an instance of one message (PX4's `
 accelerations [m/s^2] and the die temperature [degC]. Both readers choose the instance the same way
 (:func:`choose_instance`: the log's only one, or the one ``topic`` names), turn the stamps into time
 since the first sample (:func:`seconds`) and a block of messages into gyrolab's units
-(:func:`block`), which :mod:`gyrolab.io.chunks` numbers and gathers.
+(:func:`block`), which :mod:`gyrolab.io.chunks` numbers and gathers. A log that ends inside a message
+(the vehicle lost power while logging, the most common damage of a flight log) is read up to its last
+whole message, and :func:`cut_note` says what was dropped.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 from ..errors import InputError, OptionError
 from .options import choice_option
 
-__all__ = ["FLIGHT_TIME_SOURCES", "block", "choose_instance", "seconds", "time_source"]
+__all__ = ["FLIGHT_TIME_SOURCES", "block", "choose_instance", "cut_note", "seconds", "time_source"]
 
 #: The time sources a flight log's reader takes (``time_column``): the message's stamp, or none.
 FLIGHT_TIME_SOURCES = ("stamp", "none")
@@ -95,3 +97,9 @@ def block(start, rates, accel, temperature, path, what):
     acc = {axis: out[("acceleration", axis)] for axis in accel}
     temp = None if temperature is None else np.asarray(temperature, dtype=np.float64)
     return gyro, acc, temp
+
+
+def cut_note(start, size):
+    """The note of a flight log read up to `start` [bytes], where the message its file (`size` bytes) ends inside begins."""
+    return (f"the file ends inside a message (the log was cut short, e.g. the vehicle lost power): read up to its "
+            f"last whole message; the last {size - start} bytes, from byte {start} of {size}, were dropped")

@@ -122,7 +122,7 @@ def choice_option(value, allowed, parameter, what=""):
 
 def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sample_rate=None, time_column=None,
                    time_unit=None, topic=None, accel_columns=None, accel_units=None, accel_sensitivity=None,
-                   skip_rows=None, delimiter=None):
+                   skip_rows=None, delimiter=None, temperature_column=None):
     """The checked options the reader of `fmt` takes, from those of :func:`gyrolab.io.read_imu_log`.
 
     Parameters
@@ -131,6 +131,10 @@ def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sam
         The log (for the messages).
     fmt : str
         Its format (:func:`gyrolab.io.detect_format`).
+    temperature_column : str or int, optional
+        A table's temperature column (by header name or 1-based number), read with the rates in the
+        same pass (:attr:`gyrolab.io.chunks.ImuChunk.temperature`); not read when omitted. Other
+        formats bring their own temperature (a raw log, a flight log) or have none (a ROS bag).
 
     Returns
     -------
@@ -158,6 +162,12 @@ def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sam
                  accel_columns=accel_columns, accel_units=accel_units, accel_sensitivity=accel_sensitivity,
                  skip_rows=skip_rows, delimiter=delimiter)
     table_only = {k: given[k] for k in _TABLE_ONLY}
+    if temperature_column is not None and fmt not in ("csv", "parquet"):
+        raise OptionError("temperature_column", f"{path}: {{@temperature_column}} names a column of a text table "
+                                                f"or Parquet file; a {fmt} "
+                                                + ("has no temperature (sensor_msgs/msg/Imu carries none)"
+                                                   if fmt in ("ros1-bag", "ros2-bag", "mcap")
+                                                   else "brings its own temperature: leave it out"))
     if fmt in ("ros1-bag", "ros2-bag", "mcap", "gyrolab-raw-log", "px4-ulog", "ardupilot-dataflash"):
         named = [k for k, v in table_only.items() if v is not None]
         if named:
@@ -176,7 +186,8 @@ def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sam
         raise OptionError("topic", f"{path}: {{@topic}} applies to ROS bags and MCAP files only, and to "
                                    "flight logs (their IMU's instance); leave it out")
     if fmt in ("csv", "parquet"):
-        return {**table_only, "sample_rate": sample_rate, "time_column": time_column}
+        return {**table_only, "sample_rate": sample_rate, "time_column": time_column,
+                "temperature_column": temperature_column}
     if fmt == "gyrolab-raw-log":
         return {"sample_rate": sample_rate, "time_column": time_column}
     return {"topic": topic, "sample_rate": sample_rate, "time_column": time_column}

@@ -15,7 +15,8 @@ Columns are found by their usual names or named explicitly
 (:class:`gyrolab.io.columns.Columns`). A unit written in the header is used;
 otherwise the unit must be given: gyrolab never guesses whether numbers are
 deg/s or rad/s. Gyro rates come out in deg/s, accelerations in m/s^2 (a ``g``
-is :data:`gyrolab.units.STANDARD_GRAVITY`), time in s from the first sample.
+is :data:`gyrolab.units.STANDARD_GRAVITY`), time in s from the first sample,
+and a temperature column, read only when named (``temperature_column``), in degC.
 Use :func:`gyrolab.io.read_imu_log`, which checks the options
 (:mod:`gyrolab.io.options`) and dispatches here.
 
@@ -36,7 +37,7 @@ import numpy as np
 from .._lazy import lazy_import
 from ..errors import GyrolabError, InputError, OptionError, ParameterText
 from ..units import STANDARD_GRAVITY
-from .columns import Columns, header_columns
+from .columns import TEMPERATURE_UNITS, Columns, header_columns
 from .imulog import owned_float64
 from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit, unit_option
 from .parquet import parquet_file
@@ -109,6 +110,11 @@ class TablePlan:
         The time column, None without one.
     time_unit : str or None
         Its unit, a key of :data:`TIME_UNITS`.
+    temperature_index : int or None
+        The temperature column, when one was asked for (``temperature_column``), else None.
+    temperature_factor : tuple or None
+        ``(offset, factor)`` turning its numbers into degC, ``(x + offset) * factor``
+        (:data:`gyrolab.io.columns.TEMPERATURE_UNITS`).
     inferred : dict
         What was found or assumed (becomes :attr:`gyrolab.io.ImuLog.inferred`).
     sample_rate : float or None
@@ -131,11 +137,14 @@ class TablePlan:
     time_unit: str | None
     inferred: dict
     sample_rate: float | None
+    temperature_index: int | None = None
+    temperature_factor: tuple | None = None
 
     @property
     def used(self):
-        """The column indices read: gyro, accelerometer, then time."""
-        return self.gyro_index + self.accel_index + ([self.time_index] if self.time_index is not None else [])
+        """The column indices read: gyro, accelerometer, then time and temperature (those the table has)."""
+        return (self.gyro_index + self.accel_index + ([self.time_index] if self.time_index is not None else [])
+                + ([self.temperature_index] if self.temperature_index is not None else []))
 
     @property
     def names(self):
@@ -171,9 +180,20 @@ class TablePlan:
                  for axis, i in zip(self.accel_axes, self.accel_index)}
         return gyro, accel
 
+    def temperature(self, frame, out=None):
+        """The temperature column of `frame` (popped from it) in degC, float64 (written into `out` when given)."""
+        offset, factor = self.temperature_factor
+        arr = _scaled(frame, self.temperature_index, (1.0, 1.0), out)
+        if offset != 0.0:
+            arr += offset
+        if factor != 1.0:
+            arr *= factor
+        return arr
+
 
 def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_columns, accel_units,
-               accel_sensitivity, skip_rows, delimiter, sample_rate, time_column, source=None):
+               accel_sensitivity, skip_rows, delimiter, sample_rate, time_column, temperature_column=None,
+               source=None):
     """Find the columns, units and scale factors of a text table or Parquet file from its head.
 
     The options are those of :func:`gyrolab.io.read_imu_log`, already checked
@@ -187,6 +207,8 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     fmt : {"csv", "parquet"}
         Its format (:func:`gyrolab.io.detect_format`).
 
+    temperature_column : str or int, optional
+        The temperature column, by name or 1-based number; not read when omitted.
     source : optional
         The file, already open (:func:`gyrolab.io.chunks.iter_chunks` passes its
         one open of the file); opened here when omitted.
@@ -273,6 +295,15 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     g_unit = units or header_unit
     g_factor = _rate_factor("gyro", g_unit, sensitivity, cols, g_idx, path)
 
+    # temperature column: read only when asked for
+    k_idx = k_factor = None
+    if temperature_column is not None:
+        k_idx = cols.resolve(temperature_column, "temperature")
+        if k_idx in g_idx:
+            raise OptionError("temperature_column", f"{path}: {{@temperature_column={temperature_column}}} is the "
+                                                    f"gyro rate column {cols.raw[k_idx]!r}; name the temperature "
+                                                    "column")
+
     # time column
     t_idx = None
     t_unit = None
@@ -281,10 +312,13 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     elif time_column is not None:
         t_idx = cols.resolve(time_column, "time")
     else:
-        t_idx = cols.find_time()
+        t_idx = cols.find_time(exclude=k_idx)
     if t_idx is not None:
         if t_idx in g_idx:
             raise GyrolabError(f"{path}: column {cols.raw[t_idx]!r} is given both as time and as a gyro column")
+        if t_idx == k_idx:
+            raise OptionError("temperature_column", f"{path}: {{@temperature_column={temperature_column}}} is the "
+                                                    f"time column {cols.raw[t_idx]!r}; name the temperature column")
         header_t = cols.unit_of(t_idx, ("s", "ms", "us", "ns"))
         if fmt == "parquet":
             if pa.types.is_timestamp(pq.schema_arrow.field(cols.raw[t_idx]).type):
@@ -319,6 +353,14 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
             + ", or name the time column with {@time_column}",
         )
 
+    if k_idx is not None:  # its unit once it is known to be neither a rate nor the time
+        k_unit = cols.temperature_unit(k_idx)
+        k_factor = TEMPERATURE_UNITS[k_unit]
+        if k_unit != "degC":
+            rule = "T - 273.15" if k_unit == "K" else "(T - 32) x 5/9"
+            inferred["notes"].append(f"the temperature column {cols.raw[k_idx]!r} is in {k_unit}: converted to "
+                                     f"degC ({rule})")
+
     # accelerometer columns
     a_idx, a_axes, a_factor, a_unit = [], [], None, None
     if accel_columns is not None and [str(c).lower() for c in _as_list(accel_columns)] == ["none"]:
@@ -326,16 +368,17 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
     else:
         if accel_columns is None:
             detected = cols.find_accel()
-            detected = {a: i for a, i in detected.items() if i not in g_idx and i != t_idx}
+            detected = {a: i for a, i in detected.items() if i not in g_idx and i not in (t_idx, k_idx)}
             a_idx, a_axes = list(detected.values()), list(detected)
         else:
             accel_columns = _as_list(accel_columns)
             a_idx = [cols.resolve(c, "accelerometer") for c in accel_columns]
             a_axes = cols.axis_keys(a_idx)
-            clash = set(a_idx) & (set(g_idx) | {t_idx})
+            clash = set(a_idx) & (set(g_idx) | {t_idx, k_idx})
             if clash:
                 raise GyrolabError(
-                    f"{path}: column {cols.raw[min(clash)]!r} is given both as accelerometer and as gyro or time"
+                    f"{path}: column {cols.raw[min(clash)]!r} is given both as accelerometer and as gyro, time "
+                    "or temperature"
                 )
         if a_idx:
             header_a = {cols.unit_of(i, ("m/s^2", "g", "counts")) for i in a_idx} - {None}
@@ -375,10 +418,13 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
         accel_unit=a_unit,
         accel_sensitivity_lsb_per_g=accel_sensitivity if a_idx else None,
     )
+    if k_idx is not None:  # only when asked for: a log read without it describes itself as before
+        inferred.update(temperature_column=cols.raw[k_idx], temperature_unit=k_unit)
     return TablePlan(
         path=path, fmt=fmt, delimiter=delim, skip=skip, columns=cols, parquet=pq if fmt == "parquet" else None,
         gyro_index=g_idx, gyro_axes=g_axes, gyro_factor=g_factor, accel_index=a_idx, accel_axes=a_axes,
         accel_factor=a_factor, time_index=t_idx, time_unit=t_unit, inferred=inferred, sample_rate=sample_rate,
+        temperature_index=k_idx, temperature_factor=k_factor,
     )
 
 

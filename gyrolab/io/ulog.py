@@ -10,8 +10,10 @@ many, each stamp within half a sample interval of the gyro's); otherwise a note 
 
 pyulog reads the file through :class:`HashingReader`, so the file is opened once and
 :attr:`gyrolab.io.ImuLog.sha256` is the SHA-256 of the bytes parsed (``sha256sum``'s). A file that ends
-inside a message (a log cut short) is refused, as is one that is not a ULog or has no ``sensor_gyro``;
-bytes pyulog skipped to find its next sync marker are a note. :func:`ulog_blocks` yields the
+inside a message (a log cut short: a vehicle that lost power while logging) is read up to its last
+whole message, which pyulog stops at, and a note says how many bytes were dropped from which offset
+(a file cut before any ``sensor_gyro`` message is refused); one that is not a ULog or has no
+``sensor_gyro`` is refused; bytes pyulog skipped to find its next sync marker are a note. :func:`ulog_blocks` yields the
 instance's messages in blocks, which :mod:`gyrolab.io.chunks` gathers: pyulog parses the whole file
 into memory first (only these two topics are kept).
 """
@@ -27,7 +29,7 @@ import numpy as np
 
 from .._lazy import MissingExtra, lazy_import
 from ..errors import InputError
-from .flight import block, choose_instance, seconds, time_source
+from .flight import block, choose_instance, cut_note, seconds, time_source
 
 pyulog = lazy_import("pyulog")
 
@@ -107,7 +109,10 @@ class HashingReader(io.RawIOBase):
 
 
 def _parse(path):
-    """pyulog's parse of `path` with only the two topics kept: (ULog, sha256, what pyulog printed)."""
+    """pyulog's parse of `path` with only the two topics kept: (ULog, sha256, what pyulog printed, cut).
+
+    `cut` is (where the message the file ends inside starts, the file's size) [bytes], or None.
+    """
     with open(path, "rb") as raw:
         reader = HashingReader(raw)
         printed = io.StringIO()
@@ -120,12 +125,8 @@ def _parse(path):
             raise InputError(f"is not a readable PX4 ULog ({type(exc).__name__}: {exc})",
                              "check that it is a .ulg file from a PX4 log (its first bytes are 'ULog')",
                              file=path) from None
-        if reader.cut:
-            raise InputError(f"ends inside its last message, which starts at byte {reader.cut_at} of "
-                             f"{os.fstat(raw.fileno()).st_size} (the log was cut short)",
-                             f"copy the log again from the vehicle, or keep its first {reader.cut_at} bytes (its "
-                             "whole messages)", file=path)
-        return ulog, reader.sha256(), printed.getvalue()
+        cut = (reader.cut_at, os.fstat(raw.fileno()).st_size) if reader.cut else None
+        return ulog, reader.sha256(), printed.getvalue(), cut
 
 
 def _stamps(data, field):
@@ -143,14 +144,17 @@ def ulog_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_
     Raises
     ------
     InputError
-        Not a ULog, cut short, no ``sensor_gyro``, several instances and none chosen, a NaN rate.
+        Not a ULog, cut short before its first ``sensor_gyro`` message, no ``sensor_gyro``, several instances and none chosen, a NaN rate.
     OptionError
         A bad `topic` or `time_column`.
     """
     source = time_source(time_column, sample_rate, path, "a PX4 ULog")
-    ulog, sha, printed = _parse(path)
+    ulog, sha, printed, cut = _parse(path)
     gyros = {d.multi_id: d for d in ulog.data_list if d.name == GYRO_TOPIC}
     accels = {d.multi_id: d for d in ulog.data_list if d.name == ACCEL_TOPIC}
+    if cut is not None and not gyros:
+        raise InputError(f"ends inside a message at byte {cut[0]} of {cut[1]}, before any {GYRO_TOPIC} message "
+                         "(the log was cut short)", "copy the log again from the vehicle", file=path)
     if not gyros:
         names = sorted(ulog.message_formats)
         shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "") if names else "none"
@@ -167,7 +171,7 @@ def ulog_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_
     data = gyros[instance].data
     field = "timestamp_sample" if "timestamp_sample" in data else "timestamp"
     stamps = _stamps(data, field)
-    notes = []
+    notes = [] if cut is None else [cut_note(*cut)]
     if ulog.file_corruption:
         notes.append("pyulog found corrupt bytes in the file and skipped them to its next sync marker"
                      + (f" ({printed.strip().splitlines()[0]})" if printed.strip() else ""))
