@@ -56,6 +56,7 @@ RAW := data/raw
 LOG_static_short := $(RAW)/static_short.csv $(RAW)/static_short.meta.json
 LOG_static_long := $(RAW)/static_long.csv $(RAW)/static_long.meta.json
 LOG_ratetable := $(RAW)/ratetable.csv $(RAW)/ratetable.meta.json $(RAW)/ratetable.reference.csv
+LOG_thermal := $(RAW)/thermal.csv $(RAW)/thermal.meta.json
 TUNING := $(REPORT_DIR)/tuning/tuning.values.json
 USES_TUNING := -p tuning $(TUNING)
 
@@ -67,12 +68,13 @@ $(REPORT_DIR)/$(1)/$(1).values.json: notebooks/$(2) $(3) $(PKG_SRC) $(STAMP)
 REPORT_VALUES += $(REPORT_DIR)/$(1)/$(1).values.json
 endef
 $(eval $(call notebook_rule,tuning,tuning.ipynb,$(LOG_static_long)))
-$(eval $(call notebook_rule,walkthrough,00-walkthrough.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable) $(TUNING),$(USES_TUNING)))
+$(eval $(call notebook_rule,walkthrough,00-walkthrough.ipynb,$(LOG_static_short) $(LOG_static_long) $(LOG_ratetable) $(LOG_thermal) $(TUNING),$(USES_TUNING)))
 $(eval $(call notebook_rule,fig1,fig1_random_before.ipynb,$(LOG_static_short)))
 $(eval $(call notebook_rule,fig2,fig2_random_after.ipynb,$(LOG_static_short) $(TUNING),$(USES_TUNING)))
 $(eval $(call notebook_rule,fig3,fig3_allan.ipynb,$(LOG_static_short) $(TUNING),$(USES_TUNING)))
 $(eval $(call notebook_rule,fig4,rate_table.ipynb,$(LOG_static_short) $(LOG_ratetable) $(TUNING),$(USES_TUNING) -p phase ramp))
 $(eval $(call notebook_rule,fig5,rate_table.ipynb,$(LOG_static_short) $(LOG_ratetable) $(TUNING),$(USES_TUNING) -p phase constant))
+$(eval $(call notebook_rule,thermal,thermal.ipynb,$(LOG_thermal)))
 
 $(REPORT_DIR)/index.html: $(REPORT_VALUES) gyrolab/report.py gyrolab/report_index.py gyrolab/page.py
 	@$(PY) -m gyrolab.report index $(REPORT_DIR)

@@ -57,6 +57,7 @@ __all__ = [
     "Experiment",
     "load_params",
     "temperature_polynomial",
+    "temperature_slope",
     "profiles",
     "simulate_experiment",
     "load",
@@ -267,6 +268,31 @@ def temperature_polynomial(params):
         raise InputError("parameter 'gyro.temperature_polynomial' gives the axes different orders",
                          "give every axis the same coefficients (0 where a power is absent)")
     return np.array(rows)
+
+
+def temperature_slope(params, temperature=25.0):
+    """The slope of the bias with temperature that an experiment's parameters state (a thermal fit's truth).
+
+    Parameters
+    ----------
+    params : dict
+        An experiment's parameters (:func:`load_params`; a simulated log's
+        ``meta["provenance"]["parameters"]``).
+    temperature : float, default 25
+        Where the slope is taken (the paper's eq. 3 is about 25 degC). [degC]
+
+    Returns
+    -------
+    dict of str to float
+        dbias/dT per axis x, y, z: the polynomial's derivative, or eq. 3's
+        ``gyro.temp_coefficient_dps_per_degC`` on every axis. [(deg/s)/degC]
+    """
+    poly = temperature_polynomial(params)
+    if poly is None:
+        return dict.fromkeys(_AXES, _number(params, "gyro.temp_coefficient_dps_per_degC", "(deg/s)/degC"))
+    dt = float(temperature) - _number(params, "gyro.reference_temperature_degC", "degC")
+    powers = np.arange(1, poly.shape[1] + 1)
+    return {a: float(np.sum(powers * c * dt ** (powers - 1))) for a, c in zip(_AXES, poly)}
 
 
 def _noise(params):

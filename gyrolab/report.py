@@ -96,7 +96,8 @@ class ReportNotebook(NamedTuple):
 
 #: The notebooks of the report, in the order they run and the index shows
 #: them: the tuning first, since the others read its values file. Fig. 4 and
-#: Fig. 5 are one notebook run on the two phases of the rate-table log. The
+#: Fig. 5 are one notebook run on the two phases of the rate-table log; the
+#: thermal node identifies eq. 3's temperature term from the heater run. The
 #: Makefile states the same graph (a test checks that they agree).
 REPORT_NOTEBOOKS = (
     ReportNotebook("tuning", "tuning.ipynb", {}),
@@ -106,6 +107,7 @@ REPORT_NOTEBOOKS = (
     ReportNotebook("fig3", "fig3_allan.ipynb", {}),
     ReportNotebook("fig4", "rate_table.ipynb", {"phase": "ramp"}),
     ReportNotebook("fig5", "rate_table.ipynb", {"phase": "constant"}),
+    ReportNotebook("thermal", "thermal.ipynb", {}),
 )
 
 

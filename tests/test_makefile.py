@@ -74,3 +74,14 @@ def test_fixed_parameters_are_in_the_recipes():
     # Figs 4 and 5: one notebook, two phases
     assert {e.notebook for e in REPORT_NOTEBOOKS if e.name in ("fig4", "fig5")} == {"rate_table.ipynb"}
     assert [e.parameters["phase"] for e in REPORT_NOTEBOOKS if e.name in ("fig4", "fig5")] == ["ramp", "constant"]
+
+
+def test_the_thermal_log_feeds_the_thermal_node_and_the_walkthrough():
+    """Both files of the heater run (the meta file holds the sensors' constants and the truth), for the thermal
+    node and for the walkthrough's temperature section; the thermal node filters nothing, so reads no tuning."""
+    rules = _rules()
+    thermal_log = {"data/raw/thermal.csv", "data/raw/thermal.meta.json"}
+    for name in ("thermal", "walkthrough"):
+        assert thermal_log <= set(rules[name][0]), name
+    assert TUNING not in rules["thermal"][0]
+    assert [e.notebook for e in REPORT_NOTEBOOKS if e.name == "thermal"] == ["thermal.ipynb"]
