@@ -198,7 +198,14 @@ def build_parser():
                         "a sensor's anti-alias filter); default: all")
     a.add_argument("--fit-tau-max", metavar="S", type=_float_arg, default=None,
                    help="fit only Allan points with tau <= S [s]; default: all")
-    a.add_argument("--no-plot", action="store_true", help="do not write allan.png")
+    a.add_argument("--no-plot", action="store_true", help="do not write allan.png (nor davar.png)")
+    a.add_argument("--davar", action="store_true",
+                   help="also the dynamic Allan deviation of each gyro axis (davar.json, davar.png) and a note where "
+                        "the log is not stationary (a warm-up); one log only")
+    a.add_argument("--davar-window", metavar="S", type=_float_arg, default=None,
+                   help="window of --davar [s] (default a tenth of the samples analysed)")
+    a.add_argument("--davar-step", metavar="S", type=_float_arg, default=None,
+                   help="spacing of --davar's windows [s] (default half the window)")
     a.add_argument("--axes", metavar="AXES", default=None,
                    help="analyse only these gyro axes (and the accelerometer's of the same letters), for every "
                         "format: letters by position (x, y, z = first, second, third axis), e.g. xz, or names "
@@ -390,7 +397,9 @@ def _cmd_characterize(args):
     # a FIFO or a device is one (refused) log, not a fleet: the reader says why in one line
     special = len(args.logs) == 1 and os.path.exists(args.logs[0]) and not os.path.isdir(args.logs[0]) \
         and not os.path.isfile(args.logs[0])
-    if (not is_single_log(args.logs) and not special) or fleet_flags:
+    fleet = (not is_single_log(args.logs) and not special) or bool(fleet_flags)
+    davar = _davar_request(args, fleet)
+    if fleet:
         return _cmd_fleet(args)
     from .characterize import characterize_path, check_outputs, summary_table, write_outputs
 
@@ -399,16 +408,31 @@ def _cmd_characterize(args):
     log_path = Path(args.logs[0])
     out = Path(args.out) if args.out else Path.cwd() / fitting_name(log_path.name, ".gyrolab")
     # refused before the analysis, not after it; write_outputs checks again when it swaps the files in
-    check_outputs(out, plot=not args.no_plot, inputs=[log_path])
+    check_outputs(out, plot=not args.no_plot, inputs=[log_path], davar=davar is not None)
     char = characterize_path(log_path, read_options=_read_options(args), axes=args.axes, progress=progress,
-                             **_memory_options(args), **_characterize_options(args))
+                             davar=davar, **_memory_options(args), **_characterize_options(args))
     progress(f"writing {out}")
-    written = write_outputs(char, out, plot=not args.no_plot)
+    written = write_outputs(char, out, plot=not args.no_plot, davar=davar)
     progress("done")
     if not args.quiet:
         print(summary_table(char, said=_said))
         print(f"wrote {', '.join(p.name for p in written)} into {out}")
     return 0
+
+
+def _davar_request(args, fleet):
+    """The DavarRequest of --davar (None without it); its flags alone, or with a fleet, refused in one line."""
+    given = [f for f, v in (("--davar-window", args.davar_window), ("--davar-step", args.davar_step)) if v is not None]
+    if given and not args.davar:
+        raise _UsageError(f"{given[0]} sets the dynamic Allan deviation of --davar: add --davar, or leave it out")
+    if not args.davar:
+        return None
+    if fleet:  # a per-log diagnostic: one log's figure and verdict, not a column of fleet.csv (docs/cli.md)
+        raise _UsageError("--davar is for one log, not a fleet: run 'gyrolab characterize LOG --davar' on the logs "
+                          "whose stationarity you want to see")
+    from .characterize.davar import DavarRequest
+
+    return DavarRequest(args.davar_window, args.davar_step)
 
 
 def _cmd_fleet(args):

@@ -61,22 +61,26 @@ def thermal_figure(fit, time, temperature):
     return fig
 
 
-def davar_figure(davars, time, temperature):
+def davar_figure(davars, time, temperature, *, verdicts=None):
     """The dynamic Allan deviation of each axis as a heat map (time across, tau up), the temperature below.
 
     Parameters
     ----------
     davars : dict of str to gyrolab.allan.dynamic.DynamicAllan
-    time, temperature : ndarray, shape (n,)
-        [s], [degC]
+    time, temperature : ndarray, shape (n,), or None
+        [s], [degC], on the davars' time axis; None: the log records no temperature (no panel for it).
+    verdicts : dict of str to str, optional
+        A few words per axis added to its panel's title (e.g. that it is not stationary).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    verdicts = verdicts or {}
+    rows = len(davars) + (temperature is not None)
     with plotting.style_context():
-        fig = mpl_figure.Figure(figsize=(8.0, 2.4 * (len(davars) + 1)), layout="constrained")
-        panels = fig.subplots(len(davars) + 1, 1, squeeze=False, sharex=True)[:, 0]
+        fig = mpl_figure.Figure(figsize=(8.0, 2.4 * rows), layout="constrained")
+        panels = fig.subplots(rows, 1, squeeze=False, sharex=True)[:, 0]
         for ax, (axis, d) in zip(panels, davars.items()):
             dev = np.where(d.deviation > 0, d.deviation, np.nan)
             half = 0.5 * d.step
@@ -90,10 +94,12 @@ def davar_figure(davars, time, temperature):
             ax.set_ylabel(f"{axis}: tau [s]")
             bar = fig.colorbar(mesh, ax=ax, label="Allan dev. [deg/s]")
             plotting.fast_log_ticks(bar.ax, "y")
-            ax.set_title(f"{axis}: window {d.window:g} s, step {d.step:g} s", fontsize=9)
-        step = max(1, len(time) // 5000)
-        panels[-1].plot(np.asarray(time)[::step], np.asarray(temperature)[::step], color="C1")
+            extra = f"; {verdicts[axis]}" if axis in verdicts else ""
+            ax.set_title(f"{axis}: window {d.window:g} s, step {d.step:g} s{extra}", fontsize=9)
+        if temperature is not None:
+            step = max(1, len(time) // 5000)
+            panels[-1].plot(np.asarray(time)[::step], np.asarray(temperature)[::step], color="C1")
+            panels[-1].set_ylabel("temperature [degC]")
         panels[-1].set_xlabel("time [s]")
-        panels[-1].set_ylabel("temperature [degC]")
         plotting.plain_log_labels(fig)
     return fig

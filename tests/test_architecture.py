@@ -71,6 +71,7 @@ LAYERS = (
         "characterize", "characterize.sensors", "characterize.options", "characterize.results",
         "characterize.records", "characterize.pipeline", "characterize.files",
         "characterize.curve", "characterize.summary",  # one log, room by room
+        "characterize.davar",  # a log's dynamic Allan deviation and stationarity verdict (--davar)
         "paper", "experiments", "explore", "report",
         "report_index",  # the report's index page, and the quoted numbers by section it shows
         "explore_types", "explore_panels", "explore_controls",  # the explorer's vocabulary, drawing and widgets

@@ -2,12 +2,17 @@
 
 Allan analysis assumes a stationary record; a warm-up is not one. The dynamic Allan deviation
 (Galleani & Tavella 2009, "The dynamic Allan variance", IEEE Trans. UFFC 56(3)) shows how the curve
-changes over time: the Allan deviation (eq. 13, :func:`gyrolab.allan.allan_deviation`, with its
-Greenhall confidence intervals from each window's equivalent degrees of freedom) of every window of
-`window` seconds, the windows `step` seconds apart, on one grid of cluster times for all windows. A
-stationary record gives the static curve in every window, within the windows' intervals; a
-warm-up's drifting bias lifts the long cluster times of its early windows.
-"""
+changes over time: the Allan deviation (eq. 13, :func:`gyrolab.allan.allan_deviation`) of every window
+of `window` seconds, the windows `step` seconds apart, on one grid of cluster times for all windows,
+with Greenhall confidence intervals from each window's equivalent degrees of freedom. A stationary
+record gives the static curve in every window, within the windows' intervals; a warm-up's drifting
+bias lifts the long cluster times of its early windows.
+
+The edf needs the noise type at each cluster time. A window's own lag-1 identification rests on few
+cluster means at long taus and flips now and then (white phase noise read off 40 means of white
+rate noise gives an edf of about 5000 instead of 56, an interval 10 times too narrow), so all windows
+take the type most of them find (:func:`common_noise_type`). :func:`stationarity` then asks whether
+the deviation at some cluster time moves across the windows by more than those edfs allow."""
 
 from __future__ import annotations
 
@@ -15,12 +20,15 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import special
 
 from .._validate import as_samples, positive
 from ..errors import OptionError
 from .deviation import GyrolabWarning, allan_deviation
+from .edf import chi2_bounds, edfs
 
-__all__ = ["DynamicAllan", "dynamic_allan_deviation"]
+__all__ = ["FALSE_ALARM", "DynamicAllan", "Stationarity", "bartlett_p_value", "common_noise_type",
+           "dynamic_allan_deviation", "dynamic_allan_of_windows", "stationarity"]
 
 
 @dataclass(frozen=True)
@@ -42,7 +50,8 @@ class DynamicAllan:
     deviation, ci_low, ci_high : ndarray, shape (w, k)
         The Allan deviation and its confidence interval at level `confidence`. [the rate's unit]
     edf : ndarray, shape (w, k)
-        Equivalent degrees of freedom of each point.
+        Equivalent degrees of freedom of each point (the windows share one noise type per tau, so a
+        column holds one value).
     window, step : float
         Window length and spacing of the windows. [s]
     window_samples, step_samples : int
@@ -51,6 +60,8 @@ class DynamicAllan:
         Sample period. [s]
     overlapping : bool
     confidence : float
+    alpha : ndarray of int, shape (k,)
+        The noise type of each tau that the edf assumes (rate PSD ~ f^alpha), shared by the windows.
     """
 
     time: np.ndarray
@@ -68,6 +79,7 @@ class DynamicAllan:
     dt: float
     overlapping: bool
     confidence: float
+    alpha: np.ndarray | None = None
 
     def to_dict(self):
         """JSON-ready: the grid and the deviation per window, with units in the keys."""
@@ -113,27 +125,195 @@ def dynamic_allan_deviation(rate, dt, window, step=None, *, taus="octave", per_d
         A window shorter than 8 samples or longer than the record; a step under one sample.
     """
     y = as_samples(rate, "rate", min_len=8)
+
+    def allan_of(start, stop, grid):
+        return allan_deviation(y[start:stop], dt, grid, overlapping=overlapping, per_decade=per_decade,
+                               confidence=confidence)
+
+    return dynamic_allan_of_windows(allan_of, y.size, dt, window, step, taus=taus, overlapping=overlapping,
+                                    confidence=confidence)
+
+
+def dynamic_allan_of_windows(allan_of, n, dt, window, step=None, *, taus="octave", overlapping=True,
+                             confidence=0.683):
+    """:func:`dynamic_allan_deviation` of a record that another object holds (a spool on disk, a memory map).
+
+    Parameters
+    ----------
+    allan_of : callable
+        ``allan_of(start, stop, taus)``: the :class:`gyrolab.allan.AllanResult` of the samples
+        ``start:stop`` at the cluster times `taus` (a grid name or an array [s]), with `overlapping` and
+        `confidence` as given here.
+    n : int
+        Length of the record. [samples]
+    dt, window, step, taus, overlapping, confidence
+        As :func:`dynamic_allan_deviation`.
+
+    Returns
+    -------
+    DynamicAllan
+        Each window's deviation as `allan_of` gives it; its edf and intervals with the noise type found
+        for all windows together (see the module docstring).
+
+    Raises
+    ------
+    OptionError
+        As :func:`dynamic_allan_deviation`.
+    """
     dt = positive(dt, "dt", "s")
     n_win = int(round(positive(window, "window", "s") / dt))
-    if not 8 <= n_win <= y.size:
-        raise OptionError("window", f"{{@window}} must hold 8 samples to the whole record ({y.size * dt:g} s), "
+    if not 8 <= n_win <= n:
+        raise OptionError("window", f"{{@window}} must hold 8 samples to the whole record ({n * dt:g} s), "
                                     f"got {window:g} s = {n_win} samples")
     n_step = max(n_win // 4, 1) if step is None else int(round(positive(step, "step", "s") / dt))
     if n_step < 1:
         raise OptionError("step", f"{{@step}} must be one sample ({dt:g} s) or more, got {step:g} s")
-    starts = np.arange(0, y.size - n_win + 1, n_step)
-    first = allan_deviation(y[:n_win], dt, taus, overlapping=overlapping, per_decade=per_decade,
-                            confidence=confidence)
+    starts = np.arange(0, n - n_win + 1, n_step)
+    first = allan_of(0, n_win, taus)
     grid = first.m * dt  # whole multiples of dt: no rounding (and no warning) in the later windows
     results = [first]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", GyrolabWarning)
         for s in starts[1:]:
-            results.append(allan_deviation(y[s:s + n_win], dt, grid, overlapping=overlapping, confidence=confidence))
+            results.append(allan_of(int(s), int(s) + n_win, grid))
+    deviation = np.array([r.deviation for r in results])
+    alpha = common_noise_type(np.array([r.alpha for r in results]))
+    # every window has n_win samples: one edf per tau serves them all
+    edf_row = edfs(alpha, first.m, n_win, bool(overlapping), first.n_terms)
+    edf = np.broadcast_to(edf_row, deviation.shape).copy()
+    ci_low, ci_high = chi2_bounds(deviation, edf, confidence)
     return DynamicAllan(
         time=(starts + 0.5 * n_win) * dt, start=starts, tau=first.tau, m=first.m,
-        deviation=np.array([r.deviation for r in results]), ci_low=np.array([r.ci_low for r in results]),
-        ci_high=np.array([r.ci_high for r in results]), edf=np.array([r.edf for r in results]),
+        deviation=deviation, ci_low=ci_low, ci_high=ci_high, edf=edf,
         window=n_win * dt, step=n_step * dt, window_samples=n_win, step_samples=n_step, dt=dt,
-        overlapping=bool(overlapping), confidence=float(confidence),
+        overlapping=bool(overlapping), confidence=float(confidence), alpha=alpha,
     )
+
+
+def common_noise_type(alphas):
+    """The noise type of each cluster time shared by all windows: the most frequent of the windows' own.
+
+    Parameters
+    ----------
+    alphas : ndarray of int, shape (w, k)
+        Each window's noise type at each cluster time (rate PSD ~ f^alpha).
+
+    Returns
+    -------
+    ndarray of int, shape (k,)
+        The most frequent per column; of a tie the lowest (the redder noise, whose edf is smaller, so the
+        wider interval).
+    """
+    alphas = np.asarray(alphas, dtype=np.int64)
+    values = np.arange(-2, 3)
+    counts = (alphas[:, :, None] == values).sum(axis=0)  # (k, 5)
+    return values[np.argmax(counts, axis=1)]  # argmax takes the first of a tie: the lowest alpha
+
+
+@dataclass(frozen=True)
+class Stationarity:
+    """Whether a record's Allan deviation is the same in every window (:func:`stationarity`).
+
+    Attributes
+    ----------
+    stationary : bool or None
+        False where some cluster time's deviation moves across the windows more than their edf allows
+        at the family false-alarm rate `false_alarm`; None where fewer than two disjoint windows exist.
+    windows : ndarray of int
+        The disjoint windows tested (indices into the DynamicAllan's windows).
+    p_value : ndarray, shape (k,)
+        Bartlett's test of equal variance at each cluster time (NaN where not tested). [1]
+    tested : int
+        Cluster times tested.
+    false_alarm : float
+        Family false-alarm rate; each cluster time is tested at ``false_alarm / tested`` (Bonferroni). [1]
+    worst : int or None
+        Index of the cluster time with the smallest p-value.
+    """
+
+    stationary: bool | None
+    windows: np.ndarray
+    p_value: np.ndarray
+    tested: int
+    false_alarm: float
+    worst: int | None
+
+    def to_dict(self, tau):
+        """JSON-ready, with the cluster times `tau` [s] of the DynamicAllan it judged."""
+        p = [None if not np.isfinite(v) else float(v) for v in self.p_value]
+        return {"stationary": self.stationary, "test": "Bartlett's test of equal Allan variance across the "
+                "disjoint windows, each with its edf; Bonferroni over the cluster times tested",
+                "false_alarm": self.false_alarm, "windows_tested": self.windows.tolist(), "taus_tested": self.tested,
+                "p_value": p, "worst_tau_s": None if self.worst is None else float(tau[self.worst]),
+                "worst_p_value": None if self.worst is None else p[self.worst]}
+
+
+#: Family false-alarm rate of :func:`stationarity`'s verdict on a stationary record. [1]
+FALSE_ALARM = 0.01
+
+
+def stationarity(d, false_alarm=FALSE_ALARM):
+    """Test whether the Allan deviation of a DynamicAllan is the same in every window.
+
+    Only windows that do not overlap are used (every r-th, r = ceil(window / step)), so that their
+    estimates are independent. Under stationarity each window's Allan variance at a cluster time is
+    ``sigma^2 chi2(nu) / nu`` with the edf nu of its interval: the model the intervals come from. Bartlett's
+    statistic (the likelihood ratio of equal variances for scaled chi-square variables, with its
+    correction) is then chi-square with (windows - 1) degrees of freedom; each cluster time is tested at
+    ``false_alarm / tested``, so that a stationary record is called non-stationary at most at the rate
+    `false_alarm` (Bonferroni; the cluster times are positively correlated, so the rate is lower).
+
+    Parameters
+    ----------
+    d : DynamicAllan
+    false_alarm : float, default :data:`FALSE_ALARM`
+        Family false-alarm rate, in (0, 1). [1]
+
+    Returns
+    -------
+    Stationarity
+    """
+    if not 0.0 < float(false_alarm) < 1.0:
+        raise OptionError("false_alarm", f"{{@false_alarm}} must be in (0, 1), got {false_alarm!r}")
+    r = -(-d.window_samples // d.step_samples)
+    windows = np.arange(0, d.deviation.shape[0], r)
+    p = np.full(d.tau.size, np.nan)
+    if windows.size >= 2:
+        var = d.deviation[windows] ** 2
+        nu = d.edf[windows]
+        for k in range(d.tau.size):
+            s2, v = var[:, k], nu[:, k]
+            if np.all(s2 > 0) and np.all(np.isfinite(v) & (v > 0)):
+                p[k] = bartlett_p_value(s2, v)
+    tested = int(np.isfinite(p).sum())
+    if not tested:
+        return Stationarity(None, windows, p, 0, float(false_alarm), None)
+    worst = int(np.nanargmin(p))
+    return Stationarity(bool(p[worst] >= false_alarm / tested), windows, p, tested, float(false_alarm), worst)
+
+
+def bartlett_p_value(s2, nu):
+    """Bartlett's test that variances `s2` with degrees of freedom `nu` share one value: its p-value.
+
+    ``M = N ln(s_p^2) - sum nu_i ln(s_i^2)``, ``N = sum nu_i``, ``s_p^2 = sum nu_i s_i^2 / N``, divided by
+    ``C = 1 + (sum 1/nu_i - 1/N) / (3 (k - 1))``; chi-square with k - 1 degrees of freedom under the null
+    (Bartlett 1937; NIST/SEMATECH e-Handbook 1.3.5.7).
+
+    Parameters
+    ----------
+    s2 : ndarray, shape (k,)
+        Variances, > 0.
+    nu : ndarray, shape (k,)
+        Their degrees of freedom (need not be whole), > 0.
+
+    Returns
+    -------
+    float
+    """
+    s2, nu = np.asarray(s2, dtype=np.float64), np.asarray(nu, dtype=np.float64)
+    k = s2.size
+    total = nu.sum()
+    pooled = np.dot(nu, s2) / total
+    m = total * np.log(pooled) - np.dot(nu, np.log(s2))
+    c = 1.0 + (np.sum(1.0 / nu) - 1.0 / total) / (3.0 * (k - 1))
+    return float(special.chdtrc(k - 1, max(m / c, 0.0)))

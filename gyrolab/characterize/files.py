@@ -1,5 +1,6 @@
 """The files a characterisation delivers: :func:`write_outputs` (``characterization.json``, ``allan.csv``,
-``allan.png``, ``kalibr_imu.yaml``) into an output folder as one transaction, :func:`check_outputs` before
+``allan.png``, ``kalibr_imu.yaml``; with a :class:`~gyrolab.characterize.davar.DavarRequest`, ``davar.json``
+and ``davar.png``) into an output folder as one transaction, :func:`check_outputs` before
 the analysis, and the figure (:func:`allan_figure`)."""
 
 from __future__ import annotations
@@ -21,10 +22,14 @@ from ..outputs import OutputFolder, check_output_folder, json_document
 # fleet without plots) never imports it.
 mpl_figure = lazy_import("matplotlib.figure")
 plotting = lazy_import("gyrolab.plotting")
+# the dynamic Allan deviation only when asked for (gyrolab characterize --davar)
+davar_files = lazy_import("gyrolab.characterize.davar")
 
 
 #: Files :func:`write_outputs` writes.
 OUTPUT_FILES = ("characterization.json", "allan.csv", "allan.png", "kalibr_imu.yaml")
+#: Files :func:`write_outputs` adds with a :class:`~gyrolab.characterize.davar.DavarRequest` (davar.png with plots).
+DAVAR_FILES = ("davar.json", "davar.png")
 
 
 def _written_before_manifests(folder):
@@ -33,7 +38,7 @@ def _written_before_manifests(folder):
     return doc is not None and "gyrolab_version" in doc and "input" in doc
 
 
-def check_outputs(out_dir, *, plot=True, inputs=()):
+def check_outputs(out_dir, *, plot=True, inputs=(), davar=False):
     """Refuse (one line) an `out_dir` that :func:`write_outputs` may not write into; writes nothing.
 
     Parameters
@@ -43,6 +48,8 @@ def check_outputs(out_dir, *, plot=True, inputs=()):
         Whether allan.png will be written.
     inputs : iterable of Path
         What the run reads.
+    davar : bool
+        Whether davar.json (and with `plot` davar.png) will be written.
 
     Raises
     ------
@@ -50,11 +57,13 @@ def check_outputs(out_dir, *, plot=True, inputs=()):
         See :func:`write_outputs`.
     """
     names = [n for n in OUTPUT_FILES if plot or n != "allan.png"]
+    names += [n for n in DAVAR_FILES if plot or n != "davar.png"] if davar else []
     check_output_folder(out_dir, names, inputs=inputs, adopt=_written_before_manifests)
 
 
-def write_outputs(char, out_dir, *, plot=True, inputs=None):
-    """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml into `out_dir`, as one set.
+def write_outputs(char, out_dir, *, plot=True, inputs=None, davar=None):
+    """Write characterization.json, allan.csv, allan.png and kalibr_imu.yaml (and the dynamic Allan deviation's
+    davar.json and davar.png) into `out_dir`, as one set.
 
     kalibr_imu.yaml only where the log has an accelerometer: Kalibr's reader refuses a file without its keys
     (a note says so, and the gyro's values are in the JSON's ``kalibr``).
@@ -63,7 +72,8 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
     a staging folder and swapped in together, so a failure or an interrupt
     leaves the previous set complete; only files gyrolab wrote there before
     (listed in its manifest, unchanged) are replaced, and a previous
-    allan.png is removed when `plot` is False.
+    allan.png is removed when `plot` is False (and davar.json, davar.png
+    without `davar`).
 
     Parameters
     ----------
@@ -75,6 +85,9 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
         Write allan.png.
     inputs : iterable of Path, optional
         What the run read (default: the log's path); never overwritten.
+    davar : gyrolab.characterize.davar.DavarRequest, optional
+        The request the run was given (:func:`characterize_path`'s `davar`): its numbers as davar.json, and
+        with `plot` its figure as davar.png.
 
     Returns
     -------
@@ -93,14 +106,18 @@ def write_outputs(char, out_dir, *, plot=True, inputs=None):
         inputs = [path] + ([path.with_name(name) for name in char.log.files] if path.is_file() else [])
     with OutputFolder(out_dir, writer=f"gyrolab characterize {__version__}", inputs=inputs,
                       adopt=_written_before_manifests) as tx:
-        check_outputs(tx.folder, plot=plot, inputs=inputs)
+        check_outputs(tx.folder, plot=plot, inputs=inputs, davar=davar is not None)
         tx.write_text("characterization.json", json.dumps(char.to_dict(), indent=2, allow_nan=False) + "\n")
         tx.write_text("allan.csv", allan_csv_text(char))
         if plot:
             _plot(char, tx.staging)
         if not missing_keys(char.kalibr):  # a file Kalibr's reader refuses is not written (a note says so)
             tx.write_text("kalibr_imu.yaml", kalibr_yaml_text(char.kalibr, char.kalibr_comments))
-    return [tx.folder / name for name in OUTPUT_FILES if tx.folder / name in tx.written]
+        if davar is not None:
+            tx.write_text("davar.json", davar_files.davar_json_text(davar, char))
+            if plot:
+                plotting.save_figure(davar_files.davar_figure_of(davar), tx.staging, "davar", formats=("png",))
+    return [tx.folder / name for name in OUTPUT_FILES + DAVAR_FILES if tx.folder / name in tx.written]
 
 
 #: Columns of allan.csv: the sensor and axis, then :meth:`gyrolab.allan.AllanResult.to_frame`'s, the rate
