@@ -22,6 +22,8 @@ stage (``Explorer.counts`` key)    depends on
 ``"filter"``                       log, axis, Q, R
 ``"allan_filtered"``               log, axis, Q, R, tau grid, per_decade, overlapping
 ``"table"``                        Q, R (the rate-table log, its axis, the static log)
+``"thermal"``                      log, thermal_order (the temperature view's fit, every axis)
+``"thermal_dynamic"``              log, thermal_order, axis (its dynamic Allan deviation)
 ================================  ===============================================
 
 so a change of Q or R re-runs the filter (and the filtered curve and the rate-table
@@ -29,7 +31,9 @@ error), never the unfiltered Allan deviation or the fit; a change of fit method 
 re-fits; a change of tau grid re-runs the Allan deviations and the fit but does not
 re-read or re-filter the log. A change of log or axis re-derives Q and R from the
 new series' noise terms (:meth:`Explorer.identified_qr`) unless the same change
-sets them, and :attr:`Explorer.note` says which it did. ``Explorer.counts`` counts every computation, so the
+sets them, and :attr:`Explorer.note` says which it did. The temperature view
+(:meth:`Explorer.thermal`, :mod:`gyrolab.explore_thermal`) is computed only when it is asked for, and no
+filter setting touches it. ``Explorer.counts`` counts every computation, so the
 tests can check that the cache really avoids them.
 
 What is analysed (the paper's pipeline, docs/method.md):
@@ -51,7 +55,8 @@ fast on a 3-hour log without hiding a single spike.
 This module holds :class:`Explorer` and its caches; the rest lives in a room of its
 own, each name re-exported here: the choices, settings and results in
 :mod:`gyrolab.explore_types`, the drawing in :mod:`gyrolab.explore_panels`, the
-notebook's widgets (:class:`Controls`) in :mod:`gyrolab.explore_controls`.
+notebook's widgets (:class:`Controls`) in :mod:`gyrolab.explore_controls`, the temperature view (bias vs
+temperature, what compensation buys; :class:`ThermalPanels`) in :mod:`gyrolab.explore_thermal`.
 """
 
 from __future__ import annotations
@@ -70,9 +75,11 @@ from .errors import GyrolabError
 from .evaluate import tracking_error
 from .explore_controls import Controls
 from .explore_panels import Panels, draw_allan, draw_series, draw_table, envelope
+from .explore_thermal import ORDER_CHOICES, ThermalPanels, thermal_run, thermal_tables, thermal_view
 from .explore_types import (AXES, DEFAULT_LOGS, FIT_CHOICES, FIT_TERMS, SLIDERS, TAU_GRIDS, TERMS, ExplorerSettings, Prepared,
                             Redraw, TableRun, View)
 from .paths import resolve
+from .thermal_log import ThermalLog
 from .plotting import fast_log_ticks  # noqa: F401 (re-exported)
 
 __all__ = [
@@ -88,6 +95,8 @@ __all__ = [
     "Explorer",
     "Panels",
     "Controls",
+    "ThermalPanels",
+    "ORDER_CHOICES",
     "envelope",
     "fast_log_ticks",
     "draw_series",
@@ -125,9 +134,11 @@ class Explorer:
 
     Parameters
     ----------
-    logs : dict of str -> str, Path or ImuLog, optional
+    logs : dict of str -> str, Path, ImuLog or ThermalLog, optional
         The logs offered, by name: a raw log's path (absolute or relative to the
-        project folder) or an already read :class:`gyrolab.io.ImuLog`.
+        project folder), an already read :class:`gyrolab.io.ImuLog`, or a
+        :class:`gyrolab.thermal_log.ThermalLog` (a table read with its temperature
+        column, :func:`gyrolab.thermal_log.read_thermal_log`).
         Default :data:`DEFAULT_LOGS`, those of them that exist.
     log : str, optional
         The log shown first; default the first of `logs`.
@@ -162,6 +173,8 @@ class Explorer:
         a 2-core machine, most of it the confidence intervals).
     cache_size : int
         How many results each of the Q/R-dependent caches keeps (>= 1).
+    thermal_order : "auto" or int
+        The temperature view's polynomial order, 1-5, or ``"auto"`` (BIC per axis).
 
     Attributes
     ----------
@@ -181,7 +194,7 @@ class Explorer:
 
     def __init__(self, logs=None, *, log=None, axis="x", q=None, r=None, taus="log", per_decade=10,
                  overlapping=True, fit_method="gmm", terms=FIT_TERMS, static_log=None,
-                 table_log=None, table_axis="x", filtered_allan=True, cache_size=8):
+                 table_log=None, table_axis="x", filtered_allan=True, cache_size=8, thermal_order="auto"):
         if logs is None:
             logs = {k: v for k, v in DEFAULT_LOGS.items() if resolve(v).is_file()}
             if not logs:
@@ -203,13 +216,16 @@ class Explorer:
         self._filter = _LRU(cache_size)
         self._allan_filtered = _LRU(cache_size)
         self._table = _LRU(cache_size)
+        self._thermal = {}  # (log, order) -> ThermalRun
+        self._thermal_views = {}  # (log, order, axis) -> ThermalView
         self.filtered_allan = bool(filtered_allan)
         self.table_axis = choice(table_axis, AXES, "table_axis")
         self.static_log = self._pick_log(static_log, "static_short", want_reference=False, what="static_log")
         self.table_log = self._pick_log(table_log, "ratetable", want_reference=True, what="table_log")
         first = next(iter(self.logs)) if log is None else log
         provisional = ExplorerSettings(log=first, axis=axis, taus=taus, per_decade=per_decade,
-                               overlapping=overlapping, fit_method=fit_method, terms=tuple(terms))
+                               overlapping=overlapping, fit_method=fit_method, terms=tuple(terms),
+                               thermal_order=thermal_order)
         self._settings = self._check(provisional)
         if q is None or r is None:
             q_id, r_id = self.identified_qr()
@@ -251,6 +267,11 @@ class Explorer:
             choice(t, TERMS, "noise term")
         if not terms:
             raise GyrolabError("terms is empty; choose some of 'Q', 'N', 'B', 'K', 'R'")
+        if isinstance(s.thermal_order, (bool, np.bool_)) or s.thermal_order not in ORDER_CHOICES:
+            raise GyrolabError(f"unknown thermal order {s.thermal_order!r}; choose one of "
+                               f"{', '.join(repr(o) for o in ORDER_CHOICES)}")
+        if s.thermal_order != "auto":
+            s = replace(s, thermal_order=int(s.thermal_order))
         return replace(s, q=float(s.q), r=float(s.r), per_decade=int(s.per_decade),
                        overlapping=bool(s.overlapping), terms=terms)
 
@@ -261,7 +282,7 @@ class Explorer:
         ----------
         **changes
             Any fields of :class:`ExplorerSettings` (log, axis, q, r, taus, per_decade,
-            overlapping, fit_method, terms). A change of log or axis without q
+            overlapping, fit_method, terms, thermal_order). A change of log or axis without q
             and r re-derives them from the new series' noise terms
             (:meth:`identified_qr`); where those give none (no white noise, no
             K or B found), Q and R are kept, and :attr:`note` says so.
@@ -303,7 +324,7 @@ class Explorer:
 
     def clear_cache(self):
         """Forget every cached result (the logs are re-read on the next view)."""
-        for cache in (self._raw, self._prepared, self._allan, self._fit):
+        for cache in (self._raw, self._prepared, self._allan, self._fit, self._thermal, self._thermal_views):
             cache.clear()
         for cache in (self._filter, self._allan_filtered, self._table):
             cache.clear()
@@ -313,6 +334,8 @@ class Explorer:
     def _raw_log(self, name):
         if name not in self._raw:
             source = self.logs[name]
+            if isinstance(source, ThermalLog):  # a table read with its temperature column
+                source = replace(source.log, temperature=source.temperature)
             if isinstance(source, (str, Path)):
                 from .paper import load_log  # raw logs, or any format gyrolab.io reads
 
@@ -563,6 +586,89 @@ class Explorer:
             table=self.table(),
         )
 
+    # ------------------------------------------------------------- the temperature view
+
+    def thermal(self, log=None, axis=None, order=None):
+        """The temperature view of a log and axis (default: the current ones), or why there is none.
+
+        The fit (:func:`gyrolab.thermal.fit_thermal` on every axis, so each axis's numbers are those
+        of ``gyrolab thermal``) is cached per log and order, the axis's dynamic Allan deviation per log,
+        order and axis; no filter or Allan setting touches either.
+
+        Parameters
+        ----------
+        log : str, optional
+            A log's name; default the current log.
+        axis : {"x", "y", "z"}, optional
+            Default the current axis.
+        order : "auto" or int, optional
+            Default the current ``thermal_order``.
+
+        Returns
+        -------
+        gyrolab.explore_thermal.ThermalView
+            With :attr:`~gyrolab.explore_thermal.ThermalView.message` (one line) for a log without a
+            usable temperature; never an exception for that.
+
+        Raises
+        ------
+        GyrolabError
+            For an unknown log, axis or order.
+        """
+        s = self._settings
+        s = self._check(replace(s, log=s.log if log is None else log, axis=s.axis if axis is None else axis,
+                                thermal_order=s.thermal_order if order is None else order))
+        key = (s.log, s.thermal_order)
+        if key not in self._thermal:
+            raw = self._raw_log(s.log)
+            self.counts["thermal"] += 1
+            self._thermal[key] = thermal_run(raw, s.log, s.thermal_order, AXES)
+        run = self._thermal[key]
+        if key + (s.axis,) not in self._thermal_views:
+            if run.message is None:
+                self.counts["thermal_dynamic"] += 1
+            self._thermal_views[key + (s.axis,)] = thermal_view(run, s.axis)
+        return self._thermal_views[key + (s.axis,)]
+
+    def thermal_numbers(self, **which):
+        """The temperature view's numbers, title -> table (:func:`gyrolab.explore_thermal.thermal_tables`).
+
+        Parameters
+        ----------
+        **which
+            `log`, `axis`, `order` as for :meth:`thermal`.
+
+        Returns
+        -------
+        dict of str -> dict
+            Empty when the view has a message.
+        """
+        return thermal_tables(self.thermal(**which))
+
+    def thermal_numbers_html(self, **which):
+        """:meth:`thermal_numbers` as HTML, or the view's one-line message as a paragraph."""
+        view = self.thermal(**which)
+        if view.message is not None:
+            return f"<p>{page.escape(view.message)}</p>"
+        return "".join(f"<h4>{page.escape(title)}</h4>{report_index.table_html(table)}"
+                       for title, table in thermal_tables(view).items())
+
+    def draw_thermal(self, panels=None, **which):
+        """Draw the temperature view into :class:`ThermalPanels` (a new figure when None).
+
+        Parameters
+        ----------
+        panels : ThermalPanels, optional
+        **which
+            `log`, `axis`, `order` as for :meth:`thermal`.
+
+        Returns
+        -------
+        ThermalPanels
+        """
+        panels = ThermalPanels() if panels is None else panels
+        return panels.update(self.thermal(**which))
+
     # ------------------------------------------------------------- drawing
 
     def draw(self, panels=None, *, max_points=1600):
@@ -607,13 +713,16 @@ class Explorer:
         """
         return self.draw(panels, max_points=max_points).png(dpi=dpi)
 
-    def apply(self, panels, *, dpi=80, max_points=1600, **changes):
+    def apply(self, panels, *, dpi=80, max_points=1600, thermal_panels=None, **changes):
         """The widget callback: change settings, redraw, say what was recomputed.
 
         Parameters
         ----------
         panels : Panels
             From :meth:`draw`; redrawn in place.
+        thermal_panels : ThermalPanels, optional
+            The temperature view, redrawn (and rendered into :attr:`Redraw.thermal_png`) when the
+            change moved its log, axis or order.
         dpi : float
             Resolution of the PNG. [dots per inch]
         max_points : int
@@ -635,5 +744,8 @@ class Explorer:
             png = self.png(panels, dpi=dpi, max_points=max_points)
         except GyrolabError as exc:  # a refused setting: shown to the user, nothing changed
             return Redraw(None, {}, time.perf_counter() - start, str(exc))
+        thermal_png = None
+        if thermal_panels is not None and thermal_panels.key != self.thermal().key:
+            thermal_png = self.draw_thermal(thermal_panels).png(dpi=dpi)
         ran = {k: v - before.get(k, 0) for k, v in self.counts.items() if v - before.get(k, 0)}
-        return Redraw(png, ran, time.perf_counter() - start, None, self.note)
+        return Redraw(png, ran, time.perf_counter() - start, None, self.note, thermal_png)

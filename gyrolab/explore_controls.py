@@ -10,6 +10,7 @@ import warnings
 from ._lazy import lazy_import
 from .errors import GyrolabError
 from .explore_panels import draw_allan
+from .explore_thermal import ORDER_CHOICES
 from .plotting import style_context
 from .explore_types import AXES, FIT_CHOICES, SLIDERS, TAU_GRIDS, TERMS
 
@@ -41,11 +42,16 @@ class Controls:
     zoomable : bool
         Also show the Allan panel as a live matplotlib widget (ipympl): zoom and pan with its
         toolbar, the cursor's tau and sigma read out under it; redrawn in place with every change.
+    thermal : bool
+        Also show the temperature view of the current log and axis (:meth:`gyrolab.explore.Explorer.thermal`:
+        bias vs temperature with the fit, the Allan deviation raw and compensated, the dynamic Allan
+        deviation), with its order control; redrawn when the log, the axis or the order changes.
 
     Attributes
     ----------
     widgets : dict of str -> ipywidgets widget
-        One per setting: log, axis, fit_method, q, r, taus, per_decade, terms.
+        One per setting: log, axis, fit_method, q, r, taus, per_decade, terms, and thermal_order with
+        `thermal`.
     from_fit : ipywidgets.Button
         Sets Q and R to :meth:`gyrolab.explore.Explorer.identified_qr`.
     status : ipywidgets.Label
@@ -56,11 +62,17 @@ class Controls:
         The zoomable Allan panel (None without `zoomable`).
     numbers : ipywidgets.HTML
         The current view's numbers (:meth:`gyrolab.explore.Explorer.numbers`), formatted; redrawn with the panels.
+    thermal_panels : gyrolab.explore.ThermalPanels or None
+        The temperature view's figure (None without `thermal`).
+    thermal_image : ipywidgets.Image or None
+        It, rendered.
+    thermal_numbers : ipywidgets.HTML or None
+        Its numbers (:meth:`gyrolab.explore.Explorer.thermal_numbers`), or its one-line message.
     ui : ipywidgets.VBox
         Everything, laid out, to ``display``.
     """
 
-    def __init__(self, explorer, panels, *, dpi=80, png=None, zoomable=True):
+    def __init__(self, explorer, panels, *, dpi=80, png=None, zoomable=True, thermal=True):
         self.explorer, self.panels, self.dpi = explorer, panels, dpi
         s = explorer.settings
         wide = widgets.Layout(width="640px")  # a track of ~420 px: ~40 px per decade of Q
@@ -84,6 +96,9 @@ class Controls:
             "terms": widgets.SelectMultiple(options=list(TERMS), value=s.terms, rows=len(TERMS),
                                             description="terms"),
         }
+        if thermal:
+            self.widgets["thermal_order"] = widgets.Dropdown(
+                options=[(str(o), o) for o in ORDER_CHOICES], value=s.thermal_order, description="order")
         self.from_fit = widgets.Button(description="Q, R from the fit")
         self.status = widgets.Label()
         self._holding = False  # True while the widgets are set from the settings: no redraw
@@ -93,6 +108,11 @@ class Controls:
         self.allan, self._allan_artists = (self._zoomable_allan() if zoomable else None), None
         if self.allan is not None:
             self._draw_allan()
+        self.thermal_panels = self.thermal_image = self.thermal_numbers = None
+        if thermal:
+            self.thermal_panels = explorer.draw_thermal()
+            self.thermal_image = widgets.Image(value=self.thermal_panels.png(dpi=dpi), format="png")
+            self.thermal_numbers = widgets.HTML(value=explorer.thermal_numbers_html())
         for name, w in self.widgets.items():
             w.observe(lambda change, name=name: self.change(**{name: change["new"]}), names="value")
         self.from_fit.on_click(lambda _button: self.set_from_fit())
@@ -107,6 +127,10 @@ class Controls:
             *([widgets.HTML("<b>The Allan panel, zoomable</b> (toolbar: zoom, pan, home; the cursor's tau "
                             "and sigma are read out below it)"), self.allan] if self.allan is not None else []),
             self.numbers,
+            *([widgets.HTML("<b>The temperature view</b> of the log and axis above (bias vs temperature with "
+                            "the fitted polynomial, the Allan deviation raw and with bias(T) removed, the "
+                            "dynamic Allan deviation); order: chosen by BIC (auto) or fixed"),
+               w["thermal_order"], self.thermal_image, self.thermal_numbers] if thermal else []),
         ])
 
     def change(self, **changes):
@@ -120,12 +144,15 @@ class Controls:
         """
         if self._holding:
             return None
-        done = self.explorer.apply(self.panels, dpi=self.dpi, **changes)
+        done = self.explorer.apply(self.panels, dpi=self.dpi, thermal_panels=self.thermal_panels, **changes)
         self._show_settings()
         self.status.value = done.status
         if done.png is not None:
             self.image.value = done.png
         self.numbers.value = self.explorer.numbers_html()
+        if done.thermal_png is not None:
+            self.thermal_image.value = done.thermal_png
+            self.thermal_numbers.value = self.explorer.thermal_numbers_html()
         if self.allan is not None:
             self._draw_allan()
         return done

@@ -17,7 +17,7 @@ from . import components
 from .errors import GyrolabError, InputError
 from .plotting import fast_log_ticks, style_context
 
-__all__ = ["Panels", "envelope", "draw_series", "draw_allan", "draw_table"]
+__all__ = ["Panels", "envelope", "figure_png", "draw_series", "draw_allan", "draw_table"]
 
 _COLORS = {"raw": "0.55", "filtered": "C3", "smoothed": "C2", "reference": "k", "fit": "k"}
 
@@ -88,10 +88,25 @@ class Panels:
         -------
         bytes
         """
-        buf = io.BytesIO()
-        self.figure.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1},
-                            metadata={"Software": None})
-        return buf.getvalue()
+        return figure_png(self.figure, dpi=dpi)
+
+
+def figure_png(figure, *, dpi=80):
+    """A figure as PNG bytes, drawn once, with light compression (what every panel of the explorer shows).
+
+    Parameters
+    ----------
+    figure : matplotlib Figure
+    dpi : float
+        Resolution. [dots per inch]
+
+    Returns
+    -------
+    bytes
+    """
+    buf = io.BytesIO()
+    figure.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1}, metadata={"Software": None})
+    return buf.getvalue()
 
 
 def envelope(t, y, max_points=1600):

@@ -32,6 +32,7 @@ DEFAULT_LOGS = {
     "static_short": "data/raw/static_short.csv",
     "static_long": "data/raw/static_long.csv",
     "ratetable": "data/raw/ratetable.csv",
+    "thermal": "data/raw/thermal.csv",  # a warm-up: the temperature view's log (gyrolab.explore_thermal)
 }
 #: Tau grids offered (see :func:`gyrolab.allan.allan_deviation`).
 TAU_GRIDS = ("log", "octave", "paper")
@@ -74,6 +75,9 @@ class ExplorerSettings:
         Noise-term fit (eq. 14; see :func:`gyrolab.allan.fit_noise_terms`), or no fit.
     terms : tuple of str
         Noise terms in the fit, a subset of ``("Q", "N", "B", "K", "R")``.
+    thermal_order : "auto" or int
+        Order of the temperature view's polynomial bias(T), 1-5, or ``"auto"`` (chosen per axis by BIC;
+        :data:`gyrolab.explore_thermal.ORDER_CHOICES`).
     """
 
     log: str
@@ -85,6 +89,7 @@ class ExplorerSettings:
     overlapping: bool = True
     fit_method: str = "gmm"
     terms: tuple = FIT_TERMS
+    thermal_order: object = "auto"
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,6 +210,10 @@ class Redraw:
         Wall time of the change, computation and rendering. [s]
     error : str or None
         Why the change was refused, else None.
+    note : str or None
+        What the change did to Q and R (:attr:`gyrolab.explore.Explorer.note`).
+    thermal_png : bytes or None
+        The redrawn temperature view, when it was asked for and its log, axis or order changed; else None.
     """
 
     png: bytes | None
@@ -212,6 +221,7 @@ class Redraw:
     seconds: float
     error: str | None
     note: str | None = None
+    thermal_png: bytes | None = None
 
     @property
     def status(self):

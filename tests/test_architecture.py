@@ -43,6 +43,7 @@ LAYERS = (
         "__init__",
         "errors", "_validate", "_lazy", "_memory", "paths", "units", "_kernels",
         "_jit",  # numba kernels compiled only for records that repay it
+        "_threads",  # a record's axes computed side by side, each one's warnings kept apart
         "model", "kalman", "simulate", "timing",
         "_medians",  # medians of large series, in memory and bounded from blocks (time stamps, spikes)
         "spikes",  # spikes in a series: found in memory or from blocks, replaced by one rule
@@ -75,6 +76,7 @@ LAYERS = (
         "paper", "experiments", "explore", "report",
         "report_index",  # the report's index page, and the quoted numbers by section it shows
         "explore_types", "explore_panels", "explore_controls",  # the explorer's vocabulary, drawing and widgets
+        "explore_thermal",  # the explorer's temperature view: bias(T) fitted, what compensation buys
         "simulate_files",  # a simulated log written as a file with its truth (gyrolab simulate)
         "fleet", "fleet.discovery", "fleet.tasks", "fleet.cluster", "fleet.progress", "fleet.replicates",
         "fleet.limits", "fleet.table", "fleet.page", "fleet.run",  # many logs on Dask, one idea per module

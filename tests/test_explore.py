@@ -8,6 +8,7 @@ Caching is checked by counting computations (Explorer.counts), never by timing.
 
 from __future__ import annotations
 
+import html
 import math
 
 import numpy as np
@@ -390,10 +391,12 @@ def test_explore_notebook_runs_headless(tmp_path):
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     images = [o for o in outputs if "image/png" in o.get("data", {})]
-    assert len(images) == 1  # the static default view, shown once
+    assert len(images) == 2  # the static default view and the temperature view of data/raw/thermal, once each
     assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in outputs)
     # the numbers cell: formatted tables, not a raw frame
     assert any("<h4>Kalman filter</h4>" in o.get("data", {}).get("text/html", "") for o in outputs)
+    # the temperature view's numbers: the committed warm-up's fit (the explorer's log, static_short, has none)
+    assert any("<h4>Temperature term of thermal (eq. 3)" in o.get("data", {}).get("text/html", "") for o in outputs)
 
 
 # ------------------------------------------------------------------ log changes and the widgets
@@ -526,3 +529,176 @@ def test_a_term_not_seen_is_labelled_by_its_upper_limit(explorer):
         limit, unit = term.upper_limit_in("datasheet")
         assert f"{term.symbol} < {limit:.3g} {unit} (not seen)" in labels
     assert not any(label.startswith(f"{t.symbol} = 0 ") for t in unseen for label in labels)
+
+
+# ------------------------------------------------------------------ the temperature view
+
+#: The warm-up's temperature coefficient, the truth the view's slope is checked against. [(deg/s)/degC]
+THERMAL_SLOPE = 0.008
+
+
+def _write_warmup(folder, name, seed, n=3000):
+    """A static warm-up, 15 -> 40 degC (time constant 100 s), bias linear in T at THERMAL_SLOPE (eq. 3's form)."""
+    from dataclasses import replace
+
+    t = np.arange(n) * DT
+    temperature = 40.0 - 25.0 * np.exp(-t / 100.0)
+    spec = replace(model.MPU3050, temp_coefficient=THERMAL_SLOPE)
+    sim = simulate_log(np.zeros((n, 3)), DT, bias=BIAS, temperature=temperature, acceleration=[0.0, 0.0, 1.0],
+                       noise=NOISE, spec=spec, rng=seed)
+    meta = make_meta(DT, description=name, provenance={"generator": "tests/test_explore.py", "seed": seed}, spec=spec)
+    write_raw_log(folder / name, sim.frame, meta, read_only=False)
+    return folder / f"{name}.csv"
+
+
+@pytest.fixture(scope="module")
+def warm_logs(tmp_path_factory, logs):
+    folder = tmp_path_factory.mktemp("explore_warmup")
+    return {**logs, "warmup": _write_warmup(folder, "warmup", 21)}
+
+
+@pytest.fixture(scope="module")
+def warm(warm_logs):
+    """One explorer on the warm-up for the tests that only read it (the fit is the slow part)."""
+    ex = Explorer(warm_logs, log="warmup", q=1e-6, r=1e-3)
+    ex.thermal()
+    return ex
+
+
+def test_the_temperature_view_holds_fit_thermals_numbers(warm, warm_logs):
+    from gyrolab.allan.dynamic import dynamic_allan_deviation
+    from gyrolab.explore_thermal import thermal_tables
+    from gyrolab.thermal import fit_thermal
+    from gyrolab.thermal_compensated import compensation_allan
+
+    raw = read_raw_log(warm_logs["warmup"])
+    direct = fit_thermal(raw.temperature, raw.gyro, dt=raw.dt)  # gyrolab thermal's call, every axis
+    gains = compensation_allan(direct, raw.gyro, raw.temperature, raw.dt)
+    for axis in "xyz":
+        view = warm.thermal(axis=axis)
+        assert view.message is None
+        a, b = view.axis_fit, direct.axes[axis]
+        assert (a.order, a.chosen_by) == (b.order, "bic")
+        np.testing.assert_array_equal(a.polynomial.coefficients, b.polynomial.coefficients)
+        np.testing.assert_array_equal(a.polynomial.covariance, b.polynomial.covariance)
+        assert (a.slope_25, a.slope_25_sigma) == (b.slope_25, b.slope_25_sigma)
+        np.testing.assert_array_equal(view.compensation.raw, gains[axis].raw)
+        np.testing.assert_array_equal(view.compensation.compensated, gains[axis].compensated)
+        # the simulation's truth: bias linear in T at 0.008 (deg/s)/degC on every axis; 4 sigma (the fit's
+        # sigmas are calibrated to about 1-sigma coverage 0.7-0.8, docs/thermal.md) fails by chance < 1e-4
+        assert abs(a.slope_25 - THERMAL_SLOPE) <= 4.0 * a.slope_25_sigma, axis
+    view = warm.thermal(axis="y")
+    duration = raw.n_samples * raw.dt
+    dyn = dynamic_allan_deviation(raw.gyro["y"], raw.dt, duration / 10.0, duration / 20.0)  # the command's defaults
+    np.testing.assert_array_equal(view.dynamic_raw.deviation, dyn.deviation)
+    after = dynamic_allan_deviation(direct.compensate(raw.gyro, raw.temperature)["y"], raw.dt, duration / 10.0,
+                                    duration / 20.0)
+    np.testing.assert_array_equal(view.dynamic_compensated.deviation, after.deviation)
+    # what compensation buys at the longest tau: the warm-up's drift, 0.2 deg/s over the sweep, is gone
+    assert view.compensation.compensated[-1] < 0.5 * view.compensation.raw[-1]
+    tables = thermal_tables(view)
+    (term_title,) = [t for t in tables if t.startswith("Temperature term of warmup")]
+    rows = {row[0]: row for row in tables[term_title]["rows"]}
+    assert rows["y"][2:5] == [direct.axes["y"].slope_25, direct.axes["y"].slope_25_sigma,
+                              direct.axes["y"].slope_25 / 0.1]  # the datasheet's eq. 3 coefficient
+
+
+def test_the_temperature_panels_draw_the_fit(warm):
+    view = warm.thermal(axis="x")
+    panels = warm.draw_thermal(axis="x")
+    fit_line = panels.artists["bias"]["fit"]
+    np.testing.assert_array_equal(fit_line.get_ydata(), view.axis_fit.polynomial(fit_line.get_xdata()))
+    np.testing.assert_array_equal(panels.artists["allan"]["compensated"].get_ydata(), view.compensation.compensated)
+    mesh = panels.artists["dynamic"]["raw"]
+    np.testing.assert_array_equal(np.ma.filled(mesh.get_array(), np.nan).ravel(),
+                                  view.dynamic_raw.deviation.T.ravel())
+    assert panels.key == ("warmup", "x", "auto")
+    assert panels.png().startswith(PNG_SIGNATURE)
+    n_axes = len(panels.figure.axes)
+    warm.draw_thermal(panels, axis="z")  # a redraw replaces the panels, never adds to them
+    assert len(panels.figure.axes) == n_axes and panels.key == ("warmup", "z", "auto")
+
+
+def test_the_order_control_refits_only_the_temperature_view(warm_logs):
+    from gyrolab.thermal import fit_thermal
+
+    ex = Explorer(warm_logs, log="warmup", q=1e-6, r=1e-3)
+    ex.view()
+    ex.thermal()
+    before = dict(ex.counts)
+    ex.update(q=2e-6)  # a filter setting: the temperature view is cached
+    ex.thermal()
+    assert "thermal" not in _delta(ex, before) and "thermal_dynamic" not in _delta(ex, before)
+    before = dict(ex.counts)
+    ex.update(axis="y", q=2e-6, r=1e-3)
+    ex.thermal()  # the fit holds every axis: only the axis's dynamic Allan deviation is new
+    assert {k: v for k, v in _delta(ex, before).items() if k.startswith("thermal")} == {"thermal_dynamic": 1}
+    before = dict(ex.counts)
+    ex.update(thermal_order=2)
+    assert _delta(ex, before) == {}  # nothing else depends on it, and the view is computed when asked
+    view = ex.thermal()
+    assert _delta(ex, before) == {"thermal": 1, "thermal_dynamic": 1}
+    raw = read_raw_log(warm_logs["warmup"])
+    fixed = fit_thermal(raw.temperature, raw.gyro, dt=raw.dt, order=2)
+    assert view.axis_fit.order == 2 and view.axis_fit.chosen_by == "given"
+    np.testing.assert_array_equal(view.axis_fit.polynomial.coefficients, fixed.axes["y"].polynomial.coefficients)
+    for bad in (6, True, "cubic"):
+        with pytest.raises(GyrolabError, match="unknown thermal order"):
+            ex.update(thermal_order=bad)
+    assert ex.settings.thermal_order == 2
+
+
+def test_without_a_temperature_the_view_says_so_in_one_line(warm_logs):
+    from gyrolab.explore_thermal import thermal_tables
+
+    memory = _MemoryLog(simulate_noise_for_test(NOISE, 2000, seed=2), DT)
+    memory.temperature = None  # a table read without its temperature column
+    ex = Explorer({**warm_logs, "memory": memory}, log="static_short", q=1e-6, r=1e-3)
+    said = {
+        "static_short": "no temperature view for log 'static_short': the temperature is constant (25 degC)",
+        "ratetable": "no temperature view for log 'ratetable': it is a rate-table run",
+        "memory": "no temperature view for log 'memory': the log records no temperature",
+    }
+    for name, start in said.items():
+        view = ex.thermal(log=name)
+        assert view.message.startswith(start) and "\n" not in view.message
+        assert view.axis_fit is None and thermal_tables(view) == {}
+        assert html.unescape(ex.thermal_numbers_html(log=name)) == f"<p>{view.message}</p>"
+        panels = ex.draw_thermal(log=name)
+        assert panels.artists["message"]["text"].get_text().replace("\n", " ") == view.message
+        assert panels.png().startswith(PNG_SIGNATURE)
+
+
+def test_a_table_read_with_its_temperature_column_is_offered(tmp_path):
+    from gyrolab.thermal import fit_thermal
+    from gyrolab.thermal_log import read_thermal_log
+
+    n = 3000
+    t = np.arange(n) * DT
+    temperature = 40.0 - 25.0 * np.exp(-t / 100.0)
+    rng = np.random.default_rng(8)
+    frame = pd.DataFrame({"t [s]": t, **{f"g{a} [deg/s]": 0.01 * (temperature - 25.0) + 0.02 * rng.standard_normal(n)
+                                         for a in "xyz"}, "temp_degC": temperature})
+    frame.to_csv(tmp_path / "warm.csv", index=False)
+    tlog = read_thermal_log(tmp_path / "warm.csv", temperature_column="temp_degC")
+    ex = Explorer({"warm": tlog}, q=1e-6, r=1e-3)
+    view = ex.thermal()
+    direct = fit_thermal(tlog.temperature, tlog.log.gyro, dt=tlog.log.dt)
+    np.testing.assert_array_equal(view.axis_fit.polynomial.coefficients, direct.axes["x"].polynomial.coefficients)
+
+
+def test_the_controls_redraw_the_temperature_view_when_it_changes(warm_logs):
+    from gyrolab.explore import Controls
+
+    ex = Explorer(warm_logs, log="warmup", q=1e-6, r=1e-3)
+    controls = Controls(ex, ex.draw(), zoomable=False)
+    assert controls.thermal_image in controls.ui.children and controls.thermal_numbers.value.startswith("<h4>")
+    first = controls.thermal_image.value
+    done = controls.change(q=3e-6)
+    assert done.thermal_png is None and controls.thermal_image.value == first  # a filter setting: not redrawn
+    controls.widgets["thermal_order"].value = 1
+    assert ex.settings.thermal_order == 1 and controls.thermal_panels.key == ("warmup", "x", 1)
+    assert controls.thermal_image.value != first and "1 (given)" in controls.thermal_numbers.value
+    controls.widgets["log"].value = "static_short"  # no temperature sweep: the one line instead
+    assert html.unescape(controls.thermal_numbers.value).startswith("<p>no temperature view for log 'static_short'")
+    assert Controls(ex, ex.draw(), zoomable=False, thermal=False).thermal_image is None
