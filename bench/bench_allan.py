@@ -156,7 +156,8 @@ def _cold_compile():
 
 
 def _kernels_list(mod):
-    return [mod.centred_cumsum, mod._overlapping_sums, mod._nonoverlapping_sums, mod._noise_id]
+    twins = (mod._overlapping_sums, mod._nonoverlapping_sums, mod._noise_id)
+    return [mod.centred_cumsum] + [k for t in twins for k in (t.parallel, t.serial)]
 
 
 def _numba_threads():

@@ -33,7 +33,8 @@ def _sums_time(S, ms, mode):
         previous = numba.get_num_threads()
         numba.set_num_threads(1 if mode == "one thread" else numba.config.NUMBA_NUM_THREADS)
         try:
-            return _kernels._overlapping_sums(S, np.ascontiguousarray(ms, dtype=np.int64))
+            ms64 = np.ascontiguousarray(ms, dtype=np.int64)
+            return _kernels._overlapping_sums.parallel(S, ms64, S.shape[0] - 2 * ms64)
         finally:
             numba.set_num_threads(previous)
 

@@ -20,12 +20,21 @@ threads as there are idle cores in the process's CPU set (runnable tasks from
 of :data:`PARALLEL_CHUNK` iterations handed out as threads free up
 (``numba.set_parallel_chunksize``), so that a slowed thread takes fewer blocks.
 The GMM's covariance kernels (:mod:`gyrolab.noise_models`) run under the same rule.
+
+Each parallel kernel is a :class:`Twin`: the same function compiled twice, with
+``prange`` over blocks (parallel) and as a plain loop that releases the GIL
+(serial). A call that gets one thread runs the serial one, so that several
+Python threads can each analyse a record at once (a record's axes, in
+:mod:`gyrolab.characterize.pipeline`) without two parallel launches meeting in
+numba's thread pool, which only some of its threading layers allow. Both twins
+add the blocks' partial sums in the same order, so they give the same bits.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import types
 
 import numba
 import numpy as np
@@ -89,6 +98,38 @@ def parallel_threads(n_samples):
         numba.set_num_threads(previous)
 
 
+class Twin:
+    """A kernel compiled parallel (``prange`` over blocks) and serial (a plain loop, GIL released).
+
+    Calling it with the record's length picks the twin: serial where
+    :func:`choose_threads` gives one thread (a short record, a busy machine, or
+    a thread whose numba share is one: ``numba.set_num_threads(1)``), else
+    parallel under :func:`parallel_threads`. The serial twin is a copy of the
+    function under its own name, so that numba's on-disk cache (keyed by the
+    function's name and signature, not by its options) holds both.
+
+    Parameters
+    ----------
+    func : callable
+        The kernel in numba's subset of Python, its block loop a ``prange``.
+    """
+
+    def __init__(self, func):
+        serial = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial",
+                                    func.__defaults__, func.__closure__)
+        serial.__qualname__ = func.__qualname__ + "_serial"
+        self.parallel = njit(cache=True, parallel=True)(func)
+        self.serial = njit(cache=True, nogil=True)(serial)
+        self.__doc__ = func.__doc__
+
+    def __call__(self, n_samples, *args):
+        """The kernel on `args`, for a record of `n_samples` samples."""
+        if choose_threads(n_samples) == 1:
+            return self.serial(*args)
+        with parallel_threads(n_samples):
+            return self.parallel(*args)
+
+
 @njit(cache=True)
 def centred_cumsum(y, mean, out):
     """Fill ``out`` (length n + 1) with the cumulative sum of ``y - mean``.
@@ -125,8 +166,7 @@ def _overlapping_block(S, i0, length, m):
     return acc
 
 
-@njit(cache=True, parallel=True)
-def _overlapping_sums(S, ms, count):
+def _overlapping_sums_body(S, ms, count):
     nt = ms.shape[0]
     nblk = (count.max() + BLOCK - 1) // BLOCK
     part = np.zeros((nblk, nt))
@@ -144,8 +184,7 @@ def _overlapping_sums(S, ms, count):
     return out
 
 
-@njit(cache=True, parallel=True)
-def _nonoverlapping_sums(S, ms):
+def _nonoverlapping_sums_body(S, ms):
     n = S.shape[0] - 1
     out = np.zeros(ms.shape[0])
     for k in prange(ms.shape[0]):
@@ -157,6 +196,10 @@ def _nonoverlapping_sums(S, ms):
             acc += d * d
         out[k] = acc
     return out
+
+
+_overlapping_sums = Twin(_overlapping_sums_body)
+_nonoverlapping_sums = Twin(_nonoverlapping_sums_body)
 
 
 def second_difference_sums(S, ms, overlapping, count=None):
@@ -173,12 +216,12 @@ def second_difference_sums(S, ms, overlapping, count=None):
     additions, which changes the result only by rounding.
     """
     ms = np.ascontiguousarray(ms, dtype=np.int64)
-    with parallel_threads(S.shape[0] - 1):
-        if overlapping:
-            if count is None:
-                count = S.shape[0] - 2 * ms
-            return _overlapping_sums(S, ms, np.ascontiguousarray(count, dtype=np.int64))
-        return _nonoverlapping_sums(S, ms)
+    n = S.shape[0] - 1
+    if overlapping:
+        if count is None:
+            count = S.shape[0] - 2 * ms
+        return _overlapping_sums(n, S, ms, np.ascontiguousarray(count, dtype=np.int64))
+    return _nonoverlapping_sums(n, S, ms)
 
 
 # ---------------------------------------------------------------------------
@@ -356,8 +399,7 @@ def _id_block_v(S, m, j0, j1, out):
     out[9] += sum_vp
 
 
-@njit(cache=True, parallel=True)
-def _noise_id(S, ms, item_k, item_j0, item_j1, ok, dmax):
+def _noise_id_body(S, ms, item_k, item_j0, item_j1, ok, dmax):
     # The sums of e and w for every tau, then those of v only where d = 1 does not settle it (rho >= 0.25
     # after one difference), which needs noise redder than a rate random walk: 7 of the 10 sums per mean.
     n = S.shape[0] - 1
@@ -393,6 +435,27 @@ def _noise_id(S, ms, item_k, item_j0, item_j1, ok, dmax):
             rho[k] = r
             dout[k] = d
     return rho, dout
+
+
+_noise_id = Twin(_noise_id_body)
+
+
+def warm_twins():
+    """Compile both twins of every kernel here into the cache (:mod:`gyrolab._warmup`): which one a call runs
+    depends on the machine's load at that moment, so both must be ready."""
+    y = np.random.default_rng(0).standard_normal(4096)
+    S = np.empty(y.size + 1)
+    centred_cumsum(y, float(np.mean(y)), S)
+    ms = np.array([1, 2, 4], dtype=np.int64)
+    count = S.shape[0] - 2 * ms
+    ok = np.ones(3, dtype=np.bool_)
+    items = np.zeros(3, dtype=np.int64)
+    for twin in (_overlapping_sums.parallel, _overlapping_sums.serial):
+        twin(S, ms, count)
+    for twin in (_nonoverlapping_sums.parallel, _nonoverlapping_sums.serial):
+        twin(S, ms)
+    for twin in (_noise_id.parallel, _noise_id.serial):
+        twin(S, ms, np.arange(3, dtype=np.int64), items + 3, items + 100, ok, 2)
 
 
 def lag1_block_sums(S, m, j0, j1, tbar, out):
@@ -434,5 +497,4 @@ def lag1_noise_id(S, ms, min_points, dmax):
         item_k, item_j0, item_j1 = (np.concatenate(x).astype(np.int64) for x in (ks, j0s, j1s))
     else:
         item_k = item_j0 = item_j1 = np.zeros(0, dtype=np.int64)
-    with parallel_threads(n):
-        return _noise_id(S, ms, item_k, item_j0, item_j1, ok, int(dmax))
+    return _noise_id(n, S, ms, item_k, item_j0, item_j1, ok, int(dmax))

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _jit, allan, kalman, simulate
+from . import _jit, _kernels, allan, kalman, simulate
 
 
 def main():
@@ -29,6 +29,7 @@ def main():
         kalman.rts_smoother(y, 1e-9, 1.0)
         allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
         simulate.first_order_lowpass(y, 0.01, 0.02)  # simulate's first-order recursion
+    _kernels.warm_twins()
     print("gyrolab: numba kernels compiled and cached")
 
 

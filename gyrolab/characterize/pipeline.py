@@ -4,19 +4,20 @@ the spectral lines, the noise-term fit, the read-offs, the filter tuning and the
 
 from __future__ import annotations
 
-import warnings
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, _kernels
 from ..allan import fit_noise_terms, read_off_terms
 from ..errors import GyrolabError, InputError
 from ..io import ImuLog, detect_format, estimated_samples, iter_imu_chunks, read_imu_log
 from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS
 from .._memory import available_memory
+from .._threads import noting_warnings, run_all
 from ..kalibr import KALIBR_KEYS, axis_values, kalibr_values, missing_keys
 from ..spikes import MAX_RUN
 from ..streaming import AllanSpool, TimingAccumulator
@@ -202,16 +203,6 @@ def _bias_steps(kind, found, segment, context):
         segment=None if segment is None else (segment[0] + c.offset, segment[1] + c.offset))
 
 
-def _noting_warnings(label, notes, compute):
-    """``compute()``, its warnings appended to `notes` as ``label: message``."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        result = compute()
-    for w in caught:
-        notes.append(f"{label}: {w.message}")
-    return result
-
-
 def _guarded(kind, axis, path, compute):
     """``compute()``, a GyrolabError of the analysis said as the log's InputError naming the axis."""
     try:
@@ -228,16 +219,23 @@ def analyse_sensor(kind, records, context):
     step policy "split" every axis analysed on the longest segment free of the sensor's steps), then per axis
     its moments (a constant axis, or one constant but for a few samples, is dead and left out), saturation,
     Allan deviation, spectral lines and :func:`_axis_from_allan`. Fills the context's results; each axis's
-    storage is let go after its turn."""
+    storage is let go after its turn. The axes are computed side by side in ``context.threads`` threads
+    (:func:`gyrolab._threads.run_all`) and their notes and results taken in the axes' order, so that the
+    outcome is the same with any number of threads."""
     c = context
     settings, notes = c.settings, c.notes
     c.progress(f"outliers: {kind.key}")
-    steps = {}
-    for axis, record in records.items():
+
+    def spikes_and_steps(axis, record):
         found = record.spikes(settings.outlier_threshold)
         replaced = bool(found.count and settings.outliers == "exclude")
         if replaced:
             _guarded(kind, axis, c.path, lambda: record.replace(found.index))
+        return found, replaced, record.steps(found.index)
+
+    steps = {}
+    found_all = run_all([partial(spikes_and_steps, axis, record) for axis, record in records.items()], c.threads)
+    for (axis, record), (found, replaced, axis_steps) in zip(records.items(), found_all):
         _outlier_note(kind, axis, found.count, replaced, notes)
         if found.ambiguous:
             notes.append(f"{kind.key} {axis}: {found.ambiguous} first difference(s) lie within the streaming "
@@ -246,31 +244,44 @@ def analyse_sensor(kind, records, context):
             c.scale_bounds[f"{kind.key} {axis}"] = found.scale_bound
         c.outliers[(kind.key, axis)] = Outliers(found.count, found.scale, found.index + c.offset,
                                                 np.asarray(c.times(found.index)), replaced)
-        steps[axis] = record.steps(found.index)
+        steps[axis] = axis_steps
     n = len(next(iter(records.values()))) if records else 0
     segment = _step_segment(kind, steps, n, c)
     if segment is not None:
         records = {axis: record.segment(*segment) for axis, record in records.items()}
-    for axis, record in records.items():
+
+    def analyse(axis, record):
+        """The axis's moments, and unless it is dead its AxisCharacterization with the notes it made (in order)."""
         moments = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
         if _is_dead(moments):
-            _dead_note(kind, axis, moments, c.dead, notes)
             record.close()
-            continue
-        _mostly_constant_note(kind, axis, moments, len(record), notes)
-        _step_note(kind, axis, steps[axis], c)
-        _saturation_note(kind, axis, moments.pinned, notes)
-        c.progress(f"Allan deviation and fit: {kind.key} {axis} ({len(record)} samples{c.mode_note})")
+            return moments, None, ((), (), ())
+        said = ([], [], [])  # notes, kalibr_notes, kalibr_said
 
-        def analyse():
-            result = _noting_warnings(f"{kind.key} {axis}", notes, lambda: record.allan(
+        def allan_and_fit():
+            result = noting_warnings(f"{kind.key} {axis}", said[0], lambda: record.allan(
                 c.dt, settings.per_decade, settings.confidence))
             record.close()
-            return _axis_from_allan(kind, axis, result, moments.mean, moments.std, settings, notes, c.kalibr_notes,
-                                    c.kalibr_said, moments.spectrum.lines())
+            return _axis_from_allan(kind, axis, result, moments.mean, moments.std, settings, *said,
+                                    moments.spectrum.lines())
 
-        c.axes[(kind.key, axis)] = replace(_guarded(kind, axis, c.path, analyse),
-                                           bias_steps=_bias_steps(kind, steps[axis], segment, c))
+        return moments, _guarded(kind, axis, c.path, allan_and_fit), said
+
+    c.progress(f"Allan deviation and fit: {kind.key} {', '.join(records)} "
+               f"({len(next(iter(records.values()))) if records else 0} samples{c.mode_note})")
+    lengths = {axis: len(record) for axis, record in records.items()}
+    analysed = run_all([partial(analyse, axis, record) for axis, record in records.items()], c.threads)
+    for axis, (moments, axis_char, said) in zip(records, analysed):
+        if axis_char is None:
+            _dead_note(kind, axis, moments, c.dead, notes)
+            continue
+        _mostly_constant_note(kind, axis, moments, lengths[axis], notes)
+        _step_note(kind, axis, steps[axis], c)
+        _saturation_note(kind, axis, moments.pinned, notes)
+        notes.extend(said[0])
+        c.kalibr_notes.extend(said[1])
+        c.kalibr_said.extend(said[2])
+        c.axes[(kind.key, axis)] = replace(axis_char, bias_steps=_bias_steps(kind, steps[axis], segment, c))
 
 
 @dataclass
@@ -286,6 +297,7 @@ class _Context:
     progress: object
     notes: list
     mode_note: str = ""
+    threads: int = 1  # the axes computed side by side (gyrolab._threads.run_all)
     axes: dict = field(default_factory=dict)
     outliers: dict = field(default_factory=dict)
     kalibr_notes: list = field(default_factory=list)  # the comments of kalibr_imu.yaml
@@ -310,7 +322,7 @@ def _axis_from_allan(kind, axis, result, mean, std, settings, notes, kalibr_note
                               rate_unit="deg/s", lines=lines)
         return fit, read_off_terms(result)
 
-    fit, readoff = _noting_warnings(label, notes, fit_and_read_off)
+    fit, readoff = noting_warnings(label, notes, fit_and_read_off)
     notes.extend(f"{label}: tau {row['tau_min']:g}-{row['tau_max']:g} s left out of the fit: {row['why']}"
                  for row in fit.excluded)
     if fit.gmm is not None:
@@ -463,7 +475,8 @@ def _analyse(log, settings, progress, davar=None):
     _too_short(stop - start, gap_handling, log.path)
     dt, rate, times = log.select(gap_handling.segment)
     sensors = log.sensors()
-    context = _Context(settings, log.path, log.inferred, dt, start, times, progress, notes, log.mode_note)
+    context = _Context(settings, log.path, log.inferred, dt, start, times, progress, notes, log.mode_note,
+                       log.axis_threads(stop - start))
     if davar is not None:  # each gyro axis's dynamic Allan deviation, before its Allan pass (characterize.davar)
         sensors = davar.watch(sensors, context, getattr(getattr(log, "part", None), "temperature", None))
     for kind, records in sensors:
@@ -502,6 +515,11 @@ class _Whole:
 
     def processing(self, context):
         return {"mode": "in-memory"}
+
+    @staticmethod
+    def axis_threads(n):
+        """Threads for the axes of `n` samples each: the idle cores (:func:`gyrolab._kernels.choose_threads`)."""
+        return _kernels.choose_threads(n)
 
 
 def _progress_timing(progress, t):
@@ -774,6 +792,11 @@ class _Spooled:
         kinds = [GYRO] + ([ACCEL] if self.keys[ACCEL.key] else [])
         return [(kind, {axis: SpooledAxis(self.spools[(kind.key, axis)], self.start, self.stop)
                         for axis in self.keys[kind.key]}) for kind in kinds]
+
+    @staticmethod
+    def axis_threads(n):
+        """One: the spooled axes take their turns, so that one axis's scratch memory and disk are held at a time."""
+        return 1
 
     def processing(self, context):
         return {"passes": (

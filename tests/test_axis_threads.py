@@ -1,0 +1,137 @@
+"""The axes of a record computed side by side (gyrolab._threads, gyrolab._kernels.Twin): the same outcome as one
+after the other, bit for bit, whatever the number of threads; warnings kept per axis; the first failing axis
+(in order) reported."""
+
+import json
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gyrolab import _kernels, _threads
+from gyrolab.characterize import characterize
+from gyrolab.allan import GyrolabWarning
+from gyrolab.errors import InputError
+from gyrolab.io import ImuLog
+from gyrolab.timing import uniform_timing
+
+
+def test_serial_and_parallel_twins_give_the_same_bits():
+    # each twin adds the same blocks' partial sums in the same order: equal, not merely close
+    rng = np.random.default_rng(3)
+    y = rng.standard_normal(1 << 18) + np.cumsum(rng.standard_normal(1 << 18)) * 1e-3
+    S = np.empty(y.size + 1)
+    _kernels.centred_cumsum(y, float(np.mean(y)), S)
+    ms = np.unique(np.round(np.logspace(0, np.log10(y.size / 4), 40)).astype(np.int64))
+    count = S.shape[0] - 2 * ms
+    assert np.array_equal(_kernels._overlapping_sums.parallel(S, ms, count),
+                          _kernels._overlapping_sums.serial(S, ms, count))
+    assert np.array_equal(_kernels._nonoverlapping_sums.parallel(S, ms), _kernels._nonoverlapping_sums.serial(S, ms))
+    n = S.shape[0] - 1
+    big_m = n // ms
+    ok = big_m >= 30
+    ks = np.flatnonzero(ok)
+    item_k = np.repeat(ks, 1).astype(np.int64)
+    j0 = np.full(ks.size, 3, dtype=np.int64)
+    j1 = big_m[ks].astype(np.int64)
+    par = _kernels._noise_id.parallel(S, ms, item_k, j0, j1, ok, 2)
+    ser = _kernels._noise_id.serial(S, ms, item_k, j0, j1, ok, 2)
+    assert np.array_equal(par[0], ser[0], equal_nan=True) and np.array_equal(par[1], ser[1])
+
+
+def test_run_all_keeps_the_order_of_the_calls():
+    def call(i, pause):
+        time.sleep(pause)
+        return i, threading.current_thread().name
+
+    out = _threads.run_all([lambda i=i, p=p: call(i, p) for i, p in enumerate([0.05, 0.0, 0.02, 0.0])], 2)
+    assert [i for i, _ in out] == [0, 1, 2, 3]
+    assert len({name for _, name in out}) == 2  # two threads did the work
+
+
+def test_run_all_raises_what_the_first_failing_call_raised():
+    def fail(message, pause):
+        time.sleep(pause)
+        raise ValueError(message)
+
+    # the second call fails first in time; the first call's error is the one reported
+    calls = [lambda: fail("first", 0.05), lambda: fail("second", 0.0), lambda: 3]
+    with pytest.raises(ValueError, match="first"):
+        _threads.run_all(calls, 3)
+
+
+def test_warnings_go_to_the_list_of_the_thread_that_raised_them():
+    def noisy(label, notes):
+        def compute():
+            for k in range(3):
+                warnings.warn(f"{label} {k}", GyrolabWarning)
+                time.sleep(0.005)
+            return label
+        return _threads.noting_warnings(label, notes, compute)
+
+    lists = [[], [], []]
+    labels = ["x", "y", "z"]
+    out = _threads.run_all([lambda i=i: noisy(labels[i], lists[i]) for i in range(3)], 3)
+    assert out == labels
+    for label, notes in zip(labels, lists):
+        assert notes == [f"{label}: {label} {k}" for k in range(3)]
+
+
+def _log(n=300_000, seed=5):
+    rng = np.random.default_rng(seed)
+    gyro = {a: 0.01 * rng.standard_normal(n) + 1e-5 * np.cumsum(rng.standard_normal(n)) for a in "xyz"}
+    gyro["y"][[1000, 50_000, 200_000]] += 2.0  # spikes: notes and outlier records on one axis
+    gyro["z"] = np.full(n, 0.125)  # a dead axis: its note in its place
+    return ImuLog(path=Path("threads.csv"), format="csv", sha256="", gyro=gyro, timing=uniform_timing(n, 100.0))
+
+
+def _as_json(char):
+    return json.dumps(char.to_dict(), sort_keys=True, default=str)
+
+
+@pytest.mark.parametrize("outliers", ["keep", "exclude"])
+def test_characterize_in_threads_is_the_same_as_one_after_the_other(monkeypatch, outliers):
+    log = _log()
+    monkeypatch.setattr(_kernels, "idle_cores", lambda: 1)
+    one = characterize(log, outliers=outliers)
+    monkeypatch.setattr(_kernels, "idle_cores", lambda: 3)
+    seen = []
+    real = _threads.run_all
+    monkeypatch.setattr(_threads, "run_all", lambda calls, threads: seen.append(threads) or real(calls, threads))
+    from gyrolab.characterize import pipeline
+    monkeypatch.setattr(pipeline, "run_all", _threads.run_all)
+    many = characterize(log, outliers=outliers)
+    assert seen and all(t >= 2 for t in seen)  # the threaded path ran
+    assert _as_json(many) == _as_json(one)
+    assert many.notes == one.notes and any("spike" in note for note in one.notes)
+
+
+def test_an_axis_that_fails_is_reported_as_without_threads(monkeypatch):
+    # y fails at once, x later: x's error is the one reported (it is the first axis), as one after the other
+    from gyrolab.characterize import records
+    from gyrolab.errors import GyrolabError
+
+    log = _log()
+    log.gyro["z"] = log.gyro["y"] * 0.5
+    first = {log.gyro["x"][0]: "x", log.gyro["y"][0]: "y"}
+    real = records.ArrayAxis.allan
+
+    def allan(self, *args):
+        name = first.get(self.x[0])
+        if name == "x":
+            time.sleep(0.2)
+        if name:
+            raise GyrolabError(f"{name} broke")
+        return real(self, *args)
+
+    monkeypatch.setattr(records.ArrayAxis, "allan", allan)
+    errors = []
+    for cores in (1, 3):
+        monkeypatch.setattr(_kernels, "idle_cores", lambda cores=cores: cores)
+        with pytest.raises(InputError) as exc:
+            characterize(log)
+        errors.append(str(exc.value))
+    assert errors[0] == errors[1] and "gyro x: x broke" in errors[0]
