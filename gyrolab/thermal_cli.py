@@ -132,7 +132,7 @@ def _run(args):
     from .allan.dynamic import dynamic_allan_deviation
     from .outputs import check_output_folder
     from .thermal import fit_thermal
-    from .thermal_compensated import check_compensated_path, compensation_allan, write_compensated_log
+    from .thermal_compensated import CompensatedLog, check_compensated_path, compensation_allan
     from .thermal_files import PLOT_NAMES, thermal_names, write_thermal_outputs
     from .thermal_log import read_thermal_log
 
@@ -140,7 +140,7 @@ def _run(args):
     out = Path(args.out) if args.out else Path.cwd() / f"{path.name}.thermal"
     check_output_folder(out, thermal_names(plot=not args.no_plot), inputs=[path])
     if args.write_compensated is not None:
-        check_compensated_path(args.write_compensated, [path])  # refused before the analysis, not after it
+        check_compensated_path(args.write_compensated, [path], out)  # refused before the analysis, not after it
     options = {name: getattr(args, name) for name in args.read_option_names}
     tlog = read_thermal_log(path, temperature_column=args.temperature_column, axes=args.axes, **options)
     log = tlog.log
@@ -167,14 +167,13 @@ def _run(args):
         "compensation": {a: g.to_dict() for a, g in gains.items()},
     }
     inputs = [path] + ([path.with_name(n) for n in log.files] if path.is_file() else [])
-    written = write_thermal_outputs(fit, out, document=document, figures=figures, px4_instance=args.px4_instance,
-                                    px4_device_id=args.px4_device_id, ardupilot_imu=args.ardupilot_imu,
-                                    source=path.name, inputs=inputs)
     compensated = None
     if args.write_compensated is not None:
-        compensated = write_compensated_log(args.write_compensated, log.time,
-                                            fit.compensate(log.gyro, tlog.temperature), tlog.temperature,
-                                            inputs=inputs)
+        compensated = CompensatedLog(Path(args.write_compensated), log.time,
+                                     fit.compensate(log.gyro, tlog.temperature), tlog.temperature)
+    written = write_thermal_outputs(fit, out, document=document, figures=figures, px4_instance=args.px4_instance,
+                                    px4_device_id=args.px4_device_id, ardupilot_imu=args.ardupilot_imu,
+                                    source=path.name, inputs=inputs, compensated=compensated)
     if not args.quiet:
         print(f"{path.name}: {log.n_samples} samples at {log.sample_rate:.6g} Hz, temperature {fit.t_min:.4g} to "
               f"{fit.t_max:.4g} degC ({tlog.source})")
@@ -184,7 +183,9 @@ def _run(args):
                   f"{g.compensated[-1]:.3g} compensated; minimum {g.raw.min():.3g} -> {g.compensated.min():.3g}")
         for note in [*log.inferred.get("notes", []), *fit.notes]:
             print(f"note: {_said(note, args.thermal_flags)}")
-        print(f"wrote {', '.join(p.name for p in written)} into {out}")
-        if compensated is not None:
-            print(f"wrote {compensated} (the log with bias(T) removed)")
+        beside = compensated is not None and compensated.inside(out) is None
+        print(f"wrote {', '.join(p.relative_to(out).as_posix() for p in written[:-1 if beside else None])} "
+              f"into {out}")
+        if beside:
+            print(f"wrote {compensated.path} (the log with bias(T) removed)")
     return 0

@@ -16,11 +16,13 @@ differ in the reference temperature, the constant and the scaling:
   calibration and the clamp to ``[TMIN, TMAX]``. A ``NAME VALUE`` file (MAVProxy, Mission Planner).
 
 Where the chosen order is above 3, both carry the best cubic (:attr:`gyrolab.thermal.AxisThermal.cubic`)
-and their comments say so. Every file is written through one :class:`gyrolab.outputs.OutputFolder`.
+and their comments say so. Every file is written through one :class:`gyrolab.outputs.OutputFolder`, and
+a compensated log with the set, all or nothing (:mod:`gyrolab.thermal_compensated`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -29,7 +31,8 @@ import numpy as np
 
 from . import __version__
 from .errors import InputError
-from .outputs import OutputFolder, check_output_folder
+from .outputs import OutputError, OutputFolder, check_output_folder, deferred_signals
+from .thermal_compensated import NewFile, check_compensated_path
 
 __all__ = ["JSON_NAME", "PX4_NAME", "ARDUPILOT_NAME", "PLOT_NAMES", "ARDUPILOT_REFERENCE", "ARDUPILOT_SCALE",
            "px4_params", "ardupilot_params", "read_px4_params", "read_ardupilot_params", "thermal_names",
@@ -190,8 +193,9 @@ def thermal_names(*, plot=True, davar=True):
 
 
 def write_thermal_outputs(fit, out_dir, *, document=None, figures=None, px4_instance=0, px4_device_id=0,
-                          ardupilot_imu=1, source="", inputs=()):
-    """Write thermal.json, px4_thermal.params, ardupilot_tcal.parm and the figures into `out_dir`, as one set.
+                          ardupilot_imu=1, source="", inputs=(), compensated=None):
+    """Write thermal.json, px4_thermal.params, ardupilot_tcal.parm and the figures into `out_dir`, as one set,
+    and the compensated log with them, all or nothing.
 
     Parameters
     ----------
@@ -210,21 +214,46 @@ def write_thermal_outputs(fit, out_dir, *, document=None, figures=None, px4_inst
         The log's name, for the files' headers.
     inputs : iterable of Path
         What the run read; never overwritten.
+    compensated : gyrolab.thermal_compensated.CompensatedLog, optional
+        The log with bias(T) removed, written with the set: inside `out_dir` as one of its files,
+        elsewhere as a new file put in place just before the set is swapped in, and removed again if
+        the swap fails (:mod:`gyrolab.thermal_compensated`).
 
     Returns
     -------
     list of Path
-        The files written.
+        The files written (the compensated log last).
     """
     px4 = px4_params(fit, instance=px4_instance, device_id=px4_device_id, source=source)
     ardu = ardupilot_params(fit, imu=ardupilot_imu, source=source)
     body = {"writer": f"gyrolab {__version__}", **(document or {}), "thermal": fit.to_dict()}
     figures = figures or {}
-    check_output_folder(out_dir, [JSON_NAME, PX4_NAME, ARDUPILOT_NAME, *figures], inputs=inputs)
-    with OutputFolder(Path(out_dir), writer=f"gyrolab thermal {__version__}", inputs=inputs) as tx:
-        tx.write_text(JSON_NAME, json.dumps(body, indent=2, allow_nan=False) + "\n")
-        tx.write_text(PX4_NAME, px4)
-        tx.write_text(ARDUPILOT_NAME, ardu)
-        for name, figure in figures.items():
-            figure.savefig(tx.path(name), dpi=110)
-    return tx.written
+    names = [JSON_NAME, PX4_NAME, ARDUPILOT_NAME, *figures]
+    rel = None
+    if compensated is not None:
+        check_compensated_path(compensated.path, inputs, out_dir)
+        rel = compensated.inside(out_dir)
+        if rel in names or (rel is not None and rel.split("/")[0].startswith(".gyrolab")):
+            raise OutputError(f"{compensated.path}: is one of the thermal outputs' own names; give the compensated "
+                              "log another name")
+    check_output_folder(out_dir, names + ([rel] if rel is not None else []), inputs=inputs)
+    with contextlib.ExitStack() as stack:
+        beside = stack.enter_context(NewFile(compensated.path)) if compensated is not None and rel is None else None
+        try:
+            with OutputFolder(Path(out_dir), writer=f"gyrolab thermal {__version__}", inputs=inputs) as tx:
+                tx.write_text(JSON_NAME, json.dumps(body, indent=2, allow_nan=False) + "\n")
+                tx.write_text(PX4_NAME, px4)
+                tx.write_text(ARDUPILOT_NAME, ardu)
+                for name, figure in figures.items():
+                    figure.savefig(tx.path(name), dpi=110)
+                if compensated is not None:
+                    compensated.write(beside.tmp if beside is not None else tx.path(rel))
+                if beside is not None:
+                    # from the link to the end of the swap an interrupt waits: both are in place, or neither
+                    stack.enter_context(deferred_signals())
+                    beside.publish()
+        except BaseException:
+            if beside is not None:
+                beside.retract()
+            raise
+    return tx.written + ([beside.path] if beside is not None else [])

@@ -424,6 +424,156 @@ def test_compensated_log_has_no_temperature_term_left(tmp_path):
         write_compensated_log(tmp_path / "comp.txt", time, gyro, temperature)
 
 
+def _set_and_log(tmp_path, seed=22):
+    """A fit of a short warm-up and its compensated log (a CompensatedLog to `path`), for the writing tests."""
+    from gyrolab.thermal_compensated import CompensatedLog
+
+    time, temperature, gyro = warmup(seed, n=6000, time_constant=20.0)
+    fit = fit_thermal(temperature, gyro, dt=DT)
+    return fit, lambda path: CompensatedLog(path, time, fit.compensate(gyro, temperature), temperature)
+
+
+def _snapshot(folder):
+    """Every file under `folder` (hidden ones too) -> its bytes."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_compensated_log_is_written_with_the_set(tmp_path):
+    """Outside the folder: written, equal to the compensated rates (9 significant digits, the CSV's format);
+    inside it: one of the set's files, in its manifest, replaced by the next run like the others."""
+    fit, comp = _set_and_log(tmp_path)
+    out = tmp_path / "out"
+    written = write_thermal_outputs(fit, out, compensated=comp(tmp_path / "comp.csv"))
+    assert written[-1] == tmp_path / "comp.csv" and (out / JSON_NAME) in written
+    back = read_thermal_log(tmp_path / "comp.csv", temperature_column="temperature_degC")
+    expected = comp(tmp_path / "comp.csv")
+    np.testing.assert_allclose(back.log.gyro["x"], expected.gyro["x"], rtol=1e-8, atol=1e-12)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".comp.csv")]  # no temporary folder left
+    written = write_thermal_outputs(fit, out, compensated=comp(out / "sub" / "comp.parquet"))
+    manifest = json.loads((out / ".gyrolab-manifest.json").read_text())
+    assert "sub/comp.parquet" in manifest["files"] and (out / "sub" / "comp.parquet") in written
+    write_thermal_outputs(fit, out, compensated=comp(out / "sub" / "comp.parquet"))  # gyrolab's own: replaced
+    assert read_thermal_log(out / "sub" / "comp.parquet", temperature_column="temperature_degC").log.n_samples == 6000
+
+
+@pytest.mark.parametrize("fault", ["no space", "interrupt", "figure"])
+def test_a_failed_write_leaves_the_previous_set_and_no_compensated_log(tmp_path, monkeypatch, fault):
+    """A failure once the set is staged (the commit's hashing: a full disk, or Ctrl-C) or while it is being
+    written (a figure): the previous set is unchanged byte for byte, the compensated log was never put in
+    place (or was removed again), and nothing temporary is left beside it or in the folder."""
+    import errno
+
+    from gyrolab import outputs
+
+    fit, comp = _set_and_log(tmp_path)
+    out = tmp_path / "out"
+    write_thermal_outputs(fit, out, compensated=comp(tmp_path / "first.csv"))
+    before = _snapshot(out)
+    real = outputs.sha256_file
+
+    def failing(path):
+        if ".gyrolab-staging-" in str(path):  # the commit hashing the staged files: the set is complete
+            assert (tmp_path / "second.csv").exists()  # the compensated log already linked in place
+            if fault == "interrupt":
+                raise KeyboardInterrupt
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path)
+
+    class Broken:
+        def savefig(self, *args, **kwargs):
+            raise OSError(errno.EIO, "Input/output error")
+
+    figures = None
+    if fault == "figure":
+        figures = {"thermal.png": Broken()}
+    else:
+        monkeypatch.setattr(outputs, "sha256_file", failing)
+    with pytest.raises(KeyboardInterrupt if fault == "interrupt" else OutputError):
+        write_thermal_outputs(fit, out, figures=figures, compensated=comp(tmp_path / "second.csv"))
+    monkeypatch.undo()
+    assert _snapshot(out) == before
+    assert not (tmp_path / "second.csv").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["first.csv", "out"]
+
+
+def test_ctrl_c_between_the_link_and_the_swap_waits_until_both_are_in_place(tmp_path, monkeypatch):
+    """SIGINT arriving once the compensated log is linked, while the set is swapped in, is held back and
+    delivered after: the new set and the compensated log are then both in place (never one alone)."""
+    import signal
+
+    from gyrolab import outputs
+
+    fit, comp = _set_and_log(tmp_path)
+    out = tmp_path / "out"
+    real = outputs.sha256_file
+    sent = []
+
+    def interrupting(path):
+        if ".gyrolab-staging-" in str(path) and not sent:
+            sent.append(path)
+            signal.raise_signal(signal.SIGINT)  # held back: no KeyboardInterrupt here
+        return real(path)
+
+    monkeypatch.setattr(outputs, "sha256_file", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        write_thermal_outputs(fit, out, compensated=comp(tmp_path / "comp.csv"))
+    monkeypatch.undo()
+    assert sent and (out / JSON_NAME).exists() and (tmp_path / "comp.csv").exists()
+    assert read_thermal_log(tmp_path / "comp.csv", temperature_column="temperature_degC").log.n_samples == 6000
+
+
+def test_a_compensated_log_made_meanwhile_is_not_replaced_and_nothing_is_committed(tmp_path):
+    """A file that appears at the compensated log's path while the set is written (another program) is kept
+    as it is; the run is refused in one line and the folder keeps its previous set."""
+    fit, comp = _set_and_log(tmp_path)
+    out = tmp_path / "out"
+    write_thermal_outputs(fit, out)
+    before = _snapshot(out)
+    log = comp(tmp_path / "comp.csv")
+
+    class Racing(type(log)):
+        def write(self, target):
+            super().write(target)
+            (tmp_path / "comp.csv").write_text("a user's file\n")
+
+    racing = Racing(log.path, log.time, log.gyro, log.temperature)
+    with pytest.raises(OutputError, match="exists") as e:
+        write_thermal_outputs(fit, out, compensated=racing)
+    assert "\n" not in str(e.value) and str(e.value).startswith(str(tmp_path / "comp.csv"))
+    assert (tmp_path / "comp.csv").read_text() == "a user's file\n" and _snapshot(out) == before
+
+
+def test_compensated_log_refusals_come_before_the_analysis(tmp_path, capsys):
+    """An existing file, the input log itself, a folder that does not exist, a user's file inside the output
+    folder: one line each on stderr, exit status 2, nothing written (no output folder made) and the files
+    as they were."""
+    from gyrolab import cli
+
+    time, temperature, gyro = warmup(23, n=6000, time_constant=20.0)
+    path = tmp_path / "log.csv"
+    _write_csv(path, time, temperature, gyro)
+    mine = tmp_path / "mine.csv"
+    mine.write_text("mine\n")
+    log_bytes = path.read_bytes()
+    out = tmp_path / "out"
+    cases = [(mine, "exists"), (path, "is the input log"), (tmp_path / "no" / "c.csv", "does not exist"),
+             (tmp_path / "c.txt", ".csv or .parquet")]
+    for target, why in cases:
+        assert cli.main(["thermal", str(path), "--temperature-column", "temp_C", "--out", str(out), "--no-plot",
+                         "-q", "--write-compensated", str(target)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and why in err[0] and str(target) in err[0], err
+        assert not out.exists()
+    assert mine.read_text() == "mine\n" and path.read_bytes() == log_bytes
+    out.mkdir()
+    (out / "user.csv").write_text("user\n")
+    assert cli.main(["thermal", str(path), "--temperature-column", "temp_C", "--out", str(out), "--no-plot", "-q",
+                     "--write-compensated", str(out / "user.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "user.csv" in err[0] and "manifest" in err[0]
+    assert sorted(p.name for p in out.iterdir()) == ["user.csv"] and (out / "user.csv").read_text() == "user\n"
+
+
 # --------------------------------------------------------------------------- the dynamic Allan deviation
 
 
