@@ -31,26 +31,40 @@ from ._lazy import lazy_import
 
 numba = lazy_import("numba")
 
-__all__ = ["noting_warnings", "run_all"]
+__all__ = ["ignoring_warnings", "noting_warnings", "run_all"]
 
 _local = threading.local()
 _router_lock = threading.Lock()
 
 
-def noting_warnings(label, notes, compute):
-    """``compute()``, its warnings appended to `notes` as ``label: message`` (every warning, repeats included)."""
+def _recorded(compute):
+    """``compute()`` and the warnings it raised (every one, repeats included), from any thread."""
     if getattr(_local, "routed", False):
         caught = []
         outer, _local.caught = getattr(_local, "caught", None), caught
         try:
-            result = compute()
+            return compute(), caught
         finally:
             _local.caught = outer
-    else:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            result = compute()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        return compute(), caught
+
+
+def noting_warnings(label, notes, compute):
+    """``compute()``, its warnings appended to `notes` as ``label: message`` (every warning, repeats included)."""
+    result, caught = _recorded(compute)
     notes.extend(f"{label}: {w.message}" for w in caught)
+    return result
+
+
+def ignoring_warnings(category, compute):
+    """``compute()`` with its warnings of `category` dropped and any other raised again, from any thread
+    (``warnings.catch_warnings`` with an "ignore" filter would drop every thread's warnings of that category)."""
+    result, caught = _recorded(compute)
+    for w in caught:
+        if not issubclass(w.category, category):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return result
 
 

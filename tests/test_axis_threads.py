@@ -135,3 +135,22 @@ def test_an_axis_that_fails_is_reported_as_without_threads(monkeypatch):
             characterize(log)
         errors.append(str(exc.value))
     assert errors[0] == errors[1] and "gyro x: x broke" in errors[0]
+
+
+def test_ignoring_a_category_in_one_thread_keeps_the_others_warnings():
+    # catch_warnings with an "ignore" filter in one thread would drop the other thread's GyrolabWarnings
+    def quiet():
+        return _threads.ignoring_warnings(GyrolabWarning, lambda: [warnings.warn("dropped", GyrolabWarning),
+                                                                   time.sleep(0.05)])
+
+    def loud(notes):
+        def compute():
+            time.sleep(0.01)
+            warnings.warn("kept", GyrolabWarning)
+        return _threads.noting_warnings("y", notes, compute)
+
+    notes = []
+    _threads.run_all([quiet, lambda: loud(notes)], 2)
+    assert notes == ["y: kept"]
+    with pytest.warns(RuntimeWarning, match="raised again"):  # another category passes through
+        _threads.ignoring_warnings(GyrolabWarning, lambda: warnings.warn("raised again", RuntimeWarning))

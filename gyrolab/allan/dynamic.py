@@ -16,12 +16,12 @@ the deviation at some cluster time moves across the windows by more than those e
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import special
 
+from .._threads import ignoring_warnings
 from .._validate import as_samples, positive
 from ..errors import OptionError
 from .deviation import GyrolabWarning, allan_deviation
@@ -172,10 +172,8 @@ def dynamic_allan_of_windows(allan_of, n, dt, window, step=None, *, taus="octave
     first = allan_of(0, n_win, taus)
     grid = first.m * dt  # whole multiples of dt: no rounding (and no warning) in the later windows
     results = [first]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", GyrolabWarning)
-        for s in starts[1:]:
-            results.append(allan_of(int(s), int(s) + n_win, grid))
+    results += ignoring_warnings(GyrolabWarning,
+                                 lambda: [allan_of(int(s), int(s) + n_win, grid) for s in starts[1:]])
     deviation = np.array([r.deviation for r in results])
     alpha = common_noise_type(np.array([r.alpha for r in results]))
     # every window has n_win samples: one edf per tau serves them all
