@@ -13,6 +13,7 @@ BIC chooses: what the tolerance below rests on (data/README.md quotes the runs).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import sys
@@ -21,7 +22,10 @@ import numpy as np
 import pytest
 
 from gyrolab import experiments, paths
+from gyrolab.errors import InputError
 from gyrolab.io import file_sha256
+from gyrolab.model import MPU3050
+from gyrolab.simulate import GyroNoise, simulate_log
 from gyrolab.report import load_values, run_notebook
 from gyrolab.thermal import fit_thermal
 from gyrolab.thermal_log import read_thermal_log
@@ -107,6 +111,35 @@ def test_the_notebook_runs_and_quotes_the_fit(tmp_path):
         raw = next(val for key, val in q.items() if key.startswith(f"{axis} raw at tau"))
         comp = next(val for key, val in q.items() if key.startswith(f"{axis} compensated at tau"))
         assert comp < raw / 10
+
+
+def test_a_linear_polynomial_is_eq3():
+    """The polynomial term with c1 = 0.1 alone, on a spec without eq. 3's line, gives eq. 3's drift (to rounding:
+    the same terms summed in another order) and the same counts."""
+    n = 2000
+    temperature = np.linspace(15.0, 45.0, n)
+    common = dict(bias=[-3.34, 1.09, -0.5], temperature=temperature, acceleration=[0.0, 0.0, 1.0],
+                  noise=GyroNoise(angle_random_walk=0.01))
+    line = simulate_log(np.zeros((n, 3)), 0.1, **common, rng=7)
+    poly = simulate_log(np.zeros((n, 3)), 0.1, **common, spec=dataclasses.replace(MPU3050, temp_coefficient=0.0),
+                        temperature_polynomial=[[0.1], [0.1], [0.1]], rng=7)
+    np.testing.assert_allclose(poly.drift, line.drift, rtol=0, atol=1e-12)
+    assert poly.frame.equals(line.frame)
+    assert experiments.temperature_slope(experiments.load_params("static_short")) == dict.fromkeys(AXES, 0.1)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda g: g.update(temp_coefficient_dps_per_degC=0.1), "give both 'gyro.temp_coefficient_dps_per_degC' and"),
+    (lambda g: g["temperature_polynomial"]["y"].pop("c2_dps_per_degC2"),
+     r"'gyro.temperature_polynomial.y' must hold c1_dps_per_degC, c2_dps_per_degC2, got"),
+    (lambda g: g["temperature_polynomial"]["z"].update(c3_dps_per_degC3="big"),
+     r"'gyro.temperature_polynomial.z.c3_dps_per_degC3' is 'big', expected a finite number"),
+])
+def test_bad_polynomial_parameters_are_refused_in_one_line(edit, message):
+    params = copy.deepcopy(PARAMS)
+    edit(params["gyro"])
+    with pytest.raises(InputError, match=message):
+        experiments.simulate_experiment(params)
 
 
 def _coverage(seeds, off=(), first=5000):
