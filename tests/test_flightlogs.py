@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import struct
 import subprocess
 import sys
@@ -263,6 +264,31 @@ def test_a_log_cut_before_its_first_gyro_message_or_with_a_bad_header_is_refused
     path.write_bytes(b"XXXX" + full[4:])  # a bad header: not the format
     with pytest.raises(InputError, match="is not a"):
         read_imu_log(path)
+
+
+def test_a_ulog_damaged_mid_file_is_not_taken_for_a_cut_one(tmp_path):
+    """Damaged bytes at a message boundary in the middle whose size runs past the end of the file (0xffff, a
+    type no ULog message has) look to the parser like a log cut there: refused, naming the byte offset, not
+    read as half a log."""
+    d = series(12, 400)
+    path = write_ulog(tmp_path / "f.ulg", {0: d})
+    full = bytearray(path.read_bytes())
+    ends, _ = _message_ends(bytes(full), "ulog")
+    at = ends[len(ends) // 2]
+    full[at:at + 3] = b"\xff\xff\x07"
+    path.write_bytes(bytes(full))
+    with pytest.raises(InputError) as info:
+        read_imu_log(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: is damaged at byte {at} of {len(full)}") and "\n" not in message
+    # a data size no format has: the parser then reads on from a wrong boundary, and is stopped where the
+    # bytes it takes for a header claim more than the file holds (within a message or two of the damage)
+    full[at:at + 3] = struct.pack("<HB", 2 + GYRO_STRUCT.size + 1, ord("D"))
+    path.write_bytes(bytes(full))
+    with pytest.raises(InputError, match=r"is damaged at byte (\d+) ") as info:
+        read_imu_log(path)
+    where = int(re.search(r"is damaged at byte (\d+) ", str(info.value)).group(1))
+    assert at <= where <= at + 2 * (3 + 2 + GYRO_STRUCT.size)
 
 
 def test_thermal_says_the_cut_in_one_note(tmp_path, capsys):

@@ -12,7 +12,9 @@ pyulog reads the file through :class:`HashingReader`, so the file is opened once
 :attr:`gyrolab.io.ImuLog.sha256` is the SHA-256 of the bytes parsed (``sha256sum``'s). A file that ends
 inside a message (a log cut short: a vehicle that lost power while logging) is read up to its last
 whole message, which pyulog stops at, and a note says how many bytes were dropped from which offset
-(a file cut before any ``sensor_gyro`` message is refused); one that is not a ULog or has no
+(a file cut before any ``sensor_gyro`` message is refused; so is one whose last message header is not a
+ULog message's, :func:`_could_be_cut`: damaged bytes that claim more than the file holds, not a cut); one
+that is not a ULog or has no
 ``sensor_gyro`` is refused; bytes pyulog skipped to find its next sync marker are a note. :func:`ulog_blocks` yields the
 instance's messages in blocks, which :mod:`gyrolab.io.chunks` gathers: pyulog parses the whole file
 into memory first (only these two topics are kept).
@@ -125,8 +127,61 @@ def _parse(path):
             raise InputError(f"is not a readable PX4 ULog ({type(exc).__name__}: {exc})",
                              "check that it is a .ulg file from a PX4 log (its first bytes are 'ULog')",
                              file=path) from None
-        cut = (reader.cut_at, os.fstat(raw.fileno()).st_size) if reader.cut else None
+        cut = None
+        if reader.cut:
+            size = os.fstat(raw.fileno()).st_size
+            head = os.pread(raw.fileno(), 3, reader.cut_at)
+            if not _could_be_cut(head, ulog.message_formats):
+                raise InputError(
+                    f"is damaged at byte {reader.cut_at} of {size}: the message header there (type "
+                    f"{head[2]:#04x}, {int.from_bytes(head[:2], 'little')} bytes) is not a ULog message's, so the "
+                    "file is not merely cut short", "copy the log again from the vehicle", file=path)
+            cut = (reader.cut_at, size)
         return ulog, reader.sha256(), printed.getvalue(), cut
+
+
+#: The ULog message types (the specification's), and the sizes of those of a fixed size [bytes].
+_MESSAGE_TYPES = frozenset(b"BFIMPQARDLCSO")
+_FIXED_SIZES = {ord("S"): 8, ord("O"): 2, ord("R"): 2}
+#: The sizes of the ULog field types [bytes].
+_FIELD_SIZES = {"int8_t": 1, "uint8_t": 1, "int16_t": 2, "uint16_t": 2, "int32_t": 4, "uint32_t": 4,
+                "int64_t": 8, "uint64_t": 8, "float": 4, "double": 8, "bool": 1, "char": 1}
+
+
+def _format_sizes(name, formats, seen=()):
+    """The sizes [bytes] a message of format `name` is logged with: whole, and without its trailing padding."""
+    fmt = formats.get(name)
+    if fmt is None or name in seen:
+        return None
+    total = padding = 0
+    for type_name, array_size, field in fmt.fields:
+        one = _FIELD_SIZES.get(type_name)
+        if one is None:
+            nested = _format_sizes(type_name, formats, seen + (name,))
+            if nested is None:
+                return None
+            one = nested[0]
+        n = one * max(int(array_size), 1)
+        total += n
+        padding = n if field.startswith("_padding") else 0
+    return total, total - padding
+
+
+def _could_be_cut(head, formats):
+    """Whether the 3-byte message header `head`, which claims more bytes than the file has left, is one a log
+    cut short ends in: a ULog message type, and a size that type can have (a data message's is 2 plus a size
+    of one of the formats defined), rather than damaged bytes whose size runs past the end by chance."""
+    if len(head) < 3:
+        return True  # the file ends inside the header itself
+    size, mtype = int.from_bytes(head[:2], "little"), head[2]
+    if mtype not in _MESSAGE_TYPES:
+        return False
+    if mtype in _FIXED_SIZES:
+        return size == _FIXED_SIZES[mtype]
+    if mtype == ord("D"):
+        sizes = {2 + s for name in formats for s in (_format_sizes(name, formats) or ())}
+        return size in sizes
+    return True
 
 
 def _stamps(data, field):
