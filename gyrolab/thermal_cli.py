@@ -56,8 +56,8 @@ def add_parser(subparsers, input_arguments):
     )
     p.add_argument("log", metavar="LOG", help="the log (any format characterize reads); never modified")
     p.add_argument("--temperature-column", metavar="COL", default=None,
-                   help="the temperature column [degC] of a text table or Parquet file, by name or 1-based number "
-                        "(a gyrolab raw log brings its own)")
+                   help="the temperature column of a text table or Parquet file, by name or 1-based number; in "
+                        "degC, or K / degF as its header states (converted); a raw or flight log brings its own")
     p.add_argument("--out", "-o", metavar="DIR", default=None,
                    help="output folder, created if missing; default ./<log name>.thermal")
     before = {a.dest for a in p._actions}
@@ -83,8 +83,9 @@ def add_parser(subparsers, input_arguments):
     d.add_argument("--davar-step", metavar="S", type=_number, default=None,
                    help="spacing of its windows [s] (default half the window)")
     p.add_argument("--write-compensated", metavar="FILE", default=None,
-                   help="also write the log with bias(T) removed, as a new .csv or .parquet table (t [s], "
-                        "g<axis> [deg/s], temperature_degC); an existing file is refused")
+                   help="also write the log with bias(T) removed, as a .csv or .parquet table (t [s], "
+                        "g<axis> [deg/s], temperature_degC), with --out's files, all or nothing; outside --out "
+                        "a new file only (an existing one is refused)")
     p.add_argument("--no-plot", action="store_true", help="do not write thermal.png and davar.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no table on stdout")
     flags = {a.dest: next(o for o in a.option_strings if o.startswith("--"))
