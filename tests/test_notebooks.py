@@ -262,13 +262,48 @@ def test_walkthrough_numbers_against_allantools_and_closed_forms(report):
     assert abs(nnls_n / white - 1) > abs(gmm_n / white - 1)
 
 
+def test_walkthrough_temperature_term_against_the_logs_truth_and_closed_forms(report):
+    q = values(report, "walkthrough")["quoted"]
+    data, meta = _raw("thermal")
+    gyro = meta["provenance"]["parameters"]["gyro"]
+    assert gyro["reference_temperature_degC"] == 25.0  # the stated cubic is about 25 degC: its slope there is c1
+    for axis in "xyz":
+        truth = gyro["temperature_polynomial"][axis]["c1_dps_per_degC"]
+        assert q[f"{axis}: true slope at 25 degC [(deg/s)/degC]"] == truth
+        slope = q[f"{axis}: identified slope at 25 degC [(deg/s)/degC]"]
+        sigma = q[f"{axis}: identified slope at 25 degC, 1-sigma [(deg/s)/degC]"]
+        # one sweep's sigmas are about 1.55x too small under the paper's B and K (rms pull over 40 simulated runs
+        # of this experiment, data/README.md): 4 of those true sigmas
+        assert abs(slope - truth) <= 4 * 1.55 * sigma, axis
+        assert abs(slope) < 0.2 * 0.1  # a board's term, an order of magnitude under the datasheet's 0.1
+    # the Allan deviation at the longest tau, raw and with eq. 5's datasheet terms removed, from the CSV and the meta
+    # file's conversions alone: rate = gx / 131, T = 35 + (temp + 13200) / 280 [degC]. That tau is half the run
+    # (1200 s of 2400 s), where the overlapping estimator holds one difference, of the two halves' means:
+    # sigma^2 = (mean_2 - mean_1)^2 / 2 (allantools drops a point of one term, so the closed form)
+    sensor = meta["sensors"]["temperature"]
+    temperature = sensor["offset_degC"] + (data["temp"] + sensor["count_offset_lsb"]) / sensor["sensitivity_lsb_per_degC"]
+    rate = _rate_x(data)
+    assert rate.size == 24000 and np.all(np.diff(data["t_us"]) == 100000)
+    eq5 = rate - 0.1 * (temperature - 25.0) - 0.1 * data["ax"] / 256.0  # eq. 5's terms, 256 LSB/g (the meta file)
+    for series, key in ((rate, "raw"), (eq5, "eq. 5 removed")):
+        first, second = series[:12000].mean(), series[12000:].mean()
+        assert q[f"warm-up, x axis: Allan deviation at the longest tau, {key} [deg/s]"] == pytest.approx(
+            abs(second - first) / math.sqrt(2.0), rel=ALLAN_RTOL)
+    raw = q["warm-up, x axis: Allan deviation at the longest tau, raw [deg/s]"]
+    compensated = q["warm-up, x axis: Allan deviation at the longest tau, bias(T) removed [deg/s]"]
+    # what the text says: the identified term takes the warm-up's drift away (0.0021 against 0.10 deg/s on this run:
+    # the claim is an order of magnitude), and eq. 5's datasheet line, ten times too steep, leaves more than was there
+    assert compensated < 0.1 * raw
+    assert q["warm-up, x axis: Allan deviation at the longest tau, eq. 5 removed [deg/s]"] > raw
+
+
 def test_walkthrough_answers_are_hidden_and_left_out_of_the_page(report):
     # JupyterLab and Notebook 7 reveal a cell's output when it runs and a Markdown cell's source when Run All
     # renders it, whatever the metadata says; a <details> element stays closed (checked in a browser by hand,
     # docs/report.md). So each answer's text is inside one, and the code cells' source stays collapsed.
     source = nbformat.read(paths.NOTEBOOK_DIR / "00-walkthrough.ipynb", as_version=4)
     answers = [c for c in source.cells if "answer" in c.metadata.get("tags", [])]
-    assert len(answers) == 5
+    assert len(answers) == 6
     for n, cell in enumerate(answers, 1):
         if cell.cell_type == "markdown":
             assert cell.source.startswith(f"<details><summary><b>Answer {n}</b>")
