@@ -249,6 +249,35 @@ def test_a_fleet_with_davar_is_refused_in_one_line(warm, tmp_path, capsys):
     assert not (tmp_path / "f").exists()
 
 
+def test_a_step_split_segment_counts_its_windows_from_the_first_sample_analysed(tmp_path):
+    """White noise with a bias step on x at 200 s: with the step policy 'note' the step is a non-stationarity
+    of x; with 'split' the analysed segment starts just after it (the window centres say where), and every
+    axis is stationary (seed 2 is one of the verdict's 1 % false alarms on y: p = 3e-4 at tau 0.64 s)."""
+    rng = np.random.default_rng(3)
+    g = 0.01 / np.sqrt(DT) * rng.standard_normal((60_000, 3))
+    g[20_000:, 0] += 0.05  # 5 sigma of a 100-sample block mean: found by gyrolab.steps
+    path = _csv(tmp_path / "step.csv", g)
+    verdicts = {}
+    for steps in ("note", "split"):
+        request = DavarRequest(30.0)
+        char = characterize_path(path, davar=request, steps=steps)
+        verdicts[steps] = [request.verdicts[a].stationary for a in "xyz"]
+    start = char.axes[("gyro", "x")].bias_steps.segment[0]
+    assert request.axes["x"].time[0] == pytest.approx(start * DT + 15.0)
+    assert verdicts == {"note": [False, True, True], "split": [True, True, True]}
+
+
+def test_without_davar_nothing_of_it_is_imported(warm, tmp_path):
+    """The command without --davar never imports gyrolab.characterize.davar (its cost is nothing)."""
+    import subprocess
+
+    code = ("import sys; from gyrolab.cli import main; "
+            f"status = main(['characterize', {str(warm)!r}, '-q', '--no-plot', '-o', {str(tmp_path / 'o')!r}]); "
+            "print(status, 'gyrolab.characterize.davar' in sys.modules, 'gyrolab.allan.dynamic' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["0", "False", "False"]
+
+
 def _false_alarms(seeds):
     """Share of stationary records the verdict calls non-stationary, per noise (default windows: 19, 10
     disjoint), on 10^5 samples at 100 Hz."""
