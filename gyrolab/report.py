@@ -703,7 +703,8 @@ def show_table(table):
 _PAPER_INTRO = (
     "Reproduction of <em>Compensation of MEMS gyroscope error based on Kalman filter</em> "
     "(MPU-3050: drift model, zero-offset separation, scalar Kalman filter, Allan variance and the "
-    "noise-term fit, static and rate-table tests, Figs 1-5) from the raw logs in <code>data/raw</code>. "
+    "noise-term fit, static and rate-table tests, Figs 1-5), and eq. 3's temperature term identified from a "
+    "simulated heater run, from the raw logs in <code>data/raw</code>. "
     "Every figure links to the executed notebook that drew it; every number comes from that "
     "notebook's values file."
 )
