@@ -31,7 +31,7 @@ from ._lazy import lazy_import
 
 numba = lazy_import("numba")
 
-__all__ = ["ignoring_warnings", "noting_warnings", "run_all"]
+__all__ = ["Outcome", "attempt", "ignoring_warnings", "noting_warnings", "run_all"]
 
 _local = threading.local()
 _router_lock = threading.Lock()
@@ -84,6 +84,29 @@ def _routed():
 
         warnings.showwarning = route
         yield
+
+
+class Outcome:
+    """What a call gave: its value, or the exception it raised (:meth:`get` raises it)."""
+
+    __slots__ = ("value", "error")
+
+    def __init__(self, value=None, error=None):
+        self.value, self.error = value, error
+
+    def get(self):
+        """The value; the call's exception raised again if it failed."""
+        if self.error is not None:
+            raise self.error
+        return self.value
+
+
+def attempt(call):
+    """``call()`` as an :class:`Outcome`: a failure kept for the caller to raise in its own order."""
+    try:
+        return Outcome(call())
+    except Exception as exc:  # noqa: BLE001 - kept, and raised by Outcome.get
+        return Outcome(error=exc)
 
 
 def run_all(calls, threads):

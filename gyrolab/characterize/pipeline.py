@@ -4,6 +4,7 @@ the spectral lines, the noise-term fit, the read-offs, the filter tuning and the
 
 from __future__ import annotations
 
+import threading
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from functools import partial
@@ -17,7 +18,7 @@ from ..errors import GyrolabError, InputError
 from ..io import ImuLog, detect_format, estimated_samples, iter_imu_chunks, read_imu_log
 from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS
 from .._memory import available_memory
-from .._threads import noting_warnings, run_all
+from .._threads import attempt, noting_warnings, run_all
 from ..kalibr import KALIBR_KEYS, axis_values, kalibr_values, missing_keys
 from ..spikes import MAX_RUN
 from ..streaming import AllanSpool, TimingAccumulator
@@ -250,37 +251,53 @@ def analyse_sensor(kind, records, context):
     if segment is not None:
         records = {axis: record.segment(*segment) for axis, record in records.items()}
 
+    # Per axis its moments (with the spectrum), then its Allan deviation and fit, which wait for the moments and
+    # are skipped on a dead axis: the moments of every axis are called first, so that no thread waits long
+    # and the threads stay busy. A failure is raised in the order one axis after the other would meet it.
+    computed = {axis: threading.Event() for axis in records}
+    moments = {}
+    said = {axis: ([], [], []) for axis in records}  # per axis: notes, kalibr_notes, kalibr_said
+
+    def moments_of(axis, record):
+        try:
+            moments[axis] = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
+        finally:
+            computed[axis].set()
+        return moments[axis]
+
     def analyse(axis, record):
-        """The axis's moments, and unless it is dead its AxisCharacterization with the notes it made (in order)."""
-        moments = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
-        if _is_dead(moments):
+        computed[axis].wait()
+        m = moments.get(axis)
+        if m is None or _is_dead(m):
             record.close()
-            return moments, None, ((), (), ())
-        said = ([], [], [])  # notes, kalibr_notes, kalibr_said
+            return None
 
         def allan_and_fit():
-            result = noting_warnings(f"{kind.key} {axis}", said[0], lambda: record.allan(
+            result = noting_warnings(f"{kind.key} {axis}", said[axis][0], lambda: record.allan(
                 c.dt, settings.per_decade, settings.confidence))
             record.close()
-            return _axis_from_allan(kind, axis, result, moments.mean, moments.std, settings, *said,
-                                    moments.spectrum.lines())
+            return _axis_from_allan(kind, axis, result, m.mean, m.std, settings, *said[axis], m.spectrum.lines())
 
-        return moments, _guarded(kind, axis, c.path, allan_and_fit), said
+        return _guarded(kind, axis, c.path, allan_and_fit)
 
     c.progress(f"Allan deviation and fit: {kind.key} {', '.join(records)} "
                f"({len(next(iter(records.values()))) if records else 0} samples{c.mode_note})")
     lengths = {axis: len(record) for axis, record in records.items()}
-    analysed = run_all([partial(analyse, axis, record) for axis, record in records.items()], c.threads)
-    for axis, (moments, axis_char, said) in zip(records, analysed):
-        if axis_char is None:
-            _dead_note(kind, axis, moments, c.dead, notes)
+    done = run_all([partial(attempt, partial(moments_of, axis, record)) for axis, record in records.items()]
+                   + [partial(attempt, partial(analyse, axis, record)) for axis, record in records.items()],
+                   c.threads)
+    for axis, m, analysed in zip(records, done[:len(records)], done[len(records):]):
+        m = m.get()
+        if _is_dead(m):
+            _dead_note(kind, axis, m, c.dead, notes)
             continue
-        _mostly_constant_note(kind, axis, moments, lengths[axis], notes)
+        axis_char = analysed.get()
+        _mostly_constant_note(kind, axis, m, lengths[axis], notes)
         _step_note(kind, axis, steps[axis], c)
-        _saturation_note(kind, axis, moments.pinned, notes)
-        notes.extend(said[0])
-        c.kalibr_notes.extend(said[1])
-        c.kalibr_said.extend(said[2])
+        _saturation_note(kind, axis, m.pinned, notes)
+        notes.extend(said[axis][0])
+        c.kalibr_notes.extend(said[axis][1])
+        c.kalibr_said.extend(said[axis][2])
         c.axes[(kind.key, axis)] = replace(axis_char, bias_steps=_bias_steps(kind, steps[axis], segment, c))
 
 
@@ -505,7 +522,12 @@ class _Whole:
         if segment:  # its timing measured on the segment's stamps (ImuLog.segment)
             self.part = self.log.segment(*segment)
         part = self.part
-        return part.dt, part.sample_rate, lambda index: part.time[index]
+        stamps, dt = part.timestamps, part.dt
+
+        def times(index):  # ImuLog.time at `index`, without making the whole arange(n) * dt
+            return stamps[index] if stamps is not None else np.asarray(index) * dt
+
+        return part.dt, part.sample_rate, times
 
     def sensors(self):
         """Each sensor and its axes' records, of the samples selected."""
