@@ -116,6 +116,11 @@ def _parse(path):
     `cut` is (where the message the file ends inside starts, the file's size) [bytes], or None.
     """
     with open(path, "rb") as raw:
+        head = os.pread(raw.fileno(), len(_MAGIC), 0)
+        if head != _MAGIC:
+            raise InputError("is not a PX4 ULog (its first bytes are not the ULog header's 'ULog' 01 12 35)"
+                             if head else "is empty",
+                             "check that it is a .ulg file from a PX4 log", file=path)
         reader = HashingReader(raw)
         printed = io.StringIO()
         try:
@@ -140,6 +145,8 @@ def _parse(path):
         return ulog, reader.sha256(), printed.getvalue(), cut
 
 
+#: The first bytes of every ULog file (its header's magic; the version byte and the start time follow).
+_MAGIC = b"ULog\x01\x12\x35"
 #: The ULog message types (the specification's), and the sizes of those of a fixed size [bytes].
 _MESSAGE_TYPES = frozenset(b"BFIMPQARDLCSO")
 _FIXED_SIZES = {ord("S"): 8, ord("O"): 2, ord("R"): 2}
