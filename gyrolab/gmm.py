@@ -104,24 +104,24 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import gammaincc, ndtri
 
 from . import _kernels
 from ._lazy import lazy_import
+from ._minimize import nelder_mead, nnls
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
 from .gmm_results import Candidate, Component, GmmFit, component_keys  # noqa: F401 (component_keys re-exported)
 from .noise_models import TIMED_KINDS, CovarianceGrid, LineShape, mean_avar
 from .units import LINE_KINDS
 
-optimize = lazy_import("scipy.optimize")  # 0.5 s of imports that only the non-negative and J-test steps need
+special = lazy_import("scipy.special")  # the J test's chi-square tail, at the first fit
 
 __all__ = ["Candidate", "Component", "GmmFit", "fit_gmm", "octave_avar", "DEFAULT_TERMS"]
 
 
 def _chi2_sf(x, dof):
     """Upper tail of the chi-square distribution, scipy.stats.chi2.sf(x, dof), without importing scipy.stats."""
-    return gammaincc(0.5 * dof, 0.5 * x)
+    return special.gammaincc(0.5 * dof, 0.5 * x)
 
 
 #: The IEEE Std 952 terms considered by default (R on request).
@@ -161,7 +161,7 @@ ITERATIONS = 3
 FINALISTS = 3
 #: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
 MAX_M_FRACTION = 0.25
-_Z95 = float(ndtri(0.95))  # one-sided 95 %: 1.645
+_Z95 = 1.6448536269514722  # one-sided 95 %: scipy.special.ndtri(0.95), the normal's 95 % point
 #: A present N, B or K whose value (N, B, K themselves, not their squares) is below this many of its
 #: stated sigmas gets an upper limit too (G3); by the delta method that is a coefficient a = value^2
 #: below SIGNIFICANT / 2 of its sigma.
@@ -318,13 +318,6 @@ def _diag_whitener(prob):
     return np.diag(1.0 / np.sqrt(var))
 
 
-def _nnls(A, b):
-    scale = np.linalg.norm(A, axis=0)
-    scale[scale == 0] = 1.0
-    sol, rnorm = optimize.nnls(A / scale, b, maxiter=50 * A.shape[1])
-    return sol / scale, rnorm * rnorm
-
-
 def _tc_bounds(kind, prob):
     """log10 bounds of a time constant [s]."""
     dt = prob.dt
@@ -339,12 +332,17 @@ def _solve(kinds, prob, Wh, start=None):
     y = Wh @ prob.v
 
     fixed = prob.shapes(kinds)
+    design = np.empty((prob.tau.size, len(kinds)))  # the columns without a time constant filled once
+    for i, (k, t) in enumerate(zip(kinds, fixed)):
+        if i not in timed:
+            design[:, i] = prob.column(k, t)
 
     def inner(logtc):
         tcs = list(fixed)
         for j, i in enumerate(timed):
             tcs[i] = 10.0 ** logtc[j]
-        a, J = _nnls(Wh @ prob.design(kinds, tcs), y)
+            design[:, i] = prob.column(kinds[i], tcs[i])
+        a, J = nnls(Wh @ design, y)
         return J, a, tcs
 
     if not timed:
@@ -373,9 +371,8 @@ def _solve(kinds, prob, Wh, start=None):
     def f(x):
         return inner(np.clip(x, lo, hi))[0]
 
-    res = optimize.minimize(f, best, method="Nelder-Mead",
-                            options={"xatol": 1e-4, "fatol": 1e-9 * max(1.0, bestJ), "maxiter": 400})
-    x = np.clip(res.x, lo, hi) if res.fun <= bestJ else best
+    x, fun = nelder_mead(f, best, xatol=1e-4, fatol=1e-9 * max(1.0, bestJ), maxiter=400)
+    x = np.clip(x, lo, hi) if fun <= bestJ else best
     J, a, tcs = inner(x)
     return a, tcs, J
 

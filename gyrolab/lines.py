@@ -39,10 +39,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy import fft
-from scipy.special import gammaincc
-
+from ._lazy import lazy_import
 from .noise_models import LineShape
+
+fft = lazy_import("scipy.fft")  # the segments' transforms, at the first spectrum
+special = lazy_import("scipy.special")  # the bins' chi-square tail, at the first line search
 
 __all__ = ["Line", "Spectrum", "find_lines", "segment_length"]
 
@@ -233,7 +234,7 @@ def _floor(freq, psd, nu):
     """S2's floor, then again twice without the bins raised at 1 % (a wide line lifts the median)."""
     base = floor(psd, freq)
     for _ in range(2):
-        raised = gammaincc(0.5 * nu, 0.5 * nu * psd / np.where(base > 0, base, np.inf)) < 0.01
+        raised = special.gammaincc(0.5 * nu, 0.5 * nu * psd / np.where(base > 0, base, np.inf)) < 0.01
         base = floor(psd, freq, raised)
     return base
 
@@ -247,7 +248,7 @@ def _find(freq, psd, segments):
     searched = np.arange(psd.size) >= LOW_BINS
     searched[-4:] = False  # the Nyquist edge
     nbins = int(searched.sum())
-    p = np.minimum(1.0, gammaincc(0.5 * nu, 0.5 * nu * ratio) * nbins)
+    p = np.minimum(1.0, special.gammaincc(0.5 * nu, 0.5 * nu * ratio) * nbins)
     hit = searched & (p < LEVEL)
     df = float(freq[1] - freq[0])
     found = []

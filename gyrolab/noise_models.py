@@ -118,7 +118,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _gmm_kernels, _kernels
+from . import _gmm_kernels
 from .units import FLICKER_FLOOR, LINE_KINDS  # lines: a variance and a fixed, measured LineShape
 
 __all__ = [
@@ -310,66 +310,18 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
     raise ValueError(f"unknown noise component {kind!r}")
 
 
-def _graded_edges(breaks, lo, hi):
-    """Panel edges on [lo, hi]: the breakpoints inside, plus points graded (x8) towards each of them."""
-    b = np.unique(np.clip(np.asarray(breaks, dtype=np.float64), lo, hi))
-    b = np.unique(np.concatenate(([lo, hi], b)))
-    edges = [b]
-    for left, right in zip(b[:-1], b[1:]):
-        half = 0.5 * (right - left)
-        g = 1.0
-        while g < half:
-            edges.append(np.array([left + g, right - g]))
-            g *= _GRADE
-    return np.unique(np.concatenate(edges))
-
-
-def _geometric_edges(start, end, first):
-    """Edges from start to end (start < end) with widths first, 4 first, 16 first, ..."""
-    if end <= start:
-        return np.array([start])
-    widths = first * _TAIL_GROWTH ** np.arange(0, 40)
-    pts = start + np.cumsum(np.concatenate(([0.0], widths)))
-    pts = pts[pts < end]
-    return np.concatenate((pts, [end]))
-
-
-def _gauss(edges):
-    a, b = edges[:-1], edges[1:]
-    half = 0.5 * (b - a)
-    x = (0.5 * (a + b))[:, None] + half[:, None] * _GL_X[None, :]
-    w = half[:, None] * _GL_W[None, :]
-    return x.ravel(), w.ravel()
-
-
 def _pair_nodes(ma, mb, ta, tb, long_memory):
     """Lags k (real) and weights w * n_ab(k) so that sum_nodes weight f(k) ~ sum_k n_ab(k) f(k).
 
     ma <= mb, so ta >= tb; n_ab(k) = tb - k (k >= 0), tb (tb - ta <= k < 0),
-    ta + k (k < tb - ta), for -(ta - 1) <= k <= tb - 1.
+    ta + k (k < tb - ta), for -(ta - 1) <= k <= tb - 1. The lags where the two
+    filters overlap are summed exactly when they span at most EXACT_LAGS lags,
+    else by Gauss-Legendre panels graded (x8) towards every kink of c_ab (the
+    lags p ma - q mb) and of n_ab; long-memory components add panels growing by
+    x4 along both tails (compiled: :func:`gyrolab._gmm_kernels.pair_nodes`).
     """
-    k_lo, k_hi = -(ta - 1), tb - 1
-    c_lo, c_hi = max(-2 * mb, k_lo), min(2 * ma, k_hi)  # where the two filters overlap
-    if 2 * (ma + mb) <= EXACT_LAGS:
-        k = np.arange(c_lo, c_hi + 1, dtype=np.float64)
-        w = np.ones_like(k)
-        core_lo, core_hi = c_lo - 0.5, c_hi + 0.5
-    else:
-        knots = [p * ma - q * mb for p in range(3) for q in range(3)] + [0, tb - ta]
-        k, w = _gauss(_graded_edges(knots, c_lo - 0.5, c_hi + 0.5))
-        core_lo, core_hi = c_lo - 0.5, c_hi + 0.5
-    if long_memory:
-        parts_k, parts_w = [k], [w]
-        right = _geometric_edges(core_hi, k_hi + 0.5, max(1.0, float(ma)))
-        left = -_geometric_edges(-core_lo, -(k_lo - 0.5), max(1.0, float(mb)))[::-1]
-        for e in (right, left):
-            if e.size > 1:
-                kk, ww = _gauss(e)
-                parts_k.append(kk)
-                parts_w.append(ww)
-        k, w = np.concatenate(parts_k), np.concatenate(parts_w)
-    count = np.where(k >= 0, tb - k, np.where(k >= tb - ta, tb, ta + k))
-    return k, w * np.clip(count, 0.0, None)
+    return _gmm_kernels.pair_nodes(ma, mb, ta, tb, bool(long_memory), EXACT_LAGS, _GL_X, _GL_W, _GRADE,
+                                   _TAIL_GROWTH)
 
 
 _NODE_CACHE = {}
@@ -444,10 +396,9 @@ class CovarianceGrid:
         table, rows = self._rows(active, long_memory, k.size)
         coefs = np.array([a for _, a, _ in active], dtype=np.float64)
         sines = [j for j, (kind, _, _) in enumerate(active) if kind == "SIN"]
-        with _kernels.parallel_threads(k.size):  # each pair summed by one thread: the same bits at any count
-            sums = _gmm_kernels.pair_sums(w, offsets, table, rows, coefs)
-            if sines:  # a sinusoid's amplitude is not random: no variance of its own, only its cross terms (eq. 5)
-                sums = sums - _gmm_kernels.pair_sums(w, offsets, table, rows[sines], coefs[sines])
+        sums = _gmm_kernels.pair_sums(w, offsets, table, rows, coefs)  # each pair by one thread: the same bits
+        if sines:  # a sinusoid's amplitude is not random: no variance of its own, only its cross terms (eq. 5)
+            sums = sums - _gmm_kernels.pair_sums(w, offsets, table, rows[sines], coefs[sines])
         lines = [(kind, a, tc) for kind, a, tc in active if kind in LINE_KINDS]
         for i, (kind_i, a_i, tc_i) in enumerate(lines):  # lines beyond the filters' overlap (eq. 7)
             for kind_j, a_j, tc_j in lines[i:]:
@@ -519,9 +470,8 @@ class CovarianceGrid:
             phi, one_minus, c1 = _ar1_parts(self.dt, tc)
             time_constant = tc
             pref = -0.5 * self.dt**2 / one_minus**2 if kind == "GM" else -0.5 * self.dt / (one_minus * (1.0 + phi))
-        with _kernels.parallel_threads(k.size):
-            c = _gmm_kernels.unit_contrasts(k, offsets, tau_a, tau_b, self.dt, _gmm_kernels.CODES[kind],
-                                            time_constant, pref, c1, phi)
+        c = _gmm_kernels.unit_contrasts(k, offsets, tau_a, tau_b, self.dt, _gmm_kernels.CODES[kind],
+                                        time_constant, pref, c1, phi)
         c.flags.writeable = False  # shared by every later caller
         with _CACHE_LOCK:
             _CONTRAST_CACHE[key] = c
