@@ -440,6 +440,12 @@ def _noise_id_body(S, ms, item_k, item_j0, item_j1, ok, dmax):
 _noise_id = Twin(_noise_id_body)
 
 
+def warm_start():
+    """Pay numba's one-time start in this process now (its typing and lowering registries and BLAS check, 0.2-0.5 s
+    at a process's first compiled call, whatever the call), by loading one small kernel from the cache."""
+    centred_cumsum(np.zeros(1), 0.0, np.empty(2))
+
+
 def warm_twins():
     """Compile both twins of every kernel here into the cache (:mod:`gyrolab._warmup`): which one a call runs
     depends on the machine's load at that moment, so both must be ready."""

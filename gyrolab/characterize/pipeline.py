@@ -724,7 +724,7 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
     progress(f"memory: in-memory run estimated at {processing['estimated_in_memory_mib']} MiB, budget {budget} MiB")
     if processing["mode"] == "in-memory":
         progress(f"reading {path} (in memory: {processing['reason']})")
-        log = read_imu_log(path, **read_options, axes=axes)
+        log = _read_while_warming(lambda: read_imu_log(path, **read_options, axes=axes))
         progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
         char = characterize(log, progress=progress, davar=davar, **options)
         return replace(char, processing=processing)
@@ -734,6 +734,18 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
         log = _Spooled(Path(path), read_options, axes, chunk_samples, tmp_dir, progress, stack)
         char = _analyse(log, settings, progress, davar)
         return replace(char, processing={**processing, **char.processing})
+
+
+def _read_while_warming(read):
+    """``read()`` in a thread while this one pays numba's one-time start (:func:`gyrolab._kernels.warm_start`),
+    which the analysis would pay right after: the read's decoding, conversion and hashing release the GIL."""
+    box = []
+    reader = threading.Thread(target=lambda: box.append(attempt(read)), daemon=True, name="gyrolab-read")
+    reader.start()
+    _kernels.warm_start()
+    while reader.is_alive():
+        reader.join(0.1)  # a short wait, so that Ctrl-C reaches this thread at once
+    return box[0].get()
 
 
 def _chunk_axes(path, fmt, chunk, axes):
