@@ -13,14 +13,11 @@ carry no temperature (``sensor_msgs/msg/Imu`` has none).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError
-from .io import ImuLog, detect_format, read_imu_log, rawlog
-from .io.chunks import read_whole
-from .io.options import reader_options
+from .io import ImuLog, read_imu_log
 
 __all__ = ["ThermalLog", "read_thermal_log", "TABLE_FORMATS"]
 
@@ -85,14 +82,5 @@ def read_thermal_log(path, *, temperature_column=None, axes=None, **read_options
                      "a gyrolab raw log, a PX4 ULog or an ArduPilot DataFlash log)", file=log.path)
         source = {"gyrolab-raw-log": "raw log", "px4-ulog": "ULog sensor_gyro", "ardupilot-dataflash": "DataFlash IMU"}
         return ThermalLog(log, np.asarray(log.temperature, dtype=np.float64), source.get(log.format, log.format))
-    path = Path(path)
-    fmt = detect_format(path)
-    # the table's one reader, asked for the temperature column too (read_imu_log's steps for a table)
-    log = read_whole(path, fmt, reader_options(path, fmt, temperature_column=temperature_column, **read_options))
-    if fmt == "csv" and path.suffix.lower() == ".csv" and rawlog.has_meta(path):
-        log.inferred["notes"].append(
-            f"{rawlog.meta_path(path).name} beside the log is not a gyrolab raw-log meta file (no \"format\": "
-            f"\"{rawlog.FORMAT_ID}\"): ignored, the log was read as a plain table")
-    if axes is not None:
-        log = log.select(axes)
+    log = read_imu_log(path, axes=axes, temperature_column=temperature_column, **read_options)
     return ThermalLog(log, log.temperature, log.inferred["temperature_column"])

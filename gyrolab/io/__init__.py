@@ -165,6 +165,7 @@ def read_imu_log(
     skip_rows=None,
     delimiter=None,
     axes=None,
+    temperature_column=None,
 ):
     """Read an IMU log into an :class:`ImuLog` (time [s], gyro [deg/s], accel [m/s^2]).
 
@@ -215,6 +216,12 @@ def read_imu_log(
         Keep only these gyro axes (and the accelerometer's of the same
         letters), for every format: ``"xz"``, ``"x,z"`` or names; see
         :meth:`ImuLog.select`. Default: every axis.
+    temperature_column : str or int, optional
+        A text table's or Parquet file's temperature column (header name or
+        1-based number), read with the rates into :attr:`ImuLog.temperature`
+        [degC]; its unit from the header (degC; K and degF converted, with a
+        note). Not read when omitted; refused for the other formats (a raw log
+        and a flight log bring their own temperature, a ROS bag has none).
 
     Returns
     -------
@@ -235,6 +242,7 @@ def read_imu_log(
         path, columns=columns, units=units, sensitivity=sensitivity, sample_rate=sample_rate,
         time_column=time_column, time_unit=time_unit, topic=topic, accel_columns=accel_columns,
         accel_units=accel_units, accel_sensitivity=accel_sensitivity, skip_rows=skip_rows, delimiter=delimiter,
+        temperature_column=temperature_column,
     )
     path = Path(path)
     if fmt == "gyrolab-raw-log":
