@@ -32,10 +32,11 @@ __all__ = ["DEFAULT_WINDOW_SHARE", "WHOLE_WINDOW_SAMPLES", "DavarRequest", "chec
 
 #: Default window: this share of the samples analysed; the default step is half the window. [1]
 DEFAULT_WINDOW_SHARE = 0.1
-#: Longest window read from a spool as one array (64 MiB); a longer one goes through
-#: :func:`gyrolab.streaming.streaming_allan` in blocks, so that a log larger than memory stays in bounded
-#: memory (equal to rounding: 1e-9 relative, as :mod:`gyrolab.streaming` states). [samples]
-WHOLE_WINDOW_SAMPLES = 1 << 23
+#: Longest window read from a spool as one array (16 MiB, and its Allan pass's few copies of it); a longer one
+#: goes through :func:`gyrolab.streaming.streaming_allan` in blocks (a temporary file of 8 bytes per sample),
+#: so that a log larger than memory stays in bounded memory (equal to rounding: 1e-9 relative, as
+#: :mod:`gyrolab.streaming` states). [samples]
+WHOLE_WINDOW_SAMPLES = 1 << 21
 
 
 def check_davar_options(window=None, step=None):
