@@ -65,7 +65,7 @@ class Controls:
     thermal_panels : gyrolab.explore.ThermalPanels or None
         The temperature view's figure (None without `thermal`).
     thermal_image : ipywidgets.Image or None
-        It, rendered.
+        It, rendered; hidden when the view has a message (the numbers then hold that one line).
     thermal_numbers : ipywidgets.HTML or None
         Its numbers (:meth:`gyrolab.explore.Explorer.thermal_numbers`), or its one-line message.
     ui : ipywidgets.VBox
@@ -112,7 +112,8 @@ class Controls:
         if thermal:
             self.thermal_panels = explorer.draw_thermal()
             self.thermal_image = widgets.Image(value=self.thermal_panels.png(dpi=dpi), format="png")
-            self.thermal_numbers = widgets.HTML(value=explorer.thermal_numbers_html())
+            self.thermal_numbers = widgets.HTML()
+            self._show_thermal(None)
         for name, w in self.widgets.items():
             w.observe(lambda change, name=name: self.change(**{name: change["new"]}), names="value")
         self.from_fit.on_click(lambda _button: self.set_from_fit())
@@ -151,11 +152,17 @@ class Controls:
             self.image.value = done.png
         self.numbers.value = self.explorer.numbers_html()
         if done.thermal_png is not None:
-            self.thermal_image.value = done.thermal_png
-            self.thermal_numbers.value = self.explorer.thermal_numbers_html()
+            self._show_thermal(done.thermal_png)
         if self.allan is not None:
             self._draw_allan()
         return done
+
+    def _show_thermal(self, png):
+        """The temperature view's figure and numbers; a view with a message shows that one line only."""
+        if png is not None:
+            self.thermal_image.value = png
+        self.thermal_image.layout.display = "none" if self.explorer.thermal().message is not None else None
+        self.thermal_numbers.value = self.explorer.thermal_numbers_html()
 
     def _zoomable_allan(self):
         """A figure of its own for the Allan panel, shown as an ipympl widget (not through pyplot)."""

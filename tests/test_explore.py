@@ -699,6 +699,8 @@ def test_the_controls_redraw_the_temperature_view_when_it_changes(warm_logs):
     controls.widgets["thermal_order"].value = 1
     assert ex.settings.thermal_order == 1 and controls.thermal_panels.key == ("warmup", "x", 1)
     assert controls.thermal_image.value != first and "1 (given)" in controls.thermal_numbers.value
-    controls.widgets["log"].value = "static_short"  # no temperature sweep: the one line instead
+    assert controls.thermal_image.layout.display is None
+    controls.widgets["log"].value = "static_short"  # no temperature sweep: the one line instead of the figure
     assert html.unescape(controls.thermal_numbers.value).startswith("<p>no temperature view for log 'static_short'")
+    assert controls.thermal_image.layout.display == "none"
     assert Controls(ex, ex.draw(), zoomable=False, thermal=False).thermal_image is None
