@@ -375,7 +375,7 @@ class ThermalPanels:
                 fig.set_size_inches(*self.figsize)
                 grid = fig.add_gridspec(2, 2, left=0.09, right=0.9, bottom=0.08, top=0.86, wspace=0.3, hspace=0.45)
                 ax_b, ax_a = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
-                ax_r, ax_c = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1], sharey=None)
+                ax_r, ax_c = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
                 self.artists = {"bias": draw_bias(ax_b, view), "allan": draw_compensation(ax_a, view),
                                 "dynamic": draw_dynamic(ax_r, ax_c, view)}
                 fit = view.run.fit
