@@ -18,8 +18,9 @@ as they do for a user:
    and the output files, best of ``REPEATS``.
 3. A 10^8 x 1 log out of core (``--out-of-core``), once; skipped with a note
    when the disk has less than :data:`MIN_FREE_BYTES` free.
-4. Where the time of (1) goes: the stages' shares of one profiled run
-   (cProfile's cumulative times, so proportions, not seconds).
+4. Where the time of (1) goes: the wall clock of each stage of one run, from
+   the analysis's progress messages (the axes are computed in threads, which
+   a profile of the main thread would not see), and the threads it used.
 
 Targets of issue 21 on a 2-core machine: (1) <= 1.5 s and >= 5x the
 allantools script; (2) <= 0.25 s of work per log; peak memory <= 2x the
@@ -80,40 +81,35 @@ for name in ("gx", "gy", "gz"):
     allantools.oadev(x, rate=float(sys.argv[2]), data_type="freq", taus="octave")
 """
 
-# The stages of one run, profiled: the cumulative time of each function named, as a share of the run.
-_PROFILE = r"""
-import cProfile, json, pstats, sys, time
+# The stages of one run, timed: the wall clock at each progress message of the analysis (the axes run in
+# threads, which a profiler of the main thread would not see), and the threads the analysis used.
+_TIMELINE = r"""
+import json, sys, time
 t0 = time.perf_counter()
 import gyrolab.cli
+from gyrolab import _kernels
 from gyrolab.characterize import characterize_path, write_outputs
-imports = time.perf_counter() - t0
+marks = [("start", 0.0), ("imports done", time.perf_counter() - t0)]
 path, out = sys.argv[1], sys.argv[2]
-profile = cProfile.Profile()
-profile.enable()
 char = characterize_path(path, read_options={"columns": ["gx", "gy", "gz"], "units": "deg/s",
-                                             "sample_rate": float(sys.argv[3])})
+                                             "sample_rate": float(sys.argv[3])},
+                         progress=lambda message: marks.append((message, time.perf_counter() - t0)))
+marks.append(("output files", time.perf_counter() - t0))
 write_outputs(char, out, plot=False)
-profile.disable()
-stats = pstats.Stats(profile).stats
-by_name = {}
-for (file, line, name), (cc, nc, tt, ct, callers) in stats.items():
-    for key in (name, file.rsplit("/", 1)[-1] + ":" + name):
-        by_name[key] = max(by_name.get(key, 0.0), ct)
-print(json.dumps({"imports_s": imports, "cumulative": by_name}))
+marks.append(("end", time.perf_counter() - t0))
+print(json.dumps({"marks": marks, "threads": _kernels.choose_threads(10**7)}))
 """
 
-#: Stage name -> the functions (``name`` or ``file.py:name``) whose cumulative time is that stage's
-#: (the largest one counts).
+#: Stage name -> the first words of the progress message that starts it (the stage ends where the next starts).
 STAGES = {
-    "read the log": ("read_imu_log", "iter_imu_chunks", "read_whole"),
-    "timing check": ("check_timing", "judge_timing"),
-    "spikes": ("find_outliers", "flag_spikes", "records.py:spikes"),
-    "spectrum": ("lines.py:add",),
-    "spectral lines": ("lines.py:lines", "find_lines"),
-    "Allan deviation": ("allan_deviation",),
-    "noise-term fit": ("fit_noise_terms",),
-    "output files": ("write_outputs",),
-    "whole analysis": ("characterize_path",),
+    "imports": "start",
+    "memory plan": "imports done",
+    "read the log": "reading",
+    "timing check": "read ",
+    "spikes and steps": "outliers:",
+    "moments, Allan, fit": "Allan deviation and fit:",
+    "results": "collecting results",
+    "output files": "output files",
 }
 
 
@@ -223,19 +219,22 @@ def _out_of_core(tmp):
 
 
 def _stages(log, tmp):
-    out = subprocess.run([sys.executable, "-c", _PROFILE, str(log), str(tmp / "out-profile"), f"{SAMPLE_RATE:g}"],
+    out = subprocess.run([sys.executable, "-c", _TIMELINE, str(log), str(tmp / "out-profile"), f"{SAMPLE_RATE:g}"],
                          check=True, capture_output=True, text=True)
     found = json.loads(out.stdout.strip().splitlines()[-1])
-    cumulative = found["cumulative"]
-    whole = max(cumulative.get("characterize_path", 0.0) + cumulative.get("write_outputs", 0.0), 1e-9)
-    total = whole + found["imports_s"]
-    print(f"stages of one profiled run ({BIG:.0e} x 3; shares of imports + analysis + files):")
-    print(f"  {'imports':<18s} {found['imports_s'] / total:6.1%}")
-    for stage, names in STAGES.items():
-        if stage == "whole analysis":
-            continue
-        seconds = max((cumulative.get(name, 0.0) for name in names), default=0.0)
-        print(f"  {stage:<18s} {seconds / total:6.1%}")
+    marks = found["marks"]
+    total = marks[-1][1]
+    print(f"stages of one run ({BIG:.0e} x 3, {found['threads']} thread(s) for the axes; wall clock from the "
+          f"interpreter's start of the imports, {total:.2f} s in all):")
+    starts = []
+    for stage, words in STAGES.items():
+        at = next((t for message, t in marks if message.startswith(words)), None)
+        if at is not None:
+            starts.append((at, stage))
+    starts.append((total, "end"))
+    starts.sort()
+    for (at, stage), (end, _) in zip(starts[:-1], starts[1:]):
+        print(f"  {stage:<20s} {end - at:6.2f} s  {(end - at) / total:6.1%}")
 
 
 def main():

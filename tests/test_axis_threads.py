@@ -80,30 +80,37 @@ def test_warnings_go_to_the_list_of_the_thread_that_raised_them():
         assert notes == [f"{label}: {label} {k}" for k in range(3)]
 
 
-def _log(n=300_000, seed=5):
+def _log(n=300_000, seed=5, accel=False):
     rng = np.random.default_rng(seed)
     gyro = {a: 0.01 * rng.standard_normal(n) + 1e-5 * np.cumsum(rng.standard_normal(n)) for a in "xyz"}
     gyro["y"][[1000, 50_000, 200_000]] += 2.0  # spikes: notes and outlier records on one axis
     gyro["z"] = np.full(n, 0.125)  # a dead axis: its note in its place
-    return ImuLog(path=Path("threads.csv"), format="csv", sha256="", gyro=gyro, timing=uniform_timing(n, 100.0))
+    acc = {}
+    if accel:  # a second sensor: its axes share the threads with the gyro's; a bias step to split at
+        acc = {a: 0.002 * rng.standard_normal(n) + 9.81 * (a == "z") for a in "xyz"}
+        acc["x"][n // 3:] += 0.05
+    return ImuLog(path=Path("threads.csv"), format="csv", sha256="", gyro=gyro, timing=uniform_timing(n, 100.0),
+                  accel=acc)
 
 
 def _as_json(char):
     return json.dumps(char.to_dict(), sort_keys=True, default=str)
 
 
-@pytest.mark.parametrize("outliers", ["keep", "exclude"])
-def test_characterize_in_threads_is_the_same_as_one_after_the_other(monkeypatch, outliers):
-    log = _log()
+@pytest.mark.parametrize("outliers, accel, steps", [("keep", False, "note"), ("exclude", False, "note"),
+                                                    ("keep", True, "split")])
+def test_characterize_in_threads_is_the_same_as_one_after_the_other(monkeypatch, outliers, accel, steps):
+    log = _log(accel=accel)
     monkeypatch.setattr(_kernels, "idle_cores", lambda: 1)
-    one = characterize(log, outliers=outliers)
+    one = characterize(log, outliers=outliers, steps=steps)
+    assert not accel or any("split at" in note for note in one.notes)
     monkeypatch.setattr(_kernels, "idle_cores", lambda: 3)
     seen = []
     real = _threads.run_all
     monkeypatch.setattr(_threads, "run_all", lambda calls, threads: seen.append(threads) or real(calls, threads))
     from gyrolab.characterize import pipeline
     monkeypatch.setattr(pipeline, "run_all", _threads.run_all)
-    many = characterize(log, outliers=outliers)
+    many = characterize(log, outliers=outliers, steps=steps)
     assert seen and all(t >= 2 for t in seen)  # the threaded path ran
     assert _as_json(many) == _as_json(one)
     assert many.notes == one.notes and any("spike" in note for note in one.notes)

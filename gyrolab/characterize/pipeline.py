@@ -174,10 +174,11 @@ def _step_note(kind, axis, found, context):
 
 
 def _step_segment(kind, found, n, context):
-    """With the step policy 'split', the longest segment free of every axis's steps (None: the whole)."""
+    """With the step policy 'split', the longest segment free of every axis's steps (None: the whole), and the
+    note that says so (None)."""
     cuts = sorted({st.index for f in found.values() for st in f.steps})
     if context.settings.steps != "split" or not cuts:
-        return None
+        return None, None
     edges = [0] + cuts + [n]
     start, stop = max(zip(edges[:-1], edges[1:]), key=lambda ab: ab[1] - ab[0])
     if stop - start < MIN_SAMPLES:
@@ -185,10 +186,9 @@ def _step_segment(kind, found, n, context):
             f"{kind.key}: the longest segment free of bias steps has {stop - start} samples; an Allan analysis "
             f"needs at least {MIN_SAMPLES}",
             "analyse the whole log with {@steps=note}", file=context.path)
-    context.notes.append(
+    return (start, stop), (
         f"{kind.key}: split at {len(cuts)} bias step(s); analysed the longest step-free segment, samples "
         f"{start + context.offset}..{stop - 1 + context.offset} ({stop - start} of {n})")
-    return start, stop
 
 
 def _bias_steps(kind, found, segment, context):
@@ -214,96 +214,145 @@ def _guarded(kind, axis, path, compute):
         raise InputError(f"{kind.key} {axis}: {exc}", file=path) from None
 
 
-def analyse_sensor(kind, records, context):
-    """Every axis of one sensor, whatever holds it (:mod:`gyrolab.characterize.records`): the one body of the
+def analyse_sensors(sensors, context):
+    """Every axis of every sensor, whatever holds it (:mod:`gyrolab.characterize.records`): the one body of the
     analysis. First each axis's spikes (reported; replaced with policy "exclude") and bias steps (reported; with
-    step policy "split" every axis analysed on the longest segment free of the sensor's steps), then per axis
-    its moments (a constant axis, or one constant but for a few samples, is dead and left out), saturation,
-    Allan deviation, spectral lines and :func:`_axis_from_allan`. Fills the context's results; each axis's
-    storage is let go after its turn. The axes are computed side by side in ``context.threads`` threads
-    (:func:`gyrolab._threads.run_all`) and their notes and results taken in the axes' order, so that the
-    outcome is the same with any number of threads."""
+    step policy "split" every axis of a sensor analysed on the longest segment free of that sensor's steps),
+    then per axis its moments (a constant axis, or one constant but for a few samples, is dead and left out),
+    saturation, Allan deviation, spectral lines and :func:`_axis_from_allan`. Fills the context's results; each
+    axis's storage is let go after its turn.
+
+    The work is two sets of calls across all the axes (:func:`gyrolab._threads.run_all`, ``context.threads``
+    threads side by side): the spikes and steps; then the moments, and the Allan deviation and fit that wait for
+    their axis's moments. What they found is then taken sensor by sensor and axis by axis, so that the notes,
+    the results and the first failure (in the order one axis after the other meets it) are the same with any
+    number of threads.
+    """
     c = context
-    settings, notes = c.settings, c.notes
-    c.progress(f"outliers: {kind.key}")
+    c.progress(f"outliers: {', '.join(kind.key for kind, _ in sensors)}")
+    axes = [(kind, axis, record) for kind, records in sensors for axis, record in records.items()]
+    found = dict(zip([(kind.key, axis) for kind, axis, _ in axes], run_all(
+        [partial(attempt, partial(_spikes_and_steps, kind, axis, record, c)) for kind, axis, record in axes],
+        c.threads)))
+    # per sensor the segment to analyse (its note and refusal said in their place below), and its records
+    plans = []
+    for kind, records in sensors:
+        outcomes = [found[(kind.key, axis)] for axis in records]
+        if any(o.error is not None for o in outcomes):
+            plans.append((None, {}))
+            continue
+        n = len(next(iter(records.values()))) if records else 0
+        segment = attempt(lambda: _step_segment(kind, {a: o.value[2] for a, o in zip(records, outcomes)}, n, c))
+        cut = segment.value[0] if segment.error is None else None
+        plans.append((segment, {a: r.segment(*cut) for a, r in records.items()} if cut else
+                      (records if segment.error is None else {})))
+    work = _AxisWork(c)
+    c.progress("Allan deviation and fit: " + "; ".join(
+        f"{kind.key} {', '.join(kept)} ({len(next(iter(kept.values())))} samples{c.mode_note})"
+        for (kind, _), (_, kept) in zip(sensors, plans) if kept))
+    todo = [(kind, axis, record) for (kind, _), (_, records) in zip(sensors, plans) for axis, record in records.items()]
+    lengths = {(kind.key, axis): len(record) for kind, axis, record in todo}  # the records are let go
+    done = run_all([partial(attempt, partial(work.moments_of, kind, axis, record)) for kind, axis, record in todo]
+                   + [partial(attempt, partial(work.analyse, kind, axis, record)) for kind, axis, record in todo],
+                   c.threads)
+    analysed = {(kind.key, axis): (m, a) for (kind, axis, _), m, a in zip(todo, done[:len(todo)], done[len(todo):])}
+    for (kind, records), (segment, kept) in zip(sensors, plans):
+        steps = _take_spikes(kind, records, found, c)
+        cut, note = segment.get()
+        if note is not None:
+            c.notes.append(note)
+        for axis in kept:
+            work.take(kind, axis, lengths[(kind.key, axis)], analysed[(kind.key, axis)], steps[axis], cut)
 
-    def spikes_and_steps(axis, record):
-        found = record.spikes(settings.outlier_threshold)
-        replaced = bool(found.count and settings.outliers == "exclude")
-        if replaced:
-            _guarded(kind, axis, c.path, lambda: record.replace(found.index))
-        return found, replaced, record.steps(found.index)
 
+def _spikes_and_steps(kind, axis, record, context):
+    """An axis's spikes (replaced with the outlier policy "exclude") and then its bias steps."""
+    settings = context.settings
+    spikes = record.spikes(settings.outlier_threshold)
+    replaced = bool(spikes.count and settings.outliers == "exclude")
+    if replaced:
+        _guarded(kind, axis, context.path, lambda: record.replace(spikes.index))
+    return spikes, replaced, record.steps(spikes.index)
+
+
+def _take_spikes(kind, records, found, context):
+    """The spikes of a sensor's axes into the context (notes, outlier records), in the axes' order; their steps."""
+    c = context
     steps = {}
-    found_all = run_all([partial(spikes_and_steps, axis, record) for axis, record in records.items()], c.threads)
-    for (axis, record), (found, replaced, axis_steps) in zip(records.items(), found_all):
-        _outlier_note(kind, axis, found.count, replaced, notes)
-        if found.ambiguous:
-            notes.append(f"{kind.key} {axis}: {found.ambiguous} first difference(s) lie within the streaming "
-                         "check's bound of the spike threshold: the in-memory check could class them otherwise")
-        if found.scale_bound is not None:
-            c.scale_bounds[f"{kind.key} {axis}"] = found.scale_bound
-        c.outliers[(kind.key, axis)] = Outliers(found.count, found.scale, found.index + c.offset,
-                                                np.asarray(c.times(found.index)), replaced)
-        steps[axis] = axis_steps
-    n = len(next(iter(records.values()))) if records else 0
-    segment = _step_segment(kind, steps, n, c)
-    if segment is not None:
-        records = {axis: record.segment(*segment) for axis, record in records.items()}
+    for axis in records:
+        spikes, replaced, steps[axis] = found[(kind.key, axis)].get()
+        _outlier_note(kind, axis, spikes.count, replaced, c.notes)
+        if spikes.ambiguous:
+            c.notes.append(f"{kind.key} {axis}: {spikes.ambiguous} first difference(s) lie within the streaming "
+                           "check's bound of the spike threshold: the in-memory check could class them otherwise")
+        if spikes.scale_bound is not None:
+            c.scale_bounds[f"{kind.key} {axis}"] = spikes.scale_bound
+        c.outliers[(kind.key, axis)] = Outliers(spikes.count, spikes.scale, spikes.index + c.offset,
+                                                np.asarray(c.times(spikes.index)), replaced)
+    return steps
 
-    # Per axis its moments (with the spectrum), then its Allan deviation and fit, which wait for the moments and
-    # are skipped on a dead axis: the moments of every axis are called first, so that no thread waits long
-    # and the threads stay busy. A failure is raised in the order one axis after the other would meet it.
-    computed = {axis: threading.Event() for axis in records}
-    moments = {}
-    said = {axis: ([], [], []) for axis in records}  # per axis: notes, kalibr_notes, kalibr_said
 
-    def moments_of(axis, record):
+class _AxisWork:
+    """Per axis its moments (with the spectrum), then its Allan deviation and fit, which wait for the moments and
+    are skipped on a dead axis; the moments of every axis are called first, so that no thread waits long."""
+
+    def __init__(self, context):
+        self.c = context
+        self.moments, self.ready, self.said = {}, {}, {}
+
+    def _key(self, kind, axis):
+        key = (kind.key, axis)
+        if key not in self.ready:
+            self.ready[key] = threading.Event()
+            self.said[key] = ([], [], [])  # notes, kalibr_notes, kalibr_said
+        return key
+
+    def moments_of(self, kind, axis, record):
+        c, key = self.c, self._key(kind, axis)
         try:
-            moments[axis] = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
+            self.moments[key] = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
         finally:
-            computed[axis].set()
-        return moments[axis]
+            self.ready[key].set()
+        return self.moments[key]
 
-    def analyse(axis, record):
-        computed[axis].wait()
-        m = moments.get(axis)
+    def analyse(self, kind, axis, record):
+        c, key = self.c, self._key(kind, axis)
+        self.ready[key].wait()
+        m = self.moments.get(key)
         if m is None or _is_dead(m):
             record.close()
             return None
+        settings, said = c.settings, self.said[key]
 
         def allan_and_fit():
-            result = noting_warnings(f"{kind.key} {axis}", said[axis][0], lambda: record.allan(
+            result = noting_warnings(f"{kind.key} {axis}", said[0], lambda: record.allan(
                 c.dt, settings.per_decade, settings.confidence))
             record.close()
-            return _axis_from_allan(kind, axis, result, m.mean, m.std, settings, *said[axis], m.spectrum.lines())
+            return _axis_from_allan(kind, axis, result, m.mean, m.std, settings, *said, m.spectrum.lines())
 
         return _guarded(kind, axis, c.path, allan_and_fit)
 
-    c.progress(f"Allan deviation and fit: {kind.key} {', '.join(records)} "
-               f"({len(next(iter(records.values()))) if records else 0} samples{c.mode_note})")
-    lengths = {axis: len(record) for axis, record in records.items()}
-    done = run_all([partial(attempt, partial(moments_of, axis, record)) for axis, record in records.items()]
-                   + [partial(attempt, partial(analyse, axis, record)) for axis, record in records.items()],
-                   c.threads)
-    for axis, m, analysed in zip(records, done[:len(records)], done[len(records):]):
-        m = m.get()
+    def take(self, kind, axis, n, outcomes, steps, segment):
+        """One axis's results and notes into the context, in their order; its failure raised."""
+        c, key = self.c, (kind.key, axis)
+        m = outcomes[0].get()
         if _is_dead(m):
-            _dead_note(kind, axis, m, c.dead, notes)
-            continue
-        axis_char = analysed.get()
-        _mostly_constant_note(kind, axis, m, lengths[axis], notes)
-        _step_note(kind, axis, steps[axis], c)
-        _saturation_note(kind, axis, m.pinned, notes)
-        notes.extend(said[axis][0])
-        c.kalibr_notes.extend(said[axis][1])
-        c.kalibr_said.extend(said[axis][2])
-        c.axes[(kind.key, axis)] = replace(axis_char, bias_steps=_bias_steps(kind, steps[axis], segment, c))
+            _dead_note(kind, axis, m, c.dead, c.notes)
+            return
+        axis_char = outcomes[1].get()
+        _mostly_constant_note(kind, axis, m, n, c.notes)
+        _step_note(kind, axis, steps, c)
+        _saturation_note(kind, axis, m.pinned, c.notes)
+        notes, kalibr_notes, kalibr_said = self.said[key]
+        c.notes.extend(notes)
+        c.kalibr_notes.extend(kalibr_notes)
+        c.kalibr_said.extend(kalibr_said)
+        c.axes[key] = replace(axis_char, bias_steps=_bias_steps(kind, steps, segment, c))
 
 
 @dataclass
 class _Context:
-    """What :func:`analyse_sensor` reads (the log's settings, timing and numbering) and fills (the results)."""
+    """What :func:`analyse_sensors` reads (the log's settings, timing and numbering) and fills (the results)."""
 
     settings: object
     path: object
@@ -483,7 +532,7 @@ def characterize(
 
 def _analyse(log, settings, progress, davar=None):
     """The one front end of the analysis, whatever holds the log (:class:`_Whole`, :class:`_Spooled`): its
-    timing's notes, the gap policy's segment, the length check, then :func:`analyse_sensor` per sensor and the
+    timing's notes, the gap policy's segment, the length check, then :func:`analyse_sensors` and the
     Characterization."""
     notes = list(log.inferred.get("notes", [])) + list(log.timing.notes)
     _progress_timing(progress, log.timing)
@@ -496,8 +545,7 @@ def _analyse(log, settings, progress, davar=None):
                        log.axis_threads(stop - start))
     if davar is not None:  # each gyro axis's dynamic Allan deviation, before its Allan pass (characterize.davar)
         sensors = davar.watch(sensors, context, getattr(getattr(log, "part", None), "temperature", None))
-    for kind, records in sensors:
-        analyse_sensor(kind, records, context)
+    analyse_sensors(sensors, context)
     if davar is not None:
         davar.finish()
     return _characterization(log.summary, gap_handling, stop - start, rate, [k for k, _ in sensors], context,

@@ -1,6 +1,6 @@
 """One axis of a log, as the analysis reads it: in memory over an array, or spooled to disk in blocks.
 
-The analysis (:func:`gyrolab.characterize.pipeline.analyse_sensor`) asks an axis
+The analysis (:func:`gyrolab.characterize.pipeline.analyse_sensors`) asks an axis
 these things, in this order: its spikes, to replace them, its bias steps
 (:func:`gyrolab.steps.find_steps`), perhaps a segment of it, its moments (with
 the spectrum, the saturation count and the samples off a near-dead axis's value
