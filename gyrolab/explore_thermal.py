@@ -1,8 +1,8 @@
 """The explorer's temperature view: the paper's eq. 3 identified on the log shown, and what removing it buys.
 
 For a static log that records its temperature (a gyrolab raw log brings its die temperature; a table
-names its column when it is read, :func:`gyrolab.thermal_log.read_thermal_log`), the view holds what
-``gyrolab thermal`` computes, with the same functions and defaults:
+names its column when it is read, ``temperature_column`` of :func:`gyrolab.io.read_imu_log`), the view
+holds what ``gyrolab thermal`` computes, with the same functions and defaults:
 
 - per gyro axis, the bias as a polynomial in temperature (:func:`gyrolab.thermal.fit_thermal`, the
   order chosen by BIC or given: :data:`ORDER_CHOICES`), fitted on every axis at once so that each
@@ -149,8 +149,8 @@ def thermal_run(log, name, order="auto", axes=("x", "y", "z")):
     """
     if log.temperature is None:
         return _unavailable(name, order, "the log records no temperature (a gyrolab raw log, a PX4 ULog or an "
-                                         "ArduPilot DataFlash log brings its own; a table names its column: "
-                                         "gyrolab.thermal_log.read_thermal_log(path, temperature_column=...))")
+                                         "ArduPilot DataFlash log brings its own; a table is read with its column: "
+                                         "gyrolab.io.read_imu_log(path, temperature_column=...))")
     if log.reference is not None:
         return _unavailable(name, order, "it is a rate-table run, whose rate is the table's motion; the thermal "
                                          "fit needs the gyro at rest over a temperature sweep")

@@ -670,6 +670,7 @@ def test_without_a_temperature_the_view_says_so_in_one_line(warm_logs):
 
 
 def test_a_table_read_with_its_temperature_column_is_offered(tmp_path):
+    from gyrolab.io import read_imu_log
     from gyrolab.thermal import fit_thermal
     from gyrolab.thermal_log import read_thermal_log
 
@@ -681,10 +682,15 @@ def test_a_table_read_with_its_temperature_column_is_offered(tmp_path):
                                          for a in "xyz"}, "temp_degC": temperature})
     frame.to_csv(tmp_path / "warm.csv", index=False)
     tlog = read_thermal_log(tmp_path / "warm.csv", temperature_column="temp_degC")
-    ex = Explorer({"warm": tlog}, q=1e-6, r=1e-3)
-    view = ex.thermal()
     direct = fit_thermal(tlog.temperature, tlog.log.gyro, dt=tlog.log.dt)
-    np.testing.assert_array_equal(view.axis_fit.polynomial.coefficients, direct.axes["x"].polynomial.coefficients)
+    # the table's ImuLog read with its column (what explore.ipynb passes), or a ThermalLog: the same view
+    logs = {"imulog": read_imu_log(tmp_path / "warm.csv", temperature_column="temp_degC"), "thermallog": tlog}
+    ex = Explorer(logs, q=1e-6, r=1e-3)
+    for name in logs:
+        view = ex.thermal(log=name)
+        np.testing.assert_array_equal(view.axis_fit.polynomial.coefficients, direct.axes["x"].polynomial.coefficients)
+        # the table's truth: 0.01 (deg/s)/degC on every axis, white noise only (the fit's sigmas hold, docs/thermal.md)
+        assert abs(view.axis_fit.slope_25 - 0.01) <= 4.0 * view.axis_fit.slope_25_sigma
 
 
 def test_the_controls_redraw_the_temperature_view_when_it_changes(warm_logs):
