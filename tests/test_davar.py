@@ -123,6 +123,19 @@ def test_a_warm_up_is_not_stationary():
     assert v.windows.tolist() == list(range(0, 19, 2))  # the disjoint windows: every other one
 
 
+def test_a_small_significant_change_of_the_noise_level_does_not_count():
+    """White noise whose level rises by 5 % halfway through 10^6 samples: at the shortest taus (edf ~8e4) the
+    change is significant far beyond the threshold, but the deviation moves by a factor of 1.05, under
+    MIN_RATIO (1.2); with min_ratio=1 it counts."""
+    y = np.random.default_rng(8).standard_normal(1_000_000)
+    y[500_000:] *= 1.05
+    d = dynamic_allan_deviation(y, DT, 1000.0, 500.0)
+    v = stationarity(d)
+    assert v.p_value[0] < 1e-12 and 1.03 < v.ratio[0] < 1.08
+    assert v.stationary is True
+    assert stationarity(d, min_ratio=1.0).stationary is False
+
+
 # --------------------------------------------------------------------------- the command and its files
 
 

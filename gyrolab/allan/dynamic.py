@@ -27,7 +27,7 @@ from ..errors import OptionError
 from .deviation import GyrolabWarning, allan_deviation
 from .edf import chi2_bounds, edfs
 
-__all__ = ["FALSE_ALARM", "DynamicAllan", "Stationarity", "bartlett_p_value", "common_noise_type",
+__all__ = ["FALSE_ALARM", "MIN_RATIO", "DynamicAllan", "Stationarity", "bartlett_p_value", "common_noise_type",
            "dynamic_allan_deviation", "dynamic_allan_of_windows", "stationarity"]
 
 
@@ -216,41 +216,57 @@ class Stationarity:
     ----------
     stationary : bool or None
         False where some cluster time's deviation moves across the windows more than their edf allows
-        at the family false-alarm rate `false_alarm`; None where fewer than two disjoint windows exist.
+        at the family false-alarm rate `false_alarm`, and by more than the factor `min_ratio`; None where
+        fewer than two disjoint windows exist.
     windows : ndarray of int
         The disjoint windows tested (indices into the DynamicAllan's windows).
     p_value : ndarray, shape (k,)
         Bartlett's test of equal variance at each cluster time (NaN where not tested). [1]
+    ratio : ndarray, shape (k,)
+        Largest over smallest deviation of the disjoint windows at each cluster time. [1]
     tested : int
         Cluster times tested.
     false_alarm : float
         Family false-alarm rate; each cluster time is tested at ``false_alarm / tested`` (Bonferroni). [1]
+    min_ratio : float
+        The factor a deviation must move by to count (:data:`MIN_RATIO`). [1]
     worst : int or None
-        Index of the cluster time with the smallest p-value.
+        Index of the cluster time with the smallest p-value among those whose ratio exceeds `min_ratio`
+        (of all tested where none does).
     """
 
     stationary: bool | None
     windows: np.ndarray
     p_value: np.ndarray
+    ratio: np.ndarray
     tested: int
     false_alarm: float
+    min_ratio: float
     worst: int | None
 
     def to_dict(self, tau):
         """JSON-ready, with the cluster times `tau` [s] of the DynamicAllan it judged."""
         p = [None if not np.isfinite(v) else float(v) for v in self.p_value]
+        ratio = [None if not np.isfinite(v) else float(v) for v in self.ratio]
         return {"stationary": self.stationary, "test": "Bartlett's test of equal Allan variance across the "
-                "disjoint windows, each with its edf; Bonferroni over the cluster times tested",
-                "false_alarm": self.false_alarm, "windows_tested": self.windows.tolist(), "taus_tested": self.tested,
-                "p_value": p, "worst_tau_s": None if self.worst is None else float(tau[self.worst]),
+                "disjoint windows, each with its edf; Bonferroni over the cluster times tested; a cluster time "
+                "counts where it rejects and the windows' deviations differ by more than min_ratio",
+                "false_alarm": self.false_alarm, "min_ratio": self.min_ratio,
+                "windows_tested": self.windows.tolist(), "taus_tested": self.tested,
+                "p_value": p, "ratio": ratio, "worst_tau_s": None if self.worst is None else float(tau[self.worst]),
                 "worst_p_value": None if self.worst is None else p[self.worst]}
 
 
 #: Family false-alarm rate of :func:`stationarity`'s verdict on a stationary record. [1]
 FALSE_ALARM = 0.01
+#: Largest over smallest window deviation below which a significant difference does not count: a long
+#: log's short cluster times have edfs of 10^4-10^5, at which a white noise level that moves by 2 % in
+#: three hours (a real ADIS16405, its x and z axes) is significant, yet changes no noise term that the
+#: Allan curve gives by more than its usual uncertainty; a warm-up moves the long taus by factors of 2-10. [1]
+MIN_RATIO = 1.2
 
 
-def stationarity(d, false_alarm=FALSE_ALARM):
+def stationarity(d, false_alarm=FALSE_ALARM, min_ratio=MIN_RATIO):
     """Test whether the Allan deviation of a DynamicAllan is the same in every window.
 
     Only windows that do not overlap are used (every r-th, r = ceil(window / step)), so that their
@@ -259,13 +275,17 @@ def stationarity(d, false_alarm=FALSE_ALARM):
     statistic (the likelihood ratio of equal variances for scaled chi-square variables, with its
     correction) is then chi-square with (windows - 1) degrees of freedom; each cluster time is tested at
     ``false_alarm / tested``, so that a stationary record is called non-stationary at most at the rate
-    `false_alarm` (Bonferroni; the cluster times are positively correlated, so the rate is lower).
+    `false_alarm` (Bonferroni; the cluster times are positively correlated, so the rate is lower). A
+    cluster time whose windows' deviations differ by less than the factor `min_ratio` does not count,
+    however significant (see :data:`MIN_RATIO`); this can only lower the false-alarm rate.
 
     Parameters
     ----------
     d : DynamicAllan
     false_alarm : float, default :data:`FALSE_ALARM`
         Family false-alarm rate, in (0, 1). [1]
+    min_ratio : float, default :data:`MIN_RATIO`
+        At least 1. [1]
 
     Returns
     -------
@@ -273,9 +293,11 @@ def stationarity(d, false_alarm=FALSE_ALARM):
     """
     if not 0.0 < float(false_alarm) < 1.0:
         raise OptionError("false_alarm", f"{{@false_alarm}} must be in (0, 1), got {false_alarm!r}")
+    if not float(min_ratio) >= 1.0:
+        raise OptionError("min_ratio", f"{{@min_ratio}} must be 1 or more, got {min_ratio!r}")
     r = -(-d.window_samples // d.step_samples)
     windows = np.arange(0, d.deviation.shape[0], r)
-    p = np.full(d.tau.size, np.nan)
+    p, ratio = np.full(d.tau.size, np.nan), np.full(d.tau.size, np.nan)
     if windows.size >= 2:
         var = d.deviation[windows] ** 2
         nu = d.edf[windows]
@@ -283,11 +305,14 @@ def stationarity(d, false_alarm=FALSE_ALARM):
             s2, v = var[:, k], nu[:, k]
             if np.all(s2 > 0) and np.all(np.isfinite(v) & (v > 0)):
                 p[k] = bartlett_p_value(s2, v)
+                ratio[k] = float(np.sqrt(s2.max() / s2.min()))
     tested = int(np.isfinite(p).sum())
     if not tested:
-        return Stationarity(None, windows, p, 0, float(false_alarm), None)
-    worst = int(np.nanargmin(p))
-    return Stationarity(bool(p[worst] >= false_alarm / tested), windows, p, tested, float(false_alarm), worst)
+        return Stationarity(None, windows, p, ratio, 0, float(false_alarm), float(min_ratio), None)
+    moved = np.isfinite(p) & (ratio > min_ratio)
+    worst = int(np.nanargmin(np.where(moved, p, np.nan))) if moved.any() else int(np.nanargmin(p))
+    stationary = not (moved[worst] and p[worst] < false_alarm / tested)
+    return Stationarity(stationary, windows, p, ratio, tested, float(false_alarm), float(min_ratio), worst)
 
 
 def bartlett_p_value(s2, nu):

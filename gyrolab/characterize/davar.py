@@ -223,8 +223,9 @@ def verdict_note(label, d, verdict, unit):
     return (f"{label}: not stationary: at tau {d.tau[k]:.4g} s the Allan deviation moves across {column.size} "
             f"disjoint windows of {d.window:g} s from {column[lo]:.3g} (t = {t[lo]:.4g} s) to {column[hi]:.3g} "
             f"{unit} (t = {t[hi]:.4g} s), more than their intervals allow (Bartlett's test, p = "
-            f"{verdict.p_value[k]:.2g} < {verdict.false_alarm:g} / {verdict.tested} taus): a warm-up or a drift, "
-            "which the whole log's Allan curve and fit average over (davar.json, davar.png)")
+            f"{verdict.p_value[k]:.2g} < {verdict.false_alarm:g} / {verdict.tested} taus): the noise changes over the "
+            "log (a warm-up, a drift), and the whole log's Allan curve and fit average over it (davar.json, "
+            "davar.png)")
 
 
 def _floats(a):
