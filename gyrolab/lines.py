@@ -11,7 +11,10 @@ The spectrum (S1) is Welch's average of Hann-windowed periodograms of half-
 overlapping segments, one-sided, in [u^2 / Hz]; :class:`Spectrum` accumulates it
 block by block, so a record larger than memory is read once. The segments are
 transformed in single precision (the mean removed first, in double): a line
-search needs the spectrum to 1e-5, and float32 halves its cost. Its floor is the
+search needs the spectrum to 1e-5, and float32 halves its cost. From
+``_COMPILED_FROM`` segments a block is windowed and its power summed by the kernels
+of :mod:`gyrolab._lines_kernels` (and the floor's medians from ``_COMPILED_FLOOR_FROM``
+bins), the same operations as the numpy expressions here: the same bits. Its floor is the
 running median over a window of +-15 % in frequency (S2), taken again without
 the bins raised at the 1 % level (twice): wide against a line, narrow against the
 roll-off of a low-pass or the rise of flicker and random walk.
@@ -39,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
+from . import _lines_kernels
 from ._lazy import lazy_import
 from .noise_models import LineShape
 
@@ -65,6 +69,11 @@ RESOLVED = 2.0
 _HANN_FWHM_BINS = 1.44
 _BATCH = 32  # segments transformed at once: 0.5 MB of float32, in cache (measured fastest of 16-128)
 _HANN_OVERLAP_CORR = 1.0 / 6.0  # correlation of Hann periodograms of half-overlapping segments, ~ 0.167
+#: Fewest segments in a block for which :meth:`Spectrum.add` runs the compiled kernels (gyrolab._lines_kernels, the
+#: same bits; loading them costs a few ms per process, what the numpy loop spends on about 64 segments of 4096).
+_COMPILED_FROM = 64
+#: Fewest bins for which the floor's medians are compiled (a 2048-sample segment's spectrum and longer).
+_COMPILED_FLOOR_FROM = 1025
 
 
 def segment_length(n):
@@ -145,7 +154,9 @@ class Spectrum:
             x = np.concatenate((self._carry, x))
         hop = self.nperseg // 2
         count = (x.size - self.nperseg) // hop + 1 if x.size >= self.nperseg else 0
-        if count > 0:
+        if count >= _COMPILED_FROM and x.flags.c_contiguous:
+            self._add_compiled(x, count, hop)
+        elif count > 0:
             segments = sliding_window_view(x, self.nperseg)[::hop]  # a view: no copy of the record
             with np.errstate(over="ignore", invalid="ignore"):  # a value beyond float32 makes the spectrum inf
                 for start in range(0, count, _BATCH):
@@ -153,9 +164,21 @@ class Spectrum:
                     seg *= self._window
                     f = fft.rfft(seg, axis=1, overwrite_x=True)
                     self._sum += np.sum(f.real**2 + f.imag**2, axis=0, dtype=np.float64)
-            self.segments += count
+        self.segments += count
         self._carry = x[count * hop:].copy() if count > 0 else x.copy()
         return self
+
+    def _add_compiled(self, x, count, hop):
+        """What the numpy loop of :meth:`add` does, by the compiled kernels: the same bits."""
+        x = x.view()
+        x.flags.writeable = False  # one compiled signature, whether the record handed in is read-only or not
+        batch = np.empty((_BATCH, self.nperseg), dtype=np.float32)
+        scratch = np.empty(self._sum.size)
+        with np.errstate(over="ignore", invalid="ignore"):  # a value beyond float32 makes the spectrum inf
+            for start in range(0, count, _BATCH):
+                seg = batch[:min(_BATCH, count - start)]
+                _lines_kernels.windowed(x, start, hop, self.mean, self._window, seg)
+                _lines_kernels.add_power(fft.rfft(seg, axis=1, overwrite_x=True), self._sum, scratch)
 
     @property
     def frequency(self):
@@ -217,11 +240,15 @@ def floor(psd, frequency, masked=None):
         anchors.append(min(n - 1, anchors[-1] + max(4, int(0.02 * anchors[-1]))))
     anchors = np.array(anchors)
     half = np.maximum(np.rint(FLOOR_WINDOW * frequency[anchors] / df), 8).astype(np.int64)
-    values = np.empty(anchors.size)
-    for j, (i, h) in enumerate(zip(anchors, half)):
-        lo, hi = max(0, i - h), min(n, i + h + 1)
-        window = psd[lo:hi][keep[lo:hi]]
-        values[j] = np.median(window if window.size >= 8 else psd[lo:hi])
+    if n >= _COMPILED_FLOOR_FROM:
+        values = _lines_kernels.floor_medians(np.array(psd, dtype=np.float64), np.array(keep, dtype=np.bool_),
+                                              anchors.astype(np.int64), half, 8)
+    else:
+        values = np.empty(anchors.size)
+        for j, (i, h) in enumerate(zip(anchors, half)):
+            lo, hi = max(0, i - h), min(n, i + h + 1)
+            window = psd[lo:hi][keep[lo:hi]]
+            values[j] = np.median(window if window.size >= 8 else psd[lo:hi])
     return np.interp(np.arange(n), anchors, values)
 
 

@@ -54,6 +54,7 @@ LAYERS = (
         "gmm", "gmm_results", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
         "_minimize",  # the GMM's NNLS (scipy's solver without its wrappers) and Nelder-Mead (scipy's rules)
         "lines",  # narrow spectral lines: the Welch spectrum and its line search
+        "_lines_kernels",  # the spectrum's segments, power and floor medians, compiled
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
         "outputs",  # output folders as transactions
         "components",  # how a fitted noise component is shown: its label and colour, by kind

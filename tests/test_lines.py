@@ -15,6 +15,7 @@ import pytest
 from scipy import signal
 from scipy.linalg import toeplitz
 
+from gyrolab import lines
 from gyrolab import noise_models as nm
 from gyrolab.errors import GyrolabError
 from gyrolab.gmm import fit_gmm, octave_avar
@@ -143,6 +144,37 @@ def test_spectrum_in_blocks_is_scipy_welch():
     np.testing.assert_allclose(whole.psd, ref, rtol=1e-5)  # single-precision transforms (lines.py)
     np.testing.assert_allclose(blocks.psd, whole.psd, rtol=1e-12)  # the same segments, the same sums
     assert blocks.segments == whole.segments == (x.size - 1024) // 512 + 1
+
+
+@pytest.mark.parametrize("n, blocks, read_only", [(60_000, 1, False), (300_000, 7, True), (1_100_000, 1, True),
+                                                   (1_100_000, 3, False)])
+def test_compiled_spectrum_and_floor_equal_the_numpy_ones_bit_for_bit(monkeypatch, n, blocks, read_only):
+    # the kernels of gyrolab._lines_kernels stand in for lines.py's numpy expressions above a size: both paths
+    # must give the same bits, or a log's lines would depend on its length's side of the threshold
+    rng = np.random.default_rng(n)
+    x = rng.standard_normal(n) + sinusoid(n, 17.3, 0.3, rng)
+    x[n // 3] = 1e39  # beyond float32: inf in both paths' segments
+
+    def spectrum(compiled):
+        monkeypatch.setattr(lines, "_COMPILED_FROM", 1 if compiled else 10**12)
+        monkeypatch.setattr(lines, "_COMPILED_FLOOR_FROM", 1 if compiled else 10**12)
+        spec = Spectrum(DT, segment_length(n), float(np.mean(x)))
+        for part in np.array_split(x, blocks):
+            part = part.copy()
+            part.flags.writeable = not read_only
+            spec.add(part)
+        clean = np.where(np.isfinite(spec.psd), spec.psd, 1.0)
+        return spec.psd, lines.floor(clean, spec.frequency), lines.floor(clean, spec.frequency, clean > 1.2)
+
+    for numpy_path, compiled_path in zip(spectrum(False), spectrum(True)):
+        assert np.array_equal(numpy_path, compiled_path, equal_nan=True)
+    x[n // 3] = 0.0
+    found = []
+    for limit in (10**12, 1):
+        monkeypatch.setattr(lines, "_COMPILED_FROM", limit)
+        monkeypatch.setattr(lines, "_COMPILED_FLOOR_FROM", limit)
+        found.append(find_lines(x, DT))
+    assert found[0] == found[1] and len(found[0]) == 1  # the sinusoid, found alike
 
 
 @pytest.mark.parametrize("f0", [5.3, 17.0, 44.1])
