@@ -113,13 +113,13 @@ def nelder_mead(func, x0, xatol, fatol, maxiter):
     fsim = np.full((N + 1,), np.inf)
     for k in range(N + 1):
         fsim[k] = func(np.copy(sim[k]))
-    ind = np.argsort(fsim)
-    sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
-    ind = np.argsort(fsim)
-    fsim, sim = np.take(fsim, ind, 0), np.take(sim, ind, 0)
+    ind = fsim.argsort()
+    sim, fsim = sim[ind], fsim[ind]
+    ind = fsim.argsort()
+    sim, fsim = sim[ind], fsim[ind]
     iterations = 1
     while iterations < maxiter:
-        if np.max(np.ravel(np.abs(sim[1:] - sim[0]))) <= xatol and np.max(np.abs(fsim[0] - fsim[1:])) <= fatol:
+        if np.abs(sim[1:] - sim[0]).max() <= xatol and np.abs(fsim[0] - fsim[1:]).max() <= fatol:
             break
         xbar = np.add.reduce(sim[:-1], 0) / N
         xr = (1 + _RHO) * xbar - _RHO * sim[-1]
@@ -153,6 +153,6 @@ def nelder_mead(func, x0, xatol, fatol, maxiter):
                 sim[j] = sim[0] + _SIGMA * (sim[j] - sim[0])
                 fsim[j] = func(np.copy(sim[j]))
         iterations += 1
-        ind = np.argsort(fsim)
-        sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
+        ind = fsim.argsort()
+        sim, fsim = sim[ind], fsim[ind]
     return sim[0], float(np.min(fsim))

@@ -105,7 +105,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels
 from ._lazy import lazy_import
 from ._minimize import nelder_mead, nnls
 from ._validate import as_samples, positive
@@ -115,6 +114,7 @@ from .noise_models import TIMED_KINDS, CovarianceGrid, LineShape, mean_avar
 from .units import LINE_KINDS
 
 special = lazy_import("scipy.special")  # the J test's chi-square tail, at the first fit
+_kernels = lazy_import("gyrolab._kernels")  # numba: octave_avar's sums
 
 __all__ = ["Candidate", "Component", "GmmFit", "fit_gmm", "octave_avar", "DEFAULT_TERMS"]
 
@@ -369,7 +369,7 @@ def _solve(kinds, prob, Wh, start=None):
     hi = np.array([b[1] for b in bounds])
 
     def f(x):
-        return inner(np.clip(x, lo, hi))[0]
+        return inner(np.minimum(np.maximum(x, lo), hi))[0]  # np.clip(x, lo, hi), without its dispatch
 
     x, fun = nelder_mead(f, best, xatol=1e-4, fatol=1e-9 * max(1.0, bestJ), maxiter=400)
     x = np.clip(x, lo, hi) if fun <= bestJ else best

@@ -42,12 +42,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from . import _lines_kernels
 from ._lazy import lazy_import
 from .noise_models import LineShape
 
 fft = lazy_import("scipy.fft")  # the segments' transforms, at the first spectrum
 special = lazy_import("scipy.special")  # the bins' chi-square tail, at the first line search
+_lines_kernels = lazy_import("gyrolab._lines_kernels")  # numba: large spectra only
 
 __all__ = ["Line", "Spectrum", "find_lines", "segment_length"]
 

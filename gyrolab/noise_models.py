@@ -118,8 +118,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _gmm_kernels
+from ._lazy import lazy_import
 from .units import FLICKER_FLOOR, LINE_KINDS  # lines: a variance and a fixed, measured LineShape
+
+_gmm_kernels = lazy_import("gyrolab._gmm_kernels")  # numba: at the first covariance or timed mean
 
 __all__ = [
     "KINDS",

@@ -10,6 +10,8 @@ thresholds justified by binomial arithmetic.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -561,3 +563,12 @@ def test_fit_command_refuses_what_it_cannot_fit(tmp_path, capsys):
                  "--sample-rate", "100", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "bad.csv" in err and "column adev" in err and "data row 2 (after the header): 'x'" in err
+
+
+def test_importing_the_estimators_loads_neither_numba_nor_scipy():
+    # numba (0.2 s) and scipy (0.1-0.3 s a submodule) load at the first fit or spectrum, not at import: a
+    # notebook or a command that imports gyrolab.gmm for its result types does not pay for them
+    code = ("import sys, gyrolab.gmm, gyrolab.lines, gyrolab.noise_models, gyrolab.gmm_results; "
+            "print(sorted(m for m in ('numba', 'scipy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
