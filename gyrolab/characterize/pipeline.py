@@ -544,7 +544,7 @@ def _analyse(log, settings, progress, davar=None):
     context = _Context(settings, log.path, log.inferred, dt, start, times, progress, notes, log.mode_note,
                        log.axis_threads(stop - start))
     if davar is not None:  # each gyro axis's dynamic Allan deviation, before its Allan pass (characterize.davar)
-        sensors = davar.watch(sensors, context, getattr(getattr(log, "part", None), "temperature", None))
+        sensors = davar.watch(sensors, context, log.temperature())
     analyse_sensors(sensors, context)
     if davar is not None:
         davar.finish()
@@ -585,6 +585,10 @@ class _Whole:
 
     def processing(self, context):
         return {"mode": "in-memory"}
+
+    def temperature(self):
+        """The temperature of the samples selected [degC], or None."""
+        return self.part.temperature
 
     @staticmethod
     def axis_threads(n):
@@ -874,6 +878,11 @@ class _Spooled:
         kinds = [GYRO] + ([ACCEL] if self.keys[ACCEL.key] else [])
         return [(kind, {axis: SpooledAxis(self.spools[(kind.key, axis)], self.start, self.stop)
                         for axis in self.keys[kind.key]}) for kind in kinds]
+
+    @staticmethod
+    def temperature():
+        """None: the blocks' temperature is not spooled (a flight log read out of core has no temperature trace)."""
+        return None
 
     @staticmethod
     def axis_threads(n):
