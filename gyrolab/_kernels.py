@@ -148,6 +148,57 @@ def centred_cumsum(y, mean, out):
         out[i + 1] = s
 
 
+@njit(cache=True, nogil=True)
+def _pairwise(a, lo, n, mean, squares):
+    """numpy's pairwise sum of ``a[lo:lo + n]`` (``squares``: of ``(a - mean)**2``), operation for operation.
+
+    numpy's ``add.reduce`` over a contiguous float64 array: under 8 terms a plain sum; up to 128, eight
+    running sums over the terms in strides of 8, added as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)),
+    then the rest one by one; above, the two halves (the first a multiple of 8) summed so and added.
+    No ``fastmath``: every operation rounds as numpy's does.
+    """
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            d = a[i] - mean if squares else a[i]
+            res += d * d if squares else d
+        return res
+    if n <= 128:
+        r = np.empty(8)
+        for j in range(8):
+            d = a[lo + j] - mean if squares else a[lo + j]
+            r[j] = d * d if squares else d
+        i = 8
+        while i < n - (n % 8):
+            for j in range(8):
+                d = a[lo + i + j] - mean if squares else a[lo + i + j]
+                r[j] += d * d if squares else d
+            i += 8
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        while i < n:
+            d = a[lo + i] - mean if squares else a[lo + i]
+            res += d * d if squares else d
+            i += 1
+        return res
+    half = n // 2
+    half -= half % 8
+    return _pairwise(a, lo, half, mean, squares) + _pairwise(a, lo + half, n - half, mean, squares)
+
+
+def mean_std(x):
+    """``np.mean(x)`` and ``np.std(x)`` of a 1-D float64 array, bit for bit, in one compiled pass each.
+
+    The same pairwise sums as numpy's (:func:`_pairwise`), without numpy's temporary array of the
+    deviations (8 bytes per sample) and with the GIL released, so that the axes computed in threads
+    side by side neither double that memory nor wait for each other. Another dtype or layout: numpy's.
+    """
+    if x.dtype != np.float64 or x.ndim != 1 or not x.flags.c_contiguous or x.size == 0:
+        return float(np.mean(x)), float(np.std(x))
+    n = x.shape[0]
+    mean = (0.0 + _pairwise(x, 0, n, 0.0, False)) / n
+    return mean, float(np.sqrt((0.0 + _pairwise(x, 0, n, mean, True)) / n))
+
+
 # ---------------------------------------------------------------------------
 # Allan variance sums
 # ---------------------------------------------------------------------------
@@ -448,8 +499,12 @@ def warm_start():
 
 def warm_twins():
     """Compile both twins of every kernel here into the cache (:mod:`gyrolab._warmup`): which one a call runs
-    depends on the machine's load at that moment, so both must be ready."""
+    depends on the machine's load at that moment, so both must be ready. And :func:`mean_std`'s kernel."""
     y = np.random.default_rng(0).standard_normal(4096)
+    read_only = y.copy()
+    read_only.flags.writeable = False
+    for x in (y, read_only):
+        mean_std(x)
     S = np.empty(y.size + 1)
     centred_cumsum(y, float(np.mean(y)), S)
     ms = np.array([1, 2, 4], dtype=np.int64)

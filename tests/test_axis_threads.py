@@ -172,3 +172,17 @@ def test_no_module_an_axis_runs_enters_catch_warnings():
         (root / "characterize").glob("*.py"))
     offenders = [f.name for f in files if f.exists() and "catch_warnings" in f.read_text(encoding="utf-8")]
     assert offenders == []
+
+
+def test_mean_std_is_numpys_bit_for_bit():
+    # numpy is the reference: the kernel repeats its pairwise summation, so equal, not close; every branch
+    # of it (under 8 terms, up to 128, the halves above) and offsets far from zero (the mean's rounding)
+    rng = np.random.default_rng(11)
+    sizes = [1, 2, 7, 8, 9, 15, 16, 127, 128, 129, 1000, 4097, 65_537, 1_000_003]
+    for n in sizes:
+        for scale, offset in ((1.0, 0.0), (1e-3, 250.0), (1e3, -3.5)):
+            x = rng.standard_normal(n) * scale + offset
+            mean, std = _kernels.mean_std(x)
+            assert mean == float(np.mean(x)) and std == float(np.std(x)), (n, scale, offset)
+    view = rng.standard_normal(1001)[::2]  # not contiguous: numpy's own
+    assert _kernels.mean_std(view) == (float(np.mean(view)), float(np.std(view)))

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._kernels import mean_std
 from ..allan import allan_deviation
 from ..lines import Spectrum, segment_length
 from ..spikes import JUDGED_SAMPLES, find_outliers, replace_outliers, spike_replacements, streaming_outliers
@@ -125,7 +126,7 @@ class ArrayAxis:
             return Moments(float(x[0]), 0.0, x[0], None, None, float(x[0]), 0)
         dominant = float(np.median(x[:DOMINANT_SAMPLES]))
         with np.errstate(over="ignore"):  # a value too large to square: the Allan deviation refuses the axis
-            mean, std = float(np.mean(x)), float(np.std(x))
+            mean, std = mean_std(x)
         return Moments(mean, std, None, pinned(x), Spectrum(dt, segment_length(x.size), mean).add(x), dominant,
                        int(np.count_nonzero(x != dominant)))
 
