@@ -34,6 +34,7 @@ from pathlib import Path
 
 from . import __version__, thermal_cli
 from ._interrupts import Interrupts
+from ._terminal import printable, visible
 from ._validate import positive
 from .errors import GyrolabError, NamesParameters
 from .outputs import committed_folders, fitting_name
@@ -500,6 +501,11 @@ def main(argv=None):
     int
         Also 1 when logs of a fleet failed, 128 + the signal when interrupted (141: stdout's reader went).
     """
+    with visible():  # a log's names and bytes quoted in what is printed never steer the terminal
+        return _main(argv)
+
+
+def _main(argv):
     parser = build_parser()
     signals = Interrupts()
     committed_before = len(committed_folders())
@@ -542,7 +548,7 @@ def _said(text):
 
 
 def _error(message):
-    line = " ".join(str(message).split())
+    line = " ".join(printable(str(message)).split())  # a name's own \r or \f shown, not taken for a space
     print(f"gyrolab: error: {line}", file=sys.stderr)
 
 

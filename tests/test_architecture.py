@@ -44,6 +44,7 @@ LAYERS = (
         "errors", "_validate", "_lazy", "_memory", "paths", "units", "_kernels",
         "_jit",  # numba kernels compiled only for records that repay it
         "_threads",  # a record's axes computed side by side, each one's warnings kept apart
+        "_terminal",  # what the command prints: control characters from a log shown as escapes
         "model", "kalman", "simulate", "timing",
         "_medians",  # medians of large series, in memory and bounded from blocks (time stamps, spikes)
         "spikes",  # spikes in a series: found in memory or from blocks, replaced by one rule
