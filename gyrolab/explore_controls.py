@@ -15,9 +15,32 @@ from .plotting import style_context
 from .explore_types import AXES, FIT_CHOICES, SLIDERS, TAU_GRIDS, TERMS
 
 widgets = lazy_import("ipywidgets")  # only the interactive notebook's Controls need it
-ipympl_backend = lazy_import("ipympl.backend_nbagg")  # the zoomable Allan panel (the [lab] extra)
 
 __all__ = ["Controls"]
+
+
+def _ipympl_backend():
+    """ipympl's backend module (the zoomable Allan panel; the [lab] extra), imported without its side effect.
+
+    Importing ipympl selects its backend for pyplot (``matplotlib.use``), which would turn every later pyplot
+    figure of the reader's kernel into a widget (and, in the tests, every later figure's toolbar warns); the
+    backend chosen before (the notebook's inline one, or none yet) is put back.
+    """
+    import sys
+
+    import matplotlib
+    from matplotlib import rcsetup
+
+    before = matplotlib.rcParams._get_backend_or_none()  # None: not chosen yet
+    import ipympl.backend_nbagg as backend
+
+    if before is not None:
+        matplotlib.use(before)
+    elif "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].switch_backend(rcsetup._auto_backend_sentinel)
+    else:  # matplotlib.use cannot set "not chosen yet" back (it keeps a backend once one is set)
+        dict.__setitem__(matplotlib.rcParams, "backend", rcsetup._auto_backend_sentinel)
+    return backend
 
 
 class Controls:
@@ -176,7 +199,7 @@ class Controls:
             # which nothing a reader does can change
             warnings.filterwarnings("ignore", r"Passing unrecognized arguments to super\(Toolbar\)",
                                     DeprecationWarning)
-            canvas = ipympl_backend.new_figure_manager_given_figure(id(fig), fig).canvas
+            canvas = _ipympl_backend().new_figure_manager_given_figure(id(fig), fig).canvas
         canvas.header_visible = False
         canvas.toolbar_position = "top"  # on the left it covers the y axis' label
         return canvas

@@ -11,6 +11,8 @@ from __future__ import annotations
 import html
 import math
 
+import importlib.util
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -457,11 +459,16 @@ def test_controls_snap_back_a_refused_change_and_follow_a_re_derived_q(logs):
 def test_the_zoomable_allan_panel_follows_the_controls(logs):
     # an ipympl widget (zoom, pan, cursor readout in the browser) holding the Allan panel's own lines,
     # redrawn in place with every change; and the formatted numbers follow the same change
-    pytest.importorskip("ipympl")
+    if importlib.util.find_spec("ipympl") is None:  # not imported here: ipympl selects its backend on import
+        pytest.skip("ipympl is not installed (the [lab] extra)")
+    import matplotlib
+
     from gyrolab.explore import Controls
 
+    before = matplotlib.rcParams._get_backend_or_none()
     ex = Explorer(logs, log="static_long", q=1e-6, r=1e-3)
     controls = Controls(ex, ex.draw())
+    assert matplotlib.rcParams._get_backend_or_none() == before  # the reader's pyplot backend left as it was
     assert type(controls.allan).__name__ == "Canvas" and controls.allan in controls.ui.children
     (ax,) = controls.allan.figure.axes
     allan_line = next(line for line in ax.get_lines() if line.get_label().startswith("before the filter"))
