@@ -13,7 +13,7 @@ import platform
 import sys
 import time
 
-MODULES = ("kalman", "allan", "characterize", "read", "report", "gmm", "streaming", "ros", "fleet", "threads", "command")
+MODULES = ("kalman", "allan", "characterize", "read", "report", "gmm", "streaming", "ros", "fleet", "threads", "command", "spikes")
 
 
 def main(argv=None):

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _jit, _kernels, allan, kalman, simulate
+from . import _jit, _kernels, _medians, allan, kalman, simulate, spikes
 
 
 def main():
@@ -29,6 +29,10 @@ def main():
         kalman.rts_smoother(y, 1e-9, 1.0)
         allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
         simulate.first_order_lowpass(y, 0.01, 0.02)  # simulate's first-order recursion
+        spikes.find_outliers(y)  # the spike rule's kernels in gyrolab._medians: selection, moving median
+        spikes.streaming_outliers(lambda: (y,))  # and the histogram's count
+        _medians.Histogram().add(y)
+    spikes.find_outliers(rng.standard_normal(1 << 18))  # long enough to select among sampled differences
     _kernels.warm_twins()
     print("gyrolab: numba kernels compiled and cached")
 

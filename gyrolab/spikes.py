@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._medians import Histogram, median_inplace
+from ._medians import Histogram, difference_order, window_flags
 from ._validate import positive
 from .errors import GyrolabError, InputError
 
@@ -48,7 +48,7 @@ OUTLIER_POLICIES = ("keep", "exclude")
 OUTLIER_THRESHOLD = 8.0
 #: Longest run of consecutive samples judged as one glitch (a bus error a few samples long). [samples]
 MAX_RUN = 5
-#: Samples the in-memory check judges per buffer (its temporaries are a few of this size). [samples]
+#: Samples per block when a series in memory is read as blocks (the bias steps' means of an array). [samples]
 JUDGED_SAMPLES = 1 << 18
 
 # 1 / Phi^-1(3/4): turns a median absolute deviation into a Gaussian sigma.
@@ -87,7 +87,8 @@ def find_outliers(x, threshold=OUTLIER_THRESHOLD):
     """Find spikes and short glitches (runs of up to :data:`MAX_RUN` samples) in a series.
 
     The robust scale of the first difference ``d = diff(x)``,
-    ``s = 1.4826 * median(|d - median(d)|)``, computed exactly, is judged by
+    ``s = 1.4826 * median(|d - median(d)|)``, computed exactly (selected in a
+    pass over x, :func:`gyrolab._medians.difference_order`), is judged by
     the rule :func:`streaming_outliers` applies to the same scale bounded from
     blocks: :func:`spike_scale` (the scale) and :func:`flag_spikes` (which
     samples are spikes).
@@ -119,27 +120,35 @@ def find_outliers(x, threshold=OUTLIER_THRESHOLD):
     Returns
     -------
     OutlierReport
+
+    Raises
+    ------
+    GyrolabError
+        A NaN in `x` (the readers refuse non-finite values before this).
     """
     k = positive(threshold, "outlier threshold", "robust standard deviations")
-    x = np.asarray(x, dtype=np.float64)
+    x = np.ascontiguousarray(x, dtype=np.float64)
     if x.ndim != 1:
         raise GyrolabError(f"find_outliers takes one series, got shape {x.shape}")
     empty = OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0))
     if x.size < 3:
         return empty
-    d = np.diff(x)
-    work = d.copy()  # one scratch array, reused; medians by in-place selection
-    med = median_inplace(work)
-    np.subtract(d, med, out=work)
-    np.abs(work, out=work)
-    scale, _ = spike_scale(median_inplace(work), lambda: float(np.std(d)))
-    del work
-    d = None  # freed before the judgement
+    med = _median_of_differences(x, None)
+    if math.isnan(med):
+        bad = np.flatnonzero(~np.isfinite(x))
+        raise GyrolabError(f"find_outliers takes finite values; sample {int(bad[0])} is {x[bad[0]]}")
+    scale, _ = spike_scale(_median_of_differences(x, med), lambda: float(np.std(np.diff(x))))
     if scale == 0.0:
         return empty
-    index, excess, _ = flag_spikes((x[i:i + JUDGED_SAMPLES] for i in range(0, x.size, JUDGED_SAMPLES)),
-                                   k * scale, scale)
+    index, excess, _ = flag_spikes([x], k * scale, scale)
     return OutlierReport(index, k, scale, excess)
+
+
+def _median_of_differences(x, centre):
+    """The median of ``np.diff(x)`` (`centre` None) or of ``|np.diff(x) - centre|``, exactly (NaN for a NaN)."""
+    m = x.size - 1
+    a, b = difference_order(x, centre, (m - 1) // 2, m // 2)
+    return a if m % 2 else 0.5 * (a + b)
 
 
 def spike_scale(mad, std, mad_bound=0.0):
@@ -177,8 +186,12 @@ def flag_spikes(blocks, limit, scale, bound=0.0):
     the ``2 MAX_RUN + 1`` samples centred on it (the first or last that many
     at the series' edges). The blocks are judged in buffers that overlap by
     ``2 MAX_RUN`` samples, so that every sample is judged once with its whole
-    window, whatever the block sizes; the in-memory check feeds the array in
-    blocks of :data:`JUDGED_SAMPLES`, so both paths make the same comparisons.
+    window, whatever the block sizes (the in-memory check passes the array as
+    one block). A window's median is taken only where the range of the
+    samples around it could hold a distance beyond ``limit - bound``
+    (:func:`gyrolab._medians.window_flags`); no other sample can be flagged or
+    ambiguous, so the flags are those of every window's median. The samples
+    must be finite.
 
     Parameters
     ----------
@@ -201,51 +214,45 @@ def flag_spikes(blocks, limit, scale, bound=0.0):
         Samples whose distance from their window's median lies within `bound` of `limit` (0 when `bound` is 0).
     """
     width = 2 * MAX_RUN + 1
+    # no sample whose window's range is below this can lie beyond the limit or within `bound` of it (a margin
+    # far above the rounding of the distances)
+    floor = (limit - bound) - 2.0 ** -40 * (limit + bound)
     found, excess = [], []
     ambiguous = 0
     buf, base, judged = np.zeros(0), 0, 0  # buf holds samples base..; samples before `judged` are judged
 
-    def judge(lo, hi, centre):
-        """Samples lo..hi-1 of buf, each against the window centred on centre(j) (buffer numbering)."""
+    def judge(lo, hi, centre=None):
+        """Samples lo..hi-1 of buf (buffer numbering), each against the window centred on itself or on `centre`."""
         nonlocal ambiguous
         if hi <= lo:
             return
-        j = np.arange(lo, hi)
-        c = centre(j)
-        if hi - lo > MAX_RUN:  # interior (c = j): only where the window's range allows a deviation that large
-            x = buf[lo:hi]
-            low, high = x.copy(), x.copy()
-            for k in range(-MAX_RUN, MAX_RUN + 1):
-                np.minimum(low, buf[lo + k:hi + k], out=low)
-                np.maximum(high, buf[lo + k:hi + k], out=high)
-            low -= x
-            high -= x
-            reach = limit - bound
-            keep = (low < -reach) | (high > reach)  # |x - median| <= max(x - min, max - x)
-            del low, high
-            j, c = j[keep], c[keep]
-        windows = np.lib.stride_tricks.sliding_window_view(buf, width)[c - MAX_RUN]
-        med = np.partition(windows, MAX_RUN, axis=1)[:, MAX_RUN] if j.size else np.zeros(0)
-        dev = np.abs(buf[j] - med)
-        hit = np.flatnonzero(dev > limit)
-        found.append(base + j[hit])
-        excess.append(dev[hit] / scale)
-        if bound:
-            ambiguous += int(np.count_nonzero(np.abs(dev - limit) <= bound))
+        if centre is None:
+            j, dev, amb = window_flags(buf, lo, hi, MAX_RUN, limit, floor, bound, n=base + buf.size)
+            ambiguous += amb
+        else:
+            med = np.partition(buf[centre - MAX_RUN:centre + MAX_RUN + 1], MAX_RUN)[MAX_RUN]
+            dev = np.abs(buf[lo:hi] - med)
+            if bound:
+                ambiguous += int(np.count_nonzero(np.abs(dev - limit) <= bound))
+            j = np.flatnonzero(dev > limit)
+            dev = dev[j]
+            j = j + lo
+        found.append(base + j)
+        excess.append(dev / scale)
 
     for block in blocks:
         block = np.asarray(block, dtype=np.float64)
         if not block.size:
             continue
-        buf = np.concatenate([buf, block])
+        buf = np.concatenate([buf, block]) if buf.size else np.ascontiguousarray(block)
         n_now = base + buf.size
         if n_now < width:
             continue
         if judged == 0:  # the first samples: the window of the first `width`
-            judge(0, MAX_RUN, lambda j: np.full(j.size, MAX_RUN))
+            judge(0, MAX_RUN, MAX_RUN)
             judged = MAX_RUN
         end = n_now - MAX_RUN  # samples with a whole centred window in the buffer
-        judge(judged - base, end - base, lambda j: j)
+        judge(judged - base, end - base)
         judged = max(judged, end)
         keep = min(judged - MAX_RUN - base, buf.size - width)  # the last window's samples stay
         if keep > 0:
@@ -261,7 +268,7 @@ def flag_spikes(blocks, limit, scale, bound=0.0):
             if bound:
                 ambiguous += int(np.count_nonzero(np.abs(dev - limit) <= bound))
         else:  # the last samples: the window of the last `width`
-            judge(judged - base, buf.size, lambda j: np.full(j.size, buf.size - 1 - MAX_RUN))
+            judge(judged - base, buf.size, buf.size - 1 - MAX_RUN)
     if not found:
         return np.zeros(0, dtype=np.int64), np.zeros(0), ambiguous
     return np.concatenate(found).astype(np.int64), np.concatenate(excess), ambiguous

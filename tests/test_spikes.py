@@ -16,7 +16,9 @@ import pandas as pd
 import pytest
 
 from gyrolab.characterize import characterize_path
-from gyrolab.errors import InputError
+from gyrolab import _jit
+from gyrolab._medians import BRACKET_SAMPLE
+from gyrolab.errors import GyrolabError, InputError
 from gyrolab.simulate import GyroNoise, simulate_noise
 from gyrolab.spikes import MAX_RUN, find_outliers, flag_spikes, replace_outliers, spike_replacements, streaming_outliers
 from gyrolab.streaming import MEDIAN_BITS
@@ -301,3 +303,141 @@ def test_an_axis_constant_but_for_one_sample_is_dead_alike(tmp_path):
     assert messages[0] == messages[1]
     assert "every gyro axis is constant (x = 0.25 but for 2 sample(s), y = 0.25, z = 0 but for 1 sample(s)" in \
         messages[0]
+
+
+# ---------------------------------------------------------------------------
+# the compiled rule against a straightforward one, on random series
+
+_MAD_TO_SIGMA = 1.482602218505602  # 1 / Phi^-1(3/4), as the rule states it
+
+
+def _reference(x, threshold, bound_rel=0.0):
+    """The rule as find_outliers' docstring states it, with numpy's medians and nothing skipped: the scale, the
+    flags, their excess, and the samples within ``bound_rel * limit`` of the limit."""
+    d = np.diff(x)
+    med = np.median(d)
+    scale = _MAD_TO_SIGMA * np.median(np.abs(d - med))
+    if scale == 0.0:
+        scale = float(np.std(d))
+    if scale == 0.0:
+        return scale, np.zeros(0, dtype=np.int64), np.zeros(0), 0
+    width = 2 * MAX_RUN + 1
+    if x.size < width:
+        centre = np.full(x.size, np.median(x))
+    else:  # the window of eleven centred on each sample, the first (last) eleven at the edges
+        medians = np.median(np.lib.stride_tricks.sliding_window_view(x, width), axis=1)
+        centre = medians[np.clip(np.arange(x.size) - MAX_RUN, 0, medians.size - 1)]
+    dev = np.abs(x - centre)
+    limit = threshold * scale
+    hit = np.flatnonzero(dev > limit)
+    ambiguous = int(np.count_nonzero(np.abs(dev - limit) <= bound_rel * limit)) if bound_rel else 0
+    return float(scale), hit, dev[hit] / scale, ambiguous
+
+
+def _random_series(rng, n):
+    """Noise of one of several kinds, with spikes and glitches of up to seven samples, and perhaps ties,
+    constant stretches or a step."""
+    kind = int(rng.integers(6))
+    x = rng.standard_normal(n) * float(rng.choice([1e-3, 1.0, 1e4])) + float(rng.choice([0.0, 3.0, -1e5]))
+    if kind == 1:
+        x = np.round(x * 4.0) / 4.0  # coarse steps: many differences tie, the medians among them
+    elif kind == 2:
+        x = np.cumsum(x)  # a random walk
+    elif kind == 3:
+        x = np.zeros(n)
+        x[rng.choice(n, max(1, n // 50))] = 1.0  # mostly constant: the MAD is 0, the std taken
+    elif kind == 4 and n > 20:
+        x = np.round(x)
+        x[rng.integers(n // 4, 3 * n // 4):] += 40.0  # a step
+    elif kind == 5 and n > 40:
+        for _ in range(3):  # constant stretches, some longer than a window
+            a = int(rng.integers(n - 30))
+            x[a:a + int(rng.integers(3, 30))] = x[a]
+    spread = float(np.std(np.diff(x))) + 1e-3 if n > 1 else 1.0
+    for _ in range(int(rng.integers(0, n // 20 + 2))):
+        a, length = int(rng.integers(n)), int(rng.integers(1, 8))
+        x[a:a + length] += float(rng.standard_normal()) * 30.0 * spread
+    return x
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_find_outliers_and_flag_spikes_equal_the_straightforward_rule(seed):
+    # find_outliers selects its medians from a bracket over the differences and takes a window's median only
+    # where the window's range allows a distance that large: none of it may change a flag, an excess (bit for
+    # bit: the same IEEE operations on the same medians) or the scale, on any series or in any blocks
+    rng = np.random.default_rng(SEED + seed)
+    sizes = [3, 4, 5, 10, 11, 12, 13, 30, 500, 4095, 4096, 9_000, 140_001, 300_000]
+    for n in sizes:
+        x = _random_series(rng, n)
+        for threshold in (8.0, 3.0, 0.7):
+            scale, hit, excess, _ = _reference(x, threshold)
+            rep = find_outliers(x, threshold)
+            assert rep.scale == scale, (n, threshold)
+            np.testing.assert_array_equal(rep.index, hit)
+            np.testing.assert_array_equal(rep.excess, excess)
+            if scale == 0.0:
+                continue
+            # in blocks (the spool's path), some ending on a flagged sample or next to one, with a bound
+            size = int(rng.choice([1, 2, 11, 12, 999, 4097, 1 << 18]))
+            cut = [int(c) for c in hit[:3]] + [int(c) + 1 for c in hit[:3]]
+            edges = sorted({0, x.size, *[c for c in cut if 0 < c < x.size],
+                            *range(0, x.size, max(size, x.size // 200))})
+            blocks = [x[a:b] for a, b in zip(edges[:-1], edges[1:])]
+            _, _, _, ambiguous = _reference(x, threshold, 0.01)
+            index, got_excess, got_ambiguous = flag_spikes(blocks, threshold * scale, scale, 0.01 * threshold * scale)
+            np.testing.assert_array_equal(index, hit)
+            np.testing.assert_array_equal(got_excess, excess)
+            assert got_ambiguous == ambiguous
+        # the replacements, by the rule's text: the median of the unflagged of a-2, a-1, b+1, b+2 of each run
+        hit = find_outliers(x).index
+        flagged = set(hit.tolist())
+        runs = np.split(hit, np.flatnonzero(np.diff(hit) != 1) + 1) if hit.size else []
+        if any(r.size > MAX_RUN for r in runs):
+            continue
+        expect = x.copy()
+        for r in runs:
+            near = [i for i in (r[0] - 2, r[0] - 1, r[-1] + 1, r[-1] + 2) if 0 <= i < n and i not in flagged]
+            if not near:
+                break
+            expect[r] = np.median(x[near])
+        else:
+            np.testing.assert_array_equal(replace_outliers(x, hit), expect)
+
+
+def test_a_series_built_against_the_bracket_sample_gets_the_same_medians():
+    # find_outliers brackets each median from every (n // BRACKET_SAMPLE)-th difference; a series whose sampled
+    # differences are all far out misses the bracket and is selected the slow way: the same scale and spikes
+    n = 4 * BRACKET_SAMPLE + 1
+    stride = (n - 1) // BRACKET_SAMPLE
+    rng = np.random.default_rng(SEED)
+    d = 0.01 * rng.standard_normal(n - 1)
+    d[::stride] = 50.0  # every sampled difference, a quarter of them, is an outlier
+    x = np.concatenate([[0.0], np.cumsum(d)])
+    x[[1000, 77_777]] += 5.0
+    for y in (x, -x, np.round(x, 1)):
+        scale, hit, excess, _ = _reference(y, 8.0)
+        rep = find_outliers(y)
+        assert rep.scale == scale
+        np.testing.assert_array_equal(rep.index, hit)
+        np.testing.assert_array_equal(rep.excess, excess)
+
+
+def test_interpreted_and_compiled_spike_rule_agree_bit_for_bit(monkeypatch):
+    # records under gyrolab._jit.COMPILE_FROM samples run the rule's kernels as Python: the same operations
+    x = _random_series(np.random.default_rng(SEED), 3000)
+    x[[0, 700, 701, 2999]] += 50.0
+    runs = {}
+    for label, threshold in (("compiled", 1), ("interpreted", 10**12)):
+        monkeypatch.setattr(_jit, "COMPILE_FROM", threshold)
+        rep = find_outliers(x, 3.0)
+        runs[label] = (rep.scale, rep.index, rep.excess, streaming_outliers(lambda: _blocks(x, 700)).report.index)
+    assert runs["compiled"][0] == runs["interpreted"][0]
+    for a, b in zip(runs["compiled"][1:], runs["interpreted"][1:]):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_find_outliers_refuses_a_nan_naming_the_sample():
+    x = np.zeros(100)
+    x[[10, 20]] = [1.0, np.nan]
+    with pytest.raises(GyrolabError, match="sample 20 is nan"):
+        find_outliers(x)
