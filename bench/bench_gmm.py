@@ -7,8 +7,8 @@ lines=...)`` (every candidate, the iterated exact covariance, the
 upper limits); the reference is allantools' ``oadev`` alone (the Allan deviation only, no fit) on the
 same octave taus. Issue 9's target is <= 2 s for the three axes on the project machine. Prints
 absolute times (best of REPEATS, the first call after a warm-up so that numba's cache is loaded, each
-with the covariance's caches emptied so that it costs what a single run does),
-their ratio and os.cpu_count().
+with the covariance's caches emptied so that it costs what a single run does), the best run's stages
+(Allan variances, line search, fit), their ratio and os.cpu_count().
 """
 
 from __future__ import annotations
@@ -36,15 +36,24 @@ def _axes():
     return axes
 
 
-def _identify(axes):
+def _identify(axes, stages=None):
+    """Each axis's identification; `stages` (a dict), if given, gets each stage's wall time added. [s]"""
     from gyrolab.allan import fit_noise_terms
     from gyrolab.gmm import octave_avar
     from gyrolab.lines import find_lines
 
+    stages = {} if stages is None else stages
     fits = []
     for y in axes:
+        t0 = time.perf_counter()
         tau, avar = octave_avar(y, DT)
-        fits.append(fit_noise_terms((tau, avar), method="gmm", n_samples=y.size, dt=DT, lines=find_lines(y, DT)))
+        t1 = time.perf_counter()
+        lines = find_lines(y, DT)
+        t2 = time.perf_counter()
+        fits.append(fit_noise_terms((tau, avar), method="gmm", n_samples=y.size, dt=DT, lines=lines))
+        t3 = time.perf_counter()
+        for name, seconds in (("Allan variances", t1 - t0), ("lines", t2 - t1), ("fit", t3 - t2)):
+            stages[name] = stages.get(name, 0.0) + seconds
     return fits
 
 
@@ -64,12 +73,15 @@ def main():
     axes = _axes()
     small = [y[:100_000] for y in axes]
     _identify(small)  # warm-up: numba cache, imports
-    best = float("inf")
+    best, best_stages = float("inf"), {}
     for _ in range(REPEATS):
         _cold()
+        stages = {}
         t0 = time.perf_counter()
-        fits = _identify(axes)
-        best = min(best, time.perf_counter() - t0)
+        fits = _identify(axes, stages)
+        elapsed = time.perf_counter() - t0
+        if elapsed < best:
+            best, best_stages = elapsed, stages
     from gyrolab.gmm import octave_avar
 
     t_avar = float("inf")
@@ -92,6 +104,7 @@ def main():
     print(f"  gyrolab identification (Allan + lines + GMM + selection + covariance), 3 axes: {best:.2f} s "
           f"(target <= 2 s; of which the Allan variances {t_avar:.2f} s), load average after = "
           f"{os.getloadavg()[0]:.2f}")
+    print("  stages of that run, 3 axes: " + ", ".join(f"{k} {v:.2f} s" for k, v in best_stages.items()))
     print(f"  allantools.oadev alone, 3 axes, same taus:                      {t_at:.2f} s")
     print(f"  ratio allantools / gyrolab: {t_at / best:.1f}")
 

@@ -292,6 +292,10 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
         [u^2]
     """
     tau = np.asarray(tau, dtype=np.float64)
+    if kind in TIMED_KINDS:  # compiled: called thousands of times by the time-constant search
+        kernel, codes = _ar1_kernel()
+        flat = tau if tau.ndim == 1 and tau.flags.c_contiguous else np.ascontiguousarray(tau).ravel()
+        return kernel(flat, float(dt), float(tc), codes[kind], float(a)).reshape(tau.shape)
     if kind == "R":
         return a * tau**2 / 2.0
     if kind == "B":  # exact for the unlimited 1/f law; avoids log cancellation
@@ -305,11 +309,16 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
     if kind in LINE_KINDS:  # eq. 1 from eq. 5 (eq. 6 for the sinusoid)
         g0, g1, g2 = (_line_g(tc, x, dt) for x in (np.zeros_like(tau), tau, 2.0 * tau))
         return a * (6.0 * g0 - 8.0 * g1 + 2.0 * g2) / (2.0 * tau**2)
-    if kind in TIMED_KINDS:  # compiled: called thousands of times by the time-constant search
-        flat = np.ascontiguousarray(tau, dtype=np.float64).ravel()
-        return _gmm_kernels.ar1_mean_avar(flat, float(dt), float(tc), _gmm_kernels.CODES[kind], float(a)).reshape(
-            tau.shape)
     raise ValueError(f"unknown noise component {kind!r}")
+
+
+_AR1 = []  # gyrolab._gmm_kernels.ar1_mean_avar and the kernels' kind codes, looked up once (the search's hot path)
+
+
+def _ar1_kernel():
+    if not _AR1:
+        _AR1[:] = [_gmm_kernels.ar1_mean_avar, _gmm_kernels.CODES]
+    return _AR1
 
 
 def _pair_nodes(ma, mb, ta, tb, long_memory):
