@@ -320,12 +320,9 @@ def show_figure(fig, out_dir=None, name=None):
     out_dir : str or Path, optional
         The notebook's output folder; None shows the figure without saving it.
     name : str, optional
-        File stem (with `out_dir`).
+        File stem (with `out_dir`): ``out_dir/<name>.png`` and ``.svg``.
 
-    Returns
-    -------
-    list of Path
-        The files written (empty without `out_dir`).
+    Returns nothing, so that a cell ending with it shows the figure alone (no ``Out:`` line of paths).
     """
     plotting.plain_log_labels(fig)  # before the layout is solved: the labels' sizes are part of it
     engine = fig.get_layout_engine()
@@ -342,16 +339,14 @@ def show_figure(fig, out_dir=None, name=None):
             fig.set_layout_engine("none")
         fig.set_dpi(shown_dpi)
     if out_dir is not None:
-        written = plotting.save_figure(fig, resolve(out_dir), name)
-        png = written[0].read_bytes()
+        png = plotting.save_figure(fig, resolve(out_dir), name)[0].read_bytes()
     else:
-        written, buf = [], io.BytesIO()
+        buf = io.BytesIO()
         fig.savefig(buf, format="png", metadata={"Software": None})
         png = buf.getvalue()
     width = round(fig.get_figwidth() * 100)
     plt.close(fig)
     ipython_display.display(ipython_display.Image(png, width=width))
-    return written
 
 
 #: The folder ipykernel writes each cell's code to (its process id in the name), as warnings show it.
@@ -866,7 +861,8 @@ def main(argv=None):
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="execute one notebook into an output folder")
     run.add_argument("notebook")
-    run.add_argument("out_dir")
+    run.add_argument("out_dir", help="the node's output folder, named as the node (reports/fig3: its values "
+                                     "file is fig3.values.json; see REPORT_NOTEBOOKS)")
     run.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"))
     run.add_argument("--no-progress", action="store_true")
     index = sub.add_parser("index", help="write index.html from the notebooks' outputs")

@@ -37,12 +37,13 @@ def thermal_figure(fit, time, temperature):
         panels = fig.subplots(len(axes) + 1, 2, squeeze=False)
         for row, a in zip(panels, axes):
             b = a.bins
-            row[0].errorbar(b["temperature"], b["bias"], yerr=b["sigma"], fmt="o", ms=3, color="C0", label="bins")
-            row[0].plot(grid, a.polynomial(grid), color="C3", label=f"order {a.order} ({a.chosen_by})")
+            row[0].errorbar(b["temperature"], b["bias"], yerr=b["sigma"], fmt="o", ms=3, color="C0", label="bins, 1σ")
+            row[0].plot(grid, a.polynomial(grid), color="C3",
+                        label=f"order {a.order} ({'BIC' if a.chosen_by == 'bic' else 'given'})")
             if a.order > 3:
                 row[0].plot(grid, a.cubic(grid), color="C2", ls="--", label="cubic (the exports)")
             row[0].set_ylabel(f"{a.axis} bias [deg/s]")
-            row[0].set_title(f"{a.axis}: slope at 25 degC {a.slope_25:.3g} +- {a.slope_25_sigma:.2g} (deg/s)/degC "
+            row[0].set_title(f"{a.axis}: slope at 25 degC {a.slope_25:.3g} ± {a.slope_25_sigma:.2g} (deg/s)/degC "
                              "(paper 0.1)", fontsize=9)
             row[0].legend(fontsize=7, loc="best")
             resid = b["bias"] - a.polynomial(b["temperature"])
