@@ -28,12 +28,18 @@ How (each step a rule, not a tuning):
    the weights of the highest order's fit (the noise level the data show, not one a low order's misfit
    inflates); `order` fixes it instead.
 5. **Uncertainties**: the coefficients' covariance ``(X^T W X)^-1`` of the chosen order's weighted fit,
-   each variance raised to that of 64 draws of the residual series' own noise model (its N, B, K) where
-   theirs is larger: slow bias wander (bias instability, rate random walk) moves neighbouring bins
-   together, which the fit's formula takes for independent scatter, and the draws do not (the BIC's
-   chi-squares are divided by ``(1 + rho) / (1 - rho)`` for the lag-1 correlation rho of the
-   residuals from bin to bin, for the same reason). The slope at 25 degC and any value of the curve
-   carry the covariance through (their gradient).
+   each variance raised to that under the residual series' own noise model where that is larger: slow
+   bias wander (bias instability, rate random walk) moves neighbouring bins together, which the fit's
+   formula takes for independent scatter. The model is a parametric bootstrap of the fit: unit draws of
+   each term N, B, K are binned and fitted as the data were, so that the polynomial takes up the same
+   part of their wander as of the sensor's (a warm-up is smooth in time); the residuals' Allan variance
+   is fitted as the sum of the terms' fitted draws' (non-negative least squares), and the same draws
+   give the coefficients' covariance and the hysteresis statistic's variance. The slope at 25 degC of
+   an order chosen by BIC takes the larger of its covariance's sigma and the rms error of the slope
+   over draws of the model added to the fitted curve and fitted as the data were, the order chosen
+   again (the choice follows the wander). The BIC's chi-squares are divided by
+   ``(1 + rho) / (1 - rho)`` for the lag-1 correlation rho of the residuals from bin to bin. The slope
+   and any value of the curve carry the covariance through (their gradient).
 
 Everything is in deg/s and degC; :mod:`gyrolab.thermal_files` writes the flight stacks' forms (PX4's
 ``TC_G*`` in rad/s about the range's middle, ArduPilot's ``INS_TCAL*`` about 35 degC).
@@ -42,13 +48,12 @@ Everything is in deg/s and degC; :mod:`gyrolab.thermal_files` writes the flight 
 from __future__ import annotations
 
 import math
-import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy import optimize
 
-from .allan import GyrolabWarning, allan_deviation, fit_noise_terms
-from .errors import GyrolabError, InputError, OptionError
+from .errors import InputError, OptionError
 from .model import MPU3050
 from .simulate import GyroNoise, simulate_noise
 
@@ -63,8 +68,14 @@ MIN_RANGE = 10.0
 SPIKE_THRESHOLD = 8.0
 #: Bins over the temperature range when the sensor's step allows. [1]
 TARGET_BINS = 40
-#: Draws of the residual series' noise model behind the coefficients' covariance. [1]
+#: Draws of each noise term's unit surrogate behind the noise model (step 5 of the module). [1]
 SURROGATES = 64
+#: The noise model's Allan variance reaches cluster times of the log's duration over this. [1]
+NOISE_TAU_DIVISOR = 4
+#: Of the draws, those whose Allan variance gives the noise model's basis. [1]
+ALLAN_DRAWS = 32
+#: The noise model's Allan variance starts its clusters every m // STRIDE_SHARE samples (m the cluster size). [1]
+STRIDE_SHARE = 4
 #: The noise is drawn at the rate of blocks of samples, at most this many. [1]
 MAX_BLOCKS = 1 << 14
 #: Fewest samples a bin needs to be a point of the fit. [samples]
@@ -174,7 +185,9 @@ class Hysteresis:
     mean_difference : float
         Mean over those bins of bias(heating) - bias(cooling). [deg/s]
     mean_difference_sigma : float or None
-        Its one-sigma uncertainty (the bins' scatter / sqrt(bins)); None with a single bin. [deg/s]
+        Its one-sigma uncertainty: the bins' scatter / sqrt(bins), raised to the residuals' noise model's
+        where that is larger (bias wander correlated from bin to bin: the minutes between heating past a
+        temperature and cooling past it again); None with a single bin and no noise model. [deg/s]
     max_difference : float
         The largest difference in absolute value, with its sign. [deg/s]
     """
@@ -229,7 +242,7 @@ class AxisThermal:
     slope_25 : float
         dbias/dT at 25 degC, beside the paper's :data:`PAPER_SLOPE` (eq. 3). [(deg/s)/degC]
     slope_25_sigma : float
-        Its one-sigma uncertainty. [(deg/s)/degC]
+        Its one-sigma uncertainty, the order's choice included when BIC chose it (step 5). [(deg/s)/degC]
     bins : dict of str to ndarray
         The fit's points: ``temperature`` (mean T of each bin) [degC], ``bias`` [deg/s], ``sigma`` (the
         bin's standard error) [deg/s], ``weight`` [1/(deg/s)^2], ``samples``.
@@ -493,60 +506,125 @@ def _inflation(resid, w):
     return (1.0 + rho) / (1.0 - rho)
 
 
-def _significant(term):
-    """A noise term's value when it is seen (at least 3 times its uncertainty), else 0 [its unit].
+def _cluster_averages(rates, sizes, stride=STRIDE_SHARE):
+    """Allan variance of each row of `rates` at each cluster size m, from every max(1, m // `stride`)-th
+    cluster start (NIST SP 1065 eq. 11 where that is every start). [unit^2]
 
-    A term fitted from noise alone (a rate random walk of 2.3 sigma in a white record: the NNLS fit's
-    sigmas are somewhat optimistic) would widen every coefficient's sigma by what it is not.
+    The batched form of :func:`gyrolab.allan.allan_deviation`'s overlapping estimator, for the many
+    surrogate series of the noise model (tests/test_thermal.py checks it against that at stride 1): starts
+    closer than a fraction of m add little information, and the data and their surrogates share it.
     """
-    if term is None or not term.value:
-        return 0.0
-    return float(term.value) if term.uncertainty is None or term.value >= 3.0 * term.uncertainty else 0.0
+    c = np.concatenate([np.zeros((rates.shape[0], 1)), np.cumsum(rates, axis=1)], axis=1)
+    n = c.shape[1]
+    out = np.empty((rates.shape[0], len(sizes)))
+    for j, m in enumerate(sizes):
+        step = max(1, m // stride) if stride else 1
+        d = c[:, 2 * m::step] - 2.0 * c[:, m:n - m:step] + c[:, :n - 2 * m:step]
+        out[:, j] = np.mean(d * d, axis=1) / (2.0 * m * m)
+    return out
 
 
-def _noise_covariance(series, dt, index, keep, bins, a_matrix, rng):
-    """Covariance of the coefficients under the residual series' own noise model (correlated noise included).
+class _Surrogates:
+    """Unit-noise draws of each term N, B, K (:func:`gyrolab.simulate.simulate_noise`), at the rate of blocks
+    of samples (at most :data:`MAX_BLOCKS`), with their temperature-bin means: one set per log, shared by its
+    axes and orders. Every noise quantity of the fit is linear in the noise, so its covariance under a model
+    (N, B, K) is ``sum_X X^2 (that of X's unit draws)``."""
 
-    The coefficients are linear in the bin means, ``c = A y`` with ``A = (X^T W X)^-1 X^T W``, so their
-    noise is ``A e`` for the bins' noise e. The residual series (the samples minus the fit, spikes at 0)
-    gives the noise terms N, B, K (its Allan deviation, fitted by :func:`gyrolab.allan.fit_noise_terms`
-    up to a twentieth of the log, each kept when seen at 3 sigma, where removing a polynomial in T has
-    not yet flattened the curve: a warm-up is smooth in time, so the fit absorbs the slow part of the
-    wander, which the residuals then lack and the model restores); e is drawn :data:`SURROGATES` times
-    as the bin means of that noise, simulated (:func:`gyrolab.simulate.simulate_noise`) at the rate of
-    blocks of samples, at most :data:`MAX_BLOCKS` of them (a bin holds many blocks; the simulator's
-    samples are interval means).
-    """
-    r = np.where(keep, series, 0.0)
-    b = max(1, -(-r.size // MAX_BLOCKS))
-    m = r.size // b
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", GyrolabWarning)
-            curve = allan_deviation(r, dt, "log", per_decade=5)
-            terms = fit_noise_terms(curve, method="nnls", terms=("N", "B", "K"),
-                                    tau_range=(None, r.size * dt / 20.0)).terms
-    except GyrolabError:
-        return None, {}  # no noise model (a residual series too short or without noise): the formula's alone
-    value = {k: _significant(terms.get(k)) for k in ("N", "B", "K")}
-    noise = GyroNoise(angle_random_walk=value["N"], bias_instability=value["B"], rate_random_walk=value["K"])
-    where = index[: m * b].reshape(m, b)[:, b // 2]
-    nbin = int(index.max()) + 1
-    count = np.bincount(where, minlength=nbin)[bins].astype(np.float64)
-    draws = []
-    for _ in range(SURROGATES):
-        sums = np.bincount(where, weights=simulate_noise(m, b * dt, noise, rng), minlength=nbin)[bins]
-        draws.append(a_matrix @ np.divide(sums, count, out=np.zeros_like(sums), where=count > 0))
-    draws = np.asarray(draws)
-    return draws.T @ draws / len(draws), value  # the noise has mean 0
+    def __init__(self, n, dt, index, direction, rng):
+        b = max(1, -(-n // MAX_BLOCKS))
+        self.b, self.m = b, n // b
+        centre = np.arange(self.m) * b + b // 2
+        self.index = index[centre]
+        self.direction = None if direction is None else direction[centre]
+        self.nbin = int(index.max()) + 1
+        self.count = np.bincount(self.index, minlength=self.nbin).astype(np.float64)
+        order = np.argsort(self.index, kind="stable")
+        bounds = np.searchsorted(self.index[order], np.arange(self.nbin + 1))
+        top = max(2, self.m // NOISE_TAU_DIVISOR)
+        self.sizes = np.unique(np.round(np.logspace(0, math.log10(top), 5 * int(math.log10(top) + 1))).astype(int))
+        self.units, self.means = {}, {}
+        for term, name in (("N", "angle_random_walk"), ("B", "bias_instability"), ("K", "rate_random_walk")):
+            u = np.array([simulate_noise(self.m, b * dt, GyroNoise(**{name: 1.0}), rng) for _ in range(SURROGATES)])
+            c = np.concatenate([np.zeros((SURROGATES, 1)), np.cumsum(u[:, order], axis=1)], axis=1)
+            sums = c[:, bounds[1:]] - c[:, bounds[:-1]]
+            self.units[term] = u
+            self.means[term] = np.divide(sums, self.count, out=np.zeros_like(sums), where=self.count > 0)
+
+    def blocks(self, values):
+        """Block means of a per-sample series."""
+        return values[: self.m * self.b].reshape(self.m, self.b).mean(axis=1)
+
+    def hysteresis_weights(self, both):
+        """Weights h over the blocks with ``h . r`` the hysteresis statistic of a residual series r
+        (:func:`_hysteresis`: the mean over the bins `both` of heating minus cooling), or None where the
+        blocks do not hold it."""
+        up, down = self.direction > 0, self.direction < 0
+        n_up = np.bincount(self.index[up], minlength=self.nbin)
+        n_dn = np.bincount(self.index[down], minlength=self.nbin)
+        use = both & (n_up > 0) & (n_dn > 0)
+        if not use.any():
+            return None
+        k = self.index
+        h = (np.where(up & use[k], 1.0 / np.maximum(n_up[k], 1), 0.0)
+             - np.where(down & use[k], 1.0 / np.maximum(n_dn[k], 1), 0.0))
+        return h / np.count_nonzero(use)
+
+    def bin_draws(self, terms, bins):
+        """:data:`SURROGATES` draws of the bins' noise under the model `terms` (N, B, K). [deg/s]"""
+        return sum(terms.get(k, 0.0) * self.means[k][:, bins] for k in "NBK")
+
+    def model(self, series, keep, xs, a_matrix, bins, hysteresis=None):
+        """The residual series' noise model, absorption by the fit included, and what it gives the fit.
+
+        The fit of a polynomial in T takes up part of the slow wander (a warm-up is smooth in time), so the
+        residuals show less of it than the sensor has. Each unit draw is fitted as the data were (its bin means
+        through `a_matrix`, its curve removed from it): the Allan variance of the residual series (block means,
+        spikes at 0), at cluster times up to a :data:`NOISE_TAU_DIVISOR`-th of the log, is then fitted as
+        ``sum_X X^2 g_X(tau)``, g_X the mean Allan variance of X's fitted unit draws, by non-negative least
+        squares weighted by the surrogates' own scatter at each tau (two passes). The same fitted draws give the
+        coefficients' covariance and the hysteresis statistic's variance under that model.
+
+        Returns
+        -------
+        cov : ndarray
+            The coefficients' covariance. [as a_matrix's rows, squared]
+        terms : dict of str to float
+            N [deg/sqrt(s)], B [deg/s], K [deg/s/sqrt(s)].
+        hysteresis_variance : float or None
+            The variance of ``hysteresis . r``. [(deg/s)^2]
+        """
+        basis = np.vander(self.blocks(xs), a_matrix.shape[0], increasing=True)
+        coefs = {k: e[:, bins] @ a_matrix.T for k, e in self.means.items()}
+        fitted = {k: self.units[k][:ALLAN_DRAWS] - coefs[k][:ALLAN_DRAWS] @ basis.T for k in coefs}
+        avars = np.array([_cluster_averages(fitted[k], self.sizes) for k in "NBK"])  # (term, draw, tau)
+        g, var = avars.mean(axis=1).T, avars.var(axis=1).T
+        observed = _cluster_averages(self.blocks(np.where(keep, series, 0.0))[None, :], self.sizes)[0]
+        if not np.all(observed > 0):
+            return np.zeros((a_matrix.shape[0],) * 2), {}, None  # a residual without noise: the formula's alone
+        scale = observed
+        for _ in range(3):
+            gw = g / scale[:, None]
+            norm = np.maximum(np.linalg.norm(gw, axis=0), np.finfo(float).tiny)
+            q = optimize.nnls(gw / norm, observed / scale)[0] / norm
+            spread = np.sqrt(var @ q ** 2)  # the estimator's scatter under the model (cross terms aside)
+            if not np.all(spread > 0):
+                break
+            scale = spread
+        cov = sum(q[i] * (coefs[k].T @ coefs[k]) for i, k in enumerate("NBK")) / SURROGATES
+        hvar = None
+        if hysteresis is not None:
+            hvar = float(sum(q[i] * np.mean((self.units[k] @ hysteresis - coefs[k] @ (basis.T @ hysteresis)) ** 2)
+                             for i, k in enumerate("NBK")))
+        return cov, {k: float(math.sqrt(q[i])) for i, k in enumerate("NBK")}, hvar
 
 
-def _widened(cov, x, w, series, dt, index, keep, bins, rng):
+def _widened(cov, x, w, sur, series, keep, xs, bins, hysteresis=None):
     """The weighted fit's covariance, each variance raised to the noise model's where that is larger.
 
-    Both estimate the same thing: the noise model sees noise correlated from bin to bin, the fit's
-    formula the scatter about the curve. The larger is kept, variable by variable, with the
-    correlations of the fit's formula. Without `dt` (no time scale for the noise) the formula's alone.
+    Both estimate the same thing: the noise model (:meth:`_Surrogates.model`) sees noise correlated from
+    bin to bin, the fit's formula the scatter about the curve. The larger is kept, variable by variable,
+    with the correlations of the fit's formula. Without surrogates (no `dt`: no time scale for the noise)
+    the formula's alone.
 
     Returns
     -------
@@ -555,16 +633,16 @@ def _widened(cov, x, w, series, dt, index, keep, bins, rng):
         The largest factor a sigma was raised by. [1]
     terms : dict of str to float
         The noise model: N [deg/sqrt(s)], B [deg/s], K [deg/s/sqrt(s)] (empty without one).
+    hysteresis_variance : float or None
+        The hysteresis statistic's variance under the noise model. [(deg/s)^2]
     """
-    if dt is None:
-        return cov, 1.0, {}
+    if sur is None:
+        return cov, 1.0, {}, None
     basis = np.vander(x, cov.shape[0], increasing=True)
     a_matrix = cov @ (basis * w[:, None]).T
-    sur, terms = _noise_covariance(series, dt, index, keep, bins, a_matrix, rng)
-    if sur is None:
-        return cov, 1.0, {}
-    ratio = np.sqrt(np.maximum(np.diag(sur) / np.maximum(np.diag(cov), np.finfo(float).tiny), 1.0))
-    return cov * np.outer(ratio, ratio), float(ratio.max()), terms
+    noise, terms, hvar = sur.model(series, keep, xs, a_matrix, bins, hysteresis)
+    ratio = np.sqrt(np.maximum(np.diag(noise) / np.maximum(np.diag(cov), np.finfo(float).tiny), 1.0))
+    return cov * np.outer(ratio, ratio), float(ratio.max()), terms, hvar
 
 
 def _choose_order(x, y, se2, orders):
@@ -575,6 +653,61 @@ def _choose_order(x, y, se2, orders):
     c = _inflation(resid, w)
     bic = {p: _weighted_fit(x, y, w, p)[2] / c + (p + 1) * math.log(x.size) for p in orders}
     return min(bic, key=bic.get), bic
+
+
+def _batch_fit(x, y, w, order):
+    """:func:`_weighted_fit` of each row of `y` with its row of weights `w` (normal equations, x in [-1, 1]):
+    coefficients (rows, order + 1), chi-squares, residuals."""
+    basis = np.vander(x, order + 1, increasing=True)
+    normal = np.einsum("dn,ni,nj->dij", w, basis, basis)
+    coef = np.linalg.solve(normal, np.einsum("dn,ni->di", w * y, basis)[..., None])[..., 0]
+    resid = y - coef @ basis.T
+    return coef, np.sum(w * resid ** 2, axis=1), resid
+
+
+def _batch_paule_mandel(x, y, se2, order, steps=50):
+    """:func:`_paule_mandel` of each row of `y` (bisection on every row at once); the rows' s_b^2 and fits."""
+    dof = x.size - order - 1
+    rows = len(y)
+    tau2 = np.zeros(rows)
+    first = _batch_fit(x, y, np.broadcast_to(1.0 / se2, y.shape), order)
+    spread = dof > 0 and first[1] > dof
+    if np.any(spread):
+        lo = np.zeros(rows)
+        hi = np.full(rows, max(float(np.max(np.var(y, axis=1))), float(np.max(se2))))
+        while np.any(_batch_fit(x, y, 1.0 / (se2 + hi[:, None]), order)[1] > dof):
+            hi *= 4.0
+        for _ in range(steps):  # chi2 falls monotonically as s_b^2 grows: bisection to 2^-steps of the bracket
+            mid = 0.5 * (lo + hi)
+            above = _batch_fit(x, y, 1.0 / (se2 + mid[:, None]), order)[1] > dof
+            lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
+        tau2 = np.where(spread, 0.5 * (lo + hi), 0.0)
+    return tau2, _batch_fit(x, y, 1.0 / (se2 + tau2[:, None]), order)
+
+
+def _chosen_slope_sigma(x, coef, se2, orders, draws, at):
+    """Uncertainty of the slope dp/dx at `at` with the order choice included. [deg/s per unit x]
+
+    The fitted curve `coef` at the bins, plus each of the noise model's `draws`, is fitted as the data were
+    (the order chosen as :func:`_choose_order` does, then the Paule-Mandel fit): the rms of the slope's
+    error. A choice that follows the wander (a higher order where the wander bends) moves the slope by
+    more than the chosen order's covariance says; this holds that.
+    """
+    def slope(c):
+        k = np.arange(1, c.shape[-1])
+        return np.sum(c[..., 1:] * k * at ** (k - 1), axis=-1)
+
+    y = np.polynomial.polynomial.polyval(x, coef) + draws
+    tau2, (_, _, resid) = _batch_paule_mandel(x, y, se2, max(orders))
+    w = 1.0 / (se2 + tau2[:, None])
+    c = np.array([_inflation(r, wr) for r, wr in zip(resid, w)])
+    bic = np.array([_batch_fit(x, y, w, p)[1] / c + (p + 1) * math.log(x.size) for p in orders])
+    chosen = np.asarray(orders)[np.argmin(bic, axis=0)]
+    errors = np.empty(len(y))
+    for p in np.unique(chosen):
+        rows = chosen == p
+        errors[rows] = slope(_batch_paule_mandel(x, y[rows], se2, int(p))[1][0]) - slope(coef)
+    return float(np.sqrt(np.mean(errors ** 2)))
 
 
 def temperature_direction(temperature, dt, *, window=None, resolution=0.0):
@@ -616,10 +749,14 @@ def temperature_direction(temperature, dt, *, window=None, resolution=0.0):
 
 
 def _hysteresis(t, resid, direction, index, keep):
-    """Heating minus cooling of the fit's residuals, bin by bin where both directions have samples."""
+    """Heating minus cooling of the fit's residuals, bin by bin where both directions have samples.
+
+    Returns the :class:`Hysteresis` (None without both directions) and the mask of the bins it uses; its
+    sigma is the bins' scatter, which :func:`fit_thermal` raises to the noise model's where that is larger.
+    """
     up, down = keep & (direction > 0), keep & (direction < 0)
     if not up.any() or not down.any():
-        return None
+        return None, None
     nbin = int(index.max()) + 1
     n_up = np.bincount(index[up], minlength=nbin)
     n_dn = np.bincount(index[down], minlength=nbin)
@@ -630,7 +767,7 @@ def _hysteresis(t, resid, direction, index, keep):
     diffs = s_up[both] / n_up[both] - s_dn[both] / n_dn[both]
     temps = t_all[both] / (n_up[both] + n_dn[both])
     if len(diffs) == 0:
-        return None
+        return None, both
     k = int(np.argmax(np.abs(diffs)))
     return Hysteresis(
         heating_range=(float(t[up].min()), float(t[up].max())),
@@ -640,7 +777,7 @@ def _hysteresis(t, resid, direction, index, keep):
         mean_difference=float(np.mean(diffs)),
         mean_difference_sigma=float(np.std(diffs, ddof=1) / math.sqrt(len(diffs))) if len(diffs) > 1 else None,
         max_difference=float(diffs[k]),
-    )
+    ), both
 
 
 def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike_threshold=SPIKE_THRESHOLD,
@@ -699,9 +836,10 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
         notes.append(f"the temperature reads in steps of {resolution:.4g} degC: bins are whole steps")
     index, width = _bins(t, lo, hi, resolution, bin_width)
     centre, scale = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    direction = None
+    direction = sur = None
     if dt is not None:
         direction = temperature_direction(t, dt, resolution=resolution)
+        sur = _Surrogates(n, dt, index, direction, rng)
     axes = {}
     for axis, y in rates.items():
         if y.size != n:
@@ -732,8 +870,14 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
         else:
             chosen, bic = order, {}
         tau2, (coef, cov, _, resid) = _paule_mandel(x, yb, se2, chosen)
-        series = y - np.polynomial.polynomial.polyval((t - centre) / scale, coef)
-        cov, widening, noise_terms = _widened(cov, x, 1.0 / (se2 + tau2), series, dt, index, keep, bins, rng)
+        xs = (t - centre) / scale
+        series = y - np.polynomial.polynomial.polyval(xs, coef)
+        hyst, both = (None, None) if direction is None else _hysteresis(t, series, direction, index, keep)
+        weights = None if sur is None or hyst is None else sur.hysteresis_weights(both)
+        cov, widening, noise_terms, hvar = _widened(cov, x, 1.0 / (se2 + tau2), sur, series, keep, xs, bins,
+                                                    weights)
+        if hvar is not None and hvar > (hyst.mean_difference_sigma or 0.0) ** 2:
+            hyst = replace(hyst, mean_difference_sigma=float(math.sqrt(hvar)))
         if widening > 2.0:
             notes.append(f"{axis}: the sigmas are widened up to {widening:.3g}x for bias wander (the residuals' "
                          f"B = {noise_terms.get('B', 0.0):.3g} deg/s, K = {noise_terms.get('K', 0.0):.3g} "
@@ -744,12 +888,15 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
             cubic = poly.padded(3)
         else:
             t3, (c3, v3, _, _) = _paule_mandel(x, yb, se2, 3)
-            series3 = y - np.polynomial.polynomial.polyval((t - centre) / scale, c3)
-            cubic = _in_degrees(c3, _widened(v3, x, 1.0 / (se2 + t3), series3, dt, index, keep, bins, rng)[0],
+            series3 = y - np.polynomial.polynomial.polyval(xs, c3)
+            cubic = _in_degrees(c3, _widened(v3, x, 1.0 / (se2 + t3), sur, series3, keep, xs, bins)[0],
                                 centre, scale)
         slope, slope_sigma = poly.slope(PAPER_REFERENCE)
+        if order is None and noise_terms:
+            chosen_sigma = _chosen_slope_sigma(x, coef, se2, tuple(bic), sur.bin_draws(noise_terms, bins),
+                                               (PAPER_REFERENCE - centre) / scale) / scale
+            slope_sigma = max(slope_sigma, chosen_sigma)
         sample_resid = y - poly(t)
-        hyst = None if direction is None else _hysteresis(t, sample_resid, direction, index, keep)
         spikes = int(np.count_nonzero(~keep))
         if spikes:
             notes.append(f"{axis}: {spikes} spike sample(s) left out of the bin means")

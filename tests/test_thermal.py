@@ -21,6 +21,7 @@ from gyrolab.errors import GyrolabError, InputError, OptionError
 from gyrolab.outputs import OutputError
 from gyrolab.simulate import GyroNoise, simulate_noise
 from gyrolab.thermal_compensated import compensation_allan, write_compensated_log
+from gyrolab import thermal
 from gyrolab.thermal import PAPER_SLOPE, Polynomial, fit_thermal, temperature_direction
 from gyrolab.thermal_files import (ARDUPILOT_NAME, JSON_NAME, PX4_NAME, ardupilot_params, px4_params,
                                    read_ardupilot_params, read_px4_params, write_thermal_outputs)
@@ -101,7 +102,8 @@ def test_cubic_recovered_within_its_sigmas():
 
 def test_bias_wander_widens_the_sigmas_and_says_so():
     """With bias instability (B = 0.002 deg/s) the residuals' noise model finds B within 20 % and widens the
-    sigmas (a note says so); with white noise alone it finds no B or K and leaves them within 20 %."""
+    sigmas (a note says so); with white noise alone the B and K it finds are a tenth of those or less, N within
+    5 % of the truth, and the sigmas stay within 20 % of the fit's formula."""
     flicker = GyroNoise(angle_random_walk=0.05 * math.sqrt(DT), bias_instability=0.002)
     _, temperature, gyro = warmup(23, noise=flicker)
     fit = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT)
@@ -111,7 +113,9 @@ def test_bias_wander_widens_the_sigmas_and_says_so():
     _, temperature, gyro = warmup(23)
     fit = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT)
     a = fit.axes["x"]
-    assert a.noise_terms["B"] == 0.0 and a.noise_terms["K"] == 0.0 and a.widening < 1.2
+    # a tenth: B 2e-4 deg/s; K 1e-5 deg/s/sqrt(s), whose wander over the 20-minute log, K sqrt(T / 3) = 2e-4 deg/s
+    assert a.noise_terms["B"] <= 2e-4 and a.noise_terms["K"] <= 1e-5 and a.widening < 1.2
+    assert a.noise_terms["N"] == pytest.approx(0.05 * math.sqrt(DT), rel=0.05)
     assert not any("widened" in n for n in fit.notes)
 
 
@@ -199,6 +203,63 @@ def test_heating_then_cooling_hysteresis():
     assert h.overlap[0] < 17 and h.overlap[1] > 43
     assert fit.heating_fraction == pytest.approx(0.5, abs=0.05)
     assert fit.cooling_fraction == pytest.approx(0.5, abs=0.05)
+
+
+#: The paper's noise terms (N 0.6 deg/sqrt(h), B 20 deg/h, K 50 deg/h/sqrt(h)) in deg/s units.
+PAPER_NOISE = GyroNoise(angle_random_walk=0.6 / 60, bias_instability=20 / 3600, rate_random_walk=50 / 3600 / 60)
+
+
+def heater(seed, *, n=6000, dt=0.2, noise=PAPER_NOISE):
+    """A board heater: 15 degC, heated towards 45 degC (time constant 120 s) for half the log, then cooling
+    back (160 s); bias(T) + noise per axis. Returns (temperature [degC], gyro dict [deg/s])."""
+    rng = np.random.default_rng(seed)
+    time = np.arange(n) * dt
+    half = n * dt / 2
+    off = 15.0 + 30.0 * (1.0 - math.exp(-half / 120.0))
+    temperature = np.where(time < half, 15.0 + 30.0 * (1.0 - np.exp(-time / 120.0)),
+                           15.0 + (off - 15.0) * np.exp(-(time - half) / 160.0))
+    return temperature, {a: truth(a, temperature) + simulate_noise(n, dt, noise, rng) for a in CUBIC}
+
+
+def heater_pulls(seeds, noise=PAPER_NOISE):
+    """Pulls (identified - truth) / sigma of the slope at 25 degC (order by BIC) and of the hysteresis (the truth
+    has none), every axis of every seed."""
+    slopes, hyst = [], []
+    for seed in seeds:
+        temperature, gyro = heater(seed, noise=noise)
+        fit = fit_thermal(temperature, gyro, dt=0.2)
+        for axis, c in CUBIC.items():
+            a = fit.axes[axis]
+            slopes.append((a.slope_25 - (c[1] - 20 * c[2] + 300 * c[3])) / a.slope_25_sigma)
+            hyst.append(a.hysteresis.mean_difference / a.hysteresis.mean_difference_sigma)
+    return np.array(slopes), np.array(hyst)
+
+
+def test_the_sigmas_cover_under_the_papers_bias_wander():
+    """Under the paper's B and K the wander is of the size of the cubic's bend over a 20-minute heater cycle.
+    Over 8 seeds x 3 axes (24 pulls each) the rms pull of the slope at 25 degC and of the hysteresis lies in
+    [0.6, 1.4]: for calibrated sigmas the rms of 24 normal pulls lies in [0.61, 1.41] with 99.5 % probability
+    (chi-square, 24 dof), and 18 of 24 or more lie within 2 sigma (binomial, 0.95: 99.99 %). The noise model
+    fitted on the bare residuals (the polynomial's absorption of the wander ignored) gave the hysteresis an
+    rms pull of 3.6 on these seeds (slope 1.38, 46 % within 1); this noise model 0.83 (slope 0.90)."""
+    slopes, hyst = heater_pulls(range(300, 308))
+    assert 0.6 <= math.sqrt(np.mean(slopes ** 2)) <= 1.4, slopes
+    assert 0.6 <= math.sqrt(np.mean(hyst ** 2)) <= 1.4, hyst
+    assert np.count_nonzero(np.abs(slopes) <= 2) >= 18 and np.count_nonzero(np.abs(hyst) <= 2) >= 18
+
+
+def test_batched_allan_variance_is_allan_deviations():
+    """The noise model's batched Allan variance, at stride 1, is gyrolab.allan.allan_deviation's squared (the same
+    estimator, NIST SP 1065 eq. 11), to rounding; at its default stride within a few percent for white noise."""
+    rng = np.random.default_rng(12)
+    rate = rng.standard_normal((2, 5000))
+    sizes = np.array([1, 2, 5, 13, 40, 100, 400, 1200])
+    batched = thermal._cluster_averages(rate, sizes, stride=0)
+    for row, b in zip(rate, batched):
+        ref = allan_deviation(row, 1.0, taus=sizes.astype(float)).deviation ** 2
+        np.testing.assert_allclose(b, ref, rtol=1e-9)
+    strided = thermal._cluster_averages(rate, sizes[:6])
+    np.testing.assert_allclose(strided, batched[:, :6], rtol=0.1)  # white: 1/tau; the strided sums' scatter
 
 
 def test_direction_of_a_flickering_coarse_sensor_is_holding():
@@ -676,27 +737,32 @@ def test_thermal_command_errors_are_one_line_naming_flags(tmp_path, capsys):
 # --------------------------------------------------------------------------- coverage over seeds (not a test)
 
 
-def coverage(seeds=200, noise=WHITE):
-    """Share of seeds whose 1-sigma interval holds the truth: each coefficient about 35 degC, the slope at 25."""
-    hits, orders = {}, []
-    for seed in range(seeds):
-        _, temperature, gyro = warmup(1000 + seed, n=180_000, time_constant=600.0, noise=noise)
+def coverage(seeds=200, noise=WHITE, first=1000):
+    """Pulls (identified - truth) / sigma over seeds: each coefficient about 35 degC of the order-3 fit, the slope
+    at 25 degC of the order BIC chose; and the orders chosen 1-5."""
+    pulls, orders = {}, []
+    true_slope = CUBIC["x"][1] - 20 * CUBIC["x"][2] + 300 * CUBIC["x"][3]
+    for seed in range(first, first + seeds):
+        _, temperature, gyro = warmup(seed, n=180_000, time_constant=600.0, noise=noise)
         fit = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT)
         a = fit.axes["x"]
         orders.append(a.order)
         p = fit_thermal(temperature, {"x": gyro["x"]}, dt=DT, order=3).axes["x"].polynomial.about(35.0)
         for k in range(4):
-            hits.setdefault(f"c{k}", []).append(abs(p.coefficients[k] - CUBIC["x"][k]) <= p.sigmas[k])
-        true_slope = CUBIC["x"][1] - 20 * CUBIC["x"][2] + 300 * CUBIC["x"][3]
-        hits.setdefault("slope_25", []).append(abs(a.slope_25 - true_slope) <= a.slope_25_sigma)
-    return {k: float(np.mean(v)) for k, v in hits.items()}, np.bincount(orders, minlength=6)[1:]
+            pulls.setdefault(f"c{k}", []).append((p.coefficients[k] - CUBIC["x"][k]) / p.sigmas[k])
+        pulls.setdefault("slope_25", []).append((a.slope_25 - true_slope) / a.slope_25_sigma)
+    return {k: np.array(v) for k, v in pulls.items()}, np.bincount(orders, minlength=6)[1:]
 
 
 if __name__ == "__main__" and sys.argv[1:2] == ["coverage"]:
     n_seeds = int(sys.argv[2]) if len(sys.argv) > 2 else 200
     for label, noise in (("white 0.05 deg/s", WHITE),
                          ("white + bias instability 0.002 deg/s",
-                          GyroNoise(angle_random_walk=0.05 * math.sqrt(DT), bias_instability=0.002))):
-        shares, orders = coverage(n_seeds, noise)
-        print(f"{label}: " + ", ".join(f"{k} {v:.3f}" for k, v in shares.items())
-              + f"; orders chosen 1-5: {orders.tolist()}")
+                          GyroNoise(angle_random_walk=0.05 * math.sqrt(DT), bias_instability=0.002)),
+                         ("white + rate random walk 2e-4 deg/s/sqrt(s)",
+                          GyroNoise(angle_random_walk=0.05 * math.sqrt(DT), rate_random_walk=2e-4))):
+        pulls, orders = coverage(n_seeds, noise)
+        print(f"{label} ({n_seeds} seeds): " + "; ".join(
+            f"{k} rms {math.sqrt(np.mean(v ** 2)):.2f}, within 1 {np.mean(np.abs(v) <= 1):.2f}, "
+            f"within 2 {np.mean(np.abs(v) <= 2):.2f}" for k, v in pulls.items())
+            + f"; orders chosen 1-5: {orders.tolist()}", flush=True)

@@ -4,10 +4,11 @@ thermal fit, and its report notebook run through papermill.
 The truth is read from data/params/thermal.json with the json module (the cubic's coefficients about 25 degC: its
 slope at 25 degC is c1), not from gyrolab.experiments, which builds the log, nor from gyrolab.thermal, which fits it.
 
-``python tests/test_thermal_experiment.py coverage N [B=0] [K=0]`` (not part of the suite; about 2 s a seed on 2
-busy cores) simulates the experiment with N other seeds (5000 on), optionally without bias instability or rate
-random walk, and prints the pulls (identified - truth) / sigma of the slope at 25 degC, per axis, with the order
-BIC chooses: what the tolerance below rests on (data/README.md quotes the runs).
+``python tests/test_thermal_experiment.py coverage N [B=0] [K=0] [order=P]`` (not part of the suite; 5-9 s a
+seed on 2 busy cores) simulates the experiment with N other seeds (5000 on), optionally without bias instability
+or rate random walk, or with the order fixed, and prints the pulls (identified - truth) / sigma of the slope at
+25 degC per axis, with the order BIC chose, and of the hysteresis (the truth has none): what the tolerance below
+rests on (data/README.md quotes the runs).
 """
 
 from __future__ import annotations
@@ -32,10 +33,10 @@ from gyrolab.thermal_log import read_thermal_log
 
 PARAMS = json.loads((paths.DATA_DIR / "params" / "thermal.json").read_text(encoding="utf-8"))
 AXES = ("x", "y", "z")
-#: Pull (identified - truth) / sigma allowed for the slope at 25 degC. Under the paper's noise (B = 20 deg/h,
-#: K = 50 deg/h/sqrt(h)) the fit's sigmas are too small over a 40-minute sweep: `coverage 40` (seeds 5000-5039,
-#: 120 pulls) gave an rms pull of 1.55, 42 % of the pulls within 1 (nominal 68 %), the largest 3.9. So 4, the
-#: same bound as tests/test_thermal.py's; the committed log's pulls are 2.8, -2.0 and 0.1.
+#: Pull (identified - truth) / sigma allowed for the slope at 25 degC and the cubic's coefficients. Under the
+#: paper's noise (B = 20 deg/h, K = 50 deg/h/sqrt(h)) `coverage 40` (seeds 5000-5039, 120 pulls) gave an rms pull
+#: of 0.95, 70 % within 1, 97 % within 2, the largest 2.6: 4 sigma is a miss of about 1 in 16000 for a calibrated
+#: sigma, the same bound as tests/test_thermal.py's; the committed log's pulls are +1.9, -1.2 and +0.1.
 PULL = 4.0
 
 
@@ -142,10 +143,19 @@ def test_bad_polynomial_parameters_are_refused_in_one_line(edit, message):
         experiments.simulate_experiment(params)
 
 
-def _coverage(seeds, off=(), first=5000):
+def _summary(label, pulls):
+    p = np.abs(np.array(pulls))
+    return (f"{label}: {p.size} pulls, rms {math.sqrt(np.mean(p ** 2)):.3g}, within 1: {np.mean(p <= 1):.2f} "
+            f"(nominal 0.68), within 2: {np.mean(p <= 2):.2f} (0.95), largest {p.max():.3g}")
+
+
+def _coverage(seeds, off=(), first=5000, order=None):
+    """The pulls of the slope at 25 degC over `seeds` simulations of the experiment, and of the hysteresis
+    (the truth has none: its pull is the mean difference over its sigma)."""
     truth = {a: _truth(PARAMS, a)[0] for a in AXES}
-    keys = {"B=0": "bias_instability_deg_per_h", "K=0": "rate_random_walk_deg_per_h_per_sqrt_h"}
-    pulls = []
+    keys = {"B=0": "bias_instability_deg_per_h", "K=0": "rate_random_walk_deg_per_h_per_sqrt_h",
+            "N=0": "angle_random_walk_deg_per_sqrt_h"}
+    pulls, hyst = [], []
     for seed in range(first, first + seeds):
         params = copy.deepcopy(PARAMS)
         params["seed"] = seed
@@ -155,14 +165,19 @@ def _coverage(seeds, off=(), first=5000):
         frame = exp.log.frame
         temp = 35.0 + (frame["temp"].to_numpy() + 13200.0) / 280.0
         gyro = {a: frame[f"g{a}"].to_numpy() / 131.0 for a in AXES}
-        fit = fit_thermal(temp, gyro, dt=params["sample_period_s"])
+        fit = fit_thermal(temp, gyro, dt=params["sample_period_s"], order=order)
         row = [(fit.axes[a].slope_25 - truth[a]) / fit.axes[a].slope_25_sigma for a in AXES]
         pulls += row
-        print(seed, [fit.axes[a].order for a in AXES], " ".join(f"{p:+.2f}" for p in row), flush=True)
-    p = np.abs(np.array(pulls))
-    print(f"{p.size} pulls: rms {math.sqrt(np.mean(p ** 2)):.3g}, within 1: {np.mean(p <= 1):.2f} (nominal 0.68), "
-          f"within 2: {np.mean(p <= 2):.2f} (0.95), largest {p.max():.3g}")
+        h = [fit.axes[a].hysteresis for a in AXES]
+        hyst += [x.mean_difference / x.mean_difference_sigma for x in h if x is not None]
+        print(seed, [fit.axes[a].order for a in AXES], " ".join(f"{p:+.2f}" for p in row), "hysteresis",
+              " ".join(f"{x.mean_difference / x.mean_difference_sigma:+.2f}" for x in h if x is not None), flush=True)
+    print(_summary("slope at 25 degC", pulls))
+    print(_summary("hysteresis", hyst))
+    return np.array(pulls), np.array(hyst)
 
 
 if __name__ == "__main__" and sys.argv[1:2] == ["coverage"]:
-    _coverage(int(sys.argv[2]) if len(sys.argv) > 2 else 40, off=sys.argv[3:])
+    _given = [a for a in sys.argv[3:] if a.startswith("order=")]
+    _coverage(int(sys.argv[2]) if len(sys.argv) > 2 else 40, off=[a for a in sys.argv[3:] if a not in _given],
+              order=int(_given[0][6:]) if _given else None)
