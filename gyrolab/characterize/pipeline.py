@@ -4,6 +4,7 @@ the spectral lines, the noise-term fit, the read-offs, the filter tuning and the
 
 from __future__ import annotations
 
+import importlib
 import threading
 from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
@@ -776,7 +777,8 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
     progress(f"memory: in-memory run estimated at {processing['estimated_in_memory_mib']} MiB, budget {budget} MiB")
     if processing["mode"] == "in-memory":
         progress(f"reading {path} (in memory: {processing['reason']})")
-        log = _read_while_warming(lambda: read_imu_log(path, **read_options, axes=axes))
+        log = _read_while_warming(lambda: read_imu_log(path, **read_options, axes=axes),
+                                  _FIT_MODULES if options.get("method", "gmm") == "gmm" else ())
         progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
         char = characterize(log, progress=progress, davar=davar, **options)
         return replace(char, processing=processing)
@@ -788,13 +790,21 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
         return replace(char, processing={**processing, **char.processing})
 
 
-def _read_while_warming(read):
-    """``read()`` in a thread while this one pays numba's one-time start (:func:`gyrolab._kernels.warm_start`),
-    which the analysis would pay right after: the read's decoding, conversion and hashing release the GIL."""
+#: What the default fit imports at its first call (the spectrum's FFT, the confidence intervals' and the J
+#: test's special functions, the GMM's NNLS): 0.2-0.4 s of imports, paid while the log is read.
+_FIT_MODULES = ("scipy.fft", "scipy.special", "scipy.optimize")
+
+
+def _read_while_warming(read, modules=()):
+    """``read()`` in a thread while this one pays numba's one-time start (:func:`gyrolab._kernels.warm_start`)
+    and imports `modules`, which the analysis would pay right after: the read's decoding, conversion and
+    hashing release the GIL."""
     box = []
     reader = threading.Thread(target=lambda: box.append(attempt(read)), daemon=True, name="gyrolab-read")
     reader.start()
     _kernels.warm_start()
+    for name in modules:
+        importlib.import_module(name)
     while reader.is_alive():
         reader.join(0.1)  # a short wait, so that Ctrl-C reaches this thread at once
     return box[0].get()
