@@ -47,6 +47,30 @@ def _count_keys(u, counts):
         counts[np.int64(k >> shift)] += 1
 
 
+@_jit.kernel(nogil=True)
+def _count_distances(d, centre, lo, hi, counts):
+    """Histogram.add_distances compiled: the keys of ``|d - centre|`` counted, the zeros and d's range in [lo, hi]."""
+    top = np.uint64(1) << np.uint64(63)
+    shift = np.uint64(_SHIFT)
+    value = np.empty(1)
+    bits = value.view(np.uint64)
+    zeros = 0
+    vmin = math.inf
+    vmax = -math.inf
+    for i in range(d.size):
+        v = d[i]
+        if v >= lo and v <= hi:
+            vmin = min(vmin, v)
+            vmax = max(vmax, v)
+        a = abs(v - centre)
+        zeros += a == 0.0
+        value[0] = a
+        w = bits[0]
+        k = ~w if w >= top else w | top
+        counts[np.int64(k >> shift)] += 1
+    return zeros, vmin, vmax
+
+
 def _bin_edges(key):
     """The value range [lo, hi] of a bin (both edges inclusive, as floats)."""
     k = np.uint64(key) << np.uint64(_SHIFT)
@@ -82,6 +106,21 @@ class Histogram:
             used = np.flatnonzero(counts)
             self.counts[low + used] += counts[used]
             self.n += x.size
+
+    def add_distances(self, d, centre, lo, hi):
+        """Count ``|d - centre|`` (rounded as ``np.abs(d - centre)``); return how many are 0 and the smallest and
+        largest of `d` within ``[lo, hi]`` (inf and -inf when none is)."""
+        d = np.ascontiguousarray(d, dtype=np.float64)
+        if d.size >= _jit.COMPILE_FROM:
+            zeros, vmin, vmax = _count_distances.compiled(d, float(centre), float(lo), float(hi), self.counts)
+            self.n += d.size
+            return int(zeros), float(vmin), float(vmax)
+        inside = d[(d >= lo) & (d <= hi)]
+        a = np.abs(d - centre)
+        self.add(a)
+        if not inside.size:
+            return int(np.count_nonzero(a == 0.0)), math.inf, -math.inf
+        return int(np.count_nonzero(a == 0.0)), float(inside.min()), float(inside.max())
 
     def median(self):
         """(estimate, bound): the median lies within ``bound`` of ``estimate``.

@@ -32,7 +32,9 @@ def main():
         spikes.find_outliers(y)  # the spike rule's kernels in gyrolab._medians: selection, moving median
         spikes.streaming_outliers(lambda: (y,))  # and the histogram's count
         _medians.Histogram().add(y)
-    spikes.find_outliers(rng.standard_normal(1 << 18))  # long enough to select among sampled differences
+    long = rng.standard_normal(1 << 18)  # long enough to select among sampled differences, and to count them
+    spikes.find_outliers(long)
+    spikes.streaming_outliers(lambda: (long,))
     _kernels.warm_twins()
     print("gyrolab: numba kernels compiled and cached")
 

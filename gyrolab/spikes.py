@@ -397,7 +397,12 @@ def _differences(blocks):
             raise GyrolabError(f"series blocks must be 1-D, got shape {x.shape}")
         if not x.size:
             continue
-        d = np.diff(x) if last is None else np.diff(np.concatenate([[last], x]))
+        if last is None:
+            d = np.diff(x)
+        else:  # x[0] - last, then np.diff(x): np.diff of the two joined, without joining them
+            d = np.empty(x.size)
+            d[0] = x[0] - last
+            np.subtract(x[1:], x[:-1], out=d[1:])
         last = float(x[-1])
         yield d
 
@@ -415,7 +420,8 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
     exactly (quantised data) comes out exact. Pass 2 counts ``|d - median|``
     the same way: the MAD is bounded by its bin plus the median's bound
     (``|d - a|`` moves by at most ``|a - b|`` when a becomes b). Pass 3 flags
-    the spikes with the estimated ``s``. Relative error of ``s``: about
+    the spikes with the estimated ``s`` (when the MAD is 0, a pass before it
+    takes the standard deviation of d). Relative error of ``s``: about
     ``2^-11 (1 + |median(d)| / MAD)``; with it, the spikes are exactly
     ``find_outliers``' unless a difference lies within ``k * scale_bound`` of
     the limit (counted in ``ambiguous``).
@@ -424,7 +430,8 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
     ----------
     blocks : callable
         ``blocks()`` returns a fresh iterable of the series' blocks, in order
-        (called three times), e.g. ``lambda: (c.gyro["x"] for c in iter_imu_chunks(path))``. [any unit]
+        (called three times; once more for a median many differences share exactly, and once for a MAD of 0),
+        e.g. ``lambda: (c.gyro["x"] for c in iter_imu_chunks(path))``. [any unit]
     threshold : float
         k, in robust standard deviations. [1]
 
@@ -438,18 +445,10 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
     bins in use resident), a few copies of two blocks, and the spikes found.
     """
     k = positive(threshold, "outlier threshold", "robust standard deviations")
-    # pass 1: median of d, and sums about the first difference for the std fallback
+    # pass 1: median of d
     h = Histogram()
-    c = None
-    s1 = s2 = 0.0
     for d in _differences(blocks()):
         h.add(d)
-        if c is None and d.size:
-            c = float(d[0])
-        if d.size:
-            e = d - c
-            s1 += float(np.sum(e))
-            s2 += float(np.dot(e, e))
     n_d = h.n
     if n_d < 2:
         return _no_spikes(k)
@@ -460,39 +459,46 @@ def streaming_outliers(blocks, threshold=OUTLIER_THRESHOLD):
     zeros = 0
     vmin, vmax = math.inf, -math.inf
     for d in _differences(blocks()):
-        inside = d[(d >= lo) & (d <= hi)]
-        if inside.size:
-            vmin, vmax = min(vmin, float(inside.min())), max(vmax, float(inside.max()))
-        a = np.abs(d - med)
-        zeros += int(np.count_nonzero(a == 0.0))
-        h2.add(a)
+        z, low, high = h2.add_distances(d, med, lo, hi)
+        zeros, vmin, vmax = zeros + z, min(vmin, low), max(vmax, high)
     if vmin == vmax:  # every value in the median's bins is the same: that is the median, exactly
         if med != vmin:
-            return _outliers_exact_median(blocks, k, vmin, n_d, s1, s2)
+            return _outliers_exact_median(blocks, k, vmin, n_d)
         med_b = 0.0
     mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
-    return _flag(blocks, k, *spike_scale(mad, _std(n_d, s1, s2), mad_b + med_b))
+    return _flag(blocks, k, *spike_scale(mad, _std(blocks, n_d), mad_b + med_b))
 
 
 def _no_spikes(k):
     return StreamingOutliers(OutlierReport(np.zeros(0, dtype=np.int64), k, 0.0, np.zeros(0)), 0.0, 0)
 
 
-def _std(n, s1, s2):
-    """The standard deviation (ddof 0) from sums about a value, when asked."""
-    return lambda: math.sqrt(max(s2 / n - (s1 / n) ** 2, 0.0))
+def _std(blocks, n):
+    """The first difference's standard deviation (ddof 0), from sums about its first value: a pass, when asked."""
+
+    def std():
+        c = None
+        s1 = s2 = 0.0
+        for d in _differences(blocks()):
+            if c is None and d.size:
+                c = float(d[0])
+            if d.size:
+                e = d - c
+                s1 += float(np.sum(e))
+                s2 += float(np.dot(e, e))
+        return math.sqrt(max(s2 / n - (s1 / n) ** 2, 0.0))
+
+    return std
 
 
-def _outliers_exact_median(blocks, k, median, n_d, s1, s2):
+def _outliers_exact_median(blocks, k, median, n_d):
     """Pass 2 again with the median known exactly (all values in its bins equal)."""
     h2 = Histogram()
     zeros = 0
     for d in _differences(blocks()):
-        a = np.abs(d - median)
-        zeros += int(np.count_nonzero(a == 0.0))
-        h2.add(a)
+        zeros += h2.add_distances(d, median, math.inf, -math.inf)[0]
     mad, mad_b = (0.0, 0.0) if 2 * zeros > n_d else h2.median()
-    return _flag(blocks, k, *spike_scale(mad, _std(n_d, s1, s2), mad_b))
+    return _flag(blocks, k, *spike_scale(mad, _std(blocks, n_d), mad_b))
 
 
 def _flag(blocks, k, scale, scale_b):
