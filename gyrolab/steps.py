@@ -150,8 +150,10 @@ def block_size(n):
 def block_means(blocks, n, b, exclude=()):
     """The mean of every block of `b` samples of a record given in blocks of any size, spikes left out.
 
-    Each block's samples are gathered whole and summed by one ``np.sum``, so
-    the means are the same floats whatever the sizes of the blocks given.
+    Each block's samples are gathered whole and summed by one ``np.sum`` (whole
+    blocks within a given one as the rows of one ``np.sum(axis=1)``, which
+    sums each row as it sums that row alone), so the means are the same floats
+    whatever the sizes of the blocks given.
 
     Parameters
     ----------
@@ -177,6 +179,17 @@ def block_means(blocks, n, b, exclude=()):
     for block in blocks:
         block = np.asarray(block, dtype=np.float64)
         while block.size:
+            q = min(block.size // b, J - 1 - j) if not pending else 0
+            if q > 1:  # whole blocks before the last: summed row by row, as np.sum sums each alone
+                rows = block[:q * b].reshape(q, b)
+                bad = skip[(skip >= start) & (skip < start + q * b)] - start
+                if bad.size:
+                    rows = rows.copy()
+                    rows.reshape(-1)[bad] = 0.0
+                    counts[j:j + q] -= np.bincount(bad // b, minlength=q)
+                sums[j:j + q] = np.sum(rows, axis=1)
+                block, start, j = block[q * b:], start + q * b, j + q
+                continue
             stop = start + (counts[j] if j < J else 0)
             have = sum(p.size for p in pending)
             take = min(block.size, stop - start - have)

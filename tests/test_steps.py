@@ -99,8 +99,14 @@ def test_block_means_and_steps_are_the_same_floats_in_any_blocks():
     b = block_size(n)
     spikes = [5, 50_000, 50_001, n - 1]
     ref = block_means([x], n, b, spikes)
-    for size in (1, 7, 4_099, b, b + 1):
+    for size in (1, 7, 4_099, b, b + 1, 3 * b + 2):
         np.testing.assert_array_equal(block_means((x[i:i + size] for i in range(0, n, size)), n, b, spikes), ref)
+    # whole blocks summed as rows of one array (the in-memory path) or alone: the same floats as np.sum of each
+    y = x.copy()
+    y[spikes] = 0.0
+    edges = list(range(0, b * (n // b), b)) + [n]
+    alone = [np.sum(y[lo:hi]) / (hi - lo - sum(lo <= s < hi for s in spikes)) for lo, hi in zip(edges[:-1], edges[1:])]
+    np.testing.assert_array_equal(ref, alone)
     # spikes left out: the mean of a block without them (to rounding: the spike's place is summed as 0)
     assert ref[0] == pytest.approx(np.mean(np.delete(x[:b], 5)), rel=1e-12, abs=0)
     assert _find(x).steps == _find(x, 4_099).steps
