@@ -441,3 +441,24 @@ def test_find_outliers_refuses_a_nan_naming_the_sample():
     x[[10, 20]] = [1.0, np.nan]
     with pytest.raises(GyrolabError, match="sample 20 is nan"):
         find_outliers(x)
+
+
+def test_the_rule_gives_the_same_in_threads_as_alone():
+    # the coordinator runs the axes in threads: the kernels release the GIL and share no state, so each
+    # axis's flags must be its own whatever runs beside it
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(SEED)
+    axes = [_random_series(rng, 200_000) for _ in range(4)]
+    alone = [find_outliers(a, 3.0) for a in axes]
+    blocks = [streaming_outliers(lambda a=a: _blocks(a, 65_536), 3.0) for a in axes]
+    with ThreadPoolExecutor(3) as pool:
+        together = list(pool.map(lambda a: find_outliers(a, 3.0), axes * 2))
+        streamed = list(pool.map(lambda a: streaming_outliers(lambda: _blocks(a, 65_536), 3.0), axes))
+    for ref, got in zip(alone * 2, together):
+        assert got.scale == ref.scale
+        np.testing.assert_array_equal(got.index, ref.index)
+        np.testing.assert_array_equal(got.excess, ref.excess)
+    for ref, got in zip(blocks, streamed):
+        np.testing.assert_array_equal(got.report.index, ref.report.index)
+        assert (got.report.scale, got.ambiguous) == (ref.report.scale, ref.ambiguous)
