@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _jit, _kernels, _medians, allan, kalman, simulate, spikes
+from . import _gmm_kernels, _jit, _kernels, _lines_kernels, _medians, allan, kalman, simulate, spikes
 
 
 def main():
@@ -36,6 +36,8 @@ def main():
     spikes.find_outliers(long)
     spikes.streaming_outliers(lambda: (long,))
     _kernels.warm_twins()
+    _gmm_kernels.warm_twins()  # the GMM covariance's parallel and serial twins
+    _lines_kernels.warm()  # the Welch spectrum's and its floor's kernels (used from 64 segments up)
     print("gyrolab: numba kernels compiled and cached")
 
 
