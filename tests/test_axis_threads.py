@@ -167,7 +167,8 @@ def test_no_module_an_axis_runs_enters_catch_warnings():
     # the rule of gyrolab._threads: catch_warnings swaps module-wide state, which the other axes' threads share
     root = Path(_threads.__file__).parent
     axis_code = ["spikes.py", "steps.py", "_medians.py", "gmm.py", "gmm_results.py", "noise_models.py", "lines.py",
-                 "tuning.py", "kalibr.py", "streaming.py", "timing.py", "units.py", "_kernels.py", "_gmm_kernels.py"]
+                 "tuning.py", "kalibr.py", "streaming.py", "timing.py", "units.py", "_kernels.py", "_gmm_kernels.py",
+                 "_minimize.py", "_lines_kernels.py"]
     files = [root / f for f in axis_code] + sorted((root / "allan").glob("*.py")) + sorted(
         (root / "characterize").glob("*.py"))
     offenders = [f.name for f in files if f.exists() and "catch_warnings" in f.read_text(encoding="utf-8")]
