@@ -28,7 +28,7 @@ How (each step a rule, not a tuning):
    the weights of the highest order's fit (the noise level the data show, not one a low order's misfit
    inflates); `order` fixes it instead.
 5. **Uncertainties**: the coefficients' covariance ``(X^T W X)^-1`` of the chosen order's weighted fit,
-   each variance raised to that under the residual series' own noise model where that is larger: slow
+   raised to that under the residual series' own noise model in every direction where that is larger: slow
    bias wander (bias instability, rate random walk) moves neighbouring bins together, which the fit's
    formula takes for independent scatter. The model is a parametric bootstrap of the fit: unit draws of
    each term N, B, K are binned and fitted as the data were, so that the polynomial takes up the same
@@ -619,12 +619,14 @@ class _Surrogates:
 
 
 def _widened(cov, x, w, sur, series, keep, xs, bins, hysteresis=None):
-    """The weighted fit's covariance, each variance raised to the noise model's where that is larger.
+    """The weighted fit's covariance raised to the noise model's in every direction where that is larger.
 
     Both estimate the same thing: the noise model (:meth:`_Surrogates.model`) sees noise correlated from
-    bin to bin, the fit's formula the scatter about the curve. The larger is kept, variable by variable,
-    with the correlations of the fit's formula. Without surrogates (no `dt`: no time scale for the noise)
-    the formula's alone.
+    bin to bin, the fit's formula the scatter about the curve. The result is the least covariance that
+    holds both: any linear combination of the coefficients (a slope, a coefficient about another
+    temperature) has at least the larger of their variances, with the correlations of whichever is
+    larger there (a rate random walk's are not the formula's). Without surrogates (no `dt`: no time
+    scale for the noise) the formula's alone.
 
     Returns
     -------
@@ -641,8 +643,20 @@ def _widened(cov, x, w, sur, series, keep, xs, bins, hysteresis=None):
     basis = np.vander(x, cov.shape[0], increasing=True)
     a_matrix = cov @ (basis * w[:, None]).T
     noise, terms, hvar = sur.model(series, keep, xs, a_matrix, bins, hysteresis)
-    ratio = np.sqrt(np.maximum(np.diag(noise) / np.maximum(np.diag(cov), np.finfo(float).tiny), 1.0))
-    return cov * np.outer(ratio, ratio), float(ratio.max()), terms, hvar
+    values, vectors = np.linalg.eigh(noise)
+    if not values.min() > 1e-12 * values.max():  # no noise model of full rank: the variances raised alone
+        ratio = np.sqrt(np.maximum(np.diag(noise) / np.maximum(np.diag(cov), np.finfo(float).tiny), 1.0))
+        return cov * np.outer(ratio, ratio), float(ratio.max()), terms, hvar
+    # the least covariance at least as large as both in every direction (every linear combination of the
+    # coefficients, a slope or a re-centred coefficient, has at least either's variance): with S = root of
+    # the noise model's, S (max(1, eigenvalues of S^-1 C S^-1)) S
+    root = (vectors * np.sqrt(values)) @ vectors.T
+    inv = (vectors / np.sqrt(values)) @ vectors.T
+    lam, u = np.linalg.eigh(inv @ cov @ inv)
+    both = root @ ((u * np.maximum(lam, 1.0)) @ u.T) @ root
+    both = 0.5 * (both + both.T)
+    ratio = np.sqrt(np.diag(both) / np.maximum(np.diag(cov), np.finfo(float).tiny))
+    return both, float(max(ratio.max(), 1.0)), terms, hvar
 
 
 def _choose_order(x, y, se2, orders):
