@@ -87,9 +87,11 @@ _TIMELINE = r"""
 import json, sys, time
 t0 = time.perf_counter()
 import gyrolab.cli
-from gyrolab import _kernels
-from gyrolab.characterize import characterize_path, write_outputs
+from gyrolab.characterize import characterize_path, pipeline, write_outputs
 marks = [("start", 0.0), ("imports done", time.perf_counter() - t0)]
+threads = []  # what each set of the axes' calls was given (the idle cores at that moment)
+run_all = pipeline.run_all
+pipeline.run_all = lambda calls, n: threads.append(n) or run_all(calls, n)
 path, out = sys.argv[1], sys.argv[2]
 char = characterize_path(path, read_options={"columns": ["gx", "gy", "gz"], "units": "deg/s",
                                              "sample_rate": float(sys.argv[3])},
@@ -97,7 +99,7 @@ char = characterize_path(path, read_options={"columns": ["gx", "gy", "gz"], "uni
 marks.append(("output files", time.perf_counter() - t0))
 write_outputs(char, out, plot=False)
 marks.append(("end", time.perf_counter() - t0))
-print(json.dumps({"marks": marks, "threads": _kernels.choose_threads(10**7)}))
+print(json.dumps({"marks": marks, "threads": threads}))
 """
 
 #: Stage name -> the first words of the progress message that starts it (the stage ends where the next starts).
@@ -224,7 +226,7 @@ def _stages(log, tmp):
     found = json.loads(out.stdout.strip().splitlines()[-1])
     marks = found["marks"]
     total = marks[-1][1]
-    print(f"stages of one run ({BIG:.0e} x 3, {found['threads']} thread(s) for the axes; wall clock from the "
+    print(f"stages of one run ({BIG:.0e} x 3, threads for the axes' calls {found['threads']}; wall clock from the "
           f"interpreter's start of the imports, {total:.2f} s in all):")
     starts = []
     for stage, words in STAGES.items():
