@@ -72,15 +72,20 @@ def read_thermal_log(path, *, temperature_column=None, axes=None, **read_options
     OptionError
         A temperature column for a format that has none, or the column of a gyro axis or the time.
     """
-    if temperature_column is None:
-        log = read_imu_log(path, axes=axes, **read_options)
-        if log.temperature is None:
-            raise InputError(
-                "the log records no temperature",
-                "name its temperature column [degC] with {@temperature_column}" if log.format in TABLE_FORMATS
-                else "a thermal fit needs a log with the die temperature (a table with a temperature column, "
-                     "a gyrolab raw log, a PX4 ULog or an ArduPilot DataFlash log)", file=log.path)
-        source = {"gyrolab-raw-log": "raw log", "px4-ulog": "ULog sensor_gyro", "ardupilot-dataflash": "DataFlash IMU"}
-        return ThermalLog(log, np.asarray(log.temperature, dtype=np.float64), source.get(log.format, log.format))
     log = read_imu_log(path, axes=axes, temperature_column=temperature_column, **read_options)
-    return ThermalLog(log, log.temperature, log.inferred["temperature_column"])
+    if log.temperature is None:  # a table read without its temperature column, a bag, a flight log without it
+        raise InputError(
+            "the log records no temperature",
+            "name its temperature column [degC] with {@temperature_column}" if log.format in TABLE_FORMATS
+            else "a thermal fit needs a log with the die temperature (a table with a temperature column, "
+                 "a gyrolab raw log, a PX4 ULog or an ArduPilot DataFlash log)", file=log.path)
+    if temperature_column is not None:
+        source = log.inferred["temperature_column"]
+    else:
+        source = _OWN_TEMPERATURE.get(log.format, log.format)
+    return ThermalLog(log, np.asarray(log.temperature, dtype=np.float64), source)
+
+
+#: Where a format that brings its own temperature takes it from.
+_OWN_TEMPERATURE = {"gyrolab-raw-log": "raw log", "px4-ulog": "ULog sensor_gyro",
+                    "ardupilot-dataflash": "DataFlash IMU"}

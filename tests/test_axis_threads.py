@@ -6,13 +6,14 @@ import json
 import threading
 import time
 import warnings
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gyrolab import _kernels, _threads
-from gyrolab.characterize import characterize
+from gyrolab.characterize import characterize, pipeline, records
 from gyrolab.allan import GyrolabWarning
 from gyrolab.errors import InputError
 from gyrolab.io import ImuLog
@@ -100,25 +101,36 @@ def _as_json(char):
 @pytest.mark.parametrize("outliers, accel, steps", [("keep", False, "note"), ("exclude", False, "note"),
                                                     ("keep", True, "split")])
 def test_characterize_in_threads_is_the_same_as_one_after_the_other(monkeypatch, outliers, accel, steps):
+    # the threads given by the front end, not by the machine's idle cores, so that a one-core machine runs
+    # the threaded path too; and the threads that worked on each set of calls counted
     log = _log(accel=accel)
-    monkeypatch.setattr(_kernels, "idle_cores", lambda: 1)
+    monkeypatch.setattr(pipeline._Whole, "axis_threads", staticmethod(lambda n: 1))
     one = characterize(log, outliers=outliers, steps=steps)
     assert not accel or any("split at" in note for note in one.notes)
-    monkeypatch.setattr(_kernels, "idle_cores", lambda: 3)
-    seen = []
+    monkeypatch.setattr(pipeline._Whole, "axis_threads", staticmethod(lambda n: 3))
+    ran_on = []  # per set of calls, the threads its calls ran on
     real = _threads.run_all
-    monkeypatch.setattr(_threads, "run_all", lambda calls, threads: seen.append(threads) or real(calls, threads))
-    from gyrolab.characterize import pipeline
-    monkeypatch.setattr(pipeline, "run_all", _threads.run_all)
+
+    def recorded(calls, threads):
+        names = set()
+        ran_on.append(names)
+
+        def call_noting_thread(call):
+            names.add(threading.current_thread().name)
+            return call()
+
+        return real([partial(call_noting_thread, call) for call in calls], threads)
+
+    monkeypatch.setattr(pipeline, "run_all", recorded)
     many = characterize(log, outliers=outliers, steps=steps)
-    assert seen and all(t >= 2 for t in seen)  # the threaded path ran
+    # both sets of calls ran in the worker threads (run_all's one-thread path would run them on the main thread)
+    assert len(ran_on) == 2 and all(names and "MainThread" not in names for names in ran_on)
     assert _as_json(many) == _as_json(one)
     assert many.notes == one.notes and any("spike" in note for note in one.notes)
 
 
 def test_an_axis_that_fails_is_reported_as_without_threads(monkeypatch):
     # y fails at once, x later: x's error is the one reported (it is the first axis), as one after the other
-    from gyrolab.characterize import records
     from gyrolab.errors import GyrolabError
 
     log = _log()
@@ -137,7 +149,7 @@ def test_an_axis_that_fails_is_reported_as_without_threads(monkeypatch):
     monkeypatch.setattr(records.ArrayAxis, "allan", allan)
     errors = []
     for cores in (1, 3):
-        monkeypatch.setattr(_kernels, "idle_cores", lambda cores=cores: cores)
+        monkeypatch.setattr(pipeline._Whole, "axis_threads", staticmethod(lambda n, cores=cores: cores))
         with pytest.raises(InputError) as exc:
             characterize(log)
         errors.append(str(exc.value))

@@ -239,20 +239,23 @@ def analyse_sensors(sensors, context):
     plans = []
     for kind, records in sensors:
         outcomes = [found[(kind.key, axis)] for axis in records]
-        if any(o.error is not None for o in outcomes):
+        if any(o.error is not None for o in outcomes):  # raised below, in its place; nothing to analyse
             plans.append((None, {}))
             continue
         n = len(next(iter(records.values()))) if records else 0
         segment = attempt(lambda: _step_segment(kind, {a: o.value[2] for a, o in zip(records, outcomes)}, n, c))
-        cut = segment.value[0] if segment.error is None else None
-        plans.append((segment, {a: r.segment(*cut) for a, r in records.items()} if cut else
-                      (records if segment.error is None else {})))
-    work = _AxisWork(c)
+        if segment.error is not None:
+            plans.append((segment, {}))
+        elif segment.value[0] is not None:
+            plans.append((segment, {a: r.segment(*segment.value[0]) for a, r in records.items()}))
+        else:
+            plans.append((segment, records))
     c.progress("Allan deviation and fit: " + "; ".join(
         f"{kind.key} {', '.join(kept)} ({len(next(iter(kept.values())))} samples{c.mode_note})"
         for (kind, _), (_, kept) in zip(sensors, plans) if kept))
     todo = [(kind, axis, record) for (kind, _), (_, records) in zip(sensors, plans) for axis, record in records.items()]
     lengths = {(kind.key, axis): len(record) for kind, axis, record in todo}  # the records are let go
+    work = _AxisWork(c, lengths)
     done = run_all([partial(attempt, partial(work.moments_of, kind, axis, record)) for kind, axis, record in todo]
                    + [partial(attempt, partial(work.analyse, kind, axis, record)) for kind, axis, record in todo],
                    c.threads)
@@ -297,19 +300,16 @@ class _AxisWork:
     """Per axis its moments (with the spectrum), then its Allan deviation and fit, which wait for the moments and
     are skipped on a dead axis; the moments of every axis are called first, so that no thread waits long."""
 
-    def __init__(self, context):
+    def __init__(self, context, keys):
+        # every axis's event and lists made here, before the threads start: made on first use by two threads at
+        # once, an axis could get two events, and its Allan call wait on the one its moments never set
         self.c = context
-        self.moments, self.ready, self.said = {}, {}, {}
-
-    def _key(self, kind, axis):
-        key = (kind.key, axis)
-        if key not in self.ready:
-            self.ready[key] = threading.Event()
-            self.said[key] = ([], [], [])  # notes, kalibr_notes, kalibr_said
-        return key
+        self.moments = {}
+        self.ready = {key: threading.Event() for key in keys}
+        self.said = {key: ([], [], []) for key in keys}  # notes, kalibr_notes, kalibr_said
 
     def moments_of(self, kind, axis, record):
-        c, key = self.c, self._key(kind, axis)
+        c, key = self.c, (kind.key, axis)
         try:
             self.moments[key] = record.moments(c.dt, lambda block: _pinned(kind, block, c.inferred))
         finally:
@@ -317,7 +317,7 @@ class _AxisWork:
         return self.moments[key]
 
     def analyse(self, kind, axis, record):
-        c, key = self.c, self._key(kind, axis)
+        c, key = self.c, (kind.key, axis)
         self.ready[key].wait()
         m = self.moments.get(key)
         if m is None or _is_dead(m):
