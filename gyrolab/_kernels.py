@@ -55,34 +55,67 @@ PARALLEL_MIN_SAMPLES = 1 << 17
 PARALLEL_CHUNK = 4
 
 
-def idle_cores():
+def idle_cores(count_own=True):
     """Cores of this process's CPU set not taken by other runnable tasks (at least 1).
 
-    From the instantaneous count of runnable tasks in ``/proc/loadavg`` (this
-    process's own running thread included, so it is not counted as a load);
-    where that is not available, every core of the CPU set.
+    From the instantaneous count of runnable tasks in ``/proc/loadavg``; the
+    calling thread is not counted as a load. With ``count_own=False`` no
+    thread of this process is: what a caller asks that knows no other work of
+    its own is running, since the thread pools' threads spin-wait runnable for
+    a moment after their work (OpenMP's after a numba parallel region), which
+    would read as a busy core. Where ``/proc`` is not available, every core of
+    the CPU set.
     """
     try:
         cpus = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cpus = os.cpu_count() or 1
+    running = _runnable()
+    if running is None:
+        return cpus
+    own = 1 if count_own else max(1, _running_threads())
+    return max(1, min(cpus, cpus - (running - own)))
+
+
+def _runnable():
+    """The machine's runnable tasks now (``/proc/loadavg``'s fourth field), or None where it cannot be read."""
     try:
         with open("/proc/loadavg", encoding="ascii") as f:
-            running = int(f.read().split()[3].split("/")[0])
+            return int(f.read().split()[3].split("/")[0])
     except (OSError, ValueError, IndexError):
-        return cpus
-    return max(1, min(cpus, cpus - (running - 1)))
+        return None
 
 
-def choose_threads(n_samples):
+def _running_threads():
+    """This process's threads in the runnable state (from ``/proc/self/task``; 1 where that cannot be read)."""
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return 1
+    n = 0
+    for task in tasks:
+        try:
+            with open(f"/proc/self/task/{task}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:  # the thread ended meanwhile
+            continue
+        n += stat[stat.rindex(b")") + 2:stat.rindex(b")") + 3] == b"R"
+    return n
+
+
+def choose_threads(n_samples, count_own=True):
     """Threads for a parallel call on `n_samples` samples: 1 for small records, else the idle cores.
 
     Never more than the calling thread's ``numba.get_num_threads()``, so that a
-    caller's share of the cores (a fleet worker's ``numba.set_num_threads``) holds.
+    caller's share of the cores (a fleet worker's ``numba.set_num_threads``)
+    holds; `count_own` as :func:`idle_cores`'s.
     """
     if n_samples < PARALLEL_MIN_SAMPLES:
         return 1
-    return max(1, min(numba.get_num_threads(), idle_cores()))
+    share = numba.get_num_threads()
+    if share == 1:  # the share decides: no need to look at the machine
+        return 1
+    return max(1, min(share, idle_cores(count_own)))
 
 
 @contextlib.contextmanager

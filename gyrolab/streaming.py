@@ -33,12 +33,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import _kernels
+from ._lazy import lazy_import
 from .allan import NOISE_ID_MIN_POINTS, allan_options, allan_result, cluster_sizes
 from ._medians import MEDIAN_BITS, Histogram
 from ._validate import positive
 from .errors import GyrolabError, InputError
 from .timing import GAP_FACTOR, RATE_TOLERANCE, judge_timing
+
+_kernels = lazy_import("gyrolab._kernels")  # numba: only computing needs it
 
 __all__ = [
     "BLOCK_SAMPLES",

@@ -531,6 +531,15 @@ for argv in (["characterize", log, log + ".copy", "--out", out + "/fleet", "--no
 """
 
 
+def test_the_analysis_imports_numba_only_when_it_runs():
+    # numba's import (0.3 s) is paid in characterize_path while the log is read in another thread
+    # (pipeline._read_while_warming), not before the read starts
+    code = ("import sys\nimport gyrolab.cli\nfrom gyrolab.characterize import characterize_path, write_outputs\n"
+            "print(sorted(m for m in ('numba', 'llvmlite', 'scipy') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert done.stdout.strip() == "[]", done.stderr
+
+
 def test_without_the_extras_one_log_works_and_what_needs_one_says_so_in_one_line(tmp_path):
     log = tmp_path / "s.csv"
     assert main(["simulate", str(log), "--samples", "3000", "-q"]) == 0

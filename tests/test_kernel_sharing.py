@@ -22,6 +22,39 @@ def test_threads_never_exceed_the_callers_setting():
         numba.set_num_threads(previous)
 
 
+def test_idle_cores_can_leave_this_processes_own_threads_out(monkeypatch):
+    # a 4-core CPU set, 3 runnable tasks on the machine, 2 of them this process's threads (the caller and a
+    # thread pool spin-waiting): counted, two cores besides the caller's are busy; left out, one (another process)
+    monkeypatch.setattr(_kernels.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    monkeypatch.setattr(_kernels, "_runnable", lambda: 3)
+    monkeypatch.setattr(_kernels, "_running_threads", lambda: 2)
+    assert _kernels.idle_cores() == 2
+    assert _kernels.idle_cores(count_own=False) == 3
+    monkeypatch.setattr(_kernels, "_runnable", lambda: None)  # no /proc: every core
+    assert _kernels.idle_cores() == 4
+
+
+def test_running_threads_sees_a_thread_that_computes():
+    import hashlib
+    import threading
+
+    stop = threading.Event()
+    data = bytes(1 << 22)
+
+    def hash_until_stopped():  # hashlib releases the GIL: this thread stays runnable while the test reads /proc
+        while not stop.is_set():
+            hashlib.sha256(data).digest()
+
+    worker = threading.Thread(target=hash_until_stopped, daemon=True)
+    worker.start()
+    try:
+        seen = max(_kernels._running_threads() for _ in range(50))
+    finally:
+        stop.set()
+        worker.join()
+    assert seen >= 2  # the caller and the hashing thread
+
+
 def _fresh(grid, components):
     """Eq. 2's pair sums from a fresh stack of the components' unit contrasts (no table reused)."""
     lm = any(kind in noise_models._LONG_MEMORY for kind, _, _ in components)

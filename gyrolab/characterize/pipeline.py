@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, _kernels
+from .. import __version__
+from .._lazy import lazy_import
 from ..allan import fit_noise_terms, read_off_terms
 from ..errors import GyrolabError, InputError
 from ..io import ImuLog, detect_format, estimated_samples, iter_imu_chunks, read_imu_log
@@ -30,6 +31,8 @@ from .options import LogInputError, OptionError, positive_option, settings_from,
 from .records import ArrayAxis, SpooledAxis
 from .results import AxisCharacterization, BiasSteps, Characterization, DeadAxis, GapHandling, LogSummary, Outliers
 from .sensors import ACCEL, GYRO
+
+_kernels = lazy_import("gyrolab._kernels")  # numba: imported while the log is read (_read_while_warming)
 
 #: The component kinds Kalibr's imu.yaml holds: its noise density is the white level N (a low-pass's
 #: included, :attr:`gyrolab.allan.NoiseFit.angle_random_walk`), its random walk K; the file's header says
@@ -593,8 +596,11 @@ class _Whole:
 
     @staticmethod
     def axis_threads(n):
-        """Threads for the axes of `n` samples each: the idle cores (:func:`gyrolab._kernels.choose_threads`)."""
-        return _kernels.choose_threads(n)
+        """Threads for the axes of `n` samples each: the idle cores (:func:`gyrolab._kernels.choose_threads`).
+
+        Asked between the analysis's stages, when none of this process's work runs: its threads seen
+        runnable then are thread pools spin-waiting, not a load (``count_own=False``)."""
+        return _kernels.choose_threads(n, count_own=False)
 
 
 def _progress_timing(progress, t):

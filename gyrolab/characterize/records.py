@@ -18,12 +18,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._kernels import mean_std
+from .._lazy import lazy_import
 from ..allan import allan_deviation
 from ..lines import Spectrum, segment_length
 from ..spikes import JUDGED_SAMPLES, find_outliers, replace_outliers, spike_replacements, streaming_outliers
 from ..steps import find_steps
 from ..streaming import streaming_moments
+
+_kernels = lazy_import("gyrolab._kernels")  # numba: only computing needs it
 
 #: Samples of an axis's start whose median is the value a near-dead axis holds (all but a few samples). [samples]
 DOMINANT_SAMPLES = 64
@@ -126,7 +128,7 @@ class ArrayAxis:
             return Moments(float(x[0]), 0.0, x[0], None, None, float(x[0]), 0)
         dominant = float(np.median(x[:DOMINANT_SAMPLES]))
         with np.errstate(over="ignore"):  # a value too large to square: the Allan deviation refuses the axis
-            mean, std = mean_std(x)
+            mean, std = _kernels.mean_std(x)
         return Moments(mean, std, None, pinned(x), Spectrum(dt, segment_length(x.size), mean).add(x), dominant,
                        int(np.count_nonzero(x != dominant)))
 
