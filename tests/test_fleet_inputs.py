@@ -6,6 +6,10 @@
 - the embedded cluster starts no more workers than cores and logs, and says so;
 - a manifest that puts a log in two units, and a grouping that matches no log,
   are refused in one line;
+- a bad reading option is refused by a fleet in the words a single log's read
+  says it (one check, :func:`gyrolab.io.options.option_values`): once, before
+  any log runs, when no log could take it; as that log's failure, with its
+  name, when it depends on the log;
 - Dask's messages (a worker's "Compute Failed", the scheduler's "workers
   died", a heartbeat's traceback, the leaked-semaphore warning) stay off the
   terminal, into a log file when asked, and an interrupt (SIGINT or SIGTERM to
@@ -26,6 +30,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from cli_run import one_error_line, run_cli
 from gyrolab.errors import GyrolabError, InputError, OptionError
 from gyrolab.fleet import run_fleet
 from gyrolab.fleet import cluster as fleet_cluster
@@ -102,6 +107,72 @@ def test_a_regular_log_and_a_bag_folder_pass_the_check(tmp_path, logs):
     check_input(bag)
     with pytest.raises(InputError, match="not a ROS 2 bag"):
         check_input(tmp_path / "logs")  # a folder is a fleet's to walk, not a log
+
+
+# ---------------------------------------------------------------------------
+# reading options: one check for a log and a fleet
+
+#: Every reading flag of `gyrolab characterize` with a value no log could take: refused before any log runs.
+NO_LOG_TAKES = [
+    ["--columns", "1,2,3,4"], ["--columns", "gx,gx"], ["--columns", ","],
+    ["--units", "furlongs/fortnight"], ["--sensitivity", "-131"], ["--sample-rate", "0"],
+    ["--time-unit", "fortnights"], ["--accel-columns", "1,2,3,4"], ["--accel-columns", "ax, ax"],
+    ["--accel-units", "stone"], ["--accel-sensitivity", "0"], ["--skip-rows", "-1"], ["--delimiter", "#"],
+]
+#: Those with a value this log cannot take (another log could): that log's failure in a fleet.
+THIS_LOG_CANNOT_TAKE = [["--time-column", "stamp_ns"], ["--topic", "/imu"], ["--columns", "wx,wy,wz"]]
+
+
+def _single_and_fleet(tmp_path, capsys, flags, *fleet_flags):
+    """(status, error line) of `gyrolab characterize LOG FLAGS` and of the fleet of LOG's folder."""
+    log = _write_log(tmp_path / "logs" / "a.csv", SEED)
+    quick = ["--no-plot", "--per-decade", "5", "-q"]
+    single = run_cli(["characterize", log, "--out", tmp_path / "one", *flags, *quick], capsys)
+    fleet = run_cli(["characterize", log.parent, "--out", tmp_path / "fleet", *flags, *quick, *fleet_flags], capsys)
+    return (single[0], one_error_line(single[2])), (fleet[0], one_error_line(fleet[2]))
+
+
+@pytest.mark.parametrize("flags", NO_LOG_TAKES, ids=[" ".join(f) for f in NO_LOG_TAKES])
+def test_a_value_no_log_could_take_is_said_by_a_fleet_as_by_one_log(tmp_path, capsys, flags):
+    (status, line), (fleet_status, fleet_line) = _single_and_fleet(tmp_path, capsys, flags)
+    assert status == fleet_status == 2
+    assert fleet_line == line, (line, fleet_line)  # the same words, said once for the whole fleet
+    assert line.startswith("gyrolab: error: ") and flags[0] in line and "_" not in flags[0], line
+    assert not (tmp_path / "fleet").exists() and not (tmp_path / "one").exists()
+
+
+@pytest.mark.parametrize("flags", THIS_LOG_CANNOT_TAKE, ids=[" ".join(f) for f in THIS_LOG_CANNOT_TAKE])
+def test_a_value_this_log_cannot_take_is_its_failure_in_the_same_words(tmp_path, capsys, client, flags):
+    (status, line), (fleet_status, fleet_line) = _single_and_fleet(
+        tmp_path, capsys, flags, "--scheduler", client.scheduler.address)
+    assert (status, fleet_status) == (2, 1)  # a refusal of one log; a fleet's log that failed
+    said = line.removeprefix("gyrolab: error: ")
+    assert fleet_line == f"gyrolab: error: a.csv: {said}", (line, fleet_line)  # the log's name, then the same
+    assert str(tmp_path / "logs" / "a.csv") in said
+
+
+def test_the_checks_are_the_readers_own(tmp_path):
+    # the fleet's check and read_imu_log's reject the same values with the same OptionError, naming the parameter
+    from gyrolab.fleet import check_read_options
+    from gyrolab.io import read_imu_log
+
+    log = _write_log(tmp_path / "a.csv", SEED)
+    for options in ({"columns": ["gx", "gy", "gz", "gx"]}, {"accel_columns": "ax,ay,az,ax"},
+                    {"temperature_column": "t", "skip_rows": 2.5}, {"sensitivity": float("nan")}):
+        with pytest.raises(OptionError) as fleet:
+            check_read_options(options)
+        with pytest.raises(OptionError) as one:
+            read_imu_log(log, **options)
+        assert str(fleet.value) == str(one.value) and fleet.value.parameter == one.value.parameter
+        assert "\n" not in str(fleet.value)
+
+
+def test_an_option_that_is_not_a_reading_option_is_refused_before_any_log_runs(tmp_path, logs):
+    out = tmp_path / "out"
+    with pytest.raises(OptionError) as caught:
+        run_fleet(logs, out, read_options={"colums": "gx,gy,gz"}, plot=False, workers=1)
+    assert str(caught.value).startswith("colums is not an option of reading a log; the options are columns, ")
+    assert not out.exists()
 
 
 # ---------------------------------------------------------------------------

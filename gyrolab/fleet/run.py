@@ -24,8 +24,7 @@ from .._lazy import lazy_import
 from .._validate import positive
 from ..characterize import check_options, check_outputs
 from ..errors import GyrolabError, NamesParameters, OptionError
-from ..io import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS
-from ..io.options import positive_option, unit_option
+from ..io.options import option_values
 from ..io.sniff import delimiter_option
 from ..outputs import OutputError, OutputFolder, check_output_folder, fitting_name
 from .cluster import (available_cores, check_main_importable, close_cluster, embedded_cluster, restore_environ,
@@ -47,12 +46,12 @@ __all__ = ["FleetResult", "check_fleet_folder", "check_read_options", "run_fleet
 def check_read_options(read_options):
     """Refuse the reading options that are wrong whatever the log (OptionError, one line), before any log runs.
 
-    A value no log could take (an unknown unit, a rate or sensitivity that is
-    not a positive number, a ``columns`` list of no or more than three
-    columns or naming one twice, a negative ``skip_rows``, an unknown
-    delimiter) is a usage error of the whole fleet, said once; what depends on
-    the log (a column it does not have, an option that does not apply to its
-    format) stays that log's failure.
+    The single log's checks (:func:`gyrolab.io.options.option_values`, and the delimiter's
+    :func:`gyrolab.io.sniff.delimiter_option`), so that a value no log could take (an unknown unit, a
+    rate or sensitivity that is not a positive number, a column list of no or more than three columns
+    or naming one twice, a negative ``skip_rows``, an unknown delimiter) is said once for the whole
+    fleet in the words ``gyrolab characterize LOG`` says it; what depends on the log (a column it does
+    not have, an option that does not apply to its format) stays that log's failure, said with its name.
 
     Parameters
     ----------
@@ -64,29 +63,9 @@ def check_read_options(read_options):
     OptionError
         Naming the parameter (the command line says its flag).
     """
-    o = read_options
-    for name, unit in (("sample_rate", "Hz"), ("sensitivity", "LSB/(deg/s)"), ("accel_sensitivity", "LSB/g")):
-        if o.get(name) is not None:
-            positive_option(o[name], name, unit)
-    for name, units in (("units", GYRO_UNITS), ("accel_units", ACCEL_UNITS), ("time_unit", TIME_UNITS)):
-        if o.get(name) is not None:
-            unit_option(o[name], tuple(units), name)
-    for name, most in (("columns", 3), ("accel_columns", 3)):
-        value = o.get(name)
-        if value is None:
-            continue
-        cols = [c.strip() for c in value.split(",") if c.strip()] if isinstance(value, str) else list(value)
-        if name == "accel_columns" and [str(c).lower() for c in cols] == ["none"]:
-            continue
-        if not 1 <= len(cols) <= most:
-            raise OptionError(name, f"{{@{name}}} takes 1 to {most} columns separated by commas, got {value!r}")
-        if len(set(map(str, cols))) != len(cols):
-            raise OptionError(name, f"{{@{name}}} names the same column twice: {value!r}")
-    skip = o.get("skip_rows")
-    if skip is not None and (isinstance(skip, bool) or not isinstance(skip, int) or skip < 0):
-        raise OptionError("skip_rows", f"{{@skip_rows}} must be a whole number >= 0, got {skip!r}")
-    if o.get("delimiter") is not None:
-        delimiter_option(o["delimiter"])
+    option_values(**read_options)
+    if read_options.get("delimiter") is not None:
+        delimiter_option(read_options["delimiter"])
 
 
 @dataclass(frozen=True, eq=False)

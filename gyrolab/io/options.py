@@ -1,8 +1,13 @@
 """What a caller says about a log, checked once: the units a reader accepts and their spellings, and the
 options of :func:`gyrolab.io.read_imu_log` for the log's format.
 
-A bad option raises :class:`gyrolab.errors.OptionError`, whose message names the library's parameter
-(``skip_rows``), so that the command line can say its own flag instead.
+Two steps, one set of rules: :func:`option_values` checks what no log could take (an unknown unit, a
+rate that is not a positive number, four gyro columns, a negative ``skip_rows``), apart from any log, so
+that a fleet (:func:`gyrolab.fleet.run_fleet`) says it once before any log runs, in the words a single
+log's read says it; :func:`reader_options` takes those values and checks what depends on the log's
+format. A bad option raises :class:`gyrolab.errors.OptionError`, whose message names the library's
+parameter (``skip_rows``), so that the command line can say its own flag instead. The delimiter's
+names are :func:`gyrolab.io.sniff.delimiter_option`'s, which the table reader checks.
 """
 
 from __future__ import annotations
@@ -21,6 +26,10 @@ __all__ = [
     "unit_option",
     "positive_option",
     "choice_option",
+    "READ_OPTIONS",
+    "column_list_option",
+    "skip_rows_option",
+    "option_values",
     "reader_options",
 ]
 
@@ -42,6 +51,13 @@ _UNIT_ALIASES = {
     "us": {"us", "µs", "μs", "usec", "microsecond", "microseconds"},
     "ns": {"ns", "nsec", "nanosecond", "nanoseconds"},
 }
+
+#: The options of :func:`gyrolab.io.read_imu_log` that say how to read a log (those :func:`reader_options` takes).
+READ_OPTIONS = ("columns", "units", "sensitivity", "sample_rate", "time_column", "time_unit", "topic",
+                "accel_columns", "accel_units", "accel_sensitivity", "skip_rows", "delimiter",
+                "temperature_column")
+#: Most columns of one sensor (its three axes).
+_MOST_COLUMNS = 3
 
 #: The options that only a table's reader takes (a ROS bag or a raw log fixes its columns and units).
 _TABLE_ONLY = ("columns", "units", "sensitivity", "time_unit", "accel_columns", "accel_units",
@@ -120,6 +136,94 @@ def choice_option(value, allowed, parameter, what=""):
         raise OptionError(parameter, str(exc)) from None
 
 
+def column_list_option(value, parameter, what):
+    """The columns `value` names (header names or 1-based numbers), as a list, or an OptionError naming `parameter`.
+
+    Parameters
+    ----------
+    value : str or sequence
+        Comma-separated (``"gx,gy,gz"``, ``"2,3,4"``) or a sequence of names or numbers.
+    parameter : str
+        ``"columns"`` or ``"accel_columns"`` (whose ``"none"`` skips the accelerometer: kept as ``["none"]``).
+    what : str
+        The sensor, for the message (``"gyro"``, ``"accelerometer"``).
+
+    Returns
+    -------
+    list
+        1 to 3 columns, each named once (as spelt: whether two names are one column is the header's to say).
+
+    Raises
+    ------
+    OptionError
+        None or more than three columns, or one named twice.
+    """
+    cols = [c.strip() for c in value.split(",") if c.strip()] if isinstance(value, str) else list(value)
+    if parameter == "accel_columns" and [str(c).lower() for c in cols] == ["none"]:
+        return cols
+    if not 1 <= len(cols) <= _MOST_COLUMNS:
+        raise OptionError(parameter, f"{{@{parameter}}} takes 1 to {_MOST_COLUMNS} {what} columns, got {len(cols)}: "
+                                     f"{value!r}; name one per axis, separated by commas")
+    spelt = [str(c).strip() for c in cols]
+    twice = next((c for k, c in enumerate(spelt) if c in spelt[:k]), None)
+    if twice is not None:
+        raise OptionError(parameter, f"{{@{parameter}}} names the same column twice ({twice!r} in {value!r}); "
+                                     "name each column once")
+    return cols
+
+
+def skip_rows_option(value):
+    """`value` as the lines to skip before a table's header, or an OptionError naming ``skip_rows``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise OptionError("skip_rows", f"{{@skip_rows}} must be a whole number >= 0, got {value!r}")
+    return value
+
+
+def option_values(**given):
+    """The reading options checked apart from any log: what no log could take is refused.
+
+    The first step of :func:`reader_options`, and all a fleet checks before any log runs
+    (:func:`gyrolab.fleet.run_fleet`), so that a bad value is said in the same words whether one log
+    or a fleet is read; what depends on the log (its columns, its format) is :func:`reader_options`'s
+    and the reader's.
+
+    Parameters
+    ----------
+    **given
+        Options of :func:`gyrolab.io.read_imu_log` (:data:`READ_OPTIONS`); those left out are None.
+
+    Returns
+    -------
+    dict
+        Every one of :data:`READ_OPTIONS`: units canonical, sensitivities and rate positive floats,
+        column lists as lists, the others as given.
+
+    Raises
+    ------
+    OptionError
+        An option that is not a reading option, an unknown unit, a rate or sensitivity that is not a
+        positive finite number, a column list of no or more than three columns or naming one twice, a
+        ``skip_rows`` that is not a whole number >= 0.
+    """
+    unknown = [k for k in given if k not in READ_OPTIONS]
+    if unknown:
+        raise OptionError(unknown[0], f"{{@{unknown[0]}}} is not an option of reading a log; the options are "
+                                      f"{', '.join(READ_OPTIONS)}")
+    v = {k: given.get(k) for k in READ_OPTIONS}
+    for name, unit in (("sample_rate", "Hz"), ("sensitivity", "LSB/(deg/s)"), ("accel_sensitivity", "LSB/g")):
+        if v[name] is not None:
+            v[name] = positive_option(v[name], name, unit)
+    for name, units in (("units", GYRO_UNITS), ("accel_units", ACCEL_UNITS), ("time_unit", TIME_UNITS)):
+        if v[name] is not None:
+            v[name] = unit_option(v[name], tuple(units), name)
+    for name, what in (("columns", "gyro"), ("accel_columns", "accelerometer")):
+        if v[name] is not None:
+            v[name] = column_list_option(v[name], name, what)
+    if v["skip_rows"] is not None:
+        v["skip_rows"] = skip_rows_option(v["skip_rows"])
+    return v
+
+
 def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sample_rate=None, time_column=None,
                    time_unit=None, topic=None, accel_columns=None, accel_units=None, accel_sensitivity=None,
                    skip_rows=None, delimiter=None, temperature_column=None):
@@ -144,23 +248,14 @@ def reader_options(path, fmt, *, columns=None, units=None, sensitivity=None, sam
     Raises
     ------
     OptionError
-        For a value no log could take, or an option that does not apply to the format.
+        For a value no log could take (:func:`option_values`), or an option that does not apply to the format.
     """
-    if sample_rate is not None:
-        sample_rate = positive_option(sample_rate, "sample_rate", "Hz")
-    if units is not None:
-        units = unit_option(units, ("deg/s", "rad/s", "counts"), "units")
-    if accel_units is not None:
-        accel_units = unit_option(accel_units, ("m/s^2", "g", "counts"), "accel_units")
-    if time_unit is not None:
-        time_unit = unit_option(time_unit, ("s", "ms", "us", "ns"), "time_unit")
-    if sensitivity is not None:
-        sensitivity = positive_option(sensitivity, "sensitivity", "LSB/(deg/s)")
-    if accel_sensitivity is not None:
-        accel_sensitivity = positive_option(accel_sensitivity, "accel_sensitivity", "LSB/g")
-    given = dict(columns=columns, units=units, sensitivity=sensitivity, time_unit=time_unit,
-                 accel_columns=accel_columns, accel_units=accel_units, accel_sensitivity=accel_sensitivity,
-                 skip_rows=skip_rows, delimiter=delimiter)
+    given = option_values(
+        columns=columns, units=units, sensitivity=sensitivity, sample_rate=sample_rate, time_column=time_column,
+        time_unit=time_unit, topic=topic, accel_columns=accel_columns, accel_units=accel_units,
+        accel_sensitivity=accel_sensitivity, skip_rows=skip_rows, delimiter=delimiter,
+        temperature_column=temperature_column)
+    sample_rate = given["sample_rate"]
     table_only = {k: given[k] for k in _TABLE_ONLY}
     if temperature_column is not None and fmt not in ("csv", "parquet"):
         raise OptionError("temperature_column", f"{path}: {{@temperature_column}} names a column of a text table "
