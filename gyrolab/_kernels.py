@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 import types
 
 import numba
@@ -55,26 +56,54 @@ PARALLEL_MIN_SAMPLES = 1 << 17
 PARALLEL_CHUNK = 4
 
 
-def idle_cores(count_own=True):
-    """Cores of this process's CPU set not taken by other runnable tasks (at least 1).
+def idle_cores():
+    """Cores of this process's CPU set that neither another process nor another piece of this one's work takes.
 
-    From the instantaneous count of runnable tasks in ``/proc/loadavg``; the
-    calling thread is not counted as a load. With ``count_own=False`` no
-    thread of this process is: what a caller asks that knows no other work of
-    its own is running, since the thread pools' threads spin-wait runnable for
-    a moment after their work (OpenMP's after a numba parallel region), which
-    would read as a busy core. Where ``/proc`` is not available, every core of
-    the CPU set.
+    The other processes' load is the instantaneous count of runnable tasks in
+    ``/proc/loadavg`` less this process's own runnable threads (its thread
+    pools spin-wait runnable for a moment after their work, OpenMP's after a
+    numba parallel region, which is no load); this process's own load is the
+    number of threads inside :func:`working` other than the caller (a thread
+    waiting for the GIL still has its work to do, though it is not runnable).
+    Where ``/proc`` cannot be read, the other processes count as none. At least 1.
     """
     try:
         cpus = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cpus = os.cpu_count() or 1
     running = _runnable()
-    if running is None:
-        return cpus
-    own = 1 if count_own else max(1, _running_threads())
-    return max(1, min(cpus, cpus - (running - own)))
+    others = 0 if running is None else max(0, running - _running_threads())
+    mine = _working.count - (1 if getattr(_working.local, "inside", False) else 0)
+    return max(1, min(cpus, cpus - others - mine))
+
+
+class _Working:
+    """The threads doing a piece of this process's work (:func:`working`): a count, and each thread's own flag."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.count = 0
+        self.local = threading.local()
+
+
+_working = _Working()
+
+
+@contextlib.contextmanager
+def working():
+    """While open, the calling thread counts as one core's work in every other thread's :func:`idle_cores`.
+
+    :func:`gyrolab._threads.run_all` opens it around each call its threads make.
+    """
+    with _working.lock:
+        _working.count += 1
+    _working.local.inside = True
+    try:
+        yield
+    finally:
+        _working.local.inside = False
+        with _working.lock:
+            _working.count -= 1
 
 
 def _runnable():
@@ -87,7 +116,7 @@ def _runnable():
 
 
 def _running_threads():
-    """This process's threads in the runnable state (from ``/proc/self/task``; 1 where that cannot be read)."""
+    """This process's threads in the runnable state (from ``/proc/self/task``; 1, the caller, where that fails)."""
     try:
         tasks = os.listdir("/proc/self/task")
     except OSError:
@@ -100,22 +129,21 @@ def _running_threads():
         except OSError:  # the thread ended meanwhile
             continue
         n += stat[stat.rindex(b")") + 2:stat.rindex(b")") + 3] == b"R"
-    return n
+    return max(n, 1)
 
 
-def choose_threads(n_samples, count_own=True):
+def choose_threads(n_samples):
     """Threads for a parallel call on `n_samples` samples: 1 for small records, else the idle cores.
 
     Never more than the calling thread's ``numba.get_num_threads()``, so that a
-    caller's share of the cores (a fleet worker's ``numba.set_num_threads``)
-    holds; `count_own` as :func:`idle_cores`'s.
+    caller's share of the cores (a fleet worker's ``numba.set_num_threads``) holds.
     """
     if n_samples < PARALLEL_MIN_SAMPLES:
         return 1
     share = numba.get_num_threads()
     if share == 1:  # the share decides: no need to look at the machine
         return 1
-    return max(1, min(share, idle_cores(count_own)))
+    return max(1, min(share, idle_cores()))
 
 
 @contextlib.contextmanager

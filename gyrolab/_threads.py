@@ -5,8 +5,9 @@ numba share of one thread, so that the compiled kernels run their serial twins
 (:class:`gyrolab._kernels.Twin`, GIL released) side by side. The thread that
 takes the last call gets the caller's share back, so that its kernels go
 parallel again as soon as the cores are idle (:func:`gyrolab._kernels.choose_threads`
-counts the other threads still running); only one thread ever holds a share
-above one, so no two parallel launches meet. The results come
+counts the other threads still at work: each call runs inside
+:func:`gyrolab._kernels.working`); only one thread ever holds a share above
+one, so no two parallel launches meet. The results come
 back in the calls' order and an exception is raised as the first failing call
 (in that order) raised it, so that the outcome never depends on which thread
 finished first. With one thread the calls run in the calling thread, one after
@@ -30,6 +31,7 @@ import warnings
 from ._lazy import lazy_import
 
 numba = lazy_import("numba")
+_kernels = lazy_import("gyrolab._kernels")  # numba: the kernels' count of the threads at work
 
 __all__ = ["Outcome", "attempt", "ignoring_warnings", "noting_warnings", "run_all"]
 
@@ -150,7 +152,8 @@ def run_all(calls, threads):
             if i == len(calls) - 1:
                 numba.set_num_threads(share)
             try:
-                results[i] = calls[i]()
+                with _kernels.working():
+                    results[i] = calls[i]()
             except BaseException as exc:  # noqa: BLE001 - handed to the caller below, in the calls' order
                 errors[i] = exc
 

@@ -43,6 +43,27 @@ def test_serial_and_parallel_twins_give_the_same_bits():
     assert np.array_equal(par[0], ser[0], equal_nan=True) and np.array_equal(par[1], ser[1])
 
 
+def test_the_allan_kernels_called_in_parts_give_the_bits_of_one_call(monkeypatch):
+    from gyrolab.allan import allan_deviation, deviation
+
+    rng = np.random.default_rng(3)
+    n = _kernels.PARALLEL_MIN_SAMPLES + 12_345  # long enough to be cut into parts
+    y = rng.standard_normal(n) + 1e-3 * np.cumsum(rng.standard_normal(n))
+    ms = deviation._cluster_sizes("log", n, 0.01, 10)
+    for work, count in ((np.where(ms > _kernels.BLOCK, 2.0, 1.0), deviation._SUM_PARTS),
+                        (1.0 / ms, deviation._ID_PARTS)):
+        parts = deviation._parts(ms, work, n, count)
+        assert len(parts) == count and np.array_equal(np.concatenate(parts), ms)
+    for overlapping in (True, False):
+        cut = allan_deviation(y, 0.01, taus="log", overlapping=overlapping)
+        with monkeypatch.context() as m:
+            m.setattr(deviation, "_SUM_PARTS", 1)
+            m.setattr(deviation, "_ID_PARTS", 1)
+            whole = allan_deviation(y, 0.01, taus="log", overlapping=overlapping)
+        for name in ("deviation", "edf", "alpha", "ci_low", "ci_high"):
+            assert np.array_equal(getattr(cut, name), getattr(whole, name)), name
+
+
 def test_run_all_keeps_the_order_of_the_calls():
     def call(i, pause):
         time.sleep(pause)

@@ -22,15 +22,34 @@ def test_threads_never_exceed_the_callers_setting():
         numba.set_num_threads(previous)
 
 
-def test_idle_cores_can_leave_this_processes_own_threads_out(monkeypatch):
-    # a 4-core CPU set, 3 runnable tasks on the machine, 2 of them this process's threads (the caller and a
-    # thread pool spin-waiting): counted, two cores besides the caller's are busy; left out, one (another process)
+def test_idle_cores_count_other_processes_and_this_ones_work_not_its_spinning_pools(monkeypatch):
+    import threading
+
+    # a 4-core CPU set; 3 runnable tasks on the machine, 2 of them this process's threads (the caller and a
+    # thread pool spin-waiting): one other process's task takes a core
     monkeypatch.setattr(_kernels.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
     monkeypatch.setattr(_kernels, "_runnable", lambda: 3)
     monkeypatch.setattr(_kernels, "_running_threads", lambda: 2)
-    assert _kernels.idle_cores() == 2
-    assert _kernels.idle_cores(count_own=False) == 3
-    monkeypatch.setattr(_kernels, "_runnable", lambda: None)  # no /proc: every core
+    assert _kernels.idle_cores() == 3
+    entered, leave = threading.Event(), threading.Event()
+
+    def at_work():  # another thread of this process at work, runnable or waiting for the GIL
+        with _kernels.working():
+            entered.set()
+            leave.wait()
+
+    worker = threading.Thread(target=at_work)
+    worker.start()
+    try:
+        entered.wait()
+        assert _kernels.idle_cores() == 2
+        with _kernels.working():  # the caller's own work is not a load on itself
+            assert _kernels.idle_cores() == 2
+        monkeypatch.setattr(_kernels, "_runnable", lambda: None)  # no /proc: no other process counted
+        assert _kernels.idle_cores() == 3
+    finally:
+        leave.set()
+        worker.join()
     assert _kernels.idle_cores() == 4
 
 

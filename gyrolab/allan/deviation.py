@@ -53,6 +53,9 @@ PAPER_TAUS = (0.1, 0.2, 0.4, 1.0, 2.0, 4.0, 10.0, 50.0)
 #: Fewest cluster means the lag-1 autocorrelation noise identification uses
 #: (Riley & Greenhall 2004 recommend about 30).
 NOISE_ID_MIN_POINTS = 30
+#: Kernel calls the overlapping sums (the long cluster sizes, read from memory, weigh twice) and the noise
+#: identification (weighed by its n / m cluster means) of a long record are cut into (see _parts).
+_SUM_PARTS, _ID_PARTS = 3, 2
 
 _TAU_GRIDS = ("paper", "octave", "log")
 _REL_TAU_TOL = 1e-6
@@ -478,10 +481,25 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
 
     S = np.empty(n + 1)
     _kernels.centred_cumsum(y, float(np.mean(y)), S)
-    sums = _kernels.second_difference_sums(S, ms, overlapping)
-    rho, d = _kernels.lag1_noise_id(S, ms, NOISE_ID_MIN_POINTS, 2)
+    sums = np.concatenate([_kernels.second_difference_sums(S, part, overlapping)
+                           for part in _parts(ms, np.where(ms > _kernels.BLOCK, 2.0, 1.0), n, _SUM_PARTS)])
+    rho, d = (np.concatenate(x) for x in zip(*(_kernels.lag1_noise_id(S, part, NOISE_ID_MIN_POINTS, 2)
+                                               for part in _parts(ms, 1.0 / ms, n, _ID_PARTS))))
     del S
     return allan_result(ms, sums, rho, d, n, dt, overlapping, confidence)
+
+
+def _parts(ms, work, n, count):
+    """`ms` cut into at most `count` consecutive parts of about equal `work` (one part for a short record).
+
+    Each kernel call picks its threads when it starts (:func:`gyrolab._kernels.choose_threads`), so an
+    axis computed in a thread of its own goes parallel for its remaining parts once the other axes' threads
+    are done. Every cluster size's sums are the same bits in any part (they depend on its m alone).
+    """
+    if n < _kernels.PARALLEL_MIN_SAMPLES or count == 1 or ms.size < 2:
+        return [ms]
+    edges = np.searchsorted(np.cumsum(work) / np.sum(work), np.arange(1, count) / count)
+    return [part for part in np.split(ms, np.unique(edges)) if part.size]
 
 
 def allan_options(dt, overlapping, confidence):

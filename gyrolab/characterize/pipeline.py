@@ -596,11 +596,8 @@ class _Whole:
 
     @staticmethod
     def axis_threads(n):
-        """Threads for the axes of `n` samples each: the idle cores (:func:`gyrolab._kernels.choose_threads`).
-
-        Asked between the analysis's stages, when none of this process's work runs: its threads seen
-        runnable then are thread pools spin-waiting, not a load (``count_own=False``)."""
-        return _kernels.choose_threads(n, count_own=False)
+        """Threads for the axes of `n` samples each: the idle cores (:func:`gyrolab._kernels.choose_threads`)."""
+        return _kernels.choose_threads(n)
 
 
 def _progress_timing(progress, t):
