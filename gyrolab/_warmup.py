@@ -27,7 +27,7 @@ def main():
         allan.allan_deviation(y, 0.01, taus="octave", overlapping=False)
         kalman.kalman_filter(y, 1e-9, 1.0)
         kalman.rts_smoother(y, 1e-9, 1.0)
-        allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels
+        allan.fit_noise_terms(allan.allan_deviation(y, 0.01), method="gmm")  # gyrolab._gmm_kernels, ._minimize
         simulate.first_order_lowpass(y, 0.01, 0.02)  # simulate's first-order recursion
         spikes.find_outliers(y)  # the spike rule's kernels in gyrolab._medians: selection, moving median
         spikes.streaming_outliers(lambda: (y,))  # and the histogram's count

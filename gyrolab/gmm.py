@@ -106,7 +106,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._lazy import lazy_import
-from ._minimize import nelder_mead, nnls
 from ._validate import as_samples, positive
 from .errors import GyrolabError, InputError
 from .gmm_results import Candidate, Component, GmmFit, component_keys  # noqa: F401 (component_keys re-exported)
@@ -115,6 +114,7 @@ from .units import LINE_KINDS
 
 special = lazy_import("scipy.special")  # the J test's chi-square tail, at the first fit
 _kernels = lazy_import("gyrolab._kernels")  # numba: octave_avar's sums
+_minimize = lazy_import("gyrolab._minimize")  # numba: the time-constant search, at the first fit
 
 __all__ = ["Candidate", "Component", "GmmFit", "fit_gmm", "octave_avar", "DEFAULT_TERMS"]
 
@@ -327,22 +327,27 @@ def _tc_bounds(kind, prob):
 
 
 def _solve(kinds, prob, Wh, start=None):
-    """Minimise (G1) under whitening Wh over non-negative coefficients and (log) time constants."""
+    """Minimise (G1) under whitening Wh over non-negative coefficients and (log) time constants.
+
+    The coefficients by NNLS at each set of time constants tried, the time constants from the best point of a
+    grid on their log (or from `start`) by Nelder-Mead: compiled, in :mod:`gyrolab._minimize`."""
     timed = [i for i, k in enumerate(kinds) if k in TIMED_KINDS]
     y = Wh @ prob.v
-
     fixed = prob.shapes(kinds)
-    design = np.empty((prob.tau.size, len(kinds)))  # the columns without a time constant filled once
+    design = np.zeros((prob.tau.size, len(kinds)))  # the columns without a time constant filled once
     for i, (k, t) in enumerate(zip(kinds, fixed)):
         if i not in timed:
             design[:, i] = prob.column(k, t)
+    system = (Wh @ design, y, np.ascontiguousarray(Wh), prob.tau, float(prob.dt),
+              np.array(timed, dtype=np.int64), np.array([_minimize.CODES[kinds[i]] for i in timed], dtype=np.int64))
 
     def inner(logtc):
+        a, found = np.empty(len(kinds)), np.empty(len(timed))
+        J, status = _minimize.objective(np.asarray(logtc, dtype=np.float64), *system, a, found)
+        _minimize.check(status)
         tcs = list(fixed)
         for j, i in enumerate(timed):
-            tcs[i] = 10.0 ** logtc[j]
-            design[:, i] = prob.column(kinds[i], tcs[i])
-        a, J = nnls(Wh @ design, y)
+            tcs[i] = float(found[j])
         return J, a, tcs
 
     if not timed:
@@ -362,16 +367,15 @@ def _solve(kinds, prob, Wh, start=None):
             for a_, b_ in zip(gms[:-1], gms[1:]):
                 ok &= pts[:, a_] < pts[:, b_]
             pts = pts[ok]
-        Js = np.array([inner(p)[0] for p in pts])
+        Js, status = _minimize.grid(np.ascontiguousarray(pts), *system)
+        _minimize.check(status)
         best = pts[int(np.argmin(Js))]
         bestJ = float(Js.min())
     lo = np.array([b[0] for b in bounds])
     hi = np.array([b[1] for b in bounds])
-
-    def f(x):
-        return inner(np.minimum(np.maximum(x, lo), hi))[0]  # np.clip(x, lo, hi), without its dispatch
-
-    x, fun = nelder_mead(f, best, xatol=1e-4, fatol=1e-9 * max(1.0, bestJ), maxiter=400)
+    x, fun, _, status = _minimize.nelder_mead(best, lo, hi, 1e-4, 1e-9 * max(1.0, bestJ), 400, *system,
+                                              np.empty((0, len(timed))))
+    _minimize.check(status)
     x = np.clip(x, lo, hi) if fun <= bestJ else best
     J, a, tcs = inner(x)
     return a, tcs, J

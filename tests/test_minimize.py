@@ -1,11 +1,14 @@
-"""gyrolab._minimize against scipy.optimize, which it stands in for: the same answers, bit for bit.
+"""gyrolab._minimize, the GMM's compiled time-constant search, against the code it stands in for.
 
-The GMM's results must not depend on which of the two ran, so the reference is scipy itself
-(``minimize(method="Nelder-Mead")`` and ``nnls``) on the same inputs, compared exactly; and
-gyrolab.gmm's one-sided 95 % point against scipy.special.ndtri.
+References: scipy.optimize itself (``minimize(method="Nelder-Mead")``, ``nnls``) on the same inputs, and
+the fit's objective written with numpy and scipy (:func:`_numpy_objective`, the oracle: the design
+columns from gyrolab.noise_models.mean_avar, whitened by a matrix product, scipy's NNLS on unit-norm
+columns); gyrolab.gmm's one-sided 95 % point against scipy.special.ndtri.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -13,53 +16,167 @@ from scipy.optimize import minimize
 from scipy.optimize import nnls as scipy_nnls
 from scipy.special import ndtri
 
-from gyrolab import gmm
-from gyrolab._minimize import nelder_mead, nnls
+from gyrolab import _minimize, gmm, noise_models
+
+DT = 0.01  # [s]
 
 
-def _rosenbrock(x):
-    return float(100.0 * (x[1] - x[0] ** 2) ** 2 + (1.0 - x[0]) ** 2)
+def _problem(rng, kinds, n=200_000):
+    """A whitened fit problem as gyrolab.gmm builds it: octave cluster times, a model's Allan variances with
+    noise, the whitening of that model's exact covariance (eq. 2), the fixed columns whitened."""
+    ms = 2 ** np.arange(int(math.log2(n / 4)) + 1)
+    prob = gmm._Problem(ms, np.ones(ms.size), n, DT)
+    truth = [("N", 1e-4 * math.exp(rng.normal()), None), ("B", 1e-6 * math.exp(rng.normal()), None),
+             ("K", 1e-9 * math.exp(rng.normal()), None), ("GM", 1e-5 * math.exp(rng.normal()),
+                                                           10.0 ** rng.uniform(0.0, 2.0))]
+    mean = sum(noise_models.mean_avar(k, prob.tau, DT, t, a) for k, a, t in truth)
+    prob.v = mean * (1.0 + 0.05 * rng.standard_normal(ms.size))
+    Wh = np.ascontiguousarray(gmm._whitener(prob.sigma(truth)))
+    timed = [i for i, k in enumerate(kinds) if k in noise_models.TIMED_KINDS]
+    design = np.zeros((ms.size, len(kinds)))
+    for i, k in enumerate(kinds):
+        if i not in timed:
+            design[:, i] = noise_models.mean_avar(k, prob.tau, DT)
+    system = (Wh @ design, Wh @ prob.v, Wh, prob.tau, DT, np.array(timed, dtype=np.int64),
+              np.array([_minimize.CODES[kinds[i]] for i in timed], dtype=np.int64))
+    bounds = [gmm._tc_bounds(kinds[i], prob) for i in timed]
+    return prob, system, timed, np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
 
 
-def _bowl(x):  # a shallow 1-D valley with a flat floor, as J is in a time constant the curve barely shows
-    return float(1.0 + (x[0] - 0.3) ** 4 + 1e-3 * np.cos(7.0 * x[0]))
+def _numpy_objective(logtc, kinds, prob, Wh):
+    """The oracle: (J, coefficients) of the fit's NNLS at time constants 10 ** logtc, with numpy and scipy."""
+    columns, j = [], 0
+    for k in kinds:
+        tc = None
+        if k in noise_models.TIMED_KINDS:
+            tc, j = 10.0 ** float(logtc[j]), j + 1
+        columns.append(noise_models.mean_avar(k, prob.tau, DT, tc))
+    A = Wh @ np.column_stack(columns)
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    x, rnorm = scipy_nnls(A / scale, Wh @ prob.v, maxiter=50 * len(kinds))
+    return rnorm**2, x / scale, np.linalg.cond(A / scale)
 
 
-@pytest.mark.parametrize("func, x0", [
-    (_rosenbrock, [-1.2, 1.0]),
-    (_rosenbrock, [0.0, 0.0]),  # a coordinate at 0: the simplex's 0.00025 step
-    (_bowl, [2.0]),
-    (lambda x: float(np.sum((x - np.array([1.0, -2.0, 0.5])) ** 2)), [0.0, 0.0, 0.0]),
-])
+KINDS = [("N", "B", "K", "GM"), ("Q", "N", "B", "K", "GM"), ("LP", "B", "K", "GM"), ("N", "B", "K", "GM", "GM"),
+         ("N", "B", "K")]
+
+
+@pytest.mark.parametrize("kinds", KINDS)
+def test_the_compiled_objective_is_the_numpy_one(kinds):
+    # the same arithmetic up to the order of the sums (the whitening's products, QR against scipy's Givens
+    # updates): a relative difference of a few eps times the unit-norm design's condition number and its
+    # ~20 rows; measured at most 2e-12 relative on these problems, whose condition numbers reach 1e5, so
+    # 1e-9 holds with room and would still catch a wrong column, kind code or scale (relative errors >= 1e-4)
+    rng = np.random.default_rng(len(kinds) + 7 * kinds.count("GM") + 3 * ("LP" in kinds))
+    for _ in range(8):
+        prob, system, timed, lo, hi = _problem(rng, kinds)
+        for _ in range(6):
+            logtc = np.sort(rng.uniform(lo, hi))
+            a, tcs = np.empty(len(kinds)), np.empty(len(timed))
+            J, status = _minimize.objective(logtc, system[0].copy(), *system[1:], a, tcs)
+            J_ref, a_ref, cond = _numpy_objective(logtc, kinds, prob, system[2])
+            assert status == 0 and cond < 1e8
+            assert np.array_equal(a > 0, a_ref > 0)  # the same active set
+            assert abs(J - J_ref) <= 1e-9 * J_ref
+            assert np.max(np.abs(a - a_ref) / np.where(a_ref > 0, a_ref, 1.0)) <= 1e-9
+            assert tcs.tolist() == [10.0 ** float(v) for v in logtc]  # libm's pow (numpy's arrays' differs)
+
+
+@pytest.mark.parametrize("kinds", [("N", "B", "K", "GM"), ("LP", "B", "K", "GM"), ("N", "B", "K", "GM", "GM")])
 @pytest.mark.parametrize("xatol, fatol, maxiter", [(1e-4, 1e-9, 400), (1e-8, 1e-12, 30)])
-def test_nelder_mead_visits_what_scipy_visits(func, x0, xatol, fatol, maxiter):
-    seen_ours, seen_scipy = [], []
-    x, fun = nelder_mead(lambda x: seen_ours.append(x.copy()) or func(x), x0, xatol, fatol, maxiter)
-    res = minimize(lambda x: seen_scipy.append(x.copy()) or func(x), np.array(x0, dtype=float),
-                   method="Nelder-Mead", options={"xatol": xatol, "fatol": fatol, "maxiter": maxiter})
-    assert np.array_equal(np.array(seen_ours), np.array(seen_scipy))  # every point evaluated, in order
-    assert np.array_equal(x, res.x) and fun == res.fun
+def test_nelder_mead_visits_what_scipy_visits(kinds, xatol, fatol, maxiter):
+    # scipy's Nelder-Mead on the same compiled objective (the point clipped to the bounds): the same points in
+    # the same order, the same answer, bit for bit; starts inside, at a bound (clipped vertices tie), at 0 (the
+    # 0.00025 step)
+    rng = np.random.default_rng(maxiter + len(kinds))
+    prob, system, timed, lo, hi = _problem(rng, kinds)
+    a, tcs = np.empty(len(kinds)), np.empty(len(timed))
+
+    def f(x):
+        J, status = _minimize.objective(np.minimum(np.maximum(x, lo), hi), system[0].copy(), *system[1:], a, tcs)
+        assert status == 0
+        return J
+
+    starts = [np.sort(rng.uniform(lo, hi)), hi.copy(), np.where(lo < 0, 0.0, lo)]
+    for x0 in starts:
+        seen = []
+        res = minimize(lambda x: seen.append(x.copy()) or f(x), x0, method="Nelder-Mead",
+                       options={"xatol": xatol, "fatol": fatol, "maxiter": maxiter})
+        trace = np.full((len(seen) + 5, len(timed)), np.nan)
+        x, fun, count, status = _minimize.nelder_mead(x0, lo, hi, xatol, fatol, maxiter, system[0].copy(),
+                                                      *system[1:], trace)
+        assert status == 0 and count == len(seen)
+        assert np.array_equal(trace[:count], np.array(seen))  # every point evaluated, in order
+        assert np.array_equal(x, res.x) and fun == res.fun
 
 
-def test_nnls_equals_scipy_bit_for_bit_and_refuses_what_it_refuses():
+def _scaled_scipy(A, b):
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    x, rnorm = scipy_nnls(A / scale, b, maxiter=50 * A.shape[1])
+    return x / scale, rnorm**2
+
+
+def _assert_like_scipy(A, b):
+    # the same active set and the same solution to rounding: the two solve the same passive least squares,
+    # by one QR each (ours) or by one updated with Givens rotations (scipy): differences of a few eps times
+    # the condition number (below 1e3 for these random systems), so 1e-9 relative
+    x, rr = np.empty(A.shape[1]), None
+    rr, status = _minimize.nnls_unit(A, b, x)
+    x_ref, rr_ref = _scaled_scipy(A, b)
+    assert status == 0
+    assert np.array_equal(x > 0, x_ref > 0)
+    assert np.all(np.abs(x - x_ref) <= 1e-9 * np.max(np.abs(x_ref), initial=0.0) + 1e-300)
+    assert abs(rr - rr_ref) <= 1e-9 * rr_ref + 1e-25
+    return x, rr
+
+
+def test_nnls_is_scipys_on_random_systems():
     rng = np.random.default_rng(21)
-    for _ in range(300):
-        m, n = int(rng.integers(3, 25)), int(rng.integers(1, 7))
+    for _ in range(500):
+        m, n = int(rng.integers(3, 40)), int(rng.integers(1, 7))
         A = rng.standard_normal((m, n)) * np.exp(3.0 * rng.standard_normal(n))  # columns of very unequal size
-        if rng.random() < 0.2:
-            A[:, 0] = 0.0  # a column that is all 0 (scaled by 1)
+        _assert_like_scipy(A, rng.standard_normal(m))
+
+
+def test_nnls_is_scipys_on_degenerate_systems():
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        m, n = int(rng.integers(4, 30)), int(rng.integers(2, 7))
+        A = rng.standard_normal((m, n))
         b = rng.standard_normal(m)
-        scale = np.linalg.norm(A, axis=0)
-        scale[scale == 0] = 1.0
-        x_ref, r_ref = scipy_nnls(A / scale, b, maxiter=50 * n)
-        x, rr = nnls(A, b)
-        assert np.array_equal(x, x_ref / scale) and rr == r_ref * r_ref
+        equal = A.copy()
+        equal[:, 1] = equal[:, 0]  # equal columns: equal duals, the first enters, the other is dependent
+        x, _ = _assert_like_scipy(equal, A[:, 0] + rng.standard_normal(m) * 0.1)
+        assert x[0] > 0.0 and x[1] == 0.0
+        equal[:, 1] = equal[:, 0] * 3.0  # parallel: unit-norm columns equal to rounding, which decides which
+        x, rr = np.empty(n), None  # enters (in scipy too): the same residual and the same combined coefficient
+        rr, status = _minimize.nnls_unit(equal, A[:, 0], x)
+        x_ref, rr_ref = _scaled_scipy(equal, A[:, 0])
+        assert status == 0 and (x[0] == 0.0 or x[1] == 0.0)
+        assert abs(x[0] + 3.0 * x[1] - (x_ref[0] + 3.0 * x_ref[1])) <= 1e-9 * abs(x_ref[0] + 3.0 * x_ref[1])
+        assert abs(rr - rr_ref) <= 1e-9 * rr_ref + 1e-25
+        zero = A.copy()
+        zero[:, 0] = 0.0  # a column of 0 (scaled by 1) never enters
+        assert _assert_like_scipy(zero, b)[0][0] == 0.0
+        x, rr = _assert_like_scipy(np.abs(A), -np.abs(b))  # every dual negative: x = 0, the residual b's
+        assert np.all(x == 0.0) and abs(rr - math.fsum(b * b)) <= 1e-14 * rr
+        wide = rng.standard_normal((3, 6))  # more columns than rows: at most 3 passive
+        assert np.sum(_assert_like_scipy(wide, rng.standard_normal(3))[0] > 0) <= 3
+
+
+def test_nnls_refuses_what_scipy_refuses():
     A = np.ones((4, 2))
     A[1, 1] = np.nan
-    with pytest.raises(ValueError):
-        nnls(A, np.ones(4))
-    with pytest.raises(ValueError):
-        nnls(np.ones((4, 2)), np.array([1.0, np.inf, 0.0, 0.0]))
+    x = np.empty(2)
+    assert _minimize.nnls_unit(A, np.ones(4), x)[1] == _minimize.NOT_FINITE
+    assert _minimize.nnls_unit(np.ones((4, 2)), np.array([1.0, np.inf, 0.0, 0.0]), x)[1] == _minimize.NOT_FINITE
+    with pytest.raises(ValueError, match="infs or NaNs"):
+        _minimize.check(_minimize.NOT_FINITE)
+    with pytest.raises(RuntimeError, match="Maximum number of iterations"):
+        _minimize.check(_minimize.TOO_MANY)
+    _minimize.check(0)
 
 
 def test_the_one_sided_95_percent_point_is_the_normals():
