@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import struct
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -384,3 +386,167 @@ def test_unmatched_accel_and_missing_temperature_are_notes(tmp_path, capsys):
     assert cli.main(["thermal", str(path), "--out", str(tmp_path / "t"), "--no-plot", "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "records no temperature" in err[0] and str(path) in err[0]
+
+
+# --------------------------------------------------------------------------- what the libraries print
+
+def _characterize(path, out, capfd):
+    """`gyrolab characterize PATH` (its summary and notes printed): (exit status, characterization.json, stdout,
+    stderr), both streams as the process's file descriptors received them."""
+    capfd.readouterr()
+    status = cli.main(["characterize", str(path), "--out", str(out), "--no-plot", "--per-decade", "5"])
+    printed = capfd.readouterr()
+    body = json.loads((out / "characterization.json").read_text()) if status == 0 else None
+    return status, body, printed.out, printed.err
+
+
+def test_damaged_bytes_inside_a_dataflash_log_are_one_note_and_nothing_of_pymavlinks_on_our_output(tmp_path, capfd):
+    """25 bytes that start no message between two messages in the middle: pymavlink's compiled indexer
+    writes a 'bad header' line for each to the process's standard error (its Python part a 'Skipped'
+    line); none reaches gyrolab's stdout or stderr, every message is read (it finds the next header),
+    and one note says 25 bytes from that byte, on the terminal and in the JSON."""
+    d = series(13, 4000)
+    path = write_dataflash(tmp_path / "f.bin", {0: d})
+    full = path.read_bytes()
+    ends, _ = _message_ends(full, "dataflash")
+    at = ends[len(ends) // 2]
+    path.write_bytes(full[:at] + b"\x11" * 25 + full[at:])
+    status, body, out, err = _characterize(path, tmp_path / "o", capfd)
+    assert status == 0 and err == "", err
+    assert "bad header" not in out and "Skipped" not in out
+    said = f"pymavlink skipped 25 byte(s) that start no message, in 1 stretch(es) from byte {at} of {len(full) + 25}"
+    assert [line for line in out.splitlines() if "pymavlink" in line] == [
+        f"note: {said} (damaged bytes: any message they held is lost)"]
+    assert sum(said in n for n in body["notes"]) == 1, body["notes"]
+    log = read_imu_log(path)
+    for axis, values in expected_gyro(d).items():
+        np.testing.assert_array_equal(log.gyro[axis], values)  # the messages after the damage are all there
+
+
+def test_a_dataflash_message_of_an_undefined_type_mid_file_says_how_much_was_not_read(tmp_path, capfd):
+    """A header A3 95 naming a type no FMT message defines, in the middle: pymavlink's indexer stops there
+    (the rest of the file is not indexed). The log is the messages before it, and the note says where it
+    stopped and how many bytes were not read, rather than only that bytes were skipped."""
+    d = series(14, 4000)
+    path = write_dataflash(tmp_path / "f.bin", {0: d})
+    full = path.read_bytes()
+    ends, gyros = _message_ends(full, "dataflash")
+    k = len(ends) // 2
+    damaged = full[:ends[k]] + b"\xa3\x95\xee" + full[ends[k]:]
+    path.write_bytes(damaged)
+    status, body, out, err = _characterize(path, tmp_path / "o", capfd)
+    assert status == 0 and err == "" and "unknown msg type" not in out, err
+    stop = (f"stopped at byte {ends[k]} of {len(damaged)}, a message of type 0xee that no FMT message defines "
+            f"(damaged bytes): the last {len(damaged) - ends[k]} bytes were not read")
+    notes = [n for n in body["notes"] if n.startswith("pymavlink")]
+    assert len(notes) == 1 and stop in notes[0], notes
+    assert read_imu_log(path).n_samples == gyros[k]  # the IMU messages before the stop
+
+
+def test_a_ulog_with_data_of_no_subscription_is_a_note_and_pyulogs_warning_stays_off_stdout(tmp_path, capfd):
+    """A data message of a message id nothing subscribed, in the middle: pyulog prints a warning with
+    Python's print on stdout; it is the corruption note, not a line of gyrolab's output."""
+    d = series(15, 400)
+    path = write_ulog(tmp_path / "f.ulg", {0: d})
+    full = path.read_bytes()
+    ends, _ = _message_ends(full, "ulog")
+    at = ends[len(ends) // 2]
+    path.write_bytes(full[:at] + _ulog_message("D", struct.pack("<H", 7) + b"\x11" * 8) + full[at:])
+    status, body, out, err = _characterize(path, tmp_path / "o", capfd)
+    assert status == 0 and err == "", err
+    assert not any(line.startswith("Warning") for line in out.splitlines()), out
+    notes = [n for n in body["notes"] if "pyulog" in n]
+    assert len(notes) == 1 and "no subscription found for message id 7" in notes[0], body["notes"]
+    assert [line for line in out.splitlines() if "pyulog" in line] == [f"note: {notes[0]}"]
+
+
+def test_a_capture_in_a_reading_thread_keeps_the_librarys_lines_and_passes_another_threads_on(capfd):
+    """The read runs in a thread while the main thread goes on (characterize.pipeline reads while numba
+    starts): what the library prints there (Python's print; a compiled write to descriptor 2) is the
+    capture's, what the main thread prints meanwhile, by print or on descriptor 1, still reaches the
+    terminal, and the streams are given back."""
+    from gyrolab.io.flight import captured_output
+
+    before = sys.stdout, sys.stderr
+    opened, written, got = threading.Event(), threading.Event(), {}
+
+    def read():
+        with captured_output(re.compile(r"bad header 0x[0-9a-f]{4} at \d+")) as lines:
+            print("the library's print")
+            os.write(2, b"bad header 0x1111 at 5\n")  # as pymavlink's compiled indexer writes it
+            opened.set()
+            written.wait(30)
+        got["lines"] = lines
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    assert opened.wait(30)
+    print("the main thread's line", flush=True)  # while the capture is open
+    os.write(1, b"a line on descriptor 1\n")
+    written.set()
+    reader.join(30)
+    out, err = capfd.readouterr()
+    assert got["lines"] == ["the library's print", "bad header 0x1111 at 5"]
+    assert "the main thread's line\n" in out and "a line on descriptor 1\n" in out, out
+    assert "bad header" not in out + err and "library's" not in out + err
+    assert (sys.stdout, sys.stderr) == before
+
+
+def test_two_captures_in_two_threads_each_take_their_own_threads_prints_and_end_in_any_order(capsys):
+    from gyrolab.io.flight import captured_output
+
+    before = sys.stdout
+    a_open, b_open, a_closed, got = threading.Event(), threading.Event(), threading.Event(), {}
+
+    def first():
+        with captured_output() as lines:
+            print("A1")
+            a_open.set()
+            b_open.wait(30)
+            print("A2")  # B's capture stands above A's now: A's print still A's
+        got["A"] = lines
+        a_closed.set()  # A ends while B's is open: out of turn
+
+    def second():
+        a_open.wait(30)
+        with captured_output() as lines:
+            print("B1")
+            b_open.set()
+            a_closed.wait(30)
+            print("B2")
+        got["B"] = lines
+
+    threads = [threading.Thread(target=f) for f in (first, second)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert got == {"A": ["A1", "A2"], "B": ["B1", "B2"]}
+    assert sys.stdout is before  # neither capture is left in place
+    print("after")
+    assert capsys.readouterr().out == "after\n"
+
+
+_ENDS_MID_CAPTURE = """
+import os, re, sys, threading, time
+from gyrolab.io.flight import captured_output
+opened = threading.Event()
+def read():
+    with captured_output(re.compile(r"bad header 0x[0-9a-f]{4} at [0-9]+")):
+        os.write(2, b"bad header 0x1111 at 5\\n")
+        opened.set()
+        time.sleep(60)
+threading.Thread(target=read, daemon=True).start()
+opened.wait(30)
+print("gyrolab: error: interrupted; previous outputs kept", file=sys.stderr)
+print("the summary")
+sys.exit(130)
+"""
+
+
+def test_a_process_that_ends_while_a_reading_thread_captures_still_says_its_last_lines():
+    # Ctrl-C while pymavlink indexes in the reading thread (a daemon): the command's last lines, written
+    # while descriptors 1 and 2 point at the capture's files, reach the terminal when the process ends
+    done = subprocess.run([sys.executable, "-c", _ENDS_MID_CAPTURE], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 130
+    assert done.stdout == "the summary\n" and done.stderr == "gyrolab: error: interrupted; previous outputs kept\n"

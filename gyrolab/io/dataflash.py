@@ -9,29 +9,34 @@ in blocks, by the layout its ``FMT`` message states (``TimeUS`` [us], ``I`` the 
 (:func:`gyrolab.io.flight.choose_instance`).
 
 pymavlink maps the file once (after its first three bytes are checked); :attr:`gyrolab.io.ImuLog.sha256`
-is the SHA-256 of that mapping (``sha256sum``'s). pymavlink's indexer writes a line to standard output
-for each byte of a damaged stretch inside a log (compiled code, which gyrolab cannot catch). A file that ends inside a message (a log cut short: the vehicle lost power while
-logging) is read up to its last whole message, with a note saying how many bytes were dropped from
-which offset; one that is not a DataFlash log (it starts with the ``FMT`` message's header ``A3 95 80``)
-and one without ``IMU`` messages are refused.
+is the SHA-256 of that mapping (``sha256sum``'s). A file that ends inside a message (a log cut short:
+the vehicle lost power while logging) is read up to its last whole message, with a note saying how
+many bytes were dropped from which offset; one that is not a DataFlash log (it starts with the ``FMT``
+message's header ``A3 95 80``) and one without ``IMU`` messages are refused.
+
+Damaged bytes inside a log are pymavlink's to skip: its indexer (compiled code) writes a line to the
+process's standard error for each byte that does not start a message, and stops at a message of a
+type no ``FMT`` message defines. Those lines are caught while it indexes
+(:func:`gyrolab.io.flight.captured_output`, at the file descriptors) and said as one note of the read
+(:func:`damage_note`: the bytes skipped and where, or where it stopped and how much was not read);
+nothing of it reaches gyrolab's output.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import io
+import re
 import struct
 
 import numpy as np
 
 from .._lazy import MissingExtra, lazy_import
 from ..errors import InputError
-from .flight import block, choose_instance, cut_note, seconds, time_source
+from .flight import block, captured_output, choose_instance, cut_note, seconds, time_source
 
 DFReader = lazy_import("pymavlink.DFReader")
 
-__all__ = ["DATAFLASH_SUFFIXES", "IMU_MESSAGE", "dataflash_blocks"]
+__all__ = ["DATAFLASH_SUFFIXES", "IMU_MESSAGE", "damage_note", "dataflash_blocks"]
 
 #: Suffixes of ArduPilot DataFlash logs, by format.
 DATAFLASH_SUFFIXES = {".bin": "ardupilot-dataflash"}
@@ -43,14 +48,20 @@ _HEAD, _FMT_TYPE = b"\xa3\x95", 0x80
 _PLAIN = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4", "f": "<f4", "d": "<f8",
           "q": "<i8", "Q": "<u8"}
 _GYRO, _ACCEL = ("GyrX", "GyrY", "GyrZ"), ("AccX", "AccY", "AccZ")
+#: The lines pymavlink's indexer writes about damaged bytes: its compiled one ("0x%02x%02x", to C's
+#: stderr) and its Python one ("0x%02x 0x%02x"): one per byte skipped; a type no FMT defines, where it stops.
+_BAD_HEADER = re.compile(r"bad header 0x[0-9a-f]{2} ?(?:0x)?[0-9a-f]{2} at (\d+)")
+_UNKNOWN_TYPE = re.compile(r"unknown msg type 0x([0-9a-f]{2}) \(\d+\) at (\d+)")
+#: What its message reader prints when it skips bytes (while the reader is made: the FMT messages, the clock).
+_SKIPPED = re.compile(r"Skipped (\d+) bad bytes in log at offset (\d+), .*")
+_INDEXER_LINES = re.compile(f"{_BAD_HEADER.pattern}|{_UNKNOWN_TYPE.pattern}")
 
 
 def _open(path):
-    """pymavlink's reader of `path` (open: close it) and what it printed.
+    """pymavlink's reader of `path` (open: close it) and the lines it printed (:func:`damage_note`).
 
-    The file's first three bytes are read before pymavlink maps it: its indexer, compiled code, writes
-    a line to the process's standard output for every byte that is not a message, so a file that is not
-    a DataFlash log never reaches it.
+    The file's first three bytes are read before pymavlink maps it: its indexer writes a line for every
+    byte that is not a message, so a file that is not a DataFlash log never reaches it.
     """
     with open(path, "rb") as f:
         head = f.read(3)
@@ -59,16 +70,57 @@ def _open(path):
                          if head else "is empty",
                          "check that it is a .bin log from an ArduPilot vehicle's SD card (a .log is its text "
                          "form, which gyrolab does not read: give the .bin)", file=path)
-    printed = io.StringIO()
     try:
-        with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+        with captured_output(_INDEXER_LINES) as printed:
             reader = DFReader.DFReader_binary(str(path))
     except Exception as exc:  # pymavlink raises ValueError (an empty file's mmap), struct.error, ... on a bad file
         if isinstance(exc, (MemoryError, KeyboardInterrupt, MissingExtra)):
             raise
         raise InputError(f"is not a readable ArduPilot DataFlash log ({type(exc).__name__}: {exc})",
                          "check that it is a .bin log from an ArduPilot vehicle's SD card", file=path) from None
-    return reader, printed.getvalue()
+    return reader, printed
+
+
+def damage_note(printed, size):
+    """The note of what pymavlink skipped or left unread while indexing a file of `size` bytes, or None.
+
+    Parameters
+    ----------
+    printed : list of str
+        The lines pymavlink printed (:func:`gyrolab.io.flight.captured_output`).
+    size : int
+        The file's size. [bytes]
+
+    Returns
+    -------
+    str or None
+        One sentence: the bytes skipped (one ``bad header`` line each), in how many stretches and from
+        which byte; where the indexer stopped (``unknown msg type``) and the bytes after it not read;
+        any other line quoted. None when it printed nothing.
+    """
+    bad = sorted({int(m.group(1)) for m in map(_BAD_HEADER.fullmatch, printed) if m})
+    stops = [m for m in map(_UNKNOWN_TYPE.fullmatch, printed) if m]
+    skipped = [m for m in map(_SKIPPED.fullmatch, printed) if m]
+    other = [line for line in printed if line.strip() and not (_BAD_HEADER.fullmatch(line)
+                                                                or _UNKNOWN_TYPE.fullmatch(line)
+                                                                or _SKIPPED.fullmatch(line))]
+    said = []
+    if bad:
+        stretches = 1 + sum(1 for a, b in zip(bad, bad[1:]) if b != a + 1)
+        said.append(f"skipped {len(bad)} byte(s) that start no message, in {stretches} stretch(es) from byte "
+                    f"{bad[0]} of {size} (damaged bytes: any message they held is lost)")
+    elif skipped:  # the message reader's own count, when the indexer said nothing
+        total = sum(int(m.group(1)) for m in skipped)
+        said.append(f"skipped {total} byte(s) that start no message, from byte {int(skipped[0].group(2))} of "
+                    f"{size} (damaged bytes: any message they held is lost)")
+    if stops:
+        at = int(stops[0].group(2))
+        said.append(f"stopped at byte {at} of {size}, a message of type 0x{stops[0].group(1)} that no FMT message "
+                    f"defines (damaged bytes): the last {size - at} bytes were not read")
+    if other:
+        said.append(f"printed {other[0].strip()!r}" + (f" and {len(other) - 1} more line(s)" if len(other) > 1
+                                                        else ""))
+    return f"pymavlink {'; '.join(said)}" if said else None
 
 
 def _layout(reader, path):
@@ -165,8 +217,9 @@ def dataflash_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, 
         has_accel = all(c in dtype.names for c in _ACCEL)
         has_temp = "T" in dtype.names
         notes = [] if cut is None else [cut_note(cut, reader.data_len)]
-        if printed.strip():
-            notes.append(f"pymavlink skipped bytes it could not read as messages ({printed.strip().splitlines()[0]})")
+        damage = damage_note(printed, reader.data_len)
+        if damage is not None:
+            notes.append(damage)
         if not has_accel:
             notes.append(f"{IMU_MESSAGE} has no AccX/AccY/AccZ: the accelerometer was left out")
         if not has_temp:

@@ -8,16 +8,29 @@ since the first sample (:func:`seconds`) and a block of messages into gyrolab's 
 (:func:`block`), which :mod:`gyrolab.io.chunks` numbers and gathers. A log that ends inside a message
 (the vehicle lost power while logging, the most common damage of a flight log) is read up to its last
 whole message, and :func:`cut_note` says what was dropped.
+
+Both readers' libraries print what they skip on damaged input (pyulog with Python's ``print``,
+pymavlink's compiled indexer straight to the process's standard error). gyrolab's standard output is
+its summary table (often piped) and its standard error one line per refusal, so :func:`captured_output`
+keeps what a library prints off both while it reads, and the reader turns it into one note.
 """
 
 from __future__ import annotations
+
+import atexit
+import contextlib
+import os
+import sys
+import tempfile
+import threading
 
 import numpy as np
 
 from ..errors import InputError, OptionError
 from .options import choice_option
 
-__all__ = ["FLIGHT_TIME_SOURCES", "block", "choose_instance", "cut_note", "seconds", "time_source"]
+__all__ = ["FLIGHT_TIME_SOURCES", "block", "captured_output", "choose_instance", "cut_note", "seconds",
+           "time_source"]
 
 #: The time sources a flight log's reader takes (``time_column``): the message's stamp, or none.
 FLIGHT_TIME_SOURCES = ("stamp", "none")
@@ -103,3 +116,152 @@ def cut_note(start, size):
     """The note of a flight log read up to `start` [bytes], where the message its file (`size` bytes) ends inside begins."""
     return (f"the file ends inside a message (the log was cut short, e.g. the vehicle lost power): read up to its "
             f"last whole message; the last {size - start} bytes, from byte {start} of {size}, were dropped")
+
+
+#: Held while the process's file descriptors 1 and 2 point at a capture's files: a second capture that
+#: saved the first one's files as "the terminal" would leave them there.
+_DESCRIPTORS = threading.Lock()
+
+
+class _ThreadStream:
+    """``sys.stdout`` or ``sys.stderr`` during a capture: what `thread` writes goes to `sink`, what any other
+    thread writes to the stream it stands in for (`under`), as before; after the capture (``open`` False) all of it."""
+
+    def __init__(self, under, thread, sink):
+        self.under, self.thread, self.sink, self.open = under, thread, sink, True
+
+    def _mine(self):
+        return self.open and threading.get_ident() == self.thread
+
+    def write(self, text):
+        if not self._mine():
+            return self.under.write(text)
+        self.sink.append(text)
+        return len(text)
+
+    def writelines(self, lines):
+        for line in lines:
+            self.write(line)
+
+    def flush(self):
+        if not self._mine():
+            self.under.flush()
+
+    def __getattr__(self, name):
+        return getattr(self.under, name)
+
+
+def _live(stream):
+    """`stream`, or the stream under it if it is a capture that has ended (one ended out of turn)."""
+    while isinstance(stream, _ThreadStream) and not stream.open:
+        stream = stream.under
+    return stream
+
+
+def _flush_all():
+    """Python's standard streams and the C library's output buffers written to their descriptors."""
+    for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
+        with contextlib.suppress(Exception):  # closed, detached, or no stream at all
+            stream.flush()
+    with contextlib.suppress(Exception):  # no C library to ask (not a POSIX system): nothing buffered there
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)  # every C stream: a compiled library's printf to a pipe is buffered
+
+
+@contextlib.contextmanager
+def captured_output(compiled=None):
+    """Keep what a reader library prints while the block runs off gyrolab's standard output and error.
+
+    Yields a list, which holds the lines the library printed once the block ends.
+
+    - Python's ``sys.stdout`` and ``sys.stderr`` are replaced by streams that take this thread's writes
+      (the library runs in the thread that reads) and pass every other thread's on, so a thread
+      printing meanwhile (a progress line, a notebook cell's output) is not caught. No lock: two
+      captures in two threads each take their own thread's writes.
+    - With `compiled` (a pattern of the lines a library's compiled code writes straight to the file
+      descriptors), descriptors 1 and 2 are pointed at temporary files too, since only that catches
+      such writes. That is process-wide, so the captures that do it take turns (a lock), and what
+      lands there that `compiled` does not match (another thread's output meanwhile) is written back
+      to its descriptor when the block ends: delayed, never lost. A descriptor that is not open is left;
+      a process that ends while the block runs (an interrupt said by the main thread) gets its
+      descriptors back at its exit, with what was written meanwhile.
+
+    Parameters
+    ----------
+    compiled : re.Pattern, optional
+        Whole lines (without their newline) that the library's compiled code writes to descriptor 1 or 2.
+    """
+    lines, texts = [], []
+    thread = threading.get_ident()
+    streams = {}
+    for name in ("stdout", "stderr"):
+        if getattr(sys, name) is not None:  # None (no console): print() writes nothing, and so it stays
+            streams[name] = _ThreadStream(getattr(sys, name), thread, texts)
+            setattr(sys, name, streams[name])
+    try:
+        if compiled is None:
+            yield lines
+        else:
+            with _DESCRIPTORS, _descriptors_captured(compiled, lines):
+                yield lines
+    finally:
+        for name, stream in streams.items():
+            stream.open = False
+            if getattr(sys, name) is stream:
+                setattr(sys, name, _live(stream.under))
+        lines[:0] = "".join(texts).splitlines()
+
+
+@contextlib.contextmanager
+def _descriptors_captured(compiled, lines):
+    """Descriptors 1 and 2 into temporary files while the block runs (:class:`_Spools`). Call with
+    :data:`_DESCRIPTORS` held."""
+    spools = _Spools(compiled, lines)
+    atexit.register(spools.give_back)  # a process that ends mid-block (an interrupt): its last lines still said
+    try:
+        _flush_all()  # what was written before the block goes where it was going
+        spools.take()
+        yield
+    finally:
+        spools.give_back()
+        atexit.unregister(spools.give_back)
+
+
+class _Spools:
+    """Descriptors 1 and 2 pointed at temporary files, and given back once: the lines `compiled` matches
+    added to `lines`, the rest written to the descriptor it was written to, byte for byte."""
+
+    def __init__(self, compiled, lines):
+        self.compiled, self.lines, self.saved, self.lock = compiled, lines, [], threading.Lock()
+
+    def take(self):
+        for fd in (1, 2):
+            spool = tempfile.TemporaryFile()
+            try:
+                original = os.dup(fd)
+            except OSError:
+                spool.close()
+                continue  # not open: nothing can be written to it
+            self.saved.append((fd, original, spool))
+            os.dup2(spool.fileno(), fd)
+
+    def give_back(self):
+        _flush_all()
+        with self.lock:  # the reading thread's end and the process's end may both ask
+            saved, self.saved = self.saved, []
+        for fd, original, spool in saved:
+            os.dup2(original, fd)
+            os.close(original)
+            with spool:
+                spool.seek(0)
+                text = spool.read()
+            rest = bytearray()
+            for raw in text.splitlines(keepends=True):
+                line = raw.rstrip(b"\r\n").decode("utf-8", "replace")
+                if self.compiled.fullmatch(line):
+                    self.lines.append(line)
+                else:
+                    rest += raw
+            while rest:
+                del rest[:os.write(fd, rest)]
