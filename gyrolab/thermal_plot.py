@@ -11,7 +11,7 @@ from ._lazy import lazy_import
 mpl_figure = lazy_import("matplotlib.figure")
 mpl_colors = lazy_import("matplotlib.colors")
 
-__all__ = ["thermal_figure", "davar_figure"]
+__all__ = ["thermal_figure", "davar_figure", "shared_log_norm"]
 
 
 def thermal_figure(fit, time, temperature):
@@ -65,6 +65,10 @@ def thermal_figure(fit, time, temperature):
 def davar_figure(davars, time, temperature, *, verdicts=None):
     """The dynamic Allan deviation of each axis as a heat map (time across, tau up), the temperature below.
 
+    The heat maps share one logarithmic colour scale, from the least to the largest deviation of all
+    axes, and one colour bar, so that a colour is the same deviation in every panel and the axes
+    compare by eye.
+
     Parameters
     ----------
     davars : dict of str to gyrolab.allan.dynamic.DynamicAllan
@@ -82,6 +86,8 @@ def davar_figure(davars, time, temperature, *, verdicts=None):
     with plotting.style_context():
         fig = mpl_figure.Figure(figsize=(8.0, 2.4 * rows), layout="constrained")
         panels = fig.subplots(rows, 1, squeeze=False, sharex=True)[:, 0]
+        norm = shared_log_norm([d.deviation for d in davars.values()])
+        meshes = []
         for ax, (axis, d) in zip(panels, davars.items()):
             dev = np.where(d.deviation > 0, d.deviation, np.nan)
             half = 0.5 * d.step
@@ -90,13 +96,14 @@ def davar_figure(davars, time, temperature, *, verdicts=None):
             edges_tau = 10 ** np.concatenate([[lt[0] - 0.5 * (lt[1] - lt[0]) if lt.size > 1 else lt[0] - 0.5],
                                               0.5 * (lt[1:] + lt[:-1]),
                                               [lt[-1] + 0.5 * (lt[-1] - lt[-2]) if lt.size > 1 else lt[-1] + 0.5]])
-            mesh = ax.pcolormesh(edges_t, edges_tau, dev.T, norm=mpl_colors.LogNorm(), cmap="viridis")
+            meshes.append(ax.pcolormesh(edges_t, edges_tau, dev.T, norm=norm, cmap="viridis"))
             plotting.fast_log_ticks(ax, "y")
             ax.set_ylabel(f"{axis}: tau [s]")
-            bar = fig.colorbar(mesh, ax=ax, label="Allan dev. [deg/s]")
-            plotting.fast_log_ticks(bar.ax, "y")
             extra = f"; {verdicts[axis]}" if axis in verdicts else ""
             ax.set_title(f"{axis}: window {d.window:g} s, step {d.step:g} s{extra}", fontsize=9)
+        if meshes:
+            bar = fig.colorbar(meshes[0], ax=list(panels[:len(meshes)]), label="Allan deviation [deg/s]", aspect=40)
+            plotting.fast_log_ticks(bar.ax, "y")
         if temperature is not None:
             step = max(1, len(time) // 5000)
             panels[-1].plot(np.asarray(time)[::step], np.asarray(temperature)[::step], color="C1")
@@ -104,3 +111,13 @@ def davar_figure(davars, time, temperature, *, verdicts=None):
         panels[-1].set_xlabel("time [s]")
         plotting.plain_log_labels(fig)
     return fig
+
+
+def shared_log_norm(arrays):
+    """One logarithmic colour scale for several heat maps: from the least to the largest positive finite value
+    of all `arrays` (a LogNorm that scales itself when they hold none)."""
+    values = np.concatenate([np.ravel(a) for a in arrays]) if arrays else np.empty(0)
+    values = values[np.isfinite(values) & (values > 0)]
+    if values.size == 0:
+        return mpl_colors.LogNorm()
+    return mpl_colors.LogNorm(vmin=float(values.min()), vmax=float(values.max()))

@@ -237,6 +237,31 @@ def test_a_raw_log_brings_its_temperature_into_the_figure(tmp_path, write_simula
     assert fig.axes[3].get_ylabel() == "temperature [degC]"
 
 
+def test_the_heat_maps_share_one_colour_scale_and_one_colour_bar():
+    """Three axes whose noise differs 10x each: every panel's heat map is drawn with one norm, from the
+    least to the largest deviation of all three (computed here from the deviations), and one colour bar
+    with its unit spans the three, so a colour is the same deviation in every panel."""
+    from gyrolab.thermal_plot import davar_figure
+
+    rng = np.random.default_rng(21)
+    davars = {a: dynamic_allan_deviation(level * rng.standard_normal(20_000), DT, 20.0, 10.0)
+              for a, level in zip("xyz", (0.01, 0.1, 1.0))}
+    time = np.arange(20_000) * DT
+    fig = davar_figure(davars, time, 25.0 + 0.001 * time)
+    meshes = [c for ax in fig.axes[:3] for c in ax.collections]
+    assert len(meshes) == 3
+    values = np.concatenate([d.deviation.ravel() for d in davars.values()])
+    values = values[np.isfinite(values) & (values > 0)]
+    # each panel's own range lies inside the shared one and none spans it (10x apart): a per-panel scale fails
+    assert max(d.deviation.min() for d in davars.values()) > 5 * values.min()
+    for mesh in meshes:
+        assert mesh.norm is meshes[0].norm
+        assert (mesh.norm.vmin, mesh.norm.vmax) == (values.min(), values.max())
+    bars = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    assert len(bars) == 1 and bars[0].get_ylabel() == "Allan deviation [deg/s]"
+    assert fig.axes[3].get_ylabel() == "temperature [degC]"
+
+
 @pytest.mark.parametrize("argv, flag", [
     (["--davar", "--davar-window", "0"], "--davar-window"),
     (["--davar", "--davar-window", "-5"], "--davar-window"),
