@@ -191,7 +191,7 @@ class Twin:
             return self.parallel(*args)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def centred_cumsum(y, mean, out):
     """Fill ``out`` (length n + 1) with the cumulative sum of ``y - mean``.
 
@@ -207,6 +207,17 @@ def centred_cumsum(y, mean, out):
     for i in range(n):
         s += y[i] - mean
         out[i + 1] = s
+
+
+@njit(cache=True, nogil=True)
+def centred_cumsum_in_place(buf, mean):
+    """:func:`centred_cumsum` of ``y = buf[1:]`` written over it: ``buf`` (length n + 1) becomes S, the same bits."""
+    n = buf.shape[0] - 1
+    s = 0.0
+    for i in range(n):
+        s += buf[i + 1] - mean
+        buf[i + 1] = s
+    buf[0] = 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -444,76 +455,124 @@ def lag1_finish(s0, s1, s2, s3, sl3, sl2, sl1, sl0, m, M, sums, dmax):
     return rho, 2
 
 
-@njit(cache=True)
+#: Samples of S per work item of the small cluster sizes' noise identification: the items of one span of
+#: S, one per m <= ID_SPAN_MAX_M, follow each other, so that S is read from memory once for all of them.
+ID_SPAN = 65536
+#: Largest m whose noise-identification items are spans of S (larger m: ID_BLOCK cluster means per item).
+ID_SPAN_MAX_M = 4096
+#: Cluster means per pass of the compiled sums (their edges copied to a buffer of this length + 4).
+_ID_RUN = 2048
+
+
+@njit(cache=True, nogil=True)
+def _cluster_edges(S, m, j0, j1, buf):
+    """S at the cluster edges (j0 - 3) m, (j0 - 2) m, ..., j1 m, contiguous: a view of S for m = 1, else copied to `buf`."""
+    count = j1 - j0 + 4
+    base = (j0 - 3) * m
+    if m == 1:
+        return S[base : base + count]
+    for i in range(count):
+        buf[i] = S[base + i * m]
+    return buf[:count]
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _ew_run(E, t0):
+    """Sums of x t, x^2, x_{-1} x, u^2, u_{-1} u over the cluster sums x_i = E[i + 4] - E[i + 3], u = diff(x), t = t0 + i.
+
+    Reassociated (vectorised); each sum is of one m's own terms in a fixed order, so its bits depend on m alone.
+    """
+    count = E.shape[0] - 4
+    s_te = s_ee = s_ep = s_ww = s_wp = 0.0
+    for i in range(count):
+        x = E[i + 4] - E[i + 3]
+        x1 = E[i + 3] - E[i + 2]
+        x2 = E[i + 2] - E[i + 1]
+        u = x - x1
+        u1 = x1 - x2
+        s_te += (t0 + i) * x
+        s_ee += x * x
+        s_ep += x1 * x
+        s_ww += u * u
+        s_wp += u1 * u
+    return s_te, s_ee, s_ep, s_ww, s_wp
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _v_run(E):
+    """Sums of v^2 and v_{-1} v over v = the second difference of the cluster sums of :func:`_ew_run`."""
+    count = E.shape[0] - 4
+    s_vv = s_vp = 0.0
+    for i in range(count):
+        x = E[i + 4] - E[i + 3]
+        x1 = E[i + 3] - E[i + 2]
+        x2 = E[i + 2] - E[i + 1]
+        x3 = E[i + 1] - E[i]
+        v = (x - x1) - (x1 - x2)
+        v1 = (x1 - x2) - (x2 - x3)
+        s_vv += v * v
+        s_vp += v1 * v
+    return s_vv, s_vp
+
+
+@njit(cache=True, nogil=True)
 def _id_block_ew(S, m, j0, j1, tbar, out):
     """Add to `out` the sums over cluster means j0 <= j < j1 (j0 >= 3) that d = 0 and d = 1 need.
 
     With e_j = (S[(j+1)m] - S[jm]) / m, w_j = e_j - e_{j-1}, t_j = j - tbar:
     out[0:7] += [sum e, sum t e, sum e^2, sum e_{j-1} e_j, sum w, sum w^2, sum w_{j-1} w_j].
+    sum e and sum w telescope (to an end minus a start); the others are summed over the
+    cluster sums m e_j, _ID_RUN means at a time, and scaled by 1/m or 1/m^2 at the end.
     """
+    if j1 <= j0:
+        return
+    buf = np.empty(min(_ID_RUN, j1 - j0) + 4)
+    s_te = s_ee = s_ep = s_ww = s_wp = 0.0
+    for a in range(j0, j1, _ID_RUN):
+        te, ee, ep, ww, wp = _ew_run(_cluster_edges(S, m, a, min(a + _ID_RUN, j1), buf), a - tbar)
+        s_te += te
+        s_ee += ee
+        s_ep += ep
+        s_ww += ww
+        s_wp += wp
     inv_m = 1.0 / m
-    e2 = (S[(j0 - 1) * m] - S[(j0 - 2) * m]) * inv_m
-    e = (S[j0 * m] - S[(j0 - 1) * m]) * inv_m
-    w = e - e2
-    sum_e = sum_te = sum_ee = sum_ep = 0.0
-    sum_w = sum_ww = sum_wp = 0.0
-    prev = S[j0 * m]
-    t = j0 - tbar
-    for j in range(j0, j1):
-        cur = S[(j + 1) * m]
-        e_new = (cur - prev) * inv_m
-        prev = cur
-        w_new = e_new - e
-        sum_e += e_new
-        sum_te += t * e_new
-        sum_ee += e_new * e_new
-        sum_ep += e * e_new
-        sum_w += w_new
-        sum_ww += w_new * w_new
-        sum_wp += w * w_new
-        e, w = e_new, w_new
-        t += 1.0
-    out[0] += sum_e
-    out[1] += sum_te
-    out[2] += sum_ee
-    out[3] += sum_ep
-    out[4] += sum_w
-    out[5] += sum_ww
-    out[6] += sum_wp
+    inv_m2 = inv_m * inv_m
+    out[0] += (S[j1 * m] - S[j0 * m]) * inv_m
+    out[1] += s_te * inv_m
+    out[2] += s_ee * inv_m2
+    out[3] += s_ep * inv_m2
+    out[4] += (S[j1 * m] - S[(j1 - 1) * m]) * inv_m - (S[j0 * m] - S[(j0 - 1) * m]) * inv_m  # e_{j1-1} - e_{j0-1}
+    out[5] += s_ww * inv_m2
+    out[6] += s_wp * inv_m2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _id_block_v(S, m, j0, j1, out):
     """Add to `out` the sums over cluster means j0 <= j < j1 (j0 >= 3) that d = 2 needs.
 
-    With v_j = w_j - w_{j-1} (see :func:`_id_block_ew`): out[7:10] += [sum v, sum v^2, sum v_{j-1} v_j].
+    With v_j = w_j - w_{j-1} (see :func:`_id_block_ew`): out[7:10] += [sum v, sum v^2, sum v_{j-1} v_j];
+    sum v telescopes to w_{j1-1} - w_{j0-1}.
     """
+    if j1 <= j0:
+        return
+    buf = np.empty(min(_ID_RUN, j1 - j0) + 4)
+    s_vv = s_vp = 0.0
+    for a in range(j0, j1, _ID_RUN):
+        vv, vp = _v_run(_cluster_edges(S, m, a, min(a + _ID_RUN, j1), buf))
+        s_vv += vv
+        s_vp += vp
     inv_m = 1.0 / m
-    e3 = (S[(j0 - 2) * m] - S[(j0 - 3) * m]) * inv_m
-    e2 = (S[(j0 - 1) * m] - S[(j0 - 2) * m]) * inv_m
-    e = (S[j0 * m] - S[(j0 - 1) * m]) * inv_m
-    w = e - e2
-    v = w - (e2 - e3)
-    sum_v = sum_vv = sum_vp = 0.0
-    prev = S[j0 * m]
-    for j in range(j0, j1):
-        cur = S[(j + 1) * m]
-        e_new = (cur - prev) * inv_m
-        prev = cur
-        w_new = e_new - e
-        v_new = w_new - w
-        sum_v += v_new
-        sum_vv += v_new * v_new
-        sum_vp += v * v_new
-        e, w, v = e_new, w_new, v_new
-    out[7] += sum_v
-    out[8] += sum_vv
-    out[9] += sum_vp
+    w_last = (S[j1 * m] - S[(j1 - 1) * m]) - (S[(j1 - 1) * m] - S[(j1 - 2) * m])
+    w_first = (S[j0 * m] - S[(j0 - 1) * m]) - (S[(j0 - 1) * m] - S[(j0 - 2) * m])
+    out[7] += (w_last - w_first) * inv_m
+    out[8] += s_vv * (inv_m * inv_m)
+    out[9] += s_vp * (inv_m * inv_m)
 
 
 def _noise_id_body(S, ms, item_k, item_j0, item_j1, ok, dmax):
     # The sums of e and w for every tau, then those of v only where d = 1 does not settle it (rho >= 0.25
-    # after one difference), which needs noise redder than a rate random walk: 7 of the 10 sums per mean.
+    # after one difference), which needs noise redder than a rate random walk. Each m's items are added in
+    # their order in the arrays (j increasing), whichever thread computed them.
     n = S.shape[0] - 1
     nt = ms.shape[0]
     nitem = item_k.shape[0]
@@ -568,6 +627,7 @@ def warm_twins():
         mean_std(x)
     S = np.empty(y.size + 1)
     centred_cumsum(y, float(np.mean(y)), S)
+    centred_cumsum_in_place(S.copy(), 0.0)
     ms = np.array([1, 2, 4], dtype=np.int64)
     count = S.shape[0] - 2 * ms
     ok = np.ones(3, dtype=np.bool_)
@@ -599,24 +659,30 @@ def lag1_noise_id(S, ms, min_points, dmax):
     (Riley & Greenhall 2004): average the rate in clusters of m samples, remove a
     least-squares straight line, then difference until ``rho = r1 / (1 + r1) <
     0.25`` or ``d == dmax`` (at most 2). One pass over the M = n // m cluster
-    means per m, split into blocks of ID_BLOCK means, for the sums of d = 0 and
-    1, and a second one for d = 2 only at the m that need it (the same sums as
-    :func:`lag1_block_sums`, in the same order). Returns ``rho`` and ``d``
-    per m; ``d = -1`` (and rho NaN) where fewer than `min_points` cluster means
-    exist or a series is exactly constant.
+    means per m for the sums of d = 0 and 1, and a second one for d = 2 only at
+    the m that need it (the sums of :func:`lag1_block_sums`). The means of an
+    m <= ID_SPAN_MAX_M are cut at the spans of ID_SPAN samples of S, every such
+    m's part of one span after the other, so that S comes from memory once for
+    all of them; a larger m's, into blocks of ID_BLOCK means. Each m's sums
+    depend on that m alone, not on the others in `ms`. Returns ``rho`` and
+    ``d`` per m; ``d = -1`` (and rho NaN) where fewer than `min_points`
+    cluster means exist or a series is exactly constant.
     """
     ms = np.ascontiguousarray(ms, dtype=np.int64)
     n = S.shape[0] - 1
     big_m = n // ms
     ok = big_m >= max(int(min_points), 4)
-    ks, j0s, j1s = [], [], []
-    for k in np.flatnonzero(ok):
+    spans = np.flatnonzero(ok & (ms <= ID_SPAN_MAX_M))
+    # span c holds the means j with max(3, c ID_SPAN // m) <= j < max(3, (c + 1) ID_SPAN // m), at most M
+    edges = np.arange(-(-n // ID_SPAN) + 1, dtype=np.int64) * ID_SPAN
+    cut = np.clip(edges[:, None] // ms[spans], 3, big_m[spans])
+    ks = [np.broadcast_to(spans, cut[1:].shape).ravel()]
+    j0s, j1s = [cut[:-1].ravel()], [cut[1:].ravel()]
+    for k in np.flatnonzero(ok & (ms > ID_SPAN_MAX_M)):
         starts = np.arange(3, big_m[k], ID_BLOCK)
         ks.append(np.full(starts.size, k))
         j0s.append(starts)
         j1s.append(np.minimum(starts + ID_BLOCK, big_m[k]))
-    if ks:
-        item_k, item_j0, item_j1 = (np.concatenate(x).astype(np.int64) for x in (ks, j0s, j1s))
-    else:
-        item_k = item_j0 = item_j1 = np.zeros(0, dtype=np.int64)
-    return _noise_id(n, S, ms, item_k, item_j0, item_j1, ok, int(dmax))
+    item_k, item_j0, item_j1 = (np.concatenate(x).astype(np.int64) for x in (ks, j0s, j1s))
+    keep = item_j1 > item_j0
+    return _noise_id(n, S, ms, item_k[keep], item_j0[keep], item_j1[keep], ok, int(dmax))

@@ -392,7 +392,7 @@ def _noise_types(rho, d, ms, avar):
 
 
 
-def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10, confidence=0.683):
+def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10, confidence=0.683, overwrite=False):
     """Allan deviation of a rate record, with confidence intervals (eq. 13; NIST SP 1065 eq. 11).
 
     Parameters
@@ -421,6 +421,12 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
         Points per decade for ``taus="log"``.
     confidence : float, default 0.683
         Two-sided confidence level of ``ci_low``..``ci_high`` (0.683: 1 sigma).
+    overwrite : bool, default False
+        Let the computation use `rate`'s memory, as scipy's ``overwrite_x``: a
+        float64 `rate` that is a view with one element of its array before it
+        (as gyrolab's readers allocate each axis) is turned into the cumulative
+        sum ``S`` in place, which saves the n + 1 values of ``S``; `rate`'s
+        values and that element are lost then. The same result either way.
 
     Returns
     -------
@@ -443,7 +449,8 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
     terms, block by block over i with every tau per block) or m
     (non-overlapping, ``M - 1`` terms, M = n // m); ``sigma^2 = sum / (2 m^2
     n_terms)``. Memory: one float64 array of n + 1 values besides the input (a
-    float64 input is used in place; any other dtype is converted first).
+    float64 input is used in place; any other dtype is converted first), none
+    with `overwrite`.
 
     Confidence intervals: the equivalent degrees of freedom come from
     Greenhall & Riley's algorithm (:func:`gyrolab.allan.edf.greenhall_edf`, d = 2, N = n + 1
@@ -479,14 +486,31 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
         raise GyrolabError(f"dt = {dt:g} s is too long: the cluster times (up to {float(ms[-1]):g} dt) and the log's "
                            "length exceed the float64 range; check the sample rate [Hz] and the time unit")
 
-    S = np.empty(n + 1)
-    _kernels.centred_cumsum(y, float(np.mean(y)), S)
+    S = _room_before(y) if overwrite else None
+    if S is None:
+        S = np.empty(n + 1)
+        _kernels.centred_cumsum(y, float(np.mean(y)), S)
+    else:
+        _kernels.centred_cumsum_in_place(S, float(np.mean(y)))
+    del y
     sums = np.concatenate([_kernels.second_difference_sums(S, part, overlapping)
                            for part in _parts(ms, np.where(ms > _kernels.BLOCK, 2.0, 1.0), n, _SUM_PARTS)])
     rho, d = (np.concatenate(x) for x in zip(*(_kernels.lag1_noise_id(S, part, NOISE_ID_MIN_POINTS, 2)
                                                for part in _parts(ms, 1.0 / ms, n, _ID_PARTS))))
     del S
     return allan_result(ms, sums, rho, d, n, dt, overlapping, confidence)
+
+
+def _room_before(y):
+    """``y`` with the element of its array before it (a view of n + 1 values, writeable), or None if it has none."""
+    base = y.base
+    if not (isinstance(base, np.ndarray) and base.dtype == np.float64 and base.ndim == 1
+            and base.flags.c_contiguous and base.flags.writeable and y.flags.c_contiguous and y.flags.writeable):
+        return None
+    offset, rest = divmod(y.ctypes.data - base.ctypes.data, base.itemsize)
+    if rest or offset < 1 or offset + y.size > base.size:
+        return None
+    return base[offset - 1:offset + y.size]
 
 
 def _parts(ms, work, n, count):

@@ -558,11 +558,13 @@ def _analyse(log, settings, progress, davar=None):
 
 class _Whole:
     """A log read whole (an :class:`~gyrolab.io.ImuLog`, its timing checked on its stamps): its axes as
-    :class:`~gyrolab.characterize.records.ArrayAxis` records."""
+    :class:`~gyrolab.characterize.records.ArrayAxis` records; `owned`: the log is the analysis's own (read by
+    :func:`characterize_path`), so the records may overwrite its samples."""
 
     mode_note = ""
 
-    def __init__(self, log):
+    def __init__(self, log, owned=False):
+        self.owned = owned
         self.log = self.part = log
         self.path, self.inferred, self.timing, self.line_of = log.path, log.inferred, log.timing, log.line_of
         self.n = log.n_samples
@@ -584,8 +586,9 @@ class _Whole:
     def sensors(self):
         """Each sensor and its axes' records, of the samples selected."""
         part = self.part
-        return [(GYRO, {axis: ArrayAxis(x) for axis, x in part.gyro.items()})] + (
-            [(ACCEL, {axis: ArrayAxis(x) for axis, x in part.accel.items()})] if part.accel else [])
+        own = self.owned
+        return [(GYRO, {axis: ArrayAxis(x, own) for axis, x in part.gyro.items()})] + (
+            [(ACCEL, {axis: ArrayAxis(x, own) for axis, x in part.accel.items()})] if part.accel else [])
 
     def processing(self, context):
         return {"mode": "in-memory"}
@@ -783,7 +786,8 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
         log = _read_while_warming(lambda: read_imu_log(path, **read_options, axes=axes),
                                   _FIT_MODULES if options.get("method", "gmm") == "gmm" else ())
         progress(f"read {log.n_samples} samples, {len(log.gyro)} gyro axes, {len(log.accel)} accelerometer axes")
-        char = characterize(log, progress=progress, davar=davar, **options)
+        # the log read here is the analysis's own: each axis's Allan pass may turn its samples into their sum
+        char = _analyse(_Whole(log, owned=True), check_options(**options), progress, davar)
         return replace(char, processing=processing)
     progress(f"reading {path} out of core ({processing['reason']})")
     settings = check_options(**options)

@@ -95,10 +95,13 @@ class ArrayAxis:
     ----------
     x : ndarray, shape (n,)
         Its samples. [u]
+    own : bool
+        The analysis's own copy, no one else's: its Allan deviation may overwrite it
+        (``allan_deviation(..., overwrite=True)``), as the last use of the samples.
     """
 
-    def __init__(self, x):
-        self.x = x
+    def __init__(self, x, own=False):
+        self.x, self.own = x, own
 
     def __len__(self):
         return self.x.size
@@ -108,8 +111,8 @@ class ArrayAxis:
         return Spikes(found.count, found.scale, found.index)
 
     def replace(self, index):
-        """Replace the samples at `index` by the median of their nearest good neighbours (a new array)."""
-        self.x = replace_outliers(self.x, index)
+        """Replace the samples at `index` by the median of their nearest good neighbours (in place if own)."""
+        self.x = replace_outliers(self.x, index, out=self.x if self.own else None)
 
     def steps(self, exclude):
         """The bias steps (:func:`gyrolab.steps.find_steps`), the samples `exclude` (spikes) left out."""
@@ -119,7 +122,7 @@ class ArrayAxis:
 
     def segment(self, start, stop):
         """The axis's samples ``start:stop`` as an axis (a view)."""
-        return ArrayAxis(self.x[start:stop])
+        return ArrayAxis(self.x[start:stop], self.own)
 
     def moments(self, dt, pinned):
         """The moments; `pinned(block)` counts saturated samples in a block (or returns None)."""
@@ -133,7 +136,8 @@ class ArrayAxis:
                        int(np.count_nonzero(x != dominant)))
 
     def allan(self, dt, per_decade, confidence):
-        return allan_deviation(self.x, dt, taus="log", per_decade=per_decade, confidence=confidence)
+        x, self.x = self.x, None  # the last use: an own array becomes the cumulative sum
+        return allan_deviation(x, dt, taus="log", per_decade=per_decade, confidence=confidence, overwrite=self.own)
 
     def close(self):
         self.x = None

@@ -299,6 +299,11 @@ def _numbered(blocks):
         yield chunk
 
 
+def _owner(arr):
+    """The array that owns `arr`'s memory (numpy's base of a view is its owner)."""
+    return arr if arr.base is None else arr.base
+
+
 class _Columns:
     """A log's columns gathered from its blocks: into arrays of `samples` (when known) or as lists of blocks."""
 
@@ -316,7 +321,10 @@ class _Columns:
         if self.filled is None:
             self.filled = {}
         if (kind, axis) not in self.filled:
-            self.filled[(kind, axis)] = np.empty(self.samples)
+            # a rate axis gets one element of room before it: the Allan deviation's cumulative sum (n + 1
+            # values) can then take its place (gyrolab.allan.allan_deviation's overwrite)
+            room = 1 if kind in ("gyro", "accel") else 0
+            self.filled[(kind, axis)] = np.empty(self.samples + room)[room:]
         return self.filled[(kind, axis)][start:start + k]
 
     def add(self, chunk):
@@ -331,7 +339,7 @@ class _Columns:
             into = None if parts else self.slot(kind, axis, self.n, k)
             if into is None:
                 parts.append(x)
-            elif x.base is not self.filled[(kind, axis)]:  # not already written there by the reader
+            elif x.base is not _owner(self.filled[(kind, axis)]):  # not already written there by the reader
                 into[...] = x
         self.n += k
 
