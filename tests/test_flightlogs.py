@@ -439,7 +439,7 @@ def test_a_dataflash_message_of_an_undefined_type_mid_file_says_how_much_was_not
     stop = (f"stopped at byte {ends[k]} of {len(damaged)}, a message of type 0xee that no FMT message defines "
             f"(damaged bytes): the last {len(damaged) - ends[k]} bytes were not read")
     notes = [n for n in body["notes"] if n.startswith("pymavlink")]
-    assert len(notes) == 1 and stop in notes[0], notes
+    assert notes == [f"pymavlink {stop}"]  # the stop alone: the bytes it stopped at are no skipped stretch
     assert read_imu_log(path).n_samples == gyros[k]  # the IMU messages before the stop
 
 
@@ -550,3 +550,23 @@ def test_a_process_that_ends_while_a_reading_thread_captures_still_says_its_last
     done = subprocess.run([sys.executable, "-c", _ENDS_MID_CAPTURE], capture_output=True, text=True, timeout=120)
     assert done.returncode == 130
     assert done.stdout == "the summary\n" and done.stderr == "gyrolab: error: interrupted; previous outputs kept\n"
+
+
+@pytest.mark.parametrize("printed, said", [
+    # the compiled indexer's lines (one per byte), two stretches: 3 bytes from 100, 2 from 500
+    (["bad header 0x1111 at 100", "bad header 0x1111 at 101", "bad header 0x11a3 at 102",
+      "bad header 0x0000 at 500", "bad header 0x00a3 at 501", "Skipped 3 bad bytes in log at offset 100, type=x"],
+     "pymavlink skipped 5 byte(s) that start no message, in 2 stretch(es) from byte 100 of 9000"),
+    # its Python indexer's ('0x%02x 0x%02x'), and a line of neither kind quoted
+    (["bad header 0x11 0x11 at 7", "DFFormat: Unsupported format char: 'X' in message FOO"],
+     "pymavlink skipped 1 byte(s) that start no message, in 1 stretch(es) from byte 7 of 9000 (damaged bytes: "
+     "any message they held is lost); printed \"DFFormat: Unsupported format char: 'X' in message FOO\""),
+    (["Skipped 4 bad bytes in log at offset 60, type=(1, 2, 3) (prev=77)"],
+     "pymavlink skipped 4 byte(s) that start no message, from byte 60 of 9000"),
+    ([], None),
+])
+def test_the_damage_note_counts_what_pymavlink_printed(printed, said):
+    from gyrolab.io.dataflash import damage_note
+
+    note = damage_note(printed, 9000)
+    assert note == said if said is None else note.startswith(said), note

@@ -109,7 +109,7 @@ def damage_note(printed, size):
         stretches = 1 + sum(1 for a, b in zip(bad, bad[1:]) if b != a + 1)
         said.append(f"skipped {len(bad)} byte(s) that start no message, in {stretches} stretch(es) from byte "
                     f"{bad[0]} of {size} (damaged bytes: any message they held is lost)")
-    elif skipped:  # the message reader's own count, when the indexer said nothing
+    elif skipped and not stops:  # the message reader's own count, when the indexer said nothing
         total = sum(int(m.group(1)) for m in skipped)
         said.append(f"skipped {total} byte(s) that start no message, from byte {int(skipped[0].group(2))} of "
                     f"{size} (damaged bytes: any message they held is lost)")
