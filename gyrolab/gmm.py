@@ -159,6 +159,10 @@ ITERATIONS = 3
 #: Most candidates iterated with their own weights after the common-weight ranking (the best two, and
 #: the third when its common-weight score is within PENALTY of the best).
 FINALISTS = 3
+#: The third finalist must score below the best + PENALTY by this share of the best: a candidate whose extra term
+#: ends at its bound is the smaller candidate's fit, one penalty above it to rounding, not an alternative, and
+#: rounding must not decide whether it is a finalist.
+_TIE = 1e-8
 #: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
 MAX_M_FRACTION = 0.25
 _Z95 = 1.6448536269514722  # one-sided 95 %: scipy.special.ndtri(0.95), the normal's 95 % point
@@ -518,9 +522,11 @@ def _select(prob, terms, lp, max_gm, min_gm=0):
         scores[_name(kinds)] = Candidate(_name(kinds), fit.J, L - fit.n_free,
                                          float(_chi2_sf(fit.J, max(L - fit.n_free, 1))), crit, False)
     finals = {}
-    # finalists: the best two under the common weights, a third if it is within one parameter's penalty,
-    # and the best with each other number of Gauss-Markov terms (the alternative whose closeness G5 weighs)
-    chosen = first[:2] + [f for f in first[2:FINALISTS] if f[0] <= first[0][0] + PENALTY]
+    # finalists: the best two under the common weights, a third if it is within one parameter's penalty (not
+    # at it: _TIE), and the best with each other number of Gauss-Markov terms (the alternative whose closeness
+    # G5 weighs)
+    near = first[0][0] + PENALTY - _TIE * max(1.0, abs(first[0][0]))
+    chosen = first[:2] + [f for f in first[2:FINALISTS] if f[0] <= near]
     for g in sorted({kinds.count("GM") for _, kinds, _ in first}):
         if all(kinds.count("GM") != g for _, kinds, _ in chosen):
             chosen.append(next(f for f in first if f[1].count("GM") == g))

@@ -320,6 +320,22 @@ def test_a_clear_bump_is_selected_and_the_selection_weights_are_a_distribution()
     assert checked >= 1
 
 
+@pytest.mark.parametrize("seed", [2, 6, 10])
+def test_rounding_does_not_decide_the_finalists(seed):
+    # N + B + K records (10 min at 100 Hz) whose third candidate under the common weights is the best with a
+    # term at its bound, one penalty above it to 1e-15: without the rule's margin (gyrolab.gmm._TIE) rounding
+    # decides whether it is a finalist (these seeds' finalists change when the Allan variances are scaled by
+    # 1 +- 1e-13); with it, the same finalists and weights whatever the last bits
+    noise = GyroNoise.from_datasheet(angle_random_walk=0.6, bias_instability=20.0, rate_random_walk=50.0)
+    y = simulate_sensor(60_000, DT, noise, rng=seed)
+    tau, avar = octave_avar(y, DT)
+    seen = set()
+    for eps in (0.0, 1e-13, -1e-13, 3e-13, -3e-13, 1e-12):
+        g = fit_gmm(tau, avar * (1.0 + eps), y.size, DT)
+        seen.add(tuple((c.name, round(c.weight, 9)) for c in g.candidates if c.own_weights))
+    assert len(seen) == 1
+
+
 def test_when_the_data_cannot_tell_a_bump_from_flicker_b_carries_the_model_uncertainty():
     # the exact expected octave Allan variance (no noise) of validate/coverage.py's bump set: N 1 deg/sqrt(h),
     # B 10 deg/h, K 20 deg/h/sqrt(h), GM 0.004 deg/s with T_c 20 s, 2^20 samples. Without the GM term the
