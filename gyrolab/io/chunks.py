@@ -28,7 +28,7 @@ from ..errors import GyrolabError, InputError
 from ..timing import check_timing, uniform_timing
 from .imulog import ImuLog, relative_time
 from .options import TIME_UNITS
-from .parquet import FlatParquet, unreadable
+from .parquet import FlatParquet, native_file, unreadable
 from .dataflash import dataflash_blocks
 from .ros import bag_files, hash_through, imu_inferred, imu_messages, open_imu_topic, restate_stamp_error
 from .rows import CsvLines, KnownLines, LfStream, RowCheck, scan_for_bad_cell
@@ -544,12 +544,20 @@ def _parquet_blocks(log, plan, chunk_samples):
         elif not (pa.types.is_integer(typ) or pa.types.is_floating(typ)):
             raise InputError(f"is of type {typ}, not a number", "store rates and times as numbers",
                              file=path, column=names[i])
+    # Read without pre-buffering: pre-buffered column chunks stay allocated (100 MB at 10^7 rows).
+    with native_file(log.source) as raw:
+        file = FlatParquet(pq.ParquetFile(raw, metadata=plan.parquet.metadata, pre_buffer=False))
+        batches = file.iter_batches(batch_size=chunk_samples, columns=[names[i] for i in used], use_threads=False)
+        yield from _parquet_chunks(plan, _decoded(batches, path), log.slot)
+
+
+def _parquet_chunks(plan, batches, slot):
+    """The blocks of a Parquet file's record batches (see :func:`_parquet_blocks`)."""
+    path, names = plan.path, plan.columns.raw
+    used = sorted(plan.used)
     clock = _Clock(None if plan.time_index is None else TIME_UNITS[plan.time_unit])
     start = 0
-    # Read without pre-buffering: pre-buffered column chunks stay allocated (100 MB at 10^7 rows).
-    file = FlatParquet(pq.ParquetFile(log.source.raw, metadata=plan.parquet.metadata, pre_buffer=False))
-    batches = file.iter_batches(batch_size=chunk_samples, columns=[names[i] for i in used], use_threads=False)
-    for batch in _decoded(batches, path):
+    for batch in batches:
         frame = {}
         for k, i in enumerate(used):
             col = batch.column(k)
@@ -573,7 +581,7 @@ def _parquet_blocks(log, plan, chunk_samples):
                         file=path, column=names[i],
                     )
             frame[i] = arr
-        chunk = _table_chunk(plan, frame, start, clock, log.slot)
+        chunk = _table_chunk(plan, frame, start, clock, slot)
         del batch, frame
         pa.default_memory_pool().release_unused()  # the batch's buffers back before the next batch's
         start += len(chunk)

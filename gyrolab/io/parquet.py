@@ -11,6 +11,7 @@ is seen as its fields, each a column named by its dotted path (``angular_velocit
 
 from __future__ import annotations
 
+import contextlib
 
 from .._lazy import lazy_import
 from ..errors import InputError
@@ -18,7 +19,7 @@ from ..errors import InputError
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
 pq = lazy_import("pyarrow.parquet")
 
-__all__ = ["parquet_file", "unreadable", "FlatParquet", "leaf_fields", "leaf_batch"]
+__all__ = ["parquet_file", "native_file", "unreadable", "FlatParquet", "leaf_fields", "leaf_batch"]
 
 
 def parquet_file(path, source=None):
@@ -29,6 +30,26 @@ def parquet_file(path, source=None):
         if isinstance(exc, (MemoryError, KeyboardInterrupt)):
             raise
         raise unreadable(path, exc) from None
+
+
+@contextlib.contextmanager
+def native_file(source):
+    """The file of `source` (its one open) as pyarrow's own file, which reads without Python's lock.
+
+    Read through the Python file object, each of pyarrow's reads takes the GIL and makes a bytes object,
+    and waits while another thread runs Python (the command imports numba meanwhile). The same file
+    (the inode the descriptor holds, ``/proc/self/fd``), not the path again; where that cannot be opened,
+    the Python file itself.
+    """
+    try:
+        native = pa.OSFile(f"/proc/self/fd/{source.raw.fileno()}")
+    except OSError:  # no /proc (not Linux): pyarrow reads the Python file
+        yield source.raw
+        return
+    try:
+        yield native
+    finally:
+        native.close()
 
 
 def unreadable(path, exc):
