@@ -22,7 +22,6 @@ into memory first (only these two topics are kept).
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import io
 import os
@@ -31,7 +30,7 @@ import numpy as np
 
 from .._lazy import MissingExtra, lazy_import
 from ..errors import InputError
-from .flight import block, choose_instance, cut_note, seconds, time_source
+from .flight import block, captured_output, choose_instance, cut_note, seconds, time_source
 
 pyulog = lazy_import("pyulog")
 
@@ -122,9 +121,8 @@ def _parse(path):
                              if head else "is empty",
                              "check that it is a .ulg file from a PX4 log", file=path)
         reader = HashingReader(raw)
-        printed = io.StringIO()
         try:
-            with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+            with captured_output() as printed:  # pyulog's print, this thread's only
                 ulog = pyulog.ULog(reader, [GYRO_TOPIC, ACCEL_TOPIC])
         except Exception as exc:  # pyulog raises ULogException, struct.error, ValueError ... on a bad file
             if isinstance(exc, (MemoryError, KeyboardInterrupt, MissingExtra)):
@@ -142,7 +140,7 @@ def _parse(path):
                     f"{head[2]:#04x}, {int.from_bytes(head[:2], 'little')} bytes) is not a ULog message's, so the "
                     "file is not merely cut short", "copy the log again from the vehicle", file=path)
             cut = (reader.cut_at, size)
-        return ulog, reader.sha256(), printed.getvalue(), cut
+        return ulog, reader.sha256(), "\n".join(printed), cut
 
 
 #: The first bytes of every ULog file (its header's magic; the version byte and the start time follow).
