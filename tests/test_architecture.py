@@ -53,7 +53,7 @@ LAYERS = (
         "allan.dynamic",  # the Allan deviation in a sliding window (a warm-up is not stationary)
         "thermal",  # the temperature term (eq. 3): bias as a polynomial in T, fitted on plain arrays
         "gmm", "gmm_results", "noise_models", "_gmm_kernels",  # noise-term estimators beside the Allan fit
-        "_minimize",  # the GMM's NNLS (scipy's solver without its wrappers) and Nelder-Mead (scipy's rules)
+        "_minimize",  # the GMM's time-constant search compiled: Nelder-Mead (scipy's rules) over NNLS (Lawson-Hanson)
         "lines",  # narrow spectral lines: the Welch spectrum and its line search
         "_lines_kernels",  # the spectrum's segments, power and floor medians, compiled
         "streaming",  # the Allan deviation of a record given in blocks (logs larger than memory)
