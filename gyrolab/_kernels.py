@@ -466,11 +466,9 @@ _ID_RUN = 2048
 
 @njit(cache=True, nogil=True)
 def _cluster_edges(S, m, j0, j1, buf):
-    """S at the cluster edges (j0 - 3) m, (j0 - 2) m, ..., j1 m, contiguous: a view of S for m = 1, else copied to `buf`."""
+    """Copy S at the cluster edges (j0 - 3) m, (j0 - 2) m, ..., j1 m to `buf` and return that part of it."""
     count = j1 - j0 + 4
     base = (j0 - 3) * m
-    if m == 1:
-        return S[base : base + count]
     for i in range(count):
         buf[i] = S[base + i * m]
     return buf[:count]
@@ -529,7 +527,11 @@ def _id_block_ew(S, m, j0, j1, tbar, out):
     buf = np.empty(min(_ID_RUN, j1 - j0) + 4)
     s_te = s_ee = s_ep = s_ww = s_wp = 0.0
     for a in range(j0, j1, _ID_RUN):
-        te, ee, ep, ww, wp = _ew_run(_cluster_edges(S, m, a, min(a + _ID_RUN, j1), buf), a - tbar)
+        b = min(a + _ID_RUN, j1)
+        if m == 1:  # the edges are S itself (a separate call, for S of any writability)
+            te, ee, ep, ww, wp = _ew_run(S[a - 3 : b + 1], a - tbar)
+        else:
+            te, ee, ep, ww, wp = _ew_run(_cluster_edges(S, m, a, b, buf), a - tbar)
         s_te += te
         s_ee += ee
         s_ep += ep
@@ -558,7 +560,11 @@ def _id_block_v(S, m, j0, j1, out):
     buf = np.empty(min(_ID_RUN, j1 - j0) + 4)
     s_vv = s_vp = 0.0
     for a in range(j0, j1, _ID_RUN):
-        vv, vp = _v_run(_cluster_edges(S, m, a, min(a + _ID_RUN, j1), buf))
+        b = min(a + _ID_RUN, j1)
+        if m == 1:
+            vv, vp = _v_run(S[a - 3 : b + 1])
+        else:
+            vv, vp = _v_run(_cluster_edges(S, m, a, b, buf))
         s_vv += vv
         s_vp += vp
     inv_m = 1.0 / m
