@@ -141,6 +141,20 @@ def test_a_value_no_log_could_take_is_said_by_a_fleet_as_by_one_log(tmp_path, ca
     assert not (tmp_path / "fleet").exists() and not (tmp_path / "one").exists()
 
 
+def test_an_unknown_delimiter_is_refused_for_a_parquet_log_too(tmp_path):
+    # the delimiter is checked with the other options, whatever the format: a Parquet log ignored it
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from gyrolab.errors import OptionError
+    from gyrolab.io import read_imu_log
+
+    log = tmp_path / "a.parquet"
+    pq.write_table(pa.table({"gx": np.zeros(200), "gy": np.zeros(200), "gz": np.zeros(200)}), log)
+    with pytest.raises(OptionError, match="unknown delimiter '#'") as refused:
+        read_imu_log(log, sample_rate=100.0, delimiter="#")
+    assert refused.value.parameter == "delimiter"
+
+
 @pytest.mark.parametrize("flags", THIS_LOG_CANNOT_TAKE, ids=[" ".join(f) for f in THIS_LOG_CANNOT_TAKE])
 def test_a_value_this_log_cannot_take_is_its_failure_in_the_same_words(tmp_path, capsys, client, flags):
     (status, line), (fleet_status, fleet_line) = _single_and_fleet(

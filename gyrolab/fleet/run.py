@@ -25,7 +25,6 @@ from .._validate import positive
 from ..characterize import check_options, check_outputs
 from ..errors import GyrolabError, NamesParameters, OptionError
 from ..io.options import option_values
-from ..io.sniff import delimiter_option
 from ..outputs import OutputError, OutputFolder, check_output_folder, fitting_name
 from .cluster import (available_cores, check_main_importable, close_cluster, embedded_cluster, restore_environ,
                       run_on, worker_count)
@@ -46,8 +45,7 @@ __all__ = ["FleetResult", "check_fleet_folder", "check_read_options", "run_fleet
 def check_read_options(read_options):
     """Refuse the reading options that are wrong whatever the log (OptionError, one line), before any log runs.
 
-    The single log's checks (:func:`gyrolab.io.options.option_values`, and the delimiter's
-    :func:`gyrolab.io.sniff.delimiter_option`), so that a value no log could take (an unknown unit, a
+    The single log's checks (:func:`gyrolab.io.options.option_values`), so that a value no log could take (an unknown unit, a
     rate or sensitivity that is not a positive number, a column list of no or more than three columns
     or naming one twice, a negative ``skip_rows``, an unknown delimiter) is said once for the whole
     fleet in the words ``gyrolab characterize LOG`` says it; what depends on the log (a column it does
@@ -64,8 +62,6 @@ def check_read_options(read_options):
         Naming the parameter (the command line says its flag).
     """
     option_values(**read_options)
-    if read_options.get("delimiter") is not None:
-        delimiter_option(read_options["delimiter"])
 
 
 @dataclass(frozen=True, eq=False)

@@ -6,8 +6,7 @@ rate that is not a positive number, four gyro columns, a negative ``skip_rows``)
 that a fleet (:func:`gyrolab.fleet.run_fleet`) says it once before any log runs, in the words a single
 log's read says it; :func:`reader_options` takes those values and checks what depends on the log's
 format. A bad option raises :class:`gyrolab.errors.OptionError`, whose message names the library's
-parameter (``skip_rows``), so that the command line can say its own flag instead. The delimiter's
-names are :func:`gyrolab.io.sniff.delimiter_option`'s, which the table reader checks.
+parameter (``skip_rows``), so that the command line can say its own flag instead.
 """
 
 from __future__ import annotations
@@ -29,6 +28,8 @@ __all__ = [
     "READ_OPTIONS",
     "column_list_option",
     "skip_rows_option",
+    "DELIMITERS",
+    "delimiter_option",
     "option_values",
     "reader_options",
 ]
@@ -179,6 +180,27 @@ def skip_rows_option(value):
     return value
 
 
+#: Field delimiters of a text table, by the character, with the name :attr:`gyrolab.io.ImuLog.inferred` gives each.
+DELIMITERS = {",": ",", "\t": "tab", ";": ";", "|": "|", " ": "whitespace"}
+_DELIMITER_NAMES = {"tab": "\t", "whitespace": " ", "space": " "}
+
+
+def delimiter_option(delimiter):
+    """The delimiter character a ``delimiter`` option names (``","``, ``"tab"``, ``";"``, ``"|"``, ``"whitespace"``).
+
+    Raises
+    ------
+    OptionError
+        For any other.
+    """
+    delim = _DELIMITER_NAMES.get(delimiter, delimiter)
+    if delim not in DELIMITERS:
+        raise OptionError(
+            "delimiter", f"unknown {{@delimiter}} {delimiter!r}; choose one of ',', 'tab', ';', '|', 'whitespace'"
+        )
+    return delim
+
+
 def option_values(**given):
     """The reading options checked apart from any log: what no log could take is refused.
 
@@ -203,7 +225,7 @@ def option_values(**given):
     OptionError
         An option that is not a reading option, an unknown unit, a rate or sensitivity that is not a
         positive finite number, a column list of no or more than three columns or naming one twice, a
-        ``skip_rows`` that is not a whole number >= 0.
+        ``skip_rows`` that is not a whole number >= 0, an unknown ``delimiter``.
     """
     unknown = [k for k in given if k not in READ_OPTIONS]
     if unknown:
@@ -221,6 +243,8 @@ def option_values(**given):
             v[name] = column_list_option(v[name], name, what)
     if v["skip_rows"] is not None:
         v["skip_rows"] = skip_rows_option(v["skip_rows"])
+    if v["delimiter"] is not None:
+        delimiter_option(v["delimiter"])  # checked here, kept as given: the table reader takes its name
     return v
 
 

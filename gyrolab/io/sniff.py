@@ -33,16 +33,14 @@ import re
 import zlib
 
 from ..errors import InputError, OptionError
-from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit
+from .options import ACCEL_UNITS, DELIMITERS, GYRO_UNITS, TIME_UNITS, canonical_unit
 
 __all__ = [
-    "DELIMITERS",
     "open_text",
     "sniff_lines",
     "split_fields",
     "is_number",
     "detect_delimiter",
-    "delimiter_option",
     "find_header",
     "units_row",
     "fitted",
@@ -58,9 +56,6 @@ _SNIFF_LINES = 400
 _LINES_AFTER = 24  # whole lines wanted after the skipped ones: a header, a units row, 20 rows for the delimiter
 #: A line break as pandas reads one: LF, CRLF or a CR alone.
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
-#: Field delimiters, by the character, with the name :attr:`gyrolab.io.ImuLog.inferred` gives each.
-DELIMITERS = {",": ",", "\t": "tab", ";": ";", "|": "|", " ": "whitespace"}
-_DELIMITER_NAMES = {"tab": "\t", "whitespace": " ", "space": " "}
 
 
 def open_text(path):
@@ -404,22 +399,6 @@ def fitted(cells, nfields):
     while len(cells) > nfields and cells[-1] == "":
         cells.pop()
     return cells + [""] * (nfields - len(cells))
-
-
-def delimiter_option(delimiter):
-    """The delimiter character a ``delimiter`` option names (``","``, ``"tab"``, ``";"``, ``"|"``, ``"whitespace"``).
-
-    Raises
-    ------
-    OptionError
-        For any other.
-    """
-    delim = _DELIMITER_NAMES.get(delimiter, delimiter)
-    if delim not in DELIMITERS:
-        raise OptionError(
-            "delimiter", f"unknown {{@delimiter}} {delimiter!r}; choose one of ',', 'tab', ';', '|', 'whitespace'"
-        )
-    return delim
 
 
 def damaged_gzip(path, exc):

@@ -39,10 +39,9 @@ from ..errors import GyrolabError, InputError, OptionError, ParameterText
 from ..units import STANDARD_GRAVITY
 from .columns import TEMPERATURE_UNITS, Columns, header_columns
 from .imulog import owned_float64
-from .options import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit, unit_option
+from .options import ACCEL_UNITS, DELIMITERS, GYRO_UNITS, TIME_UNITS, canonical_unit, delimiter_option, unit_option
 from .parquet import parquet_file
-from .sniff import (DELIMITERS, delimiter_option, detect_delimiter, find_header, header_gap, preamble_rate_hint,
-                    sniff_lines)
+from .sniff import detect_delimiter, find_header, header_gap, preamble_rate_hint, sniff_lines
 
 pa = lazy_import("pyarrow")  # only a Parquet log needs pyarrow
 
