@@ -540,6 +540,17 @@ def test_the_analysis_imports_numba_only_when_it_runs():
     assert done.stdout.strip() == "[]", done.stderr
 
 
+def test_the_default_fit_does_not_import_scipy_optimize(tmp_path):
+    # the GMM's search is compiled (gyrolab._minimize): scipy.optimize's 0.1-0.2 s of imports would be paid
+    # on the way to the first axis for nothing
+    log = tmp_path / "s.parquet"
+    assert main(["simulate", str(log), "--samples", "20000", "-q"]) == 0
+    code = ("import sys\nfrom gyrolab.characterize import characterize_path\n"
+            f"characterize_path({str(log)!r})\nprint('scipy.optimize' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    assert done.stdout.strip() == "False", done.stderr
+
+
 def test_without_the_extras_one_log_works_and_what_needs_one_says_so_in_one_line(tmp_path):
     log = tmp_path / "s.csv"
     assert main(["simulate", str(log), "--samples", "3000", "-q"]) == 0

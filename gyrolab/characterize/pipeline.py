@@ -798,8 +798,9 @@ def characterize_path(path, *, read_options=None, axes=None, out_of_core=None, m
 
 
 #: What the default fit imports at its first call (the spectrum's FFT, the confidence intervals' and the J
-#: test's special functions, the GMM's NNLS): 0.2-0.4 s of imports, paid while the log is read.
-_FIT_MODULES = ("scipy.fft", "scipy.special", "scipy.optimize")
+#: test's chi-square tails): paid while the log is read. Not scipy.optimize: the GMM's search is compiled
+#: (gyrolab._minimize), and only method "nnls" imports it, at its first fit.
+_FIT_MODULES = ("scipy.fft", "scipy.special")
 
 
 def _read_while_warming(read, modules=()):
