@@ -56,10 +56,13 @@ def parquet_log(tmp_path_factory):
     return log
 
 
-def test_the_reader_leaves_room_before_each_rate_axis(parquet_log):
-    log = read_imu_log(parquet_log)
-    for x in list(log.gyro.values()) + list(log.accel.values()):
-        assert x.base is not None and x.base.size == x.size + 1 and x.ctypes.data == x.base.ctypes.data + 8
+def test_the_reader_leaves_room_before_each_rate_axis(parquet_log, tmp_path):
+    text_log = tmp_path / "sim.csv"  # a table with no count of its rows: its blocks joined
+    assert main(["simulate", str(text_log), "--samples", "3000", "--accel-noise-density", "0.002", "-q"]) == 0
+    for path in (parquet_log, text_log):
+        log = read_imu_log(path)
+        for x in list(log.gyro.values()) + list(log.accel.values()):
+            assert x.base is not None and x.base.size == x.size + 1 and x.ctypes.data == x.base.ctypes.data + 8
 
 
 def test_a_log_read_by_characterize_path_gives_what_a_users_log_gives_and_a_users_log_is_untouched(

@@ -299,6 +299,19 @@ def _numbered(blocks):
         yield chunk
 
 
+def _column(kind, n):
+    """An empty array of `n` samples for a column; a rate axis's with one element of room before it, so that
+    the Allan deviation's cumulative sum (n + 1 values) can take its place (allan_deviation's overwrite)."""
+    room = 1 if kind in ("gyro", "accel") else 0
+    return np.empty(n + room)[room:]
+
+
+def _joined(kind, parts):
+    """A column's blocks joined into one array (:func:`_column`'s)."""
+    out = _column(kind, sum(len(p) for p in parts))
+    return np.concatenate(parts, out=out)
+
+
 def _owner(arr):
     """The array that owns `arr`'s memory (numpy's base of a view is its owner)."""
     return arr if arr.base is None else arr.base
@@ -321,10 +334,7 @@ class _Columns:
         if self.filled is None:
             self.filled = {}
         if (kind, axis) not in self.filled:
-            # a rate axis gets one element of room before it: the Allan deviation's cumulative sum (n + 1
-            # values) can then take its place (gyrolab.allan.allan_deviation's overwrite)
-            room = 1 if kind in ("gyro", "accel") else 0
-            self.filled[(kind, axis)] = np.empty(self.samples + room)[room:]
+            self.filled[(kind, axis)] = _column(kind, self.samples)
         return self.filled[(kind, axis)][start:start + k]
 
     def add(self, chunk):
@@ -349,11 +359,11 @@ class _Columns:
         for key, parts in self.parts.items():
             if self.filled is not None and key in self.filled:  # the footer's count: blocks beyond it (none) after
                 head = self.filled.pop(key)
-                out[key] = np.concatenate([head] + parts) if parts else head[:self.n]
-            elif len(parts) == 1:
+                out[key] = _joined(key[0], [head] + parts) if parts else head[:self.n]
+            elif len(parts) == 1 and key[0] not in ("gyro", "accel"):
                 out[key] = parts.pop()
             else:
-                out[key] = np.concatenate(parts)
+                out[key] = _joined(key[0], parts)
                 parts.clear()
         self.temperature = out.get(("temperature", None))  # [degC], where the blocks carry it
         gyro = {axis: x for (kind, axis), x in out.items() if kind == "gyro"}
