@@ -16,6 +16,7 @@ chi2_bounds(dev, edf, confidence) -> (lo, hi)
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -128,6 +129,13 @@ def greenhall_edf(alpha, m, n_phase, *, d=2, overlapping=True):
                            f"got alpha = {alpha}, d = {d}")
     if m < 1:
         raise GyrolabError(f"m must be a whole number >= 1 [samples], got {m}")
+    return _greenhall(alpha, m, int(n_phase), d, bool(overlapping))
+
+
+@functools.lru_cache(maxsize=1 << 12)
+def _greenhall(alpha, m, n_phase, d, overlapping):
+    """:func:`greenhall_edf` of checked arguments, kept: the axes of a log (and the logs of a fleet) of one
+    length ask for the same cluster sizes and, mostly, noise types."""
     F, S = m, (m if overlapping else 1)
     L = m / F + m * d  # length of the filter applied to the phase samples
     M = 1 + math.floor(S * (n_phase - L) / m)
