@@ -130,6 +130,51 @@ def main():
     )
     print(f"  load average after = {os.getloadavg()[0]:.2f}")
     print(f"  CI cost on the log-100 grid: Greenhall edf {t_edf:.3f} s, chi-square bounds {t_chi:.4f} s")
+    _kernel_cpu(y)
+
+
+def _kernel_cpu(y):
+    """CPU time of each Allan kernel on one thread (the serial twins) on the grid of ``gyrolab characterize``.
+
+    ``time.process_time`` of one call, best of 7 (other processes share the cores: the best is the least
+    disturbed), on 10^7 and 10^6 samples; and one read of S (numpy's sum) as the memory's floor: the
+    overlapping sums of the m > BLOCK read about one new stream of S per m from memory, the m <= BLOCK
+    run from the caches.
+    """
+    import numba
+
+    from gyrolab import _kernels
+    from gyrolab.allan import NOISE_ID_MIN_POINTS, cluster_sizes
+
+    def best(fn, repeats=7):
+        times = []
+        for _ in range(repeats):
+            t0 = time.process_time()
+            fn()
+            times.append(time.process_time() - t0)
+        return min(times)
+
+    print("  one thread, CPU time of one call (best of 7), taus of gyrolab characterize (log, 10 per decade):")
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        for n in (y.size, y.size // 10):
+            S = np.empty(n + 1)
+            _kernels.centred_cumsum(y[:n], float(np.mean(y[:n])), S)
+            ms = cluster_sizes("log", n, DT, 10)
+            short, long_ = ms[ms <= _kernels.BLOCK], ms[ms > _kernels.BLOCK]
+            t_short = best(lambda: _kernels.second_difference_sums(S, short, True))
+            t_long = best(lambda: _kernels.second_difference_sums(S, long_, True))
+            t_id = best(lambda: _kernels.lag1_noise_id(S, ms, NOISE_ID_MIN_POINTS, 2))
+            t_read = best(lambda: S.sum())
+            terms_long = float(np.sum(n + 1 - 2 * long_))
+            print(f"    n = {n:.0e}: overlapping sums {short.size} m <= {_kernels.BLOCK} {t_short:.3f} s "
+                  f"({t_short / np.sum(n + 1 - 2 * short) * 1e9:.2f} ns a term), {long_.size} m > {_kernels.BLOCK} "
+                  f"{t_long:.3f} s ({terms_long * 8 / t_long / 1e9:.1f} GB/s of new streams); noise "
+                  f"identification {t_id:.3f} s ({t_id / np.sum(n // ms[n // ms >= NOISE_ID_MIN_POINTS]) * 1e9:.2f} "
+                  f"ns a cluster mean); one read of S {t_read * 1e3:.1f} ms ({S.nbytes / t_read / 1e9:.1f} GB/s)")
+    finally:
+        numba.set_num_threads(previous)
 
 
 def _core(y, dt, ms):
