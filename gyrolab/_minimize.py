@@ -51,6 +51,7 @@ TOO_MANY = 3
 
 _RHO, _CHI, _PSI, _SIGMA = 1.0, 2.0, 0.5, 0.5  # reflection, expansion, contraction, shrink
 _NONZDELT, _ZDELT = 0.05, 0.00025  # the initial simplex: 5 % of a coordinate, or 0.00025 where it is 0
+_INITIAL, _REFLECT, _EXPAND, _OUTSIDE, _INSIDE, _SHRINK = range(6)  # the step a point evaluated belongs to
 
 
 def check(status):
@@ -320,25 +321,46 @@ def grid(points, WA, y, Wh, tau, dt, cols, codes):
 @njit(cache=True, nogil=True)
 def _sort_simplex(sim, fsim):
     """Sort the vertices by value, equal values kept in their order (what numpy's argsort does for so few)."""
-    n = fsim.shape[0]
+    n, N = sim.shape
+    row = np.empty(N)
     for i in range(1, n):
         f = fsim[i]
-        row = sim[i].copy()
+        for j in range(N):
+            row[j] = sim[i, j]
         k = i - 1
         while k >= 0 and fsim[k] > f:
             fsim[k + 1] = fsim[k]
-            sim[k + 1] = sim[k]
+            for j in range(N):
+                sim[k + 1, j] = sim[k, j]
             k -= 1
         fsim[k + 1] = f
-        sim[k + 1] = row
+        for j in range(N):
+            sim[k + 1, j] = row[j]
 
 
 @njit(cache=True, nogil=True)
-def _clipped_value(x, lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, trace, count):
-    """The objective at x clipped to [lo, hi] (its point recorded in `trace` if it has room)."""
-    if count < trace.shape[0]:
-        trace[count] = x
-    xc = np.minimum(np.maximum(x, lo), hi)
+def _take(sim, fsim, x, f):
+    """The worst vertex replaced by x, of value f."""
+    n = fsim.shape[0] - 1
+    for j in range(x.shape[0]):
+        sim[n, j] = x[j]
+    fsim[n] = f
+
+
+@njit(cache=True, nogil=True)
+def _point(out, c1, u, c2, v):
+    """out = c1 u + c2 v, element by element (c2 < 0: ``c1 u - |c2| v``, the same rounding)."""
+    for j in range(out.shape[0]):
+        out[j] = c1 * u[j] + c2 * v[j]
+
+
+@njit(cache=True, nogil=True)
+def _value(x, lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, xc, trace, count):
+    """The objective at x clipped to [lo, hi] (the point recorded in row `count` of `trace` if it has one)."""
+    for j in range(x.shape[0]):
+        if count < trace.shape[0]:
+            trace[count, j] = x[j]
+        xc[j] = min(max(x[j], lo[j]), hi[j])
     return objective(xc, WA, y, Wh, tau, dt, cols, codes, a, tcs)
 
 
@@ -348,89 +370,97 @@ def nelder_mead(x0, lo, hi, xatol, fatol, maxiter, WA, y, Wh, tau, dt, cols, cod
 
     Stops once every vertex is within `xatol` of the best in every coordinate and every value within
     `fatol` of the best, or after `maxiter` iterations. Each point evaluated is written to a row of
-    `trace` while it has rooms (shape (0, t): none kept). Returns (best vertex, its value, points
+    `trace` while it has rows (shape (0, t): none kept). Returns (best vertex, its value, points
     evaluated, status); a status other than 0 ends the run at once.
+
+    Written as one loop that evaluates one point per pass, what it does with the value depending on
+    the step it belongs to (the initial simplex, reflection, expansion, the outside or inside
+    contraction, the shrink): one call of the objective in the code, compiled once.
     """
     N = x0.shape[0]
     a = np.empty(WA.shape[1])
     tcs = np.empty(N)
+    xc = np.empty(N)
     sim = np.empty((N + 1, N))
-    sim[0] = x0
-    for k in range(N):
-        sim[k + 1] = x0
-        sim[k + 1, k] = (1 + _NONZDELT) * x0[k] if x0[k] != 0 else _ZDELT
     fsim = np.empty(N + 1)
-    count = 0
+    xbar, xr, pt = np.empty(N), np.empty(N), np.empty(N)
     for k in range(N + 1):
-        fsim[k], status = _clipped_value(sim[k].copy(), lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, trace,
-                                         count)
-        count += 1
-        if status != 0:
-            return sim[0].copy(), math.nan, count, status
-    _sort_simplex(sim, fsim)
-    iterations = 1
-    while iterations < maxiter:
-        done = True
-        for k in range(1, N + 1):
-            for j in range(N):
-                done = done and abs(sim[k, j] - sim[0, j]) <= xatol
-            done = done and abs(fsim[0] - fsim[k]) <= fatol
-        if done:
-            break
-        xbar = np.zeros(N)
-        for k in range(N):
-            xbar += sim[k]
-        xbar = xbar / N
-        xr = (1 + _RHO) * xbar - _RHO * sim[-1]
-        fxr, status = _clipped_value(xr, lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, trace, count)
+        for j in range(N):
+            sim[k, j] = x0[j]
+        if k > 0:
+            sim[k, k - 1] = (1 + _NONZDELT) * x0[k - 1] if x0[k - 1] != 0 else _ZDELT
+    for j in range(N):
+        pt[j] = sim[0, j]
+    step, k, count, iterations, fxr = _INITIAL, 0, 0, 1, 0.0
+    while True:
+        f, status = _value(pt, lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, xc, trace, count)
         count += 1
         if status != 0:
             return sim[0].copy(), math.nan, count, status
         shrink = False
-        if fxr < fsim[0]:
-            xe = (1 + _RHO * _CHI) * xbar - _RHO * _CHI * sim[-1]
-            fxe, status = _clipped_value(xe, lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, trace, count)
-            count += 1
-            if status != 0:
-                return sim[0].copy(), math.nan, count, status
-            if fxe < fxr:
-                sim[-1], fsim[-1] = xe, fxe
+        if step == _INITIAL or step == _SHRINK:  # vertex k's value, then the next vertex (shrunk)
+            fsim[k] = f
+            k += 1
+            if k <= N:
+                for j in range(N):
+                    if step == _SHRINK:
+                        sim[k, j] = sim[0, j] + _SIGMA * (sim[k, j] - sim[0, j])
+                    pt[j] = sim[k, j]
+                continue
+        elif step == _REFLECT:
+            fxr = f
+            for j in range(N):
+                xr[j] = pt[j]
+            if fxr < fsim[0]:
+                _point(pt, 1 + _RHO * _CHI, xbar, -_RHO * _CHI, sim[N])
+                step = _EXPAND
+                continue
+            if fxr < fsim[N - 1]:
+                _take(sim, fsim, xr, fxr)
+            elif fxr < fsim[N]:
+                _point(pt, 1 + _PSI * _RHO, xbar, -_PSI * _RHO, sim[N])
+                step = _OUTSIDE
+                continue
             else:
-                sim[-1], fsim[-1] = xr, fxr
-        elif fxr < fsim[-2]:
-            sim[-1], fsim[-1] = xr, fxr
-        elif fxr < fsim[-1]:  # outside contraction
-            xc = (1 + _PSI * _RHO) * xbar - _PSI * _RHO * sim[-1]
-            fxc, status = _clipped_value(xc, lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, trace, count)
-            count += 1
-            if status != 0:
-                return sim[0].copy(), math.nan, count, status
-            if fxc <= fxr:
-                sim[-1], fsim[-1] = xc, fxc
+                _point(pt, 1 - _PSI, xbar, _PSI, sim[N])
+                step = _INSIDE
+                continue
+        elif step == _EXPAND:
+            if f < fxr:
+                _take(sim, fsim, pt, f)
             else:
-                shrink = True
-        else:  # inside contraction
-            xcc = (1 - _PSI) * xbar + _PSI * sim[-1]
-            fxcc, status = _clipped_value(xcc, lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs, trace, count)
-            count += 1
-            if status != 0:
-                return sim[0].copy(), math.nan, count, status
-            if fxcc < fsim[-1]:
-                sim[-1], fsim[-1] = xcc, fxcc
-            else:
-                shrink = True
+                _take(sim, fsim, xr, fxr)
+        elif (f <= fxr) if step == _OUTSIDE else (f < fsim[N]):  # a contraction kept
+            _take(sim, fsim, pt, f)
+        else:
+            shrink = True
         if shrink:
-            for j in range(1, N + 1):
-                sim[j] = sim[0] + _SIGMA * (sim[j] - sim[0])
-                fsim[j], status = _clipped_value(sim[j].copy(), lo, hi, WA, y, Wh, tau, dt, cols, codes, a, tcs,
-                                                 trace, count)
-                count += 1
-                if status != 0:
-                    return sim[0].copy(), math.nan, count, status
-        iterations += 1
+            for j in range(N):
+                sim[1, j] = sim[0, j] + _SIGMA * (sim[1, j] - sim[0, j])
+                pt[j] = sim[1, j]
+            step, k = _SHRINK, 1
+            continue
+        if step != _INITIAL:
+            iterations += 1
         _sort_simplex(sim, fsim)
+        if iterations >= maxiter:
+            break
+        done = True
+        for i in range(1, N + 1):
+            for j in range(N):
+                done = done and abs(sim[i, j] - sim[0, j]) <= xatol
+            done = done and abs(fsim[0] - fsim[i]) <= fatol
+        if done:
+            break
+        for j in range(N):  # the centroid of all but the worst, summed from the best on
+            s = sim[0, j]
+            for i in range(1, N):
+                s += sim[i, j]
+            xbar[j] = s / N
+        _point(pt, 1 + _RHO, xbar, -_RHO, sim[N])
+        step = _REFLECT
     best = fsim[0]
-    for k in range(1, N + 1):  # numpy's min: NaN if any is
-        if math.isnan(fsim[k]) or fsim[k] < best:
-            best = fsim[k] if not math.isnan(best) else best
+    for i in range(1, N + 1):  # numpy's min: NaN if any is
+        if math.isnan(fsim[i]) or fsim[i] < best:
+            best = fsim[i] if not math.isnan(best) else best
     return sim[0].copy(), best, count, 0
