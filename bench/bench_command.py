@@ -18,9 +18,10 @@ as they do for a user:
    and the output files, best of ``REPEATS``.
 3. A 10^8 x 1 log out of core (``--out-of-core``), once; skipped with a note
    when the disk has less than :data:`MIN_FREE_BYTES` free.
-4. Where the time of (1) goes: the wall clock of each stage of one run, from
-   the analysis's progress messages (the axes are computed in threads, which
-   a profile of the main thread would not see), and the threads it used.
+4. Where the time and the memory of (1) go: the wall clock of each stage of
+   one run, from the analysis's progress messages (the axes are computed in
+   threads, which a profile of the main thread would not see), the peak
+   resident memory during each stage (Linux), and the threads it used.
 
 Targets of issue 21 on a 2-core machine: (1) <= 1.5 s and >= 5x the
 allantools script; (2) <= 0.25 s of work per log; peak memory <= 2x the
@@ -82,23 +83,38 @@ for name in ("gx", "gy", "gz"):
 """
 
 # The stages of one run, timed: the wall clock at each progress message of the analysis (the axes run in
-# threads, which a profiler of the main thread would not see), and the threads the analysis used.
+# threads, which a profiler of the main thread would not see), the peak resident memory since the message
+# before (Linux: VmHWM, reset at each message through /proc/self/clear_refs; None elsewhere), and the threads
+# the analysis used.
 _TIMELINE = r"""
 import json, sys, time
 t0 = time.perf_counter()
+
+
+def peak_mb():
+    try:
+        with open("/proc/self/status") as f:
+            kb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return kb / 1024
+    except (OSError, StopIteration, ValueError):
+        return None
+
+
 import gyrolab.cli
 from gyrolab.characterize import characterize_path, pipeline, write_outputs
-marks = [("start", 0.0), ("imports done", time.perf_counter() - t0)]
+marks = [("start", 0.0, None), ("imports done", time.perf_counter() - t0, peak_mb())]
 threads = []  # what each set of the axes' calls was given (the idle cores at that moment)
 run_all = pipeline.run_all
 pipeline.run_all = lambda calls, n: threads.append(n) or run_all(calls, n)
 path, out = sys.argv[1], sys.argv[2]
 char = characterize_path(path, read_options={"columns": ["gx", "gy", "gz"], "units": "deg/s",
                                              "sample_rate": float(sys.argv[3])},
-                         progress=lambda message: marks.append((message, time.perf_counter() - t0)))
-marks.append(("output files", time.perf_counter() - t0))
+                         progress=lambda message: marks.append((message, time.perf_counter() - t0, peak_mb())))
+marks.append(("output files", time.perf_counter() - t0, peak_mb()))
 write_outputs(char, out, plot=False)
-marks.append(("end", time.perf_counter() - t0))
+marks.append(("end", time.perf_counter() - t0, peak_mb()))
 print(json.dumps({"marks": marks, "threads": threads}))
 """
 
@@ -230,13 +246,16 @@ def _stages(log, tmp):
           f"interpreter's start of the imports, {total:.2f} s in all):")
     starts = []
     for stage, words in STAGES.items():
-        at = next((t for message, t in marks if message.startswith(words)), None)
+        at = next((t for message, t, _ in marks if message.startswith(words)), None)
         if at is not None:
             starts.append((at, stage))
     starts.append((total, "end"))
     starts.sort()
+    print(f"  {'stage':<20s} {'wall':>8s} {'share':>7s}  peak RSS during it")
     for (at, stage), (end, _) in zip(starts[:-1], starts[1:]):
-        print(f"  {stage:<20s} {end - at:6.2f} s  {(end - at) / total:6.1%}")
+        peaks = [p for _, t, p in marks if at < t <= end and p is not None]  # each mark: the peak since the last
+        peak = f"{max(peaks):6.0f} MB" if peaks else "     -"
+        print(f"  {stage:<20s} {end - at:6.2f} s {(end - at) / total:6.1%}  {peak}")
 
 
 def main():
