@@ -476,7 +476,9 @@ def _cluster_edges(S, m, j0, j1, buf):
 
 @njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
 def _ew_run(E, t0):
-    """Sums of x t, x^2, x_{-1} x, u^2, u_{-1} u over the cluster sums x_i = E[i + 4] - E[i + 3], u = diff(x), t = t0 + i.
+    """Sums of x t, x^2, x_{-1} x, u^2, u_{-1} u over the cluster sums x_i = E[i + 4] - E[i + 3].
+
+    u = diff(x) and t = t0 + i.
 
     Reassociated (vectorised); each sum is of one m's own terms in a fixed order, so its bits depend on m alone.
     """
