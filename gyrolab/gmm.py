@@ -159,10 +159,11 @@ ITERATIONS = 3
 #: Most candidates iterated with their own weights after the common-weight ranking (the best two, and
 #: the third when its common-weight score is within PENALTY of the best).
 FINALISTS = 3
-#: The third finalist must score below the best + PENALTY by this share of the best: a candidate whose extra term
-#: ends at its bound is the smaller candidate's fit, one penalty above it to rounding, not an alternative, and
-#: rounding must not decide whether it is a finalist.
-_TIE = 1e-8
+#: The third finalist must score below the best + PENALTY by this much: a candidate whose extra term ends at its
+#: bound is the smaller candidate's fit, one penalty above it to rounding (1e-15) or to how far Nelder-Mead
+#: settles its J (fatol 1e-9 J, xatol 1e-4 in log10 T: 1e-9-1e-6), not an alternative, and neither must decide
+#: whether it is a finalist.
+_TIE = 1e-5
 #: Longest cluster size used, as a fraction of the record (at least 4 non-overlapping clusters).
 MAX_M_FRACTION = 0.25
 _Z95 = 1.6448536269514722  # one-sided 95 %: scipy.special.ndtri(0.95), the normal's 95 % point
@@ -525,7 +526,7 @@ def _select(prob, terms, lp, max_gm, min_gm=0):
     # finalists: the best two under the common weights, a third if it is within one parameter's penalty (not
     # at it: _TIE), and the best with each other number of Gauss-Markov terms (the alternative whose closeness
     # G5 weighs)
-    near = first[0][0] + PENALTY - _TIE * max(1.0, abs(first[0][0]))
+    near = first[0][0] + PENALTY - _TIE
     chosen = first[:2] + [f for f in first[2:FINALISTS] if f[0] <= near]
     for g in sorted({kinds.count("GM") for _, kinds, _ in first}):
         if all(kinds.count("GM") != g for _, kinds, _ in chosen):
