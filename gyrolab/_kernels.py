@@ -468,9 +468,11 @@ _ID_RUN = 2048
 def _cluster_edges(S, m, j0, j1, buf):
     """Copy S at the cluster edges (j0 - 3) m, (j0 - 2) m, ..., j1 m to `buf` and return that part of it."""
     count = j1 - j0 + 4
-    base = (j0 - 3) * m
+    at = np.uint64((j0 - 3) * m)  # unsigned: no test for a negative index (from the end) per load
+    step = np.uint64(m)
     for i in range(count):
-        buf[i] = S[base + i * m]
+        buf[i] = S[at]
+        at += step
     return buf[:count]
 
 
