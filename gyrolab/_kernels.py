@@ -486,17 +486,19 @@ def _ew_run(E, t0):
     """
     count = E.shape[0] - 4
     s_te = s_ee = s_ep = s_ww = s_wp = 0.0
+    t = t0  # exact: t0 is a whole number or a half
     for i in range(count):
         x = E[i + 4] - E[i + 3]
         x1 = E[i + 3] - E[i + 2]
         x2 = E[i + 2] - E[i + 1]
         u = x - x1
         u1 = x1 - x2
-        s_te += (t0 + i) * x
+        s_te += t * x
         s_ee += x * x
         s_ep += x1 * x
         s_ww += u * u
         s_wp += u1 * u
+        t += 1.0
     return s_te, s_ee, s_ep, s_ww, s_wp
 
 
