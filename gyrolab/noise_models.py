@@ -292,7 +292,7 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
         [u^2]
     """
     tau = np.asarray(tau, dtype=np.float64)
-    if kind in TIMED_KINDS:  # compiled: called thousands of times by the time-constant search
+    if kind in TIMED_KINDS:  # compiled: the kernel the time-constant search (gyrolab._minimize) calls
         kernel, codes = _ar1_kernel()
         flat = tau if tau.ndim == 1 and tau.flags.c_contiguous else np.ascontiguousarray(tau).ravel()
         return kernel(flat, float(dt), float(tc), codes[kind], float(a)).reshape(tau.shape)
@@ -312,7 +312,7 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
     raise ValueError(f"unknown noise component {kind!r}")
 
 
-_AR1 = []  # gyrolab._gmm_kernels.ar1_mean_avar and the kernels' kind codes, looked up once (the search's hot path)
+_AR1 = []  # gyrolab._gmm_kernels.ar1_mean_avar and the kernels' kind codes, looked up once
 
 
 def _ar1_kernel():
