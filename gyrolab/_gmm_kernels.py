@@ -155,7 +155,7 @@ def pair_sums(w, offsets, table, rows, coefs):
     return _pair_sums(w.shape[0], w, offsets, table, rows, coefs)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # called from the axes' threads (mean_avar) and inside gyrolab._minimize's kernels
 def ar1_mean_avar(tau, dt, tc, code, a):
     """Eq. 1 for GM (code 4) or LP (code 5) at each tau: (6 G(0) - 8 G(tau) + 2 G(2 tau)) / (2 tau^2)."""
     u = dt / tc

@@ -181,3 +181,11 @@ def test_nnls_refuses_what_scipy_refuses():
 
 def test_the_one_sided_95_percent_point_is_the_normals():
     assert gmm._Z95 == float(ndtri(0.95))
+
+
+def test_every_kernel_releases_the_gil_and_is_cached():
+    # the axes of a log are fitted in threads side by side (gyrolab._threads): a kernel holding the GIL would
+    # serialise them; and each is in numba's on-disk cache, which gyrolab._warmup fills at install
+    kernels = [k for k in vars(_minimize).values() if hasattr(k, "targetoptions")]  # its own and ar1_mean_avar
+    assert len(kernels) == 11
+    assert all(k.targetoptions.get("nogil") and k._cache.__class__.__name__ == "FunctionCache" for k in kernels)
