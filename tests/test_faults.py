@@ -300,6 +300,25 @@ def _wait_for(proc, moment, timeout=120.0):
     raise AssertionError(f"{moment.__name__} not seen in {timeout} s")
 
 
+def test_an_interrupt_while_the_read_overlaps_the_imports_lands_after_them(monkeypatch):
+    # raised inside an import, an interrupt can leave the import's lock taken while the reading thread
+    # imports too (a hang seen with SIGINT 0.55 s after the start of a CSV's characterize)
+    from gyrolab import _kernels
+    from gyrolab.characterize import pipeline
+
+    done = []
+
+    def warm_start():  # the signal arrives in the middle of the imports
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        done.append("imports finished")
+
+    monkeypatch.setattr(_kernels, "warm_start", warm_start)
+    with pytest.raises(KeyboardInterrupt):
+        pipeline._read_while_warming(lambda: time.sleep(0.2))
+    assert done == ["imports finished"]
+
+
 @pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="the moments are read from Linux's /proc")
 @pytest.mark.parametrize("moment", list(MOMENTS))
 def test_sigint_at_any_moment_ends_with_one_line_and_130(tmp_path, capsys, moment):

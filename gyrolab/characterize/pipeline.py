@@ -21,6 +21,7 @@ from ..io import ImuLog, detect_format, estimated_samples, iter_imu_chunks, read
 from ..io.chunks import CHUNK_SAMPLES, ROS_FORMATS
 from .._memory import available_memory
 from .._threads import attempt, noting_warnings, run_all
+from ..outputs import deferred_signals
 from ..kalibr import KALIBR_KEYS, axis_values, kalibr_values, missing_keys
 from ..spikes import MAX_RUN
 from ..streaming import AllanSpool, TimingAccumulator
@@ -806,13 +807,20 @@ _FIT_MODULES = ("scipy.fft", "scipy.special")
 def _read_while_warming(read, modules=()):
     """``read()`` in a thread while this one pays numba's one-time start (:func:`gyrolab._kernels.warm_start`)
     and imports `modules`, which the analysis would pay right after: the read's decoding, conversion and
-    hashing release the GIL."""
+    hashing release the GIL.
+
+    An interrupt (SIGINT, SIGTERM) that arrives during these imports lands right after them
+    (:func:`gyrolab.outputs.deferred_signals`): an exception raised inside Python's import machinery can
+    leave a module's import lock taken, and the reading thread, importing its own modules meanwhile
+    (pandas, pyarrow), would wait for it for ever.
+    """
     box = []
     reader = threading.Thread(target=lambda: box.append(attempt(read)), daemon=True, name="gyrolab-read")
     reader.start()
-    _kernels.warm_start()
-    for name in modules:
-        importlib.import_module(name)
+    with deferred_signals():
+        _kernels.warm_start()
+        for name in modules:
+            importlib.import_module(name)
     while reader.is_alive():
         reader.join(0.1)  # a short wait, so that Ctrl-C reaches this thread at once
     return box[0].get()
