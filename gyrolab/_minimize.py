@@ -54,6 +54,12 @@ _NONZDELT, _ZDELT = 0.05, 0.00025  # the initial simplex: 5 % of a coordinate, o
 _INITIAL, _REFLECT, _EXPAND, _OUTSIDE, _INSIDE, _SHRINK = range(6)  # the step a point evaluated belongs to
 
 
+#: A free column's dual ``A_j . r`` counts as positive only above this many ulps of ``||b||`` per row: its
+#: rounding error (unit columns, r = b - A x) is about m ulps of ||b||, and a column nearly parallel to a
+#: passive one has a dual of that size, of either sign; entering, it pushes its twin out, which re-enters: a cycle.
+_DUAL_TOL = 10 * 2.220446049250313e-16
+
+
 def check(status):
     """Raise what scipy.optimize.nnls raises for a status of the kernels (nothing for 0)."""
     if status == NOT_FINITE:
@@ -132,6 +138,10 @@ def _lawson_hanson(A, b, x, maxiter):
     npass = 0
     iteration = 0
     status = 0
+    bnorm = 0.0
+    for i in range(m):
+        bnorm += b[i] * b[i]
+    dual_floor = _DUAL_TOL * max(m, n) * math.sqrt(bnorm)
     while npass < min(m, n):
         for i in range(m):  # the residual of the current solution, and the dual on the free set
             s = b[i]
@@ -147,7 +157,7 @@ def _lawson_hanson(A, b, x, maxiter):
             w[j] = s
         found = False
         while True:  # the free column of the largest positive dual that is independent and would enter positive
-            wmax = 0.0
+            wmax = dual_floor  # a dual within rounding of 0 satisfies the optimality condition
             iz = -1
             for q in range(npass, n):
                 j = order[q]

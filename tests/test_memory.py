@@ -84,9 +84,6 @@ def test_a_log_read_by_characterize_path_gives_what_a_users_log_gives_and_a_user
     assert json.dumps(ours, sort_keys=True, default=str) == json.dumps(theirs, sort_keys=True, default=str)
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError,
-                   reason="the compiled NNLS of 88755f8 cycles on a whitened design with two proportional columns "
-                          "(a GM at the sample period beside N) where scipy's answers: to be fixed")
 def test_spikes_replaced_in_an_own_log_give_what_a_users_log_gives(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -101,7 +98,8 @@ def test_spikes_replaced_in_an_own_log_give_what_a_users_log_gives(tmp_path):
     read = {"columns": ["gx", "gy", "gz"], "units": "deg/s", "sample_rate": 100.0}
     theirs = characterize(read_imu_log(path, **read), outliers="exclude").to_dict()
     ours = characterize_path(path, read_options=read, outliers="exclude").to_dict()
-    assert sum(a["outliers"]["count"] for a in theirs["axes"]) >= 60
+    assert sum(a["count"] for a in theirs["outliers"]["gyro"].values()) >= 60
+    assert all(a["replaced"] for a in theirs["outliers"]["gyro"].values())
     for d in (theirs, ours):
         d.pop("processing")
     assert json.dumps(ours, sort_keys=True, default=str) == json.dumps(theirs, sort_keys=True, default=str)

@@ -166,6 +166,44 @@ def test_nnls_is_scipys_on_degenerate_systems():
         assert np.sum(_assert_like_scipy(wide, rng.standard_normal(3))[0] > 0) <= 3
 
 
+#: A whitened design met in a fit (white noise with its spikes replaced, 1.5 x 10^5 samples): its N column and a
+#: Gauss-Markov column at the sample period, parallel to 1e-14, and two more. Without a floor on the duals, the GM
+#: column entered with a dual of 4e-14, pushed N out, N re-entered with 1e-13: a cycle to the iteration limit.
+_PARALLEL_DESIGN = np.array([
+    [float.fromhex('0x1.5889163b2ed3dp+18'), float.fromhex('0x1.13f571fc58c67p+19'), float.fromhex('0x1.6279efb5ce22ap+8'), float.fromhex('0x1.13dba90fec5cfp+16')],
+    [float.fromhex('0x1.f3f23dee9e0b7p+19'), float.fromhex('0x1.0bf2c8a728e00p+20'), float.fromhex('0x1.aca33523e0584p+11'), float.fromhex('0x1.904a4db0fb6b3p+17')],
+    [float.fromhex('0x1.7255457f00a84p+21'), float.fromhex('0x1.9afb077883ef5p+20'), float.fromhex('0x1.877ddc6912e46p+13'), float.fromhex('0x1.2883690021248p+19')],
+    [float.fromhex('0x1.ec6e8e5a0b594p+22'), float.fromhex('0x1.274bf0471542ap+21'), float.fromhex('0x1.3ac23f5867f80p+15'), float.fromhex('0x1.8a4612929c48ap+20')],
+    [float.fromhex('0x1.f2eea2c0161e5p+23'), float.fromhex('0x1.9d4313e7baf9cp+21'), float.fromhex('0x1.df7a872eeb5d0p+16'), float.fromhex('0x1.8f7a720c148c0p+21')],
+    [float.fromhex('0x1.5969a8d29f7eap+24'), float.fromhex('0x1.2201487638da6p+22'), float.fromhex('0x1.68818c725357dp+18'), float.fromhex('0x1.148f77db2b091p+22')],
+    [float.fromhex('0x1.475eedcca9b3dp+24'), float.fromhex('0x1.9d64302d1d523p+22'), float.fromhex('0x1.0d26e37369700p+20'), float.fromhex('0x1.061d67b49b756p+22')],
+    [float.fromhex('0x1.f08f1e092a793p+23'), float.fromhex('0x1.20f045a5601c2p+23'), float.fromhex('0x1.97a73ea604cc4p+21'), float.fromhex('0x1.8d94069c15011p+21')],
+    [float.fromhex('0x1.5f99deefe045ep+23'), float.fromhex('0x1.8bfb5c82b8c16p+23'), float.fromhex('0x1.0981f9be27e66p+23'), float.fromhex('0x1.1983e4acb05c4p+21')],
+    [float.fromhex('0x1.dea590d1caee3p+22'), float.fromhex('0x1.0962bd874b71cp+24'), float.fromhex('0x1.7f20c893fec26p+24'), float.fromhex('0x1.7f3c872a8f0d9p+20')],
+    [float.fromhex('0x1.4bd621cdd3621p+22'), float.fromhex('0x1.697dcb0f9a32ep+24'), float.fromhex('0x1.dd359a8fd6a74p+25'), float.fromhex('0x1.09b0bac885bf7p+20')],
+    [float.fromhex('0x1.d57f20942e57bp+21'), float.fromhex('0x1.faba68ab1b8b4p+24'), float.fromhex('0x1.af6b0b0e0a9ecp+27'), float.fromhex('0x1.77e904106ce92p+19')],
+    [float.fromhex('0x1.4b32c3e9934b5p+21'), float.fromhex('0x1.63a9b67cac2d4p+25'), float.fromhex('0x1.105bf38ec1d1fp+29'), float.fromhex('0x1.092ded64b5899p+19')],
+    [float.fromhex('0x1.d0c7e5bd9c09bp+20'), float.fromhex('0x1.006cf2b38ea91p+26'), float.fromhex('0x1.394a77bc94f62p+31'), float.fromhex('0x1.74226d64e14a2p+18')],
+    [float.fromhex('0x1.3e5b2944e8f7fp+20'), float.fromhex('0x1.59080cd6c5f8fp+26'), float.fromhex('0x1.4982ef1f9fa24p+32'), float.fromhex('0x1.fdcb4e2cfe58ep+17')],
+    [float.fromhex('0x1.de59618fc666ap+19'), float.fromhex('0x1.4599637d18d07p+27'), float.fromhex('0x1.441534905d920p+35'), float.fromhex('0x1.7eff878f574fap+17')]])
+_PARALLEL_Y = np.array([
+    float.fromhex('0x1.788107986e125p+7'), float.fromhex('0x1.1bc057a9cd80ep+7'), float.fromhex('0x1.8ccfae4a4957ap+6'),
+    float.fromhex('0x1.188d92b581906p+6'), float.fromhex('0x1.7f6de062c88e0p+5'), float.fromhex('0x1.16fa56ca42a38p+5'),
+    float.fromhex('0x1.80e728fd7b0fcp+4'), float.fromhex('0x1.f4a03190118e0p+3'), float.fromhex('0x1.c7844af8599dcp+3'),
+    float.fromhex('0x1.0cd76b8106dfap+3'), float.fromhex('0x1.6725a95ae7fa4p+2'), float.fromhex('0x1.511bd91f54166p+2'),
+    float.fromhex('0x1.7f08cdf070e76p+1'), float.fromhex('0x1.071919e009706p+1'), float.fromhex('0x1.bffc06950cae4p-1'),
+    float.fromhex('0x1.620cb0597cc3bp-1')])
+
+
+def test_nnls_does_not_cycle_on_columns_parallel_to_rounding():
+    x = np.empty(4)
+    rr, status = _minimize.nnls_unit(_PARALLEL_DESIGN, _PARALLEL_Y, x)
+    x_ref, rr_ref = _scaled_scipy(_PARALLEL_DESIGN, _PARALLEL_Y)
+    assert status == 0
+    assert np.array_equal(x > 0, x_ref > 0) and np.allclose(x, x_ref, rtol=1e-9, atol=0)
+    assert abs(rr - rr_ref) <= 1e-9 * rr_ref
+
+
 def test_nnls_refuses_what_scipy_refuses():
     A = np.ones((4, 2))
     A[1, 1] = np.nan

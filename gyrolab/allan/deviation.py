@@ -54,8 +54,9 @@ PAPER_TAUS = (0.1, 0.2, 0.4, 1.0, 2.0, 4.0, 10.0, 50.0)
 #: (Riley & Greenhall 2004 recommend about 30).
 NOISE_ID_MIN_POINTS = 30
 #: Kernel calls the overlapping sums (the long cluster sizes, read from memory, weigh twice) and the noise
-#: identification (weighed by its n / m cluster means) of a long record are cut into (see _parts).
-_SUM_PARTS, _ID_PARTS = 3, 2
+#: identification of a long record are cut into (see _parts). The identification is one call: it reads S once
+#: for all its short cluster sizes (about 30 ms a 10^7-sample axis), and a part would read it again.
+_SUM_PARTS, _ID_PARTS = 3, 1
 
 _TAU_GRIDS = ("paper", "octave", "log")
 _REL_TAU_TOL = 1e-6
