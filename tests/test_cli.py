@@ -540,6 +540,14 @@ def test_the_analysis_imports_numba_only_when_it_runs():
     assert done.stdout.strip() == "[]", done.stderr
 
 
+def test_asking_whether_the_arguments_are_one_log_imports_none_of_the_fleets_machinery():
+    code = ("import sys\nfrom gyrolab.fleet import is_single_log\nis_single_log(['a.csv'])\n"
+            "print(sorted(m for m in ('asyncio', 'gyrolab.fleet.cluster', 'gyrolab.fleet.tasks', 'gyrolab.characterize')"
+            " if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert done.stdout.strip() == "[]", done.stderr
+
+
 def test_the_default_fit_does_not_import_scipy_optimize(tmp_path):
     # the GMM's search is compiled (gyrolab._minimize): scipy.optimize's 0.1-0.2 s of imports would be paid
     # on the way to the first axis for nothing

@@ -35,21 +35,46 @@ One idea per module:
 - :mod:`gyrolab.fleet.run`: :func:`run_fleet`, from the options to the fleet's files (an output folder
   it may not write refused first, :func:`check_fleet_folder`).
 
-Importing the package imports no Dask, numba, pandas or scipy.special (each is
-deferred, :mod:`gyrolab._lazy`): the command line imports it for every run
-(:func:`is_single_log`), and a single log does not need them.
+Importing the package imports none of its modules: each name is imported from its module at its first
+use, so the command line, which asks every run's arguments :func:`is_single_log`, imports the discovery
+alone, and a single log none of the fleet's machinery (Dask, asyncio, the cluster, the page). The modules
+themselves defer Dask, numba, pandas and scipy.special (:mod:`gyrolab._lazy`).
 """
 
 from __future__ import annotations
 
-from .cluster import FORKSERVER_PRELOAD, START_METHOD
-from .discovery import FLEET_FILES, assign_groups, find_logs, is_single_log, log_names
-from .limits import MIN_UNITS_FOR_Z, ROBUST_Z_LIMIT, read_spec
-from .progress import FleetProgress
-from .replicates import AGREEMENT_P, PooledEstimate, pool_runs
-from .run import FleetResult, check_fleet_folder, check_read_options, run_fleet, write_fleet_outputs
-from .table import COLUMNS
-from .tasks import RUN_FILE, LogResult, LogTask, rows_of, run_log, up_to_date
+import importlib
+
+#: Each name of the package, by the module that defines it: imported at its first use (PEP 562), so that the
+#: command line's question whether its arguments are one log (:func:`is_single_log`) imports only the discovery.
+_LAZY = {
+    "AGREEMENT_P": "replicates",
+    "COLUMNS": "table",
+    "FLEET_FILES": "discovery",
+    "FORKSERVER_PRELOAD": "cluster",
+    "FleetProgress": "progress",
+    "FleetResult": "run",
+    "LogResult": "tasks",
+    "LogTask": "tasks",
+    "MIN_UNITS_FOR_Z": "limits",
+    "PooledEstimate": "replicates",
+    "ROBUST_Z_LIMIT": "limits",
+    "RUN_FILE": "tasks",
+    "START_METHOD": "cluster",
+    "assign_groups": "discovery",
+    "check_fleet_folder": "run",
+    "check_read_options": "run",
+    "find_logs": "discovery",
+    "is_single_log": "discovery",
+    "log_names": "discovery",
+    "pool_runs": "replicates",
+    "read_spec": "limits",
+    "rows_of": "tasks",
+    "run_fleet": "run",
+    "run_log": "tasks",
+    "up_to_date": "tasks",
+    "write_fleet_outputs": "run",
+}
 
 __all__ = [
     "COLUMNS",
@@ -79,3 +104,15 @@ __all__ = [
     "up_to_date",
     "write_fleet_outputs",
 ]
+
+
+def __getattr__(name):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'gyrolab.fleet' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(__all__)
