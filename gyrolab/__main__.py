@@ -27,10 +27,11 @@ shell shows as 130) or, inside ``site``, with the interpreter's traceback.
 
 Importing this module installs the handler: it is the program's entry, for
 the console script and ``-m`` only (a notebook or a test calls
-:func:`gyrolab.cli.main`). It imports only ``os``, ``signal`` and ``sys`` (and ``gyrolab``, whose
+:func:`gyrolab.cli.main`). It imports only ``atexit``, ``os``, ``signal`` and ``sys`` (and ``gyrolab``, whose
 ``__init__`` imports :mod:`gyrolab.errors` only).
 """
 
+import atexit
 import os
 import signal
 import sys
@@ -81,13 +82,37 @@ def main(argv=None):
     int
         0; 1 when some logs of a fleet failed; 2 on bad input; 128 + signal number when interrupted.
     """
+    leave = []
+    count = getattr(atexit, "_ncallbacks", None)  # CPython's count of the exit handlers registered so far
+    if count is not None and count() == 0:
+        atexit.register(_leave_now, leave)  # the first registered is the last to run
     from gyrolab.cli import main as cli_main
 
     status = cli_main(argv)
     for sig in _SIGNALS:  # the run is over: an interrupt now must not turn its status into 130
         if signal.getsignal(sig) is _interrupted:
             signal.signal(sig, signal.SIG_IGN)
+    leave.append(status)
     return status
+
+
+def _leave_now(leave):
+    """At exit, once every other handler has run (threads joined, files closed), leave with the run's status.
+
+    The interpreter's own teardown of the modules' objects (numba's typing tables, pyarrow's pools) takes
+    0.3-0.4 s after the run and changes nothing it wrote. Registered only where it is the first exit
+    handler (a handler registered before the command started, a coverage tool's say, would be skipped), and
+    not used after a run that did not return (an uncaught error) nor when the standard streams cannot be
+    flushed (a closed pipe): there Python ends the process as it would.
+    """
+    if not leave:
+        return
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        return
+    os._exit(leave[0] if isinstance(leave[0], int) else 1)
 
 
 if __name__ == "__main__":

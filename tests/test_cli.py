@@ -540,6 +540,25 @@ def test_the_analysis_imports_numba_only_when_it_runs():
     assert done.stdout.strip() == "[]", done.stderr
 
 
+def test_the_command_leaves_with_its_status_after_every_exit_handler(tmp_path):
+    # gyrolab.__main__ skips the interpreter's teardown (os._exit) once the other exit handlers have run: those
+    # registered during the run (here by a patched cli.main), and, where one was registered before the command
+    # started, it leaves the exit to Python
+    during = ("import atexit, sys\nimport gyrolab.cli as cli\nreal = cli.main\n"
+              "cli.main = lambda argv: atexit.register(print, 'ran') and real(argv)\n"
+              "from gyrolab.__main__ import main\nsys.exit(main(sys.argv[1:]))")
+    before = ("import atexit, sys\natexit.register(print, 'ran')\n"
+              "from gyrolab.__main__ import main\nsys.exit(main(sys.argv[1:]))")
+    for code in (during, before):
+        missing = subprocess.run([sys.executable, "-c", code, "characterize", str(tmp_path / "none.csv")],
+                                 capture_output=True, text=True, timeout=120)
+        assert missing.returncode == 2 and missing.stdout == "ran\n", missing
+        assert missing.stderr.startswith("gyrolab: error: ")
+        done = subprocess.run([sys.executable, "-c", code, "--version"], capture_output=True, text=True,
+                              timeout=120)
+        assert done.returncode == 0 and done.stdout.startswith("gyrolab "), done
+
+
 def test_asking_whether_the_arguments_are_one_log_imports_none_of_the_fleets_machinery():
     code = ("import sys\nfrom gyrolab.fleet import is_single_log\nis_single_log(['a.csv'])\n"
             "print(sorted(m for m in ('asyncio', 'gyrolab.fleet.cluster', 'gyrolab.fleet.tasks', 'gyrolab.characterize')"
