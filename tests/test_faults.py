@@ -302,7 +302,7 @@ def _wait_for(proc, moment, timeout=120.0):
 
 def test_an_interrupt_while_the_read_overlaps_the_imports_lands_after_them(monkeypatch):
     # raised inside an import, an interrupt can leave the import's lock taken while the reading thread
-    # imports too (a hang seen with SIGINT 0.55 s after the start of a CSV's characterize)
+    # imports too, which then waits for ever
     from gyrolab import _kernels
     from gyrolab.characterize import pipeline
 

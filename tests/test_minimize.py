@@ -167,8 +167,8 @@ def test_nnls_is_scipys_on_degenerate_systems():
 
 
 #: A whitened design met in a fit (white noise with its spikes replaced, 1.5 x 10^5 samples): its N column and a
-#: Gauss-Markov column at the sample period, parallel to 1e-14, and two more. Without a floor on the duals, the GM
-#: column entered with a dual of 4e-14, pushed N out, N re-entered with 1e-13: a cycle to the iteration limit.
+#: Gauss-Markov column at the sample period, parallel to 1e-14, and two more. The duals of the two parallel columns
+#: are rounding (4e-14, 1e-13): a solver that lets such a dual in swaps the two for ever.
 _PARALLEL_DESIGN = np.array([
     [float.fromhex('0x1.5889163b2ed3dp+18'), float.fromhex('0x1.13f571fc58c67p+19'), float.fromhex('0x1.6279efb5ce22ap+8'), float.fromhex('0x1.13dba90fec5cfp+16')],
     [float.fromhex('0x1.f3f23dee9e0b7p+19'), float.fromhex('0x1.0bf2c8a728e00p+20'), float.fromhex('0x1.aca33523e0584p+11'), float.fromhex('0x1.904a4db0fb6b3p+17')],
