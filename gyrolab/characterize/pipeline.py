@@ -648,13 +648,13 @@ MEMORY_FRACTION = 0.5
 #: Peak resident memory of an in-memory run per sample of the log, by format: the slope of
 #: ``gyrolab characterize`` runs on logs of 10^6 and 4 x 10^6 samples (10^5 and 4 x 10^5 messages for a
 #: ROS 1 bag) with a time column, 3 gyro and 3 accelerometer axes, measured as the child's ru_maxrss
-#: (2026-12-16: Parquet 88, CSV 79, bag 469; rounded up). A log with fewer columns needs less. A bag's
-#: messages are Python objects while they are read; a raw log is assumed to cost what a text table does.
-#: [bytes]
-IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 80, "parquet": 90, "ros": 470, "gyrolab-raw-log": 80}
+#: (2026-12-22: Parquet 64, CSV 80; the bag's 469 of 2026-12-16; rounded up). A log with fewer columns
+#: needs less. A bag's messages are Python objects while they are read; a raw log is assumed to cost
+#: what a text table does. [bytes]
+IN_MEMORY_BYTES_PER_SAMPLE = {"csv": 80, "parquet": 70, "ros": 470, "gyrolab-raw-log": 80}
 #: Resident memory of the interpreter, the libraries and the plot, to which the per-sample cost adds
-#: (the same runs' intercept: 280-306 MB). [bytes]
-BASE_BYTES = 300 << 20
+#: (the same runs' intercepts: Parquet 400 MB, CSV 266 MB). [bytes]
+BASE_BYTES = 400 << 20
 
 
 def memory_plan(path, *, out_of_core=None, memory_limit=None):
