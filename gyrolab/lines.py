@@ -74,6 +74,8 @@ _HANN_OVERLAP_CORR = 1.0 / 6.0  # correlation of Hann periodograms of half-overl
 _COMPILED_FROM = 64
 #: Fewest bins for which the floor's medians are compiled (a 2048-sample segment's spectrum and longer).
 _COMPILED_FLOOR_FROM = 1025
+#: Fewest unmasked bins a floor window's median is taken over (else over all its bins), in both paths. [bins]
+_FLOOR_LEAST = 8
 
 
 def segment_length(n):
@@ -242,13 +244,13 @@ def floor(psd, frequency, masked=None):
     half = np.maximum(np.rint(FLOOR_WINDOW * frequency[anchors] / df), 8).astype(np.int64)
     if n >= _COMPILED_FLOOR_FROM:
         values = _lines_kernels.floor_medians(np.array(psd, dtype=np.float64), np.array(keep, dtype=np.bool_),
-                                              anchors.astype(np.int64), half, 8)
+                                              anchors.astype(np.int64), half, _FLOOR_LEAST)
     else:
         values = np.empty(anchors.size)
         for j, (i, h) in enumerate(zip(anchors, half)):
             lo, hi = max(0, i - h), min(n, i + h + 1)
             window = psd[lo:hi][keep[lo:hi]]
-            values[j] = np.median(window if window.size >= 8 else psd[lo:hi])
+            values[j] = np.median(window if window.size >= _FLOOR_LEAST else psd[lo:hi])
     return np.interp(np.arange(n), anchors, values)
 
 
