@@ -264,9 +264,7 @@ def plan_table(path, fmt, *, columns, units, sensitivity, time_unit, accel_colum
         g_idx = list(detected.values())
         g_axes = list(detected)
     else:
-        columns = _as_list(columns)
-        if not 1 <= len(columns) <= 3:
-            raise OptionError("columns", f"{{@columns}} takes 1 to 3 gyro columns, got {len(columns)}: {columns}")
+        columns = _as_list(columns)  # 1 to 3, each spelt once (io.options.option_values)
         g_idx = [cols.resolve(c, "gyro") for c in columns]
         if len(set(g_idx)) != len(g_idx):
             raise OptionError("columns", f"{{@columns}} names the same column twice: {columns}")
