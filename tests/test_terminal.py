@@ -27,6 +27,7 @@ def test_a_header_with_an_escape_sequence_is_printed_escaped(tmp_path, capsys):
     status, out, err = run_cli(["characterize", log, "--columns", "2", "--units", "deg/s", "--time-column", "t",
                                 "--time-unit", "s", "--no-plot", "--out", tmp_path / "out"], capsys)
     assert "\x1b" not in out + err and "\x07" not in out + err
+    assert "gx\\x1b]0;owned\\x07" in out  # the header is in the summary, as text: the check above is not vacuous
     assert status == 0, err
 
 
