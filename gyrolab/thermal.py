@@ -850,6 +850,7 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
         notes.append(f"the temperature reads in steps of {resolution:.4g} degC: bins are whole steps")
     index, width = _bins(t, lo, hi, resolution, bin_width)
     centre, scale = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    xs = (t - centre) / scale  # the samples' temperatures on the fit's scale, shared by the axes
     direction = sur = None
     if dt is not None:
         direction = temperature_direction(t, dt, resolution=resolution)
@@ -884,7 +885,6 @@ def fit_thermal(temperature, gyro, *, dt=None, order=None, bin_width=None, spike
         else:
             chosen, bic = order, {}
         tau2, (coef, cov, _, resid) = _paule_mandel(x, yb, se2, chosen)
-        xs = (t - centre) / scale
         series = y - np.polynomial.polynomial.polyval(xs, coef)
         hyst, both = (None, None) if direction is None else _hysteresis(t, series, direction, index, keep)
         weights = None if sur is None or hyst is None else sur.hysteresis_weights(both)
