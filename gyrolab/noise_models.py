@@ -293,9 +293,9 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
     """
     tau = np.asarray(tau, dtype=np.float64)
     if kind in TIMED_KINDS:  # compiled: the kernel the time-constant search (gyrolab._minimize) calls
-        kernel, codes = _ar1_kernel()
         flat = tau if tau.ndim == 1 and tau.flags.c_contiguous else np.ascontiguousarray(tau).ravel()
-        return kernel(flat, float(dt), float(tc), codes[kind], float(a)).reshape(tau.shape)
+        return _gmm_kernels.ar1_mean_avar(flat, float(dt), float(tc), _gmm_kernels.CODES[kind], float(a)).reshape(
+            tau.shape)
     if kind == "R":
         return a * tau**2 / 2.0
     if kind == "B":  # exact for the unlimited 1/f law; avoids log cancellation
@@ -312,13 +312,6 @@ def mean_avar(kind, tau, dt, tc=None, a=1.0):
     raise ValueError(f"unknown noise component {kind!r}")
 
 
-_AR1 = []  # gyrolab._gmm_kernels.ar1_mean_avar and the kernels' kind codes, looked up once
-
-
-def _ar1_kernel():
-    if not _AR1:
-        _AR1[:] = [_gmm_kernels.ar1_mean_avar, _gmm_kernels.CODES]
-    return _AR1
 
 
 def _pair_nodes(ma, mb, ta, tb, long_memory):

@@ -50,17 +50,14 @@ def test_the_allan_kernels_called_in_parts_give_the_bits_of_one_call(monkeypatch
     n = _kernels.PARALLEL_MIN_SAMPLES + 12_345  # long enough to be cut into parts
     y = rng.standard_normal(n) + 1e-3 * np.cumsum(rng.standard_normal(n))
     ms = deviation._cluster_sizes("log", n, 0.01, 10)
-    for work, count in ((np.where(ms > _kernels.BLOCK, 2.0, 1.0), 3), (1.0 / ms, 2)):
-        parts = deviation._parts(ms, work, n, count)
-        assert len(parts) == count and np.array_equal(np.concatenate(parts), ms)
+    parts = deviation._parts(ms, np.where(ms > _kernels.BLOCK, 2.0, 1.0), n, 3)
+    assert len(parts) == 3 and np.array_equal(np.concatenate(parts), ms)
     for overlapping in (True, False):
-        with monkeypatch.context() as m:  # both kernels cut, whatever the module's own choice
+        with monkeypatch.context() as m:  # cut in three, whatever the module's own choice
             m.setattr(deviation, "_SUM_PARTS", 3)
-            m.setattr(deviation, "_ID_PARTS", 2)
             cut = allan_deviation(y, 0.01, taus="log", overlapping=overlapping)
         with monkeypatch.context() as m:
             m.setattr(deviation, "_SUM_PARTS", 1)
-            m.setattr(deviation, "_ID_PARTS", 1)
             whole = allan_deviation(y, 0.01, taus="log", overlapping=overlapping)
         for name in ("deviation", "edf", "alpha", "ci_low", "ci_high"):
             assert np.array_equal(getattr(cut, name), getattr(whole, name)), name

@@ -36,7 +36,9 @@ def test_overwrite_gives_the_same_bits_and_uses_the_room_before_the_rate(n):
 
 def test_overwrite_leaves_an_array_without_room_as_it_was():
     y = _record(2000)
-    for rate in (y.copy(), y.astype(np.float32), y.copy()[::1]):
+    strided = np.empty(2 * y.size + 1)[1::2]  # an element before it, but not contiguous
+    strided[:] = y
+    for rate in (y.copy(), y.astype(np.float32), strided):
         before = rate.copy()
         allan_deviation(rate, 0.01, taus="log", overwrite=True)
         assert np.array_equal(rate, before)

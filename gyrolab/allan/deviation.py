@@ -53,10 +53,10 @@ PAPER_TAUS = (0.1, 0.2, 0.4, 1.0, 2.0, 4.0, 10.0, 50.0)
 #: Fewest cluster means the lag-1 autocorrelation noise identification uses
 #: (Riley & Greenhall 2004 recommend about 30).
 NOISE_ID_MIN_POINTS = 30
-#: Kernel calls the overlapping sums (the long cluster sizes, read from memory, weigh twice) and the noise
-#: identification of a long record are cut into (see _parts). The identification is one call: it reads S once
-#: for all its short cluster sizes (about 30 ms a 10^7-sample axis), and a part would read it again.
-_SUM_PARTS, _ID_PARTS = 3, 1
+#: Kernel calls the overlapping sums of a long record are cut into (see _parts; the long cluster sizes, read
+#: from memory, weigh twice). The noise identification is one call: it reads S once for all its short cluster
+#: sizes (about 30 ms a 10^7-sample axis), and a second call would read it again.
+_SUM_PARTS = 3
 
 _TAU_GRIDS = ("paper", "octave", "log")
 _REL_TAU_TOL = 1e-6
@@ -496,8 +496,7 @@ def allan_deviation(rate, dt, taus="octave", *, overlapping=True, per_decade=10,
     del y
     sums = np.concatenate([_kernels.second_difference_sums(S, part, overlapping)
                            for part in _parts(ms, np.where(ms > _kernels.BLOCK, 2.0, 1.0), n, _SUM_PARTS)])
-    rho, d = (np.concatenate(x) for x in zip(*(_kernels.lag1_noise_id(S, part, NOISE_ID_MIN_POINTS, 2)
-                                               for part in _parts(ms, 1.0 / ms, n, _ID_PARTS))))
+    rho, d = _kernels.lag1_noise_id(S, ms, NOISE_ID_MIN_POINTS, 2)
     del S
     return allan_result(ms, sums, rho, d, n, dt, overlapping, confidence)
 
