@@ -112,7 +112,7 @@ def _leave_now(leave):
         sys.stderr.flush()
     except (OSError, ValueError):
         return
-    os._exit(leave[0] if isinstance(leave[0], int) else 1)
+    os._exit(0 if leave[0] is None else int(leave[0]))  # sys.exit's reading of the status
 
 
 if __name__ == "__main__":
