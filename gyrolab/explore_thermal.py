@@ -27,7 +27,6 @@ import textwrap
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
 from .allan.dynamic import dynamic_allan_deviation
@@ -36,6 +35,7 @@ from .explore_panels import figure_png
 from .plotting import fast_log_ticks, style_context
 from .thermal import MIN_RANGE, PAPER_REFERENCE, PAPER_SLOPE, fit_thermal
 from .thermal_compensated import compensation_allan
+from .thermal_plot import shared_log_norm
 
 __all__ = ["ORDER_CHOICES", "DAVAR_WINDOW", "ThermalRun", "ThermalView", "thermal_run", "thermal_view",
            "thermal_tables", "ThermalPanels", "draw_bias", "draw_compensation", "draw_dynamic"]
@@ -305,8 +305,7 @@ def draw_dynamic(ax_raw, ax_comp, view):
         return {"note": ax_raw.text(0.5, 0.5, "\n".join(textwrap.wrap(view.dynamic_note, 50)), ha="center",
                                     va="center", transform=ax_raw.transAxes, fontsize=8)}
     maps = {"raw": view.dynamic_raw, "compensated": view.dynamic_compensated}
-    values = np.concatenate([d.deviation[d.deviation > 0] for d in maps.values()])
-    norm = LogNorm(vmin=float(values.min()), vmax=float(values.max()))
+    norm = shared_log_norm([d.deviation for d in maps.values()])
     artists = {}
     for (key, d), ax in zip(maps.items(), (ax_raw, ax_comp)):
         dev = np.where(d.deviation > 0, d.deviation, np.nan)
