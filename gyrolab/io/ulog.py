@@ -110,7 +110,7 @@ class HashingReader(io.RawIOBase):
 
 
 def _parse(path):
-    """pyulog's parse of `path` with only the two topics kept: (ULog, sha256, what pyulog printed, cut).
+    """pyulog's parse of `path` with only the two topics kept: (ULog, sha256, the lines pyulog printed, cut).
 
     `cut` is (where the message the file ends inside starts, the file's size) [bytes], or None.
     """
@@ -140,7 +140,7 @@ def _parse(path):
                     f"{head[2]:#04x}, {int.from_bytes(head[:2], 'little')} bytes) is not a ULog message's, so the "
                     "file is not merely cut short", "copy the log again from the vehicle", file=path)
             cut = (reader.cut_at, size)
-        return ulog, reader.sha256(), "\n".join(printed), cut
+        return ulog, reader.sha256(), printed, cut
 
 
 #: The first bytes of every ULog file (its header's magic; the version byte and the start time follow).
@@ -233,8 +233,9 @@ def ulog_blocks(log, path, chunk_samples, *, topic=None, sample_rate=None, time_
     stamps = _stamps(data, field)
     notes = [] if cut is None else [cut_note(*cut)]
     if ulog.file_corruption:
+        said = next((line.strip() for line in printed if line.strip()), None)
         notes.append("pyulog found corrupt bytes in the file and skipped them to its next sync marker"
-                     + (f" ({printed.strip().splitlines()[0]})" if printed.strip() else ""))
+                     + (f" ({said})" if said else ""))
     accel = {}
     acc = accels.get(instance)
     if acc is not None:
