@@ -101,9 +101,8 @@ def damage_note(printed, size):
     bad = sorted({int(m.group(1)) for m in map(_BAD_HEADER.fullmatch, printed) if m})
     stops = [m for m in map(_UNKNOWN_TYPE.fullmatch, printed) if m]
     skipped = [m for m in map(_SKIPPED.fullmatch, printed) if m]
-    other = [line for line in printed if line.strip() and not (_BAD_HEADER.fullmatch(line)
-                                                                or _UNKNOWN_TYPE.fullmatch(line)
-                                                                or _SKIPPED.fullmatch(line))]
+    other = [line for line in printed if line.strip()
+             and not any(p.fullmatch(line) for p in (_BAD_HEADER, _UNKNOWN_TYPE, _SKIPPED))]
     said = []
     if bad:
         stretches = 1 + sum(1 for a, b in zip(bad, bad[1:]) if b != a + 1)
