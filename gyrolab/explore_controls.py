@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -19,6 +20,7 @@ widgets = lazy_import("ipywidgets")  # only the interactive notebook's Controls 
 __all__ = ["Controls"]
 
 
+@functools.cache  # the backend is put back once, after the one import that changes it
 def _ipympl_backend():
     """ipympl's backend module (the zoomable Allan panel; the [lab] extra), imported without its side effect.
 
