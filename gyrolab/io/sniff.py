@@ -32,7 +32,7 @@ import gzip
 import re
 import zlib
 
-from ..errors import InputError, OptionError
+from ..errors import InputError
 from .options import ACCEL_UNITS, DELIMITERS, GYRO_UNITS, TIME_UNITS, canonical_unit
 
 __all__ = [
@@ -286,9 +286,7 @@ def find_header(lines, delim, path, skip_rows):
     The first data line is past a units row under the header (:func:`units_row`), if there is one.
     """
     body = [(n, s) for n, s in lines if s.strip()]
-    if skip_rows is not None:
-        if isinstance(skip_rows, bool) or not isinstance(skip_rows, int) or skip_rows < 0:
-            raise OptionError("skip_rows", f"{{@skip_rows}} must be a whole number >= 0, got {skip_rows!r}")
+    if skip_rows is not None:  # a whole number >= 0 (io.options.skip_rows_option)
         body = [(n, s) for n, s in body if n > skip_rows]
         if not body:
             last = lines[-1][0] if lines else 0
