@@ -272,9 +272,9 @@ def test_walkthrough_temperature_term_against_the_logs_truth_and_closed_forms(re
         assert q[f"{axis}: true slope at 25 degC [(deg/s)/degC]"] == truth
         slope = q[f"{axis}: identified slope at 25 degC [(deg/s)/degC]"]
         sigma = q[f"{axis}: identified slope at 25 degC, 1-sigma [(deg/s)/degC]"]
-        # one sweep's sigmas are about 1.55x too small under the paper's B and K (rms pull over 40 simulated runs
-        # of this experiment, data/README.md): 4 of those true sigmas
-        assert abs(slope - truth) <= 4 * 1.55 * sigma, axis
+        # the fit's sigmas hold under the paper's B and K (rms pull 0.95 over 40 simulated runs of this experiment,
+        # data/README.md): 4 sigma, tests/test_thermal_experiment.py's PULL, a miss of about 1 in 16000
+        assert abs(slope - truth) <= 4 * sigma, axis
         assert abs(slope) < 0.2 * 0.1  # a board's term, an order of magnitude under the datasheet's 0.1
     # the Allan deviation at the longest tau, raw and with eq. 5's datasheet terms removed, from the CSV and the meta
     # file's conversions alone: rate = gx / 131, T = 35 + (temp + 13200) / 280 [degC]. That tau is half the run
