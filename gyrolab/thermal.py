@@ -508,10 +508,10 @@ def _inflation(resid, w):
 
 def _cluster_averages(rates, sizes, stride=STRIDE_SHARE):
     """Allan variance of each row of `rates` at each cluster size m, from every max(1, m // `stride`)-th
-    cluster start (NIST SP 1065 eq. 11 where that is every start). [unit^2]
+    cluster start, or every start with `stride` 0 (NIST SP 1065 eq. 11 where it is every start). [unit^2]
 
     The batched form of :func:`gyrolab.allan.allan_deviation`'s overlapping estimator, for the many
-    surrogate series of the noise model (tests/test_thermal.py checks it against that at stride 1): starts
+    surrogate series of the noise model (tests/test_thermal.py checks it against that at stride 0): starts
     closer than a fraction of m add little information, and the data and their surrogates share it.
     """
     c = np.concatenate([np.zeros((rates.shape[0], 1)), np.cumsum(rates, axis=1)], axis=1)

@@ -249,8 +249,9 @@ def test_the_sigmas_cover_under_the_papers_bias_wander():
 
 
 def test_batched_allan_variance_is_allan_deviations():
-    """The noise model's batched Allan variance, at stride 1, is gyrolab.allan.allan_deviation's squared (the same
-    estimator, NIST SP 1065 eq. 11), to rounding; at its default stride within a few percent for white noise."""
+    """The noise model's batched Allan variance from every start (stride 0) is gyrolab.allan.allan_deviation's
+    squared (the same estimator, NIST SP 1065 eq. 11), to rounding; at its default stride within a few percent
+    for white noise."""
     rng = np.random.default_rng(12)
     rate = rng.standard_normal((2, 5000))
     sizes = np.array([1, 2, 5, 13, 40, 100, 400, 1200])
