@@ -174,7 +174,11 @@ def block_means(blocks, n, b, exclude=()):
     J = n // b
     sums, counts = np.zeros(J), np.full(J, b, dtype=np.int64)
     counts[-1] = n - (J - 1) * b
-    skip = np.unique(np.asarray(exclude, dtype=np.int64))
+    skip = np.unique(np.asarray(exclude, dtype=np.int64))  # sorted: a block's spikes found by bisection
+
+    def skipped(lo, hi):
+        return skip[np.searchsorted(skip, lo):np.searchsorted(skip, hi)] - lo
+
     pending, start, j = [], 0, 0  # samples of block j gathered so far, and the first sample of block j
     for block in blocks:
         block = np.asarray(block, dtype=np.float64)
@@ -182,7 +186,7 @@ def block_means(blocks, n, b, exclude=()):
             q = min(block.size // b, J - 1 - j) if not pending else 0
             if q > 1:  # whole blocks before the last: summed row by row, as np.sum sums each alone
                 rows = block[:q * b].reshape(q, b)
-                bad = skip[(skip >= start) & (skip < start + q * b)] - start
+                bad = skipped(start, start + q * b)
                 if bad.size:
                     rows = rows.copy()
                     rows.reshape(-1)[bad] = 0.0
@@ -197,7 +201,7 @@ def block_means(blocks, n, b, exclude=()):
             block = block[take:]
             if have + take == stop - start:
                 values = np.concatenate(pending) if len(pending) > 1 else pending[0]
-                bad = skip[(skip >= start) & (skip < stop)] - start
+                bad = skipped(start, stop)
                 if bad.size:
                     values = values.copy()
                     values[bad] = 0.0
