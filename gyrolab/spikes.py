@@ -30,7 +30,6 @@ __all__ = [
     "OUTLIER_POLICIES",
     "OUTLIER_THRESHOLD",
     "MAX_RUN",
-    "JUDGED_SAMPLES",
     "OutlierReport",
     "StreamingOutliers",
     "find_outliers",
@@ -48,8 +47,6 @@ OUTLIER_POLICIES = ("keep", "exclude")
 OUTLIER_THRESHOLD = 8.0
 #: Longest run of consecutive samples judged as one glitch (a bus error a few samples long). [samples]
 MAX_RUN = 5
-#: Samples per block when a series in memory is read as blocks (the bias steps' means of an array). [samples]
-JUDGED_SAMPLES = 1 << 18
 
 # 1 / Phi^-1(3/4): turns a median absolute deviation into a Gaussian sigma.
 _MAD_TO_SIGMA = 1.482602218505602

@@ -47,6 +47,7 @@ import numpy as np
 from ._medians import median_inplace
 
 __all__ = [
+    "JUDGED_SAMPLES",
     "MAX_STEPS",
     "MIN_WINDOWS",
     "STEP_BLOCKS",
@@ -57,6 +58,8 @@ __all__ = [
     "find_steps",
 ]
 
+#: Samples per block when a series in memory is read as blocks (the bias steps' means of an array). [samples]
+JUDGED_SAMPLES = 1 << 18
 #: What to do with a bias step: say so (a note and the JSON), or also analyse the longest step-free segment.
 STEP_POLICIES = ("note", "split")
 #: Blocks a record is cut into for the step search (fewer for records shorter than MIN_BLOCK_SAMPLES each). [1]

@@ -21,8 +21,8 @@ import numpy as np
 from .._lazy import lazy_import
 from ..allan import allan_deviation
 from ..lines import Spectrum, segment_length
-from ..spikes import JUDGED_SAMPLES, find_outliers, replace_outliers, spike_replacements, streaming_outliers
-from ..steps import find_steps
+from ..spikes import find_outliers, replace_outliers, spike_replacements, streaming_outliers
+from ..steps import JUDGED_SAMPLES, find_steps
 from ..streaming import streaming_moments
 
 _kernels = lazy_import("gyrolab._kernels")  # numba: only computing needs it
